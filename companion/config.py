@@ -330,7 +330,7 @@ def _format_loc(loc: tuple[Any, ...]) -> str:
     return out or "(top level)"
 
 
-def _read_yaml(path: Path) -> Any:
+def read_yaml(path: Path) -> Any:
     try:
         text = path.read_text()
     except FileNotFoundError:
@@ -366,20 +366,20 @@ def parse_model(model: type[_Model], data: Any, source: str) -> Any:
 
 def load_vehicle(path: str | Path) -> Vehicle:
     path = Path(path)
-    return parse_model(Vehicle, _read_yaml(path), str(path))
+    return parse_model(Vehicle, read_yaml(path), str(path))
 
 
 def load_companion_config(path: str | Path | None) -> CompanionConfig:
     if path is None:
         return CompanionConfig()
     path = Path(path)
-    return parse_model(CompanionConfig, _read_yaml(path), str(path))
+    return parse_model(CompanionConfig, read_yaml(path), str(path))
 
 
 def load_scenario(path: str | Path) -> tuple[Scenario, Vehicle]:
     """Load a scenario file and the vehicle file it names (relative to the scenario)."""
     path = Path(path)
-    scenario = parse_model(Scenario, _read_yaml(path), str(path))
+    scenario = parse_model(Scenario, read_yaml(path), str(path))
     vpath = scenario_vehicle_path(path, scenario)
     if not vpath.exists():
         raise ConfigError(f"{path}: vehicle: file not found: {scenario.vehicle} (looked for {vpath})")

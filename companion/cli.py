@@ -1,0 +1,105 @@
+"""Command line: ``companion run`` (real vehicle), ``companion sim`` (against the shim), ``companion check``."""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import sys
+from pathlib import Path
+
+from .config import ConfigError, load_companion_config, load_scenario, load_vehicle, read_yaml
+
+EXIT_CONFIG = 2
+
+
+def _hostport(text: str) -> tuple[str, int]:
+    host, sep, port = text.rpartition(":")
+    if not sep or not port.isdigit() or not 0 <= int(port) <= 65535:
+        raise argparse.ArgumentTypeError(f"expected HOST:PORT, got {text!r}")
+    return (host or "0.0.0.0", int(port))
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="companion", description="IMU-only contact-resilient companion app (MAVLink)")
+    sub = p.add_subparsers(dest="cmd", required=True)
+
+    s = sub.add_parser("sim", help="fly a scenario against the pybullet SITL shim and write a report")
+    s.add_argument("scenario", type=Path)
+    s.add_argument("--out", type=Path, default=None, help="run directory (default runs/<scenario name>)")
+    s.add_argument("--controller", choices=("contact", "baseline"), default="contact")
+    s.add_argument("--seed", type=int, default=None, help="override the scenario's seed")
+    s.add_argument("--realtime", action="store_true", help="pace by the wall clock instead of lockstep")
+    s.add_argument("--gui", action="store_true", help="show the pybullet window")
+    s.add_argument("--config", type=Path, default=None, help="companion settings (default: built-in defaults)")
+    s.add_argument("--quiet", action="store_true")
+
+    r = sub.add_parser("run", help="fly a scenario's mission on a real (or external) autopilot")
+    r.add_argument("scenario", type=Path, help="scenario file: its vehicle and mission are used")
+    r.add_argument("--listen", type=_hostport, default=("0.0.0.0", 14540),
+                   help="local UDP address the autopilot sends to (default 0.0.0.0:14540)")
+    r.add_argument("--config", type=Path, default=None)
+    r.add_argument("--out", type=Path, default=Path("runs/flight"), help="log directory")
+
+    c = sub.add_parser("check", help="validate scenario, vehicle or companion files")
+    c.add_argument("files", type=Path, nargs="+")
+    return p
+
+
+def _check(files: list[Path]) -> int:
+    """Validate each file by what it looks like: rotors -> vehicle, mission -> scenario, else companion."""
+    for f in files:
+        data = read_yaml(f)
+        if isinstance(data, dict) and "rotors" in data:
+            load_vehicle(f)
+        elif isinstance(data, dict) and "mission" in data:
+            load_scenario(f)
+        else:
+            load_companion_config(f)
+        print(f"{f}: ok")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        if args.cmd == "check":
+            return _check(args.files)
+        scenario, vehicle = load_scenario(args.scenario)
+        cfg = load_companion_config(args.config)
+    except ConfigError as e:
+        print(f"companion: {e}", file=sys.stderr)
+        return EXIT_CONFIG
+
+    if args.cmd == "sim":
+        from .sim import SimOptions, run_sim, summary_lines
+
+        out = args.out or Path("runs") / scenario.name
+        opts = SimOptions(args.scenario, out, controller=args.controller, seed=args.seed, realtime=args.realtime,
+                          gui=args.gui, quiet=args.quiet)
+        try:
+            report = asyncio.run(run_sim(opts, scenario, vehicle, cfg))
+        except KeyboardInterrupt:
+            print(f"companion: interrupted; logs kept in {out}", file=sys.stderr)
+            return 130
+        if not args.quiet:
+            for line in summary_lines(report):
+                print(line)
+            print(f"[sim] report: {out / 'report.json'}")
+        return 0 if report["success"] else 1
+
+    from .app import run_companion
+
+    args.out.mkdir(parents=True, exist_ok=True)
+    try:
+        result = asyncio.run(run_companion(vehicle, scenario.mission, cfg, bind=args.listen, out_dir=args.out,
+                                           tlog=True, stop_when=None, time_limit_s=None))
+    except KeyboardInterrupt:
+        print(f"companion: interrupted; logs kept in {args.out}", file=sys.stderr)
+        return 130
+    print(json.dumps({"mission_completed": result.mission_completed, "reason": result.reason}))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,158 @@
+"""``companion sim SCENARIO``: fly a scenario against the pybullet shim and write a report.
+
+Starts ``sitl_shim`` as a child process (lockstep by default), runs the same companion app
+that flies a real vehicle against it over UDP, keeps a .tlog of the MAVLink traffic, and
+writes ``report.json`` computed from the shim's ground truth. This is simulation harness:
+the flight code (app, core) never imports it.
+
+Run directory: scenario.yaml and vehicle.yaml (copies), groundtruth.{json,f64},
+shim_events.jsonl, shim.log, events.jsonl, ticks.csv, mavlink.tlog, report.json.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import shutil
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from .config import CompanionConfig, Scenario, Vehicle, scenario_vehicle_path
+
+SHIM_EXIT_TIMEOUT_S = 15.0
+
+
+@dataclass(frozen=True)
+class SimOptions:
+    scenario_path: Path
+    out_dir: Path
+    controller: str = "contact"
+    seed: int | None = None
+    realtime: bool = False
+    gui: bool = False
+    quiet: bool = False
+
+
+def _say(opts: SimOptions, text: str) -> None:
+    if not opts.quiet:
+        print(text, flush=True)
+
+
+async def _start_shim(opts: SimOptions, port: int, log_path: Path) -> asyncio.subprocess.Process:
+    cmd = [sys.executable, "-m", "sitl_shim", str(opts.scenario_path), "--target", f"127.0.0.1:{port}",
+           "--bind", "127.0.0.1:0", "--out", str(opts.out_dir)]
+    if opts.realtime:
+        cmd.append("--realtime")
+    if opts.gui:
+        cmd.append("--gui")
+    if opts.seed is not None:
+        cmd += ["--seed", str(opts.seed)]
+    log = open(log_path, "wb")
+    try:
+        proc = await asyncio.create_subprocess_exec(*cmd, stdout=log, stderr=asyncio.subprocess.STDOUT)
+    finally:
+        log.close()
+    return proc
+
+
+async def _stop_shim(proc: asyncio.subprocess.Process) -> int:
+    if proc.returncode is None:
+        try:
+            proc.send_signal(2)  # SIGINT: the shim flushes its ground truth and exits
+        except ProcessLookupError:
+            pass
+        try:
+            await asyncio.wait_for(proc.wait(), SHIM_EXIT_TIMEOUT_S)
+        except asyncio.TimeoutError:
+            proc.kill()
+            await proc.wait()
+    return proc.returncode if proc.returncode is not None else -1
+
+
+async def run_sim(opts: SimOptions, scenario: Scenario, vehicle: Vehicle, cfg: CompanionConfig) -> dict[str, Any]:
+    from .app import run_companion
+    from .report import build_report
+
+    out = opts.out_dir
+    out.mkdir(parents=True, exist_ok=True)
+    shutil.copyfile(opts.scenario_path, out / "scenario.yaml")
+    shutil.copyfile(scenario_vehicle_path(opts.scenario_path, scenario), out / "vehicle.yaml")
+    for stale in ("report.json", "groundtruth.f64", "groundtruth.json"):
+        (out / stale).unlink(missing_ok=True)
+    seed = scenario.sim.seed if opts.seed is None else opts.seed
+    _say(opts, f"[sim] {scenario.name}: seed {seed}, {'realtime' if opts.realtime else 'lockstep'}, "
+               f"controller {opts.controller}, time limit {scenario.sim.time_limit_s:.0f} s -> {out}")
+
+    proc: asyncio.subprocess.Process | None = None
+    bound: asyncio.Future[int] = asyncio.get_running_loop().create_future()
+
+    def on_bound(port: int) -> None:
+        if not bound.done():
+            bound.set_result(port)
+
+    wall0 = time.perf_counter()
+    result = None
+    error: str | None = None
+    comp = asyncio.ensure_future(run_companion(
+        vehicle, scenario.mission, cfg, bind=("127.0.0.1", 0), out_dir=out, tlog=True,
+        stop_when="mission_complete", time_limit_s=scenario.sim.time_limit_s, on_bound=on_bound))
+    try:
+        done, _ = await asyncio.wait({comp, bound}, return_when=asyncio.FIRST_COMPLETED)
+        if comp in done:
+            comp.result()  # raises the companion's start-up error
+        proc = await _start_shim(opts, bound.result(), out / "shim.log")
+        shim_wait = asyncio.ensure_future(proc.wait())
+        done, _ = await asyncio.wait({comp, shim_wait}, return_when=asyncio.FIRST_COMPLETED)
+        if comp in done:
+            result = comp.result()
+        else:
+            error = f"shim exited early with code {proc.returncode}; see {out / 'shim.log'}"
+            comp.cancel()
+            try:
+                result = await comp
+            except asyncio.CancelledError:
+                result = None
+        shim_wait.cancel()
+    finally:
+        if not comp.done():
+            comp.cancel()
+            try:
+                await comp
+            except (asyncio.CancelledError, Exception):
+                pass
+        if proc is not None:
+            await _stop_shim(proc)
+    wall = time.perf_counter() - wall0
+
+    companion = {"mission_completed": getattr(result, "mission_completed", False),
+                 "reason": error or getattr(result, "reason", "unknown"),
+                 "final_phase": getattr(result, "final_phase", None),
+                 "tick_us": getattr(result, "tick_us", None)}
+    report = build_report(out, scenario, vehicle, controller=opts.controller, seed=seed, wall_time_s=wall,
+                          companion=companion)
+    if opts.controller == "contact":
+        report["contact_handling"] = "not yet implemented: both controllers track the mission plainly"
+    tmp = out / "report.json.tmp"
+    tmp.write_text(json.dumps(report, indent=2))
+    tmp.replace(out / "report.json")
+    return report
+
+
+def summary_lines(report: dict[str, Any]) -> list[str]:
+    tick = report["companion_tick_us"]
+    lines = [
+        f"[sim] {report['scenario']}: success={report['success']} mission_completed={report['mission_completed']}"
+        f" ({report['companion_end_reason']})",
+        f"[sim] sim {report['sim_time_s']:.1f} s in {report['wall_time_s']:.1f} s wall: "
+        f"{report['realtime_factor']}x real time",
+        f"[sim] final position error {report['final_position_error_m']} m, max tracking error "
+        f"{report['max_tracking_error_m']} m (rms {report['rms_tracking_error_m']}), hover error "
+        f"{report['hover_position_error_m']} m, max tilt {report['max_tilt_deg']} deg",
+        f"[sim] companion tick median {tick['median']} us, p99 {tick['p99']} us, max {tick['max']} us",
+        f"[sim] contacts: " + (", ".join(f"{c['obstacle']} {c['t_start_s']:.2f}-{c['t_end_s']:.2f} s "
+                                          f"peak {c['peak_force_n']:.0f} N" for c in report["contacts"]) or "none"),
+    ]
+    return lines

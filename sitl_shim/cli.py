@@ -1,0 +1,56 @@
+"""``sitl-shim SCENARIO``: run the pybullet flight-controller stand-in on UDP."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from companion.config import ConfigError, load_scenario
+
+
+def _hostport(text: str) -> tuple[str, int]:
+    host, sep, port = text.rpartition(":")
+    if not sep or not port.isdigit() or not 0 <= int(port) <= 65535:
+        raise argparse.ArgumentTypeError(f"expected HOST:PORT, got {text!r}")
+    return (host or "127.0.0.1", int(port))
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="sitl-shim", description=__doc__)
+    p.add_argument("scenario", type=Path, help="scenario file (missions/*.yaml)")
+    p.add_argument("--target", type=_hostport, default=("127.0.0.1", 14540),
+                   help="where to send MAVLink until a client speaks (default 127.0.0.1:14540, PX4's offboard port)")
+    p.add_argument("--bind", type=_hostport, default=("127.0.0.1", 14580),
+                   help="local UDP address (default 127.0.0.1:14580; port 0 picks a free one)")
+    p.add_argument("--out", type=Path, default=None, help="directory for the ground-truth log")
+    p.add_argument("--realtime", action="store_true", help="pace physics by the wall clock instead of lockstep")
+    p.add_argument("--gui", action="store_true", help="open the pybullet window")
+    p.add_argument("--seed", type=int, default=None, help="override the scenario's seed")
+    p.add_argument("--time-limit", type=float, default=None, help="stop after this much sim time (s)")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        scenario, vehicle = load_scenario(args.scenario)
+    except ConfigError as e:
+        print(f"sitl-shim: {e}", file=sys.stderr)
+        return 2
+    from .runner import ShimRunner, install_signal_handlers  # pybullet import only when needed
+
+    runner = ShimRunner(scenario, vehicle, target=args.target, bind=args.bind, out_dir=args.out,
+                        lockstep=not args.realtime, gui=args.gui, seed=args.seed, time_limit_s=args.time_limit)
+    install_signal_handlers(runner)
+    print(json.dumps({"event": "ready", "port": runner.port, "lockstep": not args.realtime}), flush=True)
+    stats = runner.run()
+    print(json.dumps({"event": "exit", "reason": stats.reason, "sim_time_s": round(stats.sim_time_s, 4),
+                      "wall_time_s": round(stats.wall_time_s, 4), "lockstep_timeouts": stats.lockstep_timeouts}),
+          flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,265 @@
+"""The shim's main loop: physics, FC controllers, sensors and the MAVLink/UDP endpoint.
+
+Two clocks:
+
+- lockstep (default): after each IMU period the shim sends its due messages (HIGHRES_IMU
+  last) and waits until a SET_ATTITUDE_TARGET tagged with that sample's time
+  (``time_boot_ms == time_usec // 1000``) has arrived, or ``lockstep_timeout_s`` of wall
+  time has passed. Every datagram is processed in arrival order before physics resumes, so
+  the same seed gives the same run, as fast as the CPU allows. A client that does not
+  stream setpoints (a ground station, MAVSDK, or a companion in failsafe) is detected after
+  ``FREE_RUN_AFTER_TIMEOUTS`` consecutive timeouts and the shim then paces itself at real
+  time until tagged setpoints come back.
+- realtime: physics is paced by the wall clock; setpoints apply when they arrive.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import select
+import signal
+import socket
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from companion.config import Scenario, Vehicle
+from companion.rotations import yaw_of
+from pymavlink.dialects.v20 import common as mavlink
+
+from .endpoint import Px4Endpoint
+from .groundtruth import GroundTruthLog
+from .inner_loop import InnerLoop, PositionController
+from .sensors import Sensors
+from .world import SimWorld
+
+FREE_RUN_AFTER_TIMEOUTS = 5
+BATTERY_V = 24.0  # 6S pack, constant (no battery model)
+
+
+@dataclass
+class ShimStats:
+    sim_time_s: float = 0.0
+    wall_time_s: float = 0.0
+    physics_steps: int = 0
+    lockstep_waits: int = 0
+    lockstep_timeouts: int = 0
+    reason: str = ""
+
+
+class _StopRequested(Exception):
+    pass
+
+
+class ShimRunner:
+    def __init__(self, scenario: Scenario, vehicle: Vehicle, *, target: tuple[str, int],
+                 bind: tuple[str, int] = ("127.0.0.1", 0), out_dir: Path | None = None,
+                 lockstep: bool = True, gui: bool = False, seed: int | None = None,
+                 time_limit_s: float | None = None) -> None:
+        self.scenario, self.vehicle = scenario, vehicle
+        sim = scenario.sim
+        self.seed = sim.seed if seed is None else seed
+        self.world = SimWorld(scenario, vehicle, gui=gui, seed=self.seed)
+        self.sensors = Sensors(sim, vehicle, seed=self.seed + 7919)
+        self.inner = InnerLoop(vehicle)
+        self.pos_ctl = PositionController(vehicle)
+        self.ep = Px4Endpoint(vehicle, sim)
+        self.lockstep = lockstep
+        self.time_limit_s = sim.time_limit_s + 5.0 if time_limit_s is None else time_limit_s
+        self.steps_per_imu = sim.physics_hz // sim.imu_hz
+        self.inner_div = sim.physics_hz // sim.inner_loop_hz
+        if self.steps_per_imu * sim.imu_hz != sim.physics_hz or self.inner_div * sim.inner_loop_hz != sim.physics_hz:
+            raise ValueError("imu_hz and inner_loop_hz must divide physics_hz")
+        self.dt_inner = 1.0 / sim.inner_loop_hz
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(bind)
+        self.sock.setblocking(False)
+        self.port = self.sock.getsockname()[1]
+        self.peer = target
+        self.parser = mavlink.MAVLink(None)
+        self.parser.robust_parsing = True
+        self.out_dir = out_dir
+        self.gt = (GroundTruthLog(out_dir, scenario, vehicle, self.world.obstacle_names, sim.physics_hz)
+                   if out_dir else None)
+        self._events = open(out_dir / "shim_events.jsonl", "w") if out_dir else None
+        self._n_status = 0
+        self._last_mode = None
+        self._rotor_cmd = (0.0,) * len(vehicle.rotors)
+        cage = vehicle.cage
+        self._cage_bottom_d = cage.center_m[2] + cage.size_m[2] / 2.0
+        self.stats = ShimStats()
+        self._stop = False
+
+    # ------------------------------------------------------------------ io
+    def _drain(self, t_s: float, p_ned, yaw: float) -> None:
+        while True:
+            try:
+                data, addr = self.sock.recvfrom(65535)
+            except (BlockingIOError, InterruptedError):
+                return
+            except ConnectionRefusedError:  # ICMP from a closed peer port
+                continue
+            self.peer = addr
+            for msg in self.parser.parse_buffer(data) or ():
+                self.ep.handle(msg, t_s, p_ned, yaw)
+
+    def _send(self, packets: list[bytes]) -> None:
+        for b in packets:
+            try:
+                self.sock.sendto(b, self.peer)
+            except (BlockingIOError, ConnectionRefusedError):
+                pass
+
+    def _event(self, t_s: float, kind: str, **kw) -> None:
+        if self._events:
+            self._events.write(json.dumps({"t_s": round(t_s, 6), "event": kind, **kw}) + "\n")
+            self._events.flush()
+
+    # ------------------------------------------------------------------ control
+    def _control(self, st) -> tuple[float, ...]:
+        ep = self.ep
+        target = ep.control_target(st.p_ned, yaw_of(st.q_ned_frd))
+        n = len(self.vehicle.rotors)
+        if target.kind == "off":
+            self.inner.reset()
+            self.pos_ctl.reset()
+            return (0.0,) * n
+        if target.kind == "idle":
+            self.inner.reset()
+            self.pos_ctl.reset()
+            return (self.vehicle.motor.min_speed_rad_s,) * n
+        q_est, w_est = self.sensors.read_attitude(st)
+        if target.kind == "position":
+            p_est, v_est = self.sensors.read_position(st)
+            q_sp, thrust_n = self.pos_ctl.update(self.dt_inner, p_est, v_est, target.p_sp_ned, target.yaw_sp, q_est)
+            return self.inner.update(self.dt_inner, q_est, w_est, q_sp, None, thrust_n)
+        self.pos_ctl.reset()
+        sp = target.setpoint
+        return self.inner.update(self.dt_inner, q_est, w_est, sp.q_ned_frd, sp.rates_frd, sp.thrust_n, sp.yaw_rate_ff)
+
+    def _gt_row(self, st) -> list[float]:
+        f_c, m_c = self.world.contact_wrench_frd()
+        row = [st.t_s, *st.p_ned, *st.v_ned, *st.q_ned_frd, *st.omega_frd, *st.acc_ned, *st.rotor_speed_rad_s,
+               float(self.ep.main_mode), float(self.ep.sub_mode), float(self.ep.armed), *self.world.wind_ned(),
+               *f_c, *m_c]
+        nan3 = (math.nan, math.nan, math.nan)
+        for c in self.world.contacts():
+            row.append(1.0 if c.in_contact else 0.0)
+            row.extend(c.force_ned)
+            row.extend(c.point_ned if c.point_ned is not None else nan3)
+        return row
+
+    # ------------------------------------------------------------------ loop
+    def request_stop(self, *_args) -> None:
+        self._stop = True
+
+    def run(self) -> ShimStats:
+        sim = self.scenario.sim
+        wall0 = time.perf_counter()
+        consecutive_timeouts = 0
+        st = self.world.state()
+        step = 0
+        # Before any client speaks, hold time at zero and announce ourselves (like PX4 at boot).
+        last_hb = -1.0
+        while not self.ep.client_seen and not self._stop:
+            now = time.perf_counter()
+            if now - last_hb > 0.5:
+                self._send([self.ep.heartbeat_bytes()])
+                last_hb = now
+            r, _, _ = select.select([self.sock], [], [], 0.1)
+            if r:
+                self._drain(st.t_s, st.p_ned, yaw_of(st.q_ned_frd))
+        sim_wall0 = time.perf_counter()
+        reason = "stopped"
+        try:
+            while not self._stop:
+                for _ in range(self.steps_per_imu):
+                    if step % self.inner_div == 0:
+                        self._rotor_cmd = self._control(st)
+                    self.world.step(self._rotor_cmd)
+                    st = self.world.state()
+                    self.sensors.accumulate(st)
+                    if self.gt:
+                        self.gt.append(self._gt_row(st))
+                    step += 1
+                t = st.t_s
+                yaw = yaw_of(st.q_ned_frd)
+                imu = self.sensors.read_imu(t)
+                att = self.sensors.read_attitude(st)
+                pos = self.sensors.read_position(st)
+                esc = self.sensors.read_esc_rpm(st)
+                self._drain(t, st.p_ned, yaw)
+                on_ground = -(st.p_ned[2] + self._cage_bottom_d) < 0.08 and abs(st.v_ned[2]) < 0.5
+                self.ep.supervise(t, st.p_ned, st.v_ned, yaw, on_ground)
+                self._log_fc_changes(t)
+                imu_sent = self.ep.highres_imu_due_next(t)
+                self._send(self.ep.outgoing(t, imu, att, pos, esc, BATTERY_V))
+                if t >= self.time_limit_s:
+                    reason = "time_limit"
+                    break
+                tag = imu.time_usec // 1000
+                if self.lockstep and imu_sent and consecutive_timeouts < FREE_RUN_AFTER_TIMEOUTS:
+                    self.stats.lockstep_waits += 1
+                    if self._wait_for_tag(tag, t, st.p_ned, yaw, sim.lockstep_timeout_s):
+                        consecutive_timeouts = 0
+                    else:
+                        consecutive_timeouts += 1
+                        self.stats.lockstep_timeouts += 1
+                else:
+                    # real-time pacing (realtime mode, or a client that does not stream setpoints)
+                    if self.ep.last_tag_ms == tag:
+                        consecutive_timeouts = 0
+                    delay = sim_wall0 + t - time.perf_counter()
+                    if delay > 0:
+                        r, _, _ = select.select([self.sock], [], [], delay)
+                        if r:
+                            self._drain(t, st.p_ned, yaw)
+                        rest = sim_wall0 + t - time.perf_counter()
+                        if rest > 0:
+                            time.sleep(rest)
+        finally:
+            self.stats.sim_time_s = st.t_s
+            self.stats.wall_time_s = time.perf_counter() - wall0
+            self.stats.physics_steps = step
+            self.stats.reason = reason
+            self._event(st.t_s, "shim_exit", reason=reason, wall_time_s=self.stats.wall_time_s,
+                        lockstep_waits=self.stats.lockstep_waits, lockstep_timeouts=self.stats.lockstep_timeouts)
+            self.close()
+        return self.stats
+
+    def _wait_for_tag(self, tag: int, t_s: float, p_ned, yaw: float, timeout_s: float) -> bool:
+        deadline = time.perf_counter() + timeout_s
+        while self.ep.last_tag_ms != tag:
+            remaining = deadline - time.perf_counter()
+            if remaining <= 0.0 or self._stop:
+                return False
+            r, _, _ = select.select([self.sock], [], [], remaining)
+            if r:
+                self._drain(t_s, p_ned, yaw)
+        return True
+
+    def _log_fc_changes(self, t_s: float) -> None:
+        mode = (self.ep.armed, self.ep.mode_name)
+        if mode != self._last_mode:
+            self._event(t_s, "fc_mode", armed=mode[0], mode=mode[1])
+            self._last_mode = mode
+        log = self.ep.statustext_log
+        while self._n_status < len(log):
+            ts, sev, text = log[self._n_status]
+            self._event(ts, "statustext", severity=sev, text=text)
+            self._n_status += 1
+
+    def close(self) -> None:
+        if self.gt:
+            self.gt.close()
+        if self._events and not self._events.closed:
+            self._events.close()
+        self.world.close()
+        self.sock.close()
+
+
+def install_signal_handlers(runner: ShimRunner) -> None:
+    """SIGINT/SIGTERM end the loop cleanly so the ground truth is flushed."""
+    signal.signal(signal.SIGTERM, runner.request_stop)
+    signal.signal(signal.SIGINT, runner.request_stop)
