@@ -1,0 +1,134 @@
+"""The shim's PX4-like MAVLink behaviour, without sockets: modes, offboard rules, streams, acks."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from types import SimpleNamespace
+
+import pytest
+
+os.environ.setdefault("MAVLINK20", "1")
+from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
+
+from companion import mavlink_ext  # noqa: E402,F401
+from companion.codec import PX4_AUTO_LOITER, PX4_AUTO_TAKEOFF, PX4_MAIN_AUTO, PX4_MAIN_OFFBOARD  # noqa: E402
+from companion.config import load_scenario  # noqa: E402
+from sitl_shim.endpoint import Px4Endpoint  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+P0 = (0.0, 0.0, -0.2)
+
+
+@pytest.fixture()
+def ep() -> Px4Endpoint:
+    scenario, vehicle = load_scenario(ROOT / "missions/demo.yaml")
+    return Px4Endpoint(vehicle, scenario.sim)
+
+
+CLIENT = mavlink.MAVLink(None, srcSystem=1, srcComponent=191)
+
+
+def _decode(packets: list[bytes]) -> list:
+    parser = mavlink.MAVLink(None)
+    out = []
+    for b in packets:
+        out += parser.parse_buffer(b) or []
+    return out
+
+
+def _cmd(ep: Px4Endpoint, t: float, command: int, *params: float) -> int:
+    p = list(params) + [0.0] * (7 - len(params))
+    raw = mavlink.MAVLink_command_long_message(1, 1, command, 0, *p).pack(CLIENT)
+    ep.handle(_decode([raw])[0], t, P0, 0.0)
+    acks = [m for m in _decode(ep._out) if m.get_type() == "COMMAND_ACK" and m.command == command]
+    ep._out.clear()
+    assert acks, f"no COMMAND_ACK for command {command}"
+    return acks[-1].result
+
+
+def _setpoint(ep: Px4Endpoint, t: float, thrust: float = 0.5, q=(1.0, 0.0, 0.0, 0.0)) -> None:
+    raw = mavlink.MAVLink_set_attitude_target_message(int(t * 1000), 1, 1, 7, list(q), 0, 0, 0, thrust).pack(CLIENT)
+    ep.handle(_decode([raw])[0], t, P0, 0.0)
+
+
+def _outgoing(ep: Px4Endpoint, t: float) -> list:
+    imu = SimpleNamespace(time_usec=int(t * 1e6), acc_frd=(0.0, 0.0, -9.81), gyro_frd=(0.0, 0.0, 0.0))
+    att = ((1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+    pos = (P0, (0.0, 0.0, 0.0))
+    return _decode(ep.outgoing(t, imu, att, pos, (38000,) * 8, 24.0))
+
+
+def test_heartbeat_looks_like_px4_octorotor(ep: Px4Endpoint) -> None:
+    hb = [m for m in _outgoing(ep, 0.0) if m.get_type() == "HEARTBEAT"][0]
+    assert hb.autopilot == 12 and hb.type == 14
+    assert hb.custom_mode == (PX4_MAIN_AUTO << 16) | (PX4_AUTO_LOITER << 24)
+    assert hb.base_mode & 1 and not hb.base_mode & 128
+
+
+def test_arm_takeoff_and_offboard_rules(ep: Px4Endpoint) -> None:
+    assert _cmd(ep, 0.0, 22, 0, 0, 0, 0, 0, 0, 1.5) == 2  # takeoff refused while disarmed
+    assert _cmd(ep, 0.1, 400, 1) == 0 and ep.armed
+    assert _cmd(ep, 0.2, 22, 0, 0, 0, 0, 0, 0, 1.5) == 0
+    assert (ep.main_mode, ep.sub_mode) == (PX4_MAIN_AUTO, PX4_AUTO_TAKEOFF)
+    # offboard refused without a setpoint stream
+    assert _cmd(ep, 1.0, 176, 1, PX4_MAIN_OFFBOARD) == 1
+    assert ep.main_mode == PX4_MAIN_AUTO
+    # a stream shorter than the minimum is not enough either
+    for k in range(5):
+        _setpoint(ep, 1.0 + 0.05 * k)
+    assert _cmd(ep, 1.2, 176, 1, PX4_MAIN_OFFBOARD) == 1
+    for k in range(5, 20):
+        _setpoint(ep, 1.0 + 0.05 * k)
+    assert _cmd(ep, 1.95, 176, 1, PX4_MAIN_OFFBOARD) == 0
+    assert ep.main_mode == PX4_MAIN_OFFBOARD
+    target = ep.control_target(P0, 0.0)
+    assert target.kind == "attitude" and target.setpoint.thrust_n == pytest.approx(0.5 * 147.247, rel=1e-3)
+    # setpoint loss beyond COM_OF_LOSS_T falls back to hold with a STATUSTEXT
+    ep.supervise(1.95 + 0.9, P0, (0, 0, 0), 0.0, on_ground=False)
+    assert ep.main_mode == PX4_MAIN_OFFBOARD
+    ep.supervise(1.95 + 1.1, P0, (0, 0, 0), 0.0, on_ground=False)
+    assert (ep.main_mode, ep.sub_mode) == (PX4_MAIN_AUTO, PX4_AUTO_LOITER)
+    assert any("lost" in text for _, _, text in ep.statustext_log)
+    assert ep.control_target(P0, 0.0).kind == "position"
+
+
+def test_nan_setpoint_is_ignored(ep: Px4Endpoint) -> None:
+    _setpoint(ep, 0.0, thrust=float("nan"))
+    assert ep.setpoint is None
+
+
+def test_disarm_refused_in_air_unless_forced(ep: Px4Endpoint) -> None:
+    _cmd(ep, 0.0, 400, 1)
+    ep.landed = False
+    assert _cmd(ep, 0.1, 400, 0) == 2 and ep.armed
+    assert _cmd(ep, 0.2, 400, 0, 21196) == 0 and not ep.armed
+
+
+def test_set_message_interval_changes_rates(ep: Px4Endpoint) -> None:
+    clock = {"t": 10.0}
+
+    def count(msg_type: str, seconds: float, step: float = 0.004) -> int:
+        n, t0 = 0, clock["t"]
+        for k in range(round(seconds / step)):
+            n += sum(1 for m in _outgoing(ep, t0 + k * step) if m.get_type() == msg_type)
+        clock["t"] = t0 + seconds
+        return n
+
+    assert count("HIGHRES_IMU", 1.0) == pytest.approx(50, abs=2)  # PX4 onboard default
+    assert _cmd(ep, clock["t"], 511, 105, 4000) == 0
+    assert count("HIGHRES_IMU", 1.0) == pytest.approx(250, abs=2)
+    assert _cmd(ep, clock["t"], 511, 105, 1000) == 0  # faster than the IMU: clamped to imu_hz
+    assert count("HIGHRES_IMU", 1.0) == pytest.approx(250, abs=2)
+    assert _cmd(ep, clock["t"], 511, 105, -1) == 0
+    assert count("HIGHRES_IMU", 0.5) == 0
+    assert _cmd(ep, clock["t"], 511, 9999, 1000) == 3  # unsupported message id
+    # ESC_STATUS comes as two messages (index 0 and 4) for eight ESCs, rpm intact
+    esc = [m for m in _outgoing(ep, 20.0) if m.get_type() == "ESC_STATUS"]
+    assert sorted(m.index for m in esc) == [0, 4] and all(list(m.rpm) == [38000] * 4 for m in esc)
+
+
+def test_highres_imu_is_last_in_a_batch(ep: Px4Endpoint) -> None:
+    _cmd(ep, 0.0, 511, 105, 4000)
+    msgs = _outgoing(ep, 1.0)
+    assert msgs[-1].get_type() == "HIGHRES_IMU" and len(msgs) > 3
