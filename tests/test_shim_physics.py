@@ -1,0 +1,520 @@
+"""Physics, sensors and inner loop of the SITL shim (sitl_shim.world / inner_loop / sensors / frames)."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pybullet as p
+import pytest
+
+from companion.config import load_scenario, load_vehicle, parse_model, Scenario
+from companion.rotations import q_from_euler, q_rotate, q_to_euler, q_to_R, tilt_rad, yaw_of
+from companion.vehicle import GRAVITY_M_S2, allocation_matrix, hover_rotor_speed_rad_s
+from sitl_shim import frames
+from sitl_shim.inner_loop import InnerLoop, Mixer, PositionController
+from sitl_shim.sensors import Sensors
+from sitl_shim.world import SimWorld
+
+ROOT = Path(__file__).resolve().parents[1]
+G = GRAVITY_M_S2
+
+
+def _scenario(**world) -> tuple[Scenario, object]:
+    _, vehicle = load_scenario(ROOT / "missions" / "demo.yaml")
+    data = {
+        "name": "t",
+        "vehicle": "x8",
+        "world": world,
+        "start": {"position_m": [0.0, 0.0], "yaw_deg": 0},
+        "mission": {"waypoints": [{"position_m": [0.0, 0.0, -1.0]}]},
+    }
+    return parse_model(Scenario, data, "test"), vehicle
+
+
+@pytest.fixture(scope="module")
+def demo():
+    return load_scenario(ROOT / "missions" / "demo.yaml")
+
+
+@pytest.fixture
+def world(demo):
+    sc, veh = demo
+    w = SimWorld(sc, veh)
+    yield w
+    w.close()
+
+
+def _hover_speed(veh):
+    return hover_rotor_speed_rad_s(veh)
+
+
+# --------------------------------------------------------------------------- frames
+
+
+def _R_pb(q_xyzw):
+    return np.array(p.getMatrixFromQuaternion(q_xyzw)).reshape(3, 3)
+
+
+def test_frames_round_trip_and_rotation_consistency():
+    rng = np.random.default_rng(3)
+    D = np.diag([1.0, -1.0, -1.0])
+    for _ in range(20):
+        v = tuple(rng.normal(size=3))
+        assert np.allclose(frames.pb_to_ned(frames.ned_to_pb(v)), v)
+        q = tuple(rng.normal(size=4))
+        q = tuple(np.array(q) / np.linalg.norm(q))
+        q_pb = frames.q_ned_frd_to_pb(q)
+        assert np.allclose(frames.q_pb_to_ned_frd(q_pb), q)
+        # R_nwu_flu = D R_ned_frd D
+        assert np.allclose(_R_pb(q_pb), D @ np.array(q_to_R(q)) @ D, atol=1e-12)
+    assert frames.yaw_ned_to_pb(0.3) == -0.3
+
+
+def test_frames_nose_up_stays_nose_up():
+    q = q_from_euler(0.0, math.radians(20), 0.0)  # positive pitch = nose up in NED/FRD
+    nose_ned = q_rotate(q, (1.0, 0.0, 0.0))
+    assert nose_ned[2] < -0.3  # nose points up (negative down)
+    nose_pb = _R_pb(frames.q_ned_frd_to_pb(q)) @ np.array([1.0, 0.0, 0.0])  # FLU forward
+    assert nose_pb[2] > 0.3  # z-up world: nose up
+    # and a right-wing-down roll lowers the right (FRD +y, FLU -y) side
+    q = q_from_euler(math.radians(20), 0.0, 0.0)
+    right_pb = _R_pb(frames.q_ned_frd_to_pb(q)) @ np.array([0.0, -1.0, 0.0])
+    assert right_pb[2] < -0.3
+
+
+# --------------------------------------------------------------------------- world
+
+
+def test_spawn_landed_at_start(demo):
+    sc, veh = demo
+    w = SimWorld(sc, veh)
+    try:
+        assert w.obstacle_names == ["floor", "far_wall"]
+        s = w.state()
+        assert s.p_ned == pytest.approx((0.0, 0.0, -0.2))
+        for _ in range(300):
+            w.step([0.0] * 8)
+        s = w.state()
+        assert s.p_ned[2] == pytest.approx(-0.2, abs=2e-3)
+        c = w.contacts()
+        assert [x.obstacle for x in c] == ["floor", "far_wall"]
+        assert c[0].in_contact and not c[1].in_contact and c[1].point_ned is None
+        # floor pushes up (-z NED) with the weight, at the cage bottom under the CoM
+        assert c[0].force_ned == pytest.approx((0.0, 0.0, -veh.mass_kg * G), abs=0.05)
+        assert c[0].point_ned == pytest.approx((0.0, 0.0, 0.0), abs=2e-3)
+        f_frd, m_frd = w.contact_wrench_frd()
+        assert f_frd == pytest.approx((0.0, 0.0, -veh.mass_kg * G), abs=0.05)
+        assert m_frd == pytest.approx((0.0, 0.0, 0.0), abs=0.02)
+    finally:
+        w.close()
+
+
+def test_hover_equilibrium(world, demo):
+    _, veh = demo
+    wh = _hover_speed(veh)
+    world.reset_pose((1.0, 2.0, -2.0), (1.0, 0.0, 0.0, 0.0), rotor_speed_rad_s=[wh] * 8)
+    for _ in range(1000):
+        world.step([wh] * 8)
+    s = world.state()
+    assert abs(s.p_ned[2] + 2.0) < 0.02
+    assert math.dist(s.p_ned[:2], (1.0, 2.0)) < 0.01
+    assert tilt_rad(s.q_ned_frd) < 1e-3
+    thrust = sum(r.k_f * w * w for r, w in zip(veh.rotors, s.rotor_speed_rad_s))
+    assert thrust == pytest.approx(veh.mass_kg * G, rel=1e-6)
+    assert s.t_s == pytest.approx(1.0)
+
+
+def test_motor_first_order_time_constant(world, demo):
+    _, veh = demo
+    tau = veh.motor.time_constant_s
+    world.reset_pose((0.0, 0.0, -0.2), (1.0, 0.0, 0.0, 0.0))
+    cmd = 3000.0
+    n = round(tau / world.dt)
+    for _ in range(n):
+        world.step([cmd] * 8)
+    w = world.state().rotor_speed_rad_s
+    assert w[0] / cmd == pytest.approx(1.0 - math.exp(-1.0), abs=0.01)
+    for _ in range(8 * n):
+        world.step([1e9] * 8)  # saturates at max speed
+    assert max(world.state().rotor_speed_rad_s) <= veh.motor.max_speed_rad_s + 1e-9
+    assert world.state().rotor_speed_rad_s[0] > 0.99 * veh.motor.max_speed_rad_s
+
+
+def test_test_wrench_gives_expected_acceleration(world, demo):
+    _, veh = demo
+    m = veh.mass_kg
+    J = veh.inertia_kgm2
+    yaw = math.radians(90)
+    world.reset_pose((0.0, 0.0, -3.0), q_from_euler(0.0, 0.0, yaw))
+    F = (2.0 * m, -1.0 * m, -m * G + 0.5 * m)  # expected acc (2, -1, 0.5) NED
+    M = (0.3, 0.0, 0.5)  # FRD
+    world.set_test_wrench(F, M)
+    assert world.test_wrench() == (F, M)
+    for _ in range(50):
+        world.step([0.0] * 8)
+    s = world.state()
+    assert s.acc_ned == pytest.approx((2.0, -1.0, 0.5), abs=1e-3)
+    # omega_dot = J^-1 (M - w x J w); body rates stay small over 50 ms
+    assert s.omega_frd[0] == pytest.approx(0.3 / J[0] * 0.05, rel=0.03)
+    assert s.omega_frd[2] == pytest.approx(0.5 / J[2] * 0.05, rel=0.03)
+    # positive body-z moment turns the nose clockwise seen from above: yaw increases
+    assert yaw_of(s.q_ned_frd) > yaw
+    # positive body-x moment rolls right wing down, even when yawed 90 deg
+    assert q_to_euler(s.q_ned_frd)[0] > 0.0
+
+
+def test_gyroscopic_term_torque_free(world, demo):
+    _, veh = demo
+    J = veh.inertia_kgm2
+    world.reset_pose((0.0, 0.0, -50.0), (1.0, 0.0, 0.0, 0.0), omega_frd=(0.0, 1.0, 5.0))
+    world.set_test_wrench((0.0, 0.0, -veh.mass_kg * G), (0.0, 0.0, 0.0))
+    for _ in range(10):
+        world.step([0.0] * 8)
+    # Euler: J_x w_x' = (J_y - J_z) w_y w_z
+    assert world.state().omega_frd[0] == pytest.approx((J[1] - J[2]) / J[0] * 5.0 * 0.01, rel=0.02)
+
+
+def test_free_fall_and_drag(world, demo):
+    _, veh = demo
+    world.reset_pose((0.0, 0.0, -5.0), (1.0, 0.0, 0.0, 0.0))
+    world.step([0.0] * 8)
+    assert world.state().acc_ned == pytest.approx((0.0, 0.0, G), abs=1e-6)
+    # moving north at 2 m/s in hover: rotor drag and body drag decelerate
+    wh = _hover_speed(veh)
+    world.reset_pose((0.0, 0.0, -5.0), (1.0, 0.0, 0.0, 0.0), v_ned=(2.0, 0.0, 0.0), rotor_speed_rad_s=[wh] * 8)
+    world.step([wh] * 8)
+    expect = -(veh.drag.rotor_drag_n_per_m_s_per_rad_s * 8 * wh * 2.0 + veh.drag.body_quadratic_n_per_m2s2[0] * 4.0) / veh.mass_kg
+    assert world.state().acc_ned[0] == pytest.approx(expect, rel=0.01)
+
+
+def test_wind_mean_and_gusts():
+    sc, veh = _scenario()
+    sc = sc.model_copy(update={"sim": sc.sim.model_copy(update={"wind": sc.sim.wind.model_copy(update={"mean_ned_m_s": (1.0, 0.0, 0.0)})})})
+    w = SimWorld(sc, veh)
+    try:
+        assert w.wind_ned() == (1.0, 0.0, 0.0)
+        wh = _hover_speed(veh)
+        w.reset_pose((0.0, 0.0, -5.0), (1.0, 0.0, 0.0, 0.0), rotor_speed_rad_s=[wh] * 8)
+        w.step([wh] * 8)
+        assert w.state().acc_ned[0] > 0.0  # still air relative to a 1 m/s north wind: pushed north
+    finally:
+        w.close()
+    gust = sc.sim.wind.model_copy(update={"gust_std_m_s": 0.5, "gust_tau_s": 0.5})
+    sc2 = sc.model_copy(update={"sim": sc.sim.model_copy(update={"wind": gust})})
+    a, b = SimWorld(sc2, veh, seed=5), SimWorld(sc2, veh, seed=5)
+    try:
+        xs = []
+        for _ in range(3000):
+            a.step([0.0] * 8)
+            b.step([0.0] * 8)
+            xs.append(a.wind_ned())
+        assert a.wind_ned() == b.wind_ned()  # reproducible from the seed
+        xs = np.array(xs)
+        assert 0.2 < xs[:, 1].std() < 1.0 and abs(xs[:, 0].mean() - 1.0) < 0.6
+    finally:
+        a.close()
+        b.close()
+
+
+def _push_into(sc, veh, p0, force_ned, steps=400):
+    w = SimWorld(sc, veh)
+    w.reset_pose(p0, (1.0, 0.0, 0.0, 0.0))
+    fx, fy, fz = force_ned
+    w.set_test_wrench((fx, fy, fz - veh.mass_kg * G), (0.0, 0.0, 0.0))  # gravity cancelled
+    for _ in range(steps):
+        w.step([0.0] * 8)
+    return w
+
+
+def test_wall_contact_force_and_point():
+    sc, veh = _scenario(
+        walls=[{"name": "w", "position_m": [3.0, 0.5], "yaw_deg": 90, "length_m": 4.0, "height_m": 3.0, "thickness_m": 0.2}]
+    )
+    # wall faces north-south; its south face is at north = 2.9. Vehicle front face at 2.85.
+    w = _push_into(sc, veh, (2.45, 0.0, -1.5), (20.0, 0.0, 0.0))
+    try:
+        s = w.state()
+        assert s.p_ned[0] == pytest.approx(2.5, abs=0.01)  # cage front (0.4 m) on the face
+        c = w.contacts()
+        assert [x.obstacle for x in c] == ["floor", "w"]
+        assert not c[0].in_contact
+        cw = c[1]
+        assert cw.in_contact
+        assert cw.force_ned[0] == pytest.approx(-20.0, abs=0.5)  # pushes the vehicle away (south)
+        assert abs(cw.force_ned[1]) < 0.5 and abs(cw.force_ned[2]) < 0.5
+        assert cw.point_ned[0] == pytest.approx(2.9, abs=0.01)  # on the wall face
+        assert abs(cw.point_ned[1]) < 0.05 and cw.point_ned[2] == pytest.approx(-1.5, abs=0.05)
+        f_frd, m_frd = w.contact_wrench_frd()
+        assert f_frd == pytest.approx(cw.force_ned, abs=1e-3)  # ~level, yaw 0: FRD ~ NED
+        assert np.linalg.norm(m_frd) < 0.2
+    finally:
+        w.close()
+
+
+def test_wall_yaw_and_cylinders_orientation():
+    sc, veh = _scenario(
+        walls=[{"name": "ew", "position_m": [0.0, 3.0], "yaw_deg": 0, "length_m": 4.0, "height_m": 3.0, "thickness_m": 0.2}],
+        cylinders=[
+            {"name": "branch", "position_m": [-3.0, 0.0, -1.5], "radius_m": 0.05, "length_m": 4.0, "axis": "horizontal", "yaw_deg": 90},
+            {"name": "pole", "position_m": [0.0, -3.0, -2.0], "radius_m": 0.1, "length_m": 4.0},
+        ],
+    )
+    # wall along north at east = 3 (face at 2.9): push east
+    w = _push_into(sc, veh, (0.0, 2.45, -1.5), (0.0, 20.0, 0.0))
+    try:
+        c = w.contacts()[1]
+        assert c.in_contact and c.force_ned[1] == pytest.approx(-20.0, abs=0.5)
+        assert c.point_ned[1] == pytest.approx(2.9, abs=0.01)
+    finally:
+        w.close()
+    # branch along east at north = -3 (near surface -2.95): push south
+    w = _push_into(sc, veh, (-2.5, 0.0, -1.5), (-20.0, 0.0, 0.0))
+    try:
+        c = w.contacts()[2]
+        assert w.obstacle_names[2] == "branch"
+        assert c.in_contact and c.force_ned[0] == pytest.approx(20.0, abs=0.5)
+        assert c.point_ned[0] == pytest.approx(-2.95, abs=0.01)
+        assert c.point_ned[2] == pytest.approx(-1.5, abs=0.02)
+    finally:
+        w.close()
+    # vertical pole at east = -3 (surface at -2.9): push west (line contact rocks a little after
+    # the impact; let it settle)
+    w = _push_into(sc, veh, (0.0, -2.45, -1.5), (0.0, -20.0, 0.0), steps=900)
+    try:
+        c = w.contacts()[3]
+        assert c.in_contact and c.force_ned[1] == pytest.approx(20.0, abs=0.5)
+        assert c.point_ned[1] == pytest.approx(-2.9, abs=0.01) and abs(c.point_ned[0]) < 0.02
+    finally:
+        w.close()
+
+
+def test_friction_opposes_sliding(world):
+    world.reset_pose((0.0, 0.0, -0.2), (1.0, 0.0, 0.0, 0.0), v_ned=(0.9, 1.2, 0.0))  # 1.5 m/s north-east
+    for _ in range(20):
+        world.step([0.0] * 8)
+    c = world.contacts()[0]
+    f_h = np.array(c.force_ned[:2])
+    assert c.force_ned[2] < 0.0
+    mu = 0.8  # demo floor
+    assert np.linalg.norm(f_h) == pytest.approx(mu * -c.force_ned[2], rel=0.05)  # kinetic friction mu N
+    v = np.array(world.state().v_ned[:2])
+    assert f_h @ v / (np.linalg.norm(f_h) * np.linalg.norm(v)) < -0.99  # against the motion
+
+
+def test_contact_wrench_matches_motion_on_impact(world, demo):
+    """Tilted drop onto the floor: m (a - g e3) = F_contact and J w' + w x J w = M_contact."""
+    _, veh = demo
+    m, J = veh.mass_kg, np.array(veh.inertia_kgm2)
+    world.reset_pose((0.0, 0.0, -0.5), q_from_euler(math.radians(12), math.radians(-7), 0.3), v_ned=(0.5, 0.0, 1.0))
+    checked = 0
+    prev = world.state()
+    for _ in range(400):
+        world.step([0.0] * 8)
+        s = world.state()
+        f_frd, m_frd = world.contact_wrench_frd()
+        if np.linalg.norm(f_frd) > 30.0:
+            R = np.array(q_to_R(s.q_ned_frd))
+            f_ned = R @ np.array(f_frd)
+            assert m * (np.array(s.acc_ned) - [0.0, 0.0, G]) == pytest.approx(f_ned, abs=0.02 * np.linalg.norm(f_ned))
+            assert f_ned == pytest.approx(np.sum([c.force_ned for c in world.contacts()], axis=0), abs=1e-6)
+            w0, w1 = np.array(prev.omega_frd), np.array(s.omega_frd)
+            wdot = (w1 - w0) / world.dt
+            wm = 0.5 * (w0 + w1)
+            m_expect = J * wdot + np.cross(wm, J * wm)
+            assert m_expect == pytest.approx(np.array(m_frd), abs=0.05 * np.linalg.norm(m_frd) + 0.05)
+            checked += 1
+        prev = s
+    assert checked >= 5
+    assert tilt_rad(world.state().q_ned_frd) < math.radians(1)  # settled flat
+
+
+# --------------------------------------------------------------------------- mixer
+
+
+VEHICLE_FILES = [f for f in sorted((ROOT / "config").glob("*.yaml")) if "rotors:" in f.read_text()]
+
+
+def test_all_vehicle_files_found():
+    assert {"x8_coaxial.yaml", "quad_x.yaml", "octo_x.yaml"} <= {f.name for f in VEHICLE_FILES}
+
+
+@pytest.mark.parametrize("path", VEHICLE_FILES, ids=lambda x: x.name)
+def test_mixer_round_trip_and_saturation(path):
+    veh = load_vehicle(path)
+    mixer = Mixer(veh)
+    A = allocation_matrix(veh)
+    wmin, wmax = veh.motor.min_speed_rad_s, veh.motor.max_speed_rad_s
+    T_h = veh.mass_kg * G
+    Jmin = min(veh.inertia_kgm2)
+    rng = np.random.default_rng(0)
+    for _ in range(50):  # moderate demands: unsaturated, reproduced exactly
+        tau = tuple(rng.normal(0.0, 0.05 * T_h * 0.02, 3) * np.array([1, 1, 0.3]))
+        w = np.array(mixer.mix(T_h, tau))
+        assert np.all(w > wmin) and np.all(w < wmax)
+        assert A @ (w * w) == pytest.approx([T_h, *tau], rel=1e-6, abs=1e-9)
+    for _ in range(200):  # huge demands: always within bounds
+        T = float(rng.uniform(-T_h, 4 * T_h))
+        tau = tuple(rng.normal(0.0, 50 * Jmin, 3))
+        w = np.array(mixer.mix(T, tau))
+        assert np.all(w >= wmin - 1e-9) and np.all(w <= wmax + 1e-9)
+    # roll/pitch priority: huge yaw with moderate roll keeps the roll exactly, reduces the yaw
+    tau = (0.2 * T_h * 0.02, 0.0, 100.0)
+    w = np.array(mixer.mix(T_h, tau))
+    out = A @ (w * w)
+    assert out[1] == pytest.approx(tau[0], rel=1e-6)
+    assert out[0] == pytest.approx(T_h, rel=1e-6)
+    assert 0.0 < out[3] < 100.0 and mixer.saturation[2] == 1
+    with pytest.raises(ValueError):
+        mixer.mix(float("nan"), (0.0, 0.0, 0.0))
+
+
+# --------------------------------------------------------------------------- inner loop
+
+
+def _closed_loop(world, veh, q_sp, seconds, q0=(1.0, 0.0, 0.0, 0.0), rates_sp=None, log=None):
+    il = InnerLoop(veh)
+    wh = _hover_speed(veh)
+    world.reset_pose((0.0, 0.0, -5.0), q0, rotor_speed_rad_s=[wh] * 8)
+    T = veh.mass_kg * G
+    cmd = [wh] * 8
+    for k in range(round(seconds / world.dt)):
+        s = world.state()
+        if k % 2 == 0:  # 500 Hz inner loop
+            cmd = il.update(2 * world.dt, s.q_ned_frd, s.omega_frd, q_sp, rates_sp, T)
+        world.step(cmd)
+        if log is not None:
+            log.append(world.state())
+    return il
+
+
+def test_closed_loop_hover_levels_and_holds(world, demo):
+    _, veh = demo
+    log = []
+    _closed_loop(world, veh, (1.0, 0.0, 0.0, 0.0), 2.0, q0=q_from_euler(0.08, -0.05, 0.0), log=log)
+    s = log[-1]
+    assert tilt_rad(s.q_ned_frd) < math.radians(0.2)
+    assert max(abs(x) for x in s.omega_frd) < 0.01
+    assert abs(s.v_ned[2]) < 0.05
+
+
+def test_attitude_roll_step_response(world, demo):
+    _, veh = demo
+    target = math.radians(10.0)
+    il = InnerLoop(veh)
+    # sign convention: positive roll error -> positive roll rate setpoint and torque
+    il.update(0.002, (1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0), q_from_euler(target, 0.0, 0.0), None, veh.mass_kg * G)
+    assert il.rates_sp_frd[0] > 0.0 and il.torque_frd[0] > 0.0
+    assert abs(il.rates_sp_frd[1]) < 1e-9 and abs(il.rates_sp_frd[2]) < 1e-9
+    log = []
+    _closed_loop(world, veh, q_from_euler(target, 0.0, 0.0), 1.0, log=log)
+    roll = np.array([q_to_euler(s.q_ned_frd)[0] for s in log])
+    t = np.array([s.t_s for s in log])
+    t90 = t[np.argmax(roll >= 0.9 * target)]
+    overshoot = roll.max() / target - 1.0
+    assert roll.max() >= 0.9 * target and t90 <= 0.4
+    assert overshoot < 0.20
+    assert roll[-1] == pytest.approx(target, abs=math.radians(0.5))
+
+
+def test_attitude_pitch_and_yaw_steps_turn_the_right_way(world, demo):
+    _, veh = demo
+    log = []
+    _closed_loop(world, veh, q_from_euler(0.0, math.radians(10), 0.0), 0.6, log=log)
+    e = q_to_euler(log[-1].q_ned_frd)
+    assert e[1] == pytest.approx(math.radians(10), abs=math.radians(1.5)) and abs(e[0]) < math.radians(0.5)
+    log = []
+    _closed_loop(world, veh, q_from_euler(0.0, 0.0, math.radians(20)), 1.5, log=log)
+    yaws = [yaw_of(s.q_ned_frd) for s in log]
+    assert yaws[100] > 0.0  # turning clockwise from above from the start
+    assert yaws[-1] == pytest.approx(math.radians(20), abs=math.radians(2))
+    assert tilt_rad(log[-1].q_ned_frd) < math.radians(0.5)
+
+
+def test_body_rate_mode_and_tilt_limit(world, demo):
+    _, veh = demo
+    log = []
+    _closed_loop(world, veh, None, 0.5, rates_sp=(0.0, 0.0, 0.5), log=log)
+    assert log[-1].omega_frd[2] == pytest.approx(0.5, abs=0.05)
+    # a 80 deg roll setpoint is limited to max_tilt
+    log = []
+    _closed_loop(world, veh, q_from_euler(math.radians(80), 0.0, 0.0), 1.5, log=log)
+    assert tilt_rad(log[-1].q_ned_frd) == pytest.approx(veh.autopilot.max_tilt_rad, abs=math.radians(1.5))
+    il = InnerLoop(veh)
+    with pytest.raises(ValueError):
+        il.update(0.002, (1.0, 0.0, 0.0, 0.0), (0.0, float("nan"), 0.0), None, (0.0, 0.0, 0.0), 10.0)
+    with pytest.raises(ValueError):
+        il.update(0.002, (1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (float("nan"), 0, 0, 0), None, 10.0)
+
+
+def test_position_controller_takeoff_and_hold(world, demo):
+    _, veh = demo
+    il, pc = InnerLoop(veh), PositionController(veh)
+    world.reset_pose((0.0, 0.0, -0.2), (1.0, 0.0, 0.0, 0.0))
+    target = (0.5, -0.3, -1.5)
+    cmd = [0.0] * 8
+    for k in range(6000):
+        s = world.state()
+        if k % 2 == 0:
+            q_sp, T = pc.update(0.002, s.p_ned, s.v_ned, target, math.radians(30), s.q_ned_frd)
+            cmd = il.update(0.002, s.q_ned_frd, s.omega_frd, q_sp, None, T)
+        world.step(cmd)
+    s = world.state()
+    assert math.dist(s.p_ned, target) < 0.05
+    assert yaw_of(s.q_ned_frd) == pytest.approx(math.radians(30), abs=math.radians(2))
+    assert max(abs(v) for v in s.v_ned) < 0.05
+
+
+# --------------------------------------------------------------------------- sensors
+
+
+def _imu_run(world, veh, sensors, rotors, steps=200):
+    samples = []
+    for k in range(steps):
+        world.step(rotors)
+        sensors.accumulate(world.state())
+        if (k + 1) % 4 == 0:  # 250 Hz
+            samples.append(sensors.read_imu(world.state().t_s))
+    return samples
+
+
+def test_imu_specific_force_sign(world, demo):
+    sc, veh = demo
+    wh = _hover_speed(veh)
+    sens = Sensors(sc.sim, veh, seed=1)
+    assert sens.model == "ICM-42688-P"
+    world.reset_pose((0.0, 0.0, -5.0), (1.0, 0.0, 0.0, 0.0), rotor_speed_rad_s=[wh] * 8)
+    imu = _imu_run(world, veh, sens, [wh] * 8)
+    acc = np.array([s.acc_frd for s in imu])
+    assert acc.mean(axis=0) == pytest.approx((0.0, 0.0, -G), abs=0.2)
+    assert 0 < acc[:, 2].std() < 0.05  # noisy, but little
+    assert imu[-1].time_usec == round(world.state().t_s * 1e6)
+    world.reset_pose((0.0, 0.0, -5.0), (1.0, 0.0, 0.0, 0.0))
+    sens.read_imu(world.state().t_s)  # drop the hover window
+    imu = _imu_run(world, veh, sens, [0.0] * 8, steps=100)
+    assert all(np.linalg.norm(s.acc_frd) < 0.3 for s in imu[1:])
+
+
+def test_sensors_scale_zero_is_exact(world, demo):
+    sc, veh = demo
+    sim = sc.sim.model_copy(update={"sensors": sc.sim.sensors.model_copy(update={"imu": sc.sim.sensors.imu.model_copy(update={"scale": 0.0})})})
+    sens = Sensors(sim, veh, seed=7)
+    wh = _hover_speed(veh)
+    q0 = q_from_euler(0.1, 0.0, 0.5)
+    world.reset_pose((0.0, 0.0, -5.0), q0, omega_frd=(0.1, 0.0, 0.0), rotor_speed_rad_s=[wh] * 8)
+    world.step([wh] * 8)
+    s = world.state()
+    sens.accumulate(s)
+    imu = sens.read_imu(s.t_s)
+    expect = np.array(q_to_R(s.q_ned_frd)).T @ (np.array(s.acc_ned) - [0.0, 0.0, G])
+    assert np.allclose(imu.acc_frd, expect, rtol=0, atol=1e-12)
+    assert imu.gyro_frd == s.omega_frd
+    assert sens.read_attitude(s) == (s.q_ned_frd, s.omega_frd)
+    assert sens.read_position(s) == (s.p_ned, s.v_ned)
+    assert sens.read_esc_rpm(s) == tuple(round(w * 60 / (2 * math.pi)) for w in s.rotor_speed_rad_s)
+    # and with noise on, readings differ but stay close
+    noisy = Sensors(sc.sim, veh, seed=7)
+    q, w = noisy.read_attitude(s)
+    assert q != s.q_ned_frd and math.acos(min(1.0, abs(sum(a * b for a, b in zip(q, s.q_ned_frd))))) * 2 < math.radians(1)
+    assert math.dist(noisy.read_position(s)[0], s.p_ned) < 0.05
