@@ -1,0 +1,80 @@
+"""Scenario tests: missions from missions/ flown closed loop over MAVLink against the shim, in lockstep.
+
+Every figure asserted here comes from the shim's ground truth (report.json), not from the
+companion's own state.
+"""
+
+from __future__ import annotations
+
+import asyncio
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from companion.config import CompanionConfig, load_scenario
+from companion.sim import SimOptions, run_sim
+from sitl_shim.groundtruth import read_groundtruth
+
+ROOT = Path(__file__).resolve().parents[1]
+
+# Stated bounds for free flight of the first (contact-unaware) version, in calm air with the
+# default IMU noise: the Lee controller with the default gains tracks a trapezoidal reference.
+TRACKING_BOUND_M = 0.35
+FINAL_ERROR_BOUND_M = 0.15
+HOVER_ERROR_BOUND_M = 0.10
+
+pytestmark = pytest.mark.slow
+
+
+def fly(scenario_file: str, out: Path, seed: int | None = None) -> dict:
+    path = ROOT / "missions" / scenario_file
+    scenario, vehicle = load_scenario(path)
+    opts = SimOptions(path, out, seed=seed, quiet=True)
+    return asyncio.run(run_sim(opts, scenario, vehicle, CompanionConfig()))
+
+
+def test_free_flight_mission_tracks_within_bound(tmp_path: Path) -> None:
+    r = fly("demo.yaml", tmp_path / "demo")
+    assert r["mission_completed"], r["companion_end_reason"]
+    assert r["success"]
+    assert r["max_tracking_error_m"] < TRACKING_BOUND_M
+    assert r["final_position_error_m"] < FINAL_ERROR_BOUND_M
+    assert r["hover_position_error_m"] < HOVER_ERROR_BOUND_M
+    assert r["max_tilt_deg"] < 30.0
+    assert r["contacts"] == []  # the far wall is never reached
+    assert r["floor_contact_after_takeoff"] is False
+    # the report keys fixed for later work and outside tools
+    for key in ("success", "mission_completed", "sim_time_s", "wall_time_s", "realtime_factor",
+                "final_position_error_m", "max_tracking_error_m", "contacts", "companion_tick_us",
+                "detection_time_s", "detection_latency_ms", "false_positives", "force_rmse_n", "torque_rmse_nm",
+                "peak_tilt_deg_after_contact", "recovery_time_s", "wall_estimates", "phases", "resumed",
+                "max_cross_track_after_resume_m"):
+        assert key in r
+    assert set(r["companion_tick_us"]) == {"median", "p99", "max"}
+    # the run directory keeps the MAVLink traffic and the logs
+    for name in ("mavlink.tlog", "events.jsonl", "ticks.csv", "groundtruth.f64", "groundtruth.json", "report.json"):
+        assert (tmp_path / "demo" / name).stat().st_size > 0, name
+
+
+def test_lockstep_same_seed_same_run(tmp_path: Path) -> None:
+    a = fly("hover.yaml", tmp_path / "a", seed=11)
+    b = fly("hover.yaml", tmp_path / "b", seed=11)
+    c = fly("hover.yaml", tmp_path / "c", seed=12)
+    assert a["mission_completed"] and b["mission_completed"]
+    skip = {"wall_time_s", "realtime_factor", "companion_tick_us"}
+    assert {k: v for k, v in a.items() if k not in skip} == {k: v for k, v in b.items() if k not in skip}
+    gt_a, gt_b = read_groundtruth(tmp_path / "a"), read_groundtruth(tmp_path / "b")
+    assert gt_a.data.shape == gt_b.data.shape
+    assert np.array_equal(gt_a.data, gt_b.data, equal_nan=True)
+    # and the seed matters: another seed gives another (noise) trajectory
+    gt_c = read_groundtruth(tmp_path / "c")
+    n = min(len(gt_a), len(gt_c))
+    assert not np.array_equal(gt_a.data[:n], gt_c.data[:n], equal_nan=True)
+    assert a["hover_position_error_m"] < HOVER_ERROR_BOUND_M
+
+
+def test_quadrotor_vehicle_flies_the_same_stack(tmp_path: Path) -> None:
+    r = fly("quad_square.yaml", tmp_path / "quad")
+    assert r["success"], r["companion_end_reason"]
+    assert r["max_tracking_error_m"] < TRACKING_BOUND_M
