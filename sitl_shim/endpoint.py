@@ -38,7 +38,9 @@ from pymavlink.dialects.v20 import common as mavlink
 
 OFFBOARD_MIN_STREAM_S = 0.5
 OFFBOARD_MAX_GAP_S = 0.5
-LANDED_ALT_M = 0.08
+MIS_TAKEOFF_ALT_M = 2.5  # PX4 default MIS_TAKEOFF_ALT, used when NAV_TAKEOFF's altitude is NaN
+# SYS_STATUS sensors: 3D gyro, accel, mag, abs pressure, AHRS, pre-arm check passed
+SYS_STATUS_SENSORS = 0x1 | 0x2 | 0x4 | 0x8 | (1 << 21) | (1 << 28)
 
 # MAVLink constants used here (values from common.xml)
 MAV_AUTOPILOT_PX4 = 12
@@ -59,6 +61,7 @@ MSG_ATTITUDE_QUATERNION = 31
 MSG_LOCAL_POSITION_NED = 32
 MSG_HIGHRES_IMU = 105
 MSG_AUTOPILOT_VERSION = 148
+MSG_HOME_POSITION = 242
 MSG_EXTENDED_SYS_STATE = 245
 MSG_ESC_INFO = 290
 MSG_ESC_STATUS = 291
@@ -210,18 +213,19 @@ class Px4Endpoint:
                 if not self.armed:
                     self.armed = True
                     self._home = (p_ned[0], p_ned[1], p_ned[2])
+                    self._once.append(MSG_HOME_POSITION)
                     self._set_mode(PX4_MAIN_AUTO, PX4_AUTO_LOITER, t_s, p_ned, yaw)
                     self.statustext(t_s, 6, "Armed by external command")
                 self._ack(cmd, MAV_RESULT_ACCEPTED)
             else:
-                if self.landed or int(msg.param2) == 21196:
+                if self.landed or _int(msg.param2) == 21196:
                     self.armed = False
                     self._ack(cmd, MAV_RESULT_ACCEPTED)
                 else:
                     self._ack(cmd, MAV_RESULT_DENIED)
         elif cmd == 22:  # NAV_TAKEOFF
-            alt = msg.param7
-            if not self.armed or not math.isfinite(alt) or alt <= 0.0:
+            alt = msg.param7 if math.isfinite(msg.param7) else MIS_TAKEOFF_ALT_M  # NaN: PX4 uses its parameter
+            if not self.armed or alt <= 0.0:
                 self._ack(cmd, MAV_RESULT_DENIED)
                 return
             home = self._home or (p_ned[0], p_ned[1], p_ned[2])
@@ -232,8 +236,8 @@ class Px4Endpoint:
             self._ack(cmd, MAV_RESULT_ACCEPTED)
             self.statustext(t_s, 6, f"Takeoff to {alt:.1f} m")
         elif cmd == 176:  # DO_SET_MODE
-            main, sub = int(msg.param2), int(msg.param3)
-            if not int(msg.param1) & MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+            main, sub = _int(msg.param2), _int(msg.param3)
+            if not _int(msg.param1) & MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
                 self._ack(cmd, MAV_RESULT_UNSUPPORTED)
             elif main == PX4_MAIN_OFFBOARD:
                 if self._stream_ok(t_s):
@@ -248,8 +252,8 @@ class Px4Endpoint:
             else:
                 self._ack(cmd, MAV_RESULT_UNSUPPORTED)
         elif cmd == 511:  # SET_MESSAGE_INTERVAL
-            mid, interval_us = int(msg.param1), msg.param2
-            if mid not in DEFAULT_RATES_HZ:
+            mid, interval_us = _int(msg.param1, -1), msg.param2
+            if mid not in DEFAULT_RATES_HZ or not math.isfinite(interval_us):
                 self._ack(cmd, MAV_RESULT_UNSUPPORTED)
                 return
             if interval_us == 0:
@@ -260,8 +264,8 @@ class Px4Endpoint:
                 self._streams[mid] = _Stream(max(interval_us * 1e-6, 1.0 / self.max_rate_hz), t_s)
             self._ack(cmd, MAV_RESULT_ACCEPTED)
         elif cmd == 512:  # REQUEST_MESSAGE
-            mid = int(msg.param1)
-            if mid in DEFAULT_RATES_HZ or mid in (MSG_AUTOPILOT_VERSION, MSG_HEARTBEAT):
+            mid = _int(msg.param1, -1)
+            if mid in DEFAULT_RATES_HZ or mid in (MSG_AUTOPILOT_VERSION, MSG_HEARTBEAT, MSG_HOME_POSITION):
                 self._once.append(mid)
                 self._ack(cmd, MAV_RESULT_ACCEPTED)
             else:
@@ -339,14 +343,21 @@ class Px4Endpoint:
         t_us = imu.time_usec
         once, self._once = set(self._once), []
         st = self._streams
+        q, w = att
+        p_ned_now = pos[0]
         if self._due(self._hb, t_s) or MSG_HEARTBEAT in once:
             out.append(self.heartbeat_bytes())
         if MSG_AUTOPILOT_VERSION in once:
             out.append(mav.autopilot_version_encode(
                 0b1110_1100_1111, 0x010F0000, 0x010F0000, 0, 0, b"\0" * 8, b"\0" * 8, b"\0" * 8,
                 0x26AC, 0x0011, 0x5348494D, list(b"bumpfly-sitl-shim\0\0")[:18]).pack(mav))
+        if MSG_HOME_POSITION in once:
+            h = self._home or (p_ned_now[0], p_ned_now[1], p_ned_now[2])
+            # no global position source: lat/lon/alt zero, local home position in NED
+            out.append(mav.home_position_encode(0, 0, 0, h[0], h[1], h[2], [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0,
+                                                t_us).pack(mav))
         if self._due(st[MSG_SYS_STATUS], t_s) or MSG_SYS_STATUS in once:
-            sensors = 0b1_0000_0000_0000_0011_1111  # gyro acc mag baro ... + AHRS bit 21
+            sensors = SYS_STATUS_SENSORS
             out.append(mav.sys_status_encode(sensors, sensors, sensors, 200, int(battery_v * 1000), -1, -1,
                                              0, 0, 0, 0, 0, 0).pack(mav))
         if self._due(st[MSG_EXTENDED_SYS_STATE], t_s) or MSG_EXTENDED_SYS_STATE in once:
@@ -359,7 +370,6 @@ class Px4Endpoint:
             else:
                 ls = MAV_LANDED_STATE_IN_AIR
             out.append(mav.extended_sys_state_encode(MAV_VTOL_STATE_MC, ls).pack(mav))
-        q, w = att
         if self._due(st[MSG_ATTITUDE], t_s) or MSG_ATTITUDE in once:
             r, p, y = q_to_euler(q)
             out.append(mav.attitude_encode(t_ms, r, p, y, w[0], w[1], w[2]).pack(mav))
@@ -390,3 +400,8 @@ class Px4Endpoint:
     def highres_imu_due_next(self, t_s: float) -> bool:
         """True when the next call to :meth:`outgoing` at ``t_s`` will include HIGHRES_IMU."""
         return t_s + 1e-9 >= self._streams[MSG_HIGHRES_IMU].next_t
+
+
+def _int(x: float, default: int = 0) -> int:
+    """COMMAND_LONG parameter as int; NaN (MAVSDK fills unused parameters with it) gives ``default``."""
+    return int(x) if math.isfinite(x) else default

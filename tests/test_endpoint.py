@@ -132,3 +132,15 @@ def test_highres_imu_is_last_in_a_batch(ep: Px4Endpoint) -> None:
     _cmd(ep, 0.0, 511, 105, 4000)
     msgs = _outgoing(ep, 1.0)
     assert msgs[-1].get_type() == "HIGHRES_IMU" and len(msgs) > 3
+
+
+def test_nan_command_params_like_mavsdk_sends(ep: Px4Endpoint) -> None:
+    nan = float("nan")
+    assert _cmd(ep, 0.0, 400, 1, nan, nan, nan, nan, nan, nan) == 0
+    ep.landed = False
+    assert _cmd(ep, 0.1, 400, 0, nan, nan, nan, nan, nan, nan) == 2 and ep.armed  # no crash, refused in air
+    assert _cmd(ep, 0.2, 22, *([nan] * 7)) == 0  # NaN altitude: PX4's MIS_TAKEOFF_ALT default
+    assert ep._hold_p[2] == pytest.approx(P0[2] - 2.5)
+    assert _cmd(ep, 0.3, 511, nan, nan) == 3
+    assert _cmd(ep, 0.4, 512, 242) == 0
+    assert any(m.get_type() == "HOME_POSITION" for m in _outgoing(ep, 0.5))
