@@ -1,0 +1,266 @@
+"""The asyncio shell: moves data between the UDP link, the codec and the pure core.
+
+Tasks (one asyncio.TaskGroup, nothing fire-and-forget):
+
+- receive: datagrams -> codec -> queue of typed messages, in wire order;
+- tick: applies each message to the TelemetryStore in order and, on each
+  HIGHRES_IMU, runs ``core.step`` at the IMU's FC time, then sends the tick's
+  COMMAND_LONGs and STATUSTEXTs and *last* the SET_ATTITUDE_TARGET stamped
+  ``time_boot_ms = imu.time_usec // 1000`` (the lockstep contract with the SITL shim:
+  exactly one setpoint per IMU sample, after that tick's commands; none when the
+  core has no setpoint). The store is updated in the tick task, not the receive task,
+  so a step sees exactly the messages that preceded its IMU sample;
+- heartbeat: 1 Hz wall clock, MAV_TYPE_ONBOARD_CONTROLLER; also flushes the tlog;
+- silence watch: when no IMU arrived for longer than the IMU timeout, steps the core
+  (``new_imu=False``) at an FC-time estimate = newest FC timestamp + local
+  monotonic time since it arrived, so the watchdog trips even when telemetry stops
+  entirely. This and the heartbeat are the only wall-clock dependencies.
+
+Stops, flushing logs, on: mission complete (if ``stop_when`` asks), FC time past
+``time_limit_s``, cancellation or Ctrl-C (CancelledError/KeyboardInterrupt propagate
+after the logs and ``result.json`` are written).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import statistics
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any, Callable
+
+from .codec import Codec, ImuMsg, Telemetry
+from .config import CompanionConfig, Mission, Vehicle
+from .core import CompanionCore, StepOutput
+from .link import UdpLink
+from .runlog import RunLog
+from .sequencer import Event, Phase
+from .telemetry import TelemetryStore
+
+SILENCE_POLL_S = 0.02
+HEARTBEAT_PERIOD_S = 1.0
+
+StopWhen = None | str | Callable[[StepOutput], bool]
+
+
+def tick_stats(samples: list[float]) -> dict[str, float]:
+    """{"n", "median", "p99", "max"} of per-tick times in microseconds (zeros when empty)."""
+    if not samples:
+        return {"n": 0, "median": 0.0, "p99": 0.0, "max": 0.0}
+    s = sorted(samples)
+    return {"n": len(s), "median": float(statistics.median(s)), "p99": float(s[min(len(s) - 1, int(0.99 * len(s)))]),
+            "max": float(s[-1])}
+
+
+@dataclass(frozen=True)
+class RunResult:
+    mission_completed: bool
+    reason: str  # "mission_complete", "stop_when", "time_limit", "cancelled", "error: ..."
+    tick_us: dict[str, float]  # {"n", "median", "p99", "max"} of core.step + encoding per IMU tick, us
+    final_phase: str
+    fc_time_s: float | None  # FC (sim) time at the end
+    imu_ticks: int
+    setpoints_sent: int
+    out_dir: str | None
+
+    def as_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+class _Stop(Exception):
+    def __init__(self, reason: str):
+        super().__init__(reason)
+        self.reason = reason
+
+
+class _Runner:
+    def __init__(self, vehicle: Vehicle, mission: Mission, cfg: CompanionConfig, link: UdpLink,
+                 runlog: RunLog | None, stop_when: StopWhen, time_limit_s: float | None):
+        self.cfg = cfg
+        self.core = CompanionCore(vehicle, mission, cfg)
+        self.codec = Codec.from_config(cfg)
+        self.store = TelemetryStore(autopilot_component=cfg.target_component or 1)
+        self.link = link
+        self.runlog = runlog
+        self.stop_when = stop_when
+        self.time_limit_s = time_limit_s
+        self.msgs: asyncio.Queue[Telemetry] = asyncio.Queue()
+        self.tick_us: list[float] = []
+        self.setpoints_sent = 0
+        self.last_imu_mono: float | None = None
+        self.fc_mono: float | None = None  # local monotonic time when fc_time_s last advanced
+        self.encode_refusals = 0
+
+    # ---------------------------------------------------------------- helpers
+
+    def _log(self, out: StepOutput, tick_us: float | None) -> None:
+        if self.runlog is None:
+            return
+        self.runlog.events(out.events)
+        if out.diag is not None:
+            self.runlog.tick(out.diag, tick_us)
+
+    def _encode_commands(self, out: StepOutput) -> list[bytes]:
+        pk = [self.codec.encode_command_long(c) for c in out.commands]
+        pk += [self.codec.encode_status(s) for s in out.statustexts]
+        return pk
+
+    def _should_stop(self, out: StepOutput) -> str | None:
+        sw = self.stop_when
+        if sw is None:
+            return None
+        if isinstance(sw, str):
+            if sw == "mission_complete" and any(e.kind == "mission_complete" for e in out.events):
+                return "mission_complete"
+            if sw == "done_or_failsafe" and out.phase in (Phase.DONE, Phase.FAILSAFE, Phase.PILOT):
+                return "mission_complete" if out.phase is Phase.DONE else f"stop_when: {out.phase.value}"
+            return None
+        return "stop_when" if sw(out) else None
+
+    # ---------------------------------------------------------------- tasks
+
+    async def receive(self) -> None:
+        while True:
+            data = await self.link.recv()
+            for m in self.codec.parse(data):
+                self.msgs.put_nowait(m)
+
+    async def tick(self) -> None:
+        store, core, codec = self.store, self.core, self.codec
+        while True:
+            m = await self.msgs.get()
+            before = store.fc_time_s
+            store.update(m)
+            if store.fc_time_s != before:
+                self.fc_mono = time.monotonic()
+            if not isinstance(m, ImuMsg):
+                continue
+            self.last_imu_mono = time.monotonic()
+            t0 = time.perf_counter_ns()
+            out = core.step(m.time_usec * 1e-6, store)
+            packets = self._encode_commands(out)
+            sp_bytes = None
+            sp = out.setpoint
+            if sp is not None:
+                try:
+                    sp_bytes = codec.encode_attitude_target(m.time_usec // 1000, sp.q_ned_frd, sp.thrust_norm)
+                except ValueError as e:  # the core must not produce these; never send them
+                    self.encode_refusals += 1
+                    out.events.append(Event(m.time_usec * 1e-6, "warning", f"setpoint refused by codec: {e}"))
+            tick_us = (time.perf_counter_ns() - t0) / 1000.0
+            for p in packets:
+                self.link.send(p)
+            if sp_bytes is not None:
+                self.link.send(sp_bytes)
+                self.setpoints_sent += 1
+            self.tick_us.append(tick_us)
+            self._log(out, tick_us)
+            reason = self._should_stop(out)
+            if reason:
+                raise _Stop(reason)
+            if self.time_limit_s is not None and m.time_usec * 1e-6 > self.time_limit_s:
+                raise _Stop("time_limit")
+
+    async def heartbeat(self) -> None:
+        while True:
+            if self.link.peer is None:  # nobody to talk to yet: send the first one as soon as the FC speaks
+                await asyncio.sleep(SILENCE_POLL_S)
+                continue
+            self.link.send(self.codec.encode_heartbeat())
+            if self.link.tlog is not None:
+                self.link.tlog.flush()
+            await asyncio.sleep(HEARTBEAT_PERIOD_S)
+
+    async def silence_watch(self) -> None:
+        timeout = min(self.cfg.watchdog.imu_timeout_s, self.cfg.watchdog.position_timeout_s)
+        while True:
+            await asyncio.sleep(SILENCE_POLL_S)
+            st = self.store
+            if self.last_imu_mono is None or st.fc_time_s is None or self.fc_mono is None:
+                continue  # nothing heard yet: no FC clock to estimate
+            now_mono = time.monotonic()
+            if now_mono - self.last_imu_mono <= timeout:
+                continue
+            est = st.fc_time_s + (now_mono - self.fc_mono)
+            out = self.core.step(est, st, new_imu=False)
+            for p in self._encode_commands(out):
+                self.link.send(p)
+            self._log(out, None)
+            reason = self._should_stop(out)
+            if reason:
+                raise _Stop(reason)
+            if self.time_limit_s is not None and est > self.time_limit_s:
+                raise _Stop("time_limit")
+
+
+async def run_companion(
+    vehicle: Vehicle,
+    mission: Mission,
+    cfg: CompanionConfig,
+    *,
+    bind: tuple[str, int] = ("0.0.0.0", 14540),
+    out_dir: Path | None = None,
+    tlog: bool = False,
+    stop_when: StopWhen = None,
+    time_limit_s: float | None = None,
+    on_bound: Callable[[int], None] | None = None,
+) -> RunResult:
+    """Fly ``mission`` with the FC that talks to ``bind``; see the module docstring.
+
+    ``stop_when``: None (run until time limit / cancellation), "mission_complete"
+    (stop on the mission_complete event, i.e. after the settle time),
+    "done_or_failsafe" (also stop on FAILSAFE or PILOT), or a callable receiving each
+    StepOutput and returning True to stop. ``out_dir`` receives events.jsonl,
+    ticks.csv, result.json and, with ``tlog``, mavlink.tlog.
+    """
+    out_path = Path(out_dir) if out_dir is not None else None
+    if out_path is not None:
+        out_path.mkdir(parents=True, exist_ok=True)
+    link = UdpLink(tlog_path=(out_path / "mavlink.tlog") if (tlog and out_path is not None) else None)
+    runlog: RunLog | None = None
+    runner: _Runner | None = None
+    reason = "cancelled"
+    try:
+        await link.open(bind)
+        if on_bound is not None:
+            on_bound(int(link.local_port or 0))
+        runlog = RunLog(out_path) if out_path is not None else None
+        runner = _Runner(vehicle, mission, cfg, link, runlog, stop_when, time_limit_s)
+        try:
+            async with asyncio.TaskGroup() as tg:
+                tg.create_task(runner.receive(), name="receive")
+                tg.create_task(runner.tick(), name="tick")
+                tg.create_task(runner.heartbeat(), name="heartbeat")
+                tg.create_task(runner.silence_watch(), name="silence_watch")
+        except* _Stop as eg:
+            reason = eg.exceptions[0].reason  # type: ignore[attr-defined]
+        except* Exception as eg:
+            reason = f"error: {eg.exceptions[0]!r}"
+            raise
+    finally:
+        link.close()
+        result = _result(runner, reason, out_path)
+        if runlog is not None:
+            runlog.event(Event(result.fc_time_s or 0.0, "run_end", reason, {"final_phase": result.final_phase}))
+            runlog.close()
+        if out_path is not None:
+            (out_path / "result.json").write_text(json.dumps(result.as_dict(), indent=2) + "\n")
+    return result
+
+
+def _result(runner: _Runner | None, reason: str, out_path: Path | None) -> RunResult:
+    if runner is None:
+        return RunResult(False, reason, tick_stats([]), Phase.WAIT_LINK.value, None, 0, 0,
+                         str(out_path) if out_path else None)
+    return RunResult(
+        mission_completed=runner.core.mission_completed,
+        reason=reason,
+        tick_us=tick_stats(runner.tick_us),
+        final_phase=runner.core.phase.value,
+        fc_time_s=runner.store.fc_time_s,
+        imu_ticks=len(runner.tick_us),
+        setpoints_sent=runner.setpoints_sent,
+        out_dir=str(out_path) if out_path else None,
+    )

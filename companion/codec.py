@@ -1,0 +1,495 @@
+"""The one place where MAVLink meets the companion: encoding, decoding, units, modes.
+
+Everything that knows about MAVLink field names, field order, units, the
+quaternion order on the wire, thrust normalization clipping or PX4's
+``custom_mode`` layout lives here. The rest of the companion sees typed, SI,
+frame-named values (``acc_frd``, ``q_ned_frd`` scalar first, ``p_ned`` ...).
+
+MAVLink 2 is forced (``MAVLINK20=1`` before pymavlink is imported) and the
+``common`` dialect is used. pymavlink 2.4.50's ``common`` lacks ESC_INFO/ESC_STATUS,
+which PX4 sends for ESC telemetry; :mod:`companion.mavlink_ext` adds them (upstream
+layout and CRC extra) and is imported here; :func:`esc_status_message` builds one.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass
+from typing import Any, Sequence
+
+os.environ["MAVLINK20"] = "1"
+
+from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
+
+from . import mavlink_ext  # noqa: E402  (registers ESC_INFO / ESC_STATUS in the common dialect)
+from .mavlink_ext import MAVLink_esc_status_message  # noqa: E402
+
+# --------------------------------------------------------------------------- ids and constants
+
+MSG_ID_HEARTBEAT = mavlink.MAVLINK_MSG_ID_HEARTBEAT  # 0
+MSG_ID_HIGHRES_IMU = mavlink.MAVLINK_MSG_ID_HIGHRES_IMU  # 105
+MSG_ID_ATTITUDE_QUATERNION = mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION  # 31
+MSG_ID_LOCAL_POSITION_NED = mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED  # 32
+MSG_ID_EXTENDED_SYS_STATE = mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE  # 245
+MSG_ID_COMMAND_ACK = mavlink.MAVLINK_MSG_ID_COMMAND_ACK  # 77
+MSG_ID_STATUSTEXT = mavlink.MAVLINK_MSG_ID_STATUSTEXT  # 253
+MSG_ID_SET_ATTITUDE_TARGET = mavlink.MAVLINK_MSG_ID_SET_ATTITUDE_TARGET  # 82
+MSG_ID_COMMAND_LONG = mavlink.MAVLINK_MSG_ID_COMMAND_LONG  # 76
+MSG_ID_ESC_STATUS = 291
+
+MAV_CMD_NAV_TAKEOFF = 22
+MAV_CMD_DO_SET_MODE = 176
+MAV_CMD_COMPONENT_ARM_DISARM = 400
+MAV_CMD_SET_MESSAGE_INTERVAL = 511
+
+MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = 1
+MAV_MODE_FLAG_SAFETY_ARMED = 128
+
+MAV_TYPE_ONBOARD_CONTROLLER = 18
+MAV_AUTOPILOT_INVALID = 8
+MAV_AUTOPILOT_PX4 = 12
+MAV_STATE_ACTIVE = 4
+MAV_COMP_ID_AUTOPILOT1 = 1
+
+MAV_RESULT_ACCEPTED = 0
+MAV_RESULT_TEMPORARILY_REJECTED = 1
+MAV_RESULT_DENIED = 2
+MAV_RESULT_UNSUPPORTED = 3
+MAV_RESULT_FAILED = 4
+MAV_RESULT_IN_PROGRESS = 5
+
+MAV_LANDED_STATE_UNDEFINED = 0
+MAV_LANDED_STATE_ON_GROUND = 1
+MAV_LANDED_STATE_IN_AIR = 2
+MAV_LANDED_STATE_TAKEOFF = 3
+MAV_LANDED_STATE_LANDING = 4
+
+MAV_SEVERITY_EMERGENCY = 0
+MAV_SEVERITY_ALERT = 1
+MAV_SEVERITY_CRITICAL = 2
+MAV_SEVERITY_ERROR = 3
+MAV_SEVERITY_WARNING = 4
+MAV_SEVERITY_NOTICE = 5
+MAV_SEVERITY_INFO = 6
+MAV_SEVERITY_DEBUG = 7
+
+# SET_ATTITUDE_TARGET type_mask bits
+ATT_IGNORE_ROLL_RATE = 1
+ATT_IGNORE_PITCH_RATE = 2
+ATT_IGNORE_YAW_RATE = 4
+ATT_IGNORE_THRUST = 64
+ATT_IGNORE_ATTITUDE = 128
+
+STATUSTEXT_MAX_CHARS = 50
+NAMED_VALUE_MAX_CHARS = 10
+
+# --------------------------------------------------------------------------- PX4 modes
+
+PX4_MAIN_MANUAL = 1
+PX4_MAIN_ALTCTL = 2
+PX4_MAIN_POSCTL = 3
+PX4_MAIN_AUTO = 4
+PX4_MAIN_ACRO = 5
+PX4_MAIN_OFFBOARD = 6
+PX4_MAIN_STABILIZED = 7
+
+PX4_AUTO_READY = 1
+PX4_AUTO_TAKEOFF = 2
+PX4_AUTO_LOITER = 3
+PX4_AUTO_MISSION = 4
+PX4_AUTO_RTL = 5
+PX4_AUTO_LAND = 6
+
+_PX4_MAIN_NAMES = {
+    PX4_MAIN_MANUAL: "MANUAL",
+    PX4_MAIN_ALTCTL: "ALTCTL",
+    PX4_MAIN_POSCTL: "POSCTL",
+    PX4_MAIN_AUTO: "AUTO",
+    PX4_MAIN_ACRO: "ACRO",
+    PX4_MAIN_OFFBOARD: "OFFBOARD",
+    PX4_MAIN_STABILIZED: "STABILIZED",
+}
+_PX4_AUTO_NAMES = {
+    PX4_AUTO_READY: "READY",
+    PX4_AUTO_TAKEOFF: "TAKEOFF",
+    PX4_AUTO_LOITER: "LOITER",
+    PX4_AUTO_MISSION: "MISSION",
+    PX4_AUTO_RTL: "RTL",
+    PX4_AUTO_LAND: "LAND",
+}
+
+
+def px4_custom_mode(main: int, sub: int = 0) -> int:
+    """HEARTBEAT.custom_mode for a PX4 main/sub mode: main in bits 16-23, sub in 24-31."""
+    return ((int(main) & 0xFF) << 16) | ((int(sub) & 0xFF) << 24)
+
+
+def px4_decode_mode(custom_mode: int) -> tuple[int, int]:
+    """(main, sub) from HEARTBEAT.custom_mode."""
+    c = int(custom_mode)
+    return (c >> 16) & 0xFF, (c >> 24) & 0xFF
+
+
+def px4_mode_name(main: int, sub: int = 0) -> str:
+    """"OFFBOARD", "AUTO.LOITER", "POSCTL" ...; unknown values as "MAIN3" / "AUTO.SUB9"."""
+    name = _PX4_MAIN_NAMES.get(main, f"MAIN{main}")
+    if main == PX4_MAIN_AUTO:
+        return f"AUTO.{_PX4_AUTO_NAMES.get(sub, f'SUB{sub}')}"
+    return name
+
+
+# --------------------------------------------------------------------------- ESC_STATUS (291)
+
+
+def register_esc_status(dialect_module: Any = mavlink) -> None:
+    """Make a pymavlink dialect module decode ESC_INFO / ESC_STATUS (idempotent)."""
+    dialect_module.mavlink_map.setdefault(MSG_ID_ESC_STATUS, MAVLink_esc_status_message)
+    dialect_module.mavlink_map.setdefault(mavlink_ext.MAVLINK_MSG_ID_ESC_INFO, mavlink_ext.MAVLink_esc_info_message)
+
+
+register_esc_status(mavlink)
+
+
+def esc_status_message(
+    time_usec: int,
+    index: int,
+    rpm: Sequence[int],
+    voltage: Sequence[float] = (0.0, 0.0, 0.0, 0.0),
+    current: Sequence[float] = (0.0, 0.0, 0.0, 0.0),
+) -> MAVLink_esc_status_message:
+    """An ESC_STATUS message object (for an FC/simulator side); ``msg.pack(mav)`` gives bytes."""
+    if len(rpm) != 4 or len(voltage) != 4 or len(current) != 4:
+        raise ValueError("ESC_STATUS carries exactly 4 ESCs")
+    return MAVLink_esc_status_message(int(index), int(time_usec), [int(r) for r in rpm], list(voltage), list(current))
+
+
+# --------------------------------------------------------------------------- typed telemetry
+
+
+@dataclass(frozen=True, slots=True)
+class ImuMsg:
+    time_usec: int
+    acc_frd: tuple[float, float, float]  # specific force, m/s^2
+    gyro_frd: tuple[float, float, float]  # rad/s
+
+    @property
+    def t_s(self) -> float:
+        return self.time_usec * 1e-6
+
+
+@dataclass(frozen=True, slots=True)
+class AttitudeMsg:
+    time_boot_ms: int
+    q_ned_frd: tuple[float, float, float, float]  # (w, x, y, z), body FRD -> world NED
+    omega_frd: tuple[float, float, float]  # rad/s
+
+    @property
+    def t_s(self) -> float:
+        return self.time_boot_ms * 1e-3
+
+
+@dataclass(frozen=True, slots=True)
+class PositionMsg:
+    time_boot_ms: int
+    p_ned: tuple[float, float, float]
+    v_ned: tuple[float, float, float]
+
+    @property
+    def t_s(self) -> float:
+        return self.time_boot_ms * 1e-3
+
+
+@dataclass(frozen=True, slots=True)
+class EscMsg:
+    time_usec: int
+    index: int  # first ESC of this batch of four
+    rpm: tuple[int, int, int, int]
+
+    @property
+    def t_s(self) -> float:
+        return self.time_usec * 1e-6
+
+
+@dataclass(frozen=True, slots=True)
+class HeartbeatMsg:
+    armed: bool
+    main: int  # PX4 main mode (only meaningful for autopilot == 12)
+    sub: int
+    system_status: int
+    type: int
+    autopilot: int
+    base_mode: int = 0
+    custom_mode: int = 0
+    src_system: int = 0
+    src_component: int = 0
+
+    @property
+    def mode_name(self) -> str:
+        return px4_mode_name(self.main, self.sub)
+
+
+@dataclass(frozen=True, slots=True)
+class ExtSysStateMsg:
+    landed_state: int
+    vtol_state: int = 0
+
+
+@dataclass(frozen=True, slots=True)
+class CommandAckMsg:
+    command: int
+    result: int
+    src_system: int = 0
+    src_component: int = 0
+
+
+@dataclass(frozen=True, slots=True)
+class StatusTextMsg:
+    severity: int
+    text: str
+    src_system: int = 0
+    src_component: int = 0
+
+
+Telemetry = ImuMsg | AttitudeMsg | PositionMsg | EscMsg | HeartbeatMsg | ExtSysStateMsg | CommandAckMsg | StatusTextMsg
+
+
+def _src(msg: Any) -> tuple[int, int]:
+    try:
+        return int(msg.get_srcSystem()), int(msg.get_srcComponent())
+    except Exception:  # a message built locally, never on the wire
+        return 0, 0
+
+
+def decode(msg: Any) -> Telemetry | None:
+    """Typed telemetry from a pymavlink message; None for messages the companion ignores."""
+    mid = msg.get_msgId()
+    if mid == MSG_ID_HIGHRES_IMU:
+        return ImuMsg(
+            int(msg.time_usec),
+            (float(msg.xacc), float(msg.yacc), float(msg.zacc)),
+            (float(msg.xgyro), float(msg.ygyro), float(msg.zgyro)),
+        )
+    if mid == MSG_ID_ATTITUDE_QUATERNION:
+        return AttitudeMsg(
+            int(msg.time_boot_ms),
+            (float(msg.q1), float(msg.q2), float(msg.q3), float(msg.q4)),
+            (float(msg.rollspeed), float(msg.pitchspeed), float(msg.yawspeed)),
+        )
+    if mid == MSG_ID_LOCAL_POSITION_NED:
+        return PositionMsg(
+            int(msg.time_boot_ms),
+            (float(msg.x), float(msg.y), float(msg.z)),
+            (float(msg.vx), float(msg.vy), float(msg.vz)),
+        )
+    if mid == MSG_ID_ESC_STATUS:
+        r = msg.rpm
+        return EscMsg(int(msg.time_usec), int(msg.index), (int(r[0]), int(r[1]), int(r[2]), int(r[3])))
+    if mid == MSG_ID_HEARTBEAT:
+        main, sub = px4_decode_mode(msg.custom_mode)
+        s, c = _src(msg)
+        return HeartbeatMsg(
+            armed=bool(msg.base_mode & MAV_MODE_FLAG_SAFETY_ARMED),
+            main=main,
+            sub=sub,
+            system_status=int(msg.system_status),
+            type=int(msg.type),
+            autopilot=int(msg.autopilot),
+            base_mode=int(msg.base_mode),
+            custom_mode=int(msg.custom_mode),
+            src_system=s,
+            src_component=c,
+        )
+    if mid == MSG_ID_EXTENDED_SYS_STATE:
+        return ExtSysStateMsg(int(msg.landed_state), int(msg.vtol_state))
+    if mid == MSG_ID_COMMAND_ACK:
+        s, c = _src(msg)
+        return CommandAckMsg(int(msg.command), int(msg.result), s, c)
+    if mid == MSG_ID_STATUSTEXT:
+        text = msg.text
+        if isinstance(text, (bytes, bytearray)):
+            text = text.decode("utf-8", errors="replace")
+        s, c = _src(msg)
+        return StatusTextMsg(int(msg.severity), str(text).rstrip("\x00"), s, c)
+    return None
+
+
+# --------------------------------------------------------------------------- outgoing descriptions
+
+
+@dataclass(frozen=True, slots=True)
+class CommandLong:
+    """A COMMAND_LONG to send (a description, not bytes); ``label`` is for logs."""
+
+    command: int
+    params: tuple[float, float, float, float, float, float, float]
+    label: str = ""
+
+
+@dataclass(frozen=True, slots=True)
+class StatusText:
+    severity: int
+    text: str
+
+
+def cmd_arm(arm: bool = True, force: bool = False) -> CommandLong:
+    return CommandLong(
+        MAV_CMD_COMPONENT_ARM_DISARM,
+        (1.0 if arm else 0.0, 21196.0 if force else 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+        "ARM" if arm else "DISARM",
+    )
+
+
+def cmd_takeoff(altitude_m: float) -> CommandLong:
+    """MAV_CMD_NAV_TAKEOFF, param7 = altitude.
+
+    The SITL shim treats param7 as altitude *relative to home* (metres up). A real PX4
+    reads param7 as AMSL altitude; flying a real vehicle needs home altitude added (or
+    PX4's MIS_TAKEOFF_ALT); this is left to a later version.
+    """
+    return CommandLong(MAV_CMD_NAV_TAKEOFF, (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, float(altitude_m)), "TAKEOFF")
+
+
+def cmd_set_mode(main: int, sub: int = 0) -> CommandLong:
+    """MAV_CMD_DO_SET_MODE with base mode CUSTOM_MODE_ENABLED, param2 main, param3 sub (PX4)."""
+    return CommandLong(
+        MAV_CMD_DO_SET_MODE,
+        (float(MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float(main), float(sub), 0.0, 0.0, 0.0, 0.0),
+        f"SET_MODE {px4_mode_name(main, sub)}",
+    )
+
+
+def cmd_set_message_interval(message_id: int, rate_hz: float) -> CommandLong:
+    """MAV_CMD_SET_MESSAGE_INTERVAL: param1 message id, param2 interval in microseconds."""
+    interval_us = float(round(1e6 / rate_hz)) if rate_hz > 0 else -1.0
+    return CommandLong(
+        MAV_CMD_SET_MESSAGE_INTERVAL,
+        (float(message_id), interval_us, 0.0, 0.0, 0.0, 0.0, 0.0),
+        f"SET_MESSAGE_INTERVAL {message_id}",
+    )
+
+
+# --------------------------------------------------------------------------- the codec object
+
+
+def _finite_all(vals: Sequence[float]) -> bool:
+    for v in vals:
+        if not math.isfinite(v):
+            return False
+    return True
+
+
+class Codec:
+    """One pymavlink MAVLink object per link: parses incoming bytes, packs outgoing messages.
+
+    ``srcSystem``/``srcComponent`` come from CompanionConfig (component 191 by default);
+    commands and setpoints are addressed to ``target_system``/``target_component``.
+    """
+
+    def __init__(self, system_id: int = 1, component_id: int = 191, target_system: int = 1, target_component: int = 1):
+        self.mav = mavlink.MAVLink(None, srcSystem=system_id, srcComponent=component_id)
+        self.mav.robust_parsing = True
+        self.target_system = target_system
+        self.target_component = target_component
+
+    @classmethod
+    def from_config(cls, cfg: Any) -> "Codec":
+        return cls(cfg.system_id, cfg.component_id, cfg.target_system, cfg.target_component)
+
+    # ---- receive
+
+    def parse_messages(self, data: bytes) -> list[Any]:
+        """Raw pymavlink messages in ``data`` (bad data dropped)."""
+        try:
+            msgs = self.mav.parse_buffer(data)
+        except mavlink.MAVError:
+            return []
+        if not msgs:
+            return []
+        return [m for m in msgs if m.get_type() != "BAD_DATA"]
+
+    def parse(self, data: bytes) -> list[Telemetry]:
+        """Typed telemetry in ``data``, in wire order; ignored and bad messages dropped."""
+        out: list[Telemetry] = []
+        for m in self.parse_messages(data):
+            t = decode(m)
+            if t is not None:
+                out.append(t)
+        return out
+
+    # ---- send
+
+    def encode_attitude_target(
+        self,
+        time_boot_ms: int,
+        q_ned_frd: Sequence[float],
+        thrust_norm: float,
+        body_rates_frd: Sequence[float] | None = None,
+    ) -> bytes:
+        """SET_ATTITUDE_TARGET. type_mask 7 (ignore body rates) unless rates are given.
+
+        Raises ValueError on any non-finite value or a degenerate quaternion (nothing
+        is sent; the caller decides). The quaternion is normalized, thrust clipped to
+        [0, 1].
+        """
+        w, x, y, z = (float(v) for v in q_ned_frd)
+        vals = [w, x, y, z, float(thrust_norm)]
+        if body_rates_frd is not None:
+            vals.extend(float(r) for r in body_rates_frd)
+        if not _finite_all(vals):
+            raise ValueError(f"non-finite attitude target refused: q={tuple(q_ned_frd)} thrust={thrust_norm} rates={body_rates_frd}")
+        n = math.sqrt(w * w + x * x + y * y + z * z)
+        if n < 1e-6:
+            raise ValueError("degenerate attitude quaternion refused")
+        q = [w / n, x / n, y / n, z / n]
+        thrust = min(1.0, max(0.0, float(thrust_norm)))
+        if body_rates_frd is None:
+            mask = ATT_IGNORE_ROLL_RATE | ATT_IGNORE_PITCH_RATE | ATT_IGNORE_YAW_RATE
+            rr = pr = yr = 0.0
+        else:
+            mask = 0
+            rr, pr, yr = (float(r) for r in body_rates_frd)
+        msg = self.mav.set_attitude_target_encode(
+            int(time_boot_ms) & 0xFFFFFFFF, self.target_system, self.target_component, mask, q, rr, pr, yr, thrust
+        )
+        return msg.pack(self.mav)
+
+    def encode_command_long(self, cmd: CommandLong, confirmation: int = 0) -> bytes:
+        p = [float(v) for v in cmd.params]
+        if not _finite_all(p):
+            raise ValueError(f"non-finite COMMAND_LONG params refused: {cmd}")
+        msg = self.mav.command_long_encode(
+            self.target_system, self.target_component, cmd.command, confirmation & 0xFF, *p
+        )
+        return msg.pack(self.mav)
+
+    def encode_arm(self, arm: bool = True) -> bytes:
+        return self.encode_command_long(cmd_arm(arm))
+
+    def encode_takeoff(self, altitude_m: float) -> bytes:
+        return self.encode_command_long(cmd_takeoff(altitude_m))
+
+    def encode_set_mode(self, main: int, sub: int = 0) -> bytes:
+        return self.encode_command_long(cmd_set_mode(main, sub))
+
+    def encode_set_message_interval(self, message_id: int, rate_hz: float) -> bytes:
+        return self.encode_command_long(cmd_set_message_interval(message_id, rate_hz))
+
+    def encode_heartbeat(self) -> bytes:
+        msg = self.mav.heartbeat_encode(MAV_TYPE_ONBOARD_CONTROLLER, MAV_AUTOPILOT_INVALID, 0, 0, MAV_STATE_ACTIVE)
+        return msg.pack(self.mav)
+
+    def encode_statustext(self, severity: int, text: str) -> bytes:
+        raw = text.encode("ascii", errors="replace")[:STATUSTEXT_MAX_CHARS]
+        msg = self.mav.statustext_encode(int(severity), raw)
+        return msg.pack(self.mav)
+
+    def encode_status(self, st: StatusText) -> bytes:
+        return self.encode_statustext(st.severity, st.text)
+
+    def encode_named_value_float(self, time_boot_ms: int, name: str, value: float) -> bytes:
+        if not math.isfinite(value):
+            raise ValueError(f"non-finite NAMED_VALUE_FLOAT {name} refused")
+        raw = name.encode("ascii", errors="replace")[:NAMED_VALUE_MAX_CHARS]
+        msg = self.mav.named_value_float_encode(int(time_boot_ms) & 0xFFFFFFFF, raw, float(value))
+        return msg.pack(self.mav)

@@ -1,0 +1,175 @@
+"""The companion's pure core: one synchronous step per HIGHRES_IMU sample.
+
+``CompanionCore.step(now_fc_s, store)`` runs, in order:
+
+1. the watchdog (once the link is up; latches),
+2. the sequencer (PX4 flow; returns command descriptions and events),
+3. the reference: the mission reference in MISSION/DONE, otherwise a hold of the
+   current position and yaw (latched when PRESTREAM begins, so the switch to
+   OFFBOARD sees a steady setpoint),
+4. [HOOK: estimator -> detector -> mode manager, see ``_contact_hook``],
+5. the SE(3) controller, whose output is the setpoint to stream.
+
+No sockets, clocks, asyncio or logging I/O here: FC time and telemetry come in,
+commands and diagnostics go out, and the same inputs give the same outputs.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from .codec import CommandLong, StatusText
+from .config import CompanionConfig, Mission, Vehicle
+from .reference import MissionReference, RefSample, hold_sample
+from .rotations import yaw_of
+from .se3 import AttitudeCommand, Se3Controller
+from .sequencer import Event, Phase, Sequencer
+from .telemetry import TelemetryStore
+from .watchdog import Watchdog
+
+MAX_CONTROL_DT_S = 0.1  # larger gaps (dropped samples) integrate as this much
+INTEGRATING_PHASES = frozenset({Phase.OFFBOARD, Phase.MISSION, Phase.DONE})
+
+Vec3 = tuple[float, float, float]
+
+
+@dataclass(slots=True)
+class TickDiag:
+    t_fc_s: float
+    phase: str
+    ref_p_ned: Vec3 | None = None
+    ref_v_ned: Vec3 | None = None
+    ref_yaw_rad: float | None = None
+    segment_index: int | None = None
+    meas_p_ned: Vec3 | None = None
+    meas_v_ned: Vec3 | None = None
+    cmd_q_ned_frd: tuple[float, float, float, float] | None = None
+    thrust_norm: float | None = None
+    thrust_n: float | None = None
+    watchdog: str = ""
+
+
+@dataclass(slots=True)
+class StepOutput:
+    setpoint: AttitudeCommand | None
+    commands: list[CommandLong] = field(default_factory=list)
+    statustexts: list[StatusText] = field(default_factory=list)
+    events: list[Event] = field(default_factory=list)
+    diag: TickDiag | None = None
+    phase: Phase = Phase.WAIT_LINK
+
+
+class CompanionCore:
+    def __init__(self, vehicle: Vehicle, scenario_mission: Mission, cfg: CompanionConfig):
+        self.vehicle = vehicle
+        self.mission = scenario_mission
+        self.cfg = cfg
+        self.sequencer = Sequencer(scenario_mission, cfg)
+        self.watchdog = Watchdog(cfg.watchdog)
+        self.controller = Se3Controller(vehicle, cfg.tracking)
+        self.reference: MissionReference | None = None
+        self._hold: RefSample | None = None  # latched hold point (PRESTREAM, OFFBOARD)
+        self._last_ctrl_t: float | None = None
+        self._nan_reported = False
+
+    @property
+    def phase(self) -> Phase:
+        return self.sequencer.phase
+
+    @property
+    def mission_completed(self) -> bool:
+        return self.sequencer.phase is Phase.DONE
+
+    def step(self, now_fc_s: float, telemetry: TelemetryStore, new_imu: bool = True) -> StepOutput:
+        """One tick. ``new_imu=False`` is the silence path (no new IMU sample): only the
+        watchdog and the sequencer run, no setpoint is produced and no controller
+        state changes."""
+        st = telemetry
+        now = now_fc_s
+        pos, att = st.position, st.attitude
+
+        # 1. watchdog, armed once the link is up
+        wd_ok, wd_reason = True, ""
+        if self.sequencer.phase is not Phase.WAIT_LINK:
+            wd = self.watchdog.check(now, st.imu_fc_s, st.position_fc_s)
+            wd_ok, wd_reason = wd.ok, wd.reason
+
+        # mission progress for the sequencer's completion test
+        ref_finished, dist = False, math.inf
+        if self.reference is not None and pos is not None:
+            ref_finished = now - self.reference.t0_s >= self.reference.duration_s
+            fp = self.reference.final_p_ned
+            p = pos.p_ned
+            dist = math.sqrt((p[0] - fp[0]) ** 2 + (p[1] - fp[1]) ** 2 + (p[2] - fp[2]) ** 2)
+
+        # 2. sequencer
+        seq = self.sequencer.step(
+            now, st, watchdog_ok=wd_ok, watchdog_reason=wd_reason, ref_finished=ref_finished, dist_to_goal_m=dist
+        )
+        out = StepOutput(None, seq.commands, seq.statustexts, seq.events, TickDiag(now, seq.phase.value), seq.phase)
+        out.diag.watchdog = wd_reason
+        phase = seq.phase
+
+        for ev in seq.events:  # phase entries that change the reference
+            if ev.kind != "phase":
+                continue
+            entered = ev.data.get("phase")
+            if entered == Phase.PRESTREAM.value and pos is not None and att is not None:
+                self._hold = hold_sample(pos.p_ned, yaw_of(att.q_ned_frd))
+            elif entered == Phase.MISSION.value:
+                hold = self._hold
+                if hold is None and pos is not None and att is not None:
+                    hold = hold_sample(pos.p_ned, yaw_of(att.q_ned_frd))
+                if hold is not None:
+                    self.reference = MissionReference(self.mission, hold.p_ned, hold.yaw_rad, now)
+                    out.events.append(Event(now, "mission_start", "mission reference started",
+                                            {"p0_ned": list(hold.p_ned), "yaw0_rad": hold.yaw_rad,
+                                             "duration_s": self.reference.duration_s}))
+
+        if not new_imu or not seq.stream_setpoints or pos is None or att is None:
+            return out
+
+        # 3. reference
+        if phase in (Phase.MISSION, Phase.DONE) and self.reference is not None:
+            ref = self.reference.sample(now)
+        elif phase in (Phase.PRESTREAM, Phase.OFFBOARD) and self._hold is not None:
+            ref = self._hold
+        else:
+            ref = hold_sample(pos.p_ned, yaw_of(att.q_ned_frd))
+
+        # 4. contact handling hook (not implemented in this version)
+        ref = self._contact_hook(now, st, ref, phase)
+
+        # 5. controller
+        dt = 0.0 if self._last_ctrl_t is None else min(MAX_CONTROL_DT_S, max(0.0, now - self._last_ctrl_t))
+        self._last_ctrl_t = now
+        try:
+            cmd = self.controller.update(dt, pos.p_ned, pos.v_ned, att.q_ned_frd, ref, integrate=phase in INTEGRATING_PHASES)
+        except ValueError as e:
+            if not self._nan_reported:
+                out.events.append(Event(now, "warning", f"controller refused input, no setpoint: {e}"))
+                self._nan_reported = True
+            cmd = None
+        out.setpoint = cmd
+        d = out.diag
+        d.ref_p_ned, d.ref_v_ned, d.ref_yaw_rad, d.segment_index = ref.p_ned, ref.v_ned, ref.yaw_rad, ref.segment_index
+        d.meas_p_ned, d.meas_v_ned = pos.p_ned, pos.v_ned
+        if cmd is not None:
+            d.cmd_q_ned_frd, d.thrust_norm, d.thrust_n = cmd.q_ned_frd, cmd.thrust_norm, cmd.thrust_n
+        return out
+
+    def _contact_hook(self, now: float, st: TelemetryStore, ref: RefSample, phase: Phase) -> RefSample:
+        """Insertion point for contact handling (DESIGN.md sections 4 to 7).
+
+        A later version inserts here, per IMU sample and in this order:
+          - an external-wrench estimator fed with st.imu (acc_frd, gyro_frd),
+            st.attitude, st.esc (rotor speeds) and the previous AttitudeCommand;
+          - a contact detector on the estimate (thresholds, N consecutive samples);
+          - a mode manager (NOMINAL/STABILIZE/RETREAT/APPROACH/SLIDE/RESUME) that either
+            passes the nominal reference through (NOMINAL) or replaces the reference and
+            the controller output for the contact phases.
+        Each is a pure object owned by the core, stepped with FC time; only MISSION
+        should let them act. This version passes the reference through unchanged.
+        """
+        return ref

@@ -1,0 +1,111 @@
+"""UDP link to the flight controller: moves bytes, nothing else.
+
+Binds a local address (default 0.0.0.0:14540, where PX4's onboard/offboard link
+sends), learns the FC's address from the first datagram and sends to it. Decoding is
+the codec's job. Optionally writes a ``.tlog`` (for each packet an 8-byte big-endian
+microsecond Unix timestamp followed by the raw bytes, both directions), flushed at
+least every second and on close.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import struct
+import time
+from pathlib import Path
+from typing import Any
+
+
+class TlogWriter:
+    def __init__(self, path: str | Path, flush_every_s: float = 1.0):
+        self.path = Path(path)
+        self._f = open(self.path, "wb")
+        self._flush_every = flush_every_s
+        self._last_flush = time.monotonic()
+
+    def write(self, data: bytes) -> None:
+        if self._f.closed:
+            return
+        self._f.write(struct.pack(">Q", int(time.time() * 1e6)) + data)
+        now = time.monotonic()
+        if now - self._last_flush >= self._flush_every:
+            self._f.flush()
+            self._last_flush = now
+
+    def flush(self) -> None:
+        if not self._f.closed:
+            self._f.flush()
+            self._last_flush = time.monotonic()
+
+    def close(self) -> None:
+        if not self._f.closed:
+            self._f.flush()
+            self._f.close()
+
+
+class _Protocol(asyncio.DatagramProtocol):
+    def __init__(self, link: "UdpLink"):
+        self.link = link
+
+    def datagram_received(self, data: bytes, addr: Any) -> None:
+        self.link._on_datagram(data, addr)
+
+    def error_received(self, exc: Exception) -> None:  # e.g. ICMP port unreachable
+        self.link.errors += 1
+
+
+class UdpLink:
+    """``await UdpLink.open(bind)``; ``await recv()`` gives datagrams; ``send(b)``."""
+
+    def __init__(self, tlog_path: str | Path | None = None, remote: tuple[str, int] | None = None):
+        self.transport: asyncio.DatagramTransport | None = None
+        self.peer: tuple[str, int] | None = remote
+        self.local_port: int | None = None
+        self.tlog = TlogWriter(tlog_path) if tlog_path is not None else None
+        self._queue: asyncio.Queue[bytes] = asyncio.Queue()
+        self.errors = 0
+        self.rx_packets = 0
+        self.tx_packets = 0
+        self.tx_dropped = 0  # sends before the FC's address is known
+
+    async def open(self, bind: tuple[str, int] = ("0.0.0.0", 14540)) -> "UdpLink":
+        loop = asyncio.get_running_loop()
+        transport, _ = await loop.create_datagram_endpoint(lambda: _Protocol(self), local_addr=bind)
+        self.transport = transport  # type: ignore[assignment]
+        self.local_port = transport.get_extra_info("sockname")[1]
+        return self
+
+    def _on_datagram(self, data: bytes, addr: Any) -> None:
+        if self.peer is None:
+            self.peer = (addr[0], addr[1])
+        self.rx_packets += 1
+        if self.tlog is not None:
+            self.tlog.write(data)
+        self._queue.put_nowait(data)
+
+    async def recv(self) -> bytes:
+        return await self._queue.get()
+
+    def recv_nowait(self) -> bytes | None:
+        try:
+            return self._queue.get_nowait()
+        except asyncio.QueueEmpty:
+            return None
+
+    def send(self, data: bytes) -> bool:
+        if self.transport is None or self.peer is None or self.transport.is_closing():
+            self.tx_dropped += 1
+            return False
+        self.transport.sendto(data, self.peer)
+        self.tx_packets += 1
+        if self.tlog is not None:
+            self.tlog.write(data)
+        return True
+
+    def close(self) -> None:
+        try:
+            if self.transport is not None:
+                self.transport.close()
+        finally:
+            if self.tlog is not None:
+                self.tlog.close()

@@ -1,0 +1,100 @@
+"""Run log: ``events.jsonl`` (one JSON object per event, flushed per line) and
+``ticks.csv`` (one row per tick, buffered, flushed every second of FC time and on
+close). Use as a context manager so nothing is lost on an exception or Ctrl-C.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any, Iterable
+
+from .core import TickDiag
+from .sequencer import Event
+
+TICK_COLUMNS = [
+    "t_fc_s", "phase",
+    "ref_n", "ref_e", "ref_d", "ref_vn", "ref_ve", "ref_vd", "ref_yaw_rad",
+    "meas_n", "meas_e", "meas_d",
+    "q_w", "q_x", "q_y", "q_z", "thrust_norm", "tick_us",
+]
+
+
+def _jsonable(x: Any) -> Any:
+    if isinstance(x, float):
+        return x if math.isfinite(x) else None
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, dict):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if hasattr(x, "value") and isinstance(getattr(x, "value"), str):  # enums
+        return x.value
+    return x
+
+
+def _f(v: float | None) -> str:
+    return "" if v is None else f"{v:.6g}"
+
+
+class RunLog:
+    def __init__(self, out_dir: str | Path, flush_every_fc_s: float = 1.0):
+        self.out_dir = Path(out_dir)
+        self.out_dir.mkdir(parents=True, exist_ok=True)
+        self.events_path = self.out_dir / "events.jsonl"
+        self.ticks_path = self.out_dir / "ticks.csv"
+        self._events = open(self.events_path, "w", encoding="utf-8")
+        self._ticks = open(self.ticks_path, "w", encoding="utf-8", buffering=1 << 16)
+        self._ticks.write(",".join(TICK_COLUMNS) + "\n")
+        self._flush_every = flush_every_fc_s
+        self._last_flush_fc: float | None = None
+        self.n_events = 0
+        self.n_ticks = 0
+
+    def __enter__(self) -> "RunLog":
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()
+
+    def event(self, ev: Event) -> None:
+        self._events.write(json.dumps(_jsonable(ev.as_dict()), separators=(",", ":")) + "\n")
+        self._events.flush()
+        self.n_events += 1
+
+    def events(self, evs: Iterable[Event]) -> None:
+        for ev in evs:
+            self.event(ev)
+
+    def tick(self, d: TickDiag, tick_us: float | None) -> None:
+        rp = d.ref_p_ned or (None, None, None)
+        rv = d.ref_v_ned or (None, None, None)
+        mp = d.meas_p_ned or (None, None, None)
+        q = d.cmd_q_ned_frd or (None, None, None, None)
+        row = [
+            f"{d.t_fc_s:.6f}", d.phase,
+            _f(rp[0]), _f(rp[1]), _f(rp[2]), _f(rv[0]), _f(rv[1]), _f(rv[2]), _f(d.ref_yaw_rad),
+            _f(mp[0]), _f(mp[1]), _f(mp[2]),
+            _f(q[0]), _f(q[1]), _f(q[2]), _f(q[3]), _f(d.thrust_norm),
+            "" if tick_us is None else f"{tick_us:.1f}",
+        ]
+        self._ticks.write(",".join(row) + "\n")
+        self.n_ticks += 1
+        if self._last_flush_fc is None:
+            self._last_flush_fc = d.t_fc_s
+        elif d.t_fc_s - self._last_flush_fc >= self._flush_every:
+            self._ticks.flush()
+            self._last_flush_fc = d.t_fc_s
+
+    def flush(self) -> None:
+        for f in (self._events, self._ticks):
+            if not f.closed:
+                f.flush()
+
+    def close(self) -> None:
+        for f in (self._events, self._ticks):
+            if not f.closed:
+                try:
+                    f.flush()
+                finally:
+                    f.close()

@@ -1,0 +1,175 @@
+"""The asyncio app against a tiny fake PX4 on loopback UDP (in-process, same event loop)."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import time
+from pathlib import Path
+
+import pytest
+
+from companion import codec as C
+from companion.app import RunResult, run_companion
+from companion.codec import Codec
+from companion.config import CompanionConfig, load_scenario
+from companion.vehicle import GRAVITY_M_S2
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+class FakeFC(asyncio.DatagramProtocol):
+    """Sends HEARTBEAT (PX4, component 1), ATTITUDE_QUATERNION, LOCAL_POSITION_NED and
+    HIGHRES_IMU (last) every 4 ms; acks every COMMAND_LONG; records what it receives."""
+
+    def __init__(self):
+        self.codec = Codec(system_id=1, component_id=1, target_system=1, target_component=191)
+        self.transport = None
+        self.companion = None
+        self.t_us = 1_000_000
+        self.imu_ms_sent: list[int] = []
+        self.rx: list[tuple[float, object]] = []  # (monotonic, pymavlink message)
+        self.telemetry_on = True
+        self.heartbeat_on = True
+
+    def connection_made(self, transport):
+        self.transport = transport
+
+    def datagram_received(self, data, addr):
+        now = time.monotonic()
+        for m in self.codec.parse_messages(data):
+            self.rx.append((now, m))
+            if m.get_type() == "COMMAND_LONG":
+                ack = self.codec.mav.command_ack_encode(m.command, C.MAV_RESULT_ACCEPTED).pack(self.codec.mav)
+                self.transport.sendto(ack, addr)
+
+    def send(self, msg):
+        self.transport.sendto(msg.pack(self.codec.mav), self.companion)
+
+    async def run(self):
+        mav = self.codec.mav
+        next_hb = 0
+        while True:
+            await asyncio.sleep(0.004)
+            self.t_us += 4000
+            ms = self.t_us // 1000
+            if self.heartbeat_on and self.t_us >= next_hb:
+                next_hb = self.t_us + 200_000
+                self.send(mav.heartbeat_encode(14, C.MAV_AUTOPILOT_PX4, C.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+                                               C.px4_custom_mode(C.PX4_MAIN_POSCTL), 3))
+            if not self.telemetry_on:
+                continue
+            self.send(mav.attitude_quaternion_encode(ms, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
+            self.send(mav.local_position_ned_encode(ms, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
+            self.send(mav.highres_imu_encode(self.t_us, 0, 0, -GRAVITY_M_S2, 0, 0, 0, 0, 0, 0, 0, 0, 0, 20, 63))
+            self.imu_ms_sent.append(ms)
+
+    def of_type(self, name):
+        return [(t, m) for t, m in self.rx if m.get_type() == name]
+
+
+def test_app_against_fake_fc(tmp_path):
+    scenario, vehicle = load_scenario(ROOT / "missions" / "demo.yaml")
+    cfg = CompanionConfig()
+    out_dir = tmp_path / "run"
+
+    async def main():
+        loop = asyncio.get_running_loop()
+        fc = FakeFC()
+        await loop.create_datagram_endpoint(lambda: fc, local_addr=("127.0.0.1", 0))
+        bound = asyncio.get_running_loop().create_future()
+        task = asyncio.create_task(run_companion(
+            vehicle, scenario.mission, cfg, bind=("127.0.0.1", 0), out_dir=out_dir, tlog=True,
+            on_bound=bound.set_result))
+        port = await asyncio.wait_for(bound, 5)
+        fc.companion = ("127.0.0.1", port)
+        fc_task = asyncio.create_task(fc.run())
+        try:
+            await asyncio.sleep(1.2)
+            fc.telemetry_on = False
+            fc.heartbeat_on = False
+            t_stop = time.monotonic()
+            await asyncio.sleep(0.6)
+        finally:
+            fc_task.cancel()
+            task.cancel()
+            with pytest.raises(asyncio.CancelledError):
+                await task
+            with pytest.raises(asyncio.CancelledError):
+                await fc_task
+        return fc, t_stop
+
+    fc, t_stop = asyncio.run(main())
+
+    # heartbeat from the onboard-computer component
+    hbs = fc.of_type("HEARTBEAT")
+    assert hbs
+    _, hb = hbs[0]
+    assert (hb.get_srcSystem(), hb.get_srcComponent(), hb.type, hb.autopilot) == (1, 191, 18, 8)
+
+    # stream requests
+    cmds = [m for _, m in fc.of_type("COMMAND_LONG")]
+    intervals = {int(m.param1): m.param2 for m in cmds if m.command == C.MAV_CMD_SET_MESSAGE_INTERVAL}
+    assert intervals == {105: 4000.0, 31: 4000.0, 32: 20000.0, 291: 10000.0, 245: 200000.0}
+    assert any(m.command == C.MAV_CMD_COMPONENT_ARM_DISARM and m.param1 == 1.0 for m in cmds)
+
+    # setpoints: stamped with IMU times, one per IMU sample once the link was up
+    sps = fc.of_type("SET_ATTITUDE_TARGET")
+    assert len(sps) > 100
+    sent = set(fc.imu_ms_sent)
+    stamps = [m.time_boot_ms for _, m in sps]
+    assert all(s in sent for s in stamps)
+    assert len(stamps) == len(set(stamps))
+    assert stamps == sorted(stamps)
+    first = fc.imu_ms_sent.index(stamps[0])
+    assert len(stamps) >= len(fc.imu_ms_sent[first:]) - 2  # every sample answered (allow in-flight at stop)
+    assert all(m.type_mask == 7 and 0.0 <= m.thrust <= 1.0 for _, m in sps)
+
+    # after telemetry stops: setpoints stop, LOITER requested, STATUSTEXT sent
+    assert max(t for t, _ in sps) - t_stop < 0.2
+    loiter = [(t, m) for t, m in fc.of_type("COMMAND_LONG")
+              if m.command == C.MAV_CMD_DO_SET_MODE and (m.param2, m.param3) == (4.0, 3.0)]
+    assert loiter and 0.08 < loiter[0][0] - t_stop < 0.4
+    texts = fc.of_type("STATUSTEXT")
+    assert texts and "failsafe" in (texts[0][1].text if isinstance(texts[0][1].text, str) else texts[0][1].text.decode())
+
+    # logs
+    events = [json.loads(line) for line in (out_dir / "events.jsonl").read_text().splitlines()]
+    kinds = [e["kind"] for e in events]
+    assert "failsafe" in kinds
+    fs = next(e for e in events if e["kind"] == "failsafe")
+    assert "IMU stale" in fs["text"]
+    assert any(e["kind"] == "phase" and e["phase"] == "FAILSAFE" for e in events)
+    assert events[-1]["kind"] == "run_end" and events[-1]["text"] == "cancelled"
+    ticks = (out_dir / "ticks.csv").read_text().splitlines()
+    assert ticks[0].startswith("t_fc_s,phase") and len(ticks) > 100
+    result = json.loads((out_dir / "result.json").read_text())
+    assert result["final_phase"] == "FAILSAFE" and result["tick_us"]["n"] > 100 and result["tick_us"]["median"] > 0
+    tlog = (out_dir / "mavlink.tlog").read_bytes()
+    assert len(tlog) > 1000 and tlog[8] == 0xFD  # timestamp then a MAVLink 2 frame
+
+
+def test_app_stops_at_time_limit(tmp_path):
+    scenario, vehicle = load_scenario(ROOT / "missions" / "demo.yaml")
+
+    async def main():
+        loop = asyncio.get_running_loop()
+        fc = FakeFC()
+        await loop.create_datagram_endpoint(lambda: fc, local_addr=("127.0.0.1", 0))
+        bound = loop.create_future()
+        task = asyncio.create_task(run_companion(
+            vehicle, scenario.mission, CompanionConfig(), bind=("127.0.0.1", 0), out_dir=tmp_path,
+            time_limit_s=1.3, on_bound=bound.set_result))
+        fc.companion = ("127.0.0.1", await asyncio.wait_for(bound, 5))
+        fc_task = asyncio.create_task(fc.run())
+        try:
+            return await asyncio.wait_for(task, 10)
+        finally:
+            fc_task.cancel()
+
+    res = asyncio.run(main())
+    assert isinstance(res, RunResult)
+    assert res.reason == "time_limit" and not res.mission_completed
+    assert res.fc_time_s == pytest.approx(1.3, abs=0.01)
+    assert res.tick_us["n"] > 10 and res.tick_us["median"] < 1000
+    assert (tmp_path / "events.jsonl").exists() and (tmp_path / "result.json").exists()
