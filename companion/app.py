@@ -24,6 +24,7 @@ after the logs and ``result.json`` are written).
 from __future__ import annotations
 
 import asyncio
+import gc
 import json
 import statistics
 import time
@@ -150,11 +151,11 @@ class _Runner:
                     self.encode_refusals += 1
                     out.events.append(Event(m.time_usec * 1e-6, "warning", f"setpoint refused by codec: {e}"))
             tick_us = (time.perf_counter_ns() - t0) / 1000.0
-            for p in packets:
-                self.link.send(p)
             if sp_bytes is not None:
-                self.link.send(sp_bytes)
+                packets.append(sp_bytes)  # last: the shim's lockstep waits for it
                 self.setpoints_sent += 1
+            if packets:
+                self.link.send(b"".join(packets))  # one datagram per tick, in order
             self.tick_us.append(tick_us)
             self._log(out, tick_us)
             reason = self._should_stop(out)
@@ -228,6 +229,8 @@ async def run_companion(
             on_bound(int(link.local_port or 0))
         runlog = RunLog(out_path) if out_path is not None else None
         runner = _Runner(vehicle, mission, cfg, link, runlog, stop_when, time_limit_s)
+        gc.collect()
+        gc.freeze()  # start-up objects leave the collector's working set: shorter pauses in the tick
         try:
             async with asyncio.TaskGroup() as tg:
                 tg.create_task(runner.receive(), name="receive")

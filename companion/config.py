@@ -284,6 +284,7 @@ class StreamRates(_Model):
     local_position_ned_hz: Positive = 50.0
     esc_status_hz: Positive = 100.0
     extended_sys_state_hz: Positive = 5.0
+    attitude_hz: NonNeg = 0.0  # Euler ATTITUDE is not used; 0 turns PX4's default 100 Hz stream off on this link
 
 
 class TrackingGains(_Model):

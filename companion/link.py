@@ -15,6 +15,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+from .codec import split_packets
+
 
 class TlogWriter:
     def __init__(self, path: str | Path, flush_every_s: float = 1.0):
@@ -24,9 +26,12 @@ class TlogWriter:
         self._last_flush = time.monotonic()
 
     def write(self, data: bytes) -> None:
+        """Record a datagram: one tlog record per MAVLink packet in it."""
         if self._f.closed:
             return
-        self._f.write(struct.pack(">Q", int(time.time() * 1e6)) + data)
+        stamp = struct.pack(">Q", int(time.time() * 1e6))
+        for packet in split_packets(data):
+            self._f.write(stamp + packet)
         now = time.monotonic()
         if now - self._last_flush >= self._flush_every:
             self._f.flush()

@@ -6,6 +6,7 @@ streams:
   local_position_ned_hz: 50
   esc_status_hz: 100
   extended_sys_state_hz: 5
+  attitude_hz: 0            # Euler ATTITUDE unused: turned off on this link
 tracking:
   kp: [4.0, 4.0, 6.0]
   kv: [3.5, 3.5, 4.5]

@@ -27,6 +27,8 @@ from companion.codec import (
     PX4_AUTO_TAKEOFF,
     PX4_MAIN_AUTO,
     PX4_MAIN_OFFBOARD,
+    fast_pack,
+    pack,
     px4_custom_mode,
     px4_mode_name,
 )
@@ -152,7 +154,7 @@ class Px4Endpoint:
 
     def statustext(self, t_s: float, severity: int, text: str) -> None:
         self.statustext_log.append((t_s, severity, text))
-        self._out.append(self.mav.statustext_encode(severity, text[:50].encode()).pack(self.mav))
+        self._out.append(pack(self.mav, self.mav.statustext_encode(severity, text[:50].encode())))
 
     # ------------------------------------------------------------------ input
     def handle(self, msg, t_s: float, p_ned, yaw: float) -> None:
@@ -169,7 +171,7 @@ class Px4Endpoint:
                 self._on_command(msg, t_s, p_ned, yaw)
         elif mtype == "TIMESYNC":
             if msg.tc1 == 0:
-                self._out.append(self.mav.timesync_encode(int(t_s * 1e9), msg.ts1).pack(self.mav))
+                self._out.append(pack(self.mav, self.mav.timesync_encode(int(t_s * 1e9), msg.ts1)))
         elif mtype == "STATUSTEXT":
             self.statustext_log.append((t_s, msg.severity, f"[{msg.get_srcComponent()}] {msg.text}"))
 
@@ -199,7 +201,7 @@ class Px4Endpoint:
         self.last_tag_ms = msg.time_boot_ms
 
     def _ack(self, cmd: int, result: int) -> None:
-        self._out.append(self.mav.command_ack_encode(cmd, result, 0, 0, 0, 0).pack(self.mav))
+        self._out.append(pack(self.mav, self.mav.command_ack_encode(cmd, result, 0, 0, 0, 0)))
 
     def _stream_ok(self, t_s: float) -> bool:
         sp = self.setpoint
@@ -328,8 +330,8 @@ class Px4Endpoint:
         if self.main_mode in (PX4_MAIN_AUTO, PX4_MAIN_OFFBOARD):
             base |= MAV_MODE_FLAG_GUIDED | (MAV_MODE_FLAG_AUTO if self.main_mode == PX4_MAIN_AUTO else 0)
         status = MAV_STATE_ACTIVE if self.armed else MAV_STATE_STANDBY
-        return self.mav.heartbeat_encode(self.vehicle.mav_type, MAV_AUTOPILOT_PX4, base, self.custom_mode,
-                                         status, 3).pack(self.mav)
+        return pack(self.mav, self.mav.heartbeat_encode(self.vehicle.mav_type, MAV_AUTOPILOT_PX4, base,
+                                                        self.custom_mode, status, 3))
 
     def outgoing(self, t_s: float, imu, att, pos, esc_rpm, battery_v: float) -> list[bytes]:
         """Packed messages due at sim time ``t_s``: queued replies first, HIGHRES_IMU last.
@@ -348,18 +350,18 @@ class Px4Endpoint:
         if self._due(self._hb, t_s) or MSG_HEARTBEAT in once:
             out.append(self.heartbeat_bytes())
         if MSG_AUTOPILOT_VERSION in once:
-            out.append(mav.autopilot_version_encode(
+            out.append(pack(mav, mav.autopilot_version_encode(
                 0b1110_1100_1111, 0x010F0000, 0x010F0000, 0, 0, b"\0" * 8, b"\0" * 8, b"\0" * 8,
-                0x26AC, 0x0011, 0x5348494D, list(b"bumpfly-sitl-shim\0\0")[:18]).pack(mav))
+                0x26AC, 0x0011, 0x5348494D, list(b"bumpfly-sitl-shim\0\0")[:18])))
         if MSG_HOME_POSITION in once:
             h = self._home or (p_ned_now[0], p_ned_now[1], p_ned_now[2])
             # no global position source: lat/lon/alt zero, local home position in NED
-            out.append(mav.home_position_encode(0, 0, 0, h[0], h[1], h[2], [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0,
-                                                t_us).pack(mav))
+            out.append(pack(mav, mav.home_position_encode(0, 0, 0, h[0], h[1], h[2], [1.0, 0.0, 0.0, 0.0],
+                                                          0.0, 0.0, 0.0, t_us)))
         if self._due(st[MSG_SYS_STATUS], t_s) or MSG_SYS_STATUS in once:
             sensors = SYS_STATUS_SENSORS
-            out.append(mav.sys_status_encode(sensors, sensors, sensors, 200, int(battery_v * 1000), -1, -1,
-                                             0, 0, 0, 0, 0, 0).pack(mav))
+            out.append(pack(mav, mav.sys_status_encode(sensors, sensors, sensors, 200, int(battery_v * 1000), -1,
+                                                       -1, 0, 0, 0, 0, 0, 0)))
         if self._due(st[MSG_EXTENDED_SYS_STATE], t_s) or MSG_EXTENDED_SYS_STATE in once:
             if self.landed:
                 ls = MAV_LANDED_STATE_ON_GROUND
@@ -369,15 +371,17 @@ class Px4Endpoint:
                 ls = MAV_LANDED_STATE_LANDING
             else:
                 ls = MAV_LANDED_STATE_IN_AIR
-            out.append(mav.extended_sys_state_encode(MAV_VTOL_STATE_MC, ls).pack(mav))
+            out.append(pack(mav, mav.extended_sys_state_encode(MAV_VTOL_STATE_MC, ls)))
         if self._due(st[MSG_ATTITUDE], t_s) or MSG_ATTITUDE in once:
             r, p, y = q_to_euler(q)
-            out.append(mav.attitude_encode(t_ms, r, p, y, w[0], w[1], w[2]).pack(mav))
+            out.append(fast_pack(mav, mavlink.MAVLink_attitude_message, t_ms, r, p, y, w[0], w[1], w[2]))
         if self._due(st[MSG_ATTITUDE_QUATERNION], t_s) or MSG_ATTITUDE_QUATERNION in once:
-            out.append(mav.attitude_quaternion_encode(t_ms, q[0], q[1], q[2], q[3], w[0], w[1], w[2]).pack(mav))
+            out.append(fast_pack(mav, mavlink.MAVLink_attitude_quaternion_message, t_ms, q[0], q[1], q[2], q[3],
+                                  w[0], w[1], w[2], 0.0, 0.0, 0.0, 0.0))
         if self._due(st[MSG_LOCAL_POSITION_NED], t_s) or MSG_LOCAL_POSITION_NED in once:
             p, v = pos
-            out.append(mav.local_position_ned_encode(t_ms, p[0], p[1], p[2], v[0], v[1], v[2]).pack(mav))
+            out.append(fast_pack(mav, mavlink.MAVLink_local_position_ned_message, t_ms, p[0], p[1], p[2],
+                                  v[0], v[1], v[2]))
         n = len(esc_rpm)
         if self._due(st[MSG_ESC_STATUS], t_s) or MSG_ESC_STATUS in once:
             self.esc_counter = (self.esc_counter + 1) & 0xFFFF
@@ -385,16 +389,16 @@ class Px4Endpoint:
                 rpm = list(esc_rpm[i0:i0 + 4]) + [0] * max(0, i0 + 4 - n)
                 volt = [battery_v if i0 + k < n else 0.0 for k in range(4)]
                 cur = [0.0] * 4
-                out.append(MAVLink_esc_status_message(i0, t_us, rpm, volt, cur).pack(mav))
+                out.append(fast_pack(mav, MAVLink_esc_status_message, t_us, *rpm, *volt, *cur, i0))
         if self._due(st[MSG_ESC_INFO], t_s) or MSG_ESC_INFO in once:
             for i0 in range(0, n, 4):
                 online = sum(1 << k for k in range(4) if i0 + k < n)
-                out.append(MAVLink_esc_info_message(i0, t_us, self.esc_counter, n, 1, online, [0] * 4, [0] * 4,
-                                                    [3500] * 4).pack(mav))
+                out.append(pack(mav, MAVLink_esc_info_message(i0, t_us, self.esc_counter, n, 1, online, [0] * 4,
+                                                              [0] * 4, [3500] * 4)))
         if self._due(st[MSG_HIGHRES_IMU], t_s) or MSG_HIGHRES_IMU in once:
             a, g = imu.acc_frd, imu.gyro_frd
-            out.append(mav.highres_imu_encode(t_us, a[0], a[1], a[2], g[0], g[1], g[2], 0.0, 0.0, 0.0,
-                                              1013.25, 0.0, 0.0, 25.0, 0b111111, 0).pack(mav))
+            out.append(fast_pack(mav, mavlink.MAVLink_highres_imu_message, t_us, a[0], a[1], a[2], g[0], g[1], g[2],
+                                 0.0, 0.0, 0.0, 1013.25, 0.0, 0.0, 25.0, 0b111111, 0))
         return out
 
     def highres_imu_due_next(self, t_s: float) -> bool:

@@ -171,6 +171,8 @@ class InnerLoop:
         self.reset()
 
     def reset(self) -> None:
+        self._sp_key: Quat | None = None
+        self._sp_cache: tuple[Quat, Vec3] | None = None
         self._integ = [0.0, 0.0, 0.0]
         self._prev_rate: Vec3 | None = None
         self._dacc = [0.0, 0.0, 0.0]
@@ -179,9 +181,14 @@ class InnerLoop:
 
     def attitude_rates_sp(self, q: Quat, q_sp: Quat, yaw_rate_ff: float = 0.0) -> Vec3:
         """PX4 AttitudeControl: rate setpoint (FRD) from the quaternion error, tilt prioritized."""
-        q_sp = _limit_tilt(q_normalize(q_sp), self._max_tilt)
+        if q_sp is self._sp_key:  # the same setpoint as last call (it changes at the IMU rate)
+            q_sp, e_z_d = self._sp_cache
+        else:
+            self._sp_key = q_sp
+            q_sp = _limit_tilt(q_normalize(q_sp), self._max_tilt)
+            e_z_d = q_rotate(q_sp, (0.0, 0.0, 1.0))
+            self._sp_cache = (q_sp, e_z_d)
         e_z = q_rotate(q, (0.0, 0.0, 1.0))
-        e_z_d = q_rotate(q_sp, (0.0, 0.0, 1.0))
         d = e_z[0] * e_z_d[0] + e_z[1] * e_z_d[1] + e_z[2] * e_z_d[2]
         if d > -0.9999:
             qd_red = q_mul(_q_from_two_vectors(e_z, e_z_d), q)
@@ -311,6 +318,8 @@ class PositionController:
         self.reset()
 
     def reset(self) -> None:
+        self._sp_key: Quat | None = None
+        self._sp_cache: tuple[Quat, Vec3] | None = None
         self._integ = [0.0, 0.0, 0.0]
 
     def update(

@@ -15,6 +15,7 @@ Two clocks:
 
 from __future__ import annotations
 
+import gc
 import json
 import math
 import select
@@ -35,6 +36,8 @@ from .sensors import Sensors
 from .world import SimWorld
 
 FREE_RUN_AFTER_TIMEOUTS = 5
+SPIN_WAIT_S = 0.001  # lockstep: poll this long before sleeping in select()
+DATAGRAM_MAX = 1200  # bytes of MAVLink per UDP datagram (below a 1500-byte MTU)
 BATTERY_V = 24.0  # 6S pack, constant (no battery model)
 
 
@@ -45,6 +48,7 @@ class ShimStats:
     physics_steps: int = 0
     lockstep_waits: int = 0
     lockstep_timeouts: int = 0
+    lockstep_wait_s: float = 0.0  # wall time spent waiting for the client's setpoints
     reason: str = ""
 
 
@@ -82,6 +86,7 @@ class ShimRunner:
         self.out_dir = out_dir
         self.gt = (GroundTruthLog(out_dir, scenario, vehicle, self.world.obstacle_names, sim.physics_hz)
                    if out_dir else None)
+        self._gt_pending: list[tuple] = []
         self._events = open(out_dir / "shim_events.jsonl", "w") if out_dir else None
         self._n_status = 0
         self._last_mode = None
@@ -105,11 +110,23 @@ class ShimRunner:
                 self.ep.handle(msg, t_s, p_ned, yaw)
 
     def _send(self, packets: list[bytes]) -> None:
+        """Send packets in order, several per datagram (as PX4 does), up to DATAGRAM_MAX bytes each."""
+        batch: list[bytes] = []
+        size = 0
         for b in packets:
-            try:
-                self.sock.sendto(b, self.peer)
-            except (BlockingIOError, ConnectionRefusedError):
-                pass
+            if batch and size + len(b) > DATAGRAM_MAX:
+                self._sendto(b"".join(batch))
+                batch, size = [], 0
+            batch.append(b)
+            size += len(b)
+        if batch:
+            self._sendto(b"".join(batch))
+
+    def _sendto(self, data: bytes) -> None:
+        try:
+            self.sock.sendto(data, self.peer)
+        except (BlockingIOError, ConnectionRefusedError):
+            pass
 
     def _event(self, t_s: float, kind: str, **kw) -> None:
         if self._events:
@@ -138,13 +155,23 @@ class ShimRunner:
         sp = target.setpoint
         return self.inner.update(self.dt_inner, q_est, w_est, sp.q_ned_frd, sp.rates_frd, sp.thrust_n, sp.yaw_rate_ff)
 
-    def _gt_row(self, st) -> list[float]:
-        f_c, m_c = self.world.contact_wrench_frd()
+    def _gt_capture(self, st) -> None:
+        """Take this step's ground truth cheaply; :meth:`_gt_flush` formats it off the critical path."""
+        ep = self.ep
+        self._gt_pending.append((st, self.world.contact_snapshot(), ep.main_mode, ep.sub_mode, ep.armed,
+                                 self.world.wind_ned()))
+
+    def _gt_flush(self) -> None:
+        for item in self._gt_pending:
+            self.gt.append(self._gt_row(*item))
+        self._gt_pending.clear()
+
+    def _gt_row(self, st, snapshot, main_mode, sub_mode, armed, wind) -> list[float]:
+        contacts, f_c, m_c = self.world.contacts_from(snapshot)
         row = [st.t_s, *st.p_ned, *st.v_ned, *st.q_ned_frd, *st.omega_frd, *st.acc_ned, *st.rotor_speed_rad_s,
-               float(self.ep.main_mode), float(self.ep.sub_mode), float(self.ep.armed), *self.world.wind_ned(),
-               *f_c, *m_c]
+               float(main_mode), float(sub_mode), float(armed), *wind, *f_c, *m_c]
         nan3 = (math.nan, math.nan, math.nan)
-        for c in self.world.contacts():
+        for c in contacts:
             row.append(1.0 if c.in_contact else 0.0)
             row.extend(c.force_ned)
             row.extend(c.point_ned if c.point_ned is not None else nan3)
@@ -170,6 +197,8 @@ class ShimRunner:
             r, _, _ = select.select([self.sock], [], [], 0.1)
             if r:
                 self._drain(st.t_s, st.p_ned, yaw_of(st.q_ned_frd))
+        gc.collect()
+        gc.freeze()  # start-up objects (pybullet, numpy, pymavlink) leave the collector's working set
         sim_wall0 = time.perf_counter()
         reason = "stopped"
         try:
@@ -181,7 +210,7 @@ class ShimRunner:
                     st = self.world.state()
                     self.sensors.accumulate(st)
                     if self.gt:
-                        self.gt.append(self._gt_row(st))
+                        self._gt_capture(st)
                     step += 1
                 t = st.t_s
                 yaw = yaw_of(st.q_ned_frd)
@@ -190,18 +219,25 @@ class ShimRunner:
                 pos = self.sensors.read_position(st)
                 esc = self.sensors.read_esc_rpm(st)
                 self._drain(t, st.p_ned, yaw)
+                imu_sent = self.ep.highres_imu_due_next(t)
+                self._send(self.ep.outgoing(t, imu, att, pos, esc, BATTERY_V))
+                # bookkeeping while the client computes its setpoint (mode changes made here
+                # show in the next period's messages, 1/imu_hz later)
+                if self.gt:
+                    self._gt_flush()
                 on_ground = -(st.p_ned[2] + self._cage_bottom_d) < 0.08 and abs(st.v_ned[2]) < 0.5
                 self.ep.supervise(t, st.p_ned, st.v_ned, yaw, on_ground)
                 self._log_fc_changes(t)
-                imu_sent = self.ep.highres_imu_due_next(t)
-                self._send(self.ep.outgoing(t, imu, att, pos, esc, BATTERY_V))
                 if t >= self.time_limit_s:
                     reason = "time_limit"
                     break
                 tag = imu.time_usec // 1000
                 if self.lockstep and imu_sent and consecutive_timeouts < FREE_RUN_AFTER_TIMEOUTS:
                     self.stats.lockstep_waits += 1
-                    if self._wait_for_tag(tag, t, st.p_ned, yaw, sim.lockstep_timeout_s):
+                    w0 = time.perf_counter()
+                    ok = self._wait_for_tag(tag, t, st.p_ned, yaw, sim.lockstep_timeout_s)
+                    self.stats.lockstep_wait_s += time.perf_counter() - w0
+                    if ok:
                         consecutive_timeouts = 0
                     else:
                         consecutive_timeouts += 1
@@ -224,12 +260,19 @@ class ShimRunner:
             self.stats.physics_steps = step
             self.stats.reason = reason
             self._event(st.t_s, "shim_exit", reason=reason, wall_time_s=self.stats.wall_time_s,
-                        lockstep_waits=self.stats.lockstep_waits, lockstep_timeouts=self.stats.lockstep_timeouts)
+                        lockstep_waits=self.stats.lockstep_waits, lockstep_timeouts=self.stats.lockstep_timeouts,
+                        lockstep_wait_s=round(self.stats.lockstep_wait_s, 3))
             self.close()
         return self.stats
 
     def _wait_for_tag(self, tag: int, t_s: float, p_ned, yaw: float, timeout_s: float) -> bool:
-        deadline = time.perf_counter() + timeout_s
+        now = time.perf_counter()
+        deadline = now + timeout_s
+        # poll briefly first: the client usually answers within a few hundred microseconds and a
+        # sleeping select() adds a scheduler wake-up to every tick
+        spin_end = now + SPIN_WAIT_S
+        while self.ep.last_tag_ms != tag and time.perf_counter() < spin_end:
+            self._drain(t_s, p_ned, yaw)
         while self.ep.last_tag_ms != tag:
             remaining = deadline - time.perf_counter()
             if remaining <= 0.0 or self._stop:
@@ -252,6 +295,7 @@ class ShimRunner:
 
     def close(self) -> None:
         if self.gt:
+            self._gt_flush()
             self.gt.close()
         if self._events and not self._events.closed:
             self._events.close()

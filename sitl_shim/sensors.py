@@ -31,6 +31,7 @@ Vec3 = tuple[float, float, float]
 Quat = tuple[float, float, float, float]
 
 _RAD_S_TO_RPM = 60.0 / (2.0 * math.pi)
+_NOISE_BATCH = 4096
 
 
 @dataclass(frozen=True, slots=True)
@@ -65,6 +66,8 @@ class Sensors:
         else:
             self.acc_bias = (0.0, 0.0, 0.0)
             self.gyro_bias = (0.0, 0.0, 0.0)
+        self._buf: list[float] = []
+        self._buf_i = 0
         self._sa = [0.0, 0.0, 0.0]
         self._sg = [0.0, 0.0, 0.0]
         self._n = 0
@@ -75,9 +78,17 @@ class Sensors:
         self._last_gyro: Vec3 = (0.0, 0.0, 0.0)
 
     def _noise(self, sigma: float, n: int = 3) -> list[float]:
+        """``n`` normal draws times ``sigma``, from a buffered stream of the seeded generator
+        (one numpy call per 4096 draws instead of one per sample; same seed, same sequence)."""
         if sigma <= 0.0:
             return [0.0] * n
-        return (self._rng.standard_normal(n) * sigma).tolist()
+        i = self._buf_i
+        if i + n > len(self._buf):
+            self._buf = self._rng.standard_normal(_NOISE_BATCH).tolist()
+            i = 0
+        self._buf_i = i + n
+        b = self._buf
+        return [sigma * b[i + k] for k in range(n)]
 
     def accumulate(self, state: TrueState) -> None:
         a = state.acc_ned

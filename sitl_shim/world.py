@@ -67,6 +67,7 @@ class SimWorld:
     def __init__(self, scenario: Scenario, vehicle: Vehicle, *, gui: bool = False, seed: int | None = None):
         self.scenario = scenario
         self.vehicle = vehicle
+        self._no_contact: tuple | None = None
         sim = scenario.sim
         self.dt: float = 1.0 / sim.physics_hz
         self._cid = p.connect(p.GUI if gui else p.DIRECT)
@@ -274,7 +275,25 @@ class SimWorld:
             s = self._state = TrueState(self._t, self._p, self._v, self._q, self._omega, self._acc, tuple(self._w))
         return s
 
+    def contact_snapshot(self) -> tuple:
+        """Raw contact data of the last step (cheap); turn it into samples later with :meth:`contacts_from`.
+
+        Lets a caller take the data at physics rate and do the processing off its critical path.
+        """
+        pts = p.getContactPoints(bodyA=self._body, physicsClientId=self._cid) if self._contacts_valid else ()
+        return (pts, self._p, self._q)
+
     def _compute_contacts(self) -> tuple[list[ContactSample], Vec3, Vec3]:
+        return self.contacts_from(self.contact_snapshot())
+
+    def contacts_from(self, snapshot: tuple) -> tuple[list[ContactSample], Vec3, Vec3]:
+        """(per-obstacle samples, total contact force FRD, total contact moment about the CoM FRD)."""
+        pts, pc, q = snapshot
+        if not pts:  # free flight: nothing to add up
+            if self._no_contact is None:
+                self._no_contact = ([ContactSample(name, _ZERO3, None, False) for name in self.obstacle_names],
+                                    _ZERO3, _ZERO3)
+            return self._no_contact
         nobs = len(self._obstacle_ids)
         F = [[0.0, 0.0, 0.0] for _ in range(nobs)]
         P = [[0.0, 0.0, 0.0] for _ in range(nobs)]
@@ -282,8 +301,6 @@ class SimWorld:
         cnt = [0] * nobs
         touch = [False] * nobs
         mx = my = mz = 0.0
-        pc = self._p
-        pts = p.getContactPoints(bodyA=self._body, physicsClientId=self._cid) if self._contacts_valid else ()
         for cp in pts:
             j = self._obstacle_index.get(cp[2])
             if j is None:
@@ -337,7 +354,6 @@ class SimWorld:
             else:
                 point = None
             out.append(ContactSample(name, (Fj[0], Fj[1], Fj[2]), point, touch[j]))
-        q = self._q
         return out, q_rotate_inv(q, (Ft[0], Ft[1], Ft[2])), q_rotate_inv(q, (mx, my, mz))
 
     def _ensure_contacts(self):

@@ -15,7 +15,7 @@ from companion.core import CompanionCore
 from companion.reference import MissionReference, hold_sample
 from companion.rotations import q_from_euler, q_rotate, q_to_euler, tilt_rad, wrap_pi, yaw_of
 from companion.se3 import Se3Controller
-from companion.sequencer import Phase
+from companion.sequencer import Phase, stream_requests
 from companion.telemetry import TelemetryStore
 from companion.vehicle import GRAVITY_M_S2, thrust_curve
 from companion.watchdog import Watchdog
@@ -307,7 +307,7 @@ def test_sequencer_full_flight_closed_loop(demo):
     kinds = [e.kind for e in events]
     assert "mission_complete" in kinds and "mission_start" in kinds
     intervals = [c for _, c in fc.received if c.command == C.MAV_CMD_SET_MESSAGE_INTERVAL]
-    assert [int(c.params[0]) for c in intervals] == [105, 31, 32, 291, 245]
+    assert [int(c.params[0]) for c in intervals] == [105, 31, 32, 291, 245, 30]
     assert intervals[0].params[1] == 4000.0 and intervals[2].params[1] == 20000.0
     takeoff = [c for _, c in fc.received if c.command == C.MAV_CMD_NAV_TAKEOFF]
     assert takeoff and takeoff[0].params[6] == 1.5
@@ -335,8 +335,9 @@ def test_sequencer_retries_streams_and_arm(demo):
     _, phases, events, _ = _fly(vehicle, scenario.mission, cfg, fc, lambda c, o: o.phase is Phase.ARM, max_t=60)
     assert phases[-1] is Phase.ARM
     n = [c for _, c in fc.received if c.command == C.MAV_CMD_SET_MESSAGE_INTERVAL]
-    assert len(n) == 5 * 5  # MAX_TRIES each, then gives up with a warning
-    assert sum(1 for e in events if e.kind == "warning") == 5
+    n_streams = len(stream_requests(cfg))
+    assert len(n) == 5 * n_streams  # MAX_TRIES each, then gives up with a warning
+    assert sum(1 for e in events if e.kind == "warning") == n_streams
     gaps = [b[0] - a[0] for a, b in zip(fc.received, fc.received[1:]) if a[1] == b[1]]
     assert all(g >= 0.5 - 1e-9 for g in gaps)
 
