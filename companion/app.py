@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import asyncio
 import gc
+import socket
 import json
 import statistics
 import time
@@ -174,6 +175,13 @@ class _Runner:
                 self.link.tlog.flush()
             await asyncio.sleep(HEARTBEAT_PERIOD_S)
 
+    async def busy_poll(self) -> None:
+        """Keep the event loop spinning (poll the socket without sleeping). Lowest latency from a
+        datagram to the tick, at the cost of one CPU core; ``companion sim`` uses it in lockstep,
+        where the simulated FC waits for every setpoint."""
+        while True:
+            await asyncio.sleep(0)
+
     async def silence_watch(self) -> None:
         timeout = min(self.cfg.watchdog.imu_timeout_s, self.cfg.watchdog.position_timeout_s)
         while True:
@@ -201,19 +209,21 @@ async def run_companion(
     mission: Mission,
     cfg: CompanionConfig,
     *,
-    bind: tuple[str, int] = ("0.0.0.0", 14540),
+    bind: tuple[str, int] | socket.socket = ("0.0.0.0", 14540),
     out_dir: Path | None = None,
     tlog: bool = False,
     stop_when: StopWhen = None,
     time_limit_s: float | None = None,
     on_bound: Callable[[int], None] | None = None,
+    busy_poll: bool = False,
 ) -> RunResult:
     """Fly ``mission`` with the FC that talks to ``bind``; see the module docstring.
 
     ``stop_when``: None (run until time limit / cancellation), "mission_complete"
     (stop on the mission_complete event, i.e. after the settle time),
     "done_or_failsafe" (also stop on FAILSAFE or PILOT), or a callable receiving each
-    StepOutput and returning True to stop. ``out_dir`` receives events.jsonl,
+    StepOutput and returning True to stop. ``busy_poll`` spins the event loop instead of
+    sleeping between datagrams (see :meth:`_Runner.busy_poll`). ``out_dir`` receives events.jsonl,
     ticks.csv, result.json and, with ``tlog``, mavlink.tlog.
     """
     out_path = Path(out_dir) if out_dir is not None else None
@@ -237,6 +247,8 @@ async def run_companion(
                 tg.create_task(runner.tick(), name="tick")
                 tg.create_task(runner.heartbeat(), name="heartbeat")
                 tg.create_task(runner.silence_watch(), name="silence_watch")
+                if busy_poll:
+                    tg.create_task(runner.busy_poll(), name="busy_poll")
         except* _Stop as eg:
             reason = eg.exceptions[0].reason  # type: ignore[attr-defined]
         except* Exception as eg:

@@ -40,6 +40,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="local UDP address the autopilot sends to (default 0.0.0.0:14540)")
     r.add_argument("--config", type=Path, default=None)
     r.add_argument("--out", type=Path, default=Path("runs/flight"), help="log directory")
+    r.add_argument("--busy-poll", action="store_true",
+                   help="spin the event loop for the lowest telemetry-to-setpoint latency (costs a CPU core)")
 
     c = sub.add_parser("check", help="validate scenario, vehicle or companion files")
     c.add_argument("files", type=Path, nargs="+")
@@ -93,7 +95,8 @@ def main(argv: list[str] | None = None) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     try:
         result = asyncio.run(run_companion(vehicle, scenario.mission, cfg, bind=args.listen, out_dir=args.out,
-                                           tlog=True, stop_when=None, time_limit_s=None))
+                                           tlog=True, stop_when=None, time_limit_s=None,
+                                           busy_poll=args.busy_poll))
     except KeyboardInterrupt:
         print(f"companion: interrupted; logs kept in {args.out}", file=sys.stderr)
         return 130

@@ -10,6 +10,7 @@ least every second and on close.
 from __future__ import annotations
 
 import asyncio
+import socket
 import struct
 import time
 from pathlib import Path
@@ -73,9 +74,14 @@ class UdpLink:
         self.tx_packets = 0
         self.tx_dropped = 0  # sends before the FC's address is known
 
-    async def open(self, bind: tuple[str, int] = ("0.0.0.0", 14540)) -> "UdpLink":
+    async def open(self, bind: tuple[str, int] | socket.socket = ("0.0.0.0", 14540)) -> "UdpLink":
+        """Bind ``(host, port)``, or adopt an already bound UDP socket (datagrams that reached it
+        before are not lost)."""
         loop = asyncio.get_running_loop()
-        transport, _ = await loop.create_datagram_endpoint(lambda: _Protocol(self), local_addr=bind)
+        if isinstance(bind, socket.socket):
+            transport, _ = await loop.create_datagram_endpoint(lambda: _Protocol(self), sock=bind)
+        else:
+            transport, _ = await loop.create_datagram_endpoint(lambda: _Protocol(self), local_addr=bind)
         self.transport = transport  # type: ignore[assignment]
         self.local_port = transport.get_extra_info("sockname")[1]
         return self

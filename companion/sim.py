@@ -14,6 +14,7 @@ from __future__ import annotations
 import asyncio
 import json
 import shutil
+import socket
 import sys
 import time
 from dataclasses import dataclass
@@ -73,9 +74,6 @@ async def _stop_shim(proc: asyncio.subprocess.Process) -> int:
 
 
 async def run_sim(opts: SimOptions, scenario: Scenario, vehicle: Vehicle, cfg: CompanionConfig) -> dict[str, Any]:
-    from .app import run_companion
-    from .report import build_report
-
     out = opts.out_dir
     out.mkdir(parents=True, exist_ok=True)
     shutil.copyfile(opts.scenario_path, out / "scenario.yaml")
@@ -86,24 +84,23 @@ async def run_sim(opts: SimOptions, scenario: Scenario, vehicle: Vehicle, cfg: C
     _say(opts, f"[sim] {scenario.name}: seed {seed}, {'realtime' if opts.realtime else 'lockstep'}, "
                f"controller {opts.controller}, time limit {scenario.sim.time_limit_s:.0f} s -> {out}")
 
-    proc: asyncio.subprocess.Process | None = None
-    bound: asyncio.Future[int] = asyncio.get_running_loop().create_future()
-
-    def on_bound(port: int) -> None:
-        if not bound.done():
-            bound.set_result(port)
-
+    # Bind the companion's socket first so nothing the shim sends is lost, start the shim, and
+    # load the companion's own modules while the shim starts up.
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", 0))
     wall0 = time.perf_counter()
+    proc: asyncio.subprocess.Process | None = None
     result = None
     error: str | None = None
-    comp = asyncio.ensure_future(run_companion(
-        vehicle, scenario.mission, cfg, bind=("127.0.0.1", 0), out_dir=out, tlog=True,
-        stop_when="mission_complete", time_limit_s=scenario.sim.time_limit_s, on_bound=on_bound))
+    comp: asyncio.Future | None = None
     try:
-        done, _ = await asyncio.wait({comp, bound}, return_when=asyncio.FIRST_COMPLETED)
-        if comp in done:
-            comp.result()  # raises the companion's start-up error
-        proc = await _start_shim(opts, bound.result(), out / "shim.log")
+        proc = await _start_shim(opts, sock.getsockname()[1], out / "shim.log")
+        from .app import run_companion
+        from .report import build_report
+
+        comp = asyncio.ensure_future(run_companion(
+            vehicle, scenario.mission, cfg, bind=sock, out_dir=out, tlog=True,
+            stop_when="mission_complete", time_limit_s=scenario.sim.time_limit_s, busy_poll=not opts.realtime))
         shim_wait = asyncio.ensure_future(proc.wait())
         done, _ = await asyncio.wait({comp, shim_wait}, return_when=asyncio.FIRST_COMPLETED)
         if comp in done:
@@ -117,12 +114,14 @@ async def run_sim(opts: SimOptions, scenario: Scenario, vehicle: Vehicle, cfg: C
                 result = None
         shim_wait.cancel()
     finally:
-        if not comp.done():
+        if comp is not None and not comp.done():
             comp.cancel()
             try:
                 await comp
             except (asyncio.CancelledError, Exception):
                 pass
+        if comp is None:
+            sock.close()
         if proc is not None:
             await _stop_shim(proc)
     wall = time.perf_counter() - wall0

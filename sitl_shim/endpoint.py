@@ -28,6 +28,8 @@ from companion.codec import (
     PX4_MAIN_AUTO,
     PX4_MAIN_OFFBOARD,
     fast_pack,
+    fast_unpack,
+    frame_msg_id,
     pack,
     px4_custom_mode,
     px4_mode_name,
@@ -38,6 +40,7 @@ from companion.rotations import q_normalize, q_to_euler
 from companion.vehicle import thrust_curve
 from pymavlink.dialects.v20 import common as mavlink
 
+_SAT = mavlink.MAVLink_set_attitude_target_message
 OFFBOARD_MIN_STREAM_S = 0.5
 OFFBOARD_MAX_GAP_S = 0.5
 MIS_TAKEOFF_ALT_M = 2.5  # PX4 default MIS_TAKEOFF_ALT, used when NAV_TAKEOFF's altitude is NaN
@@ -57,6 +60,7 @@ ATT_IGNORE_ROLL_RATE, ATT_IGNORE_PITCH_RATE, ATT_IGNORE_YAW_RATE = 1, 2, 4
 ATT_IGNORE_THRUST, ATT_IGNORE_ATTITUDE = 64, 128
 
 MSG_HEARTBEAT = 0
+MSG_SET_ATTITUDE_TARGET = 82
 MSG_SYS_STATUS = 1
 MSG_ATTITUDE = 30
 MSG_ATTITUDE_QUATERNION = 31
@@ -176,29 +180,47 @@ class Px4Endpoint:
             self.statustext_log.append((t_s, msg.severity, f"[{msg.get_srcComponent()}] {msg.text}"))
 
     def _on_setpoint(self, msg, t_s: float) -> None:
-        tm = msg.type_mask
-        vals = list(msg.q) + [msg.body_roll_rate, msg.body_pitch_rate, msg.body_yaw_rate, msg.thrust]
-        if not all(math.isfinite(v) for v in vals):
+        self.attitude_target(t_s, msg.time_boot_ms, msg.type_mask, tuple(msg.q),
+                             (msg.body_roll_rate, msg.body_pitch_rate, msg.body_yaw_rate), msg.thrust)
+
+    def handle_frame(self, frame: bytes, t_s: float) -> bool:
+        """Fast path for SET_ATTITUDE_TARGET (once per IMU sample in lockstep): True if ``frame``
+        was one (for us) and has been handled; False to hand it to pymavlink."""
+        if frame_msg_id(frame) != MSG_SET_ATTITUDE_TARGET:
+            return False
+        v = fast_unpack(frame, _SAT.unpacker, _SAT.crc_extra)
+        if v is None:
+            return False
+        # wire order: time_boot_ms, q[4], roll, pitch, yaw rate, thrust, target_system, target_component, type_mask
+        self.client_seen = True
+        if v[9] in (0, self.system_id):
+            self.attitude_target(t_s, v[0], v[11], (v[1], v[2], v[3], v[4]), (v[5], v[6], v[7]), v[8])
+        return True
+
+    def attitude_target(self, t_s: float, time_boot_ms: int, type_mask: int, q_wxyz, rates_frd, thrust: float) -> None:
+        """A SET_ATTITUDE_TARGET addressed to us, as PX4 interprets it."""
+        tm = type_mask
+        if not all(math.isfinite(v) for v in (*q_wxyz, *rates_frd, thrust)):
             self.statustext(t_s, 4, "SET_ATTITUDE_TARGET with NaN ignored")
             return
         q = None
         if not tm & ATT_IGNORE_ATTITUDE:
             try:
-                q = q_normalize(tuple(msg.q))
+                q = q_normalize(q_wxyz)
             except ValueError:
                 return
         rates = None
         if q is None:
-            rates = (0.0 if tm & ATT_IGNORE_ROLL_RATE else msg.body_roll_rate,
-                     0.0 if tm & ATT_IGNORE_PITCH_RATE else msg.body_pitch_rate,
-                     0.0 if tm & ATT_IGNORE_YAW_RATE else msg.body_yaw_rate)
-        yaw_ff = 0.0 if (tm & ATT_IGNORE_YAW_RATE or q is None) else msg.body_yaw_rate
+            rates = (0.0 if tm & ATT_IGNORE_ROLL_RATE else rates_frd[0],
+                     0.0 if tm & ATT_IGNORE_PITCH_RATE else rates_frd[1],
+                     0.0 if tm & ATT_IGNORE_YAW_RATE else rates_frd[2])
+        yaw_ff = 0.0 if (tm & ATT_IGNORE_YAW_RATE or q is None) else rates_frd[2]
         prev = self.setpoint
-        thrust_n = prev.thrust_n if (tm & ATT_IGNORE_THRUST and prev) else self._curve.thrust_n(msg.thrust)
+        thrust_n = prev.thrust_n if (tm & ATT_IGNORE_THRUST and prev) else self._curve.thrust_n(thrust)
         if prev is None or t_s - prev.t_s > OFFBOARD_MAX_GAP_S:
             self._stream_start_t = t_s
-        self.setpoint = Setpoint(q, rates, yaw_ff, thrust_n, t_s, msg.time_boot_ms)
-        self.last_tag_ms = msg.time_boot_ms
+        self.setpoint = Setpoint(q, rates, yaw_ff, thrust_n, t_s, time_boot_ms)
+        self.last_tag_ms = time_boot_ms
 
     def _ack(self, cmd: int, result: int) -> None:
         self._out.append(pack(self.mav, self.mav.command_ack_encode(cmd, result, 0, 0, 0, 0)))

@@ -52,6 +52,7 @@ class Mixer:
             raise ValueError(f"vehicle {vehicle.name!r}: every rotor must contribute positive collective thrust")
         self.lo = float(vehicle.motor.min_speed_rad_s) ** 2
         self.hi = float(vehicle.motor.max_speed_rad_s) ** 2
+        self._room = min(self.hi / x for x in self._p_t) - max(self.lo / x for x in self._p_t)
         # saturation flags of the last mix(), per torque axis: +1 / -1 demand not met in that direction
         self.saturation: list[int] = [0, 0, 0]
         self.thrust_saturated = False
@@ -74,7 +75,7 @@ class Mixer:
         if spread > 0.0:
             # worst pair: i with the largest a (lower bound), j with the smallest a (upper bound);
             # exact for identical pt (the final clip covers the rest).
-            room = min(hi / pt[j] for j in range(n)) - max(lo / pt[i] for i in range(n))
+            room = self._room
             if spread > room:
                 s = max(0.0, room / spread)
                 sat[0] = 1 if tx > 0.0 else -1 if tx < 0.0 else 0

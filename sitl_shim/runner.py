@@ -25,6 +25,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from companion.codec import split_packets
 from companion.config import Scenario, Vehicle
 from companion.rotations import yaw_of
 from pymavlink.dialects.v20 import common as mavlink
@@ -106,8 +107,10 @@ class ShimRunner:
             except ConnectionRefusedError:  # ICMP from a closed peer port
                 continue
             self.peer = addr
-            for msg in self.parser.parse_buffer(data) or ():
-                self.ep.handle(msg, t_s, p_ned, yaw)
+            for frame in split_packets(data):
+                if not self.ep.handle_frame(frame, t_s):
+                    for msg in self.parser.parse_buffer(frame) or ():
+                        self.ep.handle(msg, t_s, p_ned, yaw)
 
     def _send(self, packets: list[bytes]) -> None:
         """Send packets in order, several per datagram (as PX4 does), up to DATAGRAM_MAX bytes each."""
