@@ -22,7 +22,7 @@ test: $(BIN)/.installed
 	$(BIN)/python -m pytest -q
 
 bench: $(BIN)/.installed
-	$(BIN)/python -m tests.bench --out runs/bench
+	$(BIN)/python tests/bench.py --out runs/bench
 
 clean:
 	rm -rf runs .pytest_cache

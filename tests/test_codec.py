@@ -197,3 +197,52 @@ def test_esc_messages_match_upstream_layout():
     assert X.MAVLink_esc_status_message.unpacker.size == 57
     assert X.MAVLink_esc_info_message.unpacker.size == 46
     assert C.mavlink.mavlink_map[291] is X.MAVLink_esc_status_message
+
+
+# --------------------------------------------------------------------------- fast paths
+
+
+def _pymavlink_bytes(mav_seq: int, msg) -> bytes:
+    ref = C.mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    ref.seq = mav_seq
+    return msg.pack(ref)
+
+
+@pytest.mark.parametrize("cls, wire", [
+    (C.mavlink.MAVLink_highres_imu_message,
+     (123456789, 0.1, -0.2, -9.81, 0.01, -0.02, 0.03, 0.0, 0.0, 0.0, 1013.25, 0.0, 0.0, 25.0, 63, 0)),
+    (C.mavlink.MAVLink_attitude_quaternion_message,
+     (4000, 0.9, 0.1, -0.2, 0.3, 0.5, -0.5, 0.25, 0.0, 0.0, 0.0, 0.0)),
+    (C.mavlink.MAVLink_local_position_ned_message, (4000, 1.0, -2.0, -1.5, 0.1, 0.2, -0.3)),
+    (C.mavlink.MAVLink_set_attitude_target_message, (4000, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.5, 1, 1, 7)),
+    (C.MAVLink_esc_status_message, (99, 38000, 38001, -5, 0, 24.0, 24.0, 24.0, 0.0, 0.0, 0.0, 0.0, 0.0, 4)),
+])
+def test_fast_pack_is_byte_identical_to_pymavlink_and_advances_seq(cls, wire) -> None:
+    mav = C.mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    mav.seq = 254
+    fast = C.fast_pack(mav, cls, *wire)
+    assert mav.seq == 255
+    ref = _pymavlink_bytes(254, cls(*C._wire_to_fields(cls, wire)))
+    assert fast == ref
+    again = C.fast_pack(mav, cls, *wire)
+    assert mav.seq == 0 and again[4] == 255  # wraps
+
+
+def test_fast_decode_matches_pymavlink_and_rejects_bad_crc() -> None:
+    mav = C.mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    imu = C.fast_pack(mav, C.mavlink.MAVLink_highres_imu_message,
+                      5_000_000, 0.5, -0.25, -9.5, 0.125, -0.0625, 0.03125, 0, 0, 0, 0, 0, 0, 0, 63, 0)
+    att = C.fast_pack(mav, C.mavlink.MAVLink_attitude_quaternion_message,
+                      5000, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)  # truncated trailing zeros
+    hb = C.pack(mav, mav.heartbeat_encode(14, 12, 157, C.px4_custom_mode(C.PX4_MAIN_OFFBOARD), 4, 3))
+    codec = C.Codec()
+    msgs = codec.parse(hb + att + imu)
+    assert [type(m).__name__ for m in msgs] == ["HeartbeatMsg", "AttitudeMsg", "ImuMsg"]
+    assert msgs[2].acc_frd == (0.5, -0.25, -9.5) and msgs[2].time_usec == 5_000_000
+    assert msgs[1].q_ned_frd == (1.0, 0.0, 0.0, 0.0)
+    # the same bytes through pymavlink give the same typed values
+    slow = [C.decode(m) for m in C.mavlink.MAVLink(None).parse_buffer(imu)]
+    assert slow[0] == msgs[2]
+    corrupt = bytearray(imu)
+    corrupt[20] ^= 0xFF
+    assert C.Codec().parse(bytes(corrupt)) == []

@@ -1,0 +1,136 @@
+"""Benchmarks (not tests): full-loop speed, companion tick cost, hover and tracking error.
+
+    python tests/bench.py [--out runs/bench] [--repeats 3]     (or: make bench)
+
+Writes OUT/bench.json and prints a summary. Every accuracy figure comes from the shim's
+ground truth (report.json); the tick cost is measured twice: inside the running app
+(report.json, core.step + encoding) and by replaying the demo run's recorded telemetry
+(mavlink.tlog) through the pure core without sockets.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import os
+import platform
+import statistics
+import struct
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from companion import codec as C  # noqa: E402
+from companion.config import CompanionConfig, load_scenario  # noqa: E402
+from companion.core import CompanionCore  # noqa: E402
+from companion.sim import SimOptions, run_sim  # noqa: E402
+from companion.telemetry import TelemetryStore  # noqa: E402
+
+
+def machine() -> dict:
+    cpu = "unknown"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(),
+            "platform": platform.platform()}
+
+
+def fly(scenario: str, out: Path, seed: int | None = None) -> dict:
+    path = ROOT / "missions" / scenario
+    sc, veh = load_scenario(path)
+    return asyncio.run(run_sim(SimOptions(path, out, seed=seed, quiet=True), sc, veh, CompanionConfig()))
+
+
+def shim_exit(run_dir: Path) -> dict:
+    for line in (run_dir / "shim_events.jsonl").read_text().splitlines()[::-1]:
+        ev = json.loads(line)
+        if ev["event"] == "shim_exit":
+            return ev
+    return {}
+
+
+def read_tlog(path: Path) -> list[bytes]:
+    data = path.read_bytes()
+    out, i = [], 0
+    while i + 8 < len(data):
+        i += 8  # timestamp
+        frames = C.split_packets(data[i:i + 300])
+        if not frames:
+            break
+        out.append(frames[0])
+        i += len(frames[0])
+    return out
+
+
+def replay_core(run_dir: Path, scenario: str) -> dict:
+    """core.step per HIGHRES_IMU on the recorded FC telemetry, no sockets, no asyncio."""
+    sc, veh = load_scenario(ROOT / "missions" / scenario)
+    codec = C.Codec()
+    frames = [f for f in read_tlog(run_dir / "mavlink.tlog") if len(f) > 6 and f[6] == 1]  # from compid 1
+    core = CompanionCore(veh, sc.mission, CompanionConfig())
+    store = TelemetryStore()
+    times = []
+    for f in frames:
+        for m in codec.parse(f):
+            store.update(m)
+            if isinstance(m, C.ImuMsg):
+                t0 = time.perf_counter_ns()
+                out = core.step(m.time_usec * 1e-6, store)
+                sp = out.setpoint
+                if sp is not None:
+                    codec.encode_attitude_target(m.time_usec // 1000, sp.q_ned_frd, sp.thrust_norm)
+                times.append((time.perf_counter_ns() - t0) / 1000.0)
+    times.sort()
+    return {"ticks": len(times), "median_us": round(statistics.median(times), 1),
+            "p99_us": round(times[int(0.99 * len(times))], 1), "max_us": round(times[-1], 1),
+            "final_phase": core.phase.value}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--out", type=Path, default=ROOT / "runs" / "bench")
+    ap.add_argument("--repeats", type=int, default=3)
+    args = ap.parse_args()
+    args.out.mkdir(parents=True, exist_ok=True)
+    result: dict = {"machine": machine(), "demo": [], "hover": None}
+    print(f"machine: {result['machine']}")
+    for k in range(args.repeats):
+        d = args.out / f"demo{k}"
+        r = fly("demo.yaml", d)
+        ex = shim_exit(d)
+        loop_rtf = r["sim_time_s"] / ex["wall_time_s"] if ex.get("wall_time_s") else None
+        row = {"sim_time_s": r["sim_time_s"], "wall_time_s": r["wall_time_s"], "realtime_factor": r["realtime_factor"],
+               "loop_realtime_factor": round(loop_rtf, 2) if loop_rtf else None,
+               "shim_wait_fraction": round(ex.get("lockstep_wait_s", 0) / ex["wall_time_s"], 3),
+               "tick_us": r["companion_tick_us"], "max_tracking_error_m": r["max_tracking_error_m"],
+               "rms_tracking_error_m": r["rms_tracking_error_m"], "final_position_error_m": r["final_position_error_m"],
+               "max_tilt_deg": r["max_tilt_deg"], "success": r["success"]}
+        result["demo"].append(row)
+        print(f"demo run {k}: {row}")
+    result["core_replay"] = replay_core(args.out / "demo0", "demo.yaml")
+    print(f"core.step on recorded telemetry: {result['core_replay']}")
+    h = fly("hover.yaml", args.out / "hover")
+    result["hover"] = {"hover_position_error_m": h["hover_position_error_m"], "max_tracking_error_m": h["max_tracking_error_m"],
+                       "final_position_error_m": h["final_position_error_m"], "realtime_factor": h["realtime_factor"]}
+    print(f"hover: {result['hover']}")
+    rtf = [r["realtime_factor"] for r in result["demo"]]
+    result["summary"] = {"demo_realtime_factor_median": statistics.median(rtf),
+                         "demo_loop_realtime_factor_median": statistics.median(r["loop_realtime_factor"] for r in result["demo"]),
+                         "tick_median_us_median": statistics.median(r["tick_us"]["median"] for r in result["demo"])}
+    (args.out / "bench.json").write_text(json.dumps(result, indent=2))
+    print(f"summary: {result['summary']}")
+    print(f"written: {args.out / 'bench.json'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
