@@ -13,7 +13,8 @@ from .config import ConfigError, load_companion_config, load_scenario, load_vehi
 EXIT_CONFIG = 2
 
 
-def _hostport(text: str) -> tuple[str, int]:
+def hostport(text: str) -> tuple[str, int]:
+    """argparse type for HOST:PORT (an empty host means all interfaces)."""
     host, sep, port = text.rpartition(":")
     if not sep or not port.isdigit() or not 0 <= int(port) <= 65535:
         raise argparse.ArgumentTypeError(f"expected HOST:PORT, got {text!r}")
@@ -36,7 +37,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     r = sub.add_parser("run", help="fly a scenario's mission on a real (or external) autopilot")
     r.add_argument("scenario", type=Path, help="scenario file: its vehicle and mission are used")
-    r.add_argument("--listen", type=_hostport, default=("0.0.0.0", 14540),
+    r.add_argument("--listen", type=hostport, default=("0.0.0.0", 14540),
                    help="local UDP address the autopilot sends to (default 0.0.0.0:14540)")
     r.add_argument("--config", type=Path, default=None)
     r.add_argument("--out", type=Path, default=Path("runs/flight"), help="log directory")

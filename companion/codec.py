@@ -144,15 +144,6 @@ def px4_mode_name(main: int, sub: int = 0) -> str:
 # --------------------------------------------------------------------------- ESC_STATUS (291)
 
 
-def register_esc_status(dialect_module: Any = mavlink) -> None:
-    """Make a pymavlink dialect module decode ESC_INFO / ESC_STATUS (idempotent)."""
-    dialect_module.mavlink_map.setdefault(MSG_ID_ESC_STATUS, MAVLink_esc_status_message)
-    dialect_module.mavlink_map.setdefault(mavlink_ext.MAVLINK_MSG_ID_ESC_INFO, mavlink_ext.MAVLink_esc_info_message)
-
-
-register_esc_status(mavlink)
-
-
 def esc_status_message(
     time_usec: int,
     index: int,

@@ -7,22 +7,16 @@ import json
 import sys
 from pathlib import Path
 
+from companion.cli import hostport
 from companion.config import ConfigError, load_scenario
-
-
-def _hostport(text: str) -> tuple[str, int]:
-    host, sep, port = text.rpartition(":")
-    if not sep or not port.isdigit() or not 0 <= int(port) <= 65535:
-        raise argparse.ArgumentTypeError(f"expected HOST:PORT, got {text!r}")
-    return (host or "127.0.0.1", int(port))
 
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="sitl-shim", description=__doc__)
     p.add_argument("scenario", type=Path, help="scenario file (missions/*.yaml)")
-    p.add_argument("--target", type=_hostport, default=("127.0.0.1", 14540),
+    p.add_argument("--target", type=hostport, default=("127.0.0.1", 14540),
                    help="where to send MAVLink until a client speaks (default 127.0.0.1:14540, PX4's offboard port)")
-    p.add_argument("--bind", type=_hostport, default=("127.0.0.1", 14580),
+    p.add_argument("--bind", type=hostport, default=("127.0.0.1", 14580),
                    help="local UDP address (default 127.0.0.1:14580; port 0 picks a free one)")
     p.add_argument("--out", type=Path, default=None, help="directory for the ground-truth log")
     p.add_argument("--realtime", action="store_true", help="pace physics by the wall clock instead of lockstep")
