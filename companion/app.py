@@ -192,6 +192,8 @@ class _Runner:
             now_mono = time.monotonic()
             if now_mono - self.last_imu_mono <= timeout:
                 continue
+            if not self.msgs.empty() or self.link.pending():
+                continue  # data arrived but is not processed yet (this process was busy): not silence
             est = st.fc_time_s + (now_mono - self.fc_mono)
             out = self.core.step(est, st, new_imu=False)
             for p in self._encode_commands(out):

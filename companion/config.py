@@ -305,6 +305,46 @@ class Watchdog(_Model):
     position_timeout_s: Positive = 0.3
 
 
+class EstimatorConfig(_Model):
+    """Hybrid external-wrench estimator (DESIGN.md 4): acceleration-based force, momentum-based moment."""
+
+    k_force_1_s: tuple[Positive, Positive, Positive] = (50.0, 50.0, 50.0)  # first-order force filter gains
+    k_moment_1_s: tuple[Positive, Positive, Positive] = (30.0, 30.0, 30.0)  # momentum-observer gains
+    esc_timeout_s: Positive = 0.05  # older ESC rpm: fall back to the command-implied thrust
+    max_gap_s: Positive = 0.05  # an IMU gap longer than this restarts the moment observer
+    drag_compensation: bool = True
+    calibration_s: Positive = 1.0  # hover calibration window before the mission (bias, noise, k_f check)
+    highpass_tau_s: Positive = 0.5  # high-pass copy used for the contact point (DESIGN.md 4, 6)
+
+
+class DetectorConfig(_Model):
+    """Contact detection on the estimated wrench (DESIGN.md 5)."""
+
+    method: Literal["chi2", "cusum", "threshold"] = "chi2"
+    false_alarms_per_hour: Positive = 0.01  # design rate for chi2/cusum thresholds (from hover noise)
+    force_threshold_n: Positive = 10.0  # thesis-style fixed thresholds ("threshold" method)
+    moment_threshold_nm: Positive = 1.5
+    n_consecutive: Annotated[int, Field(ge=1, le=50)] = 2
+    release_ratio: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.5  # hysteresis: leave below ratio * threshold
+    min_contact_s: NonNeg = 0.1  # dwell before a contact may end
+    min_free_s: NonNeg = 0.2  # dwell before a new contact may start
+    noise_floor_n: Positive = 0.3  # lower bound on per-axis force std used in the normalization
+    noise_floor_nm: Positive = 0.03
+
+
+class StabilizeConfig(_Model):
+    """Post-impact STABILIZE (thesis 2.2.2): level, hold altitude, damp rates, bound yaw."""
+
+    kp_z_1_s2: Positive = 6.0
+    kd_z_1_s: Positive = 4.5
+    kd_xy_1_s: NonNeg = 1.5  # horizontal velocity damping while levelling
+    max_tilt_rad: AngleRad = deg_field("max_tilt_deg", default=math.radians(15.0))
+    max_yaw_rate_rad_s: AngleRad = deg_field("max_yaw_rate_deg_s", default=math.radians(30.0))
+    eps_tilt_rad: AngleRad = deg_field("eps_tilt_deg", default=math.radians(5.0))
+    eps_rate_rad_s: AngleRad = deg_field("eps_rate_deg_s", default=math.radians(10.0))
+    t_min_s: NonNeg = 0.5
+
+
 class CompanionConfig(_Model):
     system_id: Annotated[int, Field(ge=1, le=255)] = 1
     component_id: Annotated[int, Field(ge=1, le=255)] = 191  # MAV_COMP_ID_ONBOARD_COMPUTER
@@ -313,6 +353,10 @@ class CompanionConfig(_Model):
     streams: StreamRates = StreamRates()
     tracking: TrackingGains = TrackingGains()
     watchdog: Watchdog = Watchdog()
+    estimator: EstimatorConfig = EstimatorConfig()
+    detector: DetectorConfig = DetectorConfig()
+    stabilize: StabilizeConfig = StabilizeConfig()
+    wrench_report_hz: NonNeg = 10.0  # NAMED_VALUE_FLOAT / DEBUG_VECT of the estimate to the GCS; 0 = off
     command_retry_s: Positive = 1.0
     offboard_prestream_s: Positive = 1.2
     mission_settle_s: NonNeg = 2.0

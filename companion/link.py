@@ -94,6 +94,10 @@ class UdpLink:
             self.tlog.write(data)
         self._queue.put_nowait(data)
 
+    def pending(self) -> bool:
+        """True when received datagrams are waiting to be read."""
+        return not self._queue.empty()
+
     async def recv(self) -> bytes:
         return await self._queue.get()
 

@@ -57,10 +57,11 @@ def read_ticks(path: Path) -> dict[str, np.ndarray]:
         return {}
     header, body = rows[0], rows[1:]
     cols: dict[str, np.ndarray] = {}
+    rows_ok = [r for r in body if len(r) == len(header)]
     for j, name in enumerate(header):
-        vals = [r[j] for r in body if len(r) == len(header)]
+        vals = [r[j] for r in rows_ok]
         try:
-            cols[name] = np.array(vals, dtype=float)
+            cols[name] = np.array([v if v != "" else "nan" for v in vals], dtype=float)  # empty: not computed
         except ValueError:
             cols[name] = np.array(vals, dtype=object)
     return cols
