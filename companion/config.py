@@ -314,6 +314,8 @@ class EstimatorConfig(_Model):
     max_gap_s: Positive = 0.05  # an IMU gap longer than this restarts the moment observer
     drag_compensation: bool = True
     calibration_s: Positive = 1.0  # hover calibration window before the mission (bias, noise, k_f check)
+    calibration_settle_s: NonNeg = 0.2  # first part of the window not used for the covariance (filter transient)
+    min_calibration_samples: Annotated[int, Field(ge=10)] = 100  # fewer valid ESC samples: calibration fails
     highpass_tau_s: Positive = 0.5  # high-pass copy used for the contact point (DESIGN.md 4, 6)
 
 
@@ -321,8 +323,8 @@ class DetectorConfig(_Model):
     """Contact detection on the estimated wrench (DESIGN.md 5)."""
 
     method: Literal["chi2", "cusum", "threshold"] = "chi2"
-    false_alarms_per_hour: Positive = 0.01  # design rate for chi2/cusum thresholds (from hover noise)
-    force_threshold_n: Positive = 10.0  # thesis-style fixed thresholds ("threshold" method)
+    false_alarms_per_hour: Positive = 0.01  # design rate for chi2/cusum thresholds (from hover noise), both channels together
+    force_threshold_n: Positive = 10.0  # thesis-style fixed thresholds ("threshold" method, and before calibration)
     moment_threshold_nm: Positive = 1.5
     n_consecutive: Annotated[int, Field(ge=1, le=50)] = 2
     release_ratio: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.5  # hysteresis: leave below ratio * threshold
@@ -330,6 +332,7 @@ class DetectorConfig(_Model):
     min_free_s: NonNeg = 0.2  # dwell before a new contact may start
     noise_floor_n: Positive = 0.3  # lower bound on per-axis force std used in the normalization
     noise_floor_nm: Positive = 0.03
+    cusum_shift_sigma: Positive = 3.0  # CUSUM designed for a shift of this many (Mahalanobis) sigmas: k = 3 + shift^2 / 2
 
 
 class StabilizeConfig(_Model):

@@ -1,0 +1,451 @@
+"""Hybrid external-wrench estimator (DESIGN.md 4, thesis 2.1): IMU + rotor speeds only.
+
+Model (world NED, body FRD, thrust along ``-z_b``)::
+
+    m dv/dt = m g e3 - T R e3 + R F_drag_b + F_ext_w        acc_b = R^T (dv/dt - g e3)
+    J dω/dt = -ω × Jω + τ + M_ext
+
+**Force block** (acceleration based). ``f_raw_b = m acc_b + T e3 - F_drag_b - f_offset`` and
+the first-order filter ``df̂/dt = K_f (f_raw - f̂)`` discretized exactly for a sample held over
+the actual Δt: ``f̂ += (1 - exp(-K_f Δt)) (f_raw - f̂)``. Drag (``vehicle.drag``, as in the
+simulator): rotor drag ``F_xy = -k_rd Σw_i v_xy_b`` and body drag ``-c_i |v_i| v_i`` per FRD axis
+with ``v_b = R^T v_ned`` (the companion does not know the wind: ``v_rel = v``).
+
+**Moment block** (momentum observer, thesis (2.31)). ``r_k = K_m [p_k - p_0 - Σ (τ - ω×Jω + r) Δt]``
+with ``p = Jω``. Subtracting consecutive steps gives the identical incremental form
+``r_k = r_{k-1} + K_m Δt (Δp/Δt - (τ - ω×Jω) - r_{k-1})``, which is what is implemented (no
+ever-growing ``p_0`` / sum), with ``K_m Δt`` replaced by the exact ``1 - exp(-K_m Δt)``. ``Δp``
+is a difference of momenta over one step, i.e. the integral of ``dp/dt``: the gyro is never
+differentiated and divided by a step of its own. ``τ`` and ``ω×Jω`` are averaged over the step
+(trapezoid). ``ṙ = K_m (M_ext - r)``, so ``m̂ = r``.
+
+**Timing.** The actual Δt between IMU samples is used. Δt <= 0 (repeated / reordered sample):
+ignored, the previous estimate is returned. Δt > ``max_gap_s``: the observer restarts its
+integration from the current momentum (``p_0 := p_k``; ``r`` is held), the force filter takes
+the long step (exact discretization is valid for any Δt). NaN / inf in acc or gyro: the sample
+is skipped, the last estimate is returned with ``valid=False``.
+
+**ESC fallback.** ``rotor_speed_rad_s=None`` (stale telemetry) switches to ``source="command"``:
+the collective thrust is the last command through a first-order motor model. The motor lag acts
+on rotor *speed* (time constant ``vehicle.motor.time_constant_s``), so the model filters the
+"equivalent speed" ``s = sqrt(T_cmd)`` with that time constant and uses ``T = s²``: exact for
+equal rotors, and its small-signal thrust time constant at hover equals the motor constant
+(large steps from low speed look ~1.5-2x slower in thrust, as the real motor does). The command
+model is scaled by ``CalibrationResult.thrust_cmd_ratio`` when a calibration saw both sources.
+Without torque information the moment observer is frozen: ``m̂`` is held and
+``moment_valid=False``; when ESC data return the observer restarts from the current momentum.
+``valid`` then refers to the force estimate. No thrust at all (no ESC, no command): ``valid=False``,
+``source="none"``.
+
+**Hover calibration.** ``calibration_start(t)``; every following ESC-sourced, valid ``update``
+accumulates statistics; ``calibration_finish(t)`` computes the mean force / moment offsets
+(accelerometer bias, thrust model and CoG errors), the hover covariance of f̂ and m̂ (after a
+settle time), the thrust ratio and the command-thrust ratio, applies the offsets from then on
+and shifts the filter states so there is no transient. Too few samples: ``ok=False`` and
+nothing is applied (no exception in the control loop).
+
+Hot path: plain floats only, allocation rows precomputed as tuples, exp() factors cached per Δt.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from .config import EstimatorConfig, Vehicle
+from .rotations import Quat, Vec3
+
+_ZERO3: Vec3 = (0.0, 0.0, 0.0)
+Mat3T = tuple[Vec3, Vec3, Vec3]
+
+
+@dataclass(slots=True)
+class WrenchEstimate:
+    t_s: float
+    f_ext_frd: Vec3  # N, external force on the vehicle, FRD
+    m_ext_frd: Vec3  # N m, external moment about the CoM, FRD
+    f_raw_frd: Vec3  # unfiltered force (offsets subtracted)
+    f_hp_frd: Vec3  # high-pass copy of f̂ (tau = cfg.highpass_tau_s), for the contact point
+    m_hp_frd: Vec3
+    thrust_n: float  # collective thrust used by the model
+    source: str  # "esc" | "command" | "none"
+    valid: bool  # the force estimate was updated from a valid sample
+    calibrated: bool  # hover offsets are applied
+    moment_valid: bool = True  # False while the moment observer has no torque information (held)
+
+
+@dataclass(frozen=True, slots=True)
+class CalibrationResult:
+    ok: bool
+    message: str
+    n_samples: int  # valid ESC-sourced samples used for the offsets
+    n_cov_samples: int  # samples used for the covariance (after the settle time)
+    t_start_s: float
+    t_end_s: float
+    sample_rate_hz: float  # measured mean IMU rate during the window
+    force_offset_frd: Vec3  # subtracted from f_raw from now on (total, not incremental)
+    moment_offset_frd: Vec3
+    force_mean_frd: Vec3  # expected mean of f̂ with the new offsets (~0)
+    moment_mean_frd: Vec3
+    force_cov: Mat3T  # hover covariance of f̂, N^2
+    moment_cov: Mat3T  # hover covariance of m̂, (N m)^2
+    thrust_ratio: float | None  # thrust needed to hover / modelled thrust (k_f check; includes acc z bias); None if failed
+    thrust_cmd_ratio: float | None  # modelled ESC thrust / lagged command thrust (None: no commands seen)
+    k_force_1_s: Vec3
+    k_moment_1_s: Vec3
+
+    @property
+    def samples(self) -> int:
+        """Alias of n_samples."""
+        return self.n_samples
+
+
+def _cov(n: int, s: list[float], ss: list[float]) -> Mat3T:
+    """Covariance from sums (s: 3 sums, ss: xx yy zz xy xz yz); shifted data, so no cancellation trouble."""
+    if n < 2:
+        return ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+    k = 1.0 / n
+    c = n / (n - 1.0)
+    mx, my, mz = s[0] * k, s[1] * k, s[2] * k
+    xx = (ss[0] * k - mx * mx) * c
+    yy = (ss[1] * k - my * my) * c
+    zz = (ss[2] * k - mz * mz) * c
+    xy = (ss[3] * k - mx * my) * c
+    xz = (ss[4] * k - mx * mz) * c
+    yz = (ss[5] * k - my * mz) * c
+    return ((xx, xy, xz), (xy, yy, yz), (xz, yz, zz))
+
+
+class WrenchEstimator:
+    def __init__(self, vehicle: Vehicle, cfg: EstimatorConfig):
+        self.vehicle = vehicle
+        self.cfg = cfg
+        self._m = float(vehicle.mass_kg)
+        self._J = tuple(float(j) for j in vehicle.inertia_kgm2)
+        # per rotor: (k_f, -y k_f, x k_f, s k_m k_f)  -> [T, tau_x, tau_y, tau_z] = Σ row * w^2
+        self._rows = tuple(
+            (float(r.k_f), -r.position_m[1] * r.k_f, r.position_m[0] * r.k_f, r.spin_sign * r.k_m * r.k_f)
+            for r in vehicle.rotors
+        )
+        self._n_rotors = len(self._rows)
+        self._kf_sum = sum(r[0] for r in self._rows)
+        self._c_body = tuple(float(c) for c in vehicle.drag.body_quadratic_n_per_m2s2)
+        self._k_rd = float(vehicle.drag.rotor_drag_n_per_m_s_per_rad_s)
+        self._drag = bool(cfg.drag_compensation) and (self._k_rd > 0.0 or any(c > 0.0 for c in self._c_body))
+        self._tau_motor = float(vehicle.motor.time_constant_s)
+        self._K_f = tuple(float(k) for k in cfg.k_force_1_s)
+        self._K_m = tuple(float(k) for k in cfg.k_moment_1_s)
+        self._max_gap = float(cfg.max_gap_s)
+        self._tau_hp = float(cfg.highpass_tau_s)
+        self.calibration: CalibrationResult | None = None
+        self._f_off: Vec3 = _ZERO3
+        self._m_off: Vec3 = _ZERO3
+        self._cmd_ratio = 1.0
+        self._cal_active = False
+        self.reset()
+
+    # ------------------------------------------------------------------ state
+
+    def reset(self) -> None:
+        """Forget the filter state (keeps the calibration offsets)."""
+        self._t_prev: float | None = None
+        self._f = [0.0, 0.0, 0.0]
+        self._r = [0.0, 0.0, 0.0]
+        self._f_lp = [0.0, 0.0, 0.0]
+        self._m_lp = [0.0, 0.0, 0.0]
+        self._p_prev: Vec3 | None = None  # None: the moment observer (re)starts at the next ESC sample
+        self._drive_prev: Vec3 = _ZERO3  # τ - ω×Jω of the previous sample
+        self._s_cmd: float | None = None  # lagged sqrt(commanded thrust)
+        self._dt_cache = -1.0
+        self._alpha: tuple[float, ...] = ()
+        self._last = WrenchEstimate(0.0, _ZERO3, _ZERO3, _ZERO3, _ZERO3, _ZERO3, 0.0, "none", False, self.calibration is not None and self.calibration.ok, False)
+
+    def _alphas(self, dt: float) -> tuple[float, ...]:
+        if dt != self._dt_cache:
+            e = math.exp
+            kf, km = self._K_f, self._K_m
+            self._alpha = (
+                1.0 - e(-kf[0] * dt), 1.0 - e(-kf[1] * dt), 1.0 - e(-kf[2] * dt),
+                1.0 - e(-km[0] * dt), 1.0 - e(-km[1] * dt), 1.0 - e(-km[2] * dt),
+                1.0 - e(-dt / self._tau_hp), 1.0 - e(-dt / self._tau_motor),
+            )
+            self._dt_cache = dt
+        return self._alpha
+
+    def _hold(self, t_s: float, valid: bool, source: str) -> WrenchEstimate:
+        last = self._last
+        est = WrenchEstimate(t_s, last.f_ext_frd, last.m_ext_frd, last.f_raw_frd, last.f_hp_frd, last.m_hp_frd,
+                             last.thrust_n, source, valid, last.calibrated, False if not valid else last.moment_valid)
+        return est
+
+    # ------------------------------------------------------------------ hot path
+
+    def update(
+        self,
+        t_s: float,
+        acc_frd: Vec3,
+        gyro_frd: Vec3,
+        q_ned_frd: Quat,
+        v_ned: Vec3 | None,
+        rotor_speed_rad_s: Sequence[float] | None,
+        thrust_cmd_n: float | None,
+    ) -> WrenchEstimate:
+        ax, ay, az = acc_frd
+        gx, gy, gz = gyro_frd
+        # x - x == 0 is False for NaN and inf
+        if not (ax - ax == 0.0 and ay - ay == 0.0 and az - az == 0.0 and gx - gx == 0.0 and gy - gy == 0.0
+                and gz - gz == 0.0 and t_s - t_s == 0.0):
+            return self._hold(t_s, False, self._last.source)
+        t_prev = self._t_prev
+        if t_prev is not None:
+            dt = t_s - t_prev
+            if not dt > 0.0:
+                return self._last  # repeated / out-of-order sample: ignored
+        else:
+            dt = 0.0
+        self._t_prev = t_s
+        a = self._alphas(dt) if dt > 0.0 else None
+
+        # ---- commanded thrust through the motor lag (always tracked, for fallback and calibration)
+        T_cmd = None
+        if thrust_cmd_n is not None and thrust_cmd_n - thrust_cmd_n == 0.0:
+            s_target = math.sqrt(thrust_cmd_n) if thrust_cmd_n > 0.0 else 0.0
+            s = self._s_cmd
+            if s is None or a is None:
+                s = s_target
+            else:
+                s += (s_target - s) * a[7]
+            self._s_cmd = s
+            T_cmd = s * s
+
+        # ---- thrust, torque from rotor speeds (allocation rows)
+        source = "none"
+        if rotor_speed_rad_s is not None and len(rotor_speed_rad_s) == self._n_rotors:
+            T = tx = ty = tz = wsum = 0.0
+            for w, row in zip(rotor_speed_rad_s, self._rows):
+                w2 = w * w
+                T += row[0] * w2
+                tx += row[1] * w2
+                ty += row[2] * w2
+                tz += row[3] * w2
+                wsum += w
+            if T - T == 0.0 and tx - tx == 0.0 and ty - ty == 0.0 and tz - tz == 0.0:
+                source = "esc"
+        if source != "esc":
+            if T_cmd is None:
+                return self._hold(t_s, False, "none")
+            source = "command"
+            T = T_cmd * self._cmd_ratio
+            wsum = self._n_rotors * math.sqrt(T / self._kf_sum) if T > 0.0 else 0.0
+
+        # ---- force block
+        m = self._m
+        fx = m * ax
+        fy = m * ay
+        fz = m * az + T
+        if self._drag and v_ned is not None:
+            qw, qx, qy, qz = q_ned_frd
+            vx, vy, vz = v_ned
+            if qw - qw == 0.0 and qx - qx == 0.0 and qy - qy == 0.0 and qz - qz == 0.0 and vx - vx == 0.0 and vy - vy == 0.0 and vz - vz == 0.0:
+                # v_b = R^T v  (rotate by the conjugate quaternion)
+                tx2 = 2.0 * (-qy * vz + qz * vy)
+                ty2 = 2.0 * (-qz * vx + qx * vz)
+                tz2 = 2.0 * (-qx * vy + qy * vx)
+                bx = vx + qw * tx2 + (-qy * tz2 + qz * ty2)
+                by = vy + qw * ty2 + (-qz * tx2 + qx * tz2)
+                bz = vz + qw * tz2 + (-qx * ty2 + qy * tx2)
+                krd = self._k_rd * wsum
+                cb = self._c_body
+                # f_raw -= F_drag, F_drag = (-krd bx - c|bx|bx, -krd by - c|by|by, -c|bz|bz)
+                fx += krd * bx + cb[0] * abs(bx) * bx
+                fy += krd * by + cb[1] * abs(by) * by
+                fz += cb[2] * abs(bz) * bz
+        fo = self._f_off
+        fx -= fo[0]
+        fy -= fo[1]
+        fz -= fo[2]
+        f = self._f
+        flp = self._f_lp
+        if a is None:  # first sample: start the filter at the raw value
+            f[0], f[1], f[2] = fx, fy, fz
+            flp[0], flp[1], flp[2] = fx, fy, fz
+        else:
+            f[0] += a[0] * (fx - f[0])
+            f[1] += a[1] * (fy - f[1])
+            f[2] += a[2] * (fz - f[2])
+            ah = a[6]
+            flp[0] += ah * (f[0] - flp[0])
+            flp[1] += ah * (f[1] - flp[1])
+            flp[2] += ah * (f[2] - flp[2])
+
+        # ---- moment block (momentum observer)
+        r = self._r
+        mlp = self._m_lp
+        moment_valid = source == "esc"
+        mraw = None
+        if moment_valid:
+            J = self._J
+            px, py, pz = J[0] * gx, J[1] * gy, J[2] * gz
+            # drive = τ - ω × Jω
+            dx = tx - (gy * pz - gz * py)
+            dy = ty - (gz * px - gx * pz)
+            dz = tz - (gx * py - gy * px)
+            pp = self._p_prev
+            if pp is not None and a is not None and dt <= self._max_gap:
+                dp = self._drive_prev
+                inv = 1.0 / dt
+                mo = self._m_off
+                # Δp/Δt - mean drive over the step - offset: the quantity r is filtered towards
+                ux = (px - pp[0]) * inv - 0.5 * (dx + dp[0])
+                uy = (py - pp[1]) * inv - 0.5 * (dy + dp[1])
+                uz = (pz - pp[2]) * inv - 0.5 * (dz + dp[2])
+                mraw = (ux, uy, uz)
+                r[0] += a[3] * (ux - mo[0] - r[0])
+                r[1] += a[4] * (uy - mo[1] - r[1])
+                r[2] += a[5] * (uz - mo[2] - r[2])
+                ah = a[6]
+                mlp[0] += ah * (r[0] - mlp[0])
+                mlp[1] += ah * (r[1] - mlp[1])
+                mlp[2] += ah * (r[2] - mlp[2])
+            # else: (re)start the integration from the current momentum, r held
+            self._p_prev = (px, py, pz)
+            self._drive_prev = (dx, dy, dz)
+        else:
+            self._p_prev = None  # restart when torque information returns
+
+        est = WrenchEstimate(
+            t_s,
+            (f[0], f[1], f[2]),
+            (r[0], r[1], r[2]),
+            (fx, fy, fz),
+            (f[0] - flp[0], f[1] - flp[1], f[2] - flp[2]),
+            (r[0] - mlp[0], r[1] - mlp[1], r[2] - mlp[2]),
+            T,
+            source,
+            a is not None,
+            self.calibration is not None and self.calibration.ok,
+            moment_valid and mraw is not None,
+        )
+        self._last = est
+        if self._cal_active:
+            self._cal_accumulate(t_s, dt, source, fx, fy, fz, T, T_cmd, mraw, f, r)
+        return est
+
+    # ------------------------------------------------------------------ calibration
+
+    def calibration_start(self, t_s: float) -> None:
+        """Start accumulating hover statistics; every following update() contributes."""
+        self._cal_active = True
+        self._cal_t0 = float(t_s)
+        self._cal_t_last = float(t_s)
+        self._cal_n = 0
+        self._cal_dt = 0.0
+        self._cal_f = [0.0, 0.0, 0.0]  # Σ f_raw (current offsets subtracted)
+        self._cal_T = 0.0
+        self._cal_m = [0.0, 0.0, 0.0]  # Σ raw moment (offset not subtracted) * dt
+        self._cal_mdt = 0.0
+        self._cal_cmd = [0.0, 0.0]  # Σ T_esc, Σ T_cmd (samples with both)
+        self._cal_nc = 0
+        self._cal_fref: Vec3 | None = None
+        self._cal_mref: Vec3 = _ZERO3
+        self._cal_fs = [0.0] * 3
+        self._cal_fss = [0.0] * 6
+        self._cal_ms = [0.0] * 3
+        self._cal_mss = [0.0] * 6
+
+    def _cal_accumulate(self, t_s, dt, source, fx, fy, fz, T, T_cmd, mraw, f, r) -> None:
+        if source != "esc" or dt <= 0.0:
+            return
+        self._cal_n += 1
+        self._cal_dt += dt
+        self._cal_t_last = t_s
+        cf = self._cal_f
+        cf[0] += fx
+        cf[1] += fy
+        cf[2] += fz
+        self._cal_T += T
+        if T_cmd is not None:
+            self._cal_cmd[0] += T
+            self._cal_cmd[1] += T_cmd
+            self._cal_nc += 1
+        if mraw is not None:
+            cm = self._cal_m
+            cm[0] += mraw[0] * dt
+            cm[1] += mraw[1] * dt
+            cm[2] += mraw[2] * dt
+            self._cal_mdt += dt
+        if t_s - self._cal_t0 < self.cfg.calibration_settle_s or mraw is None:
+            return
+        if self._cal_fref is None:  # shift for numerically safe sums
+            self._cal_fref = (f[0], f[1], f[2])
+            self._cal_mref = (r[0], r[1], r[2])
+            self._cal_ncov = 0
+        self._cal_ncov += 1
+        for x, ref, s, ss in ((f, self._cal_fref, self._cal_fs, self._cal_fss), (r, self._cal_mref, self._cal_ms, self._cal_mss)):
+            a0, a1, a2 = x[0] - ref[0], x[1] - ref[1], x[2] - ref[2]
+            s[0] += a0
+            s[1] += a1
+            s[2] += a2
+            ss[0] += a0 * a0
+            ss[1] += a1 * a1
+            ss[2] += a2 * a2
+            ss[3] += a0 * a1
+            ss[4] += a0 * a2
+            ss[5] += a1 * a2
+
+    def calibration_finish(self, t_s: float) -> CalibrationResult:
+        """Compute and (if ok) apply the hover offsets. Needs a previous calibration_start()."""
+        if not self._cal_active:
+            raise RuntimeError("calibration_finish() without calibration_start()")
+        self._cal_active = False
+        n = self._cal_n
+        ncov = self._cal_ncov if self._cal_fref is not None else 0
+        rate = n / self._cal_dt if self._cal_dt > 0.0 else 0.0
+        need = self.cfg.min_calibration_samples
+        zero33 = ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+        if n < need or ncov < max(10, need // 4) or self._cal_mdt <= 0.0:
+            res = CalibrationResult(
+                False, f"too few samples: {n} valid ESC samples ({ncov} after settling), need {need}",
+                n, ncov, self._cal_t0, float(t_s), rate, self._f_off, self._m_off, _ZERO3, _ZERO3, zero33, zero33,
+                None, None, self._K_f, self._K_m,
+            )
+            return res  # nothing applied; self.calibration unchanged
+        k = 1.0 / n
+        old_f, old_m = self._f_off, self._m_off
+        f_mean_raw = (self._cal_f[0] * k, self._cal_f[1] * k, self._cal_f[2] * k)  # with the old offsets
+        new_f = (old_f[0] + f_mean_raw[0], old_f[1] + f_mean_raw[1], old_f[2] + f_mean_raw[2])
+        km = 1.0 / self._cal_mdt
+        new_m = (self._cal_m[0] * km, self._cal_m[1] * km, self._cal_m[2] * km)  # raw, no offset
+        dm = (new_m[0] - old_m[0], new_m[1] - old_m[1], new_m[2] - old_m[2])
+        T_mean = self._cal_T * k
+        # thrust needed to hover / modelled: f_raw_z = (m a_z - drag) + T, needed = T - f_raw_z
+        thrust_ratio = (T_mean - (f_mean_raw[2] + old_f[2])) / T_mean if T_mean > 0.0 else None
+        cmd_ratio = self._cal_cmd[0] / self._cal_cmd[1] if self._cal_nc > 0 and self._cal_cmd[1] > 0.0 else None
+        fcov = _cov(ncov, self._cal_fs, self._cal_fss)
+        mcov = _cov(ncov, self._cal_ms, self._cal_mss)
+        kc = 1.0 / ncov
+        fm = tuple(self._cal_fref[i] + self._cal_fs[i] * kc - f_mean_raw[i] for i in range(3))
+        mm = tuple(self._cal_mref[i] + self._cal_ms[i] * kc - dm[i] for i in range(3))
+        res = CalibrationResult(
+            True, "ok", n, ncov, self._cal_t0, float(t_s), rate, new_f, new_m, fm, mm, fcov, mcov,
+            thrust_ratio, cmd_ratio, self._K_f, self._K_m,
+        )
+        # apply: offsets from now on, shift the filter states (no transient)
+        self._f_off, self._m_off = new_f, new_m
+        if cmd_ratio is not None and cmd_ratio > 0.0:
+            self._cmd_ratio = cmd_ratio
+        for i in range(3):
+            self._f[i] -= f_mean_raw[i]
+            self._f_lp[i] -= f_mean_raw[i]
+            self._r[i] -= dm[i]
+            self._m_lp[i] -= dm[i]
+        self.calibration = res
+        return res
+
+    @property
+    def calibrating(self) -> bool:
+        return self._cal_active
+
+
+__all__ = ["CalibrationResult", "WrenchEstimate", "WrenchEstimator"]

@@ -1,0 +1,250 @@
+"""Contact detector (companion.detector): thresholds from hover noise, debounce, hysteresis, dwell, CUSUM."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.signal import lfilter
+from scipy.stats import chi2
+
+from companion.config import DetectorConfig
+from companion.detector import ContactDetector
+from companion.estimator import CalibrationResult, WrenchEstimate
+
+FS = 250.0
+DT = 1.0 / FS
+K_F, K_M = 50.0, 30.0
+SIG_F, SIG_M = 0.5, 0.05  # filtered-estimate std per axis (above the default floors 0.3 N, 0.03 N m)
+
+
+def _cal(sig_f=SIG_F, sig_m=SIG_M, ok=True) -> CalibrationResult:
+    d = lambda s: ((s * s, 0.0, 0.0), (0.0, s * s, 0.0), (0.0, 0.0, s * s))  # noqa: E731
+    z = (0.0, 0.0, 0.0)
+    return CalibrationResult(ok, "ok", 250, 200, 0.0, 1.0, FS, z, z, z, z, d(sig_f), d(sig_m), 1.0, 1.0,
+                             (K_F,) * 3, (K_M,) * 3)
+
+
+def _est(t, f=(0.0, 0.0, 0.0), m=(0.0, 0.0, 0.0), valid=True, moment_valid=True):
+    z = (0.0, 0.0, 0.0)
+    return WrenchEstimate(t, tuple(f), tuple(m), tuple(f), z, z, 73.5, "esc", valid, True, moment_valid)
+
+
+def _filtered_noise(rng, n, K, sigma):
+    """White noise through the estimator's first-order filter, scaled to std sigma (stationary start)."""
+    a = 1.0 - math.exp(-K * DT)
+    raw_sigma = sigma * math.sqrt((2.0 - a) / a)  # var_out = a / (2 - a) var_in
+    x = rng.standard_normal((n, 3)) * raw_sigma
+    zi = (rng.standard_normal(3) * sigma * (1.0 - a))[None, :]
+    return lfilter([a], [1.0, -(1.0 - a)], x, axis=0, zi=zi)[0]
+
+
+def _filter_signal(sig, K):
+    a = 1.0 - math.exp(-K * DT)
+    return lfilter([a], [1.0, -(1.0 - a)], sig, axis=0)
+
+
+def _run(det, F, M, t0=0.0):
+    outs = []
+    for i in range(len(F)):
+        outs.append(det.update(_est(t0 + i * DT, F[i], M[i])))
+    return outs
+
+
+def test_thresholds_from_calibration_and_implied_rate():
+    cfg = DetectorConfig(method="chi2")
+    det = ContactDetector(cfg, FS)
+    assert det.method == "threshold" and det.thresholds == (10.0, 1.5)  # before calibration
+    det.set_noise(_cal())
+    assert det.method == "chi2"
+    p = cfg.false_alarms_per_hour / 2.0 / (3600.0 * K_F / 2.0)
+    assert det.thresholds[0] == pytest.approx(math.sqrt(chi2.isf(p, 3)))
+    rates = det.implied_false_alarm_rate_per_h()
+    assert rates["force"] == pytest.approx(cfg.false_alarms_per_hour / 2.0, rel=1e-6)
+    assert rates["moment"] == pytest.approx(cfg.false_alarms_per_hour / 2.0, rel=1e-6)
+    assert rates["total"] == pytest.approx(cfg.false_alarms_per_hour, rel=1e-6)
+    # a too-clean hover is floored: the measured noise implies far fewer alarms than the design
+    det.set_noise(_cal(sig_f=0.01, sig_m=0.001))
+    r = det.implied_false_alarm_rate_per_h()
+    assert r["force"] == pytest.approx(cfg.false_alarms_per_hour / 2.0, rel=1e-6)
+    assert r["force_measured"] < 1e-12 and r["moment_measured"] < 1e-12
+    # a failed calibration keeps the thesis thresholds
+    det.set_noise(_cal(ok=False))
+    assert det.method == "threshold" and det.implied_false_alarm_rate_per_h()["force"] is None
+    # threshold method: implied rate from the noise model
+    det = ContactDetector(DetectorConfig(method="threshold"), FS)
+    det.set_noise(_cal())
+    r = det.implied_false_alarm_rate_per_h()
+    assert det.thresholds == (10.0, 1.5) and r["force"] < 1e-50
+    # cusum: h from the ARL approximation
+    det = ContactDetector(DetectorConfig(method="cusum"), FS)
+    det.set_noise(_cal())
+    r = det.implied_false_alarm_rate_per_h()
+    assert r["force"] == pytest.approx(cfg.false_alarms_per_hour / 2.0, rel=1e-6)
+    assert det.thresholds[0] > 10.0
+
+
+def test_no_false_alarm_in_10_minutes_of_hover_noise():
+    rng = np.random.default_rng(42)
+    n = int(600 * FS)
+    F = _filtered_noise(rng, n, K_F, SIG_F)
+    M = _filtered_noise(rng, n, K_M, SIG_M)
+    assert F.std() == pytest.approx(SIG_F, rel=0.05)
+    assert np.corrcoef(F[1:, 0], F[:-1, 0])[0, 1] == pytest.approx(math.exp(-K_F * DT), abs=0.01)
+    for method in ("chi2", "cusum"):
+        det = ContactDetector(DetectorConfig(method=method), FS)
+        det.set_noise(_cal())
+        outs = _run(det, F, M)
+        assert sum(o.onset for o in outs) == 0, method
+        assert max(o.stat_force for o in outs) < det.thresholds[0]
+    # the same noise with a design rate of 600/h does alarm, in the right order of magnitude:
+    # the test can fail, and the K/2 effective-sample model is not wildly off
+    det = ContactDetector(DetectorConfig(method="chi2", false_alarms_per_hour=600.0, min_free_s=0.0, min_contact_s=0.0), FS)
+    det.set_noise(_cal())
+    onsets = sum(o.onset for o in _run(det, F, M))
+    assert 5 <= onsets <= 500, onsets
+
+
+def _step_detect(det, f_step, m_step, n_pre=250, n_post=250, seed=1):
+    rng = np.random.default_rng(seed)
+    n = n_pre + n_post
+    F = _filtered_noise(rng, n, K_F, SIG_F)
+    M = _filtered_noise(rng, n, K_M, SIG_M)
+    sf = np.zeros((n, 3))
+    sm = np.zeros((n, 3))
+    sf[n_pre:] = f_step
+    sm[n_pre:] = m_step
+    F += _filter_signal(sf, K_F)  # the wrench step seen through the estimator filter
+    M += _filter_signal(sm, K_M)
+    outs = _run(det, F, M)
+    on = [i for i, o in enumerate(outs) if o.onset]
+    return outs, on, n_pre
+
+
+def test_force_step_detected_within_bound():
+    cfg = DetectorConfig(method="chi2")
+    det = ContactDetector(cfg, FS)
+    det.set_noise(_cal())
+    thr = det.thresholds[0]  # ~5.8 sigma
+    outs, on, n0 = _step_detect(det, (10.0 * SIG_F, 0.0, 0.0), (0.0, 0.0, 0.0))
+    assert len(on) == 1
+    # filter rise to the threshold: 1 - exp(-K t) = thr / 10  ->  t = -ln(1 - thr/10) / K, plus N samples and noise margin
+    rise = -math.log(1.0 - thr / 10.0) / K_F / DT
+    assert n0 <= on[0] <= n0 + cfg.n_consecutive + rise + 6
+    assert outs[on[0]].channel in ("force", "both") and outs[on[0]].in_contact
+    assert all(o.in_contact for o in outs[on[0]:])  # sustained contact stays detected
+
+
+def test_moment_only_step_uses_moment_channel():
+    det = ContactDetector(DetectorConfig(method="chi2"), FS)
+    det.set_noise(_cal())
+    outs, on, n0 = _step_detect(det, (0.0, 0.0, 0.0), (0.0, 0.0, 10.0 * SIG_M))
+    assert len(on) == 1 and n0 < on[0] < n0 + 40
+    assert outs[on[0]].channel == "moment"
+    # and the thesis threshold method on the same data (0.5 N m << 1.5 N m) does not see it
+    det = ContactDetector(DetectorConfig(method="threshold"), FS)
+    _, on, _ = _step_detect(det, (0.0, 0.0, 0.0), (0.0, 0.0, 10.0 * SIG_M))
+    assert on == []
+
+
+def test_debounce_ignores_single_sample_spike():
+    for n_cons, expect in ((2, 0), (1, 1)):
+        det = ContactDetector(DetectorConfig(method="chi2", n_consecutive=n_cons), FS)
+        det.set_noise(_cal())
+        outs = [det.update(_est(i * DT, (20.0 if i == 10 else 0.0, 0.0, 0.0))) for i in range(50)]
+        assert sum(o.onset for o in outs) == expect
+
+
+def test_hysteresis_and_dwell_times():
+    cfg = DetectorConfig(method="threshold", n_consecutive=2, release_ratio=0.5, min_contact_s=0.1, min_free_s=0.2)
+    det = ContactDetector(cfg, FS)
+    t = [0.0]
+
+    def step(fx, k=1):
+        o = None
+        for _ in range(k):
+            o = det.update(_est(t[0], (fx, 0.0, 0.0)))
+            t[0] += DT
+        return o
+
+    step(0.0, 10)
+    o = step(12.0)
+    assert not o.in_contact  # 1 of 2
+    o = step(12.0)
+    assert o.onset and o.in_contact and o.channel == "force"
+    t_on = t[0] - DT
+    # between release (5 N) and threshold (10 N): stays in contact (hysteresis)
+    o = step(7.0, 100)
+    assert o.in_contact and not o.ended
+    # a short drop below release right after onset would end it, but the min contact dwell holds it
+    det.reset()
+    t[0] = 0.0
+    step(12.0, 2)
+    outs = [step(0.0) for _ in range(40)]
+    ended = [i for i, o in enumerate(outs) if o.ended]
+    assert len(ended) == 1
+    assert (ended[0] + 1) * DT >= cfg.min_contact_s - 1e-9  # not before the dwell
+    assert (ended[0] + 1) * DT <= cfg.min_contact_s + 3 * DT
+    # a new exceedance within min_free_s is not a new contact until the dwell has passed
+    t_end = outs[ended[0]].t_s
+    outs = [step(12.0) for _ in range(100)]
+    on = [i for i, o in enumerate(outs) if o.onset]
+    assert len(on) == 1
+    assert outs[on[0]].t_s - t_end >= cfg.min_free_s - 1e-9
+    assert outs[on[0]].t_s - t_end <= cfg.min_free_s + DT + 1e-9  # and as soon as allowed
+
+
+def test_threshold_method_is_the_thesis_test():
+    cfg = DetectorConfig(method="threshold", n_consecutive=3)
+    det = ContactDetector(cfg, FS)
+    outs = [det.update(_est(i * DT, (0.0, 9.9, 0.0), (0.0, 0.0, 1.49))) for i in range(50)]
+    assert not any(o.in_contact for o in outs)
+    assert outs[-1].stat_force == pytest.approx(9.9) and outs[-1].threshold_force == 10.0
+    det.reset()
+    outs = [det.update(_est(i * DT, (0.0, 6.0, -8.1))) for i in range(5)]  # |f| = 10.08
+    assert [o.onset for o in outs] == [False, False, True, False, False]
+    det.reset()
+    outs = [det.update(_est(i * DT, (0.0, 0.0, 0.0), (0.0, 0.0, 1.6))) for i in range(5)]
+    assert outs[2].onset and outs[2].channel == "moment"
+    det.reset()
+    outs = [det.update(_est(i * DT, (11.0, 0.0, 0.0), (0.0, 0.0, 1.6))) for i in range(5)]
+    assert outs[2].onset and outs[2].channel == "both"
+    # chi2 configured but never calibrated: falls back to the thesis thresholds
+    det = ContactDetector(DetectorConfig(method="chi2", n_consecutive=3), FS)
+    outs = [det.update(_est(i * DT, (0.0, 6.0, -8.1))) for i in range(5)]
+    assert outs[2].onset and outs[2].threshold_force == 10.0
+    # invalid estimates are not counted
+    det.reset()
+    outs = [det.update(_est(i * DT, (20.0, 0.0, 0.0), valid=(i % 2 == 0))) for i in range(6)]
+    assert not any(o.onset for o in outs[:4])
+
+
+def test_cusum_detects_small_sustained_shift_sooner():
+    shift = (4.0 * SIG_F, 0.0, 0.0)  # below the chi2 threshold (~5.8 sigma), far below 10 N
+    res = {}
+    for method in ("cusum", "chi2", "threshold"):
+        det = ContactDetector(DetectorConfig(method=method), FS)
+        det.set_noise(_cal())
+        _, on, n0 = _step_detect(det, shift, (0.0, 0.0, 0.0), n_post=750, seed=5)
+        res[method] = (on[0] - n0) * DT if on else math.inf
+    assert res["cusum"] < 0.5
+    assert res["cusum"] < res["chi2"] and res["cusum"] < res["threshold"]
+    assert math.isinf(res["threshold"])
+
+
+def test_detector_update_cost():
+    import time
+
+    det = ContactDetector(DetectorConfig(method="chi2"), FS)
+    det.set_noise(_cal())
+    e = _est(0.0, (0.1, 0.2, 0.1), (0.01, 0.0, 0.0))
+    ts = []
+    for i in range(3000):
+        e.t_s = i * DT
+        t0 = time.perf_counter()
+        det.update(e)
+        ts.append(time.perf_counter() - t0)
+    med = float(np.median(ts)) * 1e6
+    print(f"detector update median {med:.2f} us")
+    assert med < 30.0  # target < 10 us; loose for shared CI machines
