@@ -25,8 +25,9 @@ from __future__ import annotations
 
 import asyncio
 import gc
-import socket
 import json
+import os
+import socket
 import statistics
 import time
 from dataclasses import asdict, dataclass
@@ -79,9 +80,10 @@ class _Stop(Exception):
 
 class _Runner:
     def __init__(self, vehicle: Vehicle, mission: Mission, cfg: CompanionConfig, link: UdpLink,
-                 runlog: RunLog | None, stop_when: StopWhen, time_limit_s: float | None):
+                 runlog: RunLog | None, stop_when: StopWhen, time_limit_s: float | None,
+                 contact_handling: bool = True):
         self.cfg = cfg
-        self.core = CompanionCore(vehicle, mission, cfg)
+        self.core = CompanionCore(vehicle, mission, cfg, contact_handling=contact_handling)
         self.codec = Codec.from_config(cfg)
         self.store = TelemetryStore(autopilot_component=cfg.target_component or 1)
         self.link = link
@@ -143,6 +145,11 @@ class _Runner:
             t0 = time.perf_counter_ns()
             out = core.step(m.time_usec * 1e-6, store)
             packets = self._encode_commands(out)
+            for name, xyz in out.debug:
+                try:
+                    packets.append(codec.encode_debug_vect(m.time_usec, name, xyz))
+                except ValueError:
+                    pass  # a non-finite estimate is not sent (it is in the run log)
             sp_bytes = None
             sp = out.setpoint
             if sp is not None:
@@ -180,6 +187,7 @@ class _Runner:
         datagram to the tick, at the cost of one CPU core; ``companion sim`` uses it in lockstep,
         where the simulated FC waits for every setpoint."""
         while True:
+            os.sched_yield()  # give the CPU away if another process is runnable (sweeps, CI)
             await asyncio.sleep(0)
 
     async def silence_watch(self) -> None:
@@ -218,6 +226,7 @@ async def run_companion(
     time_limit_s: float | None = None,
     on_bound: Callable[[int], None] | None = None,
     busy_poll: bool = False,
+    contact_handling: bool = True,
 ) -> RunResult:
     """Fly ``mission`` with the FC that talks to ``bind``; see the module docstring.
 
@@ -225,7 +234,8 @@ async def run_companion(
     (stop on the mission_complete event, i.e. after the settle time),
     "done_or_failsafe" (also stop on FAILSAFE or PILOT), or a callable receiving each
     StepOutput and returning True to stop. ``busy_poll`` spins the event loop instead of
-    sleeping between datagrams (see :meth:`_Runner.busy_poll`). ``out_dir`` receives events.jsonl,
+    sleeping between datagrams (see :meth:`_Runner.busy_poll`). ``contact_handling=False`` keeps
+    plain mission tracking on contact (the estimator and detector still run and log). ``out_dir`` receives events.jsonl,
     ticks.csv, result.json and, with ``tlog``, mavlink.tlog.
     """
     out_path = Path(out_dir) if out_dir is not None else None
@@ -240,7 +250,7 @@ async def run_companion(
         if on_bound is not None:
             on_bound(int(link.local_port or 0))
         runlog = RunLog(out_path) if out_path is not None else None
-        runner = _Runner(vehicle, mission, cfg, link, runlog, stop_when, time_limit_s)
+        runner = _Runner(vehicle, mission, cfg, link, runlog, stop_when, time_limit_s, contact_handling)
         gc.collect()
         gc.freeze()  # start-up objects leave the collector's working set: shorter pauses in the tick
         try:

@@ -617,6 +617,14 @@ class Codec:
     def encode_status(self, st: StatusText) -> bytes:
         return self.encode_statustext(st.severity, st.text)
 
+    def encode_debug_vect(self, time_usec: int, name: str, xyz: Sequence[float]) -> bytes:
+        """DEBUG_VECT (250): a named 3-vector for ground stations (name up to 10 characters)."""
+        x, y, z = (float(v) for v in xyz)
+        if not _finite_all([x, y, z]):
+            raise ValueError(f"non-finite DEBUG_VECT {name} refused")
+        raw = name.encode("ascii", errors="replace")[:NAMED_VALUE_MAX_CHARS]
+        return pack(self.mav, self.mav.debug_vect_encode(raw, int(time_usec), x, y, z))
+
     def encode_named_value_float(self, time_boot_ms: int, name: str, value: float) -> bytes:
         if not math.isfinite(value):
             raise ValueError(f"non-finite NAMED_VALUE_FLOAT {name} refused")

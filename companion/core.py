@@ -7,7 +7,8 @@
 3. the reference: the mission reference in MISSION/DONE, otherwise a hold of the
    current position and yaw (latched when PRESTREAM begins, so the switch to
    OFFBOARD sees a steady setpoint),
-4. [HOOK: estimator -> detector -> mode manager, see ``_contact_hook``],
+4. the contact pipeline (estimator -> detector -> contact geometry -> mode manager,
+   :mod:`companion.contact_pipeline`), which may replace the reference or the command,
 5. the SE(3) controller, whose output is the setpoint to stream.
 
 No sockets, clocks, asyncio or logging I/O here: FC time and telemetry come in,
@@ -21,6 +22,7 @@ from dataclasses import dataclass, field
 
 from .codec import CommandLong, StatusText
 from .config import CompanionConfig, Mission, Vehicle
+from .contact_pipeline import ContactPipeline
 from .reference import MissionReference, RefSample, hold_sample
 from .rotations import yaw_of
 from .se3 import AttitudeCommand, Se3Controller
@@ -48,6 +50,13 @@ class TickDiag:
     thrust_norm: float | None = None
     thrust_n: float | None = None
     watchdog: str = ""
+    mode: str = ""
+    f_ext_frd: Vec3 | None = None
+    m_ext_frd: Vec3 | None = None
+    det_stat_f: float | None = None
+    det_stat_m: float | None = None
+    in_contact: bool | None = None
+    est_source: str = ""
 
 
 @dataclass(slots=True)
@@ -58,11 +67,15 @@ class StepOutput:
     events: list[Event] = field(default_factory=list)
     diag: TickDiag | None = None
     phase: Phase = Phase.WAIT_LINK
+    debug: list[tuple[str, Vec3]] = field(default_factory=list)  # DEBUG_VECT to the GCS (name, xyz)
 
 
 class CompanionCore:
-    def __init__(self, vehicle: Vehicle, scenario_mission: Mission, cfg: CompanionConfig):
+    def __init__(self, vehicle: Vehicle, scenario_mission: Mission, cfg: CompanionConfig, *,
+                 contact_handling: bool = True):
         self.vehicle = vehicle
+        self.contact = ContactPipeline(vehicle, scenario_mission, cfg, contact_handling=contact_handling)
+        self._last_cmd: AttitudeCommand | None = None
         self.mission = scenario_mission
         self.cfg = cfg
         self.sequencer = Sequencer(scenario_mission, cfg)
@@ -138,38 +151,41 @@ class CompanionCore:
         else:
             ref = hold_sample(pos.p_ned, yaw_of(att.q_ned_frd))
 
-        # 4. contact handling hook (not implemented in this version)
-        ref = self._contact_hook(now, st, ref, phase)
+        # 4. contact pipeline: estimator -> detector -> contact geometry -> mode manager
+        cp = self.contact.step(now, st, phase, self._last_cmd)
+        out.events.extend(cp.events)
+        out.statustexts.extend(cp.statustexts)
+        out.debug = cp.debug
+        if cp.ref is not None:
+            ref = cp.ref
 
-        # 5. controller
+        # 5. controller (the tracking controller keeps its state in STABILIZE for a bumpless return)
         dt = 0.0 if self._last_ctrl_t is None else min(MAX_CONTROL_DT_S, max(0.0, now - self._last_ctrl_t))
         self._last_ctrl_t = now
         try:
-            cmd = self.controller.update(dt, pos.p_ned, pos.v_ned, att.q_ned_frd, ref, integrate=phase in INTEGRATING_PHASES)
+            cmd = self.controller.update(dt, pos.p_ned, pos.v_ned, att.q_ned_frd, ref,
+                                         integrate=phase in INTEGRATING_PHASES and cp.command is None)
         except ValueError as e:
             if not self._nan_reported:
                 out.events.append(Event(now, "warning", f"controller refused input, no setpoint: {e}"))
                 self._nan_reported = True
             cmd = None
+        if cp.command is not None:
+            cmd = cp.command
+        if cp.unsafe:
+            cmd = None
         out.setpoint = cmd
+        self._last_cmd = cmd
+        d = out.diag
+        d.mode = self.contact.mode
+        est, det = self.contact.est, self.contact.det
+        if est is not None:
+            d.f_ext_frd, d.m_ext_frd, d.est_source = est.f_ext_frd, est.m_ext_frd, est.source
+        if det is not None:
+            d.det_stat_f, d.det_stat_m, d.in_contact = det.stat_force, det.stat_moment, det.in_contact
         d = out.diag
         d.ref_p_ned, d.ref_v_ned, d.ref_yaw_rad, d.segment_index = ref.p_ned, ref.v_ned, ref.yaw_rad, ref.segment_index
         d.meas_p_ned, d.meas_v_ned = pos.p_ned, pos.v_ned
         if cmd is not None:
             d.cmd_q_ned_frd, d.thrust_norm, d.thrust_n = cmd.q_ned_frd, cmd.thrust_norm, cmd.thrust_n
         return out
-
-    def _contact_hook(self, now: float, st: TelemetryStore, ref: RefSample, phase: Phase) -> RefSample:
-        """Insertion point for contact handling (DESIGN.md sections 4 to 7).
-
-        A later version inserts here, per IMU sample and in this order:
-          - an external-wrench estimator fed with st.imu (acc_frd, gyro_frd),
-            st.attitude, st.esc (rotor speeds) and the previous AttitudeCommand;
-          - a contact detector on the estimate (thresholds, N consecutive samples);
-          - a mode manager (NOMINAL/STABILIZE/RETREAT/APPROACH/SLIDE/RESUME) that either
-            passes the nominal reference through (NOMINAL) or replaces the reference and
-            the controller output for the contact phases.
-        Each is a pure object owned by the core, stepped with FC time; only MISSION
-        should let them act. This version passes the reference through unchanged.
-        """
-        return ref

@@ -40,6 +40,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+from scipy.optimize import brentq
+from scipy.stats import chi2  # imported once here: set_noise() runs inside a control tick
+
 from .config import DetectorConfig
 from .estimator import CalibrationResult, WrenchEstimate
 
@@ -81,7 +85,6 @@ def _floored(S, floor: float):
 
 def cusum_theta(k: float, scale: float = 1.0) -> float:
     """Positive root θ of (1 − 2θ·scale)^(-3/2) exp(−θ k) = 1 (increments scale·χ²₃ − k, needs k > 3·scale)."""
-    from scipy.optimize import brentq
 
     if not k > 3.0 * scale:
         raise ValueError("CUSUM reference k must exceed the H0 mean of d^2")
@@ -116,7 +119,6 @@ class ContactDetector:
 
     def set_noise(self, cal: CalibrationResult) -> None:
         """Thresholds from the hover noise. A failed calibration keeps the threshold method."""
-        from scipy.stats import chi2
 
         cfg = self.cfg
         if cal is None or not cal.ok:
@@ -183,8 +185,6 @@ class ContactDetector:
         for ‖x‖ thresholds the largest covariance eigenvalue bounds the tail (P(‖x‖>t) <=
         P(λ_max χ²₃ > t²)). Values are None before a good calibration (JSON friendly, comparable).
         """
-        import numpy as np
-        from scipy.stats import chi2
 
         cal = self.calibration
         if cal is None:

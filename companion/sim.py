@@ -100,7 +100,8 @@ async def run_sim(opts: SimOptions, scenario: Scenario, vehicle: Vehicle, cfg: C
 
         comp = asyncio.ensure_future(run_companion(
             vehicle, scenario.mission, cfg, bind=sock, out_dir=out, tlog=True,
-            stop_when="mission_complete", time_limit_s=scenario.sim.time_limit_s, busy_poll=not opts.realtime))
+            stop_when="mission_complete", time_limit_s=scenario.sim.time_limit_s, busy_poll=not opts.realtime,
+            contact_handling=opts.controller == "contact"))
         shim_wait = asyncio.ensure_future(proc.wait())
         done, _ = await asyncio.wait({comp, shim_wait}, return_when=asyncio.FIRST_COMPLETED)
         if comp in done:
@@ -132,8 +133,6 @@ async def run_sim(opts: SimOptions, scenario: Scenario, vehicle: Vehicle, cfg: C
                  "tick_us": getattr(result, "tick_us", None)}
     report = build_report(out, scenario, vehicle, controller=opts.controller, seed=seed, wall_time_s=wall,
                           companion=companion)
-    if opts.controller == "contact":
-        report["contact_handling"] = "not yet implemented: both controllers track the mission plainly"
     tmp = out / "report.json.tmp"
     tmp.write_text(json.dumps(report, indent=2))
     tmp.replace(out / "report.json")

@@ -18,6 +18,7 @@ from __future__ import annotations
 import gc
 import json
 import math
+import os
 import select
 import signal
 import socket
@@ -202,7 +203,7 @@ class ShimRunner:
                 self._drain(st.t_s, st.p_ned, yaw_of(st.q_ned_frd))
         gc.collect()
         gc.freeze()  # start-up objects (pybullet, numpy, pymavlink) leave the collector's working set
-        sim_wall0 = time.perf_counter()
+        pace_wall0 = time.perf_counter()  # wall time at sim time 0 for real-time pacing
         reason = "stopped"
         try:
             while not self._stop:
@@ -245,16 +246,17 @@ class ShimRunner:
                     else:
                         consecutive_timeouts += 1
                         self.stats.lockstep_timeouts += 1
+                    pace_wall0 = time.perf_counter() - t  # real-time pacing, if it takes over, starts from here
                 else:
                     # real-time pacing (realtime mode, or a client that does not stream setpoints)
                     if self.ep.last_tag_ms == tag:
                         consecutive_timeouts = 0
-                    delay = sim_wall0 + t - time.perf_counter()
+                    delay = pace_wall0 + t - time.perf_counter()
                     if delay > 0:
                         r, _, _ = select.select([self.sock], [], [], delay)
                         if r:
                             self._drain(t, st.p_ned, yaw)
-                        rest = sim_wall0 + t - time.perf_counter()
+                        rest = pace_wall0 + t - time.perf_counter()
                         if rest > 0:
                             time.sleep(rest)
         finally:
@@ -276,6 +278,7 @@ class ShimRunner:
         spin_end = now + SPIN_WAIT_S
         while self.ep.last_tag_ms != tag and time.perf_counter() < spin_end:
             self._drain(t_s, p_ned, yaw)
+            os.sched_yield()  # a runnable client on a busy machine gets the CPU
         while self.ep.last_tag_ms != tag:
             remaining = deadline - time.perf_counter()
             if remaining <= 0.0 or self._stop:
