@@ -9,6 +9,7 @@ harness (``companion sim``); the flight code never imports it.
 from __future__ import annotations
 
 import csv
+import json
 import math
 from pathlib import Path
 from typing import Any
@@ -21,26 +22,38 @@ CONTACT_MERGE_GAP_S = 0.02
 TILT_LIMIT_DEG = 45.0
 LIFTOFF_HEIGHT_M = 0.05
 
+# contact metrics (definitions in contact_metrics)
+ONSET_FORCE_N = 1.0  # a true contact episode starts counting once its force exceeds this
+FP_GRACE_S = 0.05  # a detection within this long after a true contact ended is not a false positive
+SUSTAINED_SKIP_S = 0.2  # sustained contact: contact windows minus their first 0.2 s
+FREE_MARGIN_S = 0.2  # free flight: no true contact within +-0.2 s
+POINT_WINDOW_S = 0.05  # true contact point: force-weighted mean over the first 50 ms of the episode
+PEAK_TILT_WINDOW_S = 5.0
+RECOVERY_TILT_DEG = 5.0
+RECOVERY_RATE_DEG_S = 10.0
+RECOVERY_HOLD_S = 0.5
+
 # keys that later capabilities fill; null until then
 LATER_KEYS = ("detection_time_s", "detection_latency_ms", "false_positives", "force_rmse_n", "torque_rmse_nm",
               "peak_tilt_deg_after_contact", "recovery_time_s", "wall_estimates", "phases", "resumed",
               "max_cross_track_after_resume_m")
 
 
-def contact_windows(t: np.ndarray, active: np.ndarray, force: np.ndarray) -> list[tuple[float, float, float]]:
-    """(t_start, t_end, peak |force|) for runs of ``active``, merging gaps shorter than 20 ms."""
+def window_indices(t: np.ndarray, active: np.ndarray) -> list[tuple[int, int]]:
+    """(first, last) row indices of runs of ``active``, merging gaps shorter than 20 ms."""
     idx = np.flatnonzero(active)
     if idx.size == 0:
         return []
-    out: list[list[float]] = []
-    start = prev = idx[0]
-    for i in idx[1:]:
-        if t[i] - t[prev] > CONTACT_MERGE_GAP_S:
-            out.append([start, prev])
-            start = i
-        prev = i
-    out.append([start, prev])
-    return [(float(t[a]), float(t[b]), float(force[a:b + 1].max())) for a, b in out]
+    # a new run starts wherever the time since the previous active row exceeds the merge gap
+    breaks = np.flatnonzero(np.diff(t[idx]) > CONTACT_MERGE_GAP_S)
+    starts = np.concatenate(([idx[0]], idx[breaks + 1]))
+    ends = np.concatenate((idx[breaks], [idx[-1]]))
+    return [(int(a), int(b)) for a, b in zip(starts, ends)]
+
+
+def contact_windows(t: np.ndarray, active: np.ndarray, force: np.ndarray) -> list[tuple[float, float, float]]:
+    """(t_start, t_end, peak |force|) for runs of ``active``, merging gaps shorter than 20 ms."""
+    return [(float(t[a]), float(t[b]), float(force[a:b + 1].max())) for a, b in window_indices(t, active)]
 
 
 def tilt_deg(q: np.ndarray) -> np.ndarray:
@@ -149,7 +162,316 @@ def build_report(run_dir: Path, scenario: Scenario, vehicle: Vehicle, *, control
     }
     for key in LATER_KEYS:
         report[key] = None
+    report.update(contact_metrics(run_dir, gt, t_liftoff, height, tilt if len(t) else np.zeros(0)))
     return report
+
+
+# --------------------------------------------------------------------------- contact metrics
+
+
+def read_events(path: Path) -> list[dict[str, Any]]:
+    """events.jsonl as dicts; unreadable lines (a run killed mid-write) are skipped."""
+    out: list[dict[str, Any]] = []
+    if not path.exists():
+        return out
+    for line in path.read_text(errors="replace").splitlines():
+        line = line.strip()
+        if not line:
+            continue
+        try:
+            ev = json.loads(line)
+        except json.JSONDecodeError:
+            continue
+        if isinstance(ev, dict) and isinstance(ev.get("t_fc_s"), (int, float)):
+            out.append(ev)
+    return out
+
+
+def _vec3(x: Any) -> np.ndarray | None:
+    if not isinstance(x, (list, tuple)) or len(x) != 3:
+        return None
+    try:
+        v = np.array([float(c) if c is not None else math.nan for c in x])
+    except (TypeError, ValueError):
+        return None
+    return v if np.all(np.isfinite(v)) else None
+
+
+def _angle_deg(a: np.ndarray, b: np.ndarray) -> float | None:
+    na, nb = float(np.linalg.norm(a)), float(np.linalg.norm(b))
+    if na < 1e-9 or nb < 1e-9:
+        return None
+    return math.degrees(math.acos(max(-1.0, min(1.0, float(np.dot(a, b)) / (na * nb)))))
+
+
+def true_normal_ned(ob: dict[str, Any], point_ned: np.ndarray | None, p_vehicle: np.ndarray) -> np.ndarray | None:
+    """True surface normal at a contact, pointing from the obstacle into the vehicle (unit, NED)."""
+    kind = ob.get("kind")
+    if kind == "floor":
+        return np.array([0.0, 0.0, -1.0])
+    if kind == "wall":
+        n = np.array(ob["normal_ned"], dtype=float)
+        side = float(np.dot(p_vehicle - np.array(ob["center_ned_m"], dtype=float), n))
+        return n if side >= 0.0 else -n
+    if kind == "cylinder":
+        c = np.array(ob["center_ned_m"], dtype=float)
+        if ob.get("axis") == "horizontal":
+            yaw = math.radians(float(ob.get("yaw_deg", 0.0)))
+            a = np.array([math.cos(yaw), math.sin(yaw), 0.0])
+        else:
+            a = np.array([0.0, 0.0, 1.0])
+        r = (point_ned if point_ned is not None else p_vehicle) - c
+        radial = r - float(np.dot(r, a)) * a
+        nr = float(np.linalg.norm(radial))
+        return radial / nr if nr > 1e-9 else None
+    return None
+
+
+def _nearest(t: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Index of the nearest sample of sorted ``t`` for each of ``x``."""
+    k = np.clip(np.searchsorted(t, x), 1, max(len(t) - 1, 1))
+    if len(t) < 2:
+        return np.zeros(len(x), dtype=int)
+    left_closer = (x - t[k - 1]) <= (t[k] - x)
+    return np.where(left_closer, k - 1, k)
+
+
+def _rmse(err: np.ndarray) -> float | None:
+    if err.size == 0:
+        return None
+    return float(np.sqrt(np.mean(np.sum(err ** 2, axis=1))))
+
+
+def contact_metrics(run_dir: Path, gt: Any, t_liftoff: float, height: np.ndarray,
+                    tilt: np.ndarray) -> dict[str, Any]:
+    """Detection, wrench-estimate and recovery metrics from ground truth against the companion's log.
+
+    True contact episodes: per obstacle, runs of ``<name>.in_contact`` (gaps < 20 ms merged); floor
+    episodes that begin before lift-off are not episodes. An episode's true onset ``t_true`` is its
+    first row with |force| > 1 N (episodes that never exceed 1 N have none and are not scored).
+
+    - ``detection_time_s``: FC time of the first confirmed ``contact`` event (any).
+    - ``detections``: per episode with an onset (in order of ``t_true``), the first ``contact`` event
+      not yet used from the episode's start to 50 ms after its end (the window in which it is not a
+      false positive); ``latency_ms`` = ``t_detect - t_true`` (negative only if the detector fired
+      while the true force was still below 1 N). An episode that starts while the companion is still in a contact it
+      confirmed earlier (no ``contact_end`` since) is ``covered`` (no latency, not a miss).
+    - ``detection_latency_ms``: that of the first episode; ``missed_detections``: episodes neither
+      detected nor covered.
+    - ``false_positives``: ``contact`` events at a time when no true contact (any obstacle, floor
+      included, any force) is active and none ended within the previous 50 ms.
+    - ``force_rmse_n`` / ``torque_rmse_nm``: RMS of |estimate - true contact wrench| (body FRD, ticks
+      matched to the nearest ground-truth row) over ticks in sustained contact: every episode window
+      minus its first 0.2 s. ``force_rmse_rel`` = force RMSE / mean |F_true| over the same ticks.
+    - ``force_rmse_free_n`` / ``torque_rmse_free_nm``: RMS |estimate| (the truth is zero) over ticks
+      after lift-off (and after the ``calibration`` event, if any) with no true contact within 0.2 s.
+    - ``contact_point_error_m``: |estimated ``point_ned`` - true point|, the true point being the
+      force-weighted mean of ``<obstacle>.r`` over the first 50 ms of the episode;
+      ``contact_normal_error_deg``: 3D angle between the estimated ``normal_ned`` and the true normal
+      (wall: face normal on the vehicle's side; cylinder: radial through the true point; floor: up);
+      ``contact_normal_error_xy_deg``: the same angle between horizontal projections. The headline
+      values are those of the first detected episode; every detection carries its own.
+    - ``peak_tilt_deg_after_contact``: max tilt from the first episode's ``t_true`` to 5 s later or the
+      end of the run; ``recovery_time_s``: from that ``t_true`` to the start of the first 0.5 s
+      during which tilt < 5 deg and |omega| < 10 deg/s throughout (null if never).
+    """
+    out: dict[str, Any] = {k: None for k in (
+        "detection_time_s", "detection_latency_ms", "false_positives", "force_rmse_n", "torque_rmse_nm",
+        "force_rmse_rel", "force_rmse_free_n", "torque_rmse_free_nm", "contact_point_error_m",
+        "contact_normal_error_deg", "contact_normal_error_xy_deg", "peak_tilt_deg_after_contact",
+        "recovery_time_s", "missed_detections")}
+    out["detections"] = []
+    out["detection_onsets"] = []
+    out["mode_changes"] = []
+    out["airborne_at_end"] = None
+    t = gt["t_s"]
+    if len(t) == 0:
+        return out
+    t_end = float(t[-1])
+    p = gt.cols("p_n", "p_e", "p_d")
+
+    # ------------------------------------------------------------------ true contact episodes
+    episodes: list[dict[str, Any]] = []
+    all_windows: list[tuple[float, float]] = []  # every true contact, floor at rest included
+    floor_at_end = False
+    for ob in gt.obstacles:
+        name = ob["name"]
+        if f"{name}.in_contact" not in gt.index:
+            continue
+        active = gt[f"{name}.in_contact"] > 0.5
+        f_ob = gt.cols(f"{name}.f_n", f"{name}.f_e", f"{name}.f_d")
+        fmag = np.linalg.norm(f_ob, axis=1)
+        if name == "floor":
+            floor_at_end = bool(active[-1])
+        for a, b in window_indices(t, active):
+            t0, t1 = float(t[a]), float(t[b])
+            all_windows.append((t0, t1))
+            if name == "floor" and t0 < t_liftoff:
+                continue
+            above = np.flatnonzero(fmag[a:b + 1] > ONSET_FORCE_N)
+            episodes.append({"obstacle": name, "ob": ob, "a": a, "b": b, "t0": t0, "t1": t1,
+                             "t_true": float(t[a + above[0]]) if above.size else None})
+    scored = sorted((e for e in episodes if e["t_true"] is not None), key=lambda e: e["t_true"])
+
+    def true_contact_near(tq: float, before: float, after: float) -> bool:
+        return any(t0 - before - 1e-9 <= tq <= t1 + after + 1e-9 for t0, t1 in all_windows)
+
+    # ------------------------------------------------------------------ companion events and ticks
+    events = read_events(run_dir / "events.jsonl")
+    have_events = (run_dir / "events.jsonl").exists()
+    onsets = [ev for ev in events if ev.get("kind") == "contact"]
+    ends = sorted(float(ev["t_fc_s"]) for ev in events if ev.get("kind") == "contact_end")
+    calib = [float(ev["t_fc_s"]) for ev in events if ev.get("kind") == "calibration"]
+    out["mode_changes"] = [{"t_s": round(float(ev["t_fc_s"]), 4), "mode": ev.get("mode"), "prev": ev.get("prev")}
+                           for ev in events if ev.get("kind") == "mode"]
+    ticks: dict[str, np.ndarray] = {}
+    if (run_dir / "ticks.csv").exists():
+        ticks = read_ticks(run_dir / "ticks.csv")
+    tt = ticks.get("t_fc_s", np.zeros(0))
+    tt = tt.astype(float) if tt.dtype != object else np.zeros(0)
+
+    def tick_value(col: str, tq: float) -> float | None:
+        arr = ticks.get(col)
+        if arr is None or arr.dtype == object or len(tt) == 0:
+            return None
+        i = int(_nearest(tt, np.array([tq]))[0])
+        return _r(arr[i], 4) if abs(tt[i] - tq) < 0.02 else None
+
+    if have_events:
+        out["false_positives"] = 0
+    if onsets:
+        out["detection_time_s"] = _r(float(onsets[0]["t_fc_s"]))
+    for ev in onsets:
+        td = float(ev["t_fc_s"])
+        fp = not true_contact_near(td, 0.0, FP_GRACE_S)
+        if fp:
+            out["false_positives"] += 1
+        out["detection_onsets"].append({"t_s": _r(td), "channel": ev.get("channel"), "false_positive": fp,
+                                        "stat_f": tick_value("det_stat_f", td),
+                                        "stat_m": tick_value("det_stat_m", td)})
+
+    # ------------------------------------------------------------------ per-episode detection
+    used: set[int] = set()
+    n_missed = 0
+    for ep in scored:
+        t_true = ep["t_true"]
+        match = None
+        for j, ev in enumerate(onsets):
+            td = float(ev["t_fc_s"])
+            if j not in used and ep["t0"] - 1e-9 <= td <= ep["t1"] + FP_GRACE_S + 1e-9:
+                match = j
+                break
+        covered = False
+        if match is None:
+            prior = [float(ev["t_fc_s"]) for ev in onsets if float(ev["t_fc_s"]) < ep["t0"]]
+            if prior:
+                last_on = prior[-1]
+                covered = not any(last_on <= te <= ep["t0"] for te in ends)
+            if not covered:
+                n_missed += 1
+        det: dict[str, Any] = {"obstacle": ep["obstacle"], "t_true_s": _r(t_true), "t_detect_s": None,
+                               "latency_ms": None, "channel": None, "covered": covered}
+        if match is not None:
+            used.add(match)
+            ev = onsets[match]
+            td = float(ev["t_fc_s"])
+            det.update(t_detect_s=_r(td), latency_ms=_r((td - t_true) * 1000.0, 2), channel=ev.get("channel"),
+                       stat_f=tick_value("det_stat_f", td), stat_m=tick_value("det_stat_m", td))
+            det.update(_point_normal_errors(gt, ep, ev, p))
+        out["detections"].append(det)
+    if have_events and scored:
+        out["missed_detections"] = n_missed
+    if scored:
+        first = out["detections"][0]
+        out["detection_latency_ms"] = first["latency_ms"]
+        for key in ("contact_point_error_m", "contact_normal_error_deg", "contact_normal_error_xy_deg"):
+            out[key] = first.get(key)
+
+    # ------------------------------------------------------------------ wrench estimate errors
+    est_cols = ("f_ext_x", "f_ext_y", "f_ext_z", "m_ext_x", "m_ext_y", "m_ext_z")
+    if len(tt) and all(c in ticks and ticks[c].dtype != object for c in est_cols) and \
+            all(c in gt.index for c in ("f_contact_x", "m_contact_z")):
+        k = _nearest(t, tt)
+        f_est = np.stack([ticks[c] for c in est_cols[:3]], axis=1)
+        m_est = np.stack([ticks[c] for c in est_cols[3:]], axis=1)
+        f_true = gt.cols("f_contact_x", "f_contact_y", "f_contact_z")[k]
+        m_true = gt.cols("m_contact_x", "m_contact_y", "m_contact_z")[k]
+        inside = (tt >= t[0] - 1e-9) & (tt <= t_end + 1e-9)
+        sustained = np.zeros(len(tt), dtype=bool)
+        for ep in episodes:
+            sustained |= (tt >= ep["t0"] + SUSTAINED_SKIP_S - 1e-9) & (tt <= ep["t1"] + 1e-9)
+        near = np.zeros(len(tt), dtype=bool)
+        for t0, t1 in all_windows:
+            near |= (tt >= t0 - FREE_MARGIN_S - 1e-9) & (tt <= t1 + FREE_MARGIN_S + 1e-9)
+        t_free0 = max([t_liftoff] + calib)
+        free = inside & ~near & (tt >= t_free0)
+        fin_f = np.all(np.isfinite(f_est), axis=1)
+        fin_m = np.all(np.isfinite(m_est), axis=1)
+        s_f, s_m = inside & sustained & fin_f, inside & sustained & fin_m
+        out["force_rmse_n"] = _r(_rmse(f_est[s_f] - f_true[s_f]))
+        out["torque_rmse_nm"] = _r(_rmse(m_est[s_m] - m_true[s_m]))
+        if s_f.any():
+            mean_f = float(np.mean(np.linalg.norm(f_true[s_f], axis=1)))
+            if mean_f > 1e-6 and out["force_rmse_n"] is not None:
+                out["force_rmse_rel"] = _r(_rmse(f_est[s_f] - f_true[s_f]) / mean_f)
+        out["force_rmse_free_n"] = _r(_rmse(f_est[free & fin_f]))
+        out["torque_rmse_free_nm"] = _r(_rmse(m_est[free & fin_m]))
+        out["wrench_samples"] = {"sustained": int(s_f.sum()), "free": int((free & fin_f).sum())}
+
+    # ------------------------------------------------------------------ attitude after the first contact
+    if scored and len(tilt) == len(t):
+        t_first = scored[0]["t_true"]
+        win = (t >= t_first) & (t <= min(t_end, t_first + PEAK_TILT_WINDOW_S))
+        if win.any():
+            out["peak_tilt_deg_after_contact"] = _r(float(tilt[win].max()), 2)
+        omega = np.degrees(np.linalg.norm(gt.cols("omega_x", "omega_y", "omega_z"), axis=1))
+        after = np.flatnonzero(t >= t_first)
+        ok = (tilt[after] < RECOVERY_TILT_DEG) & (omega[after] < RECOVERY_RATE_DEG_S)
+        for a, b in _runs(ok):
+            if t[after[b]] - t[after[a]] >= RECOVERY_HOLD_S - 1e-9:
+                out["recovery_time_s"] = _r(float(t[after[a]]) - t_first, 3)
+                break
+    if len(height):
+        out["airborne_at_end"] = bool(height[-1] > LIFTOFF_HEIGHT_M and not floor_at_end and t_end > t_liftoff)
+    return out
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """(first, last) indices of the runs of True in ``mask``."""
+    if mask.size == 0:
+        return []
+    d = np.diff(np.concatenate(([0], mask.astype(np.int8), [0])))
+    starts = np.flatnonzero(d == 1)
+    ends = np.flatnonzero(d == -1) - 1
+    return list(zip(starts.tolist(), ends.tolist()))
+
+
+def _point_normal_errors(gt: Any, ep: dict[str, Any], ev: dict[str, Any], p: np.ndarray) -> dict[str, Any]:
+    name, a, b = ep["obstacle"], ep["a"], ep["b"]
+    t = gt["t_s"]
+    sl = slice(a, b + 1)
+    win = (t[sl] <= ep["t0"] + POINT_WINDOW_S + 1e-9) & (gt[f"{name}.in_contact"][sl] > 0.5)
+    r = gt.cols(f"{name}.r_n", f"{name}.r_e", f"{name}.r_d")[sl][win]
+    w = np.linalg.norm(gt.cols(f"{name}.f_n", f"{name}.f_e", f"{name}.f_d")[sl][win], axis=1)
+    ok = np.all(np.isfinite(r), axis=1)
+    r, w = r[ok], w[ok]
+    true_point = None
+    if len(r):
+        true_point = (r * w[:, None]).sum(axis=0) / w.sum() if w.sum() > 0 else r.mean(axis=0)
+    res: dict[str, Any] = {"true_point_ned": [_r(x) for x in true_point] if true_point is not None else None,
+                           "contact_point_error_m": None, "contact_normal_error_deg": None,
+                           "contact_normal_error_xy_deg": None}
+    est_point = _vec3(ev.get("point_ned"))
+    if est_point is not None and true_point is not None:
+        res["contact_point_error_m"] = _r(float(np.linalg.norm(est_point - true_point)))
+    n_true = true_normal_ned(ep["ob"], true_point, p[a])
+    est_n = _vec3(ev.get("normal_ned"))
+    if n_true is not None:
+        res["true_normal_ned"] = [_r(x) for x in n_true]
+    if est_n is not None and n_true is not None:
+        res["contact_normal_error_deg"] = _r(_angle_deg(est_n, n_true), 2)
+        res["contact_normal_error_xy_deg"] = _r(_angle_deg(est_n[:2], n_true[:2]), 2)
+    return res
 
 
 def _r(x: Any, nd: int = 4) -> Any:
