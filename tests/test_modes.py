@@ -1,0 +1,91 @@
+"""STABILIZE command law and exit test: signs, bounds, bumpless start, NaN handling."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import pytest
+
+from companion.config import StabilizeConfig, load_vehicle
+from companion.modes import Stabilizer, attitude_from_force
+from companion.rotations import q_from_euler, q_to_euler, tilt_rad
+from companion.se3 import AttitudeCommand
+from companion.vehicle import GRAVITY_M_S2, thrust_curve
+
+ROOT = Path(__file__).resolve().parents[1]
+VEH = load_vehicle(ROOT / "config/x8_coaxial.yaml")
+W = VEH.mass_kg * GRAVITY_M_S2
+
+
+def make(prev_thrust: float = W, cfg: StabilizeConfig | None = None, yaw: float = 0.3) -> Stabilizer:
+    s = Stabilizer(VEH, cfg or StabilizeConfig(), thrust_curve(VEH))
+    prev = AttitudeCommand((1.0, 0.0, 0.0, 0.0), thrust_curve(VEH).normalized(prev_thrust), prev_thrust, 0.0)
+    s.activate(0.0, (0.0, 0.0, -1.5), q_from_euler(0.0, 0.0, yaw), prev)
+    return s
+
+
+def test_attitude_from_force_level_and_tilted() -> None:
+    q = attitude_from_force((0.0, 0.0, -W), 0.7)
+    r, p, y = q_to_euler(q)
+    assert abs(r) < 1e-9 and abs(p) < 1e-9 and y == pytest.approx(0.7)
+    # force toward north (accelerate north): nose down = negative pitch in NED/FRD
+    r, p, y = q_to_euler(attitude_from_force((0.3 * W, 0.0, -W), 0.0))
+    assert p < 0.0 and abs(r) < 1e-9
+
+
+def test_levels_a_tilted_vehicle_and_holds_altitude() -> None:
+    s = make()
+    q_tilted = q_from_euler(math.radians(25), math.radians(-10), 0.3)
+    cmd = s.update(0.004, 0.004, (0.0, 0.0, -1.5), (0.0, 0.0, 0.0), q_tilted)
+    assert tilt_rad(cmd.q_ned_frd) < 1e-6  # commands level at once
+    # below the hold altitude -> more thrust than weight (after the blend), above -> less
+    low = make()
+    high = make()
+    for k in range(100):
+        c_low = low.update(0.004 * k, 0.004, (0.0, 0.0, -1.2), (0.0, 0.0, 0.0), q_from_euler(0, 0, 0.3))
+        c_high = high.update(0.004 * k, 0.004, (0.0, 0.0, -1.8), (0.0, 0.0, 0.0), q_from_euler(0, 0, 0.3))
+    assert c_low.thrust_n > W > c_high.thrust_n
+
+
+def test_velocity_damping_is_tilt_bounded() -> None:
+    cfg = StabilizeConfig()
+    s = make(cfg=cfg)
+    cmd = s.update(0.004, 0.004, (0.0, 0.0, -1.5), (-20.0, 0.0, 0.0), q_from_euler(0, 0, 0.3))  # flying south fast
+    assert tilt_rad(cmd.q_ned_frd) <= cfg.max_tilt_rad + 1e-9
+    assert q_to_euler(cmd.q_ned_frd)[1] < 0.0  # brake a southward velocity: accelerate north, nose down
+
+
+def test_bumpless_thrust_and_bounded_yaw_rate() -> None:
+    cfg = StabilizeConfig()
+    s = make(prev_thrust=0.6 * W, cfg=cfg, yaw=0.0)
+    cmd = s.update(0.004, 0.004, (0.0, 0.0, -1.5), (0.0, 0.0, 0.0), q_from_euler(0.0, 0.0, 0.0))
+    assert abs(cmd.thrust_n - 0.6 * W) < 0.15 * W  # starts near the previous command
+    # the vehicle is spun to 90 deg yaw by the impact: the yaw demand follows at max_yaw_rate
+    yaws = []
+    for k in range(1, 51):
+        c = s.update(0.004 * k, 0.004, (0.0, 0.0, -1.5), (0.0, 0.0, 0.0), q_from_euler(0.0, 0.0, math.pi / 2))
+        yaws.append(q_to_euler(c.q_ned_frd)[2])
+    rates = [(b - a) / 0.004 for a, b in zip(yaws, yaws[1:])]
+    assert max(abs(r) for r in rates) <= cfg.max_yaw_rate_rad_s + 1e-6
+    assert yaws[-1] > 0.0
+
+
+def test_exit_needs_tilt_and_rate_held_for_t_min() -> None:
+    cfg = StabilizeConfig()
+    s = make(cfg=cfg)
+    level = q_from_euler(0, 0, 0.3)
+    assert not s.stable(0.0, q_from_euler(math.radians(8), 0, 0.3), (0, 0, 0))
+    assert not s.stable(0.1, level, (0.0, 0.0, math.radians(15)))
+    t = 0.2
+    while t < 0.2 + cfg.t_min_s - 0.01:
+        assert not s.stable(t, level, (0.0, 0.0, 0.0))
+        t += 0.004
+    assert s.stable(0.2 + cfg.t_min_s + 0.004, level, (0.0, 0.0, 0.0))
+    # a disturbance restarts the clock
+    assert not s.stable(1.0, q_from_euler(math.radians(6), 0, 0.3), (0, 0, 0))
+
+
+def test_nan_gives_no_command() -> None:
+    s = make()
+    assert s.update(0.004, 0.004, (math.nan, 0.0, -1.5), (0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0)) is None
