@@ -130,14 +130,21 @@ sim:
 """
 
 
+# Graze: with the nose turned away from the wall the *rear* corner leads, so the friction on it adds
+# to the normal force's yaw moment (lever ~0.48 m per newton at mu 0.4) instead of cancelling it, as it
+# does at a leading front corner (~0.14 m per newton): the contact shows mainly in the yaw moment.
+GRAZE_YAW_DEG = -25.0
+
 # thesis cases (DESIGN.md 8): name -> (speed m/s, incidence deg, vehicle yaw deg, description)
 THESIS = {
     "thesis_perpendicular": (1.5, 0, 0, "Perpendicular impact, a cage face square to the wall (force channel)."),
     "thesis_perpendicular_yaw45": (1.5, 0, 45, "Perpendicular impact with the vehicle yawed 45 deg: a cage "
                                    "corner leads and the force passes near the CoM (force channel)."),
     "thesis_oblique": (1.5, 45, 0, "Oblique impact, incidence 45 deg: the front-right cage corner hits."),
-    "thesis_graze": (1.0, 80, 0, "Near-parallel graze, incidence 80 deg: the front-right cage corner "
-                     "brushes the wall; shows mainly in yaw moment."),
+    "thesis_graze": (1.0, 80, GRAZE_YAW_DEG, "Near-parallel graze, incidence 80 deg, the vehicle crabbing with its "
+                     "nose 15 deg away from the wall (yaw -25 deg, wall tangent -10 deg): the rear-right cage corner "
+                     "brushes the wall, where the normal force and the friction both turn the vehicle: shows mainly "
+                     "in yaw moment."),
 }
 
 
