@@ -125,6 +125,9 @@ def summarize(rows: list[dict[str, Any]], jobs: list[dict[str, Any]]) -> dict[st
     contact_runs = [r for r in ok if r["controller"] == "contact"]
     all_fp = sum(r.get("false_positives") or 0 for r in contact_runs)
     rel = [r["force_rmse_rel"] for r in impacts if r.get("force_rmse_rel") is not None]
+    base = [r for r in ok if r["group"] != "freeflight" and r["controller"] == "baseline"
+            and (speed.get(r["out"]) or 0.0) >= MIN_IMPACT_SPEED_M_S - 1e-9]
+    rel_base = [r["force_rmse_rel"] for r in base if r.get("force_rmse_rel") is not None]
     nrm = [r["contact_normal_error_deg"] for r in impacts if r.get("contact_normal_error_deg") is not None]
     nrm_xy = [r["contact_normal_error_xy_deg"] for r in impacts if r.get("contact_normal_error_xy_deg") is not None]
     free_f = [r["force_rmse_free_n"] for r in contact_runs if r.get("force_rmse_free_n") is not None]
@@ -148,7 +151,7 @@ def summarize(rows: list[dict[str, Any]], jobs: list[dict[str, Any]]) -> dict[st
         "false_positives_total": all_fp, "freeflight_false_positives": ff_fp,
         "freeflight_hours": round(ff_hours, 4),
         "false_positives_per_hour": round(ff_fp / ff_hours, 3) if ff_hours > 0 else None,
-        "force_rmse_rel": stats(rel), "force_rmse_free_n": stats(free_f),
+        "force_rmse_rel": stats(rel), "force_rmse_rel_baseline": stats(rel_base), "force_rmse_free_n": stats(free_f),
         "contact_normal_error_deg": stats(nrm), "contact_normal_error_xy_deg": stats(nrm_xy),
         "recovery_case": RECOVERY_CASE, "recovery": rec, "thesis_channels": channels,
     }
@@ -160,6 +163,7 @@ def fmt(x: Any, nd: int = 1) -> str:
 
 def print_table(s: dict[str, Any]) -> None:
     lat, rel, nrm = s["detection_latency_ms"], s["force_rmse_rel"], s["contact_normal_error_deg"]
+    relb, nxy, ff = s["force_rmse_rel_baseline"], s["contact_normal_error_xy_deg"], s["force_rmse_free_n"]
     lines = [
         f"{'metric':<44} value",
         f"{'runs (failures)':<44} {s['runs']} ({len(s['failures'])})",
@@ -170,7 +174,11 @@ def print_table(s: dict[str, Any]) -> None:
         f"{s['freeflight_hours'] * 60:.1f} min = {fmt(s['false_positives_per_hour'], 2)} per hour",
         f"{'force RMSE relative (sustained contact)':<44} median {fmt(rel['median'], 3)} / max {fmt(rel['max'], 3)}"
         f" (n={rel['n']})",
+        f"{'force RMSE relative, baseline (pushing)':<44} median {fmt(relb['median'], 3)} / max "
+        f"{fmt(relb['max'], 3)} (n={relb['n']})",
+        f"{'force RMSE free flight N':<44} median {fmt(ff['median'], 3)} / max {fmt(ff['max'], 3)} (n={ff['n']})",
         f"{'contact normal error deg':<44} median {fmt(nrm['median'])} / max {fmt(nrm['max'])} (n={nrm['n']})",
+        f"{'contact normal error, horizontal, deg':<44} median {fmt(nxy['median'])} / max {fmt(nxy['max'])}",
     ]
     for ctl in ("contact", "baseline"):
         r = s["recovery"][ctl]
@@ -192,8 +200,19 @@ def main() -> int:
     ap.add_argument("--jobs", type=int, default=1, help="worker processes (each sim uses 2 processes)")
     ap.add_argument("--controllers", default="contact,baseline")
     ap.add_argument("--only", default="", help="comma-separated scenario stems to run (default: all)")
+    ap.add_argument("--resummarize", action="store_true", help="recompute OUT/summary.json from its rows, no runs")
     args = ap.parse_args()
     out: Path = args.out
+    if args.resummarize:
+        old = json.loads((out / "summary.json").read_text())
+        speeds = {r["out"]: impact_speed(CONTACT_DIR / f"{r['scenario']}.yaml") if r["group"] != "freeflight"
+                  else None for r in old["rows"]}
+        jobs = [{"out": k, "speed_m_s": v} for k, v in speeds.items()]
+        summary = summarize(old["rows"], jobs)
+        summary["bench"] = old["summary"].get("bench")
+        (out / "summary.json").write_text(json.dumps({"summary": summary, "rows": old["rows"]}, indent=1))
+        print_table(summary)
+        return 0
     out.mkdir(parents=True, exist_ok=True)
     jobs = make_jobs(out, args.seeds, args.ff_seeds, [c for c in args.controllers.split(",") if c])
     if args.only:
