@@ -4,8 +4,10 @@ plus aggressive free flight for the false-alarm rate.
     python tests/bench_contact.py [--out runs/bench_contact] [--seeds 3] [--jobs 1] [--ff-seeds 10]
 
 Runs every missions/contact/*.yaml over seeds 1..N with both controllers (same seeds), and
-missions/freeflight_aggressive.yaml over --ff-seeds seeds with the contact controller (>= 10
-minutes of flight with the default 10), each run in its own worker process (ProcessPoolExecutor,
+missions/freeflight_aggressive.yaml over --ff-seeds seeds (>= 10 minutes of flight with the
+default 10) with the contact controller and, because a contact controller that raises a false
+alarm stops and holds (so flies the rest of the mission gently), also with the baseline, whose
+detector runs open loop over the whole aggressive profile, each run in its own worker process (ProcessPoolExecutor,
 one task per process). A run that crashes is recorded as a failure row with its error, never
 dropped. Writes OUT/summary.json (the rows and the aggregates) and prints a table. Every figure
 comes from the runs' report.json (ground truth against the companion's log).
@@ -13,7 +15,7 @@ comes from the runs' report.json (ground truth against the companion's log).
 Machine note: each sim is two processes (shim and companion) in lockstep; on a 2-core machine
 --jobs 2 is the most that makes sense, and it is slower: measured on 2 cores, 8 impact runs took
 30 s with --jobs 1 and 43 s with --jobs 2 (two lockstep pairs contend for the cores). Default 1.
-The full default set (126 impact runs + 10 free-flight runs) takes about 5-6 minutes with --jobs 1.
+The full default set (126 impact runs + 20 free-flight runs) takes about 6-7 minutes with --jobs 1.
 """
 
 from __future__ import annotations
@@ -83,7 +85,8 @@ def impact_speed(path: Path) -> float | None:
         return None
 
 
-def make_jobs(out: Path, seeds: int, ff_seeds: int, controllers: list[str]) -> list[dict[str, Any]]:
+def make_jobs(out: Path, seeds: int, ff_seeds: int, controllers: list[str],
+              ff_controllers: list[str]) -> list[dict[str, Any]]:
     jobs = []
     for path in sorted(CONTACT_DIR.glob("*.yaml")):
         group = "thesis" if path.stem.startswith(("thesis_", "pole_")) else "grid"
@@ -92,10 +95,11 @@ def make_jobs(out: Path, seeds: int, ff_seeds: int, controllers: list[str]) -> l
                 jobs.append({"scenario": path.stem, "group": group, "path": str(path), "controller": ctl, "seed": seed,
                              "out": str(out / "runs" / f"{path.stem}__{ctl}__s{seed}"),
                              "speed_m_s": impact_speed(path)})
-    for seed in range(1, ff_seeds + 1):
-        jobs.append({"scenario": FREEFLIGHT.stem, "group": "freeflight", "path": str(FREEFLIGHT),
-                     "controller": "contact", "seed": seed,
-                     "out": str(out / "runs" / f"{FREEFLIGHT.stem}__contact__s{seed}"), "speed_m_s": None})
+    for ctl in ff_controllers:
+        for seed in range(1, ff_seeds + 1):
+            jobs.append({"scenario": FREEFLIGHT.stem, "group": "freeflight", "path": str(FREEFLIGHT),
+                         "controller": ctl, "seed": seed,
+                         "out": str(out / "runs" / f"{FREEFLIGHT.stem}__{ctl}__s{seed}"), "speed_m_s": None})
     return jobs
 
 
@@ -119,10 +123,13 @@ def summarize(rows: list[dict[str, Any]], jobs: list[dict[str, Any]]) -> dict[st
                and (speed.get(r["out"]) or 0.0) >= MIN_IMPACT_SPEED_M_S - 1e-9]
     lat = [r["detection_latency_ms"] for r in impacts if r.get("detection_latency_ms") is not None]
     missed = [r["scenario"] + f" s{r['seed']}" for r in impacts if r.get("contacts") and r.get("detection_latency_ms") is None]
-    ff = [r for r in ok if r["group"] == "freeflight"]
+    ff = [r for r in ok if r["group"] == "freeflight" and r["controller"] == "contact"]
     ff_fp = sum(r.get("false_positives") or 0 for r in ff)
     ff_hours = sum(r.get("sim_time_s") or 0.0 for r in ff) / 3600.0
-    contact_runs = [r for r in ok if r["controller"] == "contact"]
+    ffb = [r for r in ok if r["group"] == "freeflight" and r["controller"] == "baseline"]
+    ffb_fp = sum(r.get("false_positives") or 0 for r in ffb)
+    ffb_hours = sum(r.get("sim_time_s") or 0.0 for r in ffb) / 3600.0
+    contact_runs = [r for r in ok if r["controller"] == "contact" and r["group"] != "freeflight"] + ff
     all_fp = sum(r.get("false_positives") or 0 for r in contact_runs)
     rel = [r["force_rmse_rel"] for r in impacts if r.get("force_rmse_rel") is not None]
     base = [r for r in ok if r["group"] != "freeflight" and r["controller"] == "baseline"
@@ -151,6 +158,10 @@ def summarize(rows: list[dict[str, Any]], jobs: list[dict[str, Any]]) -> dict[st
         "false_positives_total": all_fp, "freeflight_false_positives": ff_fp,
         "freeflight_hours": round(ff_hours, 4),
         "false_positives_per_hour": round(ff_fp / ff_hours, 3) if ff_hours > 0 else None,
+        "freeflight_runs_with_false_positive": sum(1 for r in ff if (r.get("false_positives") or 0) > 0),
+        "freeflight_runs": len(ff),
+        "baseline_freeflight_false_positives": ffb_fp, "baseline_freeflight_hours": round(ffb_hours, 4),
+        "baseline_false_positives_per_hour": round(ffb_fp / ffb_hours, 3) if ffb_hours > 0 else None,
         "force_rmse_rel": stats(rel), "force_rmse_rel_baseline": stats(rel_base), "force_rmse_free_n": stats(free_f),
         "contact_normal_error_deg": stats(nrm), "contact_normal_error_xy_deg": stats(nrm_xy),
         "recovery_case": RECOVERY_CASE, "recovery": rec, "thesis_channels": channels,
@@ -171,7 +182,10 @@ def print_table(s: dict[str, Any]) -> None:
         f"max {fmt(lat['max'])} (n={lat['n']}, missed {len(s['impacts_missed'])})",
         f"{'false positives, all contact-controller runs':<44} {s['false_positives_total']}",
         f"{'false positives, free flight':<44} {s['freeflight_false_positives']} in "
-        f"{s['freeflight_hours'] * 60:.1f} min = {fmt(s['false_positives_per_hour'], 2)} per hour",
+        f"{s['freeflight_hours'] * 60:.1f} min = {fmt(s['false_positives_per_hour'], 2)} per hour "
+        f"({s['freeflight_runs_with_false_positive']}/{s['freeflight_runs']} runs with one)",
+        f"{'false positives, free flight, baseline':<44} {s['baseline_freeflight_false_positives']} in "
+        f"{s['baseline_freeflight_hours'] * 60:.1f} min = {fmt(s['baseline_false_positives_per_hour'], 2)} per hour",
         f"{'force RMSE relative (sustained contact)':<44} median {fmt(rel['median'], 3)} / max {fmt(rel['max'], 3)}"
         f" (n={rel['n']})",
         f"{'force RMSE relative, baseline (pushing)':<44} median {fmt(relb['median'], 3)} / max "
@@ -199,6 +213,9 @@ def main() -> int:
     ap.add_argument("--ff-seeds", type=int, default=10, help="seeds of the aggressive free-flight mission")
     ap.add_argument("--jobs", type=int, default=1, help="worker processes (each sim uses 2 processes)")
     ap.add_argument("--controllers", default="contact,baseline")
+    ap.add_argument("--ff-controllers", default="contact,baseline",
+                    help="free flight: the contact controller (the spec'd rate; after a false alarm it stops and "
+                         "holds) and the baseline (flies the whole aggressive profile, detector running open loop)")
     ap.add_argument("--only", default="", help="comma-separated scenario stems to run (default: all)")
     ap.add_argument("--resummarize", action="store_true", help="recompute OUT/summary.json from its rows, no runs")
     args = ap.parse_args()
@@ -214,7 +231,8 @@ def main() -> int:
         print_table(summary)
         return 0
     out.mkdir(parents=True, exist_ok=True)
-    jobs = make_jobs(out, args.seeds, args.ff_seeds, [c for c in args.controllers.split(",") if c])
+    jobs = make_jobs(out, args.seeds, args.ff_seeds, [c for c in args.controllers.split(",") if c],
+                     [c for c in args.ff_controllers.split(",") if c])
     if args.only:
         keep = set(args.only.split(","))
         jobs = [j for j in jobs if j["scenario"] in keep]
