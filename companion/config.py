@@ -282,7 +282,7 @@ class StreamRates(_Model):
     highres_imu_hz: Positive = 250.0
     attitude_quaternion_hz: Positive = 250.0
     local_position_ned_hz: Positive = 50.0
-    esc_status_hz: Positive = 100.0
+    esc_status_hz: Positive = 250.0  # rotor speeds at the IMU rate: the moment observer needs current torques
     extended_sys_state_hz: Positive = 5.0
     attitude_hz: NonNeg = 0.0  # Euler ATTITUDE is not used; 0 turns PX4's default 100 Hz stream off on this link
 
@@ -330,8 +330,14 @@ class DetectorConfig(_Model):
     release_ratio: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.5  # hysteresis: leave below ratio * threshold
     min_contact_s: NonNeg = 0.1  # dwell before a contact may end
     min_free_s: NonNeg = 0.2  # dwell before a new contact may start
-    noise_floor_n: Positive = 0.3  # lower bound on per-axis force std used in the normalization
-    noise_floor_nm: Positive = 0.03
+    # Lower bounds on the per-axis std used in the normalization. The hover calibration sees
+    # only sensor noise (~0.02 N, ~0.004 N m); in flight the estimate also carries external forces
+    # that are not contact (wind gusts: ~1-1.5 N rms at 1 m/s gusts on this airframe) and
+    # manoeuvre model error (~0.02 N m rms with ESC rpm at the IMU rate). The floors stand for
+    # that free-flight disturbance level; they set the chi2/cusum thresholds (d ~ 6 at 0.01/h:
+    # ~9 N and ~0.3 N m) well below an impact's first-sample force (> 50 N at 0.5 m/s).
+    noise_floor_n: Positive = 1.5
+    noise_floor_nm: Positive = 0.05
     cusum_shift_sigma: Positive = 3.0  # CUSUM designed for a shift of this many (Mahalanobis) sigmas: k = 3 + shift^2 / 2
 
 

@@ -4,7 +4,7 @@ streams:
   highres_imu_hz: 250
   attitude_quaternion_hz: 250
   local_position_ned_hz: 50
-  esc_status_hz: 100
+  esc_status_hz: 250        # rotor speeds at the IMU rate for the moment observer
   extended_sys_state_hz: 5
   attitude_hz: 0            # Euler ATTITUDE unused: turned off on this link
 tracking:

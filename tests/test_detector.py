@@ -16,7 +16,15 @@ from companion.estimator import CalibrationResult, WrenchEstimate
 FS = 250.0
 DT = 1.0 / FS
 K_F, K_M = 50.0, 30.0
-SIG_F, SIG_M = 0.5, 0.05  # filtered-estimate std per axis (above the default floors 0.3 N, 0.03 N m)
+SIG_F, SIG_M = 0.5, 0.05  # filtered-estimate std per axis, above the floors used in these tests
+
+
+def _cfg(**kw) -> DetectorConfig:
+    """Detector settings with std floors below the synthetic noise, so the statistics under test
+    come from the calibration (the shipped floors stand for free-flight disturbances)."""
+    kw.setdefault("noise_floor_n", 0.3)
+    kw.setdefault("noise_floor_nm", 0.03)
+    return DetectorConfig(**kw)
 
 
 def _cal(sig_f=SIG_F, sig_m=SIG_M, ok=True) -> CalibrationResult:
@@ -53,7 +61,7 @@ def _run(det, F, M, t0=0.0):
 
 
 def test_thresholds_from_calibration_and_implied_rate():
-    cfg = DetectorConfig(method="chi2")
+    cfg = _cfg(method="chi2")
     det = ContactDetector(cfg, FS)
     assert det.method == "threshold" and det.thresholds == (10.0, 1.5)  # before calibration
     det.set_noise(_cal())
@@ -73,12 +81,12 @@ def test_thresholds_from_calibration_and_implied_rate():
     det.set_noise(_cal(ok=False))
     assert det.method == "threshold" and det.implied_false_alarm_rate_per_h()["force"] is None
     # threshold method: implied rate from the noise model
-    det = ContactDetector(DetectorConfig(method="threshold"), FS)
+    det = ContactDetector(_cfg(method="threshold"), FS)
     det.set_noise(_cal())
     r = det.implied_false_alarm_rate_per_h()
     assert det.thresholds == (10.0, 1.5) and r["force"] < 1e-50
     # cusum: h from the ARL approximation
-    det = ContactDetector(DetectorConfig(method="cusum"), FS)
+    det = ContactDetector(_cfg(method="cusum"), FS)
     det.set_noise(_cal())
     r = det.implied_false_alarm_rate_per_h()
     assert r["force"] == pytest.approx(cfg.false_alarms_per_hour / 2.0, rel=1e-6)
@@ -93,14 +101,14 @@ def test_no_false_alarm_in_10_minutes_of_hover_noise():
     assert F.std() == pytest.approx(SIG_F, rel=0.05)
     assert np.corrcoef(F[1:, 0], F[:-1, 0])[0, 1] == pytest.approx(math.exp(-K_F * DT), abs=0.01)
     for method in ("chi2", "cusum"):
-        det = ContactDetector(DetectorConfig(method=method), FS)
+        det = ContactDetector(_cfg(method=method), FS)
         det.set_noise(_cal())
         outs = _run(det, F, M)
         assert sum(o.onset for o in outs) == 0, method
         assert max(o.stat_force for o in outs) < det.thresholds[0]
     # the same noise with a design rate of 600/h does alarm, in the right order of magnitude:
     # the test can fail, and the K/2 effective-sample model is not wildly off
-    det = ContactDetector(DetectorConfig(method="chi2", false_alarms_per_hour=600.0, min_free_s=0.0, min_contact_s=0.0), FS)
+    det = ContactDetector(_cfg(method="chi2", false_alarms_per_hour=600.0, min_free_s=0.0, min_contact_s=0.0), FS)
     det.set_noise(_cal())
     onsets = sum(o.onset for o in _run(det, F, M))
     assert 5 <= onsets <= 500, onsets
@@ -123,7 +131,7 @@ def _step_detect(det, f_step, m_step, n_pre=250, n_post=250, seed=1):
 
 
 def test_force_step_detected_within_bound():
-    cfg = DetectorConfig(method="chi2")
+    cfg = _cfg(method="chi2")
     det = ContactDetector(cfg, FS)
     det.set_noise(_cal())
     thr = det.thresholds[0]  # ~5.8 sigma
@@ -137,27 +145,27 @@ def test_force_step_detected_within_bound():
 
 
 def test_moment_only_step_uses_moment_channel():
-    det = ContactDetector(DetectorConfig(method="chi2"), FS)
+    det = ContactDetector(_cfg(method="chi2"), FS)
     det.set_noise(_cal())
     outs, on, n0 = _step_detect(det, (0.0, 0.0, 0.0), (0.0, 0.0, 10.0 * SIG_M))
     assert len(on) == 1 and n0 < on[0] < n0 + 40
     assert outs[on[0]].channel == "moment"
     # and the thesis threshold method on the same data (0.5 N m << 1.5 N m) does not see it
-    det = ContactDetector(DetectorConfig(method="threshold"), FS)
+    det = ContactDetector(_cfg(method="threshold"), FS)
     _, on, _ = _step_detect(det, (0.0, 0.0, 0.0), (0.0, 0.0, 10.0 * SIG_M))
     assert on == []
 
 
 def test_debounce_ignores_single_sample_spike():
     for n_cons, expect in ((2, 0), (1, 1)):
-        det = ContactDetector(DetectorConfig(method="chi2", n_consecutive=n_cons), FS)
+        det = ContactDetector(_cfg(method="chi2", n_consecutive=n_cons), FS)
         det.set_noise(_cal())
         outs = [det.update(_est(i * DT, (20.0 if i == 10 else 0.0, 0.0, 0.0))) for i in range(50)]
         assert sum(o.onset for o in outs) == expect
 
 
 def test_hysteresis_and_dwell_times():
-    cfg = DetectorConfig(method="threshold", n_consecutive=2, release_ratio=0.5, min_contact_s=0.1, min_free_s=0.2)
+    cfg = _cfg(method="threshold", n_consecutive=2, release_ratio=0.5, min_contact_s=0.1, min_free_s=0.2)
     det = ContactDetector(cfg, FS)
     t = [0.0]
 
@@ -196,7 +204,7 @@ def test_hysteresis_and_dwell_times():
 
 
 def test_threshold_method_is_the_thesis_test():
-    cfg = DetectorConfig(method="threshold", n_consecutive=3)
+    cfg = _cfg(method="threshold", n_consecutive=3)
     det = ContactDetector(cfg, FS)
     outs = [det.update(_est(i * DT, (0.0, 9.9, 0.0), (0.0, 0.0, 1.49))) for i in range(50)]
     assert not any(o.in_contact for o in outs)
@@ -211,7 +219,7 @@ def test_threshold_method_is_the_thesis_test():
     outs = [det.update(_est(i * DT, (11.0, 0.0, 0.0), (0.0, 0.0, 1.6))) for i in range(5)]
     assert outs[2].onset and outs[2].channel == "both"
     # chi2 configured but never calibrated: falls back to the thesis thresholds
-    det = ContactDetector(DetectorConfig(method="chi2", n_consecutive=3), FS)
+    det = ContactDetector(_cfg(method="chi2", n_consecutive=3), FS)
     outs = [det.update(_est(i * DT, (0.0, 6.0, -8.1))) for i in range(5)]
     assert outs[2].onset and outs[2].threshold_force == 10.0
     # invalid estimates are not counted
@@ -224,7 +232,7 @@ def test_cusum_detects_small_sustained_shift_sooner():
     shift = (4.0 * SIG_F, 0.0, 0.0)  # below the chi2 threshold (~5.8 sigma), far below 10 N
     res = {}
     for method in ("cusum", "chi2", "threshold"):
-        det = ContactDetector(DetectorConfig(method=method), FS)
+        det = ContactDetector(_cfg(method=method), FS)
         det.set_noise(_cal())
         _, on, n0 = _step_detect(det, shift, (0.0, 0.0, 0.0), n_post=750, seed=5)
         res[method] = (on[0] - n0) * DT if on else math.inf
@@ -236,7 +244,7 @@ def test_cusum_detects_small_sustained_shift_sooner():
 def test_detector_update_cost():
     import time
 
-    det = ContactDetector(DetectorConfig(method="chi2"), FS)
+    det = ContactDetector(_cfg(method="chi2"), FS)
     det.set_noise(_cal())
     e = _est(0.0, (0.1, 0.2, 0.1), (0.01, 0.0, 0.0))
     ts = []
