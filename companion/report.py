@@ -25,7 +25,8 @@ LIFTOFF_HEIGHT_M = 0.05
 # contact metrics (definitions in contact_metrics)
 ONSET_FORCE_N = 1.0  # a true contact episode starts counting once its force exceeds this
 FP_GRACE_S = 0.05  # a detection within this long after a true contact ended is not a false positive
-SUSTAINED_SKIP_S = 0.2  # sustained contact: contact windows minus their first 0.2 s
+SUSTAINED_SKIP_S = 0.2  # sustained contact: contact windows minus their first 0.2 s ...
+SUSTAINED_PEAK_RATIO = 2.0  # ... where the true force stayed within a factor 2 over the last 0.2 s
 FREE_MARGIN_S = 0.2  # free flight: no true contact within +-0.2 s
 POINT_WINDOW_S = 0.05  # true contact point: force-weighted mean over the first 50 ms of the episode
 PEAK_TILT_WINDOW_S = 5.0
@@ -389,17 +390,21 @@ def contact_metrics(run_dir: Path, gt: Any, t_liftoff: float, height: np.ndarray
 
     # ------------------------------------------------------------------ wrench estimate errors
     est_cols = ("f_ext_x", "f_ext_y", "f_ext_z", "m_ext_x", "m_ext_y", "m_ext_z")
+    # truth: the external wrench the engine applied (f_ext/m_ext, from the body's motion) averaged
+    # over the IMU sample's window, as the accelerometer integrates it; older runs: contact reports
+    truth = "ext" if "f_ext_x" in gt.index else "contact"
     if len(tt) and all(c in ticks and ticks[c].dtype != object for c in est_cols) and \
-            all(c in gt.index for c in ("f_contact_x", "m_contact_z")):
-        k = _nearest(t, tt)
+            all(c in gt.index for c in (f"f_{truth}_x", f"m_{truth}_z")):
+        window = float(np.median(np.diff(tt))) if len(tt) > 1 else 0.0
         f_est = np.stack([ticks[c] for c in est_cols[:3]], axis=1)
         m_est = np.stack([ticks[c] for c in est_cols[3:]], axis=1)
-        f_true = gt.cols("f_contact_x", "f_contact_y", "f_contact_z")[k]
-        m_true = gt.cols("m_contact_x", "m_contact_y", "m_contact_z")[k]
+        f_true = _window_mean(t, gt.cols(f"f_{truth}_x", f"f_{truth}_y", f"f_{truth}_z"), tt, window)
+        m_true = _window_mean(t, gt.cols(f"m_{truth}_x", f"m_{truth}_y", f"m_{truth}_z"), tt, window)
         inside = (tt >= t[0] - 1e-9) & (tt <= t_end + 1e-9)
         sustained = np.zeros(len(tt), dtype=bool)
         for ep in episodes:
             sustained |= (tt >= ep["t0"] + SUSTAINED_SKIP_S - 1e-9) & (tt <= ep["t1"] + 1e-9)
+        sustained &= _quasi_static(tt, np.linalg.norm(f_true, axis=1), SUSTAINED_SKIP_S)
         near = np.zeros(len(tt), dtype=bool)
         for t0, t1 in all_windows:
             near |= (tt >= t0 - FREE_MARGIN_S - 1e-9) & (tt <= t1 + FREE_MARGIN_S + 1e-9)
@@ -472,6 +477,29 @@ def _point_normal_errors(gt: Any, ep: dict[str, Any], ev: dict[str, Any], p: np.
         res["contact_normal_error_deg"] = _r(_angle_deg(est_n, n_true), 2)
         res["contact_normal_error_xy_deg"] = _r(_angle_deg(est_n[:2], n_true[:2]), 2)
     return res
+
+
+def _quasi_static(tt: np.ndarray, fmag: np.ndarray, window: float, ratio: float = SUSTAINED_PEAK_RATIO) -> np.ndarray:
+    """True where the force magnitude over the preceding ``window`` stayed within a factor ``ratio``
+    (max <= ratio * min): steady pushing, not an impact, a bounce or its ringing."""
+    out = np.zeros(len(tt), dtype=bool)
+    j = 0
+    for i in range(len(tt)):
+        while tt[j] < tt[i] - window - 1e-9:
+            j += 1
+        w = fmag[j:i + 1]
+        out[i] = np.nanmax(w) <= ratio * np.nanmin(w)
+    return out
+
+
+def _window_mean(t: np.ndarray, x: np.ndarray, tq: np.ndarray, window: float) -> np.ndarray:
+    """Mean of rows of ``x`` (sampled at ``t``) over (tq - window, tq] for each query time."""
+    c = np.vstack([np.zeros((1, x.shape[1])), np.cumsum(np.nan_to_num(x), axis=0)])
+    hi = np.searchsorted(t, tq + 1e-9, side="right")
+    lo = np.minimum(np.searchsorted(t, tq - window + 1e-9, side="right"), hi - 1)
+    lo = np.clip(lo, 0, len(t))
+    n = np.maximum(hi - lo, 1)[:, None]
+    return (c[hi] - c[lo]) / n
 
 
 def _r(x: Any, nd: int = 4) -> Any:

@@ -28,7 +28,8 @@ def state_columns(n_rotors: int, obstacles: Iterable[str]) -> list[str]:
             "omega_x", "omega_y", "omega_z", "acc_n", "acc_e", "acc_d"]
     cols += [f"rotor{i}_rad_s" for i in range(n_rotors)]
     cols += ["fc_main_mode", "fc_sub_mode", "armed", "wind_n", "wind_e", "wind_d",
-             "f_contact_x", "f_contact_y", "f_contact_z", "m_contact_x", "m_contact_y", "m_contact_z"]
+             "f_contact_x", "f_contact_y", "f_contact_z", "m_contact_x", "m_contact_y", "m_contact_z",
+             "f_ext_x", "f_ext_y", "f_ext_z", "m_ext_x", "m_ext_y", "m_ext_z"]
     for name in obstacles:
         cols += [f"{name}.in_contact", f"{name}.f_n", f"{name}.f_e", f"{name}.f_d",
                  f"{name}.r_n", f"{name}.r_e", f"{name}.r_d"]
@@ -58,7 +59,10 @@ class GroundTruthLog:
         self.ncols = len(self.columns)
         meta = {"format": "float64 little-endian rows", "columns": self.columns, "physics_hz": physics_hz,
                 "obstacles": obstacle_geometry(scenario), "scenario": scenario.name, "vehicle": vehicle.name,
-                "frames": "world NED, body FRD; contact force is on the vehicle; r is the contact point"}
+                "frames": "world NED, body FRD; contact force is on the vehicle; r is the contact point",
+                "wrench": "f_contact/m_contact: sum of pybullet's contact-point reports (FRD, about the CoM); "
+                          "f_ext/m_ext: external wrench actually applied (contacts + test wrench), from the "
+                          "motion of the body: what an IMU-based estimator should recover"}
         (out_dir / GT_META).write_text(json.dumps(meta, indent=1))
         self._f = open(out_dir / GT_DATA, "wb")
         self._buf = array("d")

@@ -163,17 +163,17 @@ class ShimRunner:
         """Take this step's ground truth cheaply; :meth:`_gt_flush` formats it off the critical path."""
         ep = self.ep
         self._gt_pending.append((st, self.world.contact_snapshot(), ep.main_mode, ep.sub_mode, ep.armed,
-                                 self.world.wind_ned()))
+                                 self.world.wind_ned(), self.world.external_wrench_frd()))
 
     def _gt_flush(self) -> None:
         for item in self._gt_pending:
             self.gt.append(self._gt_row(*item))
         self._gt_pending.clear()
 
-    def _gt_row(self, st, snapshot, main_mode, sub_mode, armed, wind) -> list[float]:
+    def _gt_row(self, st, snapshot, main_mode, sub_mode, armed, wind, ext) -> list[float]:
         contacts, f_c, m_c = self.world.contacts_from(snapshot)
         row = [st.t_s, *st.p_ned, *st.v_ned, *st.q_ned_frd, *st.omega_frd, *st.acc_ned, *st.rotor_speed_rad_s,
-               float(main_mode), float(sub_mode), float(armed), *wind, *f_c, *m_c]
+               float(main_mode), float(sub_mode), float(armed), *wind, *f_c, *m_c, *ext[0], *ext[1]]
         nan3 = (math.nan, math.nan, math.nan)
         for c in contacts:
             row.append(1.0 if c.in_contact else 0.0)

@@ -122,6 +122,10 @@ class SimWorld:
             p.GEOM_BOX, halfExtents=half, collisionFramePosition=ned_to_pb(cage.center_m), physicsClientId=cid
         )
         self._body = p.createMultiBody(vehicle.mass_kg, vshape, physicsClientId=cid)
+        self._mass = float(vehicle.mass_kg)
+        self._J = tuple(float(j) for j in vehicle.inertia_kgm2)
+        self._f_ext_frd: Vec3 = _ZERO3
+        self._m_ext_frd: Vec3 = _ZERO3
         # Bullet combines restitution and friction as products: 1.0 on the vehicle makes the
         # obstacle's values (from the scenario file) the effective ones.
         p.changeDynamics(
@@ -260,11 +264,27 @@ class SimWorld:
         p.stepSimulation(physicsClientId=cid)
         self._t += self.dt
 
-        v_prev = self._v
+        v_prev, w_prev = self._v, self._omega
         self._read_pose()
         v = self._v
         inv = 1.0 / self.dt
-        self._acc = ((v[0] - v_prev[0]) * inv, (v[1] - v_prev[1]) * inv, (v[2] - v_prev[2]) * inv)
+        acc = self._acc = ((v[0] - v_prev[0]) * inv, (v[1] - v_prev[1]) * inv, (v[2] - v_prev[2]) * inv)
+        # The external wrench the engine actually applied this step (contacts + test wrench), from
+        # the motion: m a = m g e3 + F_thrust+drag + F_ext,  J w' + w x Jw = tau_rotors + M_ext.
+        # This is what the IMU senses; pybullet's per-point contact reports (contacts()) do not
+        # always add up to it (solver position correction, friction anchors).
+        m = self._mass
+        f_ned = (m * acc[0] - fn[0], m * acc[1] - fn[1], m * (acc[2] - GRAVITY_M_S2) - fn[2])
+        self._f_ext_frd = q_rotate_inv(q, f_ned)
+        w = self._omega
+        J = self._J
+        ax, ay, az = (w[0] - w_prev[0]) * inv, (w[1] - w_prev[1]) * inv, (w[2] - w_prev[2]) * inv
+        mx, my, mz = 0.5 * (w[0] + w_prev[0]), 0.5 * (w[1] + w_prev[1]), 0.5 * (w[2] + w_prev[2])
+        self._m_ext_frd = (
+            J[0] * ax + (my * J[2] * mz - mz * J[1] * my) - tx,
+            J[1] * ay + (mz * J[0] * mx - mx * J[2] * mz) - ty,
+            J[2] * az + (mx * J[1] * my - my * J[0] * mx) - tz,
+        )
         self._state = None
         self._contacts = None
         self._contacts_valid = True
@@ -367,6 +387,12 @@ class SimWorld:
     def contact_wrench_frd(self) -> tuple[Vec3, Vec3]:
         c = self._ensure_contacts()
         return c[1], c[2]
+
+    def external_wrench_frd(self) -> tuple[Vec3, Vec3]:
+        """True external force and moment (FRD, about the CoM) applied during the last step: contacts
+        plus the test wrench, from the engine's motion (see step()). Excludes thrust, rotor torques,
+        modelled drag and gravity."""
+        return self._f_ext_frd, self._m_ext_frd
 
     def set_test_wrench(self, force_ned: Vec3, moment_frd: Vec3) -> None:
         self._test_f_ned = tuple(float(x) for x in force_ned)

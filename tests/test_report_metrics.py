@@ -75,10 +75,11 @@ class Truth:
             self.data[m, self.idx[f"{ob}.{c}"]] = f_ned[i]
         for i, c in enumerate(("r_n", "r_e", "r_d")):
             self.data[m, self.idx[f"{ob}.{c}"]] = r_ned[i]
-        for i, c in enumerate(("f_contact_x", "f_contact_y", "f_contact_z")):
-            self.data[m, self.idx[c]] = f_frd[i]
-        for i, c in enumerate(("m_contact_x", "m_contact_y", "m_contact_z")):
-            self.data[m, self.idx[c]] = m_frd[i]
+        for kind in ("contact", "ext"):  # contact reports and the applied external wrench agree here
+            for i, c in enumerate((f"f_{kind}_x", f"f_{kind}_y", f"f_{kind}_z")):
+                self.data[m, self.idx[c]] = f_frd[i]
+            for i, c in enumerate((f"m_{kind}_x", f"m_{kind}_y", f"m_{kind}_z")):
+                self.data[m, self.idx[c]] = m_frd[i]
 
     def tilt_x(self, m: np.ndarray, deg: float) -> None:
         a = math.radians(deg)
@@ -244,7 +245,20 @@ def test_wrench_rmse(story) -> None:
     # free flight after the calibration, 0.2 s away from any contact: |(0.3, 0.4, 0)| = 0.5 N
     assert r["force_rmse_free_n"] == pytest.approx(0.5, abs=1e-6)
     assert r["torque_rmse_free_nm"] == pytest.approx(0.05, abs=1e-6)
-    assert r["wrench_samples"]["sustained"] == pytest.approx((0.8 + 0.3) / 0.004, abs=2)
+    # at most the windows minus their first 0.2 s; fewer where the true force was still ramping
+    assert 0.9 * (0.8 + 0.3) / 0.004 <= r["wrench_samples"]["sustained"] <= (0.8 + 0.3) / 0.004 + 2
+
+
+def test_quasi_static_excludes_impacts_and_their_ringing() -> None:
+    from companion.report import _quasi_static
+
+    tt = np.arange(0, 1.0, 0.004)
+    f = np.full(len(tt), 20.0)
+    f[100] = 700.0  # a secondary impact at 0.4 s
+    q = _quasi_static(tt, f, 0.2)
+    assert q[99] and not q[100]  # steady before, the spike itself is not sustained
+    assert not q[100:151].any()  # nor the next 0.2 s
+    assert q[151:].all()
 
 
 def test_contact_point_and_normal(story) -> None:

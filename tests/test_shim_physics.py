@@ -10,7 +10,7 @@ import pybullet as p
 import pytest
 
 from companion.config import load_scenario, load_vehicle, parse_model, Scenario
-from companion.rotations import q_from_euler, q_rotate, q_to_euler, q_to_R, tilt_rad, yaw_of
+from companion.rotations import q_rotate_inv, q_from_euler, q_rotate, q_to_euler, q_to_R, tilt_rad, yaw_of
 from companion.vehicle import GRAVITY_M_S2, allocation_matrix, hover_rotor_speed_rad_s
 from sitl_shim import frames
 from sitl_shim.inner_loop import InnerLoop, Mixer, PositionController
@@ -163,6 +163,18 @@ def test_test_wrench_gives_expected_acceleration(world, demo):
     assert yaw_of(s.q_ned_frd) > yaw
     # positive body-x moment rolls right wing down, even when yawed 90 deg
     assert q_to_euler(s.q_ned_frd)[0] > 0.0
+    # the motion-derived external wrench recovers the applied one (FRD), rotors off or spinning
+    f_ext, m_ext = world.external_wrench_frd()
+    assert f_ext == pytest.approx(q_rotate_inv(s.q_ned_frd, F), abs=0.02)
+    assert m_ext == pytest.approx(M, abs=0.01)
+    w = _hover_speed(veh)
+    world.reset_pose((0.0, 0.0, -3.0), q_from_euler(0.0, 0.0, yaw), rotor_speed_rad_s=[w] * 8)
+    world.set_test_wrench((5.0, 0.0, 0.0), (0.0, 0.0, 0.2))
+    for _ in range(20):
+        world.step([w * 1.02] * 4 + [w * 0.98] * 4)  # thrust and rotor torques are not "external"
+    f_ext, m_ext = world.external_wrench_frd()
+    assert f_ext == pytest.approx(q_rotate_inv(world.state().q_ned_frd, (5.0, 0.0, 0.0)), abs=0.02)
+    assert m_ext == pytest.approx((0.0, 0.0, 0.2), abs=0.01)
 
 
 def test_gyroscopic_term_torque_free(world, demo):
