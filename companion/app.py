@@ -81,8 +81,9 @@ class _Stop(Exception):
 class _Runner:
     def __init__(self, vehicle: Vehicle, mission: Mission, cfg: CompanionConfig, link: UdpLink,
                  runlog: RunLog | None, stop_when: StopWhen, time_limit_s: float | None,
-                 contact_handling: bool = True):
+                 contact_handling: bool = True, silence_timeout_s: float | None = None):
         self.cfg = cfg
+        self.silence_timeout_s = silence_timeout_s
         self.core = CompanionCore(vehicle, mission, cfg, contact_handling=contact_handling)
         self.codec = Codec.from_config(cfg)
         self.store = TelemetryStore(autopilot_component=cfg.target_component or 1)
@@ -191,7 +192,9 @@ class _Runner:
             await asyncio.sleep(0)
 
     async def silence_watch(self) -> None:
-        timeout = min(self.cfg.watchdog.imu_timeout_s, self.cfg.watchdog.position_timeout_s)
+        # wall-clock silence only matters once it is longer than the FC-time timeouts; a lockstep
+        # simulator (whose clock does not follow the wall clock) asks for a longer wait here
+        timeout = self.silence_timeout_s or min(self.cfg.watchdog.imu_timeout_s, self.cfg.watchdog.position_timeout_s)
         while True:
             await asyncio.sleep(SILENCE_POLL_S)
             st = self.store
@@ -227,6 +230,7 @@ async def run_companion(
     on_bound: Callable[[int], None] | None = None,
     busy_poll: bool = False,
     contact_handling: bool = True,
+    silence_timeout_s: float | None = None,
 ) -> RunResult:
     """Fly ``mission`` with the FC that talks to ``bind``; see the module docstring.
 
@@ -235,7 +239,10 @@ async def run_companion(
     "done_or_failsafe" (also stop on FAILSAFE or PILOT), or a callable receiving each
     StepOutput and returning True to stop. ``busy_poll`` spins the event loop instead of
     sleeping between datagrams (see :meth:`_Runner.busy_poll`). ``contact_handling=False`` keeps
-    plain mission tracking on contact (the estimator and detector still run and log). ``out_dir`` receives events.jsonl,
+    plain mission tracking on contact (the estimator and detector still run and log).
+    ``silence_timeout_s`` is how long the link may be completely silent (wall clock) before the
+    watchdog judges telemetry stale: default the watchdog's own timeouts (real flight); a lockstep
+    simulator, whose clock stops whenever the machine is busy, passes a longer one. ``out_dir`` receives events.jsonl,
     ticks.csv, result.json and, with ``tlog``, mavlink.tlog.
     """
     out_path = Path(out_dir) if out_dir is not None else None
@@ -250,7 +257,8 @@ async def run_companion(
         if on_bound is not None:
             on_bound(int(link.local_port or 0))
         runlog = RunLog(out_path) if out_path is not None else None
-        runner = _Runner(vehicle, mission, cfg, link, runlog, stop_when, time_limit_s, contact_handling)
+        runner = _Runner(vehicle, mission, cfg, link, runlog, stop_when, time_limit_s, contact_handling,
+                         silence_timeout_s)
         gc.collect()
         gc.freeze()  # start-up objects leave the collector's working set: shorter pauses in the tick
         try:

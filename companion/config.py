@@ -365,6 +365,9 @@ class CompanionConfig(_Model):
     estimator: EstimatorConfig = EstimatorConfig()
     detector: DetectorConfig = DetectorConfig()
     stabilize: StabilizeConfig = StabilizeConfig()
+    # planar: obstacles are taken as vertical (walls, poles; the thesis's planar contact model) and
+    # the contact normal is the horizontal direction of the estimated force; 3d: the full direction
+    contact_normal: Literal["planar", "3d"] = "planar"
     wrench_report_hz: NonNeg = 10.0  # NAMED_VALUE_FLOAT / DEBUG_VECT of the estimate to the GCS; 0 = off
     command_retry_s: Positive = 1.0
     offboard_prestream_s: Positive = 1.2

@@ -140,12 +140,16 @@ class ContactPipeline:
         geo = None
         if pos is not None:
             geo = contact_geometry(est.f_hp_frd, est.m_hp_frd, self.vehicle.cage, pos.p_ned, att.q_ned_frd)
+        normal = list(geo.normal_ned) if geo and geo.ok else None
+        if normal is not None and self.cfg.contact_normal == "planar":
+            h = math.hypot(normal[0], normal[1])
+            normal = [normal[0] / h, normal[1] / h, 0.0] if h > 1e-6 else None
         f = est.f_ext_frd
         fmag = math.sqrt(f[0] ** 2 + f[1] ** 2 + f[2] ** 2)
         data = {"channel": det.channel, "f_ext_frd": list(est.f_ext_frd), "m_ext_frd": list(est.m_ext_frd),
                 "stat_force": det.stat_force, "stat_moment": det.stat_moment, "mode": self.mode,
                 "point_ned": list(geo.point_ned) if geo and geo.ok else None,
-                "normal_ned": list(geo.normal_ned) if geo and geo.ok else None,
+                "normal_ned": normal,
                 "face": geo.face if geo else "", "method": geo.method if geo else "", "source": est.source}
         out.events.append(Event(now, "contact", f"contact #{self.contacts} ({det.channel}), |F| {fmag:.1f} N", data))
         face = f" face {geo.face}" if geo and geo.face else ""

@@ -126,7 +126,11 @@ def build_report(run_dir: Path, scenario: Scenario, vehicle: Vehicle, *, control
         if ticks and "t_fc_s" in ticks and len(ticks["t_fc_s"]):
             tt = ticks["t_fc_s"]
             phase = ticks.get("phase", np.array([""] * len(tt), dtype=object))
-            mission = np.array([str(ph) in ("MISSION", "DONE") for ph in phase])
+            mode = ticks.get("mode", np.array([""] * len(tt), dtype=object))
+            # tracking is judged where the tracking controller follows the mission (not in the
+            # contact modes, which fly their own references)
+            mission = np.array([str(ph) in ("MISSION", "DONE") and str(md) in ("", "NOMINAL", "nan")
+                                for ph, md in zip(phase, mode)])
             if mission.any():
                 ref = np.stack([ticks["ref_n"], ticks["ref_e"], ticks["ref_d"]], axis=1)[mission]
                 k = np.clip(np.searchsorted(t, tt[mission]), 0, len(t) - 1)

@@ -24,6 +24,8 @@ from typing import Any
 from .config import CompanionConfig, Scenario, Vehicle, scenario_vehicle_path
 
 SHIM_EXIT_TIMEOUT_S = 15.0
+# in lockstep the FC clock stops when the machine is busy: only a shim silent this long (wall) is dead
+LOCKSTEP_SILENCE_S = 2.0
 
 
 @dataclass(frozen=True)
@@ -101,7 +103,8 @@ async def run_sim(opts: SimOptions, scenario: Scenario, vehicle: Vehicle, cfg: C
         comp = asyncio.ensure_future(run_companion(
             vehicle, scenario.mission, cfg, bind=sock, out_dir=out, tlog=True,
             stop_when="mission_complete", time_limit_s=scenario.sim.time_limit_s, busy_poll=not opts.realtime,
-            contact_handling=opts.controller == "contact"))
+            contact_handling=opts.controller == "contact",
+            silence_timeout_s=None if opts.realtime else LOCKSTEP_SILENCE_S))
         shim_wait = asyncio.ensure_future(proc.wait())
         done, _ = await asyncio.wait({comp, shim_wait}, return_when=asyncio.FIRST_COMPLETED)
         if comp in done:

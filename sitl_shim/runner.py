@@ -4,8 +4,10 @@ Two clocks:
 
 - lockstep (default): after each IMU period the shim sends its due messages (HIGHRES_IMU
   last) and waits until a SET_ATTITUDE_TARGET tagged with that sample's time
-  (``time_boot_ms == time_usec // 1000``) has arrived, or ``lockstep_timeout_s`` of wall
-  time has passed. Every datagram is processed in arrival order before physics resumes, so
+  (``time_boot_ms == time_usec // 1000``) has arrived, or a wall-time timeout has passed:
+  ``lockstep_timeout_s`` (50 ms) until the client first answers, then
+  ``LOCKSTEP_ENGAGED_TIMEOUT_S`` (1 s), so that a loaded machine slows the run down instead of
+  changing it. Every datagram is processed in arrival order before physics resumes, so
   the same seed gives the same run, as fast as the CPU allows. A client that does not
   stream setpoints (a ground station, MAVSDK, or a companion in failsafe) is detected after
   ``FREE_RUN_AFTER_TIMEOUTS`` consecutive timeouts and the shim then paces itself at real
@@ -38,6 +40,7 @@ from .sensors import Sensors
 from .world import SimWorld
 
 FREE_RUN_AFTER_TIMEOUTS = 5
+LOCKSTEP_ENGAGED_TIMEOUT_S = 1.0  # wall-time wait for a setpoint once the client streams them
 SPIN_WAIT_S = 0.001  # lockstep: poll this long before sleeping in select()
 DATAGRAM_MAX = 1200  # bytes of MAVLink per UDP datagram (below a 1500-byte MTU)
 BATTERY_V = 24.0  # 6S pack, constant (no battery model)
@@ -189,6 +192,7 @@ class ShimRunner:
         sim = self.scenario.sim
         wall0 = time.perf_counter()
         consecutive_timeouts = 0
+        engaged = False  # the client has answered IMU samples with tagged setpoints
         st = self.world.state()
         step = 0
         # Before any client speaks, hold time at zero and announce ourselves (like PX4 at boot).
@@ -239,13 +243,18 @@ class ShimRunner:
                 if self.lockstep and imu_sent and consecutive_timeouts < FREE_RUN_AFTER_TIMEOUTS:
                     self.stats.lockstep_waits += 1
                     w0 = time.perf_counter()
-                    ok = self._wait_for_tag(tag, t, st.p_ned, yaw, sim.lockstep_timeout_s)
+                    # once the client has answered, wait long: a busy machine must not break determinism
+                    timeout = LOCKSTEP_ENGAGED_TIMEOUT_S if engaged else sim.lockstep_timeout_s
+                    ok = self._wait_for_tag(tag, t, st.p_ned, yaw, timeout)
                     self.stats.lockstep_wait_s += time.perf_counter() - w0
                     if ok:
                         consecutive_timeouts = 0
+                        engaged = True
                     else:
                         consecutive_timeouts += 1
                         self.stats.lockstep_timeouts += 1
+                        if consecutive_timeouts >= FREE_RUN_AFTER_TIMEOUTS:
+                            engaged = False
                     pace_wall0 = time.perf_counter() - t  # real-time pacing, if it takes over, starts from here
                 else:
                     # real-time pacing (realtime mode, or a client that does not stream setpoints)
