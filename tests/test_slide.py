@@ -1,0 +1,429 @@
+"""RETREAT / APPROACH / SLIDE / RESUME command laws (companion.slide): signs, bounds, bumpless, NaN."""
+
+from __future__ import annotations
+
+import math
+import random
+import time
+from pathlib import Path
+
+import pytest
+
+from companion.config import Mission, Waypoint, load_vehicle
+from companion.estimator import WrenchEstimate
+from companion.modes import attitude_from_force
+from companion.reference import MissionReference, RefSample, hold_sample
+from companion.rotations import q_conj, q_from_euler, q_mul, q_rotate, q_rotate_inv, tilt_rad, wrap_pi, yaw_of
+from companion.se3 import AttitudeCommand
+from companion.slide import (Approach, ApproachConfig, KinState, Resume, ResumeConfig, Retreat, RetreatConfig, Slide,
+                             SlideConfig, closest_point_on_path, heading_of, slide_direction)
+from companion.vehicle import GRAVITY_M_S2, thrust_curve
+from companion.wallmap import line_from
+
+ROOT = Path(__file__).resolve().parents[1]
+VEH = load_vehicle(ROOT / "config/x8_coaxial.yaml")
+CURVE = thrust_curve(VEH)
+M = VEH.mass_kg
+W = M * GRAVITY_M_S2
+DT = 0.004
+Z = -1.5
+Q0 = (1.0, 0.0, 0.0, 0.0)
+V0 = (0.0, 0.0, 0.0)
+
+# wall: the plane x = 2 (north of the vehicle); n from the wall into the vehicle = (-1, 0)
+WALL = line_from(math.pi, -2.0, confidence=1.0)  # n·p = d: -x = -2
+P_AT_WALL = (1.6, 0.0, Z)  # +x face (0.4 m ahead of the centre) touching
+
+
+def hover_cmd(q=Q0, thrust=W) -> AttitudeCommand:
+    return AttitudeCommand(q, CURVE.normalized(thrust), thrust, 0.0)
+
+
+def est_ned(f_ned, q=Q0) -> WrenchEstimate:
+    f = q_rotate_inv(q, f_ned)
+    return WrenchEstimate(0.0, f, V0, f, V0, V0, W, "esc", True, True)
+
+
+def q_angle(a, b) -> float:
+    d = q_mul(q_conj(a), b)
+    return 2.0 * math.acos(min(1.0, abs(d[0])))
+
+
+def run(ctrl, n, p=P_AT_WALL, v=V0, q=Q0, est=None, wall=None, t0=0.0):
+    out = None
+    for k in range(1, n + 1):
+        out = ctrl.update(t0 + k * DT, DT, p, v, q, V0, est, wall)
+    return out
+
+
+def make_slide(cfg=None, p=P_AT_WALL, v=V0, q=Q0, target=(1.0, 5.0), prev=None, wall=WALL):
+    s = Slide(VEH, cfg or SlideConfig())
+    assert s.activate(0.0, KinState(p, v, q), prev or hover_cmd(q), wall, target)
+    return s
+
+
+# --------------------------------------------------------------------------- SLIDE
+def test_slide_pushes_into_wall_and_along_toward_target() -> None:
+    # t = (-n_y, n_x) = (0, -1); the target is east (+y): the sliding direction is -t = +y
+    s = make_slide()
+    assert s.s == -1 and s.u == pytest.approx((0.0, 1.0)) and s.face == "+x"
+    cmd, d = run(s, 250, est=est_ned((-4.0, 0.0, 0.0)), wall=WALL)  # 1 s pressed, not moving yet
+    assert cmd is not None and d.status == "sliding"
+    F = d.F_ned
+    assert F[0] > 1.0  # into the wall (north)
+    assert F[1] > 0.5  # along the wall toward the target (east)
+    assert d.v_t_target == pytest.approx(-0.3 * d.alpha_psi * d.alpha_n) and d.v_t_cmd < -0.1  # along t: negative
+    # the attitude realizes F: body z along -F, the +x face square to the wall
+    b3 = q_rotate(cmd.q_ned_frd, (0.0, 0.0, 1.0))
+    nF = math.sqrt(sum(x * x for x in F))
+    assert b3 == pytest.approx(tuple(-x / nF for x in F), abs=1e-9)
+    assert abs(q_rotate(cmd.q_ned_frd, (0.0, 1.0, 0.0))[0]) < 1e-9  # heading 0: body y normal to north
+    assert abs(heading_of(cmd.q_ned_frd)) < 1e-9
+    assert cmd.thrust_n == pytest.approx(-F[2], rel=1e-9)  # level vehicle: T = F·(-b3_current)
+    # the other way: target to the west
+    s2 = make_slide(target=(1.0, -5.0))
+    _, d2 = run(s2, 250, wall=WALL)
+    assert s2.s == 1 and d2.F_ned[1] < -0.5 and d2.F_ned[0] > 1.0
+
+
+def test_slide_wall_at_any_angle() -> None:
+    for deg in (-150.0, -60.0, 0.0, 30.0, 90.0, 135.0):
+        th = math.radians(deg)
+        n, t = (math.cos(th), math.sin(th)), (-math.sin(th), math.cos(th))
+        wall = line_from(th, 0.7, confidence=1.0)
+        p = (0.7 * n[0] + 0.4 * n[0], 0.7 * n[1] + 0.4 * n[1], Z)
+        target = (p[0] + 3.0 * t[0], p[1] + 3.0 * t[1])
+        yaw = wrap_pi(math.atan2(-n[1], -n[0]) - math.radians(90.0))  # +y face toward the wall
+        q = q_from_euler(0.0, 0.0, yaw)
+        s = make_slide(p=p, q=q, target=target, wall=wall)
+        assert s.face == "+y" and s.s == 1
+        cmd, d = run(s, 300, p=p, q=q, wall=wall)
+        F = d.F_ned
+        assert F[0] * n[0] + F[1] * n[1] < -1.0  # into the wall
+        assert F[0] * t[0] + F[1] * t[1] > 0.5  # toward the target
+        assert abs(d.e_psi) < 1e-9
+
+
+def test_tangential_speed_zero_when_yaw_error_large() -> None:
+    q = q_from_euler(0.0, 0.0, math.radians(15.0))  # below the reset, above the alignment threshold
+    s = make_slide(q=q)
+    cmd, d = run(s, 500, q=q, wall=WALL)
+    assert cmd is not None and d.status == "sliding"
+    assert d.alpha_psi * d.alpha_n < SlideConfig().alpha_floor
+    assert d.v_t_target == 0.0 and abs(d.v_t_cmd) < 1e-9 and abs(d.f_t) < 1e-6
+    # normal channel eases off too (logistic in |e_psi|): smaller push than when aligned
+    s_al = make_slide()
+    _, d_al = run(s_al, 500, wall=WALL)
+    assert d.d_ref_m > d_al.d_ref_m - 1e-9
+    # no tangential motion before the wall is confident either (2.5.2)
+    s_lc = make_slide(wall=line_from(math.pi, -2.0, confidence=0.1))
+    _, d_lc = run(s_lc, 300, wall=line_from(math.pi, -2.0, confidence=0.1))
+    assert d_lc.v_t_target == 0.0 and d_lc.v_t_cmd == 0.0
+
+
+def test_asymmetric_smoothing() -> None:
+    c = SlideConfig()
+    s = make_slide(cfg=c)
+    vs = []
+    for k in range(1, 1001):
+        _, d = s.update(k * DT, DT, P_AT_WALL, V0, Q0, V0, None, WALL)
+        vs.append(abs(d.v_t_cmd))
+    target = abs(d.v_t_target)
+    t_rise = next(i for i, v in enumerate(vs) if v >= 0.632 * target) * DT
+    assert t_rise == pytest.approx(c.tau_acc_s, abs=0.02)
+    # yaw error -> target 0: decelerates with the faster constant
+    q = q_from_euler(0.0, 0.0, math.radians(15.0))
+    v_start = vs[-1]
+    falls = []
+    for k in range(1, 500):
+        _, d = s.update(4.0 + k * DT, DT, P_AT_WALL, V0, q, V0, None, WALL)
+        falls.append(abs(d.v_t_cmd))
+    t_fall = next(i for i, v in enumerate(falls) if v <= 0.368 * v_start) * DT
+    assert t_fall == pytest.approx(c.tau_dec_s, abs=0.02)
+    assert t_fall < 0.5 * t_rise
+
+
+def test_tilt_and_thrust_bounds_for_extreme_inputs() -> None:
+    rnd = random.Random(3)
+    c = SlideConfig()
+    for _ in range(200):
+        p = tuple(rnd.uniform(-50.0, 50.0) for _ in range(3))
+        v = tuple(rnd.uniform(-30.0, 30.0) for _ in range(3))
+        q = q_from_euler(rnd.uniform(-1.2, 1.2), rnd.uniform(-1.2, 1.2), rnd.uniform(-3.1, 3.1))
+        est = est_ned(tuple(rnd.uniform(-500.0, 500.0) for _ in range(3)), q)
+        wall = line_from(rnd.uniform(-3.1, 3.1), rnd.uniform(-20.0, 20.0), confidence=rnd.random())
+        for ctrl in (Slide(VEH, c), Retreat(VEH), Approach(VEH)):
+            st = KinState(p, v, q)
+            if isinstance(ctrl, Slide):
+                ctrl.activate(0.0, st, hover_cmd(), wall, (0.0, 0.0))
+                max_tilt = c.max_tilt_rad
+            elif isinstance(ctrl, Retreat):
+                ctrl.activate(0.0, st, hover_cmd(), (p[0] + 0.4, p[1]), (rnd.uniform(-1, 1), rnd.uniform(-1, 1), 0.0))
+                max_tilt = RetreatConfig().max_tilt_rad
+            else:
+                ctrl.activate(0.0, st, hover_cmd(), (rnd.uniform(-1, 1), rnd.uniform(-1, 1)), 1)
+                max_tilt = ApproachConfig().max_tilt_rad
+            for k in (1, 100):  # blended, then pure
+                cmd, _ = ctrl.update(k * DT, DT, p, v, q, (5.0, -5.0, 5.0), est, wall)
+                assert cmd is not None
+                assert tilt_rad(cmd.q_ned_frd) <= max_tilt + 1e-9
+                assert 0.0 <= cmd.thrust_n <= 0.9 * CURVE.max_thrust_n + 1e-9
+                assert 0.0 <= cmd.thrust_norm <= 1.0
+                assert all(math.isfinite(x) for x in cmd.q_ned_frd)
+
+
+def test_nan_gives_none() -> None:
+    s = make_slide()
+    r = Retreat(VEH)
+    r.activate(0.0, KinState(P_AT_WALL, V0, Q0), hover_cmd(), (2.0, 0.0), (-1.0, 0.0, 0.0))
+    a = Approach(VEH)
+    a.activate(0.0, KinState(P_AT_WALL, V0, Q0), hover_cmd(), (-1.0, 0.0), 1)
+    for ctrl in (s, r, a):
+        assert ctrl.update(DT, DT, (math.nan, 0.0, Z), V0, Q0, V0, None, WALL)[0] is None
+        assert ctrl.update(DT, DT, P_AT_WALL, (0.0, math.inf, 0.0), Q0, V0, None, WALL)[0] is None
+        assert ctrl.update(DT, DT, P_AT_WALL, V0, (math.nan, 0.0, 0.0, 0.0), V0, None, WALL)[0] is None
+        assert ctrl.update(DT, DT, P_AT_WALL, V0, Q0, (0.0, 0.0, math.nan), None, WALL)[0] is None
+        assert ctrl.update(math.nan, DT, P_AT_WALL, V0, Q0, V0, None, WALL)[0] is None
+        # a NaN estimate or wall is ignored, not propagated
+        bad = WrenchEstimate(0.0, (math.nan,) * 3, V0, V0, V0, V0, W, "esc", True, True)
+        cmd, _ = ctrl.update(2 * DT, DT, P_AT_WALL, V0, Q0, V0, bad, line_from(math.nan, 0.0))
+        assert cmd is not None and all(math.isfinite(x) for x in (*cmd.q_ned_frd, cmd.thrust_n))
+    # not activated: no command
+    assert Slide(VEH).update(DT, DT, P_AT_WALL, V0, Q0, V0, None, WALL)[0] is None
+    assert Retreat(VEH).activate(0.0, KinState(P_AT_WALL, V0, Q0), None, (1.6, 0.0), (0.0, 0.0, 0.0)) is False
+
+
+def test_wall_passed_only_beyond_margin_and_moving_in_sliding_direction() -> None:
+    c = SlideConfig()
+    # the sliding direction is +y; the face is c.face_offset_m north of the centre
+    x_line = 2.0 - c.face_offset_m  # centre x where the face is on the wall line
+
+    def status_after(x: float, vy: float, n: int = 40) -> str:
+        p, v = (x, 3.0, Z), (0.0, vy, 0.0)
+        s = make_slide(p=p, v=v)
+        _, d = run(s, n, p=p, v=v, wall=WALL)
+        return d.status
+
+    assert status_after(x_line + 0.02, 0.3) == "sliding"  # at the wall
+    assert status_after(x_line + c.pass_margin_m - 0.03, 0.3) == "sliding"  # across, within the margin
+    assert status_after(x_line + c.pass_margin_m + 0.03, 0.0) == "sliding"  # beyond but not moving
+    assert status_after(x_line + c.pass_margin_m + 0.03, -0.3) == "sliding"  # beyond, moving backwards
+    assert status_after(x_line + c.pass_margin_m + 0.03, 0.3) == "passed"
+    assert status_after(x_line + c.pass_margin_m + 0.03, 0.3, n=c.n_pass - 1) == "sliding"  # persistence
+
+
+def test_yaw_deviation_resets_to_approach() -> None:
+    q = q_from_euler(0.0, 0.0, math.radians(30.0))
+    s = make_slide(q=q)
+    cmd, d = run(s, 3, q=q, wall=WALL)
+    assert d.status == "reset_to_approach" and cmd is not None and d.v_t_target == 0.0
+
+
+def test_slide_bumpless_activation() -> None:
+    q_prev = attitude_from_force((8.0, -3.0, -W * 1.02), 0.05)
+    prev = AttitudeCommand(q_prev, CURVE.normalized(W * 1.03), W * 1.03, 0.0)
+    q_now = q_from_euler(0.0, 0.0, 0.02)
+    s = make_slide(q=q_now, prev=prev)
+    cmd, _ = s.update(DT, DT, P_AT_WALL, V0, q_now, V0, None, WALL)
+    assert q_angle(cmd.q_ned_frd, q_prev) < math.radians(1.0)
+    assert cmd.thrust_n == pytest.approx(prev.thrust_n, rel=0.03)
+    # and after the blend the law's own command takes over
+    cmd2, _ = run(s, 300, q=q_now, wall=WALL)
+    assert q_angle(cmd2.q_ned_frd, q_prev) > math.radians(1.0)
+
+
+def test_heading_of_inverts_attitude_from_force() -> None:
+    for F, yaw in (((5.0, -8.0, -W), 0.7), ((-20.0, 3.0, -W), -2.9), ((0.0, 0.0, -W), 3.0)):
+        assert wrap_pi(heading_of(attitude_from_force(F, yaw)) - yaw) == pytest.approx(0.0, abs=1e-9)
+
+
+def test_slide_direction_helper() -> None:
+    assert slide_direction(WALL, (1.6, 0.0), (1.6, 4.0)) == -1
+    assert slide_direction(WALL, (1.6, 0.0), (1.6, -4.0)) == 1
+    assert slide_direction(WALL, (1.6, 0.0), (0.0, 0.0), v_xy=(0.0, 0.2)) == -1
+
+
+# --------------------------------------------------------------------------- RETREAT
+def test_retreat_moves_away_from_wall_and_turns_to_face() -> None:
+    r = Retreat(VEH)
+    q = q_from_euler(0.0, 0.0, math.radians(20.0))
+    assert r.activate(0.0, KinState(P_AT_WALL, V0, q), hover_cmd(q), (2.0, 0.1, Z), (-1.0, 0.05, 0.3))
+    assert r.n == pytest.approx((-0.99875, 0.0499), abs=1e-3)
+    assert r.yaw_target == pytest.approx(math.atan2(-0.05, 1.0), abs=1e-6) and r.face == "+x"
+    cmd, d = run(r, 100, q=q)
+    assert d.F_ned[0] < -5.0  # south: away from the wall
+    assert abs(d.F_ned[1]) < 0.1 * abs(d.F_ned[0])  # purely along the normal
+    assert cmd.yaw_rate_ff < 0.0  # turning toward yaw ~ -3 deg from +20
+    assert heading_of(cmd.q_ned_frd) < math.radians(20.0)
+    assert d.status == "active"
+    # the target is d_s from the contact point along the normal
+    assert r.progress(r.p_r + (Z,)) == pytest.approx(RetreatConfig().d_s_m)
+
+
+def test_retreat_done_and_stuck() -> None:
+    c = RetreatConfig()
+    r = Retreat(VEH, c)
+    r.activate(0.0, KinState(P_AT_WALL, V0, Q0), hover_cmd(), (2.0, 0.0), (-1.0, 0.0, 0.0))
+    p_r = (r.p_r[0], r.p_r[1], Z)
+    _, d = run(r, c.n_hold - 1, p=p_r)
+    assert d.status == "active"
+    _, d = run(r, 1, p=p_r, t0=(c.n_hold - 1) * DT)
+    assert d.status == "done" and r.done()
+    # moving too fast at the retreat point is not done
+    r.activate(0.0, KinState(P_AT_WALL, V0, Q0), hover_cmd(), (2.0, 0.0), (-1.0, 0.0, 0.0))
+    _, d = run(r, 2 * c.n_hold, p=p_r, v=(0.0, 0.3, 0.0))
+    assert d.status == "active"
+    # pinned at the wall: no progress for stuck_time_s
+    r.activate(0.0, KinState(P_AT_WALL, V0, Q0), hover_cmd(), (2.0, 0.0), (-1.0, 0.0, 0.0))
+    _, d = run(r, int(c.stuck_time_s / DT) - 10)
+    assert d.status == "active"
+    _, d = run(r, 20, t0=c.stuck_time_s - 10 * DT)
+    assert d.status == "stuck"
+
+
+def test_retreat_bumpless() -> None:
+    q_prev = attitude_from_force((-15.0, 5.0, -W), 0.4)
+    prev = AttitudeCommand(q_prev, CURVE.normalized(W * 1.01), W * 1.01, 0.0)
+    r = Retreat(VEH)
+    r.activate(0.0, KinState(P_AT_WALL, V0, q_from_euler(0.0, 0.0, 0.4)), prev, (2.0, 0.0), (-1.0, 0.0, 0.0))
+    cmd, _ = r.update(DT, DT, P_AT_WALL, V0, q_from_euler(0.0, 0.0, 0.4), V0)
+    assert q_angle(cmd.q_ned_frd, q_prev) < math.radians(1.0)
+    assert cmd.thrust_n == pytest.approx(prev.thrust_n, rel=0.03)
+
+
+# --------------------------------------------------------------------------- APPROACH
+def test_approach_bumpless() -> None:
+    q_prev = attitude_from_force((6.0, 9.0, -W), -1.0)
+    prev = AttitudeCommand(q_prev, CURVE.normalized(W * 0.98), W * 0.98, 0.0)
+    a = Approach(VEH)
+    q = q_from_euler(0.0, 0.0, -1.0)
+    a.activate(0.0, KinState((0.5, 0.0, Z), V0, q), prev, (-1.0, 0.0), 1)
+    cmd, _ = a.update(DT, DT, (0.5, 0.0, Z), V0, q, V0)
+    assert q_angle(cmd.q_ned_frd, q_prev) < math.radians(1.0)
+    assert cmd.thrust_n == pytest.approx(prev.thrust_n, rel=0.03)
+
+
+def test_approach_moves_toward_wall_then_slides_and_gets_ready() -> None:
+    c = ApproachConfig()
+    a = Approach(VEH, c)
+    q = q_from_euler(0.0, 0.0, math.radians(2.0))
+    p = (0.9, 0.0, Z)
+    assert a.activate(0.0, KinState(p, V0, q), hover_cmd(q), (-1.0, 0.0), direction=-1)  # slide toward +y
+    assert a.face == "+x" and a.yaw_face == pytest.approx(0.0)
+    cmd, d = run(a, 100, p=p, q=q)
+    assert d.F_ned[0] > 0.5 and d.status == "approaching" and d.sum_w == 0.0  # toward the wall (north)
+    # touching: the wall pushes back; tangential motion begins in the sliding direction (+y)
+    est = est_ned((-4.0, 0.0, 0.0), q)
+    cmd, d = run(a, 200, p=P_AT_WALL, q=q, est=est, t0=0.4)
+    assert d.status == "touching" and d.sum_w > 0.0 and d.F_ned[1] > 0.0
+    assert d.wall_yaw == pytest.approx(math.radians(2.0), abs=1e-9)
+    assert d.F_ned[0] < c.f_push_max_n + 1e-6  # bounded push
+    # settled, moving tangentially in the right direction: ready once sum(w) > W_min
+    v = (0.0, 0.1, 0.0)
+    for k in range(1, 400):
+        cmd, d = a.update(1.2 + k * DT, DT, P_AT_WALL, v, q, V0, est, None)
+        if d.status == "ready":
+            break
+    assert d.status == "ready" and d.sum_w > c.w_min
+    assert a.wall_normal() == pytest.approx((-math.cos(math.radians(2.0)), -math.sin(math.radians(2.0))), abs=1e-9)
+    # moving the wrong way is not ready
+    a2 = Approach(VEH, c)
+    a2.activate(0.0, KinState(P_AT_WALL, V0, q), hover_cmd(q), (-1.0, 0.0), direction=-1)
+    _, d2 = run(a2, 600, q=q, v=(0.0, -0.1, 0.0), est=est)
+    assert d2.status == "touching"
+
+
+def test_approach_weights_penalize_motion() -> None:
+    a = Approach(VEH)
+    a.activate(0.0, KinState(P_AT_WALL, V0, Q0), hover_cmd(), (-1.0, 0.0), 1)
+    est = est_ned((-4.0, 0.0, 0.0))
+    _, still = a.update(DT, DT, P_AT_WALL, V0, Q0, V0, est, None)
+    _, bouncing = a.update(2 * DT, DT, P_AT_WALL, (0.3, 0.0, 0.0), Q0, (0.0, 0.0, 1.0), est, None)
+    assert still.w > 0.5 and bouncing.w < 0.01
+
+
+def test_approach_no_contact() -> None:
+    c = ApproachConfig(timeout_s=1.0)
+    a = Approach(VEH, c)
+    a.activate(0.0, KinState((0.0, 0.0, Z), V0, Q0), hover_cmd(), (-1.0, 0.0), 1)
+    _, d = run(a, 300, p=(0.0, 0.0, Z))
+    assert d.status == "no_contact"
+
+
+# --------------------------------------------------------------------------- RESUME
+def test_resume_blends_slide_to_tracking() -> None:
+    c = ResumeConfig(t_blend_s=1.0)
+    slide_cmd = AttitudeCommand(attitude_from_force((10.0, 3.0, -W), 0.0), CURVE.normalized(W * 1.02), W * 1.02, 0.0)
+    track = AttitudeCommand(attitude_from_force((0.0, -2.0, -W), 0.3), CURVE.normalized(W), W, 0.1)
+    r = Resume(VEH, c)
+    r.activate(0.0, KinState(P_AT_WALL, V0, Q0), slide_cmd)
+    cmd0, d0 = r.update(DT, DT, P_AT_WALL, V0, Q0, V0, tracking_cmd=track)
+    assert q_angle(cmd0.q_ned_frd, slide_cmd.q_ned_frd) < math.radians(0.5) and d0.blend < 0.01
+    cmd_mid, _ = r.update(0.5, DT, P_AT_WALL, V0, Q0, V0, tracking_cmd=track)
+    a_s, a_t = q_angle(cmd_mid.q_ned_frd, slide_cmd.q_ned_frd), q_angle(cmd_mid.q_ned_frd, track.q_ned_frd)
+    assert a_s > math.radians(2.0) and a_t > math.radians(2.0)
+    assert tilt_rad(cmd_mid.q_ned_frd) <= max(tilt_rad(slide_cmd.q_ned_frd), tilt_rad(track.q_ned_frd)) + 1e-9
+    cmd1, d1 = r.update(1.0 + DT, DT, P_AT_WALL, V0, Q0, V0, tracking_cmd=track)
+    assert cmd1 is track and d1.blend == 1.0
+    assert r.update(1.1, DT, P_AT_WALL, V0, Q0, V0, tracking_cmd=None)[0] is None
+
+
+def test_resume_reference_bounded_speed_and_rejoins() -> None:
+    c = ResumeConfig(v_max_m_s=0.5, a_max_m_s2=0.5, max_lag_m=0.5)
+    r = Resume(VEH, c)
+    p = (1.0, 3.0, Z)
+    r.activate(0.0, KinState(p, V0, Q0), hover_cmd())
+    target = RefSample((3.0, 4.0, Z - 0.2), (0.5, 0.0, 0.0), V0, 0.5, 0.0, 2, False)
+    ref = r.resume_reference(p, target, DT)
+    assert math.dist(ref.p_ned, p) < 1e-3  # starts at the vehicle
+    prev = ref.p_ned
+    pv = p
+    done_at = None
+    for k in range(2, 3000):
+        # a vehicle that follows with a lag
+        pv = tuple(a + 0.05 * (b - a) for a, b in zip(pv, prev))
+        ref = r.resume_reference(pv, target, DT)
+        step = math.dist(ref.p_ned, prev)
+        assert step <= c.v_max_m_s * DT + 1e-9
+        assert math.dist(ref.p_ned, pv) <= c.max_lag_m + 1e-9
+        assert math.sqrt(sum(x * x for x in ref.v_ned)) <= c.v_max_m_s + 1e-9
+        prev = ref.p_ned
+        if ref is target:
+            done_at = k
+            break
+    assert done_at is not None and ref.segment_index == 2
+    # Resume is done once blended and rejoined
+    cmd, d = r.update(5.0, DT, pv, V0, Q0, V0, tracking_cmd=hover_cmd())
+    assert d.status == "done" and r.done()
+
+
+def test_closest_point_on_path() -> None:
+    mission = Mission(waypoints=[Waypoint(position_m=(0.0, 0.0, Z), speed_m_s=1.0),
+                                 Waypoint(position_m=(0.0, 4.0, Z), speed_m_s=1.0),
+                                 Waypoint(position_m=(4.0, 4.0, Z), speed_m_s=1.0)])
+    mref = MissionReference(mission, (0.0, 0.0, Z), 0.0, 0.0)
+    q, i = closest_point_on_path((1.0, 3.0, Z), mref, from_segment=1)
+    assert i == 1 and q == pytest.approx((0.0, 3.0, Z))
+    q, i = closest_point_on_path((1.0, 3.0, Z), mref, from_segment=2)
+    assert i == 2 and q == pytest.approx((1.0, 4.0, Z))
+    q, i = closest_point_on_path((1.0, 3.0, Z), mref, from_segment=2, ahead_m=0.5)
+    assert q == pytest.approx((1.5, 4.0, Z))
+
+
+# --------------------------------------------------------------------------- cost
+def test_per_call_cost() -> None:
+    s = make_slide()
+    r = Retreat(VEH)
+    r.activate(0.0, KinState(P_AT_WALL, V0, Q0), hover_cmd(), (2.0, 0.0), (-1.0, 0.0, 0.0))
+    a = Approach(VEH)
+    a.activate(0.0, KinState(P_AT_WALL, V0, Q0), hover_cmd(), (-1.0, 0.0), 1)
+    est = est_ned((-4.0, 0.5, 0.0))
+    q = q_from_euler(0.01, -0.02, 0.03)
+    for ctrl in (s, r, a):
+        ts = []
+        for k in range(1, 2001):
+            t0 = time.perf_counter()
+            ctrl.update(k * DT, DT, P_AT_WALL, (0.01, 0.2, 0.0), q, (0.0, 0.0, 0.01), est, WALL)
+            ts.append(time.perf_counter() - t0)
+        ts.sort()
+        assert ts[len(ts) // 2] < 30e-6, (type(ctrl).__name__, ts[len(ts) // 2])
