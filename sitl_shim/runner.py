@@ -85,6 +85,11 @@ class ShimRunner:
         self.sock.bind(bind)
         self.sock.setblocking(False)
         self.port = self.sock.getsockname()[1]
+        # a signal (stop request) wakes any select(): signal.set_wakeup_fd writes to _wake_w
+        self._wake_r, self._wake_w = socket.socketpair()
+        self._wake_r.setblocking(False)
+        self._wake_w.setblocking(False)
+        self._rlist = [self.sock, self._wake_r]
         self.peer = target
         self.parser = mavlink.MAVLink(None)
         self.parser.robust_parsing = True
@@ -202,7 +207,7 @@ class ShimRunner:
             if now - last_hb > 0.5:
                 self._send([self.ep.heartbeat_bytes()])
                 last_hb = now
-            r, _, _ = select.select([self.sock], [], [], 0.1)
+            r, _, _ = select.select(self._rlist, [], [], 0.1)
             if r:
                 self._drain(st.t_s, st.p_ned, yaw_of(st.q_ned_frd))
         gc.collect()
@@ -262,7 +267,7 @@ class ShimRunner:
                         consecutive_timeouts = 0
                     delay = pace_wall0 + t - time.perf_counter()
                     if delay > 0:
-                        r, _, _ = select.select([self.sock], [], [], delay)
+                        r, _, _ = select.select(self._rlist, [], [], delay)
                         if r:
                             self._drain(t, st.p_ned, yaw)
                         rest = pace_wall0 + t - time.perf_counter()
@@ -292,7 +297,7 @@ class ShimRunner:
             remaining = deadline - time.perf_counter()
             if remaining <= 0.0 or self._stop:
                 return False
-            r, _, _ = select.select([self.sock], [], [], remaining)
+            r, _, _ = select.select(self._rlist, [], [], remaining)
             if r:
                 self._drain(t_s, p_ned, yaw)
         return True
@@ -316,9 +321,12 @@ class ShimRunner:
             self._events.close()
         self.world.close()
         self.sock.close()
+        self._wake_r.close()
+        self._wake_w.close()
 
 
 def install_signal_handlers(runner: ShimRunner) -> None:
-    """SIGINT/SIGTERM end the loop cleanly so the ground truth is flushed."""
+    """SIGINT/SIGTERM end the loop cleanly (and at once, even mid-wait) so the ground truth is flushed."""
     signal.signal(signal.SIGTERM, runner.request_stop)
     signal.signal(signal.SIGINT, runner.request_stop)
+    signal.set_wakeup_fd(runner._wake_w.fileno(), warn_on_full_buffer=False)
