@@ -95,10 +95,10 @@ async def run_sim(opts: SimOptions, scenario: Scenario, vehicle: Vehicle, cfg: C
     result = None
     error: str | None = None
     comp: asyncio.Future | None = None
+    interrupted = False
     try:
         proc = await _start_shim(opts, sock.getsockname()[1], out / "shim.log")
         from .app import run_companion
-        from .report import build_report
 
         comp = asyncio.ensure_future(run_companion(
             vehicle, scenario.mission, cfg, bind=sock, out_dir=out, tlog=True,
@@ -117,6 +117,9 @@ async def run_sim(opts: SimOptions, scenario: Scenario, vehicle: Vehicle, cfg: C
             except asyncio.CancelledError:
                 result = None
         shim_wait.cancel()
+    except asyncio.CancelledError:  # Ctrl-C: stop everything, still write the report, then propagate
+        interrupted = True
+        error = "interrupted"
     finally:
         if comp is not None and not comp.done():
             comp.cancel()
@@ -130,6 +133,8 @@ async def run_sim(opts: SimOptions, scenario: Scenario, vehicle: Vehicle, cfg: C
             await _stop_shim(proc)
     wall = time.perf_counter() - wall0
 
+    from .report import build_report
+
     companion = {"mission_completed": getattr(result, "mission_completed", False),
                  "reason": error or getattr(result, "reason", "unknown"),
                  "final_phase": getattr(result, "final_phase", None),
@@ -139,6 +144,8 @@ async def run_sim(opts: SimOptions, scenario: Scenario, vehicle: Vehicle, cfg: C
     tmp = out / "report.json.tmp"
     tmp.write_text(json.dumps(report, indent=2))
     tmp.replace(out / "report.json")
+    if interrupted:
+        raise asyncio.CancelledError
     return report
 
 

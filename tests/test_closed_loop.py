@@ -78,3 +78,31 @@ def test_quadrotor_vehicle_flies_the_same_stack(tmp_path: Path) -> None:
     r = fly("quad_square.yaml", tmp_path / "quad")
     assert r["success"], r["companion_end_reason"]
     assert r["max_tracking_error_m"] < TRACKING_BOUND_M
+
+
+def test_ctrl_c_stops_everything_and_keeps_the_run(tmp_path: Path) -> None:
+    """Ctrl-C mid-flight: exit 130 at once, the shim stopped, logs flushed, report written."""
+    import json
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "int"
+    proc = subprocess.Popen([sys.executable, "-m", "companion.cli", "sim", str(ROOT / "missions/freeflight_aggressive.yaml"),
+                             "--out", str(out)], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    deadline = time.time() + 60
+    while time.time() < deadline and not (out / "ticks.csv").exists():
+        time.sleep(0.1)
+    time.sleep(1.5)
+    proc.send_signal(signal.SIGINT)
+    stdout, _ = proc.communicate(timeout=30)
+    assert proc.returncode == 130, stdout
+    report = json.loads((out / "report.json").read_text())
+    assert report["companion_end_reason"] == "interrupted" and report["sim_time_s"] > 1.0
+    events = [json.loads(line) for line in (out / "events.jsonl").read_text().splitlines()]
+    assert events[-1]["kind"] == "run_end"
+    exit_ev = json.loads((out / "shim_events.jsonl").read_text().splitlines()[-1])
+    assert exit_ev["event"] == "shim_exit"  # the shim flushed its ground truth and exited
+    assert (out / "groundtruth.f64").stat().st_size > 0
