@@ -34,7 +34,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Callable
 
-from .codec import Codec, ImuMsg, Telemetry
+from .codec import PX4_AUTO_LOITER, PX4_MAIN_AUTO, Codec, ImuMsg, Telemetry, cmd_set_mode
 from .config import CompanionConfig, Mission, Vehicle
 from .core import CompanionCore, StepOutput
 from .link import UdpLink
@@ -43,6 +43,7 @@ from .sequencer import Event, Phase
 from .telemetry import TelemetryStore
 
 SILENCE_POLL_S = 0.02
+COMMANDING_PHASES = frozenset({Phase.OFFBOARD, Phase.MISSION, Phase.DONE})
 HEARTBEAT_PERIOD_S = 1.0
 
 StopWhen = None | str | Callable[[StepOutput], bool]
@@ -275,6 +276,15 @@ async def run_companion(
             reason = f"error: {eg.exceptions[0]!r}"
             raise
     finally:
+        if runner is not None and runner.core.phase in COMMANDING_PHASES:
+            # we were flying the vehicle: hand it back to the FC's hold mode before going away
+            try:
+                link.send(runner.codec.encode_command_long(cmd_set_mode(PX4_MAIN_AUTO, PX4_AUTO_LOITER)))
+                if runlog is not None:
+                    runlog.event(Event(runner.store.fc_time_s or 0.0, "handover",
+                                       "companion stopping: requested AUTO.LOITER"))
+            except Exception:  # the link may already be gone; the FC's setpoint-loss failsafe remains
+                pass
         link.close()
         result = _result(runner, reason, out_path)
         if runlog is not None:

@@ -103,6 +103,9 @@ def test_ctrl_c_stops_everything_and_keeps_the_run(tmp_path: Path) -> None:
     assert report["companion_end_reason"] == "interrupted" and report["sim_time_s"] > 1.0
     events = [json.loads(line) for line in (out / "events.jsonl").read_text().splitlines()]
     assert events[-1]["kind"] == "run_end"
-    exit_ev = json.loads((out / "shim_events.jsonl").read_text().splitlines()[-1])
-    assert exit_ev["event"] == "shim_exit"  # the shim flushed its ground truth and exited
+    shim_events = [json.loads(line) for line in (out / "shim_events.jsonl").read_text().splitlines()]
+    assert shim_events[-1]["event"] == "shim_exit"  # the shim flushed its ground truth and exited
+    modes = [e["mode"] for e in shim_events if e["event"] == "fc_mode"]
+    assert "OFFBOARD" in modes and modes[-1] == "AUTO.LOITER"  # handed back to the FC's hold mode
+    assert any(e["kind"] == "handover" for e in events)
     assert (out / "groundtruth.f64").stat().st_size > 0
