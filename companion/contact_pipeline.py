@@ -8,7 +8,34 @@ Pure and deterministic, owned and stepped by :class:`companion.core.CompanionCor
   the false-alarm rate they imply);
 - from the start of the mission every sample updates the estimate and the detector; a confirmed
   onset computes the contact point and normal and, with contact handling enabled, switches
-  NOMINAL -> STABILIZE -> HOLD (see :mod:`companion.modes`). With contact handling disabled
+  NOMINAL -> STABILIZE and then, by ``mission.contact_policy``:
+
+  - ``hold``: STABILIZE -> HOLD (hover where STABILIZE ended);
+  - ``abort``: STABILIZE -> HOLD plus an ``abort`` event asking for the FC's hold mode (the
+    sequencer does not switch the FC's mode yet; the companion keeps hovering in OFFBOARD);
+  - ``slide`` (thesis full mission, DESIGN.md 7): STABILIZE -> RETREAT (from the detection's
+    contact point along its planar normal) -> APPROACH (the face Retreat chose, sliding direction
+    toward the remaining mission path) -> SLIDE (online wall map) -> wall passed -> RESUME (the
+    tracking controller on a reference that rejoins the remaining path beyond the obstacle,
+    blended from the last SLIDE command; the reference first goes straight across the wall line
+    until the cage is clear of a wall up to ``RESUME_WALL_THICKNESS_M`` thick, then to the path's
+    closest point moved ``RESUME_AHEAD_M`` along it) -> NOMINAL on a new mission reference from the current
+    position through the remaining waypoints. SLIDE's ``reset_to_approach`` goes back to
+    APPROACH with a fresh wall map. Escalations (RETREAT stuck/timeout, APPROACH no_contact, a
+    mode without a safe command, no usable contact normal) go to HOLD with an ``escalation``
+    event. Every mode is activated with the previous command (bumpless); every transition is a
+    ``mode`` event; the wall map is logged as a ``wall_map`` event when the wall is passed (and
+    when it is reset), which ``companion sim`` writes to map.json.
+
+  Wall-map points (SLIDE, while touching: estimated external force along the wall normal above
+  APPROACH's ``f_touch_n``): the centre of the cage face in contact, i.e. the vehicle position
+  moved by the cage's half size against the wall normal ``n_face`` computed
+  from the *measured* yaw and the chosen face (``p - h n_face``, not from the line estimate, so the
+  fit is not circular). It is robust: it needs no contact-point estimate from the wrench (whose
+  moment arm is noisy for a flat face contact) and with the face square to the wall it lies on the
+  wall face. Weight ``w = w_r w_n`` (APPROACH's confidence law), normal hint ``n_face``.
+
+  With contact handling disabled
   (``--controller baseline``) the estimator and the detector still run and log, but the vehicle
   keeps tracking the mission.
 """
@@ -22,9 +49,11 @@ from .config import CompanionConfig, Mission, Vehicle
 from .contact import contact_geometry
 from .detector import ContactDetector
 from .estimator import WrenchEstimate, WrenchEstimator
-from .modes import HOLD, NOMINAL, STABILIZE, Stabilizer
-from .reference import RefSample, hold_sample
-from .rotations import yaw_of
+from .modes import APPROACH, HOLD, NOMINAL, RESUME, RETREAT, SLIDE, STABILIZE, Stabilizer
+from .reference import MissionReference, RefSample, hold_sample
+from .slide import Approach, KinState, Resume, Retreat, Slide, closest_point_on_path
+from .wallmap import WallMap, w_normal, w_rot, wall_normal_from_yaw
+from .rotations import q_rotate, yaw_of
 from .se3 import AttitudeCommand
 from .sequencer import Event, Phase
 from .telemetry import TelemetryStore
@@ -35,6 +64,9 @@ RPM_TO_RAD_S = 2.0 * math.pi / 60.0
 CALIBRATION_SETTLE_S = 0.3
 CALIBRATION_PHASES = frozenset({Phase.PRESTREAM, Phase.OFFBOARD})
 ACTIVE_PHASES = frozenset({Phase.MISSION, Phase.DONE})
+MAP_FACE_ALIGN_RAD = math.radians(4.0)  # wall-map points only with the face this square to the line
+RESUME_AHEAD_M = 1.0  # rejoin point: this far along the path beyond the closest point
+RESUME_WALL_THICKNESS_M = 0.3  # assumed maximum wall thickness (the map sees only the face)
 
 
 @dataclass(slots=True)
@@ -45,6 +77,8 @@ class PipelineOut:
     events: list[Event] = field(default_factory=list)
     statustexts: list[StatusText] = field(default_factory=list)
     debug: list[tuple[str, tuple[float, float, float]]] = field(default_factory=list)
+    blend: bool = False  # RESUME: the core passes the tracking command through resume_blend()
+    new_reference: MissionReference | None = None  # RESUME -> NOMINAL: the core flies this from now on
 
 
 class ContactPipeline:
@@ -69,6 +103,23 @@ class ContactPipeline:
         self._report_period = 1.0 / cfg.wrench_report_hz if cfg.wrench_report_hz > 0 else math.inf
         self._next_report = 0.0
         self.contacts = 0
+        # slide pipeline (contact_policy "slide")
+        self.retreat = Retreat(vehicle, curve=self.stabilizer.curve)
+        self.approach = Approach(vehicle, curve=self.stabilizer.curve)
+        self.slide = Slide(vehicle, curve=self.stabilizer.curve)
+        self.resume = Resume(vehicle, curve=self.stabilizer.curve)
+        self.wallmap = WallMap()
+        self.face_half_m = 0.5 * float(vehicle.cage.size_m[0])
+        self._contact_point: tuple[float, float, float] | None = None
+        self._contact_normal: tuple[float, float, float] | None = None
+        self._z_hold = 0.0
+        self._direction = 1
+        self._rejoin: RefSample | None = None
+        self._rejoin_segment = 0
+        self._resume_stage = 0
+        self._mission_ref: MissionReference | None = None
+        self.wall_maps = 0
+        self._next_slide_diag = -math.inf
 
     # ------------------------------------------------------------------ inputs
     def _rotor_speeds(self, store: TelemetryStore, now: float) -> tuple[float, ...] | None:
@@ -84,7 +135,8 @@ class ContactPipeline:
         return tuple(out)
 
     # ------------------------------------------------------------------ step
-    def step(self, now: float, store: TelemetryStore, phase: Phase, last_cmd: AttitudeCommand | None) -> PipelineOut:
+    def step(self, now: float, store: TelemetryStore, phase: Phase, last_cmd: AttitudeCommand | None,
+             mission_ref: MissionReference | None = None) -> PipelineOut:
         out = PipelineOut()
         imu, att, pos = store.imu, store.attitude, store.position
         if imu is None or att is None:
@@ -110,7 +162,7 @@ class ContactPipeline:
             out.debug.append(("f_ext", est.f_ext_frd))
             out.debug.append(("m_ext", est.m_ext_frd))
         if self.enabled and pos is not None:
-            self._modes(now, dt, store, last_cmd, out)
+            self._modes(now, dt, store, last_cmd, out, mission_ref)
         return out
 
     def _calibrate(self, now: float, phase: Phase, out: PipelineOut) -> None:
@@ -144,6 +196,9 @@ class ContactPipeline:
         if normal is not None and self.cfg.contact_normal == "planar":
             h = math.hypot(normal[0], normal[1])
             normal = [normal[0] / h, normal[1] / h, 0.0] if h > 1e-6 else None
+        if self.mode == NOMINAL:  # the contact the slide pipeline starts from
+            self._contact_point = tuple(geo.point_ned) if geo and geo.ok else None
+            self._contact_normal = tuple(normal) if normal is not None else None
         f = est.f_ext_frd
         fmag = math.sqrt(f[0] ** 2 + f[1] ** 2 + f[2] ** 2)
         data = {"channel": det.channel, "f_ext_frd": list(est.f_ext_frd), "m_ext_frd": list(est.m_ext_frd),
@@ -156,9 +211,12 @@ class ContactPipeline:
         out.statustexts.append(StatusText(4, f"contact {det.channel} {fmag:.0f}N{face}"[:50]))
 
     def _modes(self, now: float, dt: float, store: TelemetryStore, last_cmd: AttitudeCommand | None,
-               out: PipelineOut) -> None:
+               out: PipelineOut, mission_ref: MissionReference | None = None) -> None:
         pos, att = store.position, store.attitude
         det = self.det
+        est = self.est
+        omega = att.omega_frd
+        state = KinState(pos.p_ned, pos.v_ned, att.q_ned_frd, omega)
         if self.mode == NOMINAL and det is not None and det.onset:
             self._set_mode(now, STABILIZE, out, "contact confirmed")
             self.stabilizer.activate(now, pos.p_ned, att.q_ned_frd, last_cmd)
@@ -169,12 +227,218 @@ class ContactPipeline:
                 return
             out.command = cmd
             if self.stabilizer.stable(now, att.q_ned_frd, att.omega_frd):
-                self._hold = hold_sample(pos.p_ned, yaw_of(att.q_ned_frd))
-                self._set_mode(now, HOLD, out, "stable: tilt and rates within bounds")
-                out.command = None
+                policy = self.mission.contact_policy
+                if policy == "slide" and self._start_retreat(now, state, cmd, out):
+                    pass
+                else:
+                    if policy == "abort":
+                        out.events.append(Event(now, "abort", "contact policy abort: FC hold mode requested",
+                                                {"mode": STABILIZE}))
+                        out.statustexts.append(StatusText(4, "contact: abort, holding"))
+                    self._to_hold(now, pos.p_ned, att.q_ned_frd, out, "stable: tilt and rates within bounds")
+                    return
+        if self.mode == RETREAT:
+            cmd, diag = self.retreat.update(now, dt, pos.p_ned, pos.v_ned, att.q_ned_frd, omega, est)
+            if cmd is None or diag.status in ("stuck", "timeout", "failed"):
+                self._escalate(now, pos.p_ned, att.q_ned_frd, out, f"retreat {diag.status if cmd else 'no command'}")
+                return
+            out.command = cmd
+            if diag.status == "done":
+                self._start_approach(now, state, cmd, out, self.retreat.n, self.retreat.face,
+                                     "retreat done: clear of the obstacle, face square")
+        if self.mode == APPROACH:
+            cmd, diag = self.approach.update(now, dt, pos.p_ned, pos.v_ned, att.q_ned_frd, omega, est)
+            if cmd is None or diag.status in ("no_contact", "failed"):
+                self._escalate(now, pos.p_ned, att.q_ned_frd, out, f"approach {diag.status if cmd else 'no command'}")
+                return
+            out.command = cmd
+            if diag.status == "ready":
+                self._start_slide(now, state, cmd, out)
+        if self.mode == SLIDE:
+            self._map_point(now, pos.p_ned, pos.v_ned, att.q_ned_frd, omega)
+            cmd, diag = self.slide.update(now, dt, pos.p_ned, pos.v_ned, att.q_ned_frd, omega, est,
+                                          self.wallmap.line())
+            if cmd is None:
+                self._escalate(now, pos.p_ned, att.q_ned_frd, out, "slide: no command")
+                return
+            out.command = cmd
+            if now >= self._next_slide_diag:
+                self._next_slide_diag = now + 0.5
+                ln = self.wallmap.line()
+                out.events.append(Event(now, "slide_diag", "slide", {
+                    "e_psi_deg": math.degrees(diag.e_psi), "dist_m": diag.dist_m, "d_ref_m": diag.d_ref_m,
+                    "f_n": diag.f_n, "f_t": diag.f_t, "v_t_target": diag.v_t_target, "v_t_cmd": diag.v_t_cmd,
+                    "alpha_psi": diag.alpha_psi, "alpha_n": diag.alpha_n, "status": diag.status,
+                    "confidence": ln.confidence if ln else None, "theta_deg": math.degrees(ln.theta_rad) if ln else None,
+                    "offset_m": ln.offset_m if ln else None, "n_points": self.wallmap.n_points}))
+            if diag.status == "reset_to_approach":
+                self._log_map(now, out, "reset")
+                line = self.wallmap.line()
+                n = line.n_xy if line is not None else self.approach.n
+                self._start_approach(now, state, cmd, out, n, self.slide.face,
+                                     f"yaw deviation {math.degrees(diag.e_psi):.0f} deg: wall estimate reset")
+            elif diag.status == "passed":
+                self._log_map(now, out, "passed")
+                self._start_resume(now, state, cmd, out, mission_ref)
+        if self.mode == RESUME:
+            if self.resume.done() and self._resume_stage == 2:
+                self._finish_resume(now, pos.p_ned, att.q_ned_frd, out)
+            else:
+                rp = self._resume_target(now, pos.p_ned, yaw_of(att.q_ned_frd), out)
+                out.ref = self.resume.resume_reference(pos.p_ned, rp, dt)
+                out.blend = True
         if self.mode == HOLD:
             out.ref = self._hold
 
-    def _set_mode(self, now: float, mode: str, out: PipelineOut, why: str) -> None:
-        out.events.append(Event(now, "mode", f"{self.mode} -> {mode}: {why}", {"mode": mode, "prev": self.mode}))
+    def resume_blend(self, now: float, dt: float, store: TelemetryStore,
+                     tracking_cmd: AttitudeCommand | None) -> AttitudeCommand | None:
+        """RESUME: the blend of the last SLIDE command and the tracking controller's command on the
+        resume reference (None: no safe command)."""
+        pos, att = store.position, store.attitude
+        cmd, _ = self.resume.update(now, dt, pos.p_ned, pos.v_ned, att.q_ned_frd, att.omega_frd, self.est,
+                                    None, tracking_cmd)
+        return cmd
+
+    # ------------------------------------------------------------------ slide pipeline transitions
+    def _start_retreat(self, now: float, state: KinState, prev: AttitudeCommand | None, out: PipelineOut) -> bool:
+        p = state.p_ned
+        point = self._contact_point
+        n = self._contact_normal
+        if n is None:
+            out.events.append(Event(now, "escalation", "no usable contact normal: hold", {"mode": STABILIZE}))
+            return False
+        if point is None:  # no contact point: the cage face centre toward the obstacle
+            point = (p[0] - self.face_half_m * n[0], p[1] - self.face_half_m * n[1], p[2])
+        self._z_hold = p[2]
+        if not self.retreat.activate(now, state, prev, point, n, self._z_hold):
+            out.events.append(Event(now, "escalation", "retreat could not start: hold", {"mode": STABILIZE}))
+            return False
+        self._set_mode(now, RETREAT, out, "stable: tilt and rates within bounds", {
+            "contact_point_ned": list(point), "normal_ned": list(n), "face": self.retreat.face,
+            "yaw_target_deg": math.degrees(self.retreat.yaw_target)})
+        return True
+
+    def _slide_direction(self, p_ned, n_xy) -> int:
+        """+1 / -1 along t = (-n_y, n_x) toward the remaining mission path (the final waypoint). When the
+        final waypoint lies (within 0.1 m) straight behind the wall, nothing tells which way is shorter:
+        +1 (documented tie-break)."""
+        fp = self.mission.waypoints[-1].position_m
+        tx, ty = -n_xy[1], n_xy[0]
+        a = tx * (fp[0] - p_ned[0]) + ty * (fp[1] - p_ned[1])
+        if abs(a) < 0.1:
+            return 1
+        return 1 if a > 0.0 else -1
+
+    def _start_approach(self, now: float, state: KinState, prev: AttitudeCommand | None, out: PipelineOut,
+                        n_xy, face: str, why: str) -> None:
+        self._direction = self._slide_direction(state.p_ned, n_xy)
+        if not self.approach.activate(now, state, prev, n_xy, self._direction, face, self._z_hold):
+            self._escalate(now, state.p_ned, state.q_ned_frd, out, "approach could not start")
+            return
+        self._set_mode(now, APPROACH, out, why, {"normal_ned": [n_xy[0], n_xy[1], 0.0], "face": face,
+                                                  "direction": self._direction})
+
+    def _face_point(self, p_ned, q_ned_frd, face: str) -> tuple[tuple[float, float, float], tuple[float, float]]:
+        n = wall_normal_from_yaw(yaw_of(q_ned_frd), face)
+        h = self.face_half_m
+        return (p_ned[0] - h * n[0], p_ned[1] - h * n[1], p_ned[2]), n
+
+    def _start_slide(self, now: float, state: KinState, prev: AttitudeCommand | None, out: PipelineOut) -> None:
+        ap = self.approach
+        n = ap.wall_normal()
+        self.wallmap.reset()
+        h = self.face_half_m
+        p = state.p_ned
+        point = (p[0] - h * n[0], p[1] - h * n[1])
+        self.wallmap.init_prior(n, point, 1.0, now)
+        self.wallmap.set_direction(self._direction)
+        line = self.wallmap.line()
+        if line is None or not self.slide.activate(now, state, prev, line, (0.0, 0.0), ap.face, self._z_hold,
+                                                   self._direction * (1 if (line.t_xy[0] * -n[1] + line.t_xy[1] * n[0])
+                                                                      >= 0.0 else -1)):
+            self._escalate(now, p, state.q_ned_frd, out, "slide could not start")
+            return
+        self._set_mode(now, SLIDE, out, f"approach ready: sum w {ap.sum_w:.0f}", {
+            "wall_yaw_deg": math.degrees(ap.wall_yaw()) if ap.wall_yaw() is not None else None,
+            "normal_ned": [n[0], n[1], 0.0], "point_ned": [point[0], point[1], p[2]], "direction": self._direction})
+
+    def _map_point(self, now: float, p_ned, v_ned, q_ned_frd, omega) -> None:
+        line = self.wallmap.line()
+        est = self.est
+        if line is None or est is None or not est.valid:
+            return
+        f = est.f_ext_frd
+        fn = q_rotate(q_ned_frd, f)
+        f_n = line.n_xy[0] * fn[0] + line.n_xy[1] * fn[1]
+        if not f_n > self.approach.cfg.f_touch_n:
+            return
+        c = self.approach.cfg
+        v_n = line.n_xy[0] * v_ned[0] + line.n_xy[1] * v_ned[1]
+        w = w_rot(omega[2], c.k_r_s_rad) * w_normal(v_n, c.k_n_s_m, c.v0_m_s)
+        point, n_face = self._face_point(p_ned, q_ned_frd, self.slide.face)
+        if abs(math.atan2(n_face[0] * line.n_xy[1] - n_face[1] * line.n_xy[0],
+                          n_face[0] * line.n_xy[0] + n_face[1] * line.n_xy[1])) > MAP_FACE_ALIGN_RAD:
+            return  # face not flush (e.g. turned by a contact at the wall end): its centre is off the wall
+        self.wallmap.add(now, point, w, n_face)
+
+    def _log_map(self, now: float, out: PipelineOut, why: str) -> None:
+        self.wall_maps += 1
+        d = self.wallmap.to_dict()
+        d["reason"] = why
+        out.events.append(Event(now, "wall_map", f"wall map #{self.wall_maps} ({why})", d))
+
+    def _start_resume(self, now: float, state: KinState, prev: AttitudeCommand | None, out: PipelineOut,
+                      mission_ref: MissionReference | None) -> None:
+        p = state.p_ned
+        yaw = yaw_of(state.q_ned_frd)
+        if mission_ref is None:
+            self._escalate(now, p, state.q_ned_frd, out, "no mission reference to resume")
+            return
+        self._mission_ref = mission_ref
+        # stage 1: straight across the wall line until the whole cage is beyond the (assumed) wall
+        # thickness, so the way to the path cannot clip the wall end; stage 2: the rejoin point
+        line = self.wallmap.line()
+        n = line.n_xy if line is not None else self.approach.n
+        d = line.signed_distance(p) if line is not None else 0.0
+        go = max(0.0, d + 2.0 * self.face_half_m + RESUME_WALL_THICKNESS_M)
+        clear = (p[0] - go * n[0], p[1] - go * n[1], self._z_hold)
+        self._resume_stage = 1
+        self._rejoin = hold_sample(clear, yaw)
+        self.resume.activate(now, state, prev)
+        self._set_mode(now, RESUME, out, "wall passed", {"clear_ned": list(clear)})
+
+    def _resume_target(self, now: float, p_ned, yaw: float, out: PipelineOut) -> RefSample:
+        if self._resume_stage == 1 and math.dist(p_ned, self._rejoin.p_ned) < 2.0 * self.resume.cfg.rejoin_tol_m:
+            point, seg = closest_point_on_path(p_ned, self._mission_ref, 0, RESUME_AHEAD_M)
+            self._rejoin_segment = seg
+            wp_yaw = self.mission.waypoints[min(seg, len(self.mission.waypoints) - 1)].yaw_rad
+            self._rejoin = hold_sample(point, yaw if wp_yaw is None else wp_yaw, seg)
+            self._resume_stage = 2
+            self.resume.retarget()
+            out.events.append(Event(now, "resume", "clear of the wall: rejoining the path",
+                                    {"rejoin_ned": list(point), "segment": seg}))
+        return self._rejoin
+
+    def _finish_resume(self, now: float, p_ned, q_ned_frd, out: PipelineOut) -> None:
+        wps = self.mission.waypoints[min(self._rejoin_segment, len(self.mission.waypoints) - 1):]
+        remaining = self.mission.model_copy(update={"waypoints": list(wps)})
+        ref = MissionReference(remaining, p_ned, yaw_of(q_ned_frd), now)
+        out.new_reference = ref
+        self._set_mode(now, NOMINAL, out, "rejoined the mission path", {
+            "waypoints_left": len(wps), "duration_s": ref.duration_s})
+
+    def _to_hold(self, now: float, p_ned, q_ned_frd, out: PipelineOut, why: str) -> None:
+        self._hold = hold_sample(p_ned, yaw_of(q_ned_frd))
+        self._set_mode(now, HOLD, out, why)
+        out.command = None
+        out.ref = self._hold
+
+    def _escalate(self, now: float, p_ned, q_ned_frd, out: PipelineOut, why: str) -> None:
+        out.events.append(Event(now, "escalation", f"{self.mode}: {why}: safe hover", {"mode": self.mode}))
+        out.statustexts.append(StatusText(4, f"contact: {why[:30]}, hold"))
+        self._to_hold(now, p_ned, q_ned_frd, out, why)
+
+    def _set_mode(self, now: float, mode: str, out: PipelineOut, why: str, data: dict | None = None) -> None:
+        out.events.append(Event(now, "mode", f"{self.mode} -> {mode}: {why}",
+                                {"mode": mode, "prev": self.mode, **(data or {})}))
         self.mode = mode

@@ -9,6 +9,8 @@
    OFFBOARD sees a steady setpoint),
 4. the contact pipeline (estimator -> detector -> contact geometry -> mode manager,
    :mod:`companion.contact_pipeline`), which may replace the reference or the command,
+   blend the controller's command (RESUME) or hand over a new mission reference (RESUME ->
+   NOMINAL: the remaining waypoints from the current position),
 5. the SE(3) controller, whose output is the setpoint to stream.
 
 No sockets, clocks, asyncio or logging I/O here: FC time and telemetry come in,
@@ -152,10 +154,13 @@ class CompanionCore:
             ref = hold_sample(pos.p_ned, yaw_of(att.q_ned_frd))
 
         # 4. contact pipeline: estimator -> detector -> contact geometry -> mode manager
-        cp = self.contact.step(now, st, phase, self._last_cmd)
+        cp = self.contact.step(now, st, phase, self._last_cmd, self.reference)
         out.events.extend(cp.events)
         out.statustexts.extend(cp.statustexts)
         out.debug = cp.debug
+        if cp.new_reference is not None:  # RESUME -> NOMINAL: the remaining mission from here
+            self.reference = cp.new_reference
+            ref = self.reference.sample(now)
         if cp.ref is not None:
             ref = cp.ref
 
@@ -172,6 +177,8 @@ class CompanionCore:
             cmd = None
         if cp.command is not None:
             cmd = cp.command
+        elif cp.blend:  # RESUME: the tracking command blended in from the last SLIDE command
+            cmd = self.contact.resume_blend(now, dt, st, cmd)
         if cp.unsafe:
             cmd = None
         out.setpoint = cmd

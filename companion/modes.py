@@ -8,7 +8,11 @@ STABILIZE   on a confirmed contact (thesis 2.2.2): stop tracking, level the vehi
             yaw demand moving at most ``max_yaw_rate``. Leaves when tilt < eps_tilt and
             |omega| < eps_rate have held for t_min.
 HOLD        hold the position and heading reached at the end of STABILIZE with the tracking
-            controller (the full retreat/approach/slide pipeline replaces this later).
+            controller (contact_policy "hold" or "abort", and the safe hover every escalation of
+            the slide pipeline ends in).
+RETREAT, APPROACH, SLIDE, RESUME
+            contact_policy "slide": the thesis sequence after STABILIZE (command laws in
+            :mod:`companion.slide`, sequencing in :mod:`companion.contact_pipeline`).
 
 Each mode is activated with the previous command so the hand-over is bumpless (STABILIZE's
 thrust starts from the last commanded thrust and converges with a 50 ms time constant). A mode's
@@ -30,6 +34,7 @@ Vec3 = tuple[float, float, float]
 Quat = tuple[float, float, float, float]
 
 NOMINAL, STABILIZE, HOLD = "NOMINAL", "STABILIZE", "HOLD"
+RETREAT, APPROACH, SLIDE, RESUME = "RETREAT", "APPROACH", "SLIDE", "RESUME"
 THRUST_BLEND_TAU_S = 0.05
 
 

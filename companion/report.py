@@ -168,7 +168,105 @@ def build_report(run_dir: Path, scenario: Scenario, vehicle: Vehicle, *, control
     for key in LATER_KEYS:
         report[key] = None
     report.update(contact_metrics(run_dir, gt, t_liftoff, height, tilt if len(t) else np.zeros(0)))
+    report.update(mission_phase_metrics(run_dir, gt, scenario, sim_time))
     return report
+
+
+# --------------------------------------------------------------------------- full-mission metrics
+
+
+def mission_phase_metrics(run_dir: Path, gt: Any, scenario: Scenario, t_end: float) -> dict[str, Any]:
+    """Phases, resumption, wall estimates and cross-track after the resumption (issue 4).
+
+    - ``phases``: the contact mode manager's phases in order, ``{name, t_start_s, t_end_s}``: NOMINAL
+      from the ``mission_start`` event (or the first mode event) and then one entry per ``mode``
+      event, each ending where the next begins (the last at the end of the run).
+    - ``resumed``: a RESUME -> NOMINAL transition happened.
+    - ``wall_estimates``: per ``wall_map`` event with a valid line, the estimated wall yaw (the line
+      tangent's direction, deg) and offset (``n·x = d``, n from the wall into the vehicle side), and
+      their errors against the true face of the nearest ground-truth wall on the vehicle's side
+      (``true_yaw_deg``; ``yaw_error_deg`` the line angle error modulo 180 deg; ``offset_error_m``
+      the signed-distance error of the true face at the estimate's mid point, along the true normal).
+    - ``max_cross_track_after_resume_m``: max distance of the true position from the mission path
+      polyline (mission start point through the waypoints) after the first RESUME -> NOMINAL.
+    """
+    out: dict[str, Any] = {}
+    events = read_events(run_dir / "events.jsonl")
+    if not events:
+        return out
+    modes = [ev for ev in events if ev.get("kind") == "mode"]
+    start = [ev for ev in events if ev.get("kind") == "mission_start"]
+    phases: list[dict[str, Any]] = []
+    if start or modes:
+        t0 = float(start[0]["t_fc_s"]) if start else float(modes[0]["t_fc_s"])
+        cur, cur_t = "NOMINAL", t0
+        for ev in modes:
+            te = float(ev["t_fc_s"])
+            phases.append({"name": cur, "t_start_s": _r(cur_t), "t_end_s": _r(te)})
+            cur, cur_t = str(ev.get("mode")), te
+        phases.append({"name": cur, "t_start_s": _r(cur_t), "t_end_s": _r(max(t_end, cur_t))})
+    out["phases"] = phases
+    resume_t = [float(ev["t_fc_s"]) for ev in modes if ev.get("prev") == "RESUME" and ev.get("mode") == "NOMINAL"]
+    out["resumed"] = bool(resume_t)
+
+    t = gt["t_s"]
+    p = gt.cols("p_n", "p_e", "p_d") if len(t) else np.zeros((0, 3))
+    walls = [ob for ob in gt.obstacles if ob.get("kind") == "wall"]
+    estimates = []
+    for ev in events:
+        if ev.get("kind") != "wall_map" or not ev.get("valid"):
+            continue
+        n_est = _vec3(ev.get("normal_ned"))
+        ends = ev.get("end_points_ned")
+        if n_est is None or not isinstance(ends, list) or len(ends) != 2:
+            continue
+        mid = 0.5 * (np.array(ends[0], dtype=float) + np.array(ends[1], dtype=float))
+        est = {"t_s": _r(float(ev["t_fc_s"])), "reason": ev.get("reason"),
+               "yaw_deg": _r(ev.get("wall_yaw_deg"), 3), "offset_m": _r(ev.get("offset_m")),
+               "confidence": _r(ev.get("confidence")), "length_m": _r(ev.get("length_m")),
+               "points_used": ev.get("points_used"), "true_wall": None, "true_yaw_deg": None,
+               "yaw_error_deg": None, "offset_error_m": None}
+        k = int(np.clip(np.searchsorted(t, float(ev["t_fc_s"])), 0, max(len(t) - 1, 0))) if len(t) else None
+        pv = p[k] if k is not None else mid
+        best = None
+        for ob in walls:
+            n = true_normal_ned(ob, None, pv)
+            c = np.array(ob["center_ned_m"], dtype=float)
+            d_face = float(np.dot(c, n)) + 0.5 * float(ob.get("thickness_m", 0.0))  # face on the vehicle side
+            err = float(np.dot(mid, n)) - d_face
+            if best is None or abs(err) < abs(best[2]):
+                best = (ob, n, err, d_face)
+        if best is not None:
+            ob, n, err, d_face = best
+            tan_true = (-n[1], n[0])
+            true_yaw = math.degrees(math.atan2(tan_true[1], tan_true[0]))
+            th_err = math.degrees(math.atan2(n_est[0] * n[1] - n_est[1] * n[0], n_est[0] * n[0] + n_est[1] * n[1]))
+            th_err = (th_err + 90.0) % 180.0 - 90.0
+            est.update(true_wall=ob["name"], true_yaw_deg=_r(true_yaw, 3), true_offset_m=_r(d_face),
+                       yaw_error_deg=_r(abs(th_err), 3), offset_error_m=_r(err))
+        estimates.append(est)
+    out["wall_estimates"] = estimates
+
+    if resume_t and len(t):
+        path = [np.array(ev["p0_ned"], dtype=float) for ev in start[:1] if _vec3(ev.get("p0_ned")) is not None]
+        path += [np.array(wp.position_m, dtype=float) for wp in scenario.mission.waypoints]
+        after = t >= resume_t[0]
+        if after.any() and len(path) >= 1:
+            out["max_cross_track_after_resume_m"] = _r(float(_polyline_distance(p[after], path).max()))
+    return out
+
+
+def _polyline_distance(pts: np.ndarray, path: list[np.ndarray]) -> np.ndarray:
+    """Distance of each row of ``pts`` to the polyline through ``path``."""
+    if len(path) == 1:
+        return np.linalg.norm(pts - path[0], axis=1)
+    best = np.full(len(pts), np.inf)
+    for a, b in zip(path[:-1], path[1:]):
+        ab = b - a
+        L2 = float(np.dot(ab, ab))
+        u = np.clip(((pts - a) @ ab) / L2, 0.0, 1.0) if L2 > 1e-12 else np.zeros(len(pts))
+        best = np.minimum(best, np.linalg.norm(pts - (a + u[:, None] * ab), axis=1))
+    return best
 
 
 # --------------------------------------------------------------------------- contact metrics

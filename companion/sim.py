@@ -6,7 +6,8 @@ writes ``report.json`` computed from the shim's ground truth. This is simulation
 the flight code (app, core) never imports it.
 
 Run directory: scenario.yaml and vehicle.yaml (copies), groundtruth.{json,f64},
-shim_events.jsonl, shim.log, events.jsonl, ticks.csv, mavlink.tlog, report.json.
+shim_events.jsonl, shim.log, events.jsonl, ticks.csv, mavlink.tlog, report.json, and map.json
+(the online wall map, from the companion's ``wall_map`` events) when the run mapped a wall.
 """
 
 from __future__ import annotations
@@ -134,12 +135,27 @@ async def run_sim(opts: SimOptions, scenario: Scenario, vehicle: Vehicle, cfg: C
                  "reason": error or getattr(result, "reason", "unknown"),
                  "final_phase": getattr(result, "final_phase", None),
                  "tick_us": getattr(result, "tick_us", None)}
+    write_map(out)
     report = build_report(out, scenario, vehicle, controller=opts.controller, seed=seed, wall_time_s=wall,
                           companion=companion)
     tmp = out / "report.json.tmp"
     tmp.write_text(json.dumps(report, indent=2))
     tmp.replace(out / "report.json")
     return report
+
+
+def write_map(out: Path) -> Path | None:
+    """map.json from the companion's ``wall_map`` events (the core has no I/O): every logged wall
+    estimate in order, the last one also as ``wall``. Nothing is written without such an event."""
+    from .report import read_events
+
+    maps = [{"t_s": ev["t_fc_s"], **{k: v for k, v in ev.items() if k not in ("t_fc_s", "kind", "text")}}
+            for ev in read_events(out / "events.jsonl") if ev.get("kind") == "wall_map"]
+    if not maps:
+        return None
+    path = out / "map.json"
+    path.write_text(json.dumps({"frame": "NED", "walls": maps, "wall": maps[-1]}, indent=2))
+    return path
 
 
 def summary_lines(report: dict[str, Any]) -> list[str]:

@@ -37,7 +37,9 @@ and, once a fifth of ``W_min`` is in, the weighted mean. ``ready`` when touching
 **SLIDE** (2.4-2.6): normal channel in admittance form: ``v_n,ref = -v_adm / (1 + exp(k_adm
 (|e_ψ| - ψ_0)))`` (toward the wall) integrated into the reference distance ``d_ref`` (kept within
 ``e_pn_max`` of the measured distance), ``f_n = k_n e_pn + d_n e_vn - F_c`` (``e = ref - meas``,
-``F_c`` the desired contact force pressing into the wall), bounded. Tangential channel:
+``F_c α_ψ`` the desired contact force pressing into the wall, pressed only while the face is
+square: at a wall end the contact sits under one side of the face, its yaw moment turns the vehicle,
+and a full press would hold that yaw error, which stops the tangential motion), bounded. Tangential channel:
 ``α_ψ = 1/(1 + exp(k_αψ (|e_ψ| - ψ_α)))``, ``α_n = 1/(1 + exp(k_αn (|v_n| - v_αn)))``,
 ``v_t = sat(s v_slide α_ψ α_n)``, zero when ``α_ψ α_n < alpha_floor`` or the wall confidence is
 below ``min_confidence``, smoothed first-order with ``tau_acc`` when speeding up and the faster
@@ -550,7 +552,10 @@ class SlideConfig:
     # tangential channel
     v_slide_m_s: float = 0.30
     v_t_max_m_s: float = 0.50
-    psi_alpha_rad: float = math.radians(8.0)  # alpha_psi = 1 / (1 + exp(k (|e_psi| - psi_alpha)))
+    # alpha_psi = 1 / (1 + exp(k (|e_psi| - psi_alpha))). 12 deg: above the ~10 deg yaw error that a contact
+    # under one side of the face (at a wall end) holds against the X8's yaw authority, so the vehicle keeps
+    # sliding off the end instead of stalling with the wall under a corner (full-mission run)
+    psi_alpha_rad: float = math.radians(12.0)
     k_alpha_psi_1_rad: float = 40.0
     v_n_alpha_m_s: float = 0.10  # alpha_n = 1 / (1 + exp(k (|v_n| - v_n_alpha)))
     k_alpha_n_s_m: float = 60.0
@@ -693,12 +698,15 @@ class Slide:
         v_n = nx * v_ned[0] + ny * v_ned[1]
         v_n_ref = -c.v_adm_m_s * _sig(c.k_adm_1_rad * (ae - c.psi_0_rad))
         self.d_ref = _clamp(self.d_ref + v_n_ref * dt, d - c.e_pn_max_m, d + c.e_pn_max_m)
-        f_n = _clamp(c.k_n_n_m * (self.d_ref - d) + c.d_n_n_s_m * (v_n_ref - v_n) - c.f_contact_n,
+        a_psi = _sig(c.k_alpha_psi_1_rad * (ae - c.psi_alpha_rad))
+        # the contact force is pressed only with the face square (alpha_psi): a contact off the face
+        # centre (a wall end under one side of the face) turns the vehicle, and pressing on would hold
+        # the yaw error (and with it the tangential motion) at bay
+        f_n = _clamp(c.k_n_n_m * (self.d_ref - d) + c.d_n_n_s_m * (v_n_ref - v_n) - c.f_contact_n * a_psi,
                      -c.f_n_max_n, c.f_n_max_n)
         # tangential channel
         s_t = tx * p_ned[0] + ty * p_ned[1]
         v_t = tx * v_ned[0] + ty * v_ned[1]
-        a_psi = _sig(c.k_alpha_psi_1_rad * (ae - c.psi_alpha_rad))
         a_n = _sig(c.k_alpha_n_s_m * (abs(v_n) - c.v_n_alpha_m_s))
         prod = a_psi * a_n
         if prod < c.alpha_floor or wl.confidence < c.min_confidence or ae > c.psi_reset_rad:
@@ -886,6 +894,12 @@ class Resume:
 
     def done(self) -> bool:
         return self.status == "done"
+
+    def retarget(self) -> None:
+        """A new rejoin target follows (a staged rejoin): forget that the last one was reached."""
+        self._reached = False
+        if self.status == "done":
+            self.status = "blending"
 
 
 def closest_point_on_path(p_ned: Sequence[float], mission: MissionReference, from_segment: int = 0,
