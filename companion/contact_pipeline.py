@@ -25,7 +25,7 @@ Pure and deterministic, owned and stepped by :class:`companion.core.CompanionCor
     mode without a safe command, no usable contact normal) go to HOLD with an ``escalation``
     event. Every mode is activated with the previous command (bumpless); every transition is a
     ``mode`` event; the wall map is logged as a ``wall_map`` event when the wall is passed (and
-    when it is reset), which ``companion sim`` writes to map.json.
+    when it is reset or SLIDE escalates), which ``companion sim`` writes to map.json.
 
   Wall-map points (SLIDE, while touching: estimated external force along the wall normal above
   APPROACH's ``f_touch_n``): the centre of the cage face in contact, i.e. the vehicle position
@@ -34,6 +34,9 @@ Pure and deterministic, owned and stepped by :class:`companion.core.CompanionCor
   fit is not circular). It is robust: it needs no contact-point estimate from the wrench (whose
   moment arm is noisy for a flat face contact) and with the face square to the wall it lies on the
   wall face. Weight ``w = w_r w_n`` (APPROACH's confidence law), normal hint ``n_face``.
+
+  While sliding, a ``slide_diag`` event every 0.5 s carries SLIDE's diagnostics (yaw error, distance,
+  forces, tangential speeds, gains, wall-line angle, offset, confidence and point count).
 
   With contact handling disabled
   (``--controller baseline``) the estimator and the detector still run and log, but the vehicle
@@ -434,6 +437,8 @@ class ContactPipeline:
         out.ref = self._hold
 
     def _escalate(self, now: float, p_ned, q_ned_frd, out: PipelineOut, why: str) -> None:
+        if self.mode == SLIDE:
+            self._log_map(now, out, "escalation")
         out.events.append(Event(now, "escalation", f"{self.mode}: {why}: safe hover", {"mode": self.mode}))
         out.statustexts.append(StatusText(4, f"contact: {why[:30]}, hold"))
         self._to_hold(now, p_ned, q_ned_frd, out, why)

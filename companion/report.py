@@ -143,6 +143,9 @@ def build_report(run_dir: Path, scenario: Scenario, vehicle: Vehicle, *, control
                 hover_err = float(np.mean(np.linalg.norm(p[k] - final_wp, axis=1)))
 
     mission_completed = bool(companion.get("mission_completed")) and final_err <= scenario.mission.acceptance_radius_m
+    # success (issue 4): the companion completed the mission before the time limit (its sequencer
+    # saw the vehicle within the acceptance radius, 0.3 m by default, of the final waypoint) and the
+    # true final position is within that radius, tilt never above 45 deg, no floor contact after take-off
     success = mission_completed and max_tilt <= TILT_LIMIT_DEG and not floor_after_takeoff
     tick = companion.get("tick_us") or {}
     report: dict[str, Any] = {

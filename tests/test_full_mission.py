@@ -39,3 +39,16 @@ def test_full_mission_slides_around_the_wall_and_completes(tmp_path: Path) -> No
     assert r["max_cross_track_after_resume_m"] is not None
     m = json.loads((out / "map.json").read_text())
     assert m["wall"]["valid"] and m["wall"]["reason"] == "passed"
+
+
+def test_abort_policy_stabilizes_then_requests_hold(tmp_path: Path) -> None:
+    """contact_policy abort: STABILIZE, then an ``abort`` event (FC hold mode requested) and HOLD."""
+    path = ROOT / "missions" / "contact" / "thesis_perpendicular.yaml"
+    scenario, vehicle = load_scenario(path)
+    scenario = scenario.model_copy(update={"mission": scenario.mission.model_copy(update={"contact_policy": "abort"})})
+    out = tmp_path / "abort"
+    r = asyncio.run(run_sim(SimOptions(path, out, quiet=True), scenario, vehicle, CompanionConfig()))
+    assert [p["name"] for p in r["phases"]] == ["NOMINAL", "STABILIZE", "HOLD"]
+    assert r["resumed"] is False and r["wall_estimates"] == []
+    events = [json.loads(line) for line in (out / "events.jsonl").read_text().splitlines() if line.strip()]
+    assert any(ev["kind"] == "abort" for ev in events)
