@@ -21,9 +21,9 @@ Pure and deterministic, owned and stepped by :class:`companion.core.CompanionCor
     until the cage is clear of a wall up to ``RESUME_WALL_THICKNESS_M`` thick, then to the path's
     closest point moved ``RESUME_AHEAD_M`` along it) -> NOMINAL on a new mission reference from the current
     position through the remaining waypoints. SLIDE's ``reset_to_approach`` goes back to
-    APPROACH with a fresh wall map. Escalations (RETREAT stuck/timeout, APPROACH no_contact, a
-    mode without a safe command, no usable contact normal) go to HOLD with an ``escalation``
-    event. Every mode is activated with the previous command (bumpless); every transition is a
+    APPROACH with a fresh wall map. Escalations (RETREAT stuck/timeout, APPROACH no_contact,
+    SLIDE longer than ``SLIDE_TIMEOUT_S``, a mode without a safe command, no usable contact
+    normal) go to HOLD with an ``escalation`` event. Every mode is activated with the previous command (bumpless); every transition is a
     ``mode`` event; the wall map is logged as a ``wall_map`` event when the wall is passed (and
     when it is reset or SLIDE escalates), which ``companion sim`` writes to map.json.
 
@@ -70,6 +70,7 @@ ACTIVE_PHASES = frozenset({Phase.MISSION, Phase.DONE})
 MAP_FACE_ALIGN_RAD = math.radians(4.0)  # wall-map points only with the face this square to the line
 RESUME_AHEAD_M = 1.0  # rejoin point: this far along the path beyond the closest point
 RESUME_WALL_THICKNESS_M = 0.3  # assumed maximum wall thickness (the map sees only the face)
+SLIDE_TIMEOUT_S = 60.0  # sliding this long without passing the wall end: safe hover
 
 
 @dataclass(slots=True)
@@ -120,6 +121,7 @@ class ContactPipeline:
         self._rejoin: RefSample | None = None
         self._rejoin_segment = 0
         self._resume_stage = 0
+        self._t_slide = 0.0
         self._mission_ref: MissionReference | None = None
         self.wall_maps = 0
         self._next_slide_diag = -math.inf
@@ -261,8 +263,9 @@ class ContactPipeline:
             self._map_point(now, pos.p_ned, pos.v_ned, att.q_ned_frd, omega)
             cmd, diag = self.slide.update(now, dt, pos.p_ned, pos.v_ned, att.q_ned_frd, omega, est,
                                           self.wallmap.line())
-            if cmd is None:
-                self._escalate(now, pos.p_ned, att.q_ned_frd, out, "slide: no command")
+            if cmd is None or now - self._t_slide > SLIDE_TIMEOUT_S:
+                self._escalate(now, pos.p_ned, att.q_ned_frd, out,
+                               "slide: no command" if cmd is None else "slide: wall end not found in time")
                 return
             out.command = cmd
             if now >= self._next_slide_diag:
@@ -361,6 +364,7 @@ class ContactPipeline:
                                                                       >= 0.0 else -1)):
             self._escalate(now, p, state.q_ned_frd, out, "slide could not start")
             return
+        self._t_slide = now
         self._set_mode(now, SLIDE, out, f"approach ready: sum w {ap.sum_w:.0f}", {
             "wall_yaw_deg": math.degrees(ap.wall_yaw()) if ap.wall_yaw() is not None else None,
             "normal_ned": [n[0], n[1], 0.0], "point_ned": [point[0], point[1], p[2]], "direction": self._direction})

@@ -189,7 +189,8 @@ def mission_phase_metrics(run_dir: Path, gt: Any, scenario: Scenario, t_end: flo
       tangent's direction, deg) and offset (``n·x = d``, n from the wall into the vehicle side), and
       their errors against the true face of the nearest ground-truth wall on the vehicle's side
       (``true_yaw_deg``; ``yaw_error_deg`` the line angle error modulo 180 deg; ``offset_error_m``
-      the signed-distance error of the true face at the estimate's mid point, along the true normal).
+      the signed distance of the estimate's mid point from the true face along the true normal:
+      positive on the vehicle's side).
     - ``max_cross_track_after_resume_m``: max distance of the true position from the mission path
       polyline (mission start point through the waypoints) after the first RESUME -> NOMINAL.
     """

@@ -380,3 +380,38 @@ def test_empty_estimates_are_ignored(story) -> None:
     assert r["force_rmse_n"] is None and r["force_rmse_free_n"] is None
     assert r["detection_latency_ms"] == pytest.approx(7.0)
     assert r["detections"][0]["stat_f"] is None
+
+
+# ---------------------------------------------------------------------------------------------- full mission
+def test_full_mission_metrics_phases_resume_wall_estimate_cross_track(tmp_path: Path) -> None:
+    """phases from the mode events, resumed, the wall estimate against the true face on the vehicle's
+    side (wall centre x 2.5, thickness 0.2: face at x 2.4, n = (-1, 0)), cross-track after RESUME."""
+    scenario, vehicle = scenario_files(tmp_path)
+    run = tmp_path / "run"
+    run.mkdir()
+    g = Truth(12.0)
+    g.set(g.mask(0.0, 10.0), p_n=2.0, p_d=-1.5)
+    g.set(g.mask(10.0, 12.1), p_n=4.0, p_e=0.3, p_d=-1.4)  # 0.3 east and 0.1 up of the path after RESUME
+    g.write(run, scenario, vehicle)
+    write_ticks(run, [])
+    a = math.radians(2.0)
+    modes = [(5.0, "STABILIZE", "NOMINAL"), (5.5, "RETREAT", "STABILIZE"), (6.0, "APPROACH", "RETREAT"),
+             (7.0, "SLIDE", "APPROACH"), (9.0, "RESUME", "SLIDE"), (10.0, "NOMINAL", "RESUME")]
+    write_events(run, [{"t_fc_s": 1.0, "kind": "mission_start", "p0_ned": [0.0, 0.0, -1.5]}]
+                 + [{"t_fc_s": t, "kind": "mode", "mode": m, "prev": p} for t, m, p in modes]
+                 + [{"t_fc_s": 9.0, "kind": "wall_map", "valid": True, "reason": "passed", "wall_yaw_deg": -92.0,
+                     "offset_m": -2.45, "normal_ned": [-math.cos(a), -math.sin(a), 0.0], "confidence": 0.9,
+                     "length_m": 1.0, "points_used": 40,
+                     "end_points_ned": [[2.45, 0.0, -1.5], [2.45, -1.0, -1.5]]}])
+    r = report(run, scenario, vehicle)
+    assert [p["name"] for p in r["phases"]] == ["NOMINAL", "STABILIZE", "RETREAT", "APPROACH", "SLIDE", "RESUME",
+                                                "NOMINAL"]
+    assert r["phases"][0]["t_start_s"] == 1.0 and r["phases"][0]["t_end_s"] == 5.0
+    assert r["phases"][-1]["t_start_s"] == 10.0 and r["phases"][-1]["t_end_s"] == pytest.approx(12.0)
+    assert r["resumed"] is True
+    (w,) = r["wall_estimates"]
+    assert w["true_wall"] == "wall" and w["true_offset_m"] == pytest.approx(-2.4)
+    assert w["yaw_error_deg"] == pytest.approx(2.0, abs=1e-3)
+    assert w["true_yaw_deg"] == pytest.approx(-90.0)
+    assert w["offset_error_m"] == pytest.approx(-0.05, abs=1e-4)  # 5 cm beyond the true face
+    assert r["max_cross_track_after_resume_m"] == pytest.approx(math.hypot(0.3, 0.1), abs=1e-4)
