@@ -18,9 +18,9 @@ Pure and deterministic, owned and stepped by :class:`companion.core.CompanionCor
     toward the remaining mission path) -> SLIDE (online wall map) -> wall passed -> RESUME (the
     tracking controller on a reference that rejoins the remaining path beyond the obstacle,
     blended from the last SLIDE command; the reference first goes straight across the wall line
-    until the cage is clear of a wall up to ``RESUME_WALL_THICKNESS_M`` thick, then to the path's
-    closest point moved ``RESUME_AHEAD_M`` along it) -> NOMINAL on a new mission reference from the current
-    position through the remaining waypoints. SLIDE's ``reset_to_approach`` goes back to
+    until the cage is clear of a wall up to ``RESUME_WALL_THICKNESS_M`` thick, then to the closest
+    point of the path beyond the wall line moved ``RESUME_AHEAD_M`` along it) -> NOMINAL on a
+    new mission reference from the current position through the remaining waypoints. SLIDE's ``reset_to_approach`` goes back to
     APPROACH with a fresh wall map. Escalations (RETREAT stuck/timeout, APPROACH no_contact,
     SLIDE longer than ``SLIDE_TIMEOUT_S``, a mode without a safe command, no usable contact
     normal) go to HOLD with an ``escalation`` event. Every mode is activated with the previous command (bumpless); every transition is a
@@ -414,9 +414,37 @@ class ContactPipeline:
         self.resume.activate(now, state, prev)
         self._set_mode(now, RESUME, out, "wall passed", {"clear_ned": list(clear)})
 
+    def _rejoin_point(self, p_ned, mission_ref: MissionReference) -> tuple[tuple[float, float, float], int]:
+        """The rejoin point: the closest point of the mission path *beyond the obstacle* (a cage half
+        size plus the assumed wall thickness behind the mapped wall line, path sampled every 5 cm),
+        moved ``RESUME_AHEAD_M`` along its segment; without a wall line or such a point, the closest
+        point of the whole path (:func:`companion.slide.closest_point_on_path`)."""
+        line = self.wallmap.line()
+        fallback = closest_point_on_path(p_ned, mission_ref, 0, RESUME_AHEAD_M)
+        if line is None:
+            return fallback
+        d_clear = -(self.face_half_m + RESUME_WALL_THICKNESS_M)
+        best: tuple[float, int, float] | None = None
+        for i, sg in enumerate(mission_ref.segments):
+            k_max = max(1, math.ceil(sg.length / 0.05))
+            for k in range(k_max + 1):
+                a = sg.length * k / k_max
+                pt = (sg.start[0] + a * sg.unit[0], sg.start[1] + a * sg.unit[1], sg.start[2] + a * sg.unit[2])
+                if line.signed_distance(pt) > d_clear:
+                    continue
+                dd = math.dist(p_ned, pt)
+                if best is None or dd < best[0]:
+                    best = (dd, i, a)
+        if best is None:
+            return fallback
+        _, i, a = best
+        sg = mission_ref.segments[i]
+        a = min(a + RESUME_AHEAD_M, sg.length)
+        return (sg.start[0] + a * sg.unit[0], sg.start[1] + a * sg.unit[1], sg.start[2] + a * sg.unit[2]), i
+
     def _resume_target(self, now: float, p_ned, yaw: float, out: PipelineOut) -> RefSample:
         if self._resume_stage == 1 and math.dist(p_ned, self._rejoin.p_ned) < 2.0 * self.resume.cfg.rejoin_tol_m:
-            point, seg = closest_point_on_path(p_ned, self._mission_ref, 0, RESUME_AHEAD_M)
+            point, seg = self._rejoin_point(p_ned, self._mission_ref)
             self._rejoin_segment = seg
             wp_yaw = self.mission.waypoints[min(seg, len(self.mission.waypoints) - 1)].yaw_rad
             self._rejoin = hold_sample(point, yaw if wp_yaw is None else wp_yaw, seg)
