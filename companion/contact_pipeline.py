@@ -11,7 +11,8 @@ Pure and deterministic, owned and stepped by :class:`companion.core.CompanionCor
   NOMINAL -> STABILIZE and then, by ``mission.contact_policy``:
 
   - ``hold``: STABILIZE -> HOLD (hover where STABILIZE ended);
-  - ``abort``: STABILIZE -> HOLD plus an ``abort`` event asking for the FC's hold mode (the
+  - ``abort``: STABILIZE, then an ``abort`` event and a hand-back: the companion stops commanding
+    and requests the FC's hold mode (AUTO.LOITER) until it is confirmed (the
     sequencer does not switch the FC's mode yet; the companion keeps hovering in OFFBOARD);
   - ``slide`` (thesis full mission, DESIGN.md 7): STABILIZE -> RETREAT (from the detection's
     contact point along its planar normal) -> APPROACH (the face Retreat chose, sliding direction
@@ -83,6 +84,7 @@ class PipelineOut:
     debug: list[tuple[str, tuple[float, float, float]]] = field(default_factory=list)
     blend: bool = False  # RESUME: the core passes the tracking command through resume_blend()
     new_reference: MissionReference | None = None  # RESUME -> NOMINAL: the core flies this from now on
+    handback: str | None = None  # stop commanding, hand the vehicle to the FC's hold mode (reason)
 
 
 class ContactPipeline:
@@ -237,9 +239,9 @@ class ContactPipeline:
                     pass
                 else:
                     if policy == "abort":
-                        out.events.append(Event(now, "abort", "contact policy abort: FC hold mode requested",
+                        out.events.append(Event(now, "abort", "contact policy abort: handing back to the FC",
                                                 {"mode": STABILIZE}))
-                        out.statustexts.append(StatusText(4, "contact: abort, holding"))
+                        out.handback = "contact policy abort"
                     self._to_hold(now, pos.p_ned, att.q_ned_frd, out, "stable: tilt and rates within bounds")
                     return
         if self.mode == RETREAT:

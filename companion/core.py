@@ -157,6 +157,8 @@ class CompanionCore:
         cp = self.contact.step(now, st, phase, self._last_cmd, self.reference)
         out.events.extend(cp.events)
         out.statustexts.extend(cp.statustexts)
+        if cp.handback:
+            self.sequencer.request_handback(cp.handback)
         out.debug = cp.debug
         if cp.new_reference is not None:  # RESUME -> NOMINAL: the remaining mission from here
             self.reference = cp.new_reference

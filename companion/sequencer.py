@@ -115,6 +115,7 @@ class Sequencer:
         self._ack_base = 0
         self._hb_base = 0
         self._ground_z: float | None = None
+        self._handback: str | None = None
         self._takeoff_started = False
         self._settle_t0: float | None = None
         self._out: SeqOutput | None = None
@@ -159,6 +160,11 @@ class Sequencer:
 
     # ------------------------------------------------------------------ API
 
+    def request_handback(self, reason: str) -> None:
+        """Stop commanding and hand the vehicle to the FC's hold mode at the next step (latched,
+        like the watchdog's FAILSAFE), e.g. for the ``abort`` contact policy."""
+        self._handback = reason
+
     def step(
         self,
         now: float,
@@ -178,6 +184,11 @@ class Sequencer:
             self._goto(now, Phase.FAILSAFE, watchdog_reason)
             out.statustexts.append(StatusText(C.MAV_SEVERITY_WARNING, f"companion failsafe: {watchdog_reason}"[:50]))
             self._emit(now, "failsafe", f"watchdog: {watchdog_reason}; requesting AUTO.LOITER", reason=watchdog_reason)
+        elif self._handback and self.phase not in (Phase.WAIT_LINK, Phase.FAILSAFE, Phase.PILOT):
+            reason, self._handback = self._handback, None
+            self._goto(now, Phase.FAILSAFE, reason)  # same latched hand-back: no setpoints, AUTO.LOITER
+            out.statustexts.append(StatusText(C.MAV_SEVERITY_WARNING, f"companion: {reason}"[:50]))
+            self._emit(now, "handback", f"{reason}; requesting AUTO.LOITER", reason=reason)
 
         ph = self.phase
         if ph is Phase.WAIT_LINK:

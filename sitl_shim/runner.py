@@ -28,7 +28,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from companion.codec import split_packets
+from companion.codec import PX4_MAIN_OFFBOARD, split_packets
 from companion.config import Scenario, Vehicle
 from companion.rotations import yaw_of
 from pymavlink.dialects.v20 import common as mavlink
@@ -41,6 +41,7 @@ from .world import SimWorld
 
 FREE_RUN_AFTER_TIMEOUTS = 5
 LOCKSTEP_ENGAGED_TIMEOUT_S = 1.0  # wall-time wait for a setpoint once the client streams them
+CLIENT_STOPPED_S = 0.2  # sim time without setpoints after which a client outside OFFBOARD has stopped
 SPIN_WAIT_S = 0.001  # lockstep: poll this long before sleeping in select()
 DATAGRAM_MAX = 1200  # bytes of MAVLink per UDP datagram (below a 1500-byte MTU)
 BATTERY_V = 24.0  # 6S pack, constant (no battery model)
@@ -245,7 +246,13 @@ class ShimRunner:
                     reason = "time_limit"
                     break
                 tag = imu.time_usec // 1000
-                if self.lockstep and imu_sent and consecutive_timeouts < FREE_RUN_AFTER_TIMEOUTS:
+                sp = self.ep.setpoint
+                client_stopped = (sp is not None and t - sp.t_s > CLIENT_STOPPED_S
+                                  and self.ep.main_mode != PX4_MAIN_OFFBOARD)
+                if self.lockstep and client_stopped:
+                    # setpoints stopped and not needed (FC not in OFFBOARD): run on as fast as possible
+                    pace_wall0 = time.perf_counter() - t
+                elif self.lockstep and imu_sent and consecutive_timeouts < FREE_RUN_AFTER_TIMEOUTS:
                     self.stats.lockstep_waits += 1
                     w0 = time.perf_counter()
                     # once the client has answered, wait long: a busy machine must not break determinism

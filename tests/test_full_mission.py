@@ -52,3 +52,7 @@ def test_abort_policy_stabilizes_then_requests_hold(tmp_path: Path) -> None:
     assert r["resumed"] is False and r["wall_estimates"] == []
     events = [json.loads(line) for line in (out / "events.jsonl").read_text().splitlines() if line.strip()]
     assert any(ev["kind"] == "abort" for ev in events)
+    assert any(ev["kind"] == "handback" for ev in events)
+    shim = [json.loads(line) for line in (out / "shim_events.jsonl").read_text().splitlines() if line.strip()]
+    modes = [e["mode"] for e in shim if e["event"] == "fc_mode"]
+    assert "OFFBOARD" in modes and modes[-1] == "AUTO.LOITER"  # the FC holds the vehicle
