@@ -72,6 +72,8 @@ MAP_FACE_ALIGN_RAD = math.radians(4.0)  # wall-map points only with the face thi
 RESUME_AHEAD_M = 1.0  # rejoin point: this far along the path beyond the closest point
 RESUME_WALL_THICKNESS_M = 0.3  # assumed maximum wall thickness (the map sees only the face)
 SLIDE_TIMEOUT_S = 60.0  # sliding this long without passing the wall end: safe hover
+APPROACH_TIMEOUT_S = 20.0  # approaching/touching this long without being ready to slide: safe hover
+RESUME_TIMEOUT_S = 15.0  # rejoining the path this long (e.g. pushed against the wall): safe hover
 
 
 @dataclass(slots=True)
@@ -99,6 +101,7 @@ class ContactPipeline:
         self.detector = ContactDetector(cfg.detector, imu_rate_hz or cfg.streams.highres_imu_hz)
         self.stabilizer = Stabilizer(vehicle, cfg.stabilize, thrust_curve(vehicle))
         self.mode = NOMINAL
+        self._t_mode = 0.0  # FC time the current mode was entered
         self.est: WrenchEstimate | None = None
         self.det = None
         self._cal_state = "idle"  # idle -> running -> done
@@ -255,8 +258,10 @@ class ContactPipeline:
                                      "retreat done: clear of the obstacle, face square")
         if self.mode == APPROACH:
             cmd, diag = self.approach.update(now, dt, pos.p_ned, pos.v_ned, att.q_ned_frd, omega, est)
-            if cmd is None or diag.status in ("no_contact", "failed"):
-                self._escalate(now, pos.p_ned, att.q_ned_frd, out, f"approach {diag.status if cmd else 'no command'}")
+            if cmd is None or diag.status in ("no_contact", "failed") or now - self._t_mode > APPROACH_TIMEOUT_S:
+                why = "no command" if cmd is None else diag.status if diag.status in ("no_contact", "failed") \
+                    else f"not ready to slide after {APPROACH_TIMEOUT_S:.0f} s"
+                self._escalate(now, pos.p_ned, att.q_ned_frd, out, f"approach: {why}")
                 return
             out.command = cmd
             if diag.status == "ready":
@@ -288,6 +293,9 @@ class ContactPipeline:
             elif diag.status == "passed":
                 self._log_map(now, out, "passed")
                 self._start_resume(now, state, cmd, out, mission_ref)
+        if self.mode == RESUME and now - self._t_mode > RESUME_TIMEOUT_S:
+            self._escalate(now, pos.p_ned, att.q_ned_frd, out, f"resume: path not rejoined after {RESUME_TIMEOUT_S:.0f} s")
+            return
         if self.mode == RESUME:
             if self.resume.done() and self._resume_stage == 2:
                 self._finish_resume(now, pos.p_ned, att.q_ned_frd, out)
@@ -481,3 +489,4 @@ class ContactPipeline:
         out.events.append(Event(now, "mode", f"{self.mode} -> {mode}: {why}",
                                 {"mode": mode, "prev": self.mode, **(data or {})}))
         self.mode = mode
+        self._t_mode = now
