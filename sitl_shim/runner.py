@@ -281,6 +281,12 @@ class ShimRunner:
                         if rest > 0:
                             time.sleep(rest)
         finally:
+            # last words of the client (e.g. a hand-over to AUTO.LOITER sent just before it stopped us)
+            try:
+                self._drain(st.t_s, st.p_ned, yaw_of(st.q_ned_frd))
+                self._log_fc_changes(st.t_s)
+            except OSError:
+                pass
             self.stats.sim_time_s = st.t_s
             self.stats.wall_time_s = time.perf_counter() - wall0
             self.stats.physics_steps = step
