@@ -27,13 +27,14 @@ import os
 import platform
 import sys
 import time
-import traceback
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+
+from benchlib import run_job  # noqa: E402
 
 CONTACT_DIR = ROOT / "missions" / "contact"
 FREEFLIGHT = ROOT / "missions" / "freeflight_aggressive.yaml"
@@ -47,32 +48,14 @@ KEEP = ("success", "mission_completed", "sim_time_s", "wall_time_s", "max_tilt_d
         "peak_tilt_deg_after_contact", "recovery_time_s", "companion_end_reason")
 
 
+def _contact_extra(row: dict[str, Any], rep: dict[str, Any], job: dict[str, Any]) -> None:
+    first = (rep.get("detections") or [None])[0]
+    row["channel"] = first.get("channel") if first else None
+
+
 def run_one(job: dict[str, Any]) -> dict[str, Any]:
     """One simulation in this worker process; never raises."""
-    row: dict[str, Any] = {k: job[k] for k in ("scenario", "group", "controller", "seed", "out")}
-    t0 = time.perf_counter()
-    try:
-        import asyncio
-
-        from companion.config import CompanionConfig, load_scenario
-        from companion.sim import SimOptions, run_sim
-
-        path = Path(job["path"])
-        sc, veh = load_scenario(path)
-        opts = SimOptions(path, Path(job["out"]), controller=job["controller"], seed=job["seed"], quiet=True)
-        rep = asyncio.run(run_sim(opts, sc, veh, CompanionConfig()))
-        row.update({k: rep.get(k) for k in KEEP})
-        first = (rep.get("detections") or [None])[0]
-        row["channel"] = first.get("channel") if first else None
-        row["contacts"] = len([c for c in rep.get("contacts", []) if c["obstacle"] != "floor"])
-        row["ok"] = True
-        row["error"] = None
-    except BaseException as e:  # noqa: BLE001 - a crash is a result
-        row["ok"] = False
-        row["error"] = f"{type(e).__name__}: {e}"
-        row["traceback"] = traceback.format_exc(limit=8)
-    row["job_wall_s"] = round(time.perf_counter() - t0, 2)
-    return row
+    return run_job(job, KEEP, _contact_extra)
 
 
 def impact_speed(path: Path) -> float | None:

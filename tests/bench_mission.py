@@ -29,13 +29,14 @@ import os
 import platform
 import sys
 import time
-import traceback
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+
+from benchlib import run_job  # noqa: E402
 
 THESIS = ROOT / "missions" / "thesis_full_mission.yaml"
 SUITE_DIR = ROOT / "missions" / "mission"
@@ -59,48 +60,31 @@ def _events(run_dir: Path) -> list[dict[str, Any]]:
     return out
 
 
+def _mission_extra(row: dict[str, Any], rep: dict[str, Any], job: dict[str, Any]) -> None:
+    phases = rep.get("phases") or []
+    row["phases"] = [p["name"] for p in phases]
+    row["final_mode"] = phases[-1]["name"] if phases else None
+    row["final_mode_since_s"] = phases[-1]["t_start_s"] if phases else None
+    ests = [w for w in (rep.get("wall_estimates") or []) if w.get("yaw_error_deg") is not None]
+    last = ests[-1] if ests else None
+    row["wall_estimates"] = len(rep.get("wall_estimates") or [])
+    row["wall_yaw_error_deg"] = last.get("yaw_error_deg") if last else None
+    row["wall_offset_error_m"] = last.get("offset_error_m") if last else None
+    row["wall_map_reason"] = last.get("reason") if last else None
+    ev = _events(Path(job["out"]))
+    end = [e for e in ev if e.get("kind") == "run_end"]
+    row["final_phase"] = end[-1].get("final_phase") if end else None
+    modes = [e for e in ev if e.get("kind") == "mode"]
+    row["last_mode_change"] = (f"t={modes[-1]['t_fc_s']:.2f} {modes[-1].get('text')}" if modes else None)
+    row["escalations"] = [f"t={e['t_fc_s']:.2f} {e.get('text')}" for e in ev
+                          if e.get("kind") in ("escalation", "abort")]
+    row["confirmed_contacts"] = sum(1 for e in ev if e.get("kind") == "contact")
+
+
 def run_one(job: dict[str, Any]) -> dict[str, Any]:
     """One simulation in this worker process; never raises."""
-    row: dict[str, Any] = {k: job[k] for k in ("scenario", "group", "controller", "seed", "out")}
-    t0 = time.perf_counter()
-    try:
-        import asyncio
-
-        from companion.config import CompanionConfig, load_scenario
-        from companion.sim import SimOptions, run_sim
-
-        path = Path(job["path"])
-        sc, veh = load_scenario(path)
-        opts = SimOptions(path, Path(job["out"]), controller=job["controller"], seed=job["seed"], quiet=True)
-        rep = asyncio.run(run_sim(opts, sc, veh, CompanionConfig()))
-        row.update({k: rep.get(k) for k in KEEP})
-        phases = rep.get("phases") or []
-        row["phases"] = [p["name"] for p in phases]
-        row["final_mode"] = phases[-1]["name"] if phases else None
-        row["final_mode_since_s"] = phases[-1]["t_start_s"] if phases else None
-        ests = [w for w in (rep.get("wall_estimates") or []) if w.get("yaw_error_deg") is not None]
-        last = ests[-1] if ests else None
-        row["wall_estimates"] = len(rep.get("wall_estimates") or [])
-        row["wall_yaw_error_deg"] = last.get("yaw_error_deg") if last else None
-        row["wall_offset_error_m"] = last.get("offset_error_m") if last else None
-        row["wall_map_reason"] = last.get("reason") if last else None
-        row["contacts"] = len([c for c in rep.get("contacts", []) if c["obstacle"] != "floor"])
-        ev = _events(Path(job["out"]))
-        end = [e for e in ev if e.get("kind") == "run_end"]
-        row["final_phase"] = end[-1].get("final_phase") if end else None
-        modes = [e for e in ev if e.get("kind") == "mode"]
-        row["last_mode_change"] = (f"t={modes[-1]['t_fc_s']:.2f} {modes[-1].get('text')}" if modes else None)
-        row["escalations"] = [f"t={e['t_fc_s']:.2f} {e.get('text')}" for e in ev
-                              if e.get("kind") in ("escalation", "abort")]
-        row["confirmed_contacts"] = sum(1 for e in ev if e.get("kind") == "contact")
-        row["ok"] = True
-        row["error"] = None
-    except BaseException as e:  # noqa: BLE001 - a crash is a result
-        row["ok"] = False
-        row["error"] = f"{type(e).__name__}: {e}"
-        row["traceback"] = traceback.format_exc(limit=8)
+    row = run_job(job, KEEP, _mission_extra)
     row["bench_success"] = bench_success(row)
-    row["job_wall_s"] = round(time.perf_counter() - t0, 2)
     return row
 
 
