@@ -374,6 +374,15 @@ class ApproachConfig:
     v0_m_s: float = 0.05
     w_min: float = 60.0  # sum of w before SLIDE (samples at 250 Hz: ~0.3 s of good contact)
     yaw_align_rad: float = math.radians(4.0)
+    # force-based wall normal: the horizontal estimated contact force with the component along the
+    # horizontal velocity (Coulomb friction opposes the slip) removed, circular-mean weighted by w
+    # (times a slip-direction confidence); it replaces the activation normal once its weight exceeds
+    # n_force_frac * w_min (the activation normal comes from the impact force, skewed by friction)
+    n_force_frac: float = 0.2
+    # fallback only: the yaw-mean normal is kept unless the contact has lasted this many w_min
+    # (x w_min) without getting ready (a friction-skewed activation normal: creeping, never square)
+    n_force_after_w: float = 10.0
+    v_slip_min_m_s: float = 0.03  # below this speed the slip direction is not trusted (sample skipped)
     yaw_rate_align_rad_s: float = math.radians(5.0)
     alpha_v: float = 0.5  # tangential motion valid if s v_t > alpha_v v_tan
     max_travel_m: float = 2.5  # toward the wall without touching -> no_contact
@@ -416,8 +425,10 @@ class Approach:
         self.out = _Shaper(self.m, curve or thrust_curve(vehicle), c.max_tilt_rad, c.thrust_max_frac, c.tau_blend_s,
                            c.yaw_rate_max_rad_s, c.yaw_k_1_rad, c.max_yaw_lead_rad)
         self.mean = CircularMean()
+        self.nmean = CircularMean()  # force-based wall normal angle
         self.status = "idle"
         self.n: Vec2 = (1.0, 0.0)
+        self.n0: Vec2 = (1.0, 0.0)
         self.t_xy: Vec2 = (0.0, 1.0)
         self.s = 1
         self.face = "+x"
@@ -439,6 +450,8 @@ class Approach:
             self.status = "failed"
             return False
         self.n, self.t_xy = n, (-n[1], n[0])
+        self.n0 = n
+        self.nmean.reset()
         self.s = 1 if direction >= 0 else -1
         yaw = yaw_of(state.q_ned_frd)
         if face is None:
@@ -464,8 +477,21 @@ class Approach:
         """Confidence-weighted mean of the vehicle's yaw while touching (the face-square yaw)."""
         return self.mean.mean()
 
+    def force_normal(self) -> Vec2 | None:
+        """Force-based wall normal (friction removed), None before enough weight."""
+        a = self.nmean.mean()
+        c = self.cfg
+        if (a is None or self.nmean.total_weight < c.n_force_frac * c.w_min
+                or self.mean.total_weight < c.n_force_after_w * c.w_min):
+            return None
+        return (math.cos(a), math.sin(a))
+
     def wall_normal(self) -> Vec2:
-        """Wall normal from the yaw mean (the activation normal before any sample)."""
+        """Wall normal: the force-based normal when available, else from the yaw mean (the
+        activation normal before any sample)."""
+        nf = self.force_normal()
+        if nf is not None:
+            return nf
         y = self.mean.mean()
         return self.n if y is None else wall_normal_from_yaw(y, self.face)
 
@@ -504,8 +530,24 @@ class Approach:
         if self.touching:
             w = w_rot(omega_frd[2], c.k_r_s_rad) * w_normal(v_n, c.k_n_s_m, c.v0_m_s)
             self.mean.add(yaw, w)
+            if f is not None:
+                fx, fy = f[0], f[1]
+                sp = math.hypot(v_ned[0], v_ned[1])
+                if sp > c.v_slip_min_m_s:  # slipping: friction along -v, removed (static: direction unknown)
+                    ux, uy = v_ned[0] / sp, v_ned[1] / sp
+                    fu = fx * ux + fy * uy
+                    fx, fy = fx - fu * ux, fy - fu * uy
+                    if math.hypot(fx, fy) > c.f_touch_n:
+                        self.nmean.add(math.atan2(fy, fx), w)
+        nf = self.force_normal()
+        if nf is not None:
+            self.n, self.t_xy = nf, (-nf[1], nf[0])
+            (nx, ny), (tx, ty) = self.n, self.t_xy
         wy = self.mean.mean()
-        if not self.touching and self.mean.total_weight <= 0.0:
+        if nf is not None:
+            wy = yaw_for_face(nf, self.face)
+            target = wy
+        elif not self.touching and self.mean.total_weight <= 0.0:
             target = self.yaw_face
         elif wy is not None and self.mean.total_weight >= 0.2 * c.w_min:
             target = wy
