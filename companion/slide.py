@@ -375,9 +375,9 @@ class ApproachConfig:
     w_min: float = 60.0  # sum of w before SLIDE (samples at 250 Hz: ~0.3 s of good contact)
     yaw_align_rad: float = math.radians(4.0)
     # force-based wall normal: the horizontal estimated contact force with the component along the
-    # horizontal velocity (Coulomb friction opposes the slip) removed, circular-mean weighted by w
-    # (times a slip-direction confidence); it replaces the activation normal once its weight exceeds
-    # n_force_frac * w_min (the activation normal comes from the impact force, skewed by friction)
+    # horizontal velocity (Coulomb friction opposes the slip) removed, circular-mean weighted by w;
+    # it is usable once its weight exceeds n_force_frac * w_min (the activation normal comes from
+    # the impact force, skewed by friction)
     n_force_frac: float = 0.2
     # fallback only: the yaw-mean normal is kept unless the contact has lasted this many w_min
     # (x w_min) without getting ready (a friction-skewed activation normal: creeping, never square)
@@ -428,7 +428,6 @@ class Approach:
         self.nmean = CircularMean()  # force-based wall normal angle
         self.status = "idle"
         self.n: Vec2 = (1.0, 0.0)
-        self.n0: Vec2 = (1.0, 0.0)
         self.t_xy: Vec2 = (0.0, 1.0)
         self.s = 1
         self.face = "+x"
@@ -450,7 +449,6 @@ class Approach:
             self.status = "failed"
             return False
         self.n, self.t_xy = n, (-n[1], n[0])
-        self.n0 = n
         self.nmean.reset()
         self.s = 1 if direction >= 0 else -1
         yaw = yaw_of(state.q_ned_frd)
