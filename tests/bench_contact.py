@@ -34,7 +34,7 @@ from typing import Any
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from benchlib import run_job  # noqa: E402
+from benchlib import pct, run_job  # noqa: E402
 
 CONTACT_DIR = ROOT / "missions" / "contact"
 FREEFLIGHT = ROOT / "missions" / "freeflight_aggressive.yaml"
@@ -84,15 +84,6 @@ def make_jobs(out: Path, seeds: int, ff_seeds: int, controllers: list[str],
                          "controller": ctl, "seed": seed,
                          "out": str(out / "runs" / f"{FREEFLIGHT.stem}__{ctl}__s{seed}"), "speed_m_s": None})
     return jobs
-
-
-def pct(xs: list[float], q: float) -> float | None:
-    if not xs:
-        return None
-    xs = sorted(xs)
-    k = (len(xs) - 1) * q / 100.0
-    lo, hi = int(k), min(int(k) + 1, len(xs) - 1)
-    return round(xs[lo] + (xs[hi] - xs[lo]) * (k - lo), 4)
 
 
 def stats(xs: list[float]) -> dict[str, Any]:

@@ -36,7 +36,7 @@ from typing import Any
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from benchlib import run_job  # noqa: E402
+from benchlib import pct, run_job  # noqa: E402
 
 THESIS = ROOT / "missions" / "thesis_full_mission.yaml"
 SUITE_DIR = ROOT / "missions" / "mission"
@@ -115,15 +115,6 @@ def make_jobs(out: Path, trials: int, groups: list[str], only: set[str]) -> list
         else:
             raise SystemExit(f"unknown group {g!r}")
     return jobs
-
-
-def pct(xs: list[float], q: float) -> float | None:
-    if not xs:
-        return None
-    xs = sorted(xs)
-    k = (len(xs) - 1) * q / 100.0
-    lo, hi = int(k), min(int(k) + 1, len(xs) - 1)
-    return round(xs[lo] + (xs[hi] - xs[lo]) * (k - lo), 4)
 
 
 def stats(xs: list[float]) -> dict[str, Any]:

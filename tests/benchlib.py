@@ -40,3 +40,13 @@ def run_job(job: dict[str, Any], keep: tuple[str, ...],
         row["traceback"] = traceback.format_exc(limit=8)
     row["job_wall_s"] = round(time.perf_counter() - t0, 2)
     return row
+
+
+def pct(xs: list[float], q: float) -> float | None:
+    """The q-th percentile (linear interpolation) of ``xs``, rounded; None when empty."""
+    if not xs:
+        return None
+    xs = sorted(xs)
+    k = (len(xs) - 1) * q / 100.0
+    lo, hi = int(k), min(int(k) + 1, len(xs) - 1)
+    return round(xs[lo] + (xs[hi] - xs[lo]) * (k - lo), 4)
