@@ -1,4 +1,5 @@
-"""Command line: ``companion run`` (real vehicle), ``companion sim`` (against the shim), ``companion check``."""
+"""Command line: ``companion run`` (real vehicle), ``companion sim`` (against the shim), ``companion check``,
+``companion sweep`` (a suite of sims on a process pool, companion/sweep.py)."""
 
 from __future__ import annotations
 
@@ -47,6 +48,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     c = sub.add_parser("check", help="validate scenario, vehicle or companion files")
     c.add_argument("files", type=Path, nargs="+")
+
+    from .sweep import add_arguments as sweep_arguments
+
+    sweep_arguments(sub.add_parser("sweep", help="fly every scenario x seed x controller of a suite file on a "
+                                                 "process pool; write summary.json and summary.md"))
     return p
 
 
@@ -70,6 +76,10 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.cmd == "check":
             return _check(args.files)
+        if args.cmd == "sweep":
+            from .sweep import main_sweep
+
+            return main_sweep(args)  # exit 0 all jobs ran, 1 some crashed, 2 bad suite, 130 interrupted
         scenario, vehicle = load_scenario(args.scenario)
         cfg = load_companion_config(args.config)
     except ConfigError as e:
