@@ -24,6 +24,13 @@ in the least-squares sense, ``r_z = (f_x (m_y + r_x f_z) − f_y (m_x − r_y f_
 clamped); otherwise the cage-centre height. Note that roll/pitch moments are noisier than yaw.
 
 World: ``point_ned = p_ned + R r``, ``normal_ned = R f / |f|`` (from the obstacle into the vehicle).
+
+Face normal (``face_margin_m`` given): when the moment line meets a vertical face farther than
+``face_margin_m`` from both of its vertical edges, the contact is inside a flat face, and the
+contact normal is the face's (inward) normal whatever the friction: a flat face meets a wall flush,
+or a pole or an edge with its surface tangent to the face. Accepted only if ``f̂`` lies inside that
+normal's friction cone (``atan mu_max``); ``normal_method`` says which normal was returned.
+Near an edge (a corner contact) the normal stays ``f̂`` (see :mod:`companion.impact`).
 """
 
 from __future__ import annotations
@@ -47,6 +54,7 @@ class ContactGeometry:
     face: str  # "+x" "-x" "+y" "-y" "+z" "-z" or ""
     method: str  # "moment_line" | "closest_hull" | "force_only"
     ok: bool
+    normal_method: str = "force"  # "force" (f̂) | "face" (the face normal: contact inside a flat face)
 
 
 def _ray_from_centre(c: Vec3, h: Vec3, d: Vec3) -> tuple[Vec3, str]:
@@ -71,6 +79,8 @@ def contact_geometry(
     *,
     min_force_xy_n: float = 0.5,
     use_moment_z: bool = True,
+    face_margin_m: float | None = None,
+    mu_max: float = 0.6,
 ) -> ContactGeometry:
     fx, fy, fz = (float(v) for v in f_frd)
     c = tuple(float(v) for v in cage.center_m)
@@ -134,9 +144,23 @@ def contact_geometry(
     if point is None:
         point, face = _ray_from_centre(c, h, (-n_b[0], -n_b[1], -n_b[2]))
         method = "force_only"
+    normal_method = "force"
+    if face_margin_m is not None and method == "moment_line" and face in ("+x", "-x", "+y", "-y"):
+        # a contact inside a flat face (not near its vertical edges): the common normal of the two
+        # surfaces is the face's, whatever the friction; accepted if f̂ lies in its friction cone
+        axis = 0 if face[1] == "x" else 1
+        other = 1 - axis
+        inward = [0.0, 0.0, 0.0]
+        inward[axis] = -1.0 if face[0] == "+" else 1.0
+        inside = abs(point[other] - c[other]) <= h[other] - face_margin_m
+        fxy_n = fx * inward[0] + fy * inward[1]
+        if inside and fxy > 0.0 and fxy_n > 0.0 and math.acos(min(1.0, fxy_n / fxy)) <= math.atan(mu_max):
+            n_b = (inward[0], inward[1], inward[2])
+            normal_method = "face"
     pw = q_rotate(q_ned_frd, point)
     nw = q_rotate(q_ned_frd, n_b)
-    return ContactGeometry(point, (p_ned[0] + pw[0], p_ned[1] + pw[1], p_ned[2] + pw[2]), n_b, nw, face, method, True)
+    return ContactGeometry(point, (p_ned[0] + pw[0], p_ned[1] + pw[1], p_ned[2] + pw[2]), n_b, nw, face, method, True,
+                           normal_method)
 
 
 __all__ = ["ContactGeometry", "contact_geometry"]

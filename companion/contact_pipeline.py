@@ -51,6 +51,7 @@ from dataclasses import dataclass, field
 
 from .config import CompanionConfig, Mission, Vehicle
 from .contact import contact_geometry
+from .impact import ImpactNormalEstimator
 from .detector import ContactDetector
 from .estimator import WrenchEstimate, WrenchEstimator
 from .modes import APPROACH, HOLD, NOMINAL, RESUME, RETREAT, SLIDE, STABILIZE, Stabilizer
@@ -73,6 +74,7 @@ RESUME_AHEAD_M = 1.0  # rejoin point: this far along the path beyond the closest
 RESUME_WALL_THICKNESS_M = 0.3  # assumed maximum wall thickness (the map sees only the face)
 SLIDE_TIMEOUT_S = 60.0  # sliding this long without passing the wall end: safe hover
 APPROACH_TIMEOUT_S = 20.0  # approaching/touching this long without being ready to slide: safe hover
+FACE_NORMAL_MARGIN_M = 0.1  # contact point this far inside a face's vertical edges: the face normal
 RESUME_TIMEOUT_S = 15.0  # rejoining the path this long (e.g. pushed against the wall): safe hover
 
 
@@ -89,6 +91,11 @@ class PipelineOut:
     handback: str | None = None  # stop commanding, hand the vehicle to the FC's hold mode (reason)
 
 
+def _unit3(v) -> tuple[float, float, float]:
+    n = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+    return (v[0] / n, v[1] / n, v[2] / n) if n > 1e-12 else (0.0, 0.0, 0.0)
+
+
 class ContactPipeline:
     def __init__(self, vehicle: Vehicle, mission: Mission, cfg: CompanionConfig, *, contact_handling: bool = True,
                  imu_rate_hz: float | None = None):
@@ -100,6 +107,7 @@ class ContactPipeline:
         self.estimator = WrenchEstimator(vehicle, cfg.estimator)
         self.detector = ContactDetector(cfg.detector, imu_rate_hz or cfg.streams.highres_imu_hz)
         self.stabilizer = Stabilizer(vehicle, cfg.stabilize, thrust_curve(vehicle))
+        self.impact = ImpactNormalEstimator(vehicle.mass_kg, float(vehicle.inertia_kgm2[2]))
         self.mode = NOMINAL
         self._t_mode = 0.0  # FC time the current mode was entered
         self.est: WrenchEstimate | None = None
@@ -163,10 +171,19 @@ class ContactPipeline:
             return out
         det = self.detector.update(est)
         self.det = det
+        if pos is not None and est.valid:
+            fn = q_rotate(att.q_ned_frd, est.f_ext_frd)
+            mn = q_rotate(att.q_ned_frd, est.m_ext_frd)
+            wn = q_rotate(att.q_ned_frd, att.omega_frd)
+            self.impact.push(dt, fn[0], fn[1], mn[2], pos.v_ned[0], pos.v_ned[1], wn[2])
         if det.onset:
             self._on_contact(now, est, det, store, out)
         elif det.ended:
             out.events.append(Event(now, "contact_end", "contact ended", {"mode": self.mode}))
+        if self.impact.running:
+            res = self.impact.update(now)
+            if res is not None:
+                self._on_impact_normal(now, res, out)
         if now >= self._next_report:
             self._next_report = now + self._report_period
             out.debug.append(("f_ext", est.f_ext_frd))
@@ -201,24 +218,48 @@ class ContactPipeline:
         pos, att = store.position, store.attitude
         geo = None
         if pos is not None:
-            geo = contact_geometry(est.f_hp_frd, est.m_hp_frd, self.vehicle.cage, pos.p_ned, att.q_ned_frd)
+            geo = contact_geometry(est.f_hp_frd, est.m_hp_frd, self.vehicle.cage, pos.p_ned, att.q_ned_frd,
+                                   face_margin_m=FACE_NORMAL_MARGIN_M, mu_max=self.impact.cfg.mu_max)
         normal = list(geo.normal_ned) if geo and geo.ok else None
+        f_hat = q_rotate(store.attitude.q_ned_frd, geo.normal_frd if geo.normal_method == "force" else
+                         _unit3(est.f_hp_frd)) if geo and geo.ok else None
         if normal is not None and self.cfg.contact_normal == "planar":
             h = math.hypot(normal[0], normal[1])
             normal = [normal[0] / h, normal[1] / h, 0.0] if h > 1e-6 else None
         if self.mode == NOMINAL:  # the contact the slide pipeline starts from
             self._contact_point = tuple(geo.point_ned) if geo and geo.ok else None
             self._contact_normal = tuple(normal) if normal is not None else None
+            if normal is not None and f_hat is not None and pos is not None and self.cfg.contact_normal == "planar":
+                p = pos.p_ned  # refine the normal once the impulse is over (companion.impact)
+                self.impact.start(now, (geo.point_ned[0] - p[0], geo.point_ned[1] - p[1]), (f_hat[0], f_hat[1]),
+                                  (normal[0], normal[1]) if geo.normal_method == "face" else None)
         f = est.f_ext_frd
         fmag = math.sqrt(f[0] ** 2 + f[1] ** 2 + f[2] ** 2)
         data = {"channel": det.channel, "f_ext_frd": list(est.f_ext_frd), "m_ext_frd": list(est.m_ext_frd),
                 "stat_force": det.stat_force, "stat_moment": det.stat_moment, "mode": self.mode,
                 "point_ned": list(geo.point_ned) if geo and geo.ok else None,
                 "normal_ned": normal,
-                "face": geo.face if geo else "", "method": geo.method if geo else "", "source": est.source}
+                "face": geo.face if geo else "", "method": geo.method if geo else "",
+                "normal_method": geo.normal_method if geo else "", "source": est.source}
         out.events.append(Event(now, "contact", f"contact #{self.contacts} ({det.channel}), |F| {fmag:.1f} N", data))
         face = f" face {geo.face}" if geo and geo.face else ""
         out.statustexts.append(StatusText(4, f"contact {det.channel} {fmag:.0f}N{face}"[:50]))
+
+    def _on_impact_normal(self, now: float, res, out: PipelineOut) -> None:
+        """The impact window ended (:mod:`companion.impact`): log the refined normal and use it for
+        RETREAT/APPROACH if the slide pipeline has not left STABILIZE yet."""
+        n = res.normal_xy
+        usable = math.isfinite(n[0] + n[1]) and math.hypot(n[0], n[1]) > 0.5
+        out.events.append(Event(now, "contact_normal", f"impact normal: {res.method} ({res.why}), "
+                                f"{res.rotation_deg:+.1f} deg from the force", {
+                                    "normal_ned": [n[0], n[1], 0.0] if usable else None, "method": res.method,
+                                    "why": res.why, "rotation_deg": res.rotation_deg,
+                                    "v_contact_pre_ned": list(res.v_contact_pre_xy),
+                                    "v_contact_post_ned": list(res.v_contact_post_xy),
+                                    "impulse_ned_n_s": list(res.impulse_xy_n_s),
+                                    "angular_impulse_z_nms": res.angular_impulse_z_nms, "mode": self.mode}))
+        if usable and self.mode == STABILIZE:
+            self._contact_normal = (n[0], n[1], 0.0)
 
     def _modes(self, now: float, dt: float, store: TelemetryStore, last_cmd: AttitudeCommand | None,
                out: PipelineOut, mission_ref: MissionReference | None = None) -> None:

@@ -376,7 +376,11 @@ def contact_metrics(run_dir: Path, gt: Any, t_liftoff: float, height: np.ndarray
       force-weighted mean of ``<obstacle>.r`` over the first 50 ms of the episode;
       ``contact_normal_error_deg``: 3D angle between the estimated ``normal_ned`` and the true normal
       (wall: face normal on the vehicle's side; cylinder: radial through the true point; floor: up);
-      ``contact_normal_error_xy_deg``: the same angle between horizontal projections. The headline
+      ``contact_normal_error_xy_deg``: the same angle between horizontal projections. When the
+      companion refined the normal after the impact (a ``contact_normal`` event after the detection and
+      before the next one, :mod:`companion.impact`) these score the refined normal, the one it acts
+      on, and ``contact_normal_initial_error_deg`` keeps the detection-time ``f̂`` error;
+      ``contact_normal_method`` says which ("force" or the refinement's method). The headline
       values are those of the first detected episode; every detection carries its own.
     - ``peak_tilt_deg_after_contact``: max tilt from the first episode's ``t_true`` to 5 s later or the
       end of the run; ``recovery_time_s``: from that ``t_true`` to the start of the first 0.5 s
@@ -385,7 +389,8 @@ def contact_metrics(run_dir: Path, gt: Any, t_liftoff: float, height: np.ndarray
     out: dict[str, Any] = {k: None for k in (
         "detection_time_s", "detection_latency_ms", "false_positives", "force_rmse_n", "torque_rmse_nm",
         "force_rmse_rel", "force_rmse_free_n", "torque_rmse_free_nm", "contact_point_error_m",
-        "contact_normal_error_deg", "contact_normal_error_xy_deg", "peak_tilt_deg_after_contact",
+        "contact_normal_error_deg", "contact_normal_error_xy_deg", "contact_normal_initial_error_deg",
+        "contact_normal_method", "peak_tilt_deg_after_contact",
         "recovery_time_s", "missed_detections")}
     out["detections"] = []
     out["detection_onsets"] = []
@@ -427,6 +432,7 @@ def contact_metrics(run_dir: Path, gt: Any, t_liftoff: float, height: np.ndarray
     events = read_events(run_dir / "events.jsonl")
     have_events = (run_dir / "events.jsonl").exists()
     onsets = [ev for ev in events if ev.get("kind") == "contact"]
+    refined = [ev for ev in events if ev.get("kind") == "contact_normal"]
     ends = sorted(float(ev["t_fc_s"]) for ev in events if ev.get("kind") == "contact_end")
     calib = [float(ev["t_fc_s"]) for ev in events if ev.get("kind") == "calibration"]
     out["mode_changes"] = [{"t_s": round(float(ev["t_fc_s"]), 4), "mode": ev.get("mode"), "prev": ev.get("prev")}
@@ -485,13 +491,27 @@ def contact_metrics(run_dir: Path, gt: Any, t_liftoff: float, height: np.ndarray
             det.update(t_detect_s=_r(td), latency_ms=_r((td - t_true) * 1000.0, 2), channel=ev.get("channel"),
                        stat_f=tick_value("det_stat_f", td), stat_m=tick_value("det_stat_m", td))
             det.update(_point_normal_errors(gt, ep, ev, p))
+            # the companion's refined impact normal (companion.impact): the first contact_normal
+            # event after this detection and before the next one
+            nxt = [float(o["t_fc_s"]) for o in onsets if float(o["t_fc_s"]) > td]
+            t_next = nxt[0] if nxt else math.inf
+            ref = next((e for e in refined if td <= float(e["t_fc_s"]) < t_next), None)
+            det["contact_normal_initial_error_deg"] = det.get("contact_normal_error_deg")
+            det["contact_normal_method"] = ev.get("normal_method") or "force"
+            if ref is not None and det.get("true_normal_ned") is not None and _vec3(ref.get("normal_ned")) is not None:
+                n_true = np.array(det["true_normal_ned"], dtype=float)
+                n_ref = _vec3(ref.get("normal_ned"))
+                det["contact_normal_method"] = ref.get("method")
+                det["contact_normal_error_deg"] = _r(_angle_deg(n_ref, n_true), 2)
+                det["contact_normal_error_xy_deg"] = _r(_angle_deg(n_ref[:2], n_true[:2]), 2)
         out["detections"].append(det)
     if have_events and scored:
         out["missed_detections"] = n_missed
     if scored:
         first = out["detections"][0]
         out["detection_latency_ms"] = first["latency_ms"]
-        for key in ("contact_point_error_m", "contact_normal_error_deg", "contact_normal_error_xy_deg"):
+        for key in ("contact_point_error_m", "contact_normal_error_deg", "contact_normal_error_xy_deg",
+                    "contact_normal_initial_error_deg", "contact_normal_method"):
             out[key] = first.get(key)
 
     # ------------------------------------------------------------------ wrench estimate errors

@@ -382,8 +382,24 @@ class ApproachConfig:
     # fallback only: the yaw-mean normal is kept unless the contact has lasted this many w_min
     # (x w_min) without getting ready (a friction-skewed activation normal: creeping, never square)
     n_force_after_w: float = 10.0
+    force_normal_fallback: bool = False  # off: the yaw admittance squares the face up instead
     v_slip_min_m_s: float = 0.03  # below this speed the slip direction is not trusted (sample skipped)
     yaw_rate_align_rad_s: float = math.radians(5.0)
+    # yaw admittance while touching ("let the contact square the face up", DESIGN.md 7): the yaw
+    # setpoint leads the measured yaw by k_yaw_adm * m_z (estimated external yaw moment, low-passed
+    # with tau_mz_s), so the autopilot's yaw loop helps the wall turn a skewed face flush instead of
+    # holding it skewed. A face touching under one corner feels m_z ~ f_n * half face (~2 N m at 6 N);
+    # a flush face settles where the centre of pressure balances the moment (m_z -> 0).
+    k_yaw_adm_rad_nm: float = 0.08
+    yaw_adm_max_rad: float = math.radians(10.0)
+    tau_mz_s: float = 0.1
+    # wall-yaw samples weigh w_r w_n w_m with w_m = 1 / (1 + (|m_z| / m_flush)^4): a face still
+    # turning under a corner contact (|m_z| >> m_flush) does not vote for its own yaw
+    m_flush_nm: float = 0.4
+    # while touching, Coulomb friction holds the face: this fraction of the estimated tangential
+    # external force is compensated (bounded), as in SLIDE's F_d
+    k_fric: float = 0.5
+    f_fric_max_n: float = 5.0
     alpha_v: float = 0.5  # tangential motion valid if s v_t > alpha_v v_tan
     max_travel_m: float = 2.5  # toward the wall without touching -> no_contact
     timeout_s: float = 15.0
@@ -401,7 +417,9 @@ class ApproachConfig:
         _check(self, positive=_COMMON_POS + ("v_app_m_s", "v_tan_m_s", "kv_1_s", "a_max_m_s2", "tau_tan_s",
                                              "f_push_max_n", "f_touch_n", "k_n_s_m", "w_min", "yaw_align_rad",
                                              "yaw_rate_align_rad_s", "max_travel_m", "timeout_s", "a_z_max_m_s2"),
-               nonneg=("kp_t_1_s", "k_r_s_rad", "v0_m_s"), angles=("max_tilt_rad",))
+               nonneg=("kp_t_1_s", "k_r_s_rad", "v0_m_s", "k_yaw_adm_rad_nm", "tau_mz_s", "m_flush_nm", "k_fric",
+                       "f_fric_max_n"),
+               angles=("max_tilt_rad", "yaw_adm_max_rad"))
         if not 0.0 < self.alpha_v < 1.0 or self.thrust_max_frac > 1.0:
             raise ValueError("ApproachConfig: alpha_v in (0, 1), thrust_max_frac <= 1")
 
@@ -433,6 +451,7 @@ class Approach:
         self.face = "+x"
         self.yaw_face = 0.0
         self.touching = False
+        self._mz = 0.0  # low-passed external yaw moment (N m)
         self._s_hold = 0.0
         self._vt_ref = 0.0
         self._n0 = 0.0
@@ -458,6 +477,7 @@ class Approach:
             self.face, self.yaw_face = face, yaw_for_face(n, face)
         self.mean.reset()
         self.touching = False
+        self._mz = 0.0
         self._s_hold = self.t_xy[0] * p[0] + self.t_xy[1] * p[1]
         self._n0 = n[0] * p[0] + n[1] * p[1]
         self._vt_ref = 0.0
@@ -479,7 +499,7 @@ class Approach:
         """Force-based wall normal (friction removed), None before enough weight."""
         a = self.nmean.mean()
         c = self.cfg
-        if (a is None or self.nmean.total_weight < c.n_force_frac * c.w_min
+        if (not c.force_normal_fallback or a is None or self.nmean.total_weight < c.n_force_frac * c.w_min
                 or self.mean.total_weight < c.n_force_after_w * c.w_min):
             return None
         return (math.cos(a), math.sin(a))
@@ -522,11 +542,18 @@ class Approach:
         else:
             self._vt_ref += a * (_clamp(c.kp_t_1_s * (self._s_hold - s_t), -c.v_tan_m_s, c.v_tan_m_s) - self._vt_ref)
         a_t = _clamp(c.kv_1_s * (self._vt_ref - v_t), -c.a_max_m_s2, c.a_max_m_s2)
+        if self.touching and f is not None and c.k_fric > 0.0:
+            a_t -= _clamp(c.k_fric * (tx * f[0] + ty * f[1]), -c.f_fric_max_n, c.f_fric_max_n) / m
         az = _clamp(c.kp_z_1_s2 * (self.z_hold - p_ned[2]) - c.kd_z_1_s * v_ned[2], -c.a_z_max_m_s2, c.a_z_max_m_s2)
         yaw = yaw_of(q_ned_frd)
+        mz = est.m_ext_frd[2] if est is not None and est.valid and est.moment_valid else 0.0
+        if not math.isfinite(mz):
+            mz = 0.0
+        self._mz += (1.0 - math.exp(-max(dt, 0.0) / c.tau_mz_s)) * (mz - self._mz)
         w = 0.0
         if self.touching:
-            w = w_rot(omega_frd[2], c.k_r_s_rad) * w_normal(v_n, c.k_n_s_m, c.v0_m_s)
+            w_m = 1.0 / (1.0 + (self._mz / c.m_flush_nm) ** 4) if c.m_flush_nm > 0.0 else 1.0
+            w = w_rot(omega_frd[2], c.k_r_s_rad) * w_normal(v_n, c.k_n_s_m, c.v0_m_s) * w_m
             self.mean.add(yaw, w)
             if f is not None:
                 fx, fy = f[0], f[1]
@@ -538,15 +565,19 @@ class Approach:
                     if math.hypot(fx, fy) > c.f_touch_n:
                         self.nmean.add(math.atan2(fy, fx), w)
         nf = self.force_normal()
-        if nf is not None:
-            self.n, self.t_xy = nf, (-nf[1], nf[0])
-            (nx, ny), (tx, ty) = self.n, self.t_xy
         wy = self.mean.mean()
+        if nf is None and wy is not None and self.mean.total_weight >= 0.2 * c.w_min:
+            nf_yaw = wall_normal_from_yaw(wy, self.face)  # the flush face's normal is the wall's
+            self.n, self.t_xy = nf_yaw, (-nf_yaw[1], nf_yaw[0])
+        elif nf is not None:
+            self.n, self.t_xy = nf, (-nf[1], nf[0])
         if nf is not None:
             wy = yaw_for_face(nf, self.face)
             target = wy
         elif not self.touching and self.mean.total_weight <= 0.0:
             target = self.yaw_face
+        elif self.touching:  # yaw admittance: comply with (and help) the wall's squaring moment
+            target = yaw + _clamp(c.k_yaw_adm_rad_nm * self._mz, -c.yaw_adm_max_rad, c.yaw_adm_max_rad)
         elif wy is not None and self.mean.total_weight >= 0.2 * c.w_min:
             target = wy
         else:
