@@ -1,5 +1,6 @@
 """Command line: ``companion run`` (real vehicle), ``companion sim`` (against the shim), ``companion check``,
-``companion sweep`` (a suite of sims on a process pool, companion/sweep.py)."""
+``companion sweep`` (a suite of sims on a process pool, companion/sweep.py), ``companion plot`` (figures,
+companion/plot.py)."""
 
 from __future__ import annotations
 
@@ -49,6 +50,11 @@ def build_parser() -> argparse.ArgumentParser:
     c = sub.add_parser("check", help="validate scenario, vehicle or companion files")
     c.add_argument("files", type=Path, nargs="+")
 
+    pl = sub.add_parser("plot", help="write thesis figures (PNG) for a run directory or a sweep directory")
+    pl.add_argument("path", type=Path, help="run directory, or sweep directory (with summary.json)")
+    pl.add_argument("--baseline", type=Path, default=None, help="baseline run directory to compare against")
+    pl.add_argument("--out", type=Path, default=None, help="figure directory (default PATH/figures)")
+
     from .sweep import add_arguments as sweep_arguments
 
     sweep_arguments(sub.add_parser("sweep", help="fly every scenario x seed x controller of a suite file on a "
@@ -76,6 +82,10 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.cmd == "check":
             return _check(args.files)
+        if args.cmd == "plot":
+            from .plot import plot_command
+
+            return plot_command(args.path, baseline=args.baseline, out=args.out)
         if args.cmd == "sweep":
             from .sweep import main_sweep
 
