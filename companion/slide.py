@@ -384,18 +384,18 @@ class ApproachConfig:
     n_force_after_w: float = 10.0
     force_normal_fallback: bool = False  # off: the yaw admittance squares the face up instead
     v_slip_min_m_s: float = 0.03  # below this speed the slip direction is not trusted (sample skipped)
-    yaw_rate_align_rad_s: float = math.radians(5.0)
+    yaw_rate_align_rad_s: float = math.radians(2.0)
     # yaw admittance while touching ("let the contact square the face up", DESIGN.md 7): the yaw
     # setpoint leads the measured yaw by k_yaw_adm * m_z (estimated external yaw moment, low-passed
     # with tau_mz_s), so the autopilot's yaw loop helps the wall turn a skewed face flush instead of
     # holding it skewed. A face touching under one corner feels m_z ~ f_n * half face (~2 N m at 6 N);
     # a flush face settles where the centre of pressure balances the moment (m_z -> 0).
-    k_yaw_adm_rad_nm: float = 0.08
+    k_yaw_adm_rad_nm: float = 0.25
     yaw_adm_max_rad: float = math.radians(10.0)
     tau_mz_s: float = 0.1
     # wall-yaw samples weigh w_r w_n w_m with w_m = 1 / (1 + (|m_z| / m_flush)^4): a face still
     # turning under a corner contact (|m_z| >> m_flush) does not vote for its own yaw
-    m_flush_nm: float = 0.4
+    m_flush_nm: float = 0.15
     # while touching, Coulomb friction holds the face: this fraction of the estimated tangential
     # external force is compensated (bounded), as in SLIDE's F_d
     k_fric: float = 0.5
