@@ -64,7 +64,10 @@ summary.json::
      "workers" (pool size: at most the jobs left to fly), "wall_time_s" (this invocation), "controllers",
      "interrupted", "jobs_total", "jobs_finished",
      "throughput": {runs_executed, runs_reused, sim_time_executed_s, sim_seconds_per_wall_second,
-                    runs_per_minute},
+                    runs_per_minute} (this invocation),
+     "invocations": [every invocation into DIR, oldest first: started, controllers, jobs, workers,
+                     wall_time_s, runs_executed, sim_time_executed_s, interrupted] (a resumed or
+                     re-summarized sweep keeps the timing of the runs that flew earlier),
      "rows": [one per job, in suite order: ROW_KEYS below],
      "scenarios": [per scenario: scenario, scenario_file, params, seeds, success_criterion,
                    "contact": {...} | null, "baseline": {...} | null (see scenario_row)],
@@ -275,7 +278,7 @@ def parse_seeds(items: list[str]) -> list[int]:
 
 
 def make_jobs(ls: LoadedSuite, out: Path, *, controllers: list[str], seeds: list[int] | None = None,
-              timeout_s: float | None = None) -> list[dict[str, Any]]:
+              timeout_s: float | None = None, hard_grace_s: float = HARD_TIMEOUT_GRACE_S) -> list[dict[str, Any]]:
     """Every (scenario, seed, controller) in suite order: per scenario, per controller, per seed."""
     jobs = []
     runs = (out / "runs").resolve()
@@ -286,7 +289,7 @@ def make_jobs(ls: LoadedSuite, out: Path, *, controllers: list[str], seeds: list
                 jid = f"{sc.name}__{ctl}__s{seed}"
                 jobs.append({"id": jid, "scenario": sc.name, "path": str(sc.path), "seed": seed, "controller": ctl,
                              "params": sc.params, "success_criterion": sc.success, "run_dir": str(runs / jid),
-                             "timeout_s": float(limit), "inputs": sc.inputs,
+                             "timeout_s": float(limit), "hard_grace_s": float(hard_grace_s), "inputs": sc.inputs,
                              "companion_config": str(ls.companion_config) if ls.companion_config else None})
     return jobs
 
@@ -468,7 +471,8 @@ def run_in_worker(job: dict[str, Any], runner: Runner | None = None) -> dict[str
         if time.monotonic() > deadline:
             raise JobStopped(f"timeout after {job['timeout_s']:g} s")
 
-    watchdog = threading.Timer(job["timeout_s"] + HARD_TIMEOUT_GRACE_S, _hard_timeout, args=(job,))
+    watchdog = threading.Timer(job["timeout_s"] + job.get("hard_grace_s", HARD_TIMEOUT_GRACE_S), _hard_timeout,
+                               args=(job,))
     watchdog.daemon = True
     watchdog.start()
     try:
@@ -525,7 +529,11 @@ def _vals(rows: list[dict[str, Any]], key: str) -> list[float]:
 
 def aggregate(rows: list[dict[str, Any]]) -> dict[str, Any]:
     """One controller's figures over its rows. Metrics are over the rows that ran (``ok``);
-    success rate over all rows (a crash is not a success)."""
+    success rate over all rows (a crash is not a success). Detection latency is each run's first
+    impact (report.json's ``detection_latency_ms``); ``impacts_missed`` counts runs with an obstacle
+    contact whose first impact was not detected; ``missed_detections`` sums report.json's undetected
+    episodes (light re-touches while leaning on the obstacle included). False positives per hour:
+    sum of false positives over the sum of flight time. Wall errors are over every wall estimate."""
     ok = [r for r in rows if r.get("ok")]
     n_succ = sum(1 for r in rows if r.get("success"))
     fp = sum(int(r.get("false_positives") or 0) for r in ok)
@@ -537,6 +545,7 @@ def aggregate(rows: list[dict[str, Any]]) -> dict[str, Any]:
         "runs": len(rows), "ok": len(ok), "crashed": len(rows) - len(ok), "successes": n_succ,
         "success_rate": round(n_succ / len(rows), 4) if rows else None,
         "detection_latency_ms": stats(_vals(rows, "detection_latency_ms"), p95=True),
+        "impacts_missed": sum(1 for r in ok if (r.get("contacts") or 0) > 0 and r.get("detection_latency_ms") is None),
         "missed_detections": sum(int(r.get("missed_detections") or 0) for r in ok),
         "false_positives": fp, "flight_time_h": round(flight_h, 4),
         "false_positives_per_hour": round(fp / flight_h, 3) if flight_h > 0 else None,
@@ -583,9 +592,13 @@ def machine_info() -> dict[str, Any]:
 
 def summarize(ls: LoadedSuite, jobs: list[dict[str, Any]], rows_by_id: dict[str, dict[str, Any]], *,
               controllers: list[str], n_jobs: int, n_workers: int, wall_time_s: float, executed: list[dict[str, Any]],
-              interrupted: bool) -> dict[str, Any]:
+              interrupted: bool, earlier: list[dict[str, Any]] | None = None,
+              started: str | None = None) -> dict[str, Any]:
     rows = [rows_by_id[j["id"]] for j in jobs if j["id"] in rows_by_id]
     sim_exec = sum(float(r.get("sim_time_s") or 0.0) for r in executed)
+    this = {"started": started, "controllers": controllers, "jobs": n_jobs, "workers": n_workers,
+            "wall_time_s": round(wall_time_s, 2), "runs_executed": len(executed),
+            "sim_time_executed_s": round(sim_exec, 2), "interrupted": interrupted}
     scen_rows = []
     for sc in ls.scenarios:
         mine = [r for r in rows if r["scenario"] == sc.name]
@@ -605,6 +618,7 @@ def summarize(ls: LoadedSuite, jobs: list[dict[str, Any]], rows_by_id: dict[str,
             "sim_seconds_per_wall_second": round(sim_exec / wall_time_s, 3) if wall_time_s > 0 and executed else None,
             "runs_per_minute": round(60.0 * len(executed) / wall_time_s, 3) if wall_time_s > 0 and executed else None,
         },
+        "invocations": [*(earlier or []), this],
         "rows": rows,
         "scenarios": scen_rows,
         "aggregates": {ctl: aggregate([r for r in rows if r["controller"] == ctl]) if ctl in controllers else None
@@ -643,8 +657,17 @@ def summary_markdown(s: dict[str, Any]) -> str:
         f"- {s['jobs_finished']}/{s['jobs_total']} jobs finished"
         + (" (**interrupted**)" if s["interrupted"] else "")
         + f"; {tp['runs_executed']} flown now, {tp['runs_reused']} reused from earlier result.json",
-        f"- wall time {_f(s['wall_time_s'], 1)} s with {s['workers']} worker(s) (--jobs {s['jobs']}); throughput "
-        f"{_f(tp['sim_seconds_per_wall_second'])} sim-s per wall-s, {_f(tp['runs_per_minute'], 1)} runs/min",
+        (f"- wall time {_f(s['wall_time_s'], 1)} s with {s['workers']} worker(s) (--jobs {s['jobs']}); throughput "
+         f"{_f(tp['sim_seconds_per_wall_second'])} sim-s per wall-s, {_f(tp['runs_per_minute'], 1)} runs/min"
+         if tp["runs_executed"] else "- nothing flown in this invocation (summary rebuilt from the result.json files)"),
+    ]
+    for inv in s.get("invocations", [])[:-1]:
+        if inv.get("runs_executed") and inv.get("wall_time_s"):
+            lines.append(f"- earlier: {inv['started']}: {inv['runs_executed']} runs flown in "
+                         f"{_f(inv['wall_time_s'], 1)} s with {inv['workers']} worker(s), "
+                         f"{_f(inv['sim_time_executed_s'] / inv['wall_time_s'])} sim-s per wall-s"
+                         + (" (interrupted)" if inv.get("interrupted") else ""))
+    lines += [
         "",
         "## Per controller",
         "",
@@ -659,7 +682,8 @@ def summary_markdown(s: dict[str, Any]) -> str:
          lambda a: "–" if not a["detection_latency_ms"]["n"] else
          f"{_f(a['detection_latency_ms']['median'], 1)} / {_f(a['detection_latency_ms']['p95'], 1)} / "
          f"{_f(a['detection_latency_ms']['max'], 1)} ({a['detection_latency_ms']['n']})"),
-        ("missed detections", lambda a: str(a["missed_detections"])),
+        ("first impact not detected (runs with an obstacle contact)", lambda a: str(a["impacts_missed"])),
+        ("undetected contact episodes (report.json, re-touches included)", lambda a: str(a["missed_detections"])),
         ("false positives (per flight hour)",
          lambda a: f"{a['false_positives']} in {60 * a['flight_time_h']:.1f} min "
                    f"({_f(a['false_positives_per_hour'])}/h)"),
@@ -748,7 +772,7 @@ def _signal_groups(pids: set[int], sig: int) -> None:
 def run_sweep(suite_path: str | Path, out: Path | None = None, *, jobs: int | None = None,
               controller: str | None = None, seeds: list[int] | None = None, timeout_s: float | None = None,
               rerun_failed: bool = False, progress: bool | None = None, runner: Runner | None = None,
-              log: Callable[[str], None] | None = None) -> int:
+              log: Callable[[str], None] | None = None, hard_grace_s: float = HARD_TIMEOUT_GRACE_S) -> int:
     """Run a suite; returns the exit code (0 every job ran, 1 some crashed, 130 interrupted).
     Raises ConfigError for a bad suite. ``runner`` (a picklable module-level function, default
     :func:`fly`) flies one job; ``progress`` None shows the bar on a terminal only."""
@@ -759,7 +783,7 @@ def run_sweep(suite_path: str | Path, out: Path | None = None, *, jobs: int | No
     out.mkdir(parents=True, exist_ok=True)
     with contextlib.suppress(shutil.SameFileError):
         shutil.copyfile(ls.file, out / "suite.yaml")
-    all_jobs = make_jobs(ls, out, controllers=controllers, seeds=seeds, timeout_s=timeout_s)
+    all_jobs = make_jobs(ls, out, controllers=controllers, seeds=seeds, timeout_s=timeout_s, hard_grace_s=hard_grace_s)
     rows: dict[str, dict[str, Any]] = {}
     todo = []
     for j in all_jobs:
@@ -768,6 +792,12 @@ def run_sweep(suite_path: str | Path, out: Path | None = None, *, jobs: int | No
             todo.append(j)
         else:
             rows[j["id"]] = row
+    earlier: list[dict[str, Any]] = []
+    with contextlib.suppress(OSError, ValueError, TypeError, AttributeError):
+        old_summary = json.loads((out / "summary.json").read_text())
+        if old_summary.get("suite") == ls.suite.name:
+            earlier = [x for x in old_summary.get("invocations") or [] if isinstance(x, dict) and x.get("runs_executed")]
+    started = time.strftime("%Y-%m-%dT%H:%M:%S%z")
     n_jobs = max(1, jobs or os.cpu_count() or 1)
     n_workers = max(1, min(n_jobs, len(todo)))
 
@@ -786,11 +816,13 @@ def run_sweep(suite_path: str | Path, out: Path | None = None, *, jobs: int | No
         rows[row["id"]] = row
         executed.append(row)
         bar.update(1)
-        n_fail = sum(1 for r in executed if not r.get("success"))
-        bar.set_postfix_str(f"not ok {n_fail}", refresh=False)
+        n_succ = sum(1 for r in executed if r.get("success"))
+        n_crash = sum(1 for r in executed if not r.get("ok"))
+        bar.set_postfix_str(f"success {n_succ}/{len(executed)}, crashed {n_crash}", refresh=False)
         say(f"[sweep] {len(executed):4d}/{len(todo)} {row['id']:<44} {_status(row)} ({_f(row.get('job_wall_s'), 1)} s)")
         write_summary(out, summarize(ls, all_jobs, rows, controllers=controllers, n_jobs=n_jobs, n_workers=n_workers,
-                                     wall_time_s=time.perf_counter() - t0, executed=executed, interrupted=False))
+                                     wall_time_s=time.perf_counter() - t0, executed=executed, interrupted=False,
+                                     earlier=earlier, started=started))
 
     ctx = mp.get_context("spawn")
     stop = ctx.Event()
@@ -877,7 +909,7 @@ def run_sweep(suite_path: str | Path, out: Path | None = None, *, jobs: int | No
             ex.shutdown(wait=True)
     wall = time.perf_counter() - t0
     summary = summarize(ls, all_jobs, rows, controllers=controllers, n_jobs=n_jobs, n_workers=n_workers,
-                        wall_time_s=wall, executed=executed, interrupted=interrupted)
+                        wall_time_s=wall, executed=executed, interrupted=interrupted, earlier=earlier, started=started)
     write_summary(out, summary)
     for line in summary_lines(summary):
         say(line)
@@ -938,6 +970,10 @@ def main_sweep(args: argparse.Namespace) -> int:
         seeds = parse_seeds(args.seeds) if args.seeds else None
     except argparse.ArgumentTypeError as e:
         raise ConfigError(f"--seeds: {e}") from None
-    return run_sweep(args.suite, args.out, jobs=args.jobs, controller=args.controller, seeds=seeds,
-                     timeout_s=args.timeout, rerun_failed=args.rerun_failed,
-                     progress=False if args.no_progress else None)
+    try:
+        return run_sweep(args.suite, args.out, jobs=args.jobs, controller=args.controller, seeds=seeds,
+                         timeout_s=args.timeout, rerun_failed=args.rerun_failed,
+                         progress=False if args.no_progress else None)
+    except KeyboardInterrupt:  # before the pool started (the pool's own Ctrl-C handling returns 130)
+        print("companion: sweep interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED

@@ -183,6 +183,14 @@ def slow_runner(job: dict[str, Any], check: Any) -> dict[str, Any]:
         time.sleep(0.02)
 
 
+def hanging_runner(job: dict[str, Any], check: Any) -> dict[str, Any]:
+    """perp ignores its timeout (never calls check); hover returns at once."""
+    _count(job)
+    if job["scenario"] == "perp":
+        time.sleep(60)
+    return _report(job)
+
+
 def stop_runner(job: dict[str, Any], check: Any) -> dict[str, Any]:
     """hover returns at once; perp runs until stopped (it marks that it started)."""
     _count(job)
@@ -235,6 +243,8 @@ def test_a_crashing_job_is_a_failure_row_and_resume_skips_finished_jobs(tmp_path
     assert run_sweep(suite, out, jobs=2, runner=crash_runner, progress=False, log=lambda s: None) == 1
     assert {p: p.stat().st_mtime_ns for p in out.glob("runs/*/result.json")} == mtimes
     assert summary(out)["throughput"]["runs_reused"] == 4
+    inv = summary(out)["invocations"]
+    assert [i["runs_executed"] for i in inv] == [4, 0] and inv[0]["wall_time_s"] > 0  # earlier timing kept
     assert all(calls(out, r["id"]) == 1 for r in s["rows"])
     # --rerun-failed flies only the failures; a changed scenario file hash reruns its jobs
     assert run_sweep(suite, out, jobs=2, runner=ok_runner, rerun_failed=True, progress=False,
@@ -281,6 +291,19 @@ def test_a_job_over_its_timeout_is_a_failure_row(tmp_path: Path) -> None:
     (row,) = summary(out)["rows"]
     assert row["ok"] is False and row["error"] == "timeout after 0.5 s"
     assert json.loads((out / "runs" / row["id"] / "result.json").read_text())["error"] == row["error"]
+
+
+def test_a_job_that_ignores_its_timeout_loses_its_worker_and_is_a_failure_row(tmp_path: Path) -> None:
+    suite = two_scenarios(tmp_path, extra="timeout_s: 0.5\n")
+    out = tmp_path / "out"
+    t0 = time.monotonic()
+    assert run_sweep(suite, out, jobs=1, runner=hanging_runner, progress=False, log=lambda s: None,
+                     hard_grace_s=0.5) == 1
+    assert time.monotonic() - t0 < 30
+    rows = {r["id"]: r for r in summary(out)["rows"]}
+    assert rows["hover__contact__s1"]["ok"]
+    assert rows["perp__contact__s1"]["error"] == "timeout after 0.5 s (run did not stop; worker killed)"
+    assert calls(out, "perp__contact__s1") == 1  # its own row, written by the watchdog: not tried again
 
 
 def test_ctrl_c_stops_the_pool_keeps_what_finished_and_exits_130(tmp_path: Path) -> None:
