@@ -34,7 +34,7 @@ from typing import Any
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from benchlib import pct, run_job  # noqa: E402
+from benchlib import run_job, stats as sweep_stats  # noqa: E402
 
 CONTACT_DIR = ROOT / "missions" / "contact"
 FREEFLIGHT = ROOT / "missions" / "freeflight_aggressive.yaml"
@@ -87,7 +87,7 @@ def make_jobs(out: Path, seeds: int, ff_seeds: int, controllers: list[str],
 
 
 def stats(xs: list[float]) -> dict[str, Any]:
-    return {"n": len(xs), "median": pct(xs, 50), "p95": pct(xs, 95), "max": round(max(xs), 4) if xs else None}
+    return sweep_stats(xs, p95=True)
 
 
 def summarize(rows: list[dict[str, Any]], jobs: list[dict[str, Any]]) -> dict[str, Any]:

@@ -36,7 +36,7 @@ from typing import Any
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from benchlib import pct, run_job  # noqa: E402
+from benchlib import run_job, stats as sweep_stats  # noqa: E402
 
 THESIS = ROOT / "missions" / "thesis_full_mission.yaml"
 SUITE_DIR = ROOT / "missions" / "mission"
@@ -118,7 +118,7 @@ def make_jobs(out: Path, trials: int, groups: list[str], only: set[str]) -> list
 
 
 def stats(xs: list[float]) -> dict[str, Any]:
-    return {"n": len(xs), "median": pct(xs, 50), "max": round(max(xs), 4) if xs else None}
+    return sweep_stats(xs)
 
 
 def group_summary(rs: list[dict[str, Any]]) -> dict[str, Any]:

@@ -1,14 +1,18 @@
 """Shared pieces of the benchmark scripts (tests/bench_contact.py, tests/bench_mission.py).
 
-Not a test module (pytest collects test_*.py only).
+Not a test module (pytest collects test_*.py only). The flying and the statistics are
+``companion sweep``'s (companion/sweep.py: :func:`~companion.sweep.fly`, :func:`~companion.sweep.pct`,
+:func:`~companion.sweep.stats`); ``companion sweep missions/suites/*.yaml`` is the general tool,
+these scripts keep their own groups and tables.
 """
 
 from __future__ import annotations
 
 import time
 import traceback
-from pathlib import Path
 from typing import Any, Callable
+
+from companion.sweep import fly, pct, stats  # noqa: F401 - pct and stats are used by the bench scripts
 
 
 def run_job(job: dict[str, Any], keep: tuple[str, ...],
@@ -19,15 +23,8 @@ def run_job(job: dict[str, Any], keep: tuple[str, ...],
     row: dict[str, Any] = {k: job[k] for k in ("scenario", "group", "controller", "seed", "out")}
     t0 = time.perf_counter()
     try:
-        import asyncio
-
-        from companion.config import CompanionConfig, load_scenario
-        from companion.sim import SimOptions, run_sim
-
-        path = Path(job["path"])
-        sc, veh = load_scenario(path)
-        opts = SimOptions(path, Path(job["out"]), controller=job["controller"], seed=job["seed"], quiet=True)
-        rep = asyncio.run(run_sim(opts, sc, veh, CompanionConfig()))
+        rep = fly({"path": job["path"], "run_dir": job["out"], "controller": job["controller"], "seed": job["seed"]},
+                  lambda: None)
         row.update({k: rep.get(k) for k in keep})
         row["contacts"] = len([c for c in rep.get("contacts", []) if c["obstacle"] != "floor"])
         if extra is not None:
@@ -40,13 +37,3 @@ def run_job(job: dict[str, Any], keep: tuple[str, ...],
         row["traceback"] = traceback.format_exc(limit=8)
     row["job_wall_s"] = round(time.perf_counter() - t0, 2)
     return row
-
-
-def pct(xs: list[float], q: float) -> float | None:
-    """The q-th percentile (linear interpolation) of ``xs``, rounded; None when empty."""
-    if not xs:
-        return None
-    xs = sorted(xs)
-    k = (len(xs) - 1) * q / 100.0
-    lo, hi = int(k), min(int(k) + 1, len(xs) - 1)
-    return round(xs[lo] + (xs[hi] - xs[lo]) * (k - lo), 4)
