@@ -354,6 +354,244 @@ class StabilizeConfig(_Model):
     t_min_s: NonNeg = 0.5
 
 
+# --------------------------------------------------------------------------- contact modes
+# RETREAT / APPROACH / SLIDE / RESUME (companion.slide), the wall map (companion.wallmap), the
+# impact normal (companion.impact) and the mode manager's limits (companion.contact_pipeline).
+# Gains "per radian" (k_*_1_rad, yaw_k_1_rad, k_r_s_rad, k_yaw_adm_rad_nm) are plain numbers,
+# not angles: they keep their names and are not converted.
+
+
+def _acute(v: float) -> float:
+    if not 0.0 < v < 0.5 * math.pi:
+        raise ValueError("must be in (0, 90) deg")
+    return v
+
+
+def _at_most_half_turn(v: float) -> float:
+    if v > math.pi:
+        raise ValueError("must be at most 180 deg")
+    return v
+
+
+PosAngleRad = Annotated[AngleRad, Field(gt=0.0)]  # > 0, degrees in the file
+TiltRad = Annotated[AngleRad, AfterValidator(_acute)]  # in (0, 90) deg
+ThrustFrac = Annotated[float, Field(gt=0.0, le=1.0)]  # of the thrust curve's maximum
+Fraction = Annotated[float, Field(ge=0.0, le=1.0)]
+
+
+class RetreatConfig(_Model):
+    """RETREAT (thesis 2.3.1): back off along the contact normal, square the face up."""
+
+    d_s_m: Positive = 1.0  # retreat point: this far from the contact point along the normal
+    kp_pos_1_s: Positive = 1.2  # position error -> velocity reference
+    v_max_m_s: Positive = 0.5
+    kv_1_s: Positive = 2.5  # velocity error -> acceleration
+    a_max_m_s2: Positive = 2.0
+    kp_z_1_s2: Positive = 6.0
+    kd_z_1_s: Positive = 4.5
+    a_z_max_m_s2: Positive = 4.9
+    max_tilt_rad: TiltRad = deg_field("max_tilt_deg", default=math.radians(15.0))
+    thrust_max_frac: ThrustFrac = 0.9
+    yaw_rate_max_rad_s: PosAngleRad = deg_field("yaw_rate_max_deg_s", default=math.radians(30.0))
+    yaw_k_1_rad: Positive = 3.0
+    max_yaw_lead_rad: PosAngleRad = deg_field("max_yaw_lead_deg", default=math.radians(20.0))
+    tau_blend_s: Positive = 0.1
+    pos_tol_m: Positive = 0.10
+    yaw_tol_rad: PosAngleRad = deg_field("yaw_tol_deg", default=math.radians(5.0))
+    yaw_rate_tol_rad_s: PosAngleRad = deg_field("yaw_rate_tol_deg_s", default=math.radians(10.0))
+    speed_tol_m_s: Positive = 0.10
+    n_hold: Annotated[int, Field(ge=1)] = 50  # 0.2 s at 250 Hz
+    stuck_time_s: Positive = 2.0
+    stuck_progress_m: Positive = 0.03
+    timeout_s: Positive = 20.0
+
+
+class ApproachConfig(_Model):
+    """APPROACH (thesis 2.3.2): toward the wall until touching, then square up and start moving along it."""
+
+    v_app_m_s: Positive = 0.15  # speed toward the wall
+    v_tan_m_s: Positive = 0.10  # tangential speed once touching (sliding direction)
+    kv_1_s: Positive = 2.5
+    a_max_m_s2: Positive = 1.5
+    kp_t_1_s: NonNeg = 1.0  # tangential position hold before touching
+    tau_tan_s: Positive = 0.5  # ramp of the tangential speed once touching
+    f_push_max_n: Positive = 6.0  # bound of the normal push toward the wall
+    f_touch_n: Positive = 2.0  # estimated force along n that means touching (released below half)
+    k_r_s_rad: NonNeg = 2.0  # w_r = 1 / (1 + k_r |omega_z|)
+    k_n_s_m: Positive = 40.0  # w_n = 1 / (1 + exp(k_n (|v_n| - v0)))
+    v0_m_s: NonNeg = 0.05
+    w_min: Positive = 60.0  # sum of w before SLIDE (samples at 250 Hz: ~0.3 s of good contact)
+    yaw_align_rad: PosAngleRad = deg_field("yaw_align_deg", default=math.radians(4.0))
+    # force-based wall normal: the horizontal estimated contact force with the component along the
+    # horizontal velocity (Coulomb friction opposes the slip) removed, circular-mean weighted by w;
+    # it is usable once its weight exceeds n_force_frac * w_min (the activation normal comes from
+    # the impact force, skewed by friction)
+    n_force_frac: NonNeg = 0.2
+    # fallback only: the yaw-mean normal is kept unless the contact has lasted this many w_min
+    # (x w_min) without getting ready (a friction-skewed activation normal: creeping, never square)
+    n_force_after_w: NonNeg = 10.0
+    force_normal_fallback: bool = False  # off: the yaw admittance squares the face up instead
+    v_slip_min_m_s: NonNeg = 0.03  # below this speed the slip direction is not trusted (sample skipped)
+    yaw_rate_align_rad_s: PosAngleRad = deg_field("yaw_rate_align_deg_s", default=math.radians(2.0))
+    # yaw admittance while touching ("let the contact square the face up", DESIGN.md 7): the yaw
+    # setpoint leads the measured yaw by k_yaw_adm * m_z (estimated external yaw moment, low-passed
+    # with tau_mz_s), so the autopilot's yaw loop helps the wall turn a skewed face flush instead of
+    # holding it skewed. A face touching under one corner feels m_z ~ f_n * half face (~2 N m at 6 N);
+    # a flush face settles where the centre of pressure balances the moment (m_z -> 0).
+    k_yaw_adm_rad_nm: NonNeg = 0.25  # rad per N m: a gain, not an angle
+    yaw_adm_max_rad: TiltRad = deg_field("yaw_adm_max_deg", default=math.radians(10.0))
+    tau_mz_s: NonNeg = 0.1
+    # wall-yaw samples weigh w_r w_n w_m with w_m = 1 / (1 + (|m_z| / m_flush)^4): a face still
+    # turning under a corner contact (|m_z| >> m_flush) does not vote for its own yaw
+    m_flush_nm: NonNeg = 0.15
+    # while touching, Coulomb friction holds the face: this fraction of the estimated tangential
+    # external force is compensated (bounded), as in SLIDE's F_d
+    k_fric: NonNeg = 0.5
+    f_fric_max_n: NonNeg = 5.0
+    alpha_v: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.5  # tangential motion valid if s v_t > alpha_v v_tan
+    max_travel_m: Positive = 2.5  # toward the wall without touching -> no_contact
+    timeout_s: Positive = 15.0
+    kp_z_1_s2: Positive = 6.0
+    kd_z_1_s: Positive = 4.5
+    a_z_max_m_s2: Positive = 4.9
+    max_tilt_rad: TiltRad = deg_field("max_tilt_deg", default=math.radians(15.0))
+    thrust_max_frac: ThrustFrac = 0.9
+    yaw_rate_max_rad_s: PosAngleRad = deg_field("yaw_rate_max_deg_s", default=math.radians(20.0))
+    yaw_k_1_rad: Positive = 3.0
+    max_yaw_lead_rad: PosAngleRad = deg_field("max_yaw_lead_deg", default=math.radians(15.0))
+    tau_blend_s: Positive = 0.1
+
+
+class SlideConfig(_Model):
+    """SLIDE (thesis 2.4-2.6): normal admittance against the wall, tangential motion along it."""
+
+    # normal channel (admittance)
+    v_adm_m_s: Positive = 0.10  # normal velocity reference scale, toward the wall
+    k_adm_1_rad: Positive = 5.0  # logistic slope of v_n,ref in |e_psi| (thesis: 5)
+    psi_0_rad: PosAngleRad = deg_field("psi_0_deg", default=math.radians(10.0))
+    k_n_n_m: NonNeg = 30.0  # normal stiffness
+    d_n_n_s_m: NonNeg = 15.0  # normal damping
+    e_pn_max_m: Positive = 0.10  # reference distance kept within this of the measured one
+    f_contact_n: NonNeg = 4.0  # desired contact force pressing into the wall
+    f_n_max_n: Positive = 12.0  # bound of |f_n|
+    # tangential channel
+    v_slide_m_s: Positive = 0.30
+    v_t_max_m_s: Positive = 0.50
+    # alpha_psi = 1 / (1 + exp(k (|e_psi| - psi_alpha))). 12 deg: above the ~10 deg yaw error that a contact
+    # under one side of the face (at a wall end) holds against the X8's yaw authority, so the vehicle keeps
+    # sliding off the end instead of stalling with the wall under a corner (full-mission run)
+    psi_alpha_rad: PosAngleRad = deg_field("psi_alpha_deg", default=math.radians(12.0))
+    k_alpha_psi_1_rad: Positive = 40.0
+    v_n_alpha_m_s: Positive = 0.10  # alpha_n = 1 / (1 + exp(k (|v_n| - v_n_alpha)))
+    k_alpha_n_s_m: Positive = 60.0
+    alpha_floor: Annotated[float, Field(ge=0.0, lt=1.0)] = 0.2
+    min_confidence: Fraction = 0.3  # wall confidence needed for tangential motion (2.5.2)
+    tau_acc_s: Positive = 0.8  # smoothing when speeding up
+    tau_dec_s: Positive = 0.15  # ... and (faster) when slowing down
+    k_t_n_m: NonNeg = 20.0
+    d_t_n_s_m: NonNeg = 12.0
+    e_pt_max_m: Positive = 0.20
+    # damping / disturbance term F_d
+    c_damp_n_s_m: NonNeg = 0.0  # extra horizontal velocity damping
+    k_dist: NonNeg = 0.5  # fraction of the estimated tangential external force (friction) compensated
+    f_dist_max_n: NonNeg = 5.0
+    # altitude, output
+    kp_z_1_s2: Positive = 6.0
+    kd_z_1_s: Positive = 4.5
+    a_z_max_m_s2: Positive = 4.9
+    max_tilt_rad: TiltRad = deg_field("max_tilt_deg", default=math.radians(20.0))
+    thrust_max_frac: ThrustFrac = 0.9
+    yaw_rate_max_rad_s: PosAngleRad = deg_field("yaw_rate_max_deg_s", default=math.radians(20.0))
+    yaw_k_1_rad: Positive = 3.0
+    max_yaw_lead_rad: PosAngleRad = deg_field("max_yaw_lead_deg", default=math.radians(15.0))
+    tau_blend_s: Positive = 0.1
+    # safety and wall end
+    psi_reset_rad: PosAngleRad = deg_field("psi_reset_deg", default=math.radians(25.0))
+    face_offset_m: NonNeg = 0.4  # centre to the contact face along n (half the cage)
+    pass_margin_m: Positive = 0.15  # Delta
+    v_pass_min_m_s: NonNeg = 0.05  # low-passed tangential speed in the sliding direction
+    tau_v_pass_s: Positive = 0.5
+    n_pass: Annotated[int, Field(ge=1)] = 5
+
+    @model_validator(mode="after")
+    def _check(self) -> "SlideConfig":
+        if self.tau_dec_s > self.tau_acc_s:
+            raise ValueError("tau_dec_s must be <= tau_acc_s (decelerate faster)")
+        if self.f_contact_n > self.f_n_max_n:
+            raise ValueError("f_contact_n must be <= f_n_max_n")
+        return self
+
+
+class ResumeConfig(_Model):
+    """RESUME: hand back from the last SLIDE command to the tracking controller on a rejoin reference."""
+
+    t_blend_s: Positive = 1.0  # slide command -> tracking command
+    v_max_m_s: Positive = 0.5  # speed of the rejoin reference
+    a_max_m_s2: Positive = 0.5
+    max_lag_m: Positive = 0.5  # the reference never runs further than this ahead of the vehicle
+    yaw_rate_max_rad_s: PosAngleRad = deg_field("yaw_rate_max_deg_s", default=math.radians(30.0))
+    rejoin_tol_m: Positive = 0.15
+
+
+class WallMapConfig(_Model):
+    """Online wall estimate. Distances m, angles rad (deg in the file), times s; weights in units of one
+    full-confidence point."""
+
+    capacity: Annotated[int, Field(ge=3)] = 256  # ring buffer of stored points
+    min_weight: Positive = 0.05  # points with less confidence are ignored
+    min_spacing_m: NonNeg = 0.02  # closer to the last stored point: merged into it
+    max_point_weight: Positive = 5.0  # cap of a merged point's weight
+    n_establish: Annotated[int, Field(ge=2)] = 8  # stored points before the line gates new ones
+    gate_m: Positive = 0.12  # distance gate once established ...
+    gate_sigma: NonNeg = 4.0  # ... widened to gate_sigma * rms of the fit
+    gate_prior_m: Positive = 0.35  # distance gate against a prior-only line
+    normal_gate_rad: Annotated[PosAngleRad, AfterValidator(_at_most_half_turn)] = deg_field(
+        "normal_gate_deg", default=math.radians(40.0))  # hint normal vs line normal
+    backtrack_m: NonNeg = 0.05  # tolerated backwards motion along the travel direction
+    direction_span_m: NonNeg = 0.10  # traced span before the travel direction is inferred
+    refit_period_s: NonNeg = 0.1  # rate limit of refits once established
+    min_span_m: NonNeg = 0.03  # along-wall std needed for a data direction (else hint / prior)
+    min_aspect: Positive = 4.0  # lambda_max / lambda_min needed for a data direction
+    prior_weight: NonNeg = 5.0  # prior pseudo-observation weight (times init_prior's weight)
+    prior_length_m: Positive = 0.3  # virtual spread of the prior along its tangent
+    prior_confidence: Fraction = 0.5  # confidence floor with a prior (APPROACH's Σw > W_min vouches for it)
+    w_conf: Positive = 10.0  # weight scale of the confidence
+    # angle std scale of the confidence
+    theta_ref_rad: PosAngleRad = deg_field("theta_ref_deg", default=math.radians(2.0))
+    rms_ref_m: Positive = 0.03  # residual scale of the confidence
+
+    @model_validator(mode="after")
+    def _check(self) -> "WallMapConfig":
+        if self.n_establish > self.capacity:
+            raise ValueError(f"n_establish ({self.n_establish}) must be <= capacity ({self.capacity})")
+        return self
+
+
+class ImpactNormalConfig(_Model):
+    """Impact normal from the impulse's kinematics (companion.impact)."""
+
+    # ring of samples before the confirmation (~30 ms at 250 Hz) in the impulse
+    pre_samples: Annotated[int, Field(ge=1)] = 8
+    window_s: Positive = 0.15  # impulse window after the confirmation (the filtered estimate decays)
+    # ... or until |f| has fallen below this fraction of its peak
+    decay_ratio: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.03
+    mu_max: Positive = 0.6  # friction cone bound used for the consistency check
+    v_min_m_s: Positive = 0.08  # slip / post-impact contact speed below which the kinematics say nothing
+
+
+class PipelineConfig(_Model):
+    """Mode manager limits of the slide pipeline (companion.contact_pipeline)."""
+
+    # wall-map points only with the face this square to the line
+    map_face_align_rad: PosAngleRad = deg_field("map_face_align_deg", default=math.radians(4.0))
+    resume_ahead_m: NonNeg = 1.0  # rejoin point: this far along the path beyond the closest point
+    resume_wall_thickness_m: NonNeg = 0.3  # assumed maximum wall thickness (the map sees only the face)
+    slide_timeout_s: Positive = 60.0  # sliding this long without passing the wall end: safe hover
+    approach_timeout_s: Positive = 20.0  # approaching/touching this long without being ready to slide: safe hover
+    resume_timeout_s: Positive = 15.0  # rejoining the path this long (e.g. pushed against the wall): safe hover
+    face_normal_margin_m: NonNeg = 0.1  # contact point this far inside a face's vertical edges: the face normal
+
+
 class CompanionConfig(_Model):
     system_id: Annotated[int, Field(ge=1, le=255)] = 1
     component_id: Annotated[int, Field(ge=1, le=255)] = 191  # MAV_COMP_ID_ONBOARD_COMPUTER
@@ -365,6 +603,13 @@ class CompanionConfig(_Model):
     estimator: EstimatorConfig = EstimatorConfig()
     detector: DetectorConfig = DetectorConfig()
     stabilize: StabilizeConfig = StabilizeConfig()
+    retreat: RetreatConfig = RetreatConfig()
+    approach: ApproachConfig = ApproachConfig()
+    slide: SlideConfig = SlideConfig()
+    resume: ResumeConfig = ResumeConfig()
+    wall_map: WallMapConfig = WallMapConfig()
+    impact: ImpactNormalConfig = ImpactNormalConfig()
+    pipeline: PipelineConfig = PipelineConfig()
     # planar: obstacles are taken as vertical (walls, poles; the thesis's planar contact model) and
     # the contact normal is the horizontal direction of the estimated force; 3d: the full direction
     contact_normal: Literal["planar", "3d"] = "planar"

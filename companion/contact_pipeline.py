@@ -19,11 +19,11 @@ Pure and deterministic, owned and stepped by :class:`companion.core.CompanionCor
     toward the remaining mission path) -> SLIDE (online wall map) -> wall passed -> RESUME (the
     tracking controller on a reference that rejoins the remaining path beyond the obstacle,
     blended from the last SLIDE command; the reference first goes straight across the wall line
-    until the cage is clear of a wall up to ``RESUME_WALL_THICKNESS_M`` thick, then to the closest
-    point of the path beyond the wall line moved ``RESUME_AHEAD_M`` along it) -> NOMINAL on a
+    until the cage is clear of a wall up to ``pipeline.resume_wall_thickness_m`` thick, then to the
+    closest point of the path beyond the wall line moved ``pipeline.resume_ahead_m`` along it) -> NOMINAL on a
     new mission reference from the current position through the remaining waypoints. SLIDE's ``reset_to_approach`` goes back to
     APPROACH with a fresh wall map. Escalations (RETREAT stuck/timeout, APPROACH no_contact,
-    SLIDE longer than ``SLIDE_TIMEOUT_S``, a mode without a safe command, no usable contact
+    SLIDE longer than ``pipeline.slide_timeout_s``, a mode without a safe command, no usable contact
     normal) go to HOLD with an ``escalation`` event. Every mode is activated with the previous command (bumpless); every transition is a
     ``mode`` event; the wall map is logged as a ``wall_map`` event when the wall is passed (and
     when it is reset or SLIDE escalates), which ``companion sim`` writes to map.json.
@@ -69,13 +69,6 @@ RPM_TO_RAD_S = 2.0 * math.pi / 60.0
 CALIBRATION_SETTLE_S = 0.3
 CALIBRATION_PHASES = frozenset({Phase.PRESTREAM, Phase.OFFBOARD})
 ACTIVE_PHASES = frozenset({Phase.MISSION, Phase.DONE})
-MAP_FACE_ALIGN_RAD = math.radians(4.0)  # wall-map points only with the face this square to the line
-RESUME_AHEAD_M = 1.0  # rejoin point: this far along the path beyond the closest point
-RESUME_WALL_THICKNESS_M = 0.3  # assumed maximum wall thickness (the map sees only the face)
-SLIDE_TIMEOUT_S = 60.0  # sliding this long without passing the wall end: safe hover
-APPROACH_TIMEOUT_S = 20.0  # approaching/touching this long without being ready to slide: safe hover
-FACE_NORMAL_MARGIN_M = 0.1  # contact point this far inside a face's vertical edges: the face normal
-RESUME_TIMEOUT_S = 15.0  # rejoining the path this long (e.g. pushed against the wall): safe hover
 
 
 @dataclass(slots=True)
@@ -107,7 +100,8 @@ class ContactPipeline:
         self.estimator = WrenchEstimator(vehicle, cfg.estimator)
         self.detector = ContactDetector(cfg.detector, imu_rate_hz or cfg.streams.highres_imu_hz)
         self.stabilizer = Stabilizer(vehicle, cfg.stabilize, thrust_curve(vehicle))
-        self.impact = ImpactNormalEstimator(vehicle.mass_kg, float(vehicle.inertia_kgm2[2]))
+        self.impact = ImpactNormalEstimator(vehicle.mass_kg, float(vehicle.inertia_kgm2[2]), cfg.impact)
+        self.pcfg = cfg.pipeline
         self.mode = NOMINAL
         self._t_mode = 0.0  # FC time the current mode was entered
         self.est: WrenchEstimate | None = None
@@ -121,11 +115,11 @@ class ContactPipeline:
         self._next_report = 0.0
         self.contacts = 0
         # slide pipeline (contact_policy "slide")
-        self.retreat = Retreat(vehicle, curve=self.stabilizer.curve)
-        self.approach = Approach(vehicle, curve=self.stabilizer.curve)
-        self.slide = Slide(vehicle, curve=self.stabilizer.curve)
-        self.resume = Resume(vehicle, curve=self.stabilizer.curve)
-        self.wallmap = WallMap()
+        self.retreat = Retreat(vehicle, cfg.retreat, self.stabilizer.curve)
+        self.approach = Approach(vehicle, cfg.approach, self.stabilizer.curve)
+        self.slide = Slide(vehicle, cfg.slide, self.stabilizer.curve)
+        self.resume = Resume(vehicle, cfg.resume, self.stabilizer.curve)
+        self.wallmap = WallMap(cfg.wall_map)
         self.face_half_m = 0.5 * float(vehicle.cage.size_m[0])
         self._contact_point: tuple[float, float, float] | None = None
         self._contact_normal: tuple[float, float, float] | None = None
@@ -219,7 +213,7 @@ class ContactPipeline:
         geo = None
         if pos is not None:
             geo = contact_geometry(est.f_hp_frd, est.m_hp_frd, self.vehicle.cage, pos.p_ned, att.q_ned_frd,
-                                   face_margin_m=FACE_NORMAL_MARGIN_M, mu_max=self.impact.cfg.mu_max)
+                                   face_margin_m=self.pcfg.face_normal_margin_m, mu_max=self.impact.cfg.mu_max)
         normal = list(geo.normal_ned) if geo and geo.ok else None
         f_hat = q_rotate(store.attitude.q_ned_frd, geo.normal_frd if geo.normal_method == "force" else
                          _unit3(est.f_hp_frd)) if geo and geo.ok else None
@@ -299,9 +293,10 @@ class ContactPipeline:
                                      "retreat done: clear of the obstacle, face square")
         if self.mode == APPROACH:
             cmd, diag = self.approach.update(now, dt, pos.p_ned, pos.v_ned, att.q_ned_frd, omega, est)
-            if cmd is None or diag.status in ("no_contact", "failed") or now - self._t_mode > APPROACH_TIMEOUT_S:
+            if (cmd is None or diag.status in ("no_contact", "failed")
+                    or now - self._t_mode > self.pcfg.approach_timeout_s):
                 why = "no command" if cmd is None else diag.status if diag.status in ("no_contact", "failed") \
-                    else f"not ready to slide after {APPROACH_TIMEOUT_S:.0f} s"
+                    else f"not ready to slide after {self.pcfg.approach_timeout_s:.0f} s"
                 self._escalate(now, pos.p_ned, att.q_ned_frd, out, f"approach: {why}")
                 return
             out.command = cmd
@@ -311,7 +306,7 @@ class ContactPipeline:
             self._map_point(now, pos.p_ned, pos.v_ned, att.q_ned_frd, omega)
             cmd, diag = self.slide.update(now, dt, pos.p_ned, pos.v_ned, att.q_ned_frd, omega, est,
                                           self.wallmap.line())
-            if cmd is None or now - self._t_slide > SLIDE_TIMEOUT_S:
+            if cmd is None or now - self._t_slide > self.pcfg.slide_timeout_s:
                 self._escalate(now, pos.p_ned, att.q_ned_frd, out,
                                "slide: no command" if cmd is None else "slide: wall end not found in time")
                 return
@@ -334,8 +329,9 @@ class ContactPipeline:
             elif diag.status == "passed":
                 self._log_map(now, out, "passed")
                 self._start_resume(now, state, cmd, out, mission_ref)
-        if self.mode == RESUME and now - self._t_mode > RESUME_TIMEOUT_S:
-            self._escalate(now, pos.p_ned, att.q_ned_frd, out, f"resume: path not rejoined after {RESUME_TIMEOUT_S:.0f} s")
+        if self.mode == RESUME and now - self._t_mode > self.pcfg.resume_timeout_s:
+            self._escalate(now, pos.p_ned, att.q_ned_frd, out,
+                           f"resume: path not rejoined after {self.pcfg.resume_timeout_s:.0f} s")
             return
         if self.mode == RESUME:
             if self.resume.done() and self._resume_stage == 2:
@@ -435,7 +431,7 @@ class ContactPipeline:
         w = w_rot(omega[2], c.k_r_s_rad) * w_normal(v_n, c.k_n_s_m, c.v0_m_s)
         point, n_face = self._face_point(p_ned, q_ned_frd, self.slide.face)
         if abs(math.atan2(n_face[0] * line.n_xy[1] - n_face[1] * line.n_xy[0],
-                          n_face[0] * line.n_xy[0] + n_face[1] * line.n_xy[1])) > MAP_FACE_ALIGN_RAD:
+                          n_face[0] * line.n_xy[0] + n_face[1] * line.n_xy[1])) > self.pcfg.map_face_align_rad:
             return  # face not flush (e.g. turned by a contact at the wall end): its centre is off the wall
         self.wallmap.add(now, point, w, n_face)
 
@@ -458,7 +454,7 @@ class ContactPipeline:
         line = self.wallmap.line()
         n = line.n_xy if line is not None else self.approach.n
         d = line.signed_distance(p) if line is not None else 0.0
-        go = max(0.0, d + 2.0 * self.face_half_m + RESUME_WALL_THICKNESS_M)
+        go = max(0.0, d + 2.0 * self.face_half_m + self.pcfg.resume_wall_thickness_m)
         clear = (p[0] - go * n[0], p[1] - go * n[1], self._z_hold)
         self._resume_stage = 1
         self._rejoin = hold_sample(clear, yaw)
@@ -468,13 +464,13 @@ class ContactPipeline:
     def _rejoin_point(self, p_ned, mission_ref: MissionReference) -> tuple[tuple[float, float, float], int]:
         """The rejoin point: the closest point of the mission path *beyond the obstacle* (a cage half
         size plus the assumed wall thickness behind the mapped wall line, path sampled every 5 cm),
-        moved ``RESUME_AHEAD_M`` along its segment; without a wall line or such a point, the closest
+        moved ``pipeline.resume_ahead_m`` along its segment; without a wall line or such a point, the closest
         point of the whole path (:func:`companion.slide.closest_point_on_path`)."""
         line = self.wallmap.line()
-        fallback = closest_point_on_path(p_ned, mission_ref, 0, RESUME_AHEAD_M)
+        fallback = closest_point_on_path(p_ned, mission_ref, 0, self.pcfg.resume_ahead_m)
         if line is None:
             return fallback
-        d_clear = -(self.face_half_m + RESUME_WALL_THICKNESS_M)
+        d_clear = -(self.face_half_m + self.pcfg.resume_wall_thickness_m)
         best: tuple[float, int, float] | None = None
         for i, sg in enumerate(mission_ref.segments):
             k_max = max(1, math.ceil(sg.length / 0.05))
@@ -490,7 +486,7 @@ class ContactPipeline:
             return fallback
         _, i, a = best
         sg = mission_ref.segments[i]
-        a = min(a + RESUME_AHEAD_M, sg.length)
+        a = min(a + self.pcfg.resume_ahead_m, sg.length)
         return (sg.start[0] + a * sg.unit[0], sg.start[1] + a * sg.unit[1], sg.start[2] + a * sg.unit[2]), i
 
     def _resume_target(self, now: float, p_ned, yaw: float, out: PipelineOut) -> RefSample:

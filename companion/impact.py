@@ -24,6 +24,8 @@ H_z / I_zz`` with ``J = ∫ f_ext dt`` and ``H_z = ∫ m_ext,z dt`` over a windo
 samples before the confirmation (a ring of recent samples) and ends when the force has decayed
 or ``window_s`` has passed. Horizontal plane only (walls and poles are vertical).
 
+Parameters: :class:`companion.config.ImpactNormalConfig` (``impact:`` in the companion file).
+
 Pure and allocation-light: the per-sample ``push`` writes floats into preallocated lists.
 """
 
@@ -32,22 +34,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from .config import ImpactNormalConfig
+
 Vec2 = tuple[float, float]
-
-
-@dataclass(frozen=True, slots=True)
-class ImpactNormalConfig:
-    pre_samples: int = 8  # ring of samples before the confirmation (~30 ms at 250 Hz) in the impulse
-    window_s: float = 0.15  # impulse window after the confirmation (the filtered estimate decays)
-    decay_ratio: float = 0.03  # ... or until |f| has fallen below this fraction of its peak
-    mu_max: float = 0.6  # friction cone bound used for the consistency check
-    v_min_m_s: float = 0.08  # slip / post-impact contact speed below which the kinematics say nothing
-
-    def __post_init__(self) -> None:
-        if self.pre_samples < 1 or not (self.window_s > 0 and 0 < self.decay_ratio < 1 and self.mu_max > 0
-                                        and self.v_min_m_s > 0):
-            raise ValueError("ImpactNormalConfig: pre_samples >= 1, window_s > 0, 0 < decay_ratio < 1, "
-                             "mu_max > 0, v_min_m_s > 0")
 
 
 @dataclass(frozen=True, slots=True)
@@ -147,7 +136,7 @@ class ImpactNormalEstimator:
     """Accumulates the external impulse around a confirmed impact and refines its normal."""
 
     def __init__(self, mass_kg: float, izz_kgm2: float, cfg: ImpactNormalConfig | None = None):
-        self.cfg = c = cfg or ImpactNormalConfig()
+        self.cfg = c = cfg if cfg is not None else ImpactNormalConfig()
         self.m = float(mass_kg)
         self.izz = float(izz_kgm2)
         n = c.pre_samples
@@ -235,4 +224,4 @@ class ImpactNormalEstimator:
         return ImpactNormal(n, method, why, rot, pre, post, (self._jx, self._jy), self._hz)
 
 
-__all__ = ["ImpactNormal", "ImpactNormalConfig", "ImpactNormalEstimator", "refine_normal"]
+__all__ = ["ImpactNormal", "ImpactNormalEstimator", "refine_normal"]

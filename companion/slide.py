@@ -56,6 +56,9 @@ the altitude PD ``F_z``. Yaw: the chosen face square to the current wall line. S
 moves a reference point from the vehicle to the rejoin point on the remaining mission path at a
 bounded, acceleration-limited speed (never more than ``max_lag_m`` ahead of the vehicle).
 
+Parameters: :class:`companion.config.RetreatConfig`, ``ApproachConfig``, ``SlideConfig`` and
+``ResumeConfig`` (``retreat:``, ``approach:``, ``slide:``, ``resume:`` in the companion file).
+
 Plain floats on the per-sample path.
 """
 
@@ -63,9 +66,9 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
-from .config import Vehicle
+from .config import ApproachConfig, ResumeConfig, RetreatConfig, SlideConfig, Vehicle
 from .estimator import WrenchEstimate
 from .modes import attitude_from_force
 from .reference import MissionReference, RefSample
@@ -80,26 +83,6 @@ Quat = tuple[float, float, float, float]
 Vec2 = tuple[float, float]
 _EXP_MAX = 60.0
 MIN_LIFT_FRACTION = 0.2
-
-
-def _check(obj, positive: Sequence[str] = (), nonneg: Sequence[str] = (), angles: Sequence[str] = ()) -> None:
-    for f in fields(obj):
-        v = getattr(obj, f.name)
-        if isinstance(v, float) and not math.isfinite(v):
-            raise ValueError(f"{type(obj).__name__}.{f.name} must be finite, got {v}")
-    for name in positive:
-        if not getattr(obj, name) > 0.0:
-            raise ValueError(f"{type(obj).__name__}.{name} must be > 0")
-    for name in nonneg:
-        if not getattr(obj, name) >= 0.0:
-            raise ValueError(f"{type(obj).__name__}.{name} must be >= 0")
-    for name in angles:
-        if not 0.0 < getattr(obj, name) < 0.5 * math.pi:
-            raise ValueError(f"{type(obj).__name__}.{name} must be in (0, 90) deg")
-
-
-_COMMON_POS = ("kp_z_1_s2", "kd_z_1_s", "yaw_rate_max_rad_s", "yaw_k_1_rad", "max_yaw_lead_rad", "tau_blend_s",
-               "thrust_max_frac")
 
 
 def _sig(x: float) -> float:
@@ -223,40 +206,6 @@ def _unit_xy(v: Sequence[float]) -> Vec2 | None:
 
 
 # --------------------------------------------------------------------------- RETREAT
-@dataclass(frozen=True, slots=True)
-class RetreatConfig:
-    d_s_m: float = 1.0  # retreat point: this far from the contact point along the normal
-    kp_pos_1_s: float = 1.2  # position error -> velocity reference
-    v_max_m_s: float = 0.5
-    kv_1_s: float = 2.5  # velocity error -> acceleration
-    a_max_m_s2: float = 2.0
-    kp_z_1_s2: float = 6.0
-    kd_z_1_s: float = 4.5
-    a_z_max_m_s2: float = 4.9
-    max_tilt_rad: float = math.radians(15.0)
-    thrust_max_frac: float = 0.9  # of the thrust curve's maximum
-    yaw_rate_max_rad_s: float = math.radians(30.0)
-    yaw_k_1_rad: float = 3.0
-    max_yaw_lead_rad: float = math.radians(20.0)
-    tau_blend_s: float = 0.1
-    pos_tol_m: float = 0.10
-    yaw_tol_rad: float = math.radians(5.0)
-    yaw_rate_tol_rad_s: float = math.radians(10.0)
-    speed_tol_m_s: float = 0.10
-    n_hold: int = 50  # 0.2 s at 250 Hz
-    stuck_time_s: float = 2.0
-    stuck_progress_m: float = 0.03
-    timeout_s: float = 20.0
-
-    def __post_init__(self) -> None:
-        _check(self, positive=_COMMON_POS + ("d_s_m", "kp_pos_1_s", "v_max_m_s", "kv_1_s", "a_max_m_s2", "a_z_max_m_s2",
-                                             "pos_tol_m", "yaw_tol_rad", "yaw_rate_tol_rad_s", "speed_tol_m_s",
-                                             "stuck_time_s", "stuck_progress_m", "timeout_s"),
-               angles=("max_tilt_rad",))
-        if self.n_hold < 1 or self.thrust_max_frac > 1.0:
-            raise ValueError("RetreatConfig: n_hold >= 1 and thrust_max_frac <= 1")
-
-
 @dataclass(slots=True)
 class RetreatDiag:
     progress_m: float = 0.0
@@ -269,7 +218,7 @@ class RetreatDiag:
 
 class Retreat:
     def __init__(self, vehicle: Vehicle, cfg: RetreatConfig | None = None, curve: ThrustCurve | None = None):
-        self.cfg = c = cfg or RetreatConfig()
+        self.cfg = c = cfg if cfg is not None else RetreatConfig()
         self.m = float(vehicle.mass_kg)
         self.out = _Shaper(self.m, curve or thrust_curve(vehicle), c.max_tilt_rad, c.thrust_max_frac, c.tau_blend_s,
                            c.yaw_rate_max_rad_s, c.yaw_k_1_rad, c.max_yaw_lead_rad)
@@ -359,71 +308,6 @@ class Retreat:
 
 
 # --------------------------------------------------------------------------- APPROACH
-@dataclass(frozen=True, slots=True)
-class ApproachConfig:
-    v_app_m_s: float = 0.15  # speed toward the wall
-    v_tan_m_s: float = 0.10  # tangential speed once touching (sliding direction)
-    kv_1_s: float = 2.5
-    a_max_m_s2: float = 1.5
-    kp_t_1_s: float = 1.0  # tangential position hold before touching
-    tau_tan_s: float = 0.5  # ramp of the tangential speed once touching
-    f_push_max_n: float = 6.0  # bound of the normal push toward the wall
-    f_touch_n: float = 2.0  # estimated force along n that means touching (released below half)
-    k_r_s_rad: float = 2.0  # w_r = 1 / (1 + k_r |omega_z|)
-    k_n_s_m: float = 40.0  # w_n = 1 / (1 + exp(k_n (|v_n| - v0)))
-    v0_m_s: float = 0.05
-    w_min: float = 60.0  # sum of w before SLIDE (samples at 250 Hz: ~0.3 s of good contact)
-    yaw_align_rad: float = math.radians(4.0)
-    # force-based wall normal: the horizontal estimated contact force with the component along the
-    # horizontal velocity (Coulomb friction opposes the slip) removed, circular-mean weighted by w;
-    # it is usable once its weight exceeds n_force_frac * w_min (the activation normal comes from
-    # the impact force, skewed by friction)
-    n_force_frac: float = 0.2
-    # fallback only: the yaw-mean normal is kept unless the contact has lasted this many w_min
-    # (x w_min) without getting ready (a friction-skewed activation normal: creeping, never square)
-    n_force_after_w: float = 10.0
-    force_normal_fallback: bool = False  # off: the yaw admittance squares the face up instead
-    v_slip_min_m_s: float = 0.03  # below this speed the slip direction is not trusted (sample skipped)
-    yaw_rate_align_rad_s: float = math.radians(2.0)
-    # yaw admittance while touching ("let the contact square the face up", DESIGN.md 7): the yaw
-    # setpoint leads the measured yaw by k_yaw_adm * m_z (estimated external yaw moment, low-passed
-    # with tau_mz_s), so the autopilot's yaw loop helps the wall turn a skewed face flush instead of
-    # holding it skewed. A face touching under one corner feels m_z ~ f_n * half face (~2 N m at 6 N);
-    # a flush face settles where the centre of pressure balances the moment (m_z -> 0).
-    k_yaw_adm_rad_nm: float = 0.25
-    yaw_adm_max_rad: float = math.radians(10.0)
-    tau_mz_s: float = 0.1
-    # wall-yaw samples weigh w_r w_n w_m with w_m = 1 / (1 + (|m_z| / m_flush)^4): a face still
-    # turning under a corner contact (|m_z| >> m_flush) does not vote for its own yaw
-    m_flush_nm: float = 0.15
-    # while touching, Coulomb friction holds the face: this fraction of the estimated tangential
-    # external force is compensated (bounded), as in SLIDE's F_d
-    k_fric: float = 0.5
-    f_fric_max_n: float = 5.0
-    alpha_v: float = 0.5  # tangential motion valid if s v_t > alpha_v v_tan
-    max_travel_m: float = 2.5  # toward the wall without touching -> no_contact
-    timeout_s: float = 15.0
-    kp_z_1_s2: float = 6.0
-    kd_z_1_s: float = 4.5
-    a_z_max_m_s2: float = 4.9
-    max_tilt_rad: float = math.radians(15.0)
-    thrust_max_frac: float = 0.9
-    yaw_rate_max_rad_s: float = math.radians(20.0)
-    yaw_k_1_rad: float = 3.0
-    max_yaw_lead_rad: float = math.radians(15.0)
-    tau_blend_s: float = 0.1
-
-    def __post_init__(self) -> None:
-        _check(self, positive=_COMMON_POS + ("v_app_m_s", "v_tan_m_s", "kv_1_s", "a_max_m_s2", "tau_tan_s",
-                                             "f_push_max_n", "f_touch_n", "k_n_s_m", "w_min", "yaw_align_rad",
-                                             "yaw_rate_align_rad_s", "max_travel_m", "timeout_s", "a_z_max_m_s2"),
-               nonneg=("kp_t_1_s", "k_r_s_rad", "v0_m_s", "k_yaw_adm_rad_nm", "tau_mz_s", "m_flush_nm", "k_fric",
-                       "f_fric_max_n"),
-               angles=("max_tilt_rad", "yaw_adm_max_rad"))
-        if not 0.0 < self.alpha_v < 1.0 or self.thrust_max_frac > 1.0:
-            raise ValueError("ApproachConfig: alpha_v in (0, 1), thrust_max_frac <= 1")
-
-
 @dataclass(slots=True)
 class ApproachDiag:
     f_n: float = 0.0  # estimated external force along n (N)
@@ -438,7 +322,7 @@ class ApproachDiag:
 
 class Approach:
     def __init__(self, vehicle: Vehicle, cfg: ApproachConfig | None = None, curve: ThrustCurve | None = None):
-        self.cfg = c = cfg or ApproachConfig()
+        self.cfg = c = cfg if cfg is not None else ApproachConfig()
         self.m = float(vehicle.mass_kg)
         self.out = _Shaper(self.m, curve or thrust_curve(vehicle), c.max_tilt_rad, c.thrust_max_frac, c.tau_blend_s,
                            c.yaw_rate_max_rad_s, c.yaw_k_1_rad, c.max_yaw_lead_rad)
@@ -609,72 +493,6 @@ class Approach:
 
 
 # --------------------------------------------------------------------------- SLIDE
-@dataclass(frozen=True, slots=True)
-class SlideConfig:
-    # normal channel (admittance)
-    v_adm_m_s: float = 0.10  # normal velocity reference scale, toward the wall
-    k_adm_1_rad: float = 5.0  # logistic slope of v_n,ref in |e_psi| (thesis: 5)
-    psi_0_rad: float = math.radians(10.0)
-    k_n_n_m: float = 30.0  # normal stiffness
-    d_n_n_s_m: float = 15.0  # normal damping
-    e_pn_max_m: float = 0.10  # reference distance kept within this of the measured one
-    f_contact_n: float = 4.0  # desired contact force pressing into the wall
-    f_n_max_n: float = 12.0  # bound of |f_n|
-    # tangential channel
-    v_slide_m_s: float = 0.30
-    v_t_max_m_s: float = 0.50
-    # alpha_psi = 1 / (1 + exp(k (|e_psi| - psi_alpha))). 12 deg: above the ~10 deg yaw error that a contact
-    # under one side of the face (at a wall end) holds against the X8's yaw authority, so the vehicle keeps
-    # sliding off the end instead of stalling with the wall under a corner (full-mission run)
-    psi_alpha_rad: float = math.radians(12.0)
-    k_alpha_psi_1_rad: float = 40.0
-    v_n_alpha_m_s: float = 0.10  # alpha_n = 1 / (1 + exp(k (|v_n| - v_n_alpha)))
-    k_alpha_n_s_m: float = 60.0
-    alpha_floor: float = 0.2
-    min_confidence: float = 0.3  # wall confidence needed for tangential motion (2.5.2)
-    tau_acc_s: float = 0.8  # smoothing when speeding up
-    tau_dec_s: float = 0.15  # ... and (faster) when slowing down
-    k_t_n_m: float = 20.0
-    d_t_n_s_m: float = 12.0
-    e_pt_max_m: float = 0.20
-    # damping / disturbance term F_d
-    c_damp_n_s_m: float = 0.0  # extra horizontal velocity damping
-    k_dist: float = 0.5  # fraction of the estimated tangential external force (friction) compensated
-    f_dist_max_n: float = 5.0
-    # altitude, output
-    kp_z_1_s2: float = 6.0
-    kd_z_1_s: float = 4.5
-    a_z_max_m_s2: float = 4.9
-    max_tilt_rad: float = math.radians(20.0)
-    thrust_max_frac: float = 0.9
-    yaw_rate_max_rad_s: float = math.radians(20.0)
-    yaw_k_1_rad: float = 3.0
-    max_yaw_lead_rad: float = math.radians(15.0)
-    tau_blend_s: float = 0.1
-    # safety and wall end
-    psi_reset_rad: float = math.radians(25.0)
-    face_offset_m: float = 0.4  # centre to the contact face along n (half the cage)
-    pass_margin_m: float = 0.15  # Delta
-    v_pass_min_m_s: float = 0.05  # low-passed tangential speed in the sliding direction
-    tau_v_pass_s: float = 0.5
-    n_pass: int = 5
-
-    def __post_init__(self) -> None:
-        _check(self, positive=_COMMON_POS + ("v_adm_m_s", "k_adm_1_rad", "psi_0_rad", "e_pn_max_m", "f_n_max_n",
-                                             "v_slide_m_s", "v_t_max_m_s", "psi_alpha_rad", "k_alpha_psi_1_rad",
-                                             "v_n_alpha_m_s", "k_alpha_n_s_m", "tau_acc_s", "tau_dec_s", "e_pt_max_m",
-                                             "a_z_max_m_s2", "psi_reset_rad", "pass_margin_m", "tau_v_pass_s"),
-               nonneg=("k_n_n_m", "d_n_n_s_m", "f_contact_n", "k_t_n_m", "d_t_n_s_m", "c_damp_n_s_m", "k_dist",
-                       "f_dist_max_n", "face_offset_m", "v_pass_min_m_s", "min_confidence", "alpha_floor"),
-               angles=("max_tilt_rad",))
-        if self.tau_dec_s > self.tau_acc_s:
-            raise ValueError("SlideConfig: tau_dec_s must be <= tau_acc_s (decelerate faster)")
-        if self.f_contact_n > self.f_n_max_n or self.n_pass < 1 or self.thrust_max_frac > 1.0:
-            raise ValueError("SlideConfig: f_contact_n <= f_n_max_n, n_pass >= 1, thrust_max_frac <= 1")
-        if self.alpha_floor >= 1.0 or self.min_confidence > 1.0:
-            raise ValueError("SlideConfig: alpha_floor < 1, min_confidence <= 1")
-
-
 @dataclass(slots=True)
 class SlideDiag:
     e_psi: float = 0.0
@@ -703,7 +521,7 @@ def slide_direction(wall: WallLine, p_xy: Sequence[float], target_xy: Sequence[f
 
 class Slide:
     def __init__(self, vehicle: Vehicle, cfg: SlideConfig | None = None, curve: ThrustCurve | None = None):
-        self.cfg = c = cfg or SlideConfig()
+        self.cfg = c = cfg if cfg is not None else SlideConfig()
         self.m = float(vehicle.mass_kg)
         self.out = _Shaper(self.m, curve or thrust_curve(vehicle), c.max_tilt_rad, c.thrust_max_frac, c.tau_blend_s,
                            c.yaw_rate_max_rad_s, c.yaw_k_1_rad, c.max_yaw_lead_rad)
@@ -820,20 +638,6 @@ class Slide:
 
 
 # --------------------------------------------------------------------------- RESUME
-@dataclass(frozen=True, slots=True)
-class ResumeConfig:
-    t_blend_s: float = 1.0  # slide command -> tracking command
-    v_max_m_s: float = 0.5  # speed of the rejoin reference
-    a_max_m_s2: float = 0.5
-    max_lag_m: float = 0.5  # the reference never runs further than this ahead of the vehicle
-    yaw_rate_max_rad_s: float = math.radians(30.0)
-    rejoin_tol_m: float = 0.15
-
-    def __post_init__(self) -> None:
-        _check(self, positive=("t_blend_s", "v_max_m_s", "a_max_m_s2", "max_lag_m", "yaw_rate_max_rad_s",
-                               "rejoin_tol_m"))
-
-
 @dataclass(slots=True)
 class ResumeDiag:
     blend: float = 0.0
@@ -848,7 +652,7 @@ def _smoothstep(x: float) -> float:
 
 class Resume:
     def __init__(self, vehicle: Vehicle, cfg: ResumeConfig | None = None, curve: ThrustCurve | None = None):
-        self.cfg = cfg or ResumeConfig()
+        self.cfg = cfg if cfg is not None else ResumeConfig()
         self.m = float(vehicle.mass_kg)
         self.curve = curve or thrust_curve(vehicle)
         self.status = "idle"
@@ -993,7 +797,6 @@ def closest_point_on_path(p_ned: Sequence[float], mission: MissionReference, fro
 
 
 __all__ = [
-    "Approach", "ApproachConfig", "ApproachDiag", "KinState", "Resume", "ResumeConfig", "ResumeDiag", "Retreat",
-    "RetreatConfig", "RetreatDiag", "Slide", "SlideConfig", "SlideDiag", "closest_point_on_path", "heading_of",
-    "slide_direction",
+    "Approach", "ApproachDiag", "KinState", "Resume", "ResumeDiag", "Retreat", "RetreatDiag", "Slide", "SlideDiag",
+    "closest_point_on_path", "heading_of", "slide_direction",
 ]

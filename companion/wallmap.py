@@ -38,6 +38,8 @@ needs some confidence to move tangentially, which is what spreads the points).
 Also here: the APPROACH confidence weights ``w_r``, ``w_n``, the confidence-weighted circular yaw
 mean, the cage-face yaw choice and the saturating yaw-rate law.
 
+Parameters: :class:`companion.config.WallMapConfig` (``wall_map:`` in the companion file).
+
 Pure, deterministic, plain floats on the per-sample path.
 """
 
@@ -47,6 +49,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+from .config import WallMapConfig
 from .rotations import wrap_pi
 
 Vec2 = tuple[float, float]
@@ -156,51 +159,6 @@ def yaw_rate_law(yaw_err: float, yaw_rate_max: float, k: float) -> float:
 
 # --------------------------------------------------------------------------- wall line
 @dataclass(frozen=True, slots=True)
-class WallMapConfig:
-    """Online wall estimate. Distances m, angles rad, times s; weights in units of one full-confidence point."""
-
-    capacity: int = 256  # ring buffer of stored points
-    min_weight: float = 0.05  # points with less confidence are ignored
-    min_spacing_m: float = 0.02  # closer to the last stored point: merged into it
-    max_point_weight: float = 5.0  # cap of a merged point's weight
-    n_establish: int = 8  # stored points before the line gates new ones
-    gate_m: float = 0.12  # distance gate once established ...
-    gate_sigma: float = 4.0  # ... widened to gate_sigma * rms of the fit
-    gate_prior_m: float = 0.35  # distance gate against a prior-only line
-    normal_gate_rad: float = math.radians(40.0)  # hint normal vs line normal
-    backtrack_m: float = 0.05  # tolerated backwards motion along the travel direction
-    direction_span_m: float = 0.10  # traced span before the travel direction is inferred
-    refit_period_s: float = 0.1  # rate limit of refits once established
-    min_span_m: float = 0.03  # along-wall std needed for a data direction (else hint / prior)
-    min_aspect: float = 4.0  # lambda_max / lambda_min needed for a data direction
-    prior_weight: float = 5.0  # prior pseudo-observation weight (times init_prior's weight)
-    prior_length_m: float = 0.3  # virtual spread of the prior along its tangent
-    prior_confidence: float = 0.5  # confidence floor with a prior (APPROACH's Σw > W_min vouches for it)
-    w_conf: float = 10.0  # weight scale of the confidence
-    theta_ref_rad: float = math.radians(2.0)  # angle std scale of the confidence
-    rms_ref_m: float = 0.03  # residual scale of the confidence
-
-    def __post_init__(self) -> None:
-        if self.capacity < 3 or self.n_establish < 2 or self.n_establish > self.capacity:
-            raise ValueError("WallMapConfig: need 3 <= capacity, 2 <= n_establish <= capacity")
-        for name in ("min_spacing_m", "gate_sigma", "backtrack_m", "direction_span_m", "refit_period_s", "min_span_m"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v >= 0.0):
-                raise ValueError(f"WallMapConfig.{name} must be finite and >= 0, got {v}")
-        for name in ("min_weight", "max_point_weight", "gate_m", "gate_prior_m", "normal_gate_rad", "prior_length_m",
-                     "w_conf", "theta_ref_rad", "rms_ref_m", "min_aspect"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v > 0.0):
-                raise ValueError(f"WallMapConfig.{name} must be finite and > 0, got {v}")
-        if not (math.isfinite(self.prior_weight) and self.prior_weight >= 0.0):
-            raise ValueError("WallMapConfig.prior_weight must be >= 0")
-        if not 0.0 <= self.prior_confidence <= 1.0:
-            raise ValueError("WallMapConfig.prior_confidence must be in [0, 1]")
-        if self.normal_gate_rad > math.pi:
-            raise ValueError("WallMapConfig.normal_gate_rad must be <= pi")
-
-
-@dataclass(frozen=True, slots=True)
 class WallLine:
     theta_rad: float  # angle of n from north, toward east, [-π, π)
     offset_m: float  # d in n·x = d
@@ -237,7 +195,7 @@ class WallMap:
     """Online weighted-TLS wall line from gated contact points (see the module docstring)."""
 
     def __init__(self, cfg: WallMapConfig | None = None):
-        self.cfg = cfg or WallMapConfig()
+        self.cfg = cfg if cfg is not None else WallMapConfig()
         cap = self.cfg.capacity
         self._x = [0.0] * cap
         self._y = [0.0] * cap
@@ -580,7 +538,7 @@ class WallMap:
 
 
 __all__ = [
-    "FACES", "CircularMean", "WallLine", "WallMap", "WallMapConfig", "approach_weight", "circular_mean",
+    "FACES", "CircularMean", "WallLine", "WallMap", "approach_weight", "circular_mean",
     "face_for_wall", "face_yaw_for_wall", "line_from", "w_normal", "w_rot", "wall_normal_from_yaw",
     "yaw_for_face", "yaw_rate_law",
 ]

@@ -15,3 +15,21 @@ tracking:
 watchdog:
   imu_timeout_s: 0.1
   position_timeout_s: 0.3
+# Contact modes: sections retreat, approach, slide, resume (companion.slide), wall_map
+# (companion.wallmap), impact (companion.impact), pipeline (mode-manager limits); every key is
+# optional, the full lists with their defaults are in companion/config.py. Angles in degrees
+# (keys ending in _deg / _deg_s); gains per radian (k_adm_1_rad, yaw_k_1_rad, ...) are plain numbers.
+# approach:
+#   v_app_m_s: 0.15         # speed toward the wall
+#   f_touch_n: 2.0          # estimated force along the wall normal that means touching
+#   yaw_align_deg: 4        # face this square to the wall before SLIDE
+#   k_yaw_adm_rad_nm: 0.25  # yaw admittance gain (rad per N m)
+#   timeout_s: 15
+# slide:
+#   v_slide_m_s: 0.30       # tangential speed along the wall
+#   f_contact_n: 4.0        # contact force pressing into the wall
+#   psi_alpha_deg: 12       # yaw error at which the tangential motion halves
+#   psi_reset_deg: 25       # yaw error that resets to APPROACH
+#   max_tilt_deg: 20
+# pipeline:
+#   slide_timeout_s: 60     # wall end not found in this time: safe hover

@@ -9,8 +9,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 
-from companion.config import ConfigError, load_companion_config, load_scenario, load_vehicle
+from companion.config import (ApproachConfig, CompanionConfig, ConfigError, SlideConfig, load_companion_config,
+                              load_scenario, load_vehicle, parse_model)
 from companion.vehicle import GRAVITY_M_S2, allocation_matrix, check_allocation, hover_rotor_speed_rad_s, thrust_curve
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -127,3 +129,80 @@ def test_cli_exit_code_2_and_one_line(tmp_path: Path) -> None:
     assert len(lines) == 1 and str(bad) in lines[0] and "sim.imu_hz" in lines[0]
     proc = subprocess.run([sys.executable, "-m", "sitl_shim", str(bad)], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2 and "sim.imu_hz" in proc.stderr
+
+
+# --------------------------------------------------------------------------- contact-mode sections
+
+
+def test_contact_sections_defaults_match_the_mode_laws() -> None:
+    """The CompanionConfig sections carry the contact modes' historical defaults (radians stored)."""
+    cfg = CompanionConfig()
+    assert cfg.retreat.d_s_m == 1.0 and cfg.retreat.n_hold == 50
+    assert cfg.retreat.max_yaw_lead_rad == math.radians(20.0) and cfg.retreat.yaw_k_1_rad == 3.0
+    assert cfg.approach.yaw_align_rad == math.radians(4.0) and cfg.approach.w_min == 60.0
+    assert cfg.approach.k_yaw_adm_rad_nm == 0.25 and cfg.approach.force_normal_fallback is False
+    assert cfg.slide.psi_alpha_rad == math.radians(12.0) and cfg.slide.k_alpha_psi_1_rad == 40.0
+    assert cfg.slide.max_tilt_rad == math.radians(20.0) and cfg.slide.f_contact_n == 4.0 and cfg.slide.n_pass == 5
+    assert cfg.resume.t_blend_s == 1.0 and cfg.resume.yaw_rate_max_rad_s == math.radians(30.0)
+    assert cfg.wall_map.capacity == 256 and cfg.wall_map.normal_gate_rad == math.radians(40.0)
+    assert cfg.impact.pre_samples == 8 and cfg.impact.mu_max == 0.6
+    p = cfg.pipeline
+    assert p.map_face_align_rad == math.radians(4.0) and p.resume_ahead_m == 1.0
+    assert p.resume_wall_thickness_m == 0.3 and p.face_normal_margin_m == 0.1
+    assert (p.slide_timeout_s, p.approach_timeout_s, p.resume_timeout_s) == (60.0, 20.0, 15.0)
+    # the shipped file sets none of them
+    assert load_companion_config(ROOT / "config/companion.yaml").slide == cfg.slide
+
+
+def test_commented_contact_example_in_companion_yaml_states_the_defaults() -> None:
+    text = (ROOT / "config/companion.yaml").read_text()
+    lines = text[text.index("# approach:"):].splitlines()
+    example = "\n".join(ln[2:] for ln in lines if ln.startswith("# "))
+    cfg = parse_model(CompanionConfig, yaml.safe_load(example), "example")
+    assert set(yaml.safe_load(example)) == {"approach", "slide", "pipeline"}
+    assert cfg == CompanionConfig()
+
+
+def test_contact_section_deg_key_is_converted(tmp_path: Path) -> None:
+    f = _write(tmp_path, "c.yaml", "approach: {yaw_align_deg: 3}\nslide: {psi_reset_deg: 30, k_adm_1_rad: 7}\n"
+                                   "pipeline: {map_face_align_deg: 6, slide_timeout_s: 45}\n")
+    cfg = load_companion_config(f)
+    assert cfg.approach.yaw_align_rad == math.radians(3)
+    assert cfg.slide.psi_reset_rad == math.radians(30)
+    assert cfg.slide.k_adm_1_rad == 7.0  # a gain per radian, not an angle: not converted
+    assert cfg.pipeline.map_face_align_rad == math.radians(6) and cfg.pipeline.slide_timeout_s == 45.0
+    assert cfg.approach.w_min == CompanionConfig().approach.w_min  # the rest keeps its defaults
+
+
+@pytest.mark.parametrize("text, field, what", [
+    ("slide: {v_slide: 0.3}", "slide.v_slide", "unknown key"),
+    ("slide: {psi_reset_rad: 0.4}", "slide.psi_reset_rad", "unknown key"),  # angles are given in degrees
+    ("approach: {v_app_m_s: -0.1}", "approach.v_app_m_s", "greater than 0"),
+    ("retreat: {yaw_tol_deg: -5}", "retreat.yaw_tol_deg", "greater than 0"),
+    ("slide: {max_tilt_deg: 95}", "slide.max_tilt_deg", "(0, 90) deg"),
+    ("resume: {t_blend_s: .inf}", "resume.t_blend_s", "finite"),
+    ("wall_map: {capacity: 2}", "wall_map.capacity", "greater than or equal to 3"),
+    ("wall_map: {normal_gate_deg: 190}", "wall_map.normal_gate_deg", "at most 180 deg"),
+    ("impact: {decay_ratio: 1.5}", "impact.decay_ratio", "less than 1"),
+    ("pipeline: {approach_timeout_s: 0}", "pipeline.approach_timeout_s", "greater than 0"),
+    ("slide: {tau_dec_s: 2.0}", "slide", "tau_dec_s must be <= tau_acc_s"),
+    ("slide: {f_contact_n: 20}", "slide", "f_contact_n must be <= f_n_max_n"),
+    ("wall_map: {capacity: 4}", "wall_map", "n_establish (8) must be <= capacity (4)"),
+])
+def test_bad_contact_section_rejected_with_file_field_and_reason(tmp_path: Path, text: str, field: str,
+                                                                   what: str) -> None:
+    f = _write(tmp_path, "c.yaml", text + "\n")
+    with pytest.raises(ConfigError) as err:
+        load_companion_config(f)
+    msg = str(err.value)
+    assert "\n" not in msg and msg.startswith(f"{f}: {field}: ") and what in msg
+
+
+def test_contact_models_by_attribute_name() -> None:
+    """Non-angle fields construct by name (tests do); angle fields only through their degree key."""
+    assert SlideConfig(n_pass=3).n_pass == 3
+    assert ApproachConfig.model_validate({"yaw_align_deg": 2.0}).yaw_align_rad == math.radians(2.0)
+    with pytest.raises(ValueError):
+        ApproachConfig(yaw_align_rad=0.1)
+    with pytest.raises(ValueError):
+        SlideConfig(n_pass=0)

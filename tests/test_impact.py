@@ -8,7 +8,8 @@ import math
 
 import pytest
 
-from companion.impact import ImpactNormalConfig, ImpactNormalEstimator, refine_normal
+from companion.config import ImpactNormalConfig
+from companion.impact import ImpactNormalEstimator, refine_normal
 
 
 def _rot(v, deg):

@@ -9,14 +9,14 @@ from pathlib import Path
 
 import pytest
 
-from companion.config import Mission, Waypoint, load_vehicle
+from companion.config import ApproachConfig, Mission, ResumeConfig, RetreatConfig, SlideConfig, Waypoint, load_vehicle
 from companion.estimator import WrenchEstimate
 from companion.modes import attitude_from_force
 from companion.reference import MissionReference, RefSample, hold_sample
 from companion.rotations import q_conj, q_from_euler, q_mul, q_rotate, q_rotate_inv, tilt_rad, wrap_pi, yaw_of
 from companion.se3 import AttitudeCommand
-from companion.slide import (Approach, ApproachConfig, KinState, Resume, ResumeConfig, Retreat, RetreatConfig, Slide,
-                             SlideConfig, closest_point_on_path, heading_of, slide_direction)
+from companion.slide import (Approach, KinState, Resume, Retreat, Slide, closest_point_on_path, heading_of,
+                             slide_direction)
 from companion.vehicle import GRAVITY_M_S2, thrust_curve
 from companion.wallmap import line_from
 

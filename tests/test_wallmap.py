@@ -8,9 +8,9 @@ import time
 
 import pytest
 
-from companion.wallmap import (CircularMean, WallMap, WallMapConfig, approach_weight, circular_mean, face_for_wall,
-                               face_yaw_for_wall, line_from, w_normal, w_rot, wall_normal_from_yaw, yaw_for_face,
-                               yaw_rate_law)
+from companion.config import WallMapConfig
+from companion.wallmap import (CircularMean, WallMap, approach_weight, circular_mean, face_for_wall, face_yaw_for_wall,
+                               line_from, w_normal, w_rot, wall_normal_from_yaw, yaw_for_face, yaw_rate_law)
 from companion.rotations import wrap_pi
 
 
