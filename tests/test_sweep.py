@@ -386,7 +386,9 @@ def test_smoke_suite_through_the_cli_and_resume(tmp_path: Path) -> None:
 
 @pytest.mark.slow
 def test_a_real_run_over_its_timeout_is_cancelled_cleanly(tmp_path: Path) -> None:
-    suite = write_suite(tmp_path, f"name: t\nseeds: [1]\nscenarios:\n  - {{path: {HOVER}}}\n")
+    # an ~70 s flight: at least ~6 s of wall time even at this machine's best lockstep speed (~12x)
+    long_flight = ROOT / "missions" / "freeflight_aggressive.yaml"
+    suite = write_suite(tmp_path, f"name: t\nseeds: [1]\nscenarios:\n  - {{path: {long_flight}}}\n")
     out = tmp_path / "out"
     assert main(["sweep", str(suite), "--jobs", "1", "--timeout", "2.5", "--out", str(out), "--no-progress"]) == 1
     (row,) = summary(out)["rows"]
