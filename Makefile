@@ -2,10 +2,10 @@
 PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
-SCENARIO ?= missions/demo.yaml
+SCENARIO ?= missions/thesis_full_mission.yaml
 OUT      ?= runs/demo
 
-.PHONY: demo test bench clean venv
+.PHONY: demo test bench sweep clean venv
 
 $(BIN)/.installed: pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -15,14 +15,24 @@ $(BIN)/.installed: pyproject.toml
 
 venv: $(BIN)/.installed
 
+# the thesis full mission with contact handling, the same flight without it, then the figures
 demo: $(BIN)/.installed
 	$(BIN)/companion sim $(SCENARIO) --out $(OUT)
+	-$(BIN)/companion sim $(SCENARIO) --out $(OUT)_baseline --controller baseline --quiet
+	$(BIN)/companion plot $(OUT) --baseline $(OUT)_baseline
 
 test: $(BIN)/.installed
 	$(BIN)/python -m pytest -q
 
 bench: $(BIN)/.installed
 	$(BIN)/python tests/bench.py --out runs/bench
+
+# the evaluation campaign behind the README's results (each resumable; see README "Results")
+sweep: $(BIN)/.installed
+	$(BIN)/companion sweep missions/suites/thesis.yaml --controller both --out runs/thesis
+	$(BIN)/companion sweep missions/suites/sweep.yaml --controller both --out runs/sweep
+	$(BIN)/companion sweep missions/suites/freeflight.yaml --controller both --out runs/freeflight
+	$(BIN)/companion plot runs/sweep
 
 clean:
 	rm -rf runs .pytest_cache

@@ -1,11 +1,15 @@
-"""Benchmarks (not tests): full-loop speed, companion tick cost, hover and tracking error.
+"""Benchmarks (not tests): full-loop speed, companion tick cost, sweep throughput, hover and
+tracking error.
 
-    python tests/bench.py [--out runs/bench] [--repeats 3]     (or: make bench)
+    python tests/bench.py [--out runs/bench] [--repeats 3] [--sweep-suite S] [--jobs N]   (or: make bench)
 
 Writes OUT/bench.json and prints a summary. Every accuracy figure comes from the shim's
 ground truth (report.json); the tick cost is measured twice: inside the running app
 (report.json, core.step + encoding) and by replaying the demo run's recorded telemetry
-(mavlink.tlog) through the pure core without sockets.
+(mavlink.tlog) through the pure core without sockets, for the free-flight demo and for the
+thesis full mission (impact, retreat, approach, slide, resume: the contact pipeline's whole path).
+Sweep throughput: ``companion sweep`` of ``--sweep-suite`` (default the thesis suite, contact
+controller) from scratch on ``--jobs`` workers (default the CPU count). The machine is in the output.
 """
 
 from __future__ import annotations
@@ -15,8 +19,10 @@ import asyncio
 import json
 import os
 import platform
+import shutil
 import statistics
 import struct
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -95,10 +101,29 @@ def replay_core(run_dir: Path, scenario: str) -> dict:
             "final_phase": core.phase.value}
 
 
+def sweep_throughput(suite: Path, out: Path, jobs: int) -> dict:
+    """``companion sweep SUITE --controller contact`` from scratch (no reused runs); its throughput."""
+    shutil.rmtree(out, ignore_errors=True)
+    t0 = time.perf_counter()
+    cmd = [sys.executable, "-m", "companion.cli", "sweep", str(suite), "--controller", "contact", "--jobs", str(jobs),
+           "--out", str(out), "--no-progress"]
+    rc = subprocess.run(cmd, cwd=ROOT, stdout=subprocess.DEVNULL).returncode
+    wall = time.perf_counter() - t0
+    s = json.loads((out / "summary.json").read_text())
+    tp = s["throughput"]
+    agg = (s.get("aggregates") or {}).get("contact") or {}
+    return {"suite": str(suite.relative_to(ROOT)) if suite.is_relative_to(ROOT) else str(suite), "jobs": jobs,
+            "exit_code": rc, "runs": tp.get("runs_executed"), "wall_time_s": round(wall, 1),
+            "sim_seconds_per_wall_second": tp.get("sim_seconds_per_wall_second"),
+            "runs_per_minute": tp.get("runs_per_minute"), "success_rate": agg.get("success_rate")}
+
+
 def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--out", type=Path, default=ROOT / "runs" / "bench")
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--sweep-suite", type=Path, default=ROOT / "missions" / "suites" / "thesis.yaml")
+    ap.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
     args = ap.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     result: dict = {"machine": machine(), "demo": [], "hover": None}
@@ -118,6 +143,14 @@ def main() -> int:
         print(f"demo run {k}: {row}")
     result["core_replay"] = replay_core(args.out / "demo0", "demo.yaml")
     print(f"core.step on recorded telemetry: {result['core_replay']}")
+    th = fly("thesis_full_mission.yaml", args.out / "thesis_full_mission")
+    result["thesis_full_mission"] = {"realtime_factor": th["realtime_factor"], "tick_us": th["companion_tick_us"],
+                                     "success": th["success"]}
+    print(f"thesis full mission: {result['thesis_full_mission']}")
+    result["core_replay_contact"] = replay_core(args.out / "thesis_full_mission", "thesis_full_mission.yaml")
+    print(f"core.step on the thesis mission's recorded telemetry: {result['core_replay_contact']}")
+    result["sweep"] = sweep_throughput(args.sweep_suite, args.out / "sweep", args.jobs)
+    print(f"sweep: {result['sweep']}")
     h = fly("hover.yaml", args.out / "hover")
     result["hover"] = {"hover_position_error_m": h["hover_position_error_m"], "max_tracking_error_m": h["max_tracking_error_m"],
                        "final_position_error_m": h["final_position_error_m"], "realtime_factor": h["realtime_factor"]}
@@ -125,7 +158,11 @@ def main() -> int:
     rtf = [r["realtime_factor"] for r in result["demo"]]
     result["summary"] = {"demo_realtime_factor_median": statistics.median(rtf),
                          "demo_loop_realtime_factor_median": statistics.median(r["loop_realtime_factor"] for r in result["demo"]),
-                         "tick_median_us_median": statistics.median(r["tick_us"]["median"] for r in result["demo"])}
+                         "tick_median_us_median": statistics.median(r["tick_us"]["median"] for r in result["demo"]),
+                         "core_replay_contact_median_us": result["core_replay_contact"]["median_us"],
+                         "core_replay_contact_p99_us": result["core_replay_contact"]["p99_us"],
+                         "sweep_sim_seconds_per_wall_second": result["sweep"]["sim_seconds_per_wall_second"],
+                         "sweep_runs_per_minute": result["sweep"]["runs_per_minute"]}
     (args.out / "bench.json").write_text(json.dumps(result, indent=2))
     print(f"summary: {result['summary']}")
     print(f"written: {args.out / 'bench.json'}")
