@@ -205,7 +205,9 @@ class ContactPipeline:
                 "force_offset_frd": list(cal.force_offset_frd), "moment_offset_frd": list(cal.moment_offset_frd),
                 "thrust_ratio": cal.thrust_ratio, "samples": cal.samples,
                 "threshold_force": self.detector.threshold_force, "threshold_moment": self.detector.threshold_moment,
-                "method": self.cfg.detector.method, "implied_false_alarms_per_h": fa}))
+                "method": self.cfg.detector.method, "implied_false_alarms_per_h": fa,
+                "k_force_1_s": list(self.cfg.estimator.k_force_1_s),
+                "k_moment_1_s": list(self.cfg.estimator.k_moment_1_s)}))
 
     def _on_contact(self, now: float, est: WrenchEstimate, det, store: TelemetryStore, out: PipelineOut) -> None:
         self.contacts += 1

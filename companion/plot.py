@@ -182,21 +182,33 @@ def tick_vectors(run: Run, prefix: str) -> tuple[np.ndarray, np.ndarray]:
     return t, np.stack([run.ticks[c] for c in cols], axis=1)
 
 
+def run_estimator_config(run: Run) -> EstimatorConfig:
+    """The default estimator settings with the run's own filter gains when its ``calibration``
+    event carries them."""
+    cfg = EstimatorConfig()
+    cal_ev = next((ev for ev in run.events if ev.get("kind") == "calibration"), None)
+    if cal_ev is not None and cal_ev.get("k_force_1_s") and cal_ev.get("k_moment_1_s"):
+        cfg = cfg.model_copy(update={"k_force_1_s": tuple(cal_ev["k_force_1_s"]),
+                                     "k_moment_1_s": tuple(cal_ev["k_moment_1_s"])})
+    return cfg
+
+
 def raw_wrench(run: Run, cfg: EstimatorConfig | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The estimator's unfiltered force and moment, recovered from the logged estimate.
 
-    ticks.csv logs only the filtered estimate. Both blocks of the estimator are first-order filters
+    Newer runs log the force block's input as ``f_raw_*`` columns, which is then used as is; the
+    moment (and the force of older runs) is recovered from the estimate. Both blocks of the estimator are first-order filters
     discretized exactly per sample, ``x_k = x_{k-1} + a_k (u_k - x_{k-1})`` with
     ``a_k = 1 - exp(-K dt_k)`` (estimator.py), so the input is recovered exactly as
     ``u_k = x_{k-1} + (x_k - x_{k-1}) / a_k``: the force ``f_raw = m acc + T e3 - D(v) - f_offset``
     (gain ``k_force_1_s``) and the momentum-observer input ``dp/dt - (tau - w x Jw) - m_offset``
-    (gain ``k_moment_1_s``). The gains are those of ``cfg`` (the default companion settings: the
-    run directory does not record the settings file). Samples where the filter did not step
+    (gain ``k_moment_1_s``). The gains are the run's own when its ``calibration`` event carries them,
+    else those of ``cfg`` (the default companion settings). Samples where the filter did not step
     (repeated time, no ESC data for the moment, a gap that restarts the observer, the calibration
     step that shifts the filter state) are NaN. Values are 6 significant digits in the log, so
     the recovered input carries a rounding error of about 1e-5 relative.
     """
-    cfg = cfg or EstimatorConfig()
+    cfg = cfg or run_estimator_config(run)
     t, f = tick_vectors(run, "f_ext")
     _, m = tick_vectors(run, "m_ext")
     n = len(t)
@@ -220,6 +232,10 @@ def raw_wrench(run: Run, cfg: EstimatorConfig | None = None) -> tuple[np.ndarray
                 a = 1.0 - np.exp(-gains[j] * dt)
                 u = x[:-1, j] + (x[1:, j] - x[:-1, j]) / a
                 raw[1:, j] = np.where(ok, u, np.nan)
+    if all(k in run.ticks for k in ("f_raw_x", "f_raw_y", "f_raw_z")):
+        _, logged = tick_vectors(run, "f_raw")  # logged directly (newer runs): no reconstruction needed
+        if np.isfinite(logged).any():
+            f_raw = logged
     return t, f_raw, m_raw
 
 
@@ -381,7 +397,7 @@ def fig_wrench_raw_vs_filtered(run: Run, out: Path) -> Path | str:
         where = "mission start (no true contact in this run)"
     sel = (t >= lo) & (t <= hi)
     colors = _shade_colors(run)
-    cfg = EstimatorConfig()
+    cfg = run_estimator_config(run)
     fig = _figure()
     axs = fig.subplots(2, 3, sharex=True)
     for row, (est, raw, unit, sym) in enumerate(((f, f_raw, "N", "F"), (m, m_raw, "N m", "M"))):
@@ -403,8 +419,10 @@ def fig_wrench_raw_vs_filtered(run: Run, out: Path) -> Path | str:
     handles += _contact_legend(run, colors)
     fig.legend(handles=handles, loc="outside lower center", ncol=2, fontsize=9)
     fig.suptitle(f"{run.report.get('scenario', run.path.name)} ({run.label}): external wrench, body FRD, raw vs "
-                 f"filtered around the {where}\nraw = the filter input recovered from the logged estimate by "
-                 f"inverting its first-order filter (no raw column is logged)", fontsize=11)
+                 f"filtered around the {where}\nraw = the filter input: "
+                 + ("force logged (f_raw), moment recovered by inverting the observer's first-order filter"
+                    if "f_raw_x" in run.ticks else
+                    "recovered from the logged estimate by inverting its first-order filters"), fontsize=11)
     return _save(fig, out / "wrench_raw_vs_filtered.png")
 
 

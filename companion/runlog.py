@@ -19,7 +19,7 @@ TICK_COLUMNS = [
     "meas_n", "meas_e", "meas_d",
     "q_w", "q_x", "q_y", "q_z", "thrust_norm", "tick_us",
     "mode", "f_ext_x", "f_ext_y", "f_ext_z", "m_ext_x", "m_ext_y", "m_ext_z",
-    "det_stat_f", "det_stat_m", "in_contact", "est_source",
+    "det_stat_f", "det_stat_m", "in_contact", "est_source", "f_raw_x", "f_raw_y", "f_raw_z",
 ]
 
 
@@ -75,6 +75,7 @@ class RunLog:
         q = d.cmd_q_ned_frd or (None, None, None, None)
         fe = d.f_ext_frd or (None, None, None)
         me = d.m_ext_frd or (None, None, None)
+        fr = d.f_raw_frd or (None, None, None)
         row = [
             f"{d.t_fc_s:.6f}", d.phase,
             _f(rp[0]), _f(rp[1]), _f(rp[2]), _f(rv[0]), _f(rv[1]), _f(rv[2]), _f(d.ref_yaw_rad),
@@ -83,6 +84,7 @@ class RunLog:
             "" if tick_us is None else f"{tick_us:.1f}",
             d.mode, _f(fe[0]), _f(fe[1]), _f(fe[2]), _f(me[0]), _f(me[1]), _f(me[2]),
             _f(d.det_stat_f), _f(d.det_stat_m), "" if d.in_contact is None else str(int(d.in_contact)), d.est_source,
+            _f(fr[0]), _f(fr[1]), _f(fr[2]),
         ]
         self._ticks.write(",".join(row) + "\n")
         self.n_ticks += 1
