@@ -18,7 +18,8 @@ venv: $(BIN)/.installed
 # the thesis full mission with contact handling, the same flight without it, then the figures
 demo: $(BIN)/.installed
 	$(BIN)/companion sim $(SCENARIO) --out $(OUT)
-	-$(BIN)/companion sim $(SCENARIO) --out $(OUT)_baseline --controller baseline --quiet
+	$(BIN)/companion sim $(SCENARIO) --out $(OUT)_baseline --controller baseline --quiet \
+	  || echo "[demo] baseline (no contact handling): mission not completed, as expected; see $(OUT)_baseline/report.json"
 	$(BIN)/companion plot $(OUT) --baseline $(OUT)_baseline
 
 test: $(BIN)/.installed
