@@ -577,6 +577,11 @@ class ImpactNormalConfig(_Model):
     decay_ratio: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.03
     mu_max: Positive = 0.6  # friction cone bound used for the consistency check
     v_min_m_s: Positive = 0.08  # slip / post-impact contact speed below which the kinematics say nothing
+    # uncertainty of the post-impact contact velocity v' + w' x r: sigma_v + |w'| sigma_r (velocity
+    # and impulse errors; contact-point error, 2-3 cm at a corner). The velocity bound is used only
+    # when it lies farther from f̂ than its own angular uncertainty atan(sigma / |v_c'|)
+    sigma_v_m_s: NonNeg = 0.03
+    sigma_r_m: NonNeg = 0.03
 
 
 class PipelineConfig(_Model):

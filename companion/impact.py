@@ -16,7 +16,10 @@ velocity-based normal when it lies on the slip side of ``f̂`` within the fricti
 contact point still slips (that includes slip made by the impact's own rotation at an off-centre
 hit), else the pre-impact one. It is exact for a plastic impact that keeps slipping and never
 worse than ``f̂`` when the assumptions hold. It needs slip (``|t| >= v_min``) and a contact point
-still moving after the impact (``|v_c'| >= v_min``); without them ``f̂`` is kept.
+still moving after the impact (``|v_c'| >= v_min``), and the bound must lie farther from ``f̂``
+than its own angular uncertainty (``atan((sigma_v + |omega'| sigma_r) / |v_c'|)``: velocity and
+impulse errors, and the contact point's error times the post-impact rate); otherwise ``f̂`` is
+kept.
 
 The post-impact state is computed from the *external* impulse only, so the vehicle's own
 control during the window does not enter: ``v' = v_pre + J / m``, ``omega_z' = omega_z,pre +
@@ -57,15 +60,19 @@ def _rot(a: Vec2, b: Vec2) -> float:
 
 
 def refine_normal(f_hat_xy: Vec2, v_c_pre_xy: Vec2, v_c_post_xy: Vec2, mu_max: float, v_min: float,
-                  face_xy: Vec2 | None = None, tol_rad: float = math.radians(5.0)) -> tuple[Vec2, str, str]:
+                  face_xy: Vec2 | None = None, tol_rad: float = math.radians(5.0), sigma_v: float = 0.0
+                  ) -> tuple[Vec2, str, str]:
     """The impact normal from the force direction and the contact point's velocity before and after
     the impact (all horizontal, NED). Returns (normal, method, why).
 
     ``face_xy``: the normal of the cage face the contact point lies inside (:mod:`companion.contact`);
     exact when the contact really is inside that face, so it is taken when it is consistent with the
     bounds: on the slip side of the tighter bound (within ``tol_rad``) and inside the friction cone.
-    A corner contact that the contact-point estimate placed inside a face fails this test."""
-    n, method, why, side = _bound(f_hat_xy, v_c_pre_xy, v_c_post_xy, mu_max, v_min)
+    A corner contact that the contact-point estimate placed inside a face fails this test.
+
+    ``sigma_v``: uncertainty of ``v_c_post_xy`` (m/s); the velocity bound counts only when it lies
+    farther from f̂ than its angular uncertainty ``atan(sigma_v / |v_c'|)``."""
+    n, method, why, side = _bound(f_hat_xy, v_c_pre_xy, v_c_post_xy, mu_max, v_min, sigma_v)
     if face_xy is None or method == "none":
         return n, method if method != "none" else "force", why
     fh = _unit(f_hat_xy)
@@ -90,7 +97,7 @@ def _unit(v: Vec2) -> Vec2 | None:
     return (v[0] / h, v[1] / h)
 
 
-def _bound(f_hat_xy: Vec2, v_c_pre_xy: Vec2, v_c_post_xy: Vec2, mu_max: float, v_min: float
+def _bound(f_hat_xy: Vec2, v_c_pre_xy: Vec2, v_c_post_xy: Vec2, mu_max: float, v_min: float, sigma_v: float = 0.0
            ) -> tuple[Vec2, str, str, float]:
     """The tighter of the two lower bounds (f̂ and the post-impact velocity normal): (normal, method,
     why, side) with ``side`` the sign of the slip relative to f̂ (0: no slip information; method
@@ -129,6 +136,8 @@ def _bound(f_hat_xy: Vec2, v_c_pre_xy: Vec2, v_c_post_xy: Vec2, mu_max: float, v
         return (fx, fy), "force", "velocity bound not on the slip side", side
     if abs(rot) > math.atan(mu_max):
         return (fx, fy), "force", "velocity bound outside the friction cone", side
+    if abs(rot) <= math.atan2(sigma_v, sp):
+        return (fx, fy), "force", "velocity bound within its own uncertainty of f", side
     return (nx, ny), "post_impact_velocity", "ok", side
 
 
@@ -218,7 +227,8 @@ class ImpactNormalEstimator:
         pre = (self._v0[0] - w0 * ry, self._v0[1] + w0 * rx)  # v + omega_z e3 x r
         post = (v1x - w1 * ry, v1y + w1 * rx)
         c = self.cfg
-        n, method, why = refine_normal(self._f_hat, pre, post, c.mu_max, c.v_min_m_s, self._face)
+        sigma = c.sigma_v_m_s + abs(w1) * c.sigma_r_m
+        n, method, why = refine_normal(self._f_hat, pre, post, c.mu_max, c.v_min_m_s, self._face, sigma_v=sigma)
         fh = _unit(self._f_hat)
         rot = math.degrees(_rot(fh, n)) if fh is not None and _unit(n) is not None else 0.0
         return ImpactNormal(n, method, why, rot, pre, post, (self._jx, self._jy), self._hz)
