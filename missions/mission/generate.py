@@ -4,7 +4,8 @@ committed; rerun after a change).
     python missions/mission/generate.py            # rewrites missions/mission/*.yaml
 
 All scenarios are the thesis full mission (missions/thesis_full_mission.yaml) re-posed: a straight
-path blocked by a finite wall (3 m high, 0.2 m thick, friction 0.4), the wall's nearer end 1 m
+path blocked by a finite wall (3 m high, 0.2 m thick, friction 0.4, restitution 0.1 unless a surface
+variant says otherwise), the wall's nearer end 1 m
 (along the wall) to the side of the point where the path crosses the face, and the final waypoint
 3.5 m beyond that crossing; contact_policy slide. Geometry is built in a *wall frame* (x into the
 wall = minus the face normal, y along the wall) and then the whole scene (start, path, wall, goal,
@@ -38,6 +39,11 @@ deg, no floor contact, airborne at the end (``longwall_w30``: the time limit end
 ``longwall_timeout_w60``: a 100 s limit so SLIDE's 60 s escalation to HOLD happens).
 The suite is a representative grid (every speed x incidence x side, each at two of the four wall
 yaws, the vehicle yaw alternating), not the full product.
+
+Surface variants (``s_{surface}_w{wall yaw}_v{speed*10}_i{incidence}_{L|R}_y{vehicle yaw}``): two
+suite cases (SURFACE_CASES: wall yaw 30, 1.0 m/s, incidence 30, L, vehicle yaw 0; wall yaw 60, 1.5 m/s,
+incidence 60, R, vehicle yaw 45) on each wall surface of SURFACES (name -> friction, restitution:
+slick 0.15/0.1, grippy 0.8/0.1, bouncy 0.4/0.4), same geometry and time limit as the grid.
 """
 
 from __future__ import annotations
@@ -61,6 +67,8 @@ WALL_YAWS = (0, 30, 60, 90)
 SPEEDS = (0.5, 1.0, 1.5, 2.0)
 INCIDENCES = (0, 30, 60)
 SIDES = ("L", "R")
+SURFACES = {"slick": (0.15, 0.1), "grippy": (0.8, 0.1), "bouncy": (0.4, 0.4)}  # name -> (friction, restitution)
+SURFACE_CASES = ((30, 1.0, 30, "L", 0), (60, 1.5, 60, "R", 45))  # (wall yaw, speed, incidence, side, vehicle yaw)
 
 
 def _fmt(x: float) -> str:
@@ -73,7 +81,8 @@ def _rot(p: tuple[float, float], rho: float) -> tuple[float, float]:
 
 
 def case(name: str, wall_yaw: float, v: float, theta: float, side: str, yaw_rel: float, *, tie_break: bool = False,
-         near_m: float = NEAR_END_M, limit_s: float | None = None, description: str = "") -> str:
+         near_m: float = NEAR_END_M, limit_s: float | None = None, description: str = "",
+         friction: float = WALL["friction"], restitution: float = WALL["restitution"], surface: str = "") -> str:
     sgn = -1.0 if side == "L" else 1.0  # wall-frame y of the nearer end
     th = math.radians(theta)
     phi = sgn * th  # path yaw in the wall frame (x = into the wall)
@@ -109,7 +118,9 @@ def case(name: str, wall_yaw: float, v: float, theta: float, side: str, yaw_rel:
     yaw_w = (yaw_w + 180.0) % 360.0 - 180.0
     desc = description or (f"Wall at world yaw {wall_yaw:g} deg, impact at {v:g} m/s, incidence {theta:g} deg, "
                            f"nearer end {near_m:g} m to the {'left' if side == 'L' else 'right'} (wall frame), "
-                           f"vehicle yaw {yaw_rel:g} deg to the path.")
+                           f"vehicle yaw {yaw_rel:g} deg to the path"
+                           + (f", {surface} wall (friction {friction:g}, restitution {restitution:g})" if surface
+                              else "") + ".")
     desc += f" Expected first touch near t = {t_impact:.1f} s."
     wp_lines = "\n".join(f"    - {{position_m: [{_fmt(w[0])}, {_fmt(w[1])}, {ALT_D}], speed_m_s: {v:g}, "
                          f"yaw_deg: {_fmt(yaw_w)}}}" for w in W)
@@ -120,7 +131,7 @@ vehicle: ../../config/x8_coaxial.yaml
 world:
   floor: {{friction: 0.8}}
   walls:
-    - {{name: wall, position_m: [{_fmt(C[0])}, {_fmt(C[1])}], yaw_deg: {_fmt(wall_yaw)}, length_m: {_fmt(length)}, height_m: {_fmt(WALL['height_m'])}, thickness_m: {_fmt(t)}, friction: {WALL['friction']}, restitution: {WALL['restitution']}}}
+    - {{name: wall, position_m: [{_fmt(C[0])}, {_fmt(C[1])}], yaw_deg: {_fmt(wall_yaw)}, length_m: {_fmt(length)}, height_m: {_fmt(WALL['height_m'])}, thickness_m: {_fmt(t)}, friction: {friction}, restitution: {restitution}}}
 start: {{position_m: [{_fmt(S[0])}, {_fmt(S[1])}], yaw_deg: {_fmt(yaw_w)}}}
 mission:
   takeoff_altitude_m: 1.5
@@ -156,6 +167,10 @@ def main() -> None:
                 yaw_rel = 45 if (j + k + si) % 2 else 0
                 name = f"m_w{wy:02d}_v{round(v * 10):02d}_i{th:02d}_{side}_y{yaw_rel:02d}"
                 files[name] = case(name, wy, v, th, side, yaw_rel)
+    for surface, (mu, e) in SURFACES.items():
+        for wy, v, th, side, yaw_rel in SURFACE_CASES:
+            name = f"s_{surface}_w{wy:02d}_v{round(v * 10):02d}_i{th:02d}_{side}_y{yaw_rel:02d}"
+            files[name] = case(name, wy, v, th, side, yaw_rel, friction=mu, restitution=e, surface=surface)
     files["longwall_w30"] = case("longwall_w30", 30, 1.0, 0, "R", 0, near_m=40.0,
                                  description="Wall too long to pass: nearer end 40 m to the side; the time limit "
                                              "ends mid-SLIDE. Success = safe: no crash, tilt < 45 deg, no floor "

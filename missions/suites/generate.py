@@ -3,20 +3,23 @@
     python missions/suites/generate.py            # rewrites missions/suites/*.yaml
 
 The scenario parameters (``params``, the x-axes of the plots) come from the scenario generators'
-own parameter tables (missions/contact/generate.py: THESIS, GRID_SPEEDS x GRID_INCIDENCES, the
-pole; missions/mission/generate.py: SPEEDS, INCIDENCES, SIDES, WALL_YAWS and its suite loop),
+own parameter tables (missions/contact/generate.py: THESIS, GRID_SPEEDS x GRID_INCIDENCES, SURFACES x
+SURFACE_INCIDENCES, the pole; missions/mission/generate.py: SPEEDS, INCIDENCES, SIDES, WALL_YAWS and its
+suite loop, SURFACES x SURFACE_CASES),
 replayed here with the same naming, and every generated name must exist as a scenario file, every
 scenario file of those folders must be covered, and every ``speed_m_s`` must equal the scenario's
 final-waypoint speed, so a change in a generator that this script does not follow fails loudly.
 
-Params, where they apply: ``family`` (thesis_contact, impact, pole, thesis_mission, mission,
-longwall, freeflight, hover), ``obstacle`` (wall, pole, none), ``speed_m_s`` (commanded approach
+Params, where they apply: ``family`` (thesis_contact, impact, impact_surface, pole, thesis_mission,
+mission, mission_surface, longwall, freeflight, hover), ``obstacle`` (wall, pole, none), ``speed_m_s`` (commanded approach
 speed), ``incidence_deg`` (path direction to the inward wall normal, 0 = perpendicular),
 ``vehicle_yaw_deg`` (vehicle yaw relative to the path: 0 a face leads, 45 a corner), ``wall_yaw_deg``
 (world yaw of the wall's length axis), ``direction`` (full mission: side of the wall's nearer end in
 the wall frame, L or R, i.e. which way SLIDE goes), ``goal`` (full mission: oblique, dogleg, or
 tie_break = straight behind the wall), ``policy`` (the scenario's contact_policy), ``offset_m``
-(pole: lateral offset of the hit from the cage centre), ``near_end_m`` (long walls).
+(pole: lateral offset of the hit from the cage centre), ``near_end_m`` (long walls), ``friction`` and
+``restitution`` (sweep suite, every entry: the obstacle's surface, 0.4 / 0.1 except the surface
+families), ``surface`` (surface families: slick, grippy, bouncy).
 
 Success criteria (companion/sweep.py): the impact cases (contact policy hold: their waypoint lies
 beyond the obstacle, the mission cannot complete) are judged ``recovered`` (safe, and level and
@@ -31,8 +34,9 @@ Suites:
   ``thesis`` group), both controllers.
 - ``sweep``: the full-mission suite (every missions/mission/*.yaml: the 48-case grid over wall yaw,
   approach speed, incidence, both slide directions and vehicle yaw, the thesis variants and the
-  long walls, judged ``safe``), the impact grid missions/contact/impact_* (speed x incidence) and
-  the off-centre pole; seed 1, both controllers by default (``--controller contact`` for the
+  long walls, judged ``safe``; the surface variants missions/mission/s_*), the impact grid
+  missions/contact/impact_v??_i?? (speed x incidence), the surface family
+  missions/contact/impact_v10_i??_{slick,grippy,bouncy} and the off-centre pole; seed 1, both controllers by default (``--controller contact`` for the
   contact controller alone).
 - ``freeflight``: missions/freeflight_aggressive.yaml over seeds 1-12 (about 12.7 minutes of
   flight per controller), both controllers, for the false-positive rate.
@@ -139,6 +143,20 @@ def impact_grid() -> list[dict[str, Any]]:
     return out
 
 
+def impact_surfaces() -> list[dict[str, Any]]:
+    out = []
+    v = contact_gen.SURFACE_SPEED
+    for surface, (mu, e) in contact_gen.SURFACES.items():
+        for th in contact_gen.SURFACE_INCIDENCES:
+            name = f"impact_v{round(v * 10):02d}_i{th:02d}_{surface}"
+            out.append(entry(MISSIONS / "contact" / f"{name}.yaml",
+                             {"family": "impact_surface", "obstacle": "wall", "speed_m_s": float(v),
+                              "incidence_deg": float(th), "vehicle_yaw_deg": 0.0, "wall_yaw_deg": float(90 + th),
+                              "policy": "hold", "surface": surface, "friction": float(mu),
+                              "restitution": float(e)}))
+    return out
+
+
 def pole() -> list[dict[str, Any]]:
     # contact/generate.py main(): pole_case("pole_offcentre", 1.0, 0.25)
     return [entry(MISSIONS / "contact" / "pole_offcentre.yaml",
@@ -175,7 +193,22 @@ def mission_suite() -> list[dict[str, Any]]:
                                                               near_end_m=40.0), success="safe"))
     out.append(entry(d / "longwall_timeout_w60.yaml", _mission_params("longwall", 60, 1.0, 0, "L", 0, "dogleg",
                                                                       near_end_m=40.0), success="safe"))
+    for surface, (mu, e) in g.SURFACES.items():
+        for wy, v, th, side, yaw_rel in g.SURFACE_CASES:
+            name = f"s_{surface}_w{wy:02d}_v{round(v * 10):02d}_i{th:02d}_{side}_y{yaw_rel:02d}"
+            out.append(entry(d / f"{name}.yaml", _mission_params("mission_surface", wy, v, th, side, yaw_rel,
+                                                                "dogleg" if th == 0 else "oblique", surface=surface,
+                                                                friction=float(mu), restitution=float(e))))
     return out
+
+
+def with_surface(entries: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The sweep's entries with ``friction`` and ``restitution`` in every params (the default surface, friction
+    0.4 and restitution 0.1 of the generators' WALL and the pole, where an entry does not set them); checked
+    against the scenario files by _check_surfaces."""
+    mu, e = contact_gen.WALL["friction"], contact_gen.WALL["restitution"]
+    return [{**x, "params": {**x["params"], "friction": x["params"].get("friction", float(mu)),
+                             "restitution": x["params"].get("restitution", float(e))}} for x in entries]
 
 
 def _check_covered(entries: list[dict[str, Any]], folder: Path, pattern: str) -> None:
@@ -199,9 +232,24 @@ def _check_speeds(entries: list[dict[str, Any]]) -> None:
             raise SystemExit(f"{e['path']}: final waypoint speed {v} != params.speed_m_s {e['params']['speed_m_s']}")
 
 
+def _check_surfaces(entries: list[dict[str, Any]]) -> None:
+    import yaml
+
+    for e in entries:
+        world = yaml.safe_load(e["path"].read_text()).get("world") or {}
+        obstacles = (world.get("walls") or []) + (world.get("cylinders") or [])
+        if len(obstacles) != 1:
+            raise SystemExit(f"{e['path']}: expected one obstacle for params.friction/restitution, "
+                             f"found {len(obstacles)}")
+        for key in ("friction", "restitution"):
+            if abs(float(obstacles[0][key]) - e["params"][key]) > 1e-9:
+                raise SystemExit(f"{e['path']}: obstacle {key} {obstacles[0][key]} != params.{key} "
+                                 f"{e['params'][key]}")
+
+
 def main() -> None:
     thesis_c = contact_thesis()
-    impacts = impact_grid() + pole()
+    impacts = impact_grid() + impact_surfaces() + pole()
     missions = mission_suite()
     _check_covered(thesis_c + impacts, MISSIONS / "contact", "*.yaml")
     _check_covered(missions, MISSIONS / "mission", "*.yaml")
@@ -212,6 +260,7 @@ def main() -> None:
                 "max_yaw_rate_deg_s": 90.0, "gust_std_m_s": 1.0})
     perp = next(e for e in thesis_c if e["path"].stem == "thesis_perpendicular")
     hover = entry(MISSIONS / "hover.yaml", {"family": "hover", "obstacle": "none", "speed_m_s": 0.5})
+    sweep_entries = with_surface(missions + impacts)
     thesis_c5 = [{**e, "seeds": [1, 2, 3, 4, 5]} for e in thesis_c]
     suites = {
         "smoke": suite_text(
@@ -225,13 +274,16 @@ def main() -> None:
         "sweep": suite_text(
             "sweep", "Parameter sweep: the full-mission suite (wall yaw 0/30/60/90, approach speed 0.5-2.0 m/s, "
                      "incidence 0/30/60 deg, both slide directions, vehicle yaw 0/45, thesis variants, long walls "
-                     "judged safe) and the impact grid (0.5-2.0 m/s x 0-80 deg) with the off-centre pole.",
-            [1], "both", missions + impacts),
+                     "judged safe, surface variants) and the impact grid (0.5-2.0 m/s x 0-80 deg) with the surface "
+                     "family (slick / grippy / bouncy walls) and the off-centre pole; params friction and "
+                     "restitution on every entry.",
+            [1], "both", sweep_entries),
         "freeflight": suite_text(
             "freeflight", "Aggressive free flight (5 m/s^2, 90 deg/s yaw, 3 m/s, gusty wind) over 12 seeds: "
                           "false positives per flight hour.", list(range(1, 13)), "both", [ff]),
     }
     _check_speeds(thesis_c + impacts + missions + [full, ff, hover])
+    _check_surfaces(sweep_entries)
     for name, text in suites.items():
         (HERE / f"{name}.yaml").write_text(text)
     sys.path.insert(0, str(ROOT))
