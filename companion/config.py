@@ -437,8 +437,10 @@ class ApproachConfig(_Model):
     # setpoint leads the measured yaw by k_yaw_adm * m_z (estimated external yaw moment, low-passed
     # with tau_mz_s), so the autopilot's yaw loop helps the wall turn a skewed face flush instead of
     # holding it skewed. A face touching under one corner feels m_z ~ f_n * half face (~2 N m at 6 N);
-    # a flush face settles where the centre of pressure balances the moment (m_z -> 0).
-    k_yaw_adm_rad_nm: NonNeg = 0.25  # rad per N m: a gain, not an angle
+    # a flush face settles where the centre of pressure balances the moment (m_z -> 0). Friction at
+    # the touching corner opposes the turn and leaves a smaller net moment on a grippy wall (mu 0.8):
+    # 0.5 rad/N m turns it there within the APPROACH timeout (0.25 took 19.5 s of the 20 s)
+    k_yaw_adm_rad_nm: NonNeg = 0.5  # rad per N m: a gain, not an angle
     yaw_adm_max_rad: TiltRad = deg_field("yaw_adm_max_deg", default=math.radians(10.0))
     tau_mz_s: NonNeg = 0.1
     # wall-yaw samples weigh w_r w_n w_m with w_m = 1 / (1 + (|m_z| / m_flush)^4): a face still

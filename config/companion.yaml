@@ -23,7 +23,7 @@ watchdog:
 #   v_app_m_s: 0.15         # speed toward the wall
 #   f_touch_n: 2.0          # estimated force along the wall normal that means touching
 #   yaw_align_deg: 4        # face this square to the wall before SLIDE
-#   k_yaw_adm_rad_nm: 0.25  # yaw admittance gain (rad per N m)
+#   k_yaw_adm_rad_nm: 0.5  # yaw admittance gain (rad per N m)
 #   timeout_s: 15
 # slide:
 #   v_slide_m_s: 0.30       # tangential speed along the wall
