@@ -28,6 +28,8 @@ FP_GRACE_S = 0.05  # a detection within this long after a true contact ended is 
 SUSTAINED_SKIP_S = 0.2  # sustained contact: contact windows minus their first 0.2 s ...
 SUSTAINED_PEAK_RATIO = 2.0  # ... where the true force stayed within a factor 2 over the last 0.2 s
 FREE_MARGIN_S = 0.2  # free flight: no true contact within +-0.2 s
+# modes in which the companion touches the obstacle on purpose: a touch then is not a missed detection
+DELIBERATE_CONTACT_MODES = frozenset({"RETREAT", "APPROACH", "SLIDE", "RESUME"})
 POINT_WINDOW_S = 0.05  # true contact point: force-weighted mean over the first 50 ms of the episode
 PEAK_TILT_WINDOW_S = 5.0
 RECOVERY_TILT_DEG = 5.0
@@ -362,7 +364,9 @@ def contact_metrics(run_dir: Path, gt: Any, t_liftoff: float, height: np.ndarray
       not yet used from the episode's start to 50 ms after its end (the window in which it is not a
       false positive); ``latency_ms`` = ``t_detect - t_true`` (negative only if the detector fired
       while the true force was still below 1 N). An episode that starts while the companion is still in a contact it
-      confirmed earlier (no ``contact_end`` since) is ``covered`` (no latency, not a miss).
+      confirmed earlier (no ``contact_end`` since) is ``covered`` (no latency, not a miss); one that starts
+      while the companion is in RETREAT, APPROACH, SLIDE or RESUME (it seeks or keeps the wall on purpose)
+      is ``deliberate`` (not a miss either).
     - ``detection_latency_ms``: that of the first episode; ``missed_detections``: episodes neither
       detected nor covered.
     - ``false_positives``: ``contact`` events at a time when no true contact (any obstacle, floor
@@ -464,6 +468,16 @@ def contact_metrics(run_dir: Path, gt: Any, t_liftoff: float, height: np.ndarray
                                         "stat_m": tick_value("det_stat_m", td)})
 
     # ------------------------------------------------------------------ per-episode detection
+    mode_evs = sorted((float(ev["t_fc_s"]), str(ev.get("mode"))) for ev in events if ev.get("kind") == "mode")
+
+    def mode_at(tq: float) -> str:
+        m = "NOMINAL"
+        for tm, name in mode_evs:
+            if tm > tq:
+                break
+            m = name
+        return m
+
     used: set[int] = set()
     n_missed = 0
     for ep in scored:
@@ -475,15 +489,19 @@ def contact_metrics(run_dir: Path, gt: Any, t_liftoff: float, height: np.ndarray
                 match = j
                 break
         covered = False
+        deliberate = False
         if match is None:
             prior = [float(ev["t_fc_s"]) for ev in onsets if float(ev["t_fc_s"]) < ep["t0"]]
             if prior:
                 last_on = prior[-1]
                 covered = not any(last_on <= te <= ep["t0"] for te in ends)
-            if not covered:
+            # a touch while the companion seeks or keeps the wall on purpose (RETREAT to RESUME) is
+            # not an unplanned contact for the detector to find: the mode itself handles it
+            deliberate = not covered and mode_at(ep["t0"]) in DELIBERATE_CONTACT_MODES
+            if not covered and not deliberate:
                 n_missed += 1
         det: dict[str, Any] = {"obstacle": ep["obstacle"], "t_true_s": _r(t_true), "t_detect_s": None,
-                               "latency_ms": None, "channel": None, "covered": covered}
+                               "latency_ms": None, "channel": None, "covered": covered, "deliberate": deliberate}
         if match is not None:
             used.add(match)
             ev = onsets[match]
