@@ -704,13 +704,23 @@ def summary_markdown(s: dict[str, Any]) -> str:
     lines += ["", "## Per scenario", "",
               "Per controller: successes/runs, detection latency ms, peak tilt deg, recovery s, wall yaw error deg, "
               "wall offset error m, cross-track after resume m, false positives (median / max over seeds).", ""]
+    # only the parameters that vary across the suite's scenarios (the rest is the same everywhere and
+    # is listed once above the table)
+    keys: list[str] = []
+    for sc in s["scenarios"]:
+        keys += [k for k in sc["params"] if k not in keys]
+    values = {k: {repr(sc["params"].get(k)) for sc in s["scenarios"]} for k in keys}
+    varying = [k for k in keys if len(values[k]) > 1]
+    common = {k: s["scenarios"][0]["params"].get(k) for k in keys if len(values[k]) == 1}
+    if common:
+        lines += ["Same in every scenario: " + ", ".join(f"{k}={v}" for k, v in common.items()) + ".", ""]
     head = ["scenario", "params"]
     for c in ctls:
         head += [f"{c} ok", "lat", "tilt", "rec", "yaw err", "off err", "xtrack", "fp"]
     lines.append("| " + " | ".join(head) + " |")
     lines.append("|" + "---|" * len(head))
     for sc in s["scenarios"]:
-        cells = [sc["scenario"], ", ".join(f"{k}={v}" for k, v in sc["params"].items())]
+        cells = [sc["scenario"], ", ".join(f"{k}={sc['params'][k]}" for k in varying if k in sc["params"])]
         for c in ctls:
             e = sc.get(c)
             if not e or not e["runs"]:
