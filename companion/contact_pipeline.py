@@ -166,10 +166,14 @@ class ContactPipeline:
         det = self.detector.update(est)
         self.det = det
         if pos is not None and est.valid:
-            fn = q_rotate(att.q_ned_frd, est.f_ext_frd)
-            mn = q_rotate(att.q_ned_frd, est.m_ext_frd)
-            wn = q_rotate(att.q_ned_frd, att.omega_frd)
-            self.impact.push(dt, fn[0], fn[1], mn[2], pos.v_ned[0], pos.v_ned[1], wn[2])
+            q = att.q_ned_frd
+            fn = q_rotate(q, est.f_ext_frd)
+            # only the down components of the moment and the rate: the third row of R_ned_frd
+            w, x, y, z = q
+            r3x, r3y, r3z = 2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y)
+            m, om = est.m_ext_frd, att.omega_frd
+            self.impact.push(dt, fn[0], fn[1], r3x * m[0] + r3y * m[1] + r3z * m[2], pos.v_ned[0], pos.v_ned[1],
+                             r3x * om[0] + r3y * om[1] + r3z * om[2])
         if det.onset:
             self._on_contact(now, est, det, store, out)
         elif det.ended:
@@ -217,8 +221,7 @@ class ContactPipeline:
             geo = contact_geometry(est.f_hp_frd, est.m_hp_frd, self.vehicle.cage, pos.p_ned, att.q_ned_frd,
                                    face_margin_m=self.pcfg.face_normal_margin_m, mu_max=self.impact.cfg.mu_max)
         normal = list(geo.normal_ned) if geo and geo.ok else None
-        f_hat = q_rotate(store.attitude.q_ned_frd, geo.normal_frd if geo.normal_method == "force" else
-                         _unit3(est.f_hp_frd)) if geo and geo.ok else None
+        f_hat = q_rotate(store.attitude.q_ned_frd, _unit3(est.f_hp_frd)) if geo and geo.ok else None
         if normal is not None and self.cfg.contact_normal == "planar":
             h = math.hypot(normal[0], normal[1])
             normal = [normal[0] / h, normal[1] / h, 0.0] if h > 1e-6 else None

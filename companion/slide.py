@@ -439,7 +439,7 @@ class Approach:
             w_m = 1.0 / (1.0 + (self._mz / c.m_flush_nm) ** 4) if c.m_flush_nm > 0.0 else 1.0
             w = w_rot(omega_frd[2], c.k_r_s_rad) * w_normal(v_n, c.k_n_s_m, c.v0_m_s) * w_m
             self.mean.add(yaw, w)
-            if f is not None:
+            if f is not None and c.force_normal_fallback:  # the force-based normal is only kept for the fallback
                 fx, fy = f[0], f[1]
                 sp = math.hypot(v_ned[0], v_ned[1])
                 if sp > c.v_slip_min_m_s:  # slipping: friction along -v, removed (static: direction unknown)
