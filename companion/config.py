@@ -92,6 +92,17 @@ class Cage(_Model):
 
     size_m: tuple[Positive, Positive, Positive]
     center_m: Vec3 = (0.0, 0.0, 0.0)
+    # simulator only: a compliant cage (Bullet's soft contact, spring and damper along the normal).
+    # None: Bullet's rigid contact, an impact over in ~1 ms. A contact lasts about
+    # pi sqrt(m / k): 740 kN/m gives ~10 ms for 7.5 kg. The companion does not use these.
+    contact_stiffness_n_m: Positive | None = None
+    contact_damping_n_s_m: NonNeg | None = None
+
+    @model_validator(mode="after")
+    def _soft_pair(self) -> "Cage":
+        if (self.contact_stiffness_n_m is None) != (self.contact_damping_n_s_m is None):
+            raise ValueError("contact_stiffness_n_m and contact_damping_n_s_m must be given together")
+        return self
 
 
 class Drag(_Model):
@@ -235,6 +246,9 @@ class ImuNoise(_Model):
     accel_bias_walk_m_s3_rthz: NonNeg = 0.0004
     gyro_bias_walk_rad_s2_rthz: NonNeg = 0.00004
     scale: NonNeg = 1.0  # multiplies every noise term; 0 gives perfect sensors
+    # accelerometer full-scale range per axis, applied to every physics-rate sample before the
+    # IMU's averaging (the ICM-42688-P at PX4's setting: +-16 g = 156.9 m/s^2). None: unclipped.
+    accel_range_m_s2: Positive | None = None
 
 
 class SensorOptions(_Model):

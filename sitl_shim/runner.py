@@ -293,7 +293,8 @@ class ShimRunner:
             self.stats.reason = reason
             self._event(st.t_s, "shim_exit", reason=reason, wall_time_s=self.stats.wall_time_s,
                         lockstep_waits=self.stats.lockstep_waits, lockstep_timeouts=self.stats.lockstep_timeouts,
-                        lockstep_wait_s=round(self.stats.lockstep_wait_s, 3))
+                        lockstep_wait_s=round(self.stats.lockstep_wait_s, 3),
+                        accel_clipped_samples=self.sensors.accel_clipped_samples)
             self.close()
         return self.stats
 

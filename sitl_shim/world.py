@@ -141,6 +141,9 @@ class SimWorld:
             restitution=1.0,
             physicsClientId=cid,
         )
+        if cage.contact_stiffness_n_m is not None:  # a compliant cage (validated as a pair)
+            p.changeDynamics(self._body, -1, contactStiffness=float(cage.contact_stiffness_n_m),
+                             contactDamping=float(cage.contact_damping_n_s_m), physicsClientId=cid)
 
         # rotor constants: per rotor (k_f, -y k_f, x k_f, s k_m k_f)
         self._n = len(vehicle.rotors)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 
@@ -530,3 +531,67 @@ def test_sensors_scale_zero_is_exact(world, demo):
     q, w = noisy.read_attitude(s)
     assert q != s.q_ned_frd and math.acos(min(1.0, abs(sum(a * b for a, b in zip(q, s.q_ned_frd))))) * 2 < math.radians(1)
     assert math.dist(noisy.read_position(s)[0], s.p_ned) < 0.05
+
+
+# --------------------------------------------------------------------------- sensor range, compliant cage
+
+
+def _exact_imu(sc, **imu_update):
+    imu = sc.sim.sensors.imu.model_copy(update={"scale": 0.0, **imu_update})
+    return sc.sim.model_copy(update={"sensors": sc.sim.sensors.model_copy(update={"imu": imu})})
+
+
+def test_accelerometer_full_scale_clips_each_axis_before_averaging(world, demo):
+    """+-16 g per axis on every physics-rate sample: a 1-step 600 m/s^2 spike on x reads as 16 g for
+    that step (the IMU sample averages it with the next), z (gravity) untouched; None: unclipped."""
+    sc, veh = demo
+    lim = 156.9
+    clipped = Sensors(_exact_imu(sc, accel_range_m_s2=lim), veh, seed=1)
+    free = Sensors(_exact_imu(sc), veh, seed=1)
+    world.reset_pose((0.0, 0.0, -5.0), (1.0, 0.0, 0.0, 0.0))
+    s = world.state()
+    spike = dataclasses.replace(s, acc_ned=(600.0, -300.0, 0.0))
+    calm = dataclasses.replace(s, acc_ned=(0.0, 0.0, 0.0))
+    for sens in (clipped, free):
+        sens.accumulate(spike)
+        sens.accumulate(calm)
+    a_c = clipped.read_imu(s.t_s).acc_frd
+    a_f = free.read_imu(s.t_s).acc_frd
+    assert a_f == pytest.approx((300.0, -150.0, -G), abs=1e-9)
+    assert a_c == pytest.approx((lim / 2, -lim / 2, -G), abs=1e-9)
+    assert clipped.accel_clipped_samples == 1 and free.accel_clipped_samples == 0
+
+
+def test_compliant_cage_lengthens_the_impact(demo):
+    """Bullet's soft contact on the cage: a 1.5 m/s hit on a wall lasts ~pi sqrt(m/k), not ~1 ms."""
+    sc, veh = demo
+    durations = []
+    for stiff in (None, 740000.0):
+        cage = veh.cage.model_copy(update={"contact_stiffness_n_m": stiff,
+                                           "contact_damping_n_s_m": None if stiff is None else 1500.0})
+        v = veh.model_copy(update={"cage": cage})
+        sc2, _ = _scenario(walls=[{"name": "w", "position_m": [1.0, 0.0], "yaw_deg": 90, "length_m": 4,
+                                   "height_m": 3, "thickness_m": 0.2}])
+        w = SimWorld(sc2, v)
+        try:
+            w.reset_pose((0.0, 0.0, -1.5), (1.0, 0.0, 0.0, 0.0), v_ned=(1.5, 0.0, 0.0))
+            steps = 0
+            wh = _hover_speed(v)
+            for _ in range(600):
+                w.step([wh] * 8)
+                if any(c.in_contact for c in w.contacts() if c.obstacle == "w"):
+                    steps += 1
+                elif steps:
+                    break
+            durations.append(steps * w.dt)
+        finally:
+            w.close()
+    rigid, soft = durations
+    assert rigid <= 0.004
+    assert 0.006 <= soft <= 0.03  # pi sqrt(7.5 / 740e3) = 10 ms, shortened by the damper
+
+
+def test_cage_contact_pair_is_validated():
+    from companion.config import Cage
+    with pytest.raises(ValueError, match="together"):
+        Cage(size_m=(0.8, 0.8, 0.4), contact_stiffness_n_m=1e5)
