@@ -39,6 +39,7 @@ MSG_ID_STATUSTEXT = mavlink.MAVLINK_MSG_ID_STATUSTEXT  # 253
 MSG_ID_SET_ATTITUDE_TARGET = mavlink.MAVLINK_MSG_ID_SET_ATTITUDE_TARGET  # 82
 MSG_ID_COMMAND_LONG = mavlink.MAVLINK_MSG_ID_COMMAND_LONG  # 76
 MSG_ID_ESC_STATUS = 291
+MSG_ID_VIBRATION = mavlink.MAVLINK_MSG_ID_VIBRATION  # 241
 
 MAV_CMD_NAV_TAKEOFF = 22
 MAV_CMD_DO_SET_MODE = 176
@@ -205,6 +206,15 @@ class EscMsg:
 
 
 @dataclass(frozen=True, slots=True)
+class VibrationMsg:
+    """VIBRATION: cumulative accelerometer clipping counts of up to three IMUs (PX4: summed over
+    each accelerometer's axes)."""
+
+    time_usec: int
+    clipping: tuple[int, int, int]
+
+
+@dataclass(frozen=True, slots=True)
 class HeartbeatMsg:
     armed: bool
     main: int  # PX4 main mode (only meaningful for autopilot == 12)
@@ -244,7 +254,8 @@ class StatusTextMsg:
     src_component: int = 0
 
 
-Telemetry = ImuMsg | AttitudeMsg | PositionMsg | EscMsg | HeartbeatMsg | ExtSysStateMsg | CommandAckMsg | StatusTextMsg
+Telemetry = (ImuMsg | AttitudeMsg | PositionMsg | EscMsg | HeartbeatMsg | ExtSysStateMsg | CommandAckMsg | StatusTextMsg
+             | VibrationMsg)
 
 
 def _src(msg: Any) -> tuple[int, int]:
@@ -293,6 +304,8 @@ def decode(msg: Any) -> Telemetry | None:
             src_system=s,
             src_component=c,
         )
+    if mid == MSG_ID_VIBRATION:
+        return VibrationMsg(int(msg.time_usec), (int(msg.clipping_0), int(msg.clipping_1), int(msg.clipping_2)))
     if mid == MSG_ID_EXTENDED_SYS_STATE:
         return ExtSysStateMsg(int(msg.landed_state), int(msg.vtol_state))
     if mid == MSG_ID_COMMAND_ACK:

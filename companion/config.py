@@ -298,6 +298,9 @@ class StreamRates(_Model):
     local_position_ned_hz: Positive = 50.0
     esc_status_hz: Positive = 250.0  # rotor speeds at the IMU rate: the moment observer needs current torques
     extended_sys_state_hz: Positive = 5.0
+    # VIBRATION's accelerometer clipping count (PX4 onboard default 0.5 Hz): impacts that clipped
+    # the accelerometer are flagged (their impulse direction is distorted)
+    vibration_hz: Positive = 20.0
     attitude_hz: NonNeg = 0.0  # Euler ATTITUDE is not used; 0 turns PX4's default 100 Hz stream off on this link
 
 

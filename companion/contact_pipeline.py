@@ -132,6 +132,10 @@ class ContactPipeline:
         self._mission_ref: MissionReference | None = None
         self.wall_maps = 0
         self._next_slide_diag = -math.inf
+        # accelerometer clipping (VIBRATION.clipping_0, cumulative): the count last seen and the
+        # count when the current impact was confirmed
+        self._clip_seen: int | None = None
+        self._clip_at_impact: int | None = None
 
     # ------------------------------------------------------------------ inputs
     def _rotor_speeds(self, store: TelemetryStore, now: float) -> tuple[float, ...] | None:
@@ -174,6 +178,9 @@ class ContactPipeline:
             m, om = est.m_ext_frd, att.omega_frd
             self.impact.push(dt, fn[0], fn[1], r3x * m[0] + r3y * m[1] + r3z * m[2], pos.v_ned[0], pos.v_ned[1],
                              r3x * om[0] + r3y * om[1] + r3z * om[2])
+        vib = store.vibration
+        if vib is not None and vib.clipping[0] != self._clip_seen:
+            self._on_clipping(now, vib.clipping[0], out)
         if det.onset:
             self._on_contact(now, est, det, store, out)
         elif det.ended:
@@ -225,6 +232,8 @@ class ContactPipeline:
         if normal is not None and self.cfg.contact_normal == "planar":
             h = math.hypot(normal[0], normal[1])
             normal = [normal[0] / h, normal[1] / h, 0.0] if h > 1e-6 else None
+        if self.mode == NOMINAL:
+            self._clip_at_impact = self._clip_seen
         if self.mode == NOMINAL:  # the contact the slide pipeline starts from
             self._contact_point = tuple(geo.point_ned) if geo and geo.ok else None
             self._contact_normal = tuple(normal) if normal is not None else None
@@ -244,6 +253,20 @@ class ContactPipeline:
         face = f" face {geo.face}" if geo and geo.face else ""
         out.statustexts.append(StatusText(4, f"contact {det.channel} {fmag:.0f}N{face}"[:50]))
 
+    def _on_clipping(self, now: float, count: int, out: PipelineOut) -> None:
+        """The FC's accelerometer clipping count changed: log it, and say so on the ground station
+        when it rose (an impact beyond the accelerometer's range: its force direction and size are
+        distorted, the detection is not)."""
+        prev, self._clip_seen = self._clip_seen, count
+        if prev is None or count <= prev:
+            return
+        out.events.append(Event(now, "accel_clipping", f"accelerometer clipping +{count - prev}", {
+            "count": count, "delta": count - prev, "mode": self.mode}))
+        out.statustexts.append(StatusText(4, f"accel clipping +{count - prev}"[:50]))
+
+    def _clipped_since_impact(self) -> bool:
+        return self._clip_at_impact is not None and self._clip_seen is not None and self._clip_seen > self._clip_at_impact
+
     def _on_impact_normal(self, now: float, res, out: PipelineOut) -> None:
         """The impact window ended (:mod:`companion.impact`): log the refined normal and use it for
         RETREAT/APPROACH if the slide pipeline has not left STABILIZE yet."""
@@ -256,7 +279,8 @@ class ContactPipeline:
                                     "v_contact_pre_ned": list(res.v_contact_pre_xy),
                                     "v_contact_post_ned": list(res.v_contact_post_xy),
                                     "impulse_ned_n_s": list(res.impulse_xy_n_s),
-                                    "angular_impulse_z_nms": res.angular_impulse_z_nms, "mode": self.mode}))
+                                    "angular_impulse_z_nms": res.angular_impulse_z_nms,
+                                    "accel_clipped": self._clipped_since_impact(), "mode": self.mode}))
         if usable and self.mode == STABILIZE:
             self._contact_normal = (n[0], n[1], 0.0)
 

@@ -384,7 +384,9 @@ def contact_metrics(run_dir: Path, gt: Any, t_liftoff: float, height: np.ndarray
       companion refined the normal after the impact (a ``contact_normal`` event after the detection and
       before the next one, :mod:`companion.impact`) these score the refined normal, the one it acts
       on, and ``contact_normal_initial_error_deg`` keeps the detection-time ``f̂`` error;
-      ``contact_normal_method`` says which ("force" or the refinement's method). The headline
+      ``contact_normal_method`` says which ("force" or the refinement's method); ``accel_clipped``:
+      the FC reported accelerometer clipping (an ``accel_clipping`` event from VIBRATION, or the flag
+      on the ``contact_normal`` event) within 0.2 s of the detection. The headline
       values are those of the first detected episode; every detection carries its own.
     - ``peak_tilt_deg_after_contact``: max tilt from the first episode's ``t_true`` to 5 s later or the
       end of the run; ``recovery_time_s``: from that ``t_true`` to the start of the first 0.5 s
@@ -394,7 +396,7 @@ def contact_metrics(run_dir: Path, gt: Any, t_liftoff: float, height: np.ndarray
         "detection_time_s", "detection_latency_ms", "false_positives", "force_rmse_n", "torque_rmse_nm",
         "force_rmse_rel", "force_rmse_free_n", "torque_rmse_free_nm", "contact_point_error_m",
         "contact_normal_error_deg", "contact_normal_error_xy_deg", "contact_normal_initial_error_deg",
-        "contact_normal_method", "peak_tilt_deg_after_contact",
+        "contact_normal_method", "accel_clipped", "peak_tilt_deg_after_contact",
         "recovery_time_s", "missed_detections")}
     out["detections"] = []
     out["detection_onsets"] = []
@@ -437,6 +439,7 @@ def contact_metrics(run_dir: Path, gt: Any, t_liftoff: float, height: np.ndarray
     have_events = (run_dir / "events.jsonl").exists()
     onsets = [ev for ev in events if ev.get("kind") == "contact"]
     refined = [ev for ev in events if ev.get("kind") == "contact_normal"]
+    clip_events = [ev for ev in events if ev.get("kind") == "accel_clipping"]
     ends = sorted(float(ev["t_fc_s"]) for ev in events if ev.get("kind") == "contact_end")
     calib = [float(ev["t_fc_s"]) for ev in events if ev.get("kind") == "calibration"]
     out["mode_changes"] = [{"t_s": round(float(ev["t_fc_s"]), 4), "mode": ev.get("mode"), "prev": ev.get("prev")}
@@ -516,6 +519,9 @@ def contact_metrics(run_dir: Path, gt: Any, t_liftoff: float, height: np.ndarray
             ref = next((e for e in refined if td <= float(e["t_fc_s"]) < t_next), None)
             det["contact_normal_initial_error_deg"] = det.get("contact_normal_error_deg")
             det["contact_normal_method"] = ev.get("normal_method") or "force"
+            # the FC reported accelerometer clipping (VIBRATION) within 0.2 s of the detection
+            det["accel_clipped"] = bool(ref.get("accel_clipped")) if ref is not None else False
+            det["accel_clipped"] |= any(td - 0.05 <= float(e["t_fc_s"]) <= td + 0.2 for e in clip_events)
             if ref is not None and det.get("true_normal_ned") is not None and _vec3(ref.get("normal_ned")) is not None:
                 n_true = np.array(det["true_normal_ned"], dtype=float)
                 n_ref = _vec3(ref.get("normal_ned"))
@@ -529,7 +535,7 @@ def contact_metrics(run_dir: Path, gt: Any, t_liftoff: float, height: np.ndarray
         first = out["detections"][0]
         out["detection_latency_ms"] = first["latency_ms"]
         for key in ("contact_point_error_m", "contact_normal_error_deg", "contact_normal_error_xy_deg",
-                    "contact_normal_initial_error_deg", "contact_normal_method"):
+                    "contact_normal_initial_error_deg", "contact_normal_method", "accel_clipped"):
             out[key] = first.get(key)
 
     # ------------------------------------------------------------------ wrench estimate errors

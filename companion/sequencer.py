@@ -97,6 +97,7 @@ def stream_requests(cfg: CompanionConfig) -> list[tuple[int, float]]:
         (C.MSG_ID_LOCAL_POSITION_NED, s.local_position_ned_hz),
         (C.MSG_ID_ESC_STATUS, s.esc_status_hz),
         (C.MSG_ID_EXTENDED_SYS_STATE, s.extended_sys_state_hz),
+        (C.MSG_ID_VIBRATION, s.vibration_hz),
         (C.MSG_ID_ATTITUDE, s.attitude_hz),
     ]
 

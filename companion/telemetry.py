@@ -22,6 +22,7 @@ from .codec import (
     PositionMsg,
     StatusTextMsg,
     Telemetry,
+    VibrationMsg,
     MAV_COMP_ID_AUTOPILOT1,
 )
 
@@ -49,6 +50,9 @@ class TelemetryStore:
 
     ext_state: ExtSysStateMsg | None = None
     ext_state_fc_s: float | None = None
+
+    vibration: VibrationMsg | None = None  # accelerometer clipping counts
+    vibration_fc_s: float | None = None
 
     acks: dict[int, CommandAckMsg] = field(default_factory=dict)  # newest ack per command id
     ack_count: dict[int, int] = field(default_factory=dict)  # acks received per command id
@@ -83,6 +87,9 @@ class TelemetryStore:
         elif isinstance(msg, ExtSysStateMsg):
             self.ext_state = msg
             self.ext_state_fc_s = self.fc_time_s
+        elif isinstance(msg, VibrationMsg):
+            self.vibration = msg
+            self.vibration_fc_s = self.fc_time_s
         elif isinstance(msg, CommandAckMsg):
             self.acks[msg.command] = msg
             self.ack_count[msg.command] = self.ack_count.get(msg.command, 0) + 1

@@ -67,6 +67,7 @@ MSG_ATTITUDE_QUATERNION = 31
 MSG_LOCAL_POSITION_NED = 32
 MSG_HIGHRES_IMU = 105
 MSG_AUTOPILOT_VERSION = 148
+MSG_VIBRATION = 241
 MSG_HOME_POSITION = 242
 MSG_EXTENDED_SYS_STATE = 245
 MSG_ESC_INFO = 290
@@ -82,6 +83,7 @@ DEFAULT_RATES_HZ = {
     MSG_ESC_INFO: 1.0,
     MSG_SYS_STATUS: 5.0,
     MSG_EXTENDED_SYS_STATE: 5.0,
+    MSG_VIBRATION: 0.5,
 }
 
 
@@ -355,11 +357,12 @@ class Px4Endpoint:
         return pack(self.mav, self.mav.heartbeat_encode(self.vehicle.mav_type, MAV_AUTOPILOT_PX4, base,
                                                         self.custom_mode, status, 3))
 
-    def outgoing(self, t_s: float, imu, att, pos, esc_rpm, battery_v: float) -> list[bytes]:
+    def outgoing(self, t_s: float, imu, att, pos, esc_rpm, battery_v: float, accel_clipping: int = 0) -> list[bytes]:
         """Packed messages due at sim time ``t_s``: queued replies first, HIGHRES_IMU last.
 
         ``imu`` is an ImuSample, ``att`` (q_ned_frd, omega_frd), ``pos`` (p_ned, v_ned),
-        ``esc_rpm`` a tuple of ints.
+        ``esc_rpm`` a tuple of ints, ``accel_clipping`` the accelerometer's cumulative clipping count
+        (summed over its axes, as PX4 fills VIBRATION.clipping_0).
         """
         mav = self.mav
         out, self._out = self._out, []
@@ -417,6 +420,9 @@ class Px4Endpoint:
                 online = sum(1 << k for k in range(4) if i0 + k < n)
                 out.append(pack(mav, MAVLink_esc_info_message(i0, t_us, self.esc_counter, n, 1, online, [0] * 4,
                                                               [0] * 4, [3500] * 4)))
+        if self._due(st[MSG_VIBRATION], t_s) or MSG_VIBRATION in once:
+            # vibration levels are not modelled (0); one accelerometer
+            out.append(pack(mav, mav.vibration_encode(t_us, 0.0, 0.0, 0.0, int(accel_clipping), 0, 0)))
         if self._due(st[MSG_HIGHRES_IMU], t_s) or MSG_HIGHRES_IMU in once:
             a, g = imu.acc_frd, imu.gyro_frd
             out.append(fast_pack(mav, mavlink.MAVLink_highres_imu_message, t_us, a[0], a[1], a[2], g[0], g[1], g[2],

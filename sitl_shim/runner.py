@@ -234,7 +234,7 @@ class ShimRunner:
                 esc = self.sensors.read_esc_rpm(st)
                 self._drain(t, st.p_ned, yaw)
                 imu_sent = self.ep.highres_imu_due_next(t)
-                self._send(self.ep.outgoing(t, imu, att, pos, esc, BATTERY_V))
+                self._send(self.ep.outgoing(t, imu, att, pos, esc, BATTERY_V, sum(self.sensors.accel_clipping)))
                 # bookkeeping while the client computes its setpoint (mode changes made here
                 # show in the next period's messages, 1/imu_hz later)
                 if self.gt:
@@ -294,7 +294,7 @@ class ShimRunner:
             self._event(st.t_s, "shim_exit", reason=reason, wall_time_s=self.stats.wall_time_s,
                         lockstep_waits=self.stats.lockstep_waits, lockstep_timeouts=self.stats.lockstep_timeouts,
                         lockstep_wait_s=round(self.stats.lockstep_wait_s, 3),
-                        accel_clipped_samples=self.sensors.accel_clipped_samples)
+                        accel_clipping=list(self.sensors.accel_clipping))
             self.close()
         return self.stats
 

@@ -78,7 +78,9 @@ class Sensors:
         self._last_gyro: Vec3 = (0.0, 0.0, 0.0)
         rng = imu.accel_range_m_s2
         self._acc_range = float(rng) if rng is not None else math.inf
-        self.accel_clipped_samples = 0  # physics-rate samples with an axis at the full-scale range
+        # per-axis counts of physics-rate samples at the full-scale range (PX4's accel_clipping;
+        # VIBRATION.clipping_0 is their sum)
+        self.accel_clipping = [0, 0, 0]
 
     def _noise(self, sigma: float, n: int = 3) -> list[float]:
         """``n`` normal draws times ``sigma``, from a buffered stream of the seeded generator
@@ -98,8 +100,10 @@ class Sensors:
         f = q_rotate_inv(state.q_ned_frd, (a[0], a[1], a[2] - GRAVITY_M_S2))
         lim = self._acc_range
         if abs(f[0]) > lim or abs(f[1]) > lim or abs(f[2]) > lim:  # full-scale range, per axis
+            c = self.accel_clipping
+            for k in range(3):
+                c[k] += abs(f[k]) > lim
             f = (max(-lim, min(lim, f[0])), max(-lim, min(lim, f[1])), max(-lim, min(lim, f[2])))
-            self.accel_clipped_samples += 1
         w = state.omega_frd
         sa, sg = self._sa, self._sg
         sa[0] += f[0]

@@ -8,7 +8,9 @@ scenarios with ``sim.sensors.imu.accel_range_m_s2`` and/or a vehicle file whose 
 ``contact_stiffness_n_m`` / ``contact_damping_n_s_m``); every run is a ``companion sweep`` run
 directory. Prints and writes ``summary.json``: detection latency, contact normal error (mu 0.4
 walls and pole / other surfaces), the 1.5 m/s perpendicular impact's peak tilt and recovery, and
-the clipped samples per run (from the shim's ``shim_exit`` event). Ground truth only.
+the clipping count per run (from the shim's ``shim_exit`` event), and how many impacts the
+companion flagged as clipped (report ``accel_clipped``, from the FC's VIBRATION) with the normal
+error of flagged and unflagged impacts. Ground truth only.
 
     python tests/bench_realism.py [--out runs/realism] [--jobs N] [--seeds 1 2 3]
 """
@@ -68,6 +70,7 @@ def _stats(xs) -> dict:
 
 def summarize(run_root: Path) -> dict:
     lat, n_mu4, n_other, tilt, rec, clipped = [], [], [], [], [], []
+    n_flag, n_unflag = [], []
     undetected = 0
     for rep in sorted(run_root.glob("runs/*/report.json")):
         r = json.loads(rep.read_text())
@@ -75,6 +78,7 @@ def summarize(run_root: Path) -> dict:
         lat.append(r.get("detection_latency_ms"))
         undetected += r.get("detection_latency_ms") is None
         (n_other if any(s in name for s in OTHER_SURFACES) else n_mu4).append(r.get("contact_normal_error_deg"))
+        (n_flag if r.get("accel_clipped") else n_unflag).append(r.get("contact_normal_error_deg"))
         if name.startswith("thesis_perpendicular__"):
             tilt.append(r.get("peak_tilt_deg_after_contact"))
             rec.append(r.get("recovery_time_s"))
@@ -82,11 +86,13 @@ def summarize(run_root: Path) -> dict:
         for line in ev.read_text().splitlines() if ev.exists() else []:
             e = json.loads(line)
             if e.get("event") == "shim_exit":
-                clipped.append(e.get("accel_clipped_samples"))
+                clipped.append(sum(e.get("accel_clipping") or [0]))
     return {"runs": len(lat), "undetected": undetected, "detection_latency_ms": _stats(lat),
             "contact_normal_error_deg_mu04": _stats(n_mu4), "contact_normal_error_deg_other": _stats(n_other),
             "perpendicular_peak_tilt_deg": _stats(tilt), "perpendicular_recovery_s": _stats(rec),
-            "accel_clipped_samples_per_run": _stats(clipped)}
+            "accel_clipping_per_run": _stats(clipped),
+            "flagged_accel_clipped": len(n_flag), "contact_normal_error_deg_flagged": _stats(n_flag),
+            "contact_normal_error_deg_unflagged": _stats(n_unflag)}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -110,7 +110,8 @@ def test_app_against_fake_fc(tmp_path):
     # stream requests
     cmds = [m for _, m in fc.of_type("COMMAND_LONG")]
     intervals = {int(m.param1): m.param2 for m in cmds if m.command == C.MAV_CMD_SET_MESSAGE_INTERVAL}
-    assert intervals == {105: 4000.0, 31: 4000.0, 32: 20000.0, 291: 4000.0, 245: 200000.0, 30: -1.0}  # 30 off
+    assert intervals == {105: 4000.0, 31: 4000.0, 32: 20000.0, 291: 4000.0, 245: 200000.0, 241: 50000.0,
+                         30: -1.0}  # 30 off
     assert any(m.command == C.MAV_CMD_COMPONENT_ARM_DISARM and m.param1 == 1.0 for m in cmds)
 
     # setpoints: stamped with IMU times, one per IMU sample once the link was up

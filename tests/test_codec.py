@@ -246,3 +246,10 @@ def test_fast_decode_matches_pymavlink_and_rejects_bad_crc() -> None:
     corrupt = bytearray(imu)
     corrupt[20] ^= 0xFF
     assert C.Codec().parse(bytes(corrupt)) == []
+
+
+def test_decode_vibration_clipping_counts():
+    fc = fc_side()
+    raw = fc.mav.vibration_encode(123456, 0.1, 0.2, 0.3, 17, 2, 0).pack(fc.mav)
+    (v,) = companion_side().parse(raw)
+    assert v == C.VibrationMsg(123456, (17, 2, 0))

@@ -307,7 +307,7 @@ def test_sequencer_full_flight_closed_loop(demo):
     kinds = [e.kind for e in events]
     assert "mission_complete" in kinds and "mission_start" in kinds
     intervals = [c for _, c in fc.received if c.command == C.MAV_CMD_SET_MESSAGE_INTERVAL]
-    assert [int(c.params[0]) for c in intervals] == [105, 31, 32, 291, 245, 30]
+    assert [int(c.params[0]) for c in intervals] == [105, 31, 32, 291, 245, 241, 30]
     assert intervals[0].params[1] == 4000.0 and intervals[2].params[1] == 20000.0
     takeoff = [c for _, c in fc.received if c.command == C.MAV_CMD_NAV_TAKEOFF]
     assert takeoff and takeoff[0].params[6] == 1.5

@@ -7,9 +7,11 @@ companion's logged decisions (companion.report.contact_metrics). Each run takes 
 from __future__ import annotations
 
 import asyncio
+import json
 from pathlib import Path
 
 import pytest
+import yaml
 
 from companion.config import CompanionConfig, load_scenario
 from companion.sim import SimOptions, run_sim
@@ -74,3 +76,33 @@ def test_stabilization_survives_2m_s_perpendicular_impact(tmp_path: Path) -> Non
     assert r["airborne_at_end"] is True
     assert r["recovery_time_s"] is not None
     assert any(m["mode"] == "STABILIZE" for m in r["mode_changes"]), r["mode_changes"]
+
+
+def test_accelerometer_clipping_is_reported_not_hidden(tmp_path: Path) -> None:
+    """With a +-16 g accelerometer the 1.5 m/s impact clips it: the FC's VIBRATION count rises, the
+    companion logs `accel_clipping` and flags the impact normal, the report says so, and the impact is
+    still detected and survived. Without the range nothing is flagged."""
+    src = MISSIONS / "contact" / "thesis_perpendicular.yaml"
+    results = {}
+    for name, rng in (("clip", 156.9), ("free", None)):
+        data = yaml.safe_load(src.read_text())  # the shim reads the file: write the variant
+        data["vehicle"] = str((src.parent / data["vehicle"]).resolve())
+        if rng is not None:
+            data.setdefault("sim", {}).setdefault("sensors", {}).setdefault("imu", {})["accel_range_m_s2"] = rng
+        path = tmp_path / f"{name}.yaml"
+        path.write_text(yaml.safe_dump(data, sort_keys=False))
+        scenario, vehicle = load_scenario(path)
+        out = tmp_path / name
+        r = asyncio.run(run_sim(SimOptions(path, out, controller="contact", quiet=True), scenario, vehicle,
+                                CompanionConfig()))
+        events = [json.loads(line) for line in (out / "events.jsonl").read_text().splitlines()]
+        results[name] = (r, events)
+    r, events = results["clip"]
+    first_detection(r)
+    assert r["accel_clipped"] is True
+    assert any(e["kind"] == "accel_clipping" and e["delta"] > 0 for e in events)
+    assert r["recovery_time_s"] is not None
+    r, events = results["free"]
+    first_detection(r)
+    assert r["accel_clipped"] is False
+    assert not any(e["kind"] == "accel_clipping" for e in events)

@@ -144,3 +144,16 @@ def test_nan_command_params_like_mavsdk_sends(ep: Px4Endpoint) -> None:
     assert _cmd(ep, 0.3, 511, nan, nan) == 3
     assert _cmd(ep, 0.4, 512, 242) == 0
     assert any(m.get_type() == "HOME_POSITION" for m in _outgoing(ep, 0.5))
+
+
+def test_vibration_carries_the_clipping_count(ep: Px4Endpoint) -> None:
+    """VIBRATION at PX4's onboard default 0.5 Hz, clipping_0 = the accelerometer's count."""
+    imu = SimpleNamespace(time_usec=0, acc_frd=(0.0, 0.0, -9.81), gyro_frd=(0.0, 0.0, 0.0))
+    att = ((1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+    seen = []
+    for k in range(1000):  # 4 s at 250 Hz
+        t = k * 0.004
+        msgs = _decode(ep.outgoing(t, imu, att, (P0, (0.0, 0.0, 0.0)), (38000,) * 8, 24.0, accel_clipping=k // 100))
+        seen += [(t, m.clipping_0) for m in msgs if m.get_type() == "VIBRATION"]
+    assert len(seen) == 2
+    assert all(c == int(round(t / 0.004)) // 100 for t, c in seen)

@@ -559,7 +559,7 @@ def test_accelerometer_full_scale_clips_each_axis_before_averaging(world, demo):
     a_f = free.read_imu(s.t_s).acc_frd
     assert a_f == pytest.approx((300.0, -150.0, -G), abs=1e-9)
     assert a_c == pytest.approx((lim / 2, -lim / 2, -G), abs=1e-9)
-    assert clipped.accel_clipped_samples == 1 and free.accel_clipped_samples == 0
+    assert clipped.accel_clipping == [1, 1, 0] and free.accel_clipping == [0, 0, 0]
 
 
 def test_compliant_cage_lengthens_the_impact(demo):
