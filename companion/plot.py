@@ -747,6 +747,26 @@ def _sweep_title(summary: dict[str, Any], what: str, rows: list[dict[str, Any]],
     return s + "; other parameters pooled)"
 
 
+def _panel_groups(ax: Any, rows: list[dict[str, Any]], param: str, xlabel: str) -> tuple[list[float], dict]:
+    """The rows of one sweep panel grouped by ``params.param``; an empty panel says why."""
+    values, by_ctrl = _groups(rows, param)
+    if not values:
+        ax.text(0.5, 0.5, f"no rows with params.{param}", ha="center", va="center", transform=ax.transAxes)
+        ax.set_xlabel(xlabel)
+    return values, by_ctrl
+
+
+def _legend_entries(axs: Any) -> tuple[list[Any], list[str]]:
+    """Legend handles and labels of all panels, each label once."""
+    handles, labels = [], []
+    for ax in axs:
+        for hh, ll in zip(*ax.get_legend_handles_labels()):
+            if ll not in labels:
+                handles.append(hh)
+                labels.append(ll)
+    return handles, labels
+
+
 def fig_sweep_success(summary: dict[str, Any], out: Path) -> Path | str:
     # as the sweep's own aggregates: a crashed run (ok false) is not a success
     rows = [r for r in summary["rows"] if isinstance(r, dict) and
@@ -756,10 +776,8 @@ def fig_sweep_success(summary: dict[str, Any], out: Path) -> Path | str:
     axs = fig.subplots(1, 2, sharey=True)
     drawn = 0
     for ax, (param, xlabel) in zip(axs, SWEEP_PARAMS):
-        values, by_ctrl = _groups(rows, param)
+        values, by_ctrl = _panel_groups(ax, rows, param, xlabel)
         if not values:
-            ax.text(0.5, 0.5, f"no rows with params.{param}", ha="center", va="center", transform=ax.transAxes)
-            ax.set_xlabel(xlabel)
             continue
         drawn += 1
         ctrls = _ctrl_order(by_ctrl)
@@ -784,13 +802,7 @@ def fig_sweep_success(summary: dict[str, Any], out: Path) -> Path | str:
         return "no row carries params.speed_m_s or params.incidence_deg with a success value"
     axs[0].set_ylabel("success rate [%]")
     axs[0].set_ylim(0, 112)
-    handles, labels = [], []
-    for ax in axs:
-        h, lab = ax.get_legend_handles_labels()
-        for hh, ll in zip(h, lab):
-            if ll not in labels:
-                handles.append(hh)
-                labels.append(ll)
+    handles, labels = _legend_entries(axs)
     fig.legend(handles, labels, loc="outside lower center", ncol=max(len(labels), 1), title="controller")
     fig.suptitle(_sweep_title(summary, "success rate (labels: successes / runs)", rows, n_err,
                               "counted as failures"), fontsize=11)
@@ -809,10 +821,8 @@ def _fig_sweep_metric(summary: dict[str, Any], out: Path, metric: str, ylabel: s
     drawn = 0
     rng = np.random.default_rng(0)  # fixed jitter: the same summary gives the same figure
     for ax, (param, xlabel) in zip(axs, SWEEP_PARAMS):
-        values, by_ctrl = _groups(rows, param)
+        values, by_ctrl = _panel_groups(ax, rows, param, xlabel)
         if not values:
-            ax.text(0.5, 0.5, f"no rows with params.{param}", ha="center", va="center", transform=ax.transAxes)
-            ax.set_xlabel(xlabel)
             continue
         drawn += 1
         ctrls = _ctrl_order(by_ctrl)
@@ -838,13 +848,7 @@ def _fig_sweep_metric(summary: dict[str, Any], out: Path, metric: str, ylabel: s
     if not drawn:
         return "no row carries params.speed_m_s or params.incidence_deg"
     axs[0].set_ylabel(ylabel)
-    handles, labels = [], []
-    for ax in axs:
-        h, lab = ax.get_legend_handles_labels()
-        for hh, ll in zip(h, lab):
-            if ll not in labels:
-                handles.append(hh)
-                labels.append(ll)
+    handles, labels = _legend_entries(axs)
     handles.append(Line2D([], [], ls="none", marker="o", ms=4, color="0.5", alpha=0.6, label="single run"))
     fig.legend(handles=handles, loc="outside lower center", ncol=min(len(handles), 3), fontsize=9)
     fig.suptitle(_sweep_title(summary, what, rows, n_err, "excluded"), fontsize=11)

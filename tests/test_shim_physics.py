@@ -511,8 +511,7 @@ def test_imu_specific_force_sign(world, demo):
 
 def test_sensors_scale_zero_is_exact(world, demo):
     sc, veh = demo
-    sim = sc.sim.model_copy(update={"sensors": sc.sim.sensors.model_copy(update={"imu": sc.sim.sensors.imu.model_copy(update={"scale": 0.0})})})
-    sens = Sensors(sim, veh, seed=7)
+    sens = Sensors(_exact_imu(sc), veh, seed=7)
     wh = _hover_speed(veh)
     q0 = q_from_euler(0.1, 0.0, 0.5)
     world.reset_pose((0.0, 0.0, -5.0), q0, omega_frd=(0.1, 0.0, 0.0), rotor_speed_rad_s=[wh] * 8)
