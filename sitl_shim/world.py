@@ -303,7 +303,11 @@ class SimWorld:
 
         Lets a caller take the data at physics rate and do the processing off its critical path.
         """
-        pts = p.getContactPoints(bodyA=self._body, physicsClientId=self._cid) if self._contacts_valid else ()
+        # Unfiltered: the points come in the engine's own body order. Filtering by bodyA makes
+        # pybullet swap a manifold whose body A is the obstacle, and it then flips the normal but
+        # not the friction (which is always the force on the manifold's body A), so a filtered
+        # query reports the friction on the vehicle with the wrong sign for such pairs (walls).
+        pts = p.getContactPoints(physicsClientId=self._cid) if self._contacts_valid else ()
         return (pts, self._p, self._q)
 
     def _compute_contacts(self) -> tuple[list[ContactSample], Vec3, Vec3]:
@@ -324,19 +328,26 @@ class SimWorld:
         cnt = [0] * nobs
         touch = [False] * nobs
         mx = my = mz = 0.0
+        body = self._body
         for cp in pts:
-            j = self._obstacle_index.get(cp[2])
+            # The force on the manifold's body A is fnrm * contactNormalOnB (B to A) + the friction;
+            # on body B it is the opposite. The vehicle may be either.
+            if cp[1] == body:
+                sgn, other, pa = 1.0, cp[2], cp[5]
+            elif cp[2] == body:
+                sgn, other, pa = -1.0, cp[1], cp[6]
+            else:
+                continue
+            j = self._obstacle_index.get(other)
             if j is None:
                 continue
-            # contactNormalOnB points from B (obstacle) to A (vehicle): force on A along +n.
             fnrm = cp[9]
             n, d1, d2 = cp[7], cp[11], cp[13]
             f1, f2 = cp[10], cp[12]
-            fx = fnrm * n[0] + f1 * d1[0] + f2 * d2[0]
-            fy = fnrm * n[1] + f1 * d1[1] + f2 * d2[1]
-            fz = fnrm * n[2] + f1 * d1[2] + f2 * d2[2]
+            fx = sgn * (fnrm * n[0] + f1 * d1[0] + f2 * d2[0])
+            fy = sgn * (fnrm * n[1] + f1 * d1[1] + f2 * d2[1])
+            fz = sgn * (fnrm * n[2] + f1 * d1[2] + f2 * d2[2])
             f_ned = (fx, -fy, -fz)
-            pa = cp[5]
             pt = (pa[0], -pa[1], -pa[2])
             Fj = F[j]
             Fj[0] += f_ned[0]

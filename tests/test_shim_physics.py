@@ -266,6 +266,38 @@ def test_wall_contact_force_and_point():
         w.close()
 
 
+@pytest.mark.parametrize("kind", ["wall", "cylinder"])
+def test_reported_contact_force_matches_motion_while_sliding(kind):
+    """Pressed 20 N into a wall (or a pole) while sliding east: the per-obstacle force the shim
+    reports (normal + friction) is the force the motion shows, and its friction opposes the slide.
+    (pybullet reports the friction on the engine's body A; the vehicle is body B for walls.)"""
+    obstacle = ({"walls": [{"name": "o", "position_m": [3.0, 0.5], "yaw_deg": 90, "length_m": 8.0, "height_m": 3.0,
+                            "thickness_m": 0.2}]} if kind == "wall" else
+                {"cylinders": [{"name": "o", "position_m": [3.0, 0.0, -1.5], "radius_m": 0.1, "length_m": 3.0,
+                                "axis": "vertical"}]})
+    sc, veh = _scenario(**obstacle)
+    w = SimWorld(sc, veh)
+    try:
+        w.reset_pose((2.5, -0.1, -1.5), (1.0, 0.0, 0.0, 0.0), v_ned=(0.0, 0.6, 0.0))
+        w.set_test_wrench((20.0, 0.0, -veh.mass_kg * G), (0.0, 0.0, 0.0))
+        checked = 0
+        for _ in range(60):
+            w.step([0.0] * 8)
+            c = w.contacts()[1]
+            s = w.state()
+            if np.linalg.norm(c.force_ned) < 1.0:  # the first steps, before the face loads
+                continue
+            R = np.array(q_to_R(s.q_ned_frd))
+            f_motion = R @ np.array(w.external_wrench_frd()[0]) - np.array(w.test_wrench()[0])
+            assert np.array(c.force_ned) == pytest.approx(f_motion, abs=0.05 * np.linalg.norm(f_motion) + 0.05)
+            assert c.force_ned[0] < -15.0  # the normal force pushes the vehicle back (south)
+            assert c.force_ned[1] < -1.0  # friction against the eastward slide
+            checked += 1
+        assert checked > 20
+    finally:
+        w.close()
+
+
 def test_wall_yaw_and_cylinders_orientation():
     sc, veh = _scenario(
         walls=[{"name": "ew", "position_m": [0.0, 3.0], "yaw_deg": 0, "length_m": 4.0, "height_m": 3.0, "thickness_m": 0.2}],
