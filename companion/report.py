@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from .config import Scenario, Vehicle
+from .rotations import q_rotate
 
 CONTACT_MERGE_GAP_S = 0.02
 TILT_LIMIT_DEG = 45.0
@@ -386,7 +387,11 @@ def contact_metrics(run_dir: Path, gt: Any, t_liftoff: float, height: np.ndarray
       on, and ``contact_normal_initial_error_deg`` keeps the detection-time ``f̂`` error;
       ``contact_normal_method`` says which ("force" or the refinement's method); ``accel_clipped``:
       the FC reported accelerometer clipping (an ``accel_clipping`` event from VIBRATION, or the flag
-      on the ``contact_normal`` event) within 0.2 s of the detection. The headline
+      on the ``contact_normal`` event) within 0.2 s of the detection;
+      ``true_impulse_normal_angle_xy_deg``: the angle between the horizontal projections of the
+      impulse the engine applied over the same 50 ms (from the motion) and of the true normal, the
+      error a horizontal normal equal to the true force direction would have (friction's share).
+      The headline
       values are those of the first detected episode; every detection carries its own.
     - ``peak_tilt_deg_after_contact``: max tilt from the first episode's ``t_true`` to 5 s later or the
       end of the run; ``recovery_time_s``: from that ``t_true`` to the start of the first 0.5 s
@@ -396,7 +401,7 @@ def contact_metrics(run_dir: Path, gt: Any, t_liftoff: float, height: np.ndarray
         "detection_time_s", "detection_latency_ms", "false_positives", "force_rmse_n", "torque_rmse_nm",
         "force_rmse_rel", "force_rmse_free_n", "torque_rmse_free_nm", "contact_point_error_m",
         "contact_normal_error_deg", "contact_normal_error_xy_deg", "contact_normal_initial_error_deg",
-        "contact_normal_method", "accel_clipped", "peak_tilt_deg_after_contact",
+        "contact_normal_method", "accel_clipped", "true_impulse_normal_angle_xy_deg", "peak_tilt_deg_after_contact",
         "recovery_time_s", "missed_detections")}
     out["detections"] = []
     out["detection_onsets"] = []
@@ -535,7 +540,8 @@ def contact_metrics(run_dir: Path, gt: Any, t_liftoff: float, height: np.ndarray
         first = out["detections"][0]
         out["detection_latency_ms"] = first["latency_ms"]
         for key in ("contact_point_error_m", "contact_normal_error_deg", "contact_normal_error_xy_deg",
-                    "contact_normal_initial_error_deg", "contact_normal_method", "accel_clipped"):
+                    "contact_normal_initial_error_deg", "contact_normal_method", "accel_clipped",
+                    "true_impulse_normal_angle_xy_deg"):
             out[key] = first.get(key)
 
     # ------------------------------------------------------------------ wrench estimate errors
@@ -626,7 +632,33 @@ def _point_normal_errors(gt: Any, ep: dict[str, Any], ev: dict[str, Any], p: np.
     if est_n is not None and n_true is not None:
         res["contact_normal_error_deg"] = _r(_angle_deg(est_n, n_true), 2)
         res["contact_normal_error_xy_deg"] = _r(_angle_deg(est_n[:2], n_true[:2]), 2)
+    res["true_impulse_normal_angle_xy_deg"] = _true_impulse_angle(gt, ep, n_true)
     return res
+
+
+def _true_impulse_angle(gt: Any, ep: dict[str, Any], n_true: np.ndarray | None) -> float | None:
+    """Angle between the horizontal projections of the impulse the engine applied over the
+    episode's first ``POINT_WINDOW_S`` (the external force from the body's motion, rotated to NED)
+    and of the true normal: the error of a horizontal normal that is exactly the impulse's
+    direction, i.e. friction's share that no force-direction estimate can see. None for a normal
+    that is not mostly horizontal (floor), when another obstacle touches in that window, or when the
+    log lacks f_ext."""
+    if n_true is None or "f_ext_x" not in gt.index:
+        return None
+    t = gt["t_s"]
+    sl = slice(ep["a"], ep["b"] + 1)
+    win = t[sl] <= ep["t0"] + POINT_WINDOW_S + 1e-9
+    for ob in gt.obstacles:
+        col = f"{ob['name']}.in_contact"
+        if ob["name"] != ep["obstacle"] and col in gt.index and np.any(gt[col][sl][win] > 0.5):
+            return None
+    f_frd = gt.cols("f_ext_x", "f_ext_y", "f_ext_z")[sl][win]
+    q = gt.cols("q_w", "q_x", "q_y", "q_z")[sl][win]
+    # sum of R_ned_frd f over the window's uniform steps: the impulse's direction
+    j = np.sum([q_rotate(tuple(qi), tuple(fi)) for qi, fi in zip(q, f_frd)], axis=0) if len(q) else np.zeros(3)
+    if not np.linalg.norm(j[:2]) > 0.0 or not np.linalg.norm(n_true[:2]) > 0.5:
+        return None
+    return _r(_angle_deg(j[:2], n_true[:2]), 2)
 
 
 def _quasi_static(tt: np.ndarray, fmag: np.ndarray, window: float, ratio: float = SUSTAINED_PEAK_RATIO) -> np.ndarray:

@@ -7,7 +7,9 @@ headline setting), a +-16 g accelerometer (ICM-42688-P at PX4's setting), a comp
 scenarios with ``sim.sensors.imu.accel_range_m_s2`` and/or a vehicle file whose cage has
 ``contact_stiffness_n_m`` / ``contact_damping_n_s_m``); every run is a ``companion sweep`` run
 directory. Prints and writes ``summary.json``: detection latency, contact normal error (mu 0.4
-walls and pole / other surfaces), the 1.5 m/s perpendicular impact's peak tilt and recovery, and
+walls and pole / other surfaces), the 1.5 m/s perpendicular impact's peak tilt and recovery,
+the angle between the true impulse and the true normal (report ``true_impulse_normal_angle_xy_deg``:
+the error of a normal that is exactly the force's direction) and the companion's error minus it,
 the clipping count per run (from the shim's ``shim_exit`` event), and how many impacts the
 companion flagged as clipped (report ``accel_clipped``, from the FC's VIBRATION) with the normal
 error of flagged and unflagged impacts. Ground truth only.
@@ -71,13 +73,19 @@ def _stats(xs) -> dict:
 def summarize(run_root: Path) -> dict:
     lat, n_mu4, n_other, tilt, rec, clipped = [], [], [], [], [], []
     n_flag, n_unflag = [], []
+    floor_mu4, floor_other, excess = [], [], []
     undetected = 0
     for rep in sorted(run_root.glob("runs/*/report.json")):
         r = json.loads(rep.read_text())
         name = rep.parent.name
         lat.append(r.get("detection_latency_ms"))
         undetected += r.get("detection_latency_ms") is None
-        (n_other if any(s in name for s in OTHER_SURFACES) else n_mu4).append(r.get("contact_normal_error_deg"))
+        other = any(s in name for s in OTHER_SURFACES)
+        (n_other if other else n_mu4).append(r.get("contact_normal_error_deg"))
+        fl = r.get("true_impulse_normal_angle_xy_deg")  # a force-direction normal's error (physics)
+        (floor_other if other else floor_mu4).append(fl)
+        if fl is not None and r.get("contact_normal_error_deg") is not None:
+            excess.append(r["contact_normal_error_deg"] - fl)
         (n_flag if r.get("accel_clipped") else n_unflag).append(r.get("contact_normal_error_deg"))
         if name.startswith("thesis_perpendicular__"):
             tilt.append(r.get("peak_tilt_deg_after_contact"))
@@ -89,6 +97,9 @@ def summarize(run_root: Path) -> dict:
                 clipped.append(sum(e.get("accel_clipping") or [0]))
     return {"runs": len(lat), "undetected": undetected, "detection_latency_ms": _stats(lat),
             "contact_normal_error_deg_mu04": _stats(n_mu4), "contact_normal_error_deg_other": _stats(n_other),
+            "true_impulse_normal_angle_xy_deg_mu04": _stats(floor_mu4),
+            "true_impulse_normal_angle_xy_deg_other": _stats(floor_other),
+            "normal_error_minus_impulse_angle_deg": _stats(excess),
             "perpendicular_peak_tilt_deg": _stats(tilt), "perpendicular_recovery_s": _stats(rec),
             "accel_clipping_per_run": _stats(clipped),
             "flagged_accel_clipped": len(n_flag), "contact_normal_error_deg_flagged": _stats(n_flag),

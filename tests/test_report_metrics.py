@@ -299,6 +299,28 @@ def test_wall_normal_on_the_far_side(tmp_path: Path) -> None:
     assert r["force_rmse_n"] is None  # no ticks.csv: no wrench metrics, no crash
 
 
+@pytest.mark.parametrize("pole_too", [False, True])
+def test_true_impulse_angle_is_friction_share(tmp_path: Path, pole_too: bool) -> None:
+    """A wall push (20 N normal, 5 N friction east, 3 N down) with the vehicle yawed 90 deg: the
+    applied force in FRD is (5, 20, 3); rotated per row it is 14.04 deg from the normal in the
+    horizontal plane. Another obstacle touching in the window makes the figure undefined."""
+    scenario, vehicle = scenario_files(tmp_path)
+    run = tmp_path / "run"
+    g = Truth(8.0)
+    g.set(g.mask(0.0, 1.0), p_d=-0.2)
+    g.set(g.mask(1.0, 8.1), p_n=2.0, p_d=-1.5, q_w=math.cos(math.pi / 4), q_z=math.sin(math.pi / 4))
+    g.contact("wall", g.mask(5.0, 5.5), (-20.0, 5.0, 3.0), (2.4, 0.0, -1.5), (5.0, 20.0, 3.0), (0.0, 0.0, 0.0))
+    if pole_too:
+        g.contact("pole", g.mask(5.02, 5.03), (0.0, -1.0, 0.0), (3.0, 0.95, -1.5), (-1.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+    g.write(run, scenario, vehicle)
+    write_events(run, [contact_event(5.01, point=[2.4, 0.0, -1.5], normal=[-1.0, 0.0, 0.0])])
+    r = report(run, scenario, vehicle)
+    expected = None if pole_too else pytest.approx(math.degrees(math.atan(5.0 / 20.0)), abs=0.01)
+    assert r["true_impulse_normal_angle_xy_deg"] == expected
+    assert r["detections"][0]["true_impulse_normal_angle_xy_deg"] == expected
+    assert r["contact_normal_error_deg"] == pytest.approx(0.0, abs=1e-3)  # the estimate itself is exact
+
+
 def test_peak_tilt_and_recovery(story) -> None:
     run, scenario, vehicle, _ = story
     r = report(run, scenario, vehicle)
