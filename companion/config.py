@@ -601,6 +601,17 @@ class ImpactNormalConfig(_Model):
     # when it lies farther from f̂ than its own angular uncertainty atan(sigma / |v_c'|)
     sigma_v_m_s: NonNeg = 0.03
     sigma_r_m: NonNeg = 0.03
+    # corner contacts (the impulse's line of action meets a vertical cage face this close to its
+    # edge: the contact is the edge) and their 3-D post-impact kinematics
+    corner_snap_m: NonNeg = 0.04
+    # the raw impulse: the burst of samples with at least this share of the peak raw force
+    raw_share: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.2
+    # pre-impact velocity: accelerometer-propagated, pulled toward each LOCAL_POSITION_NED sample
+    velocity_filter_gain: Annotated[float, Field(gt=0.0, le=1.0)] = 0.1
+    # uncertainty of that post-impact contact velocity: the filtered velocity and the raw impulse,
+    # and the snapped contact point's error times the post-impact rate
+    stick_sigma_v_m_s: NonNeg = 0.01
+    stick_sigma_r_m: NonNeg = 0.005
 
 
 class PipelineConfig(_Model):

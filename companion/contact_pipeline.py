@@ -51,7 +51,7 @@ from dataclasses import dataclass, field
 
 from .config import CompanionConfig, Mission, Vehicle
 from .contact import contact_geometry
-from .impact import ImpactNormalEstimator
+from .impact import ImpactNormalEstimator, ImpactSample
 from .detector import ContactDetector
 from .estimator import WrenchEstimate, WrenchEstimator
 from .modes import APPROACH, HOLD, NOMINAL, RESUME, RETREAT, SLIDE, STABILIZE, Stabilizer
@@ -62,7 +62,7 @@ from .rotations import q_rotate, yaw_of
 from .se3 import AttitudeCommand
 from .sequencer import Event, Phase
 from .telemetry import TelemetryStore
-from .vehicle import thrust_curve
+from .vehicle import GRAVITY_M_S2, thrust_curve
 from .codec import StatusText
 
 RPM_TO_RAD_S = 2.0 * math.pi / 60.0
@@ -100,7 +100,8 @@ class ContactPipeline:
         self.estimator = WrenchEstimator(vehicle, cfg.estimator)
         self.detector = ContactDetector(cfg.detector, imu_rate_hz or cfg.streams.highres_imu_hz)
         self.stabilizer = Stabilizer(vehicle, cfg.stabilize, thrust_curve(vehicle))
-        self.impact = ImpactNormalEstimator(vehicle.mass_kg, float(vehicle.inertia_kgm2[2]), cfg.impact)
+        self.impact = ImpactNormalEstimator(vehicle.mass_kg, float(vehicle.inertia_kgm2[2]), cfg.impact, vehicle.cage)
+        self._pos_seen: float | None = None
         self.pcfg = cfg.pipeline
         self.mode = NOMINAL
         self._t_mode = 0.0  # FC time the current mode was entered
@@ -171,13 +172,19 @@ class ContactPipeline:
         self.det = det
         if pos is not None and est.valid:
             q = att.q_ned_frd
-            fn = q_rotate(q, est.f_ext_frd)
-            # only the down components of the moment and the rate: the third row of R_ned_frd
-            w, x, y, z = q
-            r3x, r3y, r3z = 2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y)
-            m, om = est.m_ext_frd, att.omega_frd
-            self.impact.push(dt, fn[0], fn[1], r3x * m[0] + r3y * m[1] + r3z * m[2], pos.v_ned[0], pos.v_ned[1],
-                             r3x * om[0] + r3y * om[1] + r3z * om[2])
+            # kinematic acceleration for the impact's pre-impact velocity: the accelerometer less its
+            # hover-calibrated offset (the force block's offset / m; its x/y part is the bias)
+            cal = self.estimator.calibration
+            acc, mass = imu.acc_frd, self.vehicle.mass_kg
+            if cal is not None:
+                off = cal.force_offset_frd
+                acc = (acc[0] - off[0] / mass, acc[1] - off[1] / mass, acc[2] - off[2] / mass)
+            a = q_rotate(q, acc)
+            new_pos = store.position_fc_s != self._pos_seen
+            self._pos_seen = store.position_fc_s
+            self.impact.push(ImpactSample(dt, q_rotate(q, est.f_ext_frd), q_rotate(q, est.m_ext_frd),
+                                          q_rotate(q, est.f_raw_frd), pos.v_ned, new_pos,
+                                          (a[0], a[1], a[2] + GRAVITY_M_S2), imu.gyro_frd, q))
         vib = store.vibration
         if vib is not None and vib.clipping[0] != self._clip_seen:
             self._on_clipping(now, vib.clipping[0], out)
@@ -280,6 +287,9 @@ class ContactPipeline:
                                     "v_contact_post_ned": list(res.v_contact_post_xy),
                                     "impulse_ned_n_s": list(res.impulse_xy_n_s),
                                     "angular_impulse_z_nms": res.angular_impulse_z_nms,
+                                    "contact_point_frd": _list_or_none(res.contact_point_frd),
+                                    "raw_impulse_ned_n_s": _list_or_none(res.raw_impulse_ned_n_s),
+                                    "omega_post_frd": _list_or_none(res.omega_post_frd),
                                     "accel_clipped": self._clipped_since_impact(), "mode": self.mode}))
         if usable and self.mode == STABILIZE:
             self._contact_normal = (n[0], n[1], 0.0)
@@ -556,3 +566,7 @@ class ContactPipeline:
                                 {"mode": mode, "prev": self.mode, **(data or {})}))
         self.mode = mode
         self._t_mode = now
+
+
+def _list_or_none(v) -> list | None:
+    return None if v is None else list(v)

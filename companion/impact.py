@@ -21,15 +21,37 @@ than its own angular uncertainty (``atan((sigma_v + |omega'| sigma_r) / |v_c'|)`
 impulse errors, and the contact point's error times the post-impact rate); otherwise ``f̂`` is
 kept.
 
-The post-impact state is computed from the *external* impulse only, so the vehicle's own
-control during the window does not enter: ``v' = v_pre + J / m``, ``omega_z' = omega_z,pre +
-H_z / I_zz`` with ``J = ∫ f_ext dt`` and ``H_z = ∫ m_ext,z dt`` over a window that starts a few
-samples before the confirmation (a ring of recent samples) and ends when the force has decayed
-or ``window_s`` has passed. Horizontal plane only (walls and poles are vertical).
+Planar kinematics (any contact): the post-impact state is computed from the *external* impulse
+only, so the vehicle's own control during the window does not enter: ``v' = v_pre + J / m``,
+``omega_z' = omega_z,pre + H_z / I_zz`` with ``J = ∫ f_ext dt`` and ``H_z = ∫ m_ext,z dt`` over a
+window that starts a few samples before the confirmation (a ring of recent samples) and ends when
+the force has decayed or ``window_s`` has passed, ``r`` the contact point found at detection.
+Horizontal plane only (walls and poles are vertical).
+
+Corner contacts (cage geometry given): a level box that meets a wall or a pole at a non-flush angle
+touches it with a vertical edge. The window's impulse and angular impulse give the impulse's line
+of action ``r x J = H`` (:func:`companion.contact.contact_geometry`); when it meets a vertical face
+within ``corner_snap_m`` of its edge the contact point is that edge, at the height the roll and
+pitch angular impulse give. The kinematics are then 3-D and taken at the impact itself: the raw
+(unfiltered) impulse of the burst (the samples with at least ``raw_share`` of the peak raw force;
+the filtered window also carries the thrust and drag model's error, 1 N over 70 ms is 1 cm/s), the
+body rate right after the burst (the first gyro sample after it, taken back half a sample along
+the slope to the next: the autopilot's rate loop damps the spin at once), the attitude before the
+burst, and the pre-impact velocity of a complementary filter (the accelerometer less its hover
+offset, pulled toward each LOCAL_POSITION_NED sample by ``velocity_filter_gain``):
+``v_c' = v_pre + J_raw / m + R (omega' x r)``. A *sticking* impact (friction held the contact point)
+leaves it moving along the normal at the restitution speed, while the impulse itself is off the
+normal by the friction it took; at an off-centre corner this friction can even push along the
+pre-impact slip (about 10 deg at 30 deg incidence on a mu 0.4 wall, measured from ground truth).
+So when ``v_c'`` is at least ``v_min`` fast, inside the friction cone of the raw impulse and points
+away from the approach, the normal is its direction (method ``sticking``, error about
+``atan(sigma / |v_c'|)`` with ``sigma = stick_sigma_v + |omega'| stick_sigma_r``); otherwise the
+planar rule above runs on these kinematics with the raw impulse's direction as f̂.
 
 Parameters: :class:`companion.config.ImpactNormalConfig` (``impact:`` in the companion file).
 
-Pure and allocation-light: the per-sample ``push`` writes floats into preallocated lists.
+The per-sample ``push`` stores the caller's tuples in a preallocated ring (one small record per
+sample); the geometry runs once per impact.
 """
 
 from __future__ import annotations
@@ -37,7 +59,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .config import ImpactNormalConfig
+from .config import Cage, ImpactNormalConfig
+from .contact import contact_geometry
+from .rotations import Quat, Vec3, cross, q_rotate, q_rotate_inv
 
 Vec2 = tuple[float, float]
 
@@ -52,6 +76,9 @@ class ImpactNormal:
     v_contact_post_xy: Vec2
     impulse_xy_n_s: Vec2
     angular_impulse_z_nms: float
+    contact_point_frd: Vec3 | None = None  # the corner-contact point, when that branch ran
+    raw_impulse_ned_n_s: Vec3 | None = None  # the raw burst's impulse (corner branch)
+    omega_post_frd: Vec3 | None = None  # the gyro right after the burst (corner branch)
 
 
 def _rot(a: Vec2, b: Vec2) -> float:
@@ -141,39 +168,76 @@ def _bound(f_hat_xy: Vec2, v_c_pre_xy: Vec2, v_c_post_xy: Vec2, mu_max: float, v
     return (nx, ny), "post_impact_velocity", "ok", side
 
 
-class ImpactNormalEstimator:
-    """Accumulates the external impulse around a confirmed impact and refines its normal."""
+@dataclass(frozen=True, slots=True)
+class ImpactSample:
+    """What the estimator needs of one IMU sample (all already computed by the caller)."""
 
-    def __init__(self, mass_kg: float, izz_kgm2: float, cfg: ImpactNormalConfig | None = None):
+    dt: float
+    f_ned: Vec3  # filtered external force, NED
+    m_ned: Vec3  # filtered external moment about the CoM, NED
+    f_raw_ned: Vec3  # raw (unfiltered) external force, rotated with this sample's attitude
+    v_ned: Vec3  # the FC's velocity (LOCAL_POSITION_NED, held between updates)
+    new_position: bool  # v_ned is a new LOCAL_POSITION_NED sample
+    acc_ned: Vec3  # kinematic acceleration from the accelerometer: R f_specific + g e3
+    gyro_frd: Vec3
+    q_ned_frd: Quat
+
+
+class ImpactNormalEstimator:
+    """Accumulates the external impulse around a confirmed impact and refines its normal: the
+    planar rule for any contact, the corner-contact kinematics and the sticking test when the
+    cage geometry is given (module docstring)."""
+
+    def __init__(self, mass_kg: float, izz_kgm2: float, cfg: ImpactNormalConfig | None = None,
+                 cage: Cage | None = None):
         self.cfg = c = cfg if cfg is not None else ImpactNormalConfig()
         self.m = float(mass_kg)
         self.izz = float(izz_kgm2)
+        self.cage = cage
         n = c.pre_samples
-        # ring of recent samples: dt, f_ned x/y, m_z, v_ned x/y, omega_z
-        self._dt = [0.0] * n
-        self._fx = [0.0] * n
-        self._fy = [0.0] * n
-        self._mz = [0.0] * n
-        self._vx = [0.0] * n
-        self._vy = [0.0] * n
-        self._wz = [0.0] * n
+        self._ring: list[ImpactSample | None] = [None] * n
+        self._vhat_ring: list[Vec3] = [(0.0, 0.0, 0.0)] * n  # filtered velocity after each sample
         self._i = 0
         self._count = 0
+        self._vhat: Vec3 | None = None
         self.running = False
         self._t0 = 0.0
         self._jx = self._jy = self._hz = 0.0
+        self._j3 = [0.0, 0.0, 0.0]  # window integrals, NED: filtered force and moment
+        self._h3 = [0.0, 0.0, 0.0]
         self._peak = 0.0
         self._v0 = (0.0, 0.0)
         self._w0 = 0.0
         self._r = (0.0, 0.0)
         self._f_hat = (0.0, 0.0)
         self._face: Vec2 | None = None
+        # the raw burst
+        self._b_open = False
+        self._b_peak = 0.0
+        self._b_j = [0.0, 0.0, 0.0]
+        self._b_pre: ImpactSample | None = None  # the sample before the burst
+        self._b_vpre: Vec3 = (0.0, 0.0, 0.0)
+        self._b_post: ImpactSample | None = None  # the first sample after it
+        self._b_post2: ImpactSample | None = None  # and the next (the gyro's slope)
 
-    def push(self, dt: float, fx: float, fy: float, mz: float, vx: float, vy: float, wz: float) -> None:
+    # ------------------------------------------------------------------ per sample
+    def push(self, s: ImpactSample) -> None:
         """Every sample (before :meth:`start` / :meth:`update` of the same sample)."""
+        v = self._vhat
+        if v is None:
+            v = s.v_ned
+        else:
+            dt, a = s.dt, s.acc_ned
+            v = (v[0] + a[0] * dt, v[1] + a[1] * dt, v[2] + a[2] * dt)
+            if s.new_position:
+                g = self.cfg.velocity_filter_gain
+                v = (v[0] + g * (s.v_ned[0] - v[0]), v[1] + g * (s.v_ned[1] - v[1]), v[2] + g * (s.v_ned[2] - v[2]))
+        if not all(math.isfinite(x) for x in v):  # keep the last good estimate (None: none yet)
+            v = self._vhat
+        self._vhat = v
         i = self._i
-        self._dt[i], self._fx[i], self._fy[i], self._mz[i] = dt, fx, fy, mz
-        self._vx[i], self._vy[i], self._wz[i] = vx, vy, wz
+        self._ring[i] = s
+        self._vhat_ring[i] = v if v is not None else s.v_ned
         self._i = (i + 1) % self.cfg.pre_samples
         self._count += 1
 
@@ -184,33 +248,87 @@ class ImpactNormalEstimator:
         k = min(self._count, n)
         oldest = (self._i - k) % n
         self._jx = self._jy = self._hz = 0.0
+        self._j3 = [0.0, 0.0, 0.0]
+        self._h3 = [0.0, 0.0, 0.0]
         self._peak = 0.0
-        for j in range(k):
-            i = (oldest + j) % n
+        samples = [self._ring[(oldest + j) % n] for j in range(k)]
+        vhats = [self._vhat_ring[(oldest + j) % n] for j in range(k)]
+        for j, s in enumerate(samples):
             if j > 0:  # the oldest sample only supplies the pre-impact state
-                self._jx += self._fx[i] * self._dt[i]
-                self._jy += self._fy[i] * self._dt[i]
-                self._hz += self._mz[i] * self._dt[i]
-            self._peak = max(self._peak, math.hypot(self._fx[i], self._fy[i]))
-        self._v0 = (self._vx[oldest], self._vy[oldest])
-        self._w0 = self._wz[oldest]
+                self._add_window(s)
+            self._peak = max(self._peak, math.hypot(s.f_ned[0], s.f_ned[1]))
+        first = samples[0]
+        self._v0 = (first.v_ned[0], first.v_ned[1])
+        g = first.gyro_frd
+        self._w0 = self._down(first.q_ned_frd, g)
         self._r = (float(r_xy[0]), float(r_xy[1]))
         self._f_hat = (float(f_hat_xy[0]), float(f_hat_xy[1]))
         self._face = None if face_xy is None else (float(face_xy[0]), float(face_xy[1]))
+        # the raw burst: the run of samples around the largest raw force in the ring
+        self._b_open = False
+        self._b_j = [0.0, 0.0, 0.0]
+        self._b_pre = self._b_post = self._b_post2 = None
+        mags = [_norm3(s.f_raw_ned) for s in samples]
+        jp = max(range(1, k), key=lambda j: mags[j]) if k > 1 else 0
+        self._b_peak = mags[jp]
+        lo = jp
+        share = self.cfg.raw_share * self._b_peak
+        while lo > 1 and mags[lo - 1] >= share:
+            lo -= 1
+        self._b_pre = samples[lo - 1] if lo >= 1 else None
+        self._b_vpre = vhats[lo - 1] if lo >= 1 else vhats[0]
+        hi = jp
+        while hi + 1 < k and mags[hi + 1] >= share:
+            hi += 1
+        for j in range(lo, hi + 1):
+            self._add_burst(samples[j])
+        if hi + 1 < k:
+            self._b_post = samples[hi + 1]
+            if hi + 2 < k:
+                self._b_post2 = samples[hi + 2]
+        else:
+            self._b_open = True  # the burst may go on after the confirmation
         self._t0 = t
         self.running = True
+
+    def _add_window(self, s: ImpactSample) -> None:
+        dt = s.dt
+        self._jx += s.f_ned[0] * dt
+        self._jy += s.f_ned[1] * dt
+        self._hz += s.m_ned[2] * dt
+        for a in range(3):
+            self._j3[a] += s.f_ned[a] * dt
+            self._h3[a] += s.m_ned[a] * dt
+
+    def _add_burst(self, s: ImpactSample) -> None:
+        for a in range(3):
+            self._b_j[a] += s.f_raw_ned[a] * s.dt
+
+    @staticmethod
+    def _down(q: Quat, w_frd: Vec3) -> float:
+        """Down component of an FRD vector (third row of R_ned_frd)."""
+        w, x, y, z = q
+        return (2.0 * (x * z - w * y) * w_frd[0] + 2.0 * (y * z + w * x) * w_frd[1]
+                + (1.0 - 2.0 * (x * x + y * y)) * w_frd[2])
 
     def update(self, t: float) -> ImpactNormal | None:
         """After :meth:`push` of this sample while running: the refined normal once the window ends."""
         if not self.running:
             return None
-        i = (self._i - 1) % self.cfg.pre_samples
-        fx, fy, dt = self._fx[i], self._fy[i], self._dt[i]
+        s = self._ring[(self._i - 1) % self.cfg.pre_samples]
         if t > self._t0:  # the confirmation sample is already in the ring's sum
-            self._jx += fx * dt
-            self._jy += fy * dt
-            self._hz += self._mz[i] * dt
-        f = math.hypot(fx, fy)
+            self._add_window(s)
+            if self._b_post is not None and self._b_post2 is None and s is not self._b_post:
+                self._b_post2 = s
+            if self._b_open:
+                mag = _norm3(s.f_raw_ned)
+                if mag >= self.cfg.raw_share * self._b_peak:
+                    self._add_burst(s)
+                    self._b_peak = max(self._b_peak, mag)
+                else:
+                    self._b_open = False
+                    self._b_post = s
+        f = math.hypot(s.f_ned[0], s.f_ned[1])
         self._peak = max(self._peak, f)
         c = self.cfg
         if t - self._t0 < c.window_s and not (t > self._t0 and f < c.decay_ratio * self._peak):
@@ -219,6 +337,37 @@ class ImpactNormalEstimator:
         return self.result()
 
     def result(self) -> ImpactNormal:
+        planar = self._planar()
+        corner = self._corner()
+        if corner is None:
+            return planar
+        r_frd, pre3, post3, q1 = corner
+        c = self.cfg
+        jx, jy = self._b_j[0], self._b_j[1]
+        pre, post = (pre3[0], pre3[1]), (post3[0], post3[1])
+        jh = _unit((jx, jy))
+        sp = math.hypot(post[0], post[1])
+        common = dict(v_contact_pre_xy=pre, v_contact_post_xy=post, impulse_xy_n_s=(jx, jy),
+                      angular_impulse_z_nms=self._hz, contact_point_frd=r_frd,
+                      raw_impulse_ned_n_s=(self._b_j[0], self._b_j[1], self._b_j[2]),
+                      omega_post_frd=self._omega_post())
+        if jh is None:
+            return planar
+        w1 = self._omega_post()
+        sigma = c.stick_sigma_v_m_s + _norm3(w1) * c.stick_sigma_r_m
+        if sp >= c.v_min_m_s and math.isfinite(sp):
+            u = (post[0] / sp, post[1] / sp)
+            rot = _rot(jh, u)
+            receding = pre[0] * u[0] + pre[1] * u[1] < 0.0  # the contact point came in against it
+            if abs(rot) <= math.atan(c.mu_max) and receding:
+                return ImpactNormal(u, "sticking", "contact point leaves along the normal", math.degrees(rot),
+                                    **common)
+        n, method, why = refine_normal(jh, pre, post, c.mu_max, c.v_min_m_s, None, sigma_v=sigma)
+        fh = _unit(jh)
+        rot = math.degrees(_rot(fh, n)) if fh is not None and _unit(n) is not None else 0.0
+        return ImpactNormal(n, method, "corner contact: " + why, rot, **common)
+
+    def _planar(self) -> ImpactNormal:
         m, izz = self.m, self.izz
         rx, ry = self._r
         w0 = self._w0
@@ -233,5 +382,59 @@ class ImpactNormalEstimator:
         rot = math.degrees(_rot(fh, n)) if fh is not None and _unit(n) is not None else 0.0
         return ImpactNormal(n, method, why, rot, pre, post, (self._jx, self._jy), self._hz)
 
+    def _omega_post(self) -> Vec3:
+        """Body rate right after the burst: the first post-burst gyro sample (its period's mean, ~half
+        a period after the burst) taken back half a period along the slope to the next one (the
+        autopilot's rate loop starts to damp the spin at once)."""
+        w1 = self._b_post.gyro_frd
+        p2 = self._b_post2
+        if p2 is None:
+            return w1
+        w2 = p2.gyro_frd
+        return (1.5 * w1[0] - 0.5 * w2[0], 1.5 * w1[1] - 0.5 * w2[1], 1.5 * w1[2] - 0.5 * w2[2])
 
-__all__ = ["ImpactNormal", "ImpactNormalEstimator", "refine_normal"]
+    def _corner(self) -> tuple[Vec3, Vec3, Vec3, Quat] | None:
+        """(contact point FRD, pre- and post-impact contact-point velocity NED, attitude at the
+        impact) for a contact at a vertical cage edge, else None."""
+        cage, post = self.cage, self._b_post
+        if cage is None or post is None or self._b_pre is None:
+            return None
+        # the attitude at the impact: the sample before the burst (the vehicle was not yet turning;
+        # the post-burst sample's attitude has already turned with the spin)
+        q1 = self._b_pre.q_ned_frd
+        j_b = q_rotate_inv(q1, (self._b_j[0], self._b_j[1], self._b_j[2]))  # the raw burst's impulse
+        h_b = q_rotate_inv(q1, (self._h3[0], self._h3[1], self._h3[2]))
+        geo = contact_geometry(j_b, h_b, cage, (0.0, 0.0, 0.0), q1)
+        if not geo.ok or geo.method != "moment_line":
+            return None
+        cx, cy = cage.center_m[0], cage.center_m[1]
+        hx, hy = 0.5 * cage.size_m[0], 0.5 * cage.size_m[1]
+        x, y, z = geo.point_frd
+        snap = self.cfg.corner_snap_m
+        if geo.face in ("+x", "-x") and hy - abs(y - cy) <= snap:
+            y = cy + math.copysign(hy, y - cy)
+        elif geo.face in ("+y", "-y") and hx - abs(x - cx) <= snap:
+            x = cx + math.copysign(hx, x - cx)
+        else:
+            return None
+        r_b = (x, y, z)
+        m = self.m
+        v0 = self._b_vpre
+        w0 = self._b_pre.gyro_frd
+        pre = _add3(v0, q_rotate(q1, cross(w0, r_b)))
+        v1 = (v0[0] + self._b_j[0] / m, v0[1] + self._b_j[1] / m, v0[2] + self._b_j[2] / m)
+        post_v = _add3(v1, q_rotate(q1, cross(self._omega_post(), r_b)))
+        if not all(math.isfinite(a) for a in pre + post_v):
+            return None
+        return r_b, pre, post_v, q1
+
+
+def _norm3(v: Vec3) -> float:
+    return math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+
+
+def _add3(a: Vec3, b: Vec3) -> Vec3:
+    return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
+
+
+__all__ = ["ImpactNormal", "ImpactNormalEstimator", "ImpactSample", "refine_normal"]

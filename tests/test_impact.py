@@ -1,15 +1,17 @@
 """Impact-normal refinement (companion.impact): the friction bias of f̂ is removed by the
-post-impact contact velocity, the face normal is taken only when consistent, and bad input never
+post-impact contact velocity, the face normal is taken only when consistent, a sticking corner
+impact gives the normal from the contact point's 3-D post-impact velocity, and bad input never
 returns a non-unit normal."""
 
 from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 
-from companion.config import ImpactNormalConfig
-from companion.impact import ImpactNormalEstimator, refine_normal
+from companion.config import Cage, ImpactNormalConfig
+from companion.impact import ImpactNormalEstimator, ImpactSample, refine_normal
 
 
 def _rot(v, deg):
@@ -79,6 +81,11 @@ def test_non_finite_input_gives_force_or_unit(bad):
     assert method == "force" and est == (0.0, 0.0)
 
 
+def _sample(dt, f=(0.0, 0.0, 0.0), m=(0.0, 0.0, 0.0), raw=None, v=(0.0, 0.0, 0.0), new_pos=True,
+            acc=(0.0, 0.0, 0.0), gyro=(0.0, 0.0, 0.0), q=(1.0, 0.0, 0.0, 0.0)):
+    return ImpactSample(dt, f, m, f if raw is None else raw, v, new_pos, acc, gyro, q)
+
+
 def test_estimator_integrates_the_impulse_in_the_window():
     """A rectangular 2-sample impulse on a 2 kg body moving at 1 m/s along +x into a wall with
     normal -x rotated: the impulse and the post-impact velocity come out of the ring + window."""
@@ -87,15 +94,16 @@ def test_estimator_integrates_the_impulse_in_the_window():
     dt = 0.004
     n, f_hat, v_pre, v_post = _slipping_impact(e=0.0, wall_deg=180.0)
     dv = (v_post[0] - v_pre[0], v_post[1] - v_pre[1])
+    v3 = (v_pre[0], v_pre[1], 0.0)
     t = 0.0
     for _ in range(5):  # before the impact
         t += dt
-        est.push(dt, 0.0, 0.0, 0.0, v_pre[0], v_pre[1], 0.0)
-    forces = [(m * dv[0] / (2 * dt), m * dv[1] / (2 * dt))] * 2 + [(0.0, 0.0)] * 10
+        est.push(_sample(dt, v=v3))
+    forces = [(m * dv[0] / (2 * dt), m * dv[1] / (2 * dt), 0.0)] * 2 + [(0.0, 0.0, 0.0)] * 10
     res = None
-    for k, (fx, fy) in enumerate(forces):
+    for k, f in enumerate(forces):
         t += dt
-        est.push(dt, fx, fy, 0.0, v_pre[0], v_pre[1], 0.0)
+        est.push(_sample(dt, f=f, v=v3))
         if k == 1:  # confirmed on the second sample
             est.start(t, (0.0, 0.0), f_hat)
         if est.running:
@@ -104,6 +112,116 @@ def test_estimator_integrates_the_impulse_in_the_window():
     assert res.impulse_xy_n_s == pytest.approx((m * dv[0], m * dv[1]), rel=1e-9)
     assert res.v_contact_post_xy == pytest.approx(v_post, abs=1e-9)
     assert _angle(res.normal_xy, n) < 0.1 and res.method == "post_impact_velocity"
+
+
+# --------------------------------------------------------------------------- corner contacts, 3-D
+
+M, INERTIA = 7.5, (0.18, 0.18, 0.28)
+CAGE = Cage(size_m=(0.8, 0.8, 0.4))
+
+
+def _corner_impact(n_xy, v_pre, r, e=0.1, mu=None):
+    """Rigid-body impact of the level, yaw-0 vehicle (mass M, diagonal INERTIA, FRD = NED) at the cage
+    point ``r`` on a vertical surface with normal ``n_xy`` (into the vehicle). Sticking (``mu`` None):
+    the contact point leaves along n at e times its approach speed; slipping: Coulomb friction ``mu``
+    against the slip. Returns (J, omega')."""
+    n = np.array([n_xy[0], n_xy[1], 0.0])
+    rx = np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])
+    K = np.eye(3) / M - rx @ np.diag(1.0 / np.array(INERTIA)) @ rx  # v_c' = v_c + K J
+    vc = np.array(v_pre)
+    a = -vc @ n
+    assert a > 0.0
+    if mu is None:
+        J = np.linalg.solve(K, e * a * n - vc)
+    else:  # slipping throughout: J = jn (n - mu s), s the slip direction; jn from the normal row
+        vt = vc - (vc @ n) * n
+        s_dir = vt / np.linalg.norm(vt)
+        d = n - mu * s_dir
+        jn = (e * a - vc @ n) / (n @ K @ d)
+        J = jn * d
+        assert (vc + K @ J - ((vc + K @ J) @ n) * n) @ s_dir > 0.0  # still slipping
+    w1 = np.diag(1.0 / np.array(INERTIA)) @ np.cross(r, J)
+    return J, w1
+
+
+def _fly_impact(est, J, w1, r, v_pre, dt=0.004):
+    """Ring of level free flight, one burst sample carrying the impulse (raw = filtered, with its
+    moment r x J), then the post-impact gyro; confirmation on the burst's next sample."""
+    v3 = tuple(float(x) for x in v_pre)
+    t = 0.0
+    for _ in range(6):
+        t += dt
+        est.push(_sample(dt, v=v3))
+    f = tuple(float(x) / dt for x in J)
+    mom = tuple(float(x) / dt for x in np.cross(r, J))
+    t += dt
+    est.push(_sample(dt, f=f, m=mom, v=v3))
+    res = None
+    w = tuple(float(x) for x in w1)
+    for k in range(40):
+        t += dt
+        est.push(_sample(dt, v=v3, gyro=w))
+        if k == 0:
+            est.start(t, (r[0], r[1]), tuple(J[:2] / np.linalg.norm(J[:2])))
+        if est.running:
+            res = est.update(t) or res
+    assert res is not None
+    return res
+
+
+def _est(cage=CAGE):
+    return ImpactNormalEstimator(M, INERTIA[2], ImpactNormalConfig(pre_samples=8, window_s=0.1), cage)
+
+
+@pytest.mark.parametrize("wall_deg, v_pre", [(-150.0, (1.0, 0.0, 0.0)), (-120.0, (1.5, 0.3, 0.0)),
+                                             (-160.0, (1.2, -0.5, 0.0))])
+def test_sticking_corner_impact_gives_the_normal_not_the_force(wall_deg, v_pre):
+    """A corner hit that sticks: the impulse is several degrees off the normal (friction, here
+    partly along the slip), yet the contact point leaves along the normal: method "sticking"."""
+    n = (math.cos(math.radians(wall_deg)), math.sin(math.radians(wall_deg)))
+    r = np.array([0.4, 0.4, -0.2])
+    J, w1 = _corner_impact(n, v_pre, r)
+    assert _angle(J[:2], n) > 3.0  # the force direction alone would be off
+    res = _fly_impact(_est(), J, w1, r, v_pre)
+    assert res.method == "sticking", res.why
+    assert _angle(res.normal_xy, n) < 0.5
+    assert res.contact_point_frd == pytest.approx((0.4, 0.4, -0.2), abs=0.01)
+    planar = _fly_impact(_est(cage=None), J, w1, r, v_pre)  # without the cage: the planar rule only
+    assert planar.method != "sticking" and planar.contact_point_frd is None
+
+
+def test_slipping_corner_impact_is_not_taken_as_sticking():
+    n = (math.cos(math.radians(-120.0)), math.sin(math.radians(-120.0)))
+    r = np.array([0.4, 0.4, -0.2])
+    v_pre = (1.0, 0.0, 0.0)  # 60 deg incidence: keeps slipping on mu 0.4
+    J, w1 = _corner_impact(n, v_pre, r, mu=0.4)
+    res = _fly_impact(_est(), J, w1, r, v_pre)
+    assert res.method != "sticking"
+    assert _angle(res.normal_xy, n) < _angle(J[:2], n)  # the velocity bound still beats the force
+
+
+def test_face_centre_contact_keeps_the_planar_rule():
+    """Contact in the middle of the front face: not a corner, the corner branch stays out."""
+    n = (-1.0, 0.0)
+    r = np.array([0.4, 0.0, 0.0])
+    J, w1 = _corner_impact(n, (1.0, 0.0, 0.0), r)
+    res = _fly_impact(_est(), J, w1, r, (1.0, 0.0, 0.0))
+    assert res.contact_point_frd is None and res.method != "sticking"
+    assert all(math.isfinite(x) for x in res.normal_xy)
+
+
+def test_pre_impact_velocity_filter_follows_acceleration_and_ignores_nan():
+    """The complementary filter integrates the acceleration between LOCAL_POSITION samples and
+    is not poisoned by a non-finite one; the corner branch uses it as the pre-impact velocity."""
+    est = _est()
+    dt = 0.004
+    v = 0.0
+    for k in range(250):  # 1 s at 0.5 m/s^2 north, position velocity every 5th sample
+        v += 0.5 * dt
+        est.push(_sample(dt, v=(v, 0.0, 0.0), new_pos=(k % 5 == 0), acc=(0.5, 0.0, 0.0)))
+    assert est._vhat[0] == pytest.approx(v, abs=2e-3)
+    est.push(_sample(dt, v=(math.nan, 0.0, 0.0), new_pos=True, acc=(0.5, 0.0, 0.0)))
+    assert all(math.isfinite(x) for x in est._vhat)
 
 
 def test_config_rejects_bad_values():
