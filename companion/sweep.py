@@ -54,7 +54,8 @@ Output, under DIR (default runs/<suite name>)::
     summary.json, summary.md               rewritten after every job
 
 Resumable: a job whose result.json exists and matches (same scenario, vehicle and companion-config
-file hashes, seed, controller) is not flown again; a crashed job's failure row counts as finished
+file hashes, same code (``code_sha256``: the companion and sitl_shim sources), seed, controller) is
+not flown again; a crashed job's failure row counts as finished
 unless ``--rerun-failed``. A run that crashes (exception, shim died, timeout, worker died) is a
 failure row (``ok: false`` with ``error``), never dropped; its metrics are null.
 
@@ -209,6 +210,19 @@ def _sha256(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
+def code_sha256() -> str:
+    """Fingerprint of the flight and simulator code (every .py of ``companion`` and ``sitl_shim``):
+    part of a job's inputs, so a sweep re-run after a code change flies again instead of reusing
+    results of the old code."""
+    h = hashlib.sha256()
+    root = Path(__file__).resolve().parents[1]
+    for pkg in ("companion", "sitl_shim"):
+        for p in sorted((root / pkg).rglob("*.py")):
+            h.update(p.relative_to(root).as_posix().encode())
+            h.update(p.read_bytes())
+    return h.hexdigest()
+
+
 def _resolve(base: Path, rel: str) -> Path:
     p = Path(rel)
     return p if p.is_absolute() else (base.parent / p).resolve()
@@ -230,6 +244,7 @@ def load_suite(path: str | Path) -> LoadedSuite:
         cfg_hash = _sha256(cfg_path)
     loaded: list[LoadedScenario] = []
     seen: dict[str, int] = {}
+    code = code_sha256()
     for i, sc in enumerate(suite.scenarios):
         spath = _resolve(path, sc.path)
         if not spath.is_file():
@@ -248,7 +263,7 @@ def load_suite(path: str | Path) -> LoadedSuite:
             time_limit_s=scenario.sim.time_limit_s,
             inputs={"scenario_sha256": _sha256(spath),
                     "vehicle_sha256": _sha256(scenario_vehicle_path(spath, scenario)),
-                    "config_sha256": cfg_hash}))
+                    "config_sha256": cfg_hash, "code_sha256": code}))
     return LoadedSuite(file=path.resolve(), suite=suite, scenarios=loaded, companion_config=cfg_path)
 
 

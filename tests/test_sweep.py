@@ -269,6 +269,22 @@ def test_changed_inputs_rerun_only_their_jobs(tmp_path: Path) -> None:
     assert calls(out, "perp__baseline__s1") == 1 and summary(out)["controllers"] == ["baseline"]
 
 
+def test_changed_code_reruns_everything(tmp_path: Path, monkeypatch) -> None:
+    """Results of other code are not reused: the code fingerprint is one of the job's inputs."""
+    import companion.sweep as sweep_mod
+
+    suite = two_scenarios(tmp_path)
+    out = tmp_path / "out"
+    assert run_sweep(suite, out, jobs=1, runner=ok_runner, progress=False, log=lambda s: None) == 0
+    assert run_sweep(suite, out, jobs=1, runner=ok_runner, progress=False, log=lambda s: None) == 0
+    assert calls(out, "hover__contact__s1") == 1  # same code: reused
+    real = sweep_mod.code_sha256()
+    assert len(real) == 64 and real == sweep_mod.code_sha256()  # deterministic
+    monkeypatch.setattr(sweep_mod, "code_sha256", lambda: "0" * 64)
+    assert run_sweep(suite, out, jobs=1, runner=ok_runner, progress=False, log=lambda s: None) == 0
+    assert calls(out, "hover__contact__s1") == 2 and calls(out, "perp__contact__s1") == 2
+
+
 def test_a_dead_worker_is_a_failure_row_and_the_pool_goes_on(tmp_path: Path) -> None:
     suite = two_scenarios(tmp_path, seeds="[1, 2]")
     out = tmp_path / "out"
