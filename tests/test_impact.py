@@ -229,3 +229,9 @@ def test_config_rejects_bad_values():
         ImpactNormalConfig(pre_samples=0)
     with pytest.raises(ValueError):
         ImpactNormalConfig(mu_max=0.0)
+
+
+def test_start_before_any_sample_does_not_run():
+    est = _est()
+    est.start(0.0, (0.4, 0.4), (1.0, 0.0))
+    assert not est.running and est.update(0.004) is None
