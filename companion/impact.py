@@ -202,7 +202,6 @@ class ImpactNormalEstimator:
         self._vhat: Vec3 | None = None
         self.running = False
         self._t0 = 0.0
-        self._jx = self._jy = self._hz = 0.0
         self._j3 = [0.0, 0.0, 0.0]  # window integrals, NED: filtered force and moment
         self._h3 = [0.0, 0.0, 0.0]
         self._peak = 0.0
@@ -246,8 +245,9 @@ class ImpactNormalEstimator:
         ``f_hat_xy`` the force direction, ``face_xy`` the face normal if the point lies inside a face."""
         n = self.cfg.pre_samples
         k = min(self._count, n)
+        if k == 0:  # nothing pushed yet: no impulse to refine
+            return
         oldest = (self._i - k) % n
-        self._jx = self._jy = self._hz = 0.0
         self._j3 = [0.0, 0.0, 0.0]
         self._h3 = [0.0, 0.0, 0.0]
         self._peak = 0.0
@@ -293,9 +293,6 @@ class ImpactNormalEstimator:
 
     def _add_window(self, s: ImpactSample) -> None:
         dt = s.dt
-        self._jx += s.f_ned[0] * dt
-        self._jy += s.f_ned[1] * dt
-        self._hz += s.m_ned[2] * dt
         for a in range(3):
             self._j3[a] += s.f_ned[a] * dt
             self._h3[a] += s.m_ned[a] * dt
@@ -348,7 +345,7 @@ class ImpactNormalEstimator:
         jh = _unit((jx, jy))
         sp = math.hypot(post[0], post[1])
         common = dict(v_contact_pre_xy=pre, v_contact_post_xy=post, impulse_xy_n_s=(jx, jy),
-                      angular_impulse_z_nms=self._hz, contact_point_frd=r_frd,
+                      angular_impulse_z_nms=self._h3[2], contact_point_frd=r_frd,
                       raw_impulse_ned_n_s=(self._b_j[0], self._b_j[1], self._b_j[2]),
                       omega_post_frd=self._omega_post())
         if jh is None:
@@ -371,8 +368,9 @@ class ImpactNormalEstimator:
         m, izz = self.m, self.izz
         rx, ry = self._r
         w0 = self._w0
-        w1 = w0 + self._hz / izz
-        v1x, v1y = self._v0[0] + self._jx / m, self._v0[1] + self._jy / m
+        jx, jy, hz = self._j3[0], self._j3[1], self._h3[2]
+        w1 = w0 + hz / izz
+        v1x, v1y = self._v0[0] + jx / m, self._v0[1] + jy / m
         pre = (self._v0[0] - w0 * ry, self._v0[1] + w0 * rx)  # v + omega_z e3 x r
         post = (v1x - w1 * ry, v1y + w1 * rx)
         c = self.cfg
@@ -380,7 +378,7 @@ class ImpactNormalEstimator:
         n, method, why = refine_normal(self._f_hat, pre, post, c.mu_max, c.v_min_m_s, self._face, sigma_v=sigma)
         fh = _unit(self._f_hat)
         rot = math.degrees(_rot(fh, n)) if fh is not None and _unit(n) is not None else 0.0
-        return ImpactNormal(n, method, why, rot, pre, post, (self._jx, self._jy), self._hz)
+        return ImpactNormal(n, method, why, rot, pre, post, (jx, jy), hz)
 
     def _omega_post(self) -> Vec3:
         """Body rate right after the burst: the first post-burst gyro sample (its period's mean, ~half
@@ -404,14 +402,16 @@ class ImpactNormalEstimator:
         q1 = self._b_pre.q_ned_frd
         j_b = q_rotate_inv(q1, (self._b_j[0], self._b_j[1], self._b_j[2]))  # the raw burst's impulse
         h_b = q_rotate_inv(q1, (self._h3[0], self._h3[1], self._h3[2]))
-        geo = contact_geometry(j_b, h_b, cage, (0.0, 0.0, 0.0), q1)
-        if not geo.ok or geo.method != "moment_line":
+        geo = contact_geometry(j_b, h_b, cage, (0.0, 0.0, 0.0), q1, min_force_xy_n=0.0)  # impulses, N s
+        if not geo.ok or geo.method not in ("moment_line", "closest_hull"):
             return None
         cx, cy = cage.center_m[0], cage.center_m[1]
         hx, hy = 0.5 * cage.size_m[0], 0.5 * cage.size_m[1]
         x, y, z = geo.point_frd
         snap = self.cfg.corner_snap_m
-        if geo.face in ("+x", "-x") and hy - abs(y - cy) <= snap:
+        if geo.method == "closest_hull":  # the line passes outside the box: its nearest vertical edge
+            pass
+        elif geo.face in ("+x", "-x") and hy - abs(y - cy) <= snap:
             y = cy + math.copysign(hy, y - cy)
         elif geo.face in ("+y", "-y") and hx - abs(x - cx) <= snap:
             x = cx + math.copysign(hx, x - cx)

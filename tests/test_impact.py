@@ -139,12 +139,12 @@ def _corner_impact(n_xy, v_pre, r, e=0.1, mu=None):
         d = n - mu * s_dir
         jn = (e * a - vc @ n) / (n @ K @ d)
         J = jn * d
-        assert (vc + K @ J - ((vc + K @ J) @ n) * n) @ s_dir > 0.0  # still slipping
+        assert mu == 0.0 or (vc + K @ J - ((vc + K @ J) @ n) * n) @ s_dir > 0.0  # still slipping
     w1 = np.diag(1.0 / np.array(INERTIA)) @ np.cross(r, J)
     return J, w1
 
 
-def _fly_impact(est, J, w1, r, v_pre, dt=0.004):
+def _fly_impact(est, J, w1, r, v_pre, dt=0.004, moment_scale=1.0):
     """Ring of level free flight, one burst sample carrying the impulse (raw = filtered, with its
     moment r x J), then the post-impact gyro; confirmation on the burst's next sample."""
     v3 = tuple(float(x) for x in v_pre)
@@ -153,7 +153,7 @@ def _fly_impact(est, J, w1, r, v_pre, dt=0.004):
         t += dt
         est.push(_sample(dt, v=v3))
     f = tuple(float(x) / dt for x in J)
-    mom = tuple(float(x) / dt for x in np.cross(r, J))
+    mom = tuple(moment_scale * float(x) / dt for x in np.cross(r, J))
     t += dt
     est.push(_sample(dt, f=f, m=mom, v=v3))
     res = None
@@ -188,6 +188,18 @@ def test_sticking_corner_impact_gives_the_normal_not_the_force(wall_deg, v_pre):
     assert res.contact_point_frd == pytest.approx((0.4, 0.4, -0.2), abs=0.01)
     planar = _fly_impact(_est(cage=None), J, w1, r, v_pre)  # without the cage: the planar rule only
     assert planar.method != "sticking" and planar.contact_point_frd is None
+
+
+def test_line_of_action_outside_the_cage_still_finds_the_corner():
+    """A window whose angular impulse is too large for the impulse (a later touch in it): the line
+    of action passes outside the box and its closest vertical edge, where the force enters, is
+    taken as the contact: here the right corner. (Frictionless wall with normal +east, so the
+    impulse is along it; the rear-left corner hits.)"""
+    r = np.array([-0.4, -0.4, -0.2])
+    J, w1 = _corner_impact((0.0, 1.0), (0.5, -1.0, 0.0), r, mu=0.0)
+    assert J[:2] / np.linalg.norm(J[:2]) == pytest.approx((0.0, 1.0), abs=1e-9)
+    res = _fly_impact(_est(), J, w1, r, (0.5, -1.0, 0.0), moment_scale=1.6)
+    assert res.contact_point_frd is not None and res.contact_point_frd[:2] == pytest.approx((-0.4, -0.4))
 
 
 def test_slipping_corner_impact_is_not_taken_as_sticking():
