@@ -496,10 +496,11 @@ class SlideConfig(_Model):
     # tangential channel
     v_slide_m_s: Positive = 0.30
     v_t_max_m_s: Positive = 0.50
-    # alpha_psi = 1 / (1 + exp(k (|e_psi| - psi_alpha))). 12 deg: above the ~10 deg yaw error that a contact
-    # under one side of the face (at a wall end) holds against the X8's yaw authority, so the vehicle keeps
-    # sliding off the end instead of stalling with the wall under a corner (full-mission run)
-    psi_alpha_rad: PosAngleRad = deg_field("psi_alpha_deg", default=math.radians(12.0))
+    # alpha_psi = 1 / (1 + exp(k (|e_psi| - psi_alpha))). 16 deg: above the yaw error that a contact
+    # under one side of the face (at a wall end) holds against the X8's yaw authority, ~10 deg on a
+    # mu 0.4 wall and ~14 deg on a mu 0.8 one (the friction at the corner resists the turn), so the vehicle
+    # keeps sliding off the end instead of stalling with the wall under a corner (sweep missions)
+    psi_alpha_rad: PosAngleRad = deg_field("psi_alpha_deg", default=math.radians(16.0))
     k_alpha_psi_1_rad: Positive = 40.0
     v_n_alpha_m_s: Positive = 0.10  # alpha_n = 1 / (1 + exp(k (|v_n| - v_n_alpha)))
     k_alpha_n_s_m: Positive = 60.0

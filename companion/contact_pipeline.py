@@ -62,7 +62,7 @@ from .rotations import q_rotate, yaw_of
 from .se3 import AttitudeCommand
 from .sequencer import Event, Phase
 from .telemetry import TelemetryStore
-from .vehicle import GRAVITY_M_S2, thrust_curve
+from .vehicle import thrust_curve
 from .codec import StatusText
 
 RPM_TO_RAD_S = 2.0 * math.pi / 60.0
@@ -171,20 +171,17 @@ class ContactPipeline:
         det = self.detector.update(est)
         self.det = det
         if pos is not None and est.valid:
-            q = att.q_ned_frd
-            # kinematic acceleration for the impact's pre-impact velocity: the accelerometer less its
-            # hover-calibrated offset (the force block's offset / m; its x/y part is the bias)
+            # the accelerometer less its hover-calibrated offset (the force block's offset / m; its
+            # x/y part is the bias), for the impact's pre-impact velocity filter
+            acc = imu.acc_frd
             cal = self.estimator.calibration
-            acc, mass = imu.acc_frd, self.vehicle.mass_kg
             if cal is not None:
-                off = cal.force_offset_frd
+                off, mass = cal.force_offset_frd, self.vehicle.mass_kg
                 acc = (acc[0] - off[0] / mass, acc[1] - off[1] / mass, acc[2] - off[2] / mass)
-            a = q_rotate(q, acc)
             new_pos = store.position_fc_s != self._pos_seen
             self._pos_seen = store.position_fc_s
-            self.impact.push(ImpactSample(dt, q_rotate(q, est.f_ext_frd), q_rotate(q, est.m_ext_frd),
-                                          q_rotate(q, est.f_raw_frd), pos.v_ned, new_pos,
-                                          (a[0], a[1], a[2] + GRAVITY_M_S2), imu.gyro_frd, q))
+            self.impact.push(ImpactSample(dt, est.f_ext_frd, est.m_ext_frd, est.f_raw_frd, pos.v_ned, new_pos, acc,
+                                          imu.gyro_frd, att.q_ned_frd))
         vib = store.vibration
         if vib is not None and vib.clipping[0] != self._clip_seen:
             self._on_clipping(now, vib.clipping[0], out)

@@ -173,14 +173,14 @@ class ImpactSample:
     """What the estimator needs of one IMU sample (all already computed by the caller)."""
 
     dt: float
-    f_ned: Vec3  # filtered external force, NED
-    m_ned: Vec3  # filtered external moment about the CoM, NED
-    f_raw_ned: Vec3  # raw (unfiltered) external force, rotated with this sample's attitude
+    f_frd: Vec3  # filtered external force
+    m_frd: Vec3  # filtered external moment about the CoM
+    f_raw_frd: Vec3  # raw (unfiltered) external force
     v_ned: Vec3  # the FC's velocity (LOCAL_POSITION_NED, held between updates)
     new_position: bool  # v_ned is a new LOCAL_POSITION_NED sample
-    acc_ned: Vec3  # kinematic acceleration from the accelerometer: R f_specific + g e3
+    acc_frd: Vec3  # specific force from the accelerometer, less its hover-calibrated offset
     gyro_frd: Vec3
-    q_ned_frd: Quat
+    q_ned_frd: Quat  # this sample's attitude: the body vectors are rotated with it when needed
 
 
 class ImpactNormalEstimator:
@@ -196,10 +196,10 @@ class ImpactNormalEstimator:
         self.cage = cage
         n = c.pre_samples
         self._ring: list[ImpactSample | None] = [None] * n
-        self._vhat_ring: list[Vec3] = [(0.0, 0.0, 0.0)] * n  # filtered velocity after each sample
+        self._vhat_ring: list[Vec2] = [(0.0, 0.0)] * n  # filtered horizontal velocity after each sample
         self._i = 0
         self._count = 0
-        self._vhat: Vec3 | None = None
+        self._vhat: Vec2 | None = None
         self.running = False
         self._t0 = 0.0
         self._j3 = [0.0, 0.0, 0.0]  # window integrals, NED: filtered force and moment
@@ -215,7 +215,7 @@ class ImpactNormalEstimator:
         self._b_peak = 0.0
         self._b_j = [0.0, 0.0, 0.0]
         self._b_pre: ImpactSample | None = None  # the sample before the burst
-        self._b_vpre: Vec3 = (0.0, 0.0, 0.0)
+        self._b_vpre: Vec2 = (0.0, 0.0)
         self._b_post: ImpactSample | None = None  # the first sample after it
         self._b_post2: ImpactSample | None = None  # and the next (the gyro's slope)
 
@@ -223,20 +223,28 @@ class ImpactNormalEstimator:
     def push(self, s: ImpactSample) -> None:
         """Every sample (before :meth:`start` / :meth:`update` of the same sample)."""
         v = self._vhat
+        vm = s.v_ned
         if v is None:
-            v = s.v_ned
+            v = (vm[0], vm[1])
         else:
-            dt, a = s.dt, s.acc_ned
-            v = (v[0] + a[0] * dt, v[1] + a[1] * dt, v[2] + a[2] * dt)
+            # horizontal kinematic acceleration: the first two rows of R_ned_frd times the specific
+            # force (gravity is vertical)
+            w, x, y, z = s.q_ned_frd
+            a = s.acc_frd
+            dt = s.dt
+            ax = (1.0 - 2.0 * (y * y + z * z)) * a[0] + 2.0 * (x * y - w * z) * a[1] + 2.0 * (x * z + w * y) * a[2]
+            ay = 2.0 * (x * y + w * z) * a[0] + (1.0 - 2.0 * (x * x + z * z)) * a[1] + 2.0 * (y * z - w * x) * a[2]
+            vx, vy = v[0] + ax * dt, v[1] + ay * dt
             if s.new_position:
                 g = self.cfg.velocity_filter_gain
-                v = (v[0] + g * (s.v_ned[0] - v[0]), v[1] + g * (s.v_ned[1] - v[1]), v[2] + g * (s.v_ned[2] - v[2]))
-        if not all(math.isfinite(x) for x in v):  # keep the last good estimate (None: none yet)
+                vx, vy = vx + g * (vm[0] - vx), vy + g * (vm[1] - vy)
+            v = (vx, vy)
+        if not (math.isfinite(v[0]) and math.isfinite(v[1])):  # keep the last good estimate (None: none yet)
             v = self._vhat
         self._vhat = v
         i = self._i
         self._ring[i] = s
-        self._vhat_ring[i] = v if v is not None else s.v_ned
+        self._vhat_ring[i] = v if v is not None else (vm[0], vm[1])
         self._i = (i + 1) % self.cfg.pre_samples
         self._count += 1
 
@@ -254,9 +262,10 @@ class ImpactNormalEstimator:
         samples = [self._ring[(oldest + j) % n] for j in range(k)]
         vhats = [self._vhat_ring[(oldest + j) % n] for j in range(k)]
         for j, s in enumerate(samples):
+            f_ned = q_rotate(s.q_ned_frd, s.f_frd)
             if j > 0:  # the oldest sample only supplies the pre-impact state
-                self._add_window(s)
-            self._peak = max(self._peak, math.hypot(s.f_ned[0], s.f_ned[1]))
+                self._add_window(s, f_ned)
+            self._peak = max(self._peak, math.hypot(f_ned[0], f_ned[1]))
         first = samples[0]
         self._v0 = (first.v_ned[0], first.v_ned[1])
         g = first.gyro_frd
@@ -268,7 +277,7 @@ class ImpactNormalEstimator:
         self._b_open = False
         self._b_j = [0.0, 0.0, 0.0]
         self._b_pre = self._b_post = self._b_post2 = None
-        mags = [_norm3(s.f_raw_ned) for s in samples]
+        mags = [_norm3(s.f_raw_frd) for s in samples]  # a rotation keeps the norm
         jp = max(range(1, k), key=lambda j: mags[j]) if k > 1 else 0
         self._b_peak = mags[jp]
         lo = jp
@@ -291,15 +300,17 @@ class ImpactNormalEstimator:
         self._t0 = t
         self.running = True
 
-    def _add_window(self, s: ImpactSample) -> None:
+    def _add_window(self, s: ImpactSample, f_ned: Vec3) -> None:
         dt = s.dt
+        m_ned = q_rotate(s.q_ned_frd, s.m_frd)
         for a in range(3):
-            self._j3[a] += s.f_ned[a] * dt
-            self._h3[a] += s.m_ned[a] * dt
+            self._j3[a] += f_ned[a] * dt
+            self._h3[a] += m_ned[a] * dt
 
     def _add_burst(self, s: ImpactSample) -> None:
+        raw = q_rotate(s.q_ned_frd, s.f_raw_frd)
         for a in range(3):
-            self._b_j[a] += s.f_raw_ned[a] * s.dt
+            self._b_j[a] += raw[a] * s.dt
 
     @staticmethod
     def _down(q: Quat, w_frd: Vec3) -> float:
@@ -313,19 +324,20 @@ class ImpactNormalEstimator:
         if not self.running:
             return None
         s = self._ring[(self._i - 1) % self.cfg.pre_samples]
+        f_ned = q_rotate(s.q_ned_frd, s.f_frd)
         if t > self._t0:  # the confirmation sample is already in the ring's sum
-            self._add_window(s)
+            self._add_window(s, f_ned)
             if self._b_post is not None and self._b_post2 is None and s is not self._b_post:
                 self._b_post2 = s
             if self._b_open:
-                mag = _norm3(s.f_raw_ned)
+                mag = _norm3(s.f_raw_frd)
                 if mag >= self.cfg.raw_share * self._b_peak:
                     self._add_burst(s)
                     self._b_peak = max(self._b_peak, mag)
                 else:
                     self._b_open = False
                     self._b_post = s
-        f = math.hypot(s.f_ned[0], s.f_ned[1])
+        f = math.hypot(f_ned[0], f_ned[1])
         self._peak = max(self._peak, f)
         c = self.cfg
         if t - self._t0 < c.window_s and not (t > self._t0 and f < c.decay_ratio * self._peak):
@@ -419,7 +431,7 @@ class ImpactNormalEstimator:
             return None
         r_b = (x, y, z)
         m = self.m
-        v0 = self._b_vpre
+        v0 = (self._b_vpre[0], self._b_vpre[1], 0.0)  # only the horizontal parts are used
         w0 = self._b_pre.gyro_frd
         pre = _add3(v0, q_rotate(q1, cross(w0, r_b)))
         v1 = (v0[0] + self._b_j[0] / m, v0[1] + self._b_j[1] / m, v0[2] + self._b_j[2] / m)

@@ -28,7 +28,7 @@ watchdog:
 # slide:
 #   v_slide_m_s: 0.30       # tangential speed along the wall
 #   f_contact_n: 4.0        # contact force pressing into the wall
-#   psi_alpha_deg: 12       # yaw error at which the tangential motion halves
+#   psi_alpha_deg: 16       # yaw error at which the tangential motion halves
 #   psi_reset_deg: 25       # yaw error that resets to APPROACH
 #   max_tilt_deg: 20
 # pipeline:

@@ -141,7 +141,7 @@ def test_contact_sections_defaults_match_the_mode_laws() -> None:
     assert cfg.retreat.max_yaw_lead_rad == math.radians(20.0) and cfg.retreat.yaw_k_1_rad == 3.0
     assert cfg.approach.yaw_align_rad == math.radians(4.0) and cfg.approach.w_min == 60.0
     assert cfg.approach.k_yaw_adm_rad_nm == 0.5 and cfg.approach.force_normal_fallback is False
-    assert cfg.slide.psi_alpha_rad == math.radians(12.0) and cfg.slide.k_alpha_psi_1_rad == 40.0
+    assert cfg.slide.psi_alpha_rad == math.radians(16.0) and cfg.slide.k_alpha_psi_1_rad == 40.0
     assert cfg.slide.max_tilt_rad == math.radians(20.0) and cfg.slide.f_contact_n == 4.0 and cfg.slide.n_pass == 5
     assert cfg.resume.t_blend_s == 1.0 and cfg.resume.yaw_rate_max_rad_s == math.radians(30.0)
     assert cfg.wall_map.capacity == 256 and cfg.wall_map.normal_gate_rad == math.radians(40.0)

@@ -105,7 +105,9 @@ def test_slide_wall_at_any_angle() -> None:
 
 
 def test_tangential_speed_zero_when_yaw_error_large() -> None:
-    q = q_from_euler(0.0, 0.0, math.radians(15.0))  # below the reset, above the alignment threshold
+    c = SlideConfig()
+    e = 0.5 * (c.psi_alpha_rad + c.psi_reset_rad)  # below the reset, above the alignment threshold
+    q = q_from_euler(0.0, 0.0, e)
     s = make_slide(q=q)
     cmd, d = run(s, 500, q=q, wall=WALL)
     assert cmd is not None and d.status == "sliding"
@@ -131,8 +133,9 @@ def test_asymmetric_smoothing() -> None:
     target = abs(d.v_t_target)
     t_rise = next(i for i, v in enumerate(vs) if v >= 0.632 * target) * DT
     assert t_rise == pytest.approx(c.tau_acc_s, abs=0.02)
-    # yaw error -> target 0: decelerates with the faster constant
-    q = q_from_euler(0.0, 0.0, math.radians(15.0))
+    # yaw error (between the alignment threshold and the reset) -> target 0: decelerates with the
+    # faster constant
+    q = q_from_euler(0.0, 0.0, 0.5 * (c.psi_alpha_rad + c.psi_reset_rad))
     v_start = vs[-1]
     falls = []
     for k in range(1, 500):
