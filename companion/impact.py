@@ -61,7 +61,7 @@ from dataclasses import dataclass
 
 from .config import Cage, ImpactNormalConfig
 from .contact import contact_geometry
-from .rotations import Quat, Vec3, cross, q_rotate, q_rotate_inv
+from .rotations import Quat, Vec3, cross, norm, q_rotate, q_rotate_inv
 
 Vec2 = tuple[float, float]
 
@@ -277,7 +277,7 @@ class ImpactNormalEstimator:
         self._b_open = False
         self._b_j = [0.0, 0.0, 0.0]
         self._b_pre = self._b_post = self._b_post2 = None
-        mags = [_norm3(s.f_raw_frd) for s in samples]  # a rotation keeps the norm
+        mags = [norm(s.f_raw_frd) for s in samples]  # a rotation keeps the norm
         jp = max(range(1, k), key=lambda j: mags[j]) if k > 1 else 0
         self._b_peak = mags[jp]
         lo = jp
@@ -330,7 +330,7 @@ class ImpactNormalEstimator:
             if self._b_post is not None and self._b_post2 is None and s is not self._b_post:
                 self._b_post2 = s
             if self._b_open:
-                mag = _norm3(s.f_raw_frd)
+                mag = norm(s.f_raw_frd)
                 if mag >= self.cfg.raw_share * self._b_peak:
                     self._add_burst(s)
                     self._b_peak = max(self._b_peak, mag)
@@ -350,20 +350,19 @@ class ImpactNormalEstimator:
         corner = self._corner()
         if corner is None:
             return planar
-        r_frd, pre3, post3, q1 = corner
+        r_frd, pre3, post3 = corner
         c = self.cfg
         jx, jy = self._b_j[0], self._b_j[1]
-        pre, post = (pre3[0], pre3[1]), (post3[0], post3[1])
         jh = _unit((jx, jy))
-        sp = math.hypot(post[0], post[1])
-        common = dict(v_contact_pre_xy=pre, v_contact_post_xy=post, impulse_xy_n_s=(jx, jy),
-                      angular_impulse_z_nms=self._h3[2], contact_point_frd=r_frd,
-                      raw_impulse_ned_n_s=(self._b_j[0], self._b_j[1], self._b_j[2]),
-                      omega_post_frd=self._omega_post())
         if jh is None:
             return planar
+        pre, post = (pre3[0], pre3[1]), (post3[0], post3[1])
+        sp = math.hypot(post[0], post[1])
         w1 = self._omega_post()
-        sigma = c.stick_sigma_v_m_s + _norm3(w1) * c.stick_sigma_r_m
+        common = dict(v_contact_pre_xy=pre, v_contact_post_xy=post, impulse_xy_n_s=(jx, jy),
+                      angular_impulse_z_nms=self._h3[2], contact_point_frd=r_frd,
+                      raw_impulse_ned_n_s=(self._b_j[0], self._b_j[1], self._b_j[2]), omega_post_frd=w1)
+        sigma = c.stick_sigma_v_m_s + norm(w1) * c.stick_sigma_r_m
         if sp >= c.v_min_m_s and math.isfinite(sp):
             u = (post[0] / sp, post[1] / sp)
             rot = _rot(jh, u)
@@ -403,9 +402,9 @@ class ImpactNormalEstimator:
         w2 = p2.gyro_frd
         return (1.5 * w1[0] - 0.5 * w2[0], 1.5 * w1[1] - 0.5 * w2[1], 1.5 * w1[2] - 0.5 * w2[2])
 
-    def _corner(self) -> tuple[Vec3, Vec3, Vec3, Quat] | None:
-        """(contact point FRD, pre- and post-impact contact-point velocity NED, attitude at the
-        impact) for a contact at a vertical cage edge, else None."""
+    def _corner(self) -> tuple[Vec3, Vec3, Vec3] | None:
+        """(contact point FRD, pre- and post-impact contact-point velocity NED) for a contact at a
+        vertical cage edge, else None."""
         cage, post = self.cage, self._b_post
         if cage is None or post is None or self._b_pre is None:
             return None
@@ -438,11 +437,7 @@ class ImpactNormalEstimator:
         post_v = _add3(v1, q_rotate(q1, cross(self._omega_post(), r_b)))
         if not all(math.isfinite(a) for a in pre + post_v):
             return None
-        return r_b, pre, post_v, q1
-
-
-def _norm3(v: Vec3) -> float:
-    return math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+        return r_b, pre, post_v
 
 
 def _add3(a: Vec3, b: Vec3) -> Vec3:
