@@ -29,10 +29,12 @@ the force has decayed or ``window_s`` has passed, ``r`` the contact point found 
 Horizontal plane only (walls and poles are vertical).
 
 Corner contacts (cage geometry given): a level box that meets a wall or a pole at a non-flush angle
-touches it with a vertical edge. The window's impulse and angular impulse give the impulse's line
-of action ``r x J = H`` (:func:`companion.contact.contact_geometry`); when it meets a vertical face
-within ``corner_snap_m`` of its edge the contact point is that edge, at the height the roll and
-pitch angular impulse give. The kinematics are then 3-D and taken at the impact itself: the raw
+touches it with a vertical edge. The burst's raw impulse ``J`` (below) and the window's angular
+impulse ``H`` give the impulse's line of action ``r x J = H`` (:func:`companion.contact.contact_geometry`,
+in the body frame of the attitude before the burst); when it meets a vertical face within
+``corner_snap_m`` of its edge the contact point is that edge, and when it passes outside the box
+(a later touch in the window) its closest vertical edge; the height is the one the roll and pitch
+angular impulse give. The kinematics are then 3-D and taken at the impact itself: the raw
 (unfiltered) impulse of the burst (the samples with at least ``raw_share`` of the peak raw force;
 the filtered window also carries the thrust and drag model's error, 1 N over 70 ms is 1 cm/s), the
 body rate right after the burst (the first gyro sample after it, taken back half a sample along
