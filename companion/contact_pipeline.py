@@ -102,6 +102,7 @@ class ContactPipeline:
         self.stabilizer = Stabilizer(vehicle, cfg.stabilize, thrust_curve(vehicle))
         self.impact = ImpactNormalEstimator(vehicle.mass_kg, float(vehicle.inertia_kgm2[2]), cfg.impact, vehicle.cage)
         self._pos_seen: float | None = None
+        self._acc_offset = (0.0, 0.0, 0.0)  # the hover calibration's force offset / m (m/s^2, FRD)
         self.pcfg = cfg.pipeline
         self.mode = NOMINAL
         self._t_mode = 0.0  # FC time the current mode was entered
@@ -173,11 +174,8 @@ class ContactPipeline:
         if pos is not None and est.valid:
             # the accelerometer less its hover-calibrated offset (the force block's offset / m; its
             # x/y part is the bias), for the impact's pre-impact velocity filter
-            acc = imu.acc_frd
-            cal = self.estimator.calibration
-            if cal is not None:
-                off, mass = cal.force_offset_frd, self.vehicle.mass_kg
-                acc = (acc[0] - off[0] / mass, acc[1] - off[1] / mass, acc[2] - off[2] / mass)
+            acc, off = imu.acc_frd, self._acc_offset
+            acc = (acc[0] - off[0], acc[1] - off[1], acc[2] - off[2])
             new_pos = store.position_fc_s != self._pos_seen
             self._pos_seen = store.position_fc_s
             self.impact.push(ImpactSample(dt, est.f_ext_frd, est.m_ext_frd, est.f_raw_frd, pos.v_ned, new_pos, acc,
@@ -214,6 +212,8 @@ class ContactPipeline:
                                              or phase in ACTIVE_PHASES):
             cal = self.estimator.calibration_finish(now)
             self.detector.set_noise(cal)
+            off, mass = cal.force_offset_frd, self.vehicle.mass_kg
+            self._acc_offset = (off[0] / mass, off[1] / mass, off[2] / mass)
             self._cal_state = "done"
             fa = self.detector.implied_false_alarm_rate_per_h()
             out.events.append(Event(now, "calibration", "hover calibration done", {

@@ -271,7 +271,7 @@ class ImpactNormalEstimator:
         first = samples[0]
         self._v0 = (first.v_ned[0], first.v_ned[1])
         g = first.gyro_frd
-        self._w0 = self._down(first.q_ned_frd, g)
+        self._w0 = q_rotate(first.q_ned_frd, g)[2]  # yaw rate about down
         self._r = (float(r_xy[0]), float(r_xy[1]))
         self._f_hat = (float(f_hat_xy[0]), float(f_hat_xy[1]))
         self._face = None if face_xy is None else (float(face_xy[0]), float(face_xy[1]))
@@ -313,13 +313,6 @@ class ImpactNormalEstimator:
         raw = q_rotate(s.q_ned_frd, s.f_raw_frd)
         for a in range(3):
             self._b_j[a] += raw[a] * s.dt
-
-    @staticmethod
-    def _down(q: Quat, w_frd: Vec3) -> float:
-        """Down component of an FRD vector (third row of R_ned_frd)."""
-        w, x, y, z = q
-        return (2.0 * (x * z - w * y) * w_frd[0] + 2.0 * (y * z + w * x) * w_frd[1]
-                + (1.0 - 2.0 * (x * x + y * y)) * w_frd[2])
 
     def update(self, t: float) -> ImpactNormal | None:
         """After :meth:`push` of this sample while running: the refined normal once the window ends."""
