@@ -1,0 +1,33 @@
+# PX4 SIH's quadrotor (airframe 10040 sihsim_quadx), from PX4's SIH parameter defaults
+# (../shared/px4-sitl/README.md; src/modules/simulation/simulator_sih/sih_params.c):
+#   SIH_MASS 1.0 kg, SIH_IXX/IYY/IZZ 0.025/0.025/0.030 kg m^2,
+#   SIH_T_MAX 5 N per rotor, thrust linear in the actuator output, SIH_Q_MAX 0.1 N m per rotor
+#     -> k_m = Q_MAX / T_MAX = 0.02 m,
+#   SIH_L_ROLL = SIH_L_PITCH 0.2 m: each rotor 0.2 m from both body axes (PX4 quad X order:
+#     1 front right CCW, 2 rear left CCW, 3 front left CW, 4 rear right CW),
+#   SIH_T_TAU 0.05 s (first-order thrust), SIH_KDV 1.0 N/(m/s) linear drag.
+# Rotor speeds are not part of SIH's model; they are chosen here (max 1000 rad/s) so that
+# k_f w_max^2 = T_MAX: k_f = 5 / 1000^2 = 5e-6. The linear drag at hover is expressed as rotor
+# drag: hover w = sqrt(2.45 / 5e-6) = 700 rad/s, sum 2800 rad/s, k = 1.0 / 2800 = 3.57e-4.
+# SIH has no collision cage; a 0.5 x 0.5 x 0.2 m box around the rotors stands for one.
+name: px4_sih_quadx
+mass_kg: 1.0
+inertia_kgm2: [0.025, 0.025, 0.030]
+propeller_radius_m: 0.10
+mav_type: 2             # MAV_TYPE_QUADROTOR, as SIH's HEARTBEAT
+rotors:
+  - {position_m: [ 0.2,  0.2, 0.0], spin: ccw, k_f: 5.0e-6, k_m: 0.02}
+  - {position_m: [-0.2, -0.2, 0.0], spin: ccw, k_f: 5.0e-6, k_m: 0.02}
+  - {position_m: [ 0.2, -0.2, 0.0], spin: cw,  k_f: 5.0e-6, k_m: 0.02}
+  - {position_m: [-0.2,  0.2, 0.0], spin: cw,  k_f: 5.0e-6, k_m: 0.02}
+motor:
+  time_constant_s: 0.05
+  min_speed_rad_s: 0
+  max_speed_rad_s: 1000
+cage:
+  size_m: [0.5, 0.5, 0.2]
+drag:
+  body_quadratic_n_per_m2s2: [0.0, 0.0, 0.0]
+  rotor_drag_n_per_m_s_per_rad_s: 3.57e-4
+thrust_model:
+  kind: linear
