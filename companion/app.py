@@ -11,14 +11,20 @@ Tasks (one asyncio.TaskGroup, nothing fire-and-forget):
   core has no setpoint). The store is updated in the tick task, not the receive task,
   so a step sees exactly the messages that preceded its IMU sample;
 - heartbeat: 1 Hz wall clock, MAV_TYPE_ONBOARD_CONTROLLER; also flushes the tlog;
-- silence watch: when no IMU arrived for longer than the IMU timeout, steps the core
-  (``new_imu=False``) at an FC-time estimate = newest FC timestamp + local
-  monotonic time since it arrived, so the watchdog trips even when telemetry stops
-  entirely. This and the heartbeat are the only wall-clock dependencies.
+- silence watch: the watchdog judges staleness on the FC's clock (a message whose FC time shows
+  the IMU or position older than its timeouts trips it; such messages step the core too, so an
+  IMU stream that stops while others go on is caught at once). When *nothing* arrives, the FC's
+  clock cannot be read: after ``link_timeout_s`` of wall-clock silence (no datagram, nothing
+  queued) the core is stepped with ``link_lost`` and the watchdog trips. A lockstep simulator
+  starved by a busy machine stands still (its clock too) for up to ~0.8 s measured on PX4 SITL:
+  the default, PX4's own COM_OF_LOSS_T (1 s), rides that through, and in that time the companion
+  sends nothing anyway (it commands only on a fresh IMU sample). This and the heartbeat are the
+  only wall-clock dependencies.
+- TIMESYNC: the FC's requests are answered (tc1 = the companion's monotonic clock in ns).
 
-Stops, flushing logs, on: mission complete (if ``stop_when`` asks), FC time past
-``time_limit_s``, cancellation or Ctrl-C (CancelledError/KeyboardInterrupt propagate
-after the logs and ``result.json`` are written).
+Stops, flushing logs, on: a terminal phase (landed, disarmed, could not start), mission complete
+(if ``stop_when`` asks), FC time past ``time_limit_s``, cancellation or Ctrl-C
+(CancelledError/KeyboardInterrupt propagate after the logs and ``result.json`` are written).
 """
 
 from __future__ import annotations
@@ -96,7 +102,7 @@ class _Runner:
         self.tick_us: list[float] = []
         self.setpoints_sent = 0
         self.last_imu_mono: float | None = None
-        self.fc_mono: float | None = None  # local monotonic time when fc_time_s last advanced
+        self.last_rx_mono: float | None = None  # local monotonic time of the last datagram
         self.encode_refusals = 0
 
     # ---------------------------------------------------------------- helpers
@@ -114,6 +120,8 @@ class _Runner:
         return pk
 
     def _should_stop(self, out: StepOutput) -> str | None:
+        if self.core.finished:
+            return f"finished: {out.phase.value}"
         sw = self.stop_when
         if sw is None:
             return None
@@ -130,6 +138,7 @@ class _Runner:
     async def receive(self) -> None:
         while True:
             data = await self.link.recv()
+            self.last_rx_mono = time.monotonic()
             for m in self.codec.parse(data):
                 self.msgs.put_nowait(m)
 
@@ -137,11 +146,20 @@ class _Runner:
         store, core, codec = self.store, self.core, self.codec
         while True:
             m = await self.msgs.get()
-            before = store.fc_time_s
             store.update(m)
-            if store.fc_time_s != before:
-                self.fc_mono = time.monotonic()
             if not isinstance(m, ImuMsg):
+                if store.timesync_requests:
+                    for req in store.timesync_requests:
+                        self.link.send(codec.encode_timesync_reply(req, time.monotonic_ns()))
+                    store.timesync_requests.clear()
+                if self._imu_stale():  # the FC's clock runs on, its IMU stream does not
+                    out = core.step(store.fc_time_s, store, new_imu=False)
+                    for p in self._encode_commands(out):
+                        self.link.send(p)
+                    self._log(out, None)
+                    reason = self._should_stop(out)
+                    if reason:
+                        raise _Stop(reason)
                 continue
             self.last_imu_mono = time.monotonic()
             t0 = time.perf_counter_ns()
@@ -192,22 +210,26 @@ class _Runner:
             os.sched_yield()  # give the CPU away if another process is runnable (sweeps, CI)
             await asyncio.sleep(0)
 
+    def _imu_stale(self) -> bool:
+        st = self.store
+        return (st.fc_time_s is not None and st.imu_fc_s is not None
+                and st.fc_time_s - st.imu_fc_s > self.cfg.watchdog.imu_timeout_s)
+
     async def silence_watch(self) -> None:
-        # wall-clock silence only matters once it is longer than the FC-time timeouts; a lockstep
-        # simulator (whose clock does not follow the wall clock) asks for a longer wait here
-        timeout = self.silence_timeout_s or min(self.cfg.watchdog.imu_timeout_s, self.cfg.watchdog.position_timeout_s)
+        # the FC's clock is only known from its messages: total silence is judged on the wall clock
+        timeout = self.silence_timeout_s or self.cfg.watchdog.link_timeout_s
         while True:
             await asyncio.sleep(SILENCE_POLL_S)
             st = self.store
-            if self.last_imu_mono is None or st.fc_time_s is None or self.fc_mono is None:
-                continue  # nothing heard yet: no FC clock to estimate
-            now_mono = time.monotonic()
-            if now_mono - self.last_imu_mono <= timeout:
+            if self.last_rx_mono is None or st.fc_time_s is None:
+                continue  # nothing heard yet
+            silent_s = time.monotonic() - self.last_rx_mono
+            if silent_s <= timeout:
                 continue
             if not self.msgs.empty() or self.link.pending():
                 continue  # data arrived but is not processed yet (this process was busy): not silence
-            est = st.fc_time_s + (now_mono - self.fc_mono)
-            out = self.core.step(est, st, new_imu=False)
+            est = st.fc_time_s  # the FC's clock as last heard (it cannot be read while silent)
+            out = self.core.step(est, st, new_imu=False, link_lost=f"link silent {1e3 * silent_s:.0f} ms")
             for p in self._encode_commands(out):
                 self.link.send(p)
             self._log(out, None)

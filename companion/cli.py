@@ -44,6 +44,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="local UDP address the autopilot sends to (default 0.0.0.0:14540)")
     r.add_argument("--config", type=Path, default=None)
     r.add_argument("--out", type=Path, default=Path("runs/flight"), help="log directory")
+    r.add_argument("--link-timeout", type=float, default=None, metavar="S",
+                   help="wall-clock seconds of total link silence before the companion fails safe "
+                        "(default: watchdog.link_timeout_s of the settings, 1 s)")
+    r.add_argument("--time-limit", type=float, default=None, metavar="S",
+                   help="stop after this much FC time (default: none; the run ends when landed)")
     r.add_argument("--busy-poll", action="store_true",
                    help="spin the event loop for the lowest telemetry-to-setpoint latency (costs a CPU core)")
 
@@ -115,16 +120,23 @@ def main(argv: list[str] | None = None) -> int:
 
     from .app import run_companion
 
-    args.out.mkdir(parents=True, exist_ok=True)
+    if args.link_timeout is not None and not 0.0 < args.link_timeout <= 60.0:
+        print(f"companion: --link-timeout: expected 0 < S <= 60, got {args.link_timeout}", file=sys.stderr)
+        return EXIT_CONFIG
     try:
+        args.out.mkdir(parents=True, exist_ok=True)
         result = asyncio.run(run_companion(vehicle, scenario.mission, cfg, bind=args.listen, out_dir=args.out,
-                                           tlog=True, stop_when=None, time_limit_s=None,
-                                           busy_poll=args.busy_poll))
+                                           tlog=True, stop_when=None, time_limit_s=args.time_limit,
+                                           busy_poll=args.busy_poll, silence_timeout_s=args.link_timeout))
     except KeyboardInterrupt:
         print(f"companion: interrupted; logs kept in {args.out}", file=sys.stderr)
         return 130
-    print(json.dumps({"mission_completed": result.mission_completed, "reason": result.reason}))
-    return 0
+    except OSError as e:
+        print(f"companion: {args.listen[0]}:{args.listen[1]}: {e.strerror or e}", file=sys.stderr)
+        return EXIT_CONFIG
+    print(json.dumps({"mission_completed": result.mission_completed, "reason": result.reason,
+                      "final_phase": result.final_phase, "landed": result.final_phase == "LANDED"}))
+    return 0 if result.mission_completed or result.final_phase == "LANDED" else 1
 
 
 if __name__ == "__main__":

@@ -40,8 +40,13 @@ MSG_ID_SET_ATTITUDE_TARGET = mavlink.MAVLINK_MSG_ID_SET_ATTITUDE_TARGET  # 82
 MSG_ID_COMMAND_LONG = mavlink.MAVLINK_MSG_ID_COMMAND_LONG  # 76
 MSG_ID_ESC_STATUS = 291
 MSG_ID_VIBRATION = mavlink.MAVLINK_MSG_ID_VIBRATION  # 241
+MSG_ID_HOME_POSITION = mavlink.MAVLINK_MSG_ID_HOME_POSITION  # 242
+MSG_ID_ESTIMATOR_STATUS = mavlink.MAVLINK_MSG_ID_ESTIMATOR_STATUS  # 230
+MSG_ID_TIMESYNC = mavlink.MAVLINK_MSG_ID_TIMESYNC  # 111
 
 MAV_CMD_NAV_TAKEOFF = 22
+MAV_CMD_NAV_LAND = 21
+MAV_CMD_REQUEST_MESSAGE = 512
 MAV_CMD_DO_SET_MODE = 176
 MAV_CMD_COMPONENT_ARM_DISARM = 400
 MAV_CMD_SET_MESSAGE_INTERVAL = 511
@@ -61,6 +66,21 @@ MAV_RESULT_DENIED = 2
 MAV_RESULT_UNSUPPORTED = 3
 MAV_RESULT_FAILED = 4
 MAV_RESULT_IN_PROGRESS = 5
+
+# ESTIMATOR_STATUS.flags (ESTIMATOR_STATUS_FLAGS, common.xml)
+ESTIMATOR_ATTITUDE = 1
+ESTIMATOR_VELOCITY_HORIZ = 2
+ESTIMATOR_VELOCITY_VERT = 4
+ESTIMATOR_POS_HORIZ_REL = 8
+ESTIMATOR_POS_HORIZ_ABS = 16
+ESTIMATOR_POS_VERT_ABS = 32
+ESTIMATOR_POS_VERT_AGL = 64
+ESTIMATOR_CONST_POS_MODE = 128
+ESTIMATOR_GPS_GLITCH = 1024
+ESTIMATOR_ACCEL_ERROR = 2048
+# what the companion flies on: attitude, velocity and a local position (relative is enough indoors)
+ESTIMATOR_FLIGHT_FLAGS = (ESTIMATOR_ATTITUDE | ESTIMATOR_VELOCITY_HORIZ | ESTIMATOR_VELOCITY_VERT
+                          | ESTIMATOR_POS_HORIZ_REL | ESTIMATOR_POS_VERT_ABS)
 
 MAV_LANDED_STATE_UNDEFINED = 0
 MAV_LANDED_STATE_ON_GROUND = 1
@@ -254,8 +274,52 @@ class StatusTextMsg:
     src_component: int = 0
 
 
+@dataclass(frozen=True, slots=True)
+class HomeMsg:
+    """HOME_POSITION: the home's geodetic position (altitude AMSL, what NAV_TAKEOFF's param7 is in on
+    PX4) and its position in the local NED frame (``p_ned``: where the ground is in that frame)."""
+
+    lat_deg: float
+    lon_deg: float
+    alt_amsl_m: float
+    p_ned: tuple[float, float, float]
+    time_usec: int = 0
+
+
+@dataclass(frozen=True, slots=True)
+class EstimatorStatusMsg:
+    """ESTIMATOR_STATUS: which of the FC's estimates are valid (``flags``, ESTIMATOR_* bits)."""
+
+    time_usec: int
+    flags: int
+
+    def valid_for_flight(self) -> bool:
+        f = self.flags
+        return (f & ESTIMATOR_FLIGHT_FLAGS) == ESTIMATOR_FLIGHT_FLAGS and not f & (ESTIMATOR_GPS_GLITCH
+                                                                                  | ESTIMATOR_ACCEL_ERROR)
+
+    def missing(self) -> list[str]:
+        names = {ESTIMATOR_ATTITUDE: "attitude", ESTIMATOR_VELOCITY_HORIZ: "horizontal velocity",
+                 ESTIMATOR_VELOCITY_VERT: "vertical velocity", ESTIMATOR_POS_HORIZ_REL: "horizontal position",
+                 ESTIMATOR_POS_VERT_ABS: "vertical position"}
+        out = [n for bit, n in names.items() if not self.flags & bit]
+        if self.flags & ESTIMATOR_GPS_GLITCH:
+            out.append("GPS glitch")
+        if self.flags & ESTIMATOR_ACCEL_ERROR:
+            out.append("accelerometer error")
+        return out
+
+
+@dataclass(frozen=True, slots=True)
+class TimesyncMsg:
+    """TIMESYNC: ``tc1 == 0`` is a request (answer with our time in tc1, ts1 echoed)."""
+
+    tc1: int
+    ts1: int
+
+
 Telemetry = (ImuMsg | AttitudeMsg | PositionMsg | EscMsg | HeartbeatMsg | ExtSysStateMsg | CommandAckMsg | StatusTextMsg
-             | VibrationMsg)
+             | VibrationMsg | HomeMsg | EstimatorStatusMsg | TimesyncMsg)
 
 
 def _src(msg: Any) -> tuple[int, int]:
@@ -308,6 +372,13 @@ def decode(msg: Any) -> Telemetry | None:
         return VibrationMsg(int(msg.time_usec), (int(msg.clipping_0), int(msg.clipping_1), int(msg.clipping_2)))
     if mid == MSG_ID_EXTENDED_SYS_STATE:
         return ExtSysStateMsg(int(msg.landed_state), int(msg.vtol_state))
+    if mid == MSG_ID_HOME_POSITION:
+        return HomeMsg(msg.latitude * 1e-7, msg.longitude * 1e-7, msg.altitude * 1e-3,
+                       (float(msg.x), float(msg.y), float(msg.z)), int(getattr(msg, "time_usec", 0) or 0))
+    if mid == MSG_ID_ESTIMATOR_STATUS:
+        return EstimatorStatusMsg(int(msg.time_usec), int(msg.flags))
+    if mid == MSG_ID_TIMESYNC:
+        return TimesyncMsg(int(msg.tc1), int(msg.ts1))
     if mid == MSG_ID_COMMAND_ACK:
         s, c = _src(msg)
         return CommandAckMsg(int(msg.command), int(msg.result), s, c)
@@ -330,6 +401,9 @@ class CommandLong:
     command: int
     params: tuple[float, float, float, float, float, float, float]
     label: str = ""
+    # parameter indices (0-based) where NaN is meaningful ("unset": current position, heading);
+    # NaN anywhere else is refused by the codec
+    nan_ok: frozenset[int] = frozenset()
 
 
 @dataclass(frozen=True, slots=True)
@@ -346,14 +420,21 @@ def cmd_arm(arm: bool = True, force: bool = False) -> CommandLong:
     )
 
 
-def cmd_takeoff(altitude_m: float) -> CommandLong:
-    """MAV_CMD_NAV_TAKEOFF, param7 = altitude.
+def cmd_takeoff(altitude_amsl_m: float) -> CommandLong:
+    """MAV_CMD_NAV_TAKEOFF as PX4 reads it (navigator ``takeoff.cpp``, commander ``Commander.cpp``):
+    param7 is the target altitude **AMSL** (home altitude + height), param5/param6 the target
+    latitude/longitude and param4 the yaw, where NaN means "current position / heading". Any finite
+    param5/param6, 0.0 included, is a target: 0/0 would send the vehicle toward latitude 0,
+    longitude 0. ``altitude_amsl_m`` NaN lets PX4 use MIS_TAKEOFF_ALT above home."""
+    nan = math.nan
+    return CommandLong(MAV_CMD_NAV_TAKEOFF, (0.0, 0.0, 0.0, nan, nan, nan, float(altitude_amsl_m)), "TAKEOFF",
+                       nan_ok=frozenset({3, 4, 5, 6}))
 
-    The SITL shim treats param7 as altitude *relative to home* (metres up). A real PX4
-    reads param7 as AMSL altitude; flying a real vehicle needs home altitude added (or
-    PX4's MIS_TAKEOFF_ALT); this is left to a later version.
-    """
-    return CommandLong(MAV_CMD_NAV_TAKEOFF, (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, float(altitude_m)), "TAKEOFF")
+
+def cmd_request_message(message_id: int) -> CommandLong:
+    """MAV_CMD_REQUEST_MESSAGE: send ``message_id`` once (e.g. HOME_POSITION)."""
+    return CommandLong(MAV_CMD_REQUEST_MESSAGE, (float(message_id), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+                       f"REQUEST_MESSAGE {message_id}")
 
 
 def cmd_set_mode(main: int, sub: int = 0) -> CommandLong:
@@ -599,8 +680,9 @@ class Codec:
 
     def encode_command_long(self, cmd: CommandLong, confirmation: int = 0) -> bytes:
         p = [float(v) for v in cmd.params]
-        if not _finite_all(p):
-            raise ValueError(f"non-finite COMMAND_LONG params refused: {cmd}")
+        for i, v in enumerate(p):
+            if not (math.isfinite(v) or (i in cmd.nan_ok and math.isnan(v))):
+                raise ValueError(f"non-finite COMMAND_LONG params refused: {cmd}")
         msg = self.mav.command_long_encode(
             self.target_system, self.target_component, cmd.command, confirmation & 0xFF, *p
         )
@@ -609,8 +691,12 @@ class Codec:
     def encode_arm(self, arm: bool = True) -> bytes:
         return self.encode_command_long(cmd_arm(arm))
 
-    def encode_takeoff(self, altitude_m: float) -> bytes:
-        return self.encode_command_long(cmd_takeoff(altitude_m))
+    def encode_takeoff(self, altitude_amsl_m: float) -> bytes:
+        return self.encode_command_long(cmd_takeoff(altitude_amsl_m))
+
+    def encode_timesync_reply(self, request: TimesyncMsg, now_ns: int) -> bytes:
+        """Answer an FC's TIMESYNC request: tc1 = our clock (ns), ts1 echoed (PX4 uses the round trip)."""
+        return pack(self.mav, self.mav.timesync_encode(int(now_ns), int(request.ts1)))
 
     def encode_set_mode(self, main: int, sub: int = 0) -> bytes:
         return self.encode_command_long(cmd_set_mode(main, sub))

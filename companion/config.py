@@ -226,6 +226,10 @@ class Mission(_Model):
     max_accel_m_s2: Positive = 2.0
     max_yaw_rate_rad_s: AngleRad = deg_field("max_yaw_rate_deg_s", default=math.radians(45.0))
     contact_policy: Literal["slide", "hold", "abort"] = "slide"
+    # after the last waypoint: land (AUTO.LAND, wait for landed and disarmed) or hold it in OFFBOARD
+    end: Literal["land", "hold"] = "land"
+    # waypoint z is relative to the home's local z (HOME_POSITION): PX4's local z on the ground is
+    # rarely 0 (EKF2 drifts by decimetres before take-off)
     waypoints: list[Waypoint] = Field(min_length=1)
 
 
@@ -301,6 +305,7 @@ class StreamRates(_Model):
     # VIBRATION's accelerometer clipping count (PX4 onboard default 0.5 Hz): impacts that clipped
     # the accelerometer are flagged (their impulse direction is distorted)
     vibration_hz: Positive = 20.0
+    estimator_status_hz: Positive = 5.0  # ESTIMATOR_STATUS flags: position/attitude used only while valid
     attitude_hz: NonNeg = 0.0  # Euler ATTITUDE is not used; 0 turns PX4's default 100 Hz stream off on this link
 
 
@@ -318,8 +323,14 @@ class TrackingGains(_Model):
 
 
 class Watchdog(_Model):
+    # judged on the FC's clock: a message whose FC time shows the IMU (position) older than this
     imu_timeout_s: Positive = 0.1
     position_timeout_s: Positive = 0.3
+    # no datagram at all for this long (wall clock, the only clock left when the link is silent):
+    # PX4's own offboard-loss failsafe acts after COM_OF_LOSS_T (1 s); until then the companion
+    # sends nothing anyway (it commands only on a fresh IMU sample). A lockstep simulator starved
+    # by a busy machine is silent for up to ~0.8 s (measured on PX4 SITL) while its clock stands
+    link_timeout_s: Annotated[float, Field(gt=0.0, le=60.0)] = 1.0
 
 
 class EstimatorConfig(_Model):
@@ -653,6 +664,15 @@ class CompanionConfig(_Model):
     command_retry_s: Positive = 1.0
     offboard_prestream_s: Positive = 1.2
     mission_settle_s: NonNeg = 2.0
+    # the PX4 flow's bounds (companion.sequencer)
+    arm_retry_max_s: Positive = 4.0  # ARM re-sent with a doubling back-off up to this (TEMPORARILY_REJECTED)
+    arm_timeout_s: Positive = 90.0  # not armed after this: give up (PX4's EKF2 takes 5-15 s after boot)
+    estimator_wait_s: Positive = 3.0  # no ESTIMATOR_STATUS within this: arm on the FC's own checks
+    home_wait_s: Positive = 3.0  # no HOME_POSITION this long after arming: NAV_TAKEOFF altitude NaN (MIS_TAKEOFF_ALT)
+    takeoff_timeout_s: Positive = 40.0  # NAV_TAKEOFF sent -> AUTO.LOITER in the air, else hand back
+    offboard_timeout_s: Positive = 10.0  # OFFBOARD requested and not granted: hand back
+    land_timeout_s: Positive = 60.0  # AUTO.LAND requested -> landed and disarmed, else a warning
+    max_arm_attempts: Annotated[int, Field(ge=1, le=20)] = 3  # disarmed by the FC before take-off this often: give up
 
 
 # --------------------------------------------------------------------------- loading

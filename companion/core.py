@@ -28,7 +28,7 @@ from .contact_pipeline import ContactPipeline
 from .reference import MissionReference, RefSample, hold_sample
 from .rotations import yaw_of
 from .se3 import AttitudeCommand, Se3Controller
-from .sequencer import Event, Phase, Sequencer
+from .sequencer import GUARDED_PHASES, Event, Phase, Sequencer
 from .telemetry import TelemetryStore
 from .watchdog import Watchdog
 
@@ -73,6 +73,17 @@ class StepOutput:
     debug: list[tuple[str, Vec3]] = field(default_factory=list)  # DEBUG_VECT to the GCS (name, xyz)
 
 
+def mission_in_local_frame(mission: Mission, home_z_ned_m: float) -> Mission:
+    """The mission with its waypoints' z moved from "relative to home" to the FC's local NED frame
+    (where the home, i.e. the ground at arming, is at ``home_z_ned_m``: PX4's EKF2 z on the ground
+    is rarely 0)."""
+    if home_z_ned_m == 0.0:
+        return mission
+    wps = [wp.model_copy(update={"position_m": (wp.position_m[0], wp.position_m[1], wp.position_m[2] + home_z_ned_m)})
+           for wp in mission.waypoints]
+    return mission.model_copy(update={"waypoints": wps})
+
+
 class CompanionCore:
     def __init__(self, vehicle: Vehicle, scenario_mission: Mission, cfg: CompanionConfig, *,
                  contact_handling: bool = True):
@@ -95,19 +106,28 @@ class CompanionCore:
 
     @property
     def mission_completed(self) -> bool:
-        return self.sequencer.phase is Phase.DONE
+        return self.sequencer.mission_completed
 
-    def step(self, now_fc_s: float, telemetry: TelemetryStore, new_imu: bool = True) -> StepOutput:
+    @property
+    def finished(self) -> bool:
+        """The flight is over (landed, disarmed, or could not start): nothing more to do."""
+        return self.sequencer.terminal
+
+    def step(self, now_fc_s: float, telemetry: TelemetryStore, new_imu: bool = True,
+             link_lost: str = "") -> StepOutput:
         """One tick. ``new_imu=False`` is the silence path (no new IMU sample): only the
         watchdog and the sequencer run, no setpoint is produced and no controller
-        state changes."""
+        state changes. ``link_lost`` (the shell's verdict that nothing at all arrives any more)
+        trips the watchdog with that reason."""
         st = telemetry
         now = now_fc_s
         pos, att = st.position, st.attitude
 
-        # 1. watchdog, armed once the link is up
+        # 1. watchdog on the FC's clock, judged while the companion flies (or is about to)
         wd_ok, wd_reason = True, ""
-        if self.sequencer.phase is not Phase.WAIT_LINK:
+        if self.sequencer.phase in GUARDED_PHASES:
+            if link_lost:
+                self.watchdog.trip(link_lost)
             wd = self.watchdog.check(now, st.imu_fc_s, st.position_fc_s)
             wd_ok, wd_reason = wd.ok, wd.reason
 
@@ -138,10 +158,13 @@ class CompanionCore:
                 if hold is None and pos is not None and att is not None:
                     hold = hold_sample(pos.p_ned, yaw_of(att.q_ned_frd))
                 if hold is not None:
-                    self.reference = MissionReference(self.mission, hold.p_ned, hold.yaw_rad, now)
+                    z0 = st.home.p_ned[2] if st.home is not None and math.isfinite(st.home.p_ned[2]) else 0.0
+                    local = mission_in_local_frame(self.mission, z0)
+                    self.contact.mission = local  # the remaining path after a contact, in the same frame
+                    self.reference = MissionReference(local, hold.p_ned, hold.yaw_rad, now)
                     out.events.append(Event(now, "mission_start", "mission reference started",
                                             {"p0_ned": list(hold.p_ned), "yaw0_rad": hold.yaw_rad,
-                                             "duration_s": self.reference.duration_s}))
+                                             "home_z_ned_m": z0, "duration_s": self.reference.duration_s}))
 
         if not new_imu or not seq.stream_setpoints or pos is None or att is None:
             return out

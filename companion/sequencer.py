@@ -1,31 +1,52 @@
 """Flight sequencing for a PX4 vehicle (pure state machine driven by FC time).
 
     WAIT_LINK -> REQUEST_STREAMS -> ARM -> TAKEOFF -> PRESTREAM -> OFFBOARD -> MISSION -> DONE
-    any phase after WAIT_LINK -> FAILSAFE   (watchdog tripped)
-    MISSION / DONE            -> PILOT      (the FC left OFFBOARD without being asked)
+    DONE -> LAND -> LANDED                     (mission.end: land; hold stays in DONE)
+    TAKEOFF .. DONE -> FAILSAFE                (watchdog tripped, FC estimate invalid, a timeout)
+    MISSION / DONE  -> PILOT                   (the FC left OFFBOARD without being asked)
+    PRESTREAM .. LAND -> DISARMED              (the FC disarmed in the air)
+    ARM, TAKEOFF    -> FAILED                  (could not arm / take off; the vehicle is on the ground)
 
-- WAIT_LINK: a HEARTBEAT from the autopilot component and fresh IMU, attitude and
-  position (within the watchdog timeouts).
-- REQUEST_STREAMS: one SET_MESSAGE_INTERVAL at a time (HIGHRES_IMU,
-  ATTITUDE_QUATERNION, LOCAL_POSITION_NED, ESC_STATUS, EXTENDED_SYS_STATE at
-  CompanionConfig.streams rates); a request counts as answered by the next
-  COMMAND_ACK for command 511 (any result: a rejected stream is logged, not fatal);
+LANDED, DISARMED, FAILED are terminal: ``companion run`` exits on them. FAILSAFE and PILOT are
+latched: no setpoints, the vehicle is the FC's.
+
+What PX4 does and where (read before imitating it): arming is TEMPORARILY_REJECTED until EKF2 has
+converged (commander ``Commander.cpp``, arming checks), the vehicle disarms itself after
+COM_DISARM_PRFLT (10 s) armed on the ground, NAV_TAKEOFF's param7 is an AMSL altitude and NaN
+param4-6 mean "current heading/position" (navigator ``takeoff.cpp``), AUTO.TAKEOFF switches to
+AUTO.LOITER when the takeoff altitude is reached (navigator), OFFBOARD needs a setpoint stream
+first (commander), AUTO.LAND lands and the land detector disarms (COM_DISARM_LAND).
+
+- WAIT_LINK: a HEARTBEAT from the autopilot component and fresh IMU, attitude and position.
+- REQUEST_STREAMS: one command at a time: SET_MESSAGE_INTERVAL for each stream of
+  CompanionConfig.streams, then REQUEST_MESSAGE(HOME_POSITION); each counts as answered by the
+  next COMMAND_ACK for its command (any result: a rejected stream is logged, not fatal),
   re-sent after command_retry_s, given up (warning event) after MAX_TRIES.
-- ARM: ARM_DISARM every command_retry_s until the HEARTBEAT shows armed.
-- TAKEOFF: NAV_TAKEOFF to mission.takeoff_altitude_m (relative to the ground z
-  recorded on entering TAKEOFF) every command_retry_s until the FC shows the takeoff
-  started (AUTO.TAKEOFF, landed state TAKEOFF/IN_AIR, or an accepted ack); then wait for
-  in air (if EXTENDED_SYS_STATE is known) and AUTO.LOITER and altitude within 0.15 m.
-  A disarm on the way goes back to ARM.
+- ARM: waits until the FC's ESTIMATOR_STATUS says attitude, velocity and local position are
+  valid (when the FC sends ESTIMATOR_STATUS; none within estimator_wait_s: the FC's own arming
+  checks decide) and telemetry is fresh; then ARM_DISARM, re-sent with a doubling back-off
+  (command_retry_s up to arm_retry_max_s) while the FC rejects it; FAILED after arm_timeout_s.
+- TAKEOFF: NAV_TAKEOFF with param7 = HOME_POSITION altitude (AMSL) + mission.takeoff_altitude_m
+  and NaN yaw/latitude/longitude (no HOME_POSITION within home_wait_s: param7 NaN, PX4 then
+  takes MIS_TAKEOFF_ALT), re-sent until the FC shows the takeoff started; done when PX4 reports
+  it (AUTO.LOITER after the takeoff, in the air): PX4 decides the tolerance, and may have used
+  MIS_TAKEOFF_ALT; the height reached is logged against the one asked. FAILSAFE after
+  takeoff_timeout_s. A disarm on the ground (COM_DISARM_PRFLT) goes back to ARM, at most
+  max_arm_attempts times, then FAILED.
 - PRESTREAM: offboard_prestream_s of setpoints (PX4 refuses OFFBOARD otherwise; the
-  core streams setpoints in every phase except WAIT_LINK, FAILSAFE and PILOT).
-- OFFBOARD: DO_SET_MODE OFFBOARD every command_retry_s until the HEARTBEAT shows it.
-- MISSION: the core tracks the reference; complete when the reference is finished
-  and the vehicle has stayed within acceptance_radius_m of the last waypoint for
-  mission_settle_s -> DONE (keeps holding the last waypoint in OFFBOARD).
-- FAILSAFE (latched): no setpoints; DO_SET_MODE AUTO.LOITER every command_retry_s
-  until the HEARTBEAT shows it; a STATUSTEXT warning on entry.
+  core streams setpoints in SETPOINT_PHASES).
+- OFFBOARD: DO_SET_MODE OFFBOARD every command_retry_s until the HEARTBEAT shows it; FAILSAFE
+  after offboard_timeout_s.
+- MISSION: the core tracks the reference; complete when the reference is finished and the
+  vehicle has stayed within acceptance_radius_m of the last waypoint for mission_settle_s ->
+  DONE (holds the last waypoint in OFFBOARD), then with mission.end ``land`` -> LAND.
+- LAND: no setpoints; DO_SET_MODE AUTO.LAND until the HEARTBEAT shows it; LANDED once the FC is
+  disarmed (its land detector) or reports ON_GROUND and disarmed. A warning after land_timeout_s.
+- FAILSAFE (latched): no setpoints; DO_SET_MODE AUTO.LOITER every command_retry_s until the
+  HEARTBEAT shows it; a STATUSTEXT warning on entry.
 - PILOT (latched): no setpoints, no commands: do not fight the pilot / the FC.
+- The armed state comes from the HEARTBEAT only; position and attitude are used only while the
+  FC's ESTIMATOR_STATUS says they are valid (a loss in the air is a FAILSAFE).
 
 Outputs are descriptions (:class:`~companion.codec.CommandLong`,
 :class:`~companion.codec.StatusText`) and :class:`Event` records, never bytes.
@@ -44,7 +65,6 @@ from .config import CompanionConfig, Mission
 from .telemetry import TelemetryStore
 
 MAX_TRIES = 5
-TAKEOFF_ALT_TOLERANCE_M = 0.15
 
 
 class Phase(str, Enum):
@@ -56,13 +76,23 @@ class Phase(str, Enum):
     OFFBOARD = "OFFBOARD"
     MISSION = "MISSION"
     DONE = "DONE"
+    LAND = "LAND"
+    LANDED = "LANDED"
     FAILSAFE = "FAILSAFE"
     PILOT = "PILOT"
+    DISARMED = "DISARMED"
+    FAILED = "FAILED"
 
 
 SETPOINT_PHASES = frozenset(
     {Phase.REQUEST_STREAMS, Phase.ARM, Phase.TAKEOFF, Phase.PRESTREAM, Phase.OFFBOARD, Phase.MISSION, Phase.DONE}
 )
+# the watchdog and the FC's estimate validity are judged in these (the vehicle is, or is about to
+# be, flown by the companion); before arming a gap only delays the arming
+GUARDED_PHASES = frozenset({Phase.TAKEOFF, Phase.PRESTREAM, Phase.OFFBOARD, Phase.MISSION, Phase.DONE})
+# the vehicle is in the air under the companion's setpoints (or about to be): a disarm here is unexpected
+AIRBORNE_PHASES = frozenset({Phase.PRESTREAM, Phase.OFFBOARD, Phase.MISSION, Phase.DONE, Phase.LAND})
+TERMINAL_PHASES = frozenset({Phase.LANDED, Phase.DISARMED, Phase.FAILED})
 
 
 @dataclass(frozen=True, slots=True)
@@ -98,8 +128,21 @@ def stream_requests(cfg: CompanionConfig) -> list[tuple[int, float]]:
         (C.MSG_ID_ESC_STATUS, s.esc_status_hz),
         (C.MSG_ID_EXTENDED_SYS_STATE, s.extended_sys_state_hz),
         (C.MSG_ID_VIBRATION, s.vibration_hz),
+        (C.MSG_ID_ESTIMATOR_STATUS, s.estimator_status_hz),
         (C.MSG_ID_ATTITUDE, s.attitude_hz),
     ]
+
+
+def setup_commands(cfg: CompanionConfig) -> list[CommandLong]:
+    """REQUEST_STREAMS' commands, in order: the stream intervals, then HOME_POSITION once."""
+    cmds = [C.cmd_set_message_interval(mid, hz) for mid, hz in stream_requests(cfg)]
+    cmds.append(C.cmd_request_message(C.MSG_ID_HOME_POSITION))
+    return cmds
+
+
+def _rejected(result: int) -> bool:
+    return result in (C.MAV_RESULT_TEMPORARILY_REJECTED, C.MAV_RESULT_DENIED, C.MAV_RESULT_FAILED,
+                      C.MAV_RESULT_UNSUPPORTED)
 
 
 class Sequencer:
@@ -109,16 +152,25 @@ class Sequencer:
         self.retry_s = float(cfg.command_retry_s)
         self.phase = Phase.WAIT_LINK
         self.phase_t0: float | None = None
-        self._streams = stream_requests(cfg)
-        self._stream_k = 0
+        self._setup = setup_commands(cfg)
+        self._setup_k = 0
         self._last_send: float | None = None  # FC time of the last (re)send in this phase
+        self._next_send: float | None = None  # FC time the next (re)send is due (back-off)
         self._tries = 0
         self._ack_base = 0
         self._hb_base = 0
         self._ground_z: float | None = None
         self._handback: str | None = None
         self._takeoff_started = False
+        self._takeoff_sent_t: float | None = None
+        self._takeoff_target_m: float | None = None
         self._settle_t0: float | None = None
+        self._arm_attempts = 0
+        self._arm_t0: float | None = None
+        self._warned: set[str] = set()
+        self._land_warned = False
+        self._land_confirmed = False
+        self.mission_completed = False  # DONE was reached (the vehicle may have landed since)
         self._out: SeqOutput | None = None
 
     # ------------------------------------------------------------------ helpers
@@ -127,26 +179,38 @@ class Sequencer:
         assert self._out is not None
         self._out.events.append(Event(now, kind, text, data))
 
+    def _warn_once(self, now: float, key: str, text: str, **data: Any) -> None:
+        if key not in self._warned:
+            self._warned.add(key)
+            self._emit(now, "warning", text, **data)
+
+    def _status(self, severity: int, text: str) -> None:
+        assert self._out is not None
+        self._out.statustexts.append(StatusText(severity, text[:C.STATUSTEXT_MAX_CHARS]))
+
     def _goto(self, now: float, phase: Phase, why: str = "") -> None:
         assert self._out is not None
         old = self.phase
         self.phase = phase
         self.phase_t0 = now
         self._last_send = None
+        self._next_send = None
         self._tries = 0
         self._out.phase = phase
         self._out.entered = phase
         self._emit(now, "phase", f"{old.value} -> {phase.value}" + (f": {why}" if why else ""), phase=phase.value, prev=old.value)
 
-    def _send(self, now: float, cmd: CommandLong) -> None:
+    def _send(self, now: float, cmd: CommandLong, next_in_s: float | None = None) -> None:
         assert self._out is not None
         self._out.commands.append(cmd)
         self._last_send = now
+        self._next_send = now + (self.retry_s if next_in_s is None else next_in_s)
         self._tries += 1
-        self._emit(now, "command", cmd.label, command=cmd.command, params=list(cmd.params), attempt=self._tries)
+        self._emit(now, "command", cmd.label, command=cmd.command, params=[_jsonable(p) for p in cmd.params],
+                   attempt=self._tries)
 
     def _due(self, now: float) -> bool:
-        return self._last_send is None or now - self._last_send >= self.retry_s
+        return self._next_send is None or now >= self._next_send
 
     def _fresh(self, now: float, store: TelemetryStore) -> bool:
         wd = self.cfg.watchdog
@@ -159,12 +223,28 @@ class Sequencer:
             and now - store.position_fc_s <= wd.position_timeout_s
         )
 
+    def _failsafe(self, now: float, reason: str, kind: str = "failsafe") -> None:
+        self._goto(now, Phase.FAILSAFE, reason)
+        self._status(C.MAV_SEVERITY_WARNING, f"companion failsafe: {reason}")
+        self._emit(now, kind, f"{reason}; requesting AUTO.LOITER", reason=reason)
+
     # ------------------------------------------------------------------ API
 
     def request_handback(self, reason: str) -> None:
         """Stop commanding and hand the vehicle to the FC's hold mode at the next step (latched,
         like the watchdog's FAILSAFE), e.g. for the ``abort`` contact policy."""
         self._handback = reason
+
+    @property
+    def terminal(self) -> bool:
+        return self.phase in TERMINAL_PHASES
+
+    def estimate_invalid(self, store: TelemetryStore) -> str:
+        """Why the FC's own estimate may not be flown on ("" when it may: valid, or never reported)."""
+        est = store.estimator
+        if est is None or est.valid_for_flight():
+            return ""
+        return "FC estimate invalid: " + ", ".join(est.missing())
 
     def step(
         self,
@@ -181,30 +261,33 @@ class Sequencer:
             self.phase_t0 = now
         hb = store.heartbeat
 
-        if not watchdog_ok and self.phase not in (Phase.WAIT_LINK, Phase.FAILSAFE):
-            self._goto(now, Phase.FAILSAFE, watchdog_reason)
-            out.statustexts.append(StatusText(C.MAV_SEVERITY_WARNING, f"companion failsafe: {watchdog_reason}"[:50]))
-            self._emit(now, "failsafe", f"watchdog: {watchdog_reason}; requesting AUTO.LOITER", reason=watchdog_reason)
-        elif self._handback and self.phase not in (Phase.WAIT_LINK, Phase.FAILSAFE, Phase.PILOT):
-            reason, self._handback = self._handback, None
-            self._goto(now, Phase.FAILSAFE, reason)  # same latched hand-back: no setpoints, AUTO.LOITER
-            out.statustexts.append(StatusText(C.MAV_SEVERITY_WARNING, f"companion: {reason}"[:50]))
-            self._emit(now, "handback", f"{reason}; requesting AUTO.LOITER", reason=reason)
+        if self.phase in GUARDED_PHASES:
+            invalid = self.estimate_invalid(store)
+            if not watchdog_ok:
+                self._failsafe(now, watchdog_reason)
+            elif invalid:
+                self._failsafe(now, invalid)
+            elif self._handback:
+                reason, self._handback = self._handback, None
+                self._goto(now, Phase.FAILSAFE, reason)  # same latched hand-back: no setpoints, AUTO.LOITER
+                self._status(C.MAV_SEVERITY_WARNING, f"companion: {reason}")
+                self._emit(now, "handback", f"{reason}; requesting AUTO.LOITER", reason=reason)
+        if (self.phase in AIRBORNE_PHASES or self.phase in (Phase.FAILSAFE, Phase.PILOT)) and hb is not None \
+                and not hb.armed and self.phase is not Phase.LAND:
+            prev = self.phase
+            self._goto(now, Phase.DISARMED, f"the FC disarmed (was {prev.value})")
+            self._status(C.MAV_SEVERITY_WARNING, "companion: vehicle disarmed, stopping")
+            self._emit(now, "disarmed", f"the FC reports disarmed in {prev.value}; the companion stops", prev=prev.value)
 
         ph = self.phase
         if ph is Phase.WAIT_LINK:
             if hb is not None and self._fresh(now, store):
                 self._goto(now, Phase.REQUEST_STREAMS, f"FC {hb.mode_name}, armed={hb.armed}")
-                self._stream_step(now, store)
+                self._setup_step(now, store)
         elif ph is Phase.REQUEST_STREAMS:
-            self._stream_step(now, store)
+            self._setup_step(now, store)
         elif ph is Phase.ARM:
-            if hb is not None and hb.armed:
-                self._goto(now, Phase.TAKEOFF, "armed")
-                self._takeoff_enter(now, store)
-                self._takeoff_step(now, store)
-            elif self._due(now):
-                self._send(now, C.cmd_arm(True))
+            self._arm_step(now, store)
         elif ph is Phase.TAKEOFF:
             self._takeoff_step(now, store)
         elif ph is Phase.PRESTREAM:
@@ -214,13 +297,15 @@ class Sequencer:
         elif ph is Phase.OFFBOARD:
             if hb is not None and hb.main == C.PX4_MAIN_OFFBOARD:
                 self._goto(now, Phase.MISSION, "FC in OFFBOARD")
+            elif now - self.phase_t0 > self.cfg.offboard_timeout_s:
+                self._failsafe(now, f"OFFBOARD not granted in {self.cfg.offboard_timeout_s:.0f} s", "handback")
             elif self._due(now):
                 self._send(now, C.cmd_set_mode(C.PX4_MAIN_OFFBOARD))
         elif ph in (Phase.MISSION, Phase.DONE):
             if hb is not None and hb.main != C.PX4_MAIN_OFFBOARD:
                 name = hb.mode_name
                 self._goto(now, Phase.PILOT, f"FC switched to {name}")
-                out.statustexts.append(StatusText(C.MAV_SEVERITY_NOTICE, f"companion: FC left OFFBOARD ({name}), standing by"[:50]))
+                self._status(C.MAV_SEVERITY_NOTICE, f"companion: FC left OFFBOARD ({name}), standing by")
                 self._emit(now, "pilot", f"FC left OFFBOARD for {name} without a request; companion stops commanding", mode=name)
             elif ph is Phase.MISSION:
                 if ref_finished and dist_to_goal_m <= self.mission.acceptance_radius_m:
@@ -228,11 +313,17 @@ class Sequencer:
                         self._settle_t0 = now
                     if now - self._settle_t0 >= self.cfg.mission_settle_s:
                         self._goto(now, Phase.DONE, "mission complete")
+                        self.mission_completed = True
                         self._emit(now, "mission_complete", "reference finished and vehicle settled at the last waypoint",
                                    dist_m=dist_to_goal_m)
-                        out.statustexts.append(StatusText(C.MAV_SEVERITY_INFO, "companion: mission complete"))
+                        self._status(C.MAV_SEVERITY_INFO, "companion: mission complete")
                 else:
                     self._settle_t0 = None
+            elif self.mission.end == "land":
+                self._goto(now, Phase.LAND, "mission end: land")
+                self._send(now, C.cmd_set_mode(C.PX4_MAIN_AUTO, C.PX4_AUTO_LAND))
+        elif ph is Phase.LAND:
+            self._land_step(now, store)
         elif ph is Phase.FAILSAFE and self._tries >= 0:
             loiter = hb is not None and hb.main == C.PX4_MAIN_AUTO and hb.sub == C.PX4_AUTO_LOITER
             if loiter and self._last_send is not None and store.heartbeat_count > self._hb_base:
@@ -241,68 +332,169 @@ class Sequencer:
             elif self._due(now):
                 self._hb_base = store.heartbeat_count
                 self._send(now, C.cmd_set_mode(C.PX4_MAIN_AUTO, C.PX4_AUTO_LOITER))
-        # PILOT: nothing, by design
+        # PILOT, LANDED, DISARMED, FAILED: nothing, by design
         return out
 
     # ------------------------------------------------------------------ phases
 
-    def _stream_step(self, now: float, store: TelemetryStore) -> None:
-        acks = store.ack_count.get(C.MAV_CMD_SET_MESSAGE_INTERVAL, 0)
-        if self._last_send is not None:
-            if acks > self._ack_base:
-                ack = store.acks.get(C.MAV_CMD_SET_MESSAGE_INTERVAL)
-                mid = self._streams[self._stream_k][0]
-                if ack is not None and ack.result != C.MAV_RESULT_ACCEPTED:
-                    self._emit(now, "warning", f"stream {mid} interval request answered {ack.result}", msg_id=mid, result=ack.result)
-                self._stream_k += 1
-                self._last_send = None
-                self._tries = 0
-            elif self._due(now) and self._tries >= MAX_TRIES:
-                mid = self._streams[self._stream_k][0]
-                self._emit(now, "warning", f"no ack for stream {mid} interval after {MAX_TRIES} tries; going on", msg_id=mid)
-                self._stream_k += 1
-                self._last_send = None
-                self._tries = 0
-        if self._stream_k >= len(self._streams):
-            self._goto(now, Phase.ARM, "stream intervals requested")
-            hb = store.heartbeat
-            if hb is not None and hb.armed:
-                self._goto(now, Phase.TAKEOFF, "already armed")
-                self._takeoff_enter(now, store)
-                self._takeoff_step(now, store)
-            else:
-                self._send(now, C.cmd_arm(True))
+    def _setup_step(self, now: float, store: TelemetryStore) -> None:
+        if self._setup_k < len(self._setup):
+            cmd = self._setup[self._setup_k]
+            acks = store.ack_count.get(cmd.command, 0)
+            if self._last_send is not None:
+                if acks > self._ack_base:
+                    ack = store.acks.get(cmd.command)
+                    if ack is not None and ack.result != C.MAV_RESULT_ACCEPTED:
+                        self._emit(now, "warning", f"{cmd.label} answered {ack.result}", command=cmd.command,
+                                   param1=cmd.params[0], result=ack.result)
+                    self._setup_k += 1
+                    self._last_send = self._next_send = None
+                    self._tries = 0
+                elif self._due(now) and self._tries >= MAX_TRIES:
+                    self._emit(now, "warning", f"no ack for {cmd.label} after {MAX_TRIES} tries; going on",
+                               command=cmd.command, param1=cmd.params[0])
+                    self._setup_k += 1
+                    self._last_send = self._next_send = None
+                    self._tries = 0
+        if self._setup_k >= len(self._setup):
+            self._goto(now, Phase.ARM, "streams requested")
+            self._arm_t0 = now
+            self._arm_step(now, store)
             return
         if self._due(now):
-            mid, hz = self._streams[self._stream_k]
-            self._ack_base = acks
-            self._send(now, C.cmd_set_message_interval(mid, hz))
+            cmd = self._setup[self._setup_k]
+            self._ack_base = store.ack_count.get(cmd.command, 0)
+            self._send(now, cmd)
+
+    def _arm_step(self, now: float, store: TelemetryStore) -> None:
+        hb = store.heartbeat
+        if hb is not None and hb.armed:
+            self._goto(now, Phase.TAKEOFF, "armed")
+            self._takeoff_enter(now, store)
+            self._takeoff_step(now, store)
+            return
+        t_arm0 = self._arm_t0 if self._arm_t0 is not None else self.phase_t0
+        if now - t_arm0 > self.cfg.arm_timeout_s:
+            self._fail(now, f"not armed in {self.cfg.arm_timeout_s:.0f} s")
+            return
+        # an answer to the last ARM: a rejection doubles the wait before the next one
+        ack = store.acks.get(C.MAV_CMD_COMPONENT_ARM_DISARM)
+        if self._last_send is not None and store.ack_count.get(C.MAV_CMD_COMPONENT_ARM_DISARM, 0) > self._ack_base:
+            self._ack_base = store.ack_count.get(C.MAV_CMD_COMPONENT_ARM_DISARM, 0)
+            if ack is not None and _rejected(ack.result):
+                back_off = min(self.cfg.arm_retry_max_s, self.retry_s * 2.0 ** max(0, self._tries - 1))
+                self._next_send = self._last_send + back_off
+                self._emit(now, "arm_rejected", f"ARM answered {ack.result}; next try in {back_off:.1f} s",
+                           result=ack.result, retry_in_s=back_off)
+        if not self._fresh(now, store):
+            return  # arm only on live telemetry
+        since = now - (self.phase_t0 or now)
+        if store.estimator is None and since < self.cfg.estimator_wait_s:
+            return  # the FC may still report its estimator's state
+        if store.estimator is None:
+            self._warn_once(now, "no_estimator", "no ESTIMATOR_STATUS from the FC: arming on its own checks")
+        elif not store.estimator.valid_for_flight():
+            return  # PX4 would reject the arming anyway; wait for EKF2
+        if self._due(now):
+            self._ack_base = store.ack_count.get(C.MAV_CMD_COMPONENT_ARM_DISARM, 0)
+            self._send(now, C.cmd_arm(True), next_in_s=min(self.cfg.arm_retry_max_s,
+                                                           self.retry_s * 2.0 ** max(0, self._tries)))
+
+    def _fail(self, now: float, reason: str) -> None:
+        self._goto(now, Phase.FAILED, reason)
+        self._status(C.MAV_SEVERITY_ERROR, f"companion: {reason}")
+        self._emit(now, "failed", reason, reason=reason)
 
     def _takeoff_enter(self, now: float, store: TelemetryStore) -> None:
         self._ground_z = store.position.p_ned[2] if store.position is not None else 0.0
         self._takeoff_started = False
+        self._takeoff_sent_t = None
+        self._takeoff_target_m = None
+        self._arm_attempts += 1
+
+    def _takeoff_cmd(self, now: float, store: TelemetryStore) -> CommandLong | None:
+        """NAV_TAKEOFF to the home's AMSL altitude + the takeoff height; None while waiting for the home."""
+        home = store.home
+        alt = self.mission.takeoff_altitude_m
+        if home is not None and math.isfinite(home.alt_amsl_m):
+            self._takeoff_target_m = alt
+            return C.cmd_takeoff(home.alt_amsl_m + alt)
+        if now - (self.phase_t0 or now) < self.cfg.home_wait_s:
+            if self._due(now):  # ask for it again (PX4 sets the home on arming)
+                self._out.commands.append(C.cmd_request_message(C.MSG_ID_HOME_POSITION))
+                self._next_send = now + self.retry_s
+            return None
+        self._warn_once(now, "no_home", "no HOME_POSITION: NAV_TAKEOFF without an altitude (PX4 takes MIS_TAKEOFF_ALT)")
+        self._takeoff_target_m = None
+        return C.cmd_takeoff(math.nan)
 
     def _takeoff_step(self, now: float, store: TelemetryStore) -> None:
         hb, ext, pos = store.heartbeat, store.ext_state, store.position
         if hb is not None and not hb.armed:  # heartbeats arrive in order: this one is newer than "armed"
-            self._goto(now, Phase.ARM, "disarmed during takeoff")
+            if self._arm_attempts >= self.cfg.max_arm_attempts:
+                self._fail(now, f"disarmed by the FC before take-off {self._arm_attempts} times")
+            else:
+                self._goto(now, Phase.ARM, "disarmed during takeoff")
+                self._arm_t0 = now
             return
-        alt = self.mission.takeoff_altitude_m
+        if self._takeoff_sent_t is not None and now - self._takeoff_sent_t > self.cfg.takeoff_timeout_s:
+            self._failsafe(now, f"takeoff not complete in {self.cfg.takeoff_timeout_s:.0f} s", "handback")
+            return
         if not self._takeoff_started:
             ack = store.acks.get(C.MAV_CMD_NAV_TAKEOFF)
-            started = (hb is not None and hb.main == C.PX4_MAIN_AUTO and hb.sub in (C.PX4_AUTO_TAKEOFF, C.PX4_AUTO_LOITER)
+            acked = store.ack_count.get(C.MAV_CMD_NAV_TAKEOFF, 0) > self._ack_base
+            started = (hb is not None and hb.main == C.PX4_MAIN_AUTO and hb.sub == C.PX4_AUTO_TAKEOFF
                        and self._last_send is not None)
             started = started or (ext is not None and ext.landed_state in (C.MAV_LANDED_STATE_TAKEOFF, C.MAV_LANDED_STATE_IN_AIR))
-            started = started or (self._last_send is not None and ack is not None and ack.result == C.MAV_RESULT_ACCEPTED)
+            started = started or (self._last_send is not None and acked and ack is not None
+                                  and ack.result == C.MAV_RESULT_ACCEPTED)
             if started:
                 self._takeoff_started = True
-                self._emit(now, "takeoff", "takeoff started")
+                self._emit(now, "takeoff", "takeoff started", target_height_m=self._takeoff_target_m)
             elif self._due(now):
-                self._send(now, C.cmd_takeoff(alt))
+                cmd = self._takeoff_cmd(now, store)
+                if cmd is not None:
+                    self._ack_base = store.ack_count.get(C.MAV_CMD_NAV_TAKEOFF, 0)
+                    if self._takeoff_sent_t is None:
+                        self._takeoff_sent_t = now
+                    self._send(now, cmd)
                 return
         if self._takeoff_started and pos is not None and hb is not None:
-            height = -(pos.p_ned[2] - (self._ground_z or 0.0))
             in_air = ext is None or ext.landed_state == C.MAV_LANDED_STATE_IN_AIR
             loiter = hb.main == C.PX4_MAIN_AUTO and hb.sub == C.PX4_AUTO_LOITER
-            if in_air and loiter and abs(height - alt) <= TAKEOFF_ALT_TOLERANCE_M:
-                self._goto(now, Phase.PRESTREAM, f"at {height:.2f} m in AUTO.LOITER")
+            if in_air and loiter:
+                ground = store.home.p_ned[2] if store.home is not None else (self._ground_z or 0.0)
+                height = -(pos.p_ned[2] - ground)
+                asked = self._takeoff_target_m
+                self._goto(now, Phase.PRESTREAM, f"the FC reports the takeoff done, at {height:.2f} m in AUTO.LOITER")
+                self._emit(now, "takeoff_done", "takeoff complete (the FC's AUTO.LOITER)", height_m=height,
+                           asked_m=asked)
+                if asked is not None and abs(height - asked) > 0.5:
+                    self._emit(now, "warning", f"takeoff ended at {height:.2f} m, asked {asked:.2f} m "
+                               "(PX4 may have used MIS_TAKEOFF_ALT); the mission starts from here",
+                               height_m=height, asked_m=asked)
+
+    def _land_step(self, now: float, store: TelemetryStore) -> None:
+        hb, ext = store.heartbeat, store.ext_state
+        if hb is not None and not hb.armed:
+            on_ground = ext is None or ext.landed_state in (C.MAV_LANDED_STATE_ON_GROUND, C.MAV_LANDED_STATE_UNDEFINED)
+            self._goto(now, Phase.LANDED, "landed and disarmed" if on_ground else "disarmed")
+            self._emit(now, "landed", "the FC landed and disarmed")
+            self._status(C.MAV_SEVERITY_INFO, "companion: landed")
+            return
+        landing = hb is not None and hb.main == C.PX4_MAIN_AUTO and hb.sub == C.PX4_AUTO_LAND
+        if landing:
+            self._land_confirmed = True
+        elif self._land_confirmed and hb is not None:  # left AUTO.LAND without us: the pilot's
+            self._goto(now, Phase.PILOT, f"FC switched to {hb.mode_name} while landing")
+            self._emit(now, "pilot", f"FC left AUTO.LAND for {hb.mode_name}; companion stands by", mode=hb.mode_name)
+            return
+        elif self._due(now):
+            self._send(now, C.cmd_set_mode(C.PX4_MAIN_AUTO, C.PX4_AUTO_LAND))
+        if not self._land_warned and now - (self.phase_t0 or now) > self.cfg.land_timeout_s:
+            self._land_warned = True
+            self._emit(now, "warning", f"not landed {self.cfg.land_timeout_s:.0f} s after AUTO.LAND")
+
+
+def _jsonable(v: float) -> float | None:
+    return v if math.isfinite(v) else None

@@ -16,6 +16,9 @@ from .codec import (
     AttitudeMsg,
     CommandAckMsg,
     EscMsg,
+    EstimatorStatusMsg,
+    HomeMsg,
+    TimesyncMsg,
     ExtSysStateMsg,
     HeartbeatMsg,
     ImuMsg,
@@ -54,6 +57,15 @@ class TelemetryStore:
     vibration: VibrationMsg | None = None  # accelerometer clipping counts
     vibration_fc_s: float | None = None
 
+    home: HomeMsg | None = None  # HOME_POSITION: altitude AMSL (NAV_TAKEOFF) and the local ground z
+    home_fc_s: float | None = None
+    home_count: int = 0
+
+    estimator: EstimatorStatusMsg | None = None  # ESTIMATOR_STATUS: which FC estimates are valid
+    estimator_fc_s: float | None = None
+
+    timesync_requests: list[TimesyncMsg] = field(default_factory=list)  # FC TIMESYNC requests to answer (bounded)
+
     acks: dict[int, CommandAckMsg] = field(default_factory=dict)  # newest ack per command id
     ack_count: dict[int, int] = field(default_factory=dict)  # acks received per command id
     statustexts: list[tuple[float | None, StatusTextMsg]] = field(default_factory=list)  # bounded to 100
@@ -90,6 +102,16 @@ class TelemetryStore:
         elif isinstance(msg, VibrationMsg):
             self.vibration = msg
             self.vibration_fc_s = self.fc_time_s
+        elif isinstance(msg, HomeMsg):
+            self.home = msg
+            self.home_fc_s = self.fc_time_s
+            self.home_count += 1
+        elif isinstance(msg, EstimatorStatusMsg):
+            self.estimator = msg
+            self.estimator_fc_s = self.fc_time_s
+        elif isinstance(msg, TimesyncMsg):
+            if msg.tc1 == 0 and len(self.timesync_requests) < 8:
+                self.timesync_requests.append(msg)
         elif isinstance(msg, CommandAckMsg):
             self.acks[msg.command] = msg
             self.ack_count[msg.command] = self.ack_count.get(msg.command, 0) + 1

@@ -26,6 +26,11 @@ class Watchdog:
     def reset(self) -> None:
         self._tripped = None
 
+    def trip(self, reason: str) -> None:
+        """Trip now (the shell saw the link go silent); the first reason latches."""
+        if self._tripped is None:
+            self._tripped = WatchdogStatus(False, reason)
+
     def check(self, now_fc_s: float, last_imu_fc_s: float | None, last_pos_fc_s: float | None) -> WatchdogStatus:
         """Not ok when IMU is older than imu_timeout_s or position older than
         position_timeout_s (or either never arrived). The first failure latches."""

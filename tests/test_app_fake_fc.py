@@ -19,8 +19,11 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 class FakeFC(asyncio.DatagramProtocol):
-    """Sends HEARTBEAT (PX4, component 1), ATTITUDE_QUATERNION, LOCAL_POSITION_NED and
-    HIGHRES_IMU (last) every 4 ms; acks every COMMAND_LONG; records what it receives."""
+    """A PX4 already flying in AUTO.LOITER: sends HEARTBEAT (PX4, component 1, armed), ESTIMATOR_STATUS
+    (valid), EXTENDED_SYS_STATE (in air), ATTITUDE_QUATERNION, LOCAL_POSITION_NED and HIGHRES_IMU (last)
+    every 4 ms; acks every COMMAND_LONG, answers REQUEST_MESSAGE(HOME_POSITION); records what it
+    receives. ``imu_on`` stops HIGHRES_IMU alone, ``telemetry_on`` everything but the heartbeat,
+    ``heartbeat_on`` the heartbeat."""
 
     def __init__(self):
         self.codec = Codec(system_id=1, component_id=1, target_system=1, target_component=191)
@@ -31,6 +34,7 @@ class FakeFC(asyncio.DatagramProtocol):
         self.rx: list[tuple[float, object]] = []  # (monotonic, pymavlink message)
         self.telemetry_on = True
         self.heartbeat_on = True
+        self.imu_on = True
 
     def connection_made(self, transport):
         self.transport = transport
@@ -42,6 +46,10 @@ class FakeFC(asyncio.DatagramProtocol):
             if m.get_type() == "COMMAND_LONG":
                 ack = self.codec.mav.command_ack_encode(m.command, C.MAV_RESULT_ACCEPTED).pack(self.codec.mav)
                 self.transport.sendto(ack, addr)
+                if m.command == C.MAV_CMD_REQUEST_MESSAGE and int(m.param1) == C.MSG_ID_HOME_POSITION:
+                    home = self.codec.mav.home_position_encode(473977420, 85455940, 489400, 0.0, 0.0, 0.0,
+                                                               [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, self.t_us)
+                    self.transport.sendto(home.pack(self.codec.mav), addr)
 
     def send(self, msg):
         self.transport.sendto(msg.pack(self.codec.mav), self.companion)
@@ -55,22 +63,32 @@ class FakeFC(asyncio.DatagramProtocol):
             ms = self.t_us // 1000
             if self.heartbeat_on and self.t_us >= next_hb:
                 next_hb = self.t_us + 200_000
-                self.send(mav.heartbeat_encode(14, C.MAV_AUTOPILOT_PX4, C.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
-                                               C.px4_custom_mode(C.PX4_MAIN_POSCTL), 3))
+                self.send(mav.heartbeat_encode(14, C.MAV_AUTOPILOT_PX4, C.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+                                               | C.MAV_MODE_FLAG_SAFETY_ARMED,
+                                               C.px4_custom_mode(C.PX4_MAIN_AUTO, C.PX4_AUTO_LOITER), 4))
+                self.send(mav.extended_sys_state_encode(0, C.MAV_LANDED_STATE_IN_AIR))
             if not self.telemetry_on:
                 continue
+            if ms % 200 == 0:
+                self.send(mav.estimator_status_encode(self.t_us, C.ESTIMATOR_FLIGHT_FLAGS, 0, 0, 0, 0, 0, 0, 0, 0))
             self.send(mav.attitude_quaternion_encode(ms, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
             self.send(mav.local_position_ned_encode(ms, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
-            self.send(mav.highres_imu_encode(self.t_us, 0, 0, -GRAVITY_M_S2, 0, 0, 0, 0, 0, 0, 0, 0, 0, 20, 63))
-            self.imu_ms_sent.append(ms)
+            if self.imu_on:
+                self.send(mav.highres_imu_encode(self.t_us, 0, 0, -GRAVITY_M_S2, 0, 0, 0, 0, 0, 0, 0, 0, 0, 20, 63))
+                self.imu_ms_sent.append(ms)
 
     def of_type(self, name):
         return [(t, m) for t, m in self.rx if m.get_type() == name]
 
 
+LINK_TIMEOUT_S = 0.25
+
+
 def test_app_against_fake_fc(tmp_path):
+    """Total silence (nothing arrives): setpoints stop at once, the watchdog trips after the link
+    timeout (wall clock: the FC's clock cannot be read), LOITER is requested."""
     scenario, vehicle = load_scenario(ROOT / "missions" / "demo.yaml")
-    cfg = CompanionConfig()
+    cfg = CompanionConfig.model_validate({"watchdog": {"link_timeout_s": LINK_TIMEOUT_S}})
     out_dir = tmp_path / "run"
 
     async def main():
@@ -110,9 +128,11 @@ def test_app_against_fake_fc(tmp_path):
     # stream requests
     cmds = [m for _, m in fc.of_type("COMMAND_LONG")]
     intervals = {int(m.param1): m.param2 for m in cmds if m.command == C.MAV_CMD_SET_MESSAGE_INTERVAL}
-    assert intervals == {105: 4000.0, 31: 4000.0, 32: 20000.0, 291: 4000.0, 245: 200000.0, 241: 50000.0,
+    assert intervals == {105: 4000.0, 31: 4000.0, 32: 20000.0, 291: 4000.0, 245: 200000.0, 241: 50000.0, 230: 200000.0,
                          30: -1.0}  # 30 off
-    assert any(m.command == C.MAV_CMD_COMPONENT_ARM_DISARM and m.param1 == 1.0 for m in cmds)
+    assert any(m.command == C.MAV_CMD_REQUEST_MESSAGE and int(m.param1) == C.MSG_ID_HOME_POSITION for m in cmds)
+    assert not any(m.command == C.MAV_CMD_COMPONENT_ARM_DISARM for m in cmds)  # already armed
+    assert not any(m.command == C.MAV_CMD_NAV_TAKEOFF for m in cmds)  # already in the air
 
     # setpoints: stamped with IMU times, one per IMU sample once the link was up
     sps = fc.of_type("SET_ATTITUDE_TARGET")
@@ -130,7 +150,7 @@ def test_app_against_fake_fc(tmp_path):
     assert max(t for t, _ in sps) - t_stop < 0.2
     loiter = [(t, m) for t, m in fc.of_type("COMMAND_LONG")
               if m.command == C.MAV_CMD_DO_SET_MODE and (m.param2, m.param3) == (4.0, 3.0)]
-    assert loiter and 0.08 < loiter[0][0] - t_stop < 0.4
+    assert loiter and LINK_TIMEOUT_S - 0.01 < loiter[0][0] - t_stop < LINK_TIMEOUT_S + 0.25
     texts = fc.of_type("STATUSTEXT")
     assert texts and "failsafe" in (texts[0][1].text if isinstance(texts[0][1].text, str) else texts[0][1].text.decode())
 
@@ -139,7 +159,7 @@ def test_app_against_fake_fc(tmp_path):
     kinds = [e["kind"] for e in events]
     assert "failsafe" in kinds
     fs = next(e for e in events if e["kind"] == "failsafe")
-    assert "IMU stale" in fs["text"]
+    assert "link silent" in fs["text"]
     assert any(e["kind"] == "phase" and e["phase"] == "FAILSAFE" for e in events)
     assert events[-1]["kind"] == "run_end" and events[-1]["text"] == "cancelled"
     ticks = (out_dir / "ticks.csv").read_text().splitlines()
@@ -148,6 +168,43 @@ def test_app_against_fake_fc(tmp_path):
     assert result["final_phase"] == "FAILSAFE" and result["tick_us"]["n"] > 100 and result["tick_us"]["median"] > 0
     tlog = (out_dir / "mavlink.tlog").read_bytes()
     assert len(tlog) > 1000 and tlog[8] == 0xFD  # timestamp then a MAVLink 2 frame
+
+
+def test_app_imu_stops_while_the_fc_clock_runs(tmp_path):
+    """The IMU stream stops while other timestamped messages go on: the FC's own clock shows the
+    IMU stale, and the watchdog trips within its IMU timeout (100 ms), long before a link timeout."""
+    scenario, vehicle = load_scenario(ROOT / "missions" / "demo.yaml")
+    cfg = CompanionConfig.model_validate({"watchdog": {"link_timeout_s": 5.0}})
+
+    async def main():
+        loop = asyncio.get_running_loop()
+        fc = FakeFC()
+        await loop.create_datagram_endpoint(lambda: fc, local_addr=("127.0.0.1", 0))
+        bound = loop.create_future()
+        task = asyncio.create_task(run_companion(vehicle, scenario.mission, cfg, bind=("127.0.0.1", 0),
+                                                 out_dir=tmp_path, on_bound=bound.set_result))
+        fc.companion = ("127.0.0.1", await asyncio.wait_for(bound, 5))
+        fc_task = asyncio.create_task(fc.run())
+        try:
+            await asyncio.sleep(1.0)
+            fc.imu_on = False
+            t_stop, t_stop_fc = time.monotonic(), fc.t_us * 1e-6
+            await asyncio.sleep(0.5)
+        finally:
+            fc_task.cancel()
+            task.cancel()
+            with pytest.raises(asyncio.CancelledError):
+                await task
+        return fc, t_stop, t_stop_fc
+
+    fc, t_stop, t_stop_fc = asyncio.run(main())
+    loiter = [t for t, m in fc.of_type("COMMAND_LONG")
+              if m.command == C.MAV_CMD_DO_SET_MODE and (m.param2, m.param3) == (4.0, 3.0)]
+    assert loiter and loiter[0] - t_stop < 0.4
+    events = [json.loads(line) for line in (tmp_path / "events.jsonl").read_text().splitlines()]
+    fs = next(e for e in events if e["kind"] == "failsafe")
+    assert "IMU stale" in fs["text"]
+    assert 0.1 < fs["t_fc_s"] - t_stop_fc < 0.2  # judged on the FC's clock
 
 
 def test_app_stops_at_time_limit(tmp_path):

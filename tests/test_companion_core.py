@@ -211,6 +211,8 @@ class ScriptedFC:
         self.ignore_streams = False
         self.telemetry_on = True
         self.received = []
+        self.home_alt_amsl_m = 489.4  # like SIH: NAV_TAKEOFF's param7 is AMSL
+        self.send_home = False
 
     @property
     def t(self):
@@ -222,10 +224,16 @@ class ScriptedFC:
             if not self.ignore_streams:
                 self.acks.append(C.CommandAckMsg(cmd.command, 0, 1, 1))
             return
-        if cmd.command == C.MAV_CMD_COMPONENT_ARM_DISARM:
+        if cmd.command == C.MAV_CMD_REQUEST_MESSAGE and cmd.params[0] == C.MSG_ID_HOME_POSITION:
+            self.send_home = True
+        elif cmd.command == C.MAV_CMD_COMPONENT_ARM_DISARM:
             self.armed = cmd.params[0] == 1.0
         elif cmd.command == C.MAV_CMD_NAV_TAKEOFF and self.armed:
-            self.takeoff_alt = cmd.params[6]
+            # PX4 (navigator takeoff.cpp): param7 AMSL, NaN -> MIS_TAKEOFF_ALT 2.5 m above home;
+            # finite param5/6 would be a target latitude/longitude
+            assert math.isnan(cmd.params[4]) and math.isnan(cmd.params[5]), "NAV_TAKEOFF must keep the current position"
+            alt = cmd.params[6]
+            self.takeoff_alt = 2.5 if math.isnan(alt) else alt - self.home_alt_amsl_m
             self.mode = (C.PX4_MAIN_AUTO, C.PX4_AUTO_TAKEOFF)
             self.landed = C.MAV_LANDED_STATE_TAKEOFF
         elif cmd.command == C.MAV_CMD_DO_SET_MODE:
@@ -266,6 +274,9 @@ class ScriptedFC:
         for a in self.acks:
             store.update(a)
         self.acks.clear()
+        if self.send_home:
+            self.send_home = False
+            store.update(C.HomeMsg(47.397742, 8.545594, self.home_alt_amsl_m, (0.0, 0.0, 0.0), self.t_us))
         if not self.telemetry_on:
             return False
         ms = self.t_us // 1000
@@ -307,10 +318,10 @@ def test_sequencer_full_flight_closed_loop(demo):
     kinds = [e.kind for e in events]
     assert "mission_complete" in kinds and "mission_start" in kinds
     intervals = [c for _, c in fc.received if c.command == C.MAV_CMD_SET_MESSAGE_INTERVAL]
-    assert [int(c.params[0]) for c in intervals] == [105, 31, 32, 291, 245, 241, 30]
+    assert [int(c.params[0]) for c in intervals] == [105, 31, 32, 291, 245, 241, 230, 30]
     assert intervals[0].params[1] == 4000.0 and intervals[2].params[1] == 20000.0
     takeoff = [c for _, c in fc.received if c.command == C.MAV_CMD_NAV_TAKEOFF]
-    assert takeoff and takeoff[0].params[6] == 1.5
+    assert takeoff and takeoff[0].params[6] == pytest.approx(fc.home_alt_amsl_m + 1.5)  # AMSL
     # setpoints streamed from the moment telemetry was fresh, every tick, never in WAIT_LINK
     for o in outs:
         assert (o.setpoint is not None) == (o.phase is not Phase.WAIT_LINK)
