@@ -146,7 +146,10 @@ class _Runner:
         store, core, codec = self.store, self.core, self.codec
         while True:
             m = await self.msgs.get()
+            hb_before = store.heartbeat
             store.update(m)
+            if hb_before is None and store.heartbeat is not None:
+                codec.adopt_system(store.heartbeat.src_system)
             if not isinstance(m, ImuMsg):
                 if store.timesync_requests:
                     for req in store.timesync_requests:

@@ -601,11 +601,23 @@ class Codec:
     commands and setpoints are addressed to ``target_system``/``target_component``.
     """
 
-    def __init__(self, system_id: int = 1, component_id: int = 191, target_system: int = 1, target_component: int = 1):
-        self.mav = mavlink.MAVLink(None, srcSystem=system_id, srcComponent=component_id)
+    def __init__(self, system_id: int | None = 1, component_id: int = 191, target_system: int | None = 1,
+                 target_component: int = 1):
+        # None: not known yet; :meth:`adopt_system` sets both from the autopilot's HEARTBEAT
+        self.system_fixed = system_id is not None
+        self.target_fixed = target_system is not None
+        self.mav = mavlink.MAVLink(None, srcSystem=system_id or 1, srcComponent=component_id)
         self.mav.robust_parsing = True
-        self.target_system = target_system
+        self.target_system = target_system or 1
         self.target_component = target_component
+
+    def adopt_system(self, autopilot_system: int) -> None:
+        """Address the autopilot that spoke (and share its system id, as an onboard component does),
+        unless the settings fixed them."""
+        if not self.target_fixed:
+            self.target_system = int(autopilot_system)
+        if not self.system_fixed:
+            self.mav.srcSystem = int(autopilot_system)
 
     @classmethod
     def from_config(cls, cfg: Any) -> "Codec":

@@ -640,9 +640,11 @@ class PipelineConfig(_Model):
 
 
 class CompanionConfig(_Model):
-    system_id: Annotated[int, Field(ge=1, le=255)] = 1
+    # None: the system id of the autopilot heard first (an onboard computer shares its vehicle's
+    # system id; PX4 SITL instance N is system N + 1)
+    system_id: Annotated[int, Field(ge=1, le=255)] | None = None
     component_id: Annotated[int, Field(ge=1, le=255)] = 191  # MAV_COMP_ID_ONBOARD_COMPUTER
-    target_system: Annotated[int, Field(ge=1, le=255)] = 1
+    target_system: Annotated[int, Field(ge=1, le=255)] | None = None  # None: the autopilot heard first
     target_component: Annotated[int, Field(ge=0, le=255)] = 1
     streams: StreamRates = StreamRates()
     tracking: TrackingGains = TrackingGains()

@@ -166,6 +166,9 @@ class Sequencer:
         self._takeoff_target_m: float | None = None
         self._settle_t0: float | None = None
         self._arm_attempts = 0
+        self._home_base = 0
+        self._already_flying = False
+        self._armed_by_us = False
         self._arm_t0: float | None = None
         self._warned: set[str] = set()
         self._land_warned = False
@@ -369,6 +372,7 @@ class Sequencer:
     def _arm_step(self, now: float, store: TelemetryStore) -> None:
         hb = store.heartbeat
         if hb is not None and hb.armed:
+            self._armed_by_us = self._last_send is not None
             self._goto(now, Phase.TAKEOFF, "armed")
             self._takeoff_enter(now, store)
             self._takeoff_step(now, store)
@@ -411,18 +415,31 @@ class Sequencer:
         self._takeoff_sent_t = None
         self._takeoff_target_m = None
         self._arm_attempts += 1
+        self._home_base = store.home_count
+        self._ack_base = store.ack_count.get(C.MAV_CMD_NAV_TAKEOFF, 0)
+        ext = store.ext_state
+        # armed (not by us) and in the air already: the companion started on a flying vehicle, no
+        # NAV_TAKEOFF. After our own ARM the vehicle is on the ground whatever a stale
+        # EXTENDED_SYS_STATE says
+        self._already_flying = (not self._armed_by_us and ext is not None
+                                and ext.landed_state == C.MAV_LANDED_STATE_IN_AIR)
+        self._next_send = None
+        self._out.commands.append(C.cmd_request_message(C.MSG_ID_HOME_POSITION))
 
     def _takeoff_cmd(self, now: float, store: TelemetryStore) -> CommandLong | None:
         """NAV_TAKEOFF to the home's AMSL altitude + the takeoff height; None while waiting for the home."""
-        home = store.home
+        # PX4 sets the home anew on arming (commander ``HomePosition.cpp``): use one sent after it
+        home = store.home if store.home_count > self._home_base else None
         alt = self.mission.takeoff_altitude_m
         if home is not None and math.isfinite(home.alt_amsl_m):
             self._takeoff_target_m = alt
             return C.cmd_takeoff(home.alt_amsl_m + alt)
         if now - (self.phase_t0 or now) < self.cfg.home_wait_s:
-            if self._due(now):  # ask for it again (PX4 sets the home on arming)
+            if self._last_send is not None and now - self._last_send >= self.retry_s:  # ask again
                 self._out.commands.append(C.cmd_request_message(C.MSG_ID_HOME_POSITION))
-                self._next_send = now + self.retry_s
+                self._last_send = now
+            elif self._last_send is None:
+                self._last_send = now
             return None
         self._warn_once(now, "no_home", "no HOME_POSITION: NAV_TAKEOFF without an altitude (PX4 takes MIS_TAKEOFF_ALT)")
         self._takeoff_target_m = None
@@ -437,17 +454,17 @@ class Sequencer:
                 self._goto(now, Phase.ARM, "disarmed during takeoff")
                 self._arm_t0 = now
             return
-        if self._takeoff_sent_t is not None and now - self._takeoff_sent_t > self.cfg.takeoff_timeout_s:
+        if now - (self.phase_t0 or now) > self.cfg.takeoff_timeout_s:
             self._failsafe(now, f"takeoff not complete in {self.cfg.takeoff_timeout_s:.0f} s", "handback")
             return
         if not self._takeoff_started:
             ack = store.acks.get(C.MAV_CMD_NAV_TAKEOFF)
             acked = store.ack_count.get(C.MAV_CMD_NAV_TAKEOFF, 0) > self._ack_base
-            started = (hb is not None and hb.main == C.PX4_MAIN_AUTO and hb.sub == C.PX4_AUTO_TAKEOFF
-                       and self._last_send is not None)
-            started = started or (ext is not None and ext.landed_state in (C.MAV_LANDED_STATE_TAKEOFF, C.MAV_LANDED_STATE_IN_AIR))
-            started = started or (self._last_send is not None and acked and ack is not None
-                                  and ack.result == C.MAV_RESULT_ACCEPTED)
+            sent = self._takeoff_sent_t is not None
+            started = self._already_flying or (sent and (
+                (hb is not None and hb.main == C.PX4_MAIN_AUTO and hb.sub == C.PX4_AUTO_TAKEOFF)
+                or (ext is not None and ext.landed_state in (C.MAV_LANDED_STATE_TAKEOFF, C.MAV_LANDED_STATE_IN_AIR))
+                or (acked and ack is not None and ack.result == C.MAV_RESULT_ACCEPTED)))
             if started:
                 self._takeoff_started = True
                 self._emit(now, "takeoff", "takeoff started", target_height_m=self._takeoff_target_m)

@@ -212,7 +212,10 @@ class ScriptedFC:
         self.telemetry_on = True
         self.received = []
         self.home_alt_amsl_m = 489.4  # like SIH: NAV_TAKEOFF's param7 is AMSL
+        self.home_z_ned_m = 0.0  # the local z of the ground (EKF2's is rarely 0)
         self.send_home = False
+        self.arm_rejections = 0  # answer ARM with TEMPORARILY_REJECTED this many times
+        self.estimator_flags = None  # ESTIMATOR_STATUS flags to send (None: none sent)
 
     @property
     def t(self):
@@ -227,7 +230,13 @@ class ScriptedFC:
         if cmd.command == C.MAV_CMD_REQUEST_MESSAGE and cmd.params[0] == C.MSG_ID_HOME_POSITION:
             self.send_home = True
         elif cmd.command == C.MAV_CMD_COMPONENT_ARM_DISARM:
+            if cmd.params[0] == 1.0 and self.arm_rejections > 0:
+                self.arm_rejections -= 1
+                self.acks.append(C.CommandAckMsg(cmd.command, C.MAV_RESULT_TEMPORARILY_REJECTED, 1, 1))
+                return
             self.armed = cmd.params[0] == 1.0
+            if self.armed:
+                self.send_home = True  # PX4 sets the home on arming
         elif cmd.command == C.MAV_CMD_NAV_TAKEOFF and self.armed:
             # PX4 (navigator takeoff.cpp): param7 AMSL, NaN -> MIS_TAKEOFF_ALT 2.5 m above home;
             # finite param5/6 would be a target latitude/longitude
@@ -243,11 +252,21 @@ class ScriptedFC:
     def advance(self, setpoint):
         dt = self.dt
         self.t_us += int(dt * 1e6)
-        if self.mode == (C.PX4_MAIN_AUTO, C.PX4_AUTO_TAKEOFF):
+        if self.mode == (C.PX4_MAIN_AUTO, C.PX4_AUTO_LAND) and self.armed:
+            self.v = [0.0, 0.0, 0.7]  # MPC_LAND_SPEED
+            self.p[2] += 0.7 * dt
+            self.landed = C.MAV_LANDED_STATE_LANDING
+            if self.p[2] >= self.home_z_ned_m:
+                self.p[2] = self.home_z_ned_m
+                self.v = [0.0, 0.0, 0.0]
+                self.armed = False  # land detector + COM_DISARM_LAND
+                self.landed = C.MAV_LANDED_STATE_ON_GROUND
+                self.hb_due = 0.0
+        elif self.mode == (C.PX4_MAIN_AUTO, C.PX4_AUTO_TAKEOFF):
             self.v = [0.0, 0.0, -1.0]
             self.p[2] -= dt
-            if -self.p[2] >= self.takeoff_alt:
-                self.p[2] = -self.takeoff_alt
+            if self.home_z_ned_m - self.p[2] >= self.takeoff_alt:
+                self.p[2] = self.home_z_ned_m - self.takeoff_alt
                 self.v = [0.0, 0.0, 0.0]
                 self.mode = (C.PX4_MAIN_AUTO, C.PX4_AUTO_LOITER)
                 self.landed = C.MAV_LANDED_STATE_IN_AIR
@@ -276,7 +295,9 @@ class ScriptedFC:
         self.acks.clear()
         if self.send_home:
             self.send_home = False
-            store.update(C.HomeMsg(47.397742, 8.545594, self.home_alt_amsl_m, (0.0, 0.0, 0.0), self.t_us))
+            store.update(C.HomeMsg(47.397742, 8.545594, self.home_alt_amsl_m, (0.0, 0.0, self.home_z_ned_m), self.t_us))
+        if self.estimator_flags is not None and (self.t_us // 4000) % 50 == 0:  # 5 Hz
+            store.update(C.EstimatorStatusMsg(self.t_us, self.estimator_flags))
         if not self.telemetry_on:
             return False
         ms = self.t_us // 1000

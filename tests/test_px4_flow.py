@@ -1,0 +1,190 @@
+"""The companion's PX4 flow (companion.sequencer through the core) against a scripted PX4 that
+answers the way PX4 SITL was measured to (../shared/px4-sitl/README.md): arming rejected until
+EKF2 converged, NAV_TAKEOFF in AMSL, a local z on the ground that is not 0, disarm after landing,
+ESTIMATOR_STATUS validity."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from companion import codec as C
+from companion.config import CompanionConfig, load_scenario
+from companion.sequencer import Phase
+from test_companion_core import ROOT, ScriptedFC, _fly
+
+
+@pytest.fixture(scope="module")
+def demo():
+    return load_scenario(ROOT / "missions" / "demo.yaml")
+
+
+def _cmds(fc, command):
+    return [(t, c) for t, c in fc.received if c.command == command]
+
+
+def test_arm_retried_with_bounded_back_off(demo):
+    scenario, vehicle = demo
+    cfg = CompanionConfig(command_retry_s=0.5, arm_retry_max_s=2.0)
+    fc = ScriptedFC(vehicle)
+    fc.arm_rejections = 5
+    _, phases, events, _ = _fly(vehicle, scenario.mission, cfg, fc, lambda c, o: o.phase is Phase.TAKEOFF, max_t=60)
+    assert phases[-1] is Phase.TAKEOFF
+    arms = [t for t, _ in _cmds(fc, C.MAV_CMD_COMPONENT_ARM_DISARM)]
+    assert len(arms) == 6
+    gaps = [b - a for a, b in zip(arms, arms[1:])]
+    # doubling from command_retry_s, capped at arm_retry_max_s
+    assert gaps == pytest.approx([0.5, 1.0, 2.0, 2.0, 2.0], abs=0.01)
+    assert sum(1 for e in events if e.kind == "arm_rejected") == 5
+
+
+def test_arm_gives_up_after_its_timeout(demo):
+    scenario, vehicle = demo
+    cfg = CompanionConfig(arm_timeout_s=10.0)
+    fc = ScriptedFC(vehicle)
+    fc.arm_rejections = 1000
+    core, phases, events, outs = _fly(vehicle, scenario.mission, cfg, fc, lambda c, o: c.finished, max_t=60)
+    assert phases[-1] is Phase.FAILED and core.finished
+    t_arm = next(e.t_fc_s for e in events if e.kind == "phase" and e.data["phase"] == "ARM")
+    t_fail = next(e.t_fc_s for e in events if e.kind == "failed")
+    assert t_fail - t_arm == pytest.approx(10.0, abs=0.01)
+    assert outs[-1].setpoint is None and any("not armed" in s.text for s in outs[-1].statustexts)
+
+
+def test_no_arming_before_the_estimator_is_valid(demo):
+    scenario, vehicle = demo
+    fc = ScriptedFC(vehicle)
+    fc.estimator_flags = C.ESTIMATOR_ATTITUDE  # EKF2 not converged: no position yet
+
+    def on_tick(core, fc, out):
+        if fc.t > 12.0:
+            fc.estimator_flags = C.ESTIMATOR_FLIGHT_FLAGS
+
+    _, phases, events, _ = _fly(vehicle, scenario.mission, CompanionConfig(), fc,
+                                lambda c, o: o.phase is Phase.TAKEOFF, on_tick=on_tick, max_t=60)
+    arms = _cmds(fc, C.MAV_CMD_COMPONENT_ARM_DISARM)
+    assert arms and arms[0][0] > 12.0
+    assert not any("ESTIMATOR_STATUS" in e.text for e in events)
+
+
+def test_estimator_invalid_in_flight_fails_safe(demo):
+    scenario, vehicle = demo
+    fc = ScriptedFC(vehicle)
+    fc.estimator_flags = C.ESTIMATOR_FLIGHT_FLAGS
+    state = {}
+
+    def on_tick(core, fc, out):
+        if out.phase is Phase.MISSION and "t" not in state and fc.t > 20.0:
+            state["t"] = fc.t
+            fc.estimator_flags = C.ESTIMATOR_FLIGHT_FLAGS & ~C.ESTIMATOR_POS_HORIZ_REL
+
+    _, phases, events, outs = _fly(vehicle, scenario.mission, CompanionConfig(), fc,
+                                   lambda c, o: "t" in state and fc.t > state["t"] + 1.0, on_tick=on_tick)
+    assert phases[-1] is Phase.FAILSAFE
+    fs = next(e for e in events if e.kind == "failsafe")
+    assert "horizontal position" in fs.text and fs.t_fc_s - state["t"] < 0.25
+    assert all(o.setpoint is None for o in outs if o.phase is Phase.FAILSAFE)
+
+
+def test_takeoff_amsl_from_the_home_set_at_arming_and_mission_z_from_home(demo):
+    scenario, vehicle = demo
+    fc = ScriptedFC(vehicle)
+    fc.home_z_ned_m = fc.p[2] = 0.4  # EKF2's local z on the ground
+    core, phases, events, outs = _fly(vehicle, scenario.mission, CompanionConfig(), fc,
+                                      lambda c, o: o.phase is Phase.DONE)
+    (_, tko), = _cmds(fc, C.MAV_CMD_NAV_TAKEOFF)
+    assert tko.params[6] == pytest.approx(fc.home_alt_amsl_m + scenario.mission.takeoff_altitude_m)
+    assert all(math.isnan(v) for v in tko.params[3:6])  # yaw, latitude, longitude: current
+    # waypoints are heights above the home: the vehicle ends 0.4 m lower in the local frame
+    wp = scenario.mission.waypoints[-1].position_m
+    assert fc.p[2] == pytest.approx(wp[2] + 0.4, abs=0.3)
+    start = next(e for e in events if e.kind == "mission_start")
+    assert start.data["home_z_ned_m"] == pytest.approx(0.4)
+
+
+def test_takeoff_without_home_lets_px4_choose_the_altitude(demo):
+    scenario, vehicle = demo
+    fc = ScriptedFC(vehicle)
+    fc.command_orig = fc.command
+
+    def no_home(cmd):
+        fc.command_orig(cmd)
+        fc.send_home = False
+
+    fc.command = no_home
+    cfg = CompanionConfig(home_wait_s=2.0)
+    _, phases, events, _ = _fly(vehicle, scenario.mission, cfg, fc, lambda c, o: o.phase is Phase.PRESTREAM)
+    (t, tko), = _cmds(fc, C.MAV_CMD_NAV_TAKEOFF)
+    assert math.isnan(tko.params[6])  # PX4 then takes MIS_TAKEOFF_ALT
+    assert any("HOME_POSITION" in e.text for e in events if e.kind == "warning")
+    t_to = next(e.t_fc_s for e in events if e.kind == "phase" and e.data["phase"] == "TAKEOFF")
+    assert t - t_to == pytest.approx(2.0, abs=0.02)
+    # PX4 used 2.5 m, not the 1.5 m the mission asked: its report of the takeoff is what counts
+    assert phases[-1] is Phase.PRESTREAM and fc.p[2] == pytest.approx(-2.5)
+
+
+def test_disarm_before_takeoff_rearms_then_gives_up(demo):
+    scenario, vehicle = demo
+    fc = ScriptedFC(vehicle)
+    orig = fc.command
+
+    def never_takes_off(cmd):
+        if cmd.command == C.MAV_CMD_NAV_TAKEOFF:
+            fc.received.append((fc.t, cmd))
+            fc.armed = False  # PX4's COM_DISARM_PRFLT, compressed
+            fc.hb_due = 0.0
+            return
+        orig(cmd)
+
+    fc.command = never_takes_off
+    core, phases, events, _ = _fly(vehicle, scenario.mission, CompanionConfig(max_arm_attempts=3), fc,
+                                   lambda c, o: c.finished, max_t=80)
+    assert phases[-1] is Phase.FAILED
+    assert len(_cmds(fc, C.MAV_CMD_COMPONENT_ARM_DISARM)) == 3
+
+
+def test_disarm_in_flight_is_noticed_and_the_companion_stops(demo):
+    scenario, vehicle = demo
+    fc = ScriptedFC(vehicle)
+    state = {}
+
+    def on_tick(core, fc, out):
+        if out.phase is Phase.MISSION and "t" not in state and fc.t > 20.0:
+            state["t"] = fc.t
+            fc.armed = False
+            fc.hb_due = 0.0
+
+    core, phases, events, outs = _fly(vehicle, scenario.mission, CompanionConfig(), fc,
+                                      lambda c, o: c.finished, on_tick=on_tick, max_t=40)
+    assert phases[-1] is Phase.DISARMED and core.finished
+    d = next(e for e in events if e.kind == "disarmed")
+    assert d.t_fc_s - state["t"] < 0.02
+    assert all(o.setpoint is None and not o.commands for o in outs if o.phase is Phase.DISARMED)
+
+
+def test_mission_end_land_waits_for_landed_and_disarmed(demo):
+    scenario, vehicle = demo
+    fc = ScriptedFC(vehicle)
+    core, phases, events, outs = _fly(vehicle, scenario.mission, CompanionConfig(), fc, lambda c, o: c.finished)
+    assert phases[-4:] == [Phase.MISSION, Phase.DONE, Phase.LAND, Phase.LANDED]
+    assert core.mission_completed and not fc.armed and fc.p[2] == pytest.approx(0.0)
+    lands = _cmds(fc, C.MAV_CMD_DO_SET_MODE)
+    assert (lands[-1][1].params[1], lands[-1][1].params[2]) == (C.PX4_MAIN_AUTO, C.PX4_AUTO_LAND)
+    assert all(o.setpoint is None for o in outs if o.phase in (Phase.LAND, Phase.LANDED))
+
+
+def test_mission_end_hold_stays_in_offboard(demo):
+    scenario, vehicle = demo
+    mission = scenario.mission.model_copy(update={"end": "hold"})
+    fc = ScriptedFC(vehicle)
+    state = {}
+
+    def on_tick(core, fc, out):
+        if out.phase is Phase.DONE and "t" not in state:
+            state["t"] = fc.t
+
+    core, phases, _, outs = _fly(vehicle, mission, CompanionConfig(), fc,
+                                 lambda c, o: "t" in state and fc.t > state["t"] + 5.0, on_tick=on_tick)
+    assert phases[-1] is Phase.DONE and not core.finished
+    assert outs[-1].setpoint is not None and fc.mode[0] == C.PX4_MAIN_OFFBOARD

@@ -1,0 +1,109 @@
+"""Interop against the real PX4: PX4's own SITL with its SIH quad (../shared/px4-sitl/), flown by
+``companion run`` unchanged, as a user would fly a real vehicle.
+
+Each mission must: arm (PX4 rejects the arming until EKF2 has converged), take off with NAV_TAKEOFF
+(AMSL altitude, NaN position), enter OFFBOARD, complete the mission, land with AUTO.LAND and end
+when PX4 has disarmed, with no contact detected (there is nothing to touch). Tracking is reported
+from PX4's own estimate (LOCAL_POSITION_NED in the companion's ticks.csv against its reference):
+the accuracy targets are benchmarks (tests/bench_px4.py); here only a gross bound catches a
+fly-away.
+
+Skipped, with the reason, when the PX4 build is absent. Environment: BUMPFLY_PX4_SITL (the
+``px4-sih`` script), BUMPFLY_PX4_INSTANCE (default 4: UDP 14544, system id 5, apart from the
+instances people use by hand), BUMPFLY_PX4_SPEED (PX4_SIM_SPEED_FACTOR, default 4; PX4 runs in
+lockstep with SIH, so a busy machine slows it down rather than changing the flight).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+PX4_SIH = Path(os.environ.get("BUMPFLY_PX4_SITL", ROOT.parent / "shared" / "px4-sitl" / "px4-sih"))
+INSTANCE = int(os.environ.get("BUMPFLY_PX4_INSTANCE", "4"))
+SPEED = os.environ.get("BUMPFLY_PX4_SPEED", "4")
+MISSION_WALL_TIMEOUT_S = 300.0
+
+pytestmark = [pytest.mark.px4, pytest.mark.slow]
+
+
+@pytest.fixture(scope="module")
+def px4(tmp_path_factory):
+    if not PX4_SIH.exists():
+        pytest.skip(f"PX4 SITL not found at {PX4_SIH} (set BUMPFLY_PX4_SITL to its px4-sih script)")
+    work = tmp_path_factory.mktemp("px4")
+    log = open(work / "px4.log", "w")
+    env = dict(os.environ, PX4_SIM_SPEED_FACTOR=SPEED, PX4_WORK=str(work / "work"))
+    proc = subprocess.Popen([str(PX4_SIH), "-i", str(INSTANCE)], stdout=log, stderr=subprocess.STDOUT, env=env,
+                            start_new_session=True)
+    time.sleep(1.0)
+    if proc.poll() is not None:
+        pytest.fail(f"PX4 SITL exited at once (code {proc.returncode}); see {work / 'px4.log'}")
+    yield {"port": 14540 + INSTANCE, "system_id": INSTANCE + 1, "log": work / "px4.log"}
+    try:
+        os.killpg(proc.pid, signal.SIGTERM)
+        proc.wait(timeout=15)
+    except (ProcessLookupError, subprocess.TimeoutExpired):
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+    log.close()
+
+
+def _fly(px4, mission: str, out: Path) -> tuple[int, dict, list[dict]]:
+    cmd = [sys.executable, "-m", "companion.cli", "run", str(ROOT / "missions" / "px4" / mission),
+           "--listen", f"127.0.0.1:{px4['port']}", "--out", str(out)]
+    try:
+        proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=MISSION_WALL_TIMEOUT_S)
+    except subprocess.TimeoutExpired:
+        pytest.fail(f"{mission}: companion run did not end in {MISSION_WALL_TIMEOUT_S:.0f} s; logs in {out}")
+    result = json.loads((out / "result.json").read_text())
+    events = [json.loads(line) for line in (out / "events.jsonl").read_text().splitlines()]
+    return proc.returncode, result, events
+
+
+def _tracking(out: Path) -> dict[str, float]:
+    """Distance between PX4's estimate and the companion's reference over MISSION (m)."""
+    d = []
+    with open(out / "ticks.csv") as f:
+        for row in csv.DictReader(f):
+            if row["phase"] != "MISSION" or not row["meas_n"] or not row["ref_n"]:
+                continue
+            d.append(math.dist([float(row[k]) for k in ("meas_n", "meas_e", "meas_d")],
+                               [float(row[k]) for k in ("ref_n", "ref_e", "ref_d")]))
+    assert d, "no MISSION ticks"
+    return {"max_m": max(d), "rms_m": math.sqrt(sum(x * x for x in d) / len(d)), "n": len(d)}
+
+
+@pytest.mark.parametrize("mission", ["hover.yaml", "square.yaml"])
+def test_companion_flies_px4_sitl(px4, mission, tmp_path):
+    code, result, events = _fly(px4, mission, tmp_path / "run")
+    kinds = [e["kind"] for e in events]
+    phases = [e["phase"] for e in events if e["kind"] == "phase"]
+    where = f"{mission}: logs in {tmp_path / 'run'}, PX4 log {px4['log']}"
+    assert code == 0, f"exit code {code}; {where}"
+    assert result["mission_completed"] and result["final_phase"] == "LANDED", f"{result}; {where}"
+    for a, b in [("ARM", "TAKEOFF"), ("TAKEOFF", "PRESTREAM"), ("OFFBOARD", "MISSION"), ("MISSION", "DONE"),
+                 ("DONE", "LAND"), ("LAND", "LANDED")]:
+        assert a in phases and b in phases and phases.index(a) < phases.index(b), f"{phases}; {where}"
+    takeoff = next(e for e in events if e["kind"] == "command" and e["command"] == 22)
+    p = takeoff["params"]
+    assert p[3] is None and p[4] is None and p[5] is None, "NAV_TAKEOFF must keep the current position and heading"
+    assert p[6] > 100.0, "NAV_TAKEOFF's altitude is AMSL on PX4 (SIH's home is at 489.4 m)"
+    assert "contact" not in kinds, f"false contact detections: {[e for e in events if e['kind'] == 'contact']}"
+    assert "failsafe" not in kinds and "handback" not in kinds
+    tr = _tracking(tmp_path / "run")
+    print(f"{mission}: tracking on PX4's estimate: max {tr['max_m']:.3f} m, rms {tr['rms_m']:.3f} m "
+          f"({tr['n']} ticks)")
+    assert tr["max_m"] < 1.5, f"tracking error {tr}: a fly-away; {where}"
