@@ -320,6 +320,9 @@ class TrackingGains(_Model):
     max_accel_m_s2: Positive = 6.0
     max_position_error_m: Positive = 2.0
     max_velocity_error_m_s: Positive = 3.0
+    # the vehicle file's drag at the reference velocity as feed-forward (companion.se3); off by default:
+    # on the X8 thesis mission in the shim it made tracking rms 0.041 m instead of 0.036 m
+    drag_feedforward: bool = False
 
 
 class Watchdog(_Model):

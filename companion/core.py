@@ -5,8 +5,8 @@
 1. the watchdog (once the link is up; latches),
 2. the sequencer (PX4 flow; returns command descriptions and events),
 3. the reference: the mission reference in MISSION/DONE, otherwise a hold of the
-   current position and yaw (latched when PRESTREAM begins, so the switch to
-   OFFBOARD sees a steady setpoint),
+   current position and yaw (latched when PRESTREAM begins and again when OFFBOARD is
+   requested, so the switch to OFFBOARD sees a steady setpoint where the vehicle is),
 4. the contact pipeline (estimator -> detector -> contact geometry -> mode manager,
    :mod:`companion.contact_pipeline`), which may replace the reference or the command,
    blend the controller's command (RESUME) or hand over a new mission reference (RESUME ->
@@ -151,7 +151,10 @@ class CompanionCore:
             if ev.kind != "phase":
                 continue
             entered = ev.data.get("phase")
-            if entered == Phase.PRESTREAM.value and pos is not None and att is not None:
+            if entered in (Phase.PRESTREAM.value, Phase.OFFBOARD.value) and pos is not None and att is not None:
+                # latched again when OFFBOARD is requested: PX4's AUTO.LOITER may still be settling
+                # (EKF2's z moves by decimetres after a takeoff), and the first OFFBOARD setpoint
+                # should hold where the vehicle is, not where it was 1.2 s before
                 self._hold = hold_sample(pos.p_ned, yaw_of(att.q_ned_frd))
             elif entered == Phase.MISSION.value:
                 hold = self._hold

@@ -4,8 +4,13 @@ World NED, body FRD, thrust along ``-z_b``; dynamics ``m p'' = m g e3 - T R e3``
 
     e_p = p - p_d (norm-saturated to max_position_error_m)
     e_v = v - v_d (norm-saturated to max_velocity_error_m_s)
-    a   = -kp e_p - kv e_v - ki ∫e_p + a_d     (per axis, per unit mass; ki*∫ clamped
+    a   = -kp e_p - kv e_v - ki ∫e_p + a_d + a_drag(v_d)
+                                                (per axis, per unit mass; ki*∫ clamped
                                                  to ±integral_limit_m_s2)
+    a_drag: the vehicle file's drag model at the reference velocity, compensated as feed-forward
+    (rotor drag k Σω v_xy with Σω at hover, body drag c |v| v per axis; the vehicle taken level,
+    air at rest): without it the drag is met only by the position error, which on a draggy
+    vehicle is a steady lag (PX4 SIH's quad, 1 N/(m/s) on 1 kg: 0.56 m behind at 3 m/s)
     a_z clamped to [-max_accel, min(max_accel, 0.8 g)]  (keep >= 20 % g of lift)
     a_xy norm-clamped to max_accel and to |g - a_z| tan(max_tilt)
     F_des = m a - m g e3                        (the thrust vector, NED)
@@ -79,6 +84,15 @@ class Se3Controller:
         self.max_ep = float(gains.max_position_error_m)
         self.max_ev = float(gains.max_velocity_error_m_s)
         self.a_z_max = min(self.max_acc, (1.0 - MIN_LIFT_FRACTION) * self.g)
+        # drag feed-forward coefficients per unit mass: rotor drag with the rotors' speed sum at hover
+        d = vehicle.drag
+        n = len(vehicle.rotors)
+        k_f = sum(r.k_f for r in vehicle.rotors) / n
+        sum_w_hover = n * math.sqrt(self.mass * self.g / (n * k_f))
+        on = bool(gains.drag_feedforward)
+        self._k_lin = (d.rotor_drag_n_per_m_s_per_rad_s * sum_w_hover / self.mass) if on else 0.0
+        cb = d.body_quadratic_n_per_m2s2
+        self._c_quad = tuple((float(c) / self.mass) if on else 0.0 for c in cb)
         self.last_diag: Se3Diag | None = None
         self.reset()
 
@@ -116,9 +130,10 @@ class Se3Controller:
             I[1] = _clamp(I[1] + ki[1] * epy * dt, -lim, lim)
             I[2] = _clamp(I[2] + ki[2] * epz * dt, -lim, lim)
 
-        ax = -kp[0] * epx - kv[0] * evx - I[0] + ra[0]
-        ay = -kp[1] * epy - kv[1] * evy - I[1] + ra[1]
-        az = -kp[2] * epz - kv[2] * evz - I[2] + ra[2]
+        kl, cq = self._k_lin, self._c_quad
+        ax = -kp[0] * epx - kv[0] * evx - I[0] + ra[0] + kl * rv[0] + cq[0] * abs(rv[0]) * rv[0]
+        ay = -kp[1] * epy - kv[1] * evy - I[1] + ra[1] + kl * rv[1] + cq[1] * abs(rv[1]) * rv[1]
+        az = -kp[2] * epz - kv[2] * evz - I[2] + ra[2] + cq[2] * abs(rv[2]) * rv[2]
         # vertical first (lift), then horizontal within the tilt cone and accel limit
         az = _clamp(az, -self.max_acc, self.a_z_max)
         fz = az - self.g  # per unit mass, < 0 (up)

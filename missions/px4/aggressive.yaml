@@ -1,0 +1,24 @@
+# PX4 SIH's quad, aggressive free flight for false alarms and tracking: accelerations to 4 m/s^2,
+# speeds to 3 m/s, yaw changes at 90 deg/s, altitude changes. Nothing to touch: any contact
+# detection is a false positive.
+name: px4_aggressive
+description: Fast figure at 3 m/s with 4 m/s^2 accelerations and 90 deg/s yaw changes, PX4 SIH's quad.
+vehicle: ../../config/px4_sih_quadx.yaml
+start: {position_m: [0.0, 0.0], yaw_deg: 0}
+mission:
+  takeoff_altitude_m: 1.5
+  acceptance_radius_m: 0.4
+  max_accel_m_s2: 4.0
+  max_yaw_rate_deg_s: 90
+  end: land
+  waypoints:
+    - {position_m: [8.0, 0.0, -1.5], speed_m_s: 3.0, yaw_deg: 0}
+    - {position_m: [8.0, 6.0, -2.0], speed_m_s: 3.0, yaw_deg: 90}
+    - {position_m: [2.0, 6.0, -2.5], speed_m_s: 3.0, yaw_deg: 180}
+    - {position_m: [2.0, -4.0, -1.5], speed_m_s: 3.0, yaw_deg: -90}
+    - {position_m: [10.0, -4.0, -2.0], speed_m_s: 3.0, yaw_deg: 0}
+    - {position_m: [4.0, 2.0, -1.5], speed_m_s: 3.0, yaw_deg: 135}
+    - {position_m: [0.0, 0.0, -1.5], speed_m_s: 2.0, yaw_deg: 0, hold_s: 2.0}
+sim:
+  time_limit_s: 120
+  seed: 3
