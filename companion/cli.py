@@ -37,6 +37,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--gui", action="store_true", help="show the pybullet window")
     s.add_argument("--config", type=Path, default=None, help="companion settings (default: built-in defaults)")
     s.add_argument("--quiet", action="store_true")
+    s.add_argument("--until", choices=("complete", "landed"), default="complete",
+                   help="stop at mission completion (default; the metrics end there) or after the "
+                        "mission's end (mission.end: land -> landed and disarmed)")
 
     r = sub.add_parser("run", help="fly a scenario's mission on a real (or external) autopilot")
     r.add_argument("scenario", type=Path, help="scenario file: its vehicle and mission are used")
@@ -106,7 +109,7 @@ def main(argv: list[str] | None = None) -> int:
 
         out = args.out or Path("runs") / scenario.name
         opts = SimOptions(args.scenario, out, controller=args.controller, seed=args.seed, realtime=args.realtime,
-                          gui=args.gui, quiet=args.quiet)
+                          gui=args.gui, quiet=args.quiet, until=args.until)
         try:
             report = asyncio.run(run_sim(opts, scenario, vehicle, cfg))
         except KeyboardInterrupt:

@@ -38,6 +38,7 @@ class SimOptions:
     realtime: bool = False
     gui: bool = False
     quiet: bool = False
+    until: str = "complete"  # "complete": stop at mission completion; "landed": fly the mission's end (land) too
 
 
 def _say(opts: SimOptions, text: str) -> None:
@@ -103,7 +104,7 @@ async def run_sim(opts: SimOptions, scenario: Scenario, vehicle: Vehicle, cfg: C
 
         comp = asyncio.ensure_future(run_companion(
             vehicle, scenario.mission, cfg, bind=sock, out_dir=out, tlog=True,
-            stop_when="mission_complete", time_limit_s=scenario.sim.time_limit_s, busy_poll=not opts.realtime,
+            stop_when="mission_complete" if opts.until == "complete" else None, time_limit_s=scenario.sim.time_limit_s, busy_poll=not opts.realtime,
             contact_handling=opts.controller == "contact",
             silence_timeout_s=None if opts.realtime else LOCKSTEP_SILENCE_S))
         shim_wait = asyncio.ensure_future(proc.wait())

@@ -135,8 +135,13 @@ def test_commands_round_trip():
     m = raw(c, c.encode_arm(True))
     assert (m.command, m.param1, m.target_system, m.target_component) == (400, 1.0, 1, 1)
     assert raw(c, c.encode_arm(False)).param1 == 0.0
-    m = raw(c, c.encode_takeoff(1.5))
-    assert (m.command, m.param7) == (22, 1.5)
+    m = raw(c, c.encode_takeoff(490.9))
+    assert (m.command, m.param7) == (22, pytest.approx(490.9))  # AMSL
+    # PX4 (navigator takeoff.cpp): NaN = current heading / position; 0.0 would be a target at lat/lon 0
+    assert math.isnan(m.param4) and math.isnan(m.param5) and math.isnan(m.param6)
+    assert math.isnan(raw(c, c.encode_takeoff(math.nan)).param7)  # PX4 then takes MIS_TAKEOFF_ALT
+    m = raw(c, c.encode_command_long(C.cmd_request_message(C.MSG_ID_HOME_POSITION)))
+    assert (m.command, m.param1) == (512, 242.0)
     m = raw(c, c.encode_set_mode(C.PX4_MAIN_AUTO, C.PX4_AUTO_LOITER))
     assert (m.command, m.param1, m.param2, m.param3) == (176, 1.0, 4.0, 3.0)
     m = raw(c, c.encode_set_mode(C.PX4_MAIN_OFFBOARD))
@@ -253,3 +258,45 @@ def test_decode_vibration_clipping_counts():
     raw = fc.mav.vibration_encode(123456, 0.1, 0.2, 0.3, 17, 2, 0).pack(fc.mav)
     (v,) = companion_side().parse(raw)
     assert v == C.VibrationMsg(123456, (17, 2, 0))
+
+
+def test_nan_only_where_mavlink_defines_it():
+    c = companion_side()
+    bad = C.CommandLong(C.MAV_CMD_NAV_TAKEOFF, (math.nan, 0.0, 0.0, math.nan, math.nan, math.nan, 490.0), "x",
+                        nan_ok=frozenset({3, 4, 5, 6}))
+    with pytest.raises(ValueError):
+        c.encode_command_long(bad)  # param1 is not one of the "unset" parameters
+    with pytest.raises(ValueError):
+        c.encode_command_long(C.CommandLong(176, (1.0, math.nan, 0.0, 0.0, 0.0, 0.0, 0.0)))
+    with pytest.raises(ValueError):  # infinity is never "unset"
+        c.encode_command_long(C.CommandLong(22, (0.0, 0.0, 0.0, math.inf, 0.0, 0.0, 1.0), nan_ok=frozenset({3})))
+
+
+def test_home_estimator_timesync_decode_and_reply():
+    fc = fc_side()
+    mav = fc.mav
+    home = mav.home_position_encode(473977420, 85455940, 489400, 0.1, -0.2, 0.35, [1.0, 0.0, 0.0, 0.0],
+                                    0.0, 0.0, 0.0, 5_000_000).pack(mav)
+    est = mav.estimator_status_encode(5_000_000, C.ESTIMATOR_FLIGHT_FLAGS | C.ESTIMATOR_GPS_GLITCH,
+                                      0, 0, 0, 0, 0, 0, 0, 0).pack(mav)
+    ts = mav.timesync_encode(0, 123456789).pack(mav)
+    h, e, t = companion_side().parse(home + est + ts)
+    assert isinstance(h, C.HomeMsg) and h.alt_amsl_m == pytest.approx(489.4) and h.p_ned == pytest.approx((0.1, -0.2, 0.35))
+    assert h.lat_deg == pytest.approx(47.397742)
+    assert isinstance(e, C.EstimatorStatusMsg) and not e.valid_for_flight() and e.missing() == ["GPS glitch"]
+    assert C.EstimatorStatusMsg(0, C.ESTIMATOR_FLIGHT_FLAGS).valid_for_flight()
+    assert "horizontal position" in C.EstimatorStatusMsg(0, C.ESTIMATOR_ATTITUDE).missing()
+    assert isinstance(t, C.TimesyncMsg) and (t.tc1, t.ts1) == (0, 123456789)
+    m = raw(fc, companion_side().encode_timesync_reply(t, 42))
+    assert (m.tc1, m.ts1) == (42, 123456789)
+
+
+def test_codec_adopts_the_autopilot_system_unless_fixed():
+    c = Codec(system_id=None, component_id=191, target_system=None, target_component=1)
+    c.adopt_system(5)
+    m = raw(c, c.encode_arm(True))
+    assert m.target_system == 5 and m.get_srcSystem() == 5 and m.get_srcComponent() == 191
+    c = Codec(system_id=3, component_id=191, target_system=7, target_component=1)
+    c.adopt_system(5)
+    m = raw(c, c.encode_arm(True))
+    assert m.target_system == 7 and m.get_srcSystem() == 3
