@@ -73,13 +73,12 @@ class StepOutput:
     debug: list[tuple[str, Vec3]] = field(default_factory=list)  # DEBUG_VECT to the GCS (name, xyz)
 
 
-def mission_in_local_frame(mission: Mission, home_z_ned_m: float) -> Mission:
-    """The mission with its waypoints' z moved from "relative to home" to the FC's local NED frame
-    (where the home, i.e. the ground at arming, is at ``home_z_ned_m``: PX4's EKF2 z on the ground
-    is rarely 0)."""
-    if home_z_ned_m == 0.0:
+def mission_in_local_frame(mission: Mission, ground_z_ned_m: float) -> Mission:
+    """The mission with its waypoints' z moved from "above the ground at home" to the FC's local NED
+    frame, where that ground is at ``ground_z_ned_m`` (PX4's EKF2 z on the ground is rarely 0)."""
+    if abs(ground_z_ned_m) < 1e-3:  # the local frame's origin is on the ground (the shim): as written
         return mission
-    wps = [wp.model_copy(update={"position_m": (wp.position_m[0], wp.position_m[1], wp.position_m[2] + home_z_ned_m)})
+    wps = [wp.model_copy(update={"position_m": (wp.position_m[0], wp.position_m[1], wp.position_m[2] + ground_z_ned_m)})
            for wp in mission.waypoints]
     return mission.model_copy(update={"waypoints": wps})
 
@@ -99,6 +98,8 @@ class CompanionCore:
         self._hold: RefSample | None = None  # latched hold point (PRESTREAM, OFFBOARD)
         self._last_ctrl_t: float | None = None
         self._nan_reported = False
+        cage = vehicle.cage
+        self._rest_height_m = float(cage.center_m[2]) + 0.5 * float(cage.size_m[2])  # cage bottom below the centre
 
     @property
     def phase(self) -> Phase:
@@ -107,6 +108,14 @@ class CompanionCore:
     @property
     def mission_completed(self) -> bool:
         return self.sequencer.mission_completed
+
+    def ground_z_ned(self, st: TelemetryStore) -> float:
+        """The ground's z in the FC's local frame: the home (where the vehicle stood at arming) plus the
+        height of its centre above the cage's bottom. 0 without a home (the local frame's own origin)."""
+        h = st.home
+        if h is None or not math.isfinite(h.p_ned[2]):
+            return 0.0
+        return h.p_ned[2] + self._rest_height_m
 
     @property
     def finished(self) -> bool:
@@ -161,13 +170,13 @@ class CompanionCore:
                 if hold is None and pos is not None and att is not None:
                     hold = hold_sample(pos.p_ned, yaw_of(att.q_ned_frd))
                 if hold is not None:
-                    z0 = st.home.p_ned[2] if st.home is not None and math.isfinite(st.home.p_ned[2]) else 0.0
+                    z0 = self.ground_z_ned(st)
                     local = mission_in_local_frame(self.mission, z0)
                     self.contact.mission = local  # the remaining path after a contact, in the same frame
                     self.reference = MissionReference(local, hold.p_ned, hold.yaw_rad, now)
                     out.events.append(Event(now, "mission_start", "mission reference started",
                                             {"p0_ned": list(hold.p_ned), "yaw0_rad": hold.yaw_rad,
-                                             "home_z_ned_m": z0, "duration_s": self.reference.duration_s}))
+                                             "ground_z_ned_m": z0, "duration_s": self.reference.duration_s}))
 
         if not new_imu or not seq.stream_setpoints or pos is None or att is None:
             return out

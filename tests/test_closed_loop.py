@@ -92,10 +92,11 @@ def test_ctrl_c_stops_everything_and_keeps_the_run(tmp_path: Path) -> None:
     proc = subprocess.Popen([sys.executable, "-m", "companion.cli", "sim", str(ROOT / "missions/freeflight_aggressive.yaml"),
                              "--out", str(out)], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
-    deadline = time.time() + 60
-    while time.time() < deadline and not (out / "ticks.csv").exists():
+    deadline = time.time() + 120
+    events_path = out / "events.jsonl"
+    while time.time() < deadline and not (events_path.exists() and '"phase":"MISSION"' in events_path.read_text()):
         time.sleep(0.1)
-    time.sleep(1.5)
+    time.sleep(1.0)
     proc.send_signal(signal.SIGINT)
     stdout, _ = proc.communicate(timeout=30)
     assert proc.returncode == 130, stdout

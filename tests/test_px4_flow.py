@@ -96,11 +96,14 @@ def test_takeoff_amsl_from_the_home_set_at_arming_and_mission_z_from_home(demo):
     (_, tko), = _cmds(fc, C.MAV_CMD_NAV_TAKEOFF)
     assert tko.params[6] == pytest.approx(fc.home_alt_amsl_m + scenario.mission.takeoff_altitude_m)
     assert all(math.isnan(v) for v in tko.params[3:6])  # yaw, latitude, longitude: current
-    # waypoints are heights above the home: the vehicle ends 0.4 m lower in the local frame
+    # waypoints are heights above the ground at home (the home is the vehicle's centre standing there,
+    # the cage's bottom below it): the vehicle ends 0.4 m lower in the local frame than without offset
+    cage = vehicle.cage
+    rest = cage.center_m[2] + 0.5 * cage.size_m[2]
     wp = scenario.mission.waypoints[-1].position_m
-    assert fc.p[2] == pytest.approx(wp[2] + 0.4, abs=0.3)
+    assert fc.p[2] == pytest.approx(wp[2] + 0.4 + rest, abs=0.05)
     start = next(e for e in events if e.kind == "mission_start")
-    assert start.data["home_z_ned_m"] == pytest.approx(0.4)
+    assert start.data["ground_z_ned_m"] == pytest.approx(0.4 + rest)
 
 
 def test_takeoff_without_home_lets_px4_choose_the_altitude(demo):
