@@ -259,6 +259,40 @@ class SensorOptions(_Model):
     esc_rpm_noise: NonNeg = 20.0
 
 
+class HomeLocation(_Model):
+    """Geodetic position of the world origin on the ground (the simulated EKF's origin), as PX4 SIH's
+    PX4_HOME_LAT / PX4_HOME_LON / PX4_HOME_ALT (defaults: SIH's, ../shared/px4-sitl/README.md)."""
+
+    latitude_deg: Annotated[float, Field(ge=-89.0, le=89.0), AfterValidator(_finite)] = 47.397742
+    longitude_deg: Annotated[float, Field(ge=-180.0, le=180.0), AfterValidator(_finite)] = 8.545594
+    altitude_amsl_m: Annotated[float, Field(ge=-500.0, le=9000.0), AfterValidator(_finite)] = 489.4
+
+
+class EstimatorModel(_Model):
+    """What the simulated FC's estimator (PX4's EKF2) reports, apart from the ground truth.
+
+    ``ready_after_s``: sim time after boot at which the estimator has converged (arming allowed,
+    ESTIMATOR_STATUS flags set, home set), drawn uniformly from this range with the seed (equal
+    bounds: fixed). PX4 SITL: 5-15 s. ``z_offset_m``: local z of the reported position minus the
+    true one, drawn uniformly from this range; ``z_drift_max_m_s``: it then drifts linearly at a
+    rate drawn from [-max, max] (PX4 SITL: decimetres on the ground and after take-off).
+    """
+
+    ready_after_s: tuple[NonNeg, NonNeg] = (5.0, 8.0)
+    z_offset_m: tuple[Finite, Finite] = (-0.4, 0.4)
+    z_drift_max_m_s: NonNeg = 0.003
+
+    @model_validator(mode="after")
+    def _ranges(self) -> "EstimatorModel":
+        for name in ("ready_after_s", "z_offset_m"):
+            lo, hi = getattr(self, name)
+            if lo > hi:
+                raise ValueError(f"{name}: the lower bound ({lo}) is above the upper one ({hi})")
+        if max(abs(v) for v in self.z_offset_m) > 5.0:
+            raise ValueError("z_offset_m: at most 5 m")
+        return self
+
+
 class SimOptions(_Model):
     physics_hz: Annotated[int, Field(ge=100, le=10000)] = 1000
     inner_loop_hz: Annotated[int, Field(ge=50, le=10000)] = 500
@@ -269,6 +303,12 @@ class SimOptions(_Model):
     setpoint_loss_timeout_s: Positive = 1.0  # PX4 COM_OF_LOSS_T
     wind: Wind = Wind()
     sensors: SensorOptions = SensorOptions()
+    home: HomeLocation = HomeLocation()
+    estimator: EstimatorModel = EstimatorModel()
+    # ESC telemetry the simulated FC sends: "full" (ESC_STATUS / ESC_INFO at any requested rate up to
+    # imu_hz, like DShot telemetry), "10hz" (at most 10 Hz whatever is requested, like UART ESC
+    # telemetry), "off" (never sent, requests still ACCEPTED, like PX4 SIH or PWM ESCs)
+    esc_telemetry: Literal["full", "10hz", "off"] = "full"
 
     @model_validator(mode="after")
     def _ratios(self) -> "SimOptions":

@@ -7,8 +7,21 @@ import json
 import sys
 from pathlib import Path
 
-from companion.cli import hostport
 from companion.config import ConfigError, load_scenario
+
+
+def hostport(text: str) -> tuple[str, int]:
+    """``HOST:PORT`` (an empty host means all interfaces) as an argparse type."""
+    host, sep, port = text.rpartition(":")
+    if not sep:
+        raise argparse.ArgumentTypeError(f"expected HOST:PORT, got {text!r}")
+    try:
+        port_n = int(port)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"port is not a number: {text!r}") from None
+    if not 0 <= port_n <= 65535:
+        raise argparse.ArgumentTypeError(f"port out of range: {text!r}")
+    return (host or "0.0.0.0", port_n)
 
 
 def build_parser() -> argparse.ArgumentParser:

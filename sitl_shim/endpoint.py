@@ -1,51 +1,96 @@
-"""PX4-like flight-controller behaviour over MAVLink: modes, commands, streams, offboard rules.
+"""PX4-like flight-controller behaviour over MAVLink: estimator, modes, commands, streams.
 
-No sockets here: :class:`Px4Endpoint` consumes decoded messages with the sim time and
-produces packed MAVLink bytes; the runner moves them. It decides what the simulated FC
-controls each inner-loop tick (:meth:`control_target`).
+No sockets and no clocks here: :class:`Px4Endpoint` consumes decoded messages with the sim
+time and produces packed MAVLink bytes; the runner moves them. It decides what the
+simulated FC controls each inner-loop tick (:meth:`control_target`). It imports nothing
+from the companion but the configuration schemas: MAVLink through :mod:`sitl_shim.wire`,
+rotations through :mod:`sitl_shim.shim_math`, its own thrust mapping and PX4 mode layout.
 
-Behaviour modelled on PX4 (see ../shared/REFERENCE-mavlink.md):
-- HEARTBEAT as autopilot PX4 (12), custom_mode main<<16 | sub<<24, base_mode flags.
-- Default stream rates of PX4's "onboard" link; MAV_CMD_SET_MESSAGE_INTERVAL (511)
-  changes them (rates above the IMU rate are clamped to it); MAV_CMD_REQUEST_MESSAGE (512).
-- MAV_CMD_COMPONENT_ARM_DISARM (400), MAV_CMD_NAV_TAKEOFF (22, param7 taken as altitude
-  above home; PX4 takes AMSL), MAV_CMD_DO_SET_MODE (176), each answered by COMMAND_ACK.
+Frames. Positions given to the endpoint are the simulator's (ground truth, or the sensor
+model's noisy copy of it): NED, origin on the ground below the start. The FC's own frame
+(EKF2's local frame) differs by a z offset that drifts (``sim.estimator``): what the FC
+reports (LOCAL_POSITION_NED, HOME_POSITION, GLOBAL_POSITION_INT) and what its own position
+controller holds are in that frame; :meth:`control_target` turns its setpoints back into
+the simulator's frame for the runner's controllers (a pure translation, so controlling
+either frame is the same).
+
+Behaviour modelled on PX4 (PX4-Autopilot main of 2024-07, the build in ../shared/px4-sitl;
+../shared/REFERENCE-mavlink.md):
+- HEARTBEAT as autopilot PX4 (12); custom_mode main << 16 | sub << 24
+  (src/modules/commander/px4_custom_mode.h).
+- The onboard link's default stream rates (src/modules/mavlink/mavlink_main.cpp,
+  ``streams_mode_onboard``); MAV_CMD_SET_MESSAGE_INTERVAL (511) up to the IMU rate;
+  MAV_CMD_REQUEST_MESSAGE (512). TIMESYNC: requests answered (tc1 = FC time in ns, ts1
+  echoed) and the FC's own requests sent at 10 Hz (src/modules/mavlink/mavlink_timesync.cpp).
+- Estimator readiness: ARM is TEMPORARILY_REJECTED with "Preflight Fail: ekf2 missing data"
+  until EKF2 has converged (commander/HealthAndArmingChecks/checks/estimatorCheck.cpp);
+  ESTIMATOR_STATUS.flags are 0 until then; home is set then and again at arming.
+- MAV_CMD_NAV_TAKEOFF (22): param7 AMSL (NaN: current altitude + MIS_TAKEOFF_ALT 2.5 m),
+  below the current altitude: "Already higher than takeoff altitude" and no climb;
+  param5/param6 latitude/longitude (NaN: here), param4 yaw in degrees (NaN: current heading)
+  (src/modules/navigator/takeoff.cpp ``set_takeoff_position``, navigator_main.cpp).
+- Landing: DO_SET_MODE AUTO.LAND or MAV_CMD_NAV_LAND (21): descent at MPC_LAND_SPEED
+  0.7 m/s, landed after LNDMC_TRIG_TIME on the ground (src/modules/land_detector), disarm
+  COM_DISARM_LAND 2 s after landing, COM_DISARM_PRFLT 10 s after arming without take-off
+  (src/modules/commander/Commander.cpp ``checkForAutoDisarm`` / ``disarm``).
 - OFFBOARD is refused until SET_ATTITUDE_TARGET has streamed for ``OFFBOARD_MIN_STREAM_S``
   with no gap above 0.5 s; in OFFBOARD, no setpoint for ``setpoint_loss_timeout_s``
   (COM_OF_LOSS_T) falls back to AUTO.LOITER (hold) with a STATUSTEXT.
+- ESC telemetry per ``sim.esc_telemetry`` (full / 10hz / off; PX4 SIH sends none but ACKs).
 """
 
 from __future__ import annotations
 
 import math
+import random
 from dataclasses import dataclass, field
 
-from companion import mavlink_ext  # noqa: F401  (registers ESC_INFO / ESC_STATUS)
-from companion.codec import (
-    PX4_AUTO_LAND,
-    PX4_AUTO_LOITER,
-    PX4_AUTO_TAKEOFF,
-    PX4_MAIN_AUTO,
-    PX4_MAIN_OFFBOARD,
-    fast_pack,
-    fast_unpack,
-    frame_msg_id,
-    pack,
-    px4_custom_mode,
-    px4_mode_name,
-)
 from companion.config import SimOptions, Vehicle
-from companion.mavlink_ext import MAVLink_esc_info_message, MAVLink_esc_status_message
-from companion.rotations import q_normalize, q_to_euler
-from companion.vehicle import thrust_curve
-from pymavlink.dialects.v20 import common as mavlink
 
-_SAT = mavlink.MAVLink_set_attitude_target_message
+from . import wire
+from .shim_math import GRAVITY_M_S2, euler_zyx, heading, quat_unit
+from .wire import mavlink
+
 OFFBOARD_MIN_STREAM_S = 0.5
 OFFBOARD_MAX_GAP_S = 0.5
-MIS_TAKEOFF_ALT_M = 2.5  # PX4 default MIS_TAKEOFF_ALT, used when NAV_TAKEOFF's altitude is NaN
+# PX4 parameter defaults used here
+MIS_TAKEOFF_ALT_M = 2.5  # navigator: default takeoff height above the current altitude
+MPC_LAND_SPEED_M_S = 0.7  # mc_pos_control: descent speed of AUTO.LAND near the ground
+LNDMC_TRIG_TIME_S = 1.0  # land_detector: time on the ground before "landed"
+COM_DISARM_LAND_S = 2.0  # commander: disarm this long after landing
+COM_DISARM_PRFLT_S = 10.0  # commander: disarm this long after arming without take-off
+LIFTOFF_HEIGHT_M = 0.15  # the simulator's "not on the ground any more" for the take-off flag
+EARTH_RADIUS_M = 6371000.0  # PX4 lib/geo CONSTANTS_RADIUS_OF_EARTH
+UINT16_MAX = 0xFFFF
 # SYS_STATUS sensors: 3D gyro, accel, mag, abs pressure, AHRS, pre-arm check passed
 SYS_STATUS_SENSORS = 0x1 | 0x2 | 0x4 | 0x8 | (1 << 21) | (1 << 28)
+SYS_STATUS_PREARM = 1 << 28
+# ESTIMATOR_STATUS flags of a converged EKF2 with GPS (common.xml ESTIMATOR_STATUS_FLAGS)
+ESTIMATOR_ATTITUDE, ESTIMATOR_VELOCITY_HORIZ, ESTIMATOR_VELOCITY_VERT = 1, 2, 4
+ESTIMATOR_POS_HORIZ_REL, ESTIMATOR_POS_HORIZ_ABS, ESTIMATOR_POS_VERT_ABS = 8, 16, 32
+ESTIMATOR_PRED_POS_HORIZ_REL, ESTIMATOR_PRED_POS_HORIZ_ABS = 256, 512
+ESTIMATOR_READY_FLAGS = (ESTIMATOR_ATTITUDE | ESTIMATOR_VELOCITY_HORIZ | ESTIMATOR_VELOCITY_VERT
+                         | ESTIMATOR_POS_HORIZ_REL | ESTIMATOR_POS_HORIZ_ABS | ESTIMATOR_POS_VERT_ABS
+                         | ESTIMATOR_PRED_POS_HORIZ_REL | ESTIMATOR_PRED_POS_HORIZ_ABS)
+
+# PX4 modes (src/modules/commander/px4_custom_mode.h)
+PX4_MAIN_MANUAL, PX4_MAIN_ALTCTL, PX4_MAIN_POSCTL, PX4_MAIN_AUTO = 1, 2, 3, 4
+PX4_MAIN_ACRO, PX4_MAIN_OFFBOARD, PX4_MAIN_STABILIZED = 5, 6, 7
+PX4_AUTO_READY, PX4_AUTO_TAKEOFF, PX4_AUTO_LOITER, PX4_AUTO_MISSION = 1, 2, 3, 4
+PX4_AUTO_RTL, PX4_AUTO_LAND = 5, 6
+_MAIN_NAMES = {1: "MANUAL", 2: "ALTCTL", 3: "POSCTL", 4: "AUTO", 5: "ACRO", 6: "OFFBOARD", 7: "STABILIZED"}
+_AUTO_NAMES = {1: "READY", 2: "TAKEOFF", 3: "LOITER", 4: "MISSION", 5: "RTL", 6: "LAND"}
+
+
+def px4_custom_mode(main: int, sub: int = 0) -> int:
+    """HEARTBEAT.custom_mode of PX4's ``union px4_custom_mode``: main mode in bits 16-23, sub in 24-31."""
+    return ((int(main) & 0xFF) << 16) | ((int(sub) & 0xFF) << 24)
+
+
+def px4_mode_name(main: int, sub: int = 0) -> str:
+    name = _MAIN_NAMES.get(main, f"MAIN{main}")
+    return f"AUTO.{_AUTO_NAMES.get(sub, f'SUB{sub}')}" if main == PX4_MAIN_AUTO else name
+
 
 # MAVLink constants used here (values from common.xml)
 MAV_AUTOPILOT_PX4 = 12
@@ -56,35 +101,71 @@ MAV_RESULT_ACCEPTED, MAV_RESULT_TEMPORARILY_REJECTED, MAV_RESULT_DENIED = 0, 1, 
 MAV_RESULT_UNSUPPORTED, MAV_RESULT_FAILED = 3, 4
 MAV_LANDED_STATE_ON_GROUND, MAV_LANDED_STATE_IN_AIR, MAV_LANDED_STATE_TAKEOFF, MAV_LANDED_STATE_LANDING = 1, 2, 3, 4
 MAV_VTOL_STATE_MC = 3
+MAV_SEVERITY_CRITICAL, MAV_SEVERITY_WARNING, MAV_SEVERITY_INFO = 2, 4, 6
 ATT_IGNORE_ROLL_RATE, ATT_IGNORE_PITCH_RATE, ATT_IGNORE_YAW_RATE = 1, 2, 4
 ATT_IGNORE_THRUST, ATT_IGNORE_ATTITUDE = 64, 128
+MAV_CMD_NAV_LAND, MAV_CMD_NAV_TAKEOFF, MAV_CMD_DO_SET_MODE = 21, 22, 176
+MAV_CMD_COMPONENT_ARM_DISARM, MAV_CMD_SET_MESSAGE_INTERVAL, MAV_CMD_REQUEST_MESSAGE = 400, 511, 512
+MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES = 520
 
 MSG_HEARTBEAT = 0
-MSG_SET_ATTITUDE_TARGET = 82
 MSG_SYS_STATUS = 1
 MSG_ATTITUDE = 30
 MSG_ATTITUDE_QUATERNION = 31
 MSG_LOCAL_POSITION_NED = 32
+MSG_GLOBAL_POSITION_INT = 33
+MSG_SET_ATTITUDE_TARGET = 82
 MSG_HIGHRES_IMU = 105
+MSG_TIMESYNC = 111
 MSG_AUTOPILOT_VERSION = 148
+MSG_ESTIMATOR_STATUS = 230
 MSG_VIBRATION = 241
 MSG_HOME_POSITION = 242
 MSG_EXTENDED_SYS_STATE = 245
 MSG_ESC_INFO = 290
 MSG_ESC_STATUS = 291
+ESC_MSGS = (MSG_ESC_INFO, MSG_ESC_STATUS)
+ESC_10HZ_MIN_INTERVAL_S = 0.1  # sim.esc_telemetry "10hz": UART ESC telemetry
 
-# PX4 "onboard" link defaults (Hz); HEARTBEAT fixed at 1 Hz
+# PX4 "onboard" link defaults (Hz), mavlink_main.cpp streams_mode_onboard; HEARTBEAT fixed at 1 Hz.
+# ../shared/px4-sitl/README.md measured these on the real SITL, except GLOBAL_POSITION_INT and
+# ESTIMATOR_STATUS (source only) and ESC_* (SIH has no ESC telemetry).
 DEFAULT_RATES_HZ = {
+    MSG_TIMESYNC: 10.0,
     MSG_HIGHRES_IMU: 50.0,
-    MSG_ATTITUDE: 100.0,
-    MSG_ATTITUDE_QUATERNION: 50.0,
     MSG_LOCAL_POSITION_NED: 30.0,
+    MSG_ATTITUDE: 100.0,
+    MSG_ESC_INFO: 10.0,
     MSG_ESC_STATUS: 10.0,
-    MSG_ESC_INFO: 1.0,
-    MSG_SYS_STATUS: 5.0,
+    MSG_ATTITUDE_QUATERNION: 50.0,
+    MSG_ESTIMATOR_STATUS: 1.0,
     MSG_EXTENDED_SYS_STATE: 5.0,
+    MSG_GLOBAL_POSITION_INT: 50.0,
+    MSG_HOME_POSITION: 0.5,
+    MSG_SYS_STATUS: 5.0,
     MSG_VIBRATION: 0.5,
 }
+
+
+@dataclass(frozen=True)
+class ThrustMap:
+    """SET_ATTITUDE_TARGET's normalized collective thrust u to newtons, from the vehicle file's
+    ``thrust_model``: linear T = u Tmax, quadratic T = u^2 Tmax; Tmax defaults to sum k_f w_max^2."""
+
+    kind: str
+    max_thrust_n: float
+
+    @classmethod
+    def of(cls, vehicle: Vehicle) -> "ThrustMap":
+        tm = vehicle.thrust_model
+        tmax = tm.max_thrust_n
+        if tmax is None:
+            tmax = sum(r.k_f for r in vehicle.rotors) * vehicle.motor.max_speed_rad_s ** 2
+        return cls(tm.kind, float(tmax))
+
+    def thrust_n(self, u: float) -> float:
+        u = min(1.0, max(0.0, float(u)))
+        return self.max_thrust_n * (u if self.kind == "linear" else u * u)
 
 
 @dataclass
@@ -99,7 +180,7 @@ class Setpoint:
 
 @dataclass(frozen=True)
 class ControlTarget:
-    """What the FC's controllers do this tick."""
+    """What the FC's controllers do this tick (positions in the simulator's frame)."""
 
     kind: str  # "off" (disarmed), "idle" (armed on ground), "position", "attitude"
     p_sp_ned: tuple[float, float, float] | None = None
@@ -114,11 +195,21 @@ class _Stream:
 
 
 @dataclass
+class Home:
+    p_fc_ned: tuple[float, float, float]  # in the FC's local frame
+    lat_deg: float
+    lon_deg: float
+    alt_amsl_m: float
+    yaw: float
+
+
+@dataclass
 class Px4Endpoint:
     vehicle: Vehicle
     sim: SimOptions
     system_id: int = 1
     component_id: int = 1
+    seed: int = 0
     armed: bool = False
     main_mode: int = PX4_MAIN_AUTO
     sub_mode: int = PX4_AUTO_LOITER
@@ -127,21 +218,70 @@ class Px4Endpoint:
     client_seen: bool = False
 
     def __post_init__(self) -> None:
-        self.mav = mavlink.MAVLink(None, srcSystem=self.system_id, srcComponent=self.component_id)
-        self._curve = thrust_curve(self.vehicle)
+        self.link = wire.Link(self.system_id, self.component_id)
+        self.mav = self.link.mav
+        self.thrust_map = ThrustMap.of(self.vehicle)
         self.max_rate_hz = float(self.sim.imu_hz)
-        self._streams = {mid: _Stream(1.0 / min(hz, self.max_rate_hz)) for mid, hz in DEFAULT_RATES_HZ.items()}
+        self._streams = {mid: _Stream(self._clamp_interval(mid, 1.0 / hz)) for mid, hz in DEFAULT_RATES_HZ.items()}
         self._hb = _Stream(1.0)
         self.setpoint: Setpoint | None = None
         self._stream_start_t: float | None = None
+        # FC-frame setpoints of the AUTO modes
         self._hold_p: tuple[float, float, float] | None = None
         self._hold_yaw = 0.0
-        self._home: tuple[float, float, float] | None = None
-        self._takeoff_alt = 0.0
+        self._takeoff_p: tuple[float, float, float] | None = None
+        self._takeoff_yaw = 0.0
+        self._land_xy: tuple[float, float] | None = None
+        self._land_z_sp = 0.0
+        self._land_t = 0.0
+        self.home: Home | None = None
         self._out: list[bytes] = []
         self._once: list[int] = []
         self.last_tag_ms = -1
         self.esc_counter = 0
+        # the simulated EKF2, drawn from the seed
+        est = self.sim.estimator
+        rng = random.Random(f"bumpfly-estimator-{self.seed}")
+        self.ready_after_s = rng.uniform(*est.ready_after_s)
+        self.z_offset0_m = rng.uniform(*est.z_offset_m)
+        self.z_drift_m_s = rng.uniform(-est.z_drift_max_m_s, est.z_drift_max_m_s)
+        self.estimator_ready = False
+        # commander / land detector state
+        self.t_armed = 0.0
+        self.taken_off = False  # since arming (Commander's _have_taken_off_since_arming)
+        self._ground_since: float | None = None
+        self._landed_since: float | None = None
+        h = self.sim.home
+        self._lat0, self._lon0, self._alt0 = h.latitude_deg, h.longitude_deg, h.altitude_amsl_m
+        self._cos_lat0 = math.cos(math.radians(self._lat0))
+
+    # ------------------------------------------------------------------ estimator frame
+    def z_offset_m(self, t_s: float) -> float:
+        """The FC's local z minus the simulator's at sim time ``t_s``."""
+        return self.z_offset0_m + self.z_drift_m_s * t_s
+
+    def to_fc(self, p_ned, t_s: float) -> tuple[float, float, float]:
+        return (p_ned[0], p_ned[1], p_ned[2] + self.z_offset_m(t_s))
+
+    def to_sim(self, p_fc, t_s: float) -> tuple[float, float, float]:
+        return (p_fc[0], p_fc[1], p_fc[2] - self.z_offset_m(t_s))
+
+    def global_of(self, p_fc) -> tuple[float, float, float]:
+        """(lat_deg, lon_deg, alt_amsl_m) of an FC-frame position: flat earth about the origin."""
+        lat = self._lat0 + math.degrees(p_fc[0] / EARTH_RADIUS_M)
+        lon = self._lon0 + math.degrees(p_fc[1] / (EARTH_RADIUS_M * self._cos_lat0))
+        return lat, lon, self._alt0 - p_fc[2]
+
+    def local_of(self, lat_deg: float, lon_deg: float) -> tuple[float, float]:
+        """(north, east) in metres of a latitude/longitude: the inverse of :meth:`global_of`."""
+        return (math.radians(lat_deg - self._lat0) * EARTH_RADIUS_M,
+                math.radians(lon_deg - self._lon0) * EARTH_RADIUS_M * self._cos_lat0)
+
+    def _set_home(self, p_ned, yaw: float, t_s: float) -> None:
+        p_fc = self.to_fc(p_ned, t_s)
+        lat, lon, alt = self.global_of(p_fc)
+        self.home = Home(p_fc, lat, lon, alt, yaw)
+        self._once.append(MSG_HOME_POSITION)
 
     # ------------------------------------------------------------------ state
     @property
@@ -153,18 +293,28 @@ class Px4Endpoint:
         return px4_custom_mode(self.main_mode, self.sub_mode)
 
     def _set_mode(self, main: int, sub: int, t_s: float, p_ned, yaw: float) -> None:
+        """Switch mode; ``p_ned`` is the simulator-frame position at the switch."""
+        p_fc = self.to_fc(p_ned, t_s)
         if (main, sub) == (PX4_MAIN_AUTO, PX4_AUTO_LOITER):
-            self._hold_p = (p_ned[0], p_ned[1], p_ned[2])
+            self._hold_p = p_fc
+            self._hold_yaw = yaw
+        elif (main, sub) == (PX4_MAIN_AUTO, PX4_AUTO_LAND):
+            self._land_xy = (p_fc[0], p_fc[1])
+            self._land_z_sp = p_fc[2]
+            self._land_t = t_s
             self._hold_yaw = yaw
         self.main_mode, self.sub_mode = main, sub
 
+    def _is(self, main: int, sub: int | None = None) -> bool:
+        return self.main_mode == main and (sub is None or self.sub_mode == sub)
+
     def statustext(self, t_s: float, severity: int, text: str) -> None:
         self.statustext_log.append((t_s, severity, text))
-        self._out.append(pack(self.mav, self.mav.statustext_encode(severity, text[:50].encode())))
+        self._out.append(self.link.pack(self.mav.statustext_encode(severity, text[:50].encode())))
 
     # ------------------------------------------------------------------ input
     def handle(self, msg, t_s: float, p_ned, yaw: float) -> None:
-        """Process one decoded message from a client at sim time ``t_s``."""
+        """Process one decoded message from a client at sim time ``t_s`` (``p_ned`` simulator frame)."""
         mtype = msg.get_type()
         if mtype == "BAD_DATA":
             return
@@ -176,8 +326,8 @@ class Px4Endpoint:
             if msg.target_system in (0, self.system_id) and msg.target_component in (0, self.component_id):
                 self._on_command(msg, t_s, p_ned, yaw)
         elif mtype == "TIMESYNC":
-            if msg.tc1 == 0:
-                self._out.append(pack(self.mav, self.mav.timesync_encode(int(t_s * 1e9), msg.ts1)))
+            if msg.tc1 == 0:  # a request: answer with our time, echo theirs (mavlink_timesync.cpp)
+                self._out.append(self.link.pack(self.mav.timesync_encode(int(t_s * 1e9), msg.ts1)))
         elif mtype == "STATUSTEXT":
             self.statustext_log.append((t_s, msg.severity, f"[{msg.get_srcComponent()}] {msg.text}"))
 
@@ -187,10 +337,10 @@ class Px4Endpoint:
 
     def handle_frame(self, frame: bytes, t_s: float) -> bool:
         """Fast path for SET_ATTITUDE_TARGET (once per IMU sample in lockstep): True if ``frame``
-        was one (for us) and has been handled; False to hand it to pymavlink."""
-        if frame_msg_id(frame) != MSG_SET_ATTITUDE_TARGET:
+        was one and has been handled; False to hand it to pymavlink."""
+        if wire.frame_id(frame) != MSG_SET_ATTITUDE_TARGET:
             return False
-        v = fast_unpack(frame, _SAT.unpacker, _SAT.crc_extra)
+        v = wire.unpack_frame(frame, wire.SET_ATTITUDE_TARGET)
         if v is None:
             return False
         # wire order: time_boot_ms, q[4], roll, pitch, yaw rate, thrust, target_system, target_component, type_mask
@@ -203,12 +353,12 @@ class Px4Endpoint:
         """A SET_ATTITUDE_TARGET addressed to us, as PX4 interprets it."""
         tm = type_mask
         if not all(math.isfinite(v) for v in (*q_wxyz, *rates_frd, thrust)):
-            self.statustext(t_s, 4, "SET_ATTITUDE_TARGET with NaN ignored")
+            self.statustext(t_s, MAV_SEVERITY_WARNING, "SET_ATTITUDE_TARGET with NaN ignored")
             return
         q = None
         if not tm & ATT_IGNORE_ATTITUDE:
             try:
-                q = q_normalize(q_wxyz)
+                q = quat_unit(q_wxyz)
             except ValueError:
                 return
         rates = None
@@ -218,50 +368,42 @@ class Px4Endpoint:
                      0.0 if tm & ATT_IGNORE_YAW_RATE else rates_frd[2])
         yaw_ff = 0.0 if (tm & ATT_IGNORE_YAW_RATE or q is None) else rates_frd[2]
         prev = self.setpoint
-        thrust_n = prev.thrust_n if (tm & ATT_IGNORE_THRUST and prev) else self._curve.thrust_n(thrust)
+        thrust_n = prev.thrust_n if (tm & ATT_IGNORE_THRUST and prev) else self.thrust_map.thrust_n(thrust)
         if prev is None or t_s - prev.t_s > OFFBOARD_MAX_GAP_S:
             self._stream_start_t = t_s
         self.setpoint = Setpoint(q, rates, yaw_ff, thrust_n, t_s, time_boot_ms)
         self.last_tag_ms = time_boot_ms
 
     def _ack(self, cmd: int, result: int) -> None:
-        self._out.append(pack(self.mav, self.mav.command_ack_encode(cmd, result, 0, 0, 0, 0)))
+        self._out.append(self.link.pack(self.mav.command_ack_encode(cmd, result, 0, 0, 0, 0)))
 
     def _stream_ok(self, t_s: float) -> bool:
         sp = self.setpoint
         return (sp is not None and self._stream_start_t is not None and t_s - sp.t_s <= OFFBOARD_MAX_GAP_S
                 and t_s - self._stream_start_t >= OFFBOARD_MIN_STREAM_S)
 
+    def _clamp_interval(self, mid: int, interval_s: float) -> float:
+        interval_s = max(interval_s, 1.0 / self.max_rate_hz)
+        if mid in ESC_MSGS:
+            if self.sim.esc_telemetry == "off":
+                return math.inf
+            if self.sim.esc_telemetry == "10hz":
+                interval_s = max(interval_s, ESC_10HZ_MIN_INTERVAL_S)
+        return interval_s
+
     def _on_command(self, msg, t_s: float, p_ned, yaw: float) -> None:
         cmd = msg.command
-        if cmd == 400:  # ARM_DISARM
-            if msg.param1 >= 0.5:
-                if not self.armed:
-                    self.armed = True
-                    self._home = (p_ned[0], p_ned[1], p_ned[2])
-                    self._once.append(MSG_HOME_POSITION)
-                    self._set_mode(PX4_MAIN_AUTO, PX4_AUTO_LOITER, t_s, p_ned, yaw)
-                    self.statustext(t_s, 6, "Armed by external command")
-                self._ack(cmd, MAV_RESULT_ACCEPTED)
-            else:
-                if self.landed or _int(msg.param2) == 21196:
-                    self.armed = False
-                    self._ack(cmd, MAV_RESULT_ACCEPTED)
-                else:
-                    self._ack(cmd, MAV_RESULT_DENIED)
-        elif cmd == 22:  # NAV_TAKEOFF
-            alt = msg.param7 if math.isfinite(msg.param7) else MIS_TAKEOFF_ALT_M  # NaN: PX4 uses its parameter
-            if not self.armed or alt <= 0.0:
-                self._ack(cmd, MAV_RESULT_DENIED)
+        if cmd == MAV_CMD_COMPONENT_ARM_DISARM:
+            self._on_arm(msg, t_s, p_ned, yaw)
+        elif cmd == MAV_CMD_NAV_TAKEOFF:
+            self._on_takeoff(msg, t_s, p_ned, yaw)
+        elif cmd == MAV_CMD_NAV_LAND:
+            if not self.estimator_ready:
+                self._ack(cmd, MAV_RESULT_TEMPORARILY_REJECTED)
                 return
-            home = self._home or (p_ned[0], p_ned[1], p_ned[2])
-            self._takeoff_alt = alt
-            self._hold_p = (home[0], home[1], home[2] - alt)
-            self._hold_yaw = yaw
-            self.main_mode, self.sub_mode = PX4_MAIN_AUTO, PX4_AUTO_TAKEOFF
+            self._set_mode(PX4_MAIN_AUTO, PX4_AUTO_LAND, t_s, p_ned, yaw)
             self._ack(cmd, MAV_RESULT_ACCEPTED)
-            self.statustext(t_s, 6, f"Takeoff to {alt:.1f} m")
-        elif cmd == 176:  # DO_SET_MODE
+        elif cmd == MAV_CMD_DO_SET_MODE:
             main, sub = _int(msg.param2), _int(msg.param3)
             if not _int(msg.param1) & MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
                 self._ack(cmd, MAV_RESULT_UNSUPPORTED)
@@ -271,74 +413,189 @@ class Px4Endpoint:
                     self._ack(cmd, MAV_RESULT_ACCEPTED)
                 else:
                     self._ack(cmd, MAV_RESULT_TEMPORARILY_REJECTED)
-                    self.statustext(t_s, 4, "Offboard refused: no setpoint stream")
+                    self.statustext(t_s, MAV_SEVERITY_WARNING, "Offboard refused: no setpoint stream")
             elif main == PX4_MAIN_AUTO and sub in (PX4_AUTO_LOITER, PX4_AUTO_LAND):
+                if sub == PX4_AUTO_LAND and not self.estimator_ready:
+                    self._ack(cmd, MAV_RESULT_TEMPORARILY_REJECTED)
+                    return
                 self._set_mode(main, sub, t_s, p_ned, yaw)
                 self._ack(cmd, MAV_RESULT_ACCEPTED)
             else:
                 self._ack(cmd, MAV_RESULT_UNSUPPORTED)
-        elif cmd == 511:  # SET_MESSAGE_INTERVAL
+        elif cmd == MAV_CMD_SET_MESSAGE_INTERVAL:
             mid, interval_us = _int(msg.param1, -1), msg.param2
             if mid not in DEFAULT_RATES_HZ or not math.isfinite(interval_us):
                 self._ack(cmd, MAV_RESULT_UNSUPPORTED)
                 return
             if interval_us == 0:
-                self._streams[mid] = _Stream(1.0 / min(DEFAULT_RATES_HZ[mid], self.max_rate_hz), t_s)
+                self._streams[mid] = _Stream(self._clamp_interval(mid, 1.0 / DEFAULT_RATES_HZ[mid]), t_s)
             elif interval_us < 0:
                 self._streams[mid] = _Stream(math.inf, math.inf)
             else:
-                self._streams[mid] = _Stream(max(interval_us * 1e-6, 1.0 / self.max_rate_hz), t_s)
-            self._ack(cmd, MAV_RESULT_ACCEPTED)
-        elif cmd == 512:  # REQUEST_MESSAGE
+                self._streams[mid] = _Stream(self._clamp_interval(mid, interval_us * 1e-6), t_s)
+            self._ack(cmd, MAV_RESULT_ACCEPTED)  # also for ESC telemetry that never comes (PX4 SIH)
+        elif cmd == MAV_CMD_REQUEST_MESSAGE:
             mid = _int(msg.param1, -1)
-            if mid in DEFAULT_RATES_HZ or mid in (MSG_AUTOPILOT_VERSION, MSG_HEARTBEAT, MSG_HOME_POSITION):
+            if mid == MSG_HOME_POSITION and self.home is None:
+                self._ack(cmd, MAV_RESULT_DENIED)  # mavlink_receiver.cpp: the stream sent nothing
+            elif mid in ESC_MSGS and self.sim.esc_telemetry == "off":
+                self._ack(cmd, MAV_RESULT_DENIED)
+            elif mid in DEFAULT_RATES_HZ or mid in (MSG_AUTOPILOT_VERSION, MSG_HEARTBEAT):
                 self._once.append(mid)
                 self._ack(cmd, MAV_RESULT_ACCEPTED)
             else:
                 self._ack(cmd, MAV_RESULT_UNSUPPORTED)
-        elif cmd == 520:  # REQUEST_AUTOPILOT_CAPABILITIES
+        elif cmd == MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
             self._once.append(MSG_AUTOPILOT_VERSION)
             self._ack(cmd, MAV_RESULT_ACCEPTED)
         else:
             self._ack(cmd, MAV_RESULT_UNSUPPORTED)
 
+    def _on_arm(self, msg, t_s: float, p_ned, yaw: float) -> None:
+        cmd = msg.command
+        if msg.param1 >= 0.5:
+            if not self.armed:
+                if not self.estimator_ready:
+                    # HealthAndArmingChecks/checks/estimatorCheck.cpp; commander answers TEMPORARILY_REJECTED
+                    self.statustext(t_s, MAV_SEVERITY_CRITICAL, "Preflight Fail: ekf2 missing data")
+                    self._ack(cmd, MAV_RESULT_TEMPORARILY_REJECTED)
+                    return
+                self.armed = True
+                self.t_armed = t_s
+                self.taken_off = False
+                self._landed_since = t_s
+                self._set_home(p_ned, yaw, t_s)  # commander sets home at arming
+                if not self._is(PX4_MAIN_AUTO, PX4_AUTO_TAKEOFF) and not self._is(PX4_MAIN_OFFBOARD):
+                    self._set_mode(PX4_MAIN_AUTO, PX4_AUTO_LOITER, t_s, p_ned, yaw)
+                self.statustext(t_s, MAV_SEVERITY_INFO, "Armed by external command")
+            self._ack(cmd, MAV_RESULT_ACCEPTED)
+        elif self.landed or _int(msg.param2) == 21196:
+            if self.armed:
+                self._disarm(t_s, "external command")
+            self._ack(cmd, MAV_RESULT_ACCEPTED)
+        else:
+            self._ack(cmd, MAV_RESULT_DENIED)
+
+    def _disarm(self, t_s: float, reason: str) -> None:
+        """Commander::disarm: "Disarmed by <arm_disarm_reason_str>"."""
+        self.armed = False
+        self.landed = True
+        self._ground_since = self._landed_since = None
+        self.statustext(t_s, MAV_SEVERITY_INFO, f"Disarmed by {reason}")
+
+    def _on_takeoff(self, msg, t_s: float, p_ned, yaw: float) -> None:
+        """navigator takeoff.cpp set_takeoff_position(), as the AUTO.TAKEOFF mode it starts."""
+        cmd = msg.command
+        if not self.estimator_ready:
+            self._ack(cmd, MAV_RESULT_TEMPORARILY_REJECTED)  # mode requirements (position) not met
+            return
+        p_fc = self.to_fc(p_ned, t_s)
+        cur_alt = self.global_of(p_fc)[2]
+        if math.isfinite(msg.param7):
+            alt = msg.param7
+        else:
+            alt = cur_alt + MIS_TAKEOFF_ALT_M
+            self.statustext(t_s, MAV_SEVERITY_INFO, f"Using default takeoff altitude: {MIS_TAKEOFF_ALT_M:.1f} m")
+        if alt < cur_alt:
+            alt = cur_alt
+            self.statustext(t_s, MAV_SEVERITY_CRITICAL, "Already higher than takeoff altitude")
+        if math.isfinite(msg.param5) and math.isfinite(msg.param6):
+            north, east = self.local_of(msg.param5, msg.param6)
+        else:
+            north, east = p_fc[0], p_fc[1]
+        self._takeoff_p = (north, east, self._alt0 - alt)
+        self._takeoff_yaw = math.radians(msg.param4) if math.isfinite(msg.param4) else yaw
+        self.main_mode, self.sub_mode = PX4_MAIN_AUTO, PX4_AUTO_TAKEOFF
+        self._ack(cmd, MAV_RESULT_ACCEPTED)
+
     # ------------------------------------------------------------------ supervision
-    def supervise(self, t_s: float, p_ned, v_ned, yaw: float, on_ground: bool) -> None:
-        """Mode transitions that the FC makes by itself (called each IMU period)."""
-        if self.armed and self.main_mode == PX4_MAIN_OFFBOARD:
+    def supervise(self, t_s: float, p_ned, v_ned, yaw: float, on_ground: bool, height_m: float = 0.0) -> None:
+        """What the FC does by itself (called each IMU period): estimator, failsafes, mode
+        completion, land detector, auto-disarm. ``on_ground``: resting on the floor;
+        ``height_m``: height of the vehicle's bottom above the floor (simulator's truth)."""
+        if not self.estimator_ready and t_s >= self.ready_after_s:
+            self.estimator_ready = True
+            self._set_home(p_ned, yaw, t_s)  # commander: home set on the first valid global position
+            self.statustext(t_s, MAV_SEVERITY_INFO, "Ready for takeoff!")
+        p_fc = self.to_fc(p_ned, t_s)
+        if self.armed and self._is(PX4_MAIN_OFFBOARD):
             sp = self.setpoint
             if sp is None or t_s - sp.t_s > self.sim.setpoint_loss_timeout_s:
                 self._set_mode(PX4_MAIN_AUTO, PX4_AUTO_LOITER, t_s, p_ned, yaw)
                 self.statustext(t_s, 3, "Offboard setpoints lost: failsafe HOLD")
-        if self.main_mode == PX4_MAIN_AUTO and self.sub_mode == PX4_AUTO_TAKEOFF and self._hold_p is not None:
-            if abs(p_ned[2] - self._hold_p[2]) < 0.1 and abs(v_ned[2]) < 0.3:
-                self._set_mode(PX4_MAIN_AUTO, PX4_AUTO_LOITER, t_s, self._hold_p, self._hold_yaw)
-                self.statustext(t_s, 6, "Takeoff complete, holding")
-        was_landed = self.landed
-        self.landed = (not self.armed) or (on_ground and self.sub_mode != PX4_AUTO_TAKEOFF
-                                           and self.main_mode == PX4_MAIN_AUTO)
-        if self.armed and self.main_mode == PX4_MAIN_AUTO and self.sub_mode == PX4_AUTO_LAND and on_ground:
-            self.armed = False
-            self.landed = True
-            self.statustext(t_s, 6, "Landing detected, disarmed")
+        if self._is(PX4_MAIN_AUTO, PX4_AUTO_TAKEOFF) and self._takeoff_p is not None:
+            tp = self._takeoff_p
+            done = abs(p_fc[2] - tp[2]) < 0.1 and abs(v_ned[2]) < 0.3
+            if done and (self.landed or math.hypot(p_fc[0] - tp[0], p_fc[1] - tp[1]) < 1.0):
+                # takeoff.cpp: item reached -> mode completed, commander switches to Hold
+                self.main_mode, self.sub_mode = PX4_MAIN_AUTO, PX4_AUTO_LOITER
+                self._hold_p, self._hold_yaw = tp, self._takeoff_yaw
+        if self._is(PX4_MAIN_AUTO, PX4_AUTO_LAND) and self._land_xy is not None:
+            dt = max(0.0, t_s - self._land_t)
+            self._land_t = t_s
+            # the descent setpoint moves at MPC_LAND_SPEED, never more than 1 m ahead of the vehicle
+            self._land_z_sp = min(self._land_z_sp + MPC_LAND_SPEED_M_S * dt, p_fc[2] + 1.0)
+        self._land_detector(t_s, on_ground, height_m)
+        if self.armed:
+            self._auto_disarm(t_s)
+
+    def _land_detector(self, t_s: float, on_ground: bool, height_m: float) -> None:
+        """land_detector (MC): landed after LNDMC_TRIG_TIME on the ground with low thrust."""
         if not self.armed:
             self.landed = True
-        elif was_landed and not on_ground:
-            self.landed = False
+            self._ground_since = None
+            return
+        if self.landed:
+            if height_m > LIFTOFF_HEIGHT_M:
+                self.landed = False
+                self.taken_off = True
+                self._ground_since = self._landed_since = None
+            return
+        low_thrust = True
+        if self._is(PX4_MAIN_OFFBOARD) and self.setpoint is not None:
+            low_thrust = self.setpoint.thrust_n < 0.3 * self.vehicle.mass_kg * GRAVITY_M_S2
+        if on_ground and low_thrust:
+            if self._ground_since is None:
+                self._ground_since = t_s
+            if t_s - self._ground_since >= LNDMC_TRIG_TIME_S:
+                self.landed = True
+                self._landed_since = t_s
+        else:
+            self._ground_since = None
 
-    def control_target(self, p_ned, yaw: float) -> ControlTarget:
+    def _auto_disarm(self, t_s: float) -> None:
+        """Commander::checkForAutoDisarm with COM_DISARM_LAND and COM_DISARM_PRFLT."""
+        if self.taken_off:
+            if self.landed and self._landed_since is not None and t_s - self._landed_since >= COM_DISARM_LAND_S:
+                self._disarm(t_s, "landing")
+        elif t_s - self.t_armed >= COM_DISARM_PRFLT_S:
+            self._disarm(t_s, "auto preflight disarming")
+
+    def control_target(self, p_ned, yaw: float, t_s: float = 0.0) -> ControlTarget:
+        """This tick's control target; positions in the simulator's frame at sim time ``t_s``."""
         if not self.armed:
             return ControlTarget("off")
-        if self.main_mode == PX4_MAIN_OFFBOARD and self.setpoint is not None:
+        if self._is(PX4_MAIN_OFFBOARD) and self.setpoint is not None:
             return ControlTarget("attitude", setpoint=self.setpoint)
-        if self.main_mode == PX4_MAIN_AUTO and self.sub_mode == PX4_AUTO_TAKEOFF and self._hold_p is not None:
-            return ControlTarget("position", p_sp_ned=self._hold_p, yaw_sp=self._hold_yaw)
-        if self.main_mode == PX4_MAIN_AUTO and self.sub_mode == PX4_AUTO_LAND:
-            return ControlTarget("position", p_sp_ned=(p_ned[0], p_ned[1], p_ned[2] + 0.6), yaw_sp=yaw)
+        if self._is(PX4_MAIN_AUTO, PX4_AUTO_TAKEOFF) and self._takeoff_p is not None:
+            return ControlTarget("position", p_sp_ned=self.to_sim(self._takeoff_p, t_s), yaw_sp=self._takeoff_yaw)
         if self.landed:
             return ControlTarget("idle")
-        hold = self._hold_p or (p_ned[0], p_ned[1], p_ned[2])
+        if self._is(PX4_MAIN_AUTO, PX4_AUTO_LAND) and self._land_xy is not None:
+            p_sp = (self._land_xy[0], self._land_xy[1], self._land_z_sp)
+            return ControlTarget("position", p_sp_ned=self.to_sim(p_sp, t_s), yaw_sp=self._hold_yaw)
+        hold = self.to_sim(self._hold_p, t_s) if self._hold_p is not None else tuple(p_ned)
         return ControlTarget("position", p_sp_ned=hold, yaw_sp=self._hold_yaw)
+
+    def landed_state(self) -> int:
+        """EXTENDED_SYS_STATE.landed_state (mavlink streams/EXTENDED_SYS_STATE.hpp)."""
+        if self.landed:
+            return MAV_LANDED_STATE_ON_GROUND
+        if self._is(PX4_MAIN_AUTO, PX4_AUTO_TAKEOFF):
+            return MAV_LANDED_STATE_TAKEOFF
+        if self._is(PX4_MAIN_AUTO, PX4_AUTO_LAND):
+            return MAV_LANDED_STATE_LANDING
+        return MAV_LANDED_STATE_IN_AIR
 
     # ------------------------------------------------------------------ output
     def _due(self, stream: _Stream, t_s: float) -> bool:
@@ -354,84 +611,104 @@ class Px4Endpoint:
         if self.main_mode in (PX4_MAIN_AUTO, PX4_MAIN_OFFBOARD):
             base |= MAV_MODE_FLAG_GUIDED | (MAV_MODE_FLAG_AUTO if self.main_mode == PX4_MAIN_AUTO else 0)
         status = MAV_STATE_ACTIVE if self.armed else MAV_STATE_STANDBY
-        return pack(self.mav, self.mav.heartbeat_encode(self.vehicle.mav_type, MAV_AUTOPILOT_PX4, base,
+        return self.link.pack(self.mav.heartbeat_encode(self.vehicle.mav_type, MAV_AUTOPILOT_PX4, base,
                                                         self.custom_mode, status, 3))
 
     def outgoing(self, t_s: float, imu, att, pos, esc_rpm, battery_v: float, accel_clipping: int = 0) -> list[bytes]:
         """Packed messages due at sim time ``t_s``: queued replies first, HIGHRES_IMU last.
 
-        ``imu`` is an ImuSample, ``att`` (q_ned_frd, omega_frd), ``pos`` (p_ned, v_ned),
-        ``esc_rpm`` a tuple of ints, ``accel_clipping`` the accelerometer's cumulative clipping count
-        (summed over its axes, as PX4 fills VIBRATION.clipping_0).
+        ``imu`` is an ImuSample, ``att`` (q_ned_frd, omega_frd), ``pos`` (p_ned, v_ned) in the
+        simulator's frame (reported in the FC's), ``esc_rpm`` a tuple of ints, ``accel_clipping``
+        the accelerometer's cumulative clipping count (summed over its axes, as PX4 fills
+        VIBRATION.clipping_0).
         """
-        mav = self.mav
+        mav, link = self.mav, self.link
+        fast = link.fast
         out, self._out = self._out, []
         t_ms = int(round(t_s * 1000.0))
         t_us = imu.time_usec
-        once, self._once = set(self._once), []
+        once = set(self._once) if self._once else ()
+        self._once = []
         st = self._streams
+        due = self._due
         q, w = att
-        p_ned_now = pos[0]
-        if self._due(self._hb, t_s) or MSG_HEARTBEAT in once:
+        ready = self.estimator_ready
+        if due(self._hb, t_s) or MSG_HEARTBEAT in once:
             out.append(self.heartbeat_bytes())
+        if due(st[MSG_TIMESYNC], t_s) or MSG_TIMESYNC in once:
+            # the FC's own request (tc1 = 0, ts1 = its time in ns): mavlink_timesync.cpp
+            out.append(fast(wire.TIMESYNC, 0, int(t_s * 1e9)))
         if MSG_AUTOPILOT_VERSION in once:
-            out.append(pack(mav, mav.autopilot_version_encode(
+            out.append(link.pack(mav.autopilot_version_encode(
                 0b1110_1100_1111, 0x010F0000, 0x010F0000, 0, 0, b"\0" * 8, b"\0" * 8, b"\0" * 8,
                 0x26AC, 0x0011, 0x5348494D, list(b"bumpfly-sitl-shim\0\0")[:18])))
-        if MSG_HOME_POSITION in once:
-            h = self._home or (p_ned_now[0], p_ned_now[1], p_ned_now[2])
-            # no global position source: lat/lon/alt zero, local home position in NED
-            out.append(pack(mav, mav.home_position_encode(0, 0, 0, h[0], h[1], h[2], [1.0, 0.0, 0.0, 0.0],
-                                                          0.0, 0.0, 0.0, t_us)))
-        if self._due(st[MSG_SYS_STATUS], t_s) or MSG_SYS_STATUS in once:
-            sensors = SYS_STATUS_SENSORS
-            out.append(pack(mav, mav.sys_status_encode(sensors, sensors, sensors, 200, int(battery_v * 1000), -1,
-                                                       -1, 0, 0, 0, 0, 0, 0)))
-        if self._due(st[MSG_EXTENDED_SYS_STATE], t_s) or MSG_EXTENDED_SYS_STATE in once:
-            if self.landed:
-                ls = MAV_LANDED_STATE_ON_GROUND
-            elif self.main_mode == PX4_MAIN_AUTO and self.sub_mode == PX4_AUTO_TAKEOFF:
-                ls = MAV_LANDED_STATE_TAKEOFF
-            elif self.main_mode == PX4_MAIN_AUTO and self.sub_mode == PX4_AUTO_LAND:
-                ls = MAV_LANDED_STATE_LANDING
-            else:
-                ls = MAV_LANDED_STATE_IN_AIR
-            out.append(pack(mav, mav.extended_sys_state_encode(MAV_VTOL_STATE_MC, ls)))
-        if self._due(st[MSG_ATTITUDE], t_s) or MSG_ATTITUDE in once:
-            r, p, y = q_to_euler(q)
-            out.append(fast_pack(mav, mavlink.MAVLink_attitude_message, t_ms, r, p, y, w[0], w[1], w[2]))
-        if self._due(st[MSG_ATTITUDE_QUATERNION], t_s) or MSG_ATTITUDE_QUATERNION in once:
-            out.append(fast_pack(mav, mavlink.MAVLink_attitude_quaternion_message, t_ms, q[0], q[1], q[2], q[3],
-                                  w[0], w[1], w[2], 0.0, 0.0, 0.0, 0.0))
-        if self._due(st[MSG_LOCAL_POSITION_NED], t_s) or MSG_LOCAL_POSITION_NED in once:
-            p, v = pos
-            out.append(fast_pack(mav, mavlink.MAVLink_local_position_ned_message, t_ms, p[0], p[1], p[2],
-                                  v[0], v[1], v[2]))
+        home = self.home
+        if (due(st[MSG_HOME_POSITION], t_s) or MSG_HOME_POSITION in once) and home is not None:
+            hp = home.p_fc_ned
+            out.append(link.pack(mav.home_position_encode(
+                int(round(home.lat_deg * 1e7)), int(round(home.lon_deg * 1e7)), int(round(home.alt_amsl_m * 1000)),
+                hp[0], hp[1], hp[2], [math.cos(0.5 * home.yaw), 0.0, 0.0, math.sin(0.5 * home.yaw)],
+                0.0, 0.0, 0.0, t_us)))
+        if due(st[MSG_SYS_STATUS], t_s) or MSG_SYS_STATUS in once:
+            health = SYS_STATUS_SENSORS if ready else SYS_STATUS_SENSORS & ~SYS_STATUS_PREARM
+            out.append(link.pack(mav.sys_status_encode(SYS_STATUS_SENSORS, SYS_STATUS_SENSORS, health, 200,
+                                                       int(battery_v * 1000), -1, -1, 0, 0, 0, 0, 0, 0)))
+        if due(st[MSG_ESTIMATOR_STATUS], t_s) or MSG_ESTIMATOR_STATUS in once:
+            out.append(fast(wire.ESTIMATOR_STATUS, t_us, 0.1, 0.1, 0.1, 0.0, 0.0, 0.0, 0.05, 0.05,
+                            ESTIMATOR_READY_FLAGS if ready else 0))
+        if due(st[MSG_EXTENDED_SYS_STATE], t_s) or MSG_EXTENDED_SYS_STATE in once:
+            out.append(link.pack(mav.extended_sys_state_encode(MAV_VTOL_STATE_MC, self.landed_state())))
+        if due(st[MSG_ATTITUDE], t_s) or MSG_ATTITUDE in once:
+            r, p, y = euler_zyx(q)
+            out.append(fast(wire.ATTITUDE, t_ms, r, p, y, w[0], w[1], w[2]))
+        if due(st[MSG_ATTITUDE_QUATERNION], t_s) or MSG_ATTITUDE_QUATERNION in once:
+            out.append(fast(wire.ATTITUDE_QUATERNION, t_ms, q[0], q[1], q[2], q[3], w[0], w[1], w[2],
+                            0.0, 0.0, 0.0, 0.0))
+        lpn = due(st[MSG_LOCAL_POSITION_NED], t_s) or MSG_LOCAL_POSITION_NED in once
+        gpi = (due(st[MSG_GLOBAL_POSITION_INT], t_s) or MSG_GLOBAL_POSITION_INT in once) and ready
+        if lpn or gpi:
+            v = pos[1]
+            p = self.to_fc(pos[0], t_s)
+            if lpn:
+                out.append(fast(wire.LOCAL_POSITION_NED, t_ms, p[0], p[1], p[2], v[0], v[1], v[2]))
+            if gpi:
+                lat, lon, alt = self.global_of(p)
+                rel = alt - home.alt_amsl_m if home is not None else 0.0
+                hdg = int(round(math.degrees(heading(q)) * 100.0)) % 36000
+                out.append(fast(wire.GLOBAL_POSITION_INT, t_ms, int(round(lat * 1e7)), int(round(lon * 1e7)),
+                                int(round(alt * 1000.0)), int(round(rel * 1000.0)), _cm_s(v[0]), _cm_s(v[1]),
+                                _cm_s(v[2]), hdg))
         n = len(esc_rpm)
-        if self._due(st[MSG_ESC_STATUS], t_s) or MSG_ESC_STATUS in once:
+        if due(st[MSG_ESC_STATUS], t_s) or MSG_ESC_STATUS in once:
             self.esc_counter = (self.esc_counter + 1) & 0xFFFF
             for i0 in range(0, n, 4):
                 rpm = list(esc_rpm[i0:i0 + 4]) + [0] * max(0, i0 + 4 - n)
                 volt = [battery_v if i0 + k < n else 0.0 for k in range(4)]
-                cur = [0.0] * 4
-                out.append(fast_pack(mav, MAVLink_esc_status_message, t_us, *rpm, *volt, *cur, i0))
-        if self._due(st[MSG_ESC_INFO], t_s) or MSG_ESC_INFO in once:
+                out.append(fast(wire.ESC_STATUS, t_us, *rpm, *volt, 0.0, 0.0, 0.0, 0.0, i0))
+        if due(st[MSG_ESC_INFO], t_s) or MSG_ESC_INFO in once:
             for i0 in range(0, n, 4):
                 online = sum(1 << k for k in range(4) if i0 + k < n)
-                out.append(pack(mav, MAVLink_esc_info_message(i0, t_us, self.esc_counter, n, 1, online, [0] * 4,
-                                                              [0] * 4, [3500] * 4)))
-        if self._due(st[MSG_VIBRATION], t_s) or MSG_VIBRATION in once:
+                # time_usec, error_count[4], counter, failure_flags[4], temperature[4] (cdegC), index,
+                # count, connection_type (1 PPM... here 1), info
+                out.append(fast(wire.ESC_INFO, t_us, 0, 0, 0, 0, self.esc_counter, 0, 0, 0, 0,
+                                3500, 3500, 3500, 3500, i0, n, 1, online))
+        if due(st[MSG_VIBRATION], t_s) or MSG_VIBRATION in once:
             # vibration levels are not modelled (0); one accelerometer
-            out.append(pack(mav, mav.vibration_encode(t_us, 0.0, 0.0, 0.0, int(accel_clipping), 0, 0)))
-        if self._due(st[MSG_HIGHRES_IMU], t_s) or MSG_HIGHRES_IMU in once:
+            out.append(link.pack(mav.vibration_encode(t_us, 0.0, 0.0, 0.0, int(accel_clipping), 0, 0)))
+        if due(st[MSG_HIGHRES_IMU], t_s) or MSG_HIGHRES_IMU in once:
             a, g = imu.acc_frd, imu.gyro_frd
-            out.append(fast_pack(mav, mavlink.MAVLink_highres_imu_message, t_us, a[0], a[1], a[2], g[0], g[1], g[2],
-                                 0.0, 0.0, 0.0, 1013.25, 0.0, 0.0, 25.0, 0b111111, 0))
+            out.append(fast(wire.HIGHRES_IMU, t_us, a[0], a[1], a[2], g[0], g[1], g[2],
+                            0.0, 0.0, 0.0, 1013.25, 0.0, 0.0, 25.0, 0b111111, 0))
         return out
 
     def highres_imu_due_next(self, t_s: float) -> bool:
         """True when the next call to :meth:`outgoing` at ``t_s`` will include HIGHRES_IMU."""
         return t_s + 1e-9 >= self._streams[MSG_HIGHRES_IMU].next_t
+
+
+def _cm_s(v: float) -> int:
+    """m/s to GLOBAL_POSITION_INT's int16 cm/s, saturated."""
+    return max(-32767, min(32767, int(round(v * 100.0))))
 
 
 def _int(x: float, default: int = 0) -> int:

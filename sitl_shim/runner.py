@@ -28,12 +28,11 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from companion.codec import PX4_MAIN_OFFBOARD, split_packets
 from companion.config import Scenario, Vehicle
-from companion.rotations import yaw_of
-from pymavlink.dialects.v20 import common as mavlink
 
-from .endpoint import Px4Endpoint
+from .endpoint import PX4_MAIN_OFFBOARD, Px4Endpoint
+from .shim_math import heading as yaw_of
+from .wire import mavlink, split_frames
 from .groundtruth import GroundTruthLog
 from .inner_loop import InnerLoop, PositionController
 from .sensors import Sensors
@@ -74,7 +73,7 @@ class ShimRunner:
         self.sensors = Sensors(sim, vehicle, seed=self.seed + 7919)
         self.inner = InnerLoop(vehicle)
         self.pos_ctl = PositionController(vehicle)
-        self.ep = Px4Endpoint(vehicle, sim)
+        self.ep = Px4Endpoint(vehicle, sim, seed=self.seed)
         self.lockstep = lockstep
         self.time_limit_s = sim.time_limit_s + 5.0 if time_limit_s is None else time_limit_s
         self.steps_per_imu = sim.physics_hz // sim.imu_hz
@@ -117,7 +116,7 @@ class ShimRunner:
             except ConnectionRefusedError:  # ICMP from a closed peer port
                 continue
             self.peer = addr
-            for frame in split_packets(data):
+            for frame in split_frames(data):
                 if not self.ep.handle_frame(frame, t_s):
                     for msg in self.parser.parse_buffer(frame) or ():
                         self.ep.handle(msg, t_s, p_ned, yaw)
@@ -149,7 +148,7 @@ class ShimRunner:
     # ------------------------------------------------------------------ control
     def _control(self, st) -> tuple[float, ...]:
         ep = self.ep
-        target = ep.control_target(st.p_ned, yaw_of(st.q_ned_frd))
+        target = ep.control_target(st.p_ned, yaw_of(st.q_ned_frd), st.t_s)
         n = len(self.vehicle.rotors)
         if target.kind == "off":
             self.inner.reset()
@@ -239,8 +238,9 @@ class ShimRunner:
                 # show in the next period's messages, 1/imu_hz later)
                 if self.gt:
                     self._gt_flush()
-                on_ground = -(st.p_ned[2] + self._cage_bottom_d) < 0.08 and abs(st.v_ned[2]) < 0.5
-                self.ep.supervise(t, st.p_ned, st.v_ned, yaw, on_ground)
+                height_m = -(st.p_ned[2] + self._cage_bottom_d)  # cage bottom above the floor
+                on_ground = height_m < 0.08 and abs(st.v_ned[2]) < 0.5
+                self.ep.supervise(t, st.p_ned, st.v_ned, yaw, on_ground, height_m)
                 self._log_fc_changes(t)
                 if t >= self.time_limit_s:
                     reason = "time_limit"

@@ -22,8 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from companion.config import SimOptions, Vehicle
-from companion.rotations import q_mul, q_normalize, q_rotate_inv
-from companion.vehicle import GRAVITY_M_S2
+from .shim_math import GRAVITY_M_S2, quat_product, quat_unit, world_to_body
 
 from .world import TrueState
 
@@ -97,7 +96,7 @@ class Sensors:
 
     def accumulate(self, state: TrueState) -> None:
         a = state.acc_ned
-        f = q_rotate_inv(state.q_ned_frd, (a[0], a[1], a[2] - GRAVITY_M_S2))
+        f = world_to_body(state.q_ned_frd, (a[0], a[1], a[2] - GRAVITY_M_S2))
         lim = self._acc_range
         if abs(f[0]) > lim or abs(f[1]) > lim or abs(f[2]) > lim:  # full-scale range, per axis
             c = self.accel_clipping
@@ -162,7 +161,7 @@ class Sensors:
             return q, w
         d = self._noise(self._att_sigma)
         dq = (1.0, 0.5 * d[0], 0.5 * d[1], 0.5 * d[2])  # small body-frame rotation
-        q = q_normalize(q_mul(q, dq))
+        q = quat_unit(quat_product(q, dq))
         if q[0] < 0.0:
             q = (-q[0], -q[1], -q[2], -q[3])
         ng = self._noise(self._gyro_est_sigma)

@@ -28,8 +28,7 @@ import numpy as np
 import pybullet as p
 
 from companion.config import Scenario, Vehicle
-from companion.rotations import q_rotate, q_rotate_inv
-from companion.vehicle import GRAVITY_M_S2
+from .shim_math import GRAVITY_M_S2, body_to_world, world_to_body
 
 from .frames import ned_to_pb, q_ned_frd_to_pb, yaw_ned_to_pb
 
@@ -207,7 +206,7 @@ class SimWorld:
         self._p = (pos[0], -pos[1], -pos[2])
         self._q = (orn[3], orn[0], -orn[1], -orn[2])
         self._v = (lin[0], -lin[1], -lin[2])
-        self._omega = q_rotate_inv(self._q, (ang[0], -ang[1], -ang[2]))
+        self._omega = world_to_body(self._q, (ang[0], -ang[1], -ang[2]))
         self._pos_pb = pos
 
     # ------------------------------------------------------------------ API
@@ -243,7 +242,7 @@ class SimWorld:
             self._advance_gust()
         wind = self._wind
         v = self._v
-        vr = q_rotate_inv(q, (v[0] - wind[0], v[1] - wind[1], v[2] - wind[2]))
+        vr = world_to_body(q, (v[0] - wind[0], v[1] - wind[1], v[2] - wind[2]))
         cb = self._c_body
         krd = self._k_rd * wsum
         fb = (
@@ -251,10 +250,10 @@ class SimWorld:
             -krd * vr[1] - cb[1] * abs(vr[1]) * vr[1],
             -T - cb[2] * abs(vr[2]) * vr[2],
         )
-        fn = q_rotate(q, fb)
+        fn = body_to_world(q, fb)
         tf = self._test_f_ned
         tm = self._test_m_frd
-        mn = q_rotate(q, (tx + tm[0], ty + tm[1], tz + tm[2]))
+        mn = body_to_world(q, (tx + tm[0], ty + tm[1], tz + tm[2]))
         p.applyExternalForce(
             self._body,
             -1,
@@ -278,7 +277,7 @@ class SimWorld:
         # always add up to it (solver position correction, friction anchors).
         m = self._mass
         f_ned = (m * acc[0] - fn[0], m * acc[1] - fn[1], m * (acc[2] - GRAVITY_M_S2) - fn[2])
-        self._f_ext_frd = q_rotate_inv(q, f_ned)
+        self._f_ext_frd = world_to_body(q, f_ned)
         w = self._omega
         J = self._J
         ax, ay, az = (w[0] - w_prev[0]) * inv, (w[1] - w_prev[1]) * inv, (w[2] - w_prev[2]) * inv
@@ -388,7 +387,7 @@ class SimWorld:
             else:
                 point = None
             out.append(ContactSample(name, (Fj[0], Fj[1], Fj[2]), point, touch[j]))
-        return out, q_rotate_inv(q, (Ft[0], Ft[1], Ft[2])), q_rotate_inv(q, (mx, my, mz))
+        return out, world_to_body(q, (Ft[0], Ft[1], Ft[2])), world_to_body(q, (mx, my, mz))
 
     def _ensure_contacts(self):
         if self._contacts is None:
@@ -423,7 +422,7 @@ class SimWorld:
         qn = math.sqrt(sum(x * x for x in q_ned_frd))
         q = tuple(float(x) / qn for x in q_ned_frd)
         p.resetBasePositionAndOrientation(self._body, ned_to_pb(p_ned), q_ned_frd_to_pb(q), physicsClientId=cid)
-        w_ned = q_rotate(q, tuple(float(x) for x in omega_frd))
+        w_ned = body_to_world(q, tuple(float(x) for x in omega_frd))
         p.resetBaseVelocity(self._body, ned_to_pb(v_ned), ned_to_pb(w_ned), physicsClientId=cid)
         if rotor_speed_rad_s is None:
             self._w = [0.0] * self._n

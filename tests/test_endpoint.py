@@ -11,19 +11,34 @@ import pytest
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
 
-from companion import mavlink_ext  # noqa: E402,F401
-from companion.codec import PX4_AUTO_LOITER, PX4_AUTO_TAKEOFF, PX4_MAIN_AUTO, PX4_MAIN_OFFBOARD  # noqa: E402
-from companion.config import load_scenario  # noqa: E402
-from sitl_shim.endpoint import Px4Endpoint  # noqa: E402
+from companion import mavlink_ext  # noqa: E402,F401  (decodes ESC_INFO / ESC_STATUS: an independent layout)
+from companion.config import EstimatorModel, load_scenario  # noqa: E402
+from sitl_shim.endpoint import (  # noqa: E402
+    PX4_AUTO_LOITER,
+    PX4_AUTO_TAKEOFF,
+    PX4_MAIN_AUTO,
+    PX4_MAIN_OFFBOARD,
+    Px4Endpoint,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 P0 = (0.0, 0.0, -0.2)
 
 
+HOME_ALT_M = 489.4  # sim.home default (PX4 SIH's PX4_HOME_ALT)
+
+
 @pytest.fixture()
 def ep() -> Px4Endpoint:
+    """An endpoint whose simulated EKF2 is ready at once and reports the true z (tests of
+    readiness and the z offset are in test_shim_px4.py)."""
     scenario, vehicle = load_scenario(ROOT / "missions/demo.yaml")
-    return Px4Endpoint(vehicle, scenario.sim)
+    est = EstimatorModel(ready_after_s=(0.0, 0.0), z_offset_m=(0.0, 0.0), z_drift_max_m_s=0.0)
+    e = Px4Endpoint(vehicle, scenario.sim.model_copy(update={"estimator": est}))
+    e.supervise(0.0, P0, (0.0, 0.0, 0.0), 0.0, on_ground=True)
+    assert e.estimator_ready
+    e._out.clear()
+    return e
 
 
 CLIENT = mavlink.MAVLink(None, srcSystem=1, srcComponent=191)
@@ -67,10 +82,11 @@ def test_heartbeat_looks_like_px4_octorotor(ep: Px4Endpoint) -> None:
 
 
 def test_arm_takeoff_and_offboard_rules(ep: Px4Endpoint) -> None:
-    assert _cmd(ep, 0.0, 22, 0, 0, 0, 0, 0, 0, 1.5) == 2  # takeoff refused while disarmed
+    nan = float("nan")
     assert _cmd(ep, 0.1, 400, 1) == 0 and ep.armed
-    assert _cmd(ep, 0.2, 22, 0, 0, 0, 0, 0, 0, 1.5) == 0
+    assert _cmd(ep, 0.2, 22, 0, 0, 0, nan, nan, nan, HOME_ALT_M + 1.5) == 0  # param7 AMSL
     assert (ep.main_mode, ep.sub_mode) == (PX4_MAIN_AUTO, PX4_AUTO_TAKEOFF)
+    assert ep.control_target(P0, 0.0).p_sp_ned == pytest.approx((0.0, 0.0, -1.5), abs=1e-4)  # float32 param7
     # offboard refused without a setpoint stream
     assert _cmd(ep, 1.0, 176, 1, PX4_MAIN_OFFBOARD) == 1
     assert ep.main_mode == PX4_MAIN_AUTO
@@ -85,9 +101,9 @@ def test_arm_takeoff_and_offboard_rules(ep: Px4Endpoint) -> None:
     target = ep.control_target(P0, 0.0)
     assert target.kind == "attitude" and target.setpoint.thrust_n == pytest.approx(0.5 * 147.247, rel=1e-3)
     # setpoint loss beyond COM_OF_LOSS_T falls back to hold with a STATUSTEXT
-    ep.supervise(1.95 + 0.9, P0, (0, 0, 0), 0.0, on_ground=False)
+    ep.supervise(1.95 + 0.9, P0, (0, 0, 0), 0.0, on_ground=False, height_m=1.0)
     assert ep.main_mode == PX4_MAIN_OFFBOARD
-    ep.supervise(1.95 + 1.1, P0, (0, 0, 0), 0.0, on_ground=False)
+    ep.supervise(1.95 + 1.1, P0, (0, 0, 0), 0.0, on_ground=False, height_m=1.0)
     assert (ep.main_mode, ep.sub_mode) == (PX4_MAIN_AUTO, PX4_AUTO_LOITER)
     assert any("lost" in text for _, _, text in ep.statustext_log)
     assert ep.control_target(P0, 0.0).kind == "position"
@@ -139,8 +155,8 @@ def test_nan_command_params_like_mavsdk_sends(ep: Px4Endpoint) -> None:
     assert _cmd(ep, 0.0, 400, 1, nan, nan, nan, nan, nan, nan) == 0
     ep.landed = False
     assert _cmd(ep, 0.1, 400, 0, nan, nan, nan, nan, nan, nan) == 2 and ep.armed  # no crash, refused in air
-    assert _cmd(ep, 0.2, 22, *([nan] * 7)) == 0  # NaN altitude: PX4's MIS_TAKEOFF_ALT default
-    assert ep._hold_p[2] == pytest.approx(P0[2] - 2.5)
+    assert _cmd(ep, 0.2, 22, *([nan] * 7)) == 0  # NaN altitude: PX4's MIS_TAKEOFF_ALT above here
+    assert ep.control_target(P0, 0.0).p_sp_ned == pytest.approx((P0[0], P0[1], P0[2] - 2.5))
     assert _cmd(ep, 0.3, 511, nan, nan) == 3
     assert _cmd(ep, 0.4, 512, 242) == 0
     assert any(m.get_type() == "HOME_POSITION" for m in _outgoing(ep, 0.5))

@@ -1,0 +1,153 @@
+"""The shim's own MAVLink 2 framing, apart from the companion's codec on purpose.
+
+The shim checks the companion; if both packed and parsed MAVLink through one module, a
+field-order or CRC-extra error would cancel out. Here:
+
+- messages of pymavlink's ``common`` dialect are packed by pymavlink's generated classes
+  (:func:`pack`) or, for the hot ones (once per IMU sample), by :meth:`Link.fast` from their
+  wire-order values with ``struct`` and pymavlink's own CRC-16/MCRF4XX;
+- ESC_INFO (290) and ESC_STATUS (291), which pymavlink 2.4.50's bundled dialects
+  (common, development, ardupilotmega, all) lack, are defined here from upstream
+  ``message_definitions/v1.0/common.xml``: fields sorted by type size (MAVLink's wire
+  order), CRC extra from the XML (ESC_INFO 251, ESC_STATUS 10);
+- incoming frames are split and the one hot incoming message (SET_ATTITUDE_TARGET) is
+  unpacked here after a CRC check; anything else goes to pymavlink's parser.
+
+MAVLink 2 is forced before pymavlink is imported (``MAVLINK20=1``).
+"""
+
+from __future__ import annotations
+
+import os
+import struct
+from typing import Any
+
+os.environ["MAVLINK20"] = "1"
+
+from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
+
+try:  # pymavlink's own fast CRC (its dependency fastcrc), else its pure-Python x25crc
+    from fastcrc.crc16 import mcrf4xx as _mcrf4xx
+except Exception:  # pragma: no cover
+    _mcrf4xx = None
+
+_V2_HEADER = struct.Struct("<BBBBBBBHB")
+_CRC = struct.Struct("<H")
+
+
+def crc16(data: bytes) -> int:
+    """MAVLink's CRC-16/MCRF4XX (X.25) of ``data``."""
+    if _mcrf4xx is not None:
+        return _mcrf4xx(data, 0xFFFF)
+    return mavlink.x25crc(data).crc
+
+
+class WireMessage:
+    """A message type the shim packs from wire-order values: id, CRC extra, struct layout."""
+
+    __slots__ = ("msg_id", "crc_extra", "layout", "name")
+
+    def __init__(self, name: str, msg_id: int, crc_extra: int, layout: str) -> None:
+        self.name, self.msg_id, self.crc_extra, self.layout = name, msg_id, crc_extra, struct.Struct(layout)
+
+    @classmethod
+    def of(cls, pymavlink_class: Any) -> "WireMessage":
+        """The wire description of one of pymavlink's generated message classes."""
+        return cls(pymavlink_class.msgname, pymavlink_class.id, pymavlink_class.crc_extra,
+                   pymavlink_class.unpacker.format)
+
+
+# upstream common.xml: ESC_INFO fields index u8, time_usec u64, counter u16, count u8,
+# connection_type u8, info u8, failure_flags u16[4], error_count u32[4], temperature i16[4];
+# wire order (by type size, stable): time_usec, error_count[4], counter, failure_flags[4],
+# temperature[4], index, count, connection_type, info
+ESC_INFO = WireMessage("ESC_INFO", 290, 251, "<Q4IH4H4hBBBB")
+# ESC_STATUS: index u8, time_usec u64, rpm i32[4], voltage f32[4], current f32[4];
+# wire order: time_usec, rpm[4], voltage[4], current[4], index
+ESC_STATUS = WireMessage("ESC_STATUS", 291, 10, "<Q4i4f4fB")
+
+SET_ATTITUDE_TARGET = WireMessage.of(mavlink.MAVLink_set_attitude_target_message)
+ATTITUDE = WireMessage.of(mavlink.MAVLink_attitude_message)
+ATTITUDE_QUATERNION = WireMessage.of(mavlink.MAVLink_attitude_quaternion_message)
+LOCAL_POSITION_NED = WireMessage.of(mavlink.MAVLink_local_position_ned_message)
+GLOBAL_POSITION_INT = WireMessage.of(mavlink.MAVLink_global_position_int_message)
+HIGHRES_IMU = WireMessage.of(mavlink.MAVLink_highres_imu_message)
+TIMESYNC = WireMessage.of(mavlink.MAVLink_timesync_message)
+ESTIMATOR_STATUS = WireMessage.of(mavlink.MAVLink_estimator_status_message)
+HOME_POSITION = WireMessage.of(mavlink.MAVLink_home_position_message)
+
+
+class Link:
+    """Outgoing side of one MAVLink 2 link: system/component id and sequence number.
+
+    ``mav`` is a pymavlink ``MAVLink`` object (its ``*_encode`` methods build messages);
+    every packet, fast or not, takes the next sequence number.
+    """
+
+    def __init__(self, system_id: int, component_id: int) -> None:
+        self.mav = mavlink.MAVLink(None, srcSystem=system_id, srcComponent=component_id)
+
+    def pack(self, msg: Any) -> bytes:
+        """Bytes of a pymavlink message (pymavlink only advances ``seq`` in ``send``)."""
+        mav = self.mav
+        b = msg.pack(mav)
+        mav.seq = (mav.seq + 1) % 256
+        return b
+
+    def fast(self, wm: WireMessage, *wire_values: Any) -> bytes:
+        """Unsigned MAVLink 2 packet of ``wm`` from its field values in wire order (arrays
+        flattened), with MAVLink 2's trailing-zero payload truncation."""
+        mav = self.mav
+        payload = wm.layout.pack(*wire_values)
+        plen = len(payload)
+        while plen > 1 and payload[plen - 1] == 0:
+            plen -= 1
+        mid = wm.msg_id
+        body = _V2_HEADER.pack(0xFD, plen, 0, 0, mav.seq, mav.srcSystem, mav.srcComponent, mid & 0xFFFF, mid >> 16)
+        body += payload[:plen]
+        crc = crc16(body[1:] + bytes((wm.crc_extra,)))
+        mav.seq = (mav.seq + 1) % 256
+        return body + _CRC.pack(crc)
+
+
+def split_frames(data: bytes) -> list[bytes]:
+    """A datagram cut into MAVLink frames by their framing (v2 0xFD with optional 13-byte
+    signature, v1 0xFE); bytes that start no frame are kept as one trailing chunk."""
+    out: list[bytes] = []
+    i, n = 0, len(data)
+    while i < n:
+        magic = data[i]
+        if magic == 0xFD and i + 3 <= n:
+            size = 12 + data[i + 1] + (13 if data[i + 2] & 0x01 else 0)
+        elif magic == 0xFE and i + 2 <= n:
+            size = 8 + data[i + 1]
+        else:
+            out.append(data[i:])
+            break
+        out.append(data[i:i + size])
+        i += size
+    return out
+
+
+def frame_id(frame: bytes) -> int | None:
+    """Message id of an unsigned MAVLink 2 frame; None for MAVLink 1, signed or short frames."""
+    if len(frame) < 12 or frame[0] != 0xFD or frame[2] & 0x01:
+        return None
+    return frame[7] | (frame[8] << 8) | (frame[9] << 16)
+
+
+def unpack_frame(frame: bytes, wm: WireMessage) -> tuple | None:
+    """Wire-order values of an unsigned MAVLink 2 frame of ``wm`` (id checked by the caller),
+    or None if its length or CRC is wrong. Truncated trailing zeros are restored."""
+    plen = frame[1]
+    if len(frame) != 12 + plen:
+        return None
+    if crc16(frame[1:10 + plen] + bytes((wm.crc_extra,))) != frame[10 + plen] | (frame[11 + plen] << 8):
+        return None
+    payload = frame[10:10 + plen]
+    size = wm.layout.size
+    if plen < size:
+        payload += bytes(size - plen)
+    elif plen > size:
+        payload = payload[:size]
+    return wm.layout.unpack_from(payload)

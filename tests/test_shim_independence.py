@@ -1,0 +1,59 @@
+"""The shim shares no code with the companion for anything it checks (issue 11).
+
+Every module of ``sitl_shim/`` is parsed (not imported) and may import from ``companion``
+only ``companion.config`` (the scenario / vehicle schemas and their loader): a codec,
+thrust mapping, rotation or allocation shared by both sides would make a convention error
+cancel out.
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+SHIM = Path(__file__).resolve().parents[1] / "sitl_shim"
+ALLOWED = {"companion.config"}
+MODULES = sorted(SHIM.glob("*.py"))
+
+
+def companion_imports(path: Path) -> list[str]:
+    """Every ``companion`` module imported anywhere in ``path`` (also inside functions)."""
+    tree = ast.parse(path.read_text(), filename=str(path))
+    found = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            found += [a.name for a in node.names if a.name.split(".")[0] == "companion"]
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            if node.module.split(".")[0] == "companion":
+                if node.module == "companion":  # from companion import x: x is a module
+                    found += [f"companion.{a.name}" for a in node.names]
+                else:
+                    found.append(node.module)
+        elif isinstance(node, ast.Call) and getattr(node.func, "attr", getattr(node.func, "id", "")) in (
+                "import_module", "__import__"):
+            for arg in node.args[:1]:
+                if isinstance(arg, ast.Constant) and str(arg.value).split(".")[0] == "companion":
+                    found.append(str(arg.value))
+    return found
+
+
+def test_the_checker_sees_every_form(tmp_path: Path) -> None:
+    src = tmp_path / "m.py"
+    src.write_text("import companion.codec\nfrom companion import rotations\nfrom companion.vehicle import x\n"
+                   "def f():\n    from companion.config import Vehicle\n    import importlib\n"
+                   "    importlib.import_module('companion.mavlink_ext')\n")
+    assert companion_imports(src) == ["companion.codec", "companion.rotations", "companion.vehicle",
+                                      "companion.config", "companion.mavlink_ext"]
+
+
+def test_there_are_modules_to_check() -> None:
+    names = {p.name for p in MODULES}
+    assert {"endpoint.py", "runner.py", "sensors.py", "world.py", "wire.py"} <= names
+
+
+@pytest.mark.parametrize("path", MODULES, ids=lambda p: p.name)
+def test_shim_module_imports_only_companion_config(path: Path) -> None:
+    bad = [m for m in companion_imports(path) if m not in ALLOWED]
+    assert not bad, f"sitl_shim/{path.name} imports {bad} from the companion (only {sorted(ALLOWED)} allowed)"
