@@ -34,6 +34,7 @@ TEST_BUDGET_S = 30.0  # whole test, wall clock
 DISCOVERY_TIMEOUT_S = 12.0  # includes the shim's startup (pybullet world load)
 STREAM_TIMEOUT_S = 4.0
 ARM_TIMEOUT_S = 5.0
+ESTIMATOR_READY_TIMEOUT_S = 12.0  # the shim's estimator converges 5-8 s after boot (PX4 SITL: 5-15 s)
 G = 9.80665
 
 
@@ -254,10 +255,18 @@ def test_mavsdk_discovers_streams_and_arms_the_shim(tmp_path):
         assert m == FlightMode.HOLD, f"PX4 AUTO.LOITER should read as HOLD, got {m!r}"
 
         # ---------------------------------------------------------------- arm
-        arm_result = _Latest("arm result")
-        action.arm_async(arm_result)
-        r = arm_result.wait(ARM_TIMEOUT_S)
-        assert r is not None, f"no answer to arm within {ARM_TIMEOUT_S} s\n{shim.diagnostics()}"
+        # like PX4, the shim refuses to arm (TEMPORARILY_REJECTED, "Preflight Fail: ekf2 missing
+        # data", MAVSDK's COMMAND_DENIED) until its estimator has converged, a few seconds after
+        # boot (sim.estimator.ready_after_s): retry, as one does with a real PX4
+        arm_deadline = time.monotonic() + ESTIMATOR_READY_TIMEOUT_S
+        while True:
+            arm_result = _Latest("arm result")
+            action.arm_async(arm_result)
+            r = arm_result.wait(ARM_TIMEOUT_S)
+            assert r is not None, f"no answer to arm within {ARM_TIMEOUT_S} s\n{shim.diagnostics()}"
+            if r != ActionResult.COMMAND_DENIED or time.monotonic() > arm_deadline:
+                break
+            time.sleep(0.5)
         assert r == ActionResult.SUCCESS, f"arm failed: {r!r}\n{shim.diagnostics()}"
         a_true = armed.wait(STREAM_TIMEOUT_S, predicate=lambda v: v is True)
         assert a_true is True, f"armed telemetry did not become true (last {armed.value})\n{shim.diagnostics()}"
