@@ -24,13 +24,17 @@ Behaviour modelled on PX4 (PX4-Autopilot main of 2024-07, the build in ../shared
   echoed) and the FC's own requests sent at 10 Hz (src/modules/mavlink/mavlink_timesync.cpp).
 - Estimator readiness: ARM is TEMPORARILY_REJECTED with "Preflight Fail: ekf2 missing data"
   until EKF2 has converged (commander/HealthAndArmingChecks/checks/estimatorCheck.cpp);
-  ESTIMATOR_STATUS.flags are 0 until then; home is set then and again at arming.
+  ESTIMATOR_STATUS.flags grow in the stages the SITL showed, complete just before arming is
+  allowed; GLOBAL_POSITION_INT only once ready. Home exists from boot (as on the SITL) and
+  is set again at arming.
 - MAV_CMD_NAV_TAKEOFF (22): param7 AMSL (NaN: current altitude + MIS_TAKEOFF_ALT 2.5 m),
-  below the current altitude: "Already higher than takeoff altitude" and no climb;
+  below the current altitude: "Already higher than takeoff altitude" and no climb (the SITL
+  stays in AUTO.TAKEOFF on the ground until COM_DISARM_PRFLT disarms it); disarmed: ACCEPTED,
+  no mode change (as the SITL);
   param5/param6 latitude/longitude (NaN: here), param4 yaw in degrees (NaN: current heading)
   (src/modules/navigator/takeoff.cpp ``set_takeoff_position``, navigator_main.cpp).
 - Landing: DO_SET_MODE AUTO.LAND or MAV_CMD_NAV_LAND (21): descent at MPC_LAND_SPEED
-  0.7 m/s, landed after LNDMC_TRIG_TIME on the ground (src/modules/land_detector), disarm
+  0.7 m/s, landed ``LAND_DETECT_S`` after touchdown (src/modules/land_detector), disarm
   COM_DISARM_LAND 2 s after landing, COM_DISARM_PRFLT 10 s after arming without take-off
   (src/modules/commander/Commander.cpp ``checkForAutoDisarm`` / ``disarm``).
 - OFFBOARD is refused until SET_ATTITUDE_TARGET has streamed for ``OFFBOARD_MIN_STREAM_S``
@@ -56,22 +60,31 @@ OFFBOARD_MAX_GAP_S = 0.5
 # PX4 parameter defaults used here
 MIS_TAKEOFF_ALT_M = 2.5  # navigator: default takeoff height above the current altitude
 MPC_LAND_SPEED_M_S = 0.7  # mc_pos_control: descent speed of AUTO.LAND near the ground
-LNDMC_TRIG_TIME_S = 1.0  # land_detector: time on the ground before "landed"
+# land_detector: touchdown to "landed" goes through ground contact, maybe landed and landed (the
+# last LNDMC_TRIG_TIME 1 s); measured on the SITL (AUTO.LAND): 3-4 s from touchdown to ON_GROUND
+LAND_DETECT_S = 3.0
 COM_DISARM_LAND_S = 2.0  # commander: disarm this long after landing
 COM_DISARM_PRFLT_S = 10.0  # commander: disarm this long after arming without take-off
 LIFTOFF_HEIGHT_M = 0.15  # the simulator's "not on the ground any more" for the take-off flag
+TAKEOFF_MIN_CLIMB_M = 0.2  # a takeoff target less than this above the vehicle does not spool up
 EARTH_RADIUS_M = 6371000.0  # PX4 lib/geo CONSTANTS_RADIUS_OF_EARTH
 UINT16_MAX = 0xFFFF
 # SYS_STATUS sensors: 3D gyro, accel, mag, abs pressure, AHRS, pre-arm check passed
 SYS_STATUS_SENSORS = 0x1 | 0x2 | 0x4 | 0x8 | (1 << 21) | (1 << 28)
 SYS_STATUS_PREARM = 1 << 28
-# ESTIMATOR_STATUS flags of a converged EKF2 with GPS (common.xml ESTIMATOR_STATUS_FLAGS)
+# ESTIMATOR_STATUS flags (common.xml ESTIMATOR_STATUS_FLAGS)
 ESTIMATOR_ATTITUDE, ESTIMATOR_VELOCITY_HORIZ, ESTIMATOR_VELOCITY_VERT = 1, 2, 4
 ESTIMATOR_POS_HORIZ_REL, ESTIMATOR_POS_HORIZ_ABS, ESTIMATOR_POS_VERT_ABS = 8, 16, 32
-ESTIMATOR_PRED_POS_HORIZ_REL, ESTIMATOR_PRED_POS_HORIZ_ABS = 256, 512
+ESTIMATOR_POS_VERT_AGL, ESTIMATOR_PRED_POS_HORIZ_REL, ESTIMATOR_PRED_POS_HORIZ_ABS = 64, 256, 512
 ESTIMATOR_READY_FLAGS = (ESTIMATOR_ATTITUDE | ESTIMATOR_VELOCITY_HORIZ | ESTIMATOR_VELOCITY_VERT
                          | ESTIMATOR_POS_HORIZ_REL | ESTIMATOR_POS_HORIZ_ABS | ESTIMATOR_POS_VERT_ABS
-                         | ESTIMATOR_PRED_POS_HORIZ_REL | ESTIMATOR_PRED_POS_HORIZ_ABS)
+                         | ESTIMATOR_POS_VERT_AGL | ESTIMATOR_PRED_POS_HORIZ_REL | ESTIMATOR_PRED_POS_HORIZ_ABS)
+# EKF2's convergence as the SITL showed it (ESTIMATOR_STATUS at 1 Hz, arming tried every second):
+# flags 0 at boot, 36 (VELOCITY_VERT | POS_VERT_ABS) from about 1 s, 101 (+ ATTITUDE, POS_VERT_AGL)
+# about 3 s before arming is allowed, 895 (all of ESTIMATOR_READY_FLAGS) 1-2 s before it
+ESTIMATOR_STAGES = ((1.0, ESTIMATOR_VELOCITY_VERT | ESTIMATOR_POS_VERT_ABS),
+                    (-3.0, ESTIMATOR_ATTITUDE | ESTIMATOR_VELOCITY_VERT | ESTIMATOR_POS_VERT_ABS | ESTIMATOR_POS_VERT_AGL),
+                    (-1.5, ESTIMATOR_READY_FLAGS))  # (time after boot, or before ready if negative; flags)
 
 # PX4 modes (src/modules/commander/px4_custom_mode.h)
 PX4_MAIN_MANUAL, PX4_MAIN_ALTCTL, PX4_MAIN_POSCTL, PX4_MAIN_AUTO = 1, 2, 3, 4
@@ -245,7 +258,8 @@ class Px4Endpoint:
         self.ready_after_s = rng.uniform(*est.ready_after_s)
         self.z_offset0_m = rng.uniform(*est.z_offset_m)
         self.z_drift_m_s = rng.uniform(-est.z_drift_max_m_s, est.z_drift_max_m_s)
-        self.estimator_ready = False
+        self.estimator_ready = False  # arming allowed, global position valid
+        self.estimator_flags = 0
         # commander / land detector state
         self.t_armed = 0.0
         self.taken_off = False  # since arming (Commander's _have_taken_off_since_arming)
@@ -276,6 +290,15 @@ class Px4Endpoint:
         """(north, east) in metres of a latitude/longitude: the inverse of :meth:`global_of`."""
         return (math.radians(lat_deg - self._lat0) * EARTH_RADIUS_M,
                 math.radians(lon_deg - self._lon0) * EARTH_RADIUS_M * self._cos_lat0)
+
+    def _flags_at(self, t_s: float) -> int:
+        """ESTIMATOR_STATUS.flags before the estimator is ready: the latest stage begun by ``t_s``."""
+        flags, begun = 0, -math.inf
+        for at, f in ESTIMATOR_STAGES:
+            t_stage = at if at >= 0.0 else self.ready_after_s + at
+            if begun <= t_stage <= t_s:
+                flags, begun = f, t_stage
+        return flags
 
     def _set_home(self, p_ned, yaw: float, t_s: float) -> None:
         p_fc = self.to_fc(p_ned, t_s)
@@ -505,7 +528,8 @@ class Px4Endpoint:
             north, east = p_fc[0], p_fc[1]
         self._takeoff_p = (north, east, self._alt0 - alt)
         self._takeoff_yaw = math.radians(msg.param4) if math.isfinite(msg.param4) else yaw
-        self.main_mode, self.sub_mode = PX4_MAIN_AUTO, PX4_AUTO_TAKEOFF
+        if self.armed:  # disarmed: ACCEPTED, and the SITL stays in its mode
+            self.main_mode, self.sub_mode = PX4_MAIN_AUTO, PX4_AUTO_TAKEOFF
         self._ack(cmd, MAV_RESULT_ACCEPTED)
 
     # ------------------------------------------------------------------ supervision
@@ -513,10 +537,14 @@ class Px4Endpoint:
         """What the FC does by itself (called each IMU period): estimator, failsafes, mode
         completion, land detector, auto-disarm. ``on_ground``: resting on the floor;
         ``height_m``: height of the vehicle's bottom above the floor (simulator's truth)."""
-        if not self.estimator_ready and t_s >= self.ready_after_s:
-            self.estimator_ready = True
-            self._set_home(p_ned, yaw, t_s)  # commander: home set on the first valid global position
-            self.statustext(t_s, MAV_SEVERITY_INFO, "Ready for takeoff!")
+        if self.home is None:
+            self._set_home(p_ned, yaw, t_s)  # the SITL has a home (and answers REQUEST_MESSAGE 242) from boot
+        if not self.estimator_ready:
+            self.estimator_flags = self._flags_at(t_s)
+            if t_s >= self.ready_after_s:
+                self.estimator_ready = True
+                self.estimator_flags = ESTIMATOR_READY_FLAGS
+                self.statustext(t_s, MAV_SEVERITY_INFO, "Ready for takeoff!")
         p_fc = self.to_fc(p_ned, t_s)
         if self.armed and self._is(PX4_MAIN_OFFBOARD):
             sp = self.setpoint
@@ -526,8 +554,9 @@ class Px4Endpoint:
         if self._is(PX4_MAIN_AUTO, PX4_AUTO_TAKEOFF) and self._takeoff_p is not None:
             tp = self._takeoff_p
             done = abs(p_fc[2] - tp[2]) < 0.1 and abs(v_ned[2]) < 0.3
-            if done and (self.landed or math.hypot(p_fc[0] - tp[0], p_fc[1] - tp[1]) < 1.0):
-                # takeoff.cpp: item reached -> mode completed, commander switches to Hold
+            if done and not self.landed and math.hypot(p_fc[0] - tp[0], p_fc[1] - tp[1]) < 1.0:
+                # takeoff.cpp: item reached -> mode completed, commander switches to Hold (on the
+                # ground, "Already higher than takeoff altitude", the SITL stays in AUTO.TAKEOFF)
                 self.main_mode, self.sub_mode = PX4_MAIN_AUTO, PX4_AUTO_LOITER
                 self._hold_p, self._hold_yaw = tp, self._takeoff_yaw
         if self._is(PX4_MAIN_AUTO, PX4_AUTO_LAND) and self._land_xy is not None:
@@ -540,7 +569,7 @@ class Px4Endpoint:
             self._auto_disarm(t_s)
 
     def _land_detector(self, t_s: float, on_ground: bool, height_m: float) -> None:
-        """land_detector (MC): landed after LNDMC_TRIG_TIME on the ground with low thrust."""
+        """land_detector (MC): landed after LAND_DETECT_S on the ground (in OFFBOARD with low thrust)."""
         if not self.armed:
             self.landed = True
             self._ground_since = None
@@ -557,7 +586,7 @@ class Px4Endpoint:
         if on_ground and low_thrust:
             if self._ground_since is None:
                 self._ground_since = t_s
-            if t_s - self._ground_since >= LNDMC_TRIG_TIME_S:
+            if t_s - self._ground_since >= LAND_DETECT_S:
                 self.landed = True
                 self._landed_since = t_s
         else:
@@ -578,7 +607,10 @@ class Px4Endpoint:
         if self._is(PX4_MAIN_OFFBOARD) and self.setpoint is not None:
             return ControlTarget("attitude", setpoint=self.setpoint)
         if self._is(PX4_MAIN_AUTO, PX4_AUTO_TAKEOFF) and self._takeoff_p is not None:
-            return ControlTarget("position", p_sp_ned=self.to_sim(self._takeoff_p, t_s), yaw_sp=self._takeoff_yaw)
+            tp = self.to_sim(self._takeoff_p, t_s)
+            if self.landed and tp[2] > p_ned[2] - TAKEOFF_MIN_CLIMB_M:
+                return ControlTarget("idle")  # nothing to climb to: stays on the ground
+            return ControlTarget("position", p_sp_ned=tp, yaw_sp=self._takeoff_yaw)
         if self.landed:
             return ControlTarget("idle")
         if self._is(PX4_MAIN_AUTO, PX4_AUTO_LAND) and self._land_xy is not None:
@@ -655,7 +687,7 @@ class Px4Endpoint:
                                                        int(battery_v * 1000), -1, -1, 0, 0, 0, 0, 0, 0)))
         if due(st[MSG_ESTIMATOR_STATUS], t_s) or MSG_ESTIMATOR_STATUS in once:
             out.append(fast(wire.ESTIMATOR_STATUS, t_us, 0.1, 0.1, 0.1, 0.0, 0.0, 0.0, 0.05, 0.05,
-                            ESTIMATOR_READY_FLAGS if ready else 0))
+                            self.estimator_flags))
         if due(st[MSG_EXTENDED_SYS_STATE], t_s) or MSG_EXTENDED_SYS_STATE in once:
             out.append(link.pack(mav.extended_sys_state_encode(MAV_VTOL_STATE_MC, self.landed_state())))
         if due(st[MSG_ATTITUDE], t_s) or MSG_ATTITUDE in once:

@@ -109,15 +109,23 @@ def ready_bench(**kw) -> Bench:
 def test_takeoff_altitude_is_amsl_and_a_low_one_stays_on_the_ground() -> None:
     """A relative 1.5 (what a companion reading param7 as height sends) is far below the
     home's 489.4 m AMSL: PX4 ACKs, says "Already higher than takeoff altitude", does not climb,
-    and its takeoff completes at once into AUTO.LOITER on the ground."""
+    and stays in AUTO.TAKEOFF on the ground (as the SITL did) until it disarms itself."""
     b = ready_bench()
     assert b.cmd(400, 1) == 0
     assert b.cmd(22, 0, 0, 0, NAN, NAN, NAN, 1.5) == 0
     assert "Already higher than takeoff altitude" in b.texts()
-    b.run(0.1)
-    assert (b.ep.main_mode, b.ep.sub_mode) == (AUTO, LOITER)
+    b.run(1.0)
+    assert (b.ep.main_mode, b.ep.sub_mode) == (AUTO, TAKEOFF)
     assert b.ep.control_target(b.p, 0.0, b.t).kind == "idle"
     assert b.of("EXTENDED_SYS_STATE")[-1].landed_state == ON_GROUND
+    b.run(9.5)
+    assert not b.ep.armed and "Disarmed by auto preflight disarming" in b.texts()
+
+
+def test_takeoff_while_disarmed_is_accepted_without_a_mode_change() -> None:
+    b = ready_bench()
+    assert b.cmd(22, 0, 0, 0, NAN, NAN, NAN, NAN) == 0
+    assert (b.ep.main_mode, b.ep.sub_mode) == (AUTO, LOITER) and not b.ep.armed
 
 
 def test_takeoff_to_amsl_altitude_and_nan_defaults() -> None:
@@ -162,9 +170,10 @@ def test_takeoff_latitude_longitude_zero_heads_for_null_island() -> None:
 
 def test_home_position_amsl_streamed_and_on_request() -> None:
     b = Bench(make_ep(ready_s=1.0, z_offset=0.3))
-    assert b.cmd(512, 242) == 2  # no home yet (mavlink_receiver: nothing sent -> DENIED)
+    assert b.ep.home is None
+    assert b.cmd(512, 242) == 2  # no home (mavlink_receiver: nothing sent -> DENIED)
     b.run(1.1)
-    assert b.of("HOME_POSITION"), "home set once the estimator is ready"
+    assert b.of("HOME_POSITION"), "a home from boot, as on the SITL"
     assert b.cmd(400, 1) == 0
     t_arm = b.t
     b.run(4.2)
@@ -196,20 +205,27 @@ def test_home_position_amsl_streamed_and_on_request() -> None:
 
 
 def test_arming_denied_until_the_estimator_is_ready() -> None:
-    b = Bench(make_ep(ready_s=3.0))
+    """estimatorCheck.cpp: "Preflight Fail: ekf2 missing data", TEMPORARILY_REJECTED; the flags grow
+    in the SITL's stages (0, 36, 101, 895), complete 1.5 s before arming is allowed."""
+    b = Bench(make_ep(ready_s=6.0))
     b.run(1.0)
     assert b.cmd(400, 1) == 1  # TEMPORARILY_REJECTED
     assert "Preflight Fail: ekf2 missing data" in b.texts() and not b.ep.armed
-    es = b.of("ESTIMATOR_STATUS")
-    assert es and all(m.flags == 0 for m in es)
-    assert not b.of("GLOBAL_POSITION_INT") and not b.of("HOME_POSITION")
-    b.run(3.5)
+    assert not b.of("GLOBAL_POSITION_INT")  # no global position yet
+    b.run(1.5)
+    assert [m.flags for m in b.of("ESTIMATOR_STATUS")] == [0, 0, 36]  # 1 Hz; VEL_VERT | POS_VERT_ABS from 1 s
+    b.run(2.0)
+    assert b.of("ESTIMATOR_STATUS")[-1].flags == 101  # from 3 s before ready: + ATTITUDE, POS_VERT_AGL
+    b.run(1.0)
+    assert b.of("ESTIMATOR_STATUS")[-1].flags == ESTIMATOR_READY_FLAGS  # from 1.5 s before ready
+    assert b.t < 6.0 and b.cmd(400, 1) == 1
+    assert not b.of("GLOBAL_POSITION_INT")
+    b.run(0.6)
     assert b.cmd(400, 1) == 0 and b.ep.armed
-    es = b.of("ESTIMATOR_STATUS", since=3.01)  # (the one of the tick at 3.0 s went out before it)
-    assert len(b.of("ESTIMATOR_STATUS")) == pytest.approx(4, abs=1)  # 1 Hz (onboard default)
-    assert es and all(m.flags == ESTIMATOR_READY_FLAGS for m in es)
-    assert ESTIMATOR_READY_FLAGS == 1 | 2 | 4 | 8 | 16 | 32 | 256 | 512
+    assert len(b.of("ESTIMATOR_STATUS")) == 7  # 1 Hz (onboard default) over 6.1 s
+    assert ESTIMATOR_READY_FLAGS == 1 | 2 | 4 | 8 | 16 | 32 | 64 | 256 | 512 == 895  # as the SITL sends
     assert "Ready for takeoff!" in b.texts()
+    assert b.of("GLOBAL_POSITION_INT")
 
 
 def test_ready_time_and_z_offset_drawn_from_the_seed() -> None:
@@ -276,15 +292,15 @@ def test_land_mode_descends_at_land_speed_then_disarms_com_disarm_land() -> None
         assert b.of("EXTENDED_SYS_STATE")[-1].landed_state == LANDING
         b.p, b.on_ground, b.height = P0, True, 0.0  # touch down
         t_touch = b.t
-        b.run(0.9)
-        assert not b.ep.landed  # LNDMC_TRIG_TIME
+        b.run(2.9)
+        assert not b.ep.landed  # the land detector's stages (measured 3-4 s on the SITL)
         b.run(0.2)
         assert b.ep.landed and b.ep.armed
         b.run(0.25)
         assert b.of("EXTENDED_SYS_STATE")[-1].landed_state == ON_GROUND
-        while b.ep.armed and b.t < t_touch + 5.0:
+        while b.ep.armed and b.t < t_touch + 10.0:
             b.tick()
-        assert b.t - t_touch == pytest.approx(1.0 + 2.0, abs=0.01)  # LNDMC_TRIG_TIME + COM_DISARM_LAND
+        assert b.t - t_touch == pytest.approx(3.0 + 2.0, abs=0.01)  # land detection + COM_DISARM_LAND
         b.tick()
         assert "Disarmed by landing" in b.texts()
 
