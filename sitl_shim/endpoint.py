@@ -186,9 +186,10 @@ class Setpoint:
     q_ned_frd: tuple[float, float, float, float] | None
     rates_frd: tuple[float, float, float] | None
     yaw_rate_ff: float
-    thrust_n: float
+    thrust_n: float  # newtons through the shim's ThrustMap (the one conversion point)
     t_s: float
     tag_ms: int
+    thrust_norm: float = 0.0  # SET_ATTITUDE_TARGET's normalized thrust, clipped to [0, 1]
 
 
 @dataclass(frozen=True)
@@ -391,10 +392,14 @@ class Px4Endpoint:
                      0.0 if tm & ATT_IGNORE_YAW_RATE else rates_frd[2])
         yaw_ff = 0.0 if (tm & ATT_IGNORE_YAW_RATE or q is None) else rates_frd[2]
         prev = self.setpoint
-        thrust_n = prev.thrust_n if (tm & ATT_IGNORE_THRUST and prev) else self.thrust_map.thrust_n(thrust)
+        if tm & ATT_IGNORE_THRUST and prev:
+            thrust_norm, thrust_n = prev.thrust_norm, prev.thrust_n
+        else:
+            thrust_norm = min(1.0, max(0.0, float(thrust)))
+            thrust_n = self.thrust_map.thrust_n(thrust_norm)
         if prev is None or t_s - prev.t_s > OFFBOARD_MAX_GAP_S:
             self._stream_start_t = t_s
-        self.setpoint = Setpoint(q, rates, yaw_ff, thrust_n, t_s, time_boot_ms)
+        self.setpoint = Setpoint(q, rates, yaw_ff, thrust_n, t_s, time_boot_ms, thrust_norm)
         self.last_tag_ms = time_boot_ms
 
     def _ack(self, cmd: int, result: int) -> None:
