@@ -253,6 +253,7 @@ class Px4Endpoint:
         self._once: list[int] = []
         self.last_tag_ms = -1
         self.esc_counter = 0
+        self._esc_connection = 1 if self.sim.esc_telemetry == "10hz" else 5
         # the simulated EKF2, drawn from the seed
         est = self.sim.estimator
         rng = random.Random(f"bumpfly-estimator-{self.seed}")
@@ -726,9 +727,9 @@ class Px4Endpoint:
             for i0 in range(0, n, 4):
                 online = sum(1 << k for k in range(4) if i0 + k < n)
                 # time_usec, error_count[4], counter, failure_flags[4], temperature[4] (cdegC), index,
-                # count, connection_type (1 PPM... here 1), info
+                # count, connection_type (ESC_CONNECTION_TYPE: 5 DSHOT for "full", 1 SERIAL for "10hz"), info
                 out.append(fast(wire.ESC_INFO, t_us, 0, 0, 0, 0, self.esc_counter, 0, 0, 0, 0,
-                                3500, 3500, 3500, 3500, i0, n, 1, online))
+                                3500, 3500, 3500, 3500, i0, n, self._esc_connection, online))
         if due(st[MSG_VIBRATION], t_s) or MSG_VIBRATION in once:
             # vibration levels are not modelled (0); one accelerometer
             out.append(link.pack(mav.vibration_encode(t_us, 0.0, 0.0, 0.0, int(accel_clipping), 0, 0)))

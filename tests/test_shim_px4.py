@@ -475,3 +475,17 @@ def test_flight_takeoff_amsl_then_land_and_disarm_over_udp() -> None:
     texts = [m.text for _, m in got if m.get_type() == "STATUSTEXT"]
     assert "Preflight Fail: ekf2 missing data" in texts and "Disarmed by landing" in texts
     assert not [m for _, m in got if m.get_type() == "HEARTBEAT"][-1].base_mode & 128
+
+
+def test_sim_options_are_validated() -> None:
+    from companion.config import SimOptions
+    from pydantic import ValidationError
+
+    sim = SimOptions()
+    assert (sim.home.latitude_deg, sim.home.longitude_deg, sim.home.altitude_amsl_m) == (HOME_LAT, HOME_LON, HOME_ALT)
+    assert sim.esc_telemetry == "full" and 3.0 <= sim.estimator.ready_after_s[0] <= sim.estimator.ready_after_s[1]
+    for bad in ({"esc_telemetry": "fast"}, {"estimator": {"ready_after_s": [8, 5]}},
+                {"estimator": {"z_offset_m": [0, 9]}}, {"home": {"latitude_deg": 95}},
+                {"home": {"altitude_amsl_m": float("nan")}}, {"estimator": {"typo": 1}}):
+        with pytest.raises(ValidationError):
+            SimOptions.model_validate(bad)
