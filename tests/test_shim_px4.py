@@ -373,7 +373,8 @@ def test_thrust_mapping_follows_the_vehicle_file() -> None:
 # --------------------------------------------------------------------------- whole shim over UDP
 
 
-def _fly(script, *, seconds: float, ready_s: float = 1.0, z_offset: float = 0.2) -> list:
+def _fly(script, *, seconds: float, ready_s: float = 1.0, z_offset: float = 0.2, imu_hz: float | None = 250.0,
+         stats: dict | None = None) -> list:
     """Run the shim in lockstep against a minimal pymavlink client that answers each HIGHRES_IMU
     with a tagged SET_ATTITUDE_TARGET (unused: the FC is never in OFFBOARD) and sends what
     ``script(t_s, state, new_messages)`` returns. Returns [(t_s, msg)] of everything received."""
@@ -398,7 +399,8 @@ def _fly(script, *, seconds: float, ready_s: float = 1.0, z_offset: float = 0.2)
     cli.sendto(mavlink.MAVLink_heartbeat_message(18, 8, 0, 0, 4, 3).pack(mav), addr)
     # HIGHRES_IMU at the IMU rate, as the companion asks: every IMU period is then a lockstep step
     # (at PX4's default 50 Hz the periods between two HIGHRES_IMU are paced at real time)
-    cli.sendto(_long(511, 105, 4000).pack(mav), addr)
+    if imu_hz is not None:
+        cli.sendto(_long(511, 105, 1e6 / imu_hz).pack(mav), addr)
     wall_end = time.monotonic() + 120.0
     try:
         while th.is_alive() and time.monotonic() < wall_end:
@@ -423,6 +425,8 @@ def _fly(script, *, seconds: float, ready_s: float = 1.0, z_offset: float = 0.2)
         th.join(10.0)
         cli.close()
     assert not th.is_alive()
+    if stats is not None:
+        stats.update(vars(runner.stats))
     return got
 
 
@@ -489,3 +493,13 @@ def test_sim_options_are_validated() -> None:
                 {"home": {"altitude_amsl_m": float("nan")}}, {"estimator": {"typo": 1}}):
         with pytest.raises(ValidationError):
             SimOptions.model_validate(bad)
+
+
+def test_lockstep_at_the_default_highres_imu_rate() -> None:
+    """Before any SET_MESSAGE_INTERVAL (PX4's 50 Hz HIGHRES_IMU) the shim still waits for each
+    tagged setpoint and never times out."""
+    stats: dict = {}
+    got = _fly(lambda t, s, new: [], seconds=2.0, imu_hz=None, stats=stats)
+    n_imu = sum(1 for _, m in got if m.get_type() == "HIGHRES_IMU")
+    assert n_imu == pytest.approx(100, abs=2)
+    assert stats["lockstep_waits"] == pytest.approx(n_imu, abs=2) and stats["lockstep_timeouts"] == 0
