@@ -81,10 +81,10 @@ ESTIMATOR_READY_FLAGS = (ESTIMATOR_ATTITUDE | ESTIMATOR_VELOCITY_HORIZ | ESTIMAT
                          | ESTIMATOR_POS_VERT_AGL | ESTIMATOR_PRED_POS_HORIZ_REL | ESTIMATOR_PRED_POS_HORIZ_ABS)
 # EKF2's convergence as the SITL showed it (ESTIMATOR_STATUS at 1 Hz, arming tried every second):
 # flags 0 at boot, 36 (VELOCITY_VERT | POS_VERT_ABS) from about 1 s, 101 (+ ATTITUDE, POS_VERT_AGL)
-# about 3 s before arming is allowed, 895 (all of ESTIMATOR_READY_FLAGS) 1-2 s before it
+# about 3 s before arming is allowed, 895 (all of ESTIMATOR_READY_FLAGS) up to about 1 s before it
 ESTIMATOR_STAGES = ((1.0, ESTIMATOR_VELOCITY_VERT | ESTIMATOR_POS_VERT_ABS),
                     (-3.0, ESTIMATOR_ATTITUDE | ESTIMATOR_VELOCITY_VERT | ESTIMATOR_POS_VERT_ABS | ESTIMATOR_POS_VERT_AGL),
-                    (-1.5, ESTIMATOR_READY_FLAGS))  # (time after boot, or before ready if negative; flags)
+                    (-1.0, ESTIMATOR_READY_FLAGS))  # (time after boot, or before ready if negative; flags)
 
 # PX4 modes (src/modules/commander/px4_custom_mode.h)
 PX4_MAIN_MANUAL, PX4_MAIN_ALTCTL, PX4_MAIN_POSCTL, PX4_MAIN_AUTO = 1, 2, 3, 4

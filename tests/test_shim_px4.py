@@ -206,7 +206,7 @@ def test_home_position_amsl_streamed_and_on_request() -> None:
 
 def test_arming_denied_until_the_estimator_is_ready() -> None:
     """estimatorCheck.cpp: "Preflight Fail: ekf2 missing data", TEMPORARILY_REJECTED; the flags grow
-    in the SITL's stages (0, 36, 101, 895), complete 1.5 s before arming is allowed."""
+    in the SITL's stages (0, 36, 101, 895), complete 1 s before arming is allowed."""
     b = Bench(make_ep(ready_s=6.0))
     b.run(1.0)
     assert b.cmd(400, 1) == 1  # TEMPORARILY_REJECTED
@@ -217,7 +217,7 @@ def test_arming_denied_until_the_estimator_is_ready() -> None:
     b.run(2.0)
     assert b.of("ESTIMATOR_STATUS")[-1].flags == 101  # from 3 s before ready: + ATTITUDE, POS_VERT_AGL
     b.run(1.0)
-    assert b.of("ESTIMATOR_STATUS")[-1].flags == ESTIMATOR_READY_FLAGS  # from 1.5 s before ready
+    assert b.ep.estimator_flags == ESTIMATOR_READY_FLAGS  # from 1 s before ready (sent at 6.0 s)
     assert b.t < 6.0 and b.cmd(400, 1) == 1
     assert not b.of("GLOBAL_POSITION_INT")
     b.run(0.6)
