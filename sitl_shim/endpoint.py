@@ -53,7 +53,6 @@ from companion.config import SimOptions, Vehicle
 
 from . import wire
 from .shim_math import GRAVITY_M_S2, euler_zyx, heading, quat_unit
-from .wire import mavlink
 
 OFFBOARD_MIN_STREAM_S = 0.5
 OFFBOARD_MAX_GAP_S = 0.5
