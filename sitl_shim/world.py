@@ -28,7 +28,7 @@ import numpy as np
 import pybullet as p
 
 from companion.config import Scenario, Vehicle
-from .shim_math import GRAVITY_M_S2, body_to_world, world_to_body
+from .shim_math import GRAVITY_M_S2, body_to_world, quat_matrix, world_to_body
 
 from .frames import ned_to_pb, q_ned_frd_to_pb, yaw_ned_to_pb
 
@@ -238,11 +238,14 @@ class SimWorld:
             tz += k[3] * w2
 
         q = self._q
+        # R(q) rows, built once for this step's four rotations (shim_math's matrix)
+        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = quat_matrix(q)
         if self._gust_std > 0.0:
             self._advance_gust()
         wind = self._wind
         v = self._v
-        vr = world_to_body(q, (v[0] - wind[0], v[1] - wind[1], v[2] - wind[2]))
+        ux, uy, uz = v[0] - wind[0], v[1] - wind[1], v[2] - wind[2]
+        vr = (r00 * ux + r10 * uy + r20 * uz, r01 * ux + r11 * uy + r21 * uz, r02 * ux + r12 * uy + r22 * uz)
         cb = self._c_body
         krd = self._k_rd * wsum
         fb = (
@@ -250,10 +253,12 @@ class SimWorld:
             -krd * vr[1] - cb[1] * abs(vr[1]) * vr[1],
             -T - cb[2] * abs(vr[2]) * vr[2],
         )
-        fn = body_to_world(q, fb)
+        fn = (r00 * fb[0] + r01 * fb[1] + r02 * fb[2], r10 * fb[0] + r11 * fb[1] + r12 * fb[2],
+              r20 * fb[0] + r21 * fb[1] + r22 * fb[2])
         tf = self._test_f_ned
         tm = self._test_m_frd
-        mn = body_to_world(q, (tx + tm[0], ty + tm[1], tz + tm[2]))
+        mb0, mb1, mb2 = tx + tm[0], ty + tm[1], tz + tm[2]
+        mn = (r00 * mb0 + r01 * mb1 + r02 * mb2, r10 * mb0 + r11 * mb1 + r12 * mb2, r20 * mb0 + r21 * mb1 + r22 * mb2)
         p.applyExternalForce(
             self._body,
             -1,
@@ -276,8 +281,8 @@ class SimWorld:
         # This is what the IMU senses; pybullet's per-point contact reports (contacts()) do not
         # always add up to it (solver position correction, friction anchors).
         m = self._mass
-        f_ned = (m * acc[0] - fn[0], m * acc[1] - fn[1], m * (acc[2] - GRAVITY_M_S2) - fn[2])
-        self._f_ext_frd = world_to_body(q, f_ned)
+        f0, f1, f2 = m * acc[0] - fn[0], m * acc[1] - fn[1], m * (acc[2] - GRAVITY_M_S2) - fn[2]
+        self._f_ext_frd = (r00 * f0 + r10 * f1 + r20 * f2, r01 * f0 + r11 * f1 + r21 * f2, r02 * f0 + r12 * f1 + r22 * f2)
         w = self._omega
         J = self._J
         ax, ay, az = (w[0] - w_prev[0]) * inv, (w[1] - w_prev[1]) * inv, (w[2] - w_prev[2]) * inv
