@@ -136,6 +136,11 @@ def build_report(run_dir: Path, scenario: Scenario, vehicle: Vehicle, *, control
                                 for ph, md in zip(phase, mode)])
             if mission.any():
                 ref = np.stack([ticks["ref_n"], ticks["ref_e"], ticks["ref_d"]], axis=1)[mission]
+                # the reference is in the FC's local frame, whose z on the ground is the simulated
+                # EKF's offset (sim.estimator): the plan is heights above the ground at home, so it
+                # is put back on the world's floor with the frame's ground z the mission started from
+                # (the FC's drift after that stays in the error: the vehicle really is off)
+                ref[:, 2] -= _mission_ground_z(run_dir)
                 k = np.clip(np.searchsorted(t, tt[mission]), 0, len(t) - 1)
                 err = np.linalg.norm(p[k] - ref, axis=1)
                 max_track = float(err.max())
@@ -179,6 +184,21 @@ def build_report(run_dir: Path, scenario: Scenario, vehicle: Vehicle, *, control
 
 
 # --------------------------------------------------------------------------- full-mission metrics
+
+
+def _mission_ground_z(run_dir: Path) -> float:
+    """``ground_z_ned_m`` of the first ``mission_start`` event (0 when absent)."""
+    path = run_dir / "events.jsonl"
+    if not path.exists():
+        return 0.0
+    with open(path) as f:
+        for line in f:
+            if '"mission_start"' in line:
+                try:
+                    return float(json.loads(line).get("ground_z_ned_m") or 0.0)
+                except (ValueError, TypeError):
+                    return 0.0
+    return 0.0
 
 
 def mission_phase_metrics(run_dir: Path, gt: Any, scenario: Scenario, t_end: float) -> dict[str, Any]:
