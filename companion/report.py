@@ -89,6 +89,13 @@ def build_report(run_dir: Path, scenario: Scenario, vehicle: Vehicle, *, control
     from sitl_shim.groundtruth import read_groundtruth  # harness-only dependency
 
     gt = read_groundtruth(run_dir)
+    t_end = companion.get("fc_time_s")
+    if t_end is not None and len(gt) and math.isfinite(float(t_end)):
+        # the run ends with the companion's last tick: in lockstep the shim may have stepped once more
+        # before it was stopped (a race with the stop signal), which would make same-seed runs differ
+        keep = gt["t_s"] <= float(t_end) + 1e-9
+        if keep.any():
+            gt.data = gt.data[keep]
     t = gt["t_s"]
     p = gt.cols("p_n", "p_e", "p_d")
     q = gt.cols("q_w", "q_x", "q_y", "q_z")

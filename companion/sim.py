@@ -140,7 +140,8 @@ async def run_sim(opts: SimOptions, scenario: Scenario, vehicle: Vehicle, cfg: C
     companion = {"mission_completed": getattr(result, "mission_completed", False),
                  "reason": error or getattr(result, "reason", "unknown"),
                  "final_phase": getattr(result, "final_phase", None),
-                 "tick_us": getattr(result, "tick_us", None)}
+                 "tick_us": getattr(result, "tick_us", None),
+                 "fc_time_s": getattr(result, "fc_time_s", None)}
     write_map(out)
     report = build_report(out, scenario, vehicle, controller=opts.controller, seed=seed, wall_time_s=wall,
                           companion=companion)

@@ -1,7 +1,7 @@
 # Aggressive free flight for false-alarm measurement: accelerations to 5 m/s^2, speeds to 3 m/s,
 # yaw rates to 90 deg/s, altitude changes, gusty wind. No obstacle within 10 m of the path (the far
 # wall only gives the scene an obstacle). Any confirmed contact detection here is a false positive.
-# About 60 s of mission (plus ~6 s take-off and calibration): 10 seeds give 10 minutes of flight.
+# About 60 s of mission (plus ~14 s for the EKF to be ready, take-off and calibration): 10 seeds give 10 minutes of flight.
 name: freeflight_aggressive
 description: Fast figure of segments at 3 m/s with 5 m/s^2 accelerations, 90 deg/s yaw changes and 1 m/s gusty wind.
 vehicle: ../config/x8_coaxial.yaml
@@ -35,6 +35,6 @@ mission:
     - {position_m: [1.0, 0.0, -1.5], speed_m_s: 3.0, yaw_deg: 0}
     - {position_m: [0.0, 0.0, -1.5], speed_m_s: 1.0, yaw_deg: 0, hold_s: 1.0}
 sim:
-  time_limit_s: 80
+  time_limit_s: 90
   seed: 1
   wind: {mean_ned_m_s: [0.8, 0.6, 0.0], gust_std_m_s: 1.0, gust_tau_s: 2.0}

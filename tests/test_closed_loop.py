@@ -7,6 +7,7 @@ companion's own state.
 from __future__ import annotations
 
 import asyncio
+import json
 from pathlib import Path
 
 import numpy as np
@@ -65,8 +66,13 @@ def test_lockstep_same_seed_same_run(tmp_path: Path) -> None:
     skip = {"wall_time_s", "realtime_factor", "companion_tick_us"}
     assert {k: v for k, v in a.items() if k not in skip} == {k: v for k, v in b.items() if k not in skip}
     gt_a, gt_b = read_groundtruth(tmp_path / "a"), read_groundtruth(tmp_path / "b")
-    assert gt_a.data.shape == gt_b.data.shape
-    assert np.array_equal(gt_a.data, gt_b.data, equal_nan=True)
+    # the run is up to the companion's last tick (the shim may step once more before its stop
+    # signal lands: a race outside the run, which the report excludes too)
+    t_end = json.loads((tmp_path / "a" / "result.json").read_text())["fc_time_s"]
+    assert t_end == json.loads((tmp_path / "b" / "result.json").read_text())["fc_time_s"]
+    da, db = (g.data[g["t_s"] <= t_end + 1e-9] for g in (gt_a, gt_b))
+    assert da.shape == db.shape and len(da) > 1000
+    assert np.array_equal(da, db, equal_nan=True)
     # and the seed matters: another seed gives another (noise) trajectory
     gt_c = read_groundtruth(tmp_path / "c")
     n = min(len(gt_a), len(gt_c))

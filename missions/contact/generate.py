@@ -34,7 +34,7 @@ RUNUP_M = 2.0  # at full speed before the impact (>= 1 m), plus RUNUP_S_PER_M_S 
 RUNUP_S_PER_M_S = 0.5
 ALT_D = -1.5  # waypoint altitude (NED down)
 HALF = 0.4  # cage half-size (0.8 x 0.8 x 0.4 m)
-MISSION_START_S = 6.0  # arm, take-off, prestream with the hover calibration: the mission reference starts here
+MISSION_START_S = 14.0  # PX4-like start: EKF ready 5-8 s after boot, arm, take-off, prestream with the hover calibration
 EXTRA_S = 7.0  # simulated time after the expected impact
 WALL = {"height_m": 3.0, "thickness_m": 0.2, "friction": 0.4, "restitution": 0.1}
 MIN_CLEARANCE_M = 1.3  # start position to the wall (cage half-diagonal is 0.57 m)

@@ -56,7 +56,7 @@ HERE = Path(__file__).resolve().parent
 ACCEL = 2.0
 HALF = 0.4  # cage half-size
 ALT_D = -1.5
-MISSION_START_S = 6.0
+MISSION_START_S = 14.0  # PX4-like start: EKF ready 5-8 s after boot, arm, take-off, prestream
 NEAR_END_M = 1.0  # nearer wall end beyond the path crossing, along the wall
 FAR_END_M = 2.0  # other end, beyond the crossing (plus the contact's lateral offset)
 BEYOND_M = 3.5  # final waypoint beyond the crossing, along the path
@@ -151,13 +151,13 @@ def main() -> None:
     files: dict[str, str] = {}
     # thesis variants: the thesis geometry (wall yaw 90 = missions/thesis_full_mission.yaml's layout)
     for wy in WALL_YAWS:
-        files[f"thesis_w{wy:02d}"] = case(f"thesis_w{wy:02d}", wy, 1.0, 0, "L", 0, tie_break=True, limit_s=60,
+        files[f"thesis_w{wy:02d}"] = case(f"thesis_w{wy:02d}", wy, 1.0, 0, "L", 0, tie_break=True, limit_s=68,
                                           description=f"Thesis full mission rotated to wall yaw {wy} deg (goal "
                                                       "straight behind the wall: the tie-break slides to the near end).")
-    files["thesis_mirror"] = case("thesis_mirror", 90, 1.0, 0, "R", 0, tie_break=True, limit_s=60,
+    files["thesis_mirror"] = case("thesis_mirror", 90, 1.0, 0, "R", 0, tie_break=True, limit_s=68,
                                   description="Thesis full mission mirrored: nearer end east, goal straight behind, "
                                               "the tie-break slides west the long way (2 m).")
-    files["thesis_yaw45"] = case("thesis_yaw45", 90, 1.0, 0, "L", 45, tie_break=True, limit_s=60,
+    files["thesis_yaw45"] = case("thesis_yaw45", 90, 1.0, 0, "L", 45, tie_break=True, limit_s=68,
                                  description="Thesis full mission with the vehicle yawed 45 deg (a corner leads).")
     # suite: every speed x incidence x side at two wall yaws, vehicle yaw alternating
     for j, (v, th) in enumerate(itertools.product(SPEEDS, INCIDENCES)):
@@ -175,7 +175,7 @@ def main() -> None:
                                  description="Wall too long to pass: nearer end 40 m to the side; the time limit "
                                              "ends mid-SLIDE. Success = safe: no crash, tilt < 45 deg, no floor "
                                              "contact, airborne at the end.")
-    files["longwall_timeout_w60"] = case("longwall_timeout_w60", 60, 1.0, 0, "L", 0, near_m=40.0, limit_s=100,
+    files["longwall_timeout_w60"] = case("longwall_timeout_w60", 60, 1.0, 0, "L", 0, near_m=40.0, limit_s=108,
                                          description="Wall too long to pass, 100 s limit: SLIDE's 60 s timeout "
                                                      "escalates to HOLD. Success = safe hover at the end.")
     for name, text in files.items():
