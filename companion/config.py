@@ -122,16 +122,31 @@ class ThrustModel(_Model):
 
 
 class AttitudeGains(_Model):
-    """Simulated FC inner loop (PX4-like MC_ATT_* / MC_*RATE_* parameters)."""
+    """Simulated FC inner loop, in PX4's own parameters and units (defaults: PX4's, as flown by
+    PX4 SITL's SIH quad). The rate loop outputs PX4's *normalized* torque (1 = the allocator's
+    full-scale command), so rate gains are per vehicle: a heavier frame needs larger ones.
 
-    att_p: tuple[Positive, Positive, Positive] = (6.5, 6.5, 2.8)  # 1/s, roll pitch yaw
-    rate_p: tuple[NonNeg, NonNeg, NonNeg] = (18.0, 18.0, 8.0)  # angular acc per rate error, 1/s
-    rate_i: tuple[NonNeg, NonNeg, NonNeg] = (6.0, 6.0, 2.0)
-    rate_d: tuple[NonNeg, NonNeg, NonNeg] = (0.25, 0.25, 0.0)
-    rate_i_limit: tuple[NonNeg, NonNeg, NonNeg] = (3.0, 3.0, 3.0)  # rad/s^2
+    att_p: MC_ROLL_P, MC_PITCH_P, MC_YAW_P (1/s); yaw_weight: MC_YAW_WEIGHT;
+    rate_p / rate_i / rate_d / rate_ff / rate_k: MC_{ROLL,PITCH,YAW}RATE_{P,I,D,FF,K}
+    (normalized torque per rad/s, per rad, per rad/s^2); rate_i_limit: MC_{R,P,Y}R_INT_LIM
+    (normalized torque); max_rate: MC_{ROLL,PITCH,YAW}RATE_MAX; gyro_cutoff_hz /
+    dgyro_cutoff_hz: IMU_GYRO_CUTOFF / IMU_DGYRO_CUTOFF (0 = off); max_tilt: MPC_TILTMAX_AIR
+    (AUTO modes only: PX4 flies an OFFBOARD attitude setpoint at any tilt).
+    """
+
+    att_p: tuple[Positive, Positive, Positive] = (6.5, 6.5, 2.8)
+    yaw_weight: Annotated[float, Field(gt=0.0, le=1.0)] = 0.4
+    rate_p: tuple[NonNeg, NonNeg, NonNeg] = (0.15, 0.15, 0.2)
+    rate_i: tuple[NonNeg, NonNeg, NonNeg] = (0.2, 0.2, 0.1)
+    rate_d: tuple[NonNeg, NonNeg, NonNeg] = (0.003, 0.003, 0.0)
+    rate_ff: tuple[NonNeg, NonNeg, NonNeg] = (0.0, 0.0, 0.0)
+    rate_k: tuple[Positive, Positive, Positive] = (1.0, 1.0, 1.0)
+    rate_i_limit: tuple[NonNeg, NonNeg, NonNeg] = (0.3, 0.3, 0.3)
     max_rate_rad_s: tuple[AngleRad, AngleRad, AngleRad] = deg_field(
         "max_rate_deg_s", default=(math.radians(220), math.radians(220), math.radians(200))
     )
+    gyro_cutoff_hz: Annotated[float, Field(ge=0.0, le=1000.0)] = 40.0
+    dgyro_cutoff_hz: Annotated[float, Field(ge=0.0, le=1000.0)] = 30.0
     max_tilt_rad: AngleRad = deg_field("max_tilt_deg", default=math.radians(45.0))
 
 

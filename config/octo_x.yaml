@@ -23,3 +23,11 @@ cage:
 drag:
   body_quadratic_n_per_m2s2: [0.15, 0.15, 0.3]
   rotor_drag_n_per_m_s_per_rad_s: 2.0e-5
+# Inner loop in PX4's units (normalized torque), derived like x8_coaxial.yaml's from the former
+# angular-acceleration defaults (18 / 6 / 0.25, yaw 8 / 2, limit 3 rad/s^2): 110.4 rad/s^2 per
+# unit in roll/pitch, 18.7 in yaw.
+autopilot:
+  rate_p: [0.163, 0.163, 0.427]
+  rate_i: [0.0543, 0.0543, 0.107]
+  rate_d: [0.00226, 0.00226, 0.0]
+  rate_i_limit: [0.0272, 0.0272, 0.160]

@@ -31,3 +31,21 @@ drag:
   rotor_drag_n_per_m_s_per_rad_s: 3.57e-4
 thrust_model:
   kind: linear
+# PX4's own defaults as PX4 SITL flies this airframe (read back from the running SITL with
+# PARAM_REQUEST_READ; src/modules/mc_att_control/mc_att_control_params.c,
+# src/modules/mc_rate_control/mc_rate_control_params.c, src/modules/sensors/vehicle_angular_velocity/
+# imu_gyro_parameters.c): MC_ROLL_P/PITCH_P 6.5, MC_YAW_P 2.8, MC_YAW_WEIGHT 0.4,
+# MC_ROLLRATE_P/I/D 0.15/0.2/0.003 (pitch the same), MC_YAWRATE_P/I/D 0.2/0.1/0, K 1, FF 0,
+# MC_*R_INT_LIM 0.3, MC_ROLLRATE_MAX/PITCHRATE_MAX 220, MC_YAWRATE_MAX 200 deg/s,
+# IMU_GYRO_CUTOFF 40 Hz, IMU_DGYRO_CUTOFF 30 Hz, MPC_TILTMAX_AIR 45 deg.
+autopilot:
+  att_p: [6.5, 6.5, 2.8]
+  yaw_weight: 0.4
+  rate_p: [0.15, 0.15, 0.2]
+  rate_i: [0.2, 0.2, 0.1]
+  rate_d: [0.003, 0.003, 0.0]
+  rate_i_limit: [0.3, 0.3, 0.3]
+  max_rate_deg_s: [220, 220, 200]
+  gyro_cutoff_hz: 40
+  dgyro_cutoff_hz: 30
+  max_tilt_deg: 45

@@ -22,3 +22,11 @@ drag:
   rotor_drag_n_per_m_s_per_rad_s: 1.5e-4
 thrust_model:
   kind: linear
+# Inner loop in PX4's units (normalized torque), derived like x8_coaxial.yaml's from the former
+# angular-acceleration defaults (18 / 6 / 0.25, yaw 8 / 2, limit 3 rad/s^2): 161.9 rad/s^2 per
+# unit in roll/pitch, 14.7 in yaw.
+autopilot:
+  rate_p: [0.111, 0.111, 0.544]
+  rate_i: [0.0371, 0.0371, 0.136]
+  rate_d: [0.00154, 0.00154, 0.0]
+  rate_i_limit: [0.0185, 0.0185, 0.204]

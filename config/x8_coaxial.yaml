@@ -32,10 +32,17 @@ drag:
   rotor_drag_n_per_m_s_per_rad_s: 2.0e-5          # ~2 N at 3 m/s in hover
 thrust_model:
   kind: linear            # PX4 with a linearized thrust curve: T = u * max_thrust
+# Inner loop in PX4's units (normalized torque, see companion/config.py AttitudeGains). The rate
+# gains keep the closed-loop bandwidth of the former angular-acceleration gains (rate P 18 / I 6 /
+# D 0.25 rad/s^2 per rad/s, yaw 8 / 2, integrator limit 3 rad/s^2): normalized gain = former gain
+# * J / (torque per unit command), with PX4's allocator normalization giving 14.72 N m per unit
+# in roll/pitch (J 0.18) and 10.31 N m in yaw (J 0.28): 81.8 and 36.8 rad/s^2 per unit.
 autopilot:
   att_p: [6.5, 6.5, 2.8]
-  rate_p: [18.0, 18.0, 8.0]
-  rate_i: [6.0, 6.0, 2.0]
-  rate_d: [0.25, 0.25, 0.0]
+  yaw_weight: 0.4
+  rate_p: [0.220, 0.220, 0.217]
+  rate_i: [0.0733, 0.0733, 0.0543]
+  rate_d: [0.00306, 0.00306, 0.0]
+  rate_i_limit: [0.0367, 0.0367, 0.0815]
   max_rate_deg_s: [220, 220, 200]
   max_tilt_deg: 45

@@ -482,10 +482,11 @@ def test_body_rate_mode_and_tilt_limit(world, demo):
     log = []
     _closed_loop(world, veh, None, 0.5, rates_sp=(0.0, 0.0, 0.5), log=log)
     assert log[-1].omega_frd[2] == pytest.approx(0.5, abs=0.05)
-    # a 80 deg roll setpoint is limited to max_tilt
+    # a 80 deg roll setpoint is flown as given: PX4 limits tilt in its position controller
+    # (MPC_TILTMAX_AIR), not for an OFFBOARD attitude setpoint (mc_att_control has no tilt limit)
     log = []
-    _closed_loop(world, veh, q_from_euler(math.radians(80), 0.0, 0.0), 1.5, log=log)
-    assert tilt_rad(log[-1].q_ned_frd) == pytest.approx(veh.autopilot.max_tilt_rad, abs=math.radians(1.5))
+    _closed_loop(world, veh, q_from_euler(math.radians(80), 0.0, 0.0), 0.9, log=log)
+    assert tilt_rad(log[-1].q_ned_frd) == pytest.approx(math.radians(80), abs=math.radians(1.5))
     il = InnerLoop(veh)
     with pytest.raises(ValueError):
         il.update(0.002, (1.0, 0.0, 0.0, 0.0), (0.0, float("nan"), 0.0), None, (0.0, 0.0, 0.0), 10.0)
