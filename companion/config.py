@@ -151,13 +151,25 @@ class AttitudeGains(_Model):
 
 
 class HoldGains(_Model):
-    """FC's own position hold / takeoff controller (AUTO.LOITER, AUTO.TAKEOFF)."""
+    """FC's own position control for AUTO.TAKEOFF / LOITER / LAND, in PX4's MPC_* terms; defaults
+    are PX4's (mc_pos_control_params.c, as PX4 SITL's SIH quad flies). PX4's jerk-limited AUTO
+    trajectory generator is not modelled: the setpoint steps, the speed limits shape the motion.
 
-    pos_p: Positive = 1.2
-    vel_p: Positive = 3.0
-    vel_i: NonNeg = 0.5
-    max_speed_m_s: Positive = 2.0
-    takeoff_speed_m_s: Positive = 1.0
+    pos_p / pos_p_z: MPC_XY_P / MPC_Z_P (1/s); vel_p / vel_p_z: MPC_XY_VEL_P_ACC / MPC_Z_VEL_P_ACC
+    (m/s^2 per m/s); vel_i / vel_i_z: MPC_XY_VEL_I_ACC / MPC_Z_VEL_I_ACC (m/s^2 per m);
+    vel_d: MPC_XY_VEL_D_ACC (on the velocity derivative, low-passed at MPC_VELD_LP 5 Hz);
+    max_speed_m_s: MPC_XY_CRUISE; takeoff_speed_m_s: vertical speed limit (MPC_TKO_SPEED).
+    """
+
+    pos_p: Positive = 0.95
+    pos_p_z: Positive = 1.0
+    vel_p: Positive = 1.8
+    vel_p_z: Positive = 4.0
+    vel_i: NonNeg = 0.4
+    vel_i_z: NonNeg = 2.0
+    vel_d: NonNeg = 0.2
+    max_speed_m_s: Positive = 5.0
+    takeoff_speed_m_s: Positive = 1.5
 
 
 class Vehicle(_Model):

@@ -46,3 +46,13 @@ autopilot:
   rate_i_limit: [0.0367, 0.0367, 0.0815]
   max_rate_deg_s: [220, 220, 200]
   max_tilt_deg: 45
+hold:
+  pos_p: 1.2              # the shim's former AUTO position-hold gains, kept for this vehicle
+  pos_p_z: 1.2
+  vel_p: 3.0
+  vel_p_z: 3.0
+  vel_i: 0.5
+  vel_i_z: 0.5
+  vel_d: 0.0
+  max_speed_m_s: 2.0
+  takeoff_speed_m_s: 1.0

@@ -455,23 +455,27 @@ def attitude_from_thrust_dir(z_b_ned: Vec3, yaw: float) -> Quat:
 
 
 class PositionController:
-    """The FC's own position hold (vehicle.hold gains).
+    """The FC's own position control (vehicle.hold gains, PX4 PositionControl.cpp structure).
 
-    Velocity setpoint: ``pos_p * (p_sp - p)``, horizontal part clamped to ``max_speed_m_s``,
-    vertical part to ``takeoff_speed_m_s``. Acceleration: ``vel_p * e_v + vel_i * int(e_v)``
-    (integral clamped to ``_I_LIMIT`` m/s^2, frozen while the output saturates). Thrust vector
-    ``m (a - g e3)`` with the horizontal acceleration limited so the tilt stays below
-    ``autopilot.max_tilt_rad`` (vertical first, like PX4 PositionControl.cpp).
+    Velocity setpoint ``P (p_sp - p)`` (MPC_XY_P, MPC_Z_P), horizontal part clamped to
+    ``max_speed_m_s``, vertical part to ``takeoff_speed_m_s``. Acceleration
+    ``P_v e_v + I_v int(e_v) - D_v dv/dt`` per axis group (MPC_*_VEL_*_ACC; the derivative
+    low-passed at 5 Hz, MPC_VELD_LP), integral clamped to ``_I_LIMIT`` m/s^2 and frozen while the
+    output saturates. Thrust vector ``m (a - g e3)`` with the horizontal acceleration limited so
+    the tilt stays below ``autopilot.max_tilt_rad`` (vertical first, like PX4). The mass and the
+    thrust model stand for PX4's hover-thrust estimate (a perfect one).
     """
 
     _I_LIMIT = 3.0  # m/s^2
+    _VELD_LP_HZ = 5.0  # PX4 MPC_VELD_LP
 
     def __init__(self, vehicle: Vehicle):
         self.vehicle = vehicle
         h = vehicle.hold
-        self._pos_p = float(h.pos_p)
-        self._vel_p = float(h.vel_p)
-        self._vel_i = float(h.vel_i)
+        self._pos_p = (float(h.pos_p), float(h.pos_p), float(h.pos_p_z))
+        self._vel_p = (float(h.vel_p), float(h.vel_p), float(h.vel_p_z))
+        self._vel_i = (float(h.vel_i), float(h.vel_i), float(h.vel_i_z))
+        self._vel_d = (float(h.vel_d), float(h.vel_d), 0.0)  # MPC_Z_VEL_D_ACC is 0 in PX4
         self._vmax_xy = float(h.max_speed_m_s)
         self._vmax_z = float(h.takeoff_speed_m_s)
         self._m = float(vehicle.mass_kg)
@@ -481,6 +485,8 @@ class PositionController:
 
     def reset(self) -> None:
         self._integ = [0.0, 0.0, 0.0]
+        self._v_prev: Vec3 | None = None
+        self._v_dot = [0.0, 0.0, 0.0]
 
     def update(
         self, dt: float, p_ned: Vec3, v_ned: Vec3, p_sp_ned: Vec3, yaw_sp: float, q_ned_frd: Quat
@@ -488,17 +494,23 @@ class PositionController:
         if not (dt > 0.0 and _finite(dt, yaw_sp, *p_ned, *v_ned, *p_sp_ned, *q_ned_frd)):
             raise ValueError("PositionController.update: non-finite or invalid input")
         kp = self._pos_p
-        vx = kp * (p_sp_ned[0] - p_ned[0])
-        vy = kp * (p_sp_ned[1] - p_ned[1])
-        vz = kp * (p_sp_ned[2] - p_ned[2])
+        vx = kp[0] * (p_sp_ned[0] - p_ned[0])
+        vy = kp[1] * (p_sp_ned[1] - p_ned[1])
+        vz = kp[2] * (p_sp_ned[2] - p_ned[2])
         vh = math.hypot(vx, vy)
         if vh > self._vmax_xy:
             s = self._vmax_xy / vh
             vx, vy = vx * s, vy * s
         vz = max(-self._vmax_z, min(self._vmax_z, vz))
         e = (vx - v_ned[0], vy - v_ned[1], vz - v_ned[2])
+        vd = self._v_dot
+        if self._v_prev is not None:
+            k = 1.0 - math.exp(-2.0 * math.pi * self._VELD_LP_HZ * dt)
+            for i in range(3):
+                vd[i] += k * ((v_ned[i] - self._v_prev[i]) / dt - vd[i])
+        self._v_prev = (v_ned[0], v_ned[1], v_ned[2])
         integ = self._integ
-        a = [self._vel_p * e[i] + self._vel_i * integ[i] for i in range(3)]
+        a = [self._vel_p[i] * e[i] + self._vel_i[i] * integ[i] - self._vel_d[i] * vd[i] for i in range(3)]
         g = GRAVITY_M_S2
         # vertical first: keep at least 10 % of g of upward specific force, at most max thrust
         az_min = g - self._t_max / self._m

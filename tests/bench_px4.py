@@ -16,7 +16,7 @@ position or altitude while a step runs):
   step, at least 0.5 deg) settling time, from ATTITUDE_QUATERNION;
 * a collective-thrust step (+0.1 for 1 s, then -0.1 for 1 s): vertical acceleration from
   HIGHRES_IMU (z specific force + g, FRD, level) and from the slope of LOCAL_POSITION_NED vz;
-* an altitude step in AUTO: DO_REPOSITION (param7 AMSL, lat/lon NaN = here) +2 m: rise, overshoot,
+* the take-off (NAV_TAKEOFF, 5 m) as an altitude step in AUTO on both, and on PX4 also DO_REPOSITION (param7 AMSL, lat/lon NaN = here) +2 m: rise, overshoot,
   settling of LOCAL_POSITION_NED z;
 * ``--missions``: hover, the 3 m square and the aggressive free flight flown by the companion
   (``companion run`` on PX4, ``companion sim`` on the shim) with the SIH vehicle: tracking max / rms
@@ -51,6 +51,12 @@ PX4_PORT = 14540 + PX4_INSTANCE
 SHIM_PORT = 14651  # where the bench listens for the shim (away from PX4's ports)
 VEHICLE = ROOT / "config" / "px4_sih_quadx.yaml"
 G = 9.80665
+PX4_PARAMS = ["MC_ROLL_P", "MC_PITCH_P", "MC_YAW_P", "MC_YAW_WEIGHT", "MC_ROLLRATE_P", "MC_ROLLRATE_I",
+              "MC_ROLLRATE_D", "MC_ROLLRATE_K", "MC_YAWRATE_P", "MC_YAWRATE_I", "MC_YAWRATE_D", "MC_RR_INT_LIM",
+              "MC_YR_INT_LIM", "MC_ROLLRATE_MAX", "MC_YAWRATE_MAX", "MC_YAW_TQ_CUTOFF", "MC_AIRMODE", "IMU_GYRO_CUTOFF",
+              "IMU_DGYRO_CUTOFF", "IMU_GYRO_RATEMAX", "IMU_INTEG_RATE", "SIH_MASS", "SIH_IXX", "SIH_IZZ", "SIH_T_MAX",
+              "SIH_Q_MAX", "SIH_L_ROLL", "SIH_T_TAU", "SIH_KDV", "SIH_KDW", "MPC_THR_HOVER", "MPC_USE_HTE",
+              "MPC_Z_VEL_MAX_UP", "MPC_TKO_SPEED", "MPC_XY_P", "MPC_Z_P", "MPC_XY_VEL_P_ACC", "MPC_Z_VEL_P_ACC"]
 STEP_DEG = 10.0
 TAKEOFF_H_M = 5.0
 
@@ -182,6 +188,26 @@ class Autopilot:
         elif t == "STATUSTEXT":
             self.statustext.append(msg.text)
 
+    def params(self, names: list[str]) -> dict:
+        """PARAM_REQUEST_READ each name (the gains the autopilot really flies with); None if unanswered."""
+        out = {}
+        for n in names:
+            val = None
+            for _ in range(3):
+                self.m.mav.param_request_read_send(self.sys, 1, n.encode(), -1)
+                end = time.monotonic() + 0.5
+                while time.monotonic() < end and val is None:
+                    msg = self.m.recv_match(type="PARAM_VALUE", blocking=True, timeout=0.1)
+                    if msg is not None and msg.param_id == n:
+                        val = msg.param_value
+                        if msg.param_type in (1, 2, 3, 4, 5, 6):  # integer params arrive bit-cast in a float
+                            import struct
+                            val = struct.unpack("<i", struct.pack("<f", val))[0]
+                if val is not None:
+                    break
+            out[n] = val
+        return out
+
     def command(self, cmd: int, *params: float, wait_s: float = 3.0, sp=None) -> int | None:
         p = list(params) + [0.0] * (7 - len(params))
         self.acks.pop(cmd, None)
@@ -217,6 +243,8 @@ def fly_experiments(ap: Autopilot, log) -> dict:
     t_wait = time.monotonic() + 60
     while not (ap.t_ms and ap.heard_autopilot) and time.monotonic() < t_wait:
         ap.poll(0.2)
+    if ap.name == "px4":
+        out["params"] = ap.params(PX4_PARAMS)
     for mid, hz in ((31, 250), (105, 250), (32, 50)):
         ap.command(511, mid, 1e6 / hz)
     ap.command(512, 242)  # HOME_POSITION
@@ -234,12 +262,24 @@ def fly_experiments(ap: Autopilot, log) -> dict:
         ap.command(512, 242)
         ap.poll(0.5)
     home = ap.home_alt_m or 0.0
+    z_ground = ap.z
+    ap.pos.clear()
+    ap.recording = True
+    t_to = ap.t_ms * 1e-3
     r = ap.command(22, 0, 0, 0, math.nan, math.nan, math.nan, home + TAKEOFF_H_M)
     log(f"{ap.name}: armed, takeoff to {home + TAKEOFF_H_M:.2f} m AMSL: ack {r}")
     t_wait = time.monotonic() + 40
     while time.monotonic() < t_wait and not (ap.z < -(TAKEOFF_H_M - 0.4) and abs(ap.vz) < 0.2):
         ap.poll(0.2)
     ap.poll(3.0)
+    ap.recording = False
+    # the take-off as an altitude step in AUTO (the same command on both): height above the ground estimate
+    ts = [p[0] for p in ap.pos]
+    out["takeoff_auto"] = {"height_m": TAKEOFF_H_M, "z_ground_m": round(z_ground, 3),
+                           **step_metrics(ts, [-(p[1] - z_ground) for p in ap.pos], t_to, 0.0, TAKEOFF_H_M,
+                                          ts[-1] if ts else t_to, band_min=0.1),
+                           "max_climb_rate_m_s": round(max((-p[2] for p in ap.pos), default=math.nan), 3)}
+    log(f"{ap.name}: takeoff: {out['takeoff_auto']}")
     log(f"{ap.name}: airborne z {ap.z:.2f} m, mode {ap.main_mode}/{ap.sub_mode}")
     u_h = _vehicle_hover_thrust()
     out["hover_thrust_norm"] = round(u_h, 4)
@@ -360,11 +400,11 @@ def _stop(proc: subprocess.Popen) -> None:
             proc.wait()
 
 
-def shim_scenario(path: Path) -> None:
+def shim_scenario(path: Path, vehicle: Path) -> None:
     path.write_text(
         "name: bench_px4\n"
         "description: PX4 SIH's quad, no obstacles (tests/bench_px4.py).\n"
-        f"vehicle: {VEHICLE}\n"
+        f"vehicle: {vehicle}\n"
         "start: {position_m: [0.0, 0.0], yaw_deg: 0}\n"
         "mission:\n  takeoff_altitude_m: 5.0\n  waypoints:\n    - {position_m: [0.0, 0.0, -5.0]}\n"
         "sim:\n  time_limit_s: 600\n  seed: 1\n")
@@ -373,7 +413,7 @@ def shim_scenario(path: Path) -> None:
 def run_shim(log, shim_root: Path) -> dict:
     tmp = Path(tempfile.mkdtemp(prefix="bench_px4_shim_"))
     scen = tmp / "bench_px4.yaml"
-    shim_scenario(scen)
+    shim_scenario(scen, shim_root / "config" / VEHICLE.name)  # that tree's vehicle file (its schema)
     env = dict(os.environ, PYTHONPATH=str(shim_root))
     proc = subprocess.Popen([sys.executable, "-m", "sitl_shim", str(scen), "--target", f"127.0.0.1:{SHIM_PORT}",
                              "--bind", "127.0.0.1:0", "--realtime"], cwd=str(shim_root), env=env,
