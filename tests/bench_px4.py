@@ -407,7 +407,8 @@ def shim_scenario(path: Path, vehicle: Path) -> None:
         f"vehicle: {vehicle}\n"
         "start: {position_m: [0.0, 0.0], yaw_deg: 0}\n"
         "mission:\n  takeoff_altitude_m: 5.0\n  waypoints:\n    - {position_m: [0.0, 0.0, -5.0]}\n"
-        "sim:\n  time_limit_s: 600\n  seed: 1\n")
+        # PX4 SITL runs its rate loop on each 250 Hz gyro sample (IMU_INTEG_RATE 250, SIH in lockstep)
+        "sim:\n  time_limit_s: 600\n  seed: 1\n  inner_loop_hz: 250\n")
 
 
 def run_shim(log, shim_root: Path) -> dict:
@@ -461,10 +462,10 @@ def tracking_from_ticks(ticks: Path) -> dict:
             "mission_ticks": len(errs)}
 
 
-def run_missions(log, out_dir: Path, px4: bool, shim: bool, speed: float) -> dict:
+def run_missions(log, out_dir: Path, px4: bool, shim: bool, speed: float, names=MISSIONS) -> dict:
     res: dict = {}
-    companion = [sys.executable, "-m", "companion"]
-    for name in MISSIONS:
+    companion = [str(Path(sys.executable).parent / "companion")]  # the console script (honours PYTHONPATH)
+    for name in names:
         scen = out_dir / f"sih_{name}"
         _mission_with_sih(ROOT / "missions" / name, scen)
         r: dict = {}
@@ -507,6 +508,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--speed", type=float, default=1.0, help="PX4_SIM_SPEED_FACTOR (measure at 1)")
     ap.add_argument("--missions", action="store_true", help="also fly the companion missions on both")
     ap.add_argument("--no-steps", action="store_true", help="skip the step experiments")
+    ap.add_argument("--mission-names", nargs="+", default=list(MISSIONS), help="missions/*.yaml for --missions")
     args = ap.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     px4, shim = args.only in (None, "px4"), args.only in (None, "shim")
@@ -521,7 +523,7 @@ def main(argv: list[str] | None = None) -> int:
         if shim:
             summary["shim"] = run_shim(log, args.shim_root.resolve())
     if args.missions:
-        summary["missions"] = run_missions(log, args.out, px4, shim, args.speed)
+        summary["missions"] = run_missions(log, args.out, px4, shim, args.speed, args.mission_names)
     path = args.out / "summary.json"
     path.write_text(json.dumps(summary, indent=1))
     log(f"summary: {path}")
