@@ -486,8 +486,10 @@ def run_missions(log, out_dir: Path, px4: bool, shim: bool, speed: float, names=
                                     stderr=subprocess.STDOUT, env=env, start_new_session=True)
             run = out_dir / f"px4_{name[:-5]}"
             try:
-                p = subprocess.run([*companion, "run", str(scen), "--listen", f"127.0.0.1:{PX4_PORT}", "--out", str(run),
-                                    "--time-limit", "200"], cwd=str(ROOT), capture_output=True, text=True, timeout=900)
+                cmd = [*companion, "run", str(scen), "--listen", f"127.0.0.1:{PX4_PORT}", "--out", str(run)]
+                if "--time-limit" in subprocess.run([*companion, "run", "--help"], capture_output=True, text=True).stdout:
+                    cmd += ["--time-limit", "200"]  # newer companions: stop after 200 s of FC time
+                p = subprocess.run(cmd, cwd=str(ROOT), capture_output=True, text=True, timeout=400)
                 r["px4"] = tracking_from_ticks(run / "ticks.csv") if (run / "ticks.csv").exists() else {"error": p.stderr[-400:]}
                 r["px4"]["exit_code"] = p.returncode
             except subprocess.TimeoutExpired:
