@@ -78,6 +78,7 @@ class ThrustMap:
         self.f_max_n = tuple(f * scale for f in f_phys)  # thrust at actuator 1 per rotor
         self.k_f = tuple(float(r.k_f) for r in rotors)
         self.w_min, self.w_max = w_min, w_max
+        self._w_full = tuple(math.sqrt(f / k) for f, k in zip(self.f_max_n, self.k_f))  # speed at actuator 1
         # armed idle (rotor speed floor) as the lowest actuator value the allocator may use
         self.u_min = tuple(self._inv(min(1.0, k * w_min * w_min / f)) for k, f in zip(self.k_f, self.f_max_n))
 
@@ -101,10 +102,12 @@ class ThrustMap:
     def rotor_speeds(self, u: tuple[float, ...]) -> tuple[float, ...]:
         """Actuator values -> rotor speeds (rad/s), clipped to the motor's [min, max] speed."""
         out = []
+        lin = self.kind == "linear"
+        wf, w_min, w_max = self._w_full, self.w_min, self.w_max
         for i, ui in enumerate(u):
-            ui = min(1.0, max(0.0, ui))
-            w = math.sqrt(self.f_max_n[i] * self._g(ui) / self.k_f[i])
-            out.append(min(self.w_max, max(self.w_min, w)))
+            ui = 1.0 if ui > 1.0 else 0.0 if not ui > 0.0 else ui
+            w = wf[i] * (math.sqrt(ui) if lin else ui)  # f = f_max g(u), w = sqrt(f / k_f)
+            out.append(w_max if w > w_max else w_min if w < w_min else w)
         return tuple(out)
 
 
@@ -161,9 +164,10 @@ class Mixer:
         self.G = B @ M  # 4 x 4: physical [tau, thrust_z] per normalized [tau_n, thrust_z_n]
         self.G_inv = np.linalg.inv(self.G)
         self.torque_per_unit_nm = tuple(float(self.G[i, i]) for i in range(3))
-        self._b = tuple(tuple(float(x) for x in B[i, :]) for i in range(4))
+        self._k = tuple(tuple(float(x) for x in row) for row in (self.G_inv @ B))  # 4 x N
         self.u_min = tm.u_min
         self.u_max = (1.0,) * n
+        self._hi_yaw = tuple(1.0 + (1.0 - lo) * _YAW_HEADROOM for lo in self.u_min)
         # per-axis saturation of the last allocation: +1 / -1 demand not met in that direction
         self.saturation: list[int] = [0, 0, 0]
         self.thrust_saturated = False
@@ -196,6 +200,13 @@ class Mixer:
         for i in range(self.n):
             u[i] += g * d[i]
 
+    def _outside(self, u: list[float], hi: tuple[float, ...]) -> bool:
+        lo = self.u_min
+        for i in range(self.n):
+            if u[i] < lo[i] or u[i] > hi[i]:
+                return True
+        return False
+
     def allocate(self, torque_norm: Vec3, thrust_norm: float) -> tuple[float, ...]:
         """Normalized (roll, pitch, yaw) torque and collective thrust -> actuator values in [u_min, 1]."""
         r, p, y = torque_norm
@@ -204,30 +215,40 @@ class Mixer:
         tz = -thrust_norm  # PX4 thrust_body z
         mr, mp, my, mt = self._m
         n = self.n
+        hi, lo = self.u_max, self.u_min
         u = [mr[i] * r + mp[i] * p + mt[i] * tz for i in range(n)]
+        changed = False
         # mixAirmodeDisabled: thrust may only be reduced, then roll, then pitch give way
-        self._desaturate(u, mt, self.u_max, increase_only=True)
-        self._desaturate(u, mr, self.u_max)
-        self._desaturate(u, mp, self.u_max)
+        # (each desaturation is a no-op when no actuator is out of range: skipped)
+        if self._outside(u, hi):
+            changed = True
+            self._desaturate(u, mt, hi, increase_only=True)
+            self._desaturate(u, mr, hi)
+            self._desaturate(u, mp, hi)
         # mixYaw: add yaw, desaturate it with 15 % headroom above the maximum, then reduce thrust only
         for i in range(n):
             u[i] += my[i] * y
-        hi = self.u_max
-        lo = self.u_min
-        hi_yaw = tuple(hi[i] + (hi[i] - lo[i]) * _YAW_HEADROOM for i in range(n))
-        self._desaturate(u, my, hi_yaw)
-        self._desaturate(u, mt, hi, increase_only=True)
-        out = tuple(min(hi[i], max(lo[i], u[i])) for i in range(n))
-        # ControlAllocator status: allocated control = (B u) ./ (B M) in normalized units
-        b = self._b
-        phys = [sum(b[j][i] * out[i] for i in range(n)) for j in range(4)]
-        alloc = self.G_inv @ np.array(phys)
-        un = (r - float(alloc[0]), p - float(alloc[1]), y - float(alloc[2]))
-        self.unallocated = un
+        if self._outside(u, hi):
+            changed = True
+            self._desaturate(u, my, self._hi_yaw)
+            self._desaturate(u, mt, hi, increase_only=True)
         sat = self.saturation
+        if not changed:  # no actuator was out of range: nothing to clip
+            out = tuple(u)  # everything allocated as asked
+            self.unallocated = (0.0, 0.0, 0.0)
+            sat[0] = sat[1] = sat[2] = 0
+            self.thrust_saturated = False
+            self.actuators = out
+            return out
+        out = tuple(hi[i] if u[i] > hi[i] else lo[i] if u[i] < lo[i] else u[i] for i in range(n))
+        # ControlAllocator status: allocated control (normalized) = (B M)^-1 B u
+        K = self._k
+        alloc = [sum(K[j][i] * out[i] for i in range(n)) for j in range(4)]
+        un = (r - alloc[0], p - alloc[1], y - alloc[2])
+        self.unallocated = un
         for j in range(3):
             sat[j] = 1 if un[j] > _SAT_EPS else -1 if un[j] < -_SAT_EPS else 0
-        self.thrust_saturated = abs(tz - float(alloc[3])) > _SAT_EPS
+        self.thrust_saturated = abs(tz - alloc[3]) > _SAT_EPS
         self.actuators = out
         return out
 
@@ -325,6 +346,8 @@ class InnerLoop:
         self.reset()
 
     def reset(self) -> None:
+        self._sp_key = None
+        self._sp_cache: tuple[Quat, Vec3] | None = None
         self._integ = [0.0, 0.0, 0.0]
         self._prev_rate: Vec3 | None = None
         for f in (*self._gyro_lp, *self._dgyro_lp):
@@ -337,9 +360,13 @@ class InnerLoop:
 
     def attitude_rates_sp(self, q: Quat, q_sp: Quat, yaw_rate_ff: float = 0.0) -> Vec3:
         """PX4 AttitudeControl::update: body rate setpoint (FRD) from the quaternion error, tilt first."""
-        qd = quat_unit(q_sp)
+        if q_sp is self._sp_key:  # the same setpoint object as last call (it changes at the setpoint rate)
+            qd, e_z_d = self._sp_cache
+        else:
+            qd = quat_unit(q_sp)
+            e_z_d = body_to_world(qd, (0.0, 0.0, 1.0))
+            self._sp_key, self._sp_cache = q_sp, (qd, e_z_d)
         e_z = body_to_world(q, (0.0, 0.0, 1.0))
-        e_z_d = body_to_world(qd, (0.0, 0.0, 1.0))
         qd_red = _q_between(e_z, e_z_d)
         if abs(qd_red[1]) > 1.0 - 1e-5 or abs(qd_red[2]) > 1.0 - 1e-5:
             qd_red = qd  # thrust axes opposite: full attitude control
