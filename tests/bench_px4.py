@@ -26,7 +26,7 @@ position or altitude while a step runs):
 Every figure on both sides comes from what the autopilot reports over MAVLink (PX4's own EKF2
 estimate on PX4; the shim's reported telemetry on the shim), so both are measured the same way.
 
-    PYTHONPATH=. python tests/bench_px4.py --out /tmp/bench_px4            # both, at real time
+    PYTHONPATH=. python tests/bench_px4.py                # both, at real time -> runs/bench_px4/summary.json
     python tests/bench_px4.py --only shim --shim-root /tmp/old_checkout    # the shim of another tree
 """
 
@@ -504,7 +504,7 @@ def run_missions(log, out_dir: Path, px4: bool, shim: bool, speed: float, names=
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", type=Path, default=Path("/tmp/bench_px4"))
+    ap.add_argument("--out", type=Path, default=ROOT / "runs" / "bench_px4")
     ap.add_argument("--only", choices=("px4", "shim"), default=None)
     ap.add_argument("--shim-root", type=Path, default=ROOT, help="source tree whose sitl_shim to run (default: this one)")
     ap.add_argument("--speed", type=float, default=1.0, help="PX4_SIM_SPEED_FACTOR (measure at 1)")
