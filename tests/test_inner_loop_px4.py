@@ -291,3 +291,18 @@ def test_nan_in_raises_never_nan_out():
         w = il.update(0.002, q, tuple(rng.gauss(0, 20) for _ in range(3)), qs, None, rng.uniform(0, 400))
         assert all(math.isfinite(x) and veh.motor.min_speed_rad_s - 1e-9 <= x <= veh.motor.max_speed_rad_s + 1e-9 for x in w)
     assert all(math.isfinite(x) for x in (*il.torque_norm, *il.rates_sp_frd))
+
+
+@pytest.mark.parametrize("name", ["x8_coaxial", "quad_x", "octo_x"])
+def test_vehicle_gains_keep_the_former_bandwidth(name):
+    """The X8 / quad / octo files' normalized gains equal the former angular-acceleration gains
+    (rate P 18 / I 6 / D 0.25 in roll and pitch, 8 / 2 / 0 in yaw, integrator limit 3 rad/s^2)
+    through the vehicle's torque per unit command and inertia."""
+    veh = _veh(name)
+    ap = veh.autopilot
+    tpu = Mixer(veh).torque_per_unit_nm
+    acc = [tpu[i] / veh.inertia_kgm2[i] for i in range(3)]  # rad/s^2 per unit normalized torque
+    assert [ap.rate_p[i] * acc[i] for i in range(3)] == pytest.approx([18.0, 18.0, 8.0], rel=0.01)
+    assert [ap.rate_i[i] * acc[i] for i in range(3)] == pytest.approx([6.0, 6.0, 2.0], rel=0.01)
+    assert [ap.rate_d[i] * acc[i] for i in range(2)] == pytest.approx([0.25, 0.25], rel=0.01)
+    assert [ap.rate_i_limit[i] * acc[i] for i in range(3)] == pytest.approx([3.0, 3.0, 3.0], rel=0.01)
