@@ -122,27 +122,54 @@ class ThrustModel(_Model):
 
 
 class AttitudeGains(_Model):
-    """Simulated FC inner loop (PX4-like MC_ATT_* / MC_*RATE_* parameters)."""
+    """Simulated FC inner loop, in PX4's own parameters and units (defaults: PX4's, as flown by
+    PX4 SITL's SIH quad). The rate loop outputs PX4's *normalized* torque (1 = the allocator's
+    full-scale command), so rate gains are per vehicle: a heavier frame needs larger ones.
 
-    att_p: tuple[Positive, Positive, Positive] = (6.5, 6.5, 2.8)  # 1/s, roll pitch yaw
-    rate_p: tuple[NonNeg, NonNeg, NonNeg] = (18.0, 18.0, 8.0)  # angular acc per rate error, 1/s
-    rate_i: tuple[NonNeg, NonNeg, NonNeg] = (6.0, 6.0, 2.0)
-    rate_d: tuple[NonNeg, NonNeg, NonNeg] = (0.25, 0.25, 0.0)
-    rate_i_limit: tuple[NonNeg, NonNeg, NonNeg] = (3.0, 3.0, 3.0)  # rad/s^2
+    att_p: MC_ROLL_P, MC_PITCH_P, MC_YAW_P (1/s); yaw_weight: MC_YAW_WEIGHT;
+    rate_p / rate_i / rate_d / rate_ff / rate_k: MC_{ROLL,PITCH,YAW}RATE_{P,I,D,FF,K}
+    (normalized torque per rad/s, per rad, per rad/s^2); rate_i_limit: MC_{R,P,Y}R_INT_LIM
+    (normalized torque); max_rate: MC_{ROLL,PITCH,YAW}RATE_MAX; gyro_cutoff_hz /
+    dgyro_cutoff_hz: IMU_GYRO_CUTOFF / IMU_DGYRO_CUTOFF (0 = off); max_tilt: MPC_TILTMAX_AIR
+    (AUTO modes only: PX4 flies an OFFBOARD attitude setpoint at any tilt).
+    """
+
+    att_p: tuple[Positive, Positive, Positive] = (6.5, 6.5, 2.8)
+    yaw_weight: Annotated[float, Field(gt=0.0, le=1.0)] = 0.4
+    rate_p: tuple[NonNeg, NonNeg, NonNeg] = (0.15, 0.15, 0.2)
+    rate_i: tuple[NonNeg, NonNeg, NonNeg] = (0.2, 0.2, 0.1)
+    rate_d: tuple[NonNeg, NonNeg, NonNeg] = (0.003, 0.003, 0.0)
+    rate_ff: tuple[NonNeg, NonNeg, NonNeg] = (0.0, 0.0, 0.0)
+    rate_k: tuple[Positive, Positive, Positive] = (1.0, 1.0, 1.0)
+    rate_i_limit: tuple[NonNeg, NonNeg, NonNeg] = (0.3, 0.3, 0.3)
     max_rate_rad_s: tuple[AngleRad, AngleRad, AngleRad] = deg_field(
         "max_rate_deg_s", default=(math.radians(220), math.radians(220), math.radians(200))
     )
+    gyro_cutoff_hz: Annotated[float, Field(ge=0.0, le=1000.0)] = 40.0
+    dgyro_cutoff_hz: Annotated[float, Field(ge=0.0, le=1000.0)] = 30.0
     max_tilt_rad: AngleRad = deg_field("max_tilt_deg", default=math.radians(45.0))
 
 
 class HoldGains(_Model):
-    """FC's own position hold / takeoff controller (AUTO.LOITER, AUTO.TAKEOFF)."""
+    """FC's own position control for AUTO.TAKEOFF / LOITER / LAND, in PX4's MPC_* terms; defaults
+    are PX4's (mc_pos_control_params.c, as PX4 SITL's SIH quad flies). PX4's jerk-limited AUTO
+    trajectory generator is not modelled: the setpoint steps, the speed limits shape the motion.
 
-    pos_p: Positive = 1.2
-    vel_p: Positive = 3.0
-    vel_i: NonNeg = 0.5
-    max_speed_m_s: Positive = 2.0
-    takeoff_speed_m_s: Positive = 1.0
+    pos_p / pos_p_z: MPC_XY_P / MPC_Z_P (1/s); vel_p / vel_p_z: MPC_XY_VEL_P_ACC / MPC_Z_VEL_P_ACC
+    (m/s^2 per m/s); vel_i / vel_i_z: MPC_XY_VEL_I_ACC / MPC_Z_VEL_I_ACC (m/s^2 per m);
+    vel_d: MPC_XY_VEL_D_ACC (on the velocity derivative, low-passed at MPC_VELD_LP 5 Hz);
+    max_speed_m_s: MPC_XY_CRUISE; takeoff_speed_m_s: vertical speed limit (MPC_TKO_SPEED).
+    """
+
+    pos_p: Positive = 0.95
+    pos_p_z: Positive = 1.0
+    vel_p: Positive = 1.8
+    vel_p_z: Positive = 4.0
+    vel_i: NonNeg = 0.4
+    vel_i_z: NonNeg = 2.0
+    vel_d: NonNeg = 0.2
+    max_speed_m_s: Positive = 5.0
+    takeoff_speed_m_s: Positive = 1.5
 
 
 class Vehicle(_Model):
