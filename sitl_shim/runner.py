@@ -165,7 +165,10 @@ class ShimRunner:
             return self.inner.update(self.dt_inner, q_est, w_est, q_sp, None, thrust_n)
         self.pos_ctl.reset()
         sp = target.setpoint
-        return self.inner.update(self.dt_inner, q_est, w_est, sp.q_ned_frd, sp.rates_frd, sp.thrust_n, sp.yaw_rate_ff)
+        # PX4 (mavlink_receiver.cpp): the normalized thrust goes to the allocator as it is; the inner
+        # loop's own ThrustMap turns actuator values into rotor thrust
+        return self.inner.update(self.dt_inner, q_est, w_est, sp.q_ned_frd, sp.rates_frd, sp.thrust_n, sp.yaw_rate_ff,
+                                 thrust_norm=sp.thrust_norm)
 
     def _gt_capture(self, st) -> None:
         """Take this step's ground truth cheaply; :meth:`_gt_flush` formats it off the critical path."""
