@@ -435,7 +435,7 @@ def run_shim(log, shim_root: Path) -> dict:
 
 # --------------------------------------------------------------------------- missions (companion)
 
-MISSIONS = ("hover.yaml", "quad_square.yaml", "freeflight_aggressive.yaml")
+MISSIONS = ("px4/hover.yaml", "px4/square.yaml", "px4/aggressive.yaml")
 
 
 def _mission_with_sih(src: Path, dst: Path) -> None:
@@ -462,17 +462,44 @@ def tracking_from_ticks(ticks: Path) -> dict:
             "mission_ticks": len(errs)}
 
 
-def run_missions(log, out_dir: Path, px4: bool, shim: bool, speed: float, names=MISSIONS) -> dict:
+def _aggregate(runs: list[dict]) -> dict:
+    ok = [r for r in runs if "rms_tracking_m" in r]
+    out: dict = {"runs": runs, "n_ok": len(ok)}
+    if ok:
+        out["rms_tracking_m_mean"] = round(sum(r["rms_tracking_m"] for r in ok) / len(ok), 4)
+        out["max_tracking_m_max"] = round(max(r["max_tracking_m"] for r in ok), 4)
+    return out
+
+
+def run_missions(log, out_dir: Path, px4: bool, shim: bool, speed: float, names=MISSIONS, n_runs: int = 1) -> dict:
     res: dict = {}
-    companion = [str(Path(sys.executable).parent / "companion")]  # the console script (honours PYTHONPATH)
     for name in names:
-        scen = out_dir / f"sih_{name}"
+        stem = Path(name).stem
+        per: dict = {"shim": [], "px4": []}
+        for k in range(n_runs):
+            r = _mission_once(log, out_dir, name, stem, k, px4, shim, speed)
+            for side in ("shim", "px4"):
+                if side in r:
+                    per[side].append(r[side])
+        res[stem] = {side: _aggregate(v) for side, v in per.items() if v}
+        if "shim" in res[stem] and "px4" in res[stem] and res[stem]["px4"].get("rms_tracking_m_mean"):
+            res[stem]["shim_rms_over_px4"] = round(res[stem]["shim"].get("rms_tracking_m_mean", math.nan)
+                                                   / res[stem]["px4"]["rms_tracking_m_mean"], 3)
+        log(f"mission {stem}: " + json.dumps({s: {k: v for k, v in d.items() if k != "runs"} if isinstance(d, dict) else d
+                                              for s, d in res[stem].items()}))
+    return res
+
+
+def _mission_once(log, out_dir: Path, name: str, stem: str, k: int, px4: bool, shim: bool, speed: float) -> dict:
+    companion = [str(Path(sys.executable).parent / "companion")]  # the console script (honours PYTHONPATH)
+    if True:
+        scen = out_dir / f"sih_{stem}.yaml"
         _mission_with_sih(ROOT / "missions" / name, scen)
         r: dict = {}
         if shim:
-            run = out_dir / f"shim_{name[:-5]}"
-            p = subprocess.run([*companion, "sim", str(scen), "--out", str(run), "--quiet"], cwd=str(ROOT),
-                               capture_output=True, text=True, timeout=900)
+            run = out_dir / f"shim_{stem}_{k + 1}"
+            p = subprocess.run([*companion, "sim", str(scen), "--out", str(run), "--quiet", "--seed", str(k + 1)],
+                               cwd=str(ROOT), capture_output=True, text=True, timeout=900)
             r["shim"] = tracking_from_ticks(run / "ticks.csv") if (run / "ticks.csv").exists() else {"error": p.stderr[-400:]}
             rep = run / "report.json"
             if rep.exists():
@@ -484,7 +511,7 @@ def run_missions(log, out_dir: Path, px4: bool, shim: bool, speed: float, names=
             env = dict(os.environ, PX4_SIM_SPEED_FACTOR=str(speed), PX4_WORK=str(work))
             proc = subprocess.Popen([str(PX4_BIN), "-i", str(PX4_INSTANCE)], stdout=open(work / "px4.log", "w"),
                                     stderr=subprocess.STDOUT, env=env, start_new_session=True)
-            run = out_dir / f"px4_{name[:-5]}"
+            run = out_dir / f"px4_{stem}_{k + 1}"
             try:
                 cmd = [*companion, "run", str(scen), "--listen", f"127.0.0.1:{PX4_PORT}", "--out", str(run)]
                 if "--time-limit" in subprocess.run([*companion, "run", "--help"], capture_output=True, text=True).stdout:
@@ -492,14 +519,24 @@ def run_missions(log, out_dir: Path, px4: bool, shim: bool, speed: float, names=
                 p = subprocess.run(cmd, cwd=str(ROOT), capture_output=True, text=True, timeout=400)
                 r["px4"] = tracking_from_ticks(run / "ticks.csv") if (run / "ticks.csv").exists() else {"error": p.stderr[-400:]}
                 r["px4"]["exit_code"] = p.returncode
+                res_path = run / "result.json"
+                if res_path.exists():
+                    j = json.loads(res_path.read_text())
+                    r["px4"]["final_phase"] = j.get("final_phase")
+                    r["px4"]["mission_completed"] = j.get("mission_completed")
+                ev = run / "events.jsonl"
+                if ev.exists():
+                    r["px4"]["contacts"] = sum(1 for line in ev.read_text().splitlines() if '"kind":"contact"' in line)
             except subprocess.TimeoutExpired:
                 r["px4"] = {"error": "companion run timed out"}
             finally:
                 _stop(proc)
                 shutil.rmtree(work, ignore_errors=True)
-        res[name[:-5]] = r
-        log(f"mission {name}: {r}")
-    return res
+        if shim and "shim" in r:
+            ev = out_dir / f"shim_{stem}_{k + 1}" / "events.jsonl"
+            if ev.exists():
+                r["shim"]["contacts"] = sum(1 for line in ev.read_text().splitlines() if '"kind":"contact"' in line)
+        return r
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -511,6 +548,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--missions", action="store_true", help="also fly the companion missions on both")
     ap.add_argument("--no-steps", action="store_true", help="skip the step experiments")
     ap.add_argument("--mission-names", nargs="+", default=list(MISSIONS), help="missions/*.yaml for --missions")
+    ap.add_argument("--runs", type=int, default=3, help="runs per mission and side (shim seeds 1..N)")
     args = ap.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     px4, shim = args.only in (None, "px4"), args.only in (None, "shim")
@@ -525,7 +563,7 @@ def main(argv: list[str] | None = None) -> int:
         if shim:
             summary["shim"] = run_shim(log, args.shim_root.resolve())
     if args.missions:
-        summary["missions"] = run_missions(log, args.out, px4, shim, args.speed, args.mission_names)
+        summary["missions"] = run_missions(log, args.out, px4, shim, args.speed, args.mission_names, args.runs)
     path = args.out / "summary.json"
     path.write_text(json.dumps(summary, indent=1))
     log(f"summary: {path}")
