@@ -296,7 +296,9 @@ class StreamRates(_Model):
     highres_imu_hz: Positive = 250.0
     attitude_quaternion_hz: Positive = 250.0
     local_position_ned_hz: Positive = 50.0
-    esc_status_hz: Positive = 250.0  # rotor speeds at the IMU rate: the moment observer needs current torques
+    # rotor speeds at the IMU rate: the moment observer needs current torques; 0 asks the FC to
+    # stop the stream (interval -1): flight on the command model (what a PX4 without ESC telemetry gives)
+    esc_status_hz: NonNeg = 250.0
     extended_sys_state_hz: Positive = 5.0
     # VIBRATION's accelerometer clipping count (PX4 onboard default 0.5 Hz): impacts that clipped
     # the accelerometer are flagged (their impulse direction is distorted)
@@ -334,6 +336,14 @@ class EstimatorConfig(_Model):
     calibration_settle_s: NonNeg = 0.2  # first part of the window not used for the covariance (filter transient)
     min_calibration_samples: Annotated[int, Field(ge=10)] = 100  # fewer valid ESC samples: calibration fails
     highpass_tau_s: Positive = 0.5  # high-pass copy used for the contact point (DESIGN.md 4, 6)
+    # Without (usable) ESC telemetry (companion.estimator, "Without ESC telemetry"):
+    hover_thrust_tau_s: Positive = 5.0  # free-flight refinement of the command model's thrust scale (slow integrator)
+    gyro_torque_tau_s: Positive = 0.2  # gyro moment channel: the unknown control torque's low-pass (slowly varying part)
+    # the command model's calibration window, in the mission (the FC flies the companion's commands
+    # only from then on; the detector is armed when it ends): >= min_calibration_samples at the IMU rate
+    command_calibration_s: Positive = 0.5
+    esc_recover_s: Positive = 1.0  # ESC data are used again only after arriving fresh (<= esc_timeout_s apart) this long
+    esc_absent_s: Positive = 1.0  # no ESC_STATUS for this long: "absent" (else "slow" when not fresh enough)
 
 
 class DetectorConfig(_Model):

@@ -67,6 +67,7 @@ from .codec import StatusText
 
 RPM_TO_RAD_S = 2.0 * math.pi / 60.0
 CALIBRATION_SETTLE_S = 0.3
+COMMAND_SETTLE_S = 0.1  # command-model calibration: after the mission start, 5 / K_f (unapplied commands forgotten)
 CALIBRATION_PHASES = frozenset({Phase.PRESTREAM, Phase.OFFBOARD})
 ACTIVE_PHASES = frozenset({Phase.MISSION, Phase.DONE})
 
@@ -84,6 +85,75 @@ class PipelineOut:
     handback: str | None = None  # stop commanding, hand the vehicle to the FC's hold mode (reason)
 
 
+class EscMonitor:
+    """Whether ESC telemetry is usable, judged from what arrives (never from the stream request:
+    PX4 ACKs an ESC_STATUS interval request as ACCEPTED and, without ESC telemetry, sends nothing).
+
+    Pure: fed with the TelemetryStore's ESC batches and the IMU sample's FC time. A sample of all
+    rotors (every batch of 4 present) is *fresh* while its oldest batch is at most
+    ``esc_timeout_s`` old. ``state``:
+
+    * ``"full"``: fresh at every IMU sample for ``esc_recover_s`` (hysteresis: it is left at the
+      first stale sample and entered again only after that long). Rotor speeds are used.
+    * ``"slow"``: ESC data arrive but not fresh at every sample (e.g. UART telemetry at 10 Hz,
+      fresh only part of the time, or dropouts).
+    * ``"absent"``: nothing for ``esc_absent_s`` (or never).
+
+    Only ``"full"`` data reach the estimator. At 10 Hz a sample is fresh for a fraction of each
+    period; switching the moment observer on and off at that rate would restart it every time
+    (it needs ~3/K_m to converge) and inject the ESC-vs-command thrust difference as a 10 Hz
+    square wave into the force, so a slow stream is treated as absent: the command model, whose
+    thrust scale is refined from the accelerometer (which sees the true thrust, so a 10 Hz rpm
+    sample adds nothing the free-flight refinement does not already give). ``rate_hz`` is the
+    measured arrival rate (EWMA of the intervals, for the log).
+    """
+
+    def __init__(self, n_rotors: int, timeout_s: float, recover_s: float, absent_s: float):
+        self.n = int(n_rotors)
+        self.timeout_s = float(timeout_s)
+        self.recover_s = float(recover_s)
+        self.absent_s = float(absent_s)
+        self.state = "absent"
+        self._fresh_since: float | None = None
+        self._t_last_msg: float | None = None  # newest batch-0 stamp seen
+        self._interval_s: float | None = None
+
+    @property
+    def rate_hz(self) -> float:
+        return 1.0 / self._interval_s if self._interval_s else 0.0
+
+    def update(self, now: float, store: TelemetryStore) -> tuple[float, ...] | None:
+        """Rotor speeds (rad/s) when the state is "full", else None."""
+        t0 = store.esc_fc_s.get(0)
+        if t0 is not None and (self._t_last_msg is None or t0 > self._t_last_msg):
+            if self._t_last_msg is not None:
+                d = t0 - self._t_last_msg
+                self._interval_s = d if self._interval_s is None else self._interval_s + 0.1 * (d - self._interval_s)
+            self._t_last_msg = t0
+        out: list[float] | None = []
+        oldest = math.inf
+        for i0 in range(0, self.n, 4):
+            msg = store.esc.get(i0)
+            t_msg = store.esc_fc_s.get(i0)
+            if msg is None or t_msg is None:
+                out = None
+                break
+            oldest = min(oldest, t_msg)
+            out.extend(abs(r) * RPM_TO_RAD_S for r in msg.rpm[: min(4, self.n - i0)])
+        fresh = out is not None and now - oldest <= self.timeout_s
+        if fresh:
+            if self._fresh_since is None:
+                self._fresh_since = now
+            if self.state == "full" or now - self._fresh_since >= self.recover_s:
+                self.state = "full"
+                return tuple(out)
+        else:
+            self._fresh_since = None
+        self.state = ("absent" if self._t_last_msg is None or now - self._t_last_msg > self.absent_s
+                      else "slow")
+        return None
+
+
 def _unit3(v) -> tuple[float, float, float]:
     n = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
     return (v[0] / n, v[1] / n, v[2] / n) if n > 1e-12 else (0.0, 0.0, 0.0)
@@ -98,6 +168,15 @@ class ContactPipeline:
         self.enabled = contact_handling
         self.n_rotors = len(vehicle.rotors)
         self.estimator = WrenchEstimator(vehicle, cfg.estimator)
+        ec = cfg.estimator
+        self.esc_monitor = EscMonitor(self.n_rotors, ec.esc_timeout_s, ec.esc_recover_s, ec.esc_absent_s)
+        self.thrust_source = "none"  # "esc" | "command": what the force channel uses now (logged on change)
+        self._esc_allowed = True  # False after a calibration on the command model (its offsets are for it)
+        self._cal_mode: str | None = None  # "esc" | "command": where the hover calibration runs
+        self._cal_len = 0.0
+        self._mission_t0: float | None = None
+        self._hover_logged = math.nan
+        self._next_hover_log = -math.inf
         self.detector = ContactDetector(cfg.detector, imu_rate_hz or cfg.streams.highres_imu_hz)
         self.stabilizer = Stabilizer(vehicle, cfg.stabilize, thrust_curve(vehicle))
         self.impact = ImpactNormalEstimator(vehicle.mass_kg, float(vehicle.inertia_kgm2[2]), cfg.impact, vehicle.cage)
@@ -139,19 +218,6 @@ class ContactPipeline:
         self._clip_seen: int | None = None
         self._clip_at_impact: int | None = None
 
-    # ------------------------------------------------------------------ inputs
-    def _rotor_speeds(self, store: TelemetryStore, now: float) -> tuple[float, ...] | None:
-        n = self.n_rotors
-        out: list[float] = []
-        timeout = self.cfg.estimator.esc_timeout_s
-        for i0 in range(0, n, 4):
-            msg = store.esc.get(i0)
-            t_msg = store.esc_fc_s.get(i0)
-            if msg is None or t_msg is None or now - t_msg > timeout:
-                return None
-            out.extend(abs(r) * RPM_TO_RAD_S for r in msg.rpm[: min(4, n - i0)])
-        return tuple(out)
-
     # ------------------------------------------------------------------ step
     def step(self, now: float, store: TelemetryStore, phase: Phase, last_cmd: AttitudeCommand | None,
              mission_ref: MissionReference | None = None) -> PipelineOut:
@@ -161,11 +227,26 @@ class ContactPipeline:
             return out
         dt = 0.0 if self._last_t is None else now - self._last_t
         self._last_t = now
-        rotors = self._rotor_speeds(store, now)
+        rotors = self.esc_monitor.update(now, store)
+        if not self._esc_allowed:
+            rotors = None
         v_ned = pos.v_ned if pos is not None else None
+        # free flight for the hover-thrust refinement: no contact going on (the detector's last
+        # decision) and not in a mode that presses on an obstacle
+        det_prev = self.det
+        free = (self.mode in (NOMINAL, HOLD, RESUME) and (det_prev is None or not det_prev.in_contact)
+                and phase in ACTIVE_PHASES)
+        # the FC flies the companion's thrust commands only in MISSION / DONE (FC in OFFBOARD)
         est = self.estimator.update(now, imu.acc_frd, imu.gyro_frd, att.q_ned_frd, v_ned, rotors,
-                                    last_cmd.thrust_n if last_cmd is not None else None)
+                                    last_cmd.thrust_n if last_cmd is not None else None, free,
+                                    command_applied=phase in ACTIVE_PHASES)
         self.est = est
+        self._log_thrust_source(now, est, out)
+        if self._cal_state == "done" and est.source == "command" and now >= self._next_hover_log:
+            h = self.stabilizer.curve.normalized(self.estimator.hover_thrust_n())
+            if not abs(h - self._hover_logged) < 0.005:  # a hover_thrust event when it moved by 0.5 % (at most 1 Hz)
+                self._hover_logged, self._next_hover_log = h, now + 1.0
+                out.events.append(Event(now, "hover_thrust", f"hover thrust {100.0 * h:.1f} %", self._esc_info()))
         self._calibrate(now, phase, out)
         if phase not in ACTIVE_PHASES or self._cal_state != "done":
             return out
@@ -199,18 +280,75 @@ class ContactPipeline:
             self._modes(now, dt, store, last_cmd, out, mission_ref)
         return out
 
+    def _esc_info(self) -> dict:
+        mon = self.esc_monitor
+        est = self.estimator
+        return {"thrust_source": self.thrust_source, "esc_state": mon.state, "esc_rate_hz": round(mon.rate_hz, 2),
+                "hover_thrust_n": est.hover_thrust_n(), "hover_thrust_norm": self.stabilizer.curve.normalized(
+                    est.hover_thrust_n()), "thrust_scale": est.thrust_scale}
+
+    def _log_thrust_source(self, now: float, est: WrenchEstimate, out: PipelineOut) -> None:
+        """A ``thrust_source`` event and a STATUSTEXT when the force channel's thrust source changes."""
+        if est.source not in ("esc", "command") or est.source == self.thrust_source:
+            return
+        prev, self.thrust_source = self.thrust_source, est.source
+        mon = self.esc_monitor
+        if est.source == "esc":
+            why = f"ESC telemetry fresh ({mon.rate_hz:.0f} Hz)"
+        elif not self._esc_allowed:
+            why = "calibrated on the command model"
+        else:
+            why = f"ESC telemetry {mon.state}" + (f" ({mon.rate_hz:.0f} Hz)" if mon.state == "slow" else "")
+        info = self._esc_info()
+        out.events.append(Event(now, "thrust_source", f"thrust from {est.source}: {why}", {
+            **info, "prev": prev, "why": why, "moment_channel": "observer" if est.source == "esc" else "gyro"}))
+        if est.source == "esc":
+            out.statustexts.append(StatusText(6, f"thrust from ESC rpm ({mon.rate_hz:.0f} Hz)"[:50]))
+        else:
+            out.statustexts.append(StatusText(4, f"ESC telem {mon.state}: thrust from cmd"[:50]))
+
     def _calibrate(self, now: float, phase: Phase, out: PipelineOut) -> None:
+        """The hover calibration. With fresh ESC data (monitor "full"): a ``calibration_s`` window
+        in PRESTREAM / OFFBOARD, after ``CALIBRATION_SETTLE_S`` of hover. Without: the command
+        model can only be calibrated while the FC flies the companion's commands, i.e. from
+        MISSION on (before, PX4 flies its own takeoff / hold thrust and the companion's prestream
+        commands are not applied), so the window (``estimator.command_calibration_s``) starts
+        ``COMMAND_SETTLE_S`` after the mission starts (the force filter forgets the unapplied
+        commands) and the detector is armed when it ends. An ESC window that lost its ESC data
+        (too few ESC samples, no applied commands) is retried once that way."""
         if self._cal_state == "done":
             return
-        if phase in CALIBRATION_PHASES:
-            if self._hover_t0 is None:
-                self._hover_t0 = now
-            if self._cal_state == "idle" and now - self._hover_t0 >= CALIBRATION_SETTLE_S:
-                self.estimator.calibration_start(now)
-                self._cal_state, self._cal_t0 = "running", now
-        if self._cal_state == "running" and (now - self._cal_t0 >= self.cfg.estimator.calibration_s
-                                             or phase in ACTIVE_PHASES):
+        if self._cal_state == "idle":
+            if self._cal_mode is None and phase in CALIBRATION_PHASES:
+                self._cal_mode = "esc" if (self.esc_monitor.state == "full" and self._esc_allowed) else "command"
+            if self._cal_mode is None and phase in ACTIVE_PHASES:
+                self._cal_mode = "command"  # no hover before the mission was seen
+            if self._cal_mode == "esc" and phase in CALIBRATION_PHASES:
+                if self._hover_t0 is None:
+                    self._hover_t0 = now
+                if now - self._hover_t0 >= CALIBRATION_SETTLE_S:
+                    self.estimator.calibration_start(now)
+                    self._cal_state, self._cal_t0 = "running", now
+                    self._cal_len = self.cfg.estimator.calibration_s
+            elif self._cal_mode == "command" and phase in ACTIVE_PHASES:
+                if self._mission_t0 is None:
+                    self._mission_t0 = now
+                if now - self._mission_t0 >= COMMAND_SETTLE_S:
+                    self.estimator.calibration_start(now)
+                    self._cal_state, self._cal_t0 = "running", now
+                    self._cal_len = self.cfg.estimator.command_calibration_s
+        if self._cal_state == "running" and (now - self._cal_t0 >= self._cal_len
+                                             or (self._cal_mode == "esc" and phase in ACTIVE_PHASES)):
             cal = self.estimator.calibration_finish(now)
+            if not cal.ok and self._cal_mode == "esc" and cal.thrust_source == "command":
+                # the ESC data went away during the window: calibrate the command model in MISSION
+                self._cal_mode, self._cal_state = "command", "idle"
+                out.events.append(Event(now, "calibration_retry", "ESC telemetry lost in the hover calibration: "
+                                        "calibrating the command model in the mission", {
+                                            "message": cal.message, **self._esc_info()}))
+                return
+            if cal.ok and cal.thrust_source == "command":
+                self._esc_allowed = False  # the offsets and thresholds are the command model's: keep it
             self.detector.set_noise(cal)
             off, mass = cal.force_offset_frd, self.vehicle.mass_kg
             self._acc_offset = (off[0] / mass, off[1] / mass, off[2] / mass)
@@ -222,7 +360,17 @@ class ContactPipeline:
                 "threshold_force": self.detector.threshold_force, "threshold_moment": self.detector.threshold_moment,
                 "method": self.cfg.detector.method, "implied_false_alarms_per_h": fa,
                 "k_force_1_s": list(self.cfg.estimator.k_force_1_s),
-                "k_moment_1_s": list(self.cfg.estimator.k_moment_1_s)}))
+                "k_moment_1_s": list(self.cfg.estimator.k_moment_1_s),
+                "ok": cal.ok, "message": cal.message, "calibration_source": cal.thrust_source,
+                "samples_esc": cal.n_samples_esc, "samples_command": cal.n_samples_command,
+                "force_cov_diag": [cal.force_cov[i][i] for i in range(3)],
+                "moment_cov_diag": [cal.moment_cov[i][i] for i in range(3)],
+                "moment_detection": cal.thrust_source == "esc" or not cal.ok, **self._esc_info()}))
+            if cal.ok and cal.thrust_source == "command":
+                out.statustexts.append(StatusText(4, f"no ESC telem: hover thrust {100.0 * self._esc_info()['hover_thrust_norm']:.0f}%"
+                                                  f", force only"[:50]))
+            elif not cal.ok:
+                out.statustexts.append(StatusText(4, "hover calibration failed: fixed thresholds"))
 
     def _on_contact(self, now: float, est: WrenchEstimate, det, store: TelemetryStore, out: PipelineOut) -> None:
         self.contacts += 1
@@ -252,7 +400,8 @@ class ContactPipeline:
                 "point_ned": list(geo.point_ned) if geo and geo.ok else None,
                 "normal_ned": normal,
                 "face": geo.face if geo else "", "method": geo.method if geo else "",
-                "normal_method": geo.normal_method if geo else "", "source": est.source}
+                "normal_method": geo.normal_method if geo else "", "source": est.source,
+                "moment_source": est.moment_source}
         out.events.append(Event(now, "contact", f"contact #{self.contacts} ({det.channel}), |F| {fmag:.1f} N", data))
         face = f" face {geo.face}" if geo and geo.face else ""
         out.statustexts.append(StatusText(4, f"contact {det.channel} {fmag:.0f}N{face}"[:50]))

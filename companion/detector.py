@@ -31,6 +31,14 @@ a contact ends when every channel is below ``release_ratio ×`` its threshold fo
 ``n_consecutive`` samples and at least ``min_contact_s`` have passed since the onset; a new
 contact needs ``min_free_s`` since the last end.
 
+**Without ESC telemetry** (a calibration on the command model, ``cal.thrust_source ==
+"command"``) the moment estimate has no torque input (:mod:`companion.estimator`: a gyro channel
+that also carries every manoeuvre's control torque), so the moment channel is off
+(``moment_enabled`` False): detection runs on the force channel alone, with its threshold from
+the command model's own hover noise (the force floor usually dominates), and the implied
+false-alarm rate counts the force channel only. Estimates with ``moment_valid=False`` never
+feed the moment channel either way.
+
 scipy is used only in :meth:`set_noise` / :meth:`implied_false_alarm_rate_per_h`, never in
 :meth:`update`.
 """
@@ -113,6 +121,7 @@ class ContactDetector:
         self._thr_f = float(cfg.force_threshold_n)
         self._thr_m = float(cfg.moment_threshold_nm)
         self._info: dict = {}
+        self.moment_enabled = True
         self.reset()
 
     # ------------------------------------------------------------------ design
@@ -128,6 +137,7 @@ class ContactDetector:
             self.reset()
             return
         self.calibration = cal
+        self.moment_enabled = getattr(cal, "thrust_source", "esc") == "esc"
         fs = self.sample_rate_hz
         neff_f = min(fs, 0.5 * sum(cal.k_force_1_s) / 3.0)
         neff_m = min(fs, 0.5 * sum(cal.k_moment_1_s) / 3.0)
@@ -214,6 +224,9 @@ class ContactDetector:
                         th = cusum_theta(self._k_cusum, lam) if self._k_cusum > 3.0 * lam else 0.0
                         rate = neff * 3600.0 * math.exp(-th * thr) if th > 0.0 else float("inf")
                 out[name + suffix] = rate
+        if not self.moment_enabled:
+            out["moment"] = out["moment_measured"] = 0.0
+        out["moment_enabled"] = self.moment_enabled
         out["total"] = out["force"] + out["moment"]
         return out
 
@@ -244,7 +257,7 @@ class ContactDetector:
             return DetectorOutput(t, self._in_contact, False, False, self._stat_f, self._stat_m, thr_f, thr_m, "")
         fx, fy, fz = est.f_ext_frd
         mx, my, mz = est.m_ext_frd
-        mval = est.moment_valid
+        mval = est.moment_valid and self.moment_enabled
         method = self.method
         if method == "threshold":
             sf = math.sqrt(fx * fx + fy * fy + fz * fz)

@@ -25,24 +25,46 @@ integration from the current momentum (``p_0 := p_k``; ``r`` is held), the force
 the long step (exact discretization is valid for any Δt). NaN / inf in acc or gyro: the sample
 is skipped, the last estimate is returned with ``valid=False``.
 
-**ESC fallback.** ``rotor_speed_rad_s=None`` (stale telemetry) switches to ``source="command"``:
-the collective thrust is the last command through a first-order motor model. The motor lag acts
-on rotor *speed* (time constant ``vehicle.motor.time_constant_s``), so the model filters the
-"equivalent speed" ``s = sqrt(T_cmd)`` with that time constant and uses ``T = s²``: exact for
-equal rotors, and its small-signal thrust time constant at hover equals the motor constant
-(large steps from low speed look ~1.5-2x slower in thrust, as the real motor does). The command
-model is scaled by ``CalibrationResult.thrust_cmd_ratio`` when a calibration saw both sources.
-Without torque information the moment observer is frozen: ``m̂`` is held and
-``moment_valid=False``; when ESC data return the observer restarts from the current momentum.
-``valid`` then refers to the force estimate. No thrust at all (no ESC, no command): ``valid=False``,
-``source="none"``.
+**Without ESC telemetry** (``rotor_speed_rad_s=None``: absent, slow or stale; the caller,
+:class:`companion.contact_pipeline.EscMonitor`, decides from what arrives) ``source="command"``:
 
-**Hover calibration.** ``calibration_start(t)``; every following ESC-sourced, valid ``update``
-accumulates statistics; ``calibration_finish(t)`` computes the mean force / moment offsets
-(accelerometer bias, thrust model and CoG errors), the hover covariance of f̂ and m̂ (after a
-settle time), the thrust ratio and the command-thrust ratio, applies the offsets from then on
-and shifts the filter states so there is no transient. Too few samples: ``ok=False`` and
-nothing is applied (no exception in the control loop).
+* *Force.* The collective thrust is the last command through a first-order motor model times a
+  thrust scale ``s``: ``T = s T_lag``. The motor lag acts on rotor *speed* (time constant
+  ``vehicle.motor.time_constant_s``), so the model filters the "equivalent speed"
+  ``sqrt(T_cmd)`` with that time constant and uses its square: exact for equal rotors, and its
+  small-signal thrust time constant at hover equals the motor constant. The scale is unknown on
+  a real vehicle (battery sag, props, the FC's thrust curve), so it is *estimated*: the hover
+  calibration sets it so the window's mean vertical force is zero (the "hover thrust": the
+  command that balances the weight, ``m g / s``, the quantity PX4's
+  ``src/modules/mc_hover_thrust_estimator`` estimates from the vertical acceleration), and in free
+  flight (``free_flight=True``: the caller knows no contact is going on) it keeps being refined
+  from the force block's own vertical residual: with no external force ``f_raw_z = T - T_true``,
+  so ``s <- s (1 - a_h f_raw_z / T)`` with ``a_h = 1 - exp(-Δt / hover_thrust_tau_s)``, a slow
+  integrator (seconds, far slower than an impact), frozen in contact and below 30 % of the
+  weight. The horizontal offsets (accelerometer bias) come from the calibration as with ESC.
+* *Moment.* Without rotor speeds the control torque ``τ`` is unknown and the momentum observer
+  has no input. The channel becomes a gyro channel: ``u = Δp/Δt + ω×Jω`` (= ``τ + M_ext``) with
+  ``τ`` taken as slowly varying, ``τ̂ <- LP(u, gyro_torque_tau_s)``, and ``m̂`` filtered toward
+  ``u - τ̂`` with the observer gains: an impact's moment shows at once (the FC's rate loop and
+  motors need tens of ms to answer), a manoeuvre's torque too (it is not slow), so this estimate
+  is *not* used for detection (``moment_valid=False``; the detector runs on the force channel
+  alone) but it feeds the contact point and the impact refinement's angular impulse (both
+  degrade gracefully: the first samples of an impact are dominated by the impact's moment).
+  ``moment_source`` says which moment estimate is given ("esc", "gyro", "none"). When ESC data
+  return the observer restarts from the current momentum.
+
+``valid`` then refers to the force estimate. No thrust at all (no ESC, no command):
+``valid=False``, ``source="none"``.
+
+**Hover calibration.** ``calibration_start(t)``; every following valid ``update`` accumulates
+statistics, separately per thrust source; ``calibration_finish(t)`` uses the ESC samples when
+they are at least 90 % of the window and enough, else the command samples. It computes the
+mean force / moment offsets (accelerometer bias, thrust model and CoG errors), the hover
+covariance of f̂ and m̂ of *that* source (after a settle time; so the detector's thresholds come
+from the noise of the channel actually used), the thrust ratio, the command-thrust ratio (ESC),
+or the thrust scale / hover thrust (command: the vertical offset goes into the scale, not into
+an offset), applies them from then on and shifts the filter states so there is no transient.
+Too few samples: ``ok=False`` and nothing is applied (no exception in the control loop).
 
 Hot path: plain floats only, allocation rows precomputed as tuples, exp() factors cached per Δt.
 """
@@ -69,17 +91,18 @@ class WrenchEstimate:
     f_hp_frd: Vec3  # high-pass copy of f̂ (tau = cfg.highpass_tau_s), for the contact point
     m_hp_frd: Vec3
     thrust_n: float  # collective thrust used by the model
-    source: str  # "esc" | "command" | "none"
+    source: str  # thrust source: "esc" | "command" | "none"
     valid: bool  # the force estimate was updated from a valid sample
     calibrated: bool  # hover offsets are applied
-    moment_valid: bool = True  # False while the moment observer has no torque information (held)
+    moment_valid: bool = True  # False unless m̂ comes from the momentum observer with ESC torques (detection uses it only then)
+    moment_source: str = "esc"  # "esc" (momentum observer) | "gyro" (no torque input: band-passed J dω/dt) | "none"
 
 
 @dataclass(frozen=True, slots=True)
 class CalibrationResult:
     ok: bool
     message: str
-    n_samples: int  # valid ESC-sourced samples used for the offsets
+    n_samples: int  # valid samples of the calibration's thrust source used for the offsets
     n_cov_samples: int  # samples used for the covariance (after the settle time)
     t_start_s: float
     t_end_s: float
@@ -91,9 +114,13 @@ class CalibrationResult:
     force_cov: Mat3T  # hover covariance of f̂, N^2
     moment_cov: Mat3T  # hover covariance of m̂, (N m)^2
     thrust_ratio: float | None  # thrust needed to hover / modelled thrust (k_f check; includes acc z bias); None if failed
-    thrust_cmd_ratio: float | None  # modelled ESC thrust / lagged command thrust (None: no commands seen)
+    thrust_cmd_ratio: float | None  # ESC: modelled ESC thrust / lagged command thrust; command: the thrust scale s (None: no commands seen)
     k_force_1_s: Vec3
     k_moment_1_s: Vec3
+    thrust_source: str = "esc"  # "esc" | "command": the source the offsets and covariances are from
+    hover_thrust_n: float | None = None  # the command (N, before the scale) that balances the weight
+    n_samples_esc: int = 0  # valid samples per source in the window (the choice is made from these)
+    n_samples_command: int = 0
 
     @property
     def samples(self) -> int:
@@ -117,6 +144,29 @@ def _cov(n: int, s: list[float], ss: list[float]) -> Mat3T:
     return ((xx, xy, xz), (xy, yy, yz), (xz, yz, zz))
 
 
+class _CalStats:
+    """Hover-calibration sums of one thrust source."""
+
+    __slots__ = ("n", "dt", "f", "T", "m", "mdt", "cmd", "nc", "fref", "mref", "ncov", "fs", "fss", "ms", "mss")
+
+    def __init__(self) -> None:
+        self.n = 0
+        self.dt = 0.0
+        self.f = [0.0, 0.0, 0.0]  # Σ f_raw (current offsets subtracted)
+        self.T = 0.0
+        self.m = [0.0, 0.0, 0.0]  # Σ raw moment (offset not subtracted) * dt
+        self.mdt = 0.0
+        self.cmd = [0.0, 0.0]  # Σ T, Σ T_lag (samples with a command)
+        self.nc = 0
+        self.fref: Vec3 | None = None
+        self.mref: Vec3 = _ZERO3
+        self.ncov = 0
+        self.fs = [0.0] * 3
+        self.fss = [0.0] * 6
+        self.ms = [0.0] * 3
+        self.mss = [0.0] * 6
+
+
 class WrenchEstimator:
     def __init__(self, vehicle: Vehicle, cfg: EstimatorConfig):
         self.vehicle = vehicle
@@ -138,17 +188,20 @@ class WrenchEstimator:
         self._K_m = tuple(float(k) for k in cfg.k_moment_1_s)
         self._max_gap = float(cfg.max_gap_s)
         self._tau_hp = float(cfg.highpass_tau_s)
+        self._tau_hover = float(cfg.hover_thrust_tau_s)
+        self._tau_gyro = float(cfg.gyro_torque_tau_s)
+        self._weight = self._m * 9.80665
         self.calibration: CalibrationResult | None = None
         self._f_off: Vec3 = _ZERO3
         self._m_off: Vec3 = _ZERO3
-        self._cmd_ratio = 1.0
+        self._cmd_ratio = 1.0  # the command model's thrust scale s
         self._cal_active = False
         self.reset()
 
     # ------------------------------------------------------------------ state
 
     def reset(self) -> None:
-        """Forget the filter state (keeps the calibration offsets)."""
+        """Forget the filter state (keeps the calibration offsets and the thrust scale)."""
         self._t_prev: float | None = None
         self._f = [0.0, 0.0, 0.0]
         self._r = [0.0, 0.0, 0.0]
@@ -156,10 +209,25 @@ class WrenchEstimator:
         self._m_lp = [0.0, 0.0, 0.0]
         self._p_prev: Vec3 | None = None  # None: the moment observer (re)starts at the next ESC sample
         self._drive_prev: Vec3 = _ZERO3  # τ - ω×Jω of the previous sample
+        self._g_prev: Vec3 | None = None  # gyro channel: previous momentum (None: restart)
+        self._gyro_prev: Vec3 = _ZERO3  # gyro channel: previous -ω×Jω
+        self._tau_slow = [0.0, 0.0, 0.0]  # gyro channel: the slowly varying (control) torque estimate
+        self._tau_start = True
+        self._moment_src = "none"
         self._s_cmd: float | None = None  # lagged sqrt(commanded thrust)
         self._dt_cache = -1.0
         self._alpha: tuple[float, ...] = ()
-        self._last = WrenchEstimate(0.0, _ZERO3, _ZERO3, _ZERO3, _ZERO3, _ZERO3, 0.0, "none", False, self.calibration is not None and self.calibration.ok, False)
+        self._last = WrenchEstimate(0.0, _ZERO3, _ZERO3, _ZERO3, _ZERO3, _ZERO3, 0.0, "none", False,
+                                    self.calibration is not None and self.calibration.ok, False, "none")
+
+    @property
+    def thrust_scale(self) -> float:
+        """The command model's thrust scale s (T = s T_lag)."""
+        return self._cmd_ratio
+
+    def hover_thrust_n(self) -> float:
+        """The commanded thrust (N, what the controller asks for) that balances the weight: m g / s."""
+        return self._weight / self._cmd_ratio
 
     def _alphas(self, dt: float) -> tuple[float, ...]:
         if dt != self._dt_cache:
@@ -169,6 +237,7 @@ class WrenchEstimator:
                 1.0 - e(-kf[0] * dt), 1.0 - e(-kf[1] * dt), 1.0 - e(-kf[2] * dt),
                 1.0 - e(-km[0] * dt), 1.0 - e(-km[1] * dt), 1.0 - e(-km[2] * dt),
                 1.0 - e(-dt / self._tau_hp), 1.0 - e(-dt / self._tau_motor),
+                1.0 - e(-dt / self._tau_hover), 1.0 - e(-dt / self._tau_gyro),
             )
             self._dt_cache = dt
         return self._alpha
@@ -176,7 +245,8 @@ class WrenchEstimator:
     def _hold(self, t_s: float, valid: bool, source: str) -> WrenchEstimate:
         last = self._last
         est = WrenchEstimate(t_s, last.f_ext_frd, last.m_ext_frd, last.f_raw_frd, last.f_hp_frd, last.m_hp_frd,
-                             last.thrust_n, source, valid, last.calibrated, False if not valid else last.moment_valid)
+                             last.thrust_n, source, valid, last.calibrated, False if not valid else last.moment_valid,
+                             last.moment_source)
         return est
 
     # ------------------------------------------------------------------ hot path
@@ -190,7 +260,14 @@ class WrenchEstimator:
         v_ned: Vec3 | None,
         rotor_speed_rad_s: Sequence[float] | None,
         thrust_cmd_n: float | None,
+        free_flight: bool = False,
+        command_applied: bool = True,
     ) -> WrenchEstimate:
+        """One IMU sample. ``rotor_speed_rad_s``: fresh rotor speeds, or None (no usable ESC data:
+        the command model). ``free_flight``: no contact is going on (the caller's detector and mode
+        say so): the command model's thrust scale is refined from this sample. ``command_applied``
+        False: the FC is not flying the commands (PX4 before OFFBOARD): a command-model sample is
+        neither refined from nor used by the calibration."""
         ax, ay, az = acc_frd
         gx, gy, gz = gyro_frd
         # x - x == 0 is False for NaN and inf
@@ -265,6 +342,13 @@ class WrenchEstimator:
         fx -= fo[0]
         fy -= fo[1]
         fz -= fo[2]
+        # ---- hover-thrust refinement (command model, free flight, after a good calibration):
+        # f_raw_z = T - T_true without external force, so s <- s (1 - a_h f_raw_z / T)
+        if not command_applied and source == "command":
+            free_flight = False
+        if (source == "command" and free_flight and a is not None and T > 0.3 * self._weight
+                and self.calibration is not None and self.calibration.ok):
+            self._cmd_ratio *= 1.0 - a[8] * fz / T
         f = self._f
         flp = self._f_lp
         if a is None:  # first sample: start the filter at the raw value
@@ -279,18 +363,22 @@ class WrenchEstimator:
             flp[1] += ah * (f[1] - flp[1])
             flp[2] += ah * (f[2] - flp[2])
 
-        # ---- moment block (momentum observer)
+        # ---- moment block
         r = self._r
         mlp = self._m_lp
-        moment_valid = source == "esc"
+        J = self._J
+        px, py, pz = J[0] * gx, J[1] * gy, J[2] * gz
+        # -ω × Jω
+        cx = -(gy * pz - gz * py)
+        cy = -(gz * px - gx * pz)
+        cz = -(gx * py - gy * px)
         mraw = None
-        if moment_valid:
-            J = self._J
-            px, py, pz = J[0] * gx, J[1] * gy, J[2] * gz
-            # drive = τ - ω × Jω
-            dx = tx - (gy * pz - gz * py)
-            dy = ty - (gz * px - gx * pz)
-            dz = tz - (gx * py - gy * px)
+        if source == "esc":  # momentum observer
+            if self._moment_src != "esc":
+                self._p_prev = None  # (re)start from the current momentum
+            self._moment_src = "esc"
+            self._g_prev = None
+            dx, dy, dz = tx + cx, ty + cy, tz + cz  # drive = τ - ω × Jω
             pp = self._p_prev
             if pp is not None and a is not None and dt <= self._max_gap:
                 dp = self._drive_prev
@@ -311,8 +399,42 @@ class WrenchEstimator:
             # else: (re)start the integration from the current momentum, r held
             self._p_prev = (px, py, pz)
             self._drive_prev = (dx, dy, dz)
-        else:
-            self._p_prev = None  # restart when torque information returns
+            moment_valid = mraw is not None
+        else:  # gyro channel: u = Δp/Δt + ω×Jω = τ + M_ext, τ slowly varying
+            if self._moment_src != "gyro":
+                self._g_prev = None
+            self._moment_src = "gyro"
+            self._p_prev = None  # the observer restarts when torque information returns
+            gp = self._g_prev
+            if gp is not None and a is not None and dt <= self._max_gap:
+                inv = 1.0 / dt
+                cp = self._gyro_prev
+                ux = (px - gp[0]) * inv - 0.5 * (cx + cp[0])
+                uy = (py - gp[1]) * inv - 0.5 * (cy + cp[1])
+                uz = (pz - gp[2]) * inv - 0.5 * (cz + cp[2])
+                ts = self._tau_slow
+                if self._tau_start:  # first torque sample: it is the slow part (no moment at the start)
+                    ts[0], ts[1], ts[2] = ux, uy, uz
+                    self._tau_start = False
+                mraw = (ux - ts[0], uy - ts[1], uz - ts[2])
+                r[0] += a[3] * (mraw[0] - r[0])
+                r[1] += a[4] * (mraw[1] - r[1])
+                r[2] += a[5] * (mraw[2] - r[2])
+                ag = a[9]
+                ts[0] += ag * (ux - ts[0])
+                ts[1] += ag * (uy - ts[1])
+                ts[2] += ag * (uz - ts[2])
+                ah = a[6]
+                mlp[0] += ah * (r[0] - mlp[0])
+                mlp[1] += ah * (r[1] - mlp[1])
+                mlp[2] += ah * (r[2] - mlp[2])
+            elif gp is None:  # (re)start: no moment, the next torque sample is the slow part
+                r[0] = r[1] = r[2] = 0.0
+                mlp[0] = mlp[1] = mlp[2] = 0.0
+                self._tau_start = True
+            self._g_prev = (px, py, pz)
+            self._gyro_prev = (cx, cy, cz)
+            moment_valid = False
 
         est = WrenchEstimate(
             t_s,
@@ -325,10 +447,11 @@ class WrenchEstimator:
             source,
             a is not None,
             self.calibration is not None and self.calibration.ok,
-            moment_valid and mraw is not None,
+            moment_valid,
+            self._moment_src,
         )
         self._last = est
-        if self._cal_active:
+        if self._cal_active and (command_applied or source == "esc"):
             self._cal_accumulate(t_s, dt, source, fx, fy, fz, T, T_cmd, mraw, f, r)
         return est
 
@@ -338,51 +461,37 @@ class WrenchEstimator:
         """Start accumulating hover statistics; every following update() contributes."""
         self._cal_active = True
         self._cal_t0 = float(t_s)
-        self._cal_t_last = float(t_s)
-        self._cal_n = 0
-        self._cal_dt = 0.0
-        self._cal_f = [0.0, 0.0, 0.0]  # Σ f_raw (current offsets subtracted)
-        self._cal_T = 0.0
-        self._cal_m = [0.0, 0.0, 0.0]  # Σ raw moment (offset not subtracted) * dt
-        self._cal_mdt = 0.0
-        self._cal_cmd = [0.0, 0.0]  # Σ T_esc, Σ T_cmd (samples with both)
-        self._cal_nc = 0
-        self._cal_fref: Vec3 | None = None
-        self._cal_mref: Vec3 = _ZERO3
-        self._cal_fs = [0.0] * 3
-        self._cal_fss = [0.0] * 6
-        self._cal_ms = [0.0] * 3
-        self._cal_mss = [0.0] * 6
+        self._cal_src = {"esc": _CalStats(), "command": _CalStats()}
 
     def _cal_accumulate(self, t_s, dt, source, fx, fy, fz, T, T_cmd, mraw, f, r) -> None:
-        if source != "esc" or dt <= 0.0:
+        if dt <= 0.0 or source not in ("esc", "command"):
             return
-        self._cal_n += 1
-        self._cal_dt += dt
-        self._cal_t_last = t_s
-        cf = self._cal_f
+        c = self._cal_src[source]
+        c.n += 1
+        c.dt += dt
+        cf = c.f
         cf[0] += fx
         cf[1] += fy
         cf[2] += fz
-        self._cal_T += T
+        c.T += T
         if T_cmd is not None:
-            self._cal_cmd[0] += T
-            self._cal_cmd[1] += T_cmd
-            self._cal_nc += 1
+            c.cmd[0] += T
+            c.cmd[1] += T_cmd
+            c.nc += 1
         if mraw is not None:
-            cm = self._cal_m
+            cm = c.m
             cm[0] += mraw[0] * dt
             cm[1] += mraw[1] * dt
             cm[2] += mraw[2] * dt
-            self._cal_mdt += dt
+            c.mdt += dt
         if t_s - self._cal_t0 < self.cfg.calibration_settle_s or mraw is None:
             return
-        if self._cal_fref is None:  # shift for numerically safe sums
-            self._cal_fref = (f[0], f[1], f[2])
-            self._cal_mref = (r[0], r[1], r[2])
-            self._cal_ncov = 0
-        self._cal_ncov += 1
-        for x, ref, s, ss in ((f, self._cal_fref, self._cal_fs, self._cal_fss), (r, self._cal_mref, self._cal_ms, self._cal_mss)):
+        if c.fref is None:  # shift for numerically safe sums
+            c.fref = (f[0], f[1], f[2])
+            c.mref = (r[0], r[1], r[2])
+            c.ncov = 0
+        c.ncov += 1
+        for x, ref, s, ss in ((f, c.fref, c.fs, c.fss), (r, c.mref, c.ms, c.mss)):
             a0, a1, a2 = x[0] - ref[0], x[1] - ref[1], x[2] - ref[2]
             s[0] += a0
             s[1] += a1
@@ -399,45 +508,63 @@ class WrenchEstimator:
         if not self._cal_active:
             raise RuntimeError("calibration_finish() without calibration_start()")
         self._cal_active = False
-        n = self._cal_n
-        ncov = self._cal_ncov if self._cal_fref is not None else 0
-        rate = n / self._cal_dt if self._cal_dt > 0.0 else 0.0
+        ce, cc = self._cal_src["esc"], self._cal_src["command"]
         need = self.cfg.min_calibration_samples
+        # ESC when it covered (nearly) the whole window; else the command model (absent, slow or
+        # intermittent ESC data): the offsets and the noise must be those of the channel flown with
+        src = "esc" if ce.n >= need and ce.n >= 0.9 * (ce.n + cc.n) else "command"
+        c = ce if src == "esc" else cc
+        n = c.n
+        ncov = c.ncov if c.fref is not None else 0
+        rate = (ce.n + cc.n) / (ce.dt + cc.dt) if ce.dt + cc.dt > 0.0 else 0.0
         zero33 = ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
-        if n < need or ncov < max(10, need // 4) or self._cal_mdt <= 0.0:
+        if n < need or ncov < max(10, need // 4) or c.mdt <= 0.0 or (src == "command" and not c.T > 0.0):
             res = CalibrationResult(
-                False, f"too few samples: {n} valid ESC samples ({ncov} after settling), need {need}",
+                False, f"too few samples: {ce.n} valid ESC samples, {cc.n} command samples "
+                f"({ncov} {src} samples after settling), need {need}",
                 n, ncov, self._cal_t0, float(t_s), rate, self._f_off, self._m_off, _ZERO3, _ZERO3, zero33, zero33,
-                None, None, self._K_f, self._K_m,
+                None, None, self._K_f, self._K_m, src, None, ce.n, cc.n,
             )
             return res  # nothing applied; self.calibration unchanged
         k = 1.0 / n
         old_f, old_m = self._f_off, self._m_off
-        f_mean_raw = (self._cal_f[0] * k, self._cal_f[1] * k, self._cal_f[2] * k)  # with the old offsets
-        new_f = (old_f[0] + f_mean_raw[0], old_f[1] + f_mean_raw[1], old_f[2] + f_mean_raw[2])
-        km = 1.0 / self._cal_mdt
-        new_m = (self._cal_m[0] * km, self._cal_m[1] * km, self._cal_m[2] * km)  # raw, no offset
-        dm = (new_m[0] - old_m[0], new_m[1] - old_m[1], new_m[2] - old_m[2])
-        T_mean = self._cal_T * k
+        f_mean_raw = (c.f[0] * k, c.f[1] * k, c.f[2] * k)  # with the old offsets
+        T_mean = c.T * k
         # thrust needed to hover / modelled: f_raw_z = (m a_z - drag) + T, needed = T - f_raw_z
         thrust_ratio = (T_mean - (f_mean_raw[2] + old_f[2])) / T_mean if T_mean > 0.0 else None
-        cmd_ratio = self._cal_cmd[0] / self._cal_cmd[1] if self._cal_nc > 0 and self._cal_cmd[1] > 0.0 else None
-        fcov = _cov(ncov, self._cal_fs, self._cal_fss)
-        mcov = _cov(ncov, self._cal_ms, self._cal_mss)
+        km = 1.0 / c.mdt
+        if src == "esc":
+            new_f = (old_f[0] + f_mean_raw[0], old_f[1] + f_mean_raw[1], old_f[2] + f_mean_raw[2])
+            new_m = (c.m[0] * km, c.m[1] * km, c.m[2] * km)  # raw, no offset
+            dm = (new_m[0] - old_m[0], new_m[1] - old_m[1], new_m[2] - old_m[2])
+            cmd_ratio = c.cmd[0] / c.cmd[1] if c.nc > 0 and c.cmd[1] > 0.0 else None
+            shift = f_mean_raw
+        else:
+            # horizontal: offsets (accelerometer bias); vertical: the thrust scale, so the
+            # vertical mean force is zero (T_true = T - f_raw_z) and follows thrust changes
+            new_f = (old_f[0] + f_mean_raw[0], old_f[1] + f_mean_raw[1], old_f[2])
+            new_m = old_m  # the gyro channel removes its own slow part: no offset
+            dm = _ZERO3
+            cmd_ratio = self._cmd_ratio * (T_mean - f_mean_raw[2]) / T_mean
+            shift = f_mean_raw
+        fcov = _cov(ncov, c.fs, c.fss)
+        mcov = _cov(ncov, c.ms, c.mss)
         kc = 1.0 / ncov
-        fm = tuple(self._cal_fref[i] + self._cal_fs[i] * kc - f_mean_raw[i] for i in range(3))
-        mm = tuple(self._cal_mref[i] + self._cal_ms[i] * kc - dm[i] for i in range(3))
+        fm = tuple(c.fref[i] + c.fs[i] * kc - f_mean_raw[i] for i in range(3))
+        mm = tuple(c.mref[i] + c.ms[i] * kc - dm[i] for i in range(3))
+        if src == "command":
+            self._cmd_ratio = cmd_ratio
+        elif cmd_ratio is not None and cmd_ratio > 0.0:
+            self._cmd_ratio = cmd_ratio
         res = CalibrationResult(
             True, "ok", n, ncov, self._cal_t0, float(t_s), rate, new_f, new_m, fm, mm, fcov, mcov,
-            thrust_ratio, cmd_ratio, self._K_f, self._K_m,
+            thrust_ratio, cmd_ratio, self._K_f, self._K_m, src, self.hover_thrust_n(), ce.n, cc.n,
         )
-        # apply: offsets from now on, shift the filter states (no transient)
+        # apply: offsets / scale from now on, shift the filter states (no transient)
         self._f_off, self._m_off = new_f, new_m
-        if cmd_ratio is not None and cmd_ratio > 0.0:
-            self._cmd_ratio = cmd_ratio
         for i in range(3):
-            self._f[i] -= f_mean_raw[i]
-            self._f_lp[i] -= f_mean_raw[i]
+            self._f[i] -= shift[i]
+            self._f_lp[i] -= shift[i]
             self._r[i] -= dm[i]
             self._m_lp[i] -= dm[i]
         self.calibration = res

@@ -175,7 +175,43 @@ def build_report(run_dir: Path, scenario: Scenario, vehicle: Vehicle, *, control
         report[key] = None
     report.update(contact_metrics(run_dir, gt, t_liftoff, height, tilt if len(t) else np.zeros(0)))
     report.update(mission_phase_metrics(run_dir, gt, scenario, sim_time))
+    report.update(thrust_source_metrics(run_dir))
     return report
+
+
+def thrust_source_metrics(run_dir: Path) -> dict[str, Any]:
+    """Where the force channel's thrust came from (companion.contact_pipeline's ``calibration``,
+    ``thrust_source`` and ``hover_thrust`` events).
+
+    - ``thrust_source``: "esc" | "command" at the end of the hover calibration (None: no calibration);
+    - ``calibration_source``: the source the calibration's offsets and noise are from, and
+      ``calibration_ok`` (False: the detector fell back to fixed thresholds);
+    - ``esc_state``: the ESC stream as judged from what arrived ("full" | "slow" | "absent") and its
+      measured rate ``esc_rate_hz``, at the calibration;
+    - ``hover_thrust_norm``: the normalized command that balances the weight, estimated at the
+      calibration, and ``hover_thrust_norm_end`` the last estimate (refined in free flight);
+    - ``thrust_source_changes``: thrust-source switches after the calibration;
+    - ``threshold_force`` / ``moment_detection``: the detector's force threshold (its statistic's
+      units) and whether the moment channel detects.
+    """
+    events = read_events(run_dir / "events.jsonl")
+    cal = [ev for ev in events if ev.get("kind") == "calibration"]
+    out: dict[str, Any] = {k: None for k in ("thrust_source", "calibration_source", "calibration_ok", "esc_state",
+                                             "esc_rate_hz", "hover_thrust_norm", "hover_thrust_norm_end",
+                                             "thrust_source_changes", "threshold_force", "moment_detection")}
+    if not cal:
+        return out
+    c = cal[0]
+    t_cal = float(c["t_fc_s"])
+    out.update(thrust_source=c.get("thrust_source"), calibration_source=c.get("calibration_source"),
+               calibration_ok=c.get("ok"), esc_state=c.get("esc_state"), esc_rate_hz=c.get("esc_rate_hz"),
+               hover_thrust_norm=_r(c.get("hover_thrust_norm")), threshold_force=_r(c.get("threshold_force")),
+               moment_detection=c.get("moment_detection"))
+    hov = [ev for ev in events if ev.get("kind") == "hover_thrust" and float(ev["t_fc_s"]) >= t_cal]
+    out["hover_thrust_norm_end"] = _r((hov[-1] if hov else c).get("hover_thrust_norm"))
+    out["thrust_source_changes"] = sum(1 for ev in events if ev.get("kind") == "thrust_source"
+                                       and float(ev["t_fc_s"]) > t_cal)
+    return out
 
 
 # --------------------------------------------------------------------------- full-mission metrics

@@ -196,8 +196,10 @@ def test_esc_stale_falls_back_to_command(veh):
     m_before = e.m_ext_frd
     for _ in range(50):
         e = s.feed(est, esc=False)
-    assert e.source == "command" and e.valid and not e.moment_valid
-    assert e.m_ext_frd == m_before  # held
+    assert e.source == "command" and e.valid and not e.moment_valid and e.moment_source == "gyro"
+    # the gyro channel starts from "the current torque is the control torque": a constant external
+    # moment is indistinguishable from it, so m̂ is ~0 (and never fed to detection)
+    assert np.linalg.norm(e.m_ext_frd) < 1e-6 and m_before[2] == pytest.approx(0.5, rel=1e-3)
     assert e.f_ext_frd[0] == pytest.approx(2.0, abs=1e-6) and abs(e.f_ext_frd[2]) < 1e-6
     # command thrust goes through the motor lag: a thrust step shows up gradually
     T0 = s.thrust_torque[0]
