@@ -260,7 +260,7 @@ class ContactPipeline:
             new_pos = store.position_fc_s != self._pos_seen
             self._pos_seen = store.position_fc_s
             self.impact.push(ImpactSample(dt, est.f_ext_frd, est.m_ext_frd, est.f_raw_frd, pos.v_ned, new_pos, acc,
-                                          imu.gyro_frd, att.q_ned_frd))
+                                          imu.gyro_frd, att.q_ned_frd, est.moment_source == "esc"))
         vib = store.vibration
         if vib is not None and vib.clipping[0] != self._clip_seen:
             self._on_clipping(now, vib.clipping[0], out)

@@ -39,6 +39,11 @@ the command model's own hover noise (the force floor usually dominates), and the
 false-alarm rate counts the force channel only. Estimates with ``moment_valid=False`` never
 feed the moment channel either way.
 
+The command model's thrust-axis uncertainty ``est.thrust_sigma_n`` (the mixer's collective
+shift while the FC torques hard, :mod:`companion.estimator`) is added to the body-z variance of
+the force channel sample by sample: ``d² = xᵀ(Σ + σ² e_z e_zᵀ)⁻¹x`` (Sherman-Morrison on the
+precomputed inverse; zero with ESC data, so the ESC case is unchanged).
+
 scipy is used only in :meth:`set_noise` / :meth:`implied_false_alarm_rate_per_h`, never in
 :meth:`update`.
 """
@@ -267,6 +272,13 @@ class ContactDetector:
             x, y, z = fx - mu[0], fy - mu[1], fz - mu[2]
             a = self._If
             df = a[0] * x * x + a[1] * y * y + a[2] * z * z + 2.0 * (a[3] * x * y + a[4] * x * z + a[5] * y * z)
+            s2 = est.thrust_sigma_n
+            if s2 > 0.0:  # (Σ + s² e_z e_zᵀ)⁻¹ = Σ⁻¹ - s² (Σ⁻¹e_z)(Σ⁻¹e_z)ᵀ / (1 + s² e_zᵀΣ⁻¹e_z)
+                s2 *= s2
+                pz = a[4] * x + a[5] * y + a[2] * z
+                df -= s2 * pz * pz / (1.0 + s2 * a[2])
+                if df < 0.0:
+                    df = 0.0
             if mval:
                 mu = self._mu_m
                 x, y, z = mx - mu[0], my - mu[1], mz - mu[2]

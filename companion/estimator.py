@@ -52,6 +52,19 @@ is skipped, the last estimate is returned with ``valid=False``.
   degrade gracefully: the first samples of an impact are dominated by the impact's moment).
   ``moment_source`` says which moment estimate is given ("esc", "gyro", "none"). When ESC data
   return the observer restarts from the current momentum.
+* *The command model's blind spot: the mixer.* The FC's mixer gives roll/pitch torque priority
+  over collective thrust (PX4's ``ControlAllocationSequentialDesaturation`` / airmode: the
+  collective is shifted until the torque fits the rotors' range), so during a hard roll/pitch
+  manoeuvre the true collective thrust leaves the command by up to the thrust difference the
+  torque needs: measured in the aggressive free flight, a 0.26 -> -0.15 pitch-quaternion step at
+  low thrust gave 12 N more thrust than commanded for ~60 ms. ESC data see it; the command model
+  cannot. So the estimate carries ``thrust_sigma_n = |τ_xy| / L``: the roll/pitch torque (the gyro
+  channel's ``u_xy``, which in free flight *is* the control torque), through the same first-order
+  filter as the force, over the rotors' mean horizontal lever ``L`` (the thrust difference that
+  torque needs: the scale of the collective shift a saturated mixer makes). The detector adds it
+  to the body-z variance of the force channel (:mod:`companion.detector`), so the thrust-axis
+  sensitivity drops only while the FC is torquing hard; the body-x/y force (independent of the
+  thrust model) keeps full sensitivity.
 
 ``valid`` then refers to the force estimate. No thrust at all (no ESC, no command):
 ``valid=False``, ``source="none"``.
@@ -96,6 +109,7 @@ class WrenchEstimate:
     calibrated: bool  # hover offsets are applied
     moment_valid: bool = True  # False unless m̂ comes from the momentum observer with ESC torques (detection uses it only then)
     moment_source: str = "esc"  # "esc" (momentum observer) | "gyro" (no torque input: band-passed J dω/dt) | "none"
+    thrust_sigma_n: float = 0.0  # command model: 1-sigma bound of its collective-thrust error from the mixer (see update); ESC: 0
 
 
 @dataclass(frozen=True, slots=True)
@@ -191,6 +205,8 @@ class WrenchEstimator:
         self._tau_hover = float(cfg.hover_thrust_tau_s)
         self._tau_gyro = float(cfg.gyro_torque_tau_s)
         self._weight = self._m * 9.80665
+        # mean horizontal lever of the rotors (thrust difference per unit roll/pitch torque)
+        self._lever = sum(math.hypot(r.position_m[0], r.position_m[1]) for r in vehicle.rotors) / max(1, len(vehicle.rotors))
         self.calibration: CalibrationResult | None = None
         self._f_off: Vec3 = _ZERO3
         self._m_off: Vec3 = _ZERO3
@@ -213,6 +229,7 @@ class WrenchEstimator:
         self._gyro_prev: Vec3 = _ZERO3  # gyro channel: previous -ω×Jω
         self._tau_slow = [0.0, 0.0, 0.0]  # gyro channel: the slowly varying (control) torque estimate
         self._tau_start = True
+        self._tau_xy_f = 0.0  # filtered |u_xy| of the gyro channel (roll/pitch torque), N m
         self._moment_src = "none"
         self._s_cmd: float | None = None  # lagged sqrt(commanded thrust)
         self._dt_cache = -1.0
@@ -246,7 +263,7 @@ class WrenchEstimator:
         last = self._last
         est = WrenchEstimate(t_s, last.f_ext_frd, last.m_ext_frd, last.f_raw_frd, last.f_hp_frd, last.m_hp_frd,
                              last.thrust_n, source, valid, last.calibrated, False if not valid else last.moment_valid,
-                             last.moment_source)
+                             last.moment_source, last.thrust_sigma_n)
         return est
 
     # ------------------------------------------------------------------ hot path
@@ -420,6 +437,7 @@ class WrenchEstimator:
                 r[0] += a[3] * (mraw[0] - r[0])
                 r[1] += a[4] * (mraw[1] - r[1])
                 r[2] += a[5] * (mraw[2] - r[2])
+                self._tau_xy_f += a[2] * (math.sqrt(ux * ux + uy * uy) - self._tau_xy_f)
                 ag = a[9]
                 ts[0] += ag * (ux - ts[0])
                 ts[1] += ag * (uy - ts[1])
@@ -435,6 +453,7 @@ class WrenchEstimator:
             self._g_prev = (px, py, pz)
             self._gyro_prev = (cx, cy, cz)
             moment_valid = False
+        sigma_T = self._tau_xy_f / self._lever if source == "command" else 0.0
 
         est = WrenchEstimate(
             t_s,
@@ -449,6 +468,7 @@ class WrenchEstimator:
             self.calibration is not None and self.calibration.ok,
             moment_valid,
             self._moment_src,
+            sigma_T,
         )
         self._last = est
         if self._cal_active and (command_applied or source == "esc"):

@@ -50,6 +50,15 @@ away from the approach, the normal is its direction (method ``sticking``, error 
 ``atan(sigma / |v_c'|)`` with ``sigma = stick_sigma_v + |omega'| stick_sigma_r``); otherwise the
 planar rule above runs on these kinematics with the raw impulse's direction as f̂.
 
+Without ESC telemetry (a sample with ``moment_from_torques=False`` in the window) the moment
+estimate is the gyro channel's (:mod:`companion.estimator`): it carries the autopilot's control
+torque, which over the window cancels much of the impact's angular impulse (measured on the
+off-centre pole: 0.10 instead of 0.60 N m s about z). So the angular impulse is taken from the
+burst alone, where the autopilot has not answered yet (motor lag): ``H = J (omega' - omega_pre)``
+with the gyro before the burst and right after it (the corner branch's rates), rotated with the
+attitude before the burst; the planar branch's post-impact yaw rate is then the measured one.
+Without a burst (no pre/post samples) the window's integral is kept.
+
 Parameters: :class:`companion.config.ImpactNormalConfig` (``impact:`` in the companion file).
 
 The per-sample ``push`` stores the caller's tuples in a preallocated ring (one small record per
@@ -183,6 +192,7 @@ class ImpactSample:
     acc_frd: Vec3  # specific force from the accelerometer, less its hover-calibrated offset
     gyro_frd: Vec3
     q_ned_frd: Quat  # this sample's attitude: the body vectors are rotated with it when needed
+    moment_from_torques: bool = True  # m_frd is the momentum observer's (ESC torques); False: the gyro channel
 
 
 class ImpactNormalEstimator:
@@ -191,10 +201,13 @@ class ImpactNormalEstimator:
     cage geometry is given (module docstring)."""
 
     def __init__(self, mass_kg: float, izz_kgm2: float, cfg: ImpactNormalConfig | None = None,
-                 cage: Cage | None = None):
+                 cage: Cage | None = None, inertia_kgm2: Vec3 | None = None):
         self.cfg = c = cfg if cfg is not None else ImpactNormalConfig()
         self.m = float(mass_kg)
         self.izz = float(izz_kgm2)
+        # diagonal inertia for the gyro-based angular impulse (default: izz about every axis)
+        self.inertia = tuple(float(j) for j in inertia_kgm2) if inertia_kgm2 is not None else (self.izz,) * 3
+        self._gyro_moment = False  # a window sample had no torque information
         self.cage = cage
         n = c.pre_samples
         self._ring: list[ImpactSample | None] = [None] * n
@@ -260,6 +273,7 @@ class ImpactNormalEstimator:
         oldest = (self._i - k) % n
         self._j3 = [0.0, 0.0, 0.0]
         self._h3 = [0.0, 0.0, 0.0]
+        self._gyro_moment = False
         self._peak = 0.0
         samples = [self._ring[(oldest + j) % n] for j in range(k)]
         vhats = [self._vhat_ring[(oldest + j) % n] for j in range(k)]
@@ -304,6 +318,8 @@ class ImpactNormalEstimator:
 
     def _add_window(self, s: ImpactSample, f_ned: Vec3) -> None:
         dt = s.dt
+        if not s.moment_from_torques:
+            self._gyro_moment = True
         m_ned = q_rotate(s.q_ned_frd, s.m_frd)
         for a in range(3):
             self._j3[a] += f_ned[a] * dt
@@ -340,7 +356,18 @@ class ImpactNormalEstimator:
         self.running = False
         return self.result()
 
+    def _burst_angular_impulse(self) -> None:
+        """Gyro channel: the window's angular impulse replaced by the burst's J (omega' - omega_pre), NED."""
+        if not self._gyro_moment or self._b_pre is None or self._b_post is None:
+            return
+        w0, w1, J = self._b_pre.gyro_frd, self._omega_post(), self.inertia
+        h_b = (J[0] * (w1[0] - w0[0]), J[1] * (w1[1] - w0[1]), J[2] * (w1[2] - w0[2]))
+        h = q_rotate(self._b_pre.q_ned_frd, h_b)
+        if all(math.isfinite(a) for a in h):
+            self._h3 = [h[0], h[1], h[2]]
+
     def result(self) -> ImpactNormal:
+        self._burst_angular_impulse()
         planar = self._planar()
         corner = self._corner()
         if corner is None:

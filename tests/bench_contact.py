@@ -2,6 +2,7 @@
 plus aggressive free flight for the false-alarm rate.
 
     python tests/bench_contact.py [--out runs/bench_contact] [--seeds 3] [--jobs 1] [--ff-seeds 10]
+                                  [--config config/esc/no_esc.yaml]
 
 Runs every missions/contact/*.yaml over seeds 1..N with both controllers (same seeds), and
 missions/freeflight_aggressive.yaml over --ff-seeds seeds (>= 10 minutes of flight with the
@@ -45,7 +46,8 @@ KEEP = ("success", "mission_completed", "sim_time_s", "wall_time_s", "max_tilt_d
         "airborne_at_end", "detection_time_s", "detection_latency_ms", "false_positives", "missed_detections",
         "force_rmse_n", "force_rmse_rel", "torque_rmse_nm", "force_rmse_free_n", "torque_rmse_free_nm",
         "contact_point_error_m", "contact_normal_error_deg", "contact_normal_error_xy_deg",
-        "peak_tilt_deg_after_contact", "recovery_time_s", "companion_end_reason")
+        "peak_tilt_deg_after_contact", "recovery_time_s", "companion_end_reason", "thrust_source", "hover_thrust_norm",
+        "hover_thrust_norm_end", "thrust_source_changes")
 
 
 def _contact_extra(row: dict[str, Any], rep: dict[str, Any], job: dict[str, Any]) -> None:
@@ -192,6 +194,8 @@ def main() -> int:
                          "holds) and the baseline (flies the whole aggressive profile, detector running open loop)")
     ap.add_argument("--only", default="", help="comma-separated scenario stems to run (default: all)")
     ap.add_argument("--resummarize", action="store_true", help="recompute OUT/summary.json from its rows, no runs")
+    ap.add_argument("--config", type=Path, default=None,
+                    help="companion settings for every run (e.g. config/esc/no_esc.yaml: no ESC telemetry)")
     args = ap.parse_args()
     out: Path = args.out
     if args.resummarize:
@@ -210,6 +214,9 @@ def main() -> int:
     if args.only:
         keep = set(args.only.split(","))
         jobs = [j for j in jobs if j["scenario"] in keep]
+    if args.config is not None:
+        for j in jobs:
+            j["companion_config"] = str(args.config.resolve())
     print(f"[bench_contact] {len(jobs)} runs, {args.jobs} worker(s) -> {out}", flush=True)
     t0 = time.perf_counter()
     rows: list[dict[str, Any]] = []
@@ -234,6 +241,7 @@ def main() -> int:
     summary = summarize(rows, jobs)
     sim_total = sum(r.get("sim_time_s") or 0.0 for r in rows)
     summary["bench"] = {"wall_time_s": round(wall, 1), "sim_time_s": round(sim_total, 1), "jobs": args.jobs,
+                        "companion_config": str(args.config) if args.config else None,
                         "seeds": args.seeds, "ff_seeds": args.ff_seeds,
                         "sim_per_wall": round(sim_total / wall, 2) if wall > 0 else None,
                         "machine": {"cores": os.cpu_count(), "python": platform.python_version(),

@@ -17,14 +17,15 @@ from companion.sweep import fly, pct, stats  # noqa: F401 - pct and stats are us
 
 def run_job(job: dict[str, Any], keep: tuple[str, ...],
             extra: Callable[[dict[str, Any], dict[str, Any], dict[str, Any]], None] | None = None) -> dict[str, Any]:
-    """Fly one scenario (``job``: scenario, group, controller, seed, out, path) in this process and
+    """Fly one scenario (``job``: scenario, group, controller, seed, out, path, optional
+    companion_config: a companion settings file) in this process and
     return a row of the report's ``keep`` keys plus ``extra(row, report, job)``; never raises: a
     crash becomes a row with ok=False and its error."""
     row: dict[str, Any] = {k: job[k] for k in ("scenario", "group", "controller", "seed", "out")}
     t0 = time.perf_counter()
     try:
-        rep = fly({"path": job["path"], "run_dir": job["out"], "controller": job["controller"], "seed": job["seed"]},
-                  lambda: None)
+        rep = fly({"path": job["path"], "run_dir": job["out"], "controller": job["controller"], "seed": job["seed"],
+                   "companion_config": job.get("companion_config")}, lambda: None)
         row.update({k: rep.get(k) for k in keep})
         row["contacts"] = len([c for c in rep.get("contacts", []) if c["obstacle"] != "floor"])
         if extra is not None:
