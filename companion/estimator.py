@@ -228,6 +228,10 @@ class WrenchEstimator:
         self._g_prev: Vec3 | None = None  # gyro channel: previous momentum (None: restart)
         self._gyro_prev: Vec3 = _ZERO3  # gyro channel: previous -ω×Jω
         self._tau_slow = [0.0, 0.0, 0.0]  # gyro channel: the slowly varying (control) torque estimate
+        # the gyro channel's own states (the observer's r / m_lp are kept through an ESC dropout:
+        # when ESC data return the observer goes on from its last estimate, not from the gyro's)
+        self._rg = [0.0, 0.0, 0.0]
+        self._mg_lp = [0.0, 0.0, 0.0]
         self._tau_start = True
         self._tau_xy_f = 0.0  # filtered |u_xy| of the gyro channel (roll/pitch torque), N m
         self._moment_src = "none"
@@ -423,6 +427,8 @@ class WrenchEstimator:
             self._moment_src = "gyro"
             self._p_prev = None  # the observer restarts when torque information returns
             gp = self._g_prev
+            r = self._rg
+            mlp = self._mg_lp
             if gp is not None and a is not None and dt <= self._max_gap:
                 inv = 1.0 / dt
                 cp = self._gyro_prev

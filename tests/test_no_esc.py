@@ -244,3 +244,29 @@ def test_hover_without_esc_is_calibrated_and_quiet(tmp_path, esc_hz, state):
     cal = [e for e in events if e["kind"] == "calibration"][0]
     assert cal["calibration_source"] == "command" and cal["samples_esc"] == 0
     assert all(e["kind"] != "contact" for e in events)
+
+
+def test_observer_resumes_after_dropout_not_from_the_gyro_channel(veh):
+    from companion.vehicle import hover_rotor_speed_rad_s
+
+    est = WrenchEstimator(veh, EstimatorConfig())
+    W = veh.mass_kg * GRAVITY_M_S2
+    w = (hover_rotor_speed_rad_s(veh),) * len(veh.rotors)
+    q, acc = (1.0, 0.0, 0.0, 0.0), (0.0, 0.0, -GRAVITY_M_S2)
+    t = 0.0
+    for _ in range(100):
+        t += DT
+        e = est.update(t, acc, (0.0, 0.0, 0.0), q, None, w, W)
+    assert e.moment_source == "esc" and np.linalg.norm(e.m_ext_frd) < 1e-9
+    g = 0.0
+    for k in range(25):  # dropout, then the FC rolls hard: the gyro channel sees the control torque
+        t += DT
+        g += 20.0 * DT if k >= 5 else 0.0
+        e = est.update(t, acc, (g, 0.0, 0.0), q, None, None, W)
+    assert e.moment_source == "gyro" and abs(e.m_ext_frd[0]) > 0.1
+    t += DT
+    e = est.update(t, acc, (g, 0.0, 0.0), q, None, w, W)  # ESC back, no acceleration, no torque
+    t += DT
+    e = est.update(t, acc, (g, 0.0, 0.0), q, None, w, W)
+    assert e.moment_source == "esc" and e.moment_valid
+    assert np.linalg.norm(e.m_ext_frd) < 1e-6  # the observer's own last estimate, no gyro-channel step
