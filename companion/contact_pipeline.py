@@ -2,10 +2,16 @@
 
 Pure and deterministic, owned and stepped by :class:`companion.core.CompanionCore`:
 
+- the ESC stream is judged from what arrives (:class:`EscMonitor`: "full" / "slow" / "absent");
+  only "full" rotor speeds reach the estimator, otherwise it flies the command model (a
+  ``thrust_source`` event and a STATUSTEXT on every change, a ``hover_thrust`` event when the
+  refined hover thrust moved by 0.5 %);
 - the hover calibration runs while the vehicle hovers before the mission (PRESTREAM and
-  OFFBOARD phases, after a settle time): accelerometer bias / thrust-model offset, the estimate's
-  noise covariance, and from it the detector thresholds (logged as a "calibration" event with
-  the false-alarm rate they imply);
+  OFFBOARD phases, after a settle time) with ESC data, or in the first
+  ``estimator.command_calibration_s`` of the mission without (the FC flies the companion's thrust
+  only from then on): accelerometer bias / thrust-model offset or hover thrust, the estimate's
+  noise covariance, and from it the detector thresholds (logged as a "calibration" event with the
+  thrust source, the hover thrust and the false-alarm rate they imply);
 - from the start of the mission every sample updates the estimate and the detector; a confirmed
   onset computes the contact point and normal and, with contact handling enabled, switches
   NOMINAL -> STABILIZE and then, by ``mission.contact_policy``:
