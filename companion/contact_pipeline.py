@@ -294,7 +294,8 @@ class ContactPipeline:
                     est.hover_thrust_n()), "thrust_scale": est.thrust_scale}
 
     def _log_thrust_source(self, now: float, est: WrenchEstimate, out: PipelineOut) -> None:
-        """A ``thrust_source`` event and a STATUSTEXT when the force channel's thrust source changes."""
+        """A ``thrust_source`` event when the force channel's thrust source changes, and a STATUSTEXT
+        when that happens after the hover calibration."""
         if est.source not in ("esc", "command") or est.source == self.thrust_source:
             return
         prev, self.thrust_source = self.thrust_source, est.source
@@ -308,6 +309,8 @@ class ContactPipeline:
         info = self._esc_info()
         out.events.append(Event(now, "thrust_source", f"thrust from {est.source}: {why}", {
             **info, "prev": prev, "why": why, "moment_channel": "observer" if est.source == "esc" else "gyro"}))
+        if self._cal_state != "done":
+            return  # before the calibration only the event: the calibration's STATUSTEXT says what is flown
         if est.source == "esc":
             out.statustexts.append(StatusText(6, f"thrust from ESC rpm ({mon.rate_hz:.0f} Hz)"[:50]))
         else:
