@@ -752,7 +752,8 @@ class CompanionConfig(_Model):
     estimator_wait_s: Positive = 3.0  # no ESTIMATOR_STATUS within this: arm on the FC's own checks
     home_wait_s: Positive = 3.0  # no HOME_POSITION this long after arming: NAV_TAKEOFF altitude NaN (MIS_TAKEOFF_ALT)
     takeoff_timeout_s: Positive = 40.0  # NAV_TAKEOFF sent -> AUTO.LOITER in the air, else hand back
-    offboard_timeout_s: Positive = 10.0  # OFFBOARD requested and not granted: hand back
+    offboard_timeout_s: Positive = 10.0  # OFFBOARD requested and not granted (or the climb not settled): hand on
+    climb_settle_s: NonNeg = 1.0  # after a short PX4 takeoff: steady at the takeoff height this long before MISSION
     land_timeout_s: Positive = 60.0  # AUTO.LAND requested -> landed and disarmed, else a warning
     max_arm_attempts: Annotated[int, Field(ge=1, le=20)] = 3  # disarmed by the FC before take-off this often: give up
 

@@ -33,6 +33,9 @@ from .telemetry import TelemetryStore
 from .watchdog import Watchdog
 
 MAX_CONTROL_DT_S = 0.1  # larger gaps (dropped samples) integrate as this much
+CLIMB_IF_SHORT_M = 0.3  # PX4's takeoff ended this far below the height asked: climb to it in OFFBOARD
+HOLD_SETTLED_M = 0.15  # ... and start the mission once within this of that point
+HOLD_SETTLED_SPEED_M_S = 0.2  # ... at most this fast (for CompanionConfig.climb_settle_s)
 INTEGRATING_PHASES = frozenset({Phase.OFFBOARD, Phase.MISSION, Phase.DONE})
 
 Vec3 = tuple[float, float, float]
@@ -98,6 +101,7 @@ class CompanionCore:
         self._hold: RefSample | None = None  # latched hold point (PRESTREAM, OFFBOARD)
         self._last_ctrl_t: float | None = None
         self._nan_reported = False
+        self._hold_settled_t0: float | None = None
         cage = vehicle.cage
         self._rest_height_m = float(cage.center_m[2]) + 0.5 * float(cage.size_m[2])  # cage bottom below the centre
 
@@ -148,9 +152,22 @@ class CompanionCore:
             p = pos.p_ned
             dist = math.sqrt((p[0] - fp[0]) ** 2 + (p[1] - fp[1]) ** 2 + (p[2] - fp[2]) ** 2)
 
+        # the OFFBOARD hold reached and steady (only asked for after a short takeoff)
+        settled_s = 0.0
+        if self._hold is not None and pos is not None and self.sequencer.climb_to_hold_m is not None:
+            hp, p, v = self._hold.p_ned, pos.p_ned, pos.v_ned
+            if (math.dist(hp, p) <= HOLD_SETTLED_M and math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+                    <= HOLD_SETTLED_SPEED_M_S):
+                if self._hold_settled_t0 is None:
+                    self._hold_settled_t0 = now
+                settled_s = now - self._hold_settled_t0
+            else:
+                self._hold_settled_t0 = None
+
         # 2. sequencer
         seq = self.sequencer.step(
-            now, st, watchdog_ok=wd_ok, watchdog_reason=wd_reason, ref_finished=ref_finished, dist_to_goal_m=dist
+            now, st, watchdog_ok=wd_ok, watchdog_reason=wd_reason, ref_finished=ref_finished, dist_to_goal_m=dist,
+            hold_settled_s=settled_s,
         )
         out = StepOutput(None, seq.commands, seq.statustexts, seq.events, TickDiag(now, seq.phase.value), seq.phase)
         out.diag.watchdog = wd_reason
@@ -164,7 +181,22 @@ class CompanionCore:
                 # latched again when OFFBOARD is requested: PX4's AUTO.LOITER may still be settling
                 # (EKF2's z moves by decimetres after a takeoff), and the first OFFBOARD setpoint
                 # should hold where the vehicle is, not where it was 1.2 s before
-                self._hold = hold_sample(pos.p_ned, yaw_of(att.q_ned_frd))
+                p_hold = pos.p_ned
+                if entered == Phase.OFFBOARD.value and st.home is not None:
+                    # PX4 may report its takeoff done short of the height asked: on PX4 SITL its EKF2
+                    # height drifted up by up to 1 m with the vehicle still on the ground (SIH's
+                    # ground truth), and AUTO.TAKEOFF ended there. The hold is then the takeoff
+                    # height above the ground: under OFFBOARD the companion climbs to it (MISSION,
+                    # and the hover calibration, wait until it is settled there)
+                    z_to = self.ground_z_ned(st) - self.mission.takeoff_altitude_m
+                    if pos.p_ned[2] - z_to > CLIMB_IF_SHORT_M:
+                        self.sequencer.climb_to_hold_m = pos.p_ned[2] - z_to
+                        p_hold = (pos.p_ned[0], pos.p_ned[1], z_to)
+                        out.events.append(Event(now, "takeoff_short", f"PX4's takeoff ended "
+                                                f"{pos.p_ned[2] - z_to:.2f} m short of the height asked: "
+                                                "climbing to it under OFFBOARD", {"climb_m": pos.p_ned[2] - z_to}))
+                self._hold = hold_sample(p_hold, yaw_of(att.q_ned_frd))
+                self._hold_settled_t0 = None
             elif entered == Phase.MISSION.value:
                 hold = self._hold
                 if hold is None and pos is not None and att is not None:

@@ -174,6 +174,7 @@ class Sequencer:
         self._land_warned = False
         self._land_confirmed = False
         self.mission_completed = False  # DONE was reached (the vehicle may have landed since)
+        self.climb_to_hold_m: float | None = None  # set by the core when PX4's takeoff ended short
         self._out: SeqOutput | None = None
 
     # ------------------------------------------------------------------ helpers
@@ -258,7 +259,10 @@ class Sequencer:
         watchdog_reason: str = "",
         ref_finished: bool = False,
         dist_to_goal_m: float = math.inf,
+        hold_settled_s: float = 0.0,
     ) -> SeqOutput:
+        """``hold_settled_s``: how long the vehicle has been at the OFFBOARD hold point (the core's
+        judgement); used only when the core raised that point (:attr:`climb_to_hold_m`)."""
         out = self._out = SeqOutput(self.phase, [], [], [], None)
         if self.phase_t0 is None:
             self.phase_t0 = now
@@ -298,8 +302,13 @@ class Sequencer:
                 self._goto(now, Phase.OFFBOARD, f"{self.cfg.offboard_prestream_s:.1f} s of setpoints streamed")
                 self._send(now, C.cmd_set_mode(C.PX4_MAIN_OFFBOARD))
         elif ph is Phase.OFFBOARD:
-            if hb is not None and hb.main == C.PX4_MAIN_OFFBOARD:
-                self._goto(now, Phase.MISSION, "FC in OFFBOARD")
+            granted = hb is not None and hb.main == C.PX4_MAIN_OFFBOARD
+            if granted and self.climb_to_hold_m is not None and hold_settled_s < self.cfg.climb_settle_s \
+                    and now - self.phase_t0 <= self.cfg.offboard_timeout_s:
+                pass  # PX4's takeoff ended short: climbing to the takeoff height under OFFBOARD first
+            elif granted:
+                self._goto(now, Phase.MISSION, "FC in OFFBOARD" + (
+                    f", climbed {self.climb_to_hold_m:.2f} m to the takeoff height" if self.climb_to_hold_m else ""))
             elif now - self.phase_t0 > self.cfg.offboard_timeout_s:
                 self._failsafe(now, f"OFFBOARD not granted in {self.cfg.offboard_timeout_s:.0f} s", "handback")
             elif self._due(now):

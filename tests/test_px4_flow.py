@@ -191,3 +191,36 @@ def test_mission_end_hold_stays_in_offboard(demo):
                                  lambda c, o: "t" in state and fc.t > state["t"] + 5.0, on_tick=on_tick)
     assert phases[-1] is Phase.DONE and not core.finished
     assert outs[-1].setpoint is not None and fc.mode[0] == C.PX4_MAIN_OFFBOARD
+
+
+def test_short_takeoff_climbs_under_offboard_before_the_mission(demo):
+    """PX4 SITL reported its takeoff done with EKF2's height 0.5-0.7 m up while the vehicle sat on the
+    ground: the companion climbs to the takeoff height itself and starts the mission once steady."""
+    scenario, vehicle = demo
+    fc = ScriptedFC(vehicle)
+    orig = fc.advance
+
+    def short_takeoff(setpoint):
+        if fc.mode == (C.PX4_MAIN_AUTO, C.PX4_AUTO_TAKEOFF) and -fc.p[2] >= 0.5:
+            fc.mode, fc.landed, fc.v = (C.PX4_MAIN_AUTO, C.PX4_AUTO_LOITER), C.MAV_LANDED_STATE_IN_AIR, [0.0, 0.0, 0.0]
+            fc.hb_due = 0.0
+        orig(setpoint)
+
+    fc.advance = short_takeoff
+    cfg = CompanionConfig()
+    core, phases, events, outs = _fly(vehicle, scenario.mission, cfg, fc, lambda c, o: o.phase is Phase.MISSION)
+    short = next(e for e in events if e.kind == "takeoff_short")
+    rest = vehicle.cage.center_m[2] + 0.5 * vehicle.cage.size_m[2]
+    # the scripted FC's home is its ground-level point: the ground is taken `rest` below it
+    assert short.data["climb_m"] == pytest.approx(1.5 - rest - 0.5, abs=0.05)
+    t_off = next(e.t_fc_s for e in events if e.kind == "phase" and e.data["phase"] == "OFFBOARD")
+    t_mis = next(e.t_fc_s for e in events if e.kind == "phase" and e.data["phase"] == "MISSION")
+    assert t_mis - t_off > cfg.climb_settle_s  # waited for the climb and the settle
+    assert -fc.p[2] == pytest.approx(1.5 - rest, abs=0.15)  # at the takeoff height above that ground
+
+
+def test_normal_takeoff_does_not_wait_in_offboard(demo):
+    scenario, vehicle = demo
+    fc = ScriptedFC(vehicle)
+    _, _, events, _ = _fly(vehicle, scenario.mission, CompanionConfig(), fc, lambda c, o: o.phase is Phase.MISSION)
+    assert not any(e.kind == "takeoff_short" for e in events)
