@@ -156,13 +156,7 @@ class _Runner:
                         self.link.send(codec.encode_timesync_reply(req, time.monotonic_ns()))
                     store.timesync_requests.clear()
                 if self._imu_stale():  # the FC's clock runs on, its IMU stream does not
-                    out = core.step(store.fc_time_s, store, new_imu=False)
-                    for p in self._encode_commands(out):
-                        self.link.send(p)
-                    self._log(out, None)
-                    reason = self._should_stop(out)
-                    if reason:
-                        raise _Stop(reason)
+                    self._step_without_imu(store.fc_time_s)
                 continue
             self.last_imu_mono = time.monotonic()
             t0 = time.perf_counter_ns()
@@ -213,6 +207,16 @@ class _Runner:
             os.sched_yield()  # give the CPU away if another process is runnable (sweeps, CI)
             await asyncio.sleep(0)
 
+    def _step_without_imu(self, now_fc_s: float, link_lost: str = "") -> None:
+        """The watchdog and the sequencer at ``now_fc_s`` without a new IMU sample (no setpoint)."""
+        out = self.core.step(now_fc_s, self.store, new_imu=False, link_lost=link_lost)
+        for p in self._encode_commands(out):
+            self.link.send(p)
+        self._log(out, None)
+        reason = self._should_stop(out)
+        if reason:
+            raise _Stop(reason)
+
     def _imu_stale(self) -> bool:
         st = self.store
         return (st.fc_time_s is not None and st.imu_fc_s is not None
@@ -232,13 +236,7 @@ class _Runner:
             if not self.msgs.empty() or self.link.pending():
                 continue  # data arrived but is not processed yet (this process was busy): not silence
             est = st.fc_time_s  # the FC's clock as last heard (it cannot be read while silent)
-            out = self.core.step(est, st, new_imu=False, link_lost=f"link silent {1e3 * silent_s:.0f} ms")
-            for p in self._encode_commands(out):
-                self.link.send(p)
-            self._log(out, None)
-            reason = self._should_stop(out)
-            if reason:
-                raise _Stop(reason)
+            self._step_without_imu(est, f"link silent {1e3 * silent_s:.0f} ms")
             if self.time_limit_s is not None and est > self.time_limit_s:
                 raise _Stop("time_limit")
 
