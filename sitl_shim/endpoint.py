@@ -52,6 +52,7 @@ from dataclasses import dataclass, field
 from companion.config import SimOptions, Vehicle
 
 from . import wire
+from .inner_loop import ThrustMap
 from .shim_math import GRAVITY_M_S2, euler_zyx, heading, quat_unit
 
 OFFBOARD_MIN_STREAM_S = 0.5
@@ -159,33 +160,12 @@ DEFAULT_RATES_HZ = {
 }
 
 
-@dataclass(frozen=True)
-class ThrustMap:
-    """SET_ATTITUDE_TARGET's normalized collective thrust u to newtons, from the vehicle file's
-    ``thrust_model``: linear T = u Tmax, quadratic T = u^2 Tmax; Tmax defaults to sum k_f w_max^2."""
-
-    kind: str
-    max_thrust_n: float
-
-    @classmethod
-    def of(cls, vehicle: Vehicle) -> "ThrustMap":
-        tm = vehicle.thrust_model
-        tmax = tm.max_thrust_n
-        if tmax is None:
-            tmax = sum(r.k_f for r in vehicle.rotors) * vehicle.motor.max_speed_rad_s ** 2
-        return cls(tm.kind, float(tmax))
-
-    def thrust_n(self, u: float) -> float:
-        u = min(1.0, max(0.0, float(u)))
-        return self.max_thrust_n * (u if self.kind == "linear" else u * u)
-
-
 @dataclass
 class Setpoint:
     q_ned_frd: tuple[float, float, float, float] | None
     rates_frd: tuple[float, float, float] | None
     yaw_rate_ff: float
-    thrust_n: float  # newtons through the shim's ThrustMap (the one conversion point)
+    thrust_n: float  # newtons through the shim's ThrustMap (sitl_shim.inner_loop, the one conversion point)
     t_s: float
     tag_ms: int
     thrust_norm: float = 0.0  # SET_ATTITUDE_TARGET's normalized thrust, clipped to [0, 1]
@@ -233,7 +213,7 @@ class Px4Endpoint:
     def __post_init__(self) -> None:
         self.link = wire.Link(self.system_id, self.component_id)
         self.mav = self.link.mav
-        self.thrust_map = ThrustMap.of(self.vehicle)
+        self.thrust_map = ThrustMap(self.vehicle)  # the inner loop's: one thrust mapping in the shim
         self.max_rate_hz = float(self.sim.imu_hz)
         self._streams = {mid: _Stream(self._clamp_interval(mid, 1.0 / hz)) for mid, hz in DEFAULT_RATES_HZ.items()}
         self._hb = _Stream(1.0)
@@ -396,7 +376,7 @@ class Px4Endpoint:
             thrust_norm, thrust_n = prev.thrust_norm, prev.thrust_n
         else:
             thrust_norm = min(1.0, max(0.0, float(thrust)))
-            thrust_n = self.thrust_map.thrust_n(thrust_norm)
+            thrust_n = self.thrust_map.collective_newtons(thrust_norm)
         if prev is None or t_s - prev.t_s > OFFBOARD_MAX_GAP_S:
             self._stream_start_t = t_s
         self.setpoint = Setpoint(q, rates, yaw_ff, thrust_n, t_s, time_boot_ms, thrust_norm)
