@@ -365,9 +365,9 @@ def test_thrust_mapping_follows_the_vehicle_file() -> None:
     scenario, _ = load_scenario(ROOT / "missions/demo.yaml")
     quad = load_vehicle(ROOT / "config/px4_sih_quadx.yaml")
     ep = Px4Endpoint(quad, scenario.sim)
-    assert ep.thrust_map.thrust_n(0.5) == pytest.approx(10.0) and ep.thrust_map.thrust_n(1.2) == pytest.approx(20.0)
+    assert ep.thrust_map.collective_newtons(0.5) == pytest.approx(10.0) and ep.thrust_map.collective_newtons(1.2) == pytest.approx(20.0)
     qv = quad.model_copy(update={"thrust_model": quad.thrust_model.model_copy(update={"kind": "quadratic"})})
-    assert Px4Endpoint(qv, scenario.sim).thrust_map.thrust_n(0.5) == pytest.approx(5.0)
+    assert Px4Endpoint(qv, scenario.sim).thrust_map.collective_newtons(0.5) == pytest.approx(5.0)
 
 
 # --------------------------------------------------------------------------- whole shim over UDP
