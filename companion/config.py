@@ -108,6 +108,8 @@ class Cage(_Model):
 class Drag(_Model):
     body_quadratic_n_per_m2s2: tuple[NonNeg, NonNeg, NonNeg] = (0.0, 0.0, 0.0)  # F = -c |v| v per FRD axis
     rotor_drag_n_per_m_s_per_rad_s: NonNeg = 0.0  # F_xy = -k * sum(w_i) * v_rel_xy (blade flapping/induced)
+    body_linear_n_per_m_s: tuple[NonNeg, NonNeg, NonNeg] = (0.0, 0.0, 0.0)  # F = -k v per FRD axis (PX4 SIH_KDV)
+    angular_nm_per_rad_s: tuple[NonNeg, NonNeg, NonNeg] = (0.0, 0.0, 0.0)  # M = -k omega per FRD axis (SIH_KDW)
 
 
 class ThrustModel(_Model):

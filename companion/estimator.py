@@ -196,7 +196,10 @@ class WrenchEstimator:
         self._kf_sum = sum(r[0] for r in self._rows)
         self._c_body = tuple(float(c) for c in vehicle.drag.body_quadratic_n_per_m2s2)
         self._k_rd = float(vehicle.drag.rotor_drag_n_per_m_s_per_rad_s)
-        self._drag = bool(cfg.drag_compensation) and (self._k_rd > 0.0 or any(c > 0.0 for c in self._c_body))
+        self._k_lin = tuple(float(c) for c in vehicle.drag.body_linear_n_per_m_s)
+        self._k_ang = tuple(float(c) for c in vehicle.drag.angular_nm_per_rad_s)
+        self._drag = bool(cfg.drag_compensation) and (self._k_rd > 0.0 or any(c > 0.0 for c in self._c_body)
+                                                      or any(c > 0.0 for c in self._k_lin))
         self._tau_motor = float(vehicle.motor.time_constant_s)
         self._K_f = tuple(float(k) for k in cfg.k_force_1_s)
         self._K_m = tuple(float(k) for k in cfg.k_moment_1_s)
@@ -356,9 +359,10 @@ class WrenchEstimator:
                 krd = self._k_rd * wsum
                 cb = self._c_body
                 # f_raw -= F_drag, F_drag = (-krd bx - c|bx|bx, -krd by - c|by|by, -c|bz|bz)
-                fx += krd * bx + cb[0] * abs(bx) * bx
-                fy += krd * by + cb[1] * abs(by) * by
-                fz += cb[2] * abs(bz) * bz
+                kl = self._k_lin
+                fx += krd * bx + cb[0] * abs(bx) * bx + kl[0] * bx
+                fy += krd * by + cb[1] * abs(by) * by + kl[1] * by
+                fz += cb[2] * abs(bz) * bz + kl[2] * bz
         fo = self._f_off
         fx -= fo[0]
         fy -= fo[1]
@@ -400,6 +404,8 @@ class WrenchEstimator:
             self._moment_src = "esc"
             self._g_prev = None
             dx, dy, dz = tx + cx, ty + cy, tz + cz  # drive = τ - ω × Jω
+            ka = self._k_ang
+            dx, dy, dz = dx - ka[0] * gx, dy - ka[1] * gy, dz - ka[2] * gz  # modelled rotational damping
             pp = self._p_prev
             if pp is not None and a is not None and dt <= self._max_gap:
                 dp = self._drive_prev

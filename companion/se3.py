@@ -93,6 +93,7 @@ class Se3Controller:
         self._k_lin = (d.rotor_drag_n_per_m_s_per_rad_s * sum_w_hover / self.mass) if on else 0.0
         cb = d.body_quadratic_n_per_m2s2
         self._c_quad = tuple((float(c) / self.mass) if on else 0.0 for c in cb)
+        self._k_lin_axis = tuple((float(c) / self.mass) if on else 0.0 for c in d.body_linear_n_per_m_s)
         self.last_diag: Se3Diag | None = None
         self.reset()
 
@@ -130,10 +131,10 @@ class Se3Controller:
             I[1] = _clamp(I[1] + ki[1] * epy * dt, -lim, lim)
             I[2] = _clamp(I[2] + ki[2] * epz * dt, -lim, lim)
 
-        kl, cq = self._k_lin, self._c_quad
-        ax = -kp[0] * epx - kv[0] * evx - I[0] + ra[0] + kl * rv[0] + cq[0] * abs(rv[0]) * rv[0]
-        ay = -kp[1] * epy - kv[1] * evy - I[1] + ra[1] + kl * rv[1] + cq[1] * abs(rv[1]) * rv[1]
-        az = -kp[2] * epz - kv[2] * evz - I[2] + ra[2] + cq[2] * abs(rv[2]) * rv[2]
+        kl, cq, kb = self._k_lin, self._c_quad, self._k_lin_axis
+        ax = -kp[0] * epx - kv[0] * evx - I[0] + ra[0] + (kl + kb[0]) * rv[0] + cq[0] * abs(rv[0]) * rv[0]
+        ay = -kp[1] * epy - kv[1] * evy - I[1] + ra[1] + (kl + kb[1]) * rv[1] + cq[1] * abs(rv[1]) * rv[1]
+        az = -kp[2] * epz - kv[2] * evz - I[2] + ra[2] + kb[2] * rv[2] + cq[2] * abs(rv[2]) * rv[2]
         # vertical first (lift), then horizontal within the tilt cone and accel limit
         az = _clamp(az, -self.max_acc, self.a_z_max)
         fz = az - self.g  # per unit mass, < 0 (up)

@@ -5,10 +5,10 @@
 #     -> k_m = Q_MAX / T_MAX = 0.02 m,
 #   SIH_L_ROLL = SIH_L_PITCH 0.2 m: each rotor 0.2 m from both body axes (PX4 quad X order:
 #     1 front right CCW, 2 rear left CCW, 3 front left CW, 4 rear right CW),
-#   SIH_T_TAU 0.05 s (first-order thrust), SIH_KDV 1.0 N/(m/s) linear drag.
+#   SIH_T_TAU 0.05 s (first-order thrust), SIH_KDV 1.0 N/(m/s) linear drag on the velocity (sih.cpp:
+#   F = -KDV v, every axis), SIH_KDW 0.025 N m/(rad/s) rotational damping (M = -KDW omega).
 # Rotor speeds are not part of SIH's model; they are chosen here (max 1000 rad/s) so that
-# k_f w_max^2 = T_MAX: k_f = 5 / 1000^2 = 5e-6. The linear drag at hover is expressed as rotor
-# drag: hover w = sqrt(2.45 / 5e-6) = 700 rad/s, sum 2800 rad/s, k = 1.0 / 2800 = 3.57e-4.
+# k_f w_max^2 = T_MAX: k_f = 5 / 1000^2 = 5e-6.
 # SIH has no collision cage; a 0.5 x 0.5 x 0.2 m box around the rotors stands for one.
 name: px4_sih_quadx
 mass_kg: 1.0
@@ -28,7 +28,9 @@ cage:
   size_m: [0.5, 0.5, 0.2]
 drag:
   body_quadratic_n_per_m2s2: [0.0, 0.0, 0.0]
-  rotor_drag_n_per_m_s_per_rad_s: 3.57e-4
+  rotor_drag_n_per_m_s_per_rad_s: 0.0
+  body_linear_n_per_m_s: [1.0, 1.0, 1.0]     # SIH_KDV
+  angular_nm_per_rad_s: [0.025, 0.025, 0.025]  # SIH_KDW
 thrust_model:
   kind: linear
 # PX4's own defaults as PX4 SITL flies this airframe (read back from the running SITL with

@@ -154,6 +154,8 @@ class SimWorld:
         self._max_speed = float(m.max_speed_rad_s)
         self._c_body = tuple(float(c) for c in vehicle.drag.body_quadratic_n_per_m2s2)
         self._k_rd = float(vehicle.drag.rotor_drag_n_per_m_s_per_rad_s)
+        self._k_lin = tuple(float(c) for c in vehicle.drag.body_linear_n_per_m_s)
+        self._k_ang = tuple(float(c) for c in vehicle.drag.angular_nm_per_rad_s)
 
         # wind
         wind = sim.wind
@@ -247,12 +249,19 @@ class SimWorld:
         ux, uy, uz = v[0] - wind[0], v[1] - wind[1], v[2] - wind[2]
         vr = (r00 * ux + r10 * uy + r20 * uz, r01 * ux + r11 * uy + r21 * uz, r02 * ux + r12 * uy + r22 * uz)
         cb = self._c_body
+        kl = self._k_lin
         krd = self._k_rd * wsum
         fb = (
-            -krd * vr[0] - cb[0] * abs(vr[0]) * vr[0],
-            -krd * vr[1] - cb[1] * abs(vr[1]) * vr[1],
-            -T - cb[2] * abs(vr[2]) * vr[2],
+            -krd * vr[0] - cb[0] * abs(vr[0]) * vr[0] - kl[0] * vr[0],
+            -krd * vr[1] - cb[1] * abs(vr[1]) * vr[1] - kl[1] * vr[1],
+            -T - cb[2] * abs(vr[2]) * vr[2] - kl[2] * vr[2],
         )
+        ka = self._k_ang
+        if ka[0] or ka[1] or ka[2]:  # rotational damping (PX4 SIH's SIH_KDW): a modelled torque, not external
+            om = self._omega
+            tx -= ka[0] * om[0]
+            ty -= ka[1] * om[1]
+            tz -= ka[2] * om[2]
         fn = (r00 * fb[0] + r01 * fb[1] + r02 * fb[2], r10 * fb[0] + r11 * fb[1] + r12 * fb[2],
               r20 * fb[0] + r21 * fb[1] + r22 * fb[2])
         tf = self._test_f_ned

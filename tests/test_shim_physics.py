@@ -627,3 +627,31 @@ def test_cage_contact_pair_is_validated():
     from companion.config import Cage
     with pytest.raises(ValueError, match="together"):
         Cage(size_m=(0.8, 0.8, 0.4), contact_stiffness_n_m=1e5)
+
+
+def test_sih_linear_drag_and_rotational_damping_are_modelled_not_external():
+    """PX4 SIH's SIH_KDV (F = -k v) and SIH_KDW (M = -k omega) from the vehicle file: they decelerate
+    and damp, and they are not part of the external wrench the ground truth reports."""
+    sc, _ = load_scenario(ROOT / "missions" / "px4" / "hover.yaml")
+    veh = load_vehicle(ROOT / "config" / "px4_sih_quadx.yaml")
+    kv, kw = veh.drag.body_linear_n_per_m_s[0], veh.drag.angular_nm_per_rad_s[2]
+    assert kv == 1.0 and kw == 0.025
+    w = SimWorld(sc, veh)
+    try:
+        w.reset_pose((0.0, 0.0, -5.0), (1.0, 0.0, 0.0, 0.0), v_ned=(0.0, 2.0, 0.0), omega_frd=(0.0, 0.0, 4.0))
+        w.set_test_wrench((0.0, 0.0, -veh.mass_kg * G), (0.0, 0.0, 0.0))  # weight held, rotors off
+        w.step([0.0] * 4)
+        st = w.state()
+        assert st.acc_ned[1] == pytest.approx(-kv * 2.0 / veh.mass_kg, rel=0.02)
+        assert st.acc_ned[0] == pytest.approx(0.0, abs=1e-3)
+        # J_z w_z' = -k_w w_z (the gyroscopic term is zero about one principal axis)
+        w_z0 = 4.0
+        for _ in range(99):
+            w.step([0.0] * 4)
+        assert w.state().omega_frd[2] == pytest.approx(w_z0 * math.exp(-kw / veh.inertia_kgm2[2] * 0.1), rel=0.01)
+        # the external wrench from the motion is the test wrench alone (the drag is modelled)
+        f_ext, m_ext = w._f_ext_frd, w._m_ext_frd
+        assert f_ext == pytest.approx((0.0, 0.0, -veh.mass_kg * G), abs=0.05)
+        assert max(abs(c) for c in m_ext) < 0.005
+    finally:
+        w.close()
