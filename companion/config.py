@@ -284,8 +284,18 @@ class ImuNoise(_Model):
     accel_range_m_s2: Positive | None = None
 
 
+class PositionError(_Model):
+    """A slowly wandering error of the FC's position estimate (first-order Gauss-Markov per axis),
+    as a GNSS-aided EKF has; off by default (the shim's position source is mocap-grade)."""
+
+    horizontal_std_m: Annotated[float, Field(ge=0.0, le=10.0)] = 0.0
+    vertical_std_m: Annotated[float, Field(ge=0.0, le=10.0)] = 0.0
+    tau_s: Annotated[float, Field(gt=0.0, le=600.0)] = 3.0
+
+
 class SensorOptions(_Model):
     imu: ImuNoise = ImuNoise()
+    position_error: PositionError = PositionError()
     position_noise_m: NonNeg = 0.005
     velocity_noise_m_s: NonNeg = 0.01
     attitude_noise_rad: AngleRad = deg_field("attitude_noise_deg", default=math.radians(0.1))

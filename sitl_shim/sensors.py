@@ -55,6 +55,12 @@ class Sensors:
         self._acc_walk = s * imu.accel_bias_walk_m_s3_rthz
         self._gyro_walk = s * imu.gyro_bias_walk_rad_s2_rthz
         self._pos_sigma = s * so.position_noise_m
+        pe = so.position_error
+        self._gm_std = (s * pe.horizontal_std_m, s * pe.horizontal_std_m, s * pe.vertical_std_m)
+        self._gm_tau = float(pe.tau_s)
+        self._gm_on = any(x > 0.0 for x in self._gm_std)
+        self._gm_e = [0.0, 0.0, 0.0]  # the estimate's wandering error, NED
+        self._gm_t: float | None = None
         self._vel_sigma = s * so.velocity_noise_m_s
         self._att_sigma = s * so.attitude_noise_rad
         self._rpm_sigma = s * so.esc_rpm_noise
@@ -167,10 +173,31 @@ class Sensors:
         ng = self._noise(self._gyro_est_sigma)
         return q, (w[0] + ng[0], w[1] + ng[1], w[2] + ng[2])
 
+    def _advance_position_error(self, t_s: float) -> None:
+        """Gauss-Markov step of the estimate's error to ``t_s`` (exact discretization)."""
+        if self._gm_t is None:
+            self._gm_t = t_s
+            self._gm_e = [sd * n for sd, n in zip(self._gm_std, self._noise(1.0))]  # stationary start
+            return
+        dt = t_s - self._gm_t
+        if dt <= 0.0:
+            return
+        self._gm_t = t_s
+        a = math.exp(-dt / self._gm_tau)
+        b = math.sqrt(max(0.0, 1.0 - a * a))
+        n = self._noise(1.0)
+        e, sd = self._gm_e, self._gm_std
+        for k in range(3):
+            e[k] = a * e[k] + b * sd[k] * n[k]
+
     def read_position(self, state: TrueState) -> tuple[Vec3, Vec3]:
         p, v = state.p_ned, state.v_ned
         if self._scale <= 0.0:
             return p, v
+        if self._gm_on:
+            self._advance_position_error(state.t_s)
+            e = self._gm_e
+            p = (p[0] + e[0], p[1] + e[1], p[2] + e[2])
         n = self._noise(1.0, 6)
         ps, vs = self._pos_sigma, self._vel_sigma
         return (

@@ -655,3 +655,29 @@ def test_sih_linear_drag_and_rotational_damping_are_modelled_not_external():
         assert max(abs(c) for c in m_ext) < 0.005
     finally:
         w.close()
+
+
+def test_position_estimate_error_is_gauss_markov_with_the_configured_std_and_time():
+    from sitl_shim.world import TrueState
+
+    sc, veh = load_scenario(ROOT / "missions" / "px4" / "hover.yaml")
+    pe = sc.sim.sensors.position_error
+    assert pe.horizontal_std_m > 0.0
+    sim = sc.sim.model_copy(update={"sensors": sc.sim.sensors.model_copy(update={"position_noise_m": 0.0})})
+    sens = Sensors(sim, veh, seed=5)
+    dt, n = 0.02, 60000  # 1200 s, 400 correlation times
+    e = np.empty((n, 3))
+    for k in range(n):
+        st = TrueState(k * dt, (0.0, 0.0, -1.0), (0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0),
+                       (0.0, 0.0, 0.0), (0.0,) * 4)
+        p_est, _ = sens.read_position(st)
+        e[k] = (p_est[0], p_est[1], p_est[2] + 1.0)
+    assert e[:, 0].std() == pytest.approx(pe.horizontal_std_m, rel=0.2)
+    assert e[:, 2].std() == pytest.approx(pe.vertical_std_m, rel=0.2)
+    lag = int(pe.tau_s / dt)
+    x = e[:, 1] - e[:, 1].mean()
+    rho = float(np.dot(x[:-lag], x[lag:]) / np.dot(x, x))
+    assert rho == pytest.approx(math.exp(-1.0), abs=0.12)
+    # the default is off: the same seed gives the former white-noise-only estimate
+    sc0, _ = load_scenario(ROOT / "missions" / "hover.yaml")
+    assert sc0.sim.sensors.position_error.horizontal_std_m == 0.0

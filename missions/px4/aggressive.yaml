@@ -20,5 +20,11 @@ mission:
     - {position_m: [4.0, 2.0, -1.5], speed_m_s: 3.0, yaw_deg: 135}
     - {position_m: [0.0, 0.0, -1.5], speed_m_s: 2.0, yaw_deg: 0, hold_s: 2.0}
 sim:
+  # PX4 SIH's EKF2 estimate wanders (GNSS-aided): in 3 flights of missions/px4 on PX4 SITL its local
+  # position minus SIH's ground truth (ULog) had a per-axis std of 0.08-0.28 m horizontally and
+  # 0.22-0.30 m vertically, correlation time 2-7 s. The shim gives its FC estimate that error, so
+  # the same mission measures the same way here and on PX4 SITL (tests/bench_px4.py)
+  sensors:
+    position_error: {horizontal_std_m: 0.2, vertical_std_m: 0.25, tau_s: 3.0}
   time_limit_s: 120
   seed: 3
