@@ -12,6 +12,7 @@ RUN apt-get update && apt-get install -y --no-install-recommends g++ \
 COPY pyproject.toml README.md ./
 COPY companion ./companion
 COPY sitl_shim ./sitl_shim
+COPY scenario_schema ./scenario_schema
 RUN pip install --no-cache-dir .
 
 COPY config ./config

@@ -1,376 +1,60 @@
-"""Typed, validated configuration: vehicle files, scenario (mission) files, companion settings.
+"""Typed, validated companion settings (``config/companion.yaml``), and the vehicle and scenario
+file formats re-exported from the neutral :mod:`scenario_schema` (which the simulator reads too).
 
-Every model is frozen and rejects unknown keys. Angles are given in degrees in the
-files (keys ending in ``_deg``) and stored in radians (attributes ending in
-``_rad``). Vectors are NED / FRD as their names say. A bad file raises
+Every model is frozen and rejects unknown keys. Angles are given in degrees in the files (keys
+ending in ``_deg``) and stored in radians (attributes ending in ``_rad``). A bad file raises
 :class:`ConfigError` whose message is one line: ``FILE: FIELD: what is wrong``.
 """
-
 from __future__ import annotations
 
 import math
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
-import yaml
-from pydantic import (
-    AfterValidator,
-    BaseModel,
-    BeforeValidator,
-    ConfigDict,
-    Field,
-    ValidationError,
-    model_validator,
+from pydantic import AfterValidator, Field, model_validator
+
+from scenario_schema import (  # noqa: F401  (re-exported: the companion's modules import them from here)
+    AngleRad,
+    AttitudeGains,
+    Cage,
+    ConfigError,
+    Cylinder,
+    Drag,
+    EstimatorModel,
+    Finite,
+    Floor,
+    HoldGains,
+    HomeLocation,
+    ImuNoise,
+    Mission,
+    Motor,
+    NonNeg,
+    PositionError,
+    Positive,
+    Rotor,
+    Scenario,
+    SensorOptions,
+    SimOptions,
+    Start,
+    ThrustModel,
+    Vec2,
+    Vec3,
+    Vehicle,
+    Wall,
+    Waypoint,
+    Wind,
+    World,
+    _Model,
+    _deg_to_rad,
+    _finite,
+    _format_loc,
+    deg_field,
+    load_scenario,
+    load_vehicle,
+    parse_model,
+    read_yaml,
+    scenario_vehicle_path,
 )
-
-
-class ConfigError(ValueError):
-    """A configuration file is unreadable or invalid. ``str(err)`` is one line."""
-
-
-def _deg_to_rad(v: Any) -> Any:
-    if isinstance(v, bool) or not isinstance(v, (int, float)):
-        return v  # let pydantic report the type error
-    return math.radians(float(v))
-
-
-def _finite(v: float) -> float:
-    if not math.isfinite(v):
-        raise ValueError("must be a finite number")
-    return v
-
-
-Finite = Annotated[float, AfterValidator(_finite)]
-Positive = Annotated[float, Field(gt=0.0), AfterValidator(_finite)]
-NonNeg = Annotated[float, Field(ge=0.0), AfterValidator(_finite)]
-Vec3 = tuple[Finite, Finite, Finite]
-Vec2 = tuple[Finite, Finite]
-
-
-def deg_field(alias: str, **kw: Any) -> Any:
-    """A field read from ``alias`` (degrees in the file) and stored in radians."""
-    return Field(validation_alias=alias, **kw)
-
-
-AngleRad = Annotated[float, BeforeValidator(_deg_to_rad), AfterValidator(_finite)]
-
-
-class _Model(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, populate_by_name=False)
-
-
-# --------------------------------------------------------------------------- vehicle
-
-
-class Rotor(_Model):
-    """One rotor, like PX4's CA_ROTORn_* parameters. Thrust acts along -z_b (FRD)."""
-
-    position_m: Vec3  # FRD, from the centre of mass
-    spin: Literal["ccw", "cw"]  # seen from above; ccw rotors give +yaw reaction torque in FRD
-    k_f: Positive  # thrust coefficient, N / (rad/s)^2
-    k_m: NonNeg  # reaction torque per thrust, m  (torque = k_m * thrust)
-
-    @property
-    def spin_sign(self) -> float:
-        return 1.0 if self.spin == "ccw" else -1.0
-
-
-class Motor(_Model):
-    time_constant_s: Positive
-    min_speed_rad_s: NonNeg  # armed idle
-    max_speed_rad_s: Positive
-
-    @model_validator(mode="after")
-    def _check(self) -> "Motor":
-        if self.min_speed_rad_s >= self.max_speed_rad_s:
-            raise ValueError("min_speed_rad_s must be below max_speed_rad_s")
-        return self
-
-
-class Cage(_Model):
-    """Axis-aligned box in FRD enclosing the rotors: the collision shape."""
-
-    size_m: tuple[Positive, Positive, Positive]
-    center_m: Vec3 = (0.0, 0.0, 0.0)
-    # simulator only: a compliant cage (Bullet's soft contact, spring and damper along the normal).
-    # None: Bullet's rigid contact, an impact over in ~1 ms. A contact lasts about
-    # pi sqrt(m / k): 740 kN/m gives ~10 ms for 7.5 kg. The companion does not use these.
-    contact_stiffness_n_m: Positive | None = None
-    contact_damping_n_s_m: NonNeg | None = None
-
-    @model_validator(mode="after")
-    def _soft_pair(self) -> "Cage":
-        if (self.contact_stiffness_n_m is None) != (self.contact_damping_n_s_m is None):
-            raise ValueError("contact_stiffness_n_m and contact_damping_n_s_m must be given together")
-        return self
-
-
-class Drag(_Model):
-    body_quadratic_n_per_m2s2: tuple[NonNeg, NonNeg, NonNeg] = (0.0, 0.0, 0.0)  # F = -c |v| v per FRD axis
-    rotor_drag_n_per_m_s_per_rad_s: NonNeg = 0.0  # F_xy = -k * sum(w_i) * v_rel_xy (blade flapping/induced)
-    body_linear_n_per_m_s: tuple[NonNeg, NonNeg, NonNeg] = (0.0, 0.0, 0.0)  # F = -k v per FRD axis (PX4 SIH_KDV)
-    angular_nm_per_rad_s: tuple[NonNeg, NonNeg, NonNeg] = (0.0, 0.0, 0.0)  # M = -k omega per FRD axis (SIH_KDW)
-
-
-class ThrustModel(_Model):
-    """How the autopilot maps normalized collective thrust u in [0, 1] to newtons.
-
-    linear: T = u * max_thrust_n.  quadratic: T = u^2 * max_thrust_n (u proportional
-    to rotor speed). max_thrust_n defaults to the sum of k_f * max_speed^2.
-    """
-
-    kind: Literal["linear", "quadratic"] = "linear"
-    max_thrust_n: Positive | None = None
-
-
-class AttitudeGains(_Model):
-    """Simulated FC inner loop, in PX4's own parameters and units (defaults: PX4's, as flown by
-    PX4 SITL's SIH quad). The rate loop outputs PX4's *normalized* torque (1 = the allocator's
-    full-scale command), so rate gains are per vehicle: a heavier frame needs larger ones.
-
-    att_p: MC_ROLL_P, MC_PITCH_P, MC_YAW_P (1/s); yaw_weight: MC_YAW_WEIGHT;
-    rate_p / rate_i / rate_d / rate_ff / rate_k: MC_{ROLL,PITCH,YAW}RATE_{P,I,D,FF,K}
-    (normalized torque per rad/s, per rad, per rad/s^2); rate_i_limit: MC_{R,P,Y}R_INT_LIM
-    (normalized torque); max_rate: MC_{ROLL,PITCH,YAW}RATE_MAX; gyro_cutoff_hz /
-    dgyro_cutoff_hz: IMU_GYRO_CUTOFF / IMU_DGYRO_CUTOFF (0 = off); max_tilt: MPC_TILTMAX_AIR
-    (AUTO modes only: PX4 flies an OFFBOARD attitude setpoint at any tilt).
-    """
-
-    att_p: tuple[Positive, Positive, Positive] = (6.5, 6.5, 2.8)
-    yaw_weight: Annotated[float, Field(gt=0.0, le=1.0)] = 0.4
-    rate_p: tuple[NonNeg, NonNeg, NonNeg] = (0.15, 0.15, 0.2)
-    rate_i: tuple[NonNeg, NonNeg, NonNeg] = (0.2, 0.2, 0.1)
-    rate_d: tuple[NonNeg, NonNeg, NonNeg] = (0.003, 0.003, 0.0)
-    rate_ff: tuple[NonNeg, NonNeg, NonNeg] = (0.0, 0.0, 0.0)
-    rate_k: tuple[Positive, Positive, Positive] = (1.0, 1.0, 1.0)
-    rate_i_limit: tuple[NonNeg, NonNeg, NonNeg] = (0.3, 0.3, 0.3)
-    max_rate_rad_s: tuple[AngleRad, AngleRad, AngleRad] = deg_field(
-        "max_rate_deg_s", default=(math.radians(220), math.radians(220), math.radians(200))
-    )
-    gyro_cutoff_hz: Annotated[float, Field(ge=0.0, le=1000.0)] = 40.0
-    dgyro_cutoff_hz: Annotated[float, Field(ge=0.0, le=1000.0)] = 30.0
-    max_tilt_rad: AngleRad = deg_field("max_tilt_deg", default=math.radians(45.0))
-
-
-class HoldGains(_Model):
-    """FC's own position control for AUTO.TAKEOFF / LOITER / LAND, in PX4's MPC_* terms; defaults
-    are PX4's (mc_pos_control_params.c, as PX4 SITL's SIH quad flies). PX4's jerk-limited AUTO
-    trajectory generator is not modelled: the setpoint steps, the speed limits shape the motion.
-
-    pos_p / pos_p_z: MPC_XY_P / MPC_Z_P (1/s); vel_p / vel_p_z: MPC_XY_VEL_P_ACC / MPC_Z_VEL_P_ACC
-    (m/s^2 per m/s); vel_i / vel_i_z: MPC_XY_VEL_I_ACC / MPC_Z_VEL_I_ACC (m/s^2 per m);
-    vel_d: MPC_XY_VEL_D_ACC (on the velocity derivative, low-passed at MPC_VELD_LP 5 Hz);
-    max_speed_m_s: MPC_XY_CRUISE; takeoff_speed_m_s: vertical speed limit (MPC_TKO_SPEED).
-    """
-
-    pos_p: Positive = 0.95
-    pos_p_z: Positive = 1.0
-    vel_p: Positive = 1.8
-    vel_p_z: Positive = 4.0
-    vel_i: NonNeg = 0.4
-    vel_i_z: NonNeg = 2.0
-    vel_d: NonNeg = 0.2
-    max_speed_m_s: Positive = 5.0
-    takeoff_speed_m_s: Positive = 1.5
-
-
-class Vehicle(_Model):
-    name: str
-    mass_kg: Positive
-    inertia_kgm2: tuple[Positive, Positive, Positive]  # diagonal, FRD principal axes
-    propeller_radius_m: Positive
-    rotors: list[Rotor] = Field(min_length=4)
-    motor: Motor
-    cage: Cage
-    drag: Drag = Drag()
-    thrust_model: ThrustModel = ThrustModel()
-    autopilot: AttitudeGains = AttitudeGains()
-    hold: HoldGains = HoldGains()
-    mav_type: int = Field(default=14, ge=0, le=50)  # HEARTBEAT type: 14 octorotor, 2 quadrotor
-
-
-# --------------------------------------------------------------------------- scenario
-
-
-class Floor(_Model):
-    friction: NonNeg = 0.8
-    restitution: NonNeg = 0.0
-
-
-class Wall(_Model):
-    """A finite vertical box. position_m is the NED centre of its footprint (z ignored: it stands on the floor)."""
-
-    name: str
-    position_m: Vec2
-    yaw_rad: AngleRad = deg_field("yaw_deg")  # direction of its length axis from north, clockwise
-    length_m: Positive
-    height_m: Positive
-    thickness_m: Positive
-    friction: NonNeg = 0.5
-    restitution: NonNeg = 0.1
-
-
-class Cylinder(_Model):
-    """A pole (vertical) or a branch (horizontal, axis along yaw)."""
-
-    name: str
-    position_m: Vec3  # NED centre of the cylinder
-    radius_m: Positive
-    length_m: Positive
-    axis: Literal["vertical", "horizontal"] = "vertical"
-    yaw_rad: AngleRad = deg_field("yaw_deg", default=0.0)
-    friction: NonNeg = 0.5
-    restitution: NonNeg = 0.1
-
-
-class World(_Model):
-    floor: Floor = Floor()
-    walls: list[Wall] = []
-    cylinders: list[Cylinder] = []
-
-    @model_validator(mode="after")
-    def _unique(self) -> "World":
-        names = [w.name for w in self.walls] + [c.name for c in self.cylinders]
-        dup = {n for n in names if names.count(n) > 1}
-        if dup:
-            raise ValueError(f"obstacle names must be unique, repeated: {sorted(dup)}")
-        return self
-
-
-class Start(_Model):
-    position_m: Vec2  # NED north, east; the vehicle starts landed on the floor
-    yaw_rad: AngleRad = deg_field("yaw_deg", default=0.0)
-
-
-class Waypoint(_Model):
-    position_m: Vec3  # NED (z negative above the floor)
-    speed_m_s: Positive = 1.0
-    yaw_rad: AngleRad | None = deg_field("yaw_deg", default=None)  # None: keep the current yaw
-    hold_s: NonNeg = 0.0
-
-
-class Mission(_Model):
-    takeoff_altitude_m: Positive = 1.5
-    acceptance_radius_m: Positive = 0.3
-    max_accel_m_s2: Positive = 2.0
-    max_yaw_rate_rad_s: AngleRad = deg_field("max_yaw_rate_deg_s", default=math.radians(45.0))
-    contact_policy: Literal["slide", "hold", "abort"] = "slide"
-    # after the last waypoint: land (AUTO.LAND, wait for landed and disarmed) or hold it in OFFBOARD
-    end: Literal["land", "hold"] = "land"
-    # waypoint z is relative to the home's local z (HOME_POSITION): PX4's local z on the ground is
-    # rarely 0 (EKF2 drifts by decimetres before take-off)
-    waypoints: list[Waypoint] = Field(min_length=1)
-
-
-class Wind(_Model):
-    mean_ned_m_s: Vec3 = (0.0, 0.0, 0.0)
-    gust_std_m_s: NonNeg = 0.0  # per axis, Ornstein-Uhlenbeck
-    gust_tau_s: Positive = 2.0
-
-
-class ImuNoise(_Model):
-    """Defaults: TDK InvenSense ICM-42688-P datasheet (as on Pixhawk 6C/6X)."""
-
-    model: str = "ICM-42688-P"
-    accel_noise_density_ug_rthz: NonNeg = 70.0
-    gyro_noise_density_mdps_rthz: NonNeg = 2.8
-    accel_bias_sigma_m_s2: NonNeg = 0.05  # turn-on bias, drawn per run from the seed
-    gyro_bias_sigma_rad_s: NonNeg = 0.002
-    accel_bias_walk_m_s3_rthz: NonNeg = 0.0004
-    gyro_bias_walk_rad_s2_rthz: NonNeg = 0.00004
-    scale: NonNeg = 1.0  # multiplies every noise term; 0 gives perfect sensors
-    # accelerometer full-scale range per axis, applied to every physics-rate sample before the
-    # IMU's averaging (the ICM-42688-P at PX4's setting: +-16 g = 156.9 m/s^2). None: unclipped.
-    accel_range_m_s2: Positive | None = None
-
-
-class PositionError(_Model):
-    """A slowly wandering error of the FC's position estimate (first-order Gauss-Markov per axis),
-    as a GNSS-aided EKF has; off by default (the shim's position source is mocap-grade)."""
-
-    horizontal_std_m: Annotated[float, Field(ge=0.0, le=10.0)] = 0.0
-    vertical_std_m: Annotated[float, Field(ge=0.0, le=10.0)] = 0.0
-    tau_s: Annotated[float, Field(gt=0.0, le=600.0)] = 3.0
-
-
-class SensorOptions(_Model):
-    imu: ImuNoise = ImuNoise()
-    position_error: PositionError = PositionError()
-    position_noise_m: NonNeg = 0.005
-    velocity_noise_m_s: NonNeg = 0.01
-    attitude_noise_rad: AngleRad = deg_field("attitude_noise_deg", default=math.radians(0.1))
-    esc_rpm_noise: NonNeg = 20.0
-
-
-class HomeLocation(_Model):
-    """Geodetic position of the world origin on the ground (the simulated EKF's origin), as PX4 SIH's
-    PX4_HOME_LAT / PX4_HOME_LON / PX4_HOME_ALT (defaults: SIH's, ../shared/px4-sitl/README.md)."""
-
-    latitude_deg: Annotated[float, Field(ge=-89.0, le=89.0), AfterValidator(_finite)] = 47.397742
-    longitude_deg: Annotated[float, Field(ge=-180.0, le=180.0), AfterValidator(_finite)] = 8.545594
-    altitude_amsl_m: Annotated[float, Field(ge=-500.0, le=9000.0), AfterValidator(_finite)] = 489.4
-
-
-class EstimatorModel(_Model):
-    """What the simulated FC's estimator (PX4's EKF2) reports, apart from the ground truth.
-
-    ``ready_after_s``: sim time after boot at which the estimator has converged (arming allowed,
-    ESTIMATOR_STATUS flags set, home set), drawn uniformly from this range with the seed (equal
-    bounds: fixed). PX4 SITL: 5-15 s. ``z_offset_m``: local z of the reported position minus the
-    true one, drawn uniformly from this range; ``z_drift_max_m_s``: it then drifts linearly at a
-    rate drawn from [-max, max] (PX4 SITL: decimetres on the ground and after take-off).
-    """
-
-    ready_after_s: tuple[NonNeg, NonNeg] = (5.0, 8.0)
-    z_offset_m: tuple[Finite, Finite] = (-0.4, 0.4)
-    z_drift_max_m_s: NonNeg = 0.003
-
-    @model_validator(mode="after")
-    def _ranges(self) -> "EstimatorModel":
-        for name in ("ready_after_s", "z_offset_m"):
-            lo, hi = getattr(self, name)
-            if lo > hi:
-                raise ValueError(f"{name}: the lower bound ({lo}) is above the upper one ({hi})")
-        if max(abs(v) for v in self.z_offset_m) > 5.0:
-            raise ValueError("z_offset_m: at most 5 m")
-        return self
-
-
-class SimOptions(_Model):
-    physics_hz: Annotated[int, Field(ge=100, le=10000)] = 1000
-    inner_loop_hz: Annotated[int, Field(ge=50, le=10000)] = 500
-    imu_hz: Annotated[int, Field(ge=10, le=10000)] = 250  # sensor sample rate (max HIGHRES_IMU rate)
-    time_limit_s: Positive = 60.0
-    seed: int = 0
-    lockstep_timeout_s: Positive = 0.05
-    setpoint_loss_timeout_s: Positive = 1.0  # PX4 COM_OF_LOSS_T
-    wind: Wind = Wind()
-    sensors: SensorOptions = SensorOptions()
-    home: HomeLocation = HomeLocation()
-    estimator: EstimatorModel = EstimatorModel()
-    # ESC telemetry the simulated FC sends: "full" (ESC_STATUS / ESC_INFO at any requested rate up to
-    # imu_hz, like DShot telemetry), "10hz" (at most 10 Hz whatever is requested, like UART ESC
-    # telemetry), "off" (never sent, requests still ACCEPTED, like PX4 SIH or PWM ESCs)
-    esc_telemetry: Literal["full", "10hz", "off"] = "full"
-
-    @model_validator(mode="after")
-    def _ratios(self) -> "SimOptions":
-        for name in ("inner_loop_hz", "imu_hz"):
-            rate = getattr(self, name)
-            if rate > self.physics_hz or self.physics_hz % rate:
-                raise ValueError(f"{name} ({rate}) must divide physics_hz ({self.physics_hz})")
-        return self
-
-
-class Scenario(_Model):
-    name: str
-    description: str = ""
-    vehicle: str  # path to a vehicle file, relative to the scenario file
-    world: World = World()
-    start: Start
-    mission: Mission
-    sim: SimOptions = SimOptions()
-
 
 # --------------------------------------------------------------------------- companion
 
@@ -772,74 +456,8 @@ class CompanionConfig(_Model):
 
 # --------------------------------------------------------------------------- loading
 
-
-def _format_loc(loc: tuple[Any, ...]) -> str:
-    out = ""
-    for part in loc:
-        if isinstance(part, int):
-            out += f"[{part}]"
-        else:
-            out += ("." if out else "") + str(part)
-    return out or "(top level)"
-
-
-def read_yaml(path: Path) -> Any:
-    try:
-        text = path.read_text()
-    except FileNotFoundError:
-        raise ConfigError(f"{path}: file not found") from None
-    except OSError as e:
-        raise ConfigError(f"{path}: cannot read: {e.strerror}") from None
-    try:
-        return yaml.safe_load(text)
-    except yaml.YAMLError as e:
-        mark = getattr(e, "problem_mark", None)
-        where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark else ""
-        problem = getattr(e, "problem", None) or str(e).splitlines()[0]
-        raise ConfigError(f"{path}: {where}invalid YAML: {problem}") from None
-
-
-def parse_model(model: type[_Model], data: Any, source: str) -> Any:
-    """Validate ``data`` against ``model``; errors become one-line ConfigErrors."""
-    if not isinstance(data, dict):
-        raise ConfigError(f"{source}: (top level): expected a mapping, got {type(data).__name__}")
-    try:
-        return model.model_validate(data)
-    except ValidationError as e:
-        errs = e.errors()
-        first = errs[0]
-        msg = first["msg"]
-        if first["type"] == "extra_forbidden":
-            msg = "unknown key"
-        elif first["type"] == "missing":
-            msg = "required field is missing"
-        more = f" (and {len(errs) - 1} more problem{'s' if len(errs) > 2 else ''})" if len(errs) > 1 else ""
-        raise ConfigError(f"{source}: {_format_loc(tuple(first['loc']))}: {msg}{more}") from None
-
-
-def load_vehicle(path: str | Path) -> Vehicle:
-    path = Path(path)
-    return parse_model(Vehicle, read_yaml(path), str(path))
-
-
 def load_companion_config(path: str | Path | None) -> CompanionConfig:
     if path is None:
         return CompanionConfig()
     path = Path(path)
     return parse_model(CompanionConfig, read_yaml(path), str(path))
-
-
-def load_scenario(path: str | Path) -> tuple[Scenario, Vehicle]:
-    """Load a scenario file and the vehicle file it names (relative to the scenario)."""
-    path = Path(path)
-    scenario = parse_model(Scenario, read_yaml(path), str(path))
-    vpath = scenario_vehicle_path(path, scenario)
-    if not vpath.exists():
-        raise ConfigError(f"{path}: vehicle: file not found: {scenario.vehicle} (looked for {vpath})")
-    vehicle = load_vehicle(vpath)
-    return scenario, vehicle
-
-
-def scenario_vehicle_path(scenario_path: str | Path, scenario: Scenario) -> Path:
-    vpath = Path(scenario.vehicle)
-    return vpath if vpath.is_absolute() else (Path(scenario_path).parent / vpath).resolve()

@@ -211,12 +211,13 @@ def _sha256(path: Path) -> str:
 
 
 def code_sha256() -> str:
-    """Fingerprint of the flight and simulator code (every .py of ``companion`` and ``sitl_shim``):
+    """Fingerprint of the flight and simulator code (every .py of ``companion``, ``sitl_shim`` and
+    ``scenario_schema``):
     part of a job's inputs, so a sweep re-run after a code change flies again instead of reusing
     results of the old code."""
     h = hashlib.sha256()
     root = Path(__file__).resolve().parents[1]
-    for pkg in ("companion", "sitl_shim"):
+    for pkg in ("companion", "sitl_shim", "scenario_schema"):
         for p in sorted((root / pkg).rglob("*.py")):
             h.update(p.relative_to(root).as_posix().encode())
             h.update(p.read_bytes())

@@ -7,7 +7,7 @@ import json
 import sys
 from pathlib import Path
 
-from companion.config import ConfigError, load_scenario
+from scenario_schema import ConfigError, load_scenario
 
 
 def hostport(text: str) -> tuple[str, int]:

@@ -49,7 +49,7 @@ import math
 import random
 from dataclasses import dataclass, field
 
-from companion.config import SimOptions, Vehicle
+from scenario_schema import SimOptions, Vehicle
 
 from . import wire
 from .inner_loop import ThrustMap

@@ -17,7 +17,7 @@ from typing import Any, Iterable
 
 import numpy as np
 
-from companion.config import Scenario, Vehicle
+from scenario_schema import Scenario, Vehicle
 
 GT_DATA = "groundtruth.f64"
 GT_META = "groundtruth.json"

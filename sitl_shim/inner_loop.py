@@ -39,7 +39,7 @@ import math
 
 import numpy as np
 
-from companion.config import Vehicle
+from scenario_schema import Vehicle
 
 from .shim_math import GRAVITY_M_S2, body_to_world, matrix_quat, quat_inverse, quat_product, quat_unit, world_to_body
 

@@ -28,7 +28,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from companion.config import Scenario, Vehicle
+from scenario_schema import Scenario, Vehicle
 
 from .endpoint import PX4_MAIN_OFFBOARD, Px4Endpoint
 from .shim_math import heading as yaw_of

@@ -1,7 +1,7 @@
 """Simulated FC sensors: an integrating IMU and the FC's state estimate.
 
 IMU model: TDK InvenSense ICM-42688-P (the IMU of Pixhawk 6C / 6X), datasheet values by
-default (``companion.config.ImuNoise``): accelerometer noise density 70 ug/sqrt(Hz), gyroscope
+default (``scenario_schema.ImuNoise``): accelerometer noise density 70 ug/sqrt(Hz), gyroscope
 2.8 mdps/sqrt(Hz). Like a delta-velocity / delta-angle IMU, each sample is the mean over the
 window since the previous read of the true specific force ``acc_frd = R^T (acc_ned - g e3)``
 and of the true rate, plus white noise ``sigma = density * sqrt(rate / 2)`` (rate = 1/window),
@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from companion.config import SimOptions, Vehicle
+from scenario_schema import SimOptions, Vehicle
 from .shim_math import GRAVITY_M_S2, quat_product, quat_unit, world_to_body
 
 from .world import TrueState

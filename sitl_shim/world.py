@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 import pybullet as p
 
-from companion.config import Scenario, Vehicle
+from scenario_schema import Scenario, Vehicle
 from .shim_math import GRAVITY_M_S2, body_to_world, quat_matrix, world_to_body
 
 from .frames import ned_to_pb, q_ned_frd_to_pb, yaw_ned_to_pb

@@ -1,9 +1,9 @@
 """The shim shares no code with the companion for anything it checks (issue 11).
 
-Every module of ``sitl_shim/`` is parsed (not imported) and may import from ``companion``
-only ``companion.config`` (the scenario / vehicle schemas and their loader): a codec,
-thrust mapping, rotation or allocation shared by both sides would make a convention error
-cancel out.
+Every module of ``sitl_shim/`` is parsed (not imported) and may import nothing from
+``companion``: a codec, thrust mapping, rotation or allocation shared by both sides would make a
+convention error cancel out. The scenario and vehicle file formats both sides read live in the
+neutral ``scenario_schema`` package, which imports nothing of either side.
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 
 SHIM = Path(__file__).resolve().parents[1] / "sitl_shim"
-ALLOWED = {"companion.config"}
+ALLOWED: set[str] = set()
 MODULES = sorted(SHIM.glob("*.py"))
 
 
@@ -54,6 +54,17 @@ def test_there_are_modules_to_check() -> None:
 
 
 @pytest.mark.parametrize("path", MODULES, ids=lambda p: p.name)
-def test_shim_module_imports_only_companion_config(path: Path) -> None:
+def test_shim_module_imports_nothing_from_the_companion(path: Path) -> None:
     bad = [m for m in companion_imports(path) if m not in ALLOWED]
-    assert not bad, f"sitl_shim/{path.name} imports {bad} from the companion (only {sorted(ALLOWED)} allowed)"
+    assert not bad, f"sitl_shim/{path.name} imports {bad} from the companion"
+
+
+def test_the_schema_package_is_neutral() -> None:
+    schema = Path(__file__).resolve().parents[1] / "scenario_schema"
+    mods = sorted(schema.glob("*.py"))
+    assert mods
+    for path in mods:
+        assert not companion_imports(path), f"{path} imports the companion"
+        tree = ast.parse(path.read_text())
+        shim = [n for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and (n.module or "").startswith("sitl_shim")]
+        assert not shim, f"{path} imports the simulator"
