@@ -120,6 +120,10 @@ class EscMonitor:
         self.recover_s = float(recover_s)
         self.absent_s = float(absent_s)
         self.state = "absent"
+        # (first ESC index, rotors in that batch of 4); per batch the last message and its
+        # rotor speeds, converted once per message (the per-sample path only looks them up)
+        self._batches = tuple((i0, min(4, self.n - i0)) for i0 in range(0, self.n, 4))
+        self._converted: dict[int, tuple[object, tuple[float, ...]]] = {}
         self._fresh_since: float | None = None
         self._t_last_msg: float | None = None  # newest batch-0 stamp seen
         self._interval_s: float | None = None
@@ -136,23 +140,29 @@ class EscMonitor:
                 d = t0 - self._t_last_msg
                 self._interval_s = d if self._interval_s is None else self._interval_s + 0.1 * (d - self._interval_s)
             self._t_last_msg = t0
-        out: list[float] | None = []
+        esc, esc_fc = store.esc, store.esc_fc_s
+        out: tuple[float, ...] | None = ()
         oldest = math.inf
-        for i0 in range(0, self.n, 4):
-            msg = store.esc.get(i0)
-            t_msg = store.esc_fc_s.get(i0)
+        conv = self._converted
+        for i0, k in self._batches:
+            msg = esc.get(i0)
+            t_msg = esc_fc.get(i0)
             if msg is None or t_msg is None:
                 out = None
                 break
-            oldest = min(oldest, t_msg)
-            out.extend(abs(r) * RPM_TO_RAD_S for r in msg.rpm[: min(4, self.n - i0)])
+            if t_msg < oldest:
+                oldest = t_msg
+            c = conv.get(i0)
+            if c is None or c[0] is not msg:
+                c = conv[i0] = (msg, tuple(abs(r) * RPM_TO_RAD_S for r in msg.rpm[:k]))
+            out += c[1]
         fresh = out is not None and now - oldest <= self.timeout_s
         if fresh:
             if self._fresh_since is None:
                 self._fresh_since = now
             if self.state == "full" or now - self._fresh_since >= self.recover_s:
                 self.state = "full"
-                return tuple(out)
+                return out
         else:
             self._fresh_since = None
         self.state = ("absent" if self._t_last_msg is None or now - self._t_last_msg > self.absent_s
