@@ -492,51 +492,50 @@ def run_missions(log, out_dir: Path, px4: bool, shim: bool, speed: float, names=
 
 def _mission_once(log, out_dir: Path, name: str, stem: str, k: int, px4: bool, shim: bool, speed: float) -> dict:
     companion = [str(Path(sys.executable).parent / "companion")]  # the console script (honours PYTHONPATH)
-    if True:
-        scen = out_dir / f"sih_{stem}.yaml"
-        _mission_with_sih(ROOT / "missions" / name, scen)
-        r: dict = {}
-        if shim:
-            run = out_dir / f"shim_{stem}_{k + 1}"
-            p = subprocess.run([*companion, "sim", str(scen), "--out", str(run), "--quiet", "--seed", str(k + 1)],
-                               cwd=str(ROOT), capture_output=True, text=True, timeout=900)
-            r["shim"] = tracking_from_ticks(run / "ticks.csv") if (run / "ticks.csv").exists() else {"error": p.stderr[-400:]}
-            rep = run / "report.json"
-            if rep.exists():
-                j = json.loads(rep.read_text())
-                r["shim"]["ground_truth_max_tracking_m"] = j.get("max_tracking_error_m")
-                r["shim"]["success"] = j.get("success")
-        if px4:
-            work = Path(tempfile.mkdtemp(prefix="bench_px4_m_"))
-            env = dict(os.environ, PX4_SIM_SPEED_FACTOR=str(speed), PX4_WORK=str(work))
-            proc = subprocess.Popen([str(PX4_BIN), "-i", str(PX4_INSTANCE)], stdout=open(work / "px4.log", "w"),
-                                    stderr=subprocess.STDOUT, env=env, start_new_session=True)
-            run = out_dir / f"px4_{stem}_{k + 1}"
-            try:
-                cmd = [*companion, "run", str(scen), "--listen", f"127.0.0.1:{PX4_PORT}", "--out", str(run)]
-                if "--time-limit" in subprocess.run([*companion, "run", "--help"], capture_output=True, text=True).stdout:
-                    cmd += ["--time-limit", "200"]  # newer companions: stop after 200 s of FC time
-                p = subprocess.run(cmd, cwd=str(ROOT), capture_output=True, text=True, timeout=400)
-                r["px4"] = tracking_from_ticks(run / "ticks.csv") if (run / "ticks.csv").exists() else {"error": p.stderr[-400:]}
-                r["px4"]["exit_code"] = p.returncode
-                res_path = run / "result.json"
-                if res_path.exists():
-                    j = json.loads(res_path.read_text())
-                    r["px4"]["final_phase"] = j.get("final_phase")
-                    r["px4"]["mission_completed"] = j.get("mission_completed")
-                ev = run / "events.jsonl"
-                if ev.exists():
-                    r["px4"]["contacts"] = sum(1 for line in ev.read_text().splitlines() if '"kind":"contact"' in line)
-            except subprocess.TimeoutExpired:
-                r["px4"] = {"error": "companion run timed out"}
-            finally:
-                _stop(proc)
-                shutil.rmtree(work, ignore_errors=True)
-        if shim and "shim" in r:
-            ev = out_dir / f"shim_{stem}_{k + 1}" / "events.jsonl"
+    scen = out_dir / f"sih_{stem}.yaml"
+    _mission_with_sih(ROOT / "missions" / name, scen)
+    r: dict = {}
+    if shim:
+        run = out_dir / f"shim_{stem}_{k + 1}"
+        p = subprocess.run([*companion, "sim", str(scen), "--out", str(run), "--quiet", "--seed", str(k + 1)],
+                           cwd=str(ROOT), capture_output=True, text=True, timeout=900)
+        r["shim"] = tracking_from_ticks(run / "ticks.csv") if (run / "ticks.csv").exists() else {"error": p.stderr[-400:]}
+        rep = run / "report.json"
+        if rep.exists():
+            j = json.loads(rep.read_text())
+            r["shim"]["ground_truth_max_tracking_m"] = j.get("max_tracking_error_m")
+            r["shim"]["success"] = j.get("success")
+    if px4:
+        work = Path(tempfile.mkdtemp(prefix="bench_px4_m_"))
+        env = dict(os.environ, PX4_SIM_SPEED_FACTOR=str(speed), PX4_WORK=str(work))
+        proc = subprocess.Popen([str(PX4_BIN), "-i", str(PX4_INSTANCE)], stdout=open(work / "px4.log", "w"),
+                                stderr=subprocess.STDOUT, env=env, start_new_session=True)
+        run = out_dir / f"px4_{stem}_{k + 1}"
+        try:
+            cmd = [*companion, "run", str(scen), "--listen", f"127.0.0.1:{PX4_PORT}", "--out", str(run)]
+            if "--time-limit" in subprocess.run([*companion, "run", "--help"], capture_output=True, text=True).stdout:
+                cmd += ["--time-limit", "200"]  # newer companions: stop after 200 s of FC time
+            p = subprocess.run(cmd, cwd=str(ROOT), capture_output=True, text=True, timeout=400)
+            r["px4"] = tracking_from_ticks(run / "ticks.csv") if (run / "ticks.csv").exists() else {"error": p.stderr[-400:]}
+            r["px4"]["exit_code"] = p.returncode
+            res_path = run / "result.json"
+            if res_path.exists():
+                j = json.loads(res_path.read_text())
+                r["px4"]["final_phase"] = j.get("final_phase")
+                r["px4"]["mission_completed"] = j.get("mission_completed")
+            ev = run / "events.jsonl"
             if ev.exists():
-                r["shim"]["contacts"] = sum(1 for line in ev.read_text().splitlines() if '"kind":"contact"' in line)
-        return r
+                r["px4"]["contacts"] = sum(1 for line in ev.read_text().splitlines() if '"kind":"contact"' in line)
+        except subprocess.TimeoutExpired:
+            r["px4"] = {"error": "companion run timed out"}
+        finally:
+            _stop(proc)
+            shutil.rmtree(work, ignore_errors=True)
+    if shim and "shim" in r:
+        ev = out_dir / f"shim_{stem}_{k + 1}" / "events.jsonl"
+        if ev.exists():
+            r["shim"]["contacts"] = sum(1 for line in ev.read_text().splitlines() if '"kind":"contact"' in line)
+    return r
 
 
 def main(argv: list[str] | None = None) -> int:
