@@ -23,7 +23,7 @@ Tasks (one asyncio.TaskGroup, nothing fire-and-forget):
 - TIMESYNC: the FC's requests are answered (tc1 = the companion's monotonic clock in ns).
 
 Stops, flushing logs, on: a terminal phase (landed, disarmed, could not start), mission complete
-(if ``stop_when`` asks), FC time past ``time_limit_s``, cancellation or Ctrl-C
+(if ``stop_when`` asks), ``time_limit_s`` of FC time after the first IMU sample, cancellation or Ctrl-C
 (CancelledError/KeyboardInterrupt propagate after the logs and ``result.json`` are written).
 """
 
@@ -98,6 +98,7 @@ class _Runner:
         self.runlog = runlog
         self.stop_when = stop_when
         self.time_limit_s = time_limit_s
+        self._fc_t0_s: float | None = None  # FC time of the first IMU sample (time_limit_s counts from it)
         self.msgs: asyncio.Queue[Telemetry] = asyncio.Queue()
         self.tick_us: list[float] = []
         self.setpoints_sent = 0
@@ -186,7 +187,7 @@ class _Runner:
             reason = self._should_stop(out)
             if reason:
                 raise _Stop(reason)
-            if self.time_limit_s is not None and m.time_usec * 1e-6 > self.time_limit_s:
+            if self.time_limit_s is not None and self._past_time_limit(m.time_usec * 1e-6):
                 raise _Stop("time_limit")
 
     async def heartbeat(self) -> None:
@@ -237,8 +238,14 @@ class _Runner:
                 continue  # data arrived but is not processed yet (this process was busy): not silence
             est = st.fc_time_s  # the FC's clock as last heard (it cannot be read while silent)
             self._step_without_imu(est, f"link silent {1e3 * silent_s:.0f} ms")
-            if self.time_limit_s is not None and est > self.time_limit_s:
+            if self.time_limit_s is not None and self._past_time_limit(est):
                 raise _Stop("time_limit")
+
+    def _past_time_limit(self, fc_s: float) -> bool:
+        """FC time since the first IMU sample heard beyond ``time_limit_s`` (a real FC has been up a while)."""
+        if self._fc_t0_s is None:
+            self._fc_t0_s = fc_s
+        return fc_s - self._fc_t0_s > self.time_limit_s
 
 
 async def run_companion(

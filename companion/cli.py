@@ -51,7 +51,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="wall-clock seconds of total link silence before the companion fails safe "
                         "(default: watchdog.link_timeout_s of the settings, 1 s)")
     r.add_argument("--time-limit", type=float, default=None, metavar="S",
-                   help="stop after this much FC time (default: none; the run ends when landed)")
+                   help="stop after this much FC time from the first IMU sample heard (default: none; the run ends when landed)")
     r.add_argument("--busy-poll", action="store_true",
                    help="spin the event loop for the lowest telemetry-to-setpoint latency (costs a CPU core)")
 

@@ -412,6 +412,9 @@ class PipelineConfig(_Model):
     slide_timeout_s: Positive = 60.0  # sliding this long without passing the wall end: safe hover
     approach_timeout_s: Positive = 20.0  # approaching/touching this long without being ready to slide: safe hover
     resume_timeout_s: Positive = 15.0  # rejoining the path this long (e.g. pushed against the wall): safe hover
+    # safe hover (HOLD) this long: the companion cannot finish the mission, so it stops commanding and hands
+    # the vehicle to the FC's hold mode (AUTO.LOITER), for the pilot or the FC's own failsafes
+    hold_timeout_s: Positive = 30.0
     face_normal_margin_m: NonNeg = 0.1  # contact point this far inside a face's vertical edges: the face normal
 
 

@@ -201,6 +201,7 @@ class ContactPipeline:
         self.pcfg = cfg.pipeline
         self.mode = NOMINAL
         self._t_mode = 0.0  # FC time the current mode was entered
+        self._hold_handed_back = False
         self.est: WrenchEstimate | None = None
         self.det = None
         self._cal_state = "idle"  # idle -> running -> done
@@ -546,6 +547,11 @@ class ContactPipeline:
                 out.blend = True
         if self.mode == HOLD:
             out.ref = self._hold
+            if now - self._t_mode > self.pcfg.hold_timeout_s and not self._hold_handed_back:
+                self._hold_handed_back = True
+                out.events.append(Event(now, "escalation", f"HOLD: safe hover for {self.pcfg.hold_timeout_s:.0f} s "
+                                        "(mission not resumed): handing back to the FC", {"mode": HOLD}))
+                out.handback = f"safe hover for {self.pcfg.hold_timeout_s:.0f} s"
 
     def resume_blend(self, now: float, dt: float, store: TelemetryStore,
                      tracking_cmd: AttitudeCommand | None) -> AttitudeCommand | None:

@@ -63,6 +63,9 @@ TAKEOFF_H_M = 5.0
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from px4_impulses import judge  # noqa: E402
+
 
 # --------------------------------------------------------------------------- small math (the bench's own)
 
@@ -523,9 +526,10 @@ def _mission_once(log, out_dir: Path, name: str, stem: str, k: int, px4: bool, s
                 j = json.loads(res_path.read_text())
                 r["px4"]["final_phase"] = j.get("final_phase")
                 r["px4"]["mission_completed"] = j.get("mission_completed")
-            ev = run / "events.jsonl"
-            if ev.exists():
-                r["px4"]["contacts"] = sum(1 for line in ev.read_text().splitlines() if '"kind":"contact"' in line)
+            if (run / "mavlink.tlog").exists():  # detections judged by the impulses PX4 itself reported
+                j = judge(run)
+                r["px4"].update({k: j[k] for k in ("contacts", "px4_impulses", "contacts_explained_by_px4",
+                                                   "false_contacts")})
         except subprocess.TimeoutExpired:
             r["px4"] = {"error": "companion run timed out"}
         finally:

@@ -106,3 +106,20 @@ def test_accelerometer_clipping_is_reported_not_hidden(tmp_path: Path) -> None:
     first_detection(r)
     assert r["accel_clipped"] is False
     assert not any(e["kind"] == "accel_clipping" for e in events)
+
+
+def test_hold_times_out_into_a_handback(tmp_path: Path) -> None:
+    """A safe hover (HOLD) cannot finish the mission: after pipeline.hold_timeout_s the companion stops
+    commanding and hands the vehicle to the FC's hold mode, instead of hovering in OFFBOARD forever."""
+    path = MISSIONS / "contact/thesis_perpendicular.yaml"
+    scenario, vehicle = load_scenario(path)
+    cfg = CompanionConfig.model_validate({"pipeline": {"hold_timeout_s": 2.0}})
+    out = tmp_path / "run"
+    asyncio.run(run_sim(SimOptions(path, out, seed=1, quiet=True), scenario, vehicle, cfg))
+    events = [json.loads(x) for x in (out / "events.jsonl").read_text().splitlines()]
+    hold = next(e["t_fc_s"] for e in events if e["kind"] == "mode" and e["mode"] == "HOLD")
+    back = next(e for e in events if e["kind"] == "handback")
+    assert 2.0 <= back["t_fc_s"] - hold <= 2.1, (hold, back)
+    assert any(e["kind"] == "phase" and e["phase"] == "FAILSAFE" and e["t_fc_s"] == back["t_fc_s"] for e in events)
+    loiter = [e for e in events if e["kind"] == "command" and e["t_fc_s"] >= back["t_fc_s"]]
+    assert loiter and loiter[0]["command"] == 176, "AUTO.LOITER must be requested (MAV_CMD_DO_SET_MODE)"

@@ -8,6 +8,11 @@ from PX4's own estimate (LOCAL_POSITION_NED in the companion's ticks.csv against
 the accuracy targets are benchmarks (tests/bench_px4.py); here only a gross bound catches a
 fly-away.
 
+A contact detection is judged by what PX4 itself reports (tests/px4_impulses.py): PX4 SITL sometimes
+injects an impulse its own IMU and estimate show (a lateral 2-15 g for a sample or two, EKF2's velocity
+stepping), which the companion is right to detect. Such a flight is flown again (at most twice more,
+said in the output); a detection PX4 does not explain fails the test.
+
 Skipped, with the reason, when the PX4 build is absent. Environment: BUMPFLY_PX4_SITL (the
 ``px4-sih`` script), BUMPFLY_PX4_INSTANCE (default 4: UDP 14544, system id 5, apart from the
 instances people use by hand), BUMPFLY_PX4_SPEED (PX4_SIM_SPEED_FACTOR, default 4; PX4 runs in
@@ -28,11 +33,15 @@ from pathlib import Path
 
 import pytest
 
+from px4_impulses import judge
+
 ROOT = Path(__file__).resolve().parents[1]
 PX4_SIH = Path(os.environ.get("BUMPFLY_PX4_SITL", ROOT.parent / "shared" / "px4-sitl" / "px4-sih"))
 INSTANCE = int(os.environ.get("BUMPFLY_PX4_INSTANCE", "4"))
 SPEED = os.environ.get("BUMPFLY_PX4_SPEED", "4")
 MISSION_WALL_TIMEOUT_S = 300.0
+FC_TIME_LIMIT_S = 400.0  # generous: takeoff and the mission take under 150 s of FC time
+ATTEMPTS = 3  # a flight disturbed by an impulse PX4 reported is flown again
 
 pytestmark = [pytest.mark.px4, pytest.mark.slow]
 
@@ -63,7 +72,7 @@ def px4(tmp_path_factory):
 
 def _fly(px4, mission: str, out: Path) -> tuple[int, dict, list[dict]]:
     cmd = [sys.executable, "-m", "companion.cli", "run", str(ROOT / "missions" / "px4" / mission),
-           "--listen", f"127.0.0.1:{px4['port']}", "--out", str(out)]
+           "--listen", f"127.0.0.1:{px4['port']}", "--out", str(out), "--time-limit", str(FC_TIME_LIMIT_S)]
     try:
         proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=MISSION_WALL_TIMEOUT_S)
     except subprocess.TimeoutExpired:
@@ -88,10 +97,25 @@ def _tracking(out: Path) -> dict[str, float]:
 
 @pytest.mark.parametrize("mission", ["hover.yaml", "square.yaml"])
 def test_companion_flies_px4_sitl(px4, mission, tmp_path):
-    code, result, events = _fly(px4, mission, tmp_path / "run")
+    for attempt in range(1, ATTEMPTS + 1):
+        run = tmp_path / f"run{attempt}"
+        code, result, events = _fly(px4, mission, run)
+        j = judge(run)
+        where = f"{mission}: logs in {run}, PX4 log {px4['log']}"
+        assert j["false_contacts"] == 0, (f"contact detections PX4 does not explain at {j['false_contact_t_s']} s: "
+                                          f"{[e for e in events if e['kind'] == 'contact']}; {where}")
+        print(f"{mission} attempt {attempt}: {j['px4_impulses']} impulses reported by PX4, "
+              f"{j['contacts_explained_by_px4']} contacts (all explained by them)")
+        if j["contacts"] == 0:
+            break
+    else:
+        pytest.fail(f"{mission}: every one of {ATTEMPTS} flights was disturbed by an impulse PX4 reported; {where}")
+    _check_flight(mission, code, result, events, run, where)
+
+
+def _check_flight(mission: str, code: int, result: dict, events: list[dict], run: Path, where: str) -> None:
     kinds = [e["kind"] for e in events]
     phases = [e["phase"] for e in events if e["kind"] == "phase"]
-    where = f"{mission}: logs in {tmp_path / 'run'}, PX4 log {px4['log']}"
     assert code == 0, f"exit code {code}; {where}"
     assert result["mission_completed"] and result["final_phase"] == "LANDED", f"{result}; {where}"
     for a, b in [("ARM", "TAKEOFF"), ("TAKEOFF", "PRESTREAM"), ("OFFBOARD", "MISSION"), ("MISSION", "DONE"),
@@ -103,7 +127,7 @@ def test_companion_flies_px4_sitl(px4, mission, tmp_path):
     assert p[6] > 100.0, "NAV_TAKEOFF's altitude is AMSL on PX4 (SIH's home is at 489.4 m)"
     assert "contact" not in kinds, f"false contact detections: {[e for e in events if e['kind'] == 'contact']}"
     assert "failsafe" not in kinds and "handback" not in kinds
-    tr = _tracking(tmp_path / "run")
+    tr = _tracking(run)
     print(f"{mission}: tracking on PX4's estimate: max {tr['max_m']:.3f} m, rms {tr['rms_m']:.3f} m "
           f"({tr['n']} ticks)")
     assert tr["max_m"] < 1.5, f"tracking error {tr}: a fly-away; {where}"
