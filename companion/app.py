@@ -47,8 +47,9 @@ from .link import UdpLink
 from .runlog import RunLog
 from .sequencer import Event, Phase
 from .telemetry import TelemetryStore
+from .watchdog import FcPacing
 
-SILENCE_POLL_S = 0.02
+SILENCE_POLL_S = 0.005
 COMMANDING_PHASES = frozenset({Phase.OFFBOARD, Phase.MISSION, Phase.DONE})
 HEARTBEAT_PERIOD_S = 1.0
 
@@ -103,6 +104,7 @@ class _Runner:
         self.tick_us: list[float] = []
         self.setpoints_sent = 0
         self.last_imu_mono: float | None = None
+        self.pacing = FcPacing()  # does the FC's clock follow the wall clock (silence_watch)
         self.last_rx_mono: float | None = None  # local monotonic time of the last datagram
         self.encode_refusals = 0
 
@@ -160,6 +162,7 @@ class _Runner:
                     self._step_without_imu(store.fc_time_s)
                 continue
             self.last_imu_mono = time.monotonic()
+            self.pacing.update(self.last_imu_mono, m.time_usec * 1e-6)
             t0 = time.perf_counter_ns()
             out = core.step(m.time_usec * 1e-6, store)
             packets = self._encode_commands(out)
@@ -224,20 +227,32 @@ class _Runner:
                 and st.fc_time_s - st.imu_fc_s > self.cfg.watchdog.imu_timeout_s)
 
     async def silence_watch(self) -> None:
-        # the FC's clock is only known from its messages: total silence is judged on the wall clock
-        timeout = self.silence_timeout_s or self.cfg.watchdog.link_timeout_s
+        # The FC's clock is only known from its messages, so silence is judged on the wall clock: for an
+        # FC whose clock follows it (FcPacing), from the last IMU sample with the IMU timeout, early
+        # enough for the hold request to leave within it; otherwise (a lockstep simulator) from the last
+        # datagram with the link timeout
+        link_timeout = self.silence_timeout_s or self.cfg.watchdog.link_timeout_s
+        imu_timeout = self.cfg.watchdog.imu_timeout_s - 2.0 * SILENCE_POLL_S
         while True:
             await asyncio.sleep(SILENCE_POLL_S)
             st = self.store
             if self.last_rx_mono is None or st.fc_time_s is None:
                 continue  # nothing heard yet
-            silent_s = time.monotonic() - self.last_rx_mono
-            if silent_s <= timeout:
-                continue
+            now = time.monotonic()
+            if self.pacing.realtime and self.last_imu_mono is not None:
+                silent_s = now - self.last_imu_mono
+                if silent_s <= imu_timeout:
+                    continue
+                why = f"IMU silent {1e3 * silent_s:.0f} ms (wall clock: the FC's clock follows it)"
+            else:
+                silent_s = now - self.last_rx_mono
+                if silent_s <= link_timeout:
+                    continue
+                why = f"link silent {1e3 * silent_s:.0f} ms"
             if not self.msgs.empty() or self.link.pending():
                 continue  # data arrived but is not processed yet (this process was busy): not silence
             est = st.fc_time_s  # the FC's clock as last heard (it cannot be read while silent)
-            self._step_without_imu(est, f"link silent {1e3 * silent_s:.0f} ms")
+            self._step_without_imu(est, why)
             if self.time_limit_s is not None and self._past_time_limit(est):
                 raise _Stop("time_limit")
 

@@ -94,11 +94,20 @@ class Watchdog(_Model):
     # judged on the FC's clock: a message whose FC time shows the IMU (position) older than this
     imu_timeout_s: Positive = 0.1
     position_timeout_s: Positive = 0.3
-    # no datagram at all for this long (wall clock, the only clock left when the link is silent):
-    # PX4's own offboard-loss failsafe acts after COM_OF_LOSS_T (1 s); until then the companion
-    # sends nothing anyway (it commands only on a fresh IMU sample). A lockstep simulator starved
-    # by a busy machine is silent for up to ~0.8 s (measured on PX4 SITL) while its clock stands
+    # An FC whose clock follows the wall clock (every real one: companion.watchdog.FcPacing) is judged
+    # on the wall clock too: the hold request leaves within imu_timeout_s of its last IMU sample,
+    # whatever else still arrives. For one whose clock does not (a lockstep simulator, slowed or sped
+    # up), silence is judged here: no datagram at all for this long (wall clock, the only clock left
+    # when the link is silent). PX4's own offboard-loss failsafe acts after COM_OF_LOSS_T (1 s); until
+    # then the companion sends nothing anyway (it commands only on a fresh IMU sample). A lockstep
+    # simulator starved by a busy machine is silent for up to ~0.8 s (measured on PX4 SITL) while its clock stands
     link_timeout_s: Annotated[float, Field(gt=0.0, le=60.0)] = 1.0
+    # after a failsafe for lost or invalid telemetry, once the FC's IMU, attitude, position and estimate are
+    # fresh and valid again for recover_s with the vehicle armed, in the air and still in the hold mode the
+    # companion asked for (nobody else took over), the companion takes it back (PRESTREAM -> OFFBOARD ->
+    # the rest of the mission), at most max_recoveries times in a flight (0: the failsafe latches)
+    recover_s: Annotated[float, Field(gt=0.0, le=60.0)] = 1.0
+    max_recoveries: Annotated[int, Field(ge=0, le=100)] = 3
 
 
 class EstimatorConfig(_Model):

@@ -719,6 +719,17 @@ class ContactPipeline:
         self._set_mode(now, NOMINAL, out, "rejoined the mission path", {
             "waypoints_left": len(wps), "duration_s": ref.duration_s})
 
+    def reset_after_failsafe(self, now: float) -> list[Event]:
+        """The companion takes the vehicle back after a telemetry failsafe: whatever mode the contact
+        handling was in is over (the FC held the vehicle meanwhile); back to NOMINAL, the hover
+        calibration and the wall map kept."""
+        self._hold_handed_back = False
+        if self.mode == NOMINAL:
+            return []
+        out = PipelineOut()
+        self._set_mode(now, NOMINAL, out, "telemetry failsafe recovered: the contact handling starts afresh")
+        return out.events
+
     def _to_hold(self, now: float, p_ned, q_ned_frd, out: PipelineOut, why: str) -> None:
         self._hold = hold_sample(p_ned, yaw_of(q_ned_frd))
         self._set_mode(now, HOLD, out, why)

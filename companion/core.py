@@ -102,6 +102,8 @@ class CompanionCore:
         self._last_ctrl_t: float | None = None
         self._nan_reported = False
         self._hold_settled_t0: float | None = None
+        self._segment = 0  # the mission waypoint the reference was last flying to (a recovery resumes there)
+        self._segment_base = 0  # the current reference's first waypoint in the whole mission
         cage = vehicle.cage
         self._rest_height_m = float(cage.center_m[2]) + 0.5 * float(cage.size_m[2])  # cage bottom below the centre
 
@@ -174,6 +176,9 @@ class CompanionCore:
         phase = seq.phase
 
         for ev in seq.events:  # phase entries that change the reference
+            if ev.kind == "recovered":  # telemetry back after a failsafe: judged afresh from here
+                self.watchdog.reset()
+                out.events.extend(self.contact.reset_after_failsafe(now))
             if ev.kind != "phase":
                 continue
             entered = ev.data.get("phase")
@@ -205,10 +210,16 @@ class CompanionCore:
                     z0 = self.ground_z_ned(st)
                     local = mission_in_local_frame(self.mission, z0)
                     self.contact.mission = local  # the remaining path after a contact, in the same frame
+                    first = 0
+                    if self.reference is not None:  # after a failsafe recovery: the waypoints not yet reached
+                        first = min(self._segment, len(local.waypoints) - 1)
+                        local = local.model_copy(update={"waypoints": list(local.waypoints[first:])})
                     self.reference = MissionReference(local, hold.p_ned, hold.yaw_rad, now)
                     out.events.append(Event(now, "mission_start", "mission reference started",
                                             {"p0_ned": list(hold.p_ned), "yaw0_rad": hold.yaw_rad,
-                                             "ground_z_ned_m": z0, "duration_s": self.reference.duration_s}))
+                                             "ground_z_ned_m": z0, "duration_s": self.reference.duration_s,
+                                             "first_waypoint": first}))
+                    self._segment_base = first
 
         if not new_imu or not seq.stream_setpoints or pos is None or att is None:
             return out
@@ -263,6 +274,8 @@ class CompanionCore:
             d.det_stat_f, d.det_stat_m, d.in_contact = det.stat_force, det.stat_moment, det.in_contact
         d = out.diag
         d.ref_p_ned, d.ref_v_ned, d.ref_yaw_rad, d.segment_index = ref.p_ned, ref.v_ned, ref.yaw_rad, ref.segment_index
+        if phase is Phase.MISSION and ref.segment_index >= 0 and cp.ref is None:
+            self._segment = self._segment_base + ref.segment_index  # of the whole mission
         d.meas_p_ned, d.meas_v_ned = pos.p_ned, pos.v_ned
         if cmd is not None:
             d.cmd_q_ned_frd, d.thrust_norm, d.thrust_n = cmd.q_ned_frd, cmd.thrust_norm, cmd.thrust_n

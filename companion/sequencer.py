@@ -3,12 +3,13 @@
     WAIT_LINK -> REQUEST_STREAMS -> ARM -> TAKEOFF -> PRESTREAM -> OFFBOARD -> MISSION -> DONE
     DONE -> LAND -> LANDED                     (mission.end: land; hold stays in DONE)
     TAKEOFF .. DONE -> FAILSAFE                (watchdog tripped, FC estimate invalid, a timeout)
+    FAILSAFE -> PRESTREAM                      (telemetry back and steady: recovered)
     MISSION / DONE  -> PILOT                   (the FC left OFFBOARD without being asked)
     PRESTREAM .. LAND -> DISARMED              (the FC disarmed in the air)
     ARM, TAKEOFF    -> FAILED                  (could not arm / take off; the vehicle is on the ground)
 
-LANDED, DISARMED, FAILED are terminal: ``companion run`` exits on them. FAILSAFE and PILOT are
-latched: no setpoints, the vehicle is the FC's.
+LANDED, DISARMED, FAILED are terminal: ``companion run`` exits on them. PILOT is latched and
+FAILSAFE latched but for a telemetry recovery (below): no setpoints, the vehicle is the FC's.
 
 What PX4 does and where (read before imitating it): arming is TEMPORARILY_REJECTED until EKF2 has
 converged (commander ``Commander.cpp``, arming checks), the vehicle disarms itself after
@@ -42,8 +43,13 @@ first (commander), AUTO.LAND lands and the land detector disarms (COM_DISARM_LAN
   DONE (holds the last waypoint in OFFBOARD), then with mission.end ``land`` -> LAND.
 - LAND: no setpoints; DO_SET_MODE AUTO.LAND until the HEARTBEAT shows it; LANDED once the FC is
   disarmed (its land detector) or reports ON_GROUND and disarmed. A warning after land_timeout_s.
-- FAILSAFE (latched): no setpoints; DO_SET_MODE AUTO.LOITER every command_retry_s until the
-  HEARTBEAT shows it; a STATUSTEXT warning on entry.
+- FAILSAFE: no setpoints; DO_SET_MODE AUTO.LOITER every command_retry_s until the HEARTBEAT
+  shows it; a STATUSTEXT warning on entry. Latched, except after lost or invalid telemetry (the
+  watchdog, the FC's estimate): once IMU, attitude, position and the estimate are fresh and valid
+  again for watchdog.recover_s, with the vehicle armed, in the air and still in the AUTO.LOITER
+  the companion asked for (a pilot or the FC that chose another mode keeps the vehicle), the
+  companion takes it back: ``recovered`` event, PRESTREAM -> OFFBOARD -> MISSION on the rest of the
+  mission from where the vehicle is; at most watchdog.max_recoveries times in a flight.
 - PILOT (latched): no setpoints, no commands: do not fight the pilot / the FC.
 - The armed state comes from the HEARTBEAT only; position and attitude are used only while the
   FC's ESTIMATOR_STATUS says they are valid (a loss in the air is a FAILSAFE).
@@ -175,6 +181,9 @@ class Sequencer:
         self._land_confirmed = False
         self.mission_completed = False  # DONE was reached (the vehicle may have landed since)
         self.climb_to_hold_m: float | None = None  # set by the core when PX4's takeoff ended short
+        self._failsafe_recoverable = False  # this FAILSAFE is for lost/invalid telemetry
+        self._fresh_since: float | None = None  # telemetry fresh and valid since (FAILSAFE)
+        self.recoveries = 0
         self._out: SeqOutput | None = None
 
     # ------------------------------------------------------------------ helpers
@@ -227,8 +236,10 @@ class Sequencer:
             and now - store.position_fc_s <= wd.position_timeout_s
         )
 
-    def _failsafe(self, now: float, reason: str, kind: str = "failsafe") -> None:
+    def _failsafe(self, now: float, reason: str, kind: str = "failsafe", recoverable: bool = False) -> None:
         self._goto(now, Phase.FAILSAFE, reason)
+        self._failsafe_recoverable = recoverable
+        self._fresh_since = None
         self._status(C.MAV_SEVERITY_WARNING, f"companion failsafe: {reason}")
         self._emit(now, kind, f"{reason}; requesting AUTO.LOITER", reason=reason)
 
@@ -271,9 +282,9 @@ class Sequencer:
         if self.phase in GUARDED_PHASES:
             invalid = self.estimate_invalid(store)
             if not watchdog_ok:
-                self._failsafe(now, watchdog_reason)
+                self._failsafe(now, watchdog_reason, recoverable=True)
             elif invalid:
-                self._failsafe(now, invalid)
+                self._failsafe(now, invalid, recoverable=True)
             elif self._handback:
                 reason, self._handback = self._handback, None
                 self._goto(now, Phase.FAILSAFE, reason)  # same latched hand-back: no setpoints, AUTO.LOITER
@@ -336,18 +347,45 @@ class Sequencer:
                 self._send(now, C.cmd_set_mode(C.PX4_MAIN_AUTO, C.PX4_AUTO_LAND))
         elif ph is Phase.LAND:
             self._land_step(now, store)
-        elif ph is Phase.FAILSAFE and self._tries >= 0:
+        elif ph is Phase.FAILSAFE:
             loiter = hb is not None and hb.main == C.PX4_MAIN_AUTO and hb.sub == C.PX4_AUTO_LOITER
-            if loiter and self._last_send is not None and store.heartbeat_count > self._hb_base:
-                self._emit(now, "failsafe", "FC in AUTO.LOITER", mode=hb.mode_name)
-                self._tries = -1  # confirmed: stop sending
-            elif self._due(now):
-                self._hb_base = store.heartbeat_count
-                self._send(now, C.cmd_set_mode(C.PX4_MAIN_AUTO, C.PX4_AUTO_LOITER))
+            if self._tries >= 0:
+                if loiter and self._last_send is not None and store.heartbeat_count > self._hb_base:
+                    self._emit(now, "failsafe", "FC in AUTO.LOITER", mode=hb.mode_name)
+                    self._tries = -1  # confirmed: stop sending
+                elif self._due(now):
+                    self._hb_base = store.heartbeat_count
+                    self._send(now, C.cmd_set_mode(C.PX4_MAIN_AUTO, C.PX4_AUTO_LOITER))
+            else:
+                self._recover_step(now, store, loiter)
         # PILOT, LANDED, DISARMED, FAILED: nothing, by design
         return out
 
     # ------------------------------------------------------------------ phases
+
+    def _recover_step(self, now: float, store: TelemetryStore, loiter: bool) -> None:
+        """FAILSAFE for lost/invalid telemetry, AUTO.LOITER confirmed: take the vehicle back once the
+        telemetry has been fresh and valid for recover_s and the FC still holds where we left it."""
+        wd = self.cfg.watchdog
+        if not self._failsafe_recoverable or self.recoveries >= wd.max_recoveries:
+            return
+        hb, ext = store.heartbeat, store.ext_state
+        ok = (loiter and hb.armed and (ext is None or ext.landed_state == C.MAV_LANDED_STATE_IN_AIR)
+              and self._fresh(now, store) and not self.estimate_invalid(store))
+        if not ok:
+            self._fresh_since = None
+            return
+        if self._fresh_since is None:
+            self._fresh_since = now
+        if now - self._fresh_since < wd.recover_s:
+            return
+        self.recoveries += 1
+        self._failsafe_recoverable = False
+        self._goto(now, Phase.PRESTREAM, f"telemetry fresh for {wd.recover_s:.1f} s: taking the vehicle back "
+                   f"({self.recoveries} of at most {wd.max_recoveries})")
+        self._emit(now, "recovered", "telemetry back: the companion flies the rest of the mission from here",
+                   recoveries=self.recoveries, mission_completed=self.mission_completed)
+        self._status(C.MAV_SEVERITY_NOTICE, f"companion: telemetry back, resuming ({self.recoveries})")
 
     def _setup_step(self, now: float, store: TelemetryStore) -> None:
         if self._setup_k < len(self._setup):

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import math
 import time
 from pathlib import Path
 
@@ -23,7 +24,8 @@ class FakeFC(asyncio.DatagramProtocol):
     (valid), EXTENDED_SYS_STATE (in air), ATTITUDE_QUATERNION, LOCAL_POSITION_NED and HIGHRES_IMU (last)
     every 4 ms; acks every COMMAND_LONG, answers REQUEST_MESSAGE(HOME_POSITION); records what it
     receives. ``imu_on`` stops HIGHRES_IMU alone, ``telemetry_on`` everything but the heartbeat,
-    ``heartbeat_on`` the heartbeat."""
+    ``heartbeat_on`` the heartbeat. Its clock follows the wall clock, like a real FC's; it takes the
+    mode DO_SET_MODE asks for."""
 
     def __init__(self):
         self.codec = Codec(system_id=1, component_id=1, target_system=1, target_component=191)
@@ -35,6 +37,8 @@ class FakeFC(asyncio.DatagramProtocol):
         self.telemetry_on = True
         self.heartbeat_on = True
         self.imu_on = True
+        self.mode = (C.PX4_MAIN_AUTO, C.PX4_AUTO_LOITER)
+        self.imu_mono_sent: list[float] = []  # wall (monotonic) time of each HIGHRES_IMU sent
 
     def connection_made(self, transport):
         self.transport = transport
@@ -46,6 +50,8 @@ class FakeFC(asyncio.DatagramProtocol):
             if m.get_type() == "COMMAND_LONG":
                 ack = self.codec.mav.command_ack_encode(m.command, C.MAV_RESULT_ACCEPTED).pack(self.codec.mav)
                 self.transport.sendto(ack, addr)
+                if m.command == C.MAV_CMD_DO_SET_MODE:
+                    self.mode = (int(m.param2), int(m.param3))
                 if m.command == C.MAV_CMD_REQUEST_MESSAGE and int(m.param1) == C.MSG_ID_HOME_POSITION:
                     home = self.codec.mav.home_position_encode(473977420, 85455940, 489400, 0.0, 0.0, 0.0,
                                                                [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, self.t_us)
@@ -57,15 +63,17 @@ class FakeFC(asyncio.DatagramProtocol):
     async def run(self):
         mav = self.codec.mav
         next_hb = 0
+        t0, k = time.monotonic(), 0
         while True:
-            await asyncio.sleep(0.004)
+            k += 1
+            await asyncio.sleep(max(0.0, t0 + 0.004 * k - time.monotonic()))  # paced by the wall clock
             self.t_us += 4000
             ms = self.t_us // 1000
             if self.heartbeat_on and self.t_us >= next_hb:
                 next_hb = self.t_us + 200_000
                 self.send(mav.heartbeat_encode(14, C.MAV_AUTOPILOT_PX4, C.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
                                                | C.MAV_MODE_FLAG_SAFETY_ARMED,
-                                               C.px4_custom_mode(C.PX4_MAIN_AUTO, C.PX4_AUTO_LOITER), 4))
+                                               C.px4_custom_mode(*self.mode), 4))
                 self.send(mav.extended_sys_state_encode(0, C.MAV_LANDED_STATE_IN_AIR))
             if not self.telemetry_on:
                 continue
@@ -76,6 +84,7 @@ class FakeFC(asyncio.DatagramProtocol):
             if self.imu_on:
                 self.send(mav.highres_imu_encode(self.t_us, 0, 0, -GRAVITY_M_S2, 0, 0, 0, 0, 0, 0, 0, 0, 0, 20, 63))
                 self.imu_ms_sent.append(ms)
+                self.imu_mono_sent.append(time.monotonic())
 
     def of_type(self, name):
         return [(t, m) for t, m in self.rx if m.get_type() == name]
@@ -228,6 +237,67 @@ def test_app_stops_at_time_limit(tmp_path):
     res = asyncio.run(main())
     assert isinstance(res, RunResult)
     assert res.reason == "time_limit" and not res.mission_completed
-    assert res.fc_time_s == pytest.approx(1.3, abs=0.01)
+    assert res.fc_time_s == pytest.approx(1.004 + 1.3, abs=0.01)  # 1.3 s after the first IMU sample (t = 1.004 s)
     assert res.tick_us["n"] > 10 and res.tick_us["median"] < 1000
     assert (tmp_path / "events.jsonl").exists() and (tmp_path / "result.json").exists()
+
+
+def outage_experiment(out_dir, outages: int) -> tuple[list[float], list[dict], list[float], list[float]]:
+    """A wall-paced fake FC goes silent (everything, heartbeat included) ``outages`` times for 0.3 s, with
+    1.7 s of telemetry between. Returns the hold request's delay after the last IMU sample of each
+    outage (ms), the events, the setpoints' wall times and the last IMU sample's wall time of each outage."""
+    scenario, vehicle = load_scenario(ROOT / "missions" / "demo.yaml")
+    cfg = CompanionConfig.model_validate({"watchdog": {"recover_s": 0.3, "max_recoveries": outages + 1},
+                                          "offboard_prestream_s": 0.2})
+
+    async def main():
+        loop = asyncio.get_running_loop()
+        fc = FakeFC()
+        await loop.create_datagram_endpoint(lambda: fc, local_addr=("127.0.0.1", 0))
+        bound = loop.create_future()
+        task = asyncio.create_task(run_companion(vehicle, scenario.mission, cfg, bind=("127.0.0.1", 0),
+                                                 out_dir=out_dir, on_bound=bound.set_result))
+        fc.companion = ("127.0.0.1", await asyncio.wait_for(bound, 5))
+        fc_task = asyncio.create_task(fc.run())
+        windows = []
+        try:
+            await asyncio.sleep(3.0)  # two 1 s windows of pacing, then in MISSION
+            for _ in range(outages):
+                fc.telemetry_on = fc.heartbeat_on = False
+                await asyncio.sleep(0.3)
+                windows.append(fc.imu_mono_sent[-1])
+                fc.telemetry_on = fc.heartbeat_on = True
+                await asyncio.sleep(1.7)
+        finally:
+            fc_task.cancel()
+            task.cancel()
+            with pytest.raises(asyncio.CancelledError):
+                await task
+        return fc, windows
+
+    fc, last_imu = asyncio.run(main())
+    loiter = [t for t, m in fc.of_type("COMMAND_LONG")
+              if m.command == C.MAV_CMD_DO_SET_MODE and (m.param2, m.param3) == (4.0, 3.0)]
+    delays_ms = []
+    for t_last in last_imu:
+        first = min((t for t in loiter if t > t_last), default=None)
+        delays_ms.append(math.inf if first is None else 1e3 * (first - t_last))
+    events = [json.loads(line) for line in (out_dir / "events.jsonl").read_text().splitlines()]
+    return delays_ms, events, [t for t, _ in fc.of_type("SET_ATTITUDE_TARGET")], last_imu
+
+
+def test_hold_request_within_the_imu_timeout_of_the_last_sample_and_recovery(tmp_path):
+    """A wall-paced FC goes silent five times: each time the hold request leaves about the IMU timeout
+    (100 ms) after the last IMU sample, judged on the wall clock (not after the 1 s link timeout), and
+    each time the telemetry comes back the companion takes the vehicle back (recovered -> PRESTREAM ->
+    OFFBOARD -> MISSION) and streams setpoints again. The <= 100 ms figure is measured by
+    tests/bench_watchdog.py; here the bound leaves room for a busy machine."""
+    outages = 5
+    delays_ms, events, sps, last_imu = outage_experiment(tmp_path, outages)
+    print(f"hold request after the last IMU sample: {[round(d, 1) for d in delays_ms]} ms")
+    assert max(delays_ms) <= 250.0, delays_ms
+    assert sum(e["kind"] == "recovered" for e in events) == outages
+    fs = [e for e in events if e["kind"] == "failsafe" and e.get("reason")]
+    assert len(fs) == outages and all("IMU silent" in e["reason"] for e in fs), fs
+    assert any(t > last_imu[-1] + 0.5 for t in sps), "setpoints streamed again after the last recovery"
+    assert all(not (t_last + 0.002 < t < t_last + 0.3) for t_last in last_imu for t in sps), "no setpoint in an outage"

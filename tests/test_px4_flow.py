@@ -224,3 +224,114 @@ def test_normal_takeoff_does_not_wait_in_offboard(demo):
     fc = ScriptedFC(vehicle)
     _, _, events, _ = _fly(vehicle, scenario.mission, CompanionConfig(), fc, lambda c, o: o.phase is Phase.MISSION)
     assert not any(e.kind == "takeoff_short" for e in events)
+
+
+def _dropping(fc, command: int, n: int):
+    """The first ``n`` commands ``command`` are lost on the way (the FC never sees them)."""
+    orig, left = fc.command, {"n": n}
+
+    def lossy(cmd):
+        if cmd.command == command and left["n"] > 0:
+            left["n"] -= 1
+            return
+        orig(cmd)
+
+    fc.command = lossy
+
+
+@pytest.mark.parametrize("command", [C.MAV_CMD_NAV_TAKEOFF, C.MAV_CMD_DO_SET_MODE])
+def test_a_lost_takeoff_or_mode_change_is_resent(demo, command):
+    """A NAV_TAKEOFF or DO_SET_MODE lost on the way (two in a row) is resent every command_retry_s until
+    the FC shows it took effect, and the flight goes on."""
+    scenario, vehicle = demo
+    fc = ScriptedFC(vehicle)
+    _dropping(fc, command, 2)
+    sent = []
+    core, phases, events, _ = _fly(vehicle, scenario.mission, CompanionConfig(), fc,
+                                   lambda c, o: o.phase is Phase.MISSION, max_t=60,
+                                   on_tick=lambda c, f, o: sent.extend((f.t, x) for x in o.commands if x.command == command))
+    assert phases[-1] is Phase.MISSION, phases
+    assert len(sent) >= 3
+    gaps = [b[0] - a[0] for a, b in zip(sent, sent[1:])][:2]
+    assert all(g == pytest.approx(CompanionConfig().command_retry_s, abs=0.01) for g in gaps), gaps
+
+
+def test_a_mode_change_never_taken_times_out_into_a_handback(demo):
+    scenario, vehicle = demo
+    fc = ScriptedFC(vehicle)
+    orig = fc.command
+    fc.command = lambda cmd: None if (cmd.command == C.MAV_CMD_DO_SET_MODE and cmd.params[1] == C.PX4_MAIN_OFFBOARD) \
+        else orig(cmd)
+    cfg = CompanionConfig(offboard_timeout_s=3.0)
+    core, phases, events, _ = _fly(vehicle, scenario.mission, cfg, fc, lambda c, o: o.phase is Phase.FAILSAFE, max_t=60)
+    assert phases[-1] is Phase.FAILSAFE
+    ho = next(e for e in events if e.kind == "handback")
+    entered = next(e.t_fc_s for e in events if e.kind == "phase" and e.data["phase"] == "OFFBOARD")
+    assert ho.t_fc_s - entered == pytest.approx(3.0, abs=0.01)
+
+
+def _outage(fc, t_off: float, length_s: float):
+    def on_tick(core, f, out):
+        f.telemetry_on = not (t_off <= f.t < t_off + length_s)
+    return on_tick
+
+
+def test_telemetry_loss_in_flight_then_recovery_resumes_the_rest_of_the_mission(demo):
+    """IMU, attitude and position stop for 0.5 s in MISSION: FAILSAFE (AUTO.LOITER, no setpoints); once
+    they are back and fresh for recover_s with the FC in that AUTO.LOITER, the companion takes the vehicle
+    back and flies the waypoints not yet reached to the end of the mission."""
+    scenario, vehicle = demo
+    fc = ScriptedFC(vehicle)
+    start = {}
+
+    def on_tick(core, f, out):
+        if out.phase is Phase.MISSION and "t" not in start:
+            start["t"] = f.t
+        if "t" in start:
+            f.telemetry_on = not (start["t"] + 6.0 <= f.t < start["t"] + 6.5)
+
+    core, phases, events, outs = _fly(vehicle, scenario.mission, CompanionConfig(), fc,
+                                      lambda c, o: o.phase is Phase.DONE, on_tick=on_tick, max_t=120)
+    kinds = [e.kind for e in events]
+    assert phases[-6:] == [Phase.MISSION, Phase.FAILSAFE, Phase.PRESTREAM, Phase.OFFBOARD, Phase.MISSION, Phase.DONE]
+    fs = next(e for e in events if e.kind == "failsafe")
+    assert "IMU stale" in fs.text and fs.t_fc_s - (start["t"] + 6.0) <= 0.105
+    rec = next(e for e in events if e.kind == "recovered")
+    assert rec.t_fc_s - (start["t"] + 6.5) >= CompanionConfig().watchdog.recover_s
+    assert all(o.setpoint is None for o in outs if o.phase is Phase.FAILSAFE)
+    starts = [e for e in events if e.kind == "mission_start"]
+    assert len(starts) == 2 and starts[1].data["first_waypoint"] >= 1  # 6 s in: past the first waypoint
+    assert kinds.count("mission_complete") == 1
+
+
+def test_no_recovery_when_someone_else_took_the_vehicle(demo):
+    """During the FAILSAFE the FC (or a pilot) leaves the AUTO.LOITER the companion asked for: the
+    companion never takes the vehicle back; with max_recoveries 0 the failsafe latches as well."""
+    scenario, vehicle = demo
+    for cfg, pilot in ((CompanionConfig(), True), (CompanionConfig.model_validate({"watchdog": {"max_recoveries": 0}}), False)):
+        fc = ScriptedFC(vehicle)
+        st = {}
+
+        def on_tick(core, f, out, st=st, pilot=pilot):
+            if out.phase is Phase.MISSION and "t" not in st:
+                st["t"] = f.t
+            if "t" in st:
+                f.telemetry_on = not (st["t"] + 3.0 <= f.t < st["t"] + 3.5)
+                if pilot and f.t >= st["t"] + 4.0 and f.mode != (C.PX4_MAIN_POSCTL, 0):
+                    f.mode = (C.PX4_MAIN_POSCTL, 0)
+                    f.hb_due = 0.0
+
+        core, phases, events, outs = _fly(vehicle, scenario.mission, cfg, fc, lambda c, o: False, on_tick=on_tick,
+                                          max_t=40)
+        assert phases[-1] is Phase.FAILSAFE and "recovered" not in [e.kind for e in events]
+        assert all(o.setpoint is None for o in outs if o.phase is Phase.FAILSAFE)
+
+
+def test_a_gap_before_arming_only_delays_the_arming(demo):
+    """The watchdog is not judged before the vehicle is armed: a telemetry gap on the ground delays the
+    arming, it never fails the run."""
+    scenario, vehicle = demo
+    fc = ScriptedFC(vehicle)
+    core, phases, events, _ = _fly(vehicle, scenario.mission, CompanionConfig(), fc,
+                                   lambda c, o: o.phase is Phase.MISSION, on_tick=_outage(fc, 5.2, 2.0), max_t=60)
+    assert phases[-1] is Phase.MISSION and Phase.FAILSAFE not in phases
