@@ -88,6 +88,11 @@ class TrackingGains(_Model):
     # the vehicle file's drag at the reference velocity as feed-forward (companion.se3); off by default:
     # on the X8 thesis mission in the shim it made tracking rms 0.041 m instead of 0.036 m
     drag_feedforward: bool = False
+    # the velocity the position loop feeds back: the FC's ("fc"), or the rate of the FC's position from a
+    # complementary filter with the IMU ("position", companion.kinematic_observer: for an EKF whose
+    # velocity wanders apart from its position, as EKF2's does on PX4 SIH)
+    velocity_source: Literal["fc", "position"] = "fc"
+    velocity_observer_omega_rad_s: Annotated[float, Field(gt=0.0, le=20.0)] = 2.0
 
 
 class Watchdog(_Model):

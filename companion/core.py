@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 from .codec import CommandLong, StatusText
 from .config import CompanionConfig, Mission, Vehicle
 from .contact_pipeline import ContactPipeline
+from .kinematic_observer import KinematicObserver
 from .reference import MissionReference, RefSample, hold_sample
 from .rotations import yaw_of
 from .se3 import AttitudeCommand, Se3Controller
@@ -102,6 +103,10 @@ class CompanionCore:
         self._last_ctrl_t: float | None = None
         self._nan_reported = False
         self._hold_settled_t0: float | None = None
+        tg = cfg.tracking
+        self.kin = KinematicObserver(tg.velocity_observer_omega_rad_s) \
+            if tg.velocity_source == "position" else None
+        self._kin_pos_t: float | None = None
         self._segment = 0  # the mission waypoint the reference was last flying to (a recovery resumes there)
         self._segment_base = 0  # the current reference's first waypoint in the whole mission
         cage = vehicle.cage
@@ -221,6 +226,13 @@ class CompanionCore:
                                              "first_waypoint": first}))
                     self._segment_base = first
 
+        kin = self.kin
+        if kin is not None and new_imu and st.imu is not None and att is not None:
+            kin.predict(now, st.imu.acc_frd, att.q_ned_frd)
+            if pos is not None and st.position_fc_s != self._kin_pos_t:
+                self._kin_pos_t = st.position_fc_s
+                kin.correct(st.position_fc_s, pos.p_ned, pos.v_ned)
+
         if not new_imu or not seq.stream_setpoints or pos is None or att is None:
             return out
 
@@ -249,7 +261,8 @@ class CompanionCore:
         dt = 0.0 if self._last_ctrl_t is None else min(MAX_CONTROL_DT_S, max(0.0, now - self._last_ctrl_t))
         self._last_ctrl_t = now
         try:
-            cmd = self.controller.update(dt, pos.p_ned, pos.v_ned, att.q_ned_frd, ref,
+            v_ctrl = kin.v_ned if kin is not None and kin.ready else pos.v_ned
+            cmd = self.controller.update(dt, pos.p_ned, v_ctrl, att.q_ned_frd, ref,
                                          integrate=phase in INTEGRATING_PHASES and cp.command is None)
         except ValueError as e:
             if not self._nan_reported:

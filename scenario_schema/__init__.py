@@ -290,12 +290,29 @@ class ImuNoise(_Model):
 
 
 class PositionError(_Model):
-    """A slowly wandering error of the FC's position estimate (first-order Gauss-Markov per axis),
-    as a GNSS-aided EKF has; off by default (the shim's position source is mocap-grade)."""
+    """A slowly wandering error of the FC's position estimate, as a GNSS-aided EKF has; off by default
+    (the shim's position source is mocap-grade).
+
+    Velocity stds 0: first-order Gauss-Markov per axis on the position (std ``*_std_m``, correlation
+    time ``tau_s``), the velocity exact. Velocity stds > 0 (an EKF's velocity wanders too: EKF2 on PX4
+    SIH, ``tests/px4_estimate_error.py``): second order, the velocity error a Gauss-Markov process
+    (std ``*_velocity_std_m_s``, correlation time ``tau_s``) and the position error its integral with
+    a leak chosen so that its std is ``*_std_m``."""
 
     horizontal_std_m: Annotated[float, Field(ge=0.0, le=10.0)] = 0.0
     vertical_std_m: Annotated[float, Field(ge=0.0, le=10.0)] = 0.0
     tau_s: Annotated[float, Field(gt=0.0, le=600.0)] = 3.0
+    horizontal_velocity_std_m_s: Annotated[float, Field(ge=0.0, le=10.0)] = 0.0
+    vertical_velocity_std_m_s: Annotated[float, Field(ge=0.0, le=10.0)] = 0.0
+
+    @model_validator(mode="after")
+    def _both_or_neither(self):
+        for axis, sp, sv in (("horizontal", self.horizontal_std_m, self.horizontal_velocity_std_m_s),
+                             ("vertical", self.vertical_std_m, self.vertical_velocity_std_m_s)):
+            if sv > 0.0 and not sp > 0.0:
+                raise ValueError(f"{axis}_velocity_std_m_s > 0 needs {axis}_std_m > 0 (the position error is "
+                                 "the velocity error's leaky integral)")
+        return self
 
 
 class SensorOptions(_Model):

@@ -40,6 +40,16 @@ class ImuSample:
     gyro_frd: Vec3  # rad/s
 
 
+def _leak_s(sigma_p: float, sigma_v: float, tau_v: float) -> float | None:
+    """The leak time constant that gives the position error std ``sigma_p`` when the velocity error is
+    Gauss-Markov (``sigma_v``, ``tau_v``); None when there is no velocity error (first order)."""
+    if not (sigma_v > 0.0 and sigma_p > 0.0):
+        return None
+    a = sigma_v * sigma_v * tau_v
+    p2 = sigma_p * sigma_p
+    return (p2 + math.sqrt(p2 * p2 + 4.0 * a * p2 * tau_v)) / (2.0 * a)
+
+
 class Sensors:
     def __init__(self, sim: SimOptions, vehicle: Vehicle, seed: int):
         self.sim = sim
@@ -60,6 +70,13 @@ class Sensors:
         self._gm_tau = float(pe.tau_s)
         self._gm_on = any(x > 0.0 for x in self._gm_std)
         self._gm_e = [0.0, 0.0, 0.0]  # the estimate's wandering error, NED
+        # second order (velocity stds > 0): the velocity error a Gauss-Markov process, the position error
+        # its integral leaking with tau_p, where sigma_p^2 = sigma_v^2 tau_v tau_p^2 / (tau_v + tau_p)
+        # (the variance of a first-order lag driven by an Ornstein-Uhlenbeck process), solved for tau_p
+        self._gm_vstd = (s * pe.horizontal_velocity_std_m_s, s * pe.horizontal_velocity_std_m_s,
+                         s * pe.vertical_velocity_std_m_s)
+        self._gm_leak = tuple(_leak_s(sp, sv, self._gm_tau) for sp, sv in zip(self._gm_std, self._gm_vstd))
+        self._gm_ev = [0.0, 0.0, 0.0]  # the estimate's velocity error, NED
         self._gm_t: float | None = None
         self._vel_sigma = s * so.velocity_noise_m_s
         self._att_sigma = s * so.attitude_noise_rad
@@ -178,6 +195,7 @@ class Sensors:
         if self._gm_t is None:
             self._gm_t = t_s
             self._gm_e = [sd * n for sd, n in zip(self._gm_std, self._noise(1.0))]  # stationary start
+            self._gm_ev = [sd * n for sd, n in zip(self._gm_vstd, self._noise(1.0))]
             return
         dt = t_s - self._gm_t
         if dt <= 0.0:
@@ -186,9 +204,14 @@ class Sensors:
         a = math.exp(-dt / self._gm_tau)
         b = math.sqrt(max(0.0, 1.0 - a * a))
         n = self._noise(1.0)
-        e, sd = self._gm_e, self._gm_std
+        e, sd, ev, sv, leak = self._gm_e, self._gm_std, self._gm_ev, self._gm_vstd, self._gm_leak
         for k in range(3):
-            e[k] = a * e[k] + b * sd[k] * n[k]
+            if leak[k] is None:  # first order on the position
+                e[k] = a * e[k] + b * sd[k] * n[k]
+            else:  # exact for the lag with the velocity error held over dt
+                c = math.exp(-dt / leak[k])
+                e[k] = c * e[k] + leak[k] * (1.0 - c) * ev[k]
+                ev[k] = a * ev[k] + b * sv[k] * n[k]
 
     def read_position(self, state: TrueState) -> tuple[Vec3, Vec3]:
         p, v = state.p_ned, state.v_ned
@@ -196,8 +219,9 @@ class Sensors:
             return p, v
         if self._gm_on:
             self._advance_position_error(state.t_s)
-            e = self._gm_e
+            e, ev = self._gm_e, self._gm_ev
             p = (p[0] + e[0], p[1] + e[1], p[2] + e[2])
+            v = (v[0] + ev[0], v[1] + ev[1], v[2] + ev[2])
         n = self._noise(1.0, 6)
         ps, vs = self._pos_sigma, self._vel_sigma
         return (

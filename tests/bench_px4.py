@@ -58,6 +58,7 @@ PX4_PARAMS = ["MC_ROLL_P", "MC_PITCH_P", "MC_YAW_P", "MC_YAW_WEIGHT", "MC_ROLLRA
               "SIH_Q_MAX", "SIH_L_ROLL", "SIH_T_TAU", "SIH_KDV", "SIH_KDW", "MPC_THR_HOVER", "MPC_USE_HTE",
               "MPC_Z_VEL_MAX_UP", "MPC_TKO_SPEED", "MPC_XY_P", "MPC_Z_P", "MPC_XY_VEL_P_ACC", "MPC_Z_VEL_P_ACC"]
 STEP_DEG = 10.0
+COMPANION_ARGS: list[str] = []  # --config FILE for both sides (main's --config)
 TAKEOFF_H_M = 5.0
 
 os.environ.setdefault("MAVLINK20", "1")
@@ -500,7 +501,7 @@ def _mission_once(log, out_dir: Path, name: str, stem: str, k: int, px4: bool, s
     r: dict = {}
     if shim:
         run = out_dir / f"shim_{stem}_{k + 1}"
-        p = subprocess.run([*companion, "sim", str(scen), "--out", str(run), "--quiet", "--seed", str(k + 1)],
+        p = subprocess.run([*companion, "sim", str(scen), "--out", str(run), "--quiet", "--seed", str(k + 1), *COMPANION_ARGS],
                            cwd=str(ROOT), capture_output=True, text=True, timeout=900)
         r["shim"] = tracking_from_ticks(run / "ticks.csv") if (run / "ticks.csv").exists() else {"error": p.stderr[-400:]}
         rep = run / "report.json"
@@ -515,7 +516,7 @@ def _mission_once(log, out_dir: Path, name: str, stem: str, k: int, px4: bool, s
                                 stderr=subprocess.STDOUT, env=env, start_new_session=True)
         run = out_dir / f"px4_{stem}_{k + 1}"
         try:
-            cmd = [*companion, "run", str(scen), "--listen", f"127.0.0.1:{PX4_PORT}", "--out", str(run)]
+            cmd = [*companion, "run", str(scen), "--listen", f"127.0.0.1:{PX4_PORT}", "--out", str(run), *COMPANION_ARGS]
             if "--time-limit" in subprocess.run([*companion, "run", "--help"], capture_output=True, text=True).stdout:
                 cmd += ["--time-limit", "200"]  # newer companions: stop after 200 s of FC time
             p = subprocess.run(cmd, cwd=str(ROOT), capture_output=True, text=True, timeout=400)
@@ -552,8 +553,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-steps", action="store_true", help="skip the step experiments")
     ap.add_argument("--mission-names", nargs="+", default=list(MISSIONS), help="missions/*.yaml for --missions")
     ap.add_argument("--runs", type=int, default=3, help="runs per mission and side (shim seeds 1..N)")
+    ap.add_argument("--config", type=Path, default=None, help="companion settings for both sides' missions")
     args = ap.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
+    if args.config is not None:
+        COMPANION_ARGS[:] = ["--config", str(args.config.resolve())]
     px4, shim = args.only in (None, "px4"), args.only in (None, "shim")
 
     def log(s: str) -> None:

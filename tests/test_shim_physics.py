@@ -11,6 +11,7 @@ import pybullet as p
 import pytest
 
 from companion.config import load_scenario, load_vehicle, parse_model, Scenario
+from scenario_schema import PositionError
 from companion.rotations import q_rotate_inv, q_from_euler, q_rotate, q_to_euler, q_to_R, tilt_rad, yaw_of
 from companion.vehicle import GRAVITY_M_S2, allocation_matrix, hover_rotor_speed_rad_s
 from sitl_shim import frames
@@ -657,27 +658,47 @@ def test_sih_linear_drag_and_rotational_damping_are_modelled_not_external():
         w.close()
 
 
-def test_position_estimate_error_is_gauss_markov_with_the_configured_std_and_time():
+@pytest.mark.parametrize("velocity_std", [0.0, 0.25])
+def test_position_estimate_error_is_gauss_markov_with_the_configured_std_and_time(velocity_std: float):
+    """First order (no velocity error): the position error has its std and its correlation time. Second
+    order: the velocity error is the Gauss-Markov process (std, correlation time), the position error
+    still has its std (the leak solved for it), and the velocity error is the position error's rate."""
     from sitl_shim.world import TrueState
 
     sc, veh = load_scenario(ROOT / "missions" / "px4" / "hover.yaml")
-    pe = sc.sim.sensors.position_error
-    assert pe.horizontal_std_m > 0.0
-    sim = sc.sim.model_copy(update={"sensors": sc.sim.sensors.model_copy(update={"position_noise_m": 0.0})})
+    pe = PositionError(horizontal_std_m=0.3, vertical_std_m=0.35, tau_s=4.0, horizontal_velocity_std_m_s=velocity_std,
+                       vertical_velocity_std_m_s=0.6 * velocity_std)
+    sim = sc.sim.model_copy(update={"sensors": sc.sim.sensors.model_copy(
+        update={"position_noise_m": 0.0, "velocity_noise_m_s": 0.0, "position_error": pe})})
     sens = Sensors(sim, veh, seed=5)
-    dt, n = 0.02, 60000  # 1200 s, 400 correlation times
+    dt, n = 0.02, 100000  # 2000 s, 500 correlation times
     e = np.empty((n, 3))
+    ev = np.empty((n, 3))
     for k in range(n):
         st = TrueState(k * dt, (0.0, 0.0, -1.0), (0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0),
                        (0.0, 0.0, 0.0), (0.0,) * 4)
-        p_est, _ = sens.read_position(st)
+        p_est, v_est = sens.read_position(st)
         e[k] = (p_est[0], p_est[1], p_est[2] + 1.0)
+        ev[k] = v_est
     assert e[:, 0].std() == pytest.approx(pe.horizontal_std_m, rel=0.2)
     assert e[:, 2].std() == pytest.approx(pe.vertical_std_m, rel=0.2)
     lag = int(pe.tau_s / dt)
-    x = e[:, 1] - e[:, 1].mean()
+    x = (e if velocity_std == 0.0 else ev)[:, 1]
+    x = x - x.mean()
     rho = float(np.dot(x[:-lag], x[lag:]) / np.dot(x, x))
     assert rho == pytest.approx(math.exp(-1.0), abs=0.12)
+    if velocity_std == 0.0:
+        assert np.all(ev == 0.0)
+    else:
+        assert ev[:, 0].std() == pytest.approx(velocity_std, rel=0.2)
+        assert ev[:, 2].std() == pytest.approx(0.6 * velocity_std, rel=0.2)
+        rate = np.diff(e[:, 0]) / dt  # the position error moves with the velocity error (less its leak)
+        assert np.corrcoef(rate, ev[:-1, 0])[0, 1] > 0.5
     # the default is off: the same seed gives the former white-noise-only estimate
     sc0, _ = load_scenario(ROOT / "missions" / "hover.yaml")
     assert sc0.sim.sensors.position_error.horizontal_std_m == 0.0
+
+
+def test_position_error_velocity_needs_a_position_std():
+    with pytest.raises(ValueError, match="needs horizontal_std_m"):
+        PositionError(horizontal_velocity_std_m_s=0.2)

@@ -18,6 +18,8 @@ sim:
   # 0.22-0.30 m vertically, correlation time 2-7 s. The shim gives its FC estimate that error, so
   # the same mission measures the same way here and on PX4 SITL (tests/bench_px4.py)
   sensors:
-    position_error: {horizontal_std_m: 0.2, vertical_std_m: 0.25, tau_s: 3.0}
+    # EKF2 on PX4 SIH against its ground truth, 7 flights (tests/px4_estimate_error.py): position 0.27 m
+    # per horizontal axis, 0.33 m vertical; velocity 0.25 / 0.20 m/s; velocity error 1/e lag 3.1 s
+    position_error: {horizontal_std_m: 0.27, vertical_std_m: 0.33, tau_s: 3.1, horizontal_velocity_std_m_s: 0.25, vertical_velocity_std_m_s: 0.20}
   time_limit_s: 90
   seed: 3
