@@ -8,7 +8,10 @@ per axis: rms (bias included: over one flight EKF2's error is a slow wander), st
 autocorrelation falls to 1/e, for position and velocity; then pooled over all flights.
 
     pip install -e '.[px4]'      # pyulog
-    python tests/px4_estimate_error.py LOG.ulg...
+    python tests/px4_estimate_error.py [--detrend] LOG.ulg...
+
+``--detrend`` removes a linear trend per flight and axis first (the stationary part, which the shim's
+``position_error`` models; EKF2's z drifts at 0.01-0.03 m/s besides).
 """
 
 from __future__ import annotations
@@ -48,11 +51,17 @@ def tau_1_e(x: np.ndarray, dt: float) -> float:
     return float(below[0] * dt) if len(below) else float("nan")
 
 
-def main(paths: list[str]) -> int:
+def main(argv: list[str]) -> int:
+    detrend = "--detrend" in argv
+    paths = [a for a in argv if a != "--detrend"]
     pooled: dict[str, list[float]] = {}
     for p in paths:
         r = estimate_error(p)
         dt = float(np.median(np.diff(r["t"])))
+        if detrend:
+            t = r["t"] - r["t"][0]
+            for k in ("x", "y", "z", "vx", "vy", "vz"):
+                r[k] = r[k] - np.polyval(np.polyfit(t, r[k], 1), t)
         line = []
         for k in ("x", "y", "z", "vx", "vy", "vz"):
             v = r[k]
@@ -62,7 +71,7 @@ def main(paths: list[str]) -> int:
         print(f"{p}: {len(r['t'])} samples over {r['t'][-1] - r['t'][0]:.0f} s; " + ", ".join(line))
     rms = {k: float(np.sqrt(np.mean(v))) for k, v in pooled.items() if not k.endswith("_tau")}
     tau = {k: float(np.nanmedian(v)) for k, v in pooled.items() if k.endswith("_tau")}
-    print(f"pooled over {len(paths)} flights: horizontal position rms {np.sqrt((rms['x'] ** 2 + rms['y'] ** 2) / 2):.3f} m "
+    print(f"pooled over {len(paths)} flights{' (detrended)' if detrend else ''}: horizontal position rms {np.sqrt((rms['x'] ** 2 + rms['y'] ** 2) / 2):.3f} m "
           f"per axis, vertical {rms['z']:.3f} m; horizontal velocity rms {np.sqrt((rms['vx'] ** 2 + rms['vy'] ** 2) / 2):.3f} m/s "
           f"per axis, vertical {rms['vz']:.3f} m/s; median 1/e lags: position {np.median([tau['x_tau'], tau['y_tau']]):.1f} / "
           f"{tau['z_tau']:.1f} s, velocity {np.median([tau['vx_tau'], tau['vy_tau']]):.1f} / {tau['vz_tau']:.1f} s")

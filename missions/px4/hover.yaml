@@ -12,13 +12,13 @@ mission:
     - {position_m: [0.0, 0.0, -1.5], speed_m_s: 0.5, hold_s: 8.0}
     - {position_m: [1.0, 0.0, -1.5], speed_m_s: 0.5, hold_s: 2.0}
 sim:
-  # PX4 SIH's EKF2 estimate wanders (GNSS-aided): in 3 flights of missions/px4 on PX4 SITL its local
-  # position minus SIH's ground truth (ULog) had a per-axis std of 0.08-0.28 m horizontally and
-  # 0.22-0.30 m vertically, correlation time 2-7 s. The shim gives its FC estimate that error, so
-  # the same mission measures the same way here and on PX4 SITL (tests/bench_px4.py)
+  # PX4 SIH's EKF2 estimate wanders (GNSS-aided), its velocity apart from its position. The shim gives
+  # its FC estimate that error, so the same mission measures the same way here and on PX4 SITL
+  # (tests/bench_px4.py)
   sensors:
-    # EKF2 on PX4 SIH against its ground truth, 7 flights (tests/px4_estimate_error.py): position 0.27 m
-    # per horizontal axis, 0.33 m vertical; velocity 0.25 / 0.20 m/s; velocity error 1/e lag 3.1 s
-    position_error: {horizontal_std_m: 0.27, vertical_std_m: 0.33, tau_s: 3.1, horizontal_velocity_std_m_s: 0.25, vertical_velocity_std_m_s: 0.20}
+    # EKF2 on PX4 SIH against its ground truth, 7 flights (tests/px4_estimate_error.py --detrend):
+    # position 0.12 / 0.18 / 0.22 m (x / y / z), velocity 0.17 / 0.27 / 0.14 m/s, 1/e lags 1.4-7 s,
+    # median 2.5 s, each after removing a linear trend per flight (z drifts 0.01-0.03 m/s: left alone)
+    position_error: {horizontal_std_m: 0.16, vertical_std_m: 0.22, tau_s: 2.5, horizontal_velocity_std_m_s: 0.22, vertical_velocity_std_m_s: 0.14}
   time_limit_s: 60
   seed: 3
