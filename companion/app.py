@@ -32,6 +32,7 @@ from __future__ import annotations
 import asyncio
 import gc
 import json
+import logging
 import os
 import socket
 import statistics
@@ -47,6 +48,8 @@ from .link import UdpLink
 from .runlog import RunLog
 from .sequencer import Event, Phase
 from .telemetry import TelemetryStore
+
+log = logging.getLogger("companion.link")
 
 SILENCE_POLL_S = 0.02
 COMMANDING_PHASES = frozenset({Phase.OFFBOARD, Phase.MISSION, Phase.DONE})
@@ -74,6 +77,7 @@ class RunResult:
     imu_ticks: int
     setpoints_sent: int
     out_dir: str | None
+    link_stats: dict[str, Any] | None = None  # what the link dropped and why (Codec.link_stats + time sanity)
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -88,11 +92,12 @@ class _Stop(Exception):
 class _Runner:
     def __init__(self, vehicle: Vehicle, mission: Mission, cfg: CompanionConfig, link: UdpLink,
                  runlog: RunLog | None, stop_when: StopWhen, time_limit_s: float | None,
-                 contact_handling: bool = True, silence_timeout_s: float | None = None):
+                 contact_handling: bool = True, silence_timeout_s: float | None = None,
+                 signing_key: bytes | None = None):
         self.cfg = cfg
         self.silence_timeout_s = silence_timeout_s
         self.core = CompanionCore(vehicle, mission, cfg, contact_handling=contact_handling)
-        self.codec = Codec.from_config(cfg)
+        self.codec = Codec.from_config(cfg, signing_key)
         self.store = TelemetryStore(autopilot_component=cfg.target_component or 1)
         self.link = link
         self.runlog = runlog
@@ -137,18 +142,44 @@ class _Runner:
     # ---------------------------------------------------------------- tasks
 
     async def receive(self) -> None:
+        codec = self.codec
         while True:
             data = await self.link.recv()
             self.last_rx_mono = time.monotonic()
-            for m in self.codec.parse(data):
+            msgs = codec.parse(data)
+            for m in msgs:
                 self.msgs.put_nowait(m)
+            if msgs and self.link.peer is None:  # FC frames in it: answer that address, and no other
+                self.link.confirm_peer(self.link.last_sender)
+            if codec.notices:
+                self._notices(codec.notices)
+
+    def _notices(self, notices: list) -> None:
+        """Log what the codec or the store started dropping (first occurrence of each source or reason)."""
+        t = self.store.fc_time_s or 0.0
+        for kind, text, data in notices:
+            log.warning("%s", text)
+            if self.runlog is not None:
+                self.runlog.event(Event(t, kind, text, data))
+        notices.clear()
+
+    def link_stats(self) -> dict[str, Any]:
+        d = self.codec.link_stats()
+        d.update(self.store.time_stats())
+        d["foreign_addresses"] = dict(self.link.rx_foreign_addr)
+        return d
 
     async def tick(self) -> None:
         store, core, codec = self.store, self.core, self.codec
         while True:
             m = await self.msgs.get()
             hb_before = store.heartbeat
-            store.update(m)
+            if not store.update(m):  # dropped by the time checks (counted in the store)
+                if store.time_events:
+                    self._notices(store.time_events)
+                continue
+            if store.time_events:
+                self._notices(store.time_events)
             if hb_before is None and store.heartbeat is not None:
                 codec.adopt_system(store.heartbeat.src_system)
             if not isinstance(m, ImuMsg):
@@ -262,6 +293,7 @@ async def run_companion(
     busy_poll: bool = False,
     contact_handling: bool = True,
     silence_timeout_s: float | None = None,
+    signing_key: bytes | None = None,
 ) -> RunResult:
     """Fly ``mission`` with the FC that talks to ``bind``; see the module docstring.
 
@@ -274,12 +306,16 @@ async def run_companion(
     ``silence_timeout_s`` is how long the link may be completely silent (wall clock) before the
     watchdog judges telemetry stale: default the watchdog's own timeouts (real flight); a lockstep
     simulator, whose clock stops whenever the machine is busy, passes a longer one. ``out_dir`` receives events.jsonl,
-    ticks.csv, result.json and, with ``tlog``, mavlink.tlog.
+    ticks.csv, result.json and, with ``tlog``, mavlink.tlog. ``signing_key`` (32 bytes) turns on MAVLink 2
+    signing: every frame sent is signed, unsigned or badly signed frames are dropped. What the link
+    dropped (foreign sources, signatures, timestamps) is in ``RunResult.link_stats`` and the
+    ``link_stats`` event at the end of events.jsonl (first drops of each kind are logged as they happen).
     """
     out_path = Path(out_dir) if out_dir is not None else None
     if out_path is not None:
         out_path.mkdir(parents=True, exist_ok=True)
-    link = UdpLink(tlog_path=(out_path / "mavlink.tlog") if (tlog and out_path is not None) else None)
+    link = UdpLink(tlog_path=(out_path / "mavlink.tlog") if (tlog and out_path is not None) else None,
+                   confirm_peer=True)
     runlog: RunLog | None = None
     runner: _Runner | None = None
     reason = "cancelled"
@@ -289,7 +325,7 @@ async def run_companion(
             on_bound(int(link.local_port or 0))
         runlog = RunLog(out_path) if out_path is not None else None
         runner = _Runner(vehicle, mission, cfg, link, runlog, stop_when, time_limit_s, contact_handling,
-                         silence_timeout_s)
+                         silence_timeout_s, signing_key)
         gc.collect()
         gc.freeze()  # start-up objects leave the collector's working set: shorter pauses in the tick
         try:
@@ -318,6 +354,8 @@ async def run_companion(
         link.close()
         result = _result(runner, reason, out_path)
         if runlog is not None:
+            if result.link_stats is not None:
+                runlog.event(Event(result.fc_time_s or 0.0, "link_stats", "link drops", result.link_stats))
             runlog.event(Event(result.fc_time_s or 0.0, "run_end", reason, {"final_phase": result.final_phase}))
             runlog.close()
         if out_path is not None:
@@ -338,4 +376,5 @@ def _result(runner: _Runner | None, reason: str, out_path: Path | None) -> RunRe
         imu_ticks=len(runner.tick_us),
         setpoints_sent=runner.setpoints_sent,
         out_dir=str(out_path) if out_path else None,
+        link_stats=runner.link_stats(),
     )

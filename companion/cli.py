@@ -11,6 +11,7 @@ import signal
 import sys
 from pathlib import Path
 
+from .codec import SigningKeyError, load_signing_key
 from .config import ConfigError, load_companion_config, load_scenario, load_vehicle, read_yaml
 
 EXIT_CONFIG = 2
@@ -37,6 +38,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--gui", action="store_true", help="show the pybullet window")
     s.add_argument("--config", type=Path, default=None, help="companion settings (default: built-in defaults)")
     s.add_argument("--quiet", action="store_true")
+    s.add_argument("--signing-key", type=Path, default=None, metavar="FILE",
+                   help="MAVLink 2 signing key (32 raw bytes or 64 hex characters) for the companion and the shim")
     s.add_argument("--until", choices=("complete", "landed"), default="complete",
                    help="stop at mission completion (default; the metrics end there) or after the "
                         "mission's end (mission.end: land -> landed and disarmed)")
@@ -52,6 +55,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "(default: watchdog.link_timeout_s of the settings, 1 s)")
     r.add_argument("--time-limit", type=float, default=None, metavar="S",
                    help="stop after this much FC time from the first IMU sample heard (default: none; the run ends when landed)")
+    r.add_argument("--signing-key", type=Path, default=None, metavar="FILE",
+                   help="MAVLink 2 signing key (32 raw bytes or 64 hex characters): sign everything sent, drop "
+                        "unsigned or badly signed frames (set the same key on the autopilot: README)")
     r.add_argument("--busy-poll", action="store_true",
                    help="spin the event loop for the lowest telemetry-to-setpoint latency (costs a CPU core)")
 
@@ -100,7 +106,8 @@ def main(argv: list[str] | None = None) -> int:
             return main_sweep(args)  # exit 0 all jobs ran, 1 some crashed, 2 bad suite, 130 interrupted
         scenario, vehicle = load_scenario(args.scenario)
         cfg = load_companion_config(args.config)
-    except ConfigError as e:
+        signing_key = load_signing_key(args.signing_key) if args.signing_key is not None else None
+    except (ConfigError, SigningKeyError) as e:
         print(f"companion: {e}", file=sys.stderr)
         return EXIT_CONFIG
 
@@ -109,7 +116,7 @@ def main(argv: list[str] | None = None) -> int:
 
         out = args.out or Path("runs") / scenario.name
         opts = SimOptions(args.scenario, out, controller=args.controller, seed=args.seed, realtime=args.realtime,
-                          gui=args.gui, quiet=args.quiet, until=args.until)
+                          gui=args.gui, quiet=args.quiet, until=args.until, signing_key=args.signing_key)
         try:
             report = asyncio.run(run_sim(opts, scenario, vehicle, cfg))
         except KeyboardInterrupt:
@@ -130,7 +137,8 @@ def main(argv: list[str] | None = None) -> int:
         args.out.mkdir(parents=True, exist_ok=True)
         result = asyncio.run(run_companion(vehicle, scenario.mission, cfg, bind=args.listen, out_dir=args.out,
                                            tlog=True, stop_when=None, time_limit_s=args.time_limit,
-                                           busy_poll=args.busy_poll, silence_timeout_s=args.link_timeout))
+                                           busy_poll=args.busy_poll, silence_timeout_s=args.link_timeout,
+                                           signing_key=signing_key))
     except KeyboardInterrupt:
         print(f"companion: interrupted; logs kept in {args.out}", file=sys.stderr)
         return 130
@@ -138,7 +146,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"companion: {args.listen[0]}:{args.listen[1]}: {e.strerror or e}", file=sys.stderr)
         return EXIT_CONFIG
     print(json.dumps({"mission_completed": result.mission_completed, "reason": result.reason,
-                      "final_phase": result.final_phase, "landed": result.final_phase == "LANDED"}))
+                      "final_phase": result.final_phase, "landed": result.final_phase == "LANDED",
+                      "link_stats": result.link_stats}))
     return 0 if result.mission_completed or result.final_phase == "LANDED" else 1
 
 

@@ -13,11 +13,15 @@ layout and CRC extra) and is imported here; :func:`esc_status_message` builds on
 
 from __future__ import annotations
 
+import hashlib
+import hmac
 import math
 import os
 import struct
+import time
 from dataclasses import dataclass
-from typing import Any, Sequence
+from pathlib import Path
+from typing import Any, Callable, Sequence
 
 os.environ["MAVLINK20"] = "1"
 
@@ -456,6 +460,125 @@ def cmd_set_message_interval(message_id: int, rate_hz: float) -> CommandLong:
     )
 
 
+
+# --------------------------------------------------------------------------- MAVLink 2 signing
+
+MAVLINK_IFLAG_SIGNED = 0x01
+SIGNATURE_LEN = 13  # link id (1) + timestamp (6) + signature (6)
+SIGNING_KEY_LEN = 32
+SIGNING_EPOCH_UNIX_S = 1420070400  # 2015-01-01T00:00:00Z: signing timestamps count 10 us units from here
+SIGNING_MAX_AGE_10US = 6_000_000  # one minute: a timestamp older than the local one by more is refused
+# signature drop reasons (counters in link_stats)
+SIG_UNSIGNED = "unsigned"  # MAVLink 2 frame without the signature flag, a MAVLink 1 frame, or bytes that start no frame
+SIG_MALFORMED = "malformed"  # signed flag set but the frame's length does not match
+SIG_BAD = "bad_signature"  # wrong key or altered frame
+SIG_REPLAY = "replay"  # timestamp not newer than the last accepted on its (system, component, link) stream
+SIG_STALE = "stale"  # timestamp more than a minute older than the local signing timestamp
+
+
+class SigningKeyError(ValueError):
+    """A signing key file that cannot be used; the message names the file and the reason."""
+
+
+def load_signing_key(path: str | Path) -> bytes:
+    """The 32-byte MAVLink signing key in ``path``: exactly 32 raw bytes, or 64 hexadecimal characters
+    (surrounding whitespace, e.g. a trailing newline, ignored). All zeros is refused (SETUP_SIGNING
+    with a zero key disables signing on the autopilot)."""
+    p = Path(path)
+    try:
+        data = p.read_bytes()
+    except OSError as e:
+        raise SigningKeyError(f"{p}: cannot read signing key: {e.strerror or e}") from None
+    if len(data) == SIGNING_KEY_LEN:
+        key = data
+    else:
+        text = data.strip()
+        try:
+            key = bytes.fromhex(text.decode("ascii")) if len(text) == 2 * SIGNING_KEY_LEN else b""
+        except (UnicodeDecodeError, ValueError):
+            key = b""
+        if len(key) != SIGNING_KEY_LEN:
+            raise SigningKeyError(f"{p}: not a MAVLink signing key: expected 32 raw bytes or 64 hex characters, "
+                                  f"got {len(data)} bytes")
+    if not any(key):
+        raise SigningKeyError(f"{p}: signing key is all zeros (that disables signing)")
+    return key
+
+
+def signing_time_now(clock: Callable[[], float] = time.time) -> int:
+    """The signing timestamp of the wall clock: 10 us units since 2015-01-01 UTC."""
+    return int((clock() - SIGNING_EPOCH_UNIX_S) * 1e5)
+
+
+class MavlinkSigning:
+    """MAVLink 2 message signing on one link (https://mavlink.io/en/guide/message_signing.html).
+
+    Outgoing: every frame gets ``link_id``, a 48-bit timestamp and the first 6 bytes of
+    SHA-256(key + frame + link id + timestamp); the timestamp is the wall clock (10 us units since
+    2015-01-01) but always at least one more than the last one sent or accepted, so it strictly
+    increases on this link. Incoming (:meth:`check`): a frame is accepted only if it is signed, its
+    signature matches, its timestamp is newer than the last accepted on its (system, component,
+    link id) stream and not more than a minute older than the local timestamp. The signature is
+    checked *before* the stream's timestamp is touched, so a forged frame cannot advance it. An
+    accepted timestamp newer than the local one becomes the local one (spec). Unsigned frames are
+    never accepted. Counters: ``accepted``, ``rejected`` {reason: count}."""
+
+    __slots__ = ("key", "link_id", "timestamp", "streams", "accepted", "rejected", "_clock")
+
+    def __init__(self, key: bytes, link_id: int = 0, clock: Callable[[], float] = time.time) -> None:
+        if len(key) != SIGNING_KEY_LEN:
+            raise ValueError(f"a MAVLink signing key has {SIGNING_KEY_LEN} bytes, not {len(key)}")
+        self.key = bytes(key)
+        self.link_id = int(link_id) & 0xFF
+        self._clock = clock
+        self.timestamp = 0  # newest timestamp sent or accepted (10 us units since 2015)
+        self.streams: dict[tuple[int, int, int], int] = {}  # (sysid, compid, link id) -> last accepted timestamp
+        self.accepted = 0
+        self.rejected: dict[str, int] = {}
+
+    def next_timestamp(self) -> int:
+        ts = signing_time_now(self._clock)
+        if ts <= self.timestamp:
+            ts = self.timestamp + 1
+        self.timestamp = ts
+        return ts
+
+    def sign(self, frame: bytes) -> bytes:
+        """``frame`` (header with the signed flag already set, payload, CRC) with its signature block."""
+        tail = bytes((self.link_id,)) + self.next_timestamp().to_bytes(6, "little")
+        return frame + tail + hashlib.sha256(self.key + frame + tail).digest()[:6]
+
+    def check(self, frame: bytes) -> str | None:
+        """None if ``frame`` (one whole frame) is accepted, else the reason it is dropped (counted)."""
+        reason = self._verify(frame)
+        if reason is None:
+            self.accepted += 1
+        else:
+            self.rejected[reason] = self.rejected.get(reason, 0) + 1
+        return reason
+
+    def _verify(self, frame: bytes) -> str | None:
+        n = len(frame)
+        if n < 12 or frame[0] != 0xFD or not frame[2] & MAVLINK_IFLAG_SIGNED:
+            return SIG_UNSIGNED
+        if n != 12 + frame[1] + SIGNATURE_LEN:
+            return SIG_MALFORMED
+        if not hmac.compare_digest(hashlib.sha256(self.key + frame[:-6]).digest()[:6], frame[-6:]):
+            return SIG_BAD
+        ts = int.from_bytes(frame[-12:-6], "little")
+        stream = (frame[5], frame[6], frame[-13])
+        last = self.streams.get(stream)
+        if last is not None and ts <= last:
+            return SIG_REPLAY
+        local = max(self.timestamp, signing_time_now(self._clock))
+        if ts + SIGNING_MAX_AGE_10US < local:
+            return SIG_STALE
+        self.streams[stream] = ts
+        if ts > self.timestamp:
+            self.timestamp = ts
+        return None
+
+
 # --------------------------------------------------------------------------- the codec object
 
 
@@ -526,11 +649,12 @@ def frame_msg_id(frame: bytes) -> int | None:
     return frame[7] | (frame[8] << 8) | (frame[9] << 16)
 
 
-def fast_unpack(frame: bytes, unpacker: Any, crc_extra: int) -> tuple | None:
-    """Wire-order field values of one unsigned MAVLink 2 frame, CRC-checked; None if the length
-    or CRC is wrong. The caller has checked the message id (:func:`frame_msg_id`)."""
+def fast_unpack(frame: bytes, unpacker: Any, crc_extra: int, signed: bool = False) -> tuple | None:
+    """Wire-order field values of one MAVLink 2 frame, CRC-checked; None if the length or CRC is
+    wrong. The caller has checked the message id (:func:`frame_msg_id`) and, for a ``signed`` frame
+    (13-byte signature block after the CRC), the signature."""
     plen = frame[1]
-    if len(frame) != 12 + plen or _crc16 is None:
+    if len(frame) != 12 + plen + (SIGNATURE_LEN if signed else 0) or _crc16 is None:
         return None
     crc = _crc16(frame[1:10 + plen] + bytes((crc_extra,)), 0xFFFF)
     if crc != frame[10 + plen] | (frame[11 + plen] << 8):
@@ -542,15 +666,20 @@ def fast_unpack(frame: bytes, unpacker: Any, crc_extra: int) -> tuple | None:
     return unpacker.unpack_from(payload)
 
 
-def _fast_decode(frame: bytes) -> Telemetry | None:
+def _fast_decode(frame: bytes, signed_ok: bool = False) -> Telemetry | None:
     """Typed message from one frame of a hot message type; None otherwise (other types,
-    MAVLink 1, signed, bad length or bad CRC: the caller falls back to pymavlink)."""
-    mid = frame_msg_id(frame)
-    spec = _FAST.get(mid) if mid is not None else None
+    MAVLink 1, signed unless ``signed_ok`` (its signature checked by the caller), bad length or bad
+    CRC: the caller falls back to pymavlink)."""
+    if len(frame) < 12 or frame[0] != 0xFD:
+        return None
+    signed = bool(frame[2] & MAVLINK_IFLAG_SIGNED)
+    if signed and not signed_ok:
+        return None
+    spec = _FAST.get(frame[7] | (frame[8] << 8) | (frame[9] << 16))
     if spec is None:
         return None
     unpacker, crc_extra, build = spec
-    values = fast_unpack(frame, unpacker, crc_extra)
+    values = fast_unpack(frame, unpacker, crc_extra, signed)
     return build(values) if values is not None else None
 
 
@@ -566,22 +695,26 @@ def pack(mav: Any, msg: Any) -> bytes:
     return b
 
 
-def fast_pack(mav: Any, cls: Any, *wire_values: Any) -> bytes:
+def fast_pack(mav: Any, cls: Any, *wire_values: Any, signing: MavlinkSigning | None = None) -> bytes:
     """MAVLink 2 packet of message class ``cls`` from its field values in wire order
     (``cls.ordered_fieldnames``, arrays flattened), as pymavlink would pack it but without
-    building a message object. Signed links go through pymavlink."""
+    building a message object; signed by ``signing`` if given. A pymavlink link set up to sign by
+    itself (``mav.signing.sign_outgoing``, no ``signing``) goes through pymavlink."""
     payload = cls.unpacker.pack(*wire_values)
-    if mav.signing.sign_outgoing:
+    if signing is None and mav.signing.sign_outgoing:
         return pack(mav, cls(*_wire_to_fields(cls, wire_values)))
     plen = len(payload)
     while plen > 1 and payload[plen - 1] == 0:  # MAVLink 2 payload truncation
         plen -= 1
     mid = cls.id
-    body = _V2_HEADER.pack(0xFD, plen, 0, 0, mav.seq, mav.srcSystem, mav.srcComponent, mid & 0xFFFF, mid >> 16)
+    iflags = MAVLINK_IFLAG_SIGNED if signing is not None else 0
+    body = _V2_HEADER.pack(0xFD, plen, iflags, 0, mav.seq, mav.srcSystem, mav.srcComponent, mid & 0xFFFF, mid >> 16)
     body += payload[:plen]
     crc = _crc16(body[1:] + bytes((cls.crc_extra,)), 0xFFFF) if _crc16 is not None \
         else mavlink.x25crc(body[1:] + bytes((cls.crc_extra,))).crc
     mav.seq = (mav.seq + 1) % 256
+    if signing is not None:
+        return signing.sign(body + _CRC.pack(crc))
     return body + _CRC.pack(crc)
 
 
@@ -594,22 +727,52 @@ def _wire_to_fields(cls: Any, wire_values: tuple) -> list[Any]:
     return [grouped[o] for o in cls.orders]
 
 
+# MAV_TYPE values that are not a vehicle: their HEARTBEAT never identifies the FC
+NON_VEHICLE_MAV_TYPES = frozenset({6, 18, 26, 27, 30, 31, 32, 33, 34, 36, 37, 38, 39, 40, 41, 42, 44})
+MAV_TYPE_GCS = 6
+
+
 class Codec:
     """One pymavlink MAVLink object per link: parses incoming bytes, packs outgoing messages.
 
     ``srcSystem``/``srcComponent`` come from CompanionConfig (component 191 by default);
     commands and setpoints are addressed to ``target_system``/``target_component``.
+
+    Trust (:meth:`parse`): FC telemetry is taken only from the FC's (system, component): the
+    configured ``target_system``/``target_component``, or, with ``target_system`` None, the sender of
+    the first autopilot HEARTBEAT (autopilot not MAV_AUTOPILOT_INVALID, a vehicle MAV_TYPE, component
+    ``target_component`` unless that is 0), fixed from then on. Everything else is dropped and
+    counted: ``foreign_sources`` {(sysid, compid): frames}, ``dropped_before_fc`` (frames before the
+    FC was identified). With a ``signing_key`` every outgoing frame is signed and every incoming
+    frame must pass :meth:`MavlinkSigning.check` first (``signing.rejected`` {reason: frames}).
+    ``notices`` collects (kind, text, data) the first time each source or reason is dropped, for the
+    shell to log; :meth:`link_stats` is everything as one dict.
     """
 
     def __init__(self, system_id: int | None = 1, component_id: int = 191, target_system: int | None = 1,
-                 target_component: int = 1):
+                 target_component: int = 1, signing_key: bytes | None = None, link_id: int = 0):
         # None: not known yet; :meth:`adopt_system` sets both from the autopilot's HEARTBEAT
         self.system_fixed = system_id is not None
         self.target_fixed = target_system is not None
         self.mav = mavlink.MAVLink(None, srcSystem=system_id or 1, srcComponent=component_id)
         self.mav.robust_parsing = True
+        # incoming bytes go through their own parser: ``mav`` may carry a signing key for sending,
+        # and pymavlink would then apply its own (weaker) signature rules to what it parses
+        self._rx = mavlink.MAVLink(None)
+        self._rx.robust_parsing = True
         self.target_system = target_system or 1
         self.target_component = target_component
+        self.fc: tuple[int, int] | None = (int(target_system), int(target_component)) if target_system is not None \
+            else None
+        self.foreign_sources: dict[tuple[int, int], int] = {}
+        self.dropped_before_fc = 0
+        self.notices: list[tuple[str, str, dict[str, Any]]] = []
+        self._sig_noticed: set[str] = set()
+        self.signing = MavlinkSigning(signing_key, link_id) if signing_key is not None else None
+        if self.signing is not None:  # pymavlink signs what it packs; :meth:`_pack` sets the timestamp
+            self.mav.signing.secret_key = self.signing.key
+            self.mav.signing.link_id = self.signing.link_id
+            self.mav.signing.sign_outgoing = True
 
     def adopt_system(self, autopilot_system: int) -> None:
         """Address the autopilot that spoke (and share its system id, as an onboard component does),
@@ -620,15 +783,15 @@ class Codec:
             self.mav.srcSystem = int(autopilot_system)
 
     @classmethod
-    def from_config(cls, cfg: Any) -> "Codec":
-        return cls(cfg.system_id, cfg.component_id, cfg.target_system, cfg.target_component)
+    def from_config(cls, cfg: Any, signing_key: bytes | None = None) -> "Codec":
+        return cls(cfg.system_id, cfg.component_id, cfg.target_system, cfg.target_component, signing_key)
 
     # ---- receive
 
     def parse_messages(self, data: bytes) -> list[Any]:
-        """Raw pymavlink messages in ``data`` (bad data dropped)."""
+        """Raw pymavlink messages in ``data`` (bad data dropped; no source or signature check)."""
         try:
-            msgs = self.mav.parse_buffer(data)
+            msgs = self._rx.parse_buffer(data)
         except mavlink.MAVError:
             return []
         if not msgs:
@@ -636,24 +799,97 @@ class Codec:
         return [m for m in msgs if m.get_type() != "BAD_DATA"]
 
     def parse(self, data: bytes) -> list[Telemetry]:
-        """Typed telemetry in ``data``, in wire order; ignored and bad messages dropped.
+        """Typed telemetry from the FC in ``data``, in wire order; ignored, bad, foreign and (when
+        signing) unsigned or badly signed messages dropped (counted).
 
         The per-IMU-sample messages (HIGHRES_IMU, ATTITUDE_QUATERNION, LOCAL_POSITION_NED,
-        ESC_STATUS) take a fast path: unsigned MAVLink 2 frames are CRC-checked and unpacked
+        ESC_STATUS) from the FC take a fast path: MAVLink 2 frames are CRC-checked and unpacked
         with struct directly (about 5x cheaper than pymavlink's generic parser); everything
-        else, signed frames, and all frames when fastcrc is missing go through pymavlink.
+        else and all frames when fastcrc is missing go through pymavlink.
         """
         out: list[Telemetry] = []
+        signing = self.signing
+        fc = self.fc
         for frame in split_packets(data):
-            t = _fast_decode(frame)
-            if t is not None:
-                out.append(t)
+            if signing is not None and signing.check(frame) is not None:
+                self._signature_dropped()
                 continue
-            for m in self.parse_messages(frame):
-                t = decode(m)
+            n = len(frame)
+            if n >= 12 and frame[0] == 0xFD:
+                src = (frame[5], frame[6])
+            elif n >= 8 and frame[0] == 0xFE:
+                src = (frame[3], frame[4])
+            else:
+                src = None  # bytes that start no frame: pymavlink's parser decides (checked below)
+            if src is not None and src == fc:
+                t = _fast_decode(frame, signing is not None)
                 if t is not None:
                     out.append(t)
+                    continue
+            elif src is not None and fc is not None and not (src[0] == fc[0] and fc[1] == 0):
+                self._foreign(src)
+                continue
+            for m in self.parse_messages(frame):
+                if self._from_fc(m):
+                    t = decode(m)
+                    if t is not None:
+                        out.append(t)
         return out
+
+    def _from_fc(self, m: Any) -> bool:
+        """Is pymavlink message ``m`` from the FC? Identifies the FC on its first HEARTBEAT."""
+        s, c = int(m.get_srcSystem()), int(m.get_srcComponent())
+        fc = self.fc
+        if fc is None:
+            if (m.get_msgId() == MSG_ID_HEARTBEAT and m.autopilot != MAV_AUTOPILOT_INVALID
+                    and m.type not in NON_VEHICLE_MAV_TYPES
+                    and (self.target_component == 0 or c == self.target_component)):
+                self.fc = fc = (s, c)
+                self.notices.append(("fc_identified", f"FC identified: system {s} component {c} (first autopilot "
+                                                      f"HEARTBEAT); telemetry from anyone else is ignored",
+                                     {"system": s, "component": c}))
+                return True
+            self.dropped_before_fc += 1
+            return False
+        if s == fc[0] and (fc[1] == 0 or c == fc[1]):
+            return True
+        self._foreign((s, c))
+        return False
+
+    def _foreign(self, src: tuple[int, int]) -> None:
+        n = self.foreign_sources.get(src, 0)
+        self.foreign_sources[src] = n + 1
+        if n == 0:
+            self.notices.append(("foreign_source", f"ignoring MAVLink from system {src[0]} component {src[1]} "
+                                                   f"(not the FC {self.fc[0]}:{self.fc[1]})" if self.fc else "",
+                                 {"system": src[0], "component": src[1]}))
+
+    def _signature_dropped(self) -> None:
+        for reason, n in self.signing.rejected.items():
+            if n == 1 and reason not in self._sig_noticed:
+                self._sig_noticed.add(reason)
+                self.notices.append(("signature_rejected", f"dropping MAVLink frames: {reason} (signing is on)",
+                                     {"reason": reason}))
+
+    def link_stats(self) -> dict[str, Any]:
+        """Counters of what the link dropped and why (JSON-able)."""
+        d: dict[str, Any] = {
+            "fc": list(self.fc) if self.fc is not None else None,
+            "foreign_sources": {f"{s}:{c}": n for (s, c), n in sorted(self.foreign_sources.items())},
+            "foreign_frames": sum(self.foreign_sources.values()),
+            "dropped_before_fc": self.dropped_before_fc,
+            "signing": self.signing is not None,
+        }
+        if self.signing is not None:
+            d["signed_accepted"] = self.signing.accepted
+            d["signature_rejected"] = dict(sorted(self.signing.rejected.items()))
+        return d
+
+    def _pack(self, msg: Any) -> bytes:
+        """:func:`pack` on this link, signed when signing is on (timestamp from :class:`MavlinkSigning`)."""
+        if self.signing is not None:
+            self.mav.signing.timestamp = self.signing.next_timestamp()
+        return pack(self.mav, msg)
 
     # ---- send
 
@@ -688,7 +924,8 @@ class Codec:
             mask = 0
             rr, pr, yr = (float(r) for r in body_rates_frd)
         return fast_pack(self.mav, mavlink.MAVLink_set_attitude_target_message, int(time_boot_ms) & 0xFFFFFFFF,
-                         q[0], q[1], q[2], q[3], rr, pr, yr, thrust, self.target_system, self.target_component, mask)
+                         q[0], q[1], q[2], q[3], rr, pr, yr, thrust, self.target_system, self.target_component, mask,
+                         signing=self.signing)
 
     def encode_command_long(self, cmd: CommandLong, confirmation: int = 0) -> bytes:
         p = [float(v) for v in cmd.params]
@@ -698,7 +935,7 @@ class Codec:
         msg = self.mav.command_long_encode(
             self.target_system, self.target_component, cmd.command, confirmation & 0xFF, *p
         )
-        return pack(self.mav, msg)
+        return self._pack(msg)
 
     def encode_arm(self, arm: bool = True) -> bytes:
         return self.encode_command_long(cmd_arm(arm))
@@ -708,7 +945,7 @@ class Codec:
 
     def encode_timesync_reply(self, request: TimesyncMsg, now_ns: int) -> bytes:
         """Answer an FC's TIMESYNC request: tc1 = our clock (ns), ts1 echoed (PX4 uses the round trip)."""
-        return pack(self.mav, self.mav.timesync_encode(int(now_ns), int(request.ts1)))
+        return self._pack(self.mav.timesync_encode(int(now_ns), int(request.ts1)))
 
     def encode_set_mode(self, main: int, sub: int = 0) -> bytes:
         return self.encode_command_long(cmd_set_mode(main, sub))
@@ -718,12 +955,12 @@ class Codec:
 
     def encode_heartbeat(self) -> bytes:
         msg = self.mav.heartbeat_encode(MAV_TYPE_ONBOARD_CONTROLLER, MAV_AUTOPILOT_INVALID, 0, 0, MAV_STATE_ACTIVE)
-        return pack(self.mav, msg)
+        return self._pack(msg)
 
     def encode_statustext(self, severity: int, text: str) -> bytes:
         raw = text.encode("ascii", errors="replace")[:STATUSTEXT_MAX_CHARS]
         msg = self.mav.statustext_encode(int(severity), raw)
-        return pack(self.mav, msg)
+        return self._pack(msg)
 
     def encode_status(self, st: StatusText) -> bytes:
         return self.encode_statustext(st.severity, st.text)
@@ -734,11 +971,11 @@ class Codec:
         if not _finite_all([x, y, z]):
             raise ValueError(f"non-finite DEBUG_VECT {name} refused")
         raw = name.encode("ascii", errors="replace")[:NAMED_VALUE_MAX_CHARS]
-        return pack(self.mav, self.mav.debug_vect_encode(raw, int(time_usec), x, y, z))
+        return self._pack(self.mav.debug_vect_encode(raw, int(time_usec), x, y, z))
 
     def encode_named_value_float(self, time_boot_ms: int, name: str, value: float) -> bytes:
         if not math.isfinite(value):
             raise ValueError(f"non-finite NAMED_VALUE_FLOAT {name} refused")
         raw = name.encode("ascii", errors="replace")[:NAMED_VALUE_MAX_CHARS]
         msg = self.mav.named_value_float_encode(int(time_boot_ms) & 0xFFFFFFFF, raw, float(value))
-        return pack(self.mav, msg)
+        return self._pack(msg)

@@ -1,7 +1,11 @@
 """UDP link to the flight controller: moves bytes, nothing else.
 
 Binds a local address (default 0.0.0.0:14540, where PX4's onboard/offboard link
-sends), learns the FC's address from the first datagram and sends to it. Decoding is
+sends) and sends to the FC's address: given (``remote``), or learned. With ``confirm_peer=False``
+(the default) that is the first datagram's sender; with ``confirm_peer=True`` (the app) only an
+address the caller vouches for with :meth:`UdpLink.confirm_peer` (a datagram that carried accepted FC
+frames), and once the peer is known datagrams from any other address are dropped and counted
+(``rx_foreign_addr``): the stream never moves to a stranger. Decoding is
 the codec's job. Optionally writes a ``.tlog`` (for each packet an 8-byte big-endian
 microsecond Unix timestamp followed by the raw bytes, both directions), flushed at
 least every second and on close.
@@ -63,12 +67,16 @@ class _Protocol(asyncio.DatagramProtocol):
 class UdpLink:
     """``await UdpLink.open(bind)``; ``await recv()`` gives datagrams; ``send(b)``."""
 
-    def __init__(self, tlog_path: str | Path | None = None, remote: tuple[str, int] | None = None):
+    def __init__(self, tlog_path: str | Path | None = None, remote: tuple[str, int] | None = None,
+                 confirm_peer: bool = False):
         self.transport: asyncio.DatagramTransport | None = None
         self.peer: tuple[str, int] | None = remote
+        self._confirm_peer = confirm_peer
+        self.rx_foreign_addr: dict[str, int] = {}  # "host:port" -> datagrams dropped (not the FC's address)
+        self.last_sender: tuple[str, int] | None = None  # sender of the datagram recv() returned last
         self.local_port: int | None = None
         self.tlog = TlogWriter(tlog_path) if tlog_path is not None else None
-        self._queue: asyncio.Queue[bytes] = asyncio.Queue()
+        self._queue: asyncio.Queue[tuple[bytes, tuple[str, int]]] = asyncio.Queue()
         self.errors = 0
         self.rx_packets = 0
         self.tx_packets = 0
@@ -88,24 +96,36 @@ class UdpLink:
 
     def _on_datagram(self, data: bytes, addr: Any) -> None:
         if self.peer is None:
-            self.peer = (addr[0], addr[1])
+            if not self._confirm_peer:
+                self.peer = (addr[0], addr[1])
+        elif self._confirm_peer and (addr[0], addr[1]) != self.peer:
+            key = f"{addr[0]}:{addr[1]}"
+            self.rx_foreign_addr[key] = self.rx_foreign_addr.get(key, 0) + 1
+            return
         self.rx_packets += 1
         if self.tlog is not None:
             self.tlog.write(data)
-        self._queue.put_nowait(data)
+        self._queue.put_nowait((data, (addr[0], addr[1])))
+
+    def confirm_peer(self, addr: tuple[str, int] | None) -> None:
+        """Send to ``addr`` from now on, if no peer is known yet (it never moves once set)."""
+        if self.peer is None and addr is not None:
+            self.peer = addr
 
     def pending(self) -> bool:
         """True when received datagrams are waiting to be read."""
         return not self._queue.empty()
 
     async def recv(self) -> bytes:
-        return await self._queue.get()
+        data, self.last_sender = await self._queue.get()
+        return data
 
     def recv_nowait(self) -> bytes | None:
         try:
-            return self._queue.get_nowait()
+            data, self.last_sender = self._queue.get_nowait()
         except asyncio.QueueEmpty:
             return None
+        return data
 
     def send(self, data: bytes) -> bool:
         if self.transport is None or self.peer is None or self.transport.is_closing():

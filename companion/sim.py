@@ -39,6 +39,7 @@ class SimOptions:
     gui: bool = False
     quiet: bool = False
     until: str = "complete"  # "complete": stop at mission completion; "landed": fly the mission's end (land) too
+    signing_key: Path | None = None  # MAVLink 2 signing key file, for both sides
 
 
 def _say(opts: SimOptions, text: str) -> None:
@@ -46,9 +47,14 @@ def _say(opts: SimOptions, text: str) -> None:
         print(text, flush=True)
 
 
-async def _start_shim(opts: SimOptions, port: int, log_path: Path) -> asyncio.subprocess.Process:
+async def _start_shim(opts: SimOptions, port: int, log_path: Path, cfg: CompanionConfig) -> asyncio.subprocess.Process:
+    # the shim takes commands from this companion's (system, component) only; the companion shares the
+    # FC's system id (the shim's is 1) unless its settings fix one
     cmd = [sys.executable, "-m", "sitl_shim", str(opts.scenario_path), "--target", f"127.0.0.1:{port}",
-           "--bind", "127.0.0.1:0", "--out", str(opts.out_dir)]
+           "--bind", "127.0.0.1:0", "--out", str(opts.out_dir),
+           "--allow-sender", f"{cfg.system_id or 1}:{cfg.component_id}"]
+    if opts.signing_key is not None:
+        cmd += ["--signing-key", str(opts.signing_key)]
     if opts.realtime:
         cmd.append("--realtime")
     if opts.gui:
@@ -85,6 +91,9 @@ async def run_sim(opts: SimOptions, scenario: Scenario, vehicle: Vehicle, cfg: C
     for stale in ("report.json", "groundtruth.f64", "groundtruth.json"):
         (out / stale).unlink(missing_ok=True)
     seed = scenario.sim.seed if opts.seed is None else opts.seed
+    from .codec import load_signing_key
+
+    signing_key = load_signing_key(opts.signing_key) if opts.signing_key is not None else None  # SigningKeyError
     _say(opts, f"[sim] {scenario.name}: seed {seed}, {'realtime' if opts.realtime else 'lockstep'}, "
                f"controller {opts.controller}, time limit {scenario.sim.time_limit_s:.0f} s -> {out}")
 
@@ -99,14 +108,14 @@ async def run_sim(opts: SimOptions, scenario: Scenario, vehicle: Vehicle, cfg: C
     comp: asyncio.Future | None = None
     interrupted = False
     try:
-        proc = await _start_shim(opts, sock.getsockname()[1], out / "shim.log")
+        proc = await _start_shim(opts, sock.getsockname()[1], out / "shim.log", cfg)
         from .app import run_companion
 
         comp = asyncio.ensure_future(run_companion(
             vehicle, scenario.mission, cfg, bind=sock, out_dir=out, tlog=True,
             stop_when="mission_complete" if opts.until == "complete" else None, time_limit_s=scenario.sim.time_limit_s, busy_poll=not opts.realtime,
             contact_handling=opts.controller == "contact",
-            silence_timeout_s=None if opts.realtime else LOCKSTEP_SILENCE_S))
+            silence_timeout_s=None if opts.realtime else LOCKSTEP_SILENCE_S, signing_key=signing_key))
         shim_wait = asyncio.ensure_future(proc.wait())
         done, _ = await asyncio.wait({comp, shim_wait}, return_when=asyncio.FIRST_COMPLETED)
         if comp in done:
@@ -142,9 +151,11 @@ async def run_sim(opts: SimOptions, scenario: Scenario, vehicle: Vehicle, cfg: C
                  "final_phase": getattr(result, "final_phase", None),
                  "tick_us": getattr(result, "tick_us", None),
                  "fc_time_s": getattr(result, "fc_time_s", None)}
+    link_stats = getattr(result, "link_stats", None)
     write_map(out)
     report = build_report(out, scenario, vehicle, controller=opts.controller, seed=seed, wall_time_s=wall,
                           companion=companion)
+    report["link_stats"] = link_stats  # what the companion's link dropped (README "Trust on the link")
     tmp = out / "report.json.tmp"
     tmp.write_text(json.dumps(report, indent=2))
     tmp.replace(out / "report.json")

@@ -36,7 +36,25 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--gui", action="store_true", help="open the pybullet window")
     p.add_argument("--seed", type=int, default=None, help="override the scenario's seed")
     p.add_argument("--time-limit", type=float, default=None, help="stop after this much sim time (s)")
+    p.add_argument("--allow-sender", type=sender, action="append", default=None, metavar="SYSID:COMPID",
+                   help="take messages only from this (system, component), repeatable; COMPID 0: any component "
+                        "(default: the first sender of a command or of a GCS/onboard HEARTBEAT, then fixed)")
+    p.add_argument("--signing-key", type=Path, default=None, metavar="FILE",
+                   help="MAVLink 2 signing key (32 raw bytes or 64 hex characters): sign everything sent, drop "
+                        "unsigned or badly signed frames")
     return p
+
+
+def sender(text: str) -> tuple[int, int]:
+    """``SYSID:COMPID`` as an argparse type (system 1-255, component 0-255)."""
+    sysid, sep, compid = text.partition(":")
+    try:
+        s, c = int(sysid), int(compid)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected SYSID:COMPID, got {text!r}") from None
+    if not sep or not 1 <= s <= 255 or not 0 <= c <= 255:
+        raise argparse.ArgumentTypeError(f"expected SYSID:COMPID (1-255:0-255), got {text!r}")
+    return s, c
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -46,15 +64,25 @@ def main(argv: list[str] | None = None) -> int:
     except ConfigError as e:
         print(f"sitl-shim: {e}", file=sys.stderr)
         return 2
+    from .wire import KeyFileError, read_key_file
+
+    try:
+        key = read_key_file(args.signing_key) if args.signing_key is not None else None
+    except KeyFileError as e:
+        print(f"sitl-shim: {e}", file=sys.stderr)
+        return 2
     from .runner import ShimRunner, install_signal_handlers  # pybullet import only when needed
 
     runner = ShimRunner(scenario, vehicle, target=args.target, bind=args.bind, out_dir=args.out,
-                        lockstep=not args.realtime, gui=args.gui, seed=args.seed, time_limit_s=args.time_limit)
+                        lockstep=not args.realtime, gui=args.gui, seed=args.seed, time_limit_s=args.time_limit,
+                        allowed_senders=frozenset(args.allow_sender) if args.allow_sender else None,
+                        signing_key=key)
     install_signal_handlers(runner)
     print(json.dumps({"event": "ready", "port": runner.port, "lockstep": not args.realtime}), flush=True)
     stats = runner.run()
     print(json.dumps({"event": "exit", "reason": stats.reason, "sim_time_s": round(stats.sim_time_s, 4),
-                      "wall_time_s": round(stats.wall_time_s, 4), "lockstep_timeouts": stats.lockstep_timeouts}),
+                      "wall_time_s": round(stats.wall_time_s, 4), "lockstep_timeouts": stats.lockstep_timeouts,
+                      "link_stats": runner.ep.link_stats()}),
           flush=True)
     return 0
 

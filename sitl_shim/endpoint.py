@@ -41,6 +41,15 @@ Behaviour modelled on PX4 (PX4-Autopilot main of 2024-07, the build in ../shared
   with no gap above 0.5 s; in OFFBOARD, no setpoint for ``setpoint_loss_timeout_s``
   (COM_OF_LOSS_T) falls back to AUTO.LOITER (hold) with a STATUSTEXT.
 - ESC telemetry per ``sim.esc_telemetry`` (full / 10hz / off; PX4 SIH sends none but ACKs).
+
+Trust (README "Trust on the link"). Messages are taken only from the client's (system, component):
+``allowed_senders`` if given (``--allow-sender``; component 0 means any component of that system),
+else the first sender of a command-class message (COMMAND_LONG/INT, SET_ATTITUDE_TARGET, SET_MODE,
+SET_POSITION_TARGET_*, ...) or of a GCS / onboard-controller HEARTBEAT, fixed from then on. The
+rest is dropped and counted by source (``foreign_senders``). With ``signing`` (:class:`wire.Signing`)
+every frame must be correctly signed first (drops counted by reason) and everything sent is signed.
+:meth:`admit` is the frame-level gate the runner calls first, :meth:`is_client` tells it whether a
+datagram's sender may become the telemetry destination.
 """
 
 from __future__ import annotations
@@ -120,6 +129,13 @@ ATT_IGNORE_THRUST, ATT_IGNORE_ATTITUDE = 64, 128
 MAV_CMD_NAV_LAND, MAV_CMD_NAV_TAKEOFF, MAV_CMD_DO_SET_MODE = 21, 22, 176
 MAV_CMD_COMPONENT_ARM_DISARM, MAV_CMD_SET_MESSAGE_INTERVAL, MAV_CMD_REQUEST_MESSAGE = 400, 511, 512
 MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES = 520
+
+# messages that command the FC: a sender's first one makes it the client when none is configured
+COMMAND_TYPES = frozenset({"COMMAND_LONG", "COMMAND_INT", "SET_ATTITUDE_TARGET", "SET_MODE",
+                           "SET_POSITION_TARGET_LOCAL_NED", "SET_POSITION_TARGET_GLOBAL_INT", "MANUAL_CONTROL",
+                           "PARAM_SET", "SETUP_SIGNING", "MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_SET_CURRENT"})
+MAV_AUTOPILOT_INVALID = 8
+MAV_TYPE_GCS, MAV_TYPE_ONBOARD_CONTROLLER = 6, 18
 
 MSG_HEARTBEAT = 0
 MSG_SYS_STATUS = 1
@@ -209,9 +225,13 @@ class Px4Endpoint:
     landed: bool = True
     statustext_log: list[tuple[float, int, str]] = field(default_factory=list)
     client_seen: bool = False
+    # (system, component) pairs whose messages are taken; None: the first commanding sender (module doc)
+    allowed_senders: frozenset[tuple[int, int]] | None = None
+    signing: wire.Signing | None = None
 
     def __post_init__(self) -> None:
-        self.link = wire.Link(self.system_id, self.component_id)
+        self.link = wire.Link(self.system_id, self.component_id, self.signing)
+        self.foreign_senders: dict[tuple[int, int], int] = {}  # (sysid, compid) -> frames dropped
         self.mav = self.link.mav
         self.thrust_map = ThrustMap(self.vehicle)  # the inner loop's: one thrust mapping in the shim
         self.max_rate_hz = float(self.sim.imu_hz)
@@ -317,12 +337,58 @@ class Px4Endpoint:
         self._out.append(self.link.pack(self.mav.statustext_encode(severity, text[:50].encode())))
 
     # ------------------------------------------------------------------ input
+    def _allowed(self, src: tuple[int, int]) -> bool:
+        a = self.allowed_senders
+        return src in a or (src[0], 0) in a
+
+    def admit(self, frame: bytes) -> bool:
+        """Frame-level gate before any decoding: the signature (when signing) and, once the client
+        is known, the sender. False: dropped (counted)."""
+        if self.signing is not None and self.signing.verify(frame) is not None:
+            return False
+        if self.allowed_senders is not None:
+            src = _frame_src(frame)
+            if src is not None and not self._allowed(src):
+                self.foreign_senders[src] = self.foreign_senders.get(src, 0) + 1
+                return False
+        return True
+
+    def is_client(self, frame: bytes) -> bool:
+        """True if ``frame`` (admitted) came from the client: its datagram's address may receive telemetry."""
+        src = _frame_src(frame)
+        return src is not None and self.allowed_senders is not None and self._allowed(src)
+
+    def _sender_ok(self, src: tuple[int, int], learn: bool) -> bool:
+        if self.allowed_senders is None:
+            if not learn:
+                return True  # nobody is the client yet: harmless traffic (TIMESYNC, STATUSTEXT) is served
+            self.allowed_senders = frozenset({src})
+            self.statustext_log.append((0.0, MAV_SEVERITY_INFO, f"[shim] commands taken from {src[0]}:{src[1]} only"))
+        if self._allowed(src):
+            return True
+        self.foreign_senders[src] = self.foreign_senders.get(src, 0) + 1
+        return False
+
+    def link_stats(self) -> dict:
+        d = {"allowed_senders": sorted(f"{s}:{c}" for s, c in (self.allowed_senders or ())),
+             "foreign_senders": {f"{s}:{c}": n for (s, c), n in sorted(self.foreign_senders.items())},
+             "signing": self.signing is not None}
+        if self.signing is not None:
+            d["signed_accepted"] = self.signing.accepted
+            d["signature_rejected"] = dict(sorted(self.signing.dropped.items()))
+        return d
+
     def handle(self, msg, t_s: float, p_ned, yaw: float) -> None:
         """Process one decoded message from a client at sim time ``t_s`` (``p_ned`` simulator frame)."""
         mtype = msg.get_type()
         if mtype == "BAD_DATA":
             return
-        self.client_seen = True
+        learn = mtype in COMMAND_TYPES or (mtype == "HEARTBEAT" and msg.autopilot == MAV_AUTOPILOT_INVALID
+                                           and msg.type in (MAV_TYPE_GCS, MAV_TYPE_ONBOARD_CONTROLLER))
+        if not self._sender_ok((msg.get_srcSystem(), msg.get_srcComponent()), learn):
+            return
+        if self.allowed_senders is not None:
+            self.client_seen = True
         if mtype == "SET_ATTITUDE_TARGET":
             if msg.target_system in (0, self.system_id):
                 self._on_setpoint(msg, t_s)
@@ -342,11 +408,13 @@ class Px4Endpoint:
     def handle_frame(self, frame: bytes, t_s: float) -> bool:
         """Fast path for SET_ATTITUDE_TARGET (once per IMU sample in lockstep): True if ``frame``
         was one and has been handled; False to hand it to pymavlink."""
-        if wire.frame_id(frame) != MSG_SET_ATTITUDE_TARGET:
+        if wire.frame_id(frame, self.signing is not None) != MSG_SET_ATTITUDE_TARGET:
             return False
         v = wire.unpack_frame(frame, wire.SET_ATTITUDE_TARGET)
         if v is None:
             return False
+        if not self._sender_ok((frame[5], frame[6]), True):
+            return True
         # wire order: time_boot_ms, q[4], roll, pitch, yaw rate, thrust, target_system, target_component, type_mask
         self.client_seen = True
         if v[9] in (0, self.system_id):
@@ -721,6 +789,16 @@ class Px4Endpoint:
     def highres_imu_due_next(self, t_s: float) -> bool:
         """True when the next call to :meth:`outgoing` at ``t_s`` will include HIGHRES_IMU."""
         return t_s + 1e-9 >= self._streams[MSG_HIGHRES_IMU].next_t
+
+
+def _frame_src(frame: bytes) -> tuple[int, int] | None:
+    """(system, component) in a MAVLink 2 or 1 frame's header; None for bytes that start no frame."""
+    n = len(frame)
+    if n >= 7 and frame[0] == 0xFD:
+        return frame[5], frame[6]
+    if n >= 5 and frame[0] == 0xFE:
+        return frame[3], frame[4]
+    return None
 
 
 def _cm_s(v: float) -> int:

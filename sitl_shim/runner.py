@@ -32,7 +32,7 @@ from scenario_schema import Scenario, Vehicle
 
 from .endpoint import PX4_MAIN_OFFBOARD, Px4Endpoint
 from .shim_math import heading as yaw_of
-from .wire import mavlink, split_frames
+from .wire import Signing, mavlink, split_frames
 from .groundtruth import GroundTruthLog
 from .inner_loop import InnerLoop, PositionController
 from .sensors import Sensors
@@ -65,7 +65,8 @@ class ShimRunner:
     def __init__(self, scenario: Scenario, vehicle: Vehicle, *, target: tuple[str, int],
                  bind: tuple[str, int] = ("127.0.0.1", 0), out_dir: Path | None = None,
                  lockstep: bool = True, gui: bool = False, seed: int | None = None,
-                 time_limit_s: float | None = None) -> None:
+                 time_limit_s: float | None = None, allowed_senders: frozenset[tuple[int, int]] | None = None,
+                 signing_key: bytes | None = None) -> None:
         self.scenario, self.vehicle = scenario, vehicle
         sim = scenario.sim
         self.seed = sim.seed if seed is None else seed
@@ -73,7 +74,8 @@ class ShimRunner:
         self.sensors = Sensors(sim, vehicle, seed=self.seed + 7919)
         self.inner = InnerLoop(vehicle)
         self.pos_ctl = PositionController(vehicle)
-        self.ep = Px4Endpoint(vehicle, sim, seed=self.seed)
+        self.ep = Px4Endpoint(vehicle, sim, seed=self.seed, allowed_senders=allowed_senders,
+                              signing=Signing(signing_key) if signing_key is not None else None)
         self.lockstep = lockstep
         self.time_limit_s = sim.time_limit_s + 5.0 if time_limit_s is None else time_limit_s
         self.steps_per_imu = sim.physics_hz // sim.imu_hz
@@ -115,11 +117,17 @@ class ShimRunner:
                 return
             except ConnectionRefusedError:  # ICMP from a closed peer port
                 continue
-            self.peer = addr
+            ep = self.ep
+            from_client = False
             for frame in split_frames(data):
-                if not self.ep.handle_frame(frame, t_s):
+                if not ep.admit(frame):  # bad signature or a stranger: dropped, counted
+                    continue
+                if not ep.handle_frame(frame, t_s):
                     for msg in self.parser.parse_buffer(frame) or ():
-                        self.ep.handle(msg, t_s, p_ned, yaw)
+                        ep.handle(msg, t_s, p_ned, yaw)
+                from_client = from_client or ep.is_client(frame)
+            if from_client:  # telemetry goes to the client's address, never to a stranger's
+                self.peer = addr
 
     def _send(self, packets: list[bytes]) -> None:
         """Send packets in order, several per datagram (as PX4 does), up to DATAGRAM_MAX bytes each."""
@@ -297,7 +305,7 @@ class ShimRunner:
             self._event(st.t_s, "shim_exit", reason=reason, wall_time_s=self.stats.wall_time_s,
                         lockstep_waits=self.stats.lockstep_waits, lockstep_timeouts=self.stats.lockstep_timeouts,
                         lockstep_wait_s=round(self.stats.lockstep_wait_s, 3),
-                        accel_clipping=list(self.sensors.accel_clipping))
+                        accel_clipping=list(self.sensors.accel_clipping), link_stats=self.ep.link_stats())
             self.close()
         return self.stats
 
