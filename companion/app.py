@@ -158,7 +158,7 @@ class _Runner:
         """Log what the codec or the store started dropping (first occurrence of each source or reason)."""
         t = self.store.fc_time_s or 0.0
         for kind, text, data in notices:
-            log.warning("%s", text)
+            log.log(logging.INFO if kind == "fc_identified" else logging.WARNING, "%s", text)
             if self.runlog is not None:
                 self.runlog.event(Event(t, kind, text, data))
         notices.clear()

@@ -672,7 +672,7 @@ def _fast_decode(frame: bytes, signed_ok: bool = False) -> Telemetry | None:
     CRC: the caller falls back to pymavlink)."""
     if len(frame) < 12 or frame[0] != 0xFD:
         return None
-    signed = bool(frame[2] & MAVLINK_IFLAG_SIGNED)
+    signed = frame[2] & MAVLINK_IFLAG_SIGNED
     if signed and not signed_ok:
         return None
     spec = _FAST.get(frame[7] | (frame[8] << 8) | (frame[9] << 16))
@@ -810,25 +810,25 @@ class Codec:
         out: list[Telemetry] = []
         signing = self.signing
         fc = self.fc
+        fc_sys, fc_comp = fc if fc is not None else (-1, -1)
         for frame in split_packets(data):
             if signing is not None and signing.check(frame) is not None:
                 self._signature_dropped()
                 continue
-            n = len(frame)
-            if n >= 12 and frame[0] == 0xFD:
-                src = (frame[5], frame[6])
-            elif n >= 8 and frame[0] == 0xFE:
-                src = (frame[3], frame[4])
-            else:
-                src = None  # bytes that start no frame: pymavlink's parser decides (checked below)
-            if src is not None and src == fc:
-                t = _fast_decode(frame, signing is not None)
-                if t is not None:
-                    out.append(t)
+            if len(frame) >= 12 and frame[0] == 0xFD:
+                if frame[5] == fc_sys and frame[6] == fc_comp:  # the FC: the hot path
+                    t = _fast_decode(frame, signing is not None)
+                    if t is not None:
+                        out.append(t)
+                        continue
+                elif fc is not None and not (frame[5] == fc_sys and fc_comp == 0):
+                    self._foreign((frame[5], frame[6]))
                     continue
-            elif src is not None and fc is not None and not (src[0] == fc[0] and fc[1] == 0):
-                self._foreign(src)
-                continue
+            elif len(frame) >= 8 and frame[0] == 0xFE:
+                if fc is not None and not (frame[3] == fc_sys and (fc_comp == 0 or frame[4] == fc_comp)):
+                    self._foreign((frame[3], frame[4]))
+                    continue
+            # else: bytes that start no frame: pymavlink's parser decides (source checked below)
             for m in self.parse_messages(frame):
                 if self._from_fc(m):
                     t = decode(m)
