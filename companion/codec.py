@@ -860,9 +860,9 @@ class Codec:
         n = self.foreign_sources.get(src, 0)
         self.foreign_sources[src] = n + 1
         if n == 0:
+            fc = f"{self.fc[0]}:{self.fc[1]}" if self.fc is not None else "unknown"
             self.notices.append(("foreign_source", f"ignoring MAVLink from system {src[0]} component {src[1]} "
-                                                   f"(not the FC {self.fc[0]}:{self.fc[1]})" if self.fc else "",
-                                 {"system": src[0], "component": src[1]}))
+                                                   f"(not the FC, {fc})", {"system": src[0], "component": src[1]}))
 
     def _signature_dropped(self) -> None:
         for reason, n in self.signing.rejected.items():
