@@ -185,6 +185,10 @@ def esc_status_message(
 # --------------------------------------------------------------------------- typed telemetry
 
 
+MAX_SOURCE_NOTICES = 16  # foreign sources logged one by one; the rest only counted
+MAX_SOURCE_STATS = 32  # foreign sources listed in link_stats (the busiest)
+
+
 @dataclass(frozen=True, slots=True)
 class ImuMsg:
     time_usec: int
@@ -860,9 +864,14 @@ class Codec:
         n = self.foreign_sources.get(src, 0)
         self.foreign_sources[src] = n + 1
         if n == 0:
-            fc = f"{self.fc[0]}:{self.fc[1]}" if self.fc is not None else "unknown"
-            self.notices.append(("foreign_source", f"ignoring MAVLink from system {src[0]} component {src[1]} "
-                                                   f"(not the FC, {fc})", {"system": src[0], "component": src[1]}))
+            k = len(self.foreign_sources)
+            if k <= MAX_SOURCE_NOTICES:  # a flood of sources is counted, not logged line by line
+                fc = f"{self.fc[0]}:{self.fc[1]}" if self.fc is not None else "unknown"
+                self.notices.append(("foreign_source", f"ignoring MAVLink from system {src[0]} component {src[1]} "
+                                                       f"(not the FC, {fc})", {"system": src[0], "component": src[1]}))
+            elif k == MAX_SOURCE_NOTICES + 1:
+                self.notices.append(("foreign_source", f"more than {MAX_SOURCE_NOTICES} foreign sources: the rest "
+                                                       "are counted (link_stats), not logged", {"sources": k}))
 
     def _signature_dropped(self) -> None:
         for reason, n in self.signing.rejected.items():
@@ -875,7 +884,10 @@ class Codec:
         """Counters of what the link dropped and why (JSON-able)."""
         d: dict[str, Any] = {
             "fc": list(self.fc) if self.fc is not None else None,
-            "foreign_sources": {f"{s}:{c}": n for (s, c), n in sorted(self.foreign_sources.items())},
+            # the busiest sources (all of them are in foreign_frames / foreign_source_count)
+            "foreign_sources": {f"{s}:{c}": n for (s, c), n in sorted(
+                sorted(self.foreign_sources.items(), key=lambda kv: -kv[1])[:MAX_SOURCE_STATS])},
+            "foreign_source_count": len(self.foreign_sources),
             "foreign_frames": sum(self.foreign_sources.values()),
             "dropped_before_fc": self.dropped_before_fc,
             "signing": self.signing is not None,

@@ -371,7 +371,11 @@ class Px4Endpoint:
 
     def link_stats(self) -> dict:
         d = {"allowed_senders": sorted(f"{s}:{c}" for s, c in (self.allowed_senders or ())),
-             "foreign_senders": {f"{s}:{c}": n for (s, c), n in sorted(self.foreign_senders.items())},
+             # the 32 busiest; all of them in foreign_frames / foreign_sender_count
+             "foreign_senders": {f"{s}:{c}": n for (s, c), n in sorted(
+                 sorted(self.foreign_senders.items(), key=lambda kv: -kv[1])[:32])},
+             "foreign_sender_count": len(self.foreign_senders),
+             "foreign_frames": sum(self.foreign_senders.values()),
              "signing": self.signing is not None}
         if self.signing is not None:
             d["signed_accepted"] = self.signing.accepted
