@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import os
 import shutil
 import socket
 import sys
@@ -39,6 +40,9 @@ class SimOptions:
     gui: bool = False
     quiet: bool = False
     until: str = "complete"  # "complete": stop at mission completion; "landed": fly the mission's end (land) too
+    # lockstep waits: False blocks in the kernel on both sides, True spins (sched_yield); measured
+    # with tests/bench_lockstep.py (blocking is as fast idle and faster on a loaded machine)
+    busy_poll: bool = False
 
 
 def _say(opts: SimOptions, text: str) -> None:
@@ -48,13 +52,15 @@ def _say(opts: SimOptions, text: str) -> None:
 
 async def _start_shim(opts: SimOptions, port: int, log_path: Path) -> asyncio.subprocess.Process:
     cmd = [sys.executable, "-m", "sitl_shim", str(opts.scenario_path), "--target", f"127.0.0.1:{port}",
-           "--bind", "127.0.0.1:0", "--out", str(opts.out_dir)]
+           "--bind", "127.0.0.1:0", "--out", str(opts.out_dir), "--parent-pid", str(os.getpid())]
     if opts.realtime:
         cmd.append("--realtime")
     if opts.gui:
         cmd.append("--gui")
     if opts.seed is not None:
         cmd += ["--seed", str(opts.seed)]
+    if opts.busy_poll and not opts.realtime:
+        cmd += ["--spin-wait-us", "1000"]
     log = open(log_path, "wb")
     try:
         proc = await asyncio.create_subprocess_exec(*cmd, stdout=log, stderr=asyncio.subprocess.STDOUT)
@@ -104,7 +110,7 @@ async def run_sim(opts: SimOptions, scenario: Scenario, vehicle: Vehicle, cfg: C
 
         comp = asyncio.ensure_future(run_companion(
             vehicle, scenario.mission, cfg, bind=sock, out_dir=out, tlog=True,
-            stop_when="mission_complete" if opts.until == "complete" else None, time_limit_s=scenario.sim.time_limit_s, busy_poll=not opts.realtime,
+            stop_when="mission_complete" if opts.until == "complete" else None, time_limit_s=scenario.sim.time_limit_s, busy_poll=opts.busy_poll and not opts.realtime,
             contact_handling=opts.controller == "contact",
             silence_timeout_s=None if opts.realtime else LOCKSTEP_SILENCE_S))
         shim_wait = asyncio.ensure_future(proc.wait())

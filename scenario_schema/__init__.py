@@ -341,6 +341,19 @@ class EstimatorModel(_Model):
         return self
 
 
+class LinkImpairment(_Model):
+    """Impairment the shim applies to its UDP link, both directions (``sitl_shim/impair.py``):
+    each datagram is lost with probability ``loss``, delayed by up to ``jitter_ms`` (uniform,
+    order kept), held back behind the next one with probability ``reorder`` and delivered twice
+    with probability ``duplicate``. ``seed``: None uses the run's seed. Default: a perfect link."""
+
+    loss: Annotated[float, Field(ge=0.0, le=1.0)] = 0.0
+    jitter_ms: Annotated[float, Field(ge=0.0, le=10000.0)] = 0.0
+    reorder: Annotated[float, Field(ge=0.0, le=1.0)] = 0.0
+    duplicate: Annotated[float, Field(ge=0.0, le=1.0)] = 0.0
+    seed: int | None = None
+
+
 class SimOptions(_Model):
     physics_hz: Annotated[int, Field(ge=100, le=10000)] = 1000
     inner_loop_hz: Annotated[int, Field(ge=50, le=10000)] = 500
@@ -353,6 +366,7 @@ class SimOptions(_Model):
     sensors: SensorOptions = SensorOptions()
     home: HomeLocation = HomeLocation()
     estimator: EstimatorModel = EstimatorModel()
+    link: LinkImpairment = LinkImpairment()
     # ESC telemetry the simulated FC sends: "full" (ESC_STATUS / ESC_INFO at any requested rate up to
     # imu_hz, like DShot telemetry), "10hz" (at most 10 Hz whatever is requested, like UART ESC
     # telemetry), "off" (never sent, requests still ACCEPTED, like PX4 SIH or PWM ESCs)

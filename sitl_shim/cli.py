@@ -36,6 +36,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--gui", action="store_true", help="open the pybullet window")
     p.add_argument("--seed", type=int, default=None, help="override the scenario's seed")
     p.add_argument("--time-limit", type=float, default=None, help="stop after this much sim time (s)")
+    p.add_argument("--parent-pid", type=int, default=None,
+                   help="exit (cleanly, as on SIGTERM) when this process, our parent, dies")
+    p.add_argument("--spin-wait-us", type=float, default=None,
+                   help="lockstep: poll the socket this long (sched_yield) before sleeping (default 0: block)")
     return p
 
 
@@ -49,12 +53,15 @@ def main(argv: list[str] | None = None) -> int:
     from .runner import ShimRunner, install_signal_handlers  # pybullet import only when needed
 
     runner = ShimRunner(scenario, vehicle, target=args.target, bind=args.bind, out_dir=args.out,
-                        lockstep=not args.realtime, gui=args.gui, seed=args.seed, time_limit_s=args.time_limit)
+                        lockstep=not args.realtime, gui=args.gui, seed=args.seed, time_limit_s=args.time_limit,
+                        parent_pid=args.parent_pid,
+                        **({} if args.spin_wait_us is None else {"spin_wait_s": args.spin_wait_us * 1e-6}))
     install_signal_handlers(runner)
     print(json.dumps({"event": "ready", "port": runner.port, "lockstep": not args.realtime}), flush=True)
     stats = runner.run()
     print(json.dumps({"event": "exit", "reason": stats.reason, "sim_time_s": round(stats.sim_time_s, 4),
-                      "wall_time_s": round(stats.wall_time_s, 4), "lockstep_timeouts": stats.lockstep_timeouts}),
+                      "wall_time_s": round(stats.wall_time_s, 4), "lockstep_timeouts": stats.lockstep_timeouts,
+                      "lockstep_resends": stats.lockstep_resends}),
           flush=True)
     return 0
 

@@ -4,14 +4,18 @@ Two clocks:
 
 - lockstep (default): after each IMU period the shim sends its due messages (HIGHRES_IMU
   last) and waits until a SET_ATTITUDE_TARGET tagged with that sample's time
-  (``time_boot_ms == time_usec // 1000``) has arrived, or a wall-time timeout has passed:
-  ``lockstep_timeout_s`` (50 ms) until the client first answers, then
-  ``LOCKSTEP_ENGAGED_TIMEOUT_S`` (1 s), so that a loaded machine slows the run down instead of
-  changing it. Every datagram is processed in arrival order before physics resumes, so
-  the same seed gives the same run, as fast as the CPU allows. A client that does not
-  stream setpoints (a ground station, MAVSDK, or a companion in failsafe) is detected after
-  ``FREE_RUN_AFTER_TIMEOUTS`` consecutive timeouts and the shim then paces itself at real
-  time until tagged setpoints come back.
+  (``time_boot_ms == time_usec // 1000``) has arrived. Every datagram is processed in arrival
+  order before physics resumes, so the same seed gives the same run, as fast as the CPU allows.
+  Until the client first answers, a wait ends after ``lockstep_timeout_s`` (50 ms) and a client
+  that does not stream setpoints (a ground station, MAVSDK) is detected after
+  ``FREE_RUN_AFTER_TIMEOUTS`` such timeouts: the shim then paces itself at real time until
+  tagged setpoints come back. Once the client answers (engaged), the shim resends the IMU
+  datagram every ``lockstep_timeout_s`` without an answer (a lost IMU sample costs no sim time)
+  and moves on after ``LOCKSTEP_GIVE_UP_S`` (a lost setpoint costs one IMU period of sim time;
+  counted as ``lockstep_timeouts``); it never returns to real-time pacing while the client lives
+  (it has sent anything within ``CLIENT_SILENT_S`` of wall time) and the FC stays in OFFBOARD:
+  a loaded machine slows the run, it does not change it. Datagrams lost or delayed on purpose
+  (``sim.link``, :mod:`.impair`) are known here and never waited for.
 - realtime: physics is paced by the wall clock; setpoints apply when they arrive.
 """
 
@@ -24,6 +28,7 @@ import os
 import select
 import signal
 import socket
+import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -32,16 +37,19 @@ from scenario_schema import Scenario, Vehicle
 
 from .endpoint import PX4_MAIN_OFFBOARD, Px4Endpoint
 from .shim_math import heading as yaw_of
+from .impair import MSG_HIGHRES_IMU, MSG_SET_ATTITUDE_TARGET, channels, peek_time
 from .wire import mavlink, split_frames
 from .groundtruth import GroundTruthLog
 from .inner_loop import InnerLoop, PositionController
 from .sensors import Sensors
 from .world import SimWorld
 
-FREE_RUN_AFTER_TIMEOUTS = 5
-LOCKSTEP_ENGAGED_TIMEOUT_S = 1.0  # wall-time wait for a setpoint once the client streams them
+FREE_RUN_AFTER_TIMEOUTS = 5  # timeouts before the client first answers: it does not stream setpoints
+LOCKSTEP_GIVE_UP_S = 0.5  # engaged: wall time without the tagged setpoint after which the shim moves on
+CLIENT_SILENT_S = 3.0  # engaged: wall time without any datagram after which the client is gone
+PARENT_POLL_S = 0.1  # --parent-pid: how often (wall) the parent is checked besides PR_SET_PDEATHSIG
 CLIENT_STOPPED_S = 0.2  # sim time without setpoints after which a client outside OFFBOARD has stopped
-SPIN_WAIT_S = 0.001  # lockstep: poll this long before sleeping in select()
+SPIN_WAIT_S = 0.0  # lockstep: poll this long (sched_yield) before sleeping in select(); see tests/bench_lockstep.py
 DATAGRAM_MAX = 1200  # bytes of MAVLink per UDP datagram (below a 1500-byte MTU)
 BATTERY_V = 24.0  # 6S pack, constant (no battery model)
 
@@ -52,7 +60,9 @@ class ShimStats:
     wall_time_s: float = 0.0
     physics_steps: int = 0
     lockstep_waits: int = 0
-    lockstep_timeouts: int = 0
+    lockstep_timeouts: int = 0  # waits that ended without the setpoint (engaged: the shim moved on one IMU period)
+    lockstep_resends: int = 0  # IMU datagrams sent again after lockstep_timeout_s without an answer
+    lockstep_skipped: int = 0  # IMU samples not waited for: lost or delayed by sim.link
     lockstep_wait_s: float = 0.0  # wall time spent waiting for the client's setpoints
     reason: str = ""
 
@@ -65,7 +75,8 @@ class ShimRunner:
     def __init__(self, scenario: Scenario, vehicle: Vehicle, *, target: tuple[str, int],
                  bind: tuple[str, int] = ("127.0.0.1", 0), out_dir: Path | None = None,
                  lockstep: bool = True, gui: bool = False, seed: int | None = None,
-                 time_limit_s: float | None = None) -> None:
+                 time_limit_s: float | None = None, parent_pid: int | None = None,
+                 spin_wait_s: float = SPIN_WAIT_S) -> None:
         self.scenario, self.vehicle = scenario, vehicle
         sim = scenario.sim
         self.seed = sim.seed if seed is None else seed
@@ -105,9 +116,27 @@ class ShimRunner:
         self._cage_bottom_d = cage.center_m[2] + cage.size_m[2] / 2.0
         self.stats = ShimStats()
         self._stop = False
+        self.spin_wait_s = spin_wait_s
+        self._impair = channels(sim.link, self.seed)  # (to_client, from_client) or None
+        self._t_s = 0.0  # sim time for the impairment's clock
+        self._arrived_tag = -1  # time_boot_ms of the last SET_ATTITUDE_TARGET that reached the socket
+        self._wire_imu_tag: int | None = None  # tag of the last HIGHRES_IMU put on the wire this period
+        self._imu_datagram = b""  # that datagram (resent when its answer does not come)
+        self._last_datagram = b""
+        self._parent_gone = False
+        self._last_rx_wall = 0.0
+        self.parent_pid = parent_pid
+        self._next_parent_check = 0.0
+        if parent_pid is not None:
+            exit_with_parent(parent_pid)
+            self._parent_alive()
 
     # ------------------------------------------------------------------ io
     def _drain(self, t_s: float, p_ned, yaw: float) -> None:
+        imp = self._impair[1] if self._impair else None
+        if imp is not None:
+            for data in imp.due(t_s):  # delayed earlier, due now
+                self._handle_datagram(data, t_s, p_ned, yaw)
         while True:
             try:
                 data, addr = self.sock.recvfrom(65535)
@@ -116,10 +145,21 @@ class ShimRunner:
             except ConnectionRefusedError:  # ICMP from a closed peer port
                 continue
             self.peer = addr
-            for frame in split_frames(data):
-                if not self.ep.handle_frame(frame, t_s):
-                    for msg in self.parser.parse_buffer(frame) or ():
-                        self.ep.handle(msg, t_s, p_ned, yaw)
+            self._last_rx_wall = time.perf_counter()
+            tag = peek_time(data, MSG_SET_ATTITUDE_TARGET)
+            if tag is not None:
+                self._arrived_tag = tag  # lockstep: the client has answered (whatever sim.link does to it)
+            if imp is None:
+                self._handle_datagram(data, t_s, p_ned, yaw)
+            elif imp.submit(data, t_s):
+                for d in imp.due(t_s):
+                    self._handle_datagram(d, t_s, p_ned, yaw)
+
+    def _handle_datagram(self, data: bytes, t_s: float, p_ned, yaw: float) -> None:
+        for frame in split_frames(data):
+            if not self.ep.handle_frame(frame, t_s):
+                for msg in self.parser.parse_buffer(frame) or ():
+                    self.ep.handle(msg, t_s, p_ned, yaw)
 
     def _send(self, packets: list[bytes]) -> None:
         """Send packets in order, several per datagram (as PX4 does), up to DATAGRAM_MAX bytes each."""
@@ -132,9 +172,25 @@ class ShimRunner:
             batch.append(b)
             size += len(b)
         if batch:
-            self._sendto(b"".join(batch))
+            self._last_datagram = b"".join(batch)
+            self._sendto(self._last_datagram)
 
     def _sendto(self, data: bytes) -> None:
+        imp = self._impair[0] if self._impair else None
+        if imp is None:
+            self._wire(data)
+        elif imp.submit(data, self._t_s):
+            self._flush_out()
+
+    def _flush_out(self) -> None:
+        """Put the datagrams sim.link has let through by now on the wire."""
+        for d in self._impair[0].due(self._t_s):
+            tag = peek_time(d, MSG_HIGHRES_IMU)
+            if tag is not None:
+                self._wire_imu_tag, self._imu_datagram = tag // 1000, d
+            self._wire(d)
+
+    def _wire(self, data: bytes) -> None:
         try:
             self.sock.sendto(data, self.peer)
         except (BlockingIOError, ConnectionRefusedError):
@@ -205,7 +261,7 @@ class ShimRunner:
         step = 0
         # Before any client speaks, hold time at zero and announce ourselves (like PX4 at boot).
         last_hb = -1.0
-        while not self.ep.client_seen and not self._stop:
+        while not self.ep.client_seen and not self._stop and self._parent_alive():
             now = time.perf_counter()
             if now - last_hb > 0.5:
                 self._send([self.ep.heartbeat_bytes()])
@@ -234,9 +290,17 @@ class ShimRunner:
                 att = self.sensors.read_attitude(st)
                 pos = self.sensors.read_position(st)
                 esc = self.sensors.read_esc_rpm(st)
+                self._t_s = t
                 self._drain(t, st.p_ned, yaw)
-                imu_sent = self.ep.highres_imu_due_next(t)
+                imu_due = self.ep.highres_imu_due_next(t)
+                self._wire_imu_tag = None
+                if self._impair:
+                    self._flush_out()  # delayed datagrams due by now go first
                 self._send(self.ep.outgoing(t, imu, att, pos, esc, BATTERY_V, sum(self.sensors.accel_clipping)))
+                if not self._impair and imu_due:
+                    self._wire_imu_tag, self._imu_datagram = imu.time_usec // 1000, self._last_datagram
+                elif imu_due and self._wire_imu_tag is None:
+                    self.stats.lockstep_skipped += 1  # lost or delayed on purpose: no answer to wait for
                 # bookkeeping while the client computes its setpoint (mode changes made here
                 # show in the next period's messages, 1/imu_hz later)
                 if self.gt:
@@ -248,32 +312,42 @@ class ShimRunner:
                 if t >= self.time_limit_s:
                     reason = "time_limit"
                     break
-                tag = imu.time_usec // 1000
+                if not self._parent_alive():
+                    reason = "parent_died"
+                    break
+                tag = self._wire_imu_tag  # the answer to wait for (None: no IMU sample reached the client)
                 sp = self.ep.setpoint
                 client_stopped = (sp is not None and t - sp.t_s > CLIENT_STOPPED_S
                                   and self.ep.main_mode != PX4_MAIN_OFFBOARD)
                 if self.lockstep and client_stopped:
                     # setpoints stopped and not needed (FC not in OFFBOARD): run on as fast as possible
                     pace_wall0 = time.perf_counter() - t
-                elif self.lockstep and imu_sent and consecutive_timeouts < FREE_RUN_AFTER_TIMEOUTS:
+                elif (self.lockstep and self._impair and imu_due and tag is None
+                      and (engaged or consecutive_timeouts < FREE_RUN_AFTER_TIMEOUTS)):
+                    pace_wall0 = time.perf_counter() - t  # sim.link lost it: nothing to wait for, run on
+                elif self.lockstep and tag is not None and (engaged or consecutive_timeouts < FREE_RUN_AFTER_TIMEOUTS):
                     self.stats.lockstep_waits += 1
                     w0 = time.perf_counter()
-                    # once the client has answered, wait long: a busy machine must not break determinism
-                    timeout = LOCKSTEP_ENGAGED_TIMEOUT_S if engaged else sim.lockstep_timeout_s
-                    ok = self._wait_for_tag(tag, t, st.p_ned, yaw, timeout)
+                    if engaged:  # resend until answered; move on after LOCKSTEP_GIVE_UP_S
+                        ok = self._wait_engaged(tag, t, st.p_ned, yaw, sim.lockstep_timeout_s)
+                    else:
+                        ok = self._wait_for_tag(tag, t, st.p_ned, yaw, sim.lockstep_timeout_s)
                     self.stats.lockstep_wait_s += time.perf_counter() - w0
                     if ok:
                         consecutive_timeouts = 0
                         engaged = True
-                    else:
+                    elif not self._stop:
                         consecutive_timeouts += 1
                         self.stats.lockstep_timeouts += 1
-                        if consecutive_timeouts >= FREE_RUN_AFTER_TIMEOUTS:
-                            engaged = False
+                        if engaged:
+                            self._event(t, "lockstep_timeout", tag_ms=tag, waited_s=round(time.perf_counter() - w0, 3))
+                            if time.perf_counter() - self._last_rx_wall > CLIENT_SILENT_S:
+                                engaged = False  # the client is gone: pace at real time from here
+                                self._event(t, "lockstep_client_silent", silent_s=CLIENT_SILENT_S)
                     pace_wall0 = time.perf_counter() - t  # real-time pacing, if it takes over, starts from here
                 else:
                     # real-time pacing (realtime mode, or a client that does not stream setpoints)
-                    if self.ep.last_tag_ms == tag:
+                    if self._arrived_tag == tag:
                         consecutive_timeouts = 0
                     delay = pace_wall0 + t - time.perf_counter()
                     if delay > 0:
@@ -293,30 +367,59 @@ class ShimRunner:
             self.stats.sim_time_s = st.t_s
             self.stats.wall_time_s = time.perf_counter() - wall0
             self.stats.physics_steps = step
+            if self._parent_gone:
+                reason = "parent_died"
             self.stats.reason = reason
             self._event(st.t_s, "shim_exit", reason=reason, wall_time_s=self.stats.wall_time_s,
                         lockstep_waits=self.stats.lockstep_waits, lockstep_timeouts=self.stats.lockstep_timeouts,
+                        lockstep_resends=self.stats.lockstep_resends, lockstep_skipped=self.stats.lockstep_skipped,
+                        link={c.direction: c.stats.as_dict() for c in self._impair} if self._impair else None,
                         lockstep_wait_s=round(self.stats.lockstep_wait_s, 3),
                         accel_clipping=list(self.sensors.accel_clipping))
             self.close()
         return self.stats
 
+    def _wait_engaged(self, tag: int, t_s: float, p_ned, yaw: float, resend_after_s: float) -> bool:
+        """Wait for the answer to ``tag``; resend its IMU datagram every ``resend_after_s`` (it may
+        have been lost: the client then answers the copy) and give up after LOCKSTEP_GIVE_UP_S."""
+        give_up = time.perf_counter() + LOCKSTEP_GIVE_UP_S
+        while True:
+            if self._wait_for_tag(tag, t_s, p_ned, yaw, min(resend_after_s, give_up - time.perf_counter())):
+                return True
+            if self._stop or time.perf_counter() >= give_up or not self._parent_alive():
+                return False
+            self.stats.lockstep_resends += 1
+            self._wire(self._imu_datagram)
+
     def _wait_for_tag(self, tag: int, t_s: float, p_ned, yaw: float, timeout_s: float) -> bool:
         now = time.perf_counter()
         deadline = now + timeout_s
-        # poll briefly first: the client usually answers within a few hundred microseconds and a
-        # sleeping select() adds a scheduler wake-up to every tick
-        spin_end = now + SPIN_WAIT_S
-        while self.ep.last_tag_ms != tag and time.perf_counter() < spin_end:
+        # optionally poll first (SPIN_WAIT_S): a sleeping select() adds a scheduler wake-up to
+        # every tick, a spinning one takes the CPU from the client on a loaded machine
+        spin_end = now + self.spin_wait_s
+        while self._arrived_tag != tag and time.perf_counter() < spin_end:
             self._drain(t_s, p_ned, yaw)
             os.sched_yield()  # a runnable client on a busy machine gets the CPU
-        while self.ep.last_tag_ms != tag:
+        while self._arrived_tag != tag:
             remaining = deadline - time.perf_counter()
             if remaining <= 0.0 or self._stop:
                 return False
             r, _, _ = select.select(self._rlist, [], [], remaining)
             if r:
                 self._drain(t_s, p_ned, yaw)
+        return True
+
+    def _parent_alive(self) -> bool:
+        """False once the process ``parent_pid`` is no longer our parent (checked every PARENT_POLL_S)."""
+        if self.parent_pid is None:
+            return True
+        now = time.perf_counter()
+        if now < self._next_parent_check:
+            return True
+        self._next_parent_check = now + PARENT_POLL_S
+        if os.getppid() != self.parent_pid:
+            self._stop = self._parent_gone = True
+            return False
         return True
 
     def _log_fc_changes(self, t_s: float) -> None:
@@ -340,6 +443,21 @@ class ShimRunner:
         self.sock.close()
         self._wake_r.close()
         self._wake_w.close()
+
+
+def exit_with_parent(parent_pid: int) -> None:
+    """Ask the kernel for SIGTERM when our parent dies (Linux PR_SET_PDEATHSIG; elsewhere the
+    runner's getppid() poll does it). SIGTERM stops the loop cleanly, like Ctrl-C."""
+    if not sys.platform.startswith("linux"):
+        return
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        PR_SET_PDEATHSIG = 1
+        libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
+    except (OSError, AttributeError):
+        pass  # the poll remains
 
 
 def install_signal_handlers(runner: ShimRunner) -> None:
