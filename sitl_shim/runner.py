@@ -119,6 +119,7 @@ class ShimRunner:
         self.spin_wait_s = spin_wait_s
         self._impair = channels(sim.link, self.seed)  # (to_client, from_client) or None
         self._t_s = 0.0  # sim time for the impairment's clock
+        self._impair_live = False  # from the first IMU period on (the handshake before it is not impaired)
         self._arrived_tag = -1  # time_boot_ms of the last SET_ATTITUDE_TARGET that reached the socket
         self._wire_imu_tag: int | None = None  # tag of the last HIGHRES_IMU put on the wire this period
         self._imu_datagram = b""  # that datagram (resent when its answer does not come)
@@ -133,7 +134,7 @@ class ShimRunner:
 
     # ------------------------------------------------------------------ io
     def _drain(self, t_s: float, p_ned, yaw: float) -> None:
-        imp = self._impair[1] if self._impair else None
+        imp = self._impair[1] if self._impair and self._impair_live else None
         if imp is not None:
             for data in imp.due(t_s):  # delayed earlier, due now
                 self._handle_datagram(data, t_s, p_ned, yaw)
@@ -176,7 +177,7 @@ class ShimRunner:
             self._sendto(self._last_datagram)
 
     def _sendto(self, data: bytes) -> None:
-        imp = self._impair[0] if self._impair else None
+        imp = self._impair[0] if self._impair and self._impair_live else None
         if imp is None:
             self._wire(data)
         elif imp.submit(data, self._t_s):
@@ -271,6 +272,7 @@ class ShimRunner:
                 self._drain(st.t_s, st.p_ned, yaw_of(st.q_ned_frd))
         gc.collect()
         gc.freeze()  # start-up objects (pybullet, numpy, pymavlink) leave the collector's working set
+        self._impair_live = True  # sim time runs from here: sim.link's delays can be released
         pace_wall0 = time.perf_counter()  # wall time at sim time 0 for real-time pacing
         reason = "stopped"
         try:
@@ -299,7 +301,7 @@ class ShimRunner:
                 self._send(self.ep.outgoing(t, imu, att, pos, esc, BATTERY_V, sum(self.sensors.accel_clipping)))
                 if not self._impair and imu_due:
                     self._wire_imu_tag, self._imu_datagram = imu.time_usec // 1000, self._last_datagram
-                elif imu_due and self._wire_imu_tag is None:
+                elif self.lockstep and imu_due and self._wire_imu_tag is None:
                     self.stats.lockstep_skipped += 1  # lost or delayed on purpose: no answer to wait for
                 # bookkeeping while the client computes its setpoint (mode changes made here
                 # show in the next period's messages, 1/imu_hz later)
