@@ -121,6 +121,8 @@ class ShimRunner:
         self._t_s = 0.0  # sim time for the impairment's clock
         self._impair_live = False  # from the first IMU period on (the handshake before it is not impaired)
         self._arrived_tag = -1  # time_boot_ms of the last SET_ATTITUDE_TARGET that reached the socket
+        self._arrived_n = 0  # how many with that tag
+        self._wire_imu_n = 0  # copies of the tag-carrying IMU datagram on the wire (sim.link duplicates)
         self._wire_imu_tag: int | None = None  # tag of the last HIGHRES_IMU put on the wire this period
         self._imu_datagram = b""  # that datagram (resent when its answer does not come)
         self._last_datagram = b""
@@ -148,8 +150,9 @@ class ShimRunner:
             self.peer = addr
             self._last_rx_wall = time.perf_counter()
             tag = peek_time(data, MSG_SET_ATTITUDE_TARGET)
-            if tag is not None:
-                self._arrived_tag = tag  # lockstep: the client has answered (whatever sim.link does to it)
+            if tag is not None:  # lockstep: the client has answered (whatever sim.link does to it)
+                self._arrived_n = self._arrived_n + 1 if tag == self._arrived_tag else 1
+                self._arrived_tag = tag
             if imp is None:
                 self._handle_datagram(data, t_s, p_ned, yaw)
             elif imp.submit(data, t_s):
@@ -188,6 +191,7 @@ class ShimRunner:
         for d in self._impair[0].due(self._t_s):
             tag = peek_time(d, MSG_HIGHRES_IMU)
             if tag is not None:
+                self._wire_imu_n = self._wire_imu_n + 1 if d is self._imu_datagram else 1
                 self._wire_imu_tag, self._imu_datagram = tag // 1000, d
             self._wire(d)
 
@@ -295,7 +299,7 @@ class ShimRunner:
                 self._t_s = t
                 self._drain(t, st.p_ned, yaw)
                 imu_due = self.ep.highres_imu_due_next(t)
-                self._wire_imu_tag = None
+                self._wire_imu_tag, self._wire_imu_n = None, 0
                 if self._impair:
                     self._flush_out()  # delayed datagrams due by now go first
                 self._send(self.ep.outgoing(t, imu, att, pos, esc, BATTERY_V, sum(self.sensors.accel_clipping)))
@@ -387,6 +391,13 @@ class ShimRunner:
         give_up = time.perf_counter() + LOCKSTEP_GIVE_UP_S
         while True:
             if self._wait_for_tag(tag, t_s, p_ned, yaw, min(resend_after_s, give_up - time.perf_counter())):
+                # sim.link delivered the IMU twice: take the answer to the copy too if it comes
+                # within resend_after_s, so that it cannot land in a later period
+                extra_end = time.perf_counter() + resend_after_s
+                while (self._arrived_n < self._wire_imu_n and not self._stop
+                       and (left := extra_end - time.perf_counter()) > 0):
+                    if select.select(self._rlist, [], [], left)[0]:
+                        self._drain(t_s, p_ned, yaw)
                 return True
             if self._stop or time.perf_counter() >= give_up or not self._parent_alive():
                 return False
