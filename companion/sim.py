@@ -13,6 +13,7 @@ shim_events.jsonl, shim.log, events.jsonl, ticks.csv, mavlink.tlog, report.json,
 from __future__ import annotations
 
 import asyncio
+import dataclasses
 import json
 import os
 import shutil
@@ -40,14 +41,26 @@ class SimOptions:
     gui: bool = False
     quiet: bool = False
     until: str = "complete"  # "complete": stop at mission completion; "landed": fly the mission's end (land) too
-    # lockstep waits: False blocks in the kernel on both sides, True spins (sched_yield); measured
-    # with tests/bench_lockstep.py (blocking is as fast idle and faster on a loaded machine)
-    busy_poll: bool = False
+    # lockstep waits: False blocks in the kernel on both sides, True spins (sched_yield), None spins
+    # only with two idle cores to spare (tests/bench_lockstep.py: spinning is ~1.7x faster on an
+    # idle machine, blocking ~1.2-1.5x faster and steadier with two CPU hogs on two cores)
+    busy_poll: bool | None = None
+    shim_spin_wait_us: float | None = None  # the shim's poll before it blocks (None: 1000 with busy_poll, else 0)
 
 
 def _say(opts: SimOptions, text: str) -> None:
     if not opts.quiet:
         print(text, flush=True)
+
+
+def _busy_poll(opts: SimOptions) -> bool:
+    if opts.busy_poll is not None:
+        return opts.busy_poll
+    try:
+        load = os.getloadavg()[0]
+    except (OSError, AttributeError):
+        return False
+    return load + 2.0 <= (os.cpu_count() or 1)  # two spinning processes need two idle cores
 
 
 async def _start_shim(opts: SimOptions, port: int, log_path: Path) -> asyncio.subprocess.Process:
@@ -59,8 +72,9 @@ async def _start_shim(opts: SimOptions, port: int, log_path: Path) -> asyncio.su
         cmd.append("--gui")
     if opts.seed is not None:
         cmd += ["--seed", str(opts.seed)]
-    if opts.busy_poll and not opts.realtime:
-        cmd += ["--spin-wait-us", "1000"]
+    spin_us = opts.shim_spin_wait_us if opts.shim_spin_wait_us is not None else (1000 if _busy_poll(opts) else 0)
+    if spin_us and not opts.realtime:
+        cmd += ["--spin-wait-us", str(spin_us)]
     log = open(log_path, "wb")
     try:
         proc = await asyncio.create_subprocess_exec(*cmd, stdout=log, stderr=asyncio.subprocess.STDOUT)
@@ -84,6 +98,7 @@ async def _stop_shim(proc: asyncio.subprocess.Process) -> int:
 
 
 async def run_sim(opts: SimOptions, scenario: Scenario, vehicle: Vehicle, cfg: CompanionConfig) -> dict[str, Any]:
+    opts = dataclasses.replace(opts, busy_poll=_busy_poll(opts))  # decided once per run
     out = opts.out_dir
     out.mkdir(parents=True, exist_ok=True)
     shutil.copyfile(opts.scenario_path, out / "scenario.yaml")
@@ -110,7 +125,7 @@ async def run_sim(opts: SimOptions, scenario: Scenario, vehicle: Vehicle, cfg: C
 
         comp = asyncio.ensure_future(run_companion(
             vehicle, scenario.mission, cfg, bind=sock, out_dir=out, tlog=True,
-            stop_when="mission_complete" if opts.until == "complete" else None, time_limit_s=scenario.sim.time_limit_s, busy_poll=opts.busy_poll and not opts.realtime,
+            stop_when="mission_complete" if opts.until == "complete" else None, time_limit_s=scenario.sim.time_limit_s, busy_poll=_busy_poll(opts) and not opts.realtime,
             contact_handling=opts.controller == "contact",
             silence_timeout_s=None if opts.realtime else LOCKSTEP_SILENCE_S))
         shim_wait = asyncio.ensure_future(proc.wait())

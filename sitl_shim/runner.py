@@ -10,7 +10,8 @@ Two clocks:
   that does not stream setpoints (a ground station, MAVSDK) is detected after
   ``FREE_RUN_AFTER_TIMEOUTS`` such timeouts: the shim then paces itself at real time until
   tagged setpoints come back. Once the client answers (engaged), the shim resends the IMU
-  datagram every ``lockstep_timeout_s`` without an answer (a lost IMU sample costs no sim time)
+  datagram every ``LOCKSTEP_RESEND_S`` without an answer (a lost IMU sample costs no sim time;
+  not sooner: a client starved by a loaded machine would see the copy as a second sample)
   and moves on after ``LOCKSTEP_GIVE_UP_S`` (a lost setpoint costs one IMU period of sim time;
   counted as ``lockstep_timeouts``); it never returns to real-time pacing while the client lives
   (it has sent anything within ``CLIENT_SILENT_S`` of wall time) and the FC stays in OFFBOARD:
@@ -45,6 +46,7 @@ from .sensors import Sensors
 from .world import SimWorld
 
 FREE_RUN_AFTER_TIMEOUTS = 5  # timeouts before the client first answers: it does not stream setpoints
+LOCKSTEP_RESEND_S = 0.2  # engaged: wall time without the tagged setpoint after which the IMU datagram is resent
 LOCKSTEP_GIVE_UP_S = 0.5  # engaged: wall time without the tagged setpoint after which the shim moves on
 CLIENT_SILENT_S = 3.0  # engaged: wall time without any datagram after which the client is gone
 PARENT_POLL_S = 0.1  # --parent-pid: how often (wall) the parent is checked besides PR_SET_PDEATHSIG
@@ -335,7 +337,7 @@ class ShimRunner:
                     self.stats.lockstep_waits += 1
                     w0 = time.perf_counter()
                     if engaged:  # resend until answered; move on after LOCKSTEP_GIVE_UP_S
-                        ok = self._wait_engaged(tag, t, st.p_ned, yaw, sim.lockstep_timeout_s)
+                        ok = self._wait_engaged(tag, t, st.p_ned, yaw, max(sim.lockstep_timeout_s, LOCKSTEP_RESEND_S))
                     else:
                         ok = self._wait_for_tag(tag, t, st.p_ned, yaw, sim.lockstep_timeout_s)
                     self.stats.lockstep_wait_s += time.perf_counter() - w0

@@ -5,6 +5,7 @@
 For each load (idle, ``--hogs`` processes running ``while True: pass``) and each way of waiting
 (``block``: both sides sleep in the kernel until a datagram arrives; ``spin``: the shim polls
 1 ms with sched_yield before sleeping and the companion spins its event loop, as before issue 12)
+or ``shim-spin`` (the shim polls 200 us, the companion blocks)
 it flies the scenario in lockstep ``--repeats`` times and reports the wall time, the shim's
 lockstep figures (timeouts, resends, share of wall time spent waiting for the companion) and
 whether the outcome is the one of the first idle blocking run (report.json without wall-clock
@@ -39,10 +40,13 @@ def shim_exit(run_dir: Path) -> dict:
     return {}
 
 
-def fly(scenario_path: Path, out: Path, busy_poll: bool) -> dict:
+MODES = {"block": {"busy_poll": False}, "spin": {"busy_poll": True}, "shim-spin": {"shim_spin_wait_us": 200.0}}
+
+
+def fly(scenario_path: Path, out: Path, mode: str) -> dict:
     scenario, vehicle = load_scenario(scenario_path)
     t0 = time.perf_counter()
-    r = asyncio.run(run_sim(SimOptions(scenario_path, out, quiet=True, busy_poll=busy_poll), scenario, vehicle,
+    r = asyncio.run(run_sim(SimOptions(scenario_path, out, quiet=True, **MODES[mode]), scenario, vehicle,
                             CompanionConfig()))
     wall = time.perf_counter() - t0
     ex = shim_exit(out)
@@ -66,9 +70,9 @@ def main() -> int:
         hogs = [] if load == "idle" else [subprocess.Popen([sys.executable, "-c", "while True: pass"])
                                           for _ in range(args.hogs)]
         try:
-            for mode in ("block", "spin"):
+            for mode in MODES:
                 for i in range(args.repeats):
-                    run = fly(args.scenario, args.out / f"{load.replace(' ', '_')}_{mode}_{i}", mode == "spin")
+                    run = fly(args.scenario, args.out / f"{load.replace(' ', '_')}_{mode}_{i}", mode)
                     if reference is None:
                         reference = run["outcome"]
                     run["same_outcome"] = run.pop("outcome") == reference
@@ -81,7 +85,7 @@ def main() -> int:
     print(f"\n{'load':<8} {'mode':<6} {'wall s (median)':>16} {'sim/wall':>9} {'timeouts':>9} {'resends':>8} "
           f"{'same outcome':>13}")
     for load in dict.fromkeys(r["load"] for r in rows):
-        for mode in ("block", "spin"):
+        for mode in MODES:
             sel = [r for r in rows if r["load"] == load and r["mode"] == mode]
             wall = statistics.median(r["wall_s"] for r in sel)
             print(f"{load:<8} {mode:<6} {wall:>16.2f} {sel[0]['sim_s'] / wall:>9.2f} "

@@ -169,21 +169,21 @@ def _setpoint_client(port: int, seconds: float, ignore_every: int) -> tuple[int,
 
 @pytest.mark.slow
 def test_lockstep_resends_a_lost_imu_sample_after_a_short_timeout(tmp_path: Path) -> None:
-    """A datagram lost outside the shim's knowledge: the shim resends after lockstep_timeout_s
-    (50 ms), sim time does not move, and nothing waits anywhere near a second."""
+    """A datagram lost outside the shim's knowledge: the shim resends after LOCKSTEP_RESEND_S
+    (0.2 s), sim time does not move, and nothing waits anywhere near a second."""
     out = tmp_path / "shim"
     proc = subprocess.Popen([sys.executable, "-m", "sitl_shim", str(HOVER), "--bind", "127.0.0.1:0",
                              "--out", str(out), "--time-limit", "30"], cwd=ROOT, stdout=subprocess.PIPE, text=True)
     try:
         port = json.loads(proc.stdout.readline())["port"]
-        n, ignored = _setpoint_client(port, 3.0, ignore_every=10)
+        n, ignored = _setpoint_client(port, 4.0, ignore_every=10)
     finally:
         proc.send_signal(signal.SIGINT)
         proc.wait(10)
     ex = _shim_exit(out)
     assert ignored >= 5
     assert ex["lockstep_resends"] >= ignored - 1 and ex["lockstep_timeouts"] == 0
-    assert ex["lockstep_wait_s"] < 0.06 * ex["lockstep_resends"] + 1.0  # 50 ms per loss, not 1 s
+    assert ex["lockstep_wait_s"] < 0.22 * ex["lockstep_resends"] + 1.0  # 0.2 s per loss, not 1 s
     assert ex["reason"] == "stopped"
 
 
