@@ -42,6 +42,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--signing-key", type=Path, default=None, metavar="FILE",
                    help="MAVLink 2 signing key (32 raw bytes or 64 hex characters): sign everything sent, drop "
                         "unsigned or badly signed frames")
+    p.add_argument("--parent-pid", type=int, default=None,
+                   help="exit (cleanly, as on SIGTERM) when this process, our parent, dies")
+    p.add_argument("--spin-wait-us", type=float, default=None,
+                   help="lockstep: poll the socket this long (sched_yield) before sleeping (default 0: block)")
     return p
 
 
@@ -76,12 +80,15 @@ def main(argv: list[str] | None = None) -> int:
     runner = ShimRunner(scenario, vehicle, target=args.target, bind=args.bind, out_dir=args.out,
                         lockstep=not args.realtime, gui=args.gui, seed=args.seed, time_limit_s=args.time_limit,
                         allowed_senders=frozenset(args.allow_sender) if args.allow_sender else None,
-                        signing_key=key)
+                        signing_key=key,
+                        parent_pid=args.parent_pid,
+                        **({} if args.spin_wait_us is None else {"spin_wait_s": args.spin_wait_us * 1e-6}))
     install_signal_handlers(runner)
     print(json.dumps({"event": "ready", "port": runner.port, "lockstep": not args.realtime}), flush=True)
     stats = runner.run()
     print(json.dumps({"event": "exit", "reason": stats.reason, "sim_time_s": round(stats.sim_time_s, 4),
                       "wall_time_s": round(stats.wall_time_s, 4), "lockstep_timeouts": stats.lockstep_timeouts,
+                      "lockstep_resends": stats.lockstep_resends,
                       "link_stats": runner.ep.link_stats()}),
           flush=True)
     return 0
