@@ -105,7 +105,8 @@ class ShimRunner:
         self._wake_r.setblocking(False)
         self._wake_w.setblocking(False)
         self._rlist = [self.sock, self._wake_r]
-        self.peer = target
+        self.peer = target  # where telemetry goes: the target until the client speaks, then the client's address
+        self._client_addr: tuple[str, int] | None = None  # fixed at the client's first admitted frame
         self.parser = mavlink.MAVLink(None)
         self.parser.robust_parsing = True
         self.out_dir = out_dir
@@ -151,7 +152,7 @@ class ShimRunner:
                 return
             except ConnectionRefusedError:  # ICMP from a closed peer port
                 continue
-            known = self.peer is None or addr == self.peer
+            known = self._client_addr is None or addr == self._client_addr
             if known:
                 self._last_rx_wall = time.perf_counter()
                 tag = peek_time(data, MSG_SET_ATTITUDE_TARGET)
@@ -174,9 +175,9 @@ class ShimRunner:
                 for msg in self.parser.parse_buffer(frame) or ():
                     ep.handle(msg, t_s, p_ned, yaw)
             from_client = from_client or ep.is_client(frame)
-        if from_client and self.peer is None and addr is not None:
+        if from_client and self._client_addr is None and addr is not None:
             # telemetry goes to the client's address, fixed once known: never to a stranger's
-            self.peer = addr
+            self._client_addr = self.peer = addr
 
     def _send(self, packets: list[bytes]) -> None:
         """Send packets in order, several per datagram (as PX4 does), up to DATAGRAM_MAX bytes each."""
