@@ -317,6 +317,10 @@ async def run_companion(
                 pass
         link.close()
         result = _result(runner, reason, out_path)
+        if runlog is not None and link.tlog is not None:  # malformed bytes kept out of mavlink.tlog
+            runlog.event(Event(result.fc_time_s or 0.0, "tlog", f"{link.tlog.frames} frames written, "
+                               f"{link.tlog.dropped_bytes} bytes dropped (not whole CRC-valid frames)",
+                               {"frames": link.tlog.frames, "dropped_bytes": link.tlog.dropped_bytes}))
         if runlog is not None:
             runlog.event(Event(result.fc_time_s or 0.0, "run_end", reason, {"final_phase": result.final_phase}))
             runlog.close()

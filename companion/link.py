@@ -3,8 +3,8 @@
 Binds a local address (default 0.0.0.0:14540, where PX4's onboard/offboard link
 sends), learns the FC's address from the first datagram and sends to it. Decoding is
 the codec's job. Optionally writes a ``.tlog`` (for each packet an 8-byte big-endian
-microsecond Unix timestamp followed by the raw bytes, both directions), flushed at
-least every second and on close.
+microsecond Unix timestamp followed by one whole, CRC-valid MAVLink frame, both directions;
+malformed bytes are dropped and counted), written at most 50 ms after the frame and on close.
 """
 
 from __future__ import annotations
@@ -16,37 +16,133 @@ import time
 from pathlib import Path
 from typing import Any
 
-from .codec import split_packets
+try:
+    from fastcrc.crc16 import mcrf4xx as _crc16  # what pymavlink itself uses when present
+except Exception:  # pragma: no cover - fastcrc is a pymavlink dependency
+    def _crc16(data: Any, initial: int) -> int:
+        from pymavlink.generator.mavcrc import x25crc
+
+        c = x25crc()
+        c.crc = initial
+        c.accumulate(bytes(data))
+        return c.crc
+
+
+TLOG_FLUSH_S = 0.05  # buffered records reach the file at most this long (wall) after they were written
+
+
+def _frame_specs() -> dict[int, tuple[bytes, int]]:
+    """msg id -> (CRC extra byte, full payload length incl. extensions) of every message the codec knows."""
+    from .codec import mavlink  # the common dialect with ESC_INFO / ESC_STATUS registered
+
+    return {mid: (bytes((cls.crc_extra,)), cls.unpacker.size) for mid, cls in mavlink.mavlink_map.items()}
+
+
+def whole_frames(data: bytes, specs: dict[int, tuple[bytes, int]]) -> tuple[list[bytes], int]:
+    """The whole, CRC-valid MAVLink frames in ``data`` (v2, signature kept, and v1) and the number of
+    bytes that are not part of one (garbage, truncated or corrupted frames, unknown message ids,
+    unknown incompatibility flags): scanning resumes at the next start byte after a bad one, as
+    pymavlink's own parser resyncs."""
+    out: list[bytes] = []
+    dropped = 0
+    i, n = 0, len(data)
+    view = memoryview(data)
+    while i < n:
+        magic = data[i]
+        size = 0
+        if magic == 0xFD and i + 12 <= n and not data[i + 2] & 0xFE:
+            plen = data[i + 1]
+            end = i + 10 + plen  # the CRC's first byte
+            spec = specs.get(data[i + 7] | (data[i + 8] << 8) | (data[i + 9] << 16))
+            if spec is not None and plen <= spec[1] and end + 2 <= n:
+                crc = _crc16(spec[0], _crc16(view[i + 1:end], 0xFFFF))
+                if crc == data[end] | (data[end + 1] << 8):
+                    size = 12 + plen + (13 if data[i + 2] & 0x01 else 0)
+                    if i + size > n:
+                        size = 0  # signature cut off
+        elif magic == 0xFE and i + 8 <= n:
+            plen = data[i + 1]
+            end = i + 6 + plen
+            spec = specs.get(data[i + 5])
+            if spec is not None and plen <= spec[1] and end + 2 <= n:
+                crc = _crc16(spec[0], _crc16(view[i + 1:end], 0xFFFF))
+                if crc == data[end] | (data[end + 1] << 8):
+                    size = 8 + plen
+        if size:
+            out.append(data[i:i + size] if (i or size != n) else data)
+            i += size
+            continue
+        # not a frame here: skip to the next possible start byte
+        nxt = [j for j in (data.find(b"\xfd", i + 1), data.find(b"\xfe", i + 1)) if j >= 0]
+        j = min(nxt) if nxt else n
+        dropped += j - i
+        i = j
+    return out, dropped
 
 
 class TlogWriter:
-    def __init__(self, path: str | Path, flush_every_s: float = 1.0):
+    """``mavlink.tlog``: for each MAVLink frame an 8-byte big-endian microsecond Unix timestamp and
+    the frame. Only whole, CRC-valid frames of known messages are kept (a malformed datagram would
+    otherwise desynchronise every reader of the file); the rest is counted in ``dropped_bytes``.
+    Records are buffered and written whole, at most ``flush_every_s`` of wall time after the first
+    unwritten one (a timer on the running event loop, and on every write), so a hard kill loses at
+    most that much and the file always ends on a record boundary."""
+
+    def __init__(self, path: str | Path, flush_every_s: float = TLOG_FLUSH_S):
         self.path = Path(path)
-        self._f = open(self.path, "wb")
+        self._f = open(self.path, "wb", buffering=0)
+        self._buf = bytearray()
         self._flush_every = flush_every_s
         self._last_flush = time.monotonic()
+        self._timer: asyncio.TimerHandle | None = None
+        self._specs = _frame_specs()
+        self.frames = 0
+        self.dropped_bytes = 0
 
     def write(self, data: bytes) -> None:
-        """Record a datagram: one tlog record per MAVLink packet in it."""
+        """Record a datagram: one tlog record per whole, valid MAVLink frame in it."""
         if self._f.closed:
             return
+        frames, dropped = whole_frames(data, self._specs)
+        if dropped:
+            self.dropped_bytes += dropped
+        if not frames:
+            return
         stamp = struct.pack(">Q", int(time.time() * 1e6))
-        for packet in split_packets(data):
-            self._f.write(stamp + packet)
-        now = time.monotonic()
-        if now - self._last_flush >= self._flush_every:
-            self._f.flush()
-            self._last_flush = now
+        buf = self._buf
+        for frame in frames:
+            buf += stamp
+            buf += frame
+        self.frames += len(frames)
+        if self._timer is None:
+            try:
+                self._timer = asyncio.get_running_loop().call_later(self._flush_every, self._timed_flush)
+            except RuntimeError:  # no event loop (a synchronous user): judged on every write
+                if time.monotonic() - self._last_flush >= self._flush_every:
+                    self.flush()
+
+    def _timed_flush(self) -> None:
+        self._timer = None
+        self.flush()
 
     def flush(self) -> None:
-        if not self._f.closed:
-            self._f.flush()
-            self._last_flush = time.monotonic()
+        if self._f.closed or not self._buf:
+            return
+        data, self._buf = self._buf, bytearray()
+        view = memoryview(data)
+        while view:  # whole records per write; a short write is continued
+            view = view[self._f.write(view):]
+        self._last_flush = time.monotonic()
 
     def close(self) -> None:
+        if self._timer is not None:
+            self._timer.cancel()
+            self._timer = None
         if not self._f.closed:
-            self._f.flush()
-            self._f.close()
+            try:
+                self.flush()
+            finally:
+                self._f.close()
 
 
 class _Protocol(asyncio.DatagramProtocol):

@@ -1,12 +1,20 @@
 """Run log: ``events.jsonl`` (one JSON object per event, flushed per line) and
-``ticks.csv`` (one row per tick, buffered, flushed every second of FC time and on
-close). Use as a context manager so nothing is lost on an exception or Ctrl-C.
+``ticks.csv`` (one row per tick, buffered, flushed at most ``FLUSH_S`` = 50 ms of wall time
+after the first unflushed row, and on close). Use as a context manager so nothing is lost on an
+exception or Ctrl-C; a hard kill (SIGKILL) loses at most the last 50 ms of rows.
+
+The flush is a timer on the running event loop, armed by the first row after a flush: the
+per-tick cost is one attribute test, and rows are flushed even when ticks stop (a silent link).
+Without a running loop the wall clock is read on every row instead. Flushing hands the rows to
+the operating system (a write, no fsync): they survive the process, not a power cut.
 """
 
 from __future__ import annotations
 
+import asyncio
 import json
 import math
+import time
 from pathlib import Path
 from typing import Any, Iterable
 
@@ -35,12 +43,15 @@ def _jsonable(x: Any) -> Any:
     return x
 
 
+FLUSH_S = 0.05  # wall seconds: rows reach the file at most this long after they were written
+
+
 def _f(v: float | None) -> str:
     return "" if v is None else f"{v:.6g}"
 
 
 class RunLog:
-    def __init__(self, out_dir: str | Path, flush_every_fc_s: float = 1.0):
+    def __init__(self, out_dir: str | Path, flush_every_s: float = FLUSH_S):
         self.out_dir = Path(out_dir)
         self.out_dir.mkdir(parents=True, exist_ok=True)
         self.events_path = self.out_dir / "events.jsonl"
@@ -48,8 +59,9 @@ class RunLog:
         self._events = open(self.events_path, "w", encoding="utf-8")
         self._ticks = open(self.ticks_path, "w", encoding="utf-8", buffering=1 << 16)
         self._ticks.write(",".join(TICK_COLUMNS) + "\n")
-        self._flush_every = flush_every_fc_s
-        self._last_flush_fc: float | None = None
+        self._flush_every = flush_every_s
+        self._last_flush = time.monotonic()
+        self._timer: asyncio.TimerHandle | None = None
         self.n_events = 0
         self.n_ticks = 0
 
@@ -88,18 +100,30 @@ class RunLog:
         ]
         self._ticks.write(",".join(row) + "\n")
         self.n_ticks += 1
-        if self._last_flush_fc is None:
-            self._last_flush_fc = d.t_fc_s
-        elif d.t_fc_s - self._last_flush_fc >= self._flush_every:
-            self._ticks.flush()
-            self._last_flush_fc = d.t_fc_s
+        if self._timer is None:
+            self._schedule_flush()
+
+    def _schedule_flush(self) -> None:
+        try:
+            self._timer = asyncio.get_running_loop().call_later(self._flush_every, self._timed_flush)
+        except RuntimeError:  # no event loop: judged on every row
+            if time.monotonic() - self._last_flush >= self._flush_every:
+                self.flush()
+
+    def _timed_flush(self) -> None:
+        self._timer = None
+        self.flush()
 
     def flush(self) -> None:
         for f in (self._events, self._ticks):
             if not f.closed:
                 f.flush()
+        self._last_flush = time.monotonic()
 
     def close(self) -> None:
+        if self._timer is not None:
+            self._timer.cancel()
+            self._timer = None
         for f in (self._events, self._ticks):
             if not f.closed:
                 try:

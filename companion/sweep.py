@@ -126,6 +126,8 @@ STOP_GRACE_S = 30.0  # Ctrl-C: how long to wait for the running jobs to stop
 EXIT_OK, EXIT_FAILED_JOBS, EXIT_CONFIG, EXIT_INTERRUPTED = 0, 1, 2, 130
 NAME_RE = r"^[A-Za-z0-9_.-]+$"
 COMPANION_RESULT = "companion_result.json"  # where the app's result.json goes: result.json is the sweep's row
+WORKER_PID = "sweep_worker.pid"  # the pid of the worker flying the job (which job a dead worker took with it)
+MAX_BYSTANDER_REQUEUES = 3  # a job torn down with a broken pool (another worker died) is flown again this often
 
 # report.json scalars copied into every row (null in a failure row)
 REPORT_KEYS = ("mission_completed", "detection_time_s", "detection_latency_ms", "missed_detections",
@@ -475,6 +477,7 @@ def run_in_worker(job: dict[str, Any], runner: Runner | None = None) -> dict[str
         run_dir.mkdir(parents=True, exist_ok=True)
         for stale in ("result.json", COMPANION_RESULT):
             (run_dir / stale).unlink(missing_ok=True)
+        (run_dir / WORKER_PID).write_text(f"{os.getpid()}\n")
     except OSError as e:
         row = failure_row(job, f"cannot create the run directory: {e}")
         row["job_wall_s"] = 0.0
@@ -506,6 +509,8 @@ def run_in_worker(job: dict[str, Any], runner: Runner | None = None) -> dict[str
                 print(row["traceback"], file=sys.stderr)
     finally:
         watchdog.cancel()
+    if not row.get("ok") and _STOP is not None and _STOP.is_set():
+        interrupted = True  # it failed while the sweep was stopping (e.g. its shim got the Ctrl-C): fly it again
     row["job_wall_s"] = round(time.perf_counter() - t0, 2)
     with contextlib.suppress(OSError):  # the companion app's own result.json: keep it beside the row
         os.replace(run_dir / "result.json", run_dir / COMPANION_RESULT)
@@ -514,6 +519,8 @@ def run_in_worker(job: dict[str, Any], runner: Runner | None = None) -> dict[str
     else:
         with contextlib.suppress(OSError):
             write_result(row)
+    with contextlib.suppress(OSError):
+        (run_dir / WORKER_PID).unlink(missing_ok=True)
     return row
 
 
@@ -768,8 +775,8 @@ def load_result(job: dict[str, Any], rerun_failed: bool = False) -> dict[str, An
         row = json.loads((Path(job["run_dir"]) / "result.json").read_text())
     except (OSError, ValueError):
         return None
-    if not isinstance(row, dict):
-        return None
+    if not isinstance(row, dict) or row.get("interrupted") or row.get("error") == "interrupted":
+        return None  # an interrupted run is not a result: flown again
     if (row.get("inputs") != job["inputs"] or row.get("seed") != job["seed"]
             or row.get("controller") != job["controller"] or row.get("scenario") != job["scenario"]):
         return None
@@ -854,8 +861,10 @@ def run_sweep(suite_path: str | Path, out: Path | None = None, *, jobs: int | No
     stop = ctx.Event()
     pending = deque(todo)
     attempts: dict[str, int] = {}
+    bystander: dict[str, int] = {}
     inflight: dict[Future, dict[str, Any]] = {}
     pids: set[int] = set()
+    procs: dict[int, Any] = {}  # pid -> multiprocessing Process of every worker started (exit codes)
 
     def new_pool() -> ProcessPoolExecutor:
         return ProcessPoolExecutor(max_workers=n_workers, mp_context=ctx, initializer=_worker_init, initargs=(stop,))
@@ -871,7 +880,8 @@ def run_sweep(suite_path: str | Path, out: Path | None = None, *, jobs: int | No
                 except BrokenProcessPool:
                     pending.appendleft(j)
                     broken = True
-                pids.update(getattr(ex, "_processes", None) or {})
+                procs.update(getattr(ex, "_processes", None) or {})
+                pids.update(procs)
             if inflight and not broken:
                 done, _ = wait(list(inflight), return_when=FIRST_COMPLETED)
             else:
@@ -891,24 +901,40 @@ def run_sweep(suite_path: str | Path, out: Path | None = None, *, jobs: int | No
                     continue
                 record(row)
             if broken:
-                # every job that was running died with the pool: the one whose worker timed out left
-                # its row; the others get one more try, then a failure row
+                # every job that was running died with the pool. The one whose worker timed out left
+                # its row. The one whose worker was killed by a signal (kill -9, the OOM killer, a
+                # segfault) gets a failure row now; one whose worker exited otherwise gets one more
+                # try, then a failure row; the others were only torn down with the pool (SIGTERM from
+                # the executor) and fly again
                 wait(list(inflight))
+                ex.shutdown(wait=True, cancel_futures=True)  # workers joined: their exit codes are known
                 for fut, j in list(inflight.items()):
                     del inflight[fut]
                     row = load_result(j)
                     if row is not None:
                         record(row)
+                        continue
+                    code = _worker_exit_code(j, procs)
+                    if code is None or code == -signal.SIGTERM:
+                        bystander[j["id"]] = bystander.get(j["id"], 0) + 1
+                        if bystander[j["id"]] <= MAX_BYSTANDER_REQUEUES:
+                            pending.appendleft(j)
+                            continue
+                        error = "worker pool broke repeatedly while this job ran (BrokenProcessPool)"
+                    elif code < 0:
+                        error = f"worker process died (killed by {_signal_name(-code)}) while this job ran"
                     elif attempts.get(j["id"], 0) < 1:
                         attempts[j["id"]] = attempts.get(j["id"], 0) + 1
                         pending.appendleft(j)
+                        continue
                     else:
-                        row = failure_row(j, "worker process died while this job ran (BrokenProcessPool)")
-                        write_result(row)
-                        record(row)
-                ex.shutdown(wait=True, cancel_futures=True)
+                        error = f"worker process died (exit code {code}) while this job ran (BrokenProcessPool)"
+                    row = failure_row(j, error)
+                    write_result(row)
+                    record(row)
                 _signal_groups(pids, signal.SIGINT)  # shims of killed workers
                 pids.clear()
+                procs.clear()
                 ex = new_pool()
     except KeyboardInterrupt:
         interrupted = True
@@ -920,8 +946,11 @@ def run_sweep(suite_path: str | Path, out: Path | None = None, *, jobs: int | No
             for fut in done:
                 with contextlib.suppress(BaseException):
                     row = fut.result()
-                    if not row.get("interrupted"):
+                    if row.get("ok") and not row.get("interrupted"):
                         record(row)  # finished just before the stop
+                    else:  # failed or stopped by the interrupt (its shim may have had the Ctrl-C): fly it again
+                        with contextlib.suppress(OSError):
+                            (Path(row["run_dir"]) / "result.json").unlink(missing_ok=True)
         except KeyboardInterrupt:
             pass
         if ex is not None:
@@ -943,6 +972,23 @@ def run_sweep(suite_path: str | Path, out: Path | None = None, *, jobs: int | No
     if interrupted:
         return EXIT_INTERRUPTED
     return EXIT_FAILED_JOBS if summary["failures"] else EXIT_OK
+
+
+def _worker_exit_code(job: dict[str, Any], procs: dict[int, Any]) -> int | None:
+    """Exit code of the worker that flew ``job`` (its pid file), None when unknown."""
+    try:
+        pid = int((Path(job["run_dir"]) / WORKER_PID).read_text())
+    except (OSError, ValueError):
+        return None
+    proc = procs.get(pid)
+    return proc.exitcode if proc is not None else None
+
+
+def _signal_name(sig: int) -> str:
+    try:
+        return signal.Signals(sig).name
+    except ValueError:
+        return f"signal {sig}"
 
 
 def _alive(pid: int) -> bool:
