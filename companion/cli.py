@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import errno
 import json
 import signal
 import sys
@@ -14,6 +15,13 @@ from pathlib import Path
 from .config import ConfigError, load_companion_config, load_scenario, load_vehicle, read_yaml
 
 EXIT_CONFIG = 2
+ADDRESS_ERRNOS = (errno.EADDRINUSE, errno.EADDRNOTAVAIL, errno.EACCES)  # a UDP bind that failed
+
+
+def _os_error_line(e: OSError, what: str) -> str:
+    """One line for an OSError met while opening ``what`` (a port or a file)."""
+    where = e.filename if e.filename is not None else what
+    return f"companion: {where}: {e.strerror or e}"
 
 
 def hostport(text: str) -> tuple[str, int]:
@@ -115,6 +123,11 @@ def main(argv: list[str] | None = None) -> int:
         except KeyboardInterrupt:
             print(f"companion: interrupted; logs kept in {out}", file=sys.stderr)
             return 130
+        except OSError as e:  # no local UDP port, or the run directory cannot be written
+            if e.errno not in ADDRESS_ERRNOS and e.filename is None:
+                raise
+            print(_os_error_line(e, "local UDP port 127.0.0.1:0"), file=sys.stderr)
+            return EXIT_CONFIG
         if not args.quiet:
             for line in summary_lines(report):
                 print(line)
@@ -128,6 +141,10 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_CONFIG
     try:
         args.out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        print(f"companion: --out {args.out}: cannot create the log directory: {e.strerror or e}", file=sys.stderr)
+        return EXIT_CONFIG
+    try:
         result = asyncio.run(run_companion(vehicle, scenario.mission, cfg, bind=args.listen, out_dir=args.out,
                                            tlog=True, stop_when=None, time_limit_s=args.time_limit,
                                            busy_poll=args.busy_poll, silence_timeout_s=args.link_timeout))
@@ -135,7 +152,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"companion: interrupted; logs kept in {args.out}", file=sys.stderr)
         return 130
     except OSError as e:
-        print(f"companion: {args.listen[0]}:{args.listen[1]}: {e.strerror or e}", file=sys.stderr)
+        if e.errno not in ADDRESS_ERRNOS and e.filename is None:
+            raise
+        print(_os_error_line(e, f"--listen {args.listen[0]}:{args.listen[1]}"), file=sys.stderr)
         return EXIT_CONFIG
     print(json.dumps({"mission_completed": result.mission_completed, "reason": result.reason,
                       "final_phase": result.final_phase, "landed": result.final_phase == "LANDED"}))

@@ -57,6 +57,21 @@ from scenario_schema import (  # noqa: F401  (re-exported: the companion's modul
 )
 
 # --------------------------------------------------------------------------- companion
+# Physical bounds of the settings (besides the types), see README "Configuration": tilt limits in
+# (0, 90) deg; the watchdog's IMU timeout at most 0.5 s and its position timeout at most 2 s (the
+# vehicle must not fly on telemetry older than that); every other timeout (the flow's, the contact
+# modes') at most 1 h; accelerations at most 100 m/s^2.
+
+
+def _acute(v: float) -> float:
+    if not 0.0 < v < 0.5 * math.pi:
+        raise ValueError("must be in (0, 90) deg")
+    return v
+
+
+TiltRad = Annotated[AngleRad, AfterValidator(_acute)]  # in (0, 90) deg
+Timeout = Annotated[float, Field(gt=0.0, le=3600.0), AfterValidator(_finite)]  # s, at most 1 h
+Accel = Annotated[float, Field(gt=0.0, le=100.0), AfterValidator(_finite)]  # m/s^2
 
 
 class StreamRates(_Model):
@@ -81,8 +96,8 @@ class TrackingGains(_Model):
     kv: tuple[Positive, Positive, Positive] = (3.5, 3.5, 4.5)  # 1/s
     ki: tuple[NonNeg, NonNeg, NonNeg] = (0.0, 0.0, 0.8)
     integral_limit_m_s2: NonNeg = 2.0
-    max_tilt_rad: AngleRad = deg_field("max_tilt_deg", default=math.radians(30.0))
-    max_accel_m_s2: Positive = 6.0
+    max_tilt_rad: TiltRad = deg_field("max_tilt_deg", default=math.radians(30.0))
+    max_accel_m_s2: Accel = 6.0
     max_position_error_m: Positive = 2.0
     max_velocity_error_m_s: Positive = 3.0
     # the vehicle file's drag at the reference velocity as feed-forward (companion.se3); off by default:
@@ -92,8 +107,8 @@ class TrackingGains(_Model):
 
 class Watchdog(_Model):
     # judged on the FC's clock: a message whose FC time shows the IMU (position) older than this
-    imu_timeout_s: Positive = 0.1
-    position_timeout_s: Positive = 0.3
+    imu_timeout_s: Annotated[float, Field(gt=0.0, le=0.5), AfterValidator(_finite)] = 0.1
+    position_timeout_s: Annotated[float, Field(gt=0.0, le=2.0), AfterValidator(_finite)] = 0.3
     # no datagram at all for this long (wall clock, the only clock left when the link is silent):
     # PX4's own offboard-loss failsafe acts after COM_OF_LOSS_T (1 s); until then the companion
     # sends nothing anyway (it commands only on a fresh IMU sample). A lockstep simulator starved
@@ -151,7 +166,7 @@ class StabilizeConfig(_Model):
     kp_z_1_s2: Positive = 6.0
     kd_z_1_s: Positive = 4.5
     kd_xy_1_s: NonNeg = 1.5  # horizontal velocity damping while levelling
-    max_tilt_rad: AngleRad = deg_field("max_tilt_deg", default=math.radians(15.0))
+    max_tilt_rad: TiltRad = deg_field("max_tilt_deg", default=math.radians(15.0))
     max_yaw_rate_rad_s: AngleRad = deg_field("max_yaw_rate_deg_s", default=math.radians(30.0))
     eps_tilt_rad: AngleRad = deg_field("eps_tilt_deg", default=math.radians(5.0))
     eps_rate_rad_s: AngleRad = deg_field("eps_rate_deg_s", default=math.radians(10.0))
@@ -165,12 +180,6 @@ class StabilizeConfig(_Model):
 # not angles: they keep their names and are not converted.
 
 
-def _acute(v: float) -> float:
-    if not 0.0 < v < 0.5 * math.pi:
-        raise ValueError("must be in (0, 90) deg")
-    return v
-
-
 def _at_most_half_turn(v: float) -> float:
     if v > math.pi:
         raise ValueError("must be at most 180 deg")
@@ -178,7 +187,6 @@ def _at_most_half_turn(v: float) -> float:
 
 
 PosAngleRad = Annotated[AngleRad, Field(gt=0.0)]  # > 0, degrees in the file
-TiltRad = Annotated[AngleRad, AfterValidator(_acute)]  # in (0, 90) deg
 ThrustFrac = Annotated[float, Field(gt=0.0, le=1.0)]  # of the thrust curve's maximum
 Fraction = Annotated[float, Field(ge=0.0, le=1.0)]
 
@@ -207,7 +215,7 @@ class RetreatConfig(_Model):
     n_hold: Annotated[int, Field(ge=1)] = 50  # 0.2 s at 250 Hz
     stuck_time_s: Positive = 2.0
     stuck_progress_m: Positive = 0.03
-    timeout_s: Positive = 20.0
+    timeout_s: Timeout = 20.0
 
 
 class ApproachConfig(_Model):
@@ -256,7 +264,7 @@ class ApproachConfig(_Model):
     f_fric_max_n: NonNeg = 5.0
     alpha_v: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.5  # tangential motion valid if s v_t > alpha_v v_tan
     max_travel_m: Positive = 2.5  # toward the wall without touching -> no_contact
-    timeout_s: Positive = 15.0
+    timeout_s: Timeout = 15.0
     kp_z_1_s2: Positive = 6.0
     kd_z_1_s: Positive = 4.5
     a_z_max_m_s2: Positive = 4.9
@@ -409,12 +417,12 @@ class PipelineConfig(_Model):
     map_face_align_rad: PosAngleRad = deg_field("map_face_align_deg", default=math.radians(4.0))
     resume_ahead_m: NonNeg = 1.0  # rejoin point: this far along the path beyond the closest point
     resume_wall_thickness_m: NonNeg = 0.3  # assumed maximum wall thickness (the map sees only the face)
-    slide_timeout_s: Positive = 60.0  # sliding this long without passing the wall end: safe hover
-    approach_timeout_s: Positive = 20.0  # approaching/touching this long without being ready to slide: safe hover
-    resume_timeout_s: Positive = 15.0  # rejoining the path this long (e.g. pushed against the wall): safe hover
+    slide_timeout_s: Timeout = 60.0  # sliding this long without passing the wall end: safe hover
+    approach_timeout_s: Timeout = 20.0  # approaching/touching this long without being ready to slide: safe hover
+    resume_timeout_s: Timeout = 15.0  # rejoining the path this long (e.g. pushed against the wall): safe hover
     # safe hover (HOLD) this long: the companion cannot finish the mission, so it stops commanding and hands
     # the vehicle to the FC's hold mode (AUTO.LOITER), for the pilot or the FC's own failsafes
-    hold_timeout_s: Positive = 30.0
+    hold_timeout_s: Timeout = 30.0
     face_normal_margin_m: NonNeg = 0.1  # contact point this far inside a face's vertical edges: the face normal
 
 
@@ -442,18 +450,18 @@ class CompanionConfig(_Model):
     # the contact normal is the horizontal direction of the estimated force; 3d: the full direction
     contact_normal: Literal["planar", "3d"] = "planar"
     wrench_report_hz: NonNeg = 10.0  # NAMED_VALUE_FLOAT / DEBUG_VECT of the estimate to the GCS; 0 = off
-    command_retry_s: Positive = 1.0
-    offboard_prestream_s: Positive = 1.2
-    mission_settle_s: NonNeg = 2.0
+    command_retry_s: Timeout = 1.0
+    offboard_prestream_s: Timeout = 1.2
+    mission_settle_s: Annotated[float, Field(ge=0.0, le=3600.0), AfterValidator(_finite)] = 2.0
     # the PX4 flow's bounds (companion.sequencer)
-    arm_retry_max_s: Positive = 4.0  # ARM re-sent with a doubling back-off up to this (TEMPORARILY_REJECTED)
-    arm_timeout_s: Positive = 90.0  # not armed after this: give up (PX4's EKF2 takes 5-15 s after boot)
-    estimator_wait_s: Positive = 3.0  # no ESTIMATOR_STATUS within this: arm on the FC's own checks
-    home_wait_s: Positive = 3.0  # no HOME_POSITION this long after arming: NAV_TAKEOFF altitude NaN (MIS_TAKEOFF_ALT)
-    takeoff_timeout_s: Positive = 40.0  # NAV_TAKEOFF sent -> AUTO.LOITER in the air, else hand back
-    offboard_timeout_s: Positive = 10.0  # OFFBOARD requested and not granted (or the climb not settled): hand on
-    climb_settle_s: NonNeg = 1.0  # after a short PX4 takeoff: steady at the takeoff height this long before MISSION
-    land_timeout_s: Positive = 60.0  # AUTO.LAND requested -> landed and disarmed, else a warning
+    arm_retry_max_s: Timeout = 4.0  # ARM re-sent with a doubling back-off up to this (TEMPORARILY_REJECTED)
+    arm_timeout_s: Timeout = 90.0  # not armed after this: give up (PX4's EKF2 takes 5-15 s after boot)
+    estimator_wait_s: Timeout = 3.0  # no ESTIMATOR_STATUS within this: arm on the FC's own checks
+    home_wait_s: Timeout = 3.0  # no HOME_POSITION this long after arming: NAV_TAKEOFF altitude NaN (MIS_TAKEOFF_ALT)
+    takeoff_timeout_s: Timeout = 40.0  # NAV_TAKEOFF sent -> AUTO.LOITER in the air, else hand back
+    offboard_timeout_s: Timeout = 10.0  # OFFBOARD requested and not granted (or the climb not settled): hand on
+    climb_settle_s: Annotated[float, Field(ge=0.0, le=3600.0), AfterValidator(_finite)] = 1.0  # after a short PX4 takeoff: steady at the takeoff height this long before MISSION
+    land_timeout_s: Timeout = 60.0  # AUTO.LAND requested -> landed and disarmed, else a warning
     max_arm_attempts: Annotated[int, Field(ge=1, le=20)] = 3  # disarmed by the FC before take-off this often: give up
 
 

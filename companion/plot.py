@@ -34,6 +34,7 @@ not pyplot, so no backend or global state is involved.
 
 from __future__ import annotations
 
+import csv
 import json
 import math
 from dataclasses import dataclass, field
@@ -109,6 +110,18 @@ class Run:
         return [float(ev["t_fc_s"]) for ev in self.events if ev.get("kind") == "contact"]
 
 
+def _read_json(path: Path) -> Any:
+    """A JSON file; invalid JSON or a binary file is a one-line ConfigError naming it."""
+    try:
+        return json.loads(path.read_bytes().decode("utf-8"))
+    except UnicodeDecodeError as e:
+        raise ConfigError(f"{path}: (top level): not a UTF-8 text file (byte offset {e.start}): a binary file?") from None
+    except json.JSONDecodeError as e:
+        raise ConfigError(f"{path}: invalid JSON: {e.msg}") from None
+    except OSError as e:
+        raise ConfigError(f"{path}: cannot read: {e.strerror}") from None
+
+
 def _need(path: Path) -> Path:
     if not path.exists():
         raise ConfigError(f"{path}: file not found")
@@ -126,11 +139,16 @@ def load_run(path: Path) -> Run:
     notes: list[str] = []
     try:
         gt = read_groundtruth(path)
+    except UnicodeDecodeError:
+        raise ConfigError(f"{path / 'groundtruth.json'}: (top level): not a UTF-8 text file: a binary file?") from None
     except (json.JSONDecodeError, KeyError, ValueError) as e:
         raise ConfigError(f"{path / 'groundtruth.json'}: unreadable ground truth: {e}") from None
     if len(gt) == 0:
         raise ConfigError(f"{path / 'groundtruth.f64'}: no ground-truth rows")
-    ticks = read_ticks(path / "ticks.csv")
+    try:
+        ticks = read_ticks(path / "ticks.csv")
+    except (UnicodeDecodeError, csv.Error) as e:
+        raise ConfigError(f"{path / 'ticks.csv'}: (top level): not a CSV text file ({type(e).__name__})") from None
     if not ticks or "t_fc_s" not in ticks or ticks["t_fc_s"].dtype == object or len(ticks["t_fc_s"]) == 0:
         raise ConfigError(f"{path / 'ticks.csv'}: no tick rows")
     events = read_events(path / "events.jsonl")
@@ -143,10 +161,7 @@ def load_run(path: Path) -> Run:
     report = _load_report(path, scenario, vehicle)
     wall_map = None
     if (path / "map.json").exists():
-        try:
-            wall_map = json.loads((path / "map.json").read_text())
-        except json.JSONDecodeError as e:
-            raise ConfigError(f"{path / 'map.json'}: invalid JSON: {e.msg}") from None
+        wall_map = _read_json(path / "map.json")
     return Run(path, ticks, events, gt, report, scenario, vehicle, wall_map, notes)
 
 
@@ -155,10 +170,7 @@ def _load_report(path: Path, scenario: Scenario | None, vehicle: Vehicle | None)
     missing or predates the contact metrics."""
     rp = path / "report.json"
     if rp.exists():
-        try:
-            report = json.loads(rp.read_text())
-        except json.JSONDecodeError as e:
-            raise ConfigError(f"{rp}: invalid JSON: {e.msg}") from None
+        report = _read_json(rp)
         if isinstance(report, dict) and "contacts" in report and "detections" in report:
             return report
     if scenario is None or vehicle is None:
@@ -708,10 +720,7 @@ CONTROLLER_STYLE = {"contact": ("tab:blue",), "baseline": ("tab:red",)}  # conta
 
 def load_summary(path: Path) -> dict[str, Any]:
     sp = path / "summary.json"
-    try:
-        data = json.loads(sp.read_text())
-    except json.JSONDecodeError as e:
-        raise ConfigError(f"{sp}: invalid JSON: {e.msg}") from None
+    data = _read_json(sp)
     if not isinstance(data, dict) or not isinstance(data.get("rows"), list):
         raise ConfigError(f"{sp}: rows: expected a list of run rows")
     return data

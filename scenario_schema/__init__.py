@@ -8,11 +8,32 @@ would cancel out; ``tests/test_shim_independence.py``).
 Every model is frozen and rejects unknown keys. Angles are given in degrees in the files (keys
 ending in ``_deg``) and stored in radians (attributes ending in ``_rad``). Vectors are NED / FRD as
 their names say. A bad file raises :class:`ConfigError` whose message is one line:
-``FILE: FIELD: what is wrong``.
+``FILE: FIELD: what is wrong`` (a file that is not UTF-8 text, invalid YAML, a key given twice,
+an unknown key, a value out of its physical range, a start or waypoint inside an obstacle or below
+the floor).
+
+Physical bounds (beyond the types: every number finite, sizes and gains positive):
+
+- positions (start, waypoints, obstacles): within 10 km of the origin (``POSITION_MAX_M``);
+  altitudes (take-off altitude, a waypoint's height above home): at most 1 km (``ALTITUDE_MAX_M``);
+  obstacle sizes at most 10 km; the vehicle's cage at most 50 m a side, rotors within 50 m of
+  the centre of mass, propeller radius at most 5 m.
+- mass: at most 1000 kg (``MASS_MAX_KG``); inertia at most 10^4 kg m^2.
+- speeds (waypoint speed, the FC's hold speeds): at most 100 m/s (``SPEED_MAX_M_S``);
+  accelerations at most 100 m/s^2; wind: each mean component at most 50 m/s (hurricane force is
+  33 m/s), gust std at most 20 m/s.
+- tilt limits: in (0, 90] deg; angular rate limits at most 3600 deg/s.
+- durations in seconds: a waypoint's hold at most 1 h, the simulator's time limit at most 24 h, its
+  lockstep timeout at most 10 s and its setpoint-loss timeout at most 60 s.
+- friction coefficients in [0, 10], restitution in [0, 1].
+- geometry (:func:`check_geometry`, needs the vehicle): the cage at the start must not overlap an
+  obstacle; no waypoint may put the cage's bottom below the floor, nor (contact policy ``slide``)
+  lie inside an obstacle.
 """
 
 from __future__ import annotations
 
+import difflib
 import math
 from pathlib import Path
 from typing import Annotated, Any, Literal
@@ -45,6 +66,45 @@ def _finite(v: float) -> float:
     return v
 
 
+POSITION_MAX_M = 1.0e4  # positions within 10 km of the origin
+ALTITUDE_MAX_M = 1.0e3  # take-off altitude and waypoint height above home
+SIZE_MAX_M = 1.0e4  # obstacle dimensions
+VEHICLE_SIZE_MAX_M = 50.0  # cage sides, rotor positions
+MASS_MAX_KG = 1.0e3
+INERTIA_MAX_KGM2 = 1.0e4
+SPEED_MAX_M_S = 100.0
+ACCEL_MAX_M_S2 = 100.0
+WIND_MAX_M_S = 50.0
+GUST_STD_MAX_M_S = 20.0
+TILT_MAX_DEG = 90.0
+RATE_MAX_DEG_S = 3600.0
+HOLD_MAX_S = 3600.0
+TIME_LIMIT_MAX_S = 86400.0
+
+
+def _in(lo: float | None, hi: float, *, lo_open: bool = True) -> Any:
+    """A finite float in (lo, hi] (or [lo, hi] with ``lo_open=False``; no lower bound with lo None)."""
+    lower = {} if lo is None else ({"gt": lo} if lo_open else {"ge": lo})
+    return Annotated[float, Field(le=hi, **lower), AfterValidator(_finite)]
+
+
+def _abs_at_most(limit: float, unit: str) -> Any:
+    def check(v: float) -> float:
+        if abs(v) > limit:
+            raise ValueError(f"must be within +-{limit:g} {unit}")
+        return v
+    return Annotated[float, AfterValidator(_finite), AfterValidator(check)]
+
+
+def _deg_at_most(limit_deg: float, *, positive: bool = True) -> Any:
+    """An angle (degrees in the file, radians stored) in (0, limit] deg (or [0, limit])."""
+    def check(v: float) -> float:
+        if (v <= 0.0 if positive else v < 0.0) or v > math.radians(limit_deg) * (1 + 1e-12):
+            raise ValueError(f"must be in {'(' if positive else '['}0, {limit_deg:g}] deg")
+        return v
+    return Annotated[float, BeforeValidator(_deg_to_rad), AfterValidator(_finite), AfterValidator(check)]
+
+
 Finite = Annotated[float, AfterValidator(_finite)]
 Positive = Annotated[float, Field(gt=0.0), AfterValidator(_finite)]
 NonNeg = Annotated[float, Field(ge=0.0), AfterValidator(_finite)]
@@ -58,6 +118,17 @@ def deg_field(alias: str, **kw: Any) -> Any:
 
 
 AngleRad = Annotated[float, BeforeValidator(_deg_to_rad), AfterValidator(_finite)]
+Coord = _abs_at_most(POSITION_MAX_M, "m")  # a world position component
+PosVec2 = tuple[Coord, Coord]
+PosVec3 = tuple[Coord, Coord, Coord]
+VehicleCoord = _abs_at_most(VEHICLE_SIZE_MAX_M, "m")
+Size = _in(0.0, SIZE_MAX_M)
+Speed = _in(0.0, SPEED_MAX_M_S)
+Accel = _in(0.0, ACCEL_MAX_M_S2)
+TiltLimitRad = _deg_at_most(TILT_MAX_DEG)  # (0, 90] deg
+RateLimitRad = _deg_at_most(RATE_MAX_DEG_S)  # (0, 3600] deg/s
+Friction = _in(0.0, 10.0, lo_open=False)
+Restitution = _in(0.0, 1.0, lo_open=False)
 
 
 class _Model(BaseModel):
@@ -70,7 +141,7 @@ class _Model(BaseModel):
 class Rotor(_Model):
     """One rotor, like PX4's CA_ROTORn_* parameters. Thrust acts along -z_b (FRD)."""
 
-    position_m: Vec3  # FRD, from the centre of mass
+    position_m: tuple[VehicleCoord, VehicleCoord, VehicleCoord]  # FRD, from the centre of mass
     spin: Literal["ccw", "cw"]  # seen from above; ccw rotors give +yaw reaction torque in FRD
     k_f: Positive  # thrust coefficient, N / (rad/s)^2
     k_m: NonNeg  # reaction torque per thrust, m  (torque = k_m * thrust)
@@ -81,7 +152,7 @@ class Rotor(_Model):
 
 
 class Motor(_Model):
-    time_constant_s: Positive
+    time_constant_s: _in(0.0, 10.0)
     min_speed_rad_s: NonNeg  # armed idle
     max_speed_rad_s: Positive
 
@@ -95,8 +166,8 @@ class Motor(_Model):
 class Cage(_Model):
     """Axis-aligned box in FRD enclosing the rotors: the collision shape."""
 
-    size_m: tuple[Positive, Positive, Positive]
-    center_m: Vec3 = (0.0, 0.0, 0.0)
+    size_m: tuple[_in(0.0, VEHICLE_SIZE_MAX_M), _in(0.0, VEHICLE_SIZE_MAX_M), _in(0.0, VEHICLE_SIZE_MAX_M)]
+    center_m: tuple[VehicleCoord, VehicleCoord, VehicleCoord] = (0.0, 0.0, 0.0)
     # simulator only: a compliant cage (Bullet's soft contact, spring and damper along the normal).
     # None: Bullet's rigid contact, an impact over in ~1 ms. A contact lasts about
     # pi sqrt(m / k): 740 kN/m gives ~10 ms for 7.5 kg. The companion does not use these.
@@ -149,12 +220,12 @@ class AttitudeGains(_Model):
     rate_ff: tuple[NonNeg, NonNeg, NonNeg] = (0.0, 0.0, 0.0)
     rate_k: tuple[Positive, Positive, Positive] = (1.0, 1.0, 1.0)
     rate_i_limit: tuple[NonNeg, NonNeg, NonNeg] = (0.3, 0.3, 0.3)
-    max_rate_rad_s: tuple[AngleRad, AngleRad, AngleRad] = deg_field(
+    max_rate_rad_s: tuple[RateLimitRad, RateLimitRad, RateLimitRad] = deg_field(
         "max_rate_deg_s", default=(math.radians(220), math.radians(220), math.radians(200))
     )
     gyro_cutoff_hz: Annotated[float, Field(ge=0.0, le=1000.0)] = 40.0
     dgyro_cutoff_hz: Annotated[float, Field(ge=0.0, le=1000.0)] = 30.0
-    max_tilt_rad: AngleRad = deg_field("max_tilt_deg", default=math.radians(45.0))
+    max_tilt_rad: TiltLimitRad = deg_field("max_tilt_deg", default=math.radians(45.0))
 
 
 class HoldGains(_Model):
@@ -175,15 +246,15 @@ class HoldGains(_Model):
     vel_i: NonNeg = 0.4
     vel_i_z: NonNeg = 2.0
     vel_d: NonNeg = 0.2
-    max_speed_m_s: Positive = 5.0
-    takeoff_speed_m_s: Positive = 1.5
+    max_speed_m_s: Speed = 5.0
+    takeoff_speed_m_s: Speed = 1.5
 
 
 class Vehicle(_Model):
     name: str
-    mass_kg: Positive
-    inertia_kgm2: tuple[Positive, Positive, Positive]  # diagonal, FRD principal axes
-    propeller_radius_m: Positive
+    mass_kg: _in(0.0, MASS_MAX_KG)
+    inertia_kgm2: tuple[_in(0.0, INERTIA_MAX_KGM2), _in(0.0, INERTIA_MAX_KGM2), _in(0.0, INERTIA_MAX_KGM2)]  # FRD
+    propeller_radius_m: _in(0.0, 5.0)
     rotors: list[Rotor] = Field(min_length=4)
     motor: Motor
     cage: Cage
@@ -198,34 +269,34 @@ class Vehicle(_Model):
 
 
 class Floor(_Model):
-    friction: NonNeg = 0.8
-    restitution: NonNeg = 0.0
+    friction: Friction = 0.8
+    restitution: Restitution = 0.0
 
 
 class Wall(_Model):
     """A finite vertical box. position_m is the NED centre of its footprint (z ignored: it stands on the floor)."""
 
     name: str
-    position_m: Vec2
+    position_m: PosVec2
     yaw_rad: AngleRad = deg_field("yaw_deg")  # direction of its length axis from north, clockwise
-    length_m: Positive
-    height_m: Positive
-    thickness_m: Positive
-    friction: NonNeg = 0.5
-    restitution: NonNeg = 0.1
+    length_m: Size
+    height_m: Size
+    thickness_m: Size
+    friction: Friction = 0.5
+    restitution: Restitution = 0.1
 
 
 class Cylinder(_Model):
     """A pole (vertical) or a branch (horizontal, axis along yaw)."""
 
     name: str
-    position_m: Vec3  # NED centre of the cylinder
-    radius_m: Positive
-    length_m: Positive
+    position_m: PosVec3  # NED centre of the cylinder
+    radius_m: Size
+    length_m: Size
     axis: Literal["vertical", "horizontal"] = "vertical"
     yaw_rad: AngleRad = deg_field("yaw_deg", default=0.0)
-    friction: NonNeg = 0.5
-    restitution: NonNeg = 0.1
+    friction: Friction = 0.5
+    restitution: Restitution = 0.1
 
 
 class World(_Model):
@@ -243,22 +314,22 @@ class World(_Model):
 
 
 class Start(_Model):
-    position_m: Vec2  # NED north, east; the vehicle starts landed on the floor
+    position_m: PosVec2  # NED north, east; the vehicle starts landed on the floor
     yaw_rad: AngleRad = deg_field("yaw_deg", default=0.0)
 
 
 class Waypoint(_Model):
-    position_m: Vec3  # NED (z negative above the floor)
-    speed_m_s: Positive = 1.0
+    position_m: tuple[Coord, Coord, _in(-ALTITUDE_MAX_M, POSITION_MAX_M)]  # NED (z negative above the floor)
+    speed_m_s: Speed = 1.0
     yaw_rad: AngleRad | None = deg_field("yaw_deg", default=None)  # None: keep the current yaw
-    hold_s: NonNeg = 0.0
+    hold_s: _in(0.0, HOLD_MAX_S, lo_open=False) = 0.0
 
 
 class Mission(_Model):
-    takeoff_altitude_m: Positive = 1.5
-    acceptance_radius_m: Positive = 0.3
-    max_accel_m_s2: Positive = 2.0
-    max_yaw_rate_rad_s: AngleRad = deg_field("max_yaw_rate_deg_s", default=math.radians(45.0))
+    takeoff_altitude_m: _in(0.0, ALTITUDE_MAX_M) = 1.5
+    acceptance_radius_m: _in(0.0, 100.0) = 0.3
+    max_accel_m_s2: Accel = 2.0
+    max_yaw_rate_rad_s: RateLimitRad = deg_field("max_yaw_rate_deg_s", default=math.radians(45.0))
     contact_policy: Literal["slide", "hold", "abort"] = "slide"
     # after the last waypoint: land (AUTO.LAND, wait for landed and disarmed) or hold it in OFFBOARD
     end: Literal["land", "hold"] = "land"
@@ -268,9 +339,10 @@ class Mission(_Model):
 
 
 class Wind(_Model):
-    mean_ned_m_s: Vec3 = (0.0, 0.0, 0.0)
-    gust_std_m_s: NonNeg = 0.0  # per axis, Ornstein-Uhlenbeck
-    gust_tau_s: Positive = 2.0
+    mean_ned_m_s: tuple[_abs_at_most(WIND_MAX_M_S, "m/s"), _abs_at_most(WIND_MAX_M_S, "m/s"),
+                        _abs_at_most(WIND_MAX_M_S, "m/s")] = (0.0, 0.0, 0.0)
+    gust_std_m_s: _in(0.0, GUST_STD_MAX_M_S, lo_open=False) = 0.0  # per axis, Ornstein-Uhlenbeck
+    gust_tau_s: _in(0.0, HOLD_MAX_S) = 2.0
 
 
 class ImuNoise(_Model):
@@ -345,10 +417,10 @@ class SimOptions(_Model):
     physics_hz: Annotated[int, Field(ge=100, le=10000)] = 1000
     inner_loop_hz: Annotated[int, Field(ge=50, le=10000)] = 500
     imu_hz: Annotated[int, Field(ge=10, le=10000)] = 250  # sensor sample rate (max HIGHRES_IMU rate)
-    time_limit_s: Positive = 60.0
+    time_limit_s: _in(0.0, TIME_LIMIT_MAX_S) = 60.0
     seed: int = 0
-    lockstep_timeout_s: Positive = 0.05
-    setpoint_loss_timeout_s: Positive = 1.0  # PX4 COM_OF_LOSS_T
+    lockstep_timeout_s: _in(0.0, 10.0) = 0.05
+    setpoint_loss_timeout_s: _in(0.0, 60.0) = 1.0  # PX4 COM_OF_LOSS_T
     wind: Wind = Wind()
     sensors: SensorOptions = SensorOptions()
     home: HomeLocation = HomeLocation()
@@ -390,36 +462,93 @@ def _format_loc(loc: tuple[Any, ...]) -> str:
     return out or "(top level)"
 
 
+MAX_FILE_BYTES = 16 * 1024 * 1024  # a settings file is a few kB
+
+
+class _DuplicateKey(yaml.YAMLError):
+    def __init__(self, key: Any, first: Any, mark: Any) -> None:
+        super().__init__(f"duplicate key {key!r}")
+        self.key, self.first, self.mark = key, first, mark
+
+
+class _StrictLoader(yaml.SafeLoader):
+    """SafeLoader that rejects a key given twice in one mapping (PyYAML keeps the last silently)."""
+
+    def construct_mapping(self, node: Any, deep: bool = False) -> Any:
+        if isinstance(node, yaml.MappingNode):
+            seen: dict[Any, Any] = {}
+            for key_node, _ in node.value:
+                if key_node.tag == "tag:yaml.org,2002:merge":
+                    continue
+                key = self.construct_object(key_node, deep=True)
+                try:
+                    first = seen.get(key)
+                except TypeError:  # unhashable key: SafeLoader reports it
+                    continue
+                if first is not None:
+                    raise _DuplicateKey(key, first, key_node.start_mark)
+                seen[key] = key_node.start_mark
+        return super().construct_mapping(node, deep=deep)
+
+
 def read_yaml(path: Path) -> Any:
+    """Parse a YAML file; every problem is a one-line ConfigError naming the file (and where)."""
+    path = Path(path)
     try:
-        text = path.read_text()
+        if path.is_dir():
+            raise ConfigError(f"{path}: (top level): is a directory, not a file")
+        raw = path.read_bytes() if path.stat().st_size <= MAX_FILE_BYTES else None
     except FileNotFoundError:
         raise ConfigError(f"{path}: file not found") from None
     except OSError as e:
         raise ConfigError(f"{path}: cannot read: {e.strerror}") from None
+    if raw is None:
+        raise ConfigError(f"{path}: (top level): file too large for a YAML settings file "
+                          f"(over {MAX_FILE_BYTES // (1024 * 1024)} MiB)")
     try:
-        return yaml.safe_load(text)
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as e:
+        raise ConfigError(f"{path}: (top level): not a UTF-8 text file (byte 0x{raw[e.start]:02x} at offset "
+                          f"{e.start}): a binary file?") from None
+    if "\x00" in text:
+        raise ConfigError(f"{path}: (top level): not a text file (NUL byte at offset {text.index(chr(0))})")
+    try:
+        return yaml.load(text, Loader=_StrictLoader)  # noqa: S506 - a SafeLoader subclass
+    except _DuplicateKey as e:
+        raise ConfigError(f"{path}: {e.key}: key given twice (line {e.first.line + 1} and line "
+                          f"{e.mark.line + 1}); remove one") from None
     except yaml.YAMLError as e:
         mark = getattr(e, "problem_mark", None)
         where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark else ""
         problem = getattr(e, "problem", None) or str(e).splitlines()[0]
         raise ConfigError(f"{path}: {where}invalid YAML: {problem}") from None
+    except RecursionError:
+        raise ConfigError(f"{path}: (top level): invalid YAML: nested too deeply") from None
 
 
 def parse_model(model: type[_Model], data: Any, source: str) -> Any:
-    """Validate ``data`` against ``model``; errors become one-line ConfigErrors."""
+    """Validate ``data`` against ``model``; errors become one-line ConfigErrors. An unknown key is
+    reported before anything else (a misspelt key also leaves its field missing)."""
     if not isinstance(data, dict):
         raise ConfigError(f"{source}: (top level): expected a mapping, got {type(data).__name__}")
     try:
         return model.model_validate(data)
     except ValidationError as e:
         errs = e.errors()
-        first = errs[0]
+        unknown = [err for err in errs if err["type"] == "extra_forbidden"]
+        first = unknown[0] if unknown else errs[0]
         msg = first["msg"]
         if first["type"] == "extra_forbidden":
             msg = "unknown key"
+            siblings = [str(err["loc"][-1]) for err in errs if err["type"] == "missing"
+                        and tuple(err["loc"][:-1]) == tuple(first["loc"][:-1])]
+            close = difflib.get_close_matches(str(first["loc"][-1]), siblings, n=1)
+            if close:
+                msg += f" (did you mean {close[0]!r}?)"
         elif first["type"] == "missing":
             msg = "required field is missing"
+        elif msg.startswith("Value error, "):
+            msg = msg[len("Value error, "):]
         more = f" (and {len(errs) - 1} more problem{'s' if len(errs) > 2 else ''})" if len(errs) > 1 else ""
         raise ConfigError(f"{source}: {_format_loc(tuple(first['loc']))}: {msg}{more}") from None
 
@@ -431,14 +560,114 @@ def load_vehicle(path: str | Path) -> Vehicle:
 
 
 def load_scenario(path: str | Path) -> tuple[Scenario, Vehicle]:
-    """Load a scenario file and the vehicle file it names (relative to the scenario)."""
+    """Load a scenario file and the vehicle file it names (relative to the scenario), and check the
+    start and the waypoints against the world (:func:`check_geometry`)."""
     path = Path(path)
     scenario = parse_model(Scenario, read_yaml(path), str(path))
     vpath = scenario_vehicle_path(path, scenario)
     if not vpath.exists():
         raise ConfigError(f"{path}: vehicle: file not found: {scenario.vehicle} (looked for {vpath})")
+    if not vpath.is_file():
+        raise ConfigError(f"{path}: vehicle: not a file: {scenario.vehicle} (looked for {vpath})")
     vehicle = load_vehicle(vpath)
+    check_geometry(scenario, vehicle, str(path))
     return scenario, vehicle
+
+
+GEOMETRY_TOL_M = 1e-3  # touching is allowed, overlapping by more than this is not
+
+
+def _rect(center: tuple[float, float], yaw: float, half_len: float, half_wid: float) -> tuple[Any, ...]:
+    """A rectangle in the (north, east) plane: centre, unit length axis, unit width axis, half sizes."""
+    u = (math.cos(yaw), math.sin(yaw))
+    return center, u, (-u[1], u[0]), half_len, half_wid
+
+
+def _rects_overlap(a: tuple[Any, ...], b: tuple[Any, ...], tol: float) -> bool:
+    """Separating-axis test of two rectangles; True when they overlap by more than ``tol``."""
+    d = (b[0][0] - a[0][0], b[0][1] - a[0][1])
+    for axis in (a[1], a[2], b[1], b[2]):
+        def extent(r: tuple[Any, ...]) -> float:
+            return (r[3] * abs(r[1][0] * axis[0] + r[1][1] * axis[1])
+                    + r[4] * abs(r[2][0] * axis[0] + r[2][1] * axis[1]))
+        if abs(d[0] * axis[0] + d[1] * axis[1]) >= extent(a) + extent(b) - tol:
+            return False
+    return True
+
+
+def _rect_circle_overlap(r: tuple[Any, ...], c: tuple[float, float], radius: float, tol: float) -> bool:
+    d = (c[0] - r[0][0], c[1] - r[0][1])
+    along = d[0] * r[1][0] + d[1] * r[1][1]
+    across = d[0] * r[2][0] + d[1] * r[2][1]
+    dx = max(abs(along) - r[3], 0.0)
+    dy = max(abs(across) - r[4], 0.0)
+    return math.hypot(dx, dy) < radius - tol
+
+
+def _in_rect(r: tuple[Any, ...], pt: tuple[float, float], tol: float) -> bool:
+    d = (pt[0] - r[0][0], pt[1] - r[0][1])
+    return (abs(d[0] * r[1][0] + d[1] * r[1][1]) < r[3] - tol
+            and abs(d[0] * r[2][0] + d[1] * r[2][1]) < r[4] - tol)
+
+
+def _obstacles(world: World) -> list[tuple[str, str, Any]]:
+    """(kind, name, obstacle) for every obstacle."""
+    return [("wall", w.name, w) for w in world.walls] + [("cylinder", c.name, c) for c in world.cylinders]
+
+
+def check_geometry(scenario: Scenario, vehicle: Vehicle, source: str) -> None:
+    """The vehicle's cage at the start must not overlap an obstacle (it stands on the floor there);
+    no waypoint may be low enough to put the cage's bottom below the floor; with contact policy
+    ``slide`` (every waypoint is to be reached) no waypoint may lie inside an obstacle (with ``hold``
+    or ``abort`` the mission ends at the first contact, and the impact scenarios aim through the
+    wall). Raises a one-line ConfigError naming the field and the obstacle."""
+    tol = GEOMETRY_TOL_M
+    cage = vehicle.cage
+    cx, cy, cz = cage.center_m
+    sx, sy, sz = cage.size_m
+    st = scenario.start
+    yaw = st.yaw_rad
+    n0 = st.position_m[0] + cx * math.cos(yaw) - cy * math.sin(yaw)
+    e0 = st.position_m[1] + cx * math.sin(yaw) + cy * math.cos(yaw)
+    foot = _rect((n0, e0), yaw, sx / 2.0, sy / 2.0)  # the cage on the floor: heights 0 .. sz
+    for kind, name, ob in _obstacles(scenario.world):
+        if kind == "wall":
+            hit = _rects_overlap(foot, _rect(ob.position_m, ob.yaw_rad, ob.length_m / 2.0, ob.thickness_m / 2.0), tol)
+        elif ob.axis == "vertical":
+            z_lo, z_hi = ob.position_m[2] - ob.length_m / 2.0, ob.position_m[2] + ob.length_m / 2.0
+            hit = (z_lo < -tol and z_hi > -sz + tol
+                   and _rect_circle_overlap(foot, (ob.position_m[0], ob.position_m[1]), ob.radius_m, tol))
+        else:
+            z_lo, z_hi = ob.position_m[2] - ob.radius_m, ob.position_m[2] + ob.radius_m
+            hit = (z_lo < -tol and z_hi > -sz + tol and _rects_overlap(
+                foot, _rect((ob.position_m[0], ob.position_m[1]), ob.yaw_rad, ob.length_m / 2.0, ob.radius_m), tol))
+        if hit:
+            raise ConfigError(f"{source}: start.position_m: the vehicle's cage at the start "
+                              f"({st.position_m[0]:g}, {st.position_m[1]:g}) overlaps {kind} {name!r}")
+    bottom = cz + sz / 2.0  # the cage's bottom below the centre of mass (FRD z, level)
+    for i, wp in enumerate(scenario.mission.waypoints):
+        n, e, z = wp.position_m
+        field = f"mission.waypoints[{i}].position_m"
+        if z + bottom > tol:
+            raise ConfigError(f"{source}: {field}: below the floor (z {z:g} m puts the cage's bottom "
+                              f"{z + bottom:.3g} m under it; z is down, the floor is z = 0)")
+        if scenario.mission.contact_policy != "slide":
+            continue  # hold / abort end the mission at the first contact: a waypoint may be an aim point
+        for kind, name, ob in _obstacles(scenario.world):  # through an obstacle (the impact scenarios)
+            if kind == "wall":
+                inside = -ob.height_m + tol < z < -tol and _in_rect(
+                    _rect(ob.position_m, ob.yaw_rad, ob.length_m / 2.0, ob.thickness_m / 2.0), (n, e), tol)
+            elif ob.axis == "vertical":
+                inside = (abs(z - ob.position_m[2]) < ob.length_m / 2.0 - tol
+                          and math.hypot(n - ob.position_m[0], e - ob.position_m[1]) < ob.radius_m - tol)
+            else:
+                u = (math.cos(ob.yaw_rad), math.sin(ob.yaw_rad))
+                dn, de, dz = n - ob.position_m[0], e - ob.position_m[1], z - ob.position_m[2]
+                along = dn * u[0] + de * u[1]
+                across = -dn * u[1] + de * u[0]
+                inside = abs(along) < ob.length_m / 2.0 - tol and math.hypot(across, dz) < ob.radius_m - tol
+            if inside:
+                raise ConfigError(f"{source}: {field}: ({n:g}, {e:g}, {z:g}) is inside {kind} {name!r}")
 
 
 def scenario_vehicle_path(scenario_path: str | Path, scenario: Scenario) -> Path:

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import argparse
+import errno
 import json
+import socket
 import sys
 from pathlib import Path
 
@@ -46,10 +48,26 @@ def main(argv: list[str] | None = None) -> int:
     except ConfigError as e:
         print(f"sitl-shim: {e}", file=sys.stderr)
         return 2
+    if args.bind[1] != 0:  # a taken port is one line, before pybullet prints its banner
+        probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            probe.bind(args.bind)
+        except OSError as e:
+            print(f"sitl-shim: --bind {args.bind[0]}:{args.bind[1]}: {e.strerror or e}", file=sys.stderr)
+            return 2
+        finally:
+            probe.close()
     from .runner import ShimRunner, install_signal_handlers  # pybullet import only when needed
 
-    runner = ShimRunner(scenario, vehicle, target=args.target, bind=args.bind, out_dir=args.out,
-                        lockstep=not args.realtime, gui=args.gui, seed=args.seed, time_limit_s=args.time_limit)
+    try:
+        runner = ShimRunner(scenario, vehicle, target=args.target, bind=args.bind, out_dir=args.out,
+                            lockstep=not args.realtime, gui=args.gui, seed=args.seed, time_limit_s=args.time_limit)
+    except OSError as e:  # the port is taken (or not ours), or the output directory cannot be written
+        if e.errno not in (errno.EADDRINUSE, errno.EADDRNOTAVAIL, errno.EACCES) and e.filename is None:
+            raise
+        where = e.filename if e.filename is not None else f"--bind {args.bind[0]}:{args.bind[1]}"
+        print(f"sitl-shim: {where}: {e.strerror or e}", file=sys.stderr)
+        return 2
     install_signal_handlers(runner)
     print(json.dumps({"event": "ready", "port": runner.port, "lockstep": not args.realtime}), flush=True)
     stats = runner.run()
