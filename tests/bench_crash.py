@@ -42,7 +42,7 @@ def main() -> int:
         except Exception as e:  # noqa: BLE001 - e.g. the old tlog crashes pymavlink's reader
             r = {"error": f"{type(e).__name__}: {e}"}
         row = {k2: r.get(k2) for k2 in ("lost_ticks_ms", "lost_after_setpoint_ms", "tick_rows", "imu_handed",
-                                        "tlog_bytes_read", "tlog_size", "injected_bytes", "error")}
+                                        "tlog_bytes_read", "tlog_size", "injected_bytes", "tlog_error", "error")}
         counts = r.get("tlog_counts") or {}
         row.update(tlog_highres_imu=counts.get("HIGHRES_IMU"), tlog_bad_data=counts.get("BAD_DATA", 0),
                    tlog_read_to_end=r.get("tlog_bytes_read") == r.get("tlog_size") if "tlog_size" in r else None)

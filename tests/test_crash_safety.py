@@ -308,14 +308,19 @@ def kill_run(tmp: Path, *, kill_at_fc_s: float = 6.0, seed: int = 0, inject_ever
             shim.kill()
         proxy.stop()
     last_row_s, rows = last_complete_tick_s(out / "ticks.csv")
-    counts, consumed, size = _read_tlog(out / "mavlink.tlog")
+    try:
+        counts, consumed, size = _read_tlog(out / "mavlink.tlog")
+        tlog_error = None
+    except Exception as e:  # noqa: BLE001 - a tlog pymavlink cannot read (the code before the change)
+        counts, consumed, size = {}, None, (out / "mavlink.tlog").stat().st_size
+        tlog_error = f"{type(e).__name__}: {e}"
     events = [json.loads(ln) for ln in (out / "events.jsonl").read_text().splitlines() if ln.strip()]
     return {"imu_handed": imu_handed, "last_imu_s": last_imu_s, "last_setpoint_s": last_sp_s,
             "setpoints_seen": setpoints, "tick_rows": rows, "last_row_s": last_row_s,
             "lost_ticks_ms": None if last_row_s is None else round(1e3 * (last_imu_s - last_row_s), 1),
             "lost_after_setpoint_ms": None if last_row_s is None or last_sp_s is None
             else round(1e3 * (last_sp_s - last_row_s), 1),
-            "tlog_counts": counts, "tlog_bytes_read": consumed, "tlog_size": size,
+            "tlog_counts": counts, "tlog_bytes_read": consumed, "tlog_size": size, "tlog_error": tlog_error,
             "injected_bytes": proxy.injected_bytes, "events": len(events),
             "event_kinds": sorted({e.get("kind") for e in events}),
             "phase_at_kill": next((e.get("text") for e in reversed(events) if e.get("kind") == "phase"), None)}

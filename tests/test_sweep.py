@@ -202,6 +202,33 @@ def stop_runner(job: dict[str, Any], check: Any) -> dict[str, Any]:
         time.sleep(0.02)
 
 
+def crash_on_stop_runner(job: dict[str, Any], check: Any) -> dict[str, Any]:
+    """hover returns at once; perp runs until stopped and then fails as a real run does when the
+    Ctrl-C also reached its shim: an exception, or a report of a shim that exited early."""
+    _count(job)
+    if job["scenario"] == "hover":
+        return _report(job)
+    (Path(job["run_dir"]) / "started").touch()
+    while True:
+        try:
+            check()
+        except JobStopped:
+            if os.environ.get("CRASH_ON_STOP") == "report":
+                return {**_report(job), "success": False, "companion_end_reason": "shim exited early with code 0"}
+            raise RuntimeError("shim exited early with code -2") from None
+        time.sleep(0.02)
+
+
+def sigkill_once_runner(job: dict[str, Any], check: Any) -> dict[str, Any]:
+    """perp's worker is killed (SIGKILL) on its first attempt; hover takes 1 s, beside it."""
+    _count(job)
+    if job["scenario"] == "perp" and calls(Path(job["run_dir"]).parents[1], job["id"]) == 1:
+        os.kill(os.getpid(), signal.SIGKILL)
+    if job["scenario"] == "hover":
+        time.sleep(1.0)
+    return _report(job)
+
+
 def ok_runner(job: dict[str, Any], check: Any) -> dict[str, Any]:
     _count(job)
     return _report(job)
@@ -350,6 +377,55 @@ def test_ctrl_c_stops_the_pool_keeps_what_finished_and_exits_130(tmp_path: Path)
     assert run_sweep(suite, out, jobs=2, runner=ok_runner, progress=False, log=lambda s: None) == 0
     assert calls(out, "hover__contact__s1") == 1 and calls(out, "perp__contact__s1") == 2
     assert len(summary(out)["rows"]) == 2 and summary(out)["interrupted"] is False
+
+
+@pytest.mark.parametrize("failure", ["raise", "report"])
+def test_a_run_that_fails_because_of_ctrl_c_is_flown_again_on_resume(tmp_path: Path, monkeypatch,
+                                                                      failure: str) -> None:
+    """The interrupted run is not a crash row: nothing is stored for it, and a resume flies it."""
+    monkeypatch.setenv("CRASH_ON_STOP", failure)  # the spawned workers inherit it
+    suite = two_scenarios(tmp_path)
+    out = tmp_path / "out"
+    hover_done = out / "runs" / "hover__contact__s1" / "result.json"
+    perp_started = out / "runs" / "perp__contact__s1" / "started"
+
+    def interrupt() -> None:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and not (hover_done.exists() and perp_started.exists()):
+            time.sleep(0.05)
+        time.sleep(0.3)
+        os.kill(os.getpid(), signal.SIGINT)
+
+    th = threading.Thread(target=interrupt, daemon=True)
+    th.start()
+    assert run_sweep(suite, out, jobs=2, runner=crash_on_stop_runner, progress=False, log=lambda s: None) == 130
+    th.join()
+    s = summary(out)
+    assert [r["id"] for r in s["rows"]] == ["hover__contact__s1"] and not s["failures"]
+    assert not (out / "runs" / "perp__contact__s1" / "result.json").exists()
+    assert run_sweep(suite, out, jobs=2, runner=ok_runner, progress=False, log=lambda s: None) == 0
+    assert calls(out, "perp__contact__s1") == 2 and calls(out, "hover__contact__s1") == 1
+    assert all(r["ok"] for r in summary(out)["rows"])
+
+
+def test_a_worker_killed_by_sigkill_gives_its_job_a_failure_row(tmp_path: Path) -> None:
+    """kill -9 of a worker (or the OOM killer): its job is a failure row naming the signal, not
+    silently flown again; the job that only ran beside it in the broken pool flies again."""
+    suite = two_scenarios(tmp_path)
+    out = tmp_path / "out"
+    assert run_sweep(suite, out, jobs=2, runner=sigkill_once_runner, progress=False, log=lambda s: None) == 1
+    rows = {r["id"]: r for r in summary(out)["rows"]}
+    assert len(rows) == 2
+    perp = rows["perp__contact__s1"]
+    assert perp["ok"] is False and perp["error"] == "worker process died (killed by SIGKILL) while this job ran"
+    assert calls(out, "perp__contact__s1") == 1
+    assert json.loads((out / "runs" / "perp__contact__s1" / "result.json").read_text())["error"] == perp["error"]
+    assert rows["hover__contact__s1"]["ok"]
+    assert [f["id"] for f in summary(out)["failures"]] == ["perp__contact__s1"]
+    # --rerun-failed flies it again
+    assert run_sweep(suite, out, jobs=2, runner=sigkill_once_runner, rerun_failed=True, progress=False,
+                     log=lambda s: None) == 0
+    assert calls(out, "perp__contact__s1") == 2
 
 
 # --------------------------------------------------------------------------- real runs
