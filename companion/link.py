@@ -46,35 +46,35 @@ def whole_frames(data: bytes, specs: dict[int, tuple[bytes, int]]) -> tuple[list
     out: list[bytes] = []
     dropped = 0
     i, n = 0, len(data)
-    view = memoryview(data)
+    crc16, get = _crc16, specs.get
     while i < n:
-        magic = data[i]
         size = 0
-        if magic == 0xFD and i + 12 <= n and not data[i + 2] & 0xFE:
-            plen = data[i + 1]
-            end = i + 10 + plen  # the CRC's first byte
-            spec = specs.get(data[i + 7] | (data[i + 8] << 8) | (data[i + 9] << 16))
-            if spec is not None and plen <= spec[1] and end + 2 <= n:
-                crc = _crc16(spec[0], _crc16(view[i + 1:end], 0xFFFF))
-                if crc == data[end] | (data[end + 1] << 8):
+        if data[i] == 0xFD:
+            if i + 12 <= n and not data[i + 2] & 0xFE:
+                plen = data[i + 1]
+                end = i + 10 + plen  # the CRC's first byte
+                spec = get(data[i + 7] | (data[i + 8] << 8) | (data[i + 9] << 16))
+                if (spec is not None and plen <= spec[1] and end + 2 <= n
+                        and crc16(data[i + 1:end] + spec[0], 0xFFFF) == data[end] | (data[end + 1] << 8)):
                     size = 12 + plen + (13 if data[i + 2] & 0x01 else 0)
                     if i + size > n:
                         size = 0  # signature cut off
-        elif magic == 0xFE and i + 8 <= n:
+        elif data[i] == 0xFE and i + 8 <= n:
             plen = data[i + 1]
             end = i + 6 + plen
-            spec = specs.get(data[i + 5])
-            if spec is not None and plen <= spec[1] and end + 2 <= n:
-                crc = _crc16(spec[0], _crc16(view[i + 1:end], 0xFFFF))
-                if crc == data[end] | (data[end + 1] << 8):
-                    size = 8 + plen
+            spec = get(data[i + 5])
+            if (spec is not None and plen <= spec[1] and end + 2 <= n
+                    and crc16(data[i + 1:end] + spec[0], 0xFFFF) == data[end] | (data[end + 1] << 8)):
+                size = 8 + plen
         if size:
-            out.append(data[i:i + size] if (i or size != n) else data)
+            out.append(data[i:i + size])
             i += size
             continue
         # not a frame here: skip to the next possible start byte
-        nxt = [j for j in (data.find(b"\xfd", i + 1), data.find(b"\xfe", i + 1)) if j >= 0]
-        j = min(nxt) if nxt else n
+        a, b = data.find(b"\xfd", i + 1), data.find(b"\xfe", i + 1)
+        j = min(a, b) if a >= 0 and b >= 0 else max(a, b)
+        if j < 0:
+            j = n
         dropped += j - i
         i = j
     return out, dropped
@@ -85,7 +85,7 @@ class TlogWriter:
     the frame. Only whole, CRC-valid frames of known messages are kept (a malformed datagram would
     otherwise desynchronise every reader of the file); the rest is counted in ``dropped_bytes``.
     Records are buffered and written whole, at most ``flush_every_s`` of wall time after the first
-    unwritten one (a timer on the running event loop, and on every write), so a hard kill loses at
+    unwritten one (a timer on the running event loop; without one, judged on every write), so a hard kill loses at
     most that much and the file always ends on a record boundary."""
 
     def __init__(self, path: str | Path, flush_every_s: float = TLOG_FLUSH_S):

@@ -42,7 +42,8 @@ def main() -> int:
         except Exception as e:  # noqa: BLE001 - e.g. the old tlog crashes pymavlink's reader
             r = {"error": f"{type(e).__name__}: {e}"}
         row = {k2: r.get(k2) for k2 in ("lost_ticks_ms", "lost_after_setpoint_ms", "tick_rows", "imu_handed",
-                                        "tlog_bytes_read", "tlog_size", "injected_bytes", "tlog_error", "error")}
+                                        "tlog_bytes_read", "tlog_size", "tlog_records_sequential", "tlog_records_indexed",
+                                        "injected_bytes", "tlog_error", "error")}
         counts = r.get("tlog_counts") or {}
         row.update(tlog_highres_imu=counts.get("HIGHRES_IMU"), tlog_bad_data=counts.get("BAD_DATA", 0),
                    tlog_read_to_end=r.get("tlog_bytes_read") == r.get("tlog_size") if "tlog_size" in r else None)
@@ -54,6 +55,8 @@ def main() -> int:
                                  "max": max(lost) if lost else None},
                "tlog_read_to_end": sum(1 for r in rows if r["tlog_read_to_end"]),
                "tlog_bad_data_total": sum(r["tlog_bad_data"] or 0 for r in rows),
+               "tlog_index_agrees": sum(1 for r in rows if r["tlog_records_indexed"] is not None
+                                        and r["tlog_records_indexed"] == r["tlog_records_sequential"]),
                "tlog_imu_records_vs_handed": [(r["tlog_highres_imu"], r["imu_handed"]) for r in rows]}
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "bench_crash.json").write_text(json.dumps({"rows": rows, "summary": summary}, indent=1))

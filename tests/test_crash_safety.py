@@ -70,8 +70,9 @@ def _frames() -> list[bytes]:
     return out
 
 
-def _read_tlog(path: Path) -> tuple[dict[str, int], int, int]:
-    """pymavlink's own reading of a tlog: message counts by type, bytes consumed, file size."""
+def _read_tlog(path: Path) -> tuple[dict[str, int], int, int, int]:
+    """pymavlink's own reading of a tlog: message counts by type (sequential reading), bytes
+    consumed, file size, and the number of records in the mmap index MAVExplorer uses."""
     from pymavlink import mavutil
 
     counts: dict[str, int] = {}
@@ -82,10 +83,9 @@ def _read_tlog(path: Path) -> tuple[dict[str, int], int, int]:
             break
         counts[m.get_type()] = counts.get(m.get_type(), 0) + 1
     consumed = mlog.f.tell()
-    indexed = sum(mlog.counts.values())  # the mmap index MAVExplorer uses agrees
-    assert indexed == sum(counts.values()), (indexed, counts)
+    indexed = sum(mlog.counts.values())
     mlog.close()
-    return counts, consumed, path.stat().st_size
+    return counts, consumed, path.stat().st_size, indexed
 
 
 def test_whole_frames_resyncs_and_counts_dropped_bytes() -> None:
@@ -122,7 +122,8 @@ def test_tlog_keeps_only_valid_frames_and_pymavlink_reads_it_to_the_end(tmp_path
     tlog.close()
     assert tlog.dropped_bytes == dropped > 0
     assert tlog.frames == len(good)
-    counts, consumed, size = _read_tlog(tmp_path / "mavlink.tlog")
+    counts, consumed, size, indexed = _read_tlog(tmp_path / "mavlink.tlog")
+    assert indexed == sum(counts.values())  # the mmap index MAVExplorer uses agrees
     assert counts.get("BAD_DATA", 0) == 0
     assert counts["HIGHRES_IMU"] == 50 and counts["ATTITUDE_QUATERNION"] == 50 and counts["HEARTBEAT"] == 1
     assert consumed == size == sum(8 + len(f) for f in good)
@@ -309,10 +310,10 @@ def kill_run(tmp: Path, *, kill_at_fc_s: float = 6.0, seed: int = 0, inject_ever
         proxy.stop()
     last_row_s, rows = last_complete_tick_s(out / "ticks.csv")
     try:
-        counts, consumed, size = _read_tlog(out / "mavlink.tlog")
+        counts, consumed, size, indexed = _read_tlog(out / "mavlink.tlog")
         tlog_error = None
-    except Exception as e:  # noqa: BLE001 - a tlog pymavlink cannot read (the code before the change)
-        counts, consumed, size = {}, None, (out / "mavlink.tlog").stat().st_size
+    except Exception as e:  # noqa: BLE001 - a tlog pymavlink cannot read
+        counts, consumed, size, indexed = {}, None, (out / "mavlink.tlog").stat().st_size, None
         tlog_error = f"{type(e).__name__}: {e}"
     events = [json.loads(ln) for ln in (out / "events.jsonl").read_text().splitlines() if ln.strip()]
     return {"imu_handed": imu_handed, "last_imu_s": last_imu_s, "last_setpoint_s": last_sp_s,
@@ -321,6 +322,7 @@ def kill_run(tmp: Path, *, kill_at_fc_s: float = 6.0, seed: int = 0, inject_ever
             "lost_after_setpoint_ms": None if last_row_s is None or last_sp_s is None
             else round(1e3 * (last_sp_s - last_row_s), 1),
             "tlog_counts": counts, "tlog_bytes_read": consumed, "tlog_size": size, "tlog_error": tlog_error,
+            "tlog_records_sequential": sum(counts.values()), "tlog_records_indexed": indexed,
             "injected_bytes": proxy.injected_bytes, "events": len(events),
             "event_kinds": sorted({e.get("kind") for e in events}),
             "phase_at_kill": next((e.get("text") for e in reversed(events) if e.get("kind") == "phase"), None)}
@@ -337,5 +339,6 @@ def test_sigkill_of_companion_run_loses_at_most_100_ms_and_the_tlog_reads_to_its
     assert r["injected_bytes"] > 0
     assert r["tlog_counts"].get("BAD_DATA", 0) == 0, r
     assert r["tlog_bytes_read"] == r["tlog_size"], r
+    assert r["tlog_records_indexed"] == r["tlog_records_sequential"], r
     assert 0 <= r["imu_handed"] - r["tlog_counts"]["HIGHRES_IMU"] <= 40, r
     assert "phase" in r["event_kinds"]
