@@ -38,7 +38,11 @@ would give, we get otherwise: a per-run wall-clock timeout cancels the run's asy
 sim's cancellation path stops the shim and still writes report.json), a watchdog thread
 ``os._exit``s a worker whose run ignores the cancellation (after writing the failure row), and a
 dead worker (``BrokenProcessPool``) is recorded as a failure row, the pool restarted and the jobs
-that were merely running beside it requeued once. Each worker is its own process group, so a
+that were merely running beside it flown again. Which job a dead worker was flying is known from
+its pid (``sweep_worker.pid`` in the run directory while the job runs) and its exit code: killed by
+a signal (``kill -9``, the OOM killer, a segfault): a failure row at once, naming the signal;
+exited otherwise: one more try, then a failure row; terminated by the executor because another
+worker died (SIGTERM), or not started yet: flown again (at most ``MAX_BYSTANDER_REQUEUES`` times). Each worker is its own process group, so a
 terminal Ctrl-C reaches only this process, which then stops the pool cleanly (the workers cancel
 their runs, the shims are stopped by the sims), writes the summary of what finished and exits
 with 130. Note on a 2-core machine: each sim is a lockstep pair of processes, so ``--jobs 2``
@@ -56,7 +60,9 @@ Output, under DIR (default runs/<suite name>)::
 Resumable: a job whose result.json exists and matches (same scenario, vehicle and companion-config
 file hashes, same code (``code_sha256``: the companion and sitl_shim sources), seed, controller) is
 not flown again; a crashed job's failure row counts as finished
-unless ``--rerun-failed``. A run that crashes (exception, shim died, timeout, worker died) is a
+unless ``--rerun-failed``. An interrupted job (Ctrl-C, SIGTERM) stores no row, also when it failed
+because of the interruption (its shim got the signal too, or it failed while the sweep was
+stopping), so the next invocation flies it again. A run that crashes (exception, shim died, timeout, worker died) is a
 failure row (``ok: false`` with ``error``), never dropped; its metrics are null.
 
 summary.json::
