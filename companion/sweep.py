@@ -1048,6 +1048,11 @@ def main_sweep(args: argparse.Namespace) -> int:
         seeds = parse_seeds(args.seeds) if args.seeds else None
     except argparse.ArgumentTypeError as e:
         raise ConfigError(f"--seeds: {e}") from None
+    if args.out is not None:
+        try:
+            args.out.mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            raise ConfigError(f"--out {args.out}: cannot create the output directory: {e.strerror or e}") from None
     try:
         return run_sweep(args.suite, args.out, jobs=args.jobs, controller=args.controller, seeds=seeds,
                          timeout_s=args.timeout, rerun_failed=args.rerun_failed,

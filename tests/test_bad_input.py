@@ -278,11 +278,14 @@ def test_companion_sim_cannot_bind(tmp_path: Path, capfd: pytest.CaptureFixture,
     _assert_one_line(rc, err, "127.0.0.1", "Address already in use")
 
 
-def test_unwritable_run_directory(tmp_path: Path, capfd: pytest.CaptureFixture) -> None:
+@pytest.mark.parametrize("command", ["run", "sim", "sweep"])
+def test_unwritable_output_directory(tmp_path: Path, capfd: pytest.CaptureFixture, command: str) -> None:
     scen = _write(tmp_path / "scenario.yaml", _scenario_text())
     blocker = _write(tmp_path / "afile", "x")
-    rc, err = _companion(["run", str(scen), "--out", str(blocker / "sub"), "--listen", "127.0.0.1:0"], capfd)
-    _assert_one_line(rc, err, "--out", str(blocker / "sub"))
+    argv = {"run": ["run", str(scen), "--listen", "127.0.0.1:0"], "sim": ["sim", str(scen), "--quiet"],
+            "sweep": ["sweep", str(_suite(tmp_path, scen)), "--no-progress"]}[command]
+    rc, err = _companion([*argv, "--out", str(blocker / "sub")], capfd)
+    _assert_one_line(rc, err, str(blocker / "sub"))
 
 
 @pytest.mark.parametrize("argv", [
