@@ -1,0 +1,49 @@
+"""Fuzzed link while the companion and the shim fly (tests/fuzz_link.py): random, truncated, bit-flipped
+and random-valid frames of every message id of the common dialect.
+
+* from a stranger, at both the companion's and the shim's ports, unsigned: every frame is dropped by
+  the source checks (counted), and the mission completes;
+* in the path itself (the very address each side expects), with MAVLink 2 signing on both sides: the
+  forwarded datagrams are corrupted now and then and the frames are inserted into both streams; the
+  signature is the only defence there, and the mission completes.
+
+Either way: no traceback in either process, every setpoint the companion sent finite, with thrust in
+[0, 1] and tilt within its own limit, and ``companion run`` exits 0 (mission complete, landed). The
+benchmark with 10^5 frames: ``python tests/fuzz_link.py --frames 100000 [--mode inpath --signing]``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import pytest
+
+from fuzz_link import fly_fuzzed
+
+pytestmark = pytest.mark.slow
+FRAMES = 10_000
+
+
+@pytest.mark.parametrize("mode, signing", [("stranger", False), ("inpath", True)])
+def test_fuzzed_link_while_flying(tmp_path: Path, mode: str, signing: bool) -> None:
+    key = None
+    if signing:
+        key = tmp_path / "key.bin"
+        key.write_bytes(os.urandom(32))
+    r = fly_fuzzed(tmp_path / "run", FRAMES, mode, seed=7, signing_key=key)
+    where = f"logs in {r.out}"
+    print(f"{mode}: {r.frames_sent} frames {r.by_kind}, {r.setpoints} setpoints, {r.wall_s:.0f} s")
+    assert r.frames_sent >= FRAMES if mode == "stranger" else r.frames_sent >= FRAMES // 2, (r.frames_sent, where)
+    assert not r.tracebacks, r.tracebacks
+    assert not r.unsafe_setpoints, (r.unsafe_setpoints[:5], where)
+    assert r.setpoints > 1000, where
+    assert r.companion_exit == 0, f"companion run exit {r.companion_exit}; {where}"
+    result = json.loads((r.out / "result.json").read_text())
+    assert result["mission_completed"] and result["final_phase"] == "LANDED", (result, where)
+    stats = result["link_stats"]
+    if mode == "stranger":  # dropped at the door and counted
+        assert stats["foreign_frames"] + sum(stats.get("foreign_addresses", {}).values()) > 0, stats
+    else:
+        assert sum(stats["signature_rejected"].values()) > 0, stats
