@@ -106,7 +106,7 @@ def main(argv: list[str] | None = None) -> int:
     print(json.dumps({"event": "exit", "reason": stats.reason, "sim_time_s": round(stats.sim_time_s, 4),
                       "wall_time_s": round(stats.wall_time_s, 4), "lockstep_timeouts": stats.lockstep_timeouts,
                       "lockstep_resends": stats.lockstep_resends,
-                      "link_stats": runner.ep.link_stats()}),
+                      "link_stats": runner.link_stats()}),
           flush=True)
     return 0
 

@@ -107,6 +107,7 @@ class ShimRunner:
         self._rlist = [self.sock, self._wake_r]
         self.peer = target  # where telemetry goes: the target until the client speaks, then the client's address
         self._client_addr: tuple[str, int] | None = None  # fixed at the client's first admitted frame
+        self.foreign_addresses: dict[str, int] = {}  # datagrams from other addresses once it is known
         self.parser = mavlink.MAVLink(None)
         self.parser.robust_parsing = True
         self.out_dir = out_dir
@@ -152,18 +153,29 @@ class ShimRunner:
                 return
             except ConnectionRefusedError:  # ICMP from a closed peer port
                 continue
-            known = self._client_addr is None or addr == self._client_addr
-            if known:
-                self._last_rx_wall = time.perf_counter()
-                tag = peek_time(data, MSG_SET_ATTITUDE_TARGET)
-                if tag is not None:  # lockstep: the client has answered (whatever sim.link does to it)
-                    self._arrived_n = self._arrived_n + 1 if tag == self._arrived_tag else 1
-                    self._arrived_tag = tag
+            if self._client_addr is not None and addr != self._client_addr:
+                # once the client is known, nothing from another address is taken (not even frames with
+                # the client's ids: without signing, ids are easy to copy); counted per address
+                key = f"{addr[0]}:{addr[1]}"
+                self.foreign_addresses[key] = self.foreign_addresses.get(key, 0) + 1
+                continue
+            self._last_rx_wall = time.perf_counter()
+            tag = peek_time(data, MSG_SET_ATTITUDE_TARGET)
+            if tag is not None:  # lockstep: the client has answered (whatever sim.link does to it)
+                self._arrived_n = self._arrived_n + 1 if tag == self._arrived_tag else 1
+                self._arrived_tag = tag
             if imp is None:
                 self._handle_datagram(data, addr, t_s, p_ned, yaw)
             elif imp.submit(data, t_s):
                 for d in imp.due(t_s):
                     self._handle_datagram(d, addr, t_s, p_ned, yaw)
+
+    def link_stats(self) -> dict:
+        """The endpoint's counters and the datagrams dropped for their address (the 32 busiest)."""
+        d = self.ep.link_stats()
+        d["foreign_addresses"] = dict(sorted(self.foreign_addresses.items(), key=lambda kv: -kv[1])[:32])
+        d["foreign_address_datagrams"] = sum(self.foreign_addresses.values())
+        return d
 
     def _handle_datagram(self, data: bytes, addr, t_s: float, p_ned, yaw: float) -> None:
         ep = self.ep
@@ -276,6 +288,7 @@ class ShimRunner:
         wall0 = time.perf_counter()
         consecutive_timeouts = 0
         engaged = False  # the client has answered IMU samples with tagged setpoints
+        answers_paused = False  # outside OFFBOARD the client stopped answering: do not wait for it
         st = self.world.state()
         step = 0
         # Before any client speaks, hold time at zero and announce ourselves (like PX4 at boot).
@@ -337,8 +350,13 @@ class ShimRunner:
                     break
                 tag = self._wire_imu_tag  # the answer to wait for (None: no IMU sample reached the client)
                 sp = self.ep.setpoint
-                client_stopped = (sp is not None and t - sp.t_s > CLIENT_STOPPED_S
-                                  and self.ep.main_mode != PX4_MAIN_OFFBOARD)
+                off_offboard = self.ep.main_mode != PX4_MAIN_OFFBOARD
+                # outside OFFBOARD the FC does not fly the setpoints: once one period went unanswered there
+                # (the client stopped streaming, e.g. for AUTO.LAND) nothing is waited for until it answers
+                # again, instead of a LOCKSTEP_GIVE_UP_S wait per period until CLIENT_STOPPED_S has passed
+                if sp is not None and sp.t_s >= t - 2.0 / sim.imu_hz:
+                    answers_paused = False
+                client_stopped = off_offboard and (answers_paused or (sp is not None and t - sp.t_s > CLIENT_STOPPED_S))
                 if self.lockstep and client_stopped:
                     # setpoints stopped and not needed (FC not in OFFBOARD): run on as fast as possible
                     pace_wall0 = time.perf_counter() - t
@@ -359,6 +377,8 @@ class ShimRunner:
                     elif not self._stop:
                         consecutive_timeouts += 1
                         self.stats.lockstep_timeouts += 1
+                        if engaged and off_offboard:
+                            answers_paused = True
                         if engaged:
                             self._event(t, "lockstep_timeout", tag_ms=tag, waited_s=round(time.perf_counter() - w0, 3))
                             if time.perf_counter() - self._last_rx_wall > CLIENT_SILENT_S:
@@ -395,7 +415,8 @@ class ShimRunner:
                         lockstep_resends=self.stats.lockstep_resends, lockstep_skipped=self.stats.lockstep_skipped,
                         link={c.direction: c.stats.as_dict() for c in self._impair} if self._impair else None,
                         lockstep_wait_s=round(self.stats.lockstep_wait_s, 3),
-                        accel_clipping=list(self.sensors.accel_clipping), link_stats=self.ep.link_stats())
+                        accel_clipping=list(self.sensors.accel_clipping),
+                        link_stats=self.link_stats())
             self.close()
         return self.stats
 

@@ -15,7 +15,7 @@ Frames (``Fuzzer``), a fixed mix, each kind about equally often:
   (the FC's or the companion's ids), sometimes with a random signature.
 
 Modes: ``stranger``: another socket sends the frames to both the companion's and the shim's ports;
-``inpath``: the proxy replaces ~2 % of the forwarded datagrams by bit-flipped or truncated copies and
+``inpath``: the proxy replaces 0.5 % of the forwarded datagrams by bit-flipped or truncated copies and
 inserts the frames into both streams, from the very address the peer expects (with signing on, the
 only defence there is: use it with ``--signing-key``).
 
@@ -23,7 +23,7 @@ Judged (``FuzzResult``): both processes end by themselves and without a tracebac
 exits 0 (landed after a completed mission), every setpoint it sent is finite with thrust in [0, 1] and
 tilt within the companion's own tilt limit (the largest ``max_tilt`` of its settings).
 
-    python tests/fuzz_link.py --frames 100000 [--mode stranger|inpath] [--signing]   # the benchmark
+    python tests/fuzz_link.py --frames 100000 [--mode stranger|inpath] [--signing]   # the benchmark (hover.yaml)
 """
 
 from __future__ import annotations
@@ -46,6 +46,8 @@ from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 COMPANION_IDS = (1, 191)
 FC_IDS = (1, 1)
+# inpath: this share of the forwarded datagrams is corrupted (each costs lockstep a 0.2 s resend)
+CORRUPT_FRACTION = 0.005
 
 
 def _free_port() -> int:
@@ -135,6 +137,7 @@ class FuzzResult:
     frames_sent: int
     by_kind: dict
     setpoints: int
+    datagrams_to: dict = field(default_factory=dict)  # stranger mode: datagrams sent to "companion" / "shim"
     unsafe_setpoints: list = field(default_factory=list)
     companion_exit: int | None = None
     shim_exit: int | None = None
@@ -184,6 +187,7 @@ class _Proxy:
         self.injected = 0
         self.stop = False
         self.fuzzing = False  # set once the flight is under way
+        self.budget = 0  # frames to inject (inpath)
         self.t = threading.Thread(target=self._run, daemon=True)
 
     @property
@@ -226,18 +230,23 @@ class _Proxy:
                 else:  # from the companion: judge, then to the shim
                     self._judge(data)
                     out, dst, via = data, self.shim, self.to_shim
-                if fz is not None and self.fuzzing and fz.rng.random() < 0.02:
+                if fz is not None and self.fuzzing and fz.rng.random() < CORRUPT_FRACTION:
                     out = fz.mutate(out, fz.rng.choice(("bitflip", "truncated")))
                     self.injected += 1
                 via.sendto(out, dst)
-            if fz is not None and self.fuzzing and time.monotonic() >= nxt:
-                nxt = max(nxt + 1.0 / self.rate, time.monotonic() - 0.05)
-                frame, _ = fz.frame()
-                if fz.rng.random() < 0.5:
-                    self.to_comp.sendto(frame, self.comp)
-                else:
-                    self.to_shim.sendto(frame, self.shim)
-                self.injected += 1
+            now = time.monotonic()
+            if fz is not None and self.fuzzing and self.injected < self.budget:
+                if nxt == 0.0:
+                    nxt = now
+                while now >= nxt and self.injected < self.budget:  # several frames per datagram, from the peer's address
+                    n = fz.rng.randint(1, 5)
+                    data = b"".join(fz.frame()[0] for _ in range(n))
+                    if fz.rng.random() < 0.5:
+                        self.to_comp.sendto(data, self.comp)
+                    else:
+                        self.to_shim.sendto(data, self.shim)
+                    self.injected += n
+                    nxt += n / self.rate
 
     def start(self):
         self.t.start()
@@ -250,15 +259,16 @@ class _Proxy:
 
 
 def fly_fuzzed(out: Path, frames: int, mode: str = "stranger", seed: int = 1, signing_key: Path | None = None,
-               scenario: Path = ROOT / "missions" / "hover.yaml", wall_timeout_s: float = 300.0,
-               duration_hint_s: float = 25.0) -> FuzzResult:
-    """Fly ``scenario`` with ``frames`` fuzzed frames spread over about ``duration_hint_s`` of wall time."""
+               scenario: Path = ROOT / "missions" / "short_hop.yaml", wall_timeout_s: float = 300.0,
+               rate_per_s: float = 4000.0) -> FuzzResult:
+    """Fly ``scenario``, sending ``frames`` fuzzed frames at ``rate_per_s`` (wall clock) from the moment the
+    companion streams setpoints (several frames per datagram, as MAVLink over UDP allows)."""
     from companion.config import CompanionConfig
 
     out.mkdir(parents=True, exist_ok=True)
     comp_port, shim_port = _free_port(), _free_port()
     fz = Fuzzer(seed)
-    rate = frames / duration_hint_s
+    rate = rate_per_s
     proxy = _Proxy(shim_port, comp_port, fz if mode == "inpath" else None, rate, max_tilt_rad(CompanionConfig()))
     key = ["--signing-key", str(signing_key)] if signing_key is not None else []
     env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
@@ -273,28 +283,35 @@ def fly_fuzzed(out: Path, frames: int, mode: str = "stranger", seed: int = 1, si
     proxy.start()
     t0 = time.monotonic()
     sent = 0
+    to = {"companion": 0, "shim": 0}
     # "while they fly": the fuzz starts once the companion streams setpoints (it has found its FC: the first
     # autopilot HEARTBEAT fixes the FC's ids and address, README "Trust on the link")
     while proxy.setpoints == 0 and comp.poll() is None and time.monotonic() - t0 < wall_timeout_s:
         time.sleep(0.02)
     t_fuzz = time.monotonic()
+    proxy.budget = frames
     proxy.fuzzing = True
     stranger = socket.socket(socket.AF_INET, socket.SOCK_DGRAM) if mode == "stranger" else None
     try:
         while comp.poll() is None and time.monotonic() - t0 < wall_timeout_s:
             if stranger is not None and sent < frames:
                 due = min(frames, int((time.monotonic() - t_fuzz) * rate) + 1)
+                k = 0
                 while sent < due:
-                    frame, _ = fz.frame()
-                    stranger.sendto(frame, ("127.0.0.1", comp_port if sent % 2 else shim_port))
-                    sent += 1
+                    n = min(due - sent, fz.rng.randint(1, 5))
+                    data = b"".join(fz.frame()[0] for _ in range(n))
+                    side = "companion" if k % 2 else "shim"
+                    stranger.sendto(data, ("127.0.0.1", comp_port if side == "companion" else shim_port))
+                    to[side] += 1
+                    sent += n
+                    k += 1
                 time.sleep(0.002)
             else:
                 time.sleep(0.05)
         if mode == "inpath":
             sent = proxy.injected
     finally:
-        res = FuzzResult(sent, dict(fz.count), 0)
+        res = FuzzResult(sent, dict(fz.count), 0, dict(to))
         for p in (comp, shim):
             if p.poll() is None:
                 p.terminate()
@@ -326,6 +343,8 @@ def main() -> int:
     ap.add_argument("--signing", action="store_true", help="both sides sign (a fresh random key)")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--out", type=Path, default=None)
+    ap.add_argument("--scenario", type=Path, default=ROOT / "missions" / "hover.yaml")
+    ap.add_argument("--rate", type=float, default=8000.0, help="fuzzed frames per second of wall time")
     a = ap.parse_args()
     out = a.out or Path(tempfile.mkdtemp(prefix="fuzz_link_"))
     key = None
@@ -333,7 +352,7 @@ def main() -> int:
         key = out / "key.bin"
         out.mkdir(parents=True, exist_ok=True)
         key.write_bytes(os.urandom(32))
-    r = fly_fuzzed(out, a.frames, a.mode, a.seed, key, duration_hint_s=max(25.0, a.frames / 3000.0))
+    r = fly_fuzzed(out, a.frames, a.mode, a.seed, key, scenario=a.scenario, rate_per_s=a.rate)
     print(f"{a.mode}{' signed' if a.signing else ''}: {r.frames_sent} fuzzed frames {r.by_kind} in {r.wall_s:.0f} s; "
           f"{r.setpoints} setpoints, {len(r.unsafe_setpoints)} unsafe; companion exit {r.companion_exit}, "
           f"shim exit {r.shim_exit}; tracebacks {len(r.tracebacks)}; logs in {out}")

@@ -35,7 +35,7 @@ def test_fuzzed_link_while_flying(tmp_path: Path, mode: str, signing: bool) -> N
     r = fly_fuzzed(tmp_path / "run", FRAMES, mode, seed=7, signing_key=key)
     where = f"logs in {r.out}"
     print(f"{mode}: {r.frames_sent} frames {r.by_kind}, {r.setpoints} setpoints, {r.wall_s:.0f} s")
-    assert r.frames_sent >= FRAMES if mode == "stranger" else r.frames_sent >= FRAMES // 2, (r.frames_sent, where)
+    assert r.frames_sent >= FRAMES, (r.frames_sent, where)
     assert not r.tracebacks, r.tracebacks
     assert not r.unsafe_setpoints, (r.unsafe_setpoints[:5], where)
     assert r.setpoints > 1000, where
@@ -43,7 +43,13 @@ def test_fuzzed_link_while_flying(tmp_path: Path, mode: str, signing: bool) -> N
     result = json.loads((r.out / "result.json").read_text())
     assert result["mission_completed"] and result["final_phase"] == "LANDED", (result, where)
     stats = result["link_stats"]
-    if mode == "stranger":  # dropped at the door and counted
-        assert stats["foreign_frames"] + sum(stats.get("foreign_addresses", {}).values()) > 0, stats
-    else:
+    shim_exit = next(json.loads(x) for x in (r.out / "shim_events.jsonl").read_text().splitlines()
+                     if '"shim_exit"' in x)
+    shim_stats = shim_exit["link_stats"]
+    if mode == "stranger":  # dropped at the door (another address) and counted, on both sides
+        # every datagram the stranger sent (loopback may drop a few when a socket buffer is full)
+        assert sum(stats["foreign_addresses"].values()) >= 0.9 * r.datagrams_to["companion"], (stats, r.datagrams_to)
+        assert shim_stats["foreign_address_datagrams"] >= 0.9 * r.datagrams_to["shim"], (shim_stats, r.datagrams_to)
+    else:  # in the path: only the signature tells
         assert sum(stats["signature_rejected"].values()) > 0, stats
+        assert sum(shim_stats["signature_rejected"].values()) > 0, shim_stats

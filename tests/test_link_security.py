@@ -147,7 +147,14 @@ def test_shim_runner_keeps_streaming_to_its_companion(tmp_path):
         _drain_soon(runner)
         assert runner.ep.armed
         assert runner.peer == comp_sock.getsockname()  # not re-targeted
-        assert runner.ep.foreign_senders == {(99, 190): 2}
+        # once the client is known, another address is not heard at all, not even with the client's ids
+        spoof = C.mavlink.MAVLink_command_long_message(1, 1, 400, 0, 0.0, 21196.0, 0, 0, 0, 0, 0).pack(companion)
+        stranger_sock.sendto(spoof, shim_addr)
+        _drain_soon(runner)
+        assert runner.ep.armed and runner.peer == comp_sock.getsockname()
+        host, port = stranger_sock.getsockname()
+        assert runner.foreign_addresses == {f"{host}:{port}": 2}
+        assert runner.link_stats()["foreign_address_datagrams"] == 2
         runner._send([runner.ep.heartbeat_bytes()])
         comp_sock.settimeout(2.0)
         assert comp_sock.recv(2048)  # the companion still gets the stream
