@@ -78,7 +78,11 @@ CALIBRATION_PHASES = frozenset({Phase.PRESTREAM, Phase.OFFBOARD})
 ACTIVE_PHASES = frozenset({Phase.MISSION, Phase.DONE})
 
 
+MAX_RETREAT_CONTACTS = 2  # contacts met while retreating that restart it; more: safe hover when stuck
+
+
 @dataclass(slots=True)
+
 class PipelineOut:
     ref: RefSample | None = None  # replaces the mission reference (HOLD)
     command: AttitudeCommand | None = None  # replaces the tracking controller's output (STABILIZE)
@@ -202,6 +206,7 @@ class ContactPipeline:
         self.mode = NOMINAL
         self._t_mode = 0.0  # FC time the current mode was entered
         self._hold_handed_back = False
+        self._retreat_contacts = 0  # contacts met while retreating in this episode
         self.est: WrenchEstimate | None = None
         self.det = None
         self._cal_state = "idle"  # idle -> running -> done
@@ -469,6 +474,16 @@ class ContactPipeline:
         state = KinState(pos.p_ned, pos.v_ned, att.q_ned_frd, omega)
         if self.mode == NOMINAL and det is not None and det.onset:
             self._set_mode(now, STABILIZE, out, "contact confirmed")
+            self.stabilizer.activate(now, pos.p_ned, att.q_ned_frd, last_cmd)
+            self._retreat_contacts = 0
+        elif (self.mode == RETREAT and det is not None and det.onset
+              and self._retreat_contacts < MAX_RETREAT_CONTACTS):
+            # backing off along the normal ran into something: that normal was wrong (an impact seen through
+            # lost samples, a corner) or there is a second obstacle. This contact's own point and normal
+            # (just estimated) replace it: STABILIZE, then RETREAT from here
+            self._retreat_contacts += 1
+            self._set_mode(now, STABILIZE, out, "contact while retreating: the contact normal is taken afresh",
+                           {"retreat_contacts": self._retreat_contacts})
             self.stabilizer.activate(now, pos.p_ned, att.q_ned_frd, last_cmd)
         if self.mode == STABILIZE:
             cmd = self.stabilizer.update(now, dt, pos.p_ned, pos.v_ned, att.q_ned_frd)
