@@ -409,9 +409,12 @@ class ContactPipeline:
         if normal is not None and self.cfg.contact_normal == "planar":
             h = math.hypot(normal[0], normal[1])
             normal = [normal[0] / h, normal[1] / h, 0.0] if h > 1e-6 else None
-        if self.mode == NOMINAL:
+        # the contact the slide pipeline starts from: a first one, or one met while retreating (which
+        # restarts STABILIZE/RETREAT from it, _modes)
+        fresh = self.mode == NOMINAL or (self.mode == RETREAT and self._retreat_contacts < MAX_RETREAT_CONTACTS)
+        if fresh:
             self._clip_at_impact = self._clip_seen
-        if self.mode == NOMINAL:  # the contact the slide pipeline starts from
+        if fresh:
             self._contact_point = tuple(geo.point_ned) if geo and geo.ok else None
             self._contact_normal = tuple(normal) if normal is not None else None
             if normal is not None and f_hat is not None and pos is not None and self.cfg.contact_normal == "planar":

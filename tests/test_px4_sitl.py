@@ -72,7 +72,8 @@ def px4(tmp_path_factory):
 
 def _fly(px4, mission: str, out: Path) -> tuple[int, dict, list[dict]]:
     cmd = [sys.executable, "-m", "companion.cli", "run", str(ROOT / "missions" / "px4" / mission),
-           "--listen", f"127.0.0.1:{px4['port']}", "--out", str(out), "--time-limit", str(FC_TIME_LIMIT_S)]
+           "--listen", f"127.0.0.1:{px4['port']}", "--out", str(out), "--time-limit", str(FC_TIME_LIMIT_S),
+           "--config", str(ROOT / "config" / "companion_px4.yaml")]  # the README's settings for PX4 (EKF2)
     try:
         proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=MISSION_WALL_TIMEOUT_S)
     except subprocess.TimeoutExpired:
