@@ -28,6 +28,8 @@ import struct
 from collections import deque
 from dataclasses import dataclass, field
 
+from .wire import frame_spans
+
 MSG_HIGHRES_IMU = 105
 MSG_SET_ATTITUDE_TARGET = 82
 _OCCURRENCES_MAX = 1 << 16  # identical-content counters kept (cleared when full)
@@ -45,26 +47,10 @@ class ChannelStats:
         return dict(self.__dict__)
 
 
-def _frames(data: bytes):
-    """(start, size) of each MAVLink frame of a datagram; a trailing fragment is one last 'frame'."""
-    i, n = 0, len(data)
-    while i < n:
-        magic = data[i]
-        if magic == 0xFD and i + 3 <= n:
-            size = 12 + data[i + 1] + (13 if data[i + 2] & 0x01 else 0)
-        elif magic == 0xFE and i + 2 <= n:
-            size = 8 + data[i + 1]
-        else:
-            yield i, n - i, None
-            return
-        yield i, min(size, n - i), magic
-        i += size
-
-
 def content_key(data: bytes) -> bytes:
     """Digest of a datagram's MAVLink content: frames without sequence byte, CRC and signature."""
     h = hashlib.blake2b(digest_size=16)
-    for start, size, magic in _frames(data):
+    for start, size, magic in frame_spans(data):
         f = data[start:start + size]
         if magic == 0xFD and size >= 12:
             plen = f[1]
@@ -84,7 +70,7 @@ def peek_time(data: bytes, msg_id: int) -> int | None:
     """The first payload field of the last frame with id ``msg_id`` in a datagram: HIGHRES_IMU's
     time_usec (u64) or SET_ATTITUDE_TARGET's time_boot_ms (u32); None if there is none."""
     found = None
-    for start, size, magic in _frames(data):
+    for start, size, magic in frame_spans(data):
         if magic == 0xFD and size >= 12:
             mid = data[start + 7] | (data[start + 8] << 8) | (data[start + 9] << 16)
             payload = data[start + 10:start + 10 + data[start + 1]]

@@ -227,10 +227,10 @@ class Link:
         return body + _CRC.pack(crc)
 
 
-def split_frames(data: bytes) -> list[bytes]:
-    """A datagram cut into MAVLink frames by their framing (v2 0xFD with optional 13-byte
-    signature, v1 0xFE); bytes that start no frame are kept as one trailing chunk."""
-    out: list[bytes] = []
+def frame_spans(data: bytes):
+    """(start, size, magic) of each MAVLink frame of a datagram by its framing (v2 0xFD with optional
+    13-byte signature, v1 0xFE); bytes that start no frame are one last span with magic None. A
+    frame cut short by the datagram's end is a span up to it."""
     i, n = 0, len(data)
     while i < n:
         magic = data[i]
@@ -239,11 +239,16 @@ def split_frames(data: bytes) -> list[bytes]:
         elif magic == 0xFE and i + 2 <= n:
             size = 8 + data[i + 1]
         else:
-            out.append(data[i:])
-            break
-        out.append(data[i:i + size])
+            yield i, n - i, None
+            return
+        yield i, min(size, n - i), magic
         i += size
-    return out
+
+
+def split_frames(data: bytes) -> list[bytes]:
+    """A datagram cut into MAVLink frames (:func:`frame_spans`); bytes that start no frame are kept
+    as one trailing chunk."""
+    return [data[i:i + size] for i, size, _ in frame_spans(data)]
 
 
 def frame_id(frame: bytes, signed_ok: bool = False) -> int | None:
