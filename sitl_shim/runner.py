@@ -47,6 +47,7 @@ from .world import SimWorld
 
 FREE_RUN_AFTER_TIMEOUTS = 5  # timeouts before the client first answers: it does not stream setpoints
 LOCKSTEP_RESEND_S = 0.2  # engaged: wall time without the tagged setpoint after which the IMU datagram is resent
+DUPLICATE_ANSWER_S = 0.01  # engaged: wall time an answer to a duplicated IMU datagram is waited for
 LOCKSTEP_GIVE_UP_S = 0.5  # engaged: wall time without the tagged setpoint after which the shim moves on
 CLIENT_SILENT_S = 3.0  # engaged: wall time without any datagram after which the client is gone
 PARENT_POLL_S = 0.1  # --parent-pid: how often (wall) the parent is checked besides PR_SET_PDEATHSIG
@@ -426,9 +427,10 @@ class ShimRunner:
         give_up = time.perf_counter() + LOCKSTEP_GIVE_UP_S
         while True:
             if self._wait_for_tag(tag, t_s, p_ned, yaw, min(resend_after_s, give_up - time.perf_counter())):
-                # sim.link delivered the IMU twice: take the answer to the copy too if it comes
-                # within resend_after_s, so that it cannot land in a later period
-                extra_end = time.perf_counter() + resend_after_s
+                # sim.link delivered the IMU twice: take the answer to the copy too if it comes at
+                # once, so that it cannot land in a later period (a client that drops duplicated
+                # timestamps, as the companion does, never answers it: no long wait for it)
+                extra_end = time.perf_counter() + min(resend_after_s, DUPLICATE_ANSWER_S)
                 while (self._arrived_n < self._wire_imu_n and not self._stop
                        and (left := extra_end - time.perf_counter()) > 0):
                     if select.select(self._rlist, [], [], left)[0]:

@@ -17,7 +17,7 @@ from companion.vehicle import GRAVITY_M_S2, allocation_matrix, check_allocation,
 
 ROOT = Path(__file__).resolve().parents[1]
 VEHICLES = sorted((ROOT / "config").glob("*.yaml"))
-VEHICLES = [v for v in VEHICLES if v.name != "companion.yaml"]
+VEHICLES = [v for v in VEHICLES if not v.name.startswith("companion")]  # companion settings, not vehicles
 SCENARIOS = sorted((ROOT / "missions").glob("*.yaml"))
 
 
