@@ -414,7 +414,6 @@ class ContactPipeline:
         fresh = self.mode == NOMINAL or (self.mode == RETREAT and self._retreat_contacts < MAX_RETREAT_CONTACTS)
         if fresh:
             self._clip_at_impact = self._clip_seen
-        if fresh:
             self._contact_point = tuple(geo.point_ned) if geo and geo.ok else None
             self._contact_normal = tuple(normal) if normal is not None else None
             if normal is not None and f_hat is not None and pos is not None and self.cfg.contact_normal == "planar":

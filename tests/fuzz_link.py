@@ -32,6 +32,7 @@ import argparse
 import math
 import os
 import random
+import select
 import socket
 import subprocess
 import sys
@@ -215,7 +216,6 @@ class _Proxy:
                 self.unsafe.append(("bounds", vals, math.degrees(tilt)))
 
     def _run(self) -> None:
-        import select
         nxt = 0.0
         fz = self.fuzzer
         while not self.stop:

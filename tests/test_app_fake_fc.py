@@ -90,6 +90,18 @@ class FakeFC(asyncio.DatagramProtocol):
         return [(t, m) for t, m in self.rx if m.get_type() == name]
 
 
+async def fly_against_fake_fc(vehicle, mission, cfg, out_dir, **run_kw):
+    """Start a FakeFC and ``run_companion`` against it on loopback: (fc, companion task, fc task)."""
+    loop = asyncio.get_running_loop()
+    fc = FakeFC()
+    await loop.create_datagram_endpoint(lambda: fc, local_addr=("127.0.0.1", 0))
+    bound = loop.create_future()
+    task = asyncio.create_task(run_companion(vehicle, mission, cfg, bind=("127.0.0.1", 0), out_dir=out_dir,
+                                             on_bound=bound.set_result, **run_kw))
+    fc.companion = ("127.0.0.1", await asyncio.wait_for(bound, 5))
+    return fc, task, asyncio.create_task(fc.run())
+
+
 LINK_TIMEOUT_S = 0.25
 
 
@@ -101,16 +113,7 @@ def test_app_against_fake_fc(tmp_path):
     out_dir = tmp_path / "run"
 
     async def main():
-        loop = asyncio.get_running_loop()
-        fc = FakeFC()
-        await loop.create_datagram_endpoint(lambda: fc, local_addr=("127.0.0.1", 0))
-        bound = asyncio.get_running_loop().create_future()
-        task = asyncio.create_task(run_companion(
-            vehicle, scenario.mission, cfg, bind=("127.0.0.1", 0), out_dir=out_dir, tlog=True,
-            on_bound=bound.set_result))
-        port = await asyncio.wait_for(bound, 5)
-        fc.companion = ("127.0.0.1", port)
-        fc_task = asyncio.create_task(fc.run())
+        fc, task, fc_task = await fly_against_fake_fc(vehicle, scenario.mission, cfg, out_dir, tlog=True)
         try:
             await asyncio.sleep(1.2)
             fc.telemetry_on = False
@@ -186,14 +189,7 @@ def test_app_imu_stops_while_the_fc_clock_runs(tmp_path):
     cfg = CompanionConfig.model_validate({"watchdog": {"link_timeout_s": 5.0}})
 
     async def main():
-        loop = asyncio.get_running_loop()
-        fc = FakeFC()
-        await loop.create_datagram_endpoint(lambda: fc, local_addr=("127.0.0.1", 0))
-        bound = loop.create_future()
-        task = asyncio.create_task(run_companion(vehicle, scenario.mission, cfg, bind=("127.0.0.1", 0),
-                                                 out_dir=tmp_path, on_bound=bound.set_result))
-        fc.companion = ("127.0.0.1", await asyncio.wait_for(bound, 5))
-        fc_task = asyncio.create_task(fc.run())
+        fc, task, fc_task = await fly_against_fake_fc(vehicle, scenario.mission, cfg, tmp_path)
         try:
             await asyncio.sleep(1.0)
             fc.imu_on = False
@@ -220,15 +216,8 @@ def test_app_stops_at_time_limit(tmp_path):
     scenario, vehicle = load_scenario(ROOT / "missions" / "demo.yaml")
 
     async def main():
-        loop = asyncio.get_running_loop()
-        fc = FakeFC()
-        await loop.create_datagram_endpoint(lambda: fc, local_addr=("127.0.0.1", 0))
-        bound = loop.create_future()
-        task = asyncio.create_task(run_companion(
-            vehicle, scenario.mission, CompanionConfig(), bind=("127.0.0.1", 0), out_dir=tmp_path,
-            time_limit_s=1.3, on_bound=bound.set_result))
-        fc.companion = ("127.0.0.1", await asyncio.wait_for(bound, 5))
-        fc_task = asyncio.create_task(fc.run())
+        fc, task, fc_task = await fly_against_fake_fc(vehicle, scenario.mission, CompanionConfig(), tmp_path,
+                                                      time_limit_s=1.3)
         try:
             return await asyncio.wait_for(task, 10)
         finally:
@@ -251,14 +240,7 @@ def outage_experiment(out_dir, outages: int) -> tuple[list[float], list[dict], l
                                           "offboard_prestream_s": 0.2})
 
     async def main():
-        loop = asyncio.get_running_loop()
-        fc = FakeFC()
-        await loop.create_datagram_endpoint(lambda: fc, local_addr=("127.0.0.1", 0))
-        bound = loop.create_future()
-        task = asyncio.create_task(run_companion(vehicle, scenario.mission, cfg, bind=("127.0.0.1", 0),
-                                                 out_dir=out_dir, on_bound=bound.set_result))
-        fc.companion = ("127.0.0.1", await asyncio.wait_for(bound, 5))
-        fc_task = asyncio.create_task(fc.run())
+        fc, task, fc_task = await fly_against_fake_fc(vehicle, scenario.mission, cfg, out_dir)
         windows = []
         try:
             await asyncio.sleep(3.0)  # two 1 s windows of pacing, then in MISSION
