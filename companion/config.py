@@ -98,6 +98,9 @@ class TrackingGains(_Model):
     integral_limit_m_s2: NonNeg = 2.0
     max_tilt_rad: TiltRad = deg_field("max_tilt_deg", default=math.radians(30.0))
     max_accel_m_s2: Accel = 6.0
+    # the mission reference asks at most this fraction of max_tilt for its own acceleration plus the vehicle
+    # file's drag at the segment's speed (companion.reference.AccelBudget); the rest is the feedback's
+    reference_tilt_fraction: Annotated[float, Field(gt=0.0, le=1.0)] = 0.8
     max_position_error_m: Positive = 2.0
     max_velocity_error_m_s: Positive = 3.0
     # the vehicle file's drag at the reference velocity as feed-forward (companion.se3); off by default:

@@ -61,7 +61,7 @@ from .impact import ImpactNormalEstimator, ImpactSample
 from .detector import ContactDetector
 from .estimator import WrenchEstimate, WrenchEstimator
 from .modes import APPROACH, HOLD, NOMINAL, RESUME, RETREAT, SLIDE, STABILIZE, Stabilizer
-from .reference import MissionReference, RefSample, hold_sample
+from .reference import AccelBudget, MissionReference, RefSample, hold_sample
 from .slide import Approach, KinState, Resume, Retreat, Slide, closest_point_on_path
 from .wallmap import WallMap, w_normal, w_rot, wall_normal_from_yaw
 from .rotations import q_rotate, yaw_of
@@ -731,7 +731,8 @@ class ContactPipeline:
     def _finish_resume(self, now: float, p_ned, q_ned_frd, out: PipelineOut) -> None:
         wps = self.mission.waypoints[min(self._rejoin_segment, len(self.mission.waypoints) - 1):]
         remaining = self.mission.model_copy(update={"waypoints": list(wps)})
-        ref = MissionReference(remaining, p_ned, yaw_of(q_ned_frd), now)
+        ref = MissionReference(remaining, p_ned, yaw_of(q_ned_frd), now,
+                               AccelBudget.for_vehicle(self.vehicle, self.cfg.tracking))
         out.new_reference = ref
         self._set_mode(now, NOMINAL, out, "rejoined the mission path", {
             "waypoints_left": len(wps), "duration_s": ref.duration_s})

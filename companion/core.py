@@ -26,7 +26,7 @@ from .codec import CommandLong, StatusText
 from .config import CompanionConfig, Mission, Vehicle
 from .contact_pipeline import ContactPipeline
 from .kinematic_observer import KinematicObserver
-from .reference import MissionReference, RefSample, hold_sample
+from .reference import AccelBudget, MissionReference, RefSample, hold_sample
 from .rotations import yaw_of
 from .se3 import AttitudeCommand, Se3Controller
 from .sequencer import GUARDED_PHASES, Event, Phase, Sequencer
@@ -99,6 +99,7 @@ class CompanionCore:
         self.watchdog = Watchdog(cfg.watchdog)
         self.controller = Se3Controller(vehicle, cfg.tracking)
         self.reference: MissionReference | None = None
+        self.budget = AccelBudget.for_vehicle(vehicle, cfg.tracking)
         self._hold: RefSample | None = None  # latched hold point (PRESTREAM, OFFBOARD)
         self._last_ctrl_t: float | None = None
         self._nan_reported = False
@@ -219,11 +220,12 @@ class CompanionCore:
                     if self.reference is not None:  # after a failsafe recovery: the waypoints not yet reached
                         first = min(self._segment, len(local.waypoints) - 1)
                         local = local.model_copy(update={"waypoints": list(local.waypoints[first:])})
-                    self.reference = MissionReference(local, hold.p_ned, hold.yaw_rad, now)
+                    self.reference = MissionReference(local, hold.p_ned, hold.yaw_rad, now, self.budget)
                     out.events.append(Event(now, "mission_start", "mission reference started",
                                             {"p0_ned": list(hold.p_ned), "yaw0_rad": hold.yaw_rad,
                                              "ground_z_ned_m": z0, "duration_s": self.reference.duration_s,
-                                             "first_waypoint": first}))
+                                             "first_waypoint": first,
+                                             "accel_capped_segments": self.reference.capped_segments}))
                     self._segment_base = first
 
         kin = self.kin

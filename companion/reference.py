@@ -2,7 +2,8 @@
 
 Starting at ``p0_ned`` (where OFFBOARD begins), the reference runs a straight segment
 to each waypoint in turn. On each segment the speed ramps up at
-``mission.max_accel_m_s2`` to the waypoint's ``speed_m_s`` (or less on short
+``mission.max_accel_m_s2`` (or less where the vehicle's tilt limit and drag allow less:
+:class:`AccelBudget`) to the waypoint's ``speed_m_s`` (or less on short
 segments: triangular profile) and back down to rest at the waypoint. Yaw moves from
 the previous yaw toward the waypoint's ``yaw_rad`` (shortest way; ``None`` keeps the
 current yaw) at exactly ``mission.max_yaw_rate_rad_s`` from the segment start until it
@@ -20,8 +21,9 @@ import bisect
 import math
 from dataclasses import dataclass
 
-from .config import Mission
+from .config import Mission, TrackingGains, Vehicle
 from .rotations import wrap_pi
+from .vehicle import GRAVITY_M_S2, DragPerMass, drag_per_mass
 
 Vec3 = tuple[float, float, float]
 _ZERO: Vec3 = (0.0, 0.0, 0.0)
@@ -41,6 +43,35 @@ class RefSample:
 def hold_sample(p_ned: Vec3, yaw_rad: float, segment_index: int = -1, finished: bool = False) -> RefSample:
     """A reference that holds a point and a heading."""
     return RefSample(p_ned, _ZERO, _ZERO, yaw_rad, 0.0, segment_index, finished)
+
+
+@dataclass(frozen=True, slots=True)
+class AccelBudget:
+    """The acceleration a segment may ask of the vehicle: with the vehicle file's drag at the segment's
+    speed, the horizontal acceleration keeps the tilt within ``tilt_rad`` (the tracking tilt limit times
+    ``tracking.reference_tilt_fraction``: the rest is left to the feedback). A mission that asks for more
+    (a fast, draggy vehicle) gets a slower ramp instead of a reference the vehicle cannot follow; never
+    less than ``min_fraction`` of the mission's own acceleration (a speed whose drag alone exceeds the
+    budget keeps that much)."""
+
+    tilt_rad: float
+    drag: DragPerMass
+    min_fraction: float = 0.25
+
+    @classmethod
+    def for_vehicle(cls, vehicle: Vehicle, gains: TrackingGains) -> AccelBudget:
+        return cls(float(gains.max_tilt_rad) * float(gains.reference_tilt_fraction), drag_per_mass(vehicle))
+
+    def accel_m_s2(self, unit: Vec3, speed_m_s: float, accel_m_s2: float) -> float:
+        uh = math.sqrt(unit[0] * unit[0] + unit[1] * unit[1])
+        if uh <= 1e-9:
+            return accel_m_s2
+        budget = GRAVITY_M_S2 * math.tan(self.tilt_rad) - self.drag.horizontal_m_s2(speed_m_s * unit[0],
+                                                                                   speed_m_s * unit[1])
+        cap = budget / uh
+        if cap >= accel_m_s2:
+            return accel_m_s2
+        return max(cap, self.min_fraction * accel_m_s2)
 
 
 @dataclass(frozen=True, slots=True)
@@ -76,11 +107,13 @@ class _Segment:
 
 
 class MissionReference:
-    def __init__(self, mission: Mission, p0_ned: Vec3, yaw0_rad: float, t0_s: float):
+    def __init__(self, mission: Mission, p0_ned: Vec3, yaw0_rad: float, t0_s: float,
+                 budget: AccelBudget | None = None):
         self.t0_s = float(t0_s)
         self.p0_ned = (float(p0_ned[0]), float(p0_ned[1]), float(p0_ned[2]))
         self.yaw0_rad = float(yaw0_rad)
-        acc = float(mission.max_accel_m_s2)
+        acc_mission = float(mission.max_accel_m_s2)
+        self.capped_segments = 0  # segments whose acceleration the budget lowered
         yaw_rate_max = float(mission.max_yaw_rate_rad_s)
         segs: list[_Segment] = []
         t = 0.0
@@ -92,11 +125,14 @@ class MissionReference:
             length = math.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
             if length > 1e-9:
                 unit = (d[0] / length, d[1] / length, d[2] / length)
+                acc = acc_mission if budget is None else budget.accel_m_s2(unit, float(wp.speed_m_s), acc_mission)
+                self.capped_segments += acc < acc_mission
                 v_peak = min(float(wp.speed_m_s), math.sqrt(acc * length))
                 t_acc = v_peak / acc
                 t_cruise = max(0.0, (length - v_peak * t_acc) / v_peak)
                 t_move = 2.0 * t_acc + t_cruise
             else:
+                acc = acc_mission
                 unit, length, v_peak, t_acc, t_cruise, t_move = _ZERO, 0.0, 0.0, 0.0, 0.0, 0.0
             if wp.yaw_rad is None:
                 dyaw = 0.0

@@ -31,7 +31,7 @@ from dataclasses import dataclass
 from .config import TrackingGains, Vehicle
 from .reference import RefSample
 from .rotations import R_to_q, q_rotate
-from .vehicle import GRAVITY_M_S2, ThrustCurve, thrust_curve
+from .vehicle import GRAVITY_M_S2, ThrustCurve, drag_per_mass, thrust_curve
 
 Vec3 = tuple[float, float, float]
 Quat = tuple[float, float, float, float]
@@ -85,15 +85,11 @@ class Se3Controller:
         self.max_ev = float(gains.max_velocity_error_m_s)
         self.a_z_max = min(self.max_acc, (1.0 - MIN_LIFT_FRACTION) * self.g)
         # drag feed-forward coefficients per unit mass: rotor drag with the rotors' speed sum at hover
-        d = vehicle.drag
-        n = len(vehicle.rotors)
-        k_f = sum(r.k_f for r in vehicle.rotors) / n
-        sum_w_hover = n * math.sqrt(self.mass * self.g / (n * k_f))
+        drag = drag_per_mass(vehicle)
         on = bool(gains.drag_feedforward)
-        self._k_lin = (d.rotor_drag_n_per_m_s_per_rad_s * sum_w_hover / self.mass) if on else 0.0
-        cb = d.body_quadratic_n_per_m2s2
-        self._c_quad = tuple((float(c) / self.mass) if on else 0.0 for c in cb)
-        self._k_lin_axis = tuple((float(c) / self.mass) if on else 0.0 for c in d.body_linear_n_per_m_s)
+        self._k_lin = drag.rotor_1_s if on else 0.0
+        self._c_quad = drag.body_quadratic_1_m if on else (0.0, 0.0, 0.0)
+        self._k_lin_axis = drag.body_linear_1_s if on else (0.0, 0.0, 0.0)
         self.last_diag: Se3Diag | None = None
         self.reset()
 

@@ -54,6 +54,37 @@ def thrust_curve(vehicle: Vehicle) -> ThrustCurve:
     return ThrustCurve(tm.kind, float(tmax))
 
 
+@dataclass(frozen=True)
+class DragPerMass:
+    """The vehicle file's drag per unit mass: ``a_drag,i = (rotor + body_linear_i) v_i + body_quadratic_i |v_i| v_i``
+    (m/s^2 against the velocity, body axes taken as world axes: level flight). ``rotor`` is the rotor drag at the
+    rotors' hover speed sum."""
+
+    rotor_1_s: float
+    body_linear_1_s: tuple[float, float, float]
+    body_quadratic_1_m: tuple[float, float, float]
+
+    def horizontal_m_s2(self, vx: float, vy: float) -> float:
+        """Magnitude of the horizontal drag acceleration at the horizontal velocity (vx, vy)."""
+        kl, kb, cq = self.rotor_1_s, self.body_linear_1_s, self.body_quadratic_1_m
+        dx = (kl + kb[0]) * vx + cq[0] * abs(vx) * vx
+        dy = (kl + kb[1]) * vy + cq[1] * abs(vy) * vy
+        return (dx * dx + dy * dy) ** 0.5
+
+
+def drag_per_mass(vehicle: Vehicle) -> DragPerMass:
+    d = vehicle.drag
+    m = float(vehicle.mass_kg)
+    n = len(vehicle.rotors)
+    k_f = sum(r.k_f for r in vehicle.rotors) / n
+    sum_w_hover = n * float(np.sqrt(m * GRAVITY_M_S2 / (n * k_f)))
+    return DragPerMass(
+        float(d.rotor_drag_n_per_m_s_per_rad_s) * sum_w_hover / m,
+        tuple(float(c) / m for c in d.body_linear_n_per_m_s),
+        tuple(float(c) / m for c in d.body_quadratic_n_per_m2s2),
+    )
+
+
 def hover_rotor_speed_rad_s(vehicle: Vehicle) -> float:
     """Rotor speed at which equal rotors carry the weight (assumes identical k_f)."""
     kf_sum = sum(r.k_f for r in vehicle.rotors)
