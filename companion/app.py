@@ -41,16 +41,16 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Callable
 
-from .codec import PX4_AUTO_LOITER, PX4_MAIN_AUTO, Codec, ImuMsg, Telemetry, cmd_set_mode
-from .config import CompanionConfig, Mission, Vehicle
-from .core import CompanionCore, StepOutput
-from .link import UdpLink
-from .runlog import RunLog
-from .sequencer import Event, Phase
-from .telemetry import TelemetryStore
-from .watchdog import FcPacing
+from companion.io.codec import PX4_AUTO_LOITER, PX4_MAIN_AUTO, Codec, ImuMsg, Telemetry, cmd_set_mode
+from companion.config import CompanionConfig, Mission, Vehicle
+from companion.core import CompanionCore, StepOutput
+from companion.io.link import UdpLink
+from companion.io.runlog import RunLog
+from companion.mission.sequencer import Event, Phase
+from companion.io.telemetry import TelemetryStore
+from companion.mission.watchdog import FcPacing
 
-log = logging.getLogger("companion.link")
+log = logging.getLogger("companion.io.link")
 
 SILENCE_POLL_S = 0.005
 COMMANDING_PHASES = frozenset({Phase.OFFBOARD, Phase.MISSION, Phase.DONE})

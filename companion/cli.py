@@ -1,6 +1,6 @@
 """Command line: ``companion run`` (real vehicle), ``companion sim`` (against the shim), ``companion check``,
-``companion sweep`` (a suite of sims on a process pool, companion/sweep.py), ``companion plot`` (figures,
-companion/plot.py)."""
+``companion sweep`` (a suite of sims on a process pool, companion/evaluation/sweep.py), ``companion plot`` (figures,
+companion/evaluation/plot.py)."""
 
 from __future__ import annotations
 
@@ -12,8 +12,8 @@ import signal
 import sys
 from pathlib import Path
 
-from .codec import SigningKeyError, load_signing_key
-from .config import ConfigError, load_companion_config, load_scenario, load_vehicle, read_yaml
+from companion.io.codec import SigningKeyError, load_signing_key
+from companion.config import ConfigError, load_companion_config, load_scenario, load_vehicle, read_yaml
 
 EXIT_CONFIG = 2
 ADDRESS_ERRNOS = (errno.EADDRINUSE, errno.EADDRNOTAVAIL, errno.EACCES)  # a UDP bind that failed
@@ -77,7 +77,7 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--baseline", type=Path, default=None, help="baseline run directory to compare against")
     pl.add_argument("--out", type=Path, default=None, help="figure directory (default PATH/figures)")
 
-    from .sweep import add_arguments as sweep_arguments
+    from companion.evaluation.sweep import add_arguments as sweep_arguments
 
     sweep_arguments(sub.add_parser("sweep", help="fly every scenario x seed x controller of a suite file on a "
                                                  "process pool; write summary.json and summary.md"))
@@ -105,11 +105,11 @@ def main(argv: list[str] | None = None) -> int:
         if args.cmd == "check":
             return _check(args.files)
         if args.cmd == "plot":
-            from .plot import plot_command
+            from companion.evaluation.plot import plot_command
 
             return plot_command(args.path, baseline=args.baseline, out=args.out)
         if args.cmd == "sweep":
-            from .sweep import main_sweep
+            from companion.evaluation.sweep import main_sweep
 
             return main_sweep(args)  # exit 0 all jobs ran, 1 some crashed, 2 bad suite, 130 interrupted
         scenario, vehicle = load_scenario(args.scenario)
@@ -120,7 +120,7 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_CONFIG
 
     if args.cmd == "sim":
-        from .sim import SimOptions, run_sim, summary_lines
+        from companion.evaluation.sim import SimOptions, run_sim, summary_lines
 
         out = args.out or Path("runs") / scenario.name
         opts = SimOptions(args.scenario, out, controller=args.controller, seed=args.seed, realtime=args.realtime,
@@ -141,7 +141,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"[sim] report: {out / 'report.json'}")
         return 0 if report["success"] else 1
 
-    from .app import run_companion
+    from companion.app import run_companion
 
     if args.link_timeout is not None and not 0.0 < args.link_timeout <= 60.0:
         print(f"companion: --link-timeout: expected 0 < S <= 60, got {args.link_timeout}", file=sys.stderr)

@@ -99,15 +99,15 @@ class TrackingGains(_Model):
     max_tilt_rad: TiltRad = deg_field("max_tilt_deg", default=math.radians(30.0))
     max_accel_m_s2: Accel = 6.0
     # the mission reference asks at most this fraction of max_tilt for its own acceleration plus the vehicle
-    # file's drag at the segment's speed (companion.reference.AccelBudget); the rest is the feedback's
+    # file's drag at the segment's speed (companion.mission.reference.AccelBudget); the rest is the feedback's
     reference_tilt_fraction: Annotated[float, Field(gt=0.0, le=1.0)] = 0.8
     max_position_error_m: Positive = 2.0
     max_velocity_error_m_s: Positive = 3.0
-    # the vehicle file's drag at the reference velocity as feed-forward (companion.se3); off by default:
+    # the vehicle file's drag at the reference velocity as feed-forward (companion.control.se3); off by default:
     # on the X8 thesis mission in the shim it made tracking rms 0.041 m instead of 0.036 m
     drag_feedforward: bool = False
     # the velocity the position loop feeds back: the FC's ("fc"), or the rate of the FC's position from a
-    # complementary filter with the IMU ("position", companion.kinematic_observer: for an EKF whose
+    # complementary filter with the IMU ("position", companion.estimation.kinematic_observer: for an EKF whose
     # velocity wanders apart from its position, as EKF2's does on PX4 SIH)
     velocity_source: Literal["fc", "position"] = "fc"
     velocity_observer_omega_rad_s: Annotated[float, Field(gt=0.0, le=20.0)] = 2.0
@@ -117,7 +117,7 @@ class Watchdog(_Model):
     # judged on the FC's clock: a message whose FC time shows the IMU (position) older than this
     imu_timeout_s: Annotated[float, Field(gt=0.0, le=0.5), AfterValidator(_finite)] = 0.1
     position_timeout_s: Annotated[float, Field(gt=0.0, le=2.0), AfterValidator(_finite)] = 0.3
-    # An FC whose clock follows the wall clock (every real one: companion.watchdog.FcPacing) is judged
+    # An FC whose clock follows the wall clock (every real one: companion.mission.watchdog.FcPacing) is judged
     # on the wall clock too: the hold request leaves within imu_timeout_s of its last IMU sample,
     # whatever else still arrives. For one whose clock does not (a lockstep simulator, slowed or sped
     # up), silence is judged here: no datagram at all for this long (wall clock, the only clock left
@@ -145,7 +145,7 @@ class EstimatorConfig(_Model):
     calibration_settle_s: NonNeg = 0.2  # first part of the window not used for the covariance (filter transient)
     min_calibration_samples: Annotated[int, Field(ge=10)] = 100  # fewer valid ESC samples: calibration fails
     highpass_tau_s: Positive = 0.5  # high-pass copy used for the contact point (DESIGN.md 4, 6)
-    # Without (usable) ESC telemetry (companion.estimator, "Without ESC telemetry"):
+    # Without (usable) ESC telemetry (companion.estimation.wrench, "Without ESC telemetry"):
     hover_thrust_tau_s: Positive = 5.0  # free-flight refinement of the command model's thrust scale (slow integrator)
     gyro_torque_tau_s: Positive = 0.2  # gyro moment channel: the unknown control torque's low-pass (slowly varying part)
     # the command model's calibration window, in the mission (the FC flies the companion's commands
@@ -191,8 +191,8 @@ class StabilizeConfig(_Model):
 
 
 # --------------------------------------------------------------------------- contact modes
-# RETREAT / APPROACH / SLIDE / RESUME (companion.slide), the wall map (companion.wallmap), the
-# impact normal (companion.impact) and the mode manager's limits (companion.contact_pipeline).
+# RETREAT / APPROACH / SLIDE / RESUME (companion.modes.slide), the wall map (companion.contact.wallmap), the
+# impact normal (companion.contact.impact) and the mode manager's limits (companion.modes.manager).
 # Gains "per radian" (k_*_1_rad, yaw_k_1_rad, k_r_s_rad, k_yaw_adm_rad_nm) are plain numbers,
 # not angles: they keep their names and are not converted.
 
@@ -400,7 +400,7 @@ class WallMapConfig(_Model):
 
 
 class ImpactNormalConfig(_Model):
-    """Impact normal from the impulse's kinematics (companion.impact)."""
+    """Impact normal from the impulse's kinematics (companion.contact.impact)."""
 
     # ring of samples before the confirmation (~30 ms at 250 Hz) in the impulse
     pre_samples: Annotated[int, Field(ge=1)] = 8
@@ -428,7 +428,7 @@ class ImpactNormalConfig(_Model):
 
 
 class PipelineConfig(_Model):
-    """Mode manager limits of the slide pipeline (companion.contact_pipeline)."""
+    """Mode manager limits of the slide pipeline (companion.modes.manager)."""
 
     # wall-map points only with the face this square to the line
     map_face_align_rad: PosAngleRad = deg_field("map_face_align_deg", default=math.radians(4.0))
@@ -470,7 +470,7 @@ class CompanionConfig(_Model):
     command_retry_s: Timeout = 1.0
     offboard_prestream_s: Timeout = 1.2
     mission_settle_s: Annotated[float, Field(ge=0.0, le=3600.0), AfterValidator(_finite)] = 2.0
-    # the PX4 flow's bounds (companion.sequencer)
+    # the PX4 flow's bounds (companion.mission.sequencer)
     arm_retry_max_s: Timeout = 4.0  # ARM re-sent with a doubling back-off up to this (TEMPORARILY_REJECTED)
     arm_timeout_s: Timeout = 90.0  # not armed after this: give up (PX4's EKF2 takes 5-15 s after boot)
     estimator_wait_s: Timeout = 3.0  # no ESTIMATOR_STATUS within this: arm on the FC's own checks

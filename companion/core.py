@@ -8,7 +8,7 @@
    current position and yaw (latched when PRESTREAM begins and again when OFFBOARD is
    requested, so the switch to OFFBOARD sees a steady setpoint where the vehicle is),
 4. the contact pipeline (estimator -> detector -> contact geometry -> mode manager,
-   :mod:`companion.contact_pipeline`), which may replace the reference or the command,
+   :mod:`companion.modes.manager`), which may replace the reference or the command,
    blend the controller's command (RESUME) or hand over a new mission reference (RESUME ->
    NOMINAL: the remaining waypoints from the current position),
 5. the SE(3) controller, whose output is the setpoint to stream.
@@ -22,16 +22,16 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from .codec import CommandLong, StatusText
-from .config import CompanionConfig, Mission, Vehicle
-from .contact_pipeline import ContactPipeline
-from .kinematic_observer import KinematicObserver
-from .reference import AccelBudget, MissionReference, RefSample, hold_sample
-from .rotations import yaw_of
-from .se3 import AttitudeCommand, Se3Controller
-from .sequencer import GUARDED_PHASES, Event, Phase, Sequencer
-from .telemetry import TelemetryStore
-from .watchdog import Watchdog
+from companion.io.codec import CommandLong, StatusText
+from companion.config import CompanionConfig, Mission, Vehicle
+from companion.modes.manager import ContactPipeline
+from companion.estimation.kinematic_observer import KinematicObserver
+from companion.mission.reference import AccelBudget, MissionReference, RefSample, hold_sample
+from companion.maths.rotations import yaw_of
+from companion.control.se3 import AttitudeCommand, Se3Controller
+from companion.mission.sequencer import GUARDED_PHASES, Event, Phase, Sequencer
+from companion.io.telemetry import TelemetryStore
+from companion.mission.watchdog import Watchdog
 
 MAX_CONTROL_DT_S = 0.1  # larger gaps (dropped samples) integrate as this much
 CLIMB_IF_SHORT_M = 0.3  # PX4's takeoff ended this far below the height asked: climb to it in OFFBOARD

@@ -15,8 +15,8 @@ tracking:
 watchdog:
   imu_timeout_s: 0.1
   position_timeout_s: 0.3
-# Contact modes: sections retreat, approach, slide, resume (companion.slide), wall_map
-# (companion.wallmap), impact (companion.impact), pipeline (mode-manager limits); every key is
+# Contact modes: sections retreat, approach, slide, resume (companion.modes.slide), wall_map
+# (companion.contact.wallmap), impact (companion.contact.impact), pipeline (mode-manager limits); every key is
 # optional, the full lists with their defaults are in companion/config.py. Angles in degrees
 # (keys ending in _deg / _deg_s); gains per radian (k_adm_1_rad, yaw_k_1_rad, ...) are plain numbers.
 # approach:

@@ -431,7 +431,7 @@ class EstimatorModel(_Model):
 
 
 class LinkImpairment(_Model):
-    """Impairment the shim applies to its UDP link, both directions (``sitl_shim/impair.py``):
+    """Impairment the shim applies to its UDP link, both directions (``sitl_shim/fc/impair.py``):
     each datagram is lost with probability ``loss``, delayed by up to ``jitter_ms`` (uniform,
     order kept), held back behind the next one with probability ``reorder`` and delivered twice
     with probability ``duplicate``. ``seed``: None uses the run's seed. Default: a perfect link."""

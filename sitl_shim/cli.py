@@ -70,7 +70,7 @@ def main(argv: list[str] | None = None) -> int:
     except ConfigError as e:
         print(f"sitl-shim: {e}", file=sys.stderr)
         return 2
-    from .wire import KeyFileError, read_key_file
+    from sitl_shim.fc.wire import KeyFileError, read_key_file
 
     try:
         key = read_key_file(args.signing_key) if args.signing_key is not None else None
@@ -86,7 +86,7 @@ def main(argv: list[str] | None = None) -> int:
             return 2
         finally:
             probe.close()
-    from .runner import ShimRunner, install_signal_handlers  # pybullet import only when needed
+    from sitl_shim.runner import ShimRunner, install_signal_handlers  # pybullet import only when needed
 
     try:
         runner = ShimRunner(scenario, vehicle, target=args.target, bind=args.bind, out_dir=args.out,

@@ -36,14 +36,14 @@ from pathlib import Path
 
 from scenario_schema import Scenario, Vehicle
 
-from .endpoint import PX4_MAIN_OFFBOARD, Px4Endpoint
-from .shim_math import heading as yaw_of
-from .impair import MSG_HIGHRES_IMU, MSG_SET_ATTITUDE_TARGET, channels, peek_time
-from .wire import Signing, mavlink, split_frames
-from .groundtruth import GroundTruthLog
-from .inner_loop import InnerLoop, PositionController
-from .sensors import Sensors
-from .world import SimWorld
+from sitl_shim.fc.endpoint import PX4_MAIN_OFFBOARD, Px4Endpoint
+from sitl_shim.physics.shim_math import heading as yaw_of
+from sitl_shim.fc.impair import MSG_HIGHRES_IMU, MSG_SET_ATTITUDE_TARGET, channels, peek_time
+from sitl_shim.fc.wire import Signing, mavlink, split_frames
+from sitl_shim.physics.groundtruth import GroundTruthLog
+from sitl_shim.fc.inner_loop import InnerLoop, PositionController
+from sitl_shim.physics.sensors import Sensors
+from sitl_shim.physics.world import SimWorld
 
 FREE_RUN_AFTER_TIMEOUTS = 5  # timeouts before the client first answers: it does not stream setpoints
 LOCKSTEP_RESEND_S = 0.2  # engaged: wall time without the tagged setpoint after which the IMU datagram is resent

@@ -30,11 +30,11 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from companion import codec as C  # noqa: E402
+from companion.io import codec as C  # noqa: E402
 from companion.config import CompanionConfig, load_scenario  # noqa: E402
 from companion.core import CompanionCore  # noqa: E402
-from companion.sim import SimOptions, run_sim  # noqa: E402
-from companion.telemetry import TelemetryStore  # noqa: E402
+from companion.evaluation.sim import SimOptions, run_sim  # noqa: E402
+from companion.io.telemetry import TelemetryStore  # noqa: E402
 
 
 def machine() -> dict:

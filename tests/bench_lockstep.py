@@ -27,7 +27,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from companion.config import CompanionConfig, load_scenario  # noqa: E402
-from companion.sim import SimOptions, run_sim  # noqa: E402
+from companion.evaluation.sim import SimOptions, run_sim  # noqa: E402
 
 WALL_KEYS = {"wall_time_s", "realtime_factor", "companion_tick_us"}
 

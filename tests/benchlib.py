@@ -1,8 +1,8 @@
 """Shared pieces of the benchmark scripts (tests/bench_contact.py, tests/bench_mission.py).
 
 Not a test module (pytest collects test_*.py only). The flying and the statistics are
-``companion sweep``'s (companion/sweep.py: :func:`~companion.sweep.fly`, :func:`~companion.sweep.pct`,
-:func:`~companion.sweep.stats`); ``companion sweep missions/suites/*.yaml`` is the general tool,
+``companion sweep``'s (companion/evaluation/sweep.py: :func:`~companion.evaluation.sweep.fly`, :func:`~companion.evaluation.sweep.pct`,
+:func:`~companion.evaluation.sweep.stats`); ``companion sweep missions/suites/*.yaml`` is the general tool,
 these scripts keep their own groups and tables.
 """
 
@@ -12,7 +12,7 @@ import time
 import traceback
 from typing import Any, Callable
 
-from companion.sweep import fly, pct, stats  # noqa: F401 - pct and stats are used by the bench scripts
+from companion.evaluation.sweep import fly, pct, stats  # noqa: F401 - pct and stats are used by the bench scripts
 
 
 def run_job(job: dict[str, Any], keep: tuple[str, ...],

@@ -10,11 +10,11 @@ from pathlib import Path
 
 import pytest
 
-from companion import codec as C
+from companion.io import codec as C
 from companion.app import RunResult, run_companion
-from companion.codec import Codec
+from companion.io.codec import Codec
 from companion.config import CompanionConfig, load_scenario
-from companion.vehicle import GRAVITY_M_S2
+from companion.maths.vehicle import GRAVITY_M_S2
 
 ROOT = Path(__file__).resolve().parents[1]
 

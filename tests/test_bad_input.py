@@ -273,7 +273,7 @@ def test_companion_sim_cannot_bind(tmp_path: Path, capfd: pytest.CaptureFixture,
         def bind(self, addr):  # type: ignore[override]
             raise OSError(errno.EADDRINUSE, "Address already in use")
 
-    monkeypatch.setattr("companion.sim.socket.socket", NoBind)
+    monkeypatch.setattr("companion.evaluation.sim.socket.socket", NoBind)
     rc, err = _companion(["sim", str(scen), "--out", str(tmp_path / "o"), "--quiet"], capfd)
     _assert_one_line(rc, err, "127.0.0.1", "Address already in use")
 

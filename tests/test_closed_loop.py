@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 
 from companion.config import CompanionConfig, load_scenario
-from companion.sim import SimOptions, run_sim
-from sitl_shim.groundtruth import read_groundtruth
+from companion.evaluation.sim import SimOptions, run_sim
+from sitl_shim.physics.groundtruth import read_groundtruth
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -6,9 +6,9 @@ import math
 
 import pytest
 
-from companion import codec as C
-from companion.codec import Codec
-from companion.rotations import q_from_euler
+from companion.io import codec as C
+from companion.io.codec import Codec
+from companion.maths.rotations import q_from_euler
 
 
 def fc_side() -> Codec:
@@ -190,7 +190,7 @@ def _crc_extra(name, fields):
 
 
 def test_esc_messages_match_upstream_layout():
-    from companion import mavlink_ext as X
+    from companion.io import mavlink_ext as X
 
     st = [("uint64_t", "time_usec", 0), ("int32_t", "rpm", 4), ("float", "voltage", 4), ("float", "current", 4),
           ("uint8_t", "index", 0)]

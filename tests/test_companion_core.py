@@ -9,16 +9,16 @@ from pathlib import Path
 
 import pytest
 
-from companion import codec as C
+from companion.io import codec as C
 from companion.config import CompanionConfig, Mission, TrackingGains, Waypoint, load_scenario
 from companion.core import CompanionCore
-from companion.reference import MissionReference, hold_sample
-from companion.rotations import q_from_euler, q_rotate, q_to_euler, tilt_rad, wrap_pi, yaw_of
-from companion.se3 import Se3Controller
-from companion.sequencer import Phase, stream_requests
-from companion.telemetry import TelemetryStore
-from companion.vehicle import GRAVITY_M_S2, thrust_curve
-from companion.watchdog import Watchdog
+from companion.mission.reference import MissionReference, hold_sample
+from companion.maths.rotations import q_from_euler, q_rotate, q_to_euler, tilt_rad, wrap_pi, yaw_of
+from companion.control.se3 import Se3Controller
+from companion.mission.sequencer import Phase, stream_requests
+from companion.io.telemetry import TelemetryStore
+from companion.maths.vehicle import GRAVITY_M_S2, thrust_curve
+from companion.mission.watchdog import Watchdog
 
 ROOT = Path(__file__).resolve().parents[1]
 

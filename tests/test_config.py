@@ -13,7 +13,7 @@ import yaml
 
 from companion.config import (ApproachConfig, CompanionConfig, ConfigError, SlideConfig, load_companion_config,
                               load_scenario, load_vehicle, parse_model)
-from companion.vehicle import GRAVITY_M_S2, allocation_matrix, check_allocation, hover_rotor_speed_rad_s, thrust_curve
+from companion.maths.vehicle import GRAVITY_M_S2, allocation_matrix, check_allocation, hover_rotor_speed_rad_s, thrust_curve
 
 ROOT = Path(__file__).resolve().parents[1]
 VEHICLES = sorted((ROOT / "config").glob("*.yaml"))

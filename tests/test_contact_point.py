@@ -1,4 +1,4 @@
-"""Contact point and normal from the wrench (companion.contact)."""
+"""Contact point and normal from the wrench (companion.contact.geometry)."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from companion.config import Cage
-from companion.contact import contact_geometry
-from companion.rotations import q_from_euler
+from companion.contact.geometry import contact_geometry
+from companion.maths.rotations import q_from_euler
 
 CAGE = Cage(size_m=(0.8, 0.8, 0.4), center_m=(0.0, 0.0, 0.0))
 Q0 = (1.0, 0.0, 0.0, 0.0)

@@ -1,7 +1,7 @@
 """Closed-loop contact scenarios (missions/contact/): detection channel, no false alarms, stabilization.
 
 Every figure asserted here comes from report.json, i.e. from the shim's ground truth against the
-companion's logged decisions (companion.report.contact_metrics). Each run takes 1.5-8 s of wall time.
+companion's logged decisions (companion.evaluation.report.contact_metrics). Each run takes 1.5-8 s of wall time.
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ import pytest
 import yaml
 
 from companion.config import CompanionConfig, load_scenario
-from companion.sim import SimOptions, run_sim
+from companion.evaluation.sim import SimOptions, run_sim
 
 ROOT = Path(__file__).resolve().parents[1]
 MISSIONS = ROOT / "missions"

@@ -1,8 +1,8 @@
 """Crash safety: what a hard kill of the companion leaves on disk.
 
-- ticks.csv and events.jsonl reach the file within 50 ms of wall time (companion.runlog), so a
+- ticks.csv and events.jsonl reach the file within 50 ms of wall time (companion.io.runlog), so a
   SIGKILL loses at most ~50 ms of ticks;
-- mavlink.tlog keeps only whole, CRC-valid frames (companion.link.TlogWriter) and counts what it
+- mavlink.tlog keeps only whole, CRC-valid frames (companion.io.link.TlogWriter) and counts what it
   dropped, so pymavlink reads it to its end even when the link carried garbage.
 
 The end-to-end test flies ``python -m sitl_shim --realtime`` and ``companion run`` through a small
@@ -32,9 +32,9 @@ from typing import Any
 
 import pytest
 
-from companion import codec as C
-from companion.link import TlogWriter, _frame_specs, whole_frames
-from companion.runlog import RunLog
+from companion.io import codec as C
+from companion.io.link import TlogWriter, _frame_specs, whole_frames
+from companion.io.runlog import RunLog
 
 ROOT = Path(__file__).resolve().parents[1]
 MSG_HIGHRES_IMU, MSG_SET_ATTITUDE_TARGET = 105, 82

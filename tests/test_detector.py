@@ -1,4 +1,4 @@
-"""Contact detector (companion.detector): thresholds from hover noise, debounce, hysteresis, dwell, CUSUM."""
+"""Contact detector (companion.contact.detector): thresholds from hover noise, debounce, hysteresis, dwell, CUSUM."""
 
 from __future__ import annotations
 
@@ -10,8 +10,8 @@ from scipy.signal import lfilter
 from scipy.stats import chi2
 
 from companion.config import DetectorConfig
-from companion.detector import ContactDetector
-from companion.estimator import CalibrationResult, WrenchEstimate
+from companion.contact.detector import ContactDetector
+from companion.estimation.wrench import CalibrationResult, WrenchEstimate
 
 FS = 250.0
 DT = 1.0 / FS

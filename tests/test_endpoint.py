@@ -11,9 +11,9 @@ import pytest
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
 
-from companion import mavlink_ext  # noqa: E402,F401  (decodes ESC_INFO / ESC_STATUS: an independent layout)
+from companion.io import mavlink_ext  # noqa: E402,F401  (decodes ESC_INFO / ESC_STATUS: an independent layout)
 from companion.config import EstimatorModel, load_scenario  # noqa: E402
-from sitl_shim.endpoint import (  # noqa: E402
+from sitl_shim.fc.endpoint import (  # noqa: E402
     PX4_AUTO_LOITER,
     PX4_AUTO_TAKEOFF,
     PX4_MAIN_AUTO,

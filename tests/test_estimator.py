@@ -1,4 +1,4 @@
-"""External-wrench estimator (companion.estimator): synthetic exact data and the pybullet simulator."""
+"""External-wrench estimator (companion.estimation.wrench): synthetic exact data and the pybullet simulator."""
 
 from __future__ import annotations
 
@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from companion.config import EstimatorConfig, load_scenario
-from companion.estimator import WrenchEstimator
-from companion.rotations import q_from_euler, q_rotate, q_rotate_inv
-from companion.vehicle import GRAVITY_M_S2, allocation_matrix, hover_rotor_speed_rad_s
+from companion.estimation.wrench import WrenchEstimator
+from companion.maths.rotations import q_from_euler, q_rotate, q_rotate_inv
+from companion.maths.vehicle import GRAVITY_M_S2, allocation_matrix, hover_rotor_speed_rad_s
 
 ROOT = Path(__file__).resolve().parents[1]
 G = GRAVITY_M_S2
@@ -297,9 +297,9 @@ def test_update_cost(veh):
 
 
 def test_physics_hover_then_known_wrench(demo):
-    from sitl_shim.inner_loop import InnerLoop
-    from sitl_shim.sensors import Sensors
-    from sitl_shim.world import SimWorld
+    from sitl_shim.fc.inner_loop import InnerLoop
+    from sitl_shim.physics.sensors import Sensors
+    from sitl_shim.physics.world import SimWorld
 
     sc, veh = demo
     world = SimWorld(sc, veh)

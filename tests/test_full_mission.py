@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 
 from companion.config import CompanionConfig, load_scenario
-from companion.sim import SimOptions, run_sim
+from companion.evaluation.sim import SimOptions, run_sim
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = ROOT / "missions" / "thesis_full_mission.yaml"

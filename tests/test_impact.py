@@ -1,4 +1,4 @@
-"""Impact-normal refinement (companion.impact): the friction bias of f̂ is removed by the
+"""Impact-normal refinement (companion.contact.impact): the friction bias of f̂ is removed by the
 post-impact contact velocity, the face normal is taken only when consistent, a sticking corner
 impact gives the normal from the contact point's 3-D post-impact velocity, and bad input never
 returns a non-unit normal."""
@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from companion.config import Cage, ImpactNormalConfig
-from companion.impact import ImpactNormalEstimator, ImpactSample, refine_normal
+from companion.contact.impact import ImpactNormalEstimator, ImpactSample, refine_normal
 
 
 def _rot(v, deg):

@@ -1,4 +1,4 @@
-"""The shim's PX4-like inner loop (sitl_shim.inner_loop): signs, limits, allocation and thrust mapping.
+"""The shim's PX4-like inner loop (sitl_shim.fc.inner_loop): signs, limits, allocation and thrust mapping.
 
 Checked against the definitions (rotor geometry: tau_x = -y f, tau_y = x f, tau_z = s k_m f,
 T = sum f; PX4's published mixer numbers for its quad X), never against companion code.
@@ -15,9 +15,9 @@ import numpy as np
 import pytest
 
 from companion.config import load_vehicle
-from sitl_shim import inner_loop as IL
-from sitl_shim.inner_loop import InnerLoop, LowPass2p, Mixer, ThrustMap, effectiveness_matrix
-from sitl_shim.shim_math import GRAVITY_M_S2, quat_from_euler_zyx
+from sitl_shim.fc import inner_loop as IL
+from sitl_shim.fc.inner_loop import InnerLoop, LowPass2p, Mixer, ThrustMap, effectiveness_matrix
+from sitl_shim.physics.shim_math import GRAVITY_M_S2, quat_from_euler_zyx
 
 ROOT = Path(__file__).resolve().parents[1]
 VEHICLES = ["px4_sih_quadx", "x8_coaxial", "quad_x", "octo_x"]

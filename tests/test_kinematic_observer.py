@@ -1,4 +1,4 @@
-"""The velocity observer for the position loop (companion.kinematic_observer): signs, convergence to the
+"""The velocity observer for the position loop (companion.estimation.kinematic_observer): signs, convergence to the
 rate of the FC's position, bias and NaN handling."""
 
 from __future__ import annotations
@@ -7,9 +7,9 @@ import math
 
 import pytest
 
-from companion.kinematic_observer import KinematicObserver
-from companion.rotations import q_from_euler, q_rotate, q_conj
-from companion.vehicle import GRAVITY_M_S2
+from companion.estimation.kinematic_observer import KinematicObserver
+from companion.maths.rotations import q_from_euler, q_rotate, q_conj
+from companion.maths.vehicle import GRAVITY_M_S2
 
 G = GRAVITY_M_S2
 

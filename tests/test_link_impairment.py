@@ -18,9 +18,9 @@ import pytest
 import yaml
 
 from companion.config import CompanionConfig, load_scenario
-from companion.sim import SimOptions, run_sim
+from companion.evaluation.sim import SimOptions, run_sim
 from scenario_schema import ConfigError
-from sitl_shim.impair import Channel, content_key, peek_time
+from sitl_shim.fc.impair import Channel, content_key, peek_time
 
 ROOT = Path(__file__).resolve().parents[1]
 HOVER = ROOT / "missions" / "hover.yaml"

@@ -17,14 +17,14 @@ from pathlib import Path
 
 import pytest
 
-from companion import codec as C
+from companion.io import codec as C
 from companion.app import run_companion
-from companion.codec import Codec, MavlinkSigning, SigningKeyError, load_signing_key
+from companion.io.codec import Codec, MavlinkSigning, SigningKeyError, load_signing_key
 from companion.config import CompanionConfig, EstimatorModel, load_scenario
-from companion.telemetry import FC_MAX_STEP_S, TelemetryStore
-from companion.vehicle import GRAVITY_M_S2
-from sitl_shim import wire
-from sitl_shim.endpoint import PX4_MAIN_OFFBOARD, Px4Endpoint
+from companion.io.telemetry import FC_MAX_STEP_S, TelemetryStore
+from companion.maths.vehicle import GRAVITY_M_S2
+from sitl_shim.fc import wire
+from sitl_shim.fc.endpoint import PX4_MAIN_OFFBOARD, Px4Endpoint
 
 ROOT = Path(__file__).resolve().parents[1]
 KEY = hashlib.sha256(b"bumpfly test key").digest()
@@ -477,7 +477,7 @@ def test_the_clock_never_moves_more_than_a_step_per_sample():
 
 @pytest.mark.slow
 def test_signed_sim_completes_a_mission(tmp_path):
-    from companion.sim import SimOptions, run_sim
+    from companion.evaluation.sim import SimOptions, run_sim
 
     key = tmp_path / "link.key"
     key.write_text(KEY.hex() + "\n")

@@ -8,10 +8,10 @@ from pathlib import Path
 import pytest
 
 from companion.config import StabilizeConfig, load_vehicle
-from companion.modes import Stabilizer, attitude_from_force
-from companion.rotations import q_from_euler, q_to_euler, tilt_rad
-from companion.se3 import AttitudeCommand
-from companion.vehicle import GRAVITY_M_S2, thrust_curve
+from companion.modes.stabilize import Stabilizer, attitude_from_force
+from companion.maths.rotations import q_from_euler, q_to_euler, tilt_rad
+from companion.control.se3 import AttitudeCommand
+from companion.maths.vehicle import GRAVITY_M_S2, thrust_curve
 
 ROOT = Path(__file__).resolve().parents[1]
 VEH = load_vehicle(ROOT / "config/x8_coaxial.yaml")

@@ -11,13 +11,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from companion.codec import EscMsg
+from companion.io.codec import EscMsg
 from companion.config import DetectorConfig, EstimatorConfig, load_companion_config, load_scenario
-from companion.contact_pipeline import RPM_TO_RAD_S, EscMonitor
-from companion.detector import ContactDetector
-from companion.estimator import WrenchEstimate, WrenchEstimator
-from companion.telemetry import TelemetryStore
-from companion.vehicle import GRAVITY_M_S2
+from companion.modes.manager import RPM_TO_RAD_S, EscMonitor
+from companion.contact.detector import ContactDetector
+from companion.estimation.wrench import WrenchEstimate, WrenchEstimator
+from companion.io.telemetry import TelemetryStore
+from companion.maths.vehicle import GRAVITY_M_S2
 
 ROOT = Path(__file__).resolve().parents[1]
 DT = 0.004
@@ -172,7 +172,7 @@ def test_hover_thrust_refined_in_free_flight_and_frozen_in_contact(veh):
 
 
 def test_calibration_with_intermittent_esc_uses_the_command_model(veh):
-    from companion.vehicle import hover_rotor_speed_rad_s
+    from companion.maths.vehicle import hover_rotor_speed_rad_s
 
     est = WrenchEstimator(veh, EstimatorConfig())
     m = veh.mass_kg
@@ -228,7 +228,7 @@ def _write_cfg(tmp_path: Path, esc_hz: float) -> Path:
 
 @pytest.mark.parametrize("esc_hz,state", [(0, "absent"), (10, "slow")])
 def test_hover_without_esc_is_calibrated_and_quiet(tmp_path, esc_hz, state):
-    from companion.sim import SimOptions, run_sim
+    from companion.evaluation.sim import SimOptions, run_sim
 
     path = ROOT / "missions" / "hover.yaml"
     scenario, vehicle = load_scenario(path)
@@ -247,7 +247,7 @@ def test_hover_without_esc_is_calibrated_and_quiet(tmp_path, esc_hz, state):
 
 
 def test_observer_resumes_after_dropout_not_from_the_gyro_channel(veh):
-    from companion.vehicle import hover_rotor_speed_rad_s
+    from companion.maths.vehicle import hover_rotor_speed_rad_s
 
     est = WrenchEstimator(veh, EstimatorConfig())
     W = veh.mass_kg * GRAVITY_M_S2

@@ -1,8 +1,8 @@
 """``companion plot`` on small synthetic run and sweep directories (no simulation: about 10 s).
 
-The run directory is written in the real formats: ground truth with sitl_shim.groundtruth.GroundTruthLog,
-ticks.csv with runlog's columns, events.jsonl, report.json from companion.report.build_report and
-map.json from companion.sim.write_map, so the plots read exactly what ``companion sim`` writes.
+The run directory is written in the real formats: ground truth with sitl_shim.physics.groundtruth.GroundTruthLog,
+ticks.csv with runlog's columns, events.jsonl, report.json from companion.evaluation.report.build_report and
+map.json from companion.evaluation.sim.write_map, so the plots read exactly what ``companion sim`` writes.
 """
 
 from __future__ import annotations
@@ -16,14 +16,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from companion import plot
+from companion.evaluation import plot
 from companion.cli import main
 from companion.config import EstimatorConfig, load_scenario
-from companion.estimator import WrenchEstimator
-from companion.report import build_report
-from companion.runlog import TICK_COLUMNS
-from companion.sim import write_map
-from sitl_shim.groundtruth import GroundTruthLog, state_columns
+from companion.estimation.wrench import WrenchEstimator
+from companion.evaluation.report import build_report
+from companion.io.runlog import TICK_COLUMNS
+from companion.evaluation.sim import write_map
+from sitl_shim.physics.groundtruth import GroundTruthLog, state_columns
 
 ROOT = Path(__file__).resolve().parents[1]
 RUN_FIGURES = ("wrench_raw_vs_filtered.png", "force_components.png", "moment_components.png",

@@ -1,4 +1,4 @@
-"""The companion's PX4 flow (companion.sequencer through the core) against a scripted PX4 that
+"""The companion's PX4 flow (companion.mission.sequencer through the core) against a scripted PX4 that
 answers the way PX4 SITL was measured to (../shared/px4-sitl/README.md): arming rejected until
 EKF2 converged, NAV_TAKEOFF in AMSL, a local z on the ground that is not 0, disarm after landing,
 ESTIMATOR_STATUS validity."""
@@ -9,9 +9,9 @@ import math
 
 import pytest
 
-from companion import codec as C
+from companion.io import codec as C
 from companion.config import CompanionConfig, load_scenario
-from companion.sequencer import Phase
+from companion.mission.sequencer import Phase
 from test_companion_core import ROOT, ScriptedFC, _fly
 
 

@@ -1,4 +1,4 @@
-"""The mission reference's acceleration budget (companion.reference.AccelBudget)."""
+"""The mission reference's acceleration budget (companion.mission.reference.AccelBudget)."""
 
 import math
 from pathlib import Path
@@ -17,7 +17,7 @@ def _budget_vehicle(drag_lin: float):
 
 def test_budget_caps_acceleration_to_the_tilt_left_after_drag():
     from companion.config import TrackingGains
-    from companion.reference import AccelBudget
+    from companion.mission.reference import AccelBudget
     g = TrackingGains(max_tilt_deg=30.0, reference_tilt_fraction=0.8)
     b = AccelBudget.for_vehicle(_budget_vehicle(1.0), g)  # 1 kg: 1 m/s^2 per m/s
     a = b.accel_m_s2((1.0, 0.0, 0.0), 3.0, 4.0)
@@ -35,7 +35,7 @@ def test_budget_caps_acceleration_to_the_tilt_left_after_drag():
 
 def test_budgeted_reference_stays_within_the_tilt_budget():
     from companion.config import Mission, TrackingGains
-    from companion.reference import AccelBudget, MissionReference
+    from companion.mission.reference import AccelBudget, MissionReference
     g = TrackingGains(max_tilt_deg=30.0, reference_tilt_fraction=0.8)
     b = AccelBudget.for_vehicle(_budget_vehicle(1.0), g)
     m = Mission.model_validate({"takeoff_altitude_m": 1.5, "max_accel_m_s2": 4.0, "waypoints": [

@@ -1,8 +1,8 @@
 """Contact metrics of report.json on synthetic run directories with exactly known answers.
 
-Each test writes a small ground-truth log with sitl_shim.groundtruth.GroundTruthLog (1 kHz rows)
+Each test writes a small ground-truth log with sitl_shim.physics.groundtruth.GroundTruthLog (1 kHz rows)
 plus a hand-made ticks.csv and events.jsonl in the companion's logging format, and checks the
-metrics computed by companion.report.build_report against values worked out by hand.
+metrics computed by companion.evaluation.report.build_report against values worked out by hand.
 """
 
 from __future__ import annotations
@@ -16,8 +16,8 @@ import numpy as np
 import pytest
 
 from companion.config import load_scenario
-from companion.report import build_report
-from sitl_shim.groundtruth import GroundTruthLog, state_columns
+from companion.evaluation.report import build_report
+from sitl_shim.physics.groundtruth import GroundTruthLog, state_columns
 
 ROOT = Path(__file__).resolve().parents[1]
 OBSTACLES = ["floor", "wall", "pole"]
@@ -250,7 +250,7 @@ def test_wrench_rmse(story) -> None:
 
 
 def test_quasi_static_excludes_impacts_and_their_ringing() -> None:
-    from companion.report import _quasi_static
+    from companion.evaluation.report import _quasi_static
 
     tt = np.arange(0, 1.0, 0.004)
     f = np.full(len(tt), 20.0)

@@ -15,7 +15,7 @@ import pytest
 
 SHIM = Path(__file__).resolve().parents[1] / "sitl_shim"
 ALLOWED: set[str] = set()
-MODULES = sorted(SHIM.glob("*.py"))
+MODULES = sorted(SHIM.rglob("*.py"))
 
 
 def companion_imports(path: Path) -> list[str]:
@@ -41,22 +41,22 @@ def companion_imports(path: Path) -> list[str]:
 
 def test_the_checker_sees_every_form(tmp_path: Path) -> None:
     src = tmp_path / "m.py"
-    src.write_text("import companion.codec\nfrom companion import rotations\nfrom companion.vehicle import x\n"
+    src.write_text("import companion.io.codec\nfrom companion.maths import rotations\nfrom companion.maths.vehicle import x\n"
                    "def f():\n    from companion.config import Vehicle\n    import importlib\n"
-                   "    importlib.import_module('companion.mavlink_ext')\n")
-    assert companion_imports(src) == ["companion.codec", "companion.rotations", "companion.vehicle",
-                                      "companion.config", "companion.mavlink_ext"]
+                   "    importlib.import_module('companion.io.mavlink_ext')\n")
+    assert companion_imports(src) == ["companion.io.codec", "companion.maths", "companion.maths.vehicle",
+                                      "companion.config", "companion.io.mavlink_ext"]
 
 
 def test_there_are_modules_to_check() -> None:
-    names = {p.name for p in MODULES}
-    assert {"endpoint.py", "runner.py", "sensors.py", "world.py", "wire.py"} <= names
+    names = {p.relative_to(SHIM).as_posix() for p in MODULES}
+    assert {"fc/endpoint.py", "runner.py", "physics/sensors.py", "physics/world.py", "fc/wire.py"} <= names
 
 
-@pytest.mark.parametrize("path", MODULES, ids=lambda p: p.name)
+@pytest.mark.parametrize("path", MODULES, ids=lambda p: p.relative_to(SHIM).as_posix())
 def test_shim_module_imports_nothing_from_the_companion(path: Path) -> None:
     bad = [m for m in companion_imports(path) if m not in ALLOWED]
-    assert not bad, f"sitl_shim/{path.name} imports {bad} from the companion"
+    assert not bad, f"sitl_shim/{path.relative_to(SHIM).as_posix()} imports {bad} from the companion"
 
 
 def test_the_schema_package_is_neutral() -> None:

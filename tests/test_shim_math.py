@@ -7,8 +7,8 @@ import random
 
 import pytest
 
-from companion import rotations as C
-from sitl_shim import shim_math as S
+from companion.maths import rotations as C
+from sitl_shim.physics import shim_math as S
 
 
 def _rand_q(rng):

@@ -1,4 +1,4 @@
-"""Physics, sensors and inner loop of the SITL shim (sitl_shim.world / inner_loop / sensors / frames)."""
+"""Physics, sensors and inner loop of the SITL shim (sitl_shim.physics.world / inner_loop / sensors / frames)."""
 
 from __future__ import annotations
 
@@ -12,12 +12,12 @@ import pytest
 
 from companion.config import load_scenario, load_vehicle, parse_model, Scenario
 from scenario_schema import PositionError
-from companion.rotations import q_rotate_inv, q_from_euler, q_rotate, q_to_euler, q_to_R, tilt_rad, yaw_of
-from companion.vehicle import GRAVITY_M_S2, allocation_matrix, hover_rotor_speed_rad_s
-from sitl_shim import frames
-from sitl_shim.inner_loop import InnerLoop, Mixer, PositionController
-from sitl_shim.sensors import Sensors
-from sitl_shim.world import SimWorld
+from companion.maths.rotations import q_rotate_inv, q_from_euler, q_rotate, q_to_euler, q_to_R, tilt_rad, yaw_of
+from companion.maths.vehicle import GRAVITY_M_S2, allocation_matrix, hover_rotor_speed_rad_s
+from sitl_shim.physics import frames
+from sitl_shim.fc.inner_loop import InnerLoop, Mixer, PositionController
+from sitl_shim.physics.sensors import Sensors
+from sitl_shim.physics.world import SimWorld
 
 ROOT = Path(__file__).resolve().parents[1]
 G = GRAVITY_M_S2
@@ -663,7 +663,7 @@ def test_position_estimate_error_is_gauss_markov_with_the_configured_std_and_tim
     """First order (no velocity error): the position error has its std and its correlation time. Second
     order: the velocity error is the Gauss-Markov process (std, correlation time), the position error
     still has its std (the leak solved for it), and the velocity error is the position error's rate."""
-    from sitl_shim.world import TrueState
+    from sitl_shim.physics.world import TrueState
 
     sc, veh = load_scenario(ROOT / "missions" / "px4" / "hover.yaml")
     pe = PositionError(horizontal_std_m=0.3, vertical_std_m=0.35, tau_s=4.0, horizontal_velocity_std_m_s=velocity_std,

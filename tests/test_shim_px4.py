@@ -21,9 +21,9 @@ import pytest
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
 
-from companion import mavlink_ext  # noqa: E402,F401  (decodes ESC_INFO / ESC_STATUS: an independent layout)
+from companion.io import mavlink_ext  # noqa: E402,F401  (decodes ESC_INFO / ESC_STATUS: an independent layout)
 from companion.config import EstimatorModel, load_scenario, load_vehicle  # noqa: E402
-from sitl_shim.endpoint import ESTIMATOR_READY_FLAGS, Px4Endpoint  # noqa: E402
+from sitl_shim.fc.endpoint import ESTIMATOR_READY_FLAGS, Px4Endpoint  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 NAN = float("nan")

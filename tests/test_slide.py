@@ -1,4 +1,4 @@
-"""RETREAT / APPROACH / SLIDE / RESUME command laws (companion.slide): signs, bounds, bumpless, NaN."""
+"""RETREAT / APPROACH / SLIDE / RESUME command laws (companion.modes.slide): signs, bounds, bumpless, NaN."""
 
 from __future__ import annotations
 
@@ -10,15 +10,15 @@ from pathlib import Path
 import pytest
 
 from companion.config import ApproachConfig, Mission, ResumeConfig, RetreatConfig, SlideConfig, Waypoint, load_vehicle
-from companion.estimator import WrenchEstimate
-from companion.modes import attitude_from_force
-from companion.reference import MissionReference, RefSample, hold_sample
-from companion.rotations import q_conj, q_from_euler, q_mul, q_rotate, q_rotate_inv, tilt_rad, wrap_pi, yaw_of
-from companion.se3 import AttitudeCommand
-from companion.slide import (Approach, KinState, Resume, Retreat, Slide, closest_point_on_path, heading_of,
+from companion.estimation.wrench import WrenchEstimate
+from companion.modes.stabilize import attitude_from_force
+from companion.mission.reference import MissionReference, RefSample, hold_sample
+from companion.maths.rotations import q_conj, q_from_euler, q_mul, q_rotate, q_rotate_inv, tilt_rad, wrap_pi, yaw_of
+from companion.control.se3 import AttitudeCommand
+from companion.modes.slide import (Approach, KinState, Resume, Retreat, Slide, closest_point_on_path, heading_of,
                              slide_direction)
-from companion.vehicle import GRAVITY_M_S2, thrust_curve
-from companion.wallmap import line_from
+from companion.maths.vehicle import GRAVITY_M_S2, thrust_curve
+from companion.contact.wallmap import line_from
 
 ROOT = Path(__file__).resolve().parents[1]
 VEH = load_vehicle(ROOT / "config/x8_coaxial.yaml")

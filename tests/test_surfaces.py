@@ -10,7 +10,7 @@ from typing import Any
 import pytest
 
 from companion.config import load_scenario
-from companion.sweep import load_suite
+from companion.evaluation.sweep import load_suite
 
 ROOT = Path(__file__).resolve().parents[1]
 MISSIONS = ROOT / "missions"

@@ -19,7 +19,7 @@ import pytest
 
 from companion.cli import main
 from companion.config import ConfigError
-from companion.sweep import JobStopped, load_suite, parse_seeds, run_sweep
+from companion.evaluation.sweep import JobStopped, load_suite, parse_seeds, run_sweep
 
 ROOT = Path(__file__).resolve().parents[1]
 SUITES = ROOT / "missions" / "suites"
@@ -298,7 +298,7 @@ def test_changed_inputs_rerun_only_their_jobs(tmp_path: Path) -> None:
 
 def test_changed_code_reruns_everything(tmp_path: Path, monkeypatch) -> None:
     """Results of other code are not reused: the code fingerprint is one of the job's inputs."""
-    import companion.sweep as sweep_mod
+    import companion.evaluation.sweep as sweep_mod
 
     suite = two_scenarios(tmp_path)
     out = tmp_path / "out"

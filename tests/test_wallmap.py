@@ -1,4 +1,4 @@
-"""Online wall line (companion.wallmap): TLS fit, gating, confidence, extent, approach helpers."""
+"""Online wall line (companion.contact.wallmap): TLS fit, gating, confidence, extent, approach helpers."""
 
 from __future__ import annotations
 
@@ -9,9 +9,9 @@ import time
 import pytest
 
 from companion.config import WallMapConfig
-from companion.wallmap import (CircularMean, WallMap, approach_weight, circular_mean, face_for_wall, face_yaw_for_wall,
+from companion.contact.wallmap import (CircularMean, WallMap, approach_weight, circular_mean, face_for_wall, face_yaw_for_wall,
                                line_from, w_normal, w_rot, wall_normal_from_yaw, yaw_for_face, yaw_rate_law)
-from companion.rotations import wrap_pi
+from companion.maths.rotations import wrap_pi
 
 
 def wall_points(theta: float, d: float, s0: float, s1: float, n: int, noise: float, seed: int = 0):

@@ -21,7 +21,7 @@ tie_break = straight behind the wall), ``policy`` (the scenario's contact_policy
 ``restitution`` (sweep suite, every entry: the obstacle's surface, 0.4 / 0.1 except the surface
 families), ``surface`` (surface families: slick, grippy, bouncy).
 
-Success criteria (companion/sweep.py): the impact cases (contact policy hold: their waypoint lies
+Success criteria (companion/evaluation/sweep.py): the impact cases (contact policy hold: their waypoint lies
 beyond the obstacle, the mission cannot complete) are judged ``recovered`` (safe, and level and
 still again after the impact), the long walls ``safe``, everything else by report.json's success.
 
@@ -287,7 +287,7 @@ def main() -> None:
     for name, text in suites.items():
         (HERE / f"{name}.yaml").write_text(text)
     sys.path.insert(0, str(ROOT))
-    from companion.sweep import load_suite
+    from companion.evaluation.sweep import load_suite
 
     for name in suites:
         ls = load_suite(HERE / f"{name}.yaml")

@@ -1,0 +1,1 @@
+"""Contact detection, contact point and normal, and the wall map."""

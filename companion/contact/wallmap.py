@@ -1,0 +1,544 @@
+"""Online wall line and the approach-phase helpers (DESIGN.md 7, thesis 2.3.1-2.4.1, 2.6).
+
+**Line model** (horizontal NED plane, x north, y east). Angle/offset form, never ``y = m x + q``:
+points ``x`` on the wall satisfy ``n·x = d`` with ``n = (cos θ, sin θ)``; ``n`` points *from the
+wall into the vehicle side* (the same sense as the contact normal, DESIGN.md 6). The tangent is
+``t = (-sin θ, cos θ)`` (``n`` turned +90° about NED down). ``signed_distance(p) = n·p - d`` is
+positive on the vehicle side; ``along(p) = t·p`` orders points along the wall.
+
+**Fit** (weighted total least squares): the line through the weighted mean of the points along the
+principal direction of their weighted scatter, so walls parallel to any axis work. Running sums
+(relative to a fixed origin, so no cancellation) over a bounded ring buffer make a refit O(1);
+the sums are rebuilt from the buffer every ``capacity`` evictions so they cannot drift.
+
+**Prior** (from APPROACH): ``init_prior(normal_xy, point_xy, weight)`` adds a pseudo-observation:
+the point with weight ``prior_weight * weight`` and a virtual spread ``prior_length_m`` along the
+prior tangent with the same weight. With few points the prior fixes the direction; as the traced
+span grows the data dominate (the prior's pull on the angle falls like ``w_p ℓ² / Σ w s²``).
+
+**Gating** (every rejection is counted by reason): non-finite or ``weight < min_weight``; once the
+line is *established* (``n_establish`` points and a fit), points farther than
+``max(gate_m, gate_sigma * rms)`` from the line, points whose ``normal_hint_xy`` disagrees with
+``n`` by more than ``normal_gate_rad``, and points that go backwards along the direction of travel
+by more than ``backtrack_m`` (motion consistency, thesis 2.4.1). Before that only the prior gate
+``gate_prior_m`` applies. The travel direction is ``set_direction(±1)`` or, if not set, inferred
+from the traced span once it exceeds ``direction_span_m``. A point closer than ``min_spacing_m``
+to the first sample of the last stored one is merged into it (weighted mean, weight capped at ``max_point_weight``), so
+a vehicle pressed against one spot does not flush the buffer.
+
+**Refits** are rate-limited: after an accepted point, at most every ``refit_period_s`` (immediately
+while fewer than ``n_establish`` points are stored). ``refit(t)`` forces one.
+
+**Confidence** in [0, 1]: ``(1 - exp(-W/w_conf)) / (1 + (σ_θ/θ_ref)²) / (1 + (rms/rms_ref)²)`` with
+``W`` the total point weight, ``σ_θ ≈ sqrt(λ_min / (λ_max (N_eff - 2)))`` the angle standard error
+of the data-only fit (``N_eff = W²/Σw²``) and ``rms = sqrt(λ_min)``; with a prior it is at least
+``prior_confidence`` (the prior comes from an APPROACH that accumulated ``Σw > W_min``, and SLIDE
+needs some confidence to move tangentially, which is what spreads the points).
+
+Also here: the APPROACH confidence weights ``w_r``, ``w_n``, the confidence-weighted circular yaw
+mean, the cage-face yaw choice and the saturating yaw-rate law.
+
+Parameters: :class:`companion.config.WallMapConfig` (``wall_map:`` in the companion file).
+
+Pure, deterministic, plain floats on the per-sample path.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from companion.config import WallMapConfig
+from companion.maths.rotations import wrap_pi
+
+Vec2 = tuple[float, float]
+_TWO_PI = 2.0 * math.pi
+_EXP_MAX = 60.0  # exp() argument clamp (no overflow)
+
+# cage faces: (name, yaw offset of the face's outward normal from the body x axis)
+FACES: tuple[tuple[str, float], ...] = (("+x", 0.0), ("+y", 0.5 * math.pi), ("-x", math.pi), ("-y", -0.5 * math.pi))
+_FACE_OFFSET = dict(FACES)
+
+
+# --------------------------------------------------------------------------- approach helpers
+def w_rot(omega_z: float, k_r: float) -> float:
+    """Rotational confidence ``w_r = 1 / (1 + k_r |ω_z|)`` (thesis 2.63)."""
+    return 1.0 / (1.0 + k_r * abs(omega_z))
+
+
+def w_normal(v_n: float, k_n: float, v0: float) -> float:
+    """Translational confidence ``w_n = 1 / (1 + exp(k_n (|v_n| - v0)))`` (thesis 2.64)."""
+    x = k_n * (abs(v_n) - v0)
+    return 1.0 / (1.0 + math.exp(_EXP_MAX if x > _EXP_MAX else x))
+
+
+def approach_weight(omega_z: float, v_n: float, k_r: float, k_n: float, v0: float) -> float:
+    """``w = w_r w_n``; 0 for non-finite inputs."""
+    w = w_rot(omega_z, k_r) * w_normal(v_n, k_n, v0)
+    return w if w == w else 0.0  # NaN -> 0
+
+
+class CircularMean:
+    """Confidence-weighted mean of angles on the circle (handles the ±π wrap)."""
+
+    __slots__ = ("c", "s", "w")
+
+    def __init__(self) -> None:
+        self.c = self.s = self.w = 0.0
+
+    def reset(self) -> None:
+        self.c = self.s = self.w = 0.0
+
+    def add(self, angle_rad: float, weight: float) -> None:
+        if weight > 0.0 and math.isfinite(weight) and math.isfinite(angle_rad):
+            self.c += weight * math.cos(angle_rad)
+            self.s += weight * math.sin(angle_rad)
+            self.w += weight
+
+    @property
+    def total_weight(self) -> float:
+        return self.w
+
+    def mean(self) -> float | None:
+        """Mean angle in [-π, π), or None without (or with cancelling) samples."""
+        if self.w <= 0.0 or math.hypot(self.c, self.s) < 1e-9 * self.w:
+            return None
+        return wrap_pi(math.atan2(self.s, self.c))
+
+    def resultant(self) -> float:
+        """Mean resultant length in [0, 1] (1: all samples agree)."""
+        return math.hypot(self.c, self.s) / self.w if self.w > 0.0 else 0.0
+
+
+def circular_mean(angles_rad: Sequence[float], weights: Sequence[float] | None = None) -> float | None:
+    cm = CircularMean()
+    for i, a in enumerate(angles_rad):
+        cm.add(a, 1.0 if weights is None else weights[i])
+    return cm.mean()
+
+
+def face_for_wall(wall_normal_xy: Sequence[float], current_yaw: float) -> tuple[float, str]:
+    """(yaw, face) among the four cage faces: the yaw that puts ``face``'s outward normal square
+    against the wall (along ``-n``, ``n`` from the wall into the vehicle), closest to ``current_yaw``."""
+    phi = math.atan2(-wall_normal_xy[1], -wall_normal_xy[0])  # direction from the vehicle to the wall
+    best, best_e, best_face = 0.0, math.inf, "+x"
+    for name, off in FACES:
+        yaw = wrap_pi(phi - off)
+        e = abs(wrap_pi(yaw - current_yaw))
+        if e < best_e - 1e-12:
+            best, best_e, best_face = yaw, e, name
+    return best, best_face
+
+
+def face_yaw_for_wall(wall_normal_xy: Sequence[float], current_yaw: float) -> float:
+    """Yaw (rad, [-π, π)) among the four face orientations (0/90/180/270° offsets) that squares a
+    cage face to the wall, closest to the current heading."""
+    return face_for_wall(wall_normal_xy, current_yaw)[0]
+
+
+def yaw_for_face(wall_normal_xy: Sequence[float], face: str) -> float:
+    """Yaw that puts a given face square against the wall."""
+    return wrap_pi(math.atan2(-wall_normal_xy[1], -wall_normal_xy[0]) - _FACE_OFFSET[face])
+
+
+def wall_normal_from_yaw(yaw: float, face: str) -> Vec2:
+    """Wall normal (from the wall into the vehicle) when ``face`` is flush against it at ``yaw``."""
+    a = yaw + _FACE_OFFSET[face]
+    return (-math.cos(a), -math.sin(a))
+
+
+def yaw_rate_law(yaw_err: float, yaw_rate_max: float, k: float) -> float:
+    """Saturating yaw-rate law ``ψ̇ = sgn(e) ψ̇_max (1 - exp(-k |e|))`` (thesis 2.3.1); 0 for NaN."""
+    if not math.isfinite(yaw_err):
+        return 0.0
+    x = k * abs(yaw_err)
+    r = yaw_rate_max * (1.0 - math.exp(-(_EXP_MAX if x > _EXP_MAX else x)))
+    return r if yaw_err >= 0.0 else -r
+
+
+# --------------------------------------------------------------------------- wall line
+@dataclass(frozen=True, slots=True)
+class WallLine:
+    theta_rad: float  # angle of n from north, toward east, [-π, π)
+    offset_m: float  # d in n·x = d
+    n_xy: Vec2  # unit normal, from the wall into the vehicle side
+    t_xy: Vec2  # unit tangent, n turned +90° about down
+    confidence: float  # [0, 1]
+    n_points: int  # stored points used by the fit
+    extent: tuple[float, float]  # (s_min, s_max) of the traced span along t
+    rms_m: float = 0.0  # weighted residual of the data
+    source: str = "fit"  # "fit" | "prior" | "hint"
+
+    def signed_distance(self, p_xy: Sequence[float]) -> float:
+        return self.n_xy[0] * p_xy[0] + self.n_xy[1] * p_xy[1] - self.offset_m
+
+    def along(self, p_xy: Sequence[float]) -> float:
+        return self.t_xy[0] * p_xy[0] + self.t_xy[1] * p_xy[1]
+
+    def point_at(self, s: float) -> Vec2:
+        """The point of the line at tangential coordinate ``s``."""
+        d = self.offset_m
+        return (d * self.n_xy[0] + s * self.t_xy[0], d * self.n_xy[1] + s * self.t_xy[1])
+
+
+def line_from(theta: float, offset: float, **kw) -> WallLine:
+    """A WallLine from angle and offset (tests, priors)."""
+    c, s = math.cos(theta), math.sin(theta)
+    kw.setdefault("confidence", 1.0)
+    kw.setdefault("n_points", 0)
+    kw.setdefault("extent", (0.0, 0.0))
+    return WallLine(wrap_pi(theta), offset, (c, s), (-s, c), **kw)
+
+
+class WallMap:
+    """Online weighted-TLS wall line from gated contact points (see the module docstring)."""
+
+    def __init__(self, cfg: WallMapConfig | None = None):
+        self.cfg = cfg if cfg is not None else WallMapConfig()
+        cap = self.cfg.capacity
+        self._x = [0.0] * cap
+        self._y = [0.0] * cap
+        self._w = [0.0] * cap
+        self.reset()
+
+    # ------------------------------------------------------------------ state
+    def reset(self) -> None:
+        """Forget the points, the prior, the direction and the line (yaw-deviation reset)."""
+        self._n = 0
+        self._head = 0  # next slot
+        self._ox = self._oy = None  # origin of the running sums
+        self._ax = self._ay = 0.0  # first sample of the last stored point (merge anchor)
+        self._sw = self._sx = self._sy = self._sxx = self._sxy = self._syy = self._sw2 = 0.0
+        self._evictions = 0
+        self._hint_x = self._hint_y = 0.0
+        self._z_w = self._z_sum = 0.0
+        self._prior: tuple[float, float, float, float, float, float] | None = None  # nx, ny, px, py, w_point, w_dir
+        self._ext_stale = False  # points were stored while there was no line to order them
+        self._dir = 0  # travel direction along t: +1 / -1 / 0 unknown
+        self._dir_fixed = False
+        self._first_xy: Vec2 | None = None
+        self._lo: Vec2 | None = None  # extreme points along t
+        self._hi: Vec2 | None = None
+        self._line: WallLine | None = None
+        self._fitted = False
+        self._dirty = False
+        self._t_fit = -math.inf
+        self.accepted = 0
+        self.rejected: dict[str, int] = {"invalid": 0, "weight": 0, "distance": 0, "normal": 0, "motion": 0}
+
+    def init_prior(self, normal_xy: Sequence[float], point_xy: Sequence[float] | None = None, weight: float = 1.0,
+                   t: float | None = None) -> bool:
+        """Initialize from a wall normal (e.g. from the APPROACH yaw mean) and a point on the wall
+        (e.g. the contact point). Returns False (nothing changed) for an unusable normal."""
+        nx, ny = float(normal_xy[0]), float(normal_xy[1])
+        h = math.hypot(nx, ny)
+        if not (h > 1e-6 and math.isfinite(h)) or not (weight > 0.0 and math.isfinite(weight)):
+            return False
+        nx, ny = nx / h, ny / h
+        if point_xy is not None and math.isfinite(point_xy[0]) and math.isfinite(point_xy[1]):
+            px, py, has_p = float(point_xy[0]), float(point_xy[1]), True
+        else:
+            px, py, has_p = 0.0, 0.0, False
+        w = self.cfg.prior_weight * weight
+        self._prior = (nx, ny, px, py, w if has_p else 0.0, w)
+        if self._ox is None and has_p:
+            self._ox, self._oy = px, py
+        if self._lo is None and has_p:
+            self._lo = self._hi = (px, py)
+        self._refit(-math.inf if t is None else t)
+        return True
+
+    def set_direction(self, sign: int) -> None:
+        """Travel direction along the line's tangent (+1 / -1); 0 lets the map infer it."""
+        self._dir = 1 if sign > 0 else -1 if sign < 0 else 0
+        self._dir_fixed = sign != 0
+
+    @property
+    def direction(self) -> int:
+        return self._dir
+
+    @property
+    def n_points(self) -> int:
+        return self._n
+
+    def established(self) -> bool:
+        return self._fitted and self._n >= self.cfg.n_establish
+
+    def line(self) -> WallLine | None:
+        """The last fitted (or prior) line; None before any information."""
+        return self._line
+
+    def signed_distance(self, p_xy: Sequence[float]) -> float | None:
+        ln = self._line
+        return None if ln is None else ln.signed_distance(p_xy)
+
+    def along(self, p_xy: Sequence[float]) -> float | None:
+        ln = self._line
+        return None if ln is None else ln.along(p_xy)
+
+    # ------------------------------------------------------------------ points
+    def add(self, t: float, point_xy: Sequence[float], weight: float, normal_hint_xy: Sequence[float] | None = None) -> bool:
+        """Offer a contact point (NED x, y[, z]) with its confidence. Returns True if it was accepted."""
+        c = self.cfg
+        px, py = point_xy[0], point_xy[1]
+        if not (math.isfinite(px + py + weight + t)):
+            self.rejected["invalid"] += 1
+            return False
+        if not weight >= c.min_weight:
+            self.rejected["weight"] += 1
+            return False
+        hx = hy = 0.0
+        if normal_hint_xy is not None:
+            hx, hy = normal_hint_xy[0], normal_hint_xy[1]
+            hn = math.hypot(hx, hy)
+            if hn > 1e-6 and math.isfinite(hn):
+                hx, hy = hx / hn, hy / hn
+            else:
+                hx = hy = 0.0
+        ln = self._line
+        if ln is not None:
+            nx, ny = ln.n_xy
+            sd = nx * px + ny * py - ln.offset_m
+            est = self.established()
+            if est:
+                if abs(sd) > max(c.gate_m, c.gate_sigma * ln.rms_m):
+                    self.rejected["distance"] += 1
+                    return False
+                if (hx or hy) and hx * nx + hy * ny < math.cos(c.normal_gate_rad):
+                    self.rejected["normal"] += 1
+                    return False
+            elif self._prior is not None and abs(sd) > c.gate_prior_m:
+                self.rejected["distance"] += 1
+                return False
+            if self._dir != 0 and self._n > 0 and (est or self._dir_fixed):
+                tx, ty = ln.t_xy
+                j = (self._head - 1) % c.capacity
+                ds = tx * (px - self._x[j]) + ty * (py - self._y[j])
+                if self._dir * ds < -c.backtrack_m:
+                    self.rejected["motion"] += 1
+                    return False
+        self._store(px, py, weight)
+        if hx or hy:
+            self._hint_x += weight * hx
+            self._hint_y += weight * hy
+        if len(point_xy) > 2 and math.isfinite(point_xy[2]):
+            self._z_w += weight
+            self._z_sum += weight * point_xy[2]
+        self.accepted += 1
+        self._dirty = True
+        self._track_extent(px, py)
+        if self._n < c.n_establish or t - self._t_fit >= c.refit_period_s:
+            self._refit(t)
+        return True
+
+    def _store(self, px: float, py: float, w: float) -> None:
+        c = self.cfg
+        if self._ox is None:
+            self._ox, self._oy = px, py
+        if self._first_xy is None:
+            self._first_xy = (px, py)
+        cap = c.capacity
+        if self._n > 0:
+            j = (self._head - 1) % cap
+            lx, ly, lw = self._x[j], self._y[j], self._w[j]
+            if math.hypot(px - self._ax, py - self._ay) < c.min_spacing_m:  # near the last point's first sample
+                self._acc(lx, ly, lw, -1.0)
+                nw = lw + w
+                mx, my = (lw * lx + w * px) / nw, (lw * ly + w * py) / nw
+                nw = min(nw, c.max_point_weight)
+                self._x[j], self._y[j], self._w[j] = mx, my, nw
+                self._acc(mx, my, nw, 1.0)
+                return
+        i = self._head
+        if self._n == cap:
+            self._acc(self._x[i], self._y[i], self._w[i], -1.0)
+            self._evictions += 1
+        else:
+            self._n += 1
+        self._x[i], self._y[i], self._w[i] = px, py, w
+        self._ax, self._ay = px, py
+        self._acc(px, py, w, 1.0)
+        self._head = (i + 1) % cap
+        if self._evictions >= cap:
+            self._rebuild()
+
+    def _acc(self, x: float, y: float, w: float, sgn: float) -> None:
+        dx, dy = x - self._ox, y - self._oy
+        w = sgn * w
+        self._sw += w
+        self._sx += w * dx
+        self._sy += w * dy
+        self._sxx += w * dx * dx
+        self._sxy += w * dx * dy
+        self._syy += w * dy * dy
+        self._sw2 += sgn * (w * w)
+
+    def _rebuild(self) -> None:
+        self._evictions = 0
+        self._sw = self._sx = self._sy = self._sxx = self._sxy = self._syy = self._sw2 = 0.0
+        cap = self.cfg.capacity
+        for k in range(self._n):
+            i = (self._head - 1 - k) % cap
+            self._acc(self._x[i], self._y[i], self._w[i], 1.0)
+
+    def _track_extent(self, px: float, py: float) -> None:
+        if self._lo is None:
+            self._lo = self._hi = (px, py)
+            return
+        ln = self._line
+        if ln is None:
+            self._ext_stale = True
+            return
+        tx, ty = ln.t_xy
+        s = tx * px + ty * py
+        if s < tx * self._lo[0] + ty * self._lo[1]:
+            self._lo = (px, py)
+        if s > tx * self._hi[0] + ty * self._hi[1]:
+            self._hi = (px, py)
+
+    # ------------------------------------------------------------------ fit
+    def refit(self, t: float | None = None) -> WallLine | None:
+        """Refit now (ignores the rate limit)."""
+        self._refit(-math.inf if t is None else t)
+        return self._line
+
+    def _refit(self, t: float) -> None:
+        c = self.cfg
+        self._t_fit = t
+        self._dirty = False
+        pr = self._prior
+        W = self._sw
+        ox = self._ox if self._ox is not None else 0.0
+        oy = self._oy if self._oy is not None else 0.0
+        data_ok = False
+        conf = 0.0
+        rms = 0.0
+        if W > 0.0 and self._n >= 2:
+            mx, my = self._sx / W, self._sy / W
+            cxx = max(0.0, self._sxx / W - mx * mx)
+            cyy = max(0.0, self._syy / W - my * my)
+            cxy = self._sxy / W - mx * my
+            half, dd = 0.5 * (cxx + cyy), math.hypot(0.5 * (cxx - cyy), cxy)
+            lmax, lmin = half + dd, max(0.0, half - dd)
+            data_ok = lmax >= c.min_span_m ** 2 and lmax >= c.min_aspect * lmin
+            rms = math.sqrt(lmin)
+            n_eff = W * W / self._sw2 if self._sw2 > 0.0 else 1.0
+            if data_ok:
+                sig_th = math.sqrt(lmin / (lmax * max(n_eff - 2.0, 1.0)))
+                conf = (1.0 - math.exp(-W / c.w_conf)) / (1.0 + (sig_th / c.theta_ref_rad) ** 2) \
+                    / (1.0 + (rms / c.rms_ref_m) ** 2)
+        # combined scatter (data + prior pseudo-observation)
+        Wt, Sx, Sy, Sxx, Sxy, Syy = W, self._sx, self._sy, self._sxx, self._sxy, self._syy
+        if pr is not None:
+            pnx, pny, ppx, ppy, wp_pt, wp = pr
+            dx, dy = ppx - ox, ppy - oy
+            Wt += wp_pt
+            Sx += wp_pt * dx
+            Sy += wp_pt * dy
+            Sxx += wp_pt * dx * dx
+            Sxy += wp_pt * dx * dy
+            Syy += wp_pt * dy * dy
+            ptx, pty = -pny, pnx
+            l2 = wp * c.prior_length_m ** 2
+            Sxx += l2 * ptx * ptx
+            Sxy += l2 * ptx * pty
+            Syy += l2 * pty * pty
+        # reference for the sign of n: hints, then prior, then the previous line
+        hx, hy = self._hint_x, self._hint_y
+        if math.hypot(hx, hy) < 1e-9:
+            if pr is not None:
+                hx, hy = pr[0], pr[1]
+            elif self._line is not None:
+                hx, hy = self._line.n_xy
+        source = "fit"
+        if data_ok or (pr is not None and Wt > 0.0):
+            mx, my = Sx / Wt, Sy / Wt
+            cxx, cyy, cxy = Sxx - Wt * mx * mx, Syy - Wt * my * my, Sxy - Wt * mx * my
+            phi = 0.5 * math.atan2(2.0 * cxy, cxx - cyy)  # tangent direction
+            nx, ny = -math.sin(phi), math.cos(phi)
+            if not data_ok:
+                source = "prior"
+            conf = max(conf, c.prior_confidence) if pr is not None else conf
+            cx, cy = mx + ox, my + oy
+        elif W > 0.0 and math.hypot(self._hint_x, self._hint_y) > 1e-9:
+            # points without a direction: the line through their mean, normal to the hints
+            h = math.hypot(self._hint_x, self._hint_y)
+            nx, ny = self._hint_x / h, self._hint_y / h
+            cx, cy = self._sx / W + ox, self._sy / W + oy
+            source = "hint"
+            conf = 0.0
+        else:
+            return
+        if nx * hx + ny * hy < 0.0:
+            nx, ny = -nx, -ny
+        d = nx * cx + ny * cy
+        theta = math.atan2(ny, nx)
+        tx, ty = -ny, nx
+        if not math.isfinite(d + theta + conf):
+            return
+        self._fitted = data_ok
+        ext = (0.0, 0.0)
+        if self._ext_stale and self._n > 0:
+            self._ext_stale = False
+            for k in range(self._n):
+                x, y = self._x[k], self._y[k]
+                s = tx * x + ty * y
+                if s < tx * self._lo[0] + ty * self._lo[1]:
+                    self._lo = (x, y)
+                if s > tx * self._hi[0] + ty * self._hi[1]:
+                    self._hi = (x, y)
+        if self._lo is not None:
+            a, b = tx * self._lo[0] + ty * self._lo[1], tx * self._hi[0] + ty * self._hi[1]
+            if a > b:
+                self._lo, self._hi, a, b = self._hi, self._lo, b, a
+            ext = (a, b)
+        self._line = WallLine(wrap_pi(theta), d, (nx, ny), (tx, ty), min(1.0, max(0.0, conf)), self._n, ext,
+                              rms, source)
+        if not self._dir_fixed and self._first_xy is not None and self._n >= 2:
+            j = (self._head - 1) % c.capacity
+            span = tx * (self._x[j] - self._first_xy[0]) + ty * (self._y[j] - self._first_xy[1])
+            if abs(span) >= c.direction_span_m:
+                self._dir = 1 if span > 0.0 else -1
+
+    # ------------------------------------------------------------------ output
+    def points(self) -> list[tuple[float, float, float]]:
+        """Stored points (x, y, weight), oldest first."""
+        cap = self.cfg.capacity
+        start = (self._head - self._n) % cap
+        return [(self._x[(start + k) % cap], self._y[(start + k) % cap], self._w[(start + k) % cap]) for k in range(self._n)]
+
+    def to_dict(self, z_ned: float | None = None) -> dict:
+        """map.json entry: line angle and offset in NED, the traced extent as two end points."""
+        ln = self._line
+        z = z_ned if z_ned is not None else (self._z_sum / self._z_w if self._z_w > 0.0 else None)
+        base = {"points_used": self._n, "points_accepted": self.accepted, "points_rejected": dict(self.rejected),
+                "travel_direction": self._dir}
+        if ln is None:
+            return {"valid": False, **base}
+        p0, p1 = ln.point_at(ln.extent[0]), ln.point_at(ln.extent[1])
+        zz = 0.0 if z is None else z
+        return {
+            "valid": True,
+            "source": ln.source,
+            "theta_rad": ln.theta_rad,
+            "theta_deg": math.degrees(ln.theta_rad),
+            "offset_m": ln.offset_m,
+            "normal_ned": [ln.n_xy[0], ln.n_xy[1], 0.0],
+            "tangent_ned": [ln.t_xy[0], ln.t_xy[1], 0.0],
+            "wall_yaw_deg": math.degrees(wrap_pi(math.atan2(ln.t_xy[1], ln.t_xy[0]))),
+            "end_points_ned": [[p0[0], p0[1], zz], [p1[0], p1[1], zz]],
+            "extent_m": [ln.extent[0], ln.extent[1]],
+            "length_m": ln.extent[1] - ln.extent[0],
+            "z_ned": z,
+            "confidence": ln.confidence,
+            "rms_m": ln.rms_m,
+            **base,
+        }
+
+
+__all__ = [
+    "FACES", "CircularMean", "WallLine", "WallMap", "approach_weight", "circular_mean",
+    "face_for_wall", "face_yaw_for_wall", "line_from", "w_normal", "w_rot", "wall_normal_from_yaw",
+    "yaw_for_face", "yaw_rate_law",
+]

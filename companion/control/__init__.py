@@ -1,0 +1,1 @@
+"""Position/attitude control: the SE(3) tracking controller."""

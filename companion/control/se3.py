@@ -1,0 +1,171 @@
+"""Geometric SE(3) tracking controller, position part (Lee, Leok, McClamroch 2010).
+
+World NED, body FRD, thrust along ``-z_b``; dynamics ``m p'' = m g e3 - T R e3``.
+
+    e_p = p - p_d (norm-saturated to max_position_error_m)
+    e_v = v - v_d (norm-saturated to max_velocity_error_m_s)
+    a   = -kp e_p - kv e_v - ki ∫e_p + a_d + a_drag(v_d)
+                                                (per axis, per unit mass; ki*∫ clamped
+                                                 to ±integral_limit_m_s2)
+    a_drag: the vehicle file's drag model at the reference velocity, compensated as feed-forward
+    (rotor drag k Σω v_xy with Σω at hover, body drag c |v| v per axis; the vehicle taken level,
+    air at rest): without it the drag is met only by the position error, which on a draggy
+    vehicle is a steady lag (PX4 SIH's quad, 1 N/(m/s) on 1 kg: 0.56 m behind at 3 m/s)
+    a_z clamped to [-max_accel, min(max_accel, 0.8 g)]  (keep >= 20 % g of lift)
+    a_xy norm-clamped to max_accel and to |g - a_z| tan(max_tilt)
+    F_des = m a - m g e3                        (the thrust vector, NED)
+    b3_des = -F_des / |F_des|                   (body z points down)
+    b1 from the desired yaw: b2 = b3 x b1c / |.|, b1 = b2 x b3;  R_des = [b1 b2 b3]
+    T = F_des . (-R e3)                         (current attitude: Lee's projection)
+    thrust_norm = ThrustCurve.normalized(T)     (saturated to [0, 1])
+
+Non-finite inputs raise ``ValueError`` (the core catches it and sends no setpoint).
+Everything is plain floats; no allocation beyond small tuples.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from companion.config import TrackingGains, Vehicle
+from companion.mission.reference import RefSample
+from companion.maths.rotations import R_to_q, q_rotate
+from companion.maths.vehicle import GRAVITY_M_S2, ThrustCurve, drag_per_mass, thrust_curve
+
+Vec3 = tuple[float, float, float]
+Quat = tuple[float, float, float, float]
+
+MIN_LIFT_FRACTION = 0.2  # a_z <= (1 - 0.2) g: never command less than 20 % g of lift
+
+
+@dataclass(frozen=True, slots=True)
+class AttitudeCommand:
+    q_ned_frd: Quat  # desired attitude, (w, x, y, z)
+    thrust_norm: float  # [0, 1]
+    thrust_n: float  # the thrust asked for before normalization, N
+    yaw_rate_ff: float  # rad/s, reference yaw rate (feed-forward; not sent yet)
+
+
+@dataclass(frozen=True, slots=True)
+class Se3Diag:
+    e_p: Vec3
+    e_v: Vec3
+    a_cmd: Vec3
+    integral: Vec3  # ki * ∫e_p term, m/s^2
+    tilt_des_rad: float
+
+
+def _sat_norm(x: float, y: float, z: float, limit: float) -> Vec3:
+    n = math.sqrt(x * x + y * y + z * z)
+    if n > limit:
+        s = limit / n
+        return x * s, y * s, z * s
+    return x, y, z
+
+
+def _clamp(x: float, lo: float, hi: float) -> float:
+    return lo if x < lo else hi if x > hi else x
+
+
+class Se3Controller:
+    def __init__(self, vehicle: Vehicle, gains: TrackingGains, curve: ThrustCurve | None = None):
+        self.mass = float(vehicle.mass_kg)
+        self.g = GRAVITY_M_S2
+        self.gains = gains
+        self.curve = curve if curve is not None else thrust_curve(vehicle)
+        self.kp = tuple(float(k) for k in gains.kp)
+        self.kv = tuple(float(k) for k in gains.kv)
+        self.ki = tuple(float(k) for k in gains.ki)
+        self.i_lim = float(gains.integral_limit_m_s2)
+        self.max_tilt = float(gains.max_tilt_rad)
+        self.tan_tilt = math.tan(self.max_tilt)
+        self.max_acc = float(gains.max_accel_m_s2)
+        self.max_ep = float(gains.max_position_error_m)
+        self.max_ev = float(gains.max_velocity_error_m_s)
+        self.a_z_max = min(self.max_acc, (1.0 - MIN_LIFT_FRACTION) * self.g)
+        # drag feed-forward coefficients per unit mass: rotor drag with the rotors' speed sum at hover
+        drag = drag_per_mass(vehicle)
+        on = bool(gains.drag_feedforward)
+        self._k_lin = drag.rotor_1_s if on else 0.0
+        self._c_quad = drag.body_quadratic_1_m if on else (0.0, 0.0, 0.0)
+        self._k_lin_axis = drag.body_linear_1_s if on else (0.0, 0.0, 0.0)
+        self.last_diag: Se3Diag | None = None
+        self.reset()
+
+    def reset(self, integral_m_s2: Vec3 = (0.0, 0.0, 0.0)) -> None:
+        """Clear (or preset) the integral term, given as ki*∫e_p in m/s^2 per axis."""
+        self._i = [float(integral_m_s2[0]), float(integral_m_s2[1]), float(integral_m_s2[2])]
+
+    @property
+    def integral_m_s2(self) -> Vec3:
+        return (self._i[0], self._i[1], self._i[2])
+
+    def update(
+        self,
+        dt: float,
+        p_ned: Vec3,
+        v_ned: Vec3,
+        q_ned_frd: Quat,
+        ref: RefSample,
+        integrate: bool = True,
+    ) -> AttitudeCommand:
+        px, py, pz = p_ned
+        vx, vy, vz = v_ned
+        rp, rv, ra = ref.p_ned, ref.v_ned, ref.a_ned
+        chk = px + py + pz + vx + vy + vz + q_ned_frd[0] + q_ned_frd[1] + q_ned_frd[2] + q_ned_frd[3]
+        chk += rp[0] + rp[1] + rp[2] + rv[0] + rv[1] + rv[2] + ra[0] + ra[1] + ra[2] + ref.yaw_rad + dt
+        if not math.isfinite(chk):  # one test catches any NaN / inf among the inputs
+            raise ValueError("Se3Controller.update: non-finite input")
+
+        epx, epy, epz = _sat_norm(px - rp[0], py - rp[1], pz - rp[2], self.max_ep)
+        evx, evy, evz = _sat_norm(vx - rv[0], vy - rv[1], vz - rv[2], self.max_ev)
+        kp, kv, ki, I = self.kp, self.kv, self.ki, self._i
+        if integrate and dt > 0.0:
+            lim = self.i_lim
+            I[0] = _clamp(I[0] + ki[0] * epx * dt, -lim, lim)
+            I[1] = _clamp(I[1] + ki[1] * epy * dt, -lim, lim)
+            I[2] = _clamp(I[2] + ki[2] * epz * dt, -lim, lim)
+
+        kl, cq, kb = self._k_lin, self._c_quad, self._k_lin_axis
+        ax = -kp[0] * epx - kv[0] * evx - I[0] + ra[0] + (kl + kb[0]) * rv[0] + cq[0] * abs(rv[0]) * rv[0]
+        ay = -kp[1] * epy - kv[1] * evy - I[1] + ra[1] + (kl + kb[1]) * rv[1] + cq[1] * abs(rv[1]) * rv[1]
+        az = -kp[2] * epz - kv[2] * evz - I[2] + ra[2] + kb[2] * rv[2] + cq[2] * abs(rv[2]) * rv[2]
+        # vertical first (lift), then horizontal within the tilt cone and accel limit
+        az = _clamp(az, -self.max_acc, self.a_z_max)
+        fz = az - self.g  # per unit mass, < 0 (up)
+        h_lim = min(self.max_acc, -fz * self.tan_tilt)
+        h = math.sqrt(ax * ax + ay * ay)
+        if h > h_lim:
+            s = h_lim / h
+            ax *= s
+            ay *= s
+            h = h_lim
+        m = self.mass
+        Fx, Fy, Fz = m * ax, m * ay, m * fz
+        Fn = math.sqrt(Fx * Fx + Fy * Fy + Fz * Fz)  # > 0.2 m g by construction
+        b3x, b3y, b3z = -Fx / Fn, -Fy / Fn, -Fz / Fn
+
+        cy, sy = math.cos(ref.yaw_rad), math.sin(ref.yaw_rad)
+        # b2 = b3 x b1c, b1c = (cy, sy, 0)
+        b2x = b3y * 0.0 - b3z * sy
+        b2y = b3z * cy - b3x * 0.0
+        b2z = b3x * sy - b3y * cy
+        n2 = math.sqrt(b2x * b2x + b2y * b2y + b2z * b2z)  # b3 within max_tilt < 90 deg of vertical: n2 > 0
+        b2x, b2y, b2z = b2x / n2, b2y / n2, b2z / n2
+        # b1 = b2 x b3
+        b1x = b2y * b3z - b2z * b3y
+        b1y = b2z * b3x - b2x * b3z
+        b1z = b2x * b3y - b2y * b3x
+        q_des = R_to_q(((b1x, b2x, b3x), (b1y, b2y, b3y), (b1z, b2z, b3z)))
+
+        # Lee's projection onto the current thrust axis -R e3
+        zx, zy, zz = q_rotate(q_ned_frd, (0.0, 0.0, 1.0))
+        thrust_n = -(Fx * zx + Fy * zy + Fz * zz)
+        if thrust_n < 0.0:
+            thrust_n = 0.0
+        u = self.curve.normalized(thrust_n)
+        self.last_diag = Se3Diag(
+            (epx, epy, epz), (evx, evy, evz), (ax, ay, az), (I[0], I[1], I[2]), math.atan2(h, -fz)
+        )
+        return AttitudeCommand(q_des, u, thrust_n, ref.yaw_rate)

@@ -1,0 +1,1 @@
+"""External-wrench estimation and the kinematic (velocity) observer."""

@@ -1,0 +1,1 @@
+"""MAVLink side of the companion: codec, UDP link, telemetry store, run logs."""

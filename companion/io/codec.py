@@ -1,0 +1,993 @@
+"""The one place where MAVLink meets the companion: encoding, decoding, units, modes.
+
+Everything that knows about MAVLink field names, field order, units, the
+quaternion order on the wire, thrust normalization clipping or PX4's
+``custom_mode`` layout lives here. The rest of the companion sees typed, SI,
+frame-named values (``acc_frd``, ``q_ned_frd`` scalar first, ``p_ned`` ...).
+
+MAVLink 2 is forced (``MAVLINK20=1`` before pymavlink is imported) and the
+``common`` dialect is used. pymavlink 2.4.50's ``common`` lacks ESC_INFO/ESC_STATUS,
+which PX4 sends for ESC telemetry; :mod:`companion.io.mavlink_ext` adds them (upstream
+layout and CRC extra) and is imported here; :func:`esc_status_message` builds one.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import hmac
+import math
+import os
+import struct
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+os.environ["MAVLINK20"] = "1"
+
+from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
+
+from companion.io import mavlink_ext  # noqa: E402  (registers ESC_INFO / ESC_STATUS in the common dialect)
+from companion.io.mavlink_ext import MAVLink_esc_status_message  # noqa: E402
+
+# --------------------------------------------------------------------------- ids and constants
+
+MSG_ID_HEARTBEAT = mavlink.MAVLINK_MSG_ID_HEARTBEAT  # 0
+MSG_ID_HIGHRES_IMU = mavlink.MAVLINK_MSG_ID_HIGHRES_IMU  # 105
+MSG_ID_ATTITUDE = mavlink.MAVLINK_MSG_ID_ATTITUDE  # 30
+MSG_ID_ATTITUDE_QUATERNION = mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION  # 31
+MSG_ID_LOCAL_POSITION_NED = mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED  # 32
+MSG_ID_EXTENDED_SYS_STATE = mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE  # 245
+MSG_ID_COMMAND_ACK = mavlink.MAVLINK_MSG_ID_COMMAND_ACK  # 77
+MSG_ID_STATUSTEXT = mavlink.MAVLINK_MSG_ID_STATUSTEXT  # 253
+MSG_ID_SET_ATTITUDE_TARGET = mavlink.MAVLINK_MSG_ID_SET_ATTITUDE_TARGET  # 82
+MSG_ID_COMMAND_LONG = mavlink.MAVLINK_MSG_ID_COMMAND_LONG  # 76
+MSG_ID_ESC_STATUS = 291
+MSG_ID_VIBRATION = mavlink.MAVLINK_MSG_ID_VIBRATION  # 241
+MSG_ID_HOME_POSITION = mavlink.MAVLINK_MSG_ID_HOME_POSITION  # 242
+MSG_ID_ESTIMATOR_STATUS = mavlink.MAVLINK_MSG_ID_ESTIMATOR_STATUS  # 230
+MSG_ID_TIMESYNC = mavlink.MAVLINK_MSG_ID_TIMESYNC  # 111
+
+MAV_CMD_NAV_TAKEOFF = 22
+MAV_CMD_NAV_LAND = 21
+MAV_CMD_REQUEST_MESSAGE = 512
+MAV_CMD_DO_SET_MODE = 176
+MAV_CMD_COMPONENT_ARM_DISARM = 400
+MAV_CMD_SET_MESSAGE_INTERVAL = 511
+
+MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = 1
+MAV_MODE_FLAG_SAFETY_ARMED = 128
+
+MAV_TYPE_ONBOARD_CONTROLLER = 18
+MAV_AUTOPILOT_INVALID = 8
+MAV_AUTOPILOT_PX4 = 12
+MAV_STATE_ACTIVE = 4
+MAV_COMP_ID_AUTOPILOT1 = 1
+
+MAV_RESULT_ACCEPTED = 0
+MAV_RESULT_TEMPORARILY_REJECTED = 1
+MAV_RESULT_DENIED = 2
+MAV_RESULT_UNSUPPORTED = 3
+MAV_RESULT_FAILED = 4
+MAV_RESULT_IN_PROGRESS = 5
+
+# ESTIMATOR_STATUS.flags (ESTIMATOR_STATUS_FLAGS, common.xml)
+ESTIMATOR_ATTITUDE = 1
+ESTIMATOR_VELOCITY_HORIZ = 2
+ESTIMATOR_VELOCITY_VERT = 4
+ESTIMATOR_POS_HORIZ_REL = 8
+ESTIMATOR_POS_HORIZ_ABS = 16
+ESTIMATOR_POS_VERT_ABS = 32
+ESTIMATOR_POS_VERT_AGL = 64
+ESTIMATOR_CONST_POS_MODE = 128
+ESTIMATOR_GPS_GLITCH = 1024
+ESTIMATOR_ACCEL_ERROR = 2048
+# what the companion flies on: attitude, velocity and a local position (relative is enough indoors)
+ESTIMATOR_FLIGHT_FLAGS = (ESTIMATOR_ATTITUDE | ESTIMATOR_VELOCITY_HORIZ | ESTIMATOR_VELOCITY_VERT
+                          | ESTIMATOR_POS_HORIZ_REL | ESTIMATOR_POS_VERT_ABS)
+
+MAV_LANDED_STATE_UNDEFINED = 0
+MAV_LANDED_STATE_ON_GROUND = 1
+MAV_LANDED_STATE_IN_AIR = 2
+MAV_LANDED_STATE_TAKEOFF = 3
+MAV_LANDED_STATE_LANDING = 4
+
+MAV_SEVERITY_EMERGENCY = 0
+MAV_SEVERITY_ALERT = 1
+MAV_SEVERITY_CRITICAL = 2
+MAV_SEVERITY_ERROR = 3
+MAV_SEVERITY_WARNING = 4
+MAV_SEVERITY_NOTICE = 5
+MAV_SEVERITY_INFO = 6
+MAV_SEVERITY_DEBUG = 7
+
+# SET_ATTITUDE_TARGET type_mask bits
+ATT_IGNORE_ROLL_RATE = 1
+ATT_IGNORE_PITCH_RATE = 2
+ATT_IGNORE_YAW_RATE = 4
+ATT_IGNORE_THRUST = 64
+ATT_IGNORE_ATTITUDE = 128
+
+STATUSTEXT_MAX_CHARS = 50
+NAMED_VALUE_MAX_CHARS = 10
+
+# --------------------------------------------------------------------------- PX4 modes
+
+PX4_MAIN_MANUAL = 1
+PX4_MAIN_ALTCTL = 2
+PX4_MAIN_POSCTL = 3
+PX4_MAIN_AUTO = 4
+PX4_MAIN_ACRO = 5
+PX4_MAIN_OFFBOARD = 6
+PX4_MAIN_STABILIZED = 7
+
+PX4_AUTO_READY = 1
+PX4_AUTO_TAKEOFF = 2
+PX4_AUTO_LOITER = 3
+PX4_AUTO_MISSION = 4
+PX4_AUTO_RTL = 5
+PX4_AUTO_LAND = 6
+
+_PX4_MAIN_NAMES = {
+    PX4_MAIN_MANUAL: "MANUAL",
+    PX4_MAIN_ALTCTL: "ALTCTL",
+    PX4_MAIN_POSCTL: "POSCTL",
+    PX4_MAIN_AUTO: "AUTO",
+    PX4_MAIN_ACRO: "ACRO",
+    PX4_MAIN_OFFBOARD: "OFFBOARD",
+    PX4_MAIN_STABILIZED: "STABILIZED",
+}
+_PX4_AUTO_NAMES = {
+    PX4_AUTO_READY: "READY",
+    PX4_AUTO_TAKEOFF: "TAKEOFF",
+    PX4_AUTO_LOITER: "LOITER",
+    PX4_AUTO_MISSION: "MISSION",
+    PX4_AUTO_RTL: "RTL",
+    PX4_AUTO_LAND: "LAND",
+}
+
+
+def px4_custom_mode(main: int, sub: int = 0) -> int:
+    """HEARTBEAT.custom_mode for a PX4 main/sub mode: main in bits 16-23, sub in 24-31."""
+    return ((int(main) & 0xFF) << 16) | ((int(sub) & 0xFF) << 24)
+
+
+def px4_decode_mode(custom_mode: int) -> tuple[int, int]:
+    """(main, sub) from HEARTBEAT.custom_mode."""
+    c = int(custom_mode)
+    return (c >> 16) & 0xFF, (c >> 24) & 0xFF
+
+
+def px4_mode_name(main: int, sub: int = 0) -> str:
+    """"OFFBOARD", "AUTO.LOITER", "POSCTL" ...; unknown values as "MAIN3" / "AUTO.SUB9"."""
+    name = _PX4_MAIN_NAMES.get(main, f"MAIN{main}")
+    if main == PX4_MAIN_AUTO:
+        return f"AUTO.{_PX4_AUTO_NAMES.get(sub, f'SUB{sub}')}"
+    return name
+
+
+# --------------------------------------------------------------------------- ESC_STATUS (291)
+
+
+def esc_status_message(
+    time_usec: int,
+    index: int,
+    rpm: Sequence[int],
+    voltage: Sequence[float] = (0.0, 0.0, 0.0, 0.0),
+    current: Sequence[float] = (0.0, 0.0, 0.0, 0.0),
+) -> MAVLink_esc_status_message:
+    """An ESC_STATUS message object (for an FC/simulator side); ``msg.pack(mav)`` gives bytes."""
+    if len(rpm) != 4 or len(voltage) != 4 or len(current) != 4:
+        raise ValueError("ESC_STATUS carries exactly 4 ESCs")
+    return MAVLink_esc_status_message(int(index), int(time_usec), [int(r) for r in rpm], list(voltage), list(current))
+
+
+# --------------------------------------------------------------------------- typed telemetry
+
+
+MAX_SOURCE_NOTICES = 16  # foreign sources logged one by one; the rest only counted
+MAX_SOURCE_STATS = 32  # foreign sources listed in link_stats (the busiest)
+
+
+@dataclass(frozen=True, slots=True)
+class ImuMsg:
+    time_usec: int
+    acc_frd: tuple[float, float, float]  # specific force, m/s^2
+    gyro_frd: tuple[float, float, float]  # rad/s
+
+    @property
+    def t_s(self) -> float:
+        return self.time_usec * 1e-6
+
+
+@dataclass(frozen=True, slots=True)
+class AttitudeMsg:
+    time_boot_ms: int
+    q_ned_frd: tuple[float, float, float, float]  # (w, x, y, z), body FRD -> world NED
+    omega_frd: tuple[float, float, float]  # rad/s
+
+    @property
+    def t_s(self) -> float:
+        return self.time_boot_ms * 1e-3
+
+
+@dataclass(frozen=True, slots=True)
+class PositionMsg:
+    time_boot_ms: int
+    p_ned: tuple[float, float, float]
+    v_ned: tuple[float, float, float]
+
+    @property
+    def t_s(self) -> float:
+        return self.time_boot_ms * 1e-3
+
+
+@dataclass(frozen=True, slots=True)
+class EscMsg:
+    time_usec: int
+    index: int  # first ESC of this batch of four
+    rpm: tuple[int, int, int, int]
+
+    @property
+    def t_s(self) -> float:
+        return self.time_usec * 1e-6
+
+
+@dataclass(frozen=True, slots=True)
+class VibrationMsg:
+    """VIBRATION: cumulative accelerometer clipping counts of up to three IMUs (PX4: summed over
+    each accelerometer's axes)."""
+
+    time_usec: int
+    clipping: tuple[int, int, int]
+
+
+@dataclass(frozen=True, slots=True)
+class HeartbeatMsg:
+    armed: bool
+    main: int  # PX4 main mode (only meaningful for autopilot == 12)
+    sub: int
+    system_status: int
+    type: int
+    autopilot: int
+    base_mode: int = 0
+    custom_mode: int = 0
+    src_system: int = 0
+    src_component: int = 0
+
+    @property
+    def mode_name(self) -> str:
+        return px4_mode_name(self.main, self.sub)
+
+
+@dataclass(frozen=True, slots=True)
+class ExtSysStateMsg:
+    landed_state: int
+    vtol_state: int = 0
+
+
+@dataclass(frozen=True, slots=True)
+class CommandAckMsg:
+    command: int
+    result: int
+    src_system: int = 0
+    src_component: int = 0
+
+
+@dataclass(frozen=True, slots=True)
+class StatusTextMsg:
+    severity: int
+    text: str
+    src_system: int = 0
+    src_component: int = 0
+
+
+@dataclass(frozen=True, slots=True)
+class HomeMsg:
+    """HOME_POSITION: the home's geodetic position (altitude AMSL, what NAV_TAKEOFF's param7 is in on
+    PX4) and its position in the local NED frame (``p_ned``: where the ground is in that frame)."""
+
+    lat_deg: float
+    lon_deg: float
+    alt_amsl_m: float
+    p_ned: tuple[float, float, float]
+    time_usec: int = 0
+
+
+@dataclass(frozen=True, slots=True)
+class EstimatorStatusMsg:
+    """ESTIMATOR_STATUS: which of the FC's estimates are valid (``flags``, ESTIMATOR_* bits)."""
+
+    time_usec: int
+    flags: int
+
+    def valid_for_flight(self) -> bool:
+        f = self.flags
+        return (f & ESTIMATOR_FLIGHT_FLAGS) == ESTIMATOR_FLIGHT_FLAGS and not f & (ESTIMATOR_GPS_GLITCH
+                                                                                  | ESTIMATOR_ACCEL_ERROR)
+
+    def missing(self) -> list[str]:
+        names = {ESTIMATOR_ATTITUDE: "attitude", ESTIMATOR_VELOCITY_HORIZ: "horizontal velocity",
+                 ESTIMATOR_VELOCITY_VERT: "vertical velocity", ESTIMATOR_POS_HORIZ_REL: "horizontal position",
+                 ESTIMATOR_POS_VERT_ABS: "vertical position"}
+        out = [n for bit, n in names.items() if not self.flags & bit]
+        if self.flags & ESTIMATOR_GPS_GLITCH:
+            out.append("GPS glitch")
+        if self.flags & ESTIMATOR_ACCEL_ERROR:
+            out.append("accelerometer error")
+        return out
+
+
+@dataclass(frozen=True, slots=True)
+class TimesyncMsg:
+    """TIMESYNC: ``tc1 == 0`` is a request (answer with our time in tc1, ts1 echoed)."""
+
+    tc1: int
+    ts1: int
+
+
+Telemetry = (ImuMsg | AttitudeMsg | PositionMsg | EscMsg | HeartbeatMsg | ExtSysStateMsg | CommandAckMsg | StatusTextMsg
+             | VibrationMsg | HomeMsg | EstimatorStatusMsg | TimesyncMsg)
+
+
+def _src(msg: Any) -> tuple[int, int]:
+    try:
+        return int(msg.get_srcSystem()), int(msg.get_srcComponent())
+    except Exception:  # a message built locally, never on the wire
+        return 0, 0
+
+
+def decode(msg: Any) -> Telemetry | None:
+    """Typed telemetry from a pymavlink message; None for messages the companion ignores."""
+    mid = msg.get_msgId()
+    if mid == MSG_ID_HIGHRES_IMU:
+        return ImuMsg(
+            int(msg.time_usec),
+            (float(msg.xacc), float(msg.yacc), float(msg.zacc)),
+            (float(msg.xgyro), float(msg.ygyro), float(msg.zgyro)),
+        )
+    if mid == MSG_ID_ATTITUDE_QUATERNION:
+        return AttitudeMsg(
+            int(msg.time_boot_ms),
+            (float(msg.q1), float(msg.q2), float(msg.q3), float(msg.q4)),
+            (float(msg.rollspeed), float(msg.pitchspeed), float(msg.yawspeed)),
+        )
+    if mid == MSG_ID_LOCAL_POSITION_NED:
+        return PositionMsg(
+            int(msg.time_boot_ms),
+            (float(msg.x), float(msg.y), float(msg.z)),
+            (float(msg.vx), float(msg.vy), float(msg.vz)),
+        )
+    if mid == MSG_ID_ESC_STATUS:
+        r = msg.rpm
+        return EscMsg(int(msg.time_usec), int(msg.index), (int(r[0]), int(r[1]), int(r[2]), int(r[3])))
+    if mid == MSG_ID_HEARTBEAT:
+        main, sub = px4_decode_mode(msg.custom_mode)
+        s, c = _src(msg)
+        return HeartbeatMsg(
+            armed=bool(msg.base_mode & MAV_MODE_FLAG_SAFETY_ARMED),
+            main=main,
+            sub=sub,
+            system_status=int(msg.system_status),
+            type=int(msg.type),
+            autopilot=int(msg.autopilot),
+            base_mode=int(msg.base_mode),
+            custom_mode=int(msg.custom_mode),
+            src_system=s,
+            src_component=c,
+        )
+    if mid == MSG_ID_VIBRATION:
+        return VibrationMsg(int(msg.time_usec), (int(msg.clipping_0), int(msg.clipping_1), int(msg.clipping_2)))
+    if mid == MSG_ID_EXTENDED_SYS_STATE:
+        return ExtSysStateMsg(int(msg.landed_state), int(msg.vtol_state))
+    if mid == MSG_ID_HOME_POSITION:
+        return HomeMsg(msg.latitude * 1e-7, msg.longitude * 1e-7, msg.altitude * 1e-3,
+                       (float(msg.x), float(msg.y), float(msg.z)), int(getattr(msg, "time_usec", 0) or 0))
+    if mid == MSG_ID_ESTIMATOR_STATUS:
+        return EstimatorStatusMsg(int(msg.time_usec), int(msg.flags))
+    if mid == MSG_ID_TIMESYNC:
+        return TimesyncMsg(int(msg.tc1), int(msg.ts1))
+    if mid == MSG_ID_COMMAND_ACK:
+        s, c = _src(msg)
+        return CommandAckMsg(int(msg.command), int(msg.result), s, c)
+    if mid == MSG_ID_STATUSTEXT:
+        text = msg.text
+        if isinstance(text, (bytes, bytearray)):
+            text = text.decode("utf-8", errors="replace")
+        s, c = _src(msg)
+        return StatusTextMsg(int(msg.severity), str(text).rstrip("\x00"), s, c)
+    return None
+
+
+# --------------------------------------------------------------------------- outgoing descriptions
+
+
+@dataclass(frozen=True, slots=True)
+class CommandLong:
+    """A COMMAND_LONG to send (a description, not bytes); ``label`` is for logs."""
+
+    command: int
+    params: tuple[float, float, float, float, float, float, float]
+    label: str = ""
+    # parameter indices (0-based) where NaN is meaningful ("unset": current position, heading);
+    # NaN anywhere else is refused by the codec
+    nan_ok: frozenset[int] = frozenset()
+
+
+@dataclass(frozen=True, slots=True)
+class StatusText:
+    severity: int
+    text: str
+
+
+def cmd_arm(arm: bool = True, force: bool = False) -> CommandLong:
+    return CommandLong(
+        MAV_CMD_COMPONENT_ARM_DISARM,
+        (1.0 if arm else 0.0, 21196.0 if force else 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+        "ARM" if arm else "DISARM",
+    )
+
+
+def cmd_takeoff(altitude_amsl_m: float) -> CommandLong:
+    """MAV_CMD_NAV_TAKEOFF as PX4 reads it (navigator ``takeoff.cpp``, commander ``Commander.cpp``):
+    param7 is the target altitude **AMSL** (home altitude + height), param5/param6 the target
+    latitude/longitude and param4 the yaw, where NaN means "current position / heading". Any finite
+    param5/param6, 0.0 included, is a target: 0/0 would send the vehicle toward latitude 0,
+    longitude 0. ``altitude_amsl_m`` NaN lets PX4 use MIS_TAKEOFF_ALT above home."""
+    nan = math.nan
+    return CommandLong(MAV_CMD_NAV_TAKEOFF, (0.0, 0.0, 0.0, nan, nan, nan, float(altitude_amsl_m)), "TAKEOFF",
+                       nan_ok=frozenset({3, 4, 5, 6}))
+
+
+def cmd_request_message(message_id: int) -> CommandLong:
+    """MAV_CMD_REQUEST_MESSAGE: send ``message_id`` once (e.g. HOME_POSITION)."""
+    return CommandLong(MAV_CMD_REQUEST_MESSAGE, (float(message_id), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+                       f"REQUEST_MESSAGE {message_id}")
+
+
+def cmd_set_mode(main: int, sub: int = 0) -> CommandLong:
+    """MAV_CMD_DO_SET_MODE with base mode CUSTOM_MODE_ENABLED, param2 main, param3 sub (PX4)."""
+    return CommandLong(
+        MAV_CMD_DO_SET_MODE,
+        (float(MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float(main), float(sub), 0.0, 0.0, 0.0, 0.0),
+        f"SET_MODE {px4_mode_name(main, sub)}",
+    )
+
+
+def cmd_set_message_interval(message_id: int, rate_hz: float) -> CommandLong:
+    """MAV_CMD_SET_MESSAGE_INTERVAL: param1 message id, param2 interval in microseconds."""
+    interval_us = float(round(1e6 / rate_hz)) if rate_hz > 0 else -1.0
+    return CommandLong(
+        MAV_CMD_SET_MESSAGE_INTERVAL,
+        (float(message_id), interval_us, 0.0, 0.0, 0.0, 0.0, 0.0),
+        f"SET_MESSAGE_INTERVAL {message_id}",
+    )
+
+
+
+# --------------------------------------------------------------------------- MAVLink 2 signing
+
+MAVLINK_IFLAG_SIGNED = 0x01
+SIGNATURE_LEN = 13  # link id (1) + timestamp (6) + signature (6)
+SIGNING_KEY_LEN = 32
+SIGNING_EPOCH_UNIX_S = 1420070400  # 2015-01-01T00:00:00Z: signing timestamps count 10 us units from here
+SIGNING_MAX_AGE_10US = 6_000_000  # one minute: a timestamp older than the local one by more is refused
+# signature drop reasons (counters in link_stats)
+SIG_UNSIGNED = "unsigned"  # MAVLink 2 frame without the signature flag, a MAVLink 1 frame, or bytes that start no frame
+SIG_MALFORMED = "malformed"  # signed flag set but the frame's length does not match
+SIG_BAD = "bad_signature"  # wrong key or altered frame
+SIG_REPLAY = "replay"  # timestamp not newer than the last accepted on its (system, component, link) stream
+SIG_STALE = "stale"  # timestamp more than a minute older than the local signing timestamp
+
+
+class SigningKeyError(ValueError):
+    """A signing key file that cannot be used; the message names the file and the reason."""
+
+
+def load_signing_key(path: str | Path) -> bytes:
+    """The 32-byte MAVLink signing key in ``path``: exactly 32 raw bytes, or 64 hexadecimal characters
+    (surrounding whitespace, e.g. a trailing newline, ignored). All zeros is refused (SETUP_SIGNING
+    with a zero key disables signing on the autopilot)."""
+    p = Path(path)
+    try:
+        data = p.read_bytes()
+    except OSError as e:
+        raise SigningKeyError(f"{p}: cannot read signing key: {e.strerror or e}") from None
+    if len(data) == SIGNING_KEY_LEN:
+        key = data
+    else:
+        text = data.strip()
+        try:
+            key = bytes.fromhex(text.decode("ascii")) if len(text) == 2 * SIGNING_KEY_LEN else b""
+        except (UnicodeDecodeError, ValueError):
+            key = b""
+        if len(key) != SIGNING_KEY_LEN:
+            raise SigningKeyError(f"{p}: not a MAVLink signing key: expected 32 raw bytes or 64 hex characters, "
+                                  f"got {len(data)} bytes")
+    if not any(key):
+        raise SigningKeyError(f"{p}: signing key is all zeros (that disables signing)")
+    return key
+
+
+def signing_time_now(clock: Callable[[], float] = time.time) -> int:
+    """The signing timestamp of the wall clock: 10 us units since 2015-01-01 UTC."""
+    return int((clock() - SIGNING_EPOCH_UNIX_S) * 1e5)
+
+
+class MavlinkSigning:
+    """MAVLink 2 message signing on one link (https://mavlink.io/en/guide/message_signing.html).
+
+    Outgoing: every frame gets ``link_id``, a 48-bit timestamp and the first 6 bytes of
+    SHA-256(key + frame + link id + timestamp); the timestamp is the wall clock (10 us units since
+    2015-01-01) but always at least one more than the last one sent or accepted, so it strictly
+    increases on this link. Incoming (:meth:`check`): a frame is accepted only if it is signed, its
+    signature matches, its timestamp is newer than the last accepted on its (system, component,
+    link id) stream and not more than a minute older than the local timestamp. The signature is
+    checked *before* the stream's timestamp is touched, so a forged frame cannot advance it. An
+    accepted timestamp newer than the local one becomes the local one (spec). Unsigned frames are
+    never accepted. Counters: ``accepted``, ``rejected`` {reason: count}."""
+
+    __slots__ = ("key", "link_id", "timestamp", "streams", "accepted", "rejected", "_clock")
+
+    def __init__(self, key: bytes, link_id: int = 0, clock: Callable[[], float] = time.time) -> None:
+        if len(key) != SIGNING_KEY_LEN:
+            raise ValueError(f"a MAVLink signing key has {SIGNING_KEY_LEN} bytes, not {len(key)}")
+        self.key = bytes(key)
+        self.link_id = int(link_id) & 0xFF
+        self._clock = clock
+        self.timestamp = 0  # newest timestamp sent or accepted (10 us units since 2015)
+        self.streams: dict[tuple[int, int, int], int] = {}  # (sysid, compid, link id) -> last accepted timestamp
+        self.accepted = 0
+        self.rejected: dict[str, int] = {}
+
+    def next_timestamp(self) -> int:
+        ts = signing_time_now(self._clock)
+        if ts <= self.timestamp:
+            ts = self.timestamp + 1
+        self.timestamp = ts
+        return ts
+
+    def sign(self, frame: bytes) -> bytes:
+        """``frame`` (header with the signed flag already set, payload, CRC) with its signature block."""
+        tail = bytes((self.link_id,)) + self.next_timestamp().to_bytes(6, "little")
+        return frame + tail + hashlib.sha256(self.key + frame + tail).digest()[:6]
+
+    def check(self, frame: bytes) -> str | None:
+        """None if ``frame`` (one whole frame) is accepted, else the reason it is dropped (counted)."""
+        reason = self._verify(frame)
+        if reason is None:
+            self.accepted += 1
+        else:
+            self.rejected[reason] = self.rejected.get(reason, 0) + 1
+        return reason
+
+    def _verify(self, frame: bytes) -> str | None:
+        n = len(frame)
+        if n < 12 or frame[0] != 0xFD or not frame[2] & MAVLINK_IFLAG_SIGNED:
+            return SIG_UNSIGNED
+        if n != 12 + frame[1] + SIGNATURE_LEN:
+            return SIG_MALFORMED
+        if not hmac.compare_digest(hashlib.sha256(self.key + frame[:-6]).digest()[:6], frame[-6:]):
+            return SIG_BAD
+        ts = int.from_bytes(frame[-12:-6], "little")
+        stream = (frame[5], frame[6], frame[-13])
+        last = self.streams.get(stream)
+        if last is not None and ts <= last:
+            return SIG_REPLAY
+        local = max(self.timestamp, signing_time_now(self._clock))
+        if ts + SIGNING_MAX_AGE_10US < local:
+            return SIG_STALE
+        self.streams[stream] = ts
+        if ts > self.timestamp:
+            self.timestamp = ts
+        return None
+
+
+# --------------------------------------------------------------------------- the codec object
+
+
+def _finite_all(vals: Sequence[float]) -> bool:
+    for v in vals:
+        if not math.isfinite(v):
+            return False
+    return True
+
+
+def split_packets(data: bytes) -> list[bytes]:
+    """Split a datagram into MAVLink packets by their framing (v1 0xFE, v2 0xFD incl. signature).
+
+    Bytes that do not start a packet are kept as one trailing chunk so nothing is lost.
+    """
+    out: list[bytes] = []
+    i, n = 0, len(data)
+    while i < n:
+        magic = data[i]
+        if magic == 0xFD and i + 3 <= n:
+            size = 12 + data[i + 1] + (13 if data[i + 2] & 0x01 else 0)
+        elif magic == 0xFE and i + 2 <= n:
+            size = 8 + data[i + 1]
+        else:
+            out.append(data[i:])
+            break
+        out.append(data[i:i + size])
+        i += size
+    return out
+
+
+try:
+    from fastcrc.crc16 import mcrf4xx as _crc16  # what pymavlink itself uses when present
+except Exception:  # pragma: no cover - fastcrc is a pymavlink dependency
+    _crc16 = None
+
+
+def _imu(v: tuple) -> Telemetry:
+    return ImuMsg(v[0], (v[1], v[2], v[3]), (v[4], v[5], v[6]))
+
+
+def _att(v: tuple) -> Telemetry:
+    return AttitudeMsg(v[0], (v[1], v[2], v[3], v[4]), (v[5], v[6], v[7]))
+
+
+def _pos(v: tuple) -> Telemetry:
+    return PositionMsg(v[0], (v[1], v[2], v[3]), (v[4], v[5], v[6]))
+
+
+def _esc(v: tuple) -> Telemetry:
+    return EscMsg(v[0], v[13], (v[1], v[2], v[3], v[4]))
+
+
+# msg id -> (wire struct incl. extensions, crc_extra, builder from the unpacked wire-order tuple)
+_FAST: dict[int, tuple[Any, int, Any]] = {
+    cls.id: (cls.unpacker, cls.crc_extra, build)
+    for cls, build in ((mavlink.MAVLink_highres_imu_message, _imu),
+                       (mavlink.MAVLink_attitude_quaternion_message, _att),
+                       (mavlink.MAVLink_local_position_ned_message, _pos),
+                       (MAVLink_esc_status_message, _esc))
+}
+
+
+def frame_msg_id(frame: bytes) -> int | None:
+    """Message id of an unsigned MAVLink 2 frame (None for MAVLink 1, signed or short frames)."""
+    if len(frame) < 12 or frame[0] != 0xFD or frame[2] & 0x01:
+        return None
+    return frame[7] | (frame[8] << 8) | (frame[9] << 16)
+
+
+def fast_unpack(frame: bytes, unpacker: Any, crc_extra: int, signed: bool = False) -> tuple | None:
+    """Wire-order field values of one MAVLink 2 frame, CRC-checked; None if the length or CRC is
+    wrong. The caller has checked the message id (:func:`frame_msg_id`) and, for a ``signed`` frame
+    (13-byte signature block after the CRC), the signature."""
+    plen = frame[1]
+    if len(frame) != 12 + plen + (SIGNATURE_LEN if signed else 0) or _crc16 is None:
+        return None
+    crc = _crc16(frame[1:10 + plen] + bytes((crc_extra,)), 0xFFFF)
+    if crc != frame[10 + plen] | (frame[11 + plen] << 8):
+        return None
+    payload = frame[10:10 + plen]
+    size = unpacker.size
+    if plen < size:  # MAVLink 2 drops trailing zero bytes
+        payload += bytes(size - plen)
+    return unpacker.unpack_from(payload)
+
+
+def _fast_decode(frame: bytes, signed_ok: bool = False) -> Telemetry | None:
+    """Typed message from one frame of a hot message type; None otherwise (other types,
+    MAVLink 1, signed unless ``signed_ok`` (its signature checked by the caller), bad length or bad
+    CRC: the caller falls back to pymavlink)."""
+    if len(frame) < 12 or frame[0] != 0xFD:
+        return None
+    signed = frame[2] & MAVLINK_IFLAG_SIGNED
+    if signed and not signed_ok:
+        return None
+    spec = _FAST.get(frame[7] | (frame[8] << 8) | (frame[9] << 16))
+    if spec is None:
+        return None
+    unpacker, crc_extra, build = spec
+    values = fast_unpack(frame, unpacker, crc_extra, signed)
+    return build(values) if values is not None else None
+
+
+_V2_HEADER = struct.Struct("<BBBBBBBHB")
+_CRC = struct.Struct("<H")
+
+
+def pack(mav: Any, msg: Any) -> bytes:
+    """Bytes of a pymavlink message on link ``mav``, advancing its sequence number (pymavlink only
+    advances it in ``MAVLink.send``, which a byte-moving link does not use)."""
+    b = msg.pack(mav)
+    mav.seq = (mav.seq + 1) % 256
+    return b
+
+
+def fast_pack(mav: Any, cls: Any, *wire_values: Any, signing: MavlinkSigning | None = None) -> bytes:
+    """MAVLink 2 packet of message class ``cls`` from its field values in wire order
+    (``cls.ordered_fieldnames``, arrays flattened), as pymavlink would pack it but without
+    building a message object; signed by ``signing`` if given. A pymavlink link set up to sign by
+    itself (``mav.signing.sign_outgoing``, no ``signing``) goes through pymavlink."""
+    payload = cls.unpacker.pack(*wire_values)
+    if signing is None and mav.signing.sign_outgoing:
+        return pack(mav, cls(*_wire_to_fields(cls, wire_values)))
+    plen = len(payload)
+    while plen > 1 and payload[plen - 1] == 0:  # MAVLink 2 payload truncation
+        plen -= 1
+    mid = cls.id
+    iflags = MAVLINK_IFLAG_SIGNED if signing is not None else 0
+    body = _V2_HEADER.pack(0xFD, plen, iflags, 0, mav.seq, mav.srcSystem, mav.srcComponent, mid & 0xFFFF, mid >> 16)
+    body += payload[:plen]
+    crc = _crc16(body[1:] + bytes((cls.crc_extra,)), 0xFFFF) if _crc16 is not None \
+        else mavlink.x25crc(body[1:] + bytes((cls.crc_extra,))).crc
+    mav.seq = (mav.seq + 1) % 256
+    if signing is not None:
+        return signing.sign(body + _CRC.pack(crc))
+    return body + _CRC.pack(crc)
+
+
+def _wire_to_fields(cls: Any, wire_values: tuple) -> list[Any]:
+    """Constructor arguments (``cls.fieldnames`` order) from flattened wire-order values."""
+    grouped, i = [], 0
+    for n in cls.lengths:
+        grouped.append(list(wire_values[i:i + n]) if n > 1 else wire_values[i])
+        i += n
+    return [grouped[o] for o in cls.orders]
+
+
+# MAV_TYPE values that are not a vehicle: their HEARTBEAT never identifies the FC
+NON_VEHICLE_MAV_TYPES = frozenset({6, 18, 26, 27, 30, 31, 32, 33, 34, 36, 37, 38, 39, 40, 41, 42, 44})
+MAV_TYPE_GCS = 6
+
+
+class Codec:
+    """One pymavlink MAVLink object per link: parses incoming bytes, packs outgoing messages.
+
+    ``srcSystem``/``srcComponent`` come from CompanionConfig (component 191 by default);
+    commands and setpoints are addressed to ``target_system``/``target_component``.
+
+    Trust (:meth:`parse`): FC telemetry is taken only from the FC's (system, component): the
+    configured ``target_system``/``target_component``, or, with ``target_system`` None, the sender of
+    the first autopilot HEARTBEAT (autopilot not MAV_AUTOPILOT_INVALID, a vehicle MAV_TYPE, component
+    ``target_component`` unless that is 0), fixed from then on. Everything else is dropped and
+    counted: ``foreign_sources`` {(sysid, compid): frames}, ``dropped_before_fc`` (frames before the
+    FC was identified). With a ``signing_key`` every outgoing frame is signed and every incoming
+    frame must pass :meth:`MavlinkSigning.check` first (``signing.rejected`` {reason: frames}).
+    ``notices`` collects (kind, text, data) the first time each source or reason is dropped, for the
+    shell to log; :meth:`link_stats` is everything as one dict.
+    """
+
+    def __init__(self, system_id: int | None = 1, component_id: int = 191, target_system: int | None = 1,
+                 target_component: int = 1, signing_key: bytes | None = None, link_id: int = 0):
+        # None: not known yet; :meth:`adopt_system` sets both from the autopilot's HEARTBEAT
+        self.system_fixed = system_id is not None
+        self.target_fixed = target_system is not None
+        self.mav = mavlink.MAVLink(None, srcSystem=system_id or 1, srcComponent=component_id)
+        self.mav.robust_parsing = True
+        # incoming bytes go through their own parser: ``mav`` may carry a signing key for sending,
+        # and pymavlink would then apply its own (weaker) signature rules to what it parses
+        self._rx = mavlink.MAVLink(None)
+        self._rx.robust_parsing = True
+        self.target_system = target_system or 1
+        self.target_component = target_component
+        self.fc: tuple[int, int] | None = (int(target_system), int(target_component)) if target_system is not None \
+            else None
+        self.foreign_sources: dict[tuple[int, int], int] = {}
+        self.dropped_before_fc = 0
+        self.notices: list[tuple[str, str, dict[str, Any]]] = []
+        self._sig_noticed: set[str] = set()
+        self.signing = MavlinkSigning(signing_key, link_id) if signing_key is not None else None
+        if self.signing is not None:  # pymavlink signs what it packs; :meth:`_pack` sets the timestamp
+            self.mav.signing.secret_key = self.signing.key
+            self.mav.signing.link_id = self.signing.link_id
+            self.mav.signing.sign_outgoing = True
+
+    def adopt_system(self, autopilot_system: int) -> None:
+        """Address the autopilot that spoke (and share its system id, as an onboard component does),
+        unless the settings fixed them."""
+        if not self.target_fixed:
+            self.target_system = int(autopilot_system)
+        if not self.system_fixed:
+            self.mav.srcSystem = int(autopilot_system)
+
+    @classmethod
+    def from_config(cls, cfg: Any, signing_key: bytes | None = None) -> "Codec":
+        return cls(cfg.system_id, cfg.component_id, cfg.target_system, cfg.target_component, signing_key)
+
+    # ---- receive
+
+    def parse_messages(self, data: bytes) -> list[Any]:
+        """Raw pymavlink messages in ``data`` (bad data dropped; no source or signature check)."""
+        try:
+            msgs = self._rx.parse_buffer(data)
+        except mavlink.MAVError:
+            return []
+        if not msgs:
+            return []
+        return [m for m in msgs if m.get_type() != "BAD_DATA"]
+
+    def parse(self, data: bytes) -> list[Telemetry]:
+        """Typed telemetry from the FC in ``data``, in wire order; ignored, bad, foreign and (when
+        signing) unsigned or badly signed messages dropped (counted).
+
+        The per-IMU-sample messages (HIGHRES_IMU, ATTITUDE_QUATERNION, LOCAL_POSITION_NED,
+        ESC_STATUS) from the FC take a fast path: MAVLink 2 frames are CRC-checked and unpacked
+        with struct directly (about 5x cheaper than pymavlink's generic parser); everything
+        else and all frames when fastcrc is missing go through pymavlink.
+        """
+        out: list[Telemetry] = []
+        signing = self.signing
+        fc = self.fc
+        fc_sys, fc_comp = fc if fc is not None else (-1, -1)
+        for frame in split_packets(data):
+            if signing is not None and signing.check(frame) is not None:
+                self._signature_dropped()
+                continue
+            if len(frame) >= 12 and frame[0] == 0xFD:
+                if frame[5] == fc_sys and frame[6] == fc_comp:  # the FC: the hot path
+                    t = _fast_decode(frame, signing is not None)
+                    if t is not None:
+                        out.append(t)
+                        continue
+                elif fc is not None and not (frame[5] == fc_sys and fc_comp == 0):
+                    self._foreign((frame[5], frame[6]))
+                    continue
+            elif len(frame) >= 8 and frame[0] == 0xFE:
+                if fc is not None and not (frame[3] == fc_sys and (fc_comp == 0 or frame[4] == fc_comp)):
+                    self._foreign((frame[3], frame[4]))
+                    continue
+            # else: bytes that start no frame: pymavlink's parser decides (source checked below)
+            for m in self.parse_messages(frame):
+                if self._from_fc(m):
+                    t = decode(m)
+                    if t is not None:
+                        out.append(t)
+        return out
+
+    def _from_fc(self, m: Any) -> bool:
+        """Is pymavlink message ``m`` from the FC? Identifies the FC on its first HEARTBEAT."""
+        s, c = int(m.get_srcSystem()), int(m.get_srcComponent())
+        fc = self.fc
+        if fc is None:
+            if (m.get_msgId() == MSG_ID_HEARTBEAT and m.autopilot != MAV_AUTOPILOT_INVALID
+                    and m.type not in NON_VEHICLE_MAV_TYPES
+                    and (self.target_component == 0 or c == self.target_component)):
+                self.fc = fc = (s, c)
+                self.notices.append(("fc_identified", f"FC identified: system {s} component {c} (first autopilot "
+                                                      f"HEARTBEAT); telemetry from anyone else is ignored",
+                                     {"system": s, "component": c}))
+                return True
+            self.dropped_before_fc += 1
+            return False
+        if s == fc[0] and (fc[1] == 0 or c == fc[1]):
+            return True
+        self._foreign((s, c))
+        return False
+
+    def _foreign(self, src: tuple[int, int]) -> None:
+        n = self.foreign_sources.get(src, 0)
+        self.foreign_sources[src] = n + 1
+        if n == 0:
+            k = len(self.foreign_sources)
+            if k <= MAX_SOURCE_NOTICES:  # a flood of sources is counted, not logged line by line
+                fc = f"{self.fc[0]}:{self.fc[1]}" if self.fc is not None else "unknown"
+                self.notices.append(("foreign_source", f"ignoring MAVLink from system {src[0]} component {src[1]} "
+                                                       f"(not the FC, {fc})", {"system": src[0], "component": src[1]}))
+            elif k == MAX_SOURCE_NOTICES + 1:
+                self.notices.append(("foreign_source", f"more than {MAX_SOURCE_NOTICES} foreign sources: the rest "
+                                                       "are counted (link_stats), not logged", {"sources": k}))
+
+    def _signature_dropped(self) -> None:
+        for reason, n in self.signing.rejected.items():
+            if n == 1 and reason not in self._sig_noticed:
+                self._sig_noticed.add(reason)
+                self.notices.append(("signature_rejected", f"dropping MAVLink frames: {reason} (signing is on)",
+                                     {"reason": reason}))
+
+    def link_stats(self) -> dict[str, Any]:
+        """Counters of what the link dropped and why (JSON-able)."""
+        d: dict[str, Any] = {
+            "fc": list(self.fc) if self.fc is not None else None,
+            # the busiest sources (all of them are in foreign_frames / foreign_source_count)
+            "foreign_sources": {f"{s}:{c}": n for (s, c), n in sorted(
+                sorted(self.foreign_sources.items(), key=lambda kv: -kv[1])[:MAX_SOURCE_STATS])},
+            "foreign_source_count": len(self.foreign_sources),
+            "foreign_frames": sum(self.foreign_sources.values()),
+            "dropped_before_fc": self.dropped_before_fc,
+            "signing": self.signing is not None,
+        }
+        if self.signing is not None:
+            d["signed_accepted"] = self.signing.accepted
+            d["signature_rejected"] = dict(sorted(self.signing.rejected.items()))
+        return d
+
+    def _pack(self, msg: Any) -> bytes:
+        """:func:`pack` on this link, signed when signing is on (timestamp from :class:`MavlinkSigning`)."""
+        if self.signing is not None:
+            self.mav.signing.timestamp = self.signing.next_timestamp()
+        return pack(self.mav, msg)
+
+    # ---- send
+
+    def encode_attitude_target(
+        self,
+        time_boot_ms: int,
+        q_ned_frd: Sequence[float],
+        thrust_norm: float,
+        body_rates_frd: Sequence[float] | None = None,
+    ) -> bytes:
+        """SET_ATTITUDE_TARGET. type_mask 7 (ignore body rates) unless rates are given.
+
+        Raises ValueError on any non-finite value or a degenerate quaternion (nothing
+        is sent; the caller decides). The quaternion is normalized, thrust clipped to
+        [0, 1].
+        """
+        w, x, y, z = (float(v) for v in q_ned_frd)
+        vals = [w, x, y, z, float(thrust_norm)]
+        if body_rates_frd is not None:
+            vals.extend(float(r) for r in body_rates_frd)
+        if not _finite_all(vals):
+            raise ValueError(f"non-finite attitude target refused: q={tuple(q_ned_frd)} thrust={thrust_norm} rates={body_rates_frd}")
+        n = math.sqrt(w * w + x * x + y * y + z * z)
+        if n < 1e-6:
+            raise ValueError("degenerate attitude quaternion refused")
+        q = [w / n, x / n, y / n, z / n]
+        thrust = min(1.0, max(0.0, float(thrust_norm)))
+        if body_rates_frd is None:
+            mask = ATT_IGNORE_ROLL_RATE | ATT_IGNORE_PITCH_RATE | ATT_IGNORE_YAW_RATE
+            rr = pr = yr = 0.0
+        else:
+            mask = 0
+            rr, pr, yr = (float(r) for r in body_rates_frd)
+        return fast_pack(self.mav, mavlink.MAVLink_set_attitude_target_message, int(time_boot_ms) & 0xFFFFFFFF,
+                         q[0], q[1], q[2], q[3], rr, pr, yr, thrust, self.target_system, self.target_component, mask,
+                         signing=self.signing)
+
+    def encode_command_long(self, cmd: CommandLong, confirmation: int = 0) -> bytes:
+        p = [float(v) for v in cmd.params]
+        for i, v in enumerate(p):
+            if not (math.isfinite(v) or (i in cmd.nan_ok and math.isnan(v))):
+                raise ValueError(f"non-finite COMMAND_LONG params refused: {cmd}")
+        msg = self.mav.command_long_encode(
+            self.target_system, self.target_component, cmd.command, confirmation & 0xFF, *p
+        )
+        return self._pack(msg)
+
+    def encode_arm(self, arm: bool = True) -> bytes:
+        return self.encode_command_long(cmd_arm(arm))
+
+    def encode_takeoff(self, altitude_amsl_m: float) -> bytes:
+        return self.encode_command_long(cmd_takeoff(altitude_amsl_m))
+
+    def encode_timesync_reply(self, request: TimesyncMsg, now_ns: int) -> bytes:
+        """Answer an FC's TIMESYNC request: tc1 = our clock (ns), ts1 echoed (PX4 uses the round trip)."""
+        return self._pack(self.mav.timesync_encode(int(now_ns), int(request.ts1)))
+
+    def encode_set_mode(self, main: int, sub: int = 0) -> bytes:
+        return self.encode_command_long(cmd_set_mode(main, sub))
+
+    def encode_set_message_interval(self, message_id: int, rate_hz: float) -> bytes:
+        return self.encode_command_long(cmd_set_message_interval(message_id, rate_hz))
+
+    def encode_heartbeat(self) -> bytes:
+        msg = self.mav.heartbeat_encode(MAV_TYPE_ONBOARD_CONTROLLER, MAV_AUTOPILOT_INVALID, 0, 0, MAV_STATE_ACTIVE)
+        return self._pack(msg)
+
+    def encode_statustext(self, severity: int, text: str) -> bytes:
+        raw = text.encode("ascii", errors="replace")[:STATUSTEXT_MAX_CHARS]
+        msg = self.mav.statustext_encode(int(severity), raw)
+        return self._pack(msg)
+
+    def encode_status(self, st: StatusText) -> bytes:
+        return self.encode_statustext(st.severity, st.text)
+
+    def encode_debug_vect(self, time_usec: int, name: str, xyz: Sequence[float]) -> bytes:
+        """DEBUG_VECT (250): a named 3-vector for ground stations (name up to 10 characters)."""
+        x, y, z = (float(v) for v in xyz)
+        if not _finite_all([x, y, z]):
+            raise ValueError(f"non-finite DEBUG_VECT {name} refused")
+        raw = name.encode("ascii", errors="replace")[:NAMED_VALUE_MAX_CHARS]
+        return self._pack(self.mav.debug_vect_encode(raw, int(time_usec), x, y, z))
+
+    def encode_named_value_float(self, time_boot_ms: int, name: str, value: float) -> bytes:
+        if not math.isfinite(value):
+            raise ValueError(f"non-finite NAMED_VALUE_FLOAT {name} refused")
+        raw = name.encode("ascii", errors="replace")[:NAMED_VALUE_MAX_CHARS]
+        msg = self.mav.named_value_float_encode(int(time_boot_ms) & 0xFFFFFFFF, raw, float(value))
+        return self._pack(msg)

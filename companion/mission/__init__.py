@@ -1,0 +1,1 @@
+"""Mission sequencing on the FC (arm, takeoff, OFFBOARD, land), the path reference and the telemetry watchdog."""

@@ -1,0 +1,564 @@
+"""Flight sequencing for a PX4 vehicle (pure state machine driven by FC time).
+
+    WAIT_LINK -> REQUEST_STREAMS -> ARM -> TAKEOFF -> PRESTREAM -> OFFBOARD -> MISSION -> DONE
+    DONE -> LAND -> LANDED                     (mission.end: land; hold stays in DONE)
+    TAKEOFF .. DONE -> FAILSAFE                (watchdog tripped, FC estimate invalid, a timeout)
+    FAILSAFE -> PRESTREAM                      (telemetry back and steady: recovered)
+    MISSION / DONE  -> PILOT                   (the FC left OFFBOARD without being asked)
+    PRESTREAM .. LAND -> DISARMED              (the FC disarmed in the air)
+    ARM, TAKEOFF    -> FAILED                  (could not arm / take off; the vehicle is on the ground)
+
+LANDED, DISARMED, FAILED are terminal: ``companion run`` exits on them. PILOT is latched and
+FAILSAFE latched but for a telemetry recovery (below): no setpoints, the vehicle is the FC's.
+
+What PX4 does and where (read before imitating it): arming is TEMPORARILY_REJECTED until EKF2 has
+converged (commander ``Commander.cpp``, arming checks), the vehicle disarms itself after
+COM_DISARM_PRFLT (10 s) armed on the ground, NAV_TAKEOFF's param7 is an AMSL altitude and NaN
+param4-6 mean "current heading/position" (navigator ``takeoff.cpp``), AUTO.TAKEOFF switches to
+AUTO.LOITER when the takeoff altitude is reached (navigator), OFFBOARD needs a setpoint stream
+first (commander), AUTO.LAND lands and the land detector disarms (COM_DISARM_LAND).
+
+- WAIT_LINK: a HEARTBEAT from the autopilot component and fresh IMU, attitude and position.
+- REQUEST_STREAMS: one command at a time: SET_MESSAGE_INTERVAL for each stream of
+  CompanionConfig.streams, then REQUEST_MESSAGE(HOME_POSITION); each counts as answered by the
+  next COMMAND_ACK for its command (any result: a rejected stream is logged, not fatal),
+  re-sent after command_retry_s, given up (warning event) after MAX_TRIES.
+- ARM: waits until the FC's ESTIMATOR_STATUS says attitude, velocity and local position are
+  valid (when the FC sends ESTIMATOR_STATUS; none within estimator_wait_s: the FC's own arming
+  checks decide) and telemetry is fresh; then ARM_DISARM, re-sent with a doubling back-off
+  (command_retry_s up to arm_retry_max_s) while the FC rejects it; FAILED after arm_timeout_s.
+- TAKEOFF: NAV_TAKEOFF with param7 = HOME_POSITION altitude (AMSL) + mission.takeoff_altitude_m
+  and NaN yaw/latitude/longitude (no HOME_POSITION within home_wait_s: param7 NaN, PX4 then
+  takes MIS_TAKEOFF_ALT), re-sent until the FC shows the takeoff started; done when PX4 reports
+  it (AUTO.LOITER after the takeoff, in the air): PX4 decides the tolerance, and may have used
+  MIS_TAKEOFF_ALT; the height reached is logged against the one asked. FAILSAFE after
+  takeoff_timeout_s. A disarm on the ground (COM_DISARM_PRFLT) goes back to ARM, at most
+  max_arm_attempts times, then FAILED.
+- PRESTREAM: offboard_prestream_s of setpoints (PX4 refuses OFFBOARD otherwise; the
+  core streams setpoints in SETPOINT_PHASES).
+- OFFBOARD: DO_SET_MODE OFFBOARD every command_retry_s until the HEARTBEAT shows it; FAILSAFE
+  after offboard_timeout_s.
+- MISSION: the core tracks the reference; complete when the reference is finished and the
+  vehicle has stayed within acceptance_radius_m of the last waypoint for mission_settle_s ->
+  DONE (holds the last waypoint in OFFBOARD), then with mission.end ``land`` -> LAND.
+- LAND: no setpoints; DO_SET_MODE AUTO.LAND until the HEARTBEAT shows it; LANDED once the FC is
+  disarmed (its land detector) or reports ON_GROUND and disarmed. A warning after land_timeout_s.
+- FAILSAFE: no setpoints; DO_SET_MODE AUTO.LOITER every command_retry_s until the HEARTBEAT
+  shows it; a STATUSTEXT warning on entry. Latched, except after lost or invalid telemetry (the
+  watchdog, the FC's estimate): once IMU, attitude, position and the estimate are fresh and valid
+  again for watchdog.recover_s, with the vehicle armed, in the air and still in the AUTO.LOITER
+  the companion asked for (a pilot or the FC that chose another mode keeps the vehicle), the
+  companion takes it back: ``recovered`` event, PRESTREAM -> OFFBOARD -> MISSION on the rest of the
+  mission from where the vehicle is; at most watchdog.max_recoveries times in a flight.
+- PILOT (latched): no setpoints, no commands: do not fight the pilot / the FC.
+- The armed state comes from the HEARTBEAT only; position and attitude are used only while the
+  FC's ESTIMATOR_STATUS says they are valid (a loss in the air is a FAILSAFE).
+
+Outputs are descriptions (:class:`~companion.io.codec.CommandLong`,
+:class:`~companion.io.codec.StatusText`) and :class:`Event` records, never bytes.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from enum import Enum
+from typing import Any
+
+from companion.io import codec as C
+from companion.io.codec import CommandLong, StatusText
+from companion.config import CompanionConfig, Mission
+from companion.io.telemetry import TelemetryStore
+
+MAX_TRIES = 5
+
+
+class Phase(str, Enum):
+    WAIT_LINK = "WAIT_LINK"
+    REQUEST_STREAMS = "REQUEST_STREAMS"
+    ARM = "ARM"
+    TAKEOFF = "TAKEOFF"
+    PRESTREAM = "PRESTREAM"
+    OFFBOARD = "OFFBOARD"
+    MISSION = "MISSION"
+    DONE = "DONE"
+    LAND = "LAND"
+    LANDED = "LANDED"
+    FAILSAFE = "FAILSAFE"
+    PILOT = "PILOT"
+    DISARMED = "DISARMED"
+    FAILED = "FAILED"
+
+
+SETPOINT_PHASES = frozenset(
+    {Phase.REQUEST_STREAMS, Phase.ARM, Phase.TAKEOFF, Phase.PRESTREAM, Phase.OFFBOARD, Phase.MISSION, Phase.DONE}
+)
+# the watchdog and the FC's estimate validity are judged in these (the vehicle is, or is about to
+# be, flown by the companion); before arming a gap only delays the arming
+GUARDED_PHASES = frozenset({Phase.TAKEOFF, Phase.PRESTREAM, Phase.OFFBOARD, Phase.MISSION, Phase.DONE})
+# the vehicle is in the air under the companion's setpoints (or about to be): a disarm here is unexpected
+AIRBORNE_PHASES = frozenset({Phase.PRESTREAM, Phase.OFFBOARD, Phase.MISSION, Phase.DONE, Phase.LAND})
+TERMINAL_PHASES = frozenset({Phase.LANDED, Phase.DISARMED, Phase.FAILED})
+
+
+@dataclass(frozen=True, slots=True)
+class Event:
+    t_fc_s: float
+    kind: str  # "phase", "command", "failsafe", "pilot", "mission_complete", "warning", ...
+    text: str
+    data: dict[str, Any] = field(default_factory=dict)
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"t_fc_s": self.t_fc_s, "kind": self.kind, "text": self.text, **self.data}
+
+
+@dataclass(slots=True)
+class SeqOutput:
+    phase: Phase
+    commands: list[CommandLong]
+    statustexts: list[StatusText]
+    events: list[Event]
+    entered: Phase | None  # the phase entered on this step, if any
+
+    @property
+    def stream_setpoints(self) -> bool:
+        return self.phase in SETPOINT_PHASES
+
+
+def stream_requests(cfg: CompanionConfig) -> list[tuple[int, float]]:
+    s = cfg.streams
+    return [
+        (C.MSG_ID_HIGHRES_IMU, s.highres_imu_hz),
+        (C.MSG_ID_ATTITUDE_QUATERNION, s.attitude_quaternion_hz),
+        (C.MSG_ID_LOCAL_POSITION_NED, s.local_position_ned_hz),
+        (C.MSG_ID_ESC_STATUS, s.esc_status_hz),
+        (C.MSG_ID_EXTENDED_SYS_STATE, s.extended_sys_state_hz),
+        (C.MSG_ID_VIBRATION, s.vibration_hz),
+        (C.MSG_ID_ESTIMATOR_STATUS, s.estimator_status_hz),
+        (C.MSG_ID_ATTITUDE, s.attitude_hz),
+    ]
+
+
+def setup_commands(cfg: CompanionConfig) -> list[CommandLong]:
+    """REQUEST_STREAMS' commands, in order: the stream intervals, then HOME_POSITION once."""
+    cmds = [C.cmd_set_message_interval(mid, hz) for mid, hz in stream_requests(cfg)]
+    cmds.append(C.cmd_request_message(C.MSG_ID_HOME_POSITION))
+    return cmds
+
+
+def _rejected(result: int) -> bool:
+    return result in (C.MAV_RESULT_TEMPORARILY_REJECTED, C.MAV_RESULT_DENIED, C.MAV_RESULT_FAILED,
+                      C.MAV_RESULT_UNSUPPORTED)
+
+
+class Sequencer:
+    def __init__(self, mission: Mission, cfg: CompanionConfig):
+        self.mission = mission
+        self.cfg = cfg
+        self.retry_s = float(cfg.command_retry_s)
+        self.phase = Phase.WAIT_LINK
+        self.phase_t0: float | None = None
+        self._setup = setup_commands(cfg)
+        self._setup_k = 0
+        self._last_send: float | None = None  # FC time of the last (re)send in this phase
+        self._next_send: float | None = None  # FC time the next (re)send is due (back-off)
+        self._tries = 0
+        self._ack_base = 0
+        self._hb_base = 0
+        self._ground_z: float | None = None
+        self._handback: str | None = None
+        self._takeoff_started = False
+        self._takeoff_sent_t: float | None = None
+        self._takeoff_target_m: float | None = None
+        self._settle_t0: float | None = None
+        self._arm_attempts = 0
+        self._home_base = 0
+        self._already_flying = False
+        self._armed_by_us = False
+        self._arm_t0: float | None = None
+        self._warned: set[str] = set()
+        self._land_warned = False
+        self._land_confirmed = False
+        self.mission_completed = False  # DONE was reached (the vehicle may have landed since)
+        self.climb_to_hold_m: float | None = None  # set by the core when PX4's takeoff ended short
+        self._failsafe_recoverable = False  # this FAILSAFE is for lost/invalid telemetry
+        self._fresh_since: float | None = None  # telemetry fresh and valid since (FAILSAFE)
+        self.recoveries = 0
+        self._out: SeqOutput | None = None
+
+    # ------------------------------------------------------------------ helpers
+
+    def _emit(self, now: float, kind: str, text: str, **data: Any) -> None:
+        assert self._out is not None
+        self._out.events.append(Event(now, kind, text, data))
+
+    def _warn_once(self, now: float, key: str, text: str, **data: Any) -> None:
+        if key not in self._warned:
+            self._warned.add(key)
+            self._emit(now, "warning", text, **data)
+
+    def _status(self, severity: int, text: str) -> None:
+        assert self._out is not None
+        self._out.statustexts.append(StatusText(severity, text[:C.STATUSTEXT_MAX_CHARS]))
+
+    def _goto(self, now: float, phase: Phase, why: str = "") -> None:
+        assert self._out is not None
+        old = self.phase
+        self.phase = phase
+        self.phase_t0 = now
+        self._last_send = None
+        self._next_send = None
+        self._tries = 0
+        self._out.phase = phase
+        self._out.entered = phase
+        self._emit(now, "phase", f"{old.value} -> {phase.value}" + (f": {why}" if why else ""), phase=phase.value, prev=old.value)
+
+    def _send(self, now: float, cmd: CommandLong, next_in_s: float | None = None) -> None:
+        assert self._out is not None
+        self._out.commands.append(cmd)
+        self._last_send = now
+        self._next_send = now + (self.retry_s if next_in_s is None else next_in_s)
+        self._tries += 1
+        self._emit(now, "command", cmd.label, command=cmd.command, params=[_jsonable(p) for p in cmd.params],
+                   attempt=self._tries)
+
+    def _due(self, now: float) -> bool:
+        return self._next_send is None or now >= self._next_send
+
+    def _fresh(self, now: float, store: TelemetryStore) -> bool:
+        wd = self.cfg.watchdog
+        return (
+            store.imu_fc_s is not None
+            and store.attitude_fc_s is not None
+            and store.position_fc_s is not None
+            and now - store.imu_fc_s <= wd.imu_timeout_s
+            and now - store.attitude_fc_s <= wd.imu_timeout_s
+            and now - store.position_fc_s <= wd.position_timeout_s
+        )
+
+    def _failsafe(self, now: float, reason: str, kind: str = "failsafe", recoverable: bool = False) -> None:
+        self._goto(now, Phase.FAILSAFE, reason)
+        self._failsafe_recoverable = recoverable
+        self._fresh_since = None
+        self._status(C.MAV_SEVERITY_WARNING, f"companion failsafe: {reason}")
+        self._emit(now, kind, f"{reason}; requesting AUTO.LOITER", reason=reason)
+
+    # ------------------------------------------------------------------ API
+
+    def request_handback(self, reason: str) -> None:
+        """Stop commanding and hand the vehicle to the FC's hold mode at the next step (latched,
+        like the watchdog's FAILSAFE), e.g. for the ``abort`` contact policy."""
+        self._handback = reason
+
+    @property
+    def terminal(self) -> bool:
+        return self.phase in TERMINAL_PHASES
+
+    def estimate_invalid(self, store: TelemetryStore) -> str:
+        """Why the FC's own estimate may not be flown on ("" when it may: valid, or never reported)."""
+        est = store.estimator
+        if est is None or est.valid_for_flight():
+            return ""
+        return "FC estimate invalid: " + ", ".join(est.missing())
+
+    def step(
+        self,
+        now: float,
+        store: TelemetryStore,
+        *,
+        watchdog_ok: bool = True,
+        watchdog_reason: str = "",
+        ref_finished: bool = False,
+        dist_to_goal_m: float = math.inf,
+        hold_settled_s: float = 0.0,
+    ) -> SeqOutput:
+        """``hold_settled_s``: how long the vehicle has been at the OFFBOARD hold point (the core's
+        judgement); used only when the core raised that point (:attr:`climb_to_hold_m`)."""
+        out = self._out = SeqOutput(self.phase, [], [], [], None)
+        if self.phase_t0 is None:
+            self.phase_t0 = now
+        hb = store.heartbeat
+
+        if self.phase in GUARDED_PHASES:
+            invalid = self.estimate_invalid(store)
+            if not watchdog_ok:
+                self._failsafe(now, watchdog_reason, recoverable=True)
+            elif invalid:
+                self._failsafe(now, invalid, recoverable=True)
+            elif self._handback:
+                reason, self._handback = self._handback, None
+                self._goto(now, Phase.FAILSAFE, reason)  # same latched hand-back: no setpoints, AUTO.LOITER
+                self._status(C.MAV_SEVERITY_WARNING, f"companion: {reason}")
+                self._emit(now, "handback", f"{reason}; requesting AUTO.LOITER", reason=reason)
+        if (self.phase in AIRBORNE_PHASES or self.phase in (Phase.FAILSAFE, Phase.PILOT)) and hb is not None \
+                and not hb.armed and self.phase is not Phase.LAND:
+            prev = self.phase
+            self._goto(now, Phase.DISARMED, f"the FC disarmed (was {prev.value})")
+            self._status(C.MAV_SEVERITY_WARNING, "companion: vehicle disarmed, stopping")
+            self._emit(now, "disarmed", f"the FC reports disarmed in {prev.value}; the companion stops", prev=prev.value)
+
+        ph = self.phase
+        if ph is Phase.WAIT_LINK:
+            if hb is not None and self._fresh(now, store):
+                self._goto(now, Phase.REQUEST_STREAMS, f"FC {hb.mode_name}, armed={hb.armed}")
+                self._setup_step(now, store)
+        elif ph is Phase.REQUEST_STREAMS:
+            self._setup_step(now, store)
+        elif ph is Phase.ARM:
+            self._arm_step(now, store)
+        elif ph is Phase.TAKEOFF:
+            self._takeoff_step(now, store)
+        elif ph is Phase.PRESTREAM:
+            if now - self.phase_t0 >= self.cfg.offboard_prestream_s:
+                self._goto(now, Phase.OFFBOARD, f"{self.cfg.offboard_prestream_s:.1f} s of setpoints streamed")
+                self._send(now, C.cmd_set_mode(C.PX4_MAIN_OFFBOARD))
+        elif ph is Phase.OFFBOARD:
+            granted = hb is not None and hb.main == C.PX4_MAIN_OFFBOARD
+            if granted and self.climb_to_hold_m is not None and hold_settled_s < self.cfg.climb_settle_s \
+                    and now - self.phase_t0 <= self.cfg.offboard_timeout_s:
+                pass  # PX4's takeoff ended short: climbing to the takeoff height under OFFBOARD first
+            elif granted:
+                self._goto(now, Phase.MISSION, "FC in OFFBOARD" + (
+                    f", climbed {self.climb_to_hold_m:.2f} m to the takeoff height" if self.climb_to_hold_m else ""))
+            elif now - self.phase_t0 > self.cfg.offboard_timeout_s:
+                self._failsafe(now, f"OFFBOARD not granted in {self.cfg.offboard_timeout_s:.0f} s", "handback")
+            elif self._due(now):
+                self._send(now, C.cmd_set_mode(C.PX4_MAIN_OFFBOARD))
+        elif ph in (Phase.MISSION, Phase.DONE):
+            if hb is not None and hb.main != C.PX4_MAIN_OFFBOARD:
+                name = hb.mode_name
+                self._goto(now, Phase.PILOT, f"FC switched to {name}")
+                self._status(C.MAV_SEVERITY_NOTICE, f"companion: FC left OFFBOARD ({name}), standing by")
+                self._emit(now, "pilot", f"FC left OFFBOARD for {name} without a request; companion stops commanding", mode=name)
+            elif ph is Phase.MISSION:
+                if ref_finished and dist_to_goal_m <= self.mission.acceptance_radius_m:
+                    if self._settle_t0 is None:
+                        self._settle_t0 = now
+                    if now - self._settle_t0 >= self.cfg.mission_settle_s:
+                        self._goto(now, Phase.DONE, "mission complete")
+                        self.mission_completed = True
+                        self._emit(now, "mission_complete", "reference finished and vehicle settled at the last waypoint",
+                                   dist_m=dist_to_goal_m)
+                        self._status(C.MAV_SEVERITY_INFO, "companion: mission complete")
+                else:
+                    self._settle_t0 = None
+            elif self.mission.end == "land":
+                self._goto(now, Phase.LAND, "mission end: land")
+                self._send(now, C.cmd_set_mode(C.PX4_MAIN_AUTO, C.PX4_AUTO_LAND))
+        elif ph is Phase.LAND:
+            self._land_step(now, store)
+        elif ph is Phase.FAILSAFE:
+            loiter = hb is not None and hb.main == C.PX4_MAIN_AUTO and hb.sub == C.PX4_AUTO_LOITER
+            if self._tries >= 0:
+                if loiter and self._last_send is not None and store.heartbeat_count > self._hb_base:
+                    self._emit(now, "failsafe", "FC in AUTO.LOITER", mode=hb.mode_name)
+                    self._tries = -1  # confirmed: stop sending
+                elif self._due(now):
+                    self._hb_base = store.heartbeat_count
+                    self._send(now, C.cmd_set_mode(C.PX4_MAIN_AUTO, C.PX4_AUTO_LOITER))
+            else:
+                self._recover_step(now, store, loiter)
+        # PILOT, LANDED, DISARMED, FAILED: nothing, by design
+        return out
+
+    # ------------------------------------------------------------------ phases
+
+    def _recover_step(self, now: float, store: TelemetryStore, loiter: bool) -> None:
+        """FAILSAFE for lost/invalid telemetry, AUTO.LOITER confirmed: take the vehicle back once the
+        telemetry has been fresh and valid for recover_s and the FC still holds where we left it."""
+        wd = self.cfg.watchdog
+        if not self._failsafe_recoverable or self.recoveries >= wd.max_recoveries:
+            return
+        hb, ext = store.heartbeat, store.ext_state
+        ok = (loiter and hb.armed and (ext is None or ext.landed_state == C.MAV_LANDED_STATE_IN_AIR)
+              and self._fresh(now, store) and not self.estimate_invalid(store))
+        if not ok:
+            self._fresh_since = None
+            return
+        if self._fresh_since is None:
+            self._fresh_since = now
+        if now - self._fresh_since < wd.recover_s:
+            return
+        self.recoveries += 1
+        self._failsafe_recoverable = False
+        self._goto(now, Phase.PRESTREAM, f"telemetry fresh for {wd.recover_s:.1f} s: taking the vehicle back "
+                   f"({self.recoveries} of at most {wd.max_recoveries})")
+        self._emit(now, "recovered", "telemetry back: the companion flies the rest of the mission from here",
+                   recoveries=self.recoveries, mission_completed=self.mission_completed)
+        self._status(C.MAV_SEVERITY_NOTICE, f"companion: telemetry back, resuming ({self.recoveries})")
+
+    def _setup_step(self, now: float, store: TelemetryStore) -> None:
+        if self._setup_k < len(self._setup):
+            cmd = self._setup[self._setup_k]
+            acks = store.ack_count.get(cmd.command, 0)
+            if self._last_send is not None:
+                if acks > self._ack_base:
+                    ack = store.acks.get(cmd.command)
+                    if ack is not None and ack.result != C.MAV_RESULT_ACCEPTED:
+                        self._emit(now, "warning", f"{cmd.label} answered {ack.result}", command=cmd.command,
+                                   param1=cmd.params[0], result=ack.result)
+                    self._setup_k += 1
+                    self._last_send = self._next_send = None
+                    self._tries = 0
+                elif self._due(now) and self._tries >= MAX_TRIES:
+                    self._emit(now, "warning", f"no ack for {cmd.label} after {MAX_TRIES} tries; going on",
+                               command=cmd.command, param1=cmd.params[0])
+                    self._setup_k += 1
+                    self._last_send = self._next_send = None
+                    self._tries = 0
+        if self._setup_k >= len(self._setup):
+            self._goto(now, Phase.ARM, "streams requested")
+            self._arm_t0 = now
+            self._arm_step(now, store)
+            return
+        if self._due(now):
+            cmd = self._setup[self._setup_k]
+            self._ack_base = store.ack_count.get(cmd.command, 0)
+            self._send(now, cmd)
+
+    def _arm_step(self, now: float, store: TelemetryStore) -> None:
+        hb = store.heartbeat
+        if hb is not None and hb.armed:
+            self._armed_by_us = self._last_send is not None
+            self._goto(now, Phase.TAKEOFF, "armed")
+            self._takeoff_enter(now, store)
+            self._takeoff_step(now, store)
+            return
+        t_arm0 = self._arm_t0 if self._arm_t0 is not None else self.phase_t0
+        if now - t_arm0 > self.cfg.arm_timeout_s:
+            self._fail(now, f"not armed in {self.cfg.arm_timeout_s:.0f} s")
+            return
+        # an answer to the last ARM: a rejection doubles the wait before the next one
+        ack = store.acks.get(C.MAV_CMD_COMPONENT_ARM_DISARM)
+        if self._last_send is not None and store.ack_count.get(C.MAV_CMD_COMPONENT_ARM_DISARM, 0) > self._ack_base:
+            self._ack_base = store.ack_count.get(C.MAV_CMD_COMPONENT_ARM_DISARM, 0)
+            if ack is not None and _rejected(ack.result):
+                back_off = min(self.cfg.arm_retry_max_s, self.retry_s * 2.0 ** max(0, self._tries - 1))
+                self._next_send = self._last_send + back_off
+                self._emit(now, "arm_rejected", f"ARM answered {ack.result}; next try in {back_off:.1f} s",
+                           result=ack.result, retry_in_s=back_off)
+        if not self._fresh(now, store):
+            return  # arm only on live telemetry
+        since = now - (self.phase_t0 or now)
+        if store.estimator is None and since < self.cfg.estimator_wait_s:
+            return  # the FC may still report its estimator's state
+        if store.estimator is None:
+            self._warn_once(now, "no_estimator", "no ESTIMATOR_STATUS from the FC: arming on its own checks")
+        elif not store.estimator.valid_for_flight():
+            return  # PX4 would reject the arming anyway; wait for EKF2
+        if self._due(now):
+            self._ack_base = store.ack_count.get(C.MAV_CMD_COMPONENT_ARM_DISARM, 0)
+            self._send(now, C.cmd_arm(True), next_in_s=min(self.cfg.arm_retry_max_s,
+                                                           self.retry_s * 2.0 ** max(0, self._tries)))
+
+    def _fail(self, now: float, reason: str) -> None:
+        self._goto(now, Phase.FAILED, reason)
+        self._status(C.MAV_SEVERITY_ERROR, f"companion: {reason}")
+        self._emit(now, "failed", reason, reason=reason)
+
+    def _takeoff_enter(self, now: float, store: TelemetryStore) -> None:
+        self._ground_z = store.position.p_ned[2] if store.position is not None else 0.0
+        self._takeoff_started = False
+        self._takeoff_sent_t = None
+        self._takeoff_target_m = None
+        self._arm_attempts += 1
+        self._home_base = store.home_count
+        self._ack_base = store.ack_count.get(C.MAV_CMD_NAV_TAKEOFF, 0)
+        ext = store.ext_state
+        # armed (not by us) and in the air already: the companion started on a flying vehicle, no
+        # NAV_TAKEOFF. After our own ARM the vehicle is on the ground whatever a stale
+        # EXTENDED_SYS_STATE says
+        self._already_flying = (not self._armed_by_us and ext is not None
+                                and ext.landed_state == C.MAV_LANDED_STATE_IN_AIR)
+        self._next_send = None
+        self._out.commands.append(C.cmd_request_message(C.MSG_ID_HOME_POSITION))
+
+    def _takeoff_cmd(self, now: float, store: TelemetryStore) -> CommandLong | None:
+        """NAV_TAKEOFF to the home's AMSL altitude + the takeoff height; None while waiting for the home."""
+        # PX4 sets the home anew on arming (commander ``HomePosition.cpp``): use one sent after it
+        home = store.home if store.home_count > self._home_base else None
+        alt = self.mission.takeoff_altitude_m
+        if home is not None and math.isfinite(home.alt_amsl_m):
+            self._takeoff_target_m = alt
+            return C.cmd_takeoff(home.alt_amsl_m + alt)
+        if now - (self.phase_t0 or now) < self.cfg.home_wait_s:
+            if self._last_send is not None and now - self._last_send >= self.retry_s:  # ask again
+                self._out.commands.append(C.cmd_request_message(C.MSG_ID_HOME_POSITION))
+                self._last_send = now
+            elif self._last_send is None:
+                self._last_send = now
+            return None
+        self._warn_once(now, "no_home", "no HOME_POSITION: NAV_TAKEOFF without an altitude (PX4 takes MIS_TAKEOFF_ALT)")
+        self._takeoff_target_m = None
+        return C.cmd_takeoff(math.nan)
+
+    def _takeoff_step(self, now: float, store: TelemetryStore) -> None:
+        hb, ext, pos = store.heartbeat, store.ext_state, store.position
+        if hb is not None and not hb.armed:  # heartbeats arrive in order: this one is newer than "armed"
+            if self._arm_attempts >= self.cfg.max_arm_attempts:
+                self._fail(now, f"disarmed by the FC before take-off {self._arm_attempts} times")
+            else:
+                self._goto(now, Phase.ARM, "disarmed during takeoff")
+                self._arm_t0 = now
+            return
+        if now - (self.phase_t0 or now) > self.cfg.takeoff_timeout_s:
+            self._failsafe(now, f"takeoff not complete in {self.cfg.takeoff_timeout_s:.0f} s", "handback")
+            return
+        if not self._takeoff_started:
+            ack = store.acks.get(C.MAV_CMD_NAV_TAKEOFF)
+            acked = store.ack_count.get(C.MAV_CMD_NAV_TAKEOFF, 0) > self._ack_base
+            sent = self._takeoff_sent_t is not None
+            started = self._already_flying or (sent and (
+                (hb is not None and hb.main == C.PX4_MAIN_AUTO and hb.sub == C.PX4_AUTO_TAKEOFF)
+                or (ext is not None and ext.landed_state in (C.MAV_LANDED_STATE_TAKEOFF, C.MAV_LANDED_STATE_IN_AIR))
+                or (acked and ack is not None and ack.result == C.MAV_RESULT_ACCEPTED)))
+            if started:
+                self._takeoff_started = True
+                self._emit(now, "takeoff", "takeoff started", target_height_m=self._takeoff_target_m)
+            elif self._due(now):
+                cmd = self._takeoff_cmd(now, store)
+                if cmd is not None:
+                    self._ack_base = store.ack_count.get(C.MAV_CMD_NAV_TAKEOFF, 0)
+                    if self._takeoff_sent_t is None:
+                        self._takeoff_sent_t = now
+                    self._send(now, cmd)
+                return
+        if self._takeoff_started and pos is not None and hb is not None:
+            in_air = ext is None or ext.landed_state == C.MAV_LANDED_STATE_IN_AIR
+            loiter = hb.main == C.PX4_MAIN_AUTO and hb.sub == C.PX4_AUTO_LOITER
+            if in_air and loiter:
+                ground = store.home.p_ned[2] if store.home is not None else (self._ground_z or 0.0)
+                height = -(pos.p_ned[2] - ground)
+                asked = self._takeoff_target_m
+                self._goto(now, Phase.PRESTREAM, f"the FC reports the takeoff done, at {height:.2f} m in AUTO.LOITER")
+                self._emit(now, "takeoff_done", "takeoff complete (the FC's AUTO.LOITER)", height_m=height,
+                           asked_m=asked)
+                if asked is not None and abs(height - asked) > 0.5:
+                    self._emit(now, "warning", f"takeoff ended at {height:.2f} m, asked {asked:.2f} m "
+                               "(PX4 may have used MIS_TAKEOFF_ALT); the mission starts from here",
+                               height_m=height, asked_m=asked)
+
+    def _land_step(self, now: float, store: TelemetryStore) -> None:
+        hb, ext = store.heartbeat, store.ext_state
+        if hb is not None and not hb.armed:
+            on_ground = ext is None or ext.landed_state in (C.MAV_LANDED_STATE_ON_GROUND, C.MAV_LANDED_STATE_UNDEFINED)
+            self._goto(now, Phase.LANDED, "landed and disarmed" if on_ground else "disarmed")
+            self._emit(now, "landed", "the FC landed and disarmed")
+            self._status(C.MAV_SEVERITY_INFO, "companion: landed")
+            return
+        landing = hb is not None and hb.main == C.PX4_MAIN_AUTO and hb.sub == C.PX4_AUTO_LAND
+        if landing:
+            self._land_confirmed = True
+        elif self._land_confirmed and hb is not None:  # left AUTO.LAND without us: the pilot's
+            self._goto(now, Phase.PILOT, f"FC switched to {hb.mode_name} while landing")
+            self._emit(now, "pilot", f"FC left AUTO.LAND for {hb.mode_name}; companion stands by", mode=hb.mode_name)
+            return
+        elif self._due(now):
+            self._send(now, C.cmd_set_mode(C.PX4_MAIN_AUTO, C.PX4_AUTO_LAND))
+        if not self._land_warned and now - (self.phase_t0 or now) > self.cfg.land_timeout_s:
+            self._land_warned = True
+            self._emit(now, "warning", f"not landed {self.cfg.land_timeout_s:.0f} s after AUTO.LAND")
+
+
+def _jsonable(v: float) -> float | None:
+    return v if math.isfinite(v) else None

@@ -1,0 +1,1 @@
+"""Contact modes (stabilize, retreat, approach, slide, resume) and their manager."""

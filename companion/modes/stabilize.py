@@ -1,0 +1,122 @@
+"""Contact mode manager: NOMINAL -> STABILIZE -> HOLD (pure, stepped with FC time).
+
+NOMINAL     the mission reference goes to the SE(3) tracking controller unchanged.
+STABILIZE   on a confirmed contact (thesis 2.2.2): stop tracking, level the vehicle (roll and
+            pitch to zero, with a little horizontal velocity damping inside a small tilt
+            bound), hold the altitude of the impact with a vertical PD, keep yaw where the
+            vehicle points (zero yaw error, so the FC's rate loop damps the yaw rate) with the
+            yaw demand moving at most ``max_yaw_rate``. Leaves when tilt < eps_tilt and
+            |omega| < eps_rate have held for t_min.
+HOLD        hold the position and heading reached at the end of STABILIZE with the tracking
+            controller (contact_policy "hold" or "abort", and the safe hover every escalation of
+            the slide pipeline ends in).
+RETREAT, APPROACH, SLIDE, RESUME
+            contact_policy "slide": the thesis sequence after STABILIZE (command laws in
+            :mod:`companion.modes.slide`, sequencing in :mod:`companion.modes.manager`).
+
+Each mode is activated with the previous command so the hand-over is bumpless (STABILIZE's
+thrust starts from the last commanded thrust and converges with a 50 ms time constant). A mode's
+update may return no command (unsafe input): the manager then escalates (the core sends nothing
+and the FC's setpoint-loss failsafe takes over).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from companion.config import StabilizeConfig, Vehicle
+from companion.maths.rotations import R_to_q, q_to_euler, wrap_pi
+from companion.control.se3 import AttitudeCommand
+from companion.maths.vehicle import GRAVITY_M_S2, ThrustCurve
+
+Vec3 = tuple[float, float, float]
+Quat = tuple[float, float, float, float]
+
+NOMINAL, STABILIZE, HOLD = "NOMINAL", "STABILIZE", "HOLD"
+RETREAT, APPROACH, SLIDE, RESUME = "RETREAT", "APPROACH", "SLIDE", "RESUME"
+THRUST_BLEND_TAU_S = 0.05
+
+
+def attitude_from_force(F_ned: Vec3, yaw: float) -> Quat:
+    """Attitude whose body z points along -F (thrust along -z_b produces F) with heading ``yaw``."""
+    n = math.sqrt(F_ned[0] ** 2 + F_ned[1] ** 2 + F_ned[2] ** 2)
+    b3 = (-F_ned[0] / n, -F_ned[1] / n, -F_ned[2] / n)
+    c, s = math.cos(yaw), math.sin(yaw)
+    # b2 = b3 x b1c, b1c = (c, s, 0)
+    b2 = (-b3[2] * s, b3[2] * c, b3[0] * s - b3[1] * c)
+    m = math.sqrt(b2[0] ** 2 + b2[1] ** 2 + b2[2] ** 2)
+    b2 = (b2[0] / m, b2[1] / m, b2[2] / m)
+    b1 = (b2[1] * b3[2] - b2[2] * b3[1], b2[2] * b3[0] - b2[0] * b3[2], b2[0] * b3[1] - b2[1] * b3[0])
+    return R_to_q(((b1[0], b2[0], b3[0]), (b1[1], b2[1], b3[1]), (b1[2], b2[2], b3[2])))
+
+
+@dataclass(slots=True)
+class StabilizeState:
+    z_hold: float
+    yaw_sp: float
+    thrust_n: float
+    t_enter: float
+    t_stable_since: float | None = None
+
+
+class Stabilizer:
+    """STABILIZE's command law (no position tracking)."""
+
+    def __init__(self, vehicle: Vehicle, cfg: StabilizeConfig, curve: ThrustCurve):
+        self.m = float(vehicle.mass_kg)
+        self.cfg = cfg
+        self.curve = curve
+        self.tan_tilt = math.tan(cfg.max_tilt_rad)
+        self.state: StabilizeState | None = None
+
+    def activate(self, t: float, p_ned: Vec3, q_ned_frd: Quat, prev: AttitudeCommand | None) -> None:
+        yaw = q_to_euler(q_ned_frd)[2]
+        thrust = prev.thrust_n if prev is not None else self.m * GRAVITY_M_S2
+        self.state = StabilizeState(p_ned[2], yaw, thrust, t)
+
+    def update(self, t: float, dt: float, p_ned: Vec3, v_ned: Vec3, q_ned_frd: Quat) -> AttitudeCommand | None:
+        st, c = self.state, self.cfg
+        if st is None:
+            return None
+        vals = (*p_ned, *v_ned, *q_ned_frd, dt)
+        if not all(math.isfinite(x) for x in vals):
+            return None
+        # vertical PD on the altitude at the impact; horizontal velocity damping
+        az = c.kp_z_1_s2 * (st.z_hold - p_ned[2]) - c.kd_z_1_s * v_ned[2]
+        az = max(-0.5 * GRAVITY_M_S2, min(0.5 * GRAVITY_M_S2, az))
+        fz = az - GRAVITY_M_S2
+        ax, ay = -c.kd_xy_1_s * v_ned[0], -c.kd_xy_1_s * v_ned[1]
+        h, h_lim = math.hypot(ax, ay), -fz * self.tan_tilt
+        if h > h_lim:
+            ax, ay = ax * h_lim / h, ay * h_lim / h
+        F = (self.m * ax, self.m * ay, self.m * fz)
+        # yaw demand follows the vehicle's heading at a bounded rate (zero yaw error -> rate damping)
+        yaw = q_to_euler(q_ned_frd)[2]
+        step = c.max_yaw_rate_rad_s * max(dt, 0.0)
+        e = wrap_pi(yaw - st.yaw_sp)
+        st.yaw_sp = wrap_pi(st.yaw_sp + max(-step, min(step, e)))
+        q_sp = attitude_from_force(F, st.yaw_sp)
+        # collective thrust: projection on the current body z (Lee), blended from the previous command
+        w, x, y, z = q_ned_frd
+        b3 = (2.0 * (x * z + w * y), 2.0 * (y * z - w * x), 1.0 - 2.0 * (x * x + y * y))
+        T = -(F[0] * b3[0] + F[1] * b3[1] + F[2] * b3[2])
+        T = max(0.0, T)
+        a = 1.0 - math.exp(-max(dt, 0.0) / THRUST_BLEND_TAU_S)
+        st.thrust_n += a * (T - st.thrust_n)
+        return AttitudeCommand(q_sp, self.curve.normalized(st.thrust_n), st.thrust_n, 0.0)
+
+    def stable(self, t: float, q_ned_frd: Quat, omega_frd: Vec3) -> bool:
+        """Thesis 2.2.2 exit test: tilt and body rate below their bounds for t_min."""
+        st, c = self.state, self.cfg
+        if st is None:
+            return False
+        w, x, y, z = q_ned_frd
+        tilt = math.acos(max(-1.0, min(1.0, 1.0 - 2.0 * (x * x + y * y))))
+        rate = math.sqrt(omega_frd[0] ** 2 + omega_frd[1] ** 2 + omega_frd[2] ** 2)
+        if tilt < c.eps_tilt_rad and rate < c.eps_rate_rad_s:
+            if st.t_stable_since is None:
+                st.t_stable_since = t
+            return t - st.t_stable_since >= c.t_min_s
+        st.t_stable_since = None
+        return False

@@ -1,0 +1,1 @@
+"""The simulated vehicle and world: pybullet physics, sensors, ground truth."""
