@@ -5,12 +5,13 @@ BIN    := $(VENV)/bin
 SCENARIO ?= missions/thesis_full_mission.yaml
 OUT      ?= runs/demo
 
-.PHONY: demo test bench sweep clean venv
+.PHONY: demo test lint bench sweep clean venv flight-venv
 
-$(BIN)/.installed: pyproject.toml
+# the whole project (flight app, simulator, evaluation, tests) at the tested versions (constraints.txt)
+$(BIN)/.installed: pyproject.toml constraints.txt
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
-	$(BIN)/python -m pip install -q -e '.[test]'
+	$(BIN)/python -m pip install -q -c constraints.txt -e '.[sim,test]'
 	touch $@
 
 venv: $(BIN)/.installed
@@ -22,8 +23,16 @@ demo: $(BIN)/.installed
 	  || echo "[demo] baseline (no contact handling): mission not completed, as expected; see $(OUT)_baseline/report.json"
 	$(BIN)/companion plot $(OUT) --baseline $(OUT)_baseline
 
-test: $(BIN)/.installed
+test: $(BIN)/.installed lint
 	$(BIN)/python -m pytest -q
+
+lint: $(BIN)/.installed
+	$(BIN)/ruff check companion sitl_shim scenario_schema tests missions
+
+# the flight app alone, as on a companion computer (no simulator, no plots): .venv-flight
+flight-venv: pyproject.toml constraints.txt
+	test -x .venv-flight/bin/python || $(PYTHON) -m venv .venv-flight
+	.venv-flight/bin/python -m pip install -q -c constraints.txt .
 
 bench: $(BIN)/.installed
 	$(BIN)/python tests/bench.py --out runs/bench
@@ -36,4 +45,4 @@ sweep: $(BIN)/.installed
 	$(BIN)/companion plot runs/sweep
 
 clean:
-	rm -rf runs .pytest_cache
+	rm -rf runs .pytest_cache .venv-flight

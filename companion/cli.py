@@ -14,6 +14,7 @@ from pathlib import Path
 
 from companion.io.codec import SigningKeyError, load_signing_key
 from companion.config import ConfigError, load_companion_config, load_scenario, load_vehicle, read_yaml
+from companion.flight_plan import load_flight_plan
 
 EXIT_CONFIG = 2
 ADDRESS_ERRNOS = (errno.EADDRINUSE, errno.EADDRNOTAVAIL, errno.EACCES)  # a UDP bind that failed
@@ -33,7 +34,23 @@ def hostport(text: str) -> tuple[str, int]:
     return (host or "0.0.0.0", int(port))
 
 
-def build_parser() -> argparse.ArgumentParser:
+# the subcommands that need the `sim` extra, and which of its modules each imports
+SIM_COMMANDS = {"sim": ("pybullet",), "sweep": ("pybullet", "tqdm"), "plot": ("matplotlib",)}
+
+
+def _missing_sim_dependencies(modules: tuple[str, ...]) -> list[str]:
+    import importlib
+
+    missing = []
+    for m in modules:
+        try:
+            importlib.import_module(m)
+        except ImportError:
+            missing.append(m)
+    return missing
+
+
+def build_parser(sweep_arguments: bool = True) -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="companion", description="IMU-only contact-resilient companion app (MAVLink)")
     sub = p.add_subparsers(dest="cmd", required=True)
 
@@ -52,8 +69,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="stop at mission completion (default; the metrics end there) or after the "
                         "mission's end (mission.end: land -> landed and disarmed)")
 
-    r = sub.add_parser("run", help="fly a scenario's mission on a real (or external) autopilot")
-    r.add_argument("scenario", type=Path, help="scenario file: its vehicle and mission are used")
+    r = sub.add_parser("run", help="fly a mission on a real (or external) autopilot")
+    r.add_argument("scenario", type=Path, metavar="MISSION",
+                   help="flight plan (vehicle + mission, e.g. missions/flight/*.yaml) or a scenario file "
+                        "(only its vehicle and mission are used)")
+    r.add_argument("--vehicle", type=Path, default=None, metavar="FILE",
+                   help="vehicle file (default: the one the mission file names)")
     r.add_argument("--listen", type=hostport, default=("0.0.0.0", 14540),
                    help="local UDP address the autopilot sends to (default 0.0.0.0:14540)")
     r.add_argument("--config", type=Path, default=None)
@@ -77,21 +98,24 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--baseline", type=Path, default=None, help="baseline run directory to compare against")
     pl.add_argument("--out", type=Path, default=None, help="figure directory (default PATH/figures)")
 
-    from companion.evaluation.sweep import add_arguments as sweep_arguments
+    sw = sub.add_parser("sweep", help="fly every scenario x seed x controller of a suite file on a "
+                                      "process pool; write summary.json and summary.md")
+    if sweep_arguments:  # its options come from the evaluation tools, imported only for `companion sweep`
+        from companion.evaluation.sweep import add_arguments
 
-    sweep_arguments(sub.add_parser("sweep", help="fly every scenario x seed x controller of a suite file on a "
-                                                 "process pool; write summary.json and summary.md"))
+        add_arguments(sw)
     return p
 
 
 def _check(files: list[Path]) -> int:
-    """Validate each file by what it looks like: rotors -> vehicle, mission -> scenario, else companion."""
+    """Validate each file by what it looks like: rotors -> vehicle, mission -> scenario or flight plan,
+    else companion settings."""
     for f in files:
         data = read_yaml(f)
         if isinstance(data, dict) and "rotors" in data:
             load_vehicle(f)
         elif isinstance(data, dict) and "mission" in data:
-            load_scenario(f)
+            load_flight_plan(f)
         else:
             load_companion_config(f)
         print(f"{f}: ok")
@@ -99,11 +123,18 @@ def _check(files: list[Path]) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    argv = sys.argv[1:] if argv is None else argv
+    args = build_parser(sweep_arguments=bool(argv) and argv[0] == "sweep").parse_args(argv)
     signal.signal(signal.SIGTERM, signal.default_int_handler)  # a service stop is handled like Ctrl-C
     try:
         if args.cmd == "check":
             return _check(args.files)
+        if args.cmd in SIM_COMMANDS:
+            missing = _missing_sim_dependencies(SIM_COMMANDS[args.cmd])
+            if missing:
+                print(f"companion {args.cmd}: needs {', '.join(missing)} (the simulator and evaluation tools): "
+                      "pip install 'bumpfly[sim]'", file=sys.stderr)
+                return EXIT_CONFIG
         if args.cmd == "plot":
             from companion.evaluation.plot import plot_command
 
@@ -112,7 +143,10 @@ def main(argv: list[str] | None = None) -> int:
             from companion.evaluation.sweep import main_sweep
 
             return main_sweep(args)  # exit 0 all jobs ran, 1 some crashed, 2 bad suite, 130 interrupted
-        scenario, vehicle = load_scenario(args.scenario)
+        if args.cmd == "sim":
+            scenario, vehicle = load_scenario(args.scenario)
+        else:
+            plan = load_flight_plan(args.scenario, args.vehicle)
         cfg = load_companion_config(args.config)
         signing_key = load_signing_key(args.signing_key) if args.signing_key is not None else None
     except (ConfigError, SigningKeyError) as e:
@@ -152,7 +186,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"companion: --out {args.out}: cannot create the log directory: {e.strerror or e}", file=sys.stderr)
         return EXIT_CONFIG
     try:
-        result = asyncio.run(run_companion(vehicle, scenario.mission, cfg, bind=args.listen, out_dir=args.out,
+        result = asyncio.run(run_companion(plan.vehicle, plan.mission, cfg, bind=args.listen, out_dir=args.out,
                                            tlog=True, stop_when=None, time_limit_s=args.time_limit,
                                            busy_poll=args.busy_poll, silence_timeout_s=args.link_timeout,
                                            signing_key=signing_key))
