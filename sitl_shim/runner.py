@@ -70,10 +70,6 @@ class ShimStats:
     reason: str = ""
 
 
-class _StopRequested(Exception):
-    pass
-
-
 class ShimRunner:
     def __init__(self, scenario: Scenario, vehicle: Vehicle, *, target: tuple[str, int],
                  bind: tuple[str, int] = ("127.0.0.1", 0), out_dir: Path | None = None,

@@ -47,15 +47,6 @@ class AttitudeCommand:
     yaw_rate_ff: float  # rad/s, reference yaw rate (feed-forward; not sent yet)
 
 
-@dataclass(frozen=True, slots=True)
-class Se3Diag:
-    e_p: Vec3
-    e_v: Vec3
-    a_cmd: Vec3
-    integral: Vec3  # ki * ∫e_p term, m/s^2
-    tilt_des_rad: float
-
-
 def _sat_norm(x: float, y: float, z: float, limit: float) -> Vec3:
     n = math.sqrt(x * x + y * y + z * z)
     if n > limit:
@@ -90,7 +81,6 @@ class Se3Controller:
         self._k_lin = drag.rotor_1_s if on else 0.0
         self._c_quad = drag.body_quadratic_1_m if on else (0.0, 0.0, 0.0)
         self._k_lin_axis = drag.body_linear_1_s if on else (0.0, 0.0, 0.0)
-        self.last_diag: Se3Diag | None = None
         self.reset()
 
     def reset(self, integral_m_s2: Vec3 = (0.0, 0.0, 0.0)) -> None:
@@ -120,17 +110,17 @@ class Se3Controller:
 
         epx, epy, epz = _sat_norm(px - rp[0], py - rp[1], pz - rp[2], self.max_ep)
         evx, evy, evz = _sat_norm(vx - rv[0], vy - rv[1], vz - rv[2], self.max_ev)
-        kp, kv, ki, I = self.kp, self.kv, self.ki, self._i
+        kp, kv, ki, acc_i = self.kp, self.kv, self.ki, self._i
         if integrate and dt > 0.0:
             lim = self.i_lim
-            I[0] = _clamp(I[0] + ki[0] * epx * dt, -lim, lim)
-            I[1] = _clamp(I[1] + ki[1] * epy * dt, -lim, lim)
-            I[2] = _clamp(I[2] + ki[2] * epz * dt, -lim, lim)
+            acc_i[0] = _clamp(acc_i[0] + ki[0] * epx * dt, -lim, lim)
+            acc_i[1] = _clamp(acc_i[1] + ki[1] * epy * dt, -lim, lim)
+            acc_i[2] = _clamp(acc_i[2] + ki[2] * epz * dt, -lim, lim)
 
         kl, cq, kb = self._k_lin, self._c_quad, self._k_lin_axis
-        ax = -kp[0] * epx - kv[0] * evx - I[0] + ra[0] + (kl + kb[0]) * rv[0] + cq[0] * abs(rv[0]) * rv[0]
-        ay = -kp[1] * epy - kv[1] * evy - I[1] + ra[1] + (kl + kb[1]) * rv[1] + cq[1] * abs(rv[1]) * rv[1]
-        az = -kp[2] * epz - kv[2] * evz - I[2] + ra[2] + kb[2] * rv[2] + cq[2] * abs(rv[2]) * rv[2]
+        ax = -kp[0] * epx - kv[0] * evx - acc_i[0] + ra[0] + (kl + kb[0]) * rv[0] + cq[0] * abs(rv[0]) * rv[0]
+        ay = -kp[1] * epy - kv[1] * evy - acc_i[1] + ra[1] + (kl + kb[1]) * rv[1] + cq[1] * abs(rv[1]) * rv[1]
+        az = -kp[2] * epz - kv[2] * evz - acc_i[2] + ra[2] + kb[2] * rv[2] + cq[2] * abs(rv[2]) * rv[2]
         # vertical first (lift), then horizontal within the tilt cone and accel limit
         az = _clamp(az, -self.max_acc, self.a_z_max)
         fz = az - self.g  # per unit mass, < 0 (up)
@@ -165,7 +155,4 @@ class Se3Controller:
         if thrust_n < 0.0:
             thrust_n = 0.0
         u = self.curve.normalized(thrust_n)
-        self.last_diag = Se3Diag(
-            (epx, epy, epz), (evx, evy, evz), (ax, ay, az), (I[0], I[1], I[2]), math.atan2(h, -fz)
-        )
         return AttitudeCommand(q_des, u, thrust_n, ref.yaw_rate)
