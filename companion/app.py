@@ -6,7 +6,7 @@ Tasks (one asyncio.TaskGroup, nothing fire-and-forget):
 - tick: applies each message to the TelemetryStore in order and, on each
   HIGHRES_IMU, runs ``core.step`` at the IMU's FC time, then sends the tick's
   COMMAND_LONGs and STATUSTEXTs and *last* the SET_ATTITUDE_TARGET stamped
-  ``time_boot_ms = imu.time_usec // 1000`` (the lockstep contract with the SITL shim:
+  ``time_boot_ms = imu time_usec // 1000`` (:meth:`Codec.encode_setpoint`) (the lockstep contract with the SITL shim:
   exactly one setpoint per IMU sample, after that tick's commands; none when the
   core has no setpoint). The store is updated in the tick task, not the receive task,
   so a step sees exactly the messages that preceded its IMU sample;
@@ -41,13 +41,14 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Callable
 
-from companion.io.codec import PX4_AUTO_LOITER, PX4_MAIN_AUTO, Codec, ImuMsg, Telemetry, cmd_set_mode
+from companion.io.codec import Codec
 from companion.config import CompanionConfig, Mission, Vehicle
 from companion.core import CompanionCore, StepOutput
 from companion.io.link import UdpLink
 from companion.io.runlog import RunLog
-from companion.mission.sequencer import Event, Phase
-from companion.io.telemetry import TelemetryStore
+from companion.mission.sequencer import Phase
+from companion.telemetry import TelemetryStore
+from companion.types import PX4_AUTO_LOITER, PX4_MAIN_AUTO, Event, ImuMsg, Telemetry, cmd_set_mode
 from companion.mission.watchdog import FcPacing
 
 log = logging.getLogger("companion.io.link")
@@ -194,23 +195,23 @@ class _Runner:
                     self._step_without_imu(store.fc_time_s)
                 continue
             self.last_imu_mono = time.monotonic()
-            self.pacing.update(self.last_imu_mono, m.time_usec * 1e-6)
+            self.pacing.update(self.last_imu_mono, m.t_fc_s)
             t0 = time.perf_counter_ns()
-            out = core.step(m.time_usec * 1e-6, store)
+            out = core.step(m.t_fc_s, store)
             packets = self._encode_commands(out)
             for name, xyz in out.debug:
                 try:
-                    packets.append(codec.encode_debug_vect(m.time_usec, name, xyz))
+                    packets.append(codec.encode_debug_vect_at(m, name, xyz))
                 except ValueError:
                     pass  # a non-finite estimate is not sent (it is in the run log)
             sp_bytes = None
             sp = out.setpoint
             if sp is not None:
                 try:
-                    sp_bytes = codec.encode_attitude_target(m.time_usec // 1000, sp.q_ned_frd, sp.thrust_norm)
+                    sp_bytes = codec.encode_setpoint(m, sp.q_ned_frd, sp.thrust_norm)
                 except ValueError as e:  # the core must not produce these; never send them
                     self.encode_refusals += 1
-                    out.events.append(Event(m.time_usec * 1e-6, "warning", f"setpoint refused by codec: {e}"))
+                    out.events.append(Event(m.t_fc_s, "warning", f"setpoint refused by codec: {e}"))
             tick_us = (time.perf_counter_ns() - t0) / 1000.0
             if sp_bytes is not None:
                 packets.append(sp_bytes)  # last: the shim's lockstep waits for it
@@ -222,7 +223,7 @@ class _Runner:
             reason = self._should_stop(out)
             if reason:
                 raise _Stop(reason)
-            if self.time_limit_s is not None and self._past_time_limit(m.time_usec * 1e-6):
+            if self.time_limit_s is not None and self._past_time_limit(m.t_fc_s):
                 raise _Stop("time_limit")
 
     async def heartbeat(self) -> None:

@@ -22,15 +22,15 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from companion.io.codec import CommandLong, StatusText
 from companion.config import CompanionConfig, Mission, Vehicle
 from companion.modes.manager import ContactPipeline
 from companion.estimation.kinematic_observer import KinematicObserver
 from companion.mission.reference import AccelBudget, MissionReference, RefSample, hold_sample
 from companion.maths.rotations import yaw_of
-from companion.control.se3 import AttitudeCommand, Se3Controller
-from companion.mission.sequencer import GUARDED_PHASES, Event, Phase, Sequencer
-from companion.io.telemetry import TelemetryStore
+from companion.control.se3 import Se3Controller
+from companion.mission.sequencer import GUARDED_PHASES, Phase, Sequencer
+from companion.telemetry import TelemetryStore
+from companion.types import AttitudeCommand, CommandLong, Event, StatusText
 from companion.mission.watchdog import Watchdog
 
 MAX_CONTROL_DT_S = 0.1  # larger gaps (dropped samples) integrate as this much

@@ -31,10 +31,11 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from companion.io import codec as C  # noqa: E402
+from companion import types as T  # noqa: E402
 from companion.config import CompanionConfig, load_scenario  # noqa: E402
 from companion.core import CompanionCore  # noqa: E402
 from companion.evaluation.sim import SimOptions, run_sim  # noqa: E402
-from companion.io.telemetry import TelemetryStore  # noqa: E402
+from companion.telemetry import TelemetryStore  # noqa: E402
 
 
 def machine() -> dict:
@@ -88,12 +89,12 @@ def replay_core(run_dir: Path, scenario: str) -> dict:
     for f in frames:
         for m in codec.parse(f):
             store.update(m)
-            if isinstance(m, C.ImuMsg):
+            if isinstance(m, T.ImuMsg):
                 t0 = time.perf_counter_ns()
-                out = core.step(m.time_usec * 1e-6, store)
+                out = core.step(m.t_fc_s, store)
                 sp = out.setpoint
                 if sp is not None:
-                    codec.encode_attitude_target(m.time_usec // 1000, sp.q_ned_frd, sp.thrust_norm)
+                    codec.encode_setpoint(m, sp.q_ned_frd, sp.thrust_norm)
                 times.append((time.perf_counter_ns() - t0) / 1000.0)
     times.sort()
     return {"ticks": len(times), "median_us": round(statistics.median(times), 1),

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from companion.io import codec as C
+from companion import types as T
 from companion.app import RunResult, run_companion
 from companion.io.codec import Codec
 from companion.config import CompanionConfig, load_scenario
@@ -37,7 +37,7 @@ class FakeFC(asyncio.DatagramProtocol):
         self.telemetry_on = True
         self.heartbeat_on = True
         self.imu_on = True
-        self.mode = (C.PX4_MAIN_AUTO, C.PX4_AUTO_LOITER)
+        self.mode = (T.PX4_MAIN_AUTO, T.PX4_AUTO_LOITER)
         self.imu_mono_sent: list[float] = []  # wall (monotonic) time of each HIGHRES_IMU sent
 
     def connection_made(self, transport):
@@ -48,11 +48,11 @@ class FakeFC(asyncio.DatagramProtocol):
         for m in self.codec.parse_messages(data):
             self.rx.append((now, m))
             if m.get_type() == "COMMAND_LONG":
-                ack = self.codec.mav.command_ack_encode(m.command, C.MAV_RESULT_ACCEPTED).pack(self.codec.mav)
+                ack = self.codec.mav.command_ack_encode(m.command, T.MAV_RESULT_ACCEPTED).pack(self.codec.mav)
                 self.transport.sendto(ack, addr)
-                if m.command == C.MAV_CMD_DO_SET_MODE:
+                if m.command == T.MAV_CMD_DO_SET_MODE:
                     self.mode = (int(m.param2), int(m.param3))
-                if m.command == C.MAV_CMD_REQUEST_MESSAGE and int(m.param1) == C.MSG_ID_HOME_POSITION:
+                if m.command == T.MAV_CMD_REQUEST_MESSAGE and int(m.param1) == T.MSG_ID_HOME_POSITION:
                     home = self.codec.mav.home_position_encode(473977420, 85455940, 489400, 0.0, 0.0, 0.0,
                                                                [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, self.t_us)
                     self.transport.sendto(home.pack(self.codec.mav), addr)
@@ -71,14 +71,14 @@ class FakeFC(asyncio.DatagramProtocol):
             ms = self.t_us // 1000
             if self.heartbeat_on and self.t_us >= next_hb:
                 next_hb = self.t_us + 200_000
-                self.send(mav.heartbeat_encode(14, C.MAV_AUTOPILOT_PX4, C.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
-                                               | C.MAV_MODE_FLAG_SAFETY_ARMED,
-                                               C.px4_custom_mode(*self.mode), 4))
-                self.send(mav.extended_sys_state_encode(0, C.MAV_LANDED_STATE_IN_AIR))
+                self.send(mav.heartbeat_encode(14, T.MAV_AUTOPILOT_PX4, T.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+                                               | T.MAV_MODE_FLAG_SAFETY_ARMED,
+                                               T.px4_custom_mode(*self.mode), 4))
+                self.send(mav.extended_sys_state_encode(0, T.MAV_LANDED_STATE_IN_AIR))
             if not self.telemetry_on:
                 continue
             if ms % 200 == 0:
-                self.send(mav.estimator_status_encode(self.t_us, C.ESTIMATOR_FLIGHT_FLAGS, 0, 0, 0, 0, 0, 0, 0, 0))
+                self.send(mav.estimator_status_encode(self.t_us, T.ESTIMATOR_FLIGHT_FLAGS, 0, 0, 0, 0, 0, 0, 0, 0))
             self.send(mav.attitude_quaternion_encode(ms, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
             self.send(mav.local_position_ned_encode(ms, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
             if self.imu_on:
@@ -139,12 +139,12 @@ def test_app_against_fake_fc(tmp_path):
 
     # stream requests
     cmds = [m for _, m in fc.of_type("COMMAND_LONG")]
-    intervals = {int(m.param1): m.param2 for m in cmds if m.command == C.MAV_CMD_SET_MESSAGE_INTERVAL}
+    intervals = {int(m.param1): m.param2 for m in cmds if m.command == T.MAV_CMD_SET_MESSAGE_INTERVAL}
     assert intervals == {105: 4000.0, 31: 4000.0, 32: 20000.0, 291: 4000.0, 245: 200000.0, 241: 50000.0, 230: 200000.0,
                          30: -1.0}  # 30 off
-    assert any(m.command == C.MAV_CMD_REQUEST_MESSAGE and int(m.param1) == C.MSG_ID_HOME_POSITION for m in cmds)
-    assert not any(m.command == C.MAV_CMD_COMPONENT_ARM_DISARM for m in cmds)  # already armed
-    assert not any(m.command == C.MAV_CMD_NAV_TAKEOFF for m in cmds)  # already in the air
+    assert any(m.command == T.MAV_CMD_REQUEST_MESSAGE and int(m.param1) == T.MSG_ID_HOME_POSITION for m in cmds)
+    assert not any(m.command == T.MAV_CMD_COMPONENT_ARM_DISARM for m in cmds)  # already armed
+    assert not any(m.command == T.MAV_CMD_NAV_TAKEOFF for m in cmds)  # already in the air
 
     # setpoints: stamped with IMU times, one per IMU sample once the link was up
     sps = fc.of_type("SET_ATTITUDE_TARGET")
@@ -161,7 +161,7 @@ def test_app_against_fake_fc(tmp_path):
     # after telemetry stops: setpoints stop, LOITER requested, STATUSTEXT sent
     assert max(t for t, _ in sps) - t_stop < 0.2
     loiter = [(t, m) for t, m in fc.of_type("COMMAND_LONG")
-              if m.command == C.MAV_CMD_DO_SET_MODE and (m.param2, m.param3) == (4.0, 3.0)]
+              if m.command == T.MAV_CMD_DO_SET_MODE and (m.param2, m.param3) == (4.0, 3.0)]
     assert loiter and LINK_TIMEOUT_S - 0.01 < loiter[0][0] - t_stop < LINK_TIMEOUT_S + 0.25
     texts = fc.of_type("STATUSTEXT")
     assert texts and "failsafe" in (texts[0][1].text if isinstance(texts[0][1].text, str) else texts[0][1].text.decode())
@@ -204,7 +204,7 @@ def test_app_imu_stops_while_the_fc_clock_runs(tmp_path):
 
     fc, t_stop, t_stop_fc = asyncio.run(main())
     loiter = [t for t, m in fc.of_type("COMMAND_LONG")
-              if m.command == C.MAV_CMD_DO_SET_MODE and (m.param2, m.param3) == (4.0, 3.0)]
+              if m.command == T.MAV_CMD_DO_SET_MODE and (m.param2, m.param3) == (4.0, 3.0)]
     assert loiter and loiter[0] - t_stop < 0.4
     events = [json.loads(line) for line in (tmp_path / "events.jsonl").read_text().splitlines()]
     fs = next(e for e in events if e["kind"] == "failsafe")
@@ -259,7 +259,7 @@ def outage_experiment(out_dir, outages: int) -> tuple[list[float], list[dict], l
 
     fc, last_imu = asyncio.run(main())
     loiter = [t for t, m in fc.of_type("COMMAND_LONG")
-              if m.command == C.MAV_CMD_DO_SET_MODE and (m.param2, m.param3) == (4.0, 3.0)]
+              if m.command == T.MAV_CMD_DO_SET_MODE and (m.param2, m.param3) == (4.0, 3.0)]
     delays_ms = []
     for t_last in last_imu:
         first = min((t for t in loiter if t > t_last), default=None)

@@ -9,14 +9,14 @@ from pathlib import Path
 
 import pytest
 
-from companion.io import codec as C
+from companion import types as T
 from companion.config import CompanionConfig, Mission, TrackingGains, Waypoint, load_scenario
 from companion.core import CompanionCore
 from companion.mission.reference import MissionReference, hold_sample
 from companion.maths.rotations import q_from_euler, q_rotate, q_to_euler, tilt_rad, wrap_pi, yaw_of
 from companion.control.se3 import Se3Controller
 from companion.mission.sequencer import Phase, stream_requests
-from companion.io.telemetry import TelemetryStore
+from companion.telemetry import TelemetryStore
 from companion.maths.vehicle import GRAVITY_M_S2, thrust_curve
 from companion.mission.watchdog import Watchdog
 
@@ -203,8 +203,8 @@ class ScriptedFC:
         self.v = [0.0, 0.0, 0.0]
         self.q = (1.0, 0.0, 0.0, 0.0)
         self.armed = False
-        self.mode = (C.PX4_MAIN_POSCTL, 0)
-        self.landed = C.MAV_LANDED_STATE_ON_GROUND
+        self.mode = (T.PX4_MAIN_POSCTL, 0)
+        self.landed = T.MAV_LANDED_STATE_ON_GROUND
         self.takeoff_alt = None
         self.hb_due = self.t + 0.1  # first heartbeat a little after the first telemetry
         self.acks = []
@@ -223,88 +223,89 @@ class ScriptedFC:
 
     def command(self, cmd):
         self.received.append((self.t, cmd))
-        if cmd.command == C.MAV_CMD_SET_MESSAGE_INTERVAL:
+        if cmd.command == T.MAV_CMD_SET_MESSAGE_INTERVAL:
             if not self.ignore_streams:
-                self.acks.append(C.CommandAckMsg(cmd.command, 0, 1, 1))
+                self.acks.append(T.CommandAckMsg(cmd.command, 0, 1, 1))
             return
-        if cmd.command == C.MAV_CMD_REQUEST_MESSAGE and cmd.params[0] == C.MSG_ID_HOME_POSITION:
+        if cmd.command == T.MAV_CMD_REQUEST_MESSAGE and cmd.params[0] == T.MSG_ID_HOME_POSITION:
             self.send_home = True
-        elif cmd.command == C.MAV_CMD_COMPONENT_ARM_DISARM:
+        elif cmd.command == T.MAV_CMD_COMPONENT_ARM_DISARM:
             if cmd.params[0] == 1.0 and self.arm_rejections > 0:
                 self.arm_rejections -= 1
-                self.acks.append(C.CommandAckMsg(cmd.command, C.MAV_RESULT_TEMPORARILY_REJECTED, 1, 1))
+                self.acks.append(T.CommandAckMsg(cmd.command, T.MAV_RESULT_TEMPORARILY_REJECTED, 1, 1))
                 return
             self.armed = cmd.params[0] == 1.0
             if self.armed:
                 self.send_home = True  # PX4 sets the home on arming
-        elif cmd.command == C.MAV_CMD_NAV_TAKEOFF and self.armed:
+        elif cmd.command == T.MAV_CMD_NAV_TAKEOFF and self.armed:
             # PX4 (navigator takeoff.cpp): param7 AMSL, NaN -> MIS_TAKEOFF_ALT 2.5 m above home;
             # finite param5/6 would be a target latitude/longitude
             assert math.isnan(cmd.params[4]) and math.isnan(cmd.params[5]), "NAV_TAKEOFF must keep the current position"
             alt = cmd.params[6]
             self.takeoff_alt = 2.5 if math.isnan(alt) else alt - self.home_alt_amsl_m
-            self.mode = (C.PX4_MAIN_AUTO, C.PX4_AUTO_TAKEOFF)
-            self.landed = C.MAV_LANDED_STATE_TAKEOFF
-        elif cmd.command == C.MAV_CMD_DO_SET_MODE:
+            self.mode = (T.PX4_MAIN_AUTO, T.PX4_AUTO_TAKEOFF)
+            self.landed = T.MAV_LANDED_STATE_TAKEOFF
+        elif cmd.command == T.MAV_CMD_DO_SET_MODE:
             self.mode = (int(cmd.params[1]), int(cmd.params[2]))
-        self.acks.append(C.CommandAckMsg(cmd.command, 0, 1, 1))
+        self.acks.append(T.CommandAckMsg(cmd.command, 0, 1, 1))
 
     def advance(self, setpoint):
         dt = self.dt
         self.t_us += int(dt * 1e6)
-        if self.mode == (C.PX4_MAIN_AUTO, C.PX4_AUTO_LAND) and self.armed:
+        if self.mode == (T.PX4_MAIN_AUTO, T.PX4_AUTO_LAND) and self.armed:
             self.v = [0.0, 0.0, 0.7]  # MPC_LAND_SPEED
             self.p[2] += 0.7 * dt
-            self.landed = C.MAV_LANDED_STATE_LANDING
+            self.landed = T.MAV_LANDED_STATE_LANDING
             if self.p[2] >= self.home_z_ned_m:
                 self.p[2] = self.home_z_ned_m
                 self.v = [0.0, 0.0, 0.0]
                 self.armed = False  # land detector + COM_DISARM_LAND
-                self.landed = C.MAV_LANDED_STATE_ON_GROUND
+                self.landed = T.MAV_LANDED_STATE_ON_GROUND
                 self.hb_due = 0.0
-        elif self.mode == (C.PX4_MAIN_AUTO, C.PX4_AUTO_TAKEOFF):
+        elif self.mode == (T.PX4_MAIN_AUTO, T.PX4_AUTO_TAKEOFF):
             self.v = [0.0, 0.0, -1.0]
             self.p[2] -= dt
             if self.home_z_ned_m - self.p[2] >= self.takeoff_alt:
                 self.p[2] = self.home_z_ned_m - self.takeoff_alt
                 self.v = [0.0, 0.0, 0.0]
-                self.mode = (C.PX4_MAIN_AUTO, C.PX4_AUTO_LOITER)
-                self.landed = C.MAV_LANDED_STATE_IN_AIR
-        elif self.mode[0] == C.PX4_MAIN_OFFBOARD and setpoint is not None:
+                self.mode = (T.PX4_MAIN_AUTO, T.PX4_AUTO_LOITER)
+                self.landed = T.MAV_LANDED_STATE_IN_AIR
+        elif self.mode[0] == T.PX4_MAIN_OFFBOARD and setpoint is not None:
             self.q = setpoint.q_ned_frd
-            T = self.curve.thrust_n(setpoint.thrust_norm)
+            thrust = self.curve.thrust_n(setpoint.thrust_norm)
             z = q_rotate(self.q, (0.0, 0.0, 1.0))
-            a = [-T / self.m * z[i] for i in range(3)]
+            a = [-thrust / self.m * z[i] for i in range(3)]
             a[2] += GRAVITY_M_S2
             for i in range(3):
                 self.v[i] += a[i] * dt
                 self.p[i] += self.v[i] * dt
-        elif self.mode[0] == C.PX4_MAIN_OFFBOARD and setpoint is None:
-            self.mode = (C.PX4_MAIN_AUTO, C.PX4_AUTO_LOITER)  # COM_OF_LOSS failsafe (instant here)
+        elif self.mode[0] == T.PX4_MAIN_OFFBOARD and setpoint is None:
+            self.mode = (T.PX4_MAIN_AUTO, T.PX4_AUTO_LOITER)  # COM_OF_LOSS failsafe (instant here)
 
     def feed(self, store: TelemetryStore):
         """Messages for this IMU period into the store, HIGHRES_IMU last."""
         if self.t >= self.hb_due:
             self.hb_due = self.t + 1.0
-            base = C.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (C.MAV_MODE_FLAG_SAFETY_ARMED if self.armed else 0)
-            store.update(C.HeartbeatMsg(self.armed, self.mode[0], self.mode[1], 4, 14, 12, base,
-                                        C.px4_custom_mode(*self.mode), 1, 1))
-            store.update(C.ExtSysStateMsg(self.landed))
+            base = T.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (T.MAV_MODE_FLAG_SAFETY_ARMED if self.armed else 0)
+            store.update(T.HeartbeatMsg(self.armed, self.mode[0], self.mode[1], 4, 14, 12, base,
+                                        T.px4_custom_mode(*self.mode), 1, 1))
+            store.update(T.ExtSysStateMsg(self.landed))
         for a in self.acks:
             store.update(a)
         self.acks.clear()
         if self.send_home:
             self.send_home = False
-            store.update(C.HomeMsg(47.397742, 8.545594, self.home_alt_amsl_m, (0.0, 0.0, self.home_z_ned_m), self.t_us))
+            store.update(T.HomeMsg(47.397742, 8.545594, self.home_alt_amsl_m, (0.0, 0.0, self.home_z_ned_m),
+                                   self.t_us * 1e-6))
         if self.estimator_flags is not None and (self.t_us // 4000) % 50 == 0:  # 5 Hz
-            store.update(C.EstimatorStatusMsg(self.t_us, self.estimator_flags))
+            store.update(T.EstimatorStatusMsg(self.t_us * 1e-6, self.estimator_flags))
         if not self.telemetry_on:
             return False
         ms = self.t_us // 1000
-        store.update(C.AttitudeMsg(ms, self.q, (0.0, 0.0, 0.0)))
+        store.update(T.AttitudeMsg(ms * 1e-3, self.q, (0.0, 0.0, 0.0)))
         if (self.t_us // 4000) % 5 == 0:  # 50 Hz position
-            store.update(C.PositionMsg(ms, tuple(self.p), tuple(self.v)))
-        store.update(C.ImuMsg(self.t_us, (0.0, 0.0, -GRAVITY_M_S2), (0.0, 0.0, 0.0)))
+            store.update(T.PositionMsg(ms * 1e-3, tuple(self.p), tuple(self.v)))
+        store.update(T.ImuMsg(self.t_us * 1e-6, (0.0, 0.0, -GRAVITY_M_S2), (0.0, 0.0, 0.0), self.t_us))
         return True
 
 
@@ -338,10 +339,10 @@ def test_sequencer_full_flight_closed_loop(demo):
                       Phase.OFFBOARD, Phase.MISSION, Phase.DONE]
     kinds = [e.kind for e in events]
     assert "mission_complete" in kinds and "mission_start" in kinds
-    intervals = [c for _, c in fc.received if c.command == C.MAV_CMD_SET_MESSAGE_INTERVAL]
+    intervals = [c for _, c in fc.received if c.command == T.MAV_CMD_SET_MESSAGE_INTERVAL]
     assert [int(c.params[0]) for c in intervals] == [105, 31, 32, 291, 245, 241, 230, 30]
     assert intervals[0].params[1] == 4000.0 and intervals[2].params[1] == 20000.0
-    takeoff = [c for _, c in fc.received if c.command == C.MAV_CMD_NAV_TAKEOFF]
+    takeoff = [c for _, c in fc.received if c.command == T.MAV_CMD_NAV_TAKEOFF]
     assert takeoff and takeoff[0].params[6] == pytest.approx(fc.home_alt_amsl_m + 1.5)  # AMSL
     # setpoints streamed from the moment telemetry was fresh, every tick, never in WAIT_LINK
     for o in outs:
@@ -366,7 +367,7 @@ def test_sequencer_retries_streams_and_arm(demo):
     fc.ignore_streams = True  # FC never acks SET_MESSAGE_INTERVAL
     _, phases, events, _ = _fly(vehicle, scenario.mission, cfg, fc, lambda c, o: o.phase is Phase.ARM, max_t=60)
     assert phases[-1] is Phase.ARM
-    n = [c for _, c in fc.received if c.command == C.MAV_CMD_SET_MESSAGE_INTERVAL]
+    n = [c for _, c in fc.received if c.command == T.MAV_CMD_SET_MESSAGE_INTERVAL]
     n_streams = len(stream_requests(cfg))
     assert len(n) == 5 * n_streams  # MAX_TRIES each, then gives up with a warning
     assert sum(1 for e in events if e.kind == "warning") == n_streams
@@ -391,7 +392,7 @@ def test_failsafe_on_telemetry_loss_in_mission(demo):
     assert Phase.MISSION in phases and phases[-1] is Phase.FAILSAFE
     fs = next(e for e in events if e.kind == "failsafe")
     assert fs.t_fc_s - state["t_cut"] == pytest.approx(0.1, abs=0.01)
-    loiter = [(t, c) for t, c in fc.received if c.command == C.MAV_CMD_DO_SET_MODE and c.params[1] == 4.0]
+    loiter = [(t, c) for t, c in fc.received if c.command == T.MAV_CMD_DO_SET_MODE and c.params[1] == 4.0]
     assert loiter and loiter[0][1].params[2] == 3.0
     assert any(e.kind == "failsafe" and "AUTO.LOITER" in e.text and e.t_fc_s > fs.t_fc_s for e in events)
     assert all(o.setpoint is None for o in outs if o.phase is Phase.FAILSAFE)
@@ -406,7 +407,7 @@ def test_pilot_takeover_stops_commanding(demo):
     def on_tick(core, fc, out):
         if out.phase is Phase.MISSION and "t" not in state and fc.t > 20.0:
             state["t"] = fc.t
-            fc.mode = (C.PX4_MAIN_POSCTL, 0)
+            fc.mode = (T.PX4_MAIN_POSCTL, 0)
             fc.hb_due = 0.0  # heartbeat next period
 
     core, phases, events, outs = _fly(vehicle, scenario.mission, CompanionConfig(), fc,
@@ -416,7 +417,7 @@ def test_pilot_takeover_stops_commanding(demo):
     after = [o for o in outs if o.phase is Phase.PILOT]
     assert all(o.setpoint is None and not o.commands for o in after)
     assert any(e.kind == "pilot" for e in events)
-    assert fc.mode == (C.PX4_MAIN_POSCTL, 0) and len(fc.received) == n_cmds
+    assert fc.mode == (T.PX4_MAIN_POSCTL, 0) and len(fc.received) == n_cmds
 
 
 def test_core_deterministic(demo):

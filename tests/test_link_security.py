@@ -18,10 +18,11 @@ from pathlib import Path
 import pytest
 
 from companion.io import codec as C
+from companion import types as T
 from companion.app import run_companion
 from companion.io.codec import Codec, MavlinkSigning, SigningKeyError, load_signing_key
 from companion.config import CompanionConfig, EstimatorModel, load_scenario
-from companion.io.telemetry import FC_MAX_STEP_S, TelemetryStore
+from companion.telemetry import FC_MAX_STEP_S, TelemetryStore
 from companion.maths.vehicle import GRAVITY_M_S2
 from sitl_shim.fc import wire
 from sitl_shim.fc.endpoint import PX4_MAIN_OFFBOARD, Px4Endpoint
@@ -37,8 +38,8 @@ def fc_codec(system: int = 1, key: bytes | None = None) -> Codec:
     return Codec(system_id=system, component_id=1, target_system=system, target_component=191, signing_key=key)
 
 
-def heartbeat(c: Codec, autopilot: int = C.MAV_AUTOPILOT_PX4, mav_type: int = 14) -> bytes:
-    return c._pack(c.mav.heartbeat_encode(mav_type, autopilot, C.MAV_MODE_FLAG_SAFETY_ARMED, 0, 4))
+def heartbeat(c: Codec, autopilot: int = T.MAV_AUTOPILOT_PX4, mav_type: int = 14) -> bytes:
+    return c._pack(c.mav.heartbeat_encode(mav_type, autopilot, T.MAV_MODE_FLAG_SAFETY_ARMED, 0, 4))
 
 
 def imu(c: Codec, t_us: int, az: float = -GRAVITY_M_S2) -> bytes:
@@ -62,7 +63,7 @@ def test_companion_learns_the_fc_from_its_heartbeat_and_counts_a_spoofer():
     store = TelemetryStore()
     # before the FC is known nothing is taken; a GCS heartbeat does not identify an FC
     gcs = Codec(system_id=42, component_id=1)
-    for m in comp.parse(imu(spoof, 1_000_000) + heartbeat(gcs, C.MAV_AUTOPILOT_INVALID, 6)):
+    for m in comp.parse(imu(spoof, 1_000_000) + heartbeat(gcs, T.MAV_AUTOPILOT_INVALID, 6)):
         store.update(m)
     assert comp.fc is None and store.imu is None and comp.dropped_before_fc == 2
     out = comp.parse(heartbeat(fc) + imu(fc, 2_000_000) + position(fc, 2000))
@@ -245,7 +246,7 @@ def test_signed_frames_are_accepted_and_forged_ones_counted():
     good = imu(fc, 1_000_000)
     assert good[2] & 1 and len(good) == 12 + good[1] + 13
     (m,) = comp.parse(good)
-    assert isinstance(m, C.ImuMsg) and m.time_usec == 1_000_000  # the fast path takes verified signed frames
+    assert isinstance(m, T.ImuMsg) and m.t_fc_s == 1_000_000 * 1e-6  # the fast path takes verified signed frames
     forged = []
     # random signature bytes
     b = bytearray(imu(fc, 1_004_000))
@@ -337,7 +338,7 @@ def test_shim_drops_unsigned_and_forged_commands_when_signing():
     comp = Codec(system_id=1, component_id=191, target_system=1, target_component=1, signing_key=KEY)
     unsigned = Codec(system_id=1, component_id=191, target_system=1, target_component=1)
     wrong = Codec(system_id=1, component_id=191, target_system=1, target_component=1, signing_key=OTHER_KEY)
-    disarm = C.CommandLong(400, (0.0, 21196.0, 0, 0, 0, 0, 0))
+    disarm = T.CommandLong(400, (0.0, 21196.0, 0, 0, 0, 0, 0))
     random_sig = bytearray(comp.encode_command_long(disarm))
     random_sig[-6:] = os.urandom(6)
     forged = [unsigned.encode_command_long(disarm), wrong.encode_command_long(disarm), bytes(random_sig),
@@ -387,15 +388,15 @@ def test_bad_key_file_exits_2_with_one_line(tmp_path):
 # ============================================================================ time sanity
 
 
-def _imu_msg(t_us: int) -> C.ImuMsg:
-    return C.ImuMsg(t_us, (0.0, 0.0, -GRAVITY_M_S2), (0.0, 0.0, 0.0))
+def _imu_msg(t_us: int) -> T.ImuMsg:
+    return C.imu_msg(t_us, (0.0, 0.0, -GRAVITY_M_S2), (0.0, 0.0, 0.0))
 
 
 def test_huge_timestamp_is_dropped_and_the_clock_stays():
     st = TelemetryStore()
     assert st.update(_imu_msg(10_000_000))
     assert not st.update(_imu_msg(2**64 - 5))
-    assert st.fc_time_s == 10.0 and st.imu.time_usec == 10_000_000
+    assert st.fc_time_s == 10.0 and st.imu.wire_time_usec == 10_000_000
     assert st.update(_imu_msg(10_004_000)) and st.fc_time_s == pytest.approx(10.004)
     assert st.time_rejects == {"HIGHRES_IMU": {"absurd": 1}}
     # a huge first sample cannot start the clock either
@@ -409,14 +410,14 @@ def test_backwards_and_duplicate_samples_are_dropped_per_type():
     for t in (1_000_000, 1_004_000, 1_008_000):
         assert st.update(_imu_msg(t))
     late = _imu_msg(1_002_000)  # reordered: older than the newest
-    assert not st.update(late) and st.imu.time_usec == 1_008_000 and st.imu_fc_s == pytest.approx(1.008)
+    assert not st.update(late) and st.imu.wire_time_usec == 1_008_000 and st.imu_fc_s == pytest.approx(1.008)
     assert not st.update(_imu_msg(1_008_000))  # duplicate
-    assert st.update(C.PositionMsg(1005, (1.0, 0, 0), (0, 0, 0)))  # another type has its own history
-    assert not st.update(C.PositionMsg(1005, (2.0, 0, 0), (0, 0, 0)))
-    assert not st.update(C.PositionMsg(1001, (3.0, 0, 0), (0, 0, 0)))
+    assert st.update(T.PositionMsg(1005 * 1e-3, (1.0, 0, 0), (0, 0, 0)))  # another type has its own history
+    assert not st.update(T.PositionMsg(1005 * 1e-3, (2.0, 0, 0), (0, 0, 0)))
+    assert not st.update(T.PositionMsg(1001 * 1e-3, (3.0, 0, 0), (0, 0, 0)))
     assert st.position.p_ned == (1.0, 0, 0)
-    assert st.update(C.EscMsg(1_008_000, 0, (1, 1, 1, 1))) and st.update(C.EscMsg(1_008_000, 4, (1, 1, 1, 1)))
-    assert not st.update(C.EscMsg(1_008_000, 0, (2, 2, 2, 2)))
+    assert st.update(C.esc_msg(1_008_000, 0, (1, 1, 1, 1))) and st.update(C.esc_msg(1_008_000, 4, (1, 1, 1, 1)))
+    assert not st.update(C.esc_msg(1_008_000, 0, (2, 2, 2, 2)))
     assert st.time_rejects == {"HIGHRES_IMU": {"backwards": 1, "duplicate": 1},
                                "LOCAL_POSITION_NED": {"duplicate": 1, "backwards": 1},
                                "ESC_STATUS[0]": {"duplicate": 1}}
@@ -437,12 +438,12 @@ def test_a_lone_jump_is_dropped_a_real_gap_and_a_reboot_re_anchor():
     assert st.time_rejects["HIGHRES_IMU"] == {"jump_ahead": 3}
     assert st.fc_reboots == 0
     # a reboot: the boot clock restarts near zero; after three consistent samples the clock resets
-    assert st.update(C.PositionMsg(103_008, (0, 0, 0), (0, 0, 0)))
+    assert st.update(T.PositionMsg(103_008 * 1e-3, (0, 0, 0), (0, 0, 0)))
     for k in range(2):
         assert not st.update(_imu_msg(500_000 + 4000 * k))
     assert st.update(_imu_msg(508_000))
     assert st.fc_reboots == 1 and st.fc_time_s == pytest.approx(0.508) and st.position_fc_s is None
-    assert st.update(C.PositionMsg(510, (0, 0, 0), (0, 0, 0)))  # the other types start again too
+    assert st.update(T.PositionMsg(510 * 1e-3, (0, 0, 0), (0, 0, 0)))  # the other types start again too
     assert st.update(_imu_msg(512_000))
     assert [k for k, _, _ in st.time_events if k != "time_rejected"] == ["fc_clock_jump", "fc_reboot"]
 
@@ -455,7 +456,7 @@ def test_interleaved_late_samples_never_confirm_a_reboot():
     for k in range(1, 20):
         assert st.update(_imu_msg(t + 4000 * k))
         assert not st.update(_imu_msg(t - int(2e6) + 4000 * k))  # 2 s old, consistent among themselves
-    assert st.fc_reboots == 0 and st.imu.time_usec == t + 4000 * 19
+    assert st.fc_reboots == 0 and st.imu.wire_time_usec == t + 4000 * 19
 
 
 def test_the_clock_never_moves_more_than_a_step_per_sample():

@@ -11,12 +11,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from companion.io.codec import EscMsg
+from companion.io.codec import RPM_TO_RAD_S, esc_msg
 from companion.config import DetectorConfig, EstimatorConfig, load_companion_config, load_scenario
-from companion.modes.manager import RPM_TO_RAD_S, EscMonitor
+from companion.modes.manager import EscMonitor
 from companion.contact.detector import ContactDetector
 from companion.estimation.wrench import WrenchEstimate, WrenchEstimator
-from companion.io.telemetry import TelemetryStore
+from companion.telemetry import TelemetryStore
 from companion.maths.vehicle import GRAVITY_M_S2
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -33,7 +33,7 @@ def veh():
 
 def _esc(store: TelemetryStore, t: float, n: int, rpm: int = 6000) -> None:
     for i0 in range(0, n, 4):
-        store.update(EscMsg(int(round(t * 1e6)), i0, (rpm, rpm, rpm, rpm)))
+        store.update(esc_msg(int(round(t * 1e6)), i0, (rpm, rpm, rpm, rpm)))
 
 
 def _run_monitor(n_rotors: int, esc_hz: float | None, t_end: float, mon: EscMonitor | None = None,
@@ -90,9 +90,9 @@ def test_monitor_dropout_hysteresis_and_absent_after_silence():
 def test_monitor_needs_every_batch():
     mon = EscMonitor(8, 0.05, 0.0 + 1e-9, 1.0)
     store = TelemetryStore()
-    store.update(EscMsg(4000, 0, (6000,) * 4))  # only ESCs 0-3 of 8
+    store.update(esc_msg(4000, 0, (6000,) * 4))  # only ESCs 0-3 of 8
     assert mon.update(0.004, store) is None
-    store.update(EscMsg(4000, 4, (6000,) * 4))
+    store.update(esc_msg(4000, 4, (6000,) * 4))
     mon.update(0.004, store)
     w = mon.update(0.008, store)
     assert w is not None and len(w) == 8 and w[0] == pytest.approx(6000 * RPM_TO_RAD_S)

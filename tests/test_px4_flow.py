@@ -9,7 +9,7 @@ import math
 
 import pytest
 
-from companion.io import codec as C
+from companion import types as T
 from companion.config import CompanionConfig, load_scenario
 from companion.mission.sequencer import Phase
 from test_companion_core import ROOT, ScriptedFC, _fly
@@ -31,7 +31,7 @@ def test_arm_retried_with_bounded_back_off(demo):
     fc.arm_rejections = 5
     _, phases, events, _ = _fly(vehicle, scenario.mission, cfg, fc, lambda c, o: o.phase is Phase.TAKEOFF, max_t=60)
     assert phases[-1] is Phase.TAKEOFF
-    arms = [t for t, _ in _cmds(fc, C.MAV_CMD_COMPONENT_ARM_DISARM)]
+    arms = [t for t, _ in _cmds(fc, T.MAV_CMD_COMPONENT_ARM_DISARM)]
     assert len(arms) == 6
     gaps = [b - a for a, b in zip(arms, arms[1:])]
     # doubling from command_retry_s, capped at arm_retry_max_s
@@ -55,15 +55,15 @@ def test_arm_gives_up_after_its_timeout(demo):
 def test_no_arming_before_the_estimator_is_valid(demo):
     scenario, vehicle = demo
     fc = ScriptedFC(vehicle)
-    fc.estimator_flags = C.ESTIMATOR_ATTITUDE  # EKF2 not converged: no position yet
+    fc.estimator_flags = T.ESTIMATOR_ATTITUDE  # EKF2 not converged: no position yet
 
     def on_tick(core, fc, out):
         if fc.t > 12.0:
-            fc.estimator_flags = C.ESTIMATOR_FLIGHT_FLAGS
+            fc.estimator_flags = T.ESTIMATOR_FLIGHT_FLAGS
 
     _, phases, events, _ = _fly(vehicle, scenario.mission, CompanionConfig(), fc,
                                 lambda c, o: o.phase is Phase.TAKEOFF, on_tick=on_tick, max_t=60)
-    arms = _cmds(fc, C.MAV_CMD_COMPONENT_ARM_DISARM)
+    arms = _cmds(fc, T.MAV_CMD_COMPONENT_ARM_DISARM)
     assert arms and arms[0][0] > 12.0
     assert not any("ESTIMATOR_STATUS" in e.text for e in events)
 
@@ -71,13 +71,13 @@ def test_no_arming_before_the_estimator_is_valid(demo):
 def test_estimator_invalid_in_flight_fails_safe(demo):
     scenario, vehicle = demo
     fc = ScriptedFC(vehicle)
-    fc.estimator_flags = C.ESTIMATOR_FLIGHT_FLAGS
+    fc.estimator_flags = T.ESTIMATOR_FLIGHT_FLAGS
     state = {}
 
     def on_tick(core, fc, out):
         if out.phase is Phase.MISSION and "t" not in state and fc.t > 20.0:
             state["t"] = fc.t
-            fc.estimator_flags = C.ESTIMATOR_FLIGHT_FLAGS & ~C.ESTIMATOR_POS_HORIZ_REL
+            fc.estimator_flags = T.ESTIMATOR_FLIGHT_FLAGS & ~T.ESTIMATOR_POS_HORIZ_REL
 
     _, phases, events, outs = _fly(vehicle, scenario.mission, CompanionConfig(), fc,
                                    lambda c, o: "t" in state and fc.t > state["t"] + 1.0, on_tick=on_tick)
@@ -93,7 +93,7 @@ def test_takeoff_amsl_from_the_home_set_at_arming_and_mission_z_from_home(demo):
     fc.home_z_ned_m = fc.p[2] = 0.4  # EKF2's local z on the ground
     core, phases, events, outs = _fly(vehicle, scenario.mission, CompanionConfig(), fc,
                                       lambda c, o: o.phase is Phase.DONE)
-    (_, tko), = _cmds(fc, C.MAV_CMD_NAV_TAKEOFF)
+    (_, tko), = _cmds(fc, T.MAV_CMD_NAV_TAKEOFF)
     assert tko.params[6] == pytest.approx(fc.home_alt_amsl_m + scenario.mission.takeoff_altitude_m)
     assert all(math.isnan(v) for v in tko.params[3:6])  # yaw, latitude, longitude: current
     # waypoints are heights above the ground at home (the home is the vehicle's centre standing there,
@@ -118,7 +118,7 @@ def test_takeoff_without_home_lets_px4_choose_the_altitude(demo):
     fc.command = no_home
     cfg = CompanionConfig(home_wait_s=2.0)
     _, phases, events, _ = _fly(vehicle, scenario.mission, cfg, fc, lambda c, o: o.phase is Phase.PRESTREAM)
-    (t, tko), = _cmds(fc, C.MAV_CMD_NAV_TAKEOFF)
+    (t, tko), = _cmds(fc, T.MAV_CMD_NAV_TAKEOFF)
     assert math.isnan(tko.params[6])  # PX4 then takes MIS_TAKEOFF_ALT
     assert any("HOME_POSITION" in e.text for e in events if e.kind == "warning")
     t_to = next(e.t_fc_s for e in events if e.kind == "phase" and e.data["phase"] == "TAKEOFF")
@@ -133,7 +133,7 @@ def test_disarm_before_takeoff_rearms_then_gives_up(demo):
     orig = fc.command
 
     def never_takes_off(cmd):
-        if cmd.command == C.MAV_CMD_NAV_TAKEOFF:
+        if cmd.command == T.MAV_CMD_NAV_TAKEOFF:
             fc.received.append((fc.t, cmd))
             fc.armed = False  # PX4's COM_DISARM_PRFLT, compressed
             fc.hb_due = 0.0
@@ -144,7 +144,7 @@ def test_disarm_before_takeoff_rearms_then_gives_up(demo):
     core, phases, events, _ = _fly(vehicle, scenario.mission, CompanionConfig(max_arm_attempts=3), fc,
                                    lambda c, o: c.finished, max_t=80)
     assert phases[-1] is Phase.FAILED
-    assert len(_cmds(fc, C.MAV_CMD_COMPONENT_ARM_DISARM)) == 3
+    assert len(_cmds(fc, T.MAV_CMD_COMPONENT_ARM_DISARM)) == 3
 
 
 def test_disarm_in_flight_is_noticed_and_the_companion_stops(demo):
@@ -172,8 +172,8 @@ def test_mission_end_land_waits_for_landed_and_disarmed(demo):
     core, phases, events, outs = _fly(vehicle, scenario.mission, CompanionConfig(), fc, lambda c, o: c.finished)
     assert phases[-4:] == [Phase.MISSION, Phase.DONE, Phase.LAND, Phase.LANDED]
     assert core.mission_completed and not fc.armed and fc.p[2] == pytest.approx(0.0)
-    lands = _cmds(fc, C.MAV_CMD_DO_SET_MODE)
-    assert (lands[-1][1].params[1], lands[-1][1].params[2]) == (C.PX4_MAIN_AUTO, C.PX4_AUTO_LAND)
+    lands = _cmds(fc, T.MAV_CMD_DO_SET_MODE)
+    assert (lands[-1][1].params[1], lands[-1][1].params[2]) == (T.PX4_MAIN_AUTO, T.PX4_AUTO_LAND)
     assert all(o.setpoint is None for o in outs if o.phase in (Phase.LAND, Phase.LANDED))
 
 
@@ -190,7 +190,7 @@ def test_mission_end_hold_stays_in_offboard(demo):
     core, phases, _, outs = _fly(vehicle, mission, CompanionConfig(), fc,
                                  lambda c, o: "t" in state and fc.t > state["t"] + 5.0, on_tick=on_tick)
     assert phases[-1] is Phase.DONE and not core.finished
-    assert outs[-1].setpoint is not None and fc.mode[0] == C.PX4_MAIN_OFFBOARD
+    assert outs[-1].setpoint is not None and fc.mode[0] == T.PX4_MAIN_OFFBOARD
 
 
 def test_short_takeoff_climbs_under_offboard_before_the_mission(demo):
@@ -201,8 +201,8 @@ def test_short_takeoff_climbs_under_offboard_before_the_mission(demo):
     orig = fc.advance
 
     def short_takeoff(setpoint):
-        if fc.mode == (C.PX4_MAIN_AUTO, C.PX4_AUTO_TAKEOFF) and -fc.p[2] >= 0.5:
-            fc.mode, fc.landed, fc.v = (C.PX4_MAIN_AUTO, C.PX4_AUTO_LOITER), C.MAV_LANDED_STATE_IN_AIR, [0.0, 0.0, 0.0]
+        if fc.mode == (T.PX4_MAIN_AUTO, T.PX4_AUTO_TAKEOFF) and -fc.p[2] >= 0.5:
+            fc.mode, fc.landed, fc.v = (T.PX4_MAIN_AUTO, T.PX4_AUTO_LOITER), T.MAV_LANDED_STATE_IN_AIR, [0.0, 0.0, 0.0]
             fc.hb_due = 0.0
         orig(setpoint)
 
@@ -239,7 +239,7 @@ def _dropping(fc, command: int, n: int):
     fc.command = lossy
 
 
-@pytest.mark.parametrize("command", [C.MAV_CMD_NAV_TAKEOFF, C.MAV_CMD_DO_SET_MODE])
+@pytest.mark.parametrize("command", [T.MAV_CMD_NAV_TAKEOFF, T.MAV_CMD_DO_SET_MODE])
 def test_a_lost_takeoff_or_mode_change_is_resent(demo, command):
     """A NAV_TAKEOFF or DO_SET_MODE lost on the way (two in a row) is resent every command_retry_s until
     the FC shows it took effect, and the flight goes on."""
@@ -260,7 +260,7 @@ def test_a_mode_change_never_taken_times_out_into_a_handback(demo):
     scenario, vehicle = demo
     fc = ScriptedFC(vehicle)
     orig = fc.command
-    fc.command = lambda cmd: None if (cmd.command == C.MAV_CMD_DO_SET_MODE and cmd.params[1] == C.PX4_MAIN_OFFBOARD) \
+    fc.command = lambda cmd: None if (cmd.command == T.MAV_CMD_DO_SET_MODE and cmd.params[1] == T.PX4_MAIN_OFFBOARD) \
         else orig(cmd)
     cfg = CompanionConfig(offboard_timeout_s=3.0)
     core, phases, events, _ = _fly(vehicle, scenario.mission, cfg, fc, lambda c, o: o.phase is Phase.FAILSAFE, max_t=60)
@@ -317,8 +317,8 @@ def test_no_recovery_when_someone_else_took_the_vehicle(demo):
                 st["t"] = f.t
             if "t" in st:
                 f.telemetry_on = not (st["t"] + 3.0 <= f.t < st["t"] + 3.5)
-                if pilot and f.t >= st["t"] + 4.0 and f.mode != (C.PX4_MAIN_POSCTL, 0):
-                    f.mode = (C.PX4_MAIN_POSCTL, 0)
+                if pilot and f.t >= st["t"] + 4.0 and f.mode != (T.PX4_MAIN_POSCTL, 0):
+                    f.mode = (T.PX4_MAIN_POSCTL, 0)
                     f.hb_due = 0.0
 
         core, phases, events, outs = _fly(vehicle, scenario.mission, cfg, fc, lambda c, o: False, on_tick=on_tick,

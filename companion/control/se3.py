@@ -32,19 +32,12 @@ from companion.config import TrackingGains, Vehicle
 from companion.mission.reference import RefSample
 from companion.maths.rotations import R_to_q, q_rotate
 from companion.maths.vehicle import GRAVITY_M_S2, ThrustCurve, drag_per_mass, thrust_curve
+from companion.types import AttitudeCommand
 
 Vec3 = tuple[float, float, float]
 Quat = tuple[float, float, float, float]
 
 MIN_LIFT_FRACTION = 0.2  # a_z <= (1 - 0.2) g: never command less than 20 % g of lift
-
-
-@dataclass(frozen=True, slots=True)
-class AttitudeCommand:
-    q_ned_frd: Quat  # desired attitude, (w, x, y, z)
-    thrust_norm: float  # [0, 1]
-    thrust_n: float  # the thrust asked for before normalization, N
-    yaw_rate_ff: float  # rad/s, reference yaw rate (feed-forward; not sent yet)
 
 
 @dataclass(frozen=True, slots=True)

@@ -2,13 +2,16 @@
 
 Everything that knows about MAVLink field names, field order, units, the
 quaternion order on the wire, thrust normalization clipping or PX4's
-``custom_mode`` layout lives here. The rest of the companion sees typed, SI,
-frame-named values (``acc_frd``, ``q_ned_frd`` scalar first, ``p_ned`` ...).
+``custom_mode`` layout lives here. The rest of the companion sees the typed, SI,
+frame-named values of :mod:`companion.types` (``acc_frd``, ``q_ned_frd`` scalar first,
+``p_ned``, FC times ``t_fc_s`` in seconds, rotor speeds in rad/s ...): every unit and time
+conversion of telemetry happens in :func:`decode` and the fast path below, nowhere else.
 
 MAVLink 2 is forced (``MAVLINK20=1`` before pymavlink is imported) and the
-``common`` dialect is used. pymavlink 2.4.50's ``common`` lacks ESC_INFO/ESC_STATUS,
-which PX4 sends for ESC telemetry; :mod:`companion.io.mavlink_ext` adds them (upstream
-layout and CRC extra) and is imported here; :func:`esc_status_message` builds one.
+``common`` dialect is used; MAVLink numbers come from pymavlink, not typed by hand.
+pymavlink 2.4.50's ``common`` lacks ESC_INFO/ESC_STATUS, which PX4 sends for ESC telemetry;
+:mod:`companion.io.mavlink_ext` adds them (upstream layout and CRC extra) and is imported here;
+:func:`esc_status_message` builds one.
 """
 
 from __future__ import annotations
@@ -19,7 +22,6 @@ import math
 import os
 import struct
 import time
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
@@ -27,143 +29,59 @@ os.environ["MAVLINK20"] = "1"
 
 from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
 
-from companion.io import mavlink_ext  # noqa: E402  (registers ESC_INFO / ESC_STATUS in the common dialect)
+from companion.io import mavlink_ext  # noqa: E402,F401  (registers ESC_INFO / ESC_STATUS in the common dialect)
 from companion.io.mavlink_ext import MAVLink_esc_status_message  # noqa: E402
+from companion.types import (  # noqa: E402
+    AttitudeMsg,
+    CommandAckMsg,
+    CommandLong,
+    EscMsg,
+    EstimatorStatusMsg,
+    ExtSysStateMsg,
+    HeartbeatMsg,
+    HomeMsg,
+    ImuMsg,
+    PositionMsg,
+    StatusText,
+    StatusTextMsg,
+    Telemetry,
+    TimesyncMsg,
+    VibrationMsg,
+    cmd_arm,
+    cmd_set_message_interval,
+    cmd_set_mode,
+    cmd_takeoff,
+    px4_decode_mode,
+)
 
-# --------------------------------------------------------------------------- ids and constants
+# --------------------------------------------------------------------------- ids and constants (pymavlink's)
 
-MSG_ID_HEARTBEAT = mavlink.MAVLINK_MSG_ID_HEARTBEAT  # 0
-MSG_ID_HIGHRES_IMU = mavlink.MAVLINK_MSG_ID_HIGHRES_IMU  # 105
-MSG_ID_ATTITUDE = mavlink.MAVLINK_MSG_ID_ATTITUDE  # 30
-MSG_ID_ATTITUDE_QUATERNION = mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION  # 31
-MSG_ID_LOCAL_POSITION_NED = mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED  # 32
-MSG_ID_EXTENDED_SYS_STATE = mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE  # 245
-MSG_ID_COMMAND_ACK = mavlink.MAVLINK_MSG_ID_COMMAND_ACK  # 77
-MSG_ID_STATUSTEXT = mavlink.MAVLINK_MSG_ID_STATUSTEXT  # 253
-MSG_ID_SET_ATTITUDE_TARGET = mavlink.MAVLINK_MSG_ID_SET_ATTITUDE_TARGET  # 82
-MSG_ID_COMMAND_LONG = mavlink.MAVLINK_MSG_ID_COMMAND_LONG  # 76
-MSG_ID_ESC_STATUS = 291
-MSG_ID_VIBRATION = mavlink.MAVLINK_MSG_ID_VIBRATION  # 241
-MSG_ID_HOME_POSITION = mavlink.MAVLINK_MSG_ID_HOME_POSITION  # 242
-MSG_ID_ESTIMATOR_STATUS = mavlink.MAVLINK_MSG_ID_ESTIMATOR_STATUS  # 230
-MSG_ID_TIMESYNC = mavlink.MAVLINK_MSG_ID_TIMESYNC  # 111
-
-MAV_CMD_NAV_TAKEOFF = 22
-MAV_CMD_NAV_LAND = 21
-MAV_CMD_REQUEST_MESSAGE = 512
-MAV_CMD_DO_SET_MODE = 176
-MAV_CMD_COMPONENT_ARM_DISARM = 400
-MAV_CMD_SET_MESSAGE_INTERVAL = 511
-
-MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = 1
-MAV_MODE_FLAG_SAFETY_ARMED = 128
-
-MAV_TYPE_ONBOARD_CONTROLLER = 18
-MAV_AUTOPILOT_INVALID = 8
-MAV_AUTOPILOT_PX4 = 12
-MAV_STATE_ACTIVE = 4
-MAV_COMP_ID_AUTOPILOT1 = 1
-
-MAV_RESULT_ACCEPTED = 0
-MAV_RESULT_TEMPORARILY_REJECTED = 1
-MAV_RESULT_DENIED = 2
-MAV_RESULT_UNSUPPORTED = 3
-MAV_RESULT_FAILED = 4
-MAV_RESULT_IN_PROGRESS = 5
-
-# ESTIMATOR_STATUS.flags (ESTIMATOR_STATUS_FLAGS, common.xml)
-ESTIMATOR_ATTITUDE = 1
-ESTIMATOR_VELOCITY_HORIZ = 2
-ESTIMATOR_VELOCITY_VERT = 4
-ESTIMATOR_POS_HORIZ_REL = 8
-ESTIMATOR_POS_HORIZ_ABS = 16
-ESTIMATOR_POS_VERT_ABS = 32
-ESTIMATOR_POS_VERT_AGL = 64
-ESTIMATOR_CONST_POS_MODE = 128
-ESTIMATOR_GPS_GLITCH = 1024
-ESTIMATOR_ACCEL_ERROR = 2048
-# what the companion flies on: attitude, velocity and a local position (relative is enough indoors)
-ESTIMATOR_FLIGHT_FLAGS = (ESTIMATOR_ATTITUDE | ESTIMATOR_VELOCITY_HORIZ | ESTIMATOR_VELOCITY_VERT
-                          | ESTIMATOR_POS_HORIZ_REL | ESTIMATOR_POS_VERT_ABS)
-
-MAV_LANDED_STATE_UNDEFINED = 0
-MAV_LANDED_STATE_ON_GROUND = 1
-MAV_LANDED_STATE_IN_AIR = 2
-MAV_LANDED_STATE_TAKEOFF = 3
-MAV_LANDED_STATE_LANDING = 4
-
-MAV_SEVERITY_EMERGENCY = 0
-MAV_SEVERITY_ALERT = 1
-MAV_SEVERITY_CRITICAL = 2
-MAV_SEVERITY_ERROR = 3
-MAV_SEVERITY_WARNING = 4
-MAV_SEVERITY_NOTICE = 5
-MAV_SEVERITY_INFO = 6
-MAV_SEVERITY_DEBUG = 7
+MSG_ID_HEARTBEAT = mavlink.MAVLINK_MSG_ID_HEARTBEAT
+MSG_ID_HIGHRES_IMU = mavlink.MAVLINK_MSG_ID_HIGHRES_IMU
+MSG_ID_ATTITUDE_QUATERNION = mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION
+MSG_ID_LOCAL_POSITION_NED = mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED
+MSG_ID_EXTENDED_SYS_STATE = mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE
+MSG_ID_COMMAND_ACK = mavlink.MAVLINK_MSG_ID_COMMAND_ACK
+MSG_ID_STATUSTEXT = mavlink.MAVLINK_MSG_ID_STATUSTEXT
+MSG_ID_ESC_STATUS = MAVLink_esc_status_message.id
+MSG_ID_VIBRATION = mavlink.MAVLINK_MSG_ID_VIBRATION
+MSG_ID_HOME_POSITION = mavlink.MAVLINK_MSG_ID_HOME_POSITION
+MSG_ID_ESTIMATOR_STATUS = mavlink.MAVLINK_MSG_ID_ESTIMATOR_STATUS
+MSG_ID_TIMESYNC = mavlink.MAVLINK_MSG_ID_TIMESYNC
 
 # SET_ATTITUDE_TARGET type_mask bits
-ATT_IGNORE_ROLL_RATE = 1
-ATT_IGNORE_PITCH_RATE = 2
-ATT_IGNORE_YAW_RATE = 4
-ATT_IGNORE_THRUST = 64
-ATT_IGNORE_ATTITUDE = 128
+ATT_IGNORE_ROLL_RATE = mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE
+ATT_IGNORE_PITCH_RATE = mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_PITCH_RATE_IGNORE
+ATT_IGNORE_YAW_RATE = mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE
 
-STATUSTEXT_MAX_CHARS = 50
-NAMED_VALUE_MAX_CHARS = 10
+STATUSTEXT_MAX_CHARS = 50  # STATUSTEXT.text is char[50]
+NAMED_VALUE_MAX_CHARS = 10  # DEBUG_VECT / NAMED_VALUE_FLOAT name is char[10]
 
-# --------------------------------------------------------------------------- PX4 modes
+# unit and time conversions of the wire's integers (applied here only)
+RPM_TO_RAD_S = 2.0 * math.pi / 60.0
+USEC_TO_S = 1e-6
+MSEC_TO_S = 1e-3
 
-PX4_MAIN_MANUAL = 1
-PX4_MAIN_ALTCTL = 2
-PX4_MAIN_POSCTL = 3
-PX4_MAIN_AUTO = 4
-PX4_MAIN_ACRO = 5
-PX4_MAIN_OFFBOARD = 6
-PX4_MAIN_STABILIZED = 7
-
-PX4_AUTO_READY = 1
-PX4_AUTO_TAKEOFF = 2
-PX4_AUTO_LOITER = 3
-PX4_AUTO_MISSION = 4
-PX4_AUTO_RTL = 5
-PX4_AUTO_LAND = 6
-
-_PX4_MAIN_NAMES = {
-    PX4_MAIN_MANUAL: "MANUAL",
-    PX4_MAIN_ALTCTL: "ALTCTL",
-    PX4_MAIN_POSCTL: "POSCTL",
-    PX4_MAIN_AUTO: "AUTO",
-    PX4_MAIN_ACRO: "ACRO",
-    PX4_MAIN_OFFBOARD: "OFFBOARD",
-    PX4_MAIN_STABILIZED: "STABILIZED",
-}
-_PX4_AUTO_NAMES = {
-    PX4_AUTO_READY: "READY",
-    PX4_AUTO_TAKEOFF: "TAKEOFF",
-    PX4_AUTO_LOITER: "LOITER",
-    PX4_AUTO_MISSION: "MISSION",
-    PX4_AUTO_RTL: "RTL",
-    PX4_AUTO_LAND: "LAND",
-}
-
-
-def px4_custom_mode(main: int, sub: int = 0) -> int:
-    """HEARTBEAT.custom_mode for a PX4 main/sub mode: main in bits 16-23, sub in 24-31."""
-    return ((int(main) & 0xFF) << 16) | ((int(sub) & 0xFF) << 24)
-
-
-def px4_decode_mode(custom_mode: int) -> tuple[int, int]:
-    """(main, sub) from HEARTBEAT.custom_mode."""
-    c = int(custom_mode)
-    return (c >> 16) & 0xFF, (c >> 24) & 0xFF
-
-
-def px4_mode_name(main: int, sub: int = 0) -> str:
-    """"OFFBOARD", "AUTO.LOITER", "POSCTL" ...; unknown values as "MAIN3" / "AUTO.SUB9"."""
-    name = _PX4_MAIN_NAMES.get(main, f"MAIN{main}")
-    if main == PX4_MAIN_AUTO:
-        return f"AUTO.{_PX4_AUTO_NAMES.get(sub, f'SUB{sub}')}"
-    return name
 
 
 # --------------------------------------------------------------------------- ESC_STATUS (291)
@@ -189,147 +107,6 @@ MAX_SOURCE_NOTICES = 16  # foreign sources logged one by one; the rest only coun
 MAX_SOURCE_STATS = 32  # foreign sources listed in link_stats (the busiest)
 
 
-@dataclass(frozen=True, slots=True)
-class ImuMsg:
-    time_usec: int
-    acc_frd: tuple[float, float, float]  # specific force, m/s^2
-    gyro_frd: tuple[float, float, float]  # rad/s
-
-    @property
-    def t_s(self) -> float:
-        return self.time_usec * 1e-6
-
-
-@dataclass(frozen=True, slots=True)
-class AttitudeMsg:
-    time_boot_ms: int
-    q_ned_frd: tuple[float, float, float, float]  # (w, x, y, z), body FRD -> world NED
-    omega_frd: tuple[float, float, float]  # rad/s
-
-    @property
-    def t_s(self) -> float:
-        return self.time_boot_ms * 1e-3
-
-
-@dataclass(frozen=True, slots=True)
-class PositionMsg:
-    time_boot_ms: int
-    p_ned: tuple[float, float, float]
-    v_ned: tuple[float, float, float]
-
-    @property
-    def t_s(self) -> float:
-        return self.time_boot_ms * 1e-3
-
-
-@dataclass(frozen=True, slots=True)
-class EscMsg:
-    time_usec: int
-    index: int  # first ESC of this batch of four
-    rpm: tuple[int, int, int, int]
-
-    @property
-    def t_s(self) -> float:
-        return self.time_usec * 1e-6
-
-
-@dataclass(frozen=True, slots=True)
-class VibrationMsg:
-    """VIBRATION: cumulative accelerometer clipping counts of up to three IMUs (PX4: summed over
-    each accelerometer's axes)."""
-
-    time_usec: int
-    clipping: tuple[int, int, int]
-
-
-@dataclass(frozen=True, slots=True)
-class HeartbeatMsg:
-    armed: bool
-    main: int  # PX4 main mode (only meaningful for autopilot == 12)
-    sub: int
-    system_status: int
-    type: int
-    autopilot: int
-    base_mode: int = 0
-    custom_mode: int = 0
-    src_system: int = 0
-    src_component: int = 0
-
-    @property
-    def mode_name(self) -> str:
-        return px4_mode_name(self.main, self.sub)
-
-
-@dataclass(frozen=True, slots=True)
-class ExtSysStateMsg:
-    landed_state: int
-    vtol_state: int = 0
-
-
-@dataclass(frozen=True, slots=True)
-class CommandAckMsg:
-    command: int
-    result: int
-    src_system: int = 0
-    src_component: int = 0
-
-
-@dataclass(frozen=True, slots=True)
-class StatusTextMsg:
-    severity: int
-    text: str
-    src_system: int = 0
-    src_component: int = 0
-
-
-@dataclass(frozen=True, slots=True)
-class HomeMsg:
-    """HOME_POSITION: the home's geodetic position (altitude AMSL, what NAV_TAKEOFF's param7 is in on
-    PX4) and its position in the local NED frame (``p_ned``: where the ground is in that frame)."""
-
-    lat_deg: float
-    lon_deg: float
-    alt_amsl_m: float
-    p_ned: tuple[float, float, float]
-    time_usec: int = 0
-
-
-@dataclass(frozen=True, slots=True)
-class EstimatorStatusMsg:
-    """ESTIMATOR_STATUS: which of the FC's estimates are valid (``flags``, ESTIMATOR_* bits)."""
-
-    time_usec: int
-    flags: int
-
-    def valid_for_flight(self) -> bool:
-        f = self.flags
-        return (f & ESTIMATOR_FLIGHT_FLAGS) == ESTIMATOR_FLIGHT_FLAGS and not f & (ESTIMATOR_GPS_GLITCH
-                                                                                  | ESTIMATOR_ACCEL_ERROR)
-
-    def missing(self) -> list[str]:
-        names = {ESTIMATOR_ATTITUDE: "attitude", ESTIMATOR_VELOCITY_HORIZ: "horizontal velocity",
-                 ESTIMATOR_VELOCITY_VERT: "vertical velocity", ESTIMATOR_POS_HORIZ_REL: "horizontal position",
-                 ESTIMATOR_POS_VERT_ABS: "vertical position"}
-        out = [n for bit, n in names.items() if not self.flags & bit]
-        if self.flags & ESTIMATOR_GPS_GLITCH:
-            out.append("GPS glitch")
-        if self.flags & ESTIMATOR_ACCEL_ERROR:
-            out.append("accelerometer error")
-        return out
-
-
-@dataclass(frozen=True, slots=True)
-class TimesyncMsg:
-    """TIMESYNC: ``tc1 == 0`` is a request (answer with our time in tc1, ts1 echoed)."""
-
-    tc1: int
-    ts1: int
-
-
-Telemetry = (ImuMsg | AttitudeMsg | PositionMsg | EscMsg | HeartbeatMsg | ExtSysStateMsg | CommandAckMsg | StatusTextMsg
-             | VibrationMsg | HomeMsg | EstimatorStatusMsg | TimesyncMsg)
-
-
 def _src(msg: Any) -> tuple[int, int]:
     try:
         return int(msg.get_srcSystem()), int(msg.get_srcComponent())
@@ -337,35 +114,45 @@ def _src(msg: Any) -> tuple[int, int]:
         return 0, 0
 
 
+def imu_msg(time_usec: int, acc_frd: tuple[float, float, float], gyro_frd: tuple[float, float, float]) -> ImuMsg:
+    """HIGHRES_IMU's values as the core sees them (FC time in s; the wire stamp kept to echo)."""
+    return ImuMsg(time_usec * USEC_TO_S, acc_frd, gyro_frd, time_usec)
+
+
+def esc_msg(time_usec: int, index: int, rpm: Sequence[int]) -> EscMsg:
+    """ESC_STATUS's values as the core sees them: FC time in s, unsigned rotor speeds in rad/s."""
+    return EscMsg(time_usec * USEC_TO_S, index, tuple(abs(r) * RPM_TO_RAD_S for r in rpm))
+
+
 def decode(msg: Any) -> Telemetry | None:
     """Typed telemetry from a pymavlink message; None for messages the companion ignores."""
     mid = msg.get_msgId()
     if mid == MSG_ID_HIGHRES_IMU:
-        return ImuMsg(
+        return imu_msg(
             int(msg.time_usec),
             (float(msg.xacc), float(msg.yacc), float(msg.zacc)),
             (float(msg.xgyro), float(msg.ygyro), float(msg.zgyro)),
         )
     if mid == MSG_ID_ATTITUDE_QUATERNION:
         return AttitudeMsg(
-            int(msg.time_boot_ms),
+            int(msg.time_boot_ms) * MSEC_TO_S,
             (float(msg.q1), float(msg.q2), float(msg.q3), float(msg.q4)),
             (float(msg.rollspeed), float(msg.pitchspeed), float(msg.yawspeed)),
         )
     if mid == MSG_ID_LOCAL_POSITION_NED:
         return PositionMsg(
-            int(msg.time_boot_ms),
+            int(msg.time_boot_ms) * MSEC_TO_S,
             (float(msg.x), float(msg.y), float(msg.z)),
             (float(msg.vx), float(msg.vy), float(msg.vz)),
         )
     if mid == MSG_ID_ESC_STATUS:
         r = msg.rpm
-        return EscMsg(int(msg.time_usec), int(msg.index), (int(r[0]), int(r[1]), int(r[2]), int(r[3])))
+        return esc_msg(int(msg.time_usec), int(msg.index), (int(r[0]), int(r[1]), int(r[2]), int(r[3])))
     if mid == MSG_ID_HEARTBEAT:
         main, sub = px4_decode_mode(msg.custom_mode)
         s, c = _src(msg)
         return HeartbeatMsg(
-            armed=bool(msg.base_mode & MAV_MODE_FLAG_SAFETY_ARMED),
+            armed=bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED),
             main=main,
             sub=sub,
             system_status=int(msg.system_status),
@@ -377,14 +164,16 @@ def decode(msg: Any) -> Telemetry | None:
             src_component=c,
         )
     if mid == MSG_ID_VIBRATION:
-        return VibrationMsg(int(msg.time_usec), (int(msg.clipping_0), int(msg.clipping_1), int(msg.clipping_2)))
+        return VibrationMsg(int(msg.time_usec) * USEC_TO_S,
+                            (int(msg.clipping_0), int(msg.clipping_1), int(msg.clipping_2)))
     if mid == MSG_ID_EXTENDED_SYS_STATE:
         return ExtSysStateMsg(int(msg.landed_state), int(msg.vtol_state))
     if mid == MSG_ID_HOME_POSITION:
         return HomeMsg(msg.latitude * 1e-7, msg.longitude * 1e-7, msg.altitude * 1e-3,
-                       (float(msg.x), float(msg.y), float(msg.z)), int(getattr(msg, "time_usec", 0) or 0))
+                       (float(msg.x), float(msg.y), float(msg.z)),
+                       int(getattr(msg, "time_usec", 0) or 0) * USEC_TO_S)
     if mid == MSG_ID_ESTIMATOR_STATUS:
-        return EstimatorStatusMsg(int(msg.time_usec), int(msg.flags))
+        return EstimatorStatusMsg(int(msg.time_usec) * USEC_TO_S, int(msg.flags))
     if mid == MSG_ID_TIMESYNC:
         return TimesyncMsg(int(msg.tc1), int(msg.ts1))
     if mid == MSG_ID_COMMAND_ACK:
@@ -397,72 +186,6 @@ def decode(msg: Any) -> Telemetry | None:
         s, c = _src(msg)
         return StatusTextMsg(int(msg.severity), str(text).rstrip("\x00"), s, c)
     return None
-
-
-# --------------------------------------------------------------------------- outgoing descriptions
-
-
-@dataclass(frozen=True, slots=True)
-class CommandLong:
-    """A COMMAND_LONG to send (a description, not bytes); ``label`` is for logs."""
-
-    command: int
-    params: tuple[float, float, float, float, float, float, float]
-    label: str = ""
-    # parameter indices (0-based) where NaN is meaningful ("unset": current position, heading);
-    # NaN anywhere else is refused by the codec
-    nan_ok: frozenset[int] = frozenset()
-
-
-@dataclass(frozen=True, slots=True)
-class StatusText:
-    severity: int
-    text: str
-
-
-def cmd_arm(arm: bool = True, force: bool = False) -> CommandLong:
-    return CommandLong(
-        MAV_CMD_COMPONENT_ARM_DISARM,
-        (1.0 if arm else 0.0, 21196.0 if force else 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
-        "ARM" if arm else "DISARM",
-    )
-
-
-def cmd_takeoff(altitude_amsl_m: float) -> CommandLong:
-    """MAV_CMD_NAV_TAKEOFF as PX4 reads it (navigator ``takeoff.cpp``, commander ``Commander.cpp``):
-    param7 is the target altitude **AMSL** (home altitude + height), param5/param6 the target
-    latitude/longitude and param4 the yaw, where NaN means "current position / heading". Any finite
-    param5/param6, 0.0 included, is a target: 0/0 would send the vehicle toward latitude 0,
-    longitude 0. ``altitude_amsl_m`` NaN lets PX4 use MIS_TAKEOFF_ALT above home."""
-    nan = math.nan
-    return CommandLong(MAV_CMD_NAV_TAKEOFF, (0.0, 0.0, 0.0, nan, nan, nan, float(altitude_amsl_m)), "TAKEOFF",
-                       nan_ok=frozenset({3, 4, 5, 6}))
-
-
-def cmd_request_message(message_id: int) -> CommandLong:
-    """MAV_CMD_REQUEST_MESSAGE: send ``message_id`` once (e.g. HOME_POSITION)."""
-    return CommandLong(MAV_CMD_REQUEST_MESSAGE, (float(message_id), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
-                       f"REQUEST_MESSAGE {message_id}")
-
-
-def cmd_set_mode(main: int, sub: int = 0) -> CommandLong:
-    """MAV_CMD_DO_SET_MODE with base mode CUSTOM_MODE_ENABLED, param2 main, param3 sub (PX4)."""
-    return CommandLong(
-        MAV_CMD_DO_SET_MODE,
-        (float(MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float(main), float(sub), 0.0, 0.0, 0.0, 0.0),
-        f"SET_MODE {px4_mode_name(main, sub)}",
-    )
-
-
-def cmd_set_message_interval(message_id: int, rate_hz: float) -> CommandLong:
-    """MAV_CMD_SET_MESSAGE_INTERVAL: param1 message id, param2 interval in microseconds."""
-    interval_us = float(round(1e6 / rate_hz)) if rate_hz > 0 else -1.0
-    return CommandLong(
-        MAV_CMD_SET_MESSAGE_INTERVAL,
-        (float(message_id), interval_us, 0.0, 0.0, 0.0, 0.0, 0.0),
-        f"SET_MESSAGE_INTERVAL {message_id}",
-    )
-
 
 
 # --------------------------------------------------------------------------- MAVLink 2 signing
@@ -621,19 +344,19 @@ except Exception:  # pragma: no cover - fastcrc is a pymavlink dependency
 
 
 def _imu(v: tuple) -> Telemetry:
-    return ImuMsg(v[0], (v[1], v[2], v[3]), (v[4], v[5], v[6]))
+    return imu_msg(v[0], (v[1], v[2], v[3]), (v[4], v[5], v[6]))
 
 
 def _att(v: tuple) -> Telemetry:
-    return AttitudeMsg(v[0], (v[1], v[2], v[3], v[4]), (v[5], v[6], v[7]))
+    return AttitudeMsg(v[0] * MSEC_TO_S, (v[1], v[2], v[3], v[4]), (v[5], v[6], v[7]))
 
 
 def _pos(v: tuple) -> Telemetry:
-    return PositionMsg(v[0], (v[1], v[2], v[3]), (v[4], v[5], v[6]))
+    return PositionMsg(v[0] * MSEC_TO_S, (v[1], v[2], v[3]), (v[4], v[5], v[6]))
 
 
 def _esc(v: tuple) -> Telemetry:
-    return EscMsg(v[0], v[13], (v[1], v[2], v[3], v[4]))
+    return esc_msg(v[0], v[13], (v[1], v[2], v[3], v[4]))
 
 
 # msg id -> (wire struct incl. extensions, crc_extra, builder from the unpacked wire-order tuple)
@@ -732,8 +455,9 @@ def _wire_to_fields(cls: Any, wire_values: tuple) -> list[Any]:
 
 
 # MAV_TYPE values that are not a vehicle: their HEARTBEAT never identifies the FC
-NON_VEHICLE_MAV_TYPES = frozenset({6, 18, 26, 27, 30, 31, 32, 33, 34, 36, 37, 38, 39, 40, 41, 42, 44})
-MAV_TYPE_GCS = 6
+NON_VEHICLE_MAV_TYPES = frozenset(getattr(mavlink, f"MAV_TYPE_{name}") for name in (
+    "GCS", "ONBOARD_CONTROLLER", "GIMBAL", "ADSB", "CAMERA", "CHARGING_STATION", "FLARM", "SERVO", "ODID", "BATTERY",
+    "PARACHUTE", "LOG", "OSD", "IMU", "GPS", "WINCH", "ILLUMINATOR"))
 
 
 class Codec:
@@ -845,7 +569,7 @@ class Codec:
         s, c = int(m.get_srcSystem()), int(m.get_srcComponent())
         fc = self.fc
         if fc is None:
-            if (m.get_msgId() == MSG_ID_HEARTBEAT and m.autopilot != MAV_AUTOPILOT_INVALID
+            if (m.get_msgId() == MSG_ID_HEARTBEAT and m.autopilot != mavlink.MAV_AUTOPILOT_INVALID
                     and m.type not in NON_VEHICLE_MAV_TYPES
                     and (self.target_component == 0 or c == self.target_component)):
                 self.fc = fc = (s, c)
@@ -939,6 +663,16 @@ class Codec:
                          q[0], q[1], q[2], q[3], rr, pr, yr, thrust, self.target_system, self.target_component, mask,
                          signing=self.signing)
 
+    def encode_setpoint(self, imu: ImuMsg, q_ned_frd: Sequence[float], thrust_norm: float) -> bytes:
+        """The tick's SET_ATTITUDE_TARGET, stamped ``time_boot_ms = imu time_usec // 1000`` from the IMU
+        sample's wire stamp (the lockstep contract with the SITL shim). Raises like
+        :meth:`encode_attitude_target`."""
+        return self.encode_attitude_target(imu.wire_time_usec // 1000, q_ned_frd, thrust_norm)
+
+    def encode_debug_vect_at(self, imu: ImuMsg, name: str, xyz: Sequence[float]) -> bytes:
+        """:meth:`encode_debug_vect` stamped with the IMU sample's wire stamp."""
+        return self.encode_debug_vect(imu.wire_time_usec, name, xyz)
+
     def encode_command_long(self, cmd: CommandLong, confirmation: int = 0) -> bytes:
         p = [float(v) for v in cmd.params]
         for i, v in enumerate(p):
@@ -966,7 +700,8 @@ class Codec:
         return self.encode_command_long(cmd_set_message_interval(message_id, rate_hz))
 
     def encode_heartbeat(self) -> bytes:
-        msg = self.mav.heartbeat_encode(MAV_TYPE_ONBOARD_CONTROLLER, MAV_AUTOPILOT_INVALID, 0, 0, MAV_STATE_ACTIVE)
+        msg = self.mav.heartbeat_encode(mavlink.MAV_TYPE_ONBOARD_CONTROLLER, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
+                                         mavlink.MAV_STATE_ACTIVE)
         return self._pack(msg)
 
     def encode_statustext(self, severity: int, text: str) -> bytes:

@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any, Iterable
 
 from companion.core import TickDiag
-from companion.mission.sequencer import Event
+from companion.types import Event
 
 TICK_COLUMNS = [
     "t_fc_s", "phase",

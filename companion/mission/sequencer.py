@@ -65,10 +65,10 @@ from dataclasses import dataclass, field
 from enum import Enum
 from typing import Any
 
-from companion.io import codec as C
-from companion.io.codec import CommandLong, StatusText
+from companion import types as T
 from companion.config import CompanionConfig, Mission
-from companion.io.telemetry import TelemetryStore
+from companion.telemetry import TelemetryStore
+from companion.types import CommandLong, Event, StatusText
 
 MAX_TRIES = 5
 
@@ -101,17 +101,6 @@ AIRBORNE_PHASES = frozenset({Phase.PRESTREAM, Phase.OFFBOARD, Phase.MISSION, Pha
 TERMINAL_PHASES = frozenset({Phase.LANDED, Phase.DISARMED, Phase.FAILED})
 
 
-@dataclass(frozen=True, slots=True)
-class Event:
-    t_fc_s: float
-    kind: str  # "phase", "command", "failsafe", "pilot", "mission_complete", "warning", ...
-    text: str
-    data: dict[str, Any] = field(default_factory=dict)
-
-    def as_dict(self) -> dict[str, Any]:
-        return {"t_fc_s": self.t_fc_s, "kind": self.kind, "text": self.text, **self.data}
-
-
 @dataclass(slots=True)
 class SeqOutput:
     phase: Phase
@@ -128,27 +117,27 @@ class SeqOutput:
 def stream_requests(cfg: CompanionConfig) -> list[tuple[int, float]]:
     s = cfg.streams
     return [
-        (C.MSG_ID_HIGHRES_IMU, s.highres_imu_hz),
-        (C.MSG_ID_ATTITUDE_QUATERNION, s.attitude_quaternion_hz),
-        (C.MSG_ID_LOCAL_POSITION_NED, s.local_position_ned_hz),
-        (C.MSG_ID_ESC_STATUS, s.esc_status_hz),
-        (C.MSG_ID_EXTENDED_SYS_STATE, s.extended_sys_state_hz),
-        (C.MSG_ID_VIBRATION, s.vibration_hz),
-        (C.MSG_ID_ESTIMATOR_STATUS, s.estimator_status_hz),
-        (C.MSG_ID_ATTITUDE, s.attitude_hz),
+        (T.MSG_ID_HIGHRES_IMU, s.highres_imu_hz),
+        (T.MSG_ID_ATTITUDE_QUATERNION, s.attitude_quaternion_hz),
+        (T.MSG_ID_LOCAL_POSITION_NED, s.local_position_ned_hz),
+        (T.MSG_ID_ESC_STATUS, s.esc_status_hz),
+        (T.MSG_ID_EXTENDED_SYS_STATE, s.extended_sys_state_hz),
+        (T.MSG_ID_VIBRATION, s.vibration_hz),
+        (T.MSG_ID_ESTIMATOR_STATUS, s.estimator_status_hz),
+        (T.MSG_ID_ATTITUDE, s.attitude_hz),
     ]
 
 
 def setup_commands(cfg: CompanionConfig) -> list[CommandLong]:
     """REQUEST_STREAMS' commands, in order: the stream intervals, then HOME_POSITION once."""
-    cmds = [C.cmd_set_message_interval(mid, hz) for mid, hz in stream_requests(cfg)]
-    cmds.append(C.cmd_request_message(C.MSG_ID_HOME_POSITION))
+    cmds = [T.cmd_set_message_interval(mid, hz) for mid, hz in stream_requests(cfg)]
+    cmds.append(T.cmd_request_message(T.MSG_ID_HOME_POSITION))
     return cmds
 
 
 def _rejected(result: int) -> bool:
-    return result in (C.MAV_RESULT_TEMPORARILY_REJECTED, C.MAV_RESULT_DENIED, C.MAV_RESULT_FAILED,
-                      C.MAV_RESULT_UNSUPPORTED)
+    return result in (T.MAV_RESULT_TEMPORARILY_REJECTED, T.MAV_RESULT_DENIED, T.MAV_RESULT_FAILED,
+                      T.MAV_RESULT_UNSUPPORTED)
 
 
 class Sequencer:
@@ -199,7 +188,7 @@ class Sequencer:
 
     def _status(self, severity: int, text: str) -> None:
         assert self._out is not None
-        self._out.statustexts.append(StatusText(severity, text[:C.STATUSTEXT_MAX_CHARS]))
+        self._out.statustexts.append(StatusText(severity, text[:T.STATUSTEXT_MAX_CHARS]))
 
     def _goto(self, now: float, phase: Phase, why: str = "") -> None:
         assert self._out is not None
@@ -240,7 +229,7 @@ class Sequencer:
         self._goto(now, Phase.FAILSAFE, reason)
         self._failsafe_recoverable = recoverable
         self._fresh_since = None
-        self._status(C.MAV_SEVERITY_WARNING, f"companion failsafe: {reason}")
+        self._status(T.MAV_SEVERITY_WARNING, f"companion failsafe: {reason}")
         self._emit(now, kind, f"{reason}; requesting AUTO.LOITER", reason=reason)
 
     # ------------------------------------------------------------------ API
@@ -288,13 +277,13 @@ class Sequencer:
             elif self._handback:
                 reason, self._handback = self._handback, None
                 self._goto(now, Phase.FAILSAFE, reason)  # same latched hand-back: no setpoints, AUTO.LOITER
-                self._status(C.MAV_SEVERITY_WARNING, f"companion: {reason}")
+                self._status(T.MAV_SEVERITY_WARNING, f"companion: {reason}")
                 self._emit(now, "handback", f"{reason}; requesting AUTO.LOITER", reason=reason)
         if (self.phase in AIRBORNE_PHASES or self.phase in (Phase.FAILSAFE, Phase.PILOT)) and hb is not None \
                 and not hb.armed and self.phase is not Phase.LAND:
             prev = self.phase
             self._goto(now, Phase.DISARMED, f"the FC disarmed (was {prev.value})")
-            self._status(C.MAV_SEVERITY_WARNING, "companion: vehicle disarmed, stopping")
+            self._status(T.MAV_SEVERITY_WARNING, "companion: vehicle disarmed, stopping")
             self._emit(now, "disarmed", f"the FC reports disarmed in {prev.value}; the companion stops", prev=prev.value)
 
         ph = self.phase
@@ -311,9 +300,9 @@ class Sequencer:
         elif ph is Phase.PRESTREAM:
             if now - self.phase_t0 >= self.cfg.offboard_prestream_s:
                 self._goto(now, Phase.OFFBOARD, f"{self.cfg.offboard_prestream_s:.1f} s of setpoints streamed")
-                self._send(now, C.cmd_set_mode(C.PX4_MAIN_OFFBOARD))
+                self._send(now, T.cmd_set_mode(T.PX4_MAIN_OFFBOARD))
         elif ph is Phase.OFFBOARD:
-            granted = hb is not None and hb.main == C.PX4_MAIN_OFFBOARD
+            granted = hb is not None and hb.main == T.PX4_MAIN_OFFBOARD
             if granted and self.climb_to_hold_m is not None and hold_settled_s < self.cfg.climb_settle_s \
                     and now - self.phase_t0 <= self.cfg.offboard_timeout_s:
                 pass  # PX4's takeoff ended short: climbing to the takeoff height under OFFBOARD first
@@ -323,12 +312,12 @@ class Sequencer:
             elif now - self.phase_t0 > self.cfg.offboard_timeout_s:
                 self._failsafe(now, f"OFFBOARD not granted in {self.cfg.offboard_timeout_s:.0f} s", "handback")
             elif self._due(now):
-                self._send(now, C.cmd_set_mode(C.PX4_MAIN_OFFBOARD))
+                self._send(now, T.cmd_set_mode(T.PX4_MAIN_OFFBOARD))
         elif ph in (Phase.MISSION, Phase.DONE):
-            if hb is not None and hb.main != C.PX4_MAIN_OFFBOARD:
+            if hb is not None and hb.main != T.PX4_MAIN_OFFBOARD:
                 name = hb.mode_name
                 self._goto(now, Phase.PILOT, f"FC switched to {name}")
-                self._status(C.MAV_SEVERITY_NOTICE, f"companion: FC left OFFBOARD ({name}), standing by")
+                self._status(T.MAV_SEVERITY_NOTICE, f"companion: FC left OFFBOARD ({name}), standing by")
                 self._emit(now, "pilot", f"FC left OFFBOARD for {name} without a request; companion stops commanding", mode=name)
             elif ph is Phase.MISSION:
                 if ref_finished and dist_to_goal_m <= self.mission.acceptance_radius_m:
@@ -339,23 +328,23 @@ class Sequencer:
                         self.mission_completed = True
                         self._emit(now, "mission_complete", "reference finished and vehicle settled at the last waypoint",
                                    dist_m=dist_to_goal_m)
-                        self._status(C.MAV_SEVERITY_INFO, "companion: mission complete")
+                        self._status(T.MAV_SEVERITY_INFO, "companion: mission complete")
                 else:
                     self._settle_t0 = None
             elif self.mission.end == "land":
                 self._goto(now, Phase.LAND, "mission end: land")
-                self._send(now, C.cmd_set_mode(C.PX4_MAIN_AUTO, C.PX4_AUTO_LAND))
+                self._send(now, T.cmd_set_mode(T.PX4_MAIN_AUTO, T.PX4_AUTO_LAND))
         elif ph is Phase.LAND:
             self._land_step(now, store)
         elif ph is Phase.FAILSAFE:
-            loiter = hb is not None and hb.main == C.PX4_MAIN_AUTO and hb.sub == C.PX4_AUTO_LOITER
+            loiter = hb is not None and hb.main == T.PX4_MAIN_AUTO and hb.sub == T.PX4_AUTO_LOITER
             if self._tries >= 0:
                 if loiter and self._last_send is not None and store.heartbeat_count > self._hb_base:
                     self._emit(now, "failsafe", "FC in AUTO.LOITER", mode=hb.mode_name)
                     self._tries = -1  # confirmed: stop sending
                 elif self._due(now):
                     self._hb_base = store.heartbeat_count
-                    self._send(now, C.cmd_set_mode(C.PX4_MAIN_AUTO, C.PX4_AUTO_LOITER))
+                    self._send(now, T.cmd_set_mode(T.PX4_MAIN_AUTO, T.PX4_AUTO_LOITER))
             else:
                 self._recover_step(now, store, loiter)
         # PILOT, LANDED, DISARMED, FAILED: nothing, by design
@@ -370,7 +359,7 @@ class Sequencer:
         if not self._failsafe_recoverable or self.recoveries >= wd.max_recoveries:
             return
         hb, ext = store.heartbeat, store.ext_state
-        ok = (loiter and hb.armed and (ext is None or ext.landed_state == C.MAV_LANDED_STATE_IN_AIR)
+        ok = (loiter and hb.armed and (ext is None or ext.landed_state == T.MAV_LANDED_STATE_IN_AIR)
               and self._fresh(now, store) and not self.estimate_invalid(store))
         if not ok:
             self._fresh_since = None
@@ -385,7 +374,7 @@ class Sequencer:
                    f"({self.recoveries} of at most {wd.max_recoveries})")
         self._emit(now, "recovered", "telemetry back: the companion flies the rest of the mission from here",
                    recoveries=self.recoveries, mission_completed=self.mission_completed)
-        self._status(C.MAV_SEVERITY_NOTICE, f"companion: telemetry back, resuming ({self.recoveries})")
+        self._status(T.MAV_SEVERITY_NOTICE, f"companion: telemetry back, resuming ({self.recoveries})")
 
     def _setup_step(self, now: float, store: TelemetryStore) -> None:
         if self._setup_k < len(self._setup):
@@ -394,7 +383,7 @@ class Sequencer:
             if self._last_send is not None:
                 if acks > self._ack_base:
                     ack = store.acks.get(cmd.command)
-                    if ack is not None and ack.result != C.MAV_RESULT_ACCEPTED:
+                    if ack is not None and ack.result != T.MAV_RESULT_ACCEPTED:
                         self._emit(now, "warning", f"{cmd.label} answered {ack.result}", command=cmd.command,
                                    param1=cmd.params[0], result=ack.result)
                     self._setup_k += 1
@@ -429,9 +418,9 @@ class Sequencer:
             self._fail(now, f"not armed in {self.cfg.arm_timeout_s:.0f} s")
             return
         # an answer to the last ARM: a rejection doubles the wait before the next one
-        ack = store.acks.get(C.MAV_CMD_COMPONENT_ARM_DISARM)
-        if self._last_send is not None and store.ack_count.get(C.MAV_CMD_COMPONENT_ARM_DISARM, 0) > self._ack_base:
-            self._ack_base = store.ack_count.get(C.MAV_CMD_COMPONENT_ARM_DISARM, 0)
+        ack = store.acks.get(T.MAV_CMD_COMPONENT_ARM_DISARM)
+        if self._last_send is not None and store.ack_count.get(T.MAV_CMD_COMPONENT_ARM_DISARM, 0) > self._ack_base:
+            self._ack_base = store.ack_count.get(T.MAV_CMD_COMPONENT_ARM_DISARM, 0)
             if ack is not None and _rejected(ack.result):
                 back_off = min(self.cfg.arm_retry_max_s, self.retry_s * 2.0 ** max(0, self._tries - 1))
                 self._next_send = self._last_send + back_off
@@ -447,13 +436,13 @@ class Sequencer:
         elif not store.estimator.valid_for_flight():
             return  # PX4 would reject the arming anyway; wait for EKF2
         if self._due(now):
-            self._ack_base = store.ack_count.get(C.MAV_CMD_COMPONENT_ARM_DISARM, 0)
-            self._send(now, C.cmd_arm(True), next_in_s=min(self.cfg.arm_retry_max_s,
+            self._ack_base = store.ack_count.get(T.MAV_CMD_COMPONENT_ARM_DISARM, 0)
+            self._send(now, T.cmd_arm(True), next_in_s=min(self.cfg.arm_retry_max_s,
                                                            self.retry_s * 2.0 ** max(0, self._tries)))
 
     def _fail(self, now: float, reason: str) -> None:
         self._goto(now, Phase.FAILED, reason)
-        self._status(C.MAV_SEVERITY_ERROR, f"companion: {reason}")
+        self._status(T.MAV_SEVERITY_ERROR, f"companion: {reason}")
         self._emit(now, "failed", reason, reason=reason)
 
     def _takeoff_enter(self, now: float, store: TelemetryStore) -> None:
@@ -463,15 +452,15 @@ class Sequencer:
         self._takeoff_target_m = None
         self._arm_attempts += 1
         self._home_base = store.home_count
-        self._ack_base = store.ack_count.get(C.MAV_CMD_NAV_TAKEOFF, 0)
+        self._ack_base = store.ack_count.get(T.MAV_CMD_NAV_TAKEOFF, 0)
         ext = store.ext_state
         # armed (not by us) and in the air already: the companion started on a flying vehicle, no
         # NAV_TAKEOFF. After our own ARM the vehicle is on the ground whatever a stale
         # EXTENDED_SYS_STATE says
         self._already_flying = (not self._armed_by_us and ext is not None
-                                and ext.landed_state == C.MAV_LANDED_STATE_IN_AIR)
+                                and ext.landed_state == T.MAV_LANDED_STATE_IN_AIR)
         self._next_send = None
-        self._out.commands.append(C.cmd_request_message(C.MSG_ID_HOME_POSITION))
+        self._out.commands.append(T.cmd_request_message(T.MSG_ID_HOME_POSITION))
 
     def _takeoff_cmd(self, now: float, store: TelemetryStore) -> CommandLong | None:
         """NAV_TAKEOFF to the home's AMSL altitude + the takeoff height; None while waiting for the home."""
@@ -480,17 +469,17 @@ class Sequencer:
         alt = self.mission.takeoff_altitude_m
         if home is not None and math.isfinite(home.alt_amsl_m):
             self._takeoff_target_m = alt
-            return C.cmd_takeoff(home.alt_amsl_m + alt)
+            return T.cmd_takeoff(home.alt_amsl_m + alt)
         if now - (self.phase_t0 or now) < self.cfg.home_wait_s:
             if self._last_send is not None and now - self._last_send >= self.retry_s:  # ask again
-                self._out.commands.append(C.cmd_request_message(C.MSG_ID_HOME_POSITION))
+                self._out.commands.append(T.cmd_request_message(T.MSG_ID_HOME_POSITION))
                 self._last_send = now
             elif self._last_send is None:
                 self._last_send = now
             return None
         self._warn_once(now, "no_home", "no HOME_POSITION: NAV_TAKEOFF without an altitude (PX4 takes MIS_TAKEOFF_ALT)")
         self._takeoff_target_m = None
-        return C.cmd_takeoff(math.nan)
+        return T.cmd_takeoff(math.nan)
 
     def _takeoff_step(self, now: float, store: TelemetryStore) -> None:
         hb, ext, pos = store.heartbeat, store.ext_state, store.position
@@ -505,27 +494,27 @@ class Sequencer:
             self._failsafe(now, f"takeoff not complete in {self.cfg.takeoff_timeout_s:.0f} s", "handback")
             return
         if not self._takeoff_started:
-            ack = store.acks.get(C.MAV_CMD_NAV_TAKEOFF)
-            acked = store.ack_count.get(C.MAV_CMD_NAV_TAKEOFF, 0) > self._ack_base
+            ack = store.acks.get(T.MAV_CMD_NAV_TAKEOFF)
+            acked = store.ack_count.get(T.MAV_CMD_NAV_TAKEOFF, 0) > self._ack_base
             sent = self._takeoff_sent_t is not None
             started = self._already_flying or (sent and (
-                (hb is not None and hb.main == C.PX4_MAIN_AUTO and hb.sub == C.PX4_AUTO_TAKEOFF)
-                or (ext is not None and ext.landed_state in (C.MAV_LANDED_STATE_TAKEOFF, C.MAV_LANDED_STATE_IN_AIR))
-                or (acked and ack is not None and ack.result == C.MAV_RESULT_ACCEPTED)))
+                (hb is not None and hb.main == T.PX4_MAIN_AUTO and hb.sub == T.PX4_AUTO_TAKEOFF)
+                or (ext is not None and ext.landed_state in (T.MAV_LANDED_STATE_TAKEOFF, T.MAV_LANDED_STATE_IN_AIR))
+                or (acked and ack is not None and ack.result == T.MAV_RESULT_ACCEPTED)))
             if started:
                 self._takeoff_started = True
                 self._emit(now, "takeoff", "takeoff started", target_height_m=self._takeoff_target_m)
             elif self._due(now):
                 cmd = self._takeoff_cmd(now, store)
                 if cmd is not None:
-                    self._ack_base = store.ack_count.get(C.MAV_CMD_NAV_TAKEOFF, 0)
+                    self._ack_base = store.ack_count.get(T.MAV_CMD_NAV_TAKEOFF, 0)
                     if self._takeoff_sent_t is None:
                         self._takeoff_sent_t = now
                     self._send(now, cmd)
                 return
         if self._takeoff_started and pos is not None and hb is not None:
-            in_air = ext is None or ext.landed_state == C.MAV_LANDED_STATE_IN_AIR
-            loiter = hb.main == C.PX4_MAIN_AUTO and hb.sub == C.PX4_AUTO_LOITER
+            in_air = ext is None or ext.landed_state == T.MAV_LANDED_STATE_IN_AIR
+            loiter = hb.main == T.PX4_MAIN_AUTO and hb.sub == T.PX4_AUTO_LOITER
             if in_air and loiter:
                 ground = store.home.p_ned[2] if store.home is not None else (self._ground_z or 0.0)
                 height = -(pos.p_ned[2] - ground)
@@ -541,12 +530,12 @@ class Sequencer:
     def _land_step(self, now: float, store: TelemetryStore) -> None:
         hb, ext = store.heartbeat, store.ext_state
         if hb is not None and not hb.armed:
-            on_ground = ext is None or ext.landed_state in (C.MAV_LANDED_STATE_ON_GROUND, C.MAV_LANDED_STATE_UNDEFINED)
+            on_ground = ext is None or ext.landed_state in (T.MAV_LANDED_STATE_ON_GROUND, T.MAV_LANDED_STATE_UNDEFINED)
             self._goto(now, Phase.LANDED, "landed and disarmed" if on_ground else "disarmed")
             self._emit(now, "landed", "the FC landed and disarmed")
-            self._status(C.MAV_SEVERITY_INFO, "companion: landed")
+            self._status(T.MAV_SEVERITY_INFO, "companion: landed")
             return
-        landing = hb is not None and hb.main == C.PX4_MAIN_AUTO and hb.sub == C.PX4_AUTO_LAND
+        landing = hb is not None and hb.main == T.PX4_MAIN_AUTO and hb.sub == T.PX4_AUTO_LAND
         if landing:
             self._land_confirmed = True
         elif self._land_confirmed and hb is not None:  # left AUTO.LAND without us: the pilot's
@@ -554,7 +543,7 @@ class Sequencer:
             self._emit(now, "pilot", f"FC left AUTO.LAND for {hb.mode_name}; companion stands by", mode=hb.mode_name)
             return
         elif self._due(now):
-            self._send(now, C.cmd_set_mode(C.PX4_MAIN_AUTO, C.PX4_AUTO_LAND))
+            self._send(now, T.cmd_set_mode(T.PX4_MAIN_AUTO, T.PX4_AUTO_LAND))
         if not self._land_warned and now - (self.phase_t0 or now) > self.cfg.land_timeout_s:
             self._land_warned = True
             self._emit(now, "warning", f"not landed {self.cfg.land_timeout_s:.0f} s after AUTO.LAND")

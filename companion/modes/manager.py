@@ -65,13 +65,11 @@ from companion.mission.reference import AccelBudget, MissionReference, RefSample
 from companion.modes.slide import Approach, KinState, Resume, Retreat, Slide, closest_point_on_path
 from companion.contact.wallmap import WallMap, w_normal, w_rot, wall_normal_from_yaw
 from companion.maths.rotations import q_rotate, yaw_of
-from companion.control.se3 import AttitudeCommand
-from companion.mission.sequencer import Event, Phase
-from companion.io.telemetry import TelemetryStore
+from companion.mission.sequencer import Phase
+from companion.telemetry import TelemetryStore
 from companion.maths.vehicle import thrust_curve
-from companion.io.codec import StatusText
+from companion.types import AttitudeCommand, Event, StatusText
 
-RPM_TO_RAD_S = 2.0 * math.pi / 60.0
 CALIBRATION_SETTLE_S = 0.3
 COMMAND_SETTLE_S = 0.1  # command-model calibration: after the mission start, 5 / K_f (unapplied commands forgotten)
 CALIBRATION_PHASES = frozenset({Phase.PRESTREAM, Phase.OFFBOARD})
@@ -158,7 +156,7 @@ class EscMonitor:
                 oldest = t_msg
             c = conv.get(i0)
             if c is None or c[0] is not msg:
-                c = conv[i0] = (msg, tuple(abs(r) * RPM_TO_RAD_S for r in msg.rpm[:k]))
+                c = conv[i0] = (msg, msg.rotor_speed_rad_s[:k])
             out += c[1]
         fresh = out is not None and now - oldest <= self.timeout_s
         if fresh:

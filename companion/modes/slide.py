@@ -73,7 +73,7 @@ from companion.estimation.wrench import WrenchEstimate
 from companion.modes.stabilize import attitude_from_force
 from companion.mission.reference import MissionReference, RefSample
 from companion.maths.rotations import q_rotate, wrap_pi, yaw_of
-from companion.control.se3 import AttitudeCommand
+from companion.types import AttitudeCommand
 from companion.maths.vehicle import GRAVITY_M_S2, ThrustCurve, thrust_curve
 from companion.contact.wallmap import (CircularMean, WallLine, face_for_wall, w_normal, w_rot, wall_normal_from_yaw, yaw_for_face,
                       yaw_rate_law)

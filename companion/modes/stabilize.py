@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 from companion.config import StabilizeConfig, Vehicle
 from companion.maths.rotations import R_to_q, q_to_euler, wrap_pi
-from companion.control.se3 import AttitudeCommand
+from companion.types import AttitudeCommand
 from companion.maths.vehicle import GRAVITY_M_S2, ThrustCurve
 
 Vec3 = tuple[float, float, float]

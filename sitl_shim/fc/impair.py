@@ -28,10 +28,10 @@ import struct
 from collections import deque
 from dataclasses import dataclass, field
 
-from sitl_shim.fc.wire import frame_spans
+from sitl_shim.fc.wire import HIGHRES_IMU, SET_ATTITUDE_TARGET, frame_spans
 
-MSG_HIGHRES_IMU = 105
-MSG_SET_ATTITUDE_TARGET = 82
+MSG_HIGHRES_IMU = HIGHRES_IMU.msg_id
+MSG_SET_ATTITUDE_TARGET = SET_ATTITUDE_TARGET.msg_id
 _OCCURRENCES_MAX = 1 << 16  # identical-content counters kept (cleared when full)
 
 

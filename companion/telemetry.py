@@ -1,9 +1,9 @@
 """Latest typed telemetry from the FC, with receive times on the FC's clock.
 
-A plain holder: :meth:`TelemetryStore.update` files a message; nothing is computed
-here. ``fc_time_s`` is the newest FC timestamp seen (HIGHRES_IMU time_usec,
-ATTITUDE_QUATERNION / LOCAL_POSITION_NED time_boot_ms, ESC_STATUS time_usec; PX4
-stamps them all from its boot clock). Messages without a timestamp (HEARTBEAT,
+A plain holder of :mod:`companion.types` messages (no MAVLink, no unit conversion: the codec
+gave every stamp as ``t_fc_s`` in seconds): :meth:`TelemetryStore.update` files a message; nothing
+is computed here. ``fc_time_s`` is the newest FC timestamp seen (HIGHRES_IMU,
+ATTITUDE_QUATERNION, LOCAL_POSITION_NED, ESC_STATUS; PX4 stamps them all from its boot clock). Messages without a timestamp (HEARTBEAT,
 EXTENDED_SYS_STATE, COMMAND_ACK, STATUSTEXT) are stamped with ``fc_time_s`` at
 arrival.
 
@@ -34,21 +34,21 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from companion.io.codec import (
+from companion.types import (
+    MAV_COMP_ID_AUTOPILOT1,
     AttitudeMsg,
     CommandAckMsg,
     EscMsg,
     EstimatorStatusMsg,
-    HomeMsg,
-    TimesyncMsg,
     ExtSysStateMsg,
     HeartbeatMsg,
+    HomeMsg,
     ImuMsg,
     PositionMsg,
     StatusTextMsg,
     Telemetry,
+    TimesyncMsg,
     VibrationMsg,
-    MAV_COMP_ID_AUTOPILOT1,
 )
 
 
@@ -117,7 +117,7 @@ class TelemetryStore:
         """File ``msg``; False if it was dropped by the time checks (then nothing changed but the
         counters)."""
         if isinstance(msg, ImuMsg):
-            t = msg.time_usec * 1e-6
+            t = msg.t_fc_s
             last, fc = self.imu_fc_s, self.fc_time_s
             if last is None or not last < t <= fc + FC_MAX_STEP_S:
                 if not self._time_ok("imu", t, last):
@@ -126,7 +126,7 @@ class TelemetryStore:
             self.imu_fc_s = self._stamp(t)
             self.imu_count += 1
         elif isinstance(msg, AttitudeMsg):
-            t = msg.time_boot_ms * 1e-3
+            t = msg.t_fc_s
             last, fc = self.attitude_fc_s, self.fc_time_s
             if last is None or not last < t <= fc + FC_MAX_STEP_S:
                 if not self._time_ok("att", t, last):
@@ -134,7 +134,7 @@ class TelemetryStore:
             self.attitude = msg
             self.attitude_fc_s = self._stamp(t)
         elif isinstance(msg, PositionMsg):
-            t = msg.time_boot_ms * 1e-3
+            t = msg.t_fc_s
             last, fc = self.position_fc_s, self.fc_time_s
             if last is None or not last < t <= fc + FC_MAX_STEP_S:
                 if not self._time_ok("pos", t, last):
@@ -142,7 +142,7 @@ class TelemetryStore:
             self.position = msg
             self.position_fc_s = self._stamp(t)
         elif isinstance(msg, EscMsg):
-            t = msg.time_usec * 1e-6
+            t = msg.t_fc_s
             last, fc = self.esc_fc_s.get(msg.index), self.fc_time_s
             if last is None or not last < t <= fc + FC_MAX_STEP_S:
                 if not self._time_ok(("esc", msg.index), t, last):
