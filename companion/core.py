@@ -59,7 +59,8 @@ class TickDiag:
     mode: str = ""
     f_ext_frd: Vec3 | None = None
     m_ext_frd: Vec3 | None = None
-    f_raw_frd: Vec3 | None = None  # the force block's unfiltered input (offsets subtracted)
+    f_raw_frd: Vec3 | None = None  # N, FRD: the force block's unfiltered input (offsets subtracted)
+    m_raw_frd: Vec3 | None = None  # N m, FRD: the moment filter's unfiltered input (None: it did not step)
     det_stat_f: float | None = None
     det_stat_m: float | None = None
     in_contact: bool | None = None
@@ -284,7 +285,7 @@ class CompanionCore:
         est, det = self.contact.est, self.contact.det
         if est is not None:
             d.f_ext_frd, d.m_ext_frd, d.est_source = est.f_ext_frd, est.m_ext_frd, est.source
-            d.f_raw_frd = est.f_raw_frd
+            d.f_raw_frd, d.m_raw_frd = est.f_raw_frd, est.m_raw_frd
         if det is not None:
             d.det_stat_f, d.det_stat_m, d.in_contact = det.stat_force, det.stat_moment, det.in_contact
         d = out.diag

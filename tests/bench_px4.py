@@ -457,8 +457,8 @@ def tracking_from_ticks(ticks: Path) -> dict:
         for row in csv.DictReader(f):
             if row["phase"] != "MISSION":
                 continue
-            e = math.dist((float(row["ref_n"]), float(row["ref_e"]), float(row["ref_d"])),
-                          (float(row["meas_n"]), float(row["meas_e"]), float(row["meas_d"])))
+            e = math.dist([float(row[c]) for c in ("ref_p_ned_n_m", "ref_p_ned_e_m", "ref_p_ned_d_m")],
+                          [float(row[c]) for c in ("meas_p_ned_n_m", "meas_p_ned_e_m", "meas_p_ned_d_m")])
             errs.append(e)
     if not errs:
         return {"error": "no MISSION ticks"}

@@ -21,7 +21,9 @@ from companion.cli import main
 from companion.config import EstimatorConfig, load_scenario
 from companion.estimation.wrench import WrenchEstimator
 from companion.evaluation.report import build_report
-from companion.io.runlog import TICK_COLUMNS
+from companion.core import TickDiag
+from companion.evaluation.report import read_ticks
+from companion.io.runlog import TICK_COLUMNS, TICK_VECTORS, RunLog
 from companion.evaluation.sim import write_map
 from sitl_shim.physics.groundtruth import GroundTruthLog, state_columns
 
@@ -107,7 +109,7 @@ def write_run(run: Path, *, contact: bool = True, controller: str = "contact") -
             row = {c: "" for c in TICK_COLUMNS}
             row.update(t_fc_s=f"{ts:.6f}", phase="MISSION" if ts >= 2.0 else "PRESTREAM", mode="NOMINAL",
                        est_source="esc", in_contact="0")
-            for j, c in enumerate(("f_ext_x", "f_ext_y", "f_ext_z", "m_ext_x", "m_ext_y", "m_ext_z")):
+            for j, c in enumerate(TICK_VECTORS["f_ext"] + TICK_VECTORS["m_ext"]):
                 row[c] = f"{est[i, j]:.6g}"
             f.write(",".join(row[c] for c in TICK_COLUMNS) + "\n")
 
@@ -209,41 +211,39 @@ def test_wall_footprint_is_drawn_east_right_north_up(runs) -> None:
     assert fps["pole"]["kind"] == "circle" and fps["pole"]["center"] == (pytest.approx(-1.0), pytest.approx(2.0))
 
 
-def test_raw_force_recovered_from_the_logged_estimate(tmp_path: Path) -> None:
-    """The estimator's own f_raw (unfiltered force) is recovered from its filtered output as logged
-    (6 significant digits), including variable sample intervals."""
+def test_raw_wrench_is_the_logged_filter_input(tmp_path: Path) -> None:
+    """plot.raw_wrench gives the estimator's unfiltered force and moment as ticks.csv logs them
+    (6 significant digits), and the moment is its filter's input: filtering it again with the
+    observer's discretization gives back the logged estimate (variable sample intervals)."""
     scenario, vehicle = load_scenario(ROOT / "missions" / "demo.yaml")
     cfg = EstimatorConfig()
     est = WrenchEstimator(vehicle, cfg)
     rng = np.random.default_rng(3)
     hover = math.sqrt(vehicle.mass_kg * 9.81 / sum(r.k_f for r in vehicle.rotors))
-    ts, f_log, m_log, f_raw = [], [], [], []
+    ests = []
     t = 0.0
-    for i in range(400):
-        t += rng.choice([0.004, 0.004, 0.003, 0.006])
-        acc = (rng.normal(0, 2.0), rng.normal(0, 2.0), -9.81 + rng.normal(0, 2.0) + (30.0 if 200 <= i < 203 else 0))
-        w = [hover + rng.normal(0, 30.0) for _ in vehicle.rotors]
-        e = est.update(t, acc, tuple(rng.normal(0, 0.1, 3)), (1.0, 0.0, 0.0, 0.0), (1.0, 0.2, 0.0), w, None)
-        ts.append(t)
-        f_log.append([float(f"{x:.6g}") for x in e.f_ext_frd])
-        m_log.append([float(f"{x:.6g}") for x in e.m_ext_frd])
-        f_raw.append(e.f_raw_frd)
-    ticks = {"t_fc_s": np.array([float(f"{x:.6f}") for x in ts]), "est_source": np.array(["esc"] * len(ts), object)}
-    for j, a in enumerate("xyz"):
-        ticks[f"f_ext_{a}"] = np.array(f_log)[:, j]
-        ticks[f"m_ext_{a}"] = np.array(m_log)[:, j]
+    with RunLog(tmp_path) as log:
+        for i in range(400):
+            t += rng.choice([0.004, 0.004, 0.003, 0.006])
+            acc = (rng.normal(0, 2.0), rng.normal(0, 2.0), -9.81 + rng.normal(0, 2.0) + (30.0 if 200 <= i < 203 else 0))
+            w = [hover + rng.normal(0, 30.0) for _ in vehicle.rotors]
+            e = est.update(t, acc, tuple(rng.normal(0, 0.1, 3)), (1.0, 0.0, 0.0, 0.0), (1.0, 0.2, 0.0), w, None)
+            ests.append(e)
+            log.tick(TickDiag(t, "MISSION", f_ext_frd=e.f_ext_frd, m_ext_frd=e.m_ext_frd, f_raw_frd=e.f_raw_frd,
+                              m_raw_frd=e.m_raw_frd, est_source=e.source), 1.0)
+    ticks = read_ticks(tmp_path / "ticks.csv")
     run = plot.Run(tmp_path, ticks, [], None, {}, None, None, None)
-    _, f_rec, m_rec = plot.raw_wrench(run, cfg)
-    f_raw = np.array(f_raw)
-    assert np.all(np.isnan(f_rec[0]))
-    err = np.abs(f_rec[1:] - f_raw[1:])
-    assert err.max() < 2e-3 * np.abs(f_raw).max()  # rounding of the log only (the 30 N pulse included)
-    # the moment input, filtered again with the observer's discretization, gives back the log
-    m = np.array(m_log)
-    dt = np.diff(ticks["t_fc_s"])
-    a = 1.0 - np.exp(-cfg.k_moment_1_s[0] * dt)
-    refit = m[:-1] + a[:, None] * (m_rec[1:] - m[:-1])
-    assert np.allclose(refit, m[1:], atol=1e-6)
+    _, f_rec, m_rec = plot.raw_wrench(run)
+    f_raw = np.array([e.f_raw_frd for e in ests])
+    assert np.allclose(f_rec, f_raw, rtol=1e-5, atol=1e-9)
+    assert np.all(np.isnan(m_rec[0])) and np.isfinite(m_rec[1:]).all()  # the observer starts on the first sample
+    m = np.array([e.m_ext_frd for e in ests])
+    dt = np.diff(np.array([e.t_s for e in ests]))
+    a = 1.0 - np.exp(-np.array(cfg.k_moment_1_s)[None, :] * dt[:, None])
+    refit = m[:-1] + a * (m_rec[1:] - m[:-1])
+    assert np.allclose(refit, m[1:], rtol=1e-5, atol=1e-5)  # the log's rounding only
+    exact = np.array([e.m_raw_frd for e in ests[1:]])  # unrounded: the filter's input to the last bit
+    assert np.allclose(m[:-1] + a * (exact - m[:-1]), m[1:], rtol=0.0, atol=1e-12)
 
 
 def sweep_summary(rows: list[dict]) -> dict:

@@ -88,10 +88,10 @@ def _tracking(out: Path) -> dict[str, float]:
     d = []
     with open(out / "ticks.csv") as f:
         for row in csv.DictReader(f):
-            if row["phase"] != "MISSION" or not row["meas_n"] or not row["ref_n"]:
+            if row["phase"] != "MISSION" or not row["meas_p_ned_n_m"] or not row["ref_p_ned_n_m"]:
                 continue
-            d.append(math.dist([float(row[k]) for k in ("meas_n", "meas_e", "meas_d")],
-                               [float(row[k]) for k in ("ref_n", "ref_e", "ref_d")]))
+            d.append(math.dist([float(row[k]) for k in ("meas_p_ned_n_m", "meas_p_ned_e_m", "meas_p_ned_d_m")],
+                               [float(row[k]) for k in ("ref_p_ned_n_m", "ref_p_ned_e_m", "ref_p_ned_d_m")]))
     assert d, "no MISSION ticks"
     return {"max_m": max(d), "rms_m": math.sqrt(sum(x * x for x in d) / len(d)), "n": len(d)}
 

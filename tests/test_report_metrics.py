@@ -17,11 +17,12 @@ import pytest
 
 from companion.config import load_scenario
 from companion.evaluation.report import build_report
+from companion.io.runlog import TICK_VECTORS
 from sitl_shim.physics.groundtruth import GroundTruthLog, state_columns
 
 ROOT = Path(__file__).resolve().parents[1]
 OBSTACLES = ["floor", "wall", "pole"]
-TICK_HEADER = ["t_fc_s", "phase", "mode", "f_ext_x", "f_ext_y", "f_ext_z", "m_ext_x", "m_ext_y", "m_ext_z",
+TICK_HEADER = ["t_fc_s", "phase", "mode", *TICK_VECTORS["f_ext"], *TICK_VECTORS["m_ext"],
                "det_stat_f", "det_stat_m", "in_contact", "est_source"]
 
 SCENARIO_YAML = """

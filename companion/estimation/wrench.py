@@ -110,6 +110,9 @@ class WrenchEstimate:
     moment_valid: bool = True  # False unless m̂ comes from the momentum observer with ESC torques (detection uses it only then)
     moment_source: str = "esc"  # "esc" (momentum observer) | "gyro" (no torque input: band-passed J dω/dt) | "none"
     thrust_sigma_n: float = 0.0  # command model: 1-sigma bound of its collective-thrust error from the mixer (see update); ESC: 0
+    # N m, FRD: the moment filter's unfiltered input this sample (momentum observer: Δp/Δt - drive - offset;
+    # gyro channel: its torque residual); None when the moment filter did not step
+    m_raw_frd: Vec3 | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -398,6 +401,7 @@ class WrenchEstimator:
         cy = -(gz * px - gx * pz)
         cz = -(gx * py - gy * px)
         mraw = None
+        m_in = None  # the moment filter's input (logged as m_raw_frd)
         if source == "esc":  # momentum observer
             if self._moment_src != "esc":
                 self._p_prev = None  # (re)start from the current momentum
@@ -416,6 +420,7 @@ class WrenchEstimator:
                 uy = (py - pp[1]) * inv - 0.5 * (dy + dp[1])
                 uz = (pz - pp[2]) * inv - 0.5 * (dz + dp[2])
                 mraw = (ux, uy, uz)
+                m_in = (ux - mo[0], uy - mo[1], uz - mo[2])
                 r[0] += a[3] * (ux - mo[0] - r[0])
                 r[1] += a[4] * (uy - mo[1] - r[1])
                 r[2] += a[5] * (uz - mo[2] - r[2])
@@ -445,7 +450,7 @@ class WrenchEstimator:
                 if self._tau_start:  # first torque sample: it is the slow part (no moment at the start)
                     ts[0], ts[1], ts[2] = ux, uy, uz
                     self._tau_start = False
-                mraw = (ux - ts[0], uy - ts[1], uz - ts[2])
+                mraw = m_in = (ux - ts[0], uy - ts[1], uz - ts[2])
                 r[0] += a[3] * (mraw[0] - r[0])
                 r[1] += a[4] * (mraw[1] - r[1])
                 r[2] += a[5] * (mraw[2] - r[2])
@@ -481,6 +486,7 @@ class WrenchEstimator:
             moment_valid,
             self._moment_src,
             sigma_T,
+            m_in,
         )
         self._last = est
         if self._cal_active and (command_applied or source == "esc"):

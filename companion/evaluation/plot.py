@@ -48,6 +48,7 @@ from matplotlib.patches import Circle, Patch, Polygon
 
 from companion.config import ConfigError, EstimatorConfig, Scenario, Vehicle, load_vehicle, parse_model, read_yaml
 from companion.evaluation.report import read_events, read_ticks
+from companion.io.runlog import TICK_VECTORS
 
 FIGSIZE = (10.0, 6.0)
 DPI = 120
@@ -186,9 +187,10 @@ def _load_report(path: Path, scenario: Scenario | None, vehicle: Vehicle | None)
 
 
 def tick_vectors(run: Run, prefix: str) -> tuple[np.ndarray, np.ndarray]:
-    """(t, estimate rows) for ``f_ext`` or ``m_ext`` from ticks.csv (NaN where not computed)."""
+    """(t, rows) of a ticks.csv vector (``f_ext``, ``m_ext``, ``f_raw``, ``m_raw``: runlog.TICK_VECTORS)
+    (NaN where not computed)."""
     t = run.ticks["t_fc_s"]
-    cols = [f"{prefix}_{a}" for a in AXES]
+    cols = TICK_VECTORS[prefix]
     if not all(c in run.ticks and run.ticks[c].dtype != object for c in cols):
         return t, np.full((len(t), 3), np.nan)
     return t, np.stack([run.ticks[c] for c in cols], axis=1)
@@ -205,49 +207,12 @@ def run_estimator_config(run: Run) -> EstimatorConfig:
     return cfg
 
 
-def raw_wrench(run: Run, cfg: EstimatorConfig | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The estimator's unfiltered force and moment, recovered from the logged estimate.
-
-    Newer runs log the force block's input as ``f_raw_*`` columns, which is then used as is; the
-    moment (and the force of older runs) is recovered from the estimate. Both blocks of the estimator are first-order filters
-    discretized exactly per sample, ``x_k = x_{k-1} + a_k (u_k - x_{k-1})`` with
-    ``a_k = 1 - exp(-K dt_k)`` (estimator.py), so the input is recovered exactly as
-    ``u_k = x_{k-1} + (x_k - x_{k-1}) / a_k``: the force ``f_raw = m acc + T e3 - D(v) - f_offset``
-    (gain ``k_force_1_s``) and the momentum-observer input ``dp/dt - (tau - w x Jw) - m_offset``
-    (gain ``k_moment_1_s``). The gains are the run's own when its ``calibration`` event carries them,
-    else those of ``cfg`` (the default companion settings). Samples where the filter did not step
-    (repeated time, no ESC data for the moment, a gap that restarts the observer, the calibration
-    step that shifts the filter state) are NaN. Values are 6 significant digits in the log, so
-    the recovered input carries a rounding error of about 1e-5 relative.
-    """
-    cfg = cfg or run_estimator_config(run)
-    t, f = tick_vectors(run, "f_ext")
-    _, m = tick_vectors(run, "m_ext")
-    n = len(t)
-    f_raw = np.full((n, 3), np.nan)
-    m_raw = np.full((n, 3), np.nan)
-    if n < 2:
-        return t, f_raw, m_raw
-    dt = np.diff(t)
-    step = dt > 0.0
-    src = run.ticks.get("est_source")
-    esc = np.array([str(s) == "esc" for s in src]) if src is not None else np.ones(n, dtype=bool)
-    cal = [float(ev["t_fc_s"]) for ev in run.events if ev.get("kind") == "calibration"]
-    not_cal = np.ones(n - 1, dtype=bool)
-    for tc in cal:
-        not_cal &= np.abs(t[1:] - tc) > 1e-6
-    with np.errstate(divide="ignore", invalid="ignore"):
-        for x, raw, gains, ok in ((f, f_raw, cfg.k_force_1_s, step & not_cal),
-                                  (m, m_raw, cfg.k_moment_1_s,
-                                   step & not_cal & esc[1:] & esc[:-1] & (dt <= cfg.max_gap_s))):
-            for j in range(3):
-                a = 1.0 - np.exp(-gains[j] * dt)
-                u = x[:-1, j] + (x[1:, j] - x[:-1, j]) / a
-                raw[1:, j] = np.where(ok, u, np.nan)
-    if all(k in run.ticks for k in ("f_raw_x", "f_raw_y", "f_raw_z")):
-        _, logged = tick_vectors(run, "f_raw")  # logged directly (newer runs): no reconstruction needed
-        if np.isfinite(logged).any():
-            f_raw = logged
+def raw_wrench(run: Run) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(t, f_raw, m_raw): the estimator's unfiltered force and moment, the inputs of its
+    first-order filters, as logged in ticks.csv (``f_raw_frd_*``, ``m_raw_frd_*``; NaN where the
+    filter did not step or a run predates the columns)."""
+    t, f_raw = tick_vectors(run, "f_raw")
+    _, m_raw = tick_vectors(run, "m_raw")
     return t, f_raw, m_raw
 
 
@@ -431,10 +396,7 @@ def fig_wrench_raw_vs_filtered(run: Run, out: Path) -> Path | str:
     handles += _contact_legend(run, colors)
     fig.legend(handles=handles, loc="outside lower center", ncol=2, fontsize=9)
     fig.suptitle(f"{run.report.get('scenario', run.path.name)} ({run.label}): external wrench, body FRD, raw vs "
-                 f"filtered around the {where}\nraw = the filter input: "
-                 + ("force logged (f_raw), moment recovered by inverting the observer's first-order filter"
-                    if "f_raw_x" in run.ticks else
-                    "recovered from the logged estimate by inverting its first-order filters"), fontsize=11)
+                 f"filtered around the {where}\nraw = the filters' input, as logged (f_raw, m_raw)", fontsize=11)
     return _save(fig, out / "wrench_raw_vs_filtered.png")
 
 

@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from companion.config import Scenario, Vehicle
+from companion.io.runlog import TICK_VECTORS
 from companion.maths.rotations import q_rotate
 
 CONTACT_MERGE_GAP_S = 0.02
@@ -142,7 +143,7 @@ def build_report(run_dir: Path, scenario: Scenario, vehicle: Vehicle, *, control
             mission = np.array([str(ph) in ("MISSION", "DONE") and str(md) in ("", "NOMINAL", "nan")
                                 for ph, md in zip(phase, mode)])
             if mission.any():
-                ref = np.stack([ticks["ref_n"], ticks["ref_e"], ticks["ref_d"]], axis=1)[mission]
+                ref = np.stack([ticks[c] for c in TICK_VECTORS["ref_p"]], axis=1)[mission]
                 # the reference is in the FC's local frame, whose z on the ground is the simulated
                 # EKF's offset (sim.estimator): the plan is heights above the ground at home, so it
                 # is put back on the world's floor with the frame's ground z the mission started from
@@ -608,7 +609,7 @@ def contact_metrics(run_dir: Path, gt: Any, t_liftoff: float, height: np.ndarray
             out[key] = first.get(key)
 
     # ------------------------------------------------------------------ wrench estimate errors
-    est_cols = ("f_ext_x", "f_ext_y", "f_ext_z", "m_ext_x", "m_ext_y", "m_ext_z")
+    est_cols = TICK_VECTORS["f_ext"] + TICK_VECTORS["m_ext"]
     # truth: the external wrench the engine applied (f_ext/m_ext, from the body's motion) averaged
     # over the IMU sample's window, as the accelerometer integrates it; older runs: contact reports
     truth = "ext" if "f_ext_x" in gt.index else "contact"

@@ -16,18 +16,35 @@ import json
 import math
 import time
 from pathlib import Path
-from typing import Any, Iterable
+from typing import TYPE_CHECKING, Any, Iterable
 
-from companion.core import TickDiag
 from companion.types import Event
 
+if TYPE_CHECKING:
+    from companion.core import TickDiag
+
+
+def _axes(name: str, axes: str, unit: str) -> tuple[str, ...]:
+    return tuple(f"{name}_{a}_{unit}" if unit else f"{name}_{a}" for a in axes)
+
+
+# ticks.csv: one row per tick; every name says its frame and unit (README "ticks.csv" has the table)
+TICK_VECTORS: dict[str, tuple[str, ...]] = {
+    "ref_p": _axes("ref_p_ned", "ned", "m"),
+    "ref_v": _axes("ref_v_ned", "ned", "m_s"),
+    "meas_p": _axes("meas_p_ned", "ned", "m"),
+    "meas_v": _axes("meas_v_ned", "ned", "m_s"),
+    "cmd_q": _axes("cmd_q_ned_frd", "wxyz", ""),
+    "f_ext": _axes("f_ext_frd", "xyz", "n"),
+    "m_ext": _axes("m_ext_frd", "xyz", "nm"),
+    "f_raw": _axes("f_raw_frd", "xyz", "n"),
+    "m_raw": _axes("m_raw_frd", "xyz", "nm"),
+}
+_V = TICK_VECTORS
 TICK_COLUMNS = [
-    "t_fc_s", "phase",
-    "ref_n", "ref_e", "ref_d", "ref_vn", "ref_ve", "ref_vd", "ref_yaw_rad",
-    "meas_n", "meas_e", "meas_d",
-    "q_w", "q_x", "q_y", "q_z", "thrust_norm", "tick_us",
-    "mode", "f_ext_x", "f_ext_y", "f_ext_z", "m_ext_x", "m_ext_y", "m_ext_z",
-    "det_stat_f", "det_stat_m", "in_contact", "est_source", "f_raw_x", "f_raw_y", "f_raw_z",
+    "t_fc_s", "phase", *_V["ref_p"], *_V["ref_v"], "ref_yaw_rad", "segment_index", *_V["meas_p"], *_V["meas_v"],
+    *_V["cmd_q"], "thrust_norm", "thrust_n", "tick_wall_us", "watchdog", "mode",
+    *_V["f_ext"], *_V["m_ext"], *_V["f_raw"], *_V["m_raw"], "det_stat_f", "det_stat_m", "in_contact", "est_source",
 ]
 
 
@@ -81,22 +98,24 @@ class RunLog:
             self.event(ev)
 
     def tick(self, d: TickDiag, tick_us: float | None) -> None:
-        rp = d.ref_p_ned or (None, None, None)
-        rv = d.ref_v_ned or (None, None, None)
-        mp = d.meas_p_ned or (None, None, None)
+        """One ticks.csv row (TICK_COLUMNS) from the tick's diagnostics; ``tick_us`` is the wall time
+        core.step and the encoding took."""
+        n3 = (None, None, None)
+        rp, rv = d.ref_p_ned or n3, d.ref_v_ned or n3
+        mp, mv = d.meas_p_ned or n3, d.meas_v_ned or n3
         q = d.cmd_q_ned_frd or (None, None, None, None)
-        fe = d.f_ext_frd or (None, None, None)
-        me = d.m_ext_frd or (None, None, None)
-        fr = d.f_raw_frd or (None, None, None)
+        fe, me = d.f_ext_frd or n3, d.m_ext_frd or n3
+        fr, mr = d.f_raw_frd or n3, d.m_raw_frd or n3
         row = [
             f"{d.t_fc_s:.6f}", d.phase,
             _f(rp[0]), _f(rp[1]), _f(rp[2]), _f(rv[0]), _f(rv[1]), _f(rv[2]), _f(d.ref_yaw_rad),
-            _f(mp[0]), _f(mp[1]), _f(mp[2]),
-            _f(q[0]), _f(q[1]), _f(q[2]), _f(q[3]), _f(d.thrust_norm),
-            "" if tick_us is None else f"{tick_us:.1f}",
-            d.mode, _f(fe[0]), _f(fe[1]), _f(fe[2]), _f(me[0]), _f(me[1]), _f(me[2]),
+            "" if d.segment_index is None else str(d.segment_index),
+            _f(mp[0]), _f(mp[1]), _f(mp[2]), _f(mv[0]), _f(mv[1]), _f(mv[2]),
+            _f(q[0]), _f(q[1]), _f(q[2]), _f(q[3]), _f(d.thrust_norm), _f(d.thrust_n),
+            "" if tick_us is None else f"{tick_us:.1f}", d.watchdog, d.mode,
+            _f(fe[0]), _f(fe[1]), _f(fe[2]), _f(me[0]), _f(me[1]), _f(me[2]),
+            _f(fr[0]), _f(fr[1]), _f(fr[2]), _f(mr[0]), _f(mr[1]), _f(mr[2]),
             _f(d.det_stat_f), _f(d.det_stat_m), "" if d.in_contact is None else str(int(d.in_contact)), d.est_source,
-            _f(fr[0]), _f(fr[1]), _f(fr[2]),
         ]
         self._ticks.write(",".join(row) + "\n")
         self.n_ticks += 1
