@@ -438,3 +438,58 @@ def test_full_mission_metrics_phases_resume_wall_estimate_cross_track(tmp_path: 
     assert w["true_yaw_deg"] == pytest.approx(-90.0)
     assert w["offset_error_m"] == pytest.approx(-0.05, abs=1e-4)  # 5 cm beyond the true face
     assert r["max_cross_track_after_resume_m"] == pytest.approx(math.hypot(0.3, 0.1), abs=1e-4)
+
+
+def _same_mission_different_shutdown(tmp_path: Path, name: str, t_after_end_s: float):
+    """A hover with a wall contact, the mission complete at 8.000 s; the run (ground truth, ticks,
+    events) goes on ``t_after_end_s`` past it, as a wall-clock-dependent shutdown would leave it: a
+    tilt and a floor hit after the end, a late detection, the hand-over and the run_end event."""
+    scenario, vehicle = scenario_files(tmp_path)
+    run = tmp_path / name
+    run.mkdir()
+    t_end = 8.0
+    g = Truth(t_end + t_after_end_s)
+    g.set(g.mask(0.0, 1.0), p_d=-0.2)
+    g.contact("floor", g.mask(0.0, 1.0), (0.0, 0.0, -73.5), (0.0, 0.0, 0.0), (0.0, 0.0, -73.5), (0.0, 0.0, 0.0))
+    g.set(g.mask(1.0, 20.0), p_n=2.0, p_d=-1.5)
+    g.contact("wall", g.mask(5.0, 5.5), (-20.0, 0.0, 0.0), (2.4, 0.0, -1.5), (-20.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+    if t_after_end_s > 0.5:  # after the end: a big tilt and a floor contact, which must not count
+        g.tilt_x(g.mask(t_end + 0.1, t_end + 0.3), 40.0)
+        g.contact("floor", g.mask(t_end + 0.2, t_end + 0.4), (0.0, 0.0, -50.0), (2.0, 0.0, 0.0), (0.0, 0.0, -50.0),
+                  (0.0, 0.0, 0.0))
+    g.write(run, scenario, vehicle)
+    rows = []
+    for k in range(1, int(round((t_end + t_after_end_s) / 0.004)) + 1):
+        ts = k * 0.004
+        f = [-20.0, 0.0, 0.0] if 5.0 <= ts < 5.5 else [0.0, 0.0, 0.0]
+        row = {"t_fc_s": f"{ts:.6f}", "phase": "OFFBOARD", "mode": "NOMINAL",  # no reference columns here
+               "est_source": "esc", "in_contact": "0", "det_stat_f": "1.0", "det_stat_m": "1.0"}
+        row.update({c: f"{v:.6g}" for c, v in zip(TICK_HEADER[3:9], f + [0.0, 0.0, 0.0])})
+        rows.append(row)
+    write_ticks(run, rows)
+    events = [{"t_fc_s": 1.8, "kind": "calibration", "force_offset_frd": [0.0, 0.0, 0.0]},
+              {"t_fc_s": 2.0, "kind": "mission_start", "p0_ned": [0.0, 0.0, -1.5]},
+              contact_event(5.012, point=[2.4, 0.0, -1.5], normal=[-1.0, 0.0, 0.0]),
+              {"t_fc_s": t_end, "kind": "mission_complete", "text": "mission complete"}]
+    if t_after_end_s > 0.5:
+        events.append(contact_event(t_end + 0.25, point=[2.0, 0.0, 0.0], normal=[0.0, 0.0, -1.0]))
+    t_stop = round(t_end + t_after_end_s, 3)
+    events += [{"t_fc_s": t_stop, "kind": "handover", "text": "companion stopping: requested AUTO.LOITER"},
+               {"t_fc_s": t_stop, "kind": "run_end", "text": "mission_complete", "final_phase": "MISSION"}]
+    write_events(run, events)
+    return run, scenario, vehicle, t_stop
+
+
+def test_the_report_ends_at_the_missions_end_whatever_the_shutdown(tmp_path: Path) -> None:
+    """Same mission, two shutdowns (0.004 s and 1.5 s of FC time after mission_complete, the second
+    with a tilt, a floor hit and a detection after the end): the same report.json, byte for byte."""
+    texts = []
+    for name, after in (("quick", 0.004), ("slow", 1.5)):
+        run, scenario, vehicle, t_stop = _same_mission_different_shutdown(tmp_path, name, after)
+        r = build_report(run, scenario, vehicle, controller="contact", seed=0, wall_time_s=1.0,
+                         companion={"mission_completed": True, "fc_time_s": t_stop})
+        texts.append(json.dumps(r, indent=2, sort_keys=True))
+    assert texts[0] == texts[1]
+    r = json.loads(texts[0])
+    assert r["sim_time_s"] == pytest.approx(8.0) and r["false_positives"] == 0
+    assert [c["obstacle"] for c in r["contacts"]] == ["wall"]

@@ -85,16 +85,54 @@ def read_ticks(path: Path) -> dict[str, np.ndarray]:
     return cols
 
 
+def mission_end_fc_s(events: list[dict[str, Any]], companion: dict[str, Any]) -> float | None:
+    """FC time (s) of the event that ended the mission, from the companion's ``events.jsonl``: by the
+    ``run_end`` event's reason, the first ``mission_complete`` event ("mission_complete"), the phase
+    event entering the terminal phase ("finished: PHASE"), else the ``run_end`` event itself (the tick
+    that passed the time limit, ...); without a ``run_end`` event the companion's last FC time
+    (``companion["fc_time_s"]``); None if neither is known (the whole ground truth counts)."""
+    end = next((ev for ev in reversed(events) if ev.get("kind") == "run_end"), None)
+    reason = str(end.get("text", "")) if end is not None else ""
+    found: dict[str, Any] | None = None
+    if reason == "mission_complete":
+        found = next((ev for ev in events if ev.get("kind") == "mission_complete"), None)
+    elif reason.startswith("finished: "):
+        phase = reason[len("finished: "):]
+        found = next((ev for ev in events if ev.get("kind") == "phase" and ev.get("phase") == phase), None)
+    for cand in (found, end):
+        if cand is not None and isinstance(cand.get("t_fc_s"), (int, float)) and math.isfinite(cand["t_fc_s"]):
+            return float(cand["t_fc_s"])
+    t = companion.get("fc_time_s")
+    return float(t) if isinstance(t, (int, float)) and math.isfinite(t) else None
+
+
+def _events_until(events: list[dict[str, Any]], t_end: float | None) -> list[dict[str, Any]]:
+    """The events up to the mission's end (all if ``t_end`` is None)."""
+    if t_end is None:
+        return events
+    return [ev for ev in events if not (isinstance(ev.get("t_fc_s"), (int, float)) and ev["t_fc_s"] > t_end + 1e-9)]
+
+
+def _ticks_until(ticks: dict[str, np.ndarray], t_end: float | None) -> dict[str, np.ndarray]:
+    """ticks.csv's rows up to the mission's end (all if ``t_end`` is None or the times are unreadable)."""
+    tt = ticks.get("t_fc_s")
+    if t_end is None or tt is None or tt.dtype == object:
+        return ticks
+    keep = tt <= t_end + 1e-9
+    return ticks if keep.all() else {k: v[keep] for k, v in ticks.items()}
+
+
 def build_report(run_dir: Path, scenario: Scenario, vehicle: Vehicle, *, controller: str, seed: int, wall_time_s: float,
                  companion: dict[str, Any]) -> dict[str, Any]:
     from sitl_shim.physics.groundtruth import read_groundtruth  # harness-only dependency
 
     gt = read_groundtruth(run_dir)
-    t_end = companion.get("fc_time_s")
-    if t_end is not None and len(gt) and math.isfinite(float(t_end)):
-        # the run ends with the companion's last tick: in lockstep the shim may have stepped once more
-        # before it was stopped (a race with the stop signal), which would make same-seed runs differ
-        keep = gt["t_s"] <= float(t_end) + 1e-9
+    t_end = mission_end_fc_s(read_events(run_dir / "events.jsonl"), companion)
+    if t_end is not None and len(gt):
+        # every metric ends at the FC time of the event that ended the mission: what the shim and the
+        # companion did after it (the stop signal's race, the hand-over, waiting on the wall clock)
+        # differs between same-seed runs
+        keep = gt["t_s"] <= t_end + 1e-9
         if keep.any():
             gt.data = gt.data[keep]
     t = gt["t_s"]
@@ -133,7 +171,7 @@ def build_report(run_dir: Path, scenario: Scenario, vehicle: Vehicle, *, control
     max_track = rms_track = hover_err = math.nan
     ticks_path = run_dir / "ticks.csv"
     if ticks_path.exists() and len(t):
-        ticks = read_ticks(ticks_path)
+        ticks = _ticks_until(read_ticks(ticks_path), t_end)
         if ticks and "t_fc_s" in ticks and len(ticks["t_fc_s"]):
             tt = ticks["t_fc_s"]
             phase = ticks.get("phase", np.array([""] * len(tt), dtype=object))
@@ -186,13 +224,13 @@ def build_report(run_dir: Path, scenario: Scenario, vehicle: Vehicle, *, control
     }
     for key in LATER_KEYS:
         report[key] = None
-    report.update(contact_metrics(run_dir, gt, t_liftoff, height, tilt if len(t) else np.zeros(0)))
-    report.update(mission_phase_metrics(run_dir, gt, scenario, sim_time))
-    report.update(thrust_source_metrics(run_dir))
+    report.update(contact_metrics(run_dir, gt, t_liftoff, height, tilt if len(t) else np.zeros(0), t_end=t_end))
+    report.update(mission_phase_metrics(run_dir, gt, scenario, sim_time, t_stop=t_end))
+    report.update(thrust_source_metrics(run_dir, t_end=t_end))
     return report
 
 
-def thrust_source_metrics(run_dir: Path) -> dict[str, Any]:
+def thrust_source_metrics(run_dir: Path, *, t_end: float | None = None) -> dict[str, Any]:
     """Where the force channel's thrust came from (companion.modes.manager's ``calibration``,
     ``thrust_source`` and ``hover_thrust`` events).
 
@@ -207,7 +245,7 @@ def thrust_source_metrics(run_dir: Path) -> dict[str, Any]:
     - ``threshold_force`` / ``moment_detection``: the detector's force threshold (its statistic's
       units) and whether the moment channel detects.
     """
-    events = read_events(run_dir / "events.jsonl")
+    events = _events_until(read_events(run_dir / "events.jsonl"), t_end)
     cal = [ev for ev in events if ev.get("kind") == "calibration"]
     out: dict[str, Any] = {k: None for k in ("thrust_source", "calibration_source", "calibration_ok", "esc_state",
                                              "esc_rate_hz", "hover_thrust_norm", "hover_thrust_norm_end",
@@ -245,7 +283,8 @@ def _mission_ground_z(run_dir: Path) -> float:
     return 0.0
 
 
-def mission_phase_metrics(run_dir: Path, gt: Any, scenario: Scenario, t_end: float) -> dict[str, Any]:
+def mission_phase_metrics(run_dir: Path, gt: Any, scenario: Scenario, t_end: float, *,
+                          t_stop: float | None = None) -> dict[str, Any]:
     """Phases, resumption, wall estimates and cross-track after the resumption (issue 4).
 
     - ``phases``: the contact mode manager's phases in order, ``{name, t_start_s, t_end_s}``: NOMINAL
@@ -262,7 +301,7 @@ def mission_phase_metrics(run_dir: Path, gt: Any, scenario: Scenario, t_end: flo
       polyline (mission start point through the waypoints) after the first RESUME -> NOMINAL.
     """
     out: dict[str, Any] = {}
-    events = read_events(run_dir / "events.jsonl")
+    events = _events_until(read_events(run_dir / "events.jsonl"), t_stop)
     if not events:
         return out
     modes = [ev for ev in events if ev.get("kind") == "mode"]
@@ -417,7 +456,7 @@ def _rmse(err: np.ndarray) -> float | None:
 
 
 def contact_metrics(run_dir: Path, gt: Any, t_liftoff: float, height: np.ndarray,
-                    tilt: np.ndarray) -> dict[str, Any]:
+                    tilt: np.ndarray, *, t_end: float | None = None) -> dict[str, Any]:
     """Detection, wrench-estimate and recovery metrics from ground truth against the companion's log.
 
     True contact episodes: per obstacle, runs of ``<name>.in_contact`` (gaps < 20 ms merged); floor
@@ -504,7 +543,7 @@ def contact_metrics(run_dir: Path, gt: Any, t_liftoff: float, height: np.ndarray
         return any(t0 - before - 1e-9 <= tq <= t1 + after + 1e-9 for t0, t1 in all_windows)
 
     # ------------------------------------------------------------------ companion events and ticks
-    events = read_events(run_dir / "events.jsonl")
+    events = _events_until(read_events(run_dir / "events.jsonl"), t_end)
     have_events = (run_dir / "events.jsonl").exists()
     onsets = [ev for ev in events if ev.get("kind") == "contact"]
     refined = [ev for ev in events if ev.get("kind") == "contact_normal"]
@@ -515,7 +554,7 @@ def contact_metrics(run_dir: Path, gt: Any, t_liftoff: float, height: np.ndarray
                            for ev in events if ev.get("kind") == "mode"]
     ticks: dict[str, np.ndarray] = {}
     if (run_dir / "ticks.csv").exists():
-        ticks = read_ticks(run_dir / "ticks.csv")
+        ticks = _ticks_until(read_ticks(run_dir / "ticks.csv"), t_end)
     tt = ticks.get("t_fc_s", np.zeros(0))
     tt = tt.astype(float) if tt.dtype != object else np.zeros(0)
 
