@@ -22,15 +22,15 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from companion.io.codec import CommandLong, StatusText
 from companion.config import CompanionConfig, Mission, Vehicle
 from companion.modes.manager import ContactPipeline
 from companion.estimation.kinematic_observer import KinematicObserver
 from companion.mission.reference import AccelBudget, MissionReference, RefSample, hold_sample
 from companion.maths.rotations import yaw_of
-from companion.control.se3 import AttitudeCommand, Se3Controller
-from companion.mission.sequencer import GUARDED_PHASES, Event, Phase, Sequencer
-from companion.io.telemetry import TelemetryStore
+from companion.control.se3 import Se3Controller
+from companion.mission.sequencer import GUARDED_PHASES, Phase, Sequencer
+from companion.telemetry import TelemetryStore
+from companion.types import AttitudeCommand, CommandLong, Event, StatusText
 from companion.mission.watchdog import Watchdog
 
 MAX_CONTROL_DT_S = 0.1  # larger gaps (dropped samples) integrate as this much
@@ -59,7 +59,8 @@ class TickDiag:
     mode: str = ""
     f_ext_frd: Vec3 | None = None
     m_ext_frd: Vec3 | None = None
-    f_raw_frd: Vec3 | None = None  # the force block's unfiltered input (offsets subtracted)
+    f_raw_frd: Vec3 | None = None  # N, FRD: the force block's unfiltered input (offsets subtracted)
+    m_raw_frd: Vec3 | None = None  # N m, FRD: the moment filter's unfiltered input (None: it did not step)
     det_stat_f: float | None = None
     det_stat_m: float | None = None
     in_contact: bool | None = None
@@ -284,7 +285,7 @@ class CompanionCore:
         est, det = self.contact.est, self.contact.det
         if est is not None:
             d.f_ext_frd, d.m_ext_frd, d.est_source = est.f_ext_frd, est.m_ext_frd, est.source
-            d.f_raw_frd = est.f_raw_frd
+            d.f_raw_frd, d.m_raw_frd = est.f_raw_frd, est.m_raw_frd
         if det is not None:
             d.det_stat_f, d.det_stat_m, d.in_contact = det.stat_force, det.stat_moment, det.in_contact
         d = out.diag

@@ -5,12 +5,13 @@
   exception is the command line's dispatcher (``cli.py``), which imports an evaluation module only
   inside the branch of its own subcommand (sim, sweep, plot), after checking the ``sim`` extra is
   installed; never at module level.
-* The pure core (maths, estimation, contact, control, modes, mission, ``core.py``, ``config.py``)
+* The pure core (maths, estimation, contact, control, modes, mission, ``core.py``, ``config.py``,
+  ``types.py``, ``telemetry.py``)
   imports no asyncio, sockets, clocks, threads or processes, nor the app, the link or the logs:
   it takes time and measurements as arguments and returns commands.
-* The pure core does not import the MAVLink codec or pymavlink either (units and encodings are
-  the codec's; pymavlink sets MAVLINK20 in the environment on import). ``CODEC_PENDING`` lists the
-  modules that still do; it may only shrink (a test fails when one of them no longer needs it).
+* The pure core does not import the MAVLink codec, anything else of ``companion/io`` or pymavlink
+  either (units and encodings are the codec's; pymavlink sets MAVLINK20 in the environment on
+  import): its types are ``companion/types.py`` (checked against pymavlink by tests/test_types.py).
 * The simulator imports nothing of the companion: tests/test_shim_independence.py.
 """
 
@@ -25,13 +26,13 @@ ROOT = Path(__file__).resolve().parents[1]
 PKG = ROOT / "companion"
 FLIGHT = sorted(p for p in PKG.rglob("*.py") if "evaluation" not in p.relative_to(PKG).parts)
 CORE_DIRS = ("maths", "estimation", "contact", "control", "modes", "mission")
-CORE = sorted([p for d in CORE_DIRS for p in (PKG / d).rglob("*.py")] + [PKG / "core.py", PKG / "config.py"])
+CORE = sorted([p for d in CORE_DIRS for p in (PKG / d).rglob("*.py")]
+              + [PKG / "core.py", PKG / "config.py", PKG / "types.py", PKG / "telemetry.py"])
 
 NOT_IN_FLIGHT = ("companion.evaluation", "sitl_shim", "pybullet", "matplotlib", "tqdm")
 NOT_IN_CORE = ("asyncio", "socket", "select", "selectors", "threading", "time", "datetime", "subprocess",
                "multiprocessing", "signal", "companion.app", "companion.cli", "companion.io.link", "companion.io.runlog")
-CODEC = ("pymavlink", "companion.io.codec", "companion.io.mavlink_ext", "companion.io.telemetry")
-CODEC_PENDING = {"core.py", "modes/manager.py", "mission/sequencer.py"}
+CODEC = ("pymavlink", "companion.io")
 
 
 def imports(path: Path) -> set[str]:
@@ -116,7 +117,4 @@ def test_pure_core_has_no_io_clock_or_concurrency(path: Path) -> None:
 @pytest.mark.parametrize("path", CORE, ids=rel)
 def test_pure_core_does_not_import_the_codec(path: Path) -> None:
     bad = offending(path, CODEC)
-    if rel(path) in CODEC_PENDING:
-        assert bad, f"companion/{rel(path)} no longer imports the codec: remove it from CODEC_PENDING"
-    else:
-        assert not bad, f"companion/{rel(path)} imports {bad}"
+    assert not bad, f"companion/{rel(path)} imports {bad}"
