@@ -8,9 +8,9 @@
    current position and yaw (latched when PRESTREAM begins and again when OFFBOARD is
    requested, so the switch to OFFBOARD sees a steady setpoint where the vehicle is),
 4. the contact pipeline (estimator -> detector -> contact geometry -> mode manager,
-   :mod:`companion.modes.manager`), which may replace the reference or the command,
-   blend the controller's command (RESUME) or hand over a new mission reference (RESUME ->
-   NOMINAL: the remaining waypoints from the current position),
+   :mod:`companion.modes.pipeline`), which may replace the reference or the command,
+   hand over a blend for the controller's command (RESUME, applied here) or a new mission
+   reference (RESUME -> NOMINAL: the remaining waypoints from the current position),
 5. the SE(3) controller, whose output is the setpoint to stream.
 
 No sockets, clocks, asyncio or logging I/O here: FC time and telemetry come in,
@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 
 from companion.io.codec import CommandLong, StatusText
 from companion.config import CompanionConfig, Mission, Vehicle
-from companion.modes.manager import ContactPipeline
+from companion.modes.pipeline import ContactPipeline
 from companion.estimation.kinematic_observer import KinematicObserver
 from companion.mission.reference import AccelBudget, MissionReference, RefSample, hold_sample
 from companion.maths.rotations import yaw_of
@@ -273,8 +273,8 @@ class CompanionCore:
             cmd = None
         if cp.command is not None:
             cmd = cp.command
-        elif cp.blend:  # RESUME: the tracking command blended in from the last SLIDE command
-            cmd = self.contact.resume_blend(now, dt, st, cmd)
+        elif cp.blend is not None:  # RESUME: the tracking command blended in from the last SLIDE command
+            cmd = cp.blend.apply(cmd)
         if cp.unsafe:
             cmd = None
         out.setpoint = cmd

@@ -8,6 +8,8 @@ from pathlib import Path
 import pytest
 
 from companion.config import StabilizeConfig, load_vehicle
+from companion.modes.interface import ModeInputs
+from companion.modes.shaper import KinState
 from companion.modes.stabilize import Stabilizer, attitude_from_force
 from companion.maths.rotations import q_from_euler, q_to_euler, tilt_rad
 from companion.control.se3 import AttitudeCommand
@@ -18,10 +20,18 @@ VEH = load_vehicle(ROOT / "config/x8_coaxial.yaml")
 W = VEH.mass_kg * GRAVITY_M_S2
 
 
+V0 = (0.0, 0.0, 0.0)
+
+
+def law(s: Stabilizer, t: float, dt: float, p, v, q):
+    """STABILIZE's command through the mode interface."""
+    return s.update(t, ModeInputs(dt, p, v, q, V0)).command
+
+
 def make(prev_thrust: float = W, cfg: StabilizeConfig | None = None, yaw: float = 0.3) -> Stabilizer:
     s = Stabilizer(VEH, cfg or StabilizeConfig(), thrust_curve(VEH))
     prev = AttitudeCommand((1.0, 0.0, 0.0, 0.0), thrust_curve(VEH).normalized(prev_thrust), prev_thrust, 0.0)
-    s.activate(0.0, (0.0, 0.0, -1.5), q_from_euler(0.0, 0.0, yaw), prev)
+    s.activate(0.0, KinState((0.0, 0.0, -1.5), V0, q_from_euler(0.0, 0.0, yaw)), prev)
     return s
 
 
@@ -37,21 +47,21 @@ def test_attitude_from_force_level_and_tilted() -> None:
 def test_levels_a_tilted_vehicle_and_holds_altitude() -> None:
     s = make()
     q_tilted = q_from_euler(math.radians(25), math.radians(-10), 0.3)
-    cmd = s.update(0.004, 0.004, (0.0, 0.0, -1.5), (0.0, 0.0, 0.0), q_tilted)
+    cmd = law(s, 0.004, 0.004, (0.0, 0.0, -1.5), (0.0, 0.0, 0.0), q_tilted)
     assert tilt_rad(cmd.q_ned_frd) < 1e-6  # commands level at once
     # below the hold altitude -> more thrust than weight (after the blend), above -> less
     low = make()
     high = make()
     for k in range(100):
-        c_low = low.update(0.004 * k, 0.004, (0.0, 0.0, -1.2), (0.0, 0.0, 0.0), q_from_euler(0, 0, 0.3))
-        c_high = high.update(0.004 * k, 0.004, (0.0, 0.0, -1.8), (0.0, 0.0, 0.0), q_from_euler(0, 0, 0.3))
+        c_low = law(low, 0.004 * k, 0.004, (0.0, 0.0, -1.2), (0.0, 0.0, 0.0), q_from_euler(0, 0, 0.3))
+        c_high = law(high, 0.004 * k, 0.004, (0.0, 0.0, -1.8), (0.0, 0.0, 0.0), q_from_euler(0, 0, 0.3))
     assert c_low.thrust_n > W > c_high.thrust_n
 
 
 def test_velocity_damping_is_tilt_bounded() -> None:
     cfg = StabilizeConfig()
     s = make(cfg=cfg)
-    cmd = s.update(0.004, 0.004, (0.0, 0.0, -1.5), (-20.0, 0.0, 0.0), q_from_euler(0, 0, 0.3))  # flying south fast
+    cmd = law(s, 0.004, 0.004, (0.0, 0.0, -1.5), (-20.0, 0.0, 0.0), q_from_euler(0, 0, 0.3))  # flying south fast
     assert tilt_rad(cmd.q_ned_frd) <= cfg.max_tilt_rad + 1e-9
     assert q_to_euler(cmd.q_ned_frd)[1] < 0.0  # brake a southward velocity: accelerate north, nose down
 
@@ -59,12 +69,12 @@ def test_velocity_damping_is_tilt_bounded() -> None:
 def test_bumpless_thrust_and_bounded_yaw_rate() -> None:
     cfg = StabilizeConfig()
     s = make(prev_thrust=0.6 * W, cfg=cfg, yaw=0.0)
-    cmd = s.update(0.004, 0.004, (0.0, 0.0, -1.5), (0.0, 0.0, 0.0), q_from_euler(0.0, 0.0, 0.0))
+    cmd = law(s, 0.004, 0.004, (0.0, 0.0, -1.5), (0.0, 0.0, 0.0), q_from_euler(0.0, 0.0, 0.0))
     assert abs(cmd.thrust_n - 0.6 * W) < 0.15 * W  # starts near the previous command
     # the vehicle is spun to 90 deg yaw by the impact: the yaw demand follows at max_yaw_rate
     yaws = []
     for k in range(1, 51):
-        c = s.update(0.004 * k, 0.004, (0.0, 0.0, -1.5), (0.0, 0.0, 0.0), q_from_euler(0.0, 0.0, math.pi / 2))
+        c = law(s, 0.004 * k, 0.004, (0.0, 0.0, -1.5), (0.0, 0.0, 0.0), q_from_euler(0.0, 0.0, math.pi / 2))
         yaws.append(q_to_euler(c.q_ned_frd)[2])
     rates = [(b - a) / 0.004 for a, b in zip(yaws, yaws[1:])]
     assert max(abs(r) for r in rates) <= cfg.max_yaw_rate_rad_s + 1e-6
@@ -88,4 +98,4 @@ def test_exit_needs_tilt_and_rate_held_for_t_min() -> None:
 
 def test_nan_gives_no_command() -> None:
     s = make()
-    assert s.update(0.004, 0.004, (math.nan, 0.0, -1.5), (0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0)) is None
+    assert law(s, 0.004, 0.004, (math.nan, 0.0, -1.5), (0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0)) is None

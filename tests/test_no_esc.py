@@ -13,7 +13,7 @@ import pytest
 
 from companion.io.codec import EscMsg
 from companion.config import DetectorConfig, EstimatorConfig, load_companion_config, load_scenario
-from companion.modes.manager import RPM_TO_RAD_S, EscMonitor
+from companion.estimation.esc_monitor import RPM_TO_RAD_S, EscMonitor
 from companion.contact.detector import ContactDetector
 from companion.estimation.wrench import WrenchEstimate, WrenchEstimator
 from companion.io.telemetry import TelemetryStore

@@ -1,4 +1,4 @@
-"""RETREAT / APPROACH / SLIDE / RESUME command laws (companion.modes.slide): signs, bounds, bumpless, NaN."""
+"""RETREAT / APPROACH / SLIDE / RESUME command laws (companion.modes.retreat, approach, slide, resume): signs, bounds, bumpless, NaN."""
 
 from __future__ import annotations
 
@@ -15,8 +15,13 @@ from companion.modes.stabilize import attitude_from_force
 from companion.mission.reference import MissionReference, RefSample, hold_sample
 from companion.maths.rotations import q_conj, q_from_euler, q_mul, q_rotate, q_rotate_inv, tilt_rad, wrap_pi, yaw_of
 from companion.control.se3 import AttitudeCommand
-from companion.modes.slide import (Approach, KinState, Resume, Retreat, Slide, closest_point_on_path, heading_of,
-                             slide_direction)
+from companion.modes.approach import Approach
+from companion.modes.interface import ModeInputs, ModeStatus
+from companion.modes.rejoin import closest_point_on_path
+from companion.modes.resume import Resume
+from companion.modes.retreat import Retreat
+from companion.modes.shaper import KinState, heading_of
+from companion.modes.slide import Slide, slide_direction
 from companion.maths.vehicle import GRAVITY_M_S2, thrust_curve
 from companion.contact.wallmap import line_from
 
@@ -49,10 +54,16 @@ def q_angle(a, b) -> float:
     return 2.0 * math.acos(min(1.0, abs(d[0])))
 
 
+def law(ctrl, t, dt, p, v, q, w, est=None, wall=None):
+    """One update through the mode interface: (command, the law's diag)."""
+    out = ctrl.update(t, ModeInputs(dt, p, v, q, w, est, wall))
+    return out.command, out.diag
+
+
 def run(ctrl, n, p=P_AT_WALL, v=V0, q=Q0, est=None, wall=None, t0=0.0):
     out = None
     for k in range(1, n + 1):
-        out = ctrl.update(t0 + k * DT, DT, p, v, q, V0, est, wall)
+        out = law(ctrl, t0 + k * DT, DT, p, v, q, V0, est, wall)
     return out
 
 
@@ -128,7 +139,7 @@ def test_asymmetric_smoothing() -> None:
     s = make_slide(cfg=c)
     vs = []
     for k in range(1, 1001):
-        _, d = s.update(k * DT, DT, P_AT_WALL, V0, Q0, V0, None, WALL)
+        _, d = law(s, k * DT, DT, P_AT_WALL, V0, Q0, V0, None, WALL)
         vs.append(abs(d.v_t_cmd))
     target = abs(d.v_t_target)
     t_rise = next(i for i, v in enumerate(vs) if v >= 0.632 * target) * DT
@@ -139,7 +150,7 @@ def test_asymmetric_smoothing() -> None:
     v_start = vs[-1]
     falls = []
     for k in range(1, 500):
-        _, d = s.update(4.0 + k * DT, DT, P_AT_WALL, V0, q, V0, None, WALL)
+        _, d = law(s, 4.0 + k * DT, DT, P_AT_WALL, V0, q, V0, None, WALL)
         falls.append(abs(d.v_t_cmd))
     t_fall = next(i for i, v in enumerate(falls) if v <= 0.368 * v_start) * DT
     assert t_fall == pytest.approx(c.tau_dec_s, abs=0.02)
@@ -167,7 +178,7 @@ def test_tilt_and_thrust_bounds_for_extreme_inputs() -> None:
                 ctrl.activate(0.0, st, hover_cmd(), (rnd.uniform(-1, 1), rnd.uniform(-1, 1)), 1)
                 max_tilt = ApproachConfig().max_tilt_rad
             for k in (1, 100):  # blended, then pure
-                cmd, _ = ctrl.update(k * DT, DT, p, v, q, (5.0, -5.0, 5.0), est, wall)
+                cmd, _ = law(ctrl, k * DT, DT, p, v, q, (5.0, -5.0, 5.0), est, wall)
                 assert cmd is not None
                 assert tilt_rad(cmd.q_ned_frd) <= max_tilt + 1e-9
                 assert 0.0 <= cmd.thrust_n <= 0.9 * CURVE.max_thrust_n + 1e-9
@@ -182,17 +193,17 @@ def test_nan_gives_none() -> None:
     a = Approach(VEH)
     a.activate(0.0, KinState(P_AT_WALL, V0, Q0), hover_cmd(), (-1.0, 0.0), 1)
     for ctrl in (s, r, a):
-        assert ctrl.update(DT, DT, (math.nan, 0.0, Z), V0, Q0, V0, None, WALL)[0] is None
-        assert ctrl.update(DT, DT, P_AT_WALL, (0.0, math.inf, 0.0), Q0, V0, None, WALL)[0] is None
-        assert ctrl.update(DT, DT, P_AT_WALL, V0, (math.nan, 0.0, 0.0, 0.0), V0, None, WALL)[0] is None
-        assert ctrl.update(DT, DT, P_AT_WALL, V0, Q0, (0.0, 0.0, math.nan), None, WALL)[0] is None
-        assert ctrl.update(math.nan, DT, P_AT_WALL, V0, Q0, V0, None, WALL)[0] is None
+        assert law(ctrl, DT, DT, (math.nan, 0.0, Z), V0, Q0, V0, None, WALL)[0] is None
+        assert law(ctrl, DT, DT, P_AT_WALL, (0.0, math.inf, 0.0), Q0, V0, None, WALL)[0] is None
+        assert law(ctrl, DT, DT, P_AT_WALL, V0, (math.nan, 0.0, 0.0, 0.0), V0, None, WALL)[0] is None
+        assert law(ctrl, DT, DT, P_AT_WALL, V0, Q0, (0.0, 0.0, math.nan), None, WALL)[0] is None
+        assert law(ctrl, math.nan, DT, P_AT_WALL, V0, Q0, V0, None, WALL)[0] is None
         # a NaN estimate or wall is ignored, not propagated
         bad = WrenchEstimate(0.0, (math.nan,) * 3, V0, V0, V0, V0, W, "esc", True, True)
-        cmd, _ = ctrl.update(2 * DT, DT, P_AT_WALL, V0, Q0, V0, bad, line_from(math.nan, 0.0))
+        cmd, _ = law(ctrl, 2 * DT, DT, P_AT_WALL, V0, Q0, V0, bad, line_from(math.nan, 0.0))
         assert cmd is not None and all(math.isfinite(x) for x in (*cmd.q_ned_frd, cmd.thrust_n))
     # not activated: no command
-    assert Slide(VEH).update(DT, DT, P_AT_WALL, V0, Q0, V0, None, WALL)[0] is None
+    assert law(Slide(VEH), DT, DT, P_AT_WALL, V0, Q0, V0, None, WALL)[0] is None
     assert Retreat(VEH).activate(0.0, KinState(P_AT_WALL, V0, Q0), None, (1.6, 0.0), (0.0, 0.0, 0.0)) is False
 
 
@@ -227,7 +238,7 @@ def test_slide_bumpless_activation() -> None:
     prev = AttitudeCommand(q_prev, CURVE.normalized(W * 1.03), W * 1.03, 0.0)
     q_now = q_from_euler(0.0, 0.0, 0.02)
     s = make_slide(q=q_now, prev=prev)
-    cmd, _ = s.update(DT, DT, P_AT_WALL, V0, q_now, V0, None, WALL)
+    cmd, _ = law(s, DT, DT, P_AT_WALL, V0, q_now, V0, None, WALL)
     assert q_angle(cmd.q_ned_frd, q_prev) < math.radians(1.0)
     assert cmd.thrust_n == pytest.approx(prev.thrust_n, rel=0.03)
     # and after the blend the law's own command takes over
@@ -289,7 +300,7 @@ def test_retreat_bumpless() -> None:
     prev = AttitudeCommand(q_prev, CURVE.normalized(W * 1.01), W * 1.01, 0.0)
     r = Retreat(VEH)
     r.activate(0.0, KinState(P_AT_WALL, V0, q_from_euler(0.0, 0.0, 0.4)), prev, (2.0, 0.0), (-1.0, 0.0, 0.0))
-    cmd, _ = r.update(DT, DT, P_AT_WALL, V0, q_from_euler(0.0, 0.0, 0.4), V0)
+    cmd, _ = law(r, DT, DT, P_AT_WALL, V0, q_from_euler(0.0, 0.0, 0.4), V0)
     assert q_angle(cmd.q_ned_frd, q_prev) < math.radians(1.0)
     assert cmd.thrust_n == pytest.approx(prev.thrust_n, rel=0.03)
 
@@ -301,7 +312,7 @@ def test_approach_bumpless() -> None:
     a = Approach(VEH)
     q = q_from_euler(0.0, 0.0, -1.0)
     a.activate(0.0, KinState((0.5, 0.0, Z), V0, q), prev, (-1.0, 0.0), 1)
-    cmd, _ = a.update(DT, DT, (0.5, 0.0, Z), V0, q, V0)
+    cmd, _ = law(a, DT, DT, (0.5, 0.0, Z), V0, q, V0)
     assert q_angle(cmd.q_ned_frd, q_prev) < math.radians(1.0)
     assert cmd.thrust_n == pytest.approx(prev.thrust_n, rel=0.03)
 
@@ -324,7 +335,7 @@ def test_approach_moves_toward_wall_then_slides_and_gets_ready() -> None:
     # settled, moving tangentially in the right direction: ready once sum(w) > W_min
     v = (0.0, 0.1, 0.0)
     for k in range(1, 400):
-        cmd, d = a.update(1.2 + k * DT, DT, P_AT_WALL, v, q, V0, est, None)
+        cmd, d = law(a, 1.2 + k * DT, DT, P_AT_WALL, v, q, V0, est, None)
         if d.status == "ready":
             break
     assert d.status == "ready" and d.sum_w > c.w_min
@@ -340,8 +351,8 @@ def test_approach_weights_penalize_motion() -> None:
     a = Approach(VEH)
     a.activate(0.0, KinState(P_AT_WALL, V0, Q0), hover_cmd(), (-1.0, 0.0), 1)
     est = est_ned((-4.0, 0.0, 0.0))
-    _, still = a.update(DT, DT, P_AT_WALL, V0, Q0, V0, est, None)
-    _, bouncing = a.update(2 * DT, DT, P_AT_WALL, (0.3, 0.0, 0.0), Q0, (0.0, 0.0, 1.0), est, None)
+    _, still = law(a, DT, DT, P_AT_WALL, V0, Q0, V0, est, None)
+    _, bouncing = law(a, 2 * DT, DT, P_AT_WALL, (0.3, 0.0, 0.0), Q0, (0.0, 0.0, 1.0), est, None)
     assert still.w > 0.5 and bouncing.w < 0.01
 
 
@@ -360,15 +371,20 @@ def test_resume_blends_slide_to_tracking() -> None:
     track = AttitudeCommand(attitude_from_force((0.0, -2.0, -W), 0.3), CURVE.normalized(W), W, 0.1)
     r = Resume(VEH, c)
     r.activate(0.0, KinState(P_AT_WALL, V0, Q0), slide_cmd)
-    cmd0, d0 = r.update(DT, DT, P_AT_WALL, V0, Q0, V0, tracking_cmd=track)
+
+    def blend(t, tracking):
+        out = r.update(t, ModeInputs(DT, P_AT_WALL, V0, Q0, V0, target=hold_sample(P_AT_WALL, 0.0)))
+        return out.blend.apply(tracking), out.diag
+
+    cmd0, d0 = blend(DT, track)
     assert q_angle(cmd0.q_ned_frd, slide_cmd.q_ned_frd) < math.radians(0.5) and d0.blend < 0.01
-    cmd_mid, _ = r.update(0.5, DT, P_AT_WALL, V0, Q0, V0, tracking_cmd=track)
+    cmd_mid, _ = blend(0.5, track)
     a_s, a_t = q_angle(cmd_mid.q_ned_frd, slide_cmd.q_ned_frd), q_angle(cmd_mid.q_ned_frd, track.q_ned_frd)
     assert a_s > math.radians(2.0) and a_t > math.radians(2.0)
     assert tilt_rad(cmd_mid.q_ned_frd) <= max(tilt_rad(slide_cmd.q_ned_frd), tilt_rad(track.q_ned_frd)) + 1e-9
-    cmd1, d1 = r.update(1.0 + DT, DT, P_AT_WALL, V0, Q0, V0, tracking_cmd=track)
+    cmd1, d1 = blend(1.0 + DT, track)
     assert cmd1 is track and d1.blend == 1.0
-    assert r.update(1.1, DT, P_AT_WALL, V0, Q0, V0, tracking_cmd=None)[0] is None
+    assert blend(1.1, None)[0] is None
 
 
 def test_resume_reference_bounded_speed_and_rejoins() -> None:
@@ -395,9 +411,11 @@ def test_resume_reference_bounded_speed_and_rejoins() -> None:
             done_at = k
             break
     assert done_at is not None and ref.segment_index == 2
-    # Resume is done once blended and rejoined
-    cmd, d = r.update(5.0, DT, pv, V0, Q0, V0, tracking_cmd=hover_cmd())
-    assert d.status == "done" and r.done()
+    # Resume is done once blended and rejoined, and that sample's blended command was sent
+    out = r.update(5.0, ModeInputs(DT, pv, V0, Q0, V0, target=target))
+    assert out.status is ModeStatus.RUNNING and out.blend.b == 1.0
+    out = r.update(5.0 + DT, ModeInputs(DT, pv, V0, Q0, V0, last_cmd=out.blend.apply(hover_cmd()), target=target))
+    assert out.status is ModeStatus.DONE and r.done()
 
 
 def test_closest_point_on_path() -> None:
@@ -426,7 +444,7 @@ def test_per_call_cost() -> None:
         ts = []
         for k in range(1, 2001):
             t0 = time.perf_counter()
-            ctrl.update(k * DT, DT, P_AT_WALL, (0.01, 0.2, 0.0), q, (0.0, 0.0, 0.01), est, WALL)
+            law(ctrl, k * DT, DT, P_AT_WALL, (0.01, 0.2, 0.0), q, (0.0, 0.0, 0.01), est, WALL)
             ts.append(time.perf_counter() - t0)
         ts.sort()
         assert ts[len(ts) // 2] < 30e-6, (type(ctrl).__name__, ts[len(ts) // 2])

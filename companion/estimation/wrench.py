@@ -26,7 +26,7 @@ the long step (exact discretization is valid for any Δt). NaN / inf in acc or g
 is skipped, the last estimate is returned with ``valid=False``.
 
 **Without ESC telemetry** (``rotor_speed_rad_s=None``: absent, slow or stale; the caller,
-:class:`companion.modes.manager.EscMonitor`, decides from what arrives) ``source="command"``:
+:class:`companion.estimation.esc_monitor.EscMonitor`, decides from what arrives) ``source="command"``:
 
 * *Force.* The collective thrust is the last command through a first-order motor model times a
   thrust scale ``s``: ``T = s T_lag``. The motor lag acts on rotor *speed* (time constant

@@ -1,4 +1,5 @@
-"""Contact mode manager: NOMINAL -> STABILIZE -> HOLD (pure, stepped with FC time).
+"""STABILIZE's command law and HOLD (pure, stepped with FC time); the modes are
+:class:`companion.modes.interface.ContactMode`.
 
 NOMINAL     the mission reference goes to the SE(3) tracking controller unchanged.
 STABILIZE   on a confirmed contact (thesis 2.2.2): stop tracking, level the vehicle (roll and
@@ -12,7 +13,8 @@ HOLD        hold the position and heading reached at the end of STABILIZE with t
             the slide pipeline ends in).
 RETREAT, APPROACH, SLIDE, RESUME
             contact_policy "slide": the thesis sequence after STABILIZE (command laws in
-            :mod:`companion.modes.slide`, sequencing in :mod:`companion.modes.manager`).
+            :mod:`companion.modes.retreat`, ``approach``, ``slide``, ``resume``; sequencing in
+            :mod:`companion.modes.manager` by the table in :mod:`companion.modes.transitions`).
 
 Each mode is activated with the previous command so the hand-over is bumpless (STABILIZE's
 thrust starts from the last commanded thrust and converges with a 50 ms time constant). A mode's
@@ -28,13 +30,14 @@ from dataclasses import dataclass
 from companion.config import StabilizeConfig, Vehicle
 from companion.maths.rotations import R_to_q, q_to_euler, wrap_pi
 from companion.control.se3 import AttitudeCommand
+from companion.maths.rotations import yaw_of
 from companion.maths.vehicle import GRAVITY_M_S2, ThrustCurve
+from companion.mission.reference import RefSample, hold_sample
+from companion.modes.interface import ModeInputs, ModeOutput, ModeStatus
 
 Vec3 = tuple[float, float, float]
 Quat = tuple[float, float, float, float]
 
-NOMINAL, STABILIZE, HOLD = "NOMINAL", "STABILIZE", "HOLD"
-RETREAT, APPROACH, SLIDE, RESUME = "RETREAT", "APPROACH", "SLIDE", "RESUME"
 THRUST_BLEND_TAU_S = 0.05
 
 
@@ -70,12 +73,23 @@ class Stabilizer:
         self.tan_tilt = math.tan(cfg.max_tilt_rad)
         self.state: StabilizeState | None = None
 
-    def activate(self, t: float, p_ned: Vec3, q_ned_frd: Quat, prev: AttitudeCommand | None) -> None:
-        yaw = q_to_euler(q_ned_frd)[2]
-        thrust = prev.thrust_n if prev is not None else self.m * GRAVITY_M_S2
-        self.state = StabilizeState(p_ned[2], yaw, thrust, t)
+    def activate(self, now: float, state, last_cmd: AttitudeCommand | None) -> bool:
+        """Hold the altitude and heading of ``state`` (a :class:`companion.modes.shaper.KinState`); the
+        thrust starts from ``last_cmd``'s (hover without one)."""
+        yaw = q_to_euler(state.q_ned_frd)[2]
+        thrust = last_cmd.thrust_n if last_cmd is not None else self.m * GRAVITY_M_S2
+        self.state = StabilizeState(state.p_ned[2], yaw, thrust, now)
+        return True
 
-    def update(self, t: float, dt: float, p_ned: Vec3, v_ned: Vec3, q_ned_frd: Quat) -> AttitudeCommand | None:
+    def update(self, now: float, inp: ModeInputs) -> ModeOutput:
+        """One sample: DONE once stable (:meth:`stable`), NO_COMMAND on non-finite input."""
+        cmd = self._law(now, inp.dt, inp.p_ned, inp.v_ned, inp.q_ned_frd)
+        if cmd is None:
+            return ModeOutput(status=ModeStatus.NO_COMMAND)
+        done = self.stable(now, inp.q_ned_frd, inp.omega_frd)
+        return ModeOutput(cmd, None, ModeStatus.DONE if done else ModeStatus.RUNNING)
+
+    def _law(self, t: float, dt: float, p_ned: Vec3, v_ned: Vec3, q_ned_frd: Quat) -> AttitudeCommand | None:
         st, c = self.state, self.cfg
         if st is None:
             return None
@@ -120,3 +134,17 @@ class Stabilizer:
             return t - st.t_stable_since >= c.t_min_s
         st.t_stable_since = None
         return False
+
+
+class Hold:
+    """HOLD: the tracking controller on the point and heading where the mode was entered (safe hover)."""
+
+    def __init__(self) -> None:
+        self.ref: RefSample | None = None
+
+    def activate(self, now: float, state, last_cmd: AttitudeCommand | None = None) -> bool:
+        self.ref = hold_sample(state.p_ned, yaw_of(state.q_ned_frd))
+        return True
+
+    def update(self, now: float, inp: ModeInputs) -> ModeOutput:
+        return ModeOutput(None, self.ref, ModeStatus.RUNNING)

@@ -1,0 +1,246 @@
+"""APPROACH: slowly back to the wall with the face RETREAT chose, learning the wall's yaw. Pure.
+
+**APPROACH** (2.3.2): toward the wall at ``v_app`` along ``-n`` (normal push bounded by
+``f_push_max_n``), tangential position held until touching (``f̂_ned·n > f_touch_n``, hysteresis),
+then a tangential speed ``s v_tan`` in the sliding direction. While touching, every sample adds
+``w = w_r w_n`` and the yaw to a confidence-weighted circular mean (the wall yaw); the yaw target
+is the chosen face's yaw before contact, then the measured yaw (the contact squares the face up)
+and, once a fifth of ``W_min`` is in, the weighted mean. ``ready`` when touching, ``Σw > W_min``,
+``|ψ - ψ_wall| < yaw_align``, ``|ω_z|`` small and ``s v_t > α_v v_tan``; ``no_contact`` after
+``timeout_s`` or ``max_travel_m`` toward the wall without touching.
+
+
+Parameters: :class:`companion.config.ApproachConfig` (``approach:`` in the companion file).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from companion.config import ApproachConfig, Vehicle
+from companion.contact.wallmap import CircularMean, face_for_wall, w_normal, w_rot, wall_normal_from_yaw, yaw_for_face
+from companion.control.se3 import AttitudeCommand
+from companion.estimation.wrench import WrenchEstimate
+from companion.maths.rotations import wrap_pi, yaw_of
+from companion.maths.vehicle import GRAVITY_M_S2, ThrustCurve, thrust_curve
+from companion.modes.interface import ModeInputs, ModeOutput, ModeStatus
+from companion.modes.shaper import KinState, Quat, Vec2, Vec3, clamp, f_ext_ned, law_shaper, status_of, unit_xy
+
+_STATUS = {"ready": ModeStatus.DONE, "no_contact": ModeStatus.NO_CONTACT, "failed": ModeStatus.FAILED}
+
+
+@dataclass(slots=True)
+class ApproachDiag:
+    f_n: float = 0.0  # estimated external force along n (N)
+    v_n: float = 0.0
+    v_t: float = 0.0
+    w: float = 0.0
+    sum_w: float = 0.0
+    wall_yaw: float | None = None
+    F_ned: Vec3 = (0.0, 0.0, 0.0)
+    status: str = "idle"
+
+
+class Approach:
+    def __init__(self, vehicle: Vehicle, cfg: ApproachConfig | None = None, curve: ThrustCurve | None = None):
+        self.cfg = c = cfg if cfg is not None else ApproachConfig()
+        self.m = float(vehicle.mass_kg)
+        self.out = law_shaper(self.m, curve or thrust_curve(vehicle), c)
+        self.mean = CircularMean()
+        self.nmean = CircularMean()  # force-based wall normal angle
+        self.status = "idle"
+        self.n: Vec2 = (1.0, 0.0)
+        self.t_xy: Vec2 = (0.0, 1.0)
+        self.s = 1
+        self.face = "+x"
+        self.yaw_face = 0.0
+        self.touching = False
+        self._mz = 0.0  # low-passed external yaw moment (N m)
+        self._s_hold = 0.0
+        self._vt_ref = 0.0
+        self._n0 = 0.0
+        self._t0 = 0.0
+        self.z_hold = 0.0
+
+    def activate(self, t: float, state: KinState, prev_cmd: AttitudeCommand | None, wall_normal_xy: Sequence[float],
+                 direction: int, face: str | None = None, z_hold: float | None = None) -> bool:
+        """Start approaching the wall with normal ``wall_normal_xy`` (from the wall into the vehicle);
+        ``direction`` (+1/-1) is the sliding direction along ``t = (-n_y, n_x)``."""
+        n = unit_xy(wall_normal_xy)
+        p = state.p_ned
+        if n is None or not math.isfinite(p[0] + p[1] + p[2]):
+            self.status = "failed"
+            return False
+        self.n, self.t_xy = n, (-n[1], n[0])
+        self.nmean.reset()
+        self.s = 1 if direction >= 0 else -1
+        yaw = yaw_of(state.q_ned_frd)
+        if face is None:
+            self.yaw_face, self.face = face_for_wall(n, yaw)
+        else:
+            self.face, self.yaw_face = face, yaw_for_face(n, face)
+        self.mean.reset()
+        self.touching = False
+        self._mz = 0.0
+        self._s_hold = self.t_xy[0] * p[0] + self.t_xy[1] * p[1]
+        self._n0 = n[0] * p[0] + n[1] * p[1]
+        self._vt_ref = 0.0
+        self._t0 = t
+        self.z_hold = p[2] if z_hold is None else z_hold
+        self.out.start(t, prev_cmd, state.q_ned_frd)
+        self.status = "approaching"
+        return True
+
+    @property
+    def sum_w(self) -> float:
+        return self.mean.total_weight
+
+    def wall_yaw(self) -> float | None:
+        """Confidence-weighted mean of the vehicle's yaw while touching (the face-square yaw)."""
+        return self.mean.mean()
+
+    def force_normal(self) -> Vec2 | None:
+        """Force-based wall normal (friction removed), None before enough weight."""
+        a = self.nmean.mean()
+        c = self.cfg
+        if (not c.force_normal_fallback or a is None or self.nmean.total_weight < c.n_force_frac * c.w_min
+                or self.mean.total_weight < c.n_force_after_w * c.w_min):
+            return None
+        return (math.cos(a), math.sin(a))
+
+    def wall_normal(self) -> Vec2:
+        """Wall normal: the force-based normal when available, else from the yaw mean (the
+        activation normal before any sample)."""
+        nf = self.force_normal()
+        if nf is not None:
+            return nf
+        y = self.mean.mean()
+        return self.n if y is None else wall_normal_from_yaw(y, self.face)
+
+    def update(self, now: float, inp: ModeInputs) -> ModeOutput:
+        """One sample: DONE when ready to slide, NO_CONTACT when no wall was met, NO_COMMAND."""
+        cmd, diag = self._law(now, inp.dt, inp.p_ned, inp.v_ned, inp.q_ned_frd, inp.omega_frd, inp.est)
+        return ModeOutput(cmd, None, status_of(cmd, diag.status, _STATUS), diag)
+
+    def _law(self, t: float, dt: float, p_ned: Vec3, v_ned: Vec3, q_ned_frd: Quat, omega_frd: Vec3,
+             est: WrenchEstimate | None) -> tuple[AttitudeCommand | None, ApproachDiag]:
+        diag = ApproachDiag(status=self.status)
+        if self.status in ("idle", "failed"):
+            return None, diag
+        if not math.isfinite(sum(p_ned) + sum(v_ned) + sum(q_ned_frd) + sum(omega_frd) + dt + t):
+            return None, diag
+        m = self.m
+        (nx, ny), (tx, ty) = self.n, self.t_xy
+        v_n = nx * v_ned[0] + ny * v_ned[1]
+        v_t = tx * v_ned[0] + ty * v_ned[1]
+        f = f_ext_ned(est, q_ned_frd)
+        f_n = nx * f[0] + ny * f[1] if f is not None else 0.0
+        if self.touching:
+            self.touching = f_n > 0.5 * self.cfg.f_touch_n
+        else:
+            self.touching = f_n > self.cfg.f_touch_n
+        a_n, a_t, az = self._accel(dt, p_ned, v_ned, v_n, v_t, f)
+        yaw = yaw_of(q_ned_frd)
+        w = self._learn(dt, yaw, v_n, v_ned, omega_frd, f, est)
+        target, wy = self._yaw_target(yaw)
+        self.out.yaw_step(dt, target, yaw)
+        Fx = m * (a_n * nx + a_t * tx)
+        Fy = m * (a_n * ny + a_t * ty)
+        cmd, F = self.out.emit(t, Fx, Fy, m * (az - GRAVITY_M_S2), q_ned_frd)
+        self._update_status(t, p_ned, (nx, ny), yaw, wy, omega_frd, v_t)
+        diag.f_n, diag.v_n, diag.v_t, diag.w, diag.sum_w = f_n, v_n, v_t, w, self.mean.total_weight
+        diag.wall_yaw, diag.F_ned, diag.status = wy, F, self.status
+        return cmd, diag
+
+    def _accel(self, dt: float, p_ned: Vec3, v_ned: Vec3, v_n: float, v_t: float,
+               f: Vec3 | None) -> tuple[float, float, float]:
+        """Normal, tangential and vertical acceleration demands (m/s^2)."""
+        c, m = self.cfg, self.m
+        tx, ty = self.t_xy
+        # normal: toward the wall at v_app, push bounded
+        a_n = clamp(c.kv_1_s * (-c.v_app_m_s - v_n), -c.f_push_max_n / m, c.a_max_m_s2)
+        # tangential: hold, then move in the sliding direction while touching
+        s_t = tx * p_ned[0] + ty * p_ned[1]
+        a = 1.0 - math.exp(-max(dt, 0.0) / c.tau_tan_s)
+        if self.touching:
+            self._s_hold = s_t
+            self._vt_ref += a * (self.s * c.v_tan_m_s - self._vt_ref)
+        else:
+            self._vt_ref += a * (clamp(c.kp_t_1_s * (self._s_hold - s_t), -c.v_tan_m_s, c.v_tan_m_s) - self._vt_ref)
+        a_t = clamp(c.kv_1_s * (self._vt_ref - v_t), -c.a_max_m_s2, c.a_max_m_s2)
+        if self.touching and f is not None and c.k_fric > 0.0:
+            a_t -= clamp(c.k_fric * (tx * f[0] + ty * f[1]), -c.f_fric_max_n, c.f_fric_max_n) / m
+        az = clamp(c.kp_z_1_s2 * (self.z_hold - p_ned[2]) - c.kd_z_1_s * v_ned[2], -c.a_z_max_m_s2, c.a_z_max_m_s2)
+        return a_n, a_t, az
+
+    def _learn(self, dt: float, yaw: float, v_n: float, v_ned: Vec3, omega_frd: Vec3, f: Vec3 | None,
+               est: WrenchEstimate | None) -> float:
+        """While touching: the sample's weight into the wall-yaw mean (and the force-normal mean)."""
+        c = self.cfg
+        mz = est.m_ext_frd[2] if est is not None and est.valid and est.moment_valid else 0.0
+        if not math.isfinite(mz):
+            mz = 0.0
+        self._mz += (1.0 - math.exp(-max(dt, 0.0) / c.tau_mz_s)) * (mz - self._mz)
+        w = 0.0
+        if self.touching:
+            w_m = 1.0 / (1.0 + (self._mz / c.m_flush_nm) ** 4) if c.m_flush_nm > 0.0 else 1.0
+            w = w_rot(omega_frd[2], c.k_r_s_rad) * w_normal(v_n, c.k_n_s_m, c.v0_m_s) * w_m
+            self.mean.add(yaw, w)
+            if f is not None and c.force_normal_fallback:  # the force-based normal is only kept for the fallback
+                fx, fy = f[0], f[1]
+                sp = math.hypot(v_ned[0], v_ned[1])
+                if sp > c.v_slip_min_m_s:  # slipping: friction along -v, removed (static: direction unknown)
+                    ux, uy = v_ned[0] / sp, v_ned[1] / sp
+                    fu = fx * ux + fy * uy
+                    fx, fy = fx - fu * ux, fy - fu * uy
+                    if math.hypot(fx, fy) > c.f_touch_n:
+                        self.nmean.add(math.atan2(fy, fx), w)
+        return w
+
+    def _yaw_target(self, yaw: float) -> tuple[float, float | None]:
+        """The wall normal from the means (moves ``n``, ``t_xy``), the yaw target and the wall yaw."""
+        c = self.cfg
+        nf = self.force_normal()
+        wy = self.mean.mean()
+        if nf is None and wy is not None and self.mean.total_weight >= 0.2 * c.w_min:
+            nf_yaw = wall_normal_from_yaw(wy, self.face)  # the flush face's normal is the wall's
+            self.n, self.t_xy = nf_yaw, (-nf_yaw[1], nf_yaw[0])
+        elif nf is not None:
+            self.n, self.t_xy = nf, (-nf[1], nf[0])
+        if nf is not None:
+            wy = yaw_for_face(nf, self.face)
+            target = wy
+        elif not self.touching and self.mean.total_weight <= 0.0:
+            target = self.yaw_face
+        elif self.touching:  # yaw admittance: comply with (and help) the wall's squaring moment
+            target = yaw + clamp(c.k_yaw_adm_rad_nm * self._mz, -c.yaw_adm_max_rad, c.yaw_adm_max_rad)
+        elif wy is not None and self.mean.total_weight >= 0.2 * c.w_min:
+            target = wy
+        else:
+            target = yaw
+        return target, wy
+
+    def _update_status(self, t: float, p_ned: Vec3, n_xy: Vec2, yaw: float, wy: float | None, omega_frd: Vec3,
+                       v_t: float) -> None:
+        """ready / touching / no_contact / approaching (``n_xy``: the normal the sample started with)."""
+        c = self.cfg
+        nx, ny = n_xy
+        if self.status != "no_contact":
+            ready = (self.touching and self.mean.total_weight > c.w_min and wy is not None
+                     and abs(wrap_pi(yaw - wy)) < c.yaw_align_rad and abs(omega_frd[2]) < c.yaw_rate_align_rad_s
+                     and self.s * v_t > c.alpha_v * c.v_tan_m_s)
+            if ready:
+                self.status = "ready"
+            elif self.touching:
+                self.status = "touching"
+            elif self.mean.total_weight <= 0.0 and (t - self._t0 > c.timeout_s or
+                                                    self._n0 - (nx * p_ned[0] + ny * p_ned[1]) > c.max_travel_m):
+                self.status = "no_contact"
+            else:
+                self.status = "approaching" if self.mean.total_weight <= 0.0 else "touching"
+
+    def ready(self) -> bool:
+        return self.status == "ready"
+

@@ -1,0 +1,217 @@
+"""Per-IMU-sample contact pipeline: estimator -> detector -> contact geometry -> mode manager. Pure.
+
+Owned and stepped by :class:`companion.core.CompanionCore`:
+
+- the ESC stream is judged from what arrives (:class:`companion.estimation.esc_monitor.EscMonitor`:
+  "full" / "slow" / "absent"); only "full" rotor speeds reach the estimator, otherwise it flies the
+  command model;
+- the hover calibration (:class:`companion.modes.calibration.HoverCalibration`) arms the detector;
+- from the start of the mission every sample updates the estimate and the detector; a confirmed
+  onset computes the contact point and normal (refined once the impulse is over,
+  :mod:`companion.contact.impact`) and, with contact handling enabled, the mode manager
+  (:class:`companion.modes.manager.ModeManager`, tables in :mod:`companion.modes.transitions`)
+  replaces the reference or the command, hands the core a blend for the tracking command (RESUME) or
+  a new mission reference (RESUME -> NOMINAL).
+
+With contact handling disabled (``--controller baseline``) the estimator and the detector still run
+and log, but the vehicle keeps tracking the mission.
+"""
+
+from __future__ import annotations
+
+import math
+
+from companion.config import CompanionConfig, Mission, Vehicle
+from companion.contact.detector import ContactDetector
+from companion.contact.geometry import contact_geometry
+from companion.contact.impact import ImpactNormalEstimator, ImpactSample
+from companion.control.se3 import AttitudeCommand
+from companion.estimation.esc_monitor import EscMonitor
+from companion.estimation.wrench import WrenchEstimate, WrenchEstimator
+from companion.io.telemetry import TelemetryStore
+from companion.maths.rotations import q_rotate
+from companion.mission.reference import MissionReference
+from companion.mission.sequencer import Event, Phase
+from companion.modes import events
+from companion.modes.calibration import ACTIVE_PHASES, HoverCalibration
+from companion.modes.interface import ContactMode, ModeInputs, PipelineOut
+from companion.modes.manager import ModeManager
+
+_FREE_MODES = frozenset({ContactMode.NOMINAL, ContactMode.HOLD, ContactMode.RESUME})  # not pressing on an obstacle
+
+
+def _unit3(v) -> tuple[float, float, float]:
+    n = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+    return (v[0] / n, v[1] / n, v[2] / n) if n > 1e-12 else (0.0, 0.0, 0.0)
+
+
+class ContactPipeline:
+    def __init__(self, vehicle: Vehicle, mission: Mission, cfg: CompanionConfig, *, contact_handling: bool = True,
+                 imu_rate_hz: float | None = None):
+        self.vehicle = vehicle
+        self.cfg = cfg
+        self.enabled = contact_handling
+        self.estimator = WrenchEstimator(vehicle, cfg.estimator)
+        ec = cfg.estimator
+        self.esc_monitor = EscMonitor(len(vehicle.rotors), ec.esc_timeout_s, ec.esc_recover_s, ec.esc_absent_s)
+        self.detector = ContactDetector(cfg.detector, imu_rate_hz or cfg.streams.highres_imu_hz)
+        self.manager = ModeManager(vehicle, mission, cfg)
+        self.calibration = HoverCalibration(self.estimator, self.detector, self.esc_monitor,
+                                            self.manager.stabilizer.curve, vehicle.mass_kg, cfg)
+        self.impact = ImpactNormalEstimator(vehicle.mass_kg, float(vehicle.inertia_kgm2[2]), cfg.impact, vehicle.cage)
+        self.pcfg = cfg.pipeline
+        self.est: WrenchEstimate | None = None
+        self.det = None
+        self.contacts = 0
+        self._pos_seen: float | None = None
+        self._last_t: float | None = None
+        self._report_period = 1.0 / cfg.wrench_report_hz if cfg.wrench_report_hz > 0 else math.inf
+        self._next_report = 0.0
+        # accelerometer clipping (VIBRATION.clipping_0, cumulative): the count last seen and the
+        # count when the current impact was confirmed
+        self._clip_seen: int | None = None
+        self._clip_at_impact: int | None = None
+
+    @property
+    def mode(self) -> ContactMode:
+        return self.manager.mode
+
+    @property
+    def mission(self) -> Mission:
+        return self.manager.mission
+
+    @mission.setter
+    def mission(self, m: Mission) -> None:  # the core sets the mission in the FC's local frame
+        self.manager.mission = m
+
+    @property
+    def thrust_source(self) -> str:
+        return self.calibration.thrust_source
+
+    @property
+    def wall_maps(self) -> int:
+        return self.manager.feeder.maps_logged
+
+    # ------------------------------------------------------------------ step
+    def step(self, now: float, store: TelemetryStore, phase: Phase, last_cmd: AttitudeCommand | None,
+             mission_ref: MissionReference | None = None) -> PipelineOut:
+        out = PipelineOut()
+        imu, att, pos = store.imu, store.attitude, store.position
+        if imu is None or att is None:
+            return out
+        dt = 0.0 if self._last_t is None else now - self._last_t
+        self._last_t = now
+        est = self._estimate(now, store, phase, last_cmd)
+        cal = self.calibration
+        cal.log_thrust_source(now, est, out)
+        cal.log_hover_thrust(now, est, out)
+        cal.step(now, phase, out)
+        if phase not in ACTIVE_PHASES or not cal.done:
+            return out
+        det = self.detector.update(est)
+        self.det = det
+        if pos is not None and est.valid:
+            self._push_impact(dt, est, store)
+        vib = store.vibration
+        if vib is not None and vib.clipping[0] != self._clip_seen:
+            self._on_clipping(now, vib.clipping[0], out)
+        if det.onset:
+            self._on_contact(now, est, det, store, out)
+        elif det.ended:
+            events.contact_end(out, now, self.mode)
+        if self.impact.running:
+            res = self.impact.update(now)
+            if res is not None:
+                self._on_impact_normal(now, res, out)
+        if now >= self._next_report:
+            self._next_report = now + self._report_period
+            out.debug.append(("f_ext", est.f_ext_frd))
+            out.debug.append(("m_ext", est.m_ext_frd))
+        if self.enabled and pos is not None:
+            inp = ModeInputs(dt, pos.p_ned, pos.v_ned, att.q_ned_frd, att.omega_frd, est, None, last_cmd)
+            self.manager.step(now, inp, det.onset, mission_ref, out)
+        return out
+
+    def _estimate(self, now: float, store: TelemetryStore, phase: Phase,
+                  last_cmd: AttitudeCommand | None) -> WrenchEstimate:
+        imu, att, pos = store.imu, store.attitude, store.position
+        rotors = self.esc_monitor.update(now, store)
+        if not self.calibration.esc_allowed:
+            rotors = None
+        v_ned = pos.v_ned if pos is not None else None
+        # free flight for the hover-thrust refinement: no contact going on (the detector's last
+        # decision) and not in a mode that presses on an obstacle
+        det_prev = self.det
+        free = (self.mode in _FREE_MODES and (det_prev is None or not det_prev.in_contact)
+                and phase in ACTIVE_PHASES)
+        # the FC flies the companion's thrust commands only in MISSION / DONE (FC in OFFBOARD)
+        est = self.estimator.update(now, imu.acc_frd, imu.gyro_frd, att.q_ned_frd, v_ned, rotors,
+                                    last_cmd.thrust_n if last_cmd is not None else None, free,
+                                    command_applied=phase in ACTIVE_PHASES)
+        self.est = est
+        return est
+
+    def _push_impact(self, dt: float, est: WrenchEstimate, store: TelemetryStore) -> None:
+        """The accelerometer less its hover-calibrated offset (the force block's offset / m; its x/y
+        part is the bias), for the impact's pre-impact velocity filter."""
+        imu, att, pos = store.imu, store.attitude, store.position
+        acc, off = imu.acc_frd, self.calibration.acc_offset
+        acc = (acc[0] - off[0], acc[1] - off[1], acc[2] - off[2])
+        new_pos = store.position_fc_s != self._pos_seen
+        self._pos_seen = store.position_fc_s
+        self.impact.push(ImpactSample(dt, est.f_ext_frd, est.m_ext_frd, est.f_raw_frd, pos.v_ned, new_pos, acc,
+                                      imu.gyro_frd, att.q_ned_frd, est.moment_source == "esc"))
+
+    def _on_contact(self, now: float, est: WrenchEstimate, det, store: TelemetryStore, out: PipelineOut) -> None:
+        self.contacts += 1
+        pos, att = store.position, store.attitude
+        geo = None
+        if pos is not None:
+            geo = contact_geometry(est.f_hp_frd, est.m_hp_frd, self.vehicle.cage, pos.p_ned, att.q_ned_frd,
+                                   face_margin_m=self.pcfg.face_normal_margin_m, mu_max=self.impact.cfg.mu_max)
+        normal = list(geo.normal_ned) if geo and geo.ok else None
+        f_hat = q_rotate(store.attitude.q_ned_frd, _unit3(est.f_hp_frd)) if geo and geo.ok else None
+        if normal is not None and self.cfg.contact_normal == "planar":
+            h = math.hypot(normal[0], normal[1])
+            normal = [normal[0] / h, normal[1] / h, 0.0] if h > 1e-6 else None
+        # the contact the slide pipeline starts from: a first one, or one met while retreating (which
+        # restarts STABILIZE/RETREAT from it)
+        mgr = self.manager
+        if mgr.takes_fresh_contact():
+            self._clip_at_impact = self._clip_seen
+            mgr.contact_point = tuple(geo.point_ned) if geo and geo.ok else None
+            mgr.contact_normal = tuple(normal) if normal is not None else None
+            if normal is not None and f_hat is not None and pos is not None and self.cfg.contact_normal == "planar":
+                p = pos.p_ned  # refine the normal once the impulse is over (companion.contact.impact)
+                self.impact.start(now, (geo.point_ned[0] - p[0], geo.point_ned[1] - p[1]), (f_hat[0], f_hat[1]),
+                                  (normal[0], normal[1]) if geo.normal_method == "face" else None)
+        events.contact(out, now, self.contacts, est, det, geo, normal, self.mode)
+
+    def _on_clipping(self, now: float, count: int, out: PipelineOut) -> None:
+        """The FC's accelerometer clipping count changed: log it, and say so on the ground station
+        when it rose (an impact beyond the accelerometer's range: its force direction and size are
+        distorted, the detection is not)."""
+        prev, self._clip_seen = self._clip_seen, count
+        if prev is None or count <= prev:
+            return
+        events.clipping(out, now, count, prev, self.mode)
+
+    def _clipped_since_impact(self) -> bool:
+        return self._clip_at_impact is not None and self._clip_seen is not None and self._clip_seen > self._clip_at_impact
+
+    def _on_impact_normal(self, now: float, res, out: PipelineOut) -> None:
+        """The impact window ended: log the refined normal and use it for RETREAT/APPROACH if the
+        slide pipeline has not left STABILIZE yet."""
+        n = res.normal_xy
+        usable = math.isfinite(n[0] + n[1]) and math.hypot(n[0], n[1]) > 0.5
+        events.impact_normal(out, now, res, usable, self._clipped_since_impact(), self.mode)
+        if usable and self.mode == ContactMode.STABILIZE:
+            self.manager.contact_normal = (n[0], n[1], 0.0)
+
+    def reset_after_failsafe(self, now: float) -> list[Event]:
+        """The companion takes the vehicle back after a telemetry failsafe: whatever mode the contact
+        handling was in is over (the FC held the vehicle meanwhile); back to NOMINAL, the hover
+        calibration and the wall map kept."""
+        out = PipelineOut()
+        self.manager.reset_after_failsafe(now, out)
+        return out.events

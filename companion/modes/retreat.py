@@ -1,0 +1,135 @@
+"""RETREAT: back off from the contact point along its normal, a cage face turned square. Pure.
+
+**RETREAT** (2.3.1): retreat point ``p_r = p + (d_s - s) n`` with ``s = (p - p_c)·n`` the progress
+from the contact point ``p_c`` along the contact normal (purely normal motion, no lateral shift);
+velocity reference ``sat(kp (p_r - p), v_max)``, acceleration ``kv (v_ref - v)`` bounded, vertical
+PD on the activation altitude; yaw to :func:`face_yaw_for_wall`. ``stuck`` when ``s`` has not
+increased by ``stuck_progress_m`` for ``stuck_time_s``; ``done`` when progress (``d_s - s <
+pos_tol``), ``|ω_z|``, planar speed and yaw error are all within limits for ``n_hold`` samples.
+
+
+Parameters: :class:`companion.config.RetreatConfig` (``retreat:`` in the companion file).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from companion.config import RetreatConfig, Vehicle
+from companion.contact.wallmap import face_for_wall
+from companion.control.se3 import AttitudeCommand
+from companion.maths.rotations import wrap_pi, yaw_of
+from companion.maths.vehicle import GRAVITY_M_S2, ThrustCurve, thrust_curve
+from companion.modes.interface import ModeInputs, ModeOutput, ModeStatus
+from companion.modes.shaper import KinState, Quat, Vec2, Vec3, clamp, law_shaper, status_of, unit_xy
+
+_STATUS = {"done": ModeStatus.DONE, "stuck": ModeStatus.STUCK, "timeout": ModeStatus.TIMEOUT,
+           "failed": ModeStatus.FAILED}
+
+
+@dataclass(slots=True)
+class RetreatDiag:
+    progress_m: float = 0.0
+    remaining_m: float = 0.0
+    yaw_err_rad: float = 0.0
+    F_ned: Vec3 = (0.0, 0.0, 0.0)
+    hold_count: int = 0
+    status: str = "idle"
+
+
+class Retreat:
+    def __init__(self, vehicle: Vehicle, cfg: RetreatConfig | None = None, curve: ThrustCurve | None = None):
+        self.cfg = c = cfg if cfg is not None else RetreatConfig()
+        self.m = float(vehicle.mass_kg)
+        self.out = law_shaper(self.m, curve or thrust_curve(vehicle), c)
+        self.status = "idle"
+        self.n: Vec2 = (1.0, 0.0)
+        self.p_c: Vec2 = (0.0, 0.0)
+        self.p_r: Vec2 = (0.0, 0.0)
+        self.z_hold = 0.0
+        self.yaw_target = 0.0
+        self.face = "+x"
+        self._t0 = self._t_best = 0.0
+        self._best = 0.0
+        self._hold = 0
+
+    def activate(self, t: float, state: KinState, prev_cmd: AttitudeCommand | None, contact_point_ned: Sequence[float],
+                 contact_normal_ned: Sequence[float] | None, z_hold: float | None = None) -> bool:
+        """Start retreating. The normal (from the obstacle into the vehicle) is made horizontal; if it is
+        unusable the direction from the contact point to the vehicle is used. False: no direction."""
+        p = state.p_ned
+        n = unit_xy(contact_normal_ned) if contact_normal_ned is not None else None
+        if n is None:
+            n = unit_xy((p[0] - contact_point_ned[0], p[1] - contact_point_ned[1]))
+        if n is None or not math.isfinite(contact_point_ned[0] + contact_point_ned[1] + p[0] + p[1] + p[2]):
+            self.status = "failed"
+            return False
+        self.n = n
+        self.p_c = (float(contact_point_ned[0]), float(contact_point_ned[1]))
+        s = (p[0] - self.p_c[0]) * n[0] + (p[1] - self.p_c[1]) * n[1]
+        k = self.cfg.d_s_m - s
+        self.p_r = (p[0] + k * n[0], p[1] + k * n[1])
+        self.z_hold = p[2] if z_hold is None else z_hold
+        self.yaw_target, self.face = face_for_wall(n, yaw_of(state.q_ned_frd))
+        self.out.start(t, prev_cmd, state.q_ned_frd)
+        self._t0 = self._t_best = t
+        self._best = s
+        self._hold = 0
+        self.status = "active"
+        return True
+
+    def progress(self, p_ned: Sequence[float]) -> float:
+        return (p_ned[0] - self.p_c[0]) * self.n[0] + (p_ned[1] - self.p_c[1]) * self.n[1]
+
+    def update(self, now: float, inp: ModeInputs) -> ModeOutput:
+        """One sample: DONE when retreated and square, STUCK / TIMEOUT (escalations), NO_COMMAND."""
+        cmd, diag = self._law(now, inp.dt, inp.p_ned, inp.v_ned, inp.q_ned_frd, inp.omega_frd)
+        return ModeOutput(cmd, None, status_of(cmd, diag.status, _STATUS), diag)
+
+    def _law(self, t: float, dt: float, p_ned: Vec3, v_ned: Vec3, q_ned_frd: Quat,
+             omega_frd: Vec3) -> tuple[AttitudeCommand | None, RetreatDiag]:
+        c = self.cfg
+        diag = RetreatDiag(status=self.status)
+        if self.status == "idle" or self.status == "failed":
+            return None, diag
+        if not math.isfinite(sum(p_ned) + sum(v_ned) + sum(q_ned_frd) + sum(omega_frd) + dt + t):
+            return None, diag
+        m, n = self.m, self.n
+        ex, ey = self.p_r[0] - p_ned[0], self.p_r[1] - p_ned[1]
+        vrx, vry = c.kp_pos_1_s * ex, c.kp_pos_1_s * ey
+        h = math.hypot(vrx, vry)
+        if h > c.v_max_m_s:
+            vrx, vry = vrx * c.v_max_m_s / h, vry * c.v_max_m_s / h
+        ax, ay = c.kv_1_s * (vrx - v_ned[0]), c.kv_1_s * (vry - v_ned[1])
+        h = math.hypot(ax, ay)
+        if h > c.a_max_m_s2:
+            ax, ay = ax * c.a_max_m_s2 / h, ay * c.a_max_m_s2 / h
+        az = clamp(c.kp_z_1_s2 * (self.z_hold - p_ned[2]) - c.kd_z_1_s * v_ned[2], -c.a_z_max_m_s2, c.a_z_max_m_s2)
+        yaw = yaw_of(q_ned_frd)
+        self.out.yaw_step(dt, self.yaw_target, yaw)
+        cmd, F = self.out.emit(t, m * ax, m * ay, m * (az - GRAVITY_M_S2), q_ned_frd)
+        # progress, stuck, done
+        s = self.progress(p_ned)
+        rem = c.d_s_m - s
+        e_yaw = wrap_pi(self.yaw_target - yaw)
+        if s > self._best + c.stuck_progress_m:
+            self._best, self._t_best = s, t
+        ok = (rem < c.pos_tol_m and abs(omega_frd[2]) < c.yaw_rate_tol_rad_s and math.hypot(v_ned[0], v_ned[1]) <
+              c.speed_tol_m_s and abs(e_yaw) < c.yaw_tol_rad)
+        self._hold = self._hold + 1 if ok else 0
+        if self.status == "active":
+            if self._hold >= c.n_hold:
+                self.status = "done"
+            elif rem >= c.pos_tol_m and t - self._t_best > c.stuck_time_s:
+                self.status = "stuck"
+            elif t - self._t0 > c.timeout_s:
+                self.status = "timeout"
+        diag.progress_m, diag.remaining_m, diag.yaw_err_rad, diag.F_ned = s, rem, e_yaw, F
+        diag.hold_count, diag.status = self._hold, self.status
+        return cmd, diag
+
+    def done(self) -> bool:
+        return self.status == "done"
+

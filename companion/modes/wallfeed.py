@@ -1,0 +1,72 @@
+"""Wall-map point acquisition while sliding, and the ``wall_map`` log. Pure.
+
+Points (SLIDE, while touching: estimated external force along the wall normal above APPROACH's
+``f_touch_n``): the centre of the cage face in contact, i.e. the vehicle position moved by the
+cage's half size against the wall normal ``n_face`` computed from the *measured* yaw and the chosen
+face (``p - h n_face``, not from the line estimate, so the fit is not circular). It needs no
+contact-point estimate from the wrench (whose moment arm is noisy for a flat face contact) and with
+the face square to the wall it lies on the wall face. Weight ``w = w_r w_n`` (APPROACH's confidence
+law), normal hint ``n_face``; only while the face is within ``pipeline.map_face_align_rad`` of the line.
+"""
+
+from __future__ import annotations
+
+import math
+
+from companion.config import ApproachConfig, PipelineConfig
+from companion.contact.wallmap import WallLine, WallMap, w_normal, w_rot, wall_normal_from_yaw
+from companion.estimation.wrench import WrenchEstimate
+from companion.maths.rotations import q_rotate, yaw_of
+from companion.modes import events
+from companion.modes.interface import PipelineOut
+from companion.modes.shaper import Quat, Vec2, Vec3
+
+
+class WallMapFeeder:
+    """Feeds :class:`companion.contact.wallmap.WallMap` with face-centre points and logs it."""
+
+    def __init__(self, wallmap: WallMap, face_half_m: float, approach_cfg: ApproachConfig, pcfg: PipelineConfig):
+        self.wallmap = wallmap
+        self.face_half_m = face_half_m
+        self.acfg = approach_cfg
+        self.pcfg = pcfg
+        self.maps_logged = 0
+
+    def start(self, now: float, p_ned: Vec3, n_xy: Vec2, direction: int) -> tuple[WallLine | None, Vec2]:
+        """A fresh map from APPROACH's wall normal: the prior line through the face centre."""
+        self.wallmap.reset()
+        h = self.face_half_m
+        point = (p_ned[0] - h * n_xy[0], p_ned[1] - h * n_xy[1])
+        self.wallmap.init_prior(n_xy, point, 1.0, now)
+        self.wallmap.set_direction(direction)
+        return self.wallmap.line(), point
+
+    def face_point(self, p_ned: Vec3, q_ned_frd: Quat, face: str) -> tuple[Vec3, Vec2]:
+        n = wall_normal_from_yaw(yaw_of(q_ned_frd), face)
+        h = self.face_half_m
+        return (p_ned[0] - h * n[0], p_ned[1] - h * n[1], p_ned[2]), n
+
+    def feed(self, now: float, p_ned: Vec3, v_ned: Vec3, q_ned_frd: Quat, omega_frd: Vec3,
+             est: WrenchEstimate | None, face: str) -> None:
+        """One SLIDE sample: add the face centre when touching with the face flush to the line."""
+        line = self.wallmap.line()
+        if line is None or est is None or not est.valid:
+            return
+        f = est.f_ext_frd
+        fn = q_rotate(q_ned_frd, f)
+        f_n = line.n_xy[0] * fn[0] + line.n_xy[1] * fn[1]
+        if not f_n > self.acfg.f_touch_n:
+            return
+        c = self.acfg
+        v_n = line.n_xy[0] * v_ned[0] + line.n_xy[1] * v_ned[1]
+        w = w_rot(omega_frd[2], c.k_r_s_rad) * w_normal(v_n, c.k_n_s_m, c.v0_m_s)
+        point, n_face = self.face_point(p_ned, q_ned_frd, face)
+        if abs(math.atan2(n_face[0] * line.n_xy[1] - n_face[1] * line.n_xy[0],
+                          n_face[0] * line.n_xy[0] + n_face[1] * line.n_xy[1])) > self.pcfg.map_face_align_rad:
+            return  # face not flush (e.g. turned by a contact at the wall end): its centre is off the wall
+        self.wallmap.add(now, point, w, n_face)
+
+    def log(self, now: float, out: PipelineOut, why: str) -> None:
+        """A ``wall_map`` event (wall passed, map reset, SLIDE escalated)."""
+        self.maps_logged += 1
+        events.wall_map(out, now, self.maps_logged, why, self.wallmap.to_dict())
