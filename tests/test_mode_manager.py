@@ -1,0 +1,535 @@
+"""The contact mode manager's table (companion.modes.manager / transitions) without a simulation.
+
+The laws are replaced by scripted fakes (a status per mode), so each test checks one row of the
+table: the transition, its events and its texts, the escalations, the time limits and the policies.
+No wall-clock timing: FC time is synthetic.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import pytest
+
+from companion.config import CompanionConfig, Mission, Waypoint, load_vehicle
+from companion.control.se3 import AttitudeCommand
+from companion.maths.vehicle import GRAVITY_M_S2, thrust_curve
+from companion.mission.reference import MissionReference
+from companion.modes.interface import ContactMode, ModeInputs, ModeOutput, ModeStatus, PipelineOut
+from companion.modes.manager import ModeManager
+from companion.modes.resume import ResumeDiag
+from companion.modes.slide import SlideDiag
+from companion.modes.transitions import LIMITS, MAX_RETREAT_CONTACTS, TRANSITIONS, Act
+
+ROOT = Path(__file__).resolve().parents[1]
+VEH = load_vehicle(ROOT / "config/x8_coaxial.yaml")
+CFG = CompanionConfig()
+W = VEH.mass_kg * GRAVITY_M_S2
+M, S = ContactMode, ModeStatus
+DT = 0.004
+P = (0.0, 0.0, -1.5)
+Q0 = (1.0, 0.0, 0.0, 0.0)
+V0 = (0.0, 0.0, 0.0)
+LAST = AttitudeCommand(Q0, thrust_curve(VEH).normalized(W), W, 0.0)  # the core's previous command
+
+
+def mission(policy: str = "slide") -> Mission:
+    return Mission(contact_policy=policy, waypoints=[Waypoint(position_m=(0.0, 0.0, -1.5), speed_m_s=1.0),
+                                                     Waypoint(position_m=(6.0, 0.0, -1.5), speed_m_s=1.0)])
+
+
+class FakeMode:
+    """A mode whose update returns a scripted status (and a command unless NO_COMMAND)."""
+
+    def __init__(self, name: str, diag=None):
+        self.name = name
+        self.status = S.RUNNING
+        self.can_start = True
+        self.cmd = AttitudeCommand(Q0, 0.5, W, 0.0)
+        self.diag = diag
+        self.activations: list[tuple] = []
+        self.updates: list[float] = []
+        self.n, self.face, self.yaw_target, self.sum_w = (-1.0, 0.0), "+x", 0.0, 7.0
+
+    def activate(self, now, state, last_cmd, *args) -> bool:
+        self.activations.append((now, last_cmd, args))
+        return self.can_start
+
+    def update(self, now: float, inp: ModeInputs) -> ModeOutput:
+        self.updates.append(now)
+        cmd = None if self.status is S.NO_COMMAND or self.name in ("resume", "hold") else self.cmd
+        return ModeOutput(cmd, None, self.status, self.diag)
+
+    def wall_normal(self):
+        return self.n
+
+    def wall_yaw(self):
+        return 0.0
+
+
+def manager(policy: str = "slide") -> tuple[ModeManager, dict[str, FakeMode]]:
+    mgr = ModeManager(VEH, mission(policy), CFG)
+    fakes = {"stabilizer": FakeMode("stabilizer"), "retreat": FakeMode("retreat"), "approach": FakeMode("approach"),
+             "slide": FakeMode("slide", SlideDiag(e_psi=math.radians(40.0))), "resume": FakeMode("resume", ResumeDiag())}
+    for k, f in fakes.items():
+        setattr(mgr, k, f)
+    mgr.modes.update({M.STABILIZE: fakes["stabilizer"], M.RETREAT: fakes["retreat"], M.APPROACH: fakes["approach"],
+                      M.SLIDE: fakes["slide"], M.RESUME: fakes["resume"]})
+    mgr.contact_normal = (-1.0, 0.0, 0.0)
+    mgr.contact_point = (0.4, 0.0, -1.5)
+    return mgr, fakes
+
+
+def ref() -> MissionReference:
+    return MissionReference(mission(), P, 0.0, 0.0)
+
+
+def step(mgr: ModeManager, now: float, onset: bool = False, mission_ref: MissionReference | None = None) -> PipelineOut:
+    out = PipelineOut()
+    mgr.step(now, ModeInputs(DT, P, V0, Q0, V0, None, None, LAST), onset, mission_ref, out)
+    return out
+
+
+def kinds(out: PipelineOut) -> list[str]:
+    return [e.kind for e in out.events]
+
+
+def mode_texts(out: PipelineOut) -> list[str]:
+    return [e.text for e in out.events if e.kind == "mode"]
+
+
+def escalations(out: PipelineOut) -> list[str]:
+    return [e.text for e in out.events if e.kind == "escalation"]
+
+
+def drive_to(mgr: ModeManager, fakes: dict[str, FakeMode], target: ContactMode, t: float = 1.0) -> float:
+    """From NOMINAL through the slide sequence to ``target`` (each step one sample); returns the time."""
+    chain = [(M.STABILIZE, "stabilizer"), (M.RETREAT, "retreat"), (M.APPROACH, "approach"), (M.SLIDE, "slide"),
+             (M.RESUME, "resume")]
+    step(mgr, t, onset=True, mission_ref=ref())
+    for mode, name in chain:
+        if mgr.mode == target:
+            return t
+        assert mgr.mode == mode
+        fakes[name].status = S.DONE
+        t += DT
+        step(mgr, t, mission_ref=ref())
+        fakes[name].status = S.RUNNING
+        if mode == M.SLIDE:
+            pass
+    assert mgr.mode == target
+    return t
+
+
+# --------------------------------------------------------------------------- names and table
+def test_mode_names_are_the_logged_strings() -> None:
+    assert [m.value for m in M] == ["NOMINAL", "STABILIZE", "RETREAT", "APPROACH", "SLIDE", "RESUME", "HOLD"]
+    assert f"{M.SLIDE} -> {M.RESUME}" == "SLIDE -> RESUME" and M.HOLD == "HOLD"
+
+
+def test_every_escalation_row_goes_to_hold() -> None:
+    for (mode, status), rule in TRANSITIONS.items():
+        if rule.act is Act.ESCALATE:
+            assert rule.to == M.HOLD and status is not S.DONE and mode != M.HOLD
+
+
+# --------------------------------------------------------------------------- NOMINAL / STABILIZE
+def test_nominal_stays_without_contact() -> None:
+    mgr, f = manager()
+    out = step(mgr, 1.0)
+    assert mgr.mode == M.NOMINAL and out.events == [] and out.command is None and not f["stabilizer"].updates
+
+
+def test_contact_in_nominal_starts_stabilize_bumpless_and_runs_it_at_once() -> None:
+    mgr, f = manager()
+    out = step(mgr, 1.0, onset=True)
+    assert mgr.mode == M.STABILIZE and mode_texts(out) == ["NOMINAL -> STABILIZE: contact confirmed"]
+    assert f["stabilizer"].activations[0][1] is LAST  # activated with the previous command
+    assert f["stabilizer"].updates == [1.0] and out.command is f["stabilizer"].cmd
+
+
+def test_stabilize_without_safe_command_sends_nothing() -> None:
+    mgr, f = manager()
+    step(mgr, 1.0, onset=True)
+    f["stabilizer"].status = S.NO_COMMAND
+    out = step(mgr, 1.004)
+    assert out.unsafe and out.command is None and mgr.mode == M.STABILIZE and out.events == []
+
+
+def test_policy_hold_hovers_after_stabilize() -> None:
+    mgr, f = manager("hold")
+    step(mgr, 1.0, onset=True)
+    f["stabilizer"].status = S.DONE
+    out = step(mgr, 1.5)
+    assert mgr.mode == M.HOLD and out.handback is None and out.command is None and out.ref is not None
+    assert mode_texts(out) == ["STABILIZE -> HOLD: stable: tilt and rates within bounds"]
+    assert not f["retreat"].activations
+
+
+def test_policy_abort_hands_back_after_stabilize() -> None:
+    mgr, f = manager("abort")
+    step(mgr, 1.0, onset=True)
+    f["stabilizer"].status = S.DONE
+    out = step(mgr, 1.5)
+    assert mgr.mode == M.HOLD and out.handback == "contact policy abort" and kinds(out) == ["abort", "mode"]
+
+
+def test_policy_slide_retreats_after_stabilize_in_the_same_sample() -> None:
+    mgr, f = manager("slide")
+    step(mgr, 1.0, onset=True)
+    f["stabilizer"].status = S.DONE
+    out = step(mgr, 1.5)
+    assert mgr.mode == M.RETREAT and f["retreat"].updates == [1.5]
+    assert out.command is f["retreat"].cmd and f["retreat"].activations[0][1] is f["stabilizer"].cmd
+    ev = [e for e in out.events if e.kind == "mode"][0]
+    assert ev.data["mode"] == "RETREAT" and ev.data["normal_ned"] == [-1.0, 0.0, 0.0]
+
+
+def test_policy_slide_without_normal_holds() -> None:
+    mgr, f = manager("slide")
+    mgr.contact_normal = None
+    step(mgr, 1.0, onset=True)
+    f["stabilizer"].status = S.DONE
+    out = step(mgr, 1.5)
+    assert mgr.mode == M.HOLD and escalations(out) == ["no usable contact normal: hold"]
+    assert out.statustexts == []  # a hold as after the hold policy, not an escalation STATUSTEXT
+
+
+def test_retreat_that_cannot_start_holds() -> None:
+    mgr, f = manager("slide")
+    f["retreat"].can_start = False
+    step(mgr, 1.0, onset=True)
+    f["stabilizer"].status = S.DONE
+    out = step(mgr, 1.5)
+    assert mgr.mode == M.HOLD and escalations(out) == ["retreat could not start: hold"]
+
+
+# --------------------------------------------------------------------------- RETREAT
+@pytest.mark.parametrize("status, text", [(S.STUCK, "retreat stuck"), (S.TIMEOUT, "retreat timeout"),
+                                          (S.FAILED, "retreat failed"), (S.NO_COMMAND, "retreat no command")])
+def test_retreat_escalations(status: ModeStatus, text: str) -> None:
+    mgr, f = manager()
+    t = drive_to(mgr, f, M.RETREAT)
+    f["retreat"].status = status
+    out = step(mgr, t + DT)
+    assert mgr.mode == M.HOLD and escalations(out) == [f"RETREAT: {text}: safe hover"]
+    assert out.statustexts[0].text == f"contact: {text[:30]}, hold" and out.command is None
+    assert out.events[-1].data == {"mode": "HOLD", "prev": "RETREAT"}
+
+
+def test_retreat_done_approaches_in_the_same_sample() -> None:
+    mgr, f = manager()
+    t = drive_to(mgr, f, M.RETREAT)
+    f["retreat"].status = S.DONE
+    out = step(mgr, t + DT)
+    assert mgr.mode == M.APPROACH and f["approach"].updates == [t + DT] and out.command is f["approach"].cmd
+    assert mode_texts(out) == ["RETREAT -> APPROACH: retreat done: clear of the obstacle, face square"]
+    assert out.events[0].data["direction"] == 1  # final waypoint straight behind the wall: the +1 tie-break
+
+
+def test_contact_while_retreating_is_a_fresh_episode_at_most_twice() -> None:
+    mgr, f = manager()
+    t = drive_to(mgr, f, M.RETREAT)
+    assert MAX_RETREAT_CONTACTS == 2
+    for k in (1, 2):  # two restarts per episode
+        assert mgr.takes_fresh_contact()
+        t += DT
+        out = step(mgr, t, onset=True)
+        assert mgr.mode == M.STABILIZE and out.events[0].data["retreat_contacts"] == k
+        assert mode_texts(out)[0] == "RETREAT -> STABILIZE: contact while retreating: the contact normal is taken afresh"
+        f["stabilizer"].status = S.DONE
+        t += DT
+        step(mgr, t)
+        f["stabilizer"].status = S.RUNNING
+        assert mgr.mode == M.RETREAT
+    assert not mgr.takes_fresh_contact()
+    out = step(mgr, t + DT, onset=True)  # a third one: RETREAT goes on
+    assert mgr.mode == M.RETREAT and out.events == []
+
+
+def test_contact_in_other_modes_changes_nothing() -> None:
+    for target in (M.APPROACH, M.SLIDE, M.RESUME):
+        mgr, f = manager()
+        t = drive_to(mgr, f, target)
+        assert not mgr.takes_fresh_contact()
+        out = step(mgr, t + DT, onset=True, mission_ref=ref())
+        assert mgr.mode == target and [e for e in out.events if e.kind == "mode"] == []
+
+
+def test_a_new_episode_after_nominal_resets_the_retreat_count() -> None:
+    mgr, f = manager()
+    t = drive_to(mgr, f, M.RETREAT)
+    step(mgr, t + DT, onset=True)
+    assert mgr.retreat_contacts == 1
+    out = PipelineOut()
+    mgr.reset_after_failsafe(t + 2 * DT, out)
+    step(mgr, t + 3 * DT, onset=True)
+    assert mgr.retreat_contacts == 0 and mgr.mode == M.STABILIZE
+
+
+# --------------------------------------------------------------------------- APPROACH
+def test_approach_timeout_after_the_pipeline_limit_only() -> None:
+    mgr, f = manager()
+    t0 = drive_to(mgr, f, M.APPROACH)
+    limit = CFG.pipeline.approach_timeout_s
+    out = step(mgr, t0 + limit)  # not over yet (strictly greater)
+    assert mgr.mode == M.APPROACH and out.events == []
+    out = step(mgr, t0 + limit + DT)
+    assert mgr.mode == M.HOLD
+    assert escalations(out) == [f"APPROACH: approach: not ready to slide after {limit:.0f} s: safe hover"]
+
+
+def test_approach_timeout_wins_over_ready() -> None:
+    mgr, f = manager()
+    t0 = drive_to(mgr, f, M.APPROACH)
+    f["approach"].status = S.DONE
+    step(mgr, t0 + CFG.pipeline.approach_timeout_s + DT)
+    assert mgr.mode == M.HOLD
+
+
+@pytest.mark.parametrize("status, text", [(S.NO_CONTACT, "approach: no_contact"), (S.FAILED, "approach: failed"),
+                                          (S.NO_COMMAND, "approach: no command")])
+def test_approach_escalations(status: ModeStatus, text: str) -> None:
+    mgr, f = manager()
+    t = drive_to(mgr, f, M.APPROACH)
+    f["approach"].status = status
+    out = step(mgr, t + CFG.pipeline.approach_timeout_s + 1.0)  # its own reason wins over the limit
+    assert mgr.mode == M.HOLD and escalations(out) == [f"APPROACH: {text}: safe hover"]
+
+
+def test_approach_ready_slides_in_the_same_sample() -> None:
+    mgr, f = manager()
+    t = drive_to(mgr, f, M.APPROACH)
+    f["approach"].status = S.DONE
+    out = step(mgr, t + DT)
+    assert mgr.mode == M.SLIDE and f["slide"].updates == [t + DT]
+    assert mode_texts(out) == ["APPROACH -> SLIDE: approach ready: sum w 7"]
+    assert kinds(out) == ["mode", "slide_diag"]
+
+
+def test_approach_that_cannot_start_escalates_from_retreat() -> None:
+    mgr, f = manager()
+    t = drive_to(mgr, f, M.RETREAT)
+    f["approach"].can_start = False
+    f["retreat"].status = S.DONE
+    out = step(mgr, t + DT)
+    assert mgr.mode == M.HOLD and escalations(out) == ["RETREAT: approach could not start: safe hover"]
+
+
+# --------------------------------------------------------------------------- SLIDE
+def test_slide_time_limit_escalates_and_logs_the_map() -> None:
+    mgr, f = manager()
+    t0 = drive_to(mgr, f, M.SLIDE)
+    limit = CFG.pipeline.slide_timeout_s
+    assert limit == 60.0
+    step(mgr, t0 + limit)
+    assert mgr.mode == M.SLIDE
+    out = step(mgr, t0 + limit + DT)
+    assert mgr.mode == M.HOLD and kinds(out) == ["wall_map", "escalation", "mode"]
+    assert out.events[0].data["reason"] == "escalation"
+    assert escalations(out) == ["SLIDE: slide: wall end not found in time: safe hover"]
+
+
+def test_slide_without_command_escalates() -> None:
+    mgr, f = manager()
+    t = drive_to(mgr, f, M.SLIDE)
+    f["slide"].status = S.NO_COMMAND
+    out = step(mgr, t + DT)
+    assert mgr.mode == M.HOLD and escalations(out) == ["SLIDE: slide: no command: safe hover"]
+
+
+def test_slide_reset_goes_back_to_approach_next_sample() -> None:
+    mgr, f = manager()
+    t = drive_to(mgr, f, M.SLIDE)
+    n_updates = len(f["approach"].updates)
+    f["slide"].status = S.RESET
+    mgr.next_slide_diag = math.inf
+    out = step(mgr, t + DT)
+    assert mgr.mode == M.APPROACH and len(f["approach"].updates) == n_updates  # APPROACH runs from the next sample
+    assert kinds(out) == ["wall_map", "mode"] and out.events[0].data["reason"] == "reset"
+    assert mode_texts(out) == ["SLIDE -> APPROACH: yaw deviation 40 deg: wall estimate reset"]
+    assert out.command is f["slide"].cmd and f["approach"].activations[-1][1] is f["slide"].cmd
+
+
+def test_slide_diag_every_half_second() -> None:
+    mgr, f = manager()
+    t = drive_to(mgr, f, M.SLIDE)
+    n = 0
+    for k in range(1, 251):  # 1 s more
+        n += kinds(step(mgr, t + k * DT)).count("slide_diag")
+    assert n == 2
+
+
+def test_wall_passed_resumes_in_the_same_sample() -> None:
+    mgr, f = manager()
+    t = drive_to(mgr, f, M.SLIDE)
+    f["slide"].status = S.DONE
+    out = step(mgr, t + DT, mission_ref=ref())
+    assert mgr.mode == M.RESUME and f["resume"].updates == [t + DT]
+    assert kinds(out)[:2] == ["wall_map", "mode"] and out.events[0].data["reason"] == "passed"
+    assert mode_texts(out) == ["SLIDE -> RESUME: wall passed"] and "clear_ned" in out.events[1].data
+    assert out.command is f["slide"].cmd  # the first RESUME sample still flies the last SLIDE command
+
+
+def test_wall_passed_without_mission_reference_escalates() -> None:
+    mgr, f = manager()
+    t = drive_to(mgr, f, M.SLIDE)
+    f["slide"].status = S.DONE
+    out = step(mgr, t + DT, mission_ref=None)
+    assert mgr.mode == M.HOLD and [e.data.get("reason") for e in out.events if e.kind == "wall_map"] == [
+        "passed", "escalation"]
+    assert escalations(out) == ["SLIDE: no mission reference to resume: safe hover"]
+
+
+# --------------------------------------------------------------------------- RESUME
+def test_resume_timeout_is_checked_before_the_update() -> None:
+    mgr, f = manager()
+    t0 = drive_to(mgr, f, M.RESUME)
+    limit = CFG.pipeline.resume_timeout_s
+    n = len(f["resume"].updates)
+    step(mgr, t0 + limit)
+    assert mgr.mode == M.RESUME and len(f["resume"].updates) == n + 1
+    out = step(mgr, t0 + limit + DT)
+    assert mgr.mode == M.HOLD and len(f["resume"].updates) == n + 1
+    assert escalations(out) == [f"RESUME: resume: path not rejoined after {limit:.0f} s: safe hover"]
+
+
+def test_resume_done_flies_the_remaining_mission() -> None:
+    mgr, f = manager()
+    t = drive_to(mgr, f, M.RESUME)
+    mgr.rejoin.segment = 0
+    f["resume"].status = S.DONE
+    out = step(mgr, t + DT)
+    assert mgr.mode == M.NOMINAL and out.new_reference is not None
+    assert mode_texts(out) == ["RESUME -> NOMINAL: rejoined the mission path"]
+    assert out.events[0].data["waypoints_left"] == 2
+
+
+# --------------------------------------------------------------------------- HOLD
+def test_hold_hands_back_once_after_its_limit() -> None:
+    mgr, f = manager()
+    t = drive_to(mgr, f, M.RETREAT)
+    f["retreat"].status = S.STUCK
+    out = step(mgr, t)
+    hold_ref = out.ref
+    limit = CFG.pipeline.hold_timeout_s
+    out = step(mgr, t + limit)
+    assert out.handback is None and out.ref is hold_ref
+    out = step(mgr, t + limit + DT)
+    assert out.handback == f"safe hover for {limit:.0f} s" and kinds(out) == ["escalation"]
+    assert escalations(out)[0].startswith("HOLD: safe hover for 30 s (mission not resumed)")
+    out = step(mgr, t + limit + 2 * DT)
+    assert out.handback is None and out.events == [] and out.ref is hold_ref
+
+
+def test_failsafe_reset_returns_to_nominal_and_rearms_the_hand_back() -> None:
+    mgr, f = manager()
+    t = drive_to(mgr, f, M.RETREAT)
+    f["retreat"].status = S.STUCK
+    step(mgr, t)
+    step(mgr, t + CFG.pipeline.hold_timeout_s + DT)
+    assert mgr.handed_back
+    out = PipelineOut()
+    mgr.reset_after_failsafe(t + 40.0, out)
+    assert mgr.mode == M.NOMINAL and not mgr.handed_back
+    assert mode_texts(out) == ["HOLD -> NOMINAL: telemetry failsafe recovered: the contact handling starts afresh"]
+    out = PipelineOut()
+    mgr.reset_after_failsafe(t + 41.0, out)
+    assert out.events == []  # already NOMINAL
+
+
+def test_limits_cover_the_documented_modes() -> None:
+    assert {m: lim.cfg_field for m, lim in LIMITS.items()} == {
+        M.APPROACH: "approach_timeout_s", M.SLIDE: "slide_timeout_s", M.RESUME: "resume_timeout_s",
+        M.HOLD: "hold_timeout_s"}
+
+
+# --------------------------------------------------------------------------- policies of the units
+@pytest.mark.parametrize("final_y, expected", [(3.0, -1), (-3.0, 1), (0.05, 1)])
+def test_slide_direction_toward_the_final_waypoint(final_y: float, expected: int) -> None:
+    mgr, _ = manager()
+    mgr.mission = Mission(waypoints=[Waypoint(position_m=(5.0, final_y, -1.5), speed_m_s=1.0)])
+    # wall normal (-1, 0): t = (0, -1); +y is direction -1; within 0.1 m: the +1 tie-break
+    assert mgr.slide_direction(P, (-1.0, 0.0)) == expected
+
+
+def test_resume_is_done_only_after_a_fully_blended_command_was_sent() -> None:
+    from companion.modes.resume import Resume
+    from companion.modes.shaper import KinState
+    from companion.mission.reference import hold_sample
+    r = Resume(VEH, CFG.resume)
+    r.activate(0.0, KinState(P, V0, Q0), LAST)
+    target = hold_sample(P, 0.0)
+    inp = ModeInputs(DT, P, V0, Q0, V0, target=target)
+    out = r.update(2.0 * CFG.resume.t_blend_s, inp)  # blended, at the target
+    assert out.status is S.RUNNING and out.blend.b == 1.0 and out.reference is target
+    out = r.update(2.0 * CFG.resume.t_blend_s + DT, ModeInputs(DT, P, V0, Q0, V0, last_cmd=None, target=target))
+    assert out.status is S.RUNNING  # that sample sent nothing (no safe tracking command)
+    out = r.update(2.0 * CFG.resume.t_blend_s + 2 * DT, ModeInputs(DT, P, V0, Q0, V0, last_cmd=LAST, target=target))
+    assert out.status is S.DONE
+
+
+def test_resume_blend_rejects_a_non_finite_tracking_command() -> None:
+    from companion.modes.resume import ResumeBlend
+    bl = ResumeBlend(1.0, 0.0, 0.5, (0.0, 0.0, -W), W, 0.0, thrust_curve(VEH))
+    assert bl.apply(None) is None
+    nan_cmd = AttitudeCommand((math.nan, 0.0, 0.0, 0.0), 0.5, W, 0.0)
+    assert bl.apply(nan_cmd) is None
+    assert ResumeBlend(1.0, 0.0, 1.0, (0.0, 0.0, -W), W, 0.0, thrust_curve(VEH)).apply(nan_cmd) is None
+    mid = bl.apply(LAST)
+    assert mid is not None and mid.thrust_n == pytest.approx(W)
+    assert ResumeBlend(1.0, 0.0, 1.0, (0.0, 0.0, -W), W, 0.0, thrust_curve(VEH)).apply(LAST) is LAST
+
+
+def _store() -> "TelemetryStore":
+    from companion.io.codec import AttitudeMsg, ImuMsg, PositionMsg
+    from companion.io.telemetry import TelemetryStore
+    st = TelemetryStore()
+    st.imu, st.imu_fc_s = ImuMsg(1_000_000, (0.0, 0.0, -GRAVITY_M_S2), V0), 1.0
+    st.attitude, st.attitude_fc_s = AttitudeMsg(1000, Q0, V0), 1.0
+    st.position, st.position_fc_s = PositionMsg(1000, P, V0), 1.0
+    return st
+
+
+class _Onset:
+    onset, ended, in_contact, channel = True, False, True, "force"
+    stat_force = stat_moment = 0.0
+
+
+@pytest.mark.parametrize("handling", [False, True])
+def test_baseline_controller_never_steps_the_manager(handling: bool) -> None:
+    """``--controller baseline``: estimator and detector run and log, the modes never (kept tracking)."""
+    from companion.mission.sequencer import Phase
+    from companion.modes.pipeline import ContactPipeline
+    pl = ContactPipeline(VEH, mission(), CFG, contact_handling=handling)
+    called = []
+    pl.manager.step = lambda *a, **k: called.append(a)  # type: ignore[method-assign]
+    pl.calibration.state = "done"
+    pl.detector.update = lambda est: _Onset()  # type: ignore[method-assign]
+    out = pl.step(1.0, _store(), Phase.MISSION, LAST)
+    assert "contact" in kinds(out)  # detected and logged either way
+    assert (len(called) == 1) is handling and pl.mode == M.NOMINAL
+
+
+def test_no_modes_before_the_hover_calibration() -> None:
+    from companion.mission.sequencer import Phase
+    from companion.modes.pipeline import ContactPipeline
+    pl = ContactPipeline(VEH, mission(), CFG)
+    called = []
+    pl.manager.step = lambda *a, **k: called.append(a)  # type: ignore[method-assign]
+    pl.step(1.0, _store(), Phase.MISSION, LAST)  # calibration not done: no detector, no modes
+    assert called == [] and pl.det is None
+
+
+def test_command_model_calibration_starts_after_the_mission_settle_time() -> None:
+    from companion.mission.sequencer import Phase
+    from companion.modes.pipeline import ContactPipeline
+    pl = ContactPipeline(VEH, mission(), CFG)
+    started = []
+    pl.estimator.calibration_start = lambda now: started.append(now)  # type: ignore[method-assign]
+    st = _store()
+    for k in range(40):  # no ESC telemetry: the command model, from the mission start
+        pl.step(1.0 + k * DT, st, Phase.MISSION, LAST)
+    assert pl.calibration.state == "running" and len(started) == 1
+    assert 0.1 <= started[0] - 1.0 < 0.1 + 2 * DT  # 0.1 s (5 / K_f) after the mission start
