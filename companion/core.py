@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 
 from companion.io.codec import CommandLong, StatusText
 from companion.config import CompanionConfig, Mission, Vehicle
-from companion.modes.pipeline import ContactPipeline
+from companion.modes.pipeline import ContactPipeline, PipelineOut
 from companion.estimation.kinematic_observer import KinematicObserver
 from companion.mission.reference import AccelBudget, MissionReference, RefSample, hold_sample
 from companion.maths.rotations import yaw_of
@@ -87,6 +87,18 @@ def mission_in_local_frame(mission: Mission, ground_z_ned_m: float) -> Mission:
     return mission.model_copy(update={"waypoints": wps})
 
 
+def _contact_command(cp: PipelineOut, tracking_cmd: AttitudeCommand | None) -> AttitudeCommand | None:
+    """The command to send: the contact mode's, the RESUME blend of the tracking command, or the
+    tracking command; None when a mode had no safe command."""
+    if cp.unsafe:
+        return None
+    if cp.command is not None:
+        return cp.command
+    if cp.blend is not None:  # RESUME: the tracking command blended in from the last SLIDE command
+        return cp.blend.apply(tracking_cmd)
+    return tracking_cmd
+
+
 class CompanionCore:
     def __init__(self, vehicle: Vehicle, scenario_mission: Mission, cfg: CompanionConfig, *,
                  contact_handling: bool = True):
@@ -133,6 +145,21 @@ class CompanionCore:
     def finished(self) -> bool:
         """The flight is over (landed, disarmed, or could not start): nothing more to do."""
         return self.sequencer.terminal
+
+    def _take_contact_output(self, now: float, cp: PipelineOut, out: StepOutput, ref: RefSample) -> RefSample:
+        """The contact pipeline's events, hand-back and debug vectors into ``out``; the reference to fly
+        (a new mission reference after RESUME, the mode's reference in HOLD / RESUME)."""
+        out.events.extend(cp.events)
+        out.statustexts.extend(cp.statustexts)
+        if cp.handback:
+            self.sequencer.request_handback(cp.handback)
+        out.debug = cp.debug
+        if cp.new_reference is not None:  # RESUME -> NOMINAL: the remaining mission from here
+            self.reference = cp.new_reference
+            ref = self.reference.sample(now)
+        if cp.ref is not None:
+            ref = cp.ref
+        return ref
 
     def step(self, now_fc_s: float, telemetry: TelemetryStore, new_imu: bool = True,
              link_lost: str = "") -> StepOutput:
@@ -248,16 +275,7 @@ class CompanionCore:
 
         # 4. contact pipeline: estimator -> detector -> contact geometry -> mode manager
         cp = self.contact.step(now, st, phase, self._last_cmd, self.reference)
-        out.events.extend(cp.events)
-        out.statustexts.extend(cp.statustexts)
-        if cp.handback:
-            self.sequencer.request_handback(cp.handback)
-        out.debug = cp.debug
-        if cp.new_reference is not None:  # RESUME -> NOMINAL: the remaining mission from here
-            self.reference = cp.new_reference
-            ref = self.reference.sample(now)
-        if cp.ref is not None:
-            ref = cp.ref
+        ref = self._take_contact_output(now, cp, out, ref)
 
         # 5. controller (the tracking controller keeps its state in STABILIZE for a bumpless return)
         dt = 0.0 if self._last_ctrl_t is None else min(MAX_CONTROL_DT_S, max(0.0, now - self._last_ctrl_t))
@@ -271,12 +289,7 @@ class CompanionCore:
                 out.events.append(Event(now, "warning", f"controller refused input, no setpoint: {e}"))
                 self._nan_reported = True
             cmd = None
-        if cp.command is not None:
-            cmd = cp.command
-        elif cp.blend is not None:  # RESUME: the tracking command blended in from the last SLIDE command
-            cmd = cp.blend.apply(cmd)
-        if cp.unsafe:
-            cmd = None
+        cmd = _contact_command(cp, cmd)
         out.setpoint = cmd
         self._last_cmd = cmd
         d = out.diag
