@@ -182,7 +182,7 @@ def test_policy_slide_retreats_after_stabilize_in_the_same_sample() -> None:
     out = step(mgr, 1.5)
     assert mgr.mode == M.RETREAT and f["retreat"].updates == [1.5]
     assert out.command is f["retreat"].cmd and f["retreat"].activations[0][1] is f["stabilizer"].cmd
-    ev = [e for e in out.events if e.kind == "mode"][0]
+    ev = next(e for e in out.events if e.kind == "mode")
     assert ev.data["mode"] == "RETREAT" and ev.data["normal_ned"] == [-1.0, 0.0, 0.0]
 
 
@@ -455,9 +455,9 @@ def test_slide_direction_toward_the_final_waypoint(final_y: float, expected: int
 
 
 def test_resume_is_done_only_after_a_fully_blended_command_was_sent() -> None:
+    from companion.mission.reference import hold_sample
     from companion.modes.resume import Resume
     from companion.modes.shaper import KinState
-    from companion.mission.reference import hold_sample
     r = Resume(VEH, CFG.resume)
     r.activate(0.0, KinState(P, V0, Q0), LAST)
     target = hold_sample(P, 0.0)
@@ -482,7 +482,7 @@ def test_resume_blend_rejects_a_non_finite_tracking_command() -> None:
     assert ResumeBlend(1.0, 0.0, 1.0, (0.0, 0.0, -W), W, 0.0, thrust_curve(VEH)).apply(LAST) is LAST
 
 
-def _store() -> "TelemetryStore":
+def _store():  # -> TelemetryStore, with one sample of IMU, attitude and position
     from companion.io.codec import AttitudeMsg, ImuMsg, PositionMsg
     from companion.io.telemetry import TelemetryStore
     st = TelemetryStore()
