@@ -173,7 +173,7 @@ class _Runner:
         d["foreign_addresses"] = dict(self.link.rx_foreign_addr)
         return d
 
-    async def tick(self) -> None:
+    async def tick(self) -> None:  # noqa: C901 (over the complexity target of 15: to split, issue 13)
         store, core, codec = self.store, self.core, self.codec
         while True:
             m = await self.msgs.get()

@@ -39,13 +39,16 @@ SIM_COMMANDS = {"sim": ("pybullet",), "sweep": ("pybullet", "tqdm"), "plot": ("m
 
 
 def _missing_sim_dependencies(modules: tuple[str, ...]) -> list[str]:
-    import importlib
+    """Which of ``modules`` cannot be imported (looked up, not imported: pybullet prints on import)."""
+    import importlib.util
 
     missing = []
     for m in modules:
         try:
-            importlib.import_module(m)
-        except ImportError:
+            found = importlib.util.find_spec(m) is not None
+        except (ImportError, ValueError):  # ValueError: hidden (sys.modules[m] is None)
+            found = False
+        if not found:
             missing.append(m)
     return missing
 
@@ -122,7 +125,7 @@ def _check(files: list[Path]) -> int:
     return 0
 
 
-def main(argv: list[str] | None = None) -> int:
+def main(argv: list[str] | None = None) -> int:  # noqa: C901 (over the complexity target of 15: to split, issue 13)
     argv = sys.argv[1:] if argv is None else argv
     args = build_parser(sweep_arguments=bool(argv) and argv[0] == "sweep").parse_args(argv)
     signal.signal(signal.SIGTERM, signal.default_int_handler)  # a service stop is handled like Ctrl-C

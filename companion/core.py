@@ -162,7 +162,7 @@ class CompanionCore:
             ref = cp.ref
         return ref
 
-    def step(self, now_fc_s: float, telemetry: TelemetryStore, new_imu: bool = True,
+    def step(self, now_fc_s: float, telemetry: TelemetryStore, new_imu: bool = True,  # noqa: C901 (over the complexity target of 15: to split, issue 13)
              link_lost: str = "") -> StepOutput:
         """One tick. ``new_imu=False`` is the silence path (no new IMU sample): only the
         watchdog and the sequencer run, no setpoint is produced and no controller

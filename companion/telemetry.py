@@ -113,7 +113,7 @@ class TelemetryStore:
             self.fc_time_s = t_s
         return t_s
 
-    def update(self, msg: Telemetry) -> bool:
+    def update(self, msg: Telemetry) -> bool:  # noqa: C901 (over the complexity target of 15: to split, issue 13)
         """File ``msg``; False if it was dropped by the time checks (then nothing changed but the
         counters)."""
         if isinstance(msg, ImuMsg):

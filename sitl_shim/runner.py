@@ -280,7 +280,7 @@ class ShimRunner:
     def request_stop(self, *_args) -> None:
         self._stop = True
 
-    def run(self) -> ShimStats:
+    def run(self) -> ShimStats:  # noqa: C901 (over the complexity target of 15: to split, issue 13)
         sim = self.scenario.sim
         wall0 = time.perf_counter()
         consecutive_timeouts = 0

@@ -65,6 +65,7 @@ def test_lockstep_same_seed_same_run(tmp_path: Path) -> None:
     assert a["mission_completed"] and b["mission_completed"]
     skip = {"wall_time_s", "realtime_factor", "companion_tick_us"}
     assert {k: v for k, v in a.items() if k not in skip} == {k: v for k, v in b.items() if k not in skip}
+    assert {k: v for k, v in a.items() if k not in skip | {"seed"}} != {k: v for k, v in c.items() if k not in skip | {"seed"}}
     gt_a, gt_b = read_groundtruth(tmp_path / "a"), read_groundtruth(tmp_path / "b")
     # the run is up to the companion's last tick (the shim may step once more before its stop
     # signal lands: a race outside the run, which the report excludes too)

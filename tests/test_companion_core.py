@@ -13,7 +13,7 @@ from companion import types as T
 from companion.config import CompanionConfig, Mission, TrackingGains, Waypoint, load_scenario
 from companion.core import CompanionCore
 from companion.mission.reference import MissionReference, hold_sample
-from companion.maths.rotations import q_from_euler, q_rotate, q_to_euler, tilt_rad, wrap_pi, yaw_of
+from companion.maths.rotations import q_from_euler, q_rotate, q_to_euler, tilt_rad, wrap_pi
 from companion.control.se3 import Se3Controller
 from companion.mission.sequencer import Phase, stream_requests
 from companion.telemetry import TelemetryStore

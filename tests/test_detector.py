@@ -181,7 +181,6 @@ def test_hysteresis_and_dwell_times():
     assert not o.in_contact  # 1 of 2
     o = step(12.0)
     assert o.onset and o.in_contact and o.channel == "force"
-    t_on = t[0] - DT
     # between release (5 N) and threshold (10 N): stays in contact (hysteresis)
     o = step(7.0, 100)
     assert o.in_contact and not o.ended

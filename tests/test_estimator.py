@@ -10,7 +10,7 @@ import pytest
 
 from companion.config import EstimatorConfig, load_scenario
 from companion.estimation.wrench import WrenchEstimator
-from companion.maths.rotations import q_from_euler, q_rotate, q_rotate_inv
+from companion.maths.rotations import q_from_euler, q_rotate_inv
 from companion.maths.vehicle import GRAVITY_M_S2, allocation_matrix, hover_rotor_speed_rad_s
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -13,7 +13,7 @@ from companion.config import ApproachConfig, Mission, ResumeConfig, RetreatConfi
 from companion.estimation.wrench import WrenchEstimate
 from companion.modes.stabilize import attitude_from_force
 from companion.mission.reference import MissionReference, RefSample, hold_sample
-from companion.maths.rotations import q_conj, q_from_euler, q_mul, q_rotate, q_rotate_inv, tilt_rad, wrap_pi, yaw_of
+from companion.maths.rotations import q_conj, q_from_euler, q_mul, q_rotate, q_rotate_inv, tilt_rad, wrap_pi
 from companion.types import AttitudeCommand
 from companion.modes.approach import Approach
 from companion.modes.interface import ModeInputs, ModeStatus

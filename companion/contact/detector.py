@@ -204,7 +204,6 @@ class ContactDetector:
         cal = self.calibration
         if cal is None:
             return {"force": None, "moment": None, "total": None, "force_measured": None, "moment_measured": None}
-        cfg = self.cfg
         out = dict(self._info)
         for name, thr, S_fl, S_meas, neff, inv in (
             ("force", self._thr_f, self._Sf, cal.force_cov, self._neff[0], self._If),

@@ -403,7 +403,7 @@ class WallMap:
         self._refit(-math.inf if t is None else t)
         return self._line
 
-    def _refit(self, t: float) -> None:
+    def _refit(self, t: float) -> None:  # noqa: C901 (over the complexity target of 15: to split, issue 13)
         c = self.cfg
         self._t_fit = t
         self._dirty = False

@@ -278,7 +278,7 @@ class WrenchEstimator:
 
     # ------------------------------------------------------------------ hot path
 
-    def update(
+    def update(  # noqa: C901 (over the complexity target of 15: to split, issue 13)
         self,
         t_s: float,
         acc_frd: Vec3,

@@ -545,7 +545,7 @@ def obstacle_footprints(run: Run) -> list[dict[str, Any]]:
     return out
 
 
-def fig_trajectory_top(run: Run, out: Path, baseline: Run | None = None) -> Path | str:
+def fig_trajectory_top(run: Run, out: Path, baseline: Run | None = None) -> Path | str:  # noqa: C901 (over the complexity target of 15: to split, issue 13)
     """Thesis Fig. 3.8: top view of the true trajectory by mode, obstacles, wall map, mission."""
     gt = run.gt
     t = gt["t_s"]

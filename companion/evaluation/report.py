@@ -455,7 +455,7 @@ def _rmse(err: np.ndarray) -> float | None:
     return float(np.sqrt(np.mean(np.sum(err ** 2, axis=1))))
 
 
-def contact_metrics(run_dir: Path, gt: Any, t_liftoff: float, height: np.ndarray,
+def contact_metrics(run_dir: Path, gt: Any, t_liftoff: float, height: np.ndarray,  # noqa: C901 (over the complexity target of 15: to split, issue 13)
                     tilt: np.ndarray, *, t_end: float | None = None) -> dict[str, Any]:
     """Detection, wrench-estimate and recovery metrics from ground truth against the companion's log.
 

@@ -210,7 +210,7 @@ def summary_lines(report: dict[str, Any]) -> list[str]:
         f"{report['max_tracking_error_m']} m (rms {report['rms_tracking_error_m']}), hover error "
         f"{report['hover_position_error_m']} m, max tilt {report['max_tilt_deg']} deg",
         f"[sim] companion tick median {tick['median']} us, p99 {tick['p99']} us, max {tick['max']} us",
-        f"[sim] contacts: " + (", ".join(f"{c['obstacle']} {c['t_start_s']:.2f}-{c['t_end_s']:.2f} s "
+        "[sim] contacts: " + (", ".join(f"{c['obstacle']} {c['t_start_s']:.2f}-{c['t_end_s']:.2f} s "
                                           f"peak {c['peak_force_n']:.0f} N" for c in report["contacts"]) or "none"),
     ]
     return lines

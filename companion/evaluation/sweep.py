@@ -808,7 +808,7 @@ def _signal_groups(pids: set[int], sig: int) -> None:
             os.killpg(pid, sig)
 
 
-def run_sweep(suite_path: str | Path, out: Path | None = None, *, jobs: int | None = None,
+def run_sweep(suite_path: str | Path, out: Path | None = None, *, jobs: int | None = None,  # noqa: C901 (over the complexity target of 15: to split, issue 13)
               controller: str | None = None, seeds: list[int] | None = None, timeout_s: float | None = None,
               rerun_failed: bool = False, progress: bool | None = None, runner: Runner | None = None,
               log: Callable[[str], None] | None = None, hard_grace_s: float = HARD_TIMEOUT_GRACE_S) -> int:

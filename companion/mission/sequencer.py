@@ -61,7 +61,7 @@ Outputs are descriptions (:class:`~companion.io.codec.CommandLong`,
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from enum import Enum
 from typing import Any
 
@@ -250,7 +250,7 @@ class Sequencer:
             return ""
         return "FC estimate invalid: " + ", ".join(est.missing())
 
-    def step(
+    def step(  # noqa: C901 (over the complexity target of 15: to split, issue 13)
         self,
         now: float,
         store: TelemetryStore,

@@ -96,7 +96,7 @@ class Retreat:
             return None, diag
         if not math.isfinite(sum(p_ned) + sum(v_ned) + sum(q_ned_frd) + sum(omega_frd) + dt + t):
             return None, diag
-        m, n = self.m, self.n
+        m = self.m
         ex, ey = self.p_r[0] - p_ned[0], self.p_r[1] - p_ned[1]
         vrx, vry = c.kp_pos_1_s * ex, c.kp_pos_1_s * ey
         h = math.hypot(vrx, vry)

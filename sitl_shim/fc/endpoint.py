@@ -504,7 +504,7 @@ class Px4Endpoint:
                 interval_s = max(interval_s, ESC_10HZ_MIN_INTERVAL_S)
         return interval_s
 
-    def _on_command(self, msg, t_s: float, p_ned, yaw: float) -> None:
+    def _on_command(self, msg, t_s: float, p_ned, yaw: float) -> None:  # noqa: C901 (over the complexity target of 15: to split, issue 13)
         cmd = msg.command
         if cmd == MAV_CMD_COMPONENT_ARM_DISARM:
             self._on_arm(msg, t_s, p_ned, yaw)
@@ -736,7 +736,7 @@ class Px4Endpoint:
         return self.link.pack(self.mav.heartbeat_encode(self.vehicle.mav_type, MAV_AUTOPILOT_PX4, base,
                                                         self.custom_mode, status, 3))
 
-    def outgoing(self, t_s: float, imu, att, pos, esc_rpm, battery_v: float, accel_clipping: int = 0) -> list[bytes]:
+    def outgoing(self, t_s: float, imu, att, pos, esc_rpm, battery_v: float, accel_clipping: int = 0) -> list[bytes]:  # noqa: C901 (over the complexity target of 15: to split, issue 13)
         """Packed messages due at sim time ``t_s``: queued replies first, HIGHRES_IMU last.
 
         ``imu`` is an ImuSample, ``att`` (q_ned_frd, omega_frd), ``pos`` (p_ned, v_ned) in the
