@@ -10,7 +10,8 @@ import pytest
 from companion.config import StabilizeConfig, load_vehicle
 from companion.modes.interface import ModeInputs
 from companion.modes.shaper import KinState
-from companion.modes.stabilize import Stabilizer, attitude_from_force
+from companion.control.force import attitude_from_force
+from companion.modes.stabilize import Stabilizer
 from companion.maths.rotations import q_from_euler, q_to_euler, tilt_rad
 from companion.types import AttitudeCommand
 from companion.maths.vehicle import GRAVITY_M_S2, thrust_curve

@@ -11,7 +11,7 @@ import pytest
 
 from companion.config import ApproachConfig, Mission, ResumeConfig, RetreatConfig, SlideConfig, Waypoint, load_vehicle
 from companion.estimation.wrench import WrenchEstimate
-from companion.modes.stabilize import attitude_from_force
+from companion.control.force import attitude_from_force
 from companion.mission.reference import MissionReference, RefSample, hold_sample
 from companion.maths.rotations import q_conj, q_from_euler, q_mul, q_rotate, q_rotate_inv, tilt_rad, wrap_pi
 from companion.types import AttitudeCommand

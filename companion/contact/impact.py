@@ -72,6 +72,7 @@ from dataclasses import dataclass
 
 from companion.config import Cage, ImpactNormalConfig
 from companion.contact.geometry import contact_geometry
+from companion.maths.vectors import unit_xy
 from companion.maths.rotations import Quat, Vec3, cross, norm, q_rotate, q_rotate_inv
 
 Vec2 = tuple[float, float]
@@ -113,8 +114,8 @@ def refine_normal(f_hat_xy: Vec2, v_c_pre_xy: Vec2, v_c_post_xy: Vec2, mu_max: f
     n, method, why, side = _bound(f_hat_xy, v_c_pre_xy, v_c_post_xy, mu_max, v_min, sigma_v)
     if face_xy is None or method == "none":
         return n, method if method != "none" else "force", why
-    fh = _unit(f_hat_xy)
-    nf = _unit(face_xy)
+    fh = unit_xy(f_hat_xy, 1e-9)
+    nf = unit_xy(face_xy, 1e-9)
     if fh is None or nf is None:
         return n, method, why
     r_face = _rot(fh, nf)
@@ -128,19 +129,12 @@ def refine_normal(f_hat_xy: Vec2, v_c_pre_xy: Vec2, v_c_post_xy: Vec2, mu_max: f
     return n, method, why + "; face normal behind the velocity bound"
 
 
-def _unit(v: Vec2) -> Vec2 | None:
-    h = math.hypot(v[0], v[1])
-    if not h > 1e-9 or not math.isfinite(h):
-        return None
-    return (v[0] / h, v[1] / h)
-
-
 def _bound(f_hat_xy: Vec2, v_c_pre_xy: Vec2, v_c_post_xy: Vec2, mu_max: float, v_min: float, sigma_v: float = 0.0
            ) -> tuple[Vec2, str, str, float]:
     """The tighter of the two lower bounds (f̂ and the post-impact velocity normal): (normal, method,
     why, side) with ``side`` the sign of the slip relative to f̂ (0: no slip information; method
     "none": no horizontal force)."""
-    fh = _unit(f_hat_xy)
+    fh = unit_xy(f_hat_xy, 1e-9)
     if fh is None:
         return (0.0, 0.0), "none", "no horizontal force", 0.0
     fx, fy = fh
@@ -375,7 +369,7 @@ class ImpactNormalEstimator:
         r_frd, pre3, post3 = corner
         c = self.cfg
         jx, jy = self._b_j[0], self._b_j[1]
-        jh = _unit((jx, jy))
+        jh = unit_xy((jx, jy), 1e-9)
         if jh is None:
             return planar
         pre, post = (pre3[0], pre3[1]), (post3[0], post3[1])
@@ -393,8 +387,8 @@ class ImpactNormalEstimator:
                 return ImpactNormal(u, "sticking", "contact point leaves along the normal", math.degrees(rot),
                                     **common)
         n, method, why = refine_normal(jh, pre, post, c.mu_max, c.v_min_m_s, None, sigma_v=sigma)
-        fh = _unit(jh)
-        rot = math.degrees(_rot(fh, n)) if fh is not None and _unit(n) is not None else 0.0
+        fh = unit_xy(jh, 1e-9)
+        rot = math.degrees(_rot(fh, n)) if fh is not None and unit_xy(n, 1e-9) is not None else 0.0
         return ImpactNormal(n, method, "corner contact: " + why, rot, **common)
 
     def _planar(self) -> ImpactNormal:
@@ -409,8 +403,8 @@ class ImpactNormalEstimator:
         c = self.cfg
         sigma = c.sigma_v_m_s + abs(w1) * c.sigma_r_m
         n, method, why = refine_normal(self._f_hat, pre, post, c.mu_max, c.v_min_m_s, self._face, sigma_v=sigma)
-        fh = _unit(self._f_hat)
-        rot = math.degrees(_rot(fh, n)) if fh is not None and _unit(n) is not None else 0.0
+        fh = unit_xy(self._f_hat, 1e-9)
+        rot = math.degrees(_rot(fh, n)) if fh is not None and unit_xy(n, 1e-9) is not None else 0.0
         return ImpactNormal(n, method, why, rot, pre, post, (jx, jy), hz)
 
     def _omega_post(self) -> Vec3:

@@ -29,14 +29,15 @@ import math
 
 from companion.config import TrackingGains, Vehicle
 from companion.mission.reference import RefSample
-from companion.maths.rotations import R_to_q, q_rotate
+from companion.control.force import MIN_LIFT_FRACTION, attitude_from_force
+from companion.maths.rotations import q_rotate
+from companion.maths.vectors import clamp
 from companion.maths.vehicle import GRAVITY_M_S2, ThrustCurve, drag_per_mass, thrust_curve
 from companion.types import AttitudeCommand
 
 Vec3 = tuple[float, float, float]
 Quat = tuple[float, float, float, float]
 
-MIN_LIFT_FRACTION = 0.2  # a_z <= (1 - 0.2) g: never command less than 20 % g of lift
 
 
 def _sat_norm(x: float, y: float, z: float, limit: float) -> Vec3:
@@ -45,10 +46,6 @@ def _sat_norm(x: float, y: float, z: float, limit: float) -> Vec3:
         s = limit / n
         return x * s, y * s, z * s
     return x, y, z
-
-
-def _clamp(x: float, lo: float, hi: float) -> float:
-    return lo if x < lo else hi if x > hi else x
 
 
 class Se3Controller:
@@ -105,16 +102,16 @@ class Se3Controller:
         kp, kv, ki, acc_i = self.kp, self.kv, self.ki, self._i
         if integrate and dt > 0.0:
             lim = self.i_lim
-            acc_i[0] = _clamp(acc_i[0] + ki[0] * epx * dt, -lim, lim)
-            acc_i[1] = _clamp(acc_i[1] + ki[1] * epy * dt, -lim, lim)
-            acc_i[2] = _clamp(acc_i[2] + ki[2] * epz * dt, -lim, lim)
+            acc_i[0] = clamp(acc_i[0] + ki[0] * epx * dt, -lim, lim)
+            acc_i[1] = clamp(acc_i[1] + ki[1] * epy * dt, -lim, lim)
+            acc_i[2] = clamp(acc_i[2] + ki[2] * epz * dt, -lim, lim)
 
         kl, cq, kb = self._k_lin, self._c_quad, self._k_lin_axis
         ax = -kp[0] * epx - kv[0] * evx - acc_i[0] + ra[0] + (kl + kb[0]) * rv[0] + cq[0] * abs(rv[0]) * rv[0]
         ay = -kp[1] * epy - kv[1] * evy - acc_i[1] + ra[1] + (kl + kb[1]) * rv[1] + cq[1] * abs(rv[1]) * rv[1]
         az = -kp[2] * epz - kv[2] * evz - acc_i[2] + ra[2] + kb[2] * rv[2] + cq[2] * abs(rv[2]) * rv[2]
         # vertical first (lift), then horizontal within the tilt cone and accel limit
-        az = _clamp(az, -self.max_acc, self.a_z_max)
+        az = clamp(az, -self.max_acc, self.a_z_max)
         fz = az - self.g  # per unit mass, < 0 (up)
         h_lim = min(self.max_acc, -fz * self.tan_tilt)
         h = math.sqrt(ax * ax + ay * ay)
@@ -125,21 +122,7 @@ class Se3Controller:
             h = h_lim
         m = self.mass
         Fx, Fy, Fz = m * ax, m * ay, m * fz
-        Fn = math.sqrt(Fx * Fx + Fy * Fy + Fz * Fz)  # > 0.2 m g by construction
-        b3x, b3y, b3z = -Fx / Fn, -Fy / Fn, -Fz / Fn
-
-        cy, sy = math.cos(ref.yaw_rad), math.sin(ref.yaw_rad)
-        # b2 = b3 x b1c, b1c = (cy, sy, 0)
-        b2x = b3y * 0.0 - b3z * sy
-        b2y = b3z * cy - b3x * 0.0
-        b2z = b3x * sy - b3y * cy
-        n2 = math.sqrt(b2x * b2x + b2y * b2y + b2z * b2z)  # b3 within max_tilt < 90 deg of vertical: n2 > 0
-        b2x, b2y, b2z = b2x / n2, b2y / n2, b2z / n2
-        # b1 = b2 x b3
-        b1x = b2y * b3z - b2z * b3y
-        b1y = b2z * b3x - b2x * b3z
-        b1z = b2x * b3y - b2y * b3x
-        q_des = R_to_q(((b1x, b2x, b3x), (b1y, b2y, b3y), (b1z, b2z, b3z)))
+        q_des = attitude_from_force((Fx, Fy, Fz), ref.yaw_rad)  # |F| >= 0.2 m g by construction
 
         # Lee's projection onto the current thrust axis -R e3
         zx, zy, zz = q_rotate(q_ned_frd, (0.0, 0.0, 1.0))

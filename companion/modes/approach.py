@@ -26,7 +26,9 @@ from companion.estimation.wrench import WrenchEstimate
 from companion.maths.rotations import wrap_pi, yaw_of
 from companion.maths.vehicle import GRAVITY_M_S2, ThrustCurve, thrust_curve
 from companion.modes.interface import ModeInputs, ModeOutput, ModeStatus
-from companion.modes.shaper import KinState, Quat, Vec2, Vec3, clamp, f_ext_ned, law_shaper, status_of, unit_xy
+from companion.control.force import altitude_pd
+from companion.maths.vectors import clamp, unit_xy
+from companion.modes.shaper import KinState, Quat, Vec2, Vec3, f_ext_ned, law_shaper, status_of
 
 _STATUS = {"ready": ModeStatus.DONE, "no_contact": ModeStatus.NO_CONTACT, "failed": ModeStatus.FAILED}
 
@@ -172,7 +174,7 @@ class Approach:
         a_t = clamp(c.kv_1_s * (self._vt_ref - v_t), -c.a_max_m_s2, c.a_max_m_s2)
         if self.touching and f is not None and c.k_fric > 0.0:
             a_t -= clamp(c.k_fric * (tx * f[0] + ty * f[1]), -c.f_fric_max_n, c.f_fric_max_n) / m
-        az = clamp(c.kp_z_1_s2 * (self.z_hold - p_ned[2]) - c.kd_z_1_s * v_ned[2], -c.a_z_max_m_s2, c.a_z_max_m_s2)
+        az = altitude_pd(c.kp_z_1_s2, c.kd_z_1_s, self.z_hold, p_ned[2], v_ned[2], c.a_z_max_m_s2)
         return a_n, a_t, az
 
     def _learn(self, dt: float, yaw: float, v_n: float, v_ned: Vec3, omega_frd: Vec3, f: Vec3 | None,

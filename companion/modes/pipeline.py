@@ -29,6 +29,7 @@ from companion.types import AttitudeCommand
 from companion.estimation.esc_monitor import EscMonitor
 from companion.estimation.wrench import WrenchEstimate, WrenchEstimator
 from companion.telemetry import TelemetryStore
+from companion.maths.vectors import unit3_or_zero
 from companion.maths.rotations import q_rotate
 from companion.mission.reference import MissionReference
 from companion.mission.sequencer import Phase
@@ -39,11 +40,6 @@ from companion.modes.interface import ContactMode, ModeInputs, PipelineOut
 from companion.modes.manager import ModeManager
 
 _FREE_MODES = frozenset({ContactMode.NOMINAL, ContactMode.HOLD, ContactMode.RESUME})  # not pressing on an obstacle
-
-
-def _unit3(v) -> tuple[float, float, float]:
-    n = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
-    return (v[0] / n, v[1] / n, v[2] / n) if n > 1e-12 else (0.0, 0.0, 0.0)
 
 
 class ContactPipeline:
@@ -171,7 +167,7 @@ class ContactPipeline:
             geo = contact_geometry(est.f_hp_frd, est.m_hp_frd, self.vehicle.cage, pos.p_ned, att.q_ned_frd,
                                    face_margin_m=self.pcfg.face_normal_margin_m, mu_max=self.impact.cfg.mu_max)
         normal = list(geo.normal_ned) if geo and geo.ok else None
-        f_hat = q_rotate(store.attitude.q_ned_frd, _unit3(est.f_hp_frd)) if geo and geo.ok else None
+        f_hat = q_rotate(store.attitude.q_ned_frd, unit3_or_zero(est.f_hp_frd)) if geo and geo.ok else None
         if normal is not None and self.cfg.contact_normal == "planar":
             h = math.hypot(normal[0], normal[1])
             normal = [normal[0] / h, normal[1] / h, 0.0] if h > 1e-6 else None

@@ -15,7 +15,8 @@ from collections.abc import Sequence
 from companion.config import Mission, PipelineConfig
 from companion.contact.wallmap import WallMap
 from companion.mission.reference import AccelBudget, MissionReference, RefSample, hold_sample
-from companion.modes.shaper import Vec2, Vec3, clamp
+from companion.maths.vectors import clamp
+from companion.modes.shaper import Vec2, Vec3
 
 
 def closest_point_on_path(p_ned: Sequence[float], mission: MissionReference, from_segment: int = 0,

@@ -23,8 +23,9 @@ from companion.maths.vehicle import GRAVITY_M_S2, ThrustCurve, thrust_curve
 from companion.mission.reference import RefSample
 from companion.modes.interface import ModeInputs, ModeOutput, ModeStatus
 from companion.modes.rejoin import RejoinPlanner
-from companion.modes.shaper import KinState, Vec3, clamp, heading_of, smoothstep
-from companion.modes.stabilize import attitude_from_force
+from companion.maths.vectors import clamp
+from companion.modes.shaper import KinState, Vec3, heading_of, smoothstep
+from companion.control.force import attitude_from_force
 
 
 @dataclass(slots=True)

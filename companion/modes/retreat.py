@@ -23,7 +23,9 @@ from companion.types import AttitudeCommand
 from companion.maths.rotations import wrap_pi, yaw_of
 from companion.maths.vehicle import GRAVITY_M_S2, ThrustCurve, thrust_curve
 from companion.modes.interface import ModeInputs, ModeOutput, ModeStatus
-from companion.modes.shaper import KinState, Quat, Vec2, Vec3, clamp, law_shaper, status_of, unit_xy
+from companion.control.force import altitude_pd
+from companion.maths.vectors import unit_xy
+from companion.modes.shaper import KinState, Quat, Vec2, Vec3, law_shaper, status_of
 
 _STATUS = {"done": ModeStatus.DONE, "stuck": ModeStatus.STUCK, "timeout": ModeStatus.TIMEOUT,
            "failed": ModeStatus.FAILED}
@@ -106,7 +108,7 @@ class Retreat:
         h = math.hypot(ax, ay)
         if h > c.a_max_m_s2:
             ax, ay = ax * c.a_max_m_s2 / h, ay * c.a_max_m_s2 / h
-        az = clamp(c.kp_z_1_s2 * (self.z_hold - p_ned[2]) - c.kd_z_1_s * v_ned[2], -c.a_z_max_m_s2, c.a_z_max_m_s2)
+        az = altitude_pd(c.kp_z_1_s2, c.kd_z_1_s, self.z_hold, p_ned[2], v_ned[2], c.a_z_max_m_s2)
         yaw = yaw_of(q_ned_frd)
         self.out.yaw_step(dt, self.yaw_target, yaw)
         cmd, F = self.out.emit(t, m * ax, m * ay, m * (az - GRAVITY_M_S2), q_ned_frd)

@@ -17,7 +17,6 @@ never more than ``max_yaw_lead_rad`` from the measured yaw).
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 from dataclasses import dataclass
 
 from companion.types import AttitudeCommand
@@ -26,22 +25,18 @@ from companion.maths.rotations import q_rotate, wrap_pi, yaw_of
 from companion.maths.vehicle import GRAVITY_M_S2, ThrustCurve
 from companion.contact.wallmap import yaw_rate_law
 from companion.modes.interface import ModeStatus
-from companion.modes.stabilize import attitude_from_force
+from companion.control.force import MIN_LIFT_FRACTION, attitude_from_force
+from companion.maths.vectors import clamp
 
 Vec3 = tuple[float, float, float]
 Quat = tuple[float, float, float, float]
 Vec2 = tuple[float, float]
 _EXP_MAX = 60.0
-MIN_LIFT_FRACTION = 0.2
 
 
 def sig(x: float) -> float:
     """1 / (1 + exp(x)) without overflow."""
     return 1.0 / (1.0 + math.exp(_EXP_MAX if x > _EXP_MAX else -_EXP_MAX if x < -_EXP_MAX else x))
-
-
-def clamp(x: float, lo: float, hi: float) -> float:
-    return lo if x < lo else hi if x > hi else x
 
 
 def heading_of(q: Quat) -> float:
@@ -148,11 +143,6 @@ def f_ext_ned(est: WrenchEstimate | None, q: Quat) -> Vec3 | None:
     return q_rotate(q, f)
 
 
-def unit_xy(v: Sequence[float]) -> Vec2 | None:
-    h = math.hypot(v[0], v[1])
-    if not (h > 1e-6 and math.isfinite(h)):
-        return None
-    return (v[0] / h, v[1] / h)
 
 
 

@@ -34,7 +34,9 @@ from companion.estimation.wrench import WrenchEstimate
 from companion.maths.rotations import wrap_pi, yaw_of
 from companion.maths.vehicle import GRAVITY_M_S2, ThrustCurve, thrust_curve
 from companion.modes.interface import ModeInputs, ModeOutput, ModeStatus
-from companion.modes.shaper import KinState, Quat, Vec2, Vec3, clamp, f_ext_ned, law_shaper, sig, status_of
+from companion.control.force import altitude_pd
+from companion.maths.vectors import clamp
+from companion.modes.shaper import KinState, Quat, Vec2, Vec3, f_ext_ned, law_shaper, sig, status_of
 
 _STATUS = {"passed": ModeStatus.DONE, "reset_to_approach": ModeStatus.RESET}
 
@@ -141,7 +143,7 @@ class Slide:
             ft = clamp(c.k_dist * (tx * f[0] + ty * f[1]), -c.f_dist_max_n, c.f_dist_max_n)
             Fdx += ft * tx
             Fdy += ft * ty
-        az = clamp(c.kp_z_1_s2 * (self.z_ref - p_ned[2]) - c.kd_z_1_s * v_ned[2], -c.a_z_max_m_s2, c.a_z_max_m_s2)
+        az = altitude_pd(c.kp_z_1_s2, c.kd_z_1_s, self.z_ref, p_ned[2], v_ned[2], c.a_z_max_m_s2)
         Fx = f_n * nx + f_t * tx - Fdx
         Fy = f_n * ny + f_t * ty - Fdy
         Fz = self.m * (az - GRAVITY_M_S2)

@@ -28,7 +28,8 @@ import math
 from dataclasses import dataclass
 
 from companion.config import StabilizeConfig, Vehicle
-from companion.maths.rotations import R_to_q, q_to_euler, wrap_pi
+from companion.control.force import altitude_pd, attitude_from_force
+from companion.maths.rotations import q_to_euler, wrap_pi
 from companion.types import AttitudeCommand
 from companion.maths.rotations import yaw_of
 from companion.maths.vehicle import GRAVITY_M_S2, ThrustCurve
@@ -39,19 +40,6 @@ Vec3 = tuple[float, float, float]
 Quat = tuple[float, float, float, float]
 
 THRUST_BLEND_TAU_S = 0.05
-
-
-def attitude_from_force(F_ned: Vec3, yaw: float) -> Quat:
-    """Attitude whose body z points along -F (thrust along -z_b produces F) with heading ``yaw``."""
-    n = math.sqrt(F_ned[0] ** 2 + F_ned[1] ** 2 + F_ned[2] ** 2)
-    b3 = (-F_ned[0] / n, -F_ned[1] / n, -F_ned[2] / n)
-    c, s = math.cos(yaw), math.sin(yaw)
-    # b2 = b3 x b1c, b1c = (c, s, 0)
-    b2 = (-b3[2] * s, b3[2] * c, b3[0] * s - b3[1] * c)
-    m = math.sqrt(b2[0] ** 2 + b2[1] ** 2 + b2[2] ** 2)
-    b2 = (b2[0] / m, b2[1] / m, b2[2] / m)
-    b1 = (b2[1] * b3[2] - b2[2] * b3[1], b2[2] * b3[0] - b2[0] * b3[2], b2[0] * b3[1] - b2[1] * b3[0])
-    return R_to_q(((b1[0], b2[0], b3[0]), (b1[1], b2[1], b3[1]), (b1[2], b2[2], b3[2])))
 
 
 @dataclass(slots=True)
@@ -97,8 +85,7 @@ class Stabilizer:
         if not all(math.isfinite(x) for x in vals):
             return None
         # vertical PD on the altitude at the impact; horizontal velocity damping
-        az = c.kp_z_1_s2 * (st.z_hold - p_ned[2]) - c.kd_z_1_s * v_ned[2]
-        az = max(-0.5 * GRAVITY_M_S2, min(0.5 * GRAVITY_M_S2, az))
+        az = altitude_pd(c.kp_z_1_s2, c.kd_z_1_s, st.z_hold, p_ned[2], v_ned[2], 0.5 * GRAVITY_M_S2)
         fz = az - GRAVITY_M_S2
         ax, ay = -c.kd_xy_1_s * v_ned[0], -c.kd_xy_1_s * v_ned[1]
         h, h_lim = math.hypot(ax, ay), -fz * self.tan_tilt
