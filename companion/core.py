@@ -8,9 +8,9 @@
    current position and yaw (latched when PRESTREAM begins and again when OFFBOARD is
    requested, so the switch to OFFBOARD sees a steady setpoint where the vehicle is),
 4. the contact pipeline (estimator -> detector -> contact geometry -> mode manager,
-   :mod:`companion.contact_pipeline`), which may replace the reference or the command,
-   blend the controller's command (RESUME) or hand over a new mission reference (RESUME ->
-   NOMINAL: the remaining waypoints from the current position),
+   :mod:`companion.modes.pipeline`), which may replace the reference or the command,
+   hand over a blend for the controller's command (RESUME, applied here) or a new mission
+   reference (RESUME -> NOMINAL: the remaining waypoints from the current position),
 5. the SE(3) controller, whose output is the setpoint to stream.
 
 No sockets, clocks, asyncio or logging I/O here: FC time and telemetry come in,
@@ -22,16 +22,16 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from .codec import CommandLong, StatusText
-from .config import CompanionConfig, Mission, Vehicle
-from .contact_pipeline import ContactPipeline
-from .kinematic_observer import KinematicObserver
-from .reference import AccelBudget, MissionReference, RefSample, hold_sample
-from .rotations import yaw_of
-from .se3 import AttitudeCommand, Se3Controller
-from .sequencer import GUARDED_PHASES, Event, Phase, Sequencer
-from .telemetry import TelemetryStore
-from .watchdog import Watchdog
+from companion.config import CompanionConfig, Mission, Vehicle
+from companion.modes.pipeline import ContactPipeline, PipelineOut
+from companion.estimation.kinematic_observer import KinematicObserver
+from companion.mission.reference import AccelBudget, MissionReference, RefSample, hold_sample
+from companion.maths.rotations import yaw_of
+from companion.control.se3 import Se3Controller
+from companion.mission.sequencer import GUARDED_PHASES, Phase, Sequencer
+from companion.telemetry import TelemetryStore
+from companion.types import AttitudeCommand, CommandLong, Event, StatusText
+from companion.mission.watchdog import Watchdog
 
 MAX_CONTROL_DT_S = 0.1  # larger gaps (dropped samples) integrate as this much
 CLIMB_IF_SHORT_M = 0.3  # PX4's takeoff ended this far below the height asked: climb to it in OFFBOARD
@@ -59,7 +59,8 @@ class TickDiag:
     mode: str = ""
     f_ext_frd: Vec3 | None = None
     m_ext_frd: Vec3 | None = None
-    f_raw_frd: Vec3 | None = None  # the force block's unfiltered input (offsets subtracted)
+    f_raw_frd: Vec3 | None = None  # N, FRD: the force block's unfiltered input (offsets subtracted)
+    m_raw_frd: Vec3 | None = None  # N m, FRD: the moment filter's unfiltered input (None: it did not step)
     det_stat_f: float | None = None
     det_stat_m: float | None = None
     in_contact: bool | None = None
@@ -85,6 +86,18 @@ def mission_in_local_frame(mission: Mission, ground_z_ned_m: float) -> Mission:
     wps = [wp.model_copy(update={"position_m": (wp.position_m[0], wp.position_m[1], wp.position_m[2] + ground_z_ned_m)})
            for wp in mission.waypoints]
     return mission.model_copy(update={"waypoints": wps})
+
+
+def _contact_command(cp: PipelineOut, tracking_cmd: AttitudeCommand | None) -> AttitudeCommand | None:
+    """The command to send: the contact mode's, the RESUME blend of the tracking command, or the
+    tracking command; None when a mode had no safe command."""
+    if cp.unsafe:
+        return None
+    if cp.command is not None:
+        return cp.command
+    if cp.blend is not None:  # RESUME: the tracking command blended in from the last SLIDE command
+        return cp.blend.apply(tracking_cmd)
+    return tracking_cmd
 
 
 class CompanionCore:
@@ -134,7 +147,22 @@ class CompanionCore:
         """The flight is over (landed, disarmed, or could not start): nothing more to do."""
         return self.sequencer.terminal
 
-    def step(self, now_fc_s: float, telemetry: TelemetryStore, new_imu: bool = True,
+    def _take_contact_output(self, now: float, cp: PipelineOut, out: StepOutput, ref: RefSample) -> RefSample:
+        """The contact pipeline's events, hand-back and debug vectors into ``out``; the reference to fly
+        (a new mission reference after RESUME, the mode's reference in HOLD / RESUME)."""
+        out.events.extend(cp.events)
+        out.statustexts.extend(cp.statustexts)
+        if cp.handback:
+            self.sequencer.request_handback(cp.handback)
+        out.debug = cp.debug
+        if cp.new_reference is not None:  # RESUME -> NOMINAL: the remaining mission from here
+            self.reference = cp.new_reference
+            ref = self.reference.sample(now)
+        if cp.ref is not None:
+            ref = cp.ref
+        return ref
+
+    def step(self, now_fc_s: float, telemetry: TelemetryStore, new_imu: bool = True,  # noqa: C901 (over the complexity target of 15: to split, issue 13)
              link_lost: str = "") -> StepOutput:
         """One tick. ``new_imu=False`` is the silence path (no new IMU sample): only the
         watchdog and the sequencer run, no setpoint is produced and no controller
@@ -248,16 +276,7 @@ class CompanionCore:
 
         # 4. contact pipeline: estimator -> detector -> contact geometry -> mode manager
         cp = self.contact.step(now, st, phase, self._last_cmd, self.reference)
-        out.events.extend(cp.events)
-        out.statustexts.extend(cp.statustexts)
-        if cp.handback:
-            self.sequencer.request_handback(cp.handback)
-        out.debug = cp.debug
-        if cp.new_reference is not None:  # RESUME -> NOMINAL: the remaining mission from here
-            self.reference = cp.new_reference
-            ref = self.reference.sample(now)
-        if cp.ref is not None:
-            ref = cp.ref
+        ref = self._take_contact_output(now, cp, out, ref)
 
         # 5. controller (the tracking controller keeps its state in STABILIZE for a bumpless return)
         dt = 0.0 if self._last_ctrl_t is None else min(MAX_CONTROL_DT_S, max(0.0, now - self._last_ctrl_t))
@@ -271,12 +290,7 @@ class CompanionCore:
                 out.events.append(Event(now, "warning", f"controller refused input, no setpoint: {e}"))
                 self._nan_reported = True
             cmd = None
-        if cp.command is not None:
-            cmd = cp.command
-        elif cp.blend:  # RESUME: the tracking command blended in from the last SLIDE command
-            cmd = self.contact.resume_blend(now, dt, st, cmd)
-        if cp.unsafe:
-            cmd = None
+        cmd = _contact_command(cp, cmd)
         out.setpoint = cmd
         self._last_cmd = cmd
         d = out.diag
@@ -284,7 +298,7 @@ class CompanionCore:
         est, det = self.contact.est, self.contact.det
         if est is not None:
             d.f_ext_frd, d.m_ext_frd, d.est_source = est.f_ext_frd, est.m_ext_frd, est.source
-            d.f_raw_frd = est.f_raw_frd
+            d.f_raw_frd, d.m_raw_frd = est.f_raw_frd, est.m_raw_frd
         if det is not None:
             d.det_stat_f, d.det_stat_m, d.in_contact = det.stat_force, det.stat_moment, det.in_contact
         d = out.diag

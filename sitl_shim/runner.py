@@ -36,14 +36,14 @@ from pathlib import Path
 
 from scenario_schema import Scenario, Vehicle
 
-from .endpoint import PX4_MAIN_OFFBOARD, Px4Endpoint
-from .shim_math import heading as yaw_of
-from .impair import MSG_HIGHRES_IMU, MSG_SET_ATTITUDE_TARGET, channels, peek_time
-from .wire import Signing, mavlink, split_frames
-from .groundtruth import GroundTruthLog
-from .inner_loop import InnerLoop, PositionController
-from .sensors import Sensors
-from .world import SimWorld
+from sitl_shim.fc.endpoint import PX4_MAIN_OFFBOARD, Px4Endpoint
+from sitl_shim.physics.shim_math import heading as yaw_of
+from sitl_shim.fc.impair import MSG_HIGHRES_IMU, MSG_SET_ATTITUDE_TARGET, channels, peek_time
+from sitl_shim.fc.wire import Signing, mavlink, split_frames
+from sitl_shim.physics.groundtruth import GroundTruthLog
+from sitl_shim.fc.inner_loop import InnerLoop, PositionController
+from sitl_shim.physics.sensors import Sensors
+from sitl_shim.physics.world import SimWorld
 
 FREE_RUN_AFTER_TIMEOUTS = 5  # timeouts before the client first answers: it does not stream setpoints
 LOCKSTEP_RESEND_S = 0.2  # engaged: wall time without the tagged setpoint after which the IMU datagram is resent
@@ -68,10 +68,6 @@ class ShimStats:
     lockstep_skipped: int = 0  # IMU samples not waited for: lost or delayed by sim.link
     lockstep_wait_s: float = 0.0  # wall time spent waiting for the client's setpoints
     reason: str = ""
-
-
-class _StopRequested(Exception):
-    pass
 
 
 class ShimRunner:
@@ -284,7 +280,7 @@ class ShimRunner:
     def request_stop(self, *_args) -> None:
         self._stop = True
 
-    def run(self) -> ShimStats:
+    def run(self) -> ShimStats:  # noqa: C901 (over the complexity target of 15: to split, issue 13)
         sim = self.scenario.sim
         wall0 = time.perf_counter()
         consecutive_timeouts = 0

@@ -1,4 +1,4 @@
-"""Contact detector (companion.detector): thresholds from hover noise, debounce, hysteresis, dwell, CUSUM."""
+"""Contact detector (companion.contact.detector): thresholds from hover noise, debounce, hysteresis, dwell, CUSUM."""
 
 from __future__ import annotations
 
@@ -10,8 +10,8 @@ from scipy.signal import lfilter
 from scipy.stats import chi2
 
 from companion.config import DetectorConfig
-from companion.detector import ContactDetector
-from companion.estimator import CalibrationResult, WrenchEstimate
+from companion.contact.detector import ContactDetector
+from companion.estimation.wrench import CalibrationResult, WrenchEstimate
 
 FS = 250.0
 DT = 1.0 / FS
@@ -181,7 +181,6 @@ def test_hysteresis_and_dwell_times():
     assert not o.in_contact  # 1 of 2
     o = step(12.0)
     assert o.onset and o.in_contact and o.channel == "force"
-    t_on = t[0] - DT
     # between release (5 N) and threshold (10 N): stays in contact (hysteresis)
     o = step(7.0, 100)
     assert o.in_contact and not o.ended

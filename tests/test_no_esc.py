@@ -11,13 +11,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from companion.codec import EscMsg
+from companion.io.codec import RPM_TO_RAD_S, esc_msg
 from companion.config import DetectorConfig, EstimatorConfig, load_companion_config, load_scenario
-from companion.contact_pipeline import RPM_TO_RAD_S, EscMonitor
-from companion.detector import ContactDetector
-from companion.estimator import WrenchEstimate, WrenchEstimator
+from companion.estimation.esc_monitor import EscMonitor
+from companion.contact.detector import ContactDetector
+from companion.estimation.wrench import WrenchEstimate, WrenchEstimator
 from companion.telemetry import TelemetryStore
-from companion.vehicle import GRAVITY_M_S2
+from companion.maths.vehicle import GRAVITY_M_S2
 
 ROOT = Path(__file__).resolve().parents[1]
 DT = 0.004
@@ -33,7 +33,7 @@ def veh():
 
 def _esc(store: TelemetryStore, t: float, n: int, rpm: int = 6000) -> None:
     for i0 in range(0, n, 4):
-        store.update(EscMsg(int(round(t * 1e6)), i0, (rpm, rpm, rpm, rpm)))
+        store.update(esc_msg(int(round(t * 1e6)), i0, (rpm, rpm, rpm, rpm)))
 
 
 def _run_monitor(n_rotors: int, esc_hz: float | None, t_end: float, mon: EscMonitor | None = None,
@@ -90,9 +90,9 @@ def test_monitor_dropout_hysteresis_and_absent_after_silence():
 def test_monitor_needs_every_batch():
     mon = EscMonitor(8, 0.05, 0.0 + 1e-9, 1.0)
     store = TelemetryStore()
-    store.update(EscMsg(4000, 0, (6000,) * 4))  # only ESCs 0-3 of 8
+    store.update(esc_msg(4000, 0, (6000,) * 4))  # only ESCs 0-3 of 8
     assert mon.update(0.004, store) is None
-    store.update(EscMsg(4000, 4, (6000,) * 4))
+    store.update(esc_msg(4000, 4, (6000,) * 4))
     mon.update(0.004, store)
     w = mon.update(0.008, store)
     assert w is not None and len(w) == 8 and w[0] == pytest.approx(6000 * RPM_TO_RAD_S)
@@ -172,7 +172,7 @@ def test_hover_thrust_refined_in_free_flight_and_frozen_in_contact(veh):
 
 
 def test_calibration_with_intermittent_esc_uses_the_command_model(veh):
-    from companion.vehicle import hover_rotor_speed_rad_s
+    from companion.maths.vehicle import hover_rotor_speed_rad_s
 
     est = WrenchEstimator(veh, EstimatorConfig())
     m = veh.mass_kg
@@ -228,7 +228,7 @@ def _write_cfg(tmp_path: Path, esc_hz: float) -> Path:
 
 @pytest.mark.parametrize("esc_hz,state", [(0, "absent"), (10, "slow")])
 def test_hover_without_esc_is_calibrated_and_quiet(tmp_path, esc_hz, state):
-    from companion.sim import SimOptions, run_sim
+    from companion.evaluation.sim import SimOptions, run_sim
 
     path = ROOT / "missions" / "hover.yaml"
     scenario, vehicle = load_scenario(path)
@@ -247,7 +247,7 @@ def test_hover_without_esc_is_calibrated_and_quiet(tmp_path, esc_hz, state):
 
 
 def test_observer_resumes_after_dropout_not_from_the_gyro_channel(veh):
-    from companion.vehicle import hover_rotor_speed_rad_s
+    from companion.maths.vehicle import hover_rotor_speed_rad_s
 
     est = WrenchEstimator(veh, EstimatorConfig())
     W = veh.mass_kg * GRAVITY_M_S2

@@ -1,0 +1,277 @@
+"""The contact mode manager: walks the tables of :mod:`companion.modes.transitions`. Pure.
+
+Modes (:class:`~companion.modes.interface.ContactMode`) and their laws: STABILIZE and HOLD
+(:mod:`companion.modes.stabilize`), RETREAT, APPROACH, SLIDE, RESUME (:mod:`companion.modes.retreat`,
+``approach``, ``slide``, ``resume``). By ``mission.contact_policy`` after STABILIZE:
+
+- ``hold``: HOLD (hover where STABILIZE ended);
+- ``abort``: an ``abort`` event and a hand-back (the companion stops commanding and requests the FC's
+  hold mode, AUTO.LOITER, until it is confirmed); HOLD meanwhile;
+- ``slide`` (thesis full mission, DESIGN.md 7): RETREAT (from the detection's contact point along its
+  planar normal) -> APPROACH (the face RETREAT chose, sliding direction toward the remaining path)
+  -> SLIDE (online wall map, :mod:`companion.modes.wallfeed`) -> wall passed -> RESUME (rejoin,
+  :mod:`companion.modes.rejoin`) -> NOMINAL on a new mission reference through the remaining
+  waypoints. SLIDE's reset goes back to APPROACH with a fresh wall map.
+
+Every mode is activated with the previous command (bumpless); the wall map is logged as a
+``wall_map`` event when the wall is passed, when it is reset and when SLIDE escalates.
+"""
+
+from __future__ import annotations
+
+import math
+
+from companion.config import CompanionConfig, Mission, Vehicle
+from companion.contact.wallmap import WallMap
+from companion.types import AttitudeCommand
+from companion.maths.rotations import yaw_of
+from companion.maths.vehicle import thrust_curve
+from companion.mission.reference import AccelBudget, MissionReference
+from companion.modes import events
+from companion.modes.approach import Approach
+from companion.modes.interface import ContactMode, ModeInputs, ModeOutput, ModeStatus, PipelineOut
+from companion.modes.rejoin import RejoinPlanner
+from companion.modes.resume import Resume
+from companion.modes.retreat import Retreat
+from companion.modes.shaper import KinState
+from companion.modes.slide import Slide
+from companion.modes.stabilize import Hold, Stabilizer
+from companion.modes.transitions import (AFTER_STABILIZE, FAILURES, HANDBACK_POLICIES, LIMITS, MAX_RETREAT_CONTACTS,
+                                         ON_CONTACT, ORDER, TRANSITIONS, Act, Rule)
+from companion.modes.wallfeed import WallMapFeeder
+
+M = ContactMode
+_RANK = {m: i for i, m in enumerate(ORDER)}
+
+
+class ModeManager:
+    """The current contact mode, its laws and the table walk; fed one :class:`ModeInputs` per sample."""
+
+    def __init__(self, vehicle: Vehicle, mission: Mission, cfg: CompanionConfig):
+        self.vehicle, self.mission, self.cfg, self.pcfg = vehicle, mission, cfg, cfg.pipeline
+        self.stabilizer = Stabilizer(vehicle, cfg.stabilize, thrust_curve(vehicle))
+        curve = self.stabilizer.curve
+        self.face_half_m = 0.5 * float(vehicle.cage.size_m[0])
+        self.wallmap = WallMap(cfg.wall_map)
+        self.feeder = WallMapFeeder(self.wallmap, self.face_half_m, cfg.approach, cfg.pipeline)
+        self.retreat = Retreat(vehicle, cfg.retreat, curve)
+        self.approach = Approach(vehicle, cfg.approach, curve)
+        self.slide = Slide(vehicle, cfg.slide, curve)
+        self.rejoin = RejoinPlanner(self.wallmap, self.face_half_m, cfg.pipeline, cfg.resume.rejoin_tol_m)
+        self.resume = Resume(vehicle, cfg.resume, curve, self.rejoin)
+        self.hold = Hold()
+        self.modes = {M.STABILIZE: self.stabilizer, M.RETREAT: self.retreat, M.APPROACH: self.approach,
+                      M.SLIDE: self.slide, M.RESUME: self.resume, M.HOLD: self.hold}
+        self.mode = M.NOMINAL
+        self.t_mode = 0.0  # FC time the current mode was entered
+        self.handed_back = False  # HOLD's hand-back requested (once)
+        self.retreat_contacts = 0  # contacts met while retreating in this episode
+        self.contact_point: tuple[float, float, float] | None = None  # the episode's contact (pipeline)
+        self.contact_normal: tuple[float, float, float] | None = None
+        self.z_hold = 0.0
+        self.direction = 1
+        self.next_slide_diag = -math.inf
+
+    def takes_fresh_contact(self) -> bool:
+        """A contact onset now starts (or restarts) an episode: its point and normal are the ones used."""
+        return self.mode == M.NOMINAL or (self.mode == M.RETREAT and self.retreat_contacts < MAX_RETREAT_CONTACTS)
+
+    # ------------------------------------------------------------------ the table walk
+    def step(self, now: float, inp: ModeInputs, onset: bool, mission_ref: MissionReference | None,
+             out: PipelineOut) -> None:
+        state = KinState(inp.p_ned, inp.v_ned, inp.q_ned_frd, inp.omega_frd)
+        if onset and self.takes_fresh_contact():
+            rule = ON_CONTACT[self.mode]
+            if self.mode == M.RETREAT:
+                self.retreat_contacts += 1
+                self._set_mode(now, M.STABILIZE, out, rule.why, {"retreat_contacts": self.retreat_contacts})
+            else:
+                self._set_mode(now, M.STABILIZE, out, rule.why)
+                self.retreat_contacts = 0
+            self.stabilizer.activate(now, state, inp.last_cmd)
+        while self.mode != M.NOMINAL:
+            mode = self.mode
+            mo = self._run(now, mode, inp, out)
+            if mo.command is not None:
+                out.command = mo.command
+            if mo.reference is not None:
+                out.ref = mo.reference
+            if mo.blend is not None:
+                out.blend = mo.blend
+            rule = TRANSITIONS.get((mode, mo.status))
+            if rule is None or not self._apply(now, rule, mo, state, out, mission_ref):
+                return
+            if self.mode == M.HOLD or _RANK[self.mode] <= _RANK[mode]:
+                return
+
+    def _run(self, now: float, mode: ContactMode, inp: ModeInputs, out: PipelineOut) -> ModeOutput:
+        """The mode's update with the manager's time limit and per-mode side work."""
+        limit = LIMITS.get(mode)
+        over = limit is not None and now - self.t_mode > getattr(self.pcfg, limit.cfg_field)
+        if over and limit.before:
+            return ModeOutput(status=ModeStatus.TIMEOUT)
+        if mode == M.SLIDE:
+            self.feeder.feed(now, inp.p_ned, inp.v_ned, inp.q_ned_frd, inp.omega_frd, inp.est, self.slide.face)
+            inp = ModeInputs(inp.dt, inp.p_ned, inp.v_ned, inp.q_ned_frd, inp.omega_frd, inp.est,
+                             self.wallmap.line(), inp.last_cmd)
+        mo = self.modes[mode].update(now, inp)
+        if over and mo.status not in FAILURES:
+            mo.status = ModeStatus.TIMEOUT
+        if mode == M.SLIDE and mo.status not in (ModeStatus.NO_COMMAND, ModeStatus.TIMEOUT) \
+                and now >= self.next_slide_diag:
+            self.next_slide_diag = now + 0.5
+            events.slide_diag(out, now, mo.diag, self.wallmap.line(), self.wallmap.n_points)
+        elif mode == M.RESUME and mo.diag is not None and mo.diag.rejoin_ned is not None:
+            events.rejoin(out, now, mo.diag.rejoin_ned, mo.diag.rejoin_segment)
+        return mo
+
+    def _apply(self, now: float, rule: Rule, mo: ModeOutput, state: KinState, out: PipelineOut,
+               mission_ref: MissionReference | None) -> bool:
+        """One table row; True when a new mode was entered (it may run in this sample too)."""
+        fields = {"limit_s": self._limit_s(), "sum_w": self.approach.sum_w,
+                  "e_psi_deg": math.degrees(mo.diag.e_psi) if self.mode == M.SLIDE else 0.0}
+        why = rule.why.format(**fields)
+        if rule.act is Act.UNSAFE:
+            out.unsafe = True
+            return False
+        if rule.act is Act.HANDBACK:
+            if not self.handed_back:
+                self.handed_back = True
+                events.hold_timeout(out, now, self.pcfg.hold_timeout_s)
+                out.handback = why
+            return False
+        if rule.act is Act.ESCALATE:
+            self.escalate(now, state, out, why)
+            return False
+        if rule.log_map is not None:
+            self.feeder.log(now, out, rule.log_map)
+        if rule.act is Act.POLICY:
+            return self._after_stabilize(now, state, mo.command, out)
+        return self._enter(now, rule.to, state, mo.command, out, why, mission_ref)
+
+    def _limit_s(self) -> float:
+        limit = LIMITS.get(self.mode)
+        return getattr(self.pcfg, limit.cfg_field) if limit is not None else 0.0
+
+    # ------------------------------------------------------------------ entries
+    def _after_stabilize(self, now: float, state: KinState, cmd: AttitudeCommand | None, out: PipelineOut) -> bool:
+        policy = self.mission.contact_policy
+        if AFTER_STABILIZE.get(policy) == M.RETREAT and self._enter_retreat(now, state, cmd, out):
+            return True
+        if policy in HANDBACK_POLICIES:
+            events.abort(out, now)
+            out.handback = HANDBACK_POLICIES[policy]
+        self.to_hold(now, state, out, "stable: tilt and rates within bounds")
+        return False
+
+    def _enter(self, now: float, to: ContactMode, state: KinState, cmd: AttitudeCommand | None, out: PipelineOut,
+               why: str, mission_ref: MissionReference | None) -> bool:
+        if to == M.APPROACH:
+            if self.mode == M.RETREAT:
+                return self._enter_approach(now, state, cmd, out, self.retreat.n, self.retreat.face, why)
+            line = self.wallmap.line()
+            n = line.n_xy if line is not None else self.approach.n
+            return self._enter_approach(now, state, cmd, out, n, self.slide.face, why)
+        if to == M.SLIDE:
+            return self._enter_slide(now, state, cmd, out, why)
+        if to == M.RESUME:
+            return self._enter_resume(now, state, cmd, out, mission_ref, why)
+        return self._finish_resume(now, state, out, why)
+
+    def _enter_retreat(self, now: float, state: KinState, prev: AttitudeCommand | None, out: PipelineOut) -> bool:
+        p = state.p_ned
+        point = self.contact_point
+        n = self.contact_normal
+        if n is None:
+            events.start_failed(out, now, "no usable contact normal: hold")
+            return False
+        if point is None:  # no contact point: the cage face centre toward the obstacle
+            point = (p[0] - self.face_half_m * n[0], p[1] - self.face_half_m * n[1], p[2])
+        self.z_hold = p[2]
+        if not self.retreat.activate(now, state, prev, point, n, self.z_hold):
+            events.start_failed(out, now, "retreat could not start: hold")
+            return False
+        self._set_mode(now, M.RETREAT, out, "stable: tilt and rates within bounds", {
+            "contact_point_ned": list(point), "normal_ned": list(n), "face": self.retreat.face,
+            "yaw_target_deg": math.degrees(self.retreat.yaw_target)})
+        return True
+
+    def slide_direction(self, p_ned, n_xy) -> int:
+        """+1 / -1 along t = (-n_y, n_x) toward the remaining mission path (the final waypoint). When the
+        final waypoint lies (within 0.1 m) straight behind the wall, nothing tells which way is shorter:
+        +1 (documented tie-break)."""
+        fp = self.mission.waypoints[-1].position_m
+        tx, ty = -n_xy[1], n_xy[0]
+        a = tx * (fp[0] - p_ned[0]) + ty * (fp[1] - p_ned[1])
+        if abs(a) < 0.1:
+            return 1
+        return 1 if a > 0.0 else -1
+
+    def _enter_approach(self, now: float, state: KinState, prev: AttitudeCommand | None, out: PipelineOut,
+                        n_xy, face: str, why: str) -> bool:
+        self.direction = self.slide_direction(state.p_ned, n_xy)
+        if not self.approach.activate(now, state, prev, n_xy, self.direction, face, self.z_hold):
+            self.escalate(now, state, out, "approach could not start")
+            return False
+        self._set_mode(now, M.APPROACH, out, why, {"normal_ned": [n_xy[0], n_xy[1], 0.0], "face": face,
+                                                   "direction": self.direction})
+        return True
+
+    def _enter_slide(self, now: float, state: KinState, prev: AttitudeCommand | None, out: PipelineOut,
+                     why: str) -> bool:
+        ap = self.approach
+        n = ap.wall_normal()
+        p = state.p_ned
+        line, point = self.feeder.start(now, p, n, self.direction)
+        if line is None or not self.slide.activate(now, state, prev, line, (0.0, 0.0), ap.face, self.z_hold,
+                                                   self.direction * (1 if (line.t_xy[0] * -n[1] + line.t_xy[1] * n[0])
+                                                                     >= 0.0 else -1)):
+            self.escalate(now, state, out, "slide could not start")
+            return False
+        self._set_mode(now, M.SLIDE, out, why, {
+            "wall_yaw_deg": math.degrees(ap.wall_yaw()) if ap.wall_yaw() is not None else None,
+            "normal_ned": [n[0], n[1], 0.0], "point_ned": [point[0], point[1], p[2]], "direction": self.direction})
+        return True
+
+    def _enter_resume(self, now: float, state: KinState, prev: AttitudeCommand | None, out: PipelineOut,
+                      mission_ref: MissionReference | None, why: str) -> bool:
+        if mission_ref is None:
+            self.escalate(now, state, out, "no mission reference to resume")
+            return False
+        clear = self.rejoin.start(state.p_ned, yaw_of(state.q_ned_frd), self.approach.n, self.z_hold,
+                                  self.mission, mission_ref)
+        self.resume.activate(now, state, prev)
+        self._set_mode(now, M.RESUME, out, why, {"clear_ned": list(clear)})
+        return True
+
+    def _finish_resume(self, now: float, state: KinState, out: PipelineOut, why: str) -> bool:
+        ref, n_wps = self.rejoin.remaining_reference(now, state.p_ned, yaw_of(state.q_ned_frd), self.mission,
+                                                     AccelBudget.for_vehicle(self.vehicle, self.cfg.tracking))
+        out.new_reference = ref
+        self._set_mode(now, M.NOMINAL, out, why, {"waypoints_left": n_wps, "duration_s": ref.duration_s})
+        return True
+
+    # ------------------------------------------------------------------ hold, escalation, reset
+    def to_hold(self, now: float, state: KinState, out: PipelineOut, why: str) -> None:
+        self.hold.activate(now, state)
+        self._set_mode(now, M.HOLD, out, why)
+        out.command = None
+        out.ref = self.hold.ref
+
+    def escalate(self, now: float, state: KinState, out: PipelineOut, why: str) -> None:
+        """Safe hover in HOLD (SLIDE logs its wall map first)."""
+        if self.mode == M.SLIDE:
+            self.feeder.log(now, out, "escalation")
+        events.escalation(out, now, self.mode, why)
+        self.to_hold(now, state, out, why)
+
+    def reset_after_failsafe(self, now: float, out: PipelineOut) -> None:
+        """Back to NOMINAL after a telemetry failsafe (the FC held the vehicle meanwhile)."""
+        self.handed_back = False
+        if self.mode != M.NOMINAL:
+            self._set_mode(now, M.NOMINAL, out, "telemetry failsafe recovered: the contact handling starts afresh")
+
+    def _set_mode(self, now: float, mode: ContactMode, out: PipelineOut, why: str, data: dict | None = None) -> None:
+        events.mode_change(out, now, self.mode, mode, why, data)
+        self.mode = mode
+        self.t_mode = now

@@ -1,0 +1,207 @@
+"""SLIDE: along the wall toward the remaining path on the online wall line, until its end. Pure.
+
+**SLIDE** (2.4-2.6): normal channel in admittance form: ``v_n,ref = -v_adm / (1 + exp(k_adm
+(|e_ψ| - ψ_0)))`` (toward the wall) integrated into the reference distance ``d_ref`` (kept within
+``e_pn_max`` of the measured distance), ``f_n = k_n e_pn + d_n e_vn - F_c`` (``e = ref - meas``,
+``F_c α_ψ`` the desired contact force pressing into the wall, pressed only while the face is
+square: at a wall end the contact sits under one side of the face, its yaw moment turns the vehicle,
+and a full press would hold that yaw error, which stops the tangential motion), bounded. Tangential channel:
+``α_ψ = 1/(1 + exp(k_αψ (|e_ψ| - ψ_α)))``, ``α_n = 1/(1 + exp(k_αn (|v_n| - v_αn)))``,
+``v_t = sat(s v_slide α_ψ α_n)``, zero when ``α_ψ α_n < alpha_floor`` or the wall confidence is
+below ``min_confidence``, smoothed first-order with ``tau_acc`` when speeding up and the faster
+``tau_dec`` when slowing down, integrated to a tangential reference (error bounded by ``e_pt_max``),
+``f_t = k_t e_pt + d_t e_vt``. ``F = F_g + F_n n + F_t t - F_d + F_z`` with the damping /
+disturbance term ``F_d = c_damp v_xy + k_dist (f̂_ned·t) t`` (friction compensation, bounded) and
+the altitude PD ``F_z``. Yaw: the chosen face square to the current wall line. Status
+``reset_to_approach`` when ``|e_ψ| > psi_reset`` (2.5.1), ``passed`` when the contact face
+(``face_offset_m`` from the centre) is beyond the wall line by ``pass_margin_m`` while the
+(low-passed) tangential velocity is in the sliding direction, for ``n_pass`` samples (2.6).
+
+
+Parameters: :class:`companion.config.SlideConfig` (``slide:`` in the companion file).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from companion.config import SlideConfig, Vehicle
+from companion.contact.wallmap import WallLine, face_for_wall, yaw_for_face
+from companion.types import AttitudeCommand
+from companion.estimation.wrench import WrenchEstimate
+from companion.maths.rotations import wrap_pi, yaw_of
+from companion.maths.vehicle import GRAVITY_M_S2, ThrustCurve, thrust_curve
+from companion.modes.interface import ModeInputs, ModeOutput, ModeStatus
+from companion.control.force import altitude_pd
+from companion.maths.vectors import clamp
+from companion.modes.shaper import KinState, Quat, Vec2, Vec3, f_ext_ned, law_shaper, sig, status_of
+
+_STATUS = {"passed": ModeStatus.DONE, "reset_to_approach": ModeStatus.RESET}
+
+
+@dataclass(slots=True)
+class SlideDiag:
+    e_psi: float = 0.0
+    dist_m: float = 0.0  # signed distance of the vehicle centre from the wall line
+    d_ref_m: float = 0.0
+    f_n: float = 0.0  # along n (negative: into the wall)
+    f_t: float = 0.0  # along t
+    v_t_target: float = 0.0
+    v_t_cmd: float = 0.0  # smoothed
+    alpha_psi: float = 0.0
+    alpha_n: float = 0.0
+    direction: int = 1
+    F_ned: Vec3 = (0.0, 0.0, 0.0)
+    status: str = "idle"
+
+
+def slide_direction(wall: WallLine, p_xy: Sequence[float], target_xy: Sequence[float],
+                    v_xy: Sequence[float] | None = None) -> int:
+    """+1 / -1 along ``wall.t_xy`` toward the target (the remaining mission path); ties: the velocity, then +1."""
+    tx, ty = wall.t_xy
+    a = tx * (target_xy[0] - p_xy[0]) + ty * (target_xy[1] - p_xy[1])
+    if abs(a) < 1e-3 and v_xy is not None:
+        a = tx * v_xy[0] + ty * v_xy[1]
+    return -1 if a < 0.0 else 1
+
+
+class Slide:
+    def __init__(self, vehicle: Vehicle, cfg: SlideConfig | None = None, curve: ThrustCurve | None = None):
+        self.cfg = c = cfg if cfg is not None else SlideConfig()
+        self.m = float(vehicle.mass_kg)
+        self.out = law_shaper(self.m, curve or thrust_curve(vehicle), c)
+        self.status = "idle"
+        self.wall: WallLine | None = None
+        self.u: Vec2 = (0.0, 1.0)  # sliding direction (world)
+        self.s = 1
+        self.face = "+x"
+        self.z_ref = 0.0
+        self.d_ref = 0.0
+        self.s_ref = 0.0
+        self.v_f = 0.0
+        self.v_t_lp = 0.0
+        self._pass = 0
+
+    def activate(self, t: float, state: KinState, prev_cmd: AttitudeCommand | None, wall: WallLine,
+                 target_xy: Sequence[float], face: str | None = None, z_ref: float | None = None,
+                 direction: int = 0) -> bool:
+        """Start sliding along ``wall`` toward ``target_xy`` (``direction`` ±1 overrides the target)."""
+        p, v = state.p_ned, state.v_ned
+        if wall is None or not math.isfinite(wall.offset_m + wall.theta_rad + p[0] + p[1] + p[2] + v[0] + v[1]):
+            self.status = "failed"
+            return False
+        self.wall = wall
+        self.s = (1 if direction > 0 else -1) if direction else slide_direction(wall, p, target_xy, v)
+        tx, ty = wall.t_xy
+        self.u = (self.s * tx, self.s * ty)
+        self.face = face if face is not None else face_for_wall(wall.n_xy, yaw_of(state.q_ned_frd))[1]
+        self.z_ref = p[2] if z_ref is None else z_ref
+        self.d_ref = wall.signed_distance(p)
+        self.s_ref = wall.along(p)
+        v_t = tx * v[0] + ty * v[1]
+        self.v_f = clamp(v_t, -self.cfg.v_t_max_m_s, self.cfg.v_t_max_m_s) if self.s * v_t > 0.0 else 0.0
+        self.v_t_lp = v_t
+        self._pass = 0
+        self.out.start(t, prev_cmd, state.q_ned_frd)
+        self.status = "sliding"
+        return True
+
+    def update(self, now: float, inp: ModeInputs) -> ModeOutput:
+        """One sample along ``inp.wall``: DONE when the wall end is passed, RESET on a large yaw
+        deviation, NO_COMMAND."""
+        cmd, diag = self._law(now, inp.dt, inp.p_ned, inp.v_ned, inp.q_ned_frd, inp.omega_frd, inp.est, inp.wall)
+        return ModeOutput(cmd, None, status_of(cmd, diag.status, _STATUS), diag)
+
+    def _law(self, t: float, dt: float, p_ned: Vec3, v_ned: Vec3, q_ned_frd: Quat, omega_frd: Vec3,
+             est: WrenchEstimate | None, wall: WallLine | None) -> tuple[AttitudeCommand | None, SlideDiag]:
+        c = self.cfg
+        diag = SlideDiag(status=self.status, direction=self.s)
+        if self.wall is None or self.status in ("idle", "failed"):
+            return None, diag
+        if not math.isfinite(sum(p_ned) + sum(v_ned) + sum(q_ned_frd) + sum(omega_frd) + dt + t):
+            return None, diag
+        if wall is not None and math.isfinite(wall.offset_m + wall.n_xy[0] + wall.n_xy[1]):
+            self.wall = wall
+        wl = self.wall
+        (nx, ny), (tx, ty) = wl.n_xy, wl.t_xy
+        # keep the sliding direction through refits
+        s = 1 if self.u[0] * tx + self.u[1] * ty >= 0.0 else -1
+        self.s, self.u = s, (s * tx, s * ty)
+        dt = max(dt, 0.0)
+        yaw = yaw_of(q_ned_frd)
+        yaw_des = yaw_for_face(wl.n_xy, self.face)
+        e_psi = wrap_pi(yaw_des - yaw)
+        ae = abs(e_psi)
+        d, v_n, f_n, a_psi = self._normal(dt, p_ned, v_ned, ae)
+        v_t, f_t, v_tgt, a_n = self._tangential(dt, p_ned, v_ned, v_n, ae, a_psi)
+        # damping / disturbance compensation
+        Fdx, Fdy = c.c_damp_n_s_m * v_ned[0], c.c_damp_n_s_m * v_ned[1]
+        f = f_ext_ned(est, q_ned_frd)
+        if f is not None and c.k_dist > 0.0:
+            ft = clamp(c.k_dist * (tx * f[0] + ty * f[1]), -c.f_dist_max_n, c.f_dist_max_n)
+            Fdx += ft * tx
+            Fdy += ft * ty
+        az = altitude_pd(c.kp_z_1_s2, c.kd_z_1_s, self.z_ref, p_ned[2], v_ned[2], c.a_z_max_m_s2)
+        Fx = f_n * nx + f_t * tx - Fdx
+        Fy = f_n * ny + f_t * ty - Fdy
+        Fz = self.m * (az - GRAVITY_M_S2)
+        self.out.yaw_step(dt, yaw_des, yaw)
+        cmd, F = self.out.emit(t, Fx, Fy, Fz, q_ned_frd)
+        self._update_status(dt, d, v_t, ae)
+        diag.e_psi, diag.dist_m, diag.d_ref_m, diag.f_n, diag.f_t = e_psi, d, self.d_ref, f_n, f_t
+        diag.v_t_target, diag.v_t_cmd, diag.alpha_psi, diag.alpha_n = v_tgt, self.v_f, a_psi, a_n
+        diag.direction, diag.F_ned, diag.status = s, F, self.status
+        return cmd, diag
+
+    def _normal(self, dt: float, p_ned: Vec3, v_ned: Vec3, ae: float) -> tuple[float, float, float, float]:
+        """Normal channel (admittance): distance from the wall line, normal speed, normal force, alpha_psi."""
+        c = self.cfg
+        nx, ny = self.wall.n_xy
+        d = nx * p_ned[0] + ny * p_ned[1] - self.wall.offset_m
+        v_n = nx * v_ned[0] + ny * v_ned[1]
+        v_n_ref = -c.v_adm_m_s * sig(c.k_adm_1_rad * (ae - c.psi_0_rad))
+        self.d_ref = clamp(self.d_ref + v_n_ref * dt, d - c.e_pn_max_m, d + c.e_pn_max_m)
+        a_psi = sig(c.k_alpha_psi_1_rad * (ae - c.psi_alpha_rad))
+        # the contact force is pressed only with the face square (alpha_psi): a contact off the face
+        # centre (a wall end under one side of the face) turns the vehicle, and pressing on would hold
+        # the yaw error (and with it the tangential motion) at bay
+        f_n = clamp(c.k_n_n_m * (self.d_ref - d) + c.d_n_n_s_m * (v_n_ref - v_n) - c.f_contact_n * a_psi,
+                    -c.f_n_max_n, c.f_n_max_n)
+        return d, v_n, f_n, a_psi
+
+    def _tangential(self, dt: float, p_ned: Vec3, v_ned: Vec3, v_n: float, ae: float,
+                    a_psi: float) -> tuple[float, float, float, float]:
+        """Tangential channel: speed, force, speed target and alpha_n."""
+        c, s = self.cfg, self.s
+        tx, ty = self.wall.t_xy
+        s_t = tx * p_ned[0] + ty * p_ned[1]
+        v_t = tx * v_ned[0] + ty * v_ned[1]
+        a_n = sig(c.k_alpha_n_s_m * (abs(v_n) - c.v_n_alpha_m_s))
+        prod = a_psi * a_n
+        if prod < c.alpha_floor or self.wall.confidence < c.min_confidence or ae > c.psi_reset_rad:
+            v_tgt = 0.0
+        else:
+            v_tgt = clamp(s * c.v_slide_m_s * prod, -c.v_t_max_m_s, c.v_t_max_m_s)
+        tau = c.tau_acc_s if (abs(v_tgt) > abs(self.v_f) and v_tgt * self.v_f >= 0.0) else c.tau_dec_s
+        self.v_f += (1.0 - math.exp(-dt / tau)) * (v_tgt - self.v_f)
+        self.s_ref = clamp(self.s_ref + self.v_f * dt, s_t - c.e_pt_max_m, s_t + c.e_pt_max_m)
+        f_t = c.k_t_n_m * (self.s_ref - s_t) + c.d_t_n_s_m * (self.v_f - v_t)
+        return v_t, f_t, v_tgt, a_n
+
+    def _update_status(self, dt: float, d: float, v_t: float, ae: float) -> None:
+        """Wall end (``passed``, after n_pass samples beyond it) and yaw reset."""
+        c = self.cfg
+        self.v_t_lp += (1.0 - math.exp(-dt / c.tau_v_pass_s)) * (v_t - self.v_t_lp)
+        beyond = d - c.face_offset_m < -c.pass_margin_m
+        self._pass = self._pass + 1 if (beyond and self.s * self.v_t_lp > c.v_pass_min_m_s) else 0
+        if self.status == "sliding":
+            if ae > c.psi_reset_rad:
+                self.status = "reset_to_approach"
+            elif self._pass >= c.n_pass:
+                self.status = "passed"
+
+    def passed(self) -> bool:
+        return self.status == "passed"
+

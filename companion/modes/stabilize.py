@@ -1,0 +1,137 @@
+"""STABILIZE's command law and HOLD (pure, stepped with FC time); the modes are
+:class:`companion.modes.interface.ContactMode`.
+
+NOMINAL     the mission reference goes to the SE(3) tracking controller unchanged.
+STABILIZE   on a confirmed contact (thesis 2.2.2): stop tracking, level the vehicle (roll and
+            pitch to zero, with a little horizontal velocity damping inside a small tilt
+            bound), hold the altitude of the impact with a vertical PD, keep yaw where the
+            vehicle points (zero yaw error, so the FC's rate loop damps the yaw rate) with the
+            yaw demand moving at most ``max_yaw_rate``. Leaves when tilt < eps_tilt and
+            |omega| < eps_rate have held for t_min.
+HOLD        hold the position and heading reached at the end of STABILIZE with the tracking
+            controller (contact_policy "hold" or "abort", and the safe hover every escalation of
+            the slide pipeline ends in).
+RETREAT, APPROACH, SLIDE, RESUME
+            contact_policy "slide": the thesis sequence after STABILIZE (command laws in
+            :mod:`companion.modes.retreat`, ``approach``, ``slide``, ``resume``; sequencing in
+            :mod:`companion.modes.manager` by the table in :mod:`companion.modes.transitions`).
+
+Each mode is activated with the previous command so the hand-over is bumpless (STABILIZE's
+thrust starts from the last commanded thrust and converges with a 50 ms time constant). A mode's
+update may return no command (unsafe input): the manager then escalates (the core sends nothing
+and the FC's setpoint-loss failsafe takes over).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from companion.config import StabilizeConfig, Vehicle
+from companion.control.force import altitude_pd, attitude_from_force
+from companion.maths.rotations import q_to_euler, wrap_pi
+from companion.types import AttitudeCommand
+from companion.maths.rotations import yaw_of
+from companion.maths.vehicle import GRAVITY_M_S2, ThrustCurve
+from companion.mission.reference import RefSample, hold_sample
+from companion.modes.interface import ModeInputs, ModeOutput, ModeStatus
+
+Vec3 = tuple[float, float, float]
+Quat = tuple[float, float, float, float]
+
+THRUST_BLEND_TAU_S = 0.05
+
+
+@dataclass(slots=True)
+class StabilizeState:
+    z_hold: float
+    yaw_sp: float
+    thrust_n: float
+    t_enter: float
+    t_stable_since: float | None = None
+
+
+class Stabilizer:
+    """STABILIZE's command law (no position tracking)."""
+
+    def __init__(self, vehicle: Vehicle, cfg: StabilizeConfig, curve: ThrustCurve):
+        self.m = float(vehicle.mass_kg)
+        self.cfg = cfg
+        self.curve = curve
+        self.tan_tilt = math.tan(cfg.max_tilt_rad)
+        self.state: StabilizeState | None = None
+
+    def activate(self, now: float, state, last_cmd: AttitudeCommand | None) -> bool:
+        """Hold the altitude and heading of ``state`` (a :class:`companion.modes.shaper.KinState`); the
+        thrust starts from ``last_cmd``'s (hover without one)."""
+        yaw = q_to_euler(state.q_ned_frd)[2]
+        thrust = last_cmd.thrust_n if last_cmd is not None else self.m * GRAVITY_M_S2
+        self.state = StabilizeState(state.p_ned[2], yaw, thrust, now)
+        return True
+
+    def update(self, now: float, inp: ModeInputs) -> ModeOutput:
+        """One sample: DONE once stable (:meth:`stable`), NO_COMMAND on non-finite input."""
+        cmd = self._law(now, inp.dt, inp.p_ned, inp.v_ned, inp.q_ned_frd)
+        if cmd is None:
+            return ModeOutput(status=ModeStatus.NO_COMMAND)
+        done = self.stable(now, inp.q_ned_frd, inp.omega_frd)
+        return ModeOutput(cmd, None, ModeStatus.DONE if done else ModeStatus.RUNNING)
+
+    def _law(self, t: float, dt: float, p_ned: Vec3, v_ned: Vec3, q_ned_frd: Quat) -> AttitudeCommand | None:
+        st, c = self.state, self.cfg
+        if st is None:
+            return None
+        vals = (*p_ned, *v_ned, *q_ned_frd, dt)
+        if not all(math.isfinite(x) for x in vals):
+            return None
+        # vertical PD on the altitude at the impact; horizontal velocity damping
+        az = altitude_pd(c.kp_z_1_s2, c.kd_z_1_s, st.z_hold, p_ned[2], v_ned[2], 0.5 * GRAVITY_M_S2)
+        fz = az - GRAVITY_M_S2
+        ax, ay = -c.kd_xy_1_s * v_ned[0], -c.kd_xy_1_s * v_ned[1]
+        h, h_lim = math.hypot(ax, ay), -fz * self.tan_tilt
+        if h > h_lim:
+            ax, ay = ax * h_lim / h, ay * h_lim / h
+        F = (self.m * ax, self.m * ay, self.m * fz)
+        # yaw demand follows the vehicle's heading at a bounded rate (zero yaw error -> rate damping)
+        yaw = q_to_euler(q_ned_frd)[2]
+        step = c.max_yaw_rate_rad_s * max(dt, 0.0)
+        e = wrap_pi(yaw - st.yaw_sp)
+        st.yaw_sp = wrap_pi(st.yaw_sp + max(-step, min(step, e)))
+        q_sp = attitude_from_force(F, st.yaw_sp)
+        # collective thrust: projection on the current body z (Lee), blended from the previous command
+        w, x, y, z = q_ned_frd
+        b3 = (2.0 * (x * z + w * y), 2.0 * (y * z - w * x), 1.0 - 2.0 * (x * x + y * y))
+        T = -(F[0] * b3[0] + F[1] * b3[1] + F[2] * b3[2])
+        T = max(0.0, T)
+        a = 1.0 - math.exp(-max(dt, 0.0) / THRUST_BLEND_TAU_S)
+        st.thrust_n += a * (T - st.thrust_n)
+        return AttitudeCommand(q_sp, self.curve.normalized(st.thrust_n), st.thrust_n, 0.0)
+
+    def stable(self, t: float, q_ned_frd: Quat, omega_frd: Vec3) -> bool:
+        """Thesis 2.2.2 exit test: tilt and body rate below their bounds for t_min."""
+        st, c = self.state, self.cfg
+        if st is None:
+            return False
+        w, x, y, z = q_ned_frd
+        tilt = math.acos(max(-1.0, min(1.0, 1.0 - 2.0 * (x * x + y * y))))
+        rate = math.sqrt(omega_frd[0] ** 2 + omega_frd[1] ** 2 + omega_frd[2] ** 2)
+        if tilt < c.eps_tilt_rad and rate < c.eps_rate_rad_s:
+            if st.t_stable_since is None:
+                st.t_stable_since = t
+            return t - st.t_stable_since >= c.t_min_s
+        st.t_stable_since = None
+        return False
+
+
+class Hold:
+    """HOLD: the tracking controller on the point and heading where the mode was entered (safe hover)."""
+
+    def __init__(self) -> None:
+        self.ref: RefSample | None = None
+
+    def activate(self, now: float, state, last_cmd: AttitudeCommand | None = None) -> bool:
+        self.ref = hold_sample(state.p_ned, yaw_of(state.q_ned_frd))
+        return True
+
+    def update(self, now: float, inp: ModeInputs) -> ModeOutput:
+        return ModeOutput(None, self.ref, ModeStatus.RUNNING)
