@@ -349,23 +349,30 @@ def test_a_job_that_ignores_its_timeout_loses_its_worker_and_is_a_failure_row(tm
     assert calls(out, "perp__contact__s1") == 1  # its own row, written by the watchdog: not tried again
 
 
-def test_ctrl_c_stops_the_pool_keeps_what_finished_and_exits_130(tmp_path: Path) -> None:
-    suite = two_scenarios(tmp_path)
-    out = tmp_path / "out"
-    hover_done = out / "runs" / "hover__contact__s1" / "result.json"
-    perp_started = out / "runs" / "perp__contact__s1" / "started"
+def interrupt_when_recorded(lines: list[str], job_id: str, started: Path) -> threading.Thread:
+    """Ctrl-C to this process once the sweep's parent has recorded ``job_id`` (its log line, written
+    after the row is stored) and the other job has started: no sleep that a slow machine outruns."""
 
     def interrupt() -> None:
         deadline = time.monotonic() + 60
-        while time.monotonic() < deadline and not (hover_done.exists() and perp_started.exists()):
-            time.sleep(0.05)
-        time.sleep(0.3)  # let the parent record hover's row
+        while time.monotonic() < deadline and not (started.exists() and any(job_id in ln for ln in list(lines))):
+            time.sleep(0.02)
         os.kill(os.getpid(), signal.SIGINT)
 
     th = threading.Thread(target=interrupt, daemon=True)
     th.start()
+    return th
+
+
+def test_ctrl_c_stops_the_pool_keeps_what_finished_and_exits_130(tmp_path: Path) -> None:
+    suite = two_scenarios(tmp_path)
+    out = tmp_path / "out"
+    perp_started = out / "runs" / "perp__contact__s1" / "started"
+
+    lines: list[str] = []
+    th = interrupt_when_recorded(lines, "hover__contact__s1", perp_started)
     t0 = time.monotonic()
-    rc = run_sweep(suite, out, jobs=2, runner=stop_runner, progress=False, log=lambda s: None)
+    rc = run_sweep(suite, out, jobs=2, runner=stop_runner, progress=False, log=lines.append)
     th.join()
     assert rc == 130
     assert time.monotonic() - t0 < 60
@@ -386,19 +393,11 @@ def test_a_run_that_fails_because_of_ctrl_c_is_flown_again_on_resume(tmp_path: P
     monkeypatch.setenv("CRASH_ON_STOP", failure)  # the spawned workers inherit it
     suite = two_scenarios(tmp_path)
     out = tmp_path / "out"
-    hover_done = out / "runs" / "hover__contact__s1" / "result.json"
     perp_started = out / "runs" / "perp__contact__s1" / "started"
 
-    def interrupt() -> None:
-        deadline = time.monotonic() + 60
-        while time.monotonic() < deadline and not (hover_done.exists() and perp_started.exists()):
-            time.sleep(0.05)
-        time.sleep(0.3)
-        os.kill(os.getpid(), signal.SIGINT)
-
-    th = threading.Thread(target=interrupt, daemon=True)
-    th.start()
-    assert run_sweep(suite, out, jobs=2, runner=crash_on_stop_runner, progress=False, log=lambda s: None) == 130
+    lines: list[str] = []
+    th = interrupt_when_recorded(lines, "hover__contact__s1", perp_started)
+    assert run_sweep(suite, out, jobs=2, runner=crash_on_stop_runner, progress=False, log=lines.append) == 130
     th.join()
     s = summary(out)
     assert [r["id"] for r in s["rows"]] == ["hover__contact__s1"] and not s["failures"]
