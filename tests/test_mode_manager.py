@@ -85,9 +85,10 @@ def ref() -> MissionReference:
     return MissionReference(mission(), P, 0.0, 0.0)
 
 
-def step(mgr: ModeManager, now: float, onset: bool = False, mission_ref: MissionReference | None = None) -> PipelineOut:
+def step(mgr: ModeManager, now: float, onset: bool = False, mission_ref: MissionReference | None = None,
+         channel: str | None = None) -> PipelineOut:
     out = PipelineOut()
-    mgr.step(now, ModeInputs(DT, P, V0, Q0, V0, None, None, LAST), onset, mission_ref, out)
+    mgr.step(now, ModeInputs(DT, P, V0, Q0, V0, None, None, LAST), onset, mission_ref, out, channel)
     return out
 
 
@@ -246,6 +247,24 @@ def test_contact_while_retreating_is_a_fresh_episode_at_most_twice() -> None:
     assert not mgr.takes_fresh_contact()
     out = step(mgr, t + DT, onset=True)  # a third one: RETREAT goes on
     assert mgr.mode == M.RETREAT and out.events == []
+
+
+def test_a_moment_only_touch_while_retreating_does_not_restart_it() -> None:
+    """A light re-touch seen by the moment channel alone gives no force direction for a new normal:
+    RETREAT goes on with the episode's normal (sweep m_w90_v15_i30_L_y45 seed 1 took a 20 deg wrong
+    normal from one and ran out of time squaring up); a force-channel contact still restarts it."""
+    mgr, f = manager()
+    t = drive_to(mgr, f, M.RETREAT)
+    assert not mgr.takes_fresh_contact("moment")
+    out = step(mgr, t + DT, onset=True, channel="moment")
+    assert mgr.mode == M.RETREAT and out.events == [] and mgr.retreat_contacts == 0
+    for ch in ("force", "both"):
+        assert mgr.takes_fresh_contact(ch)
+    out = step(mgr, t + 2 * DT, onset=True, channel="both")
+    assert mgr.mode == M.STABILIZE and mgr.retreat_contacts == 1
+    # the first contact of an episode starts it whatever the channel
+    mgr2, f2 = manager()
+    assert mgr2.takes_fresh_contact("moment")
 
 
 def test_contact_in_other_modes_changes_nothing() -> None:

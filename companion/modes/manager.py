@@ -37,7 +37,7 @@ from companion.modes.shaper import KinState
 from companion.modes.slide import Slide
 from companion.modes.stabilize import Hold, Stabilizer
 from companion.modes.transitions import (AFTER_STABILIZE, FAILURES, HANDBACK_POLICIES, LIMITS, MAX_RETREAT_CONTACTS,
-                                         ON_CONTACT, ORDER, TRANSITIONS, Act, Rule)
+                                         ON_CONTACT, ORDER, RETREAT_IGNORED_CHANNELS, TRANSITIONS, Act, Rule)
 from companion.modes.wallfeed import WallMapFeeder
 
 M = ContactMode
@@ -72,15 +72,21 @@ class ModeManager:
         self.direction = 1
         self.next_slide_diag = -math.inf
 
-    def takes_fresh_contact(self) -> bool:
-        """A contact onset now starts (or restarts) an episode: its point and normal are the ones used."""
-        return self.mode == M.NOMINAL or (self.mode == M.RETREAT and self.retreat_contacts < MAX_RETREAT_CONTACTS)
+    def takes_fresh_contact(self, channel: str | None = None) -> bool:
+        """A contact onset now starts (or restarts) an episode: its point and normal are the ones used.
+        While retreating only a contact the force channel saw restarts it (``channel`` "force" or
+        "both"; None: not known, taken as force): a moment-only detection (a light re-touch of the same
+        obstacle, the cage turning against it) gives no usable force direction for a new normal."""
+        if self.mode == M.NOMINAL:
+            return True
+        return (self.mode == M.RETREAT and self.retreat_contacts < MAX_RETREAT_CONTACTS
+                and channel not in RETREAT_IGNORED_CHANNELS)
 
     # ------------------------------------------------------------------ the table walk
     def step(self, now: float, inp: ModeInputs, onset: bool, mission_ref: MissionReference | None,
-             out: PipelineOut) -> None:
+             out: PipelineOut, onset_channel: str | None = None) -> None:
         state = KinState(inp.p_ned, inp.v_ned, inp.q_ned_frd, inp.omega_frd)
-        if onset and self.takes_fresh_contact():
+        if onset and self.takes_fresh_contact(onset_channel):
             rule = ON_CONTACT[self.mode]
             if self.mode == M.RETREAT:
                 self.retreat_contacts += 1

@@ -126,7 +126,7 @@ class ContactPipeline:
             out.debug.append(("m_ext", est.m_ext_frd))
         if self.enabled and pos is not None:
             inp = ModeInputs(dt, pos.p_ned, pos.v_ned, att.q_ned_frd, att.omega_frd, est, None, last_cmd)
-            self.manager.step(now, inp, det.onset, mission_ref, out)
+            self.manager.step(now, inp, det.onset, mission_ref, out, det.channel if det.onset else None)
         return out
 
     def _estimate(self, now: float, store: TelemetryStore, phase: Phase,
@@ -174,7 +174,7 @@ class ContactPipeline:
         # the contact the slide pipeline starts from: a first one, or one met while retreating (which
         # restarts STABILIZE/RETREAT from it)
         mgr = self.manager
-        if mgr.takes_fresh_contact():
+        if mgr.takes_fresh_contact(det.channel):
             self._clip_at_impact = self._clip_seen
             mgr.contact_point = tuple(geo.point_ned) if geo and geo.ok else None
             mgr.contact_normal = tuple(normal) if normal is not None else None

@@ -55,6 +55,7 @@ def _esc(why: str) -> Rule:
 
 
 MAX_RETREAT_CONTACTS = 2  # contacts met while retreating that restart it; more: nothing (RETREAT goes on)
+RETREAT_IGNORED_CHANNELS = frozenset({"moment"})  # detections that do not restart RETREAT (no force direction)
 
 ORDER = (M.NOMINAL, M.STABILIZE, M.RETREAT, M.APPROACH, M.SLIDE, M.RESUME, M.HOLD)
 
