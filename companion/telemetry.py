@@ -32,6 +32,7 @@ cleared and the clock restarts from the new sample (``fc_reboots`` += 1). Both c
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from companion.types import (
@@ -113,70 +114,103 @@ class TelemetryStore:
             self.fc_time_s = t_s
         return t_s
 
-    def update(self, msg: Telemetry) -> bool:  # noqa: C901 (over the complexity target of 15: to split, issue 13)
+    def update(self, msg: Telemetry) -> bool:
         """File ``msg``; False if it was dropped by the time checks (then nothing changed but the
-        counters)."""
-        if isinstance(msg, ImuMsg):
-            t = msg.t_fc_s
-            last, fc = self.imu_fc_s, self.fc_time_s
-            if last is None or not last < t <= fc + FC_MAX_STEP_S:
-                if not self._time_ok("imu", t, last):
-                    return False
-            self.imu = msg
-            self.imu_fc_s = self._stamp(t)
-            self.imu_count += 1
-        elif isinstance(msg, AttitudeMsg):
-            t = msg.t_fc_s
-            last, fc = self.attitude_fc_s, self.fc_time_s
-            if last is None or not last < t <= fc + FC_MAX_STEP_S:
-                if not self._time_ok("att", t, last):
-                    return False
-            self.attitude = msg
-            self.attitude_fc_s = self._stamp(t)
-        elif isinstance(msg, PositionMsg):
-            t = msg.t_fc_s
-            last, fc = self.position_fc_s, self.fc_time_s
-            if last is None or not last < t <= fc + FC_MAX_STEP_S:
-                if not self._time_ok("pos", t, last):
-                    return False
-            self.position = msg
-            self.position_fc_s = self._stamp(t)
-        elif isinstance(msg, EscMsg):
-            t = msg.t_fc_s
-            last, fc = self.esc_fc_s.get(msg.index), self.fc_time_s
-            if last is None or not last < t <= fc + FC_MAX_STEP_S:
-                if not self._time_ok(("esc", msg.index), t, last):
-                    return False
-            self.esc[msg.index] = msg
-            self.esc_fc_s[msg.index] = self._stamp(t)
-        elif isinstance(msg, HeartbeatMsg):
-            if msg.src_component == self.autopilot_component or msg.src_component == 0:
-                self.heartbeat = msg
-                self.heartbeat_fc_s = self.fc_time_s
-                self.heartbeat_count += 1
-        elif isinstance(msg, ExtSysStateMsg):
-            self.ext_state = msg
-            self.ext_state_fc_s = self.fc_time_s
-        elif isinstance(msg, VibrationMsg):
-            self.vibration = msg
-            self.vibration_fc_s = self.fc_time_s
-        elif isinstance(msg, HomeMsg):
-            self.home = msg
-            self.home_fc_s = self.fc_time_s
-            self.home_count += 1
-        elif isinstance(msg, EstimatorStatusMsg):
-            self.estimator = msg
-            self.estimator_fc_s = self.fc_time_s
-        elif isinstance(msg, TimesyncMsg):
-            if msg.tc1 == 0 and len(self.timesync_requests) < 8:
-                self.timesync_requests.append(msg)
-        elif isinstance(msg, CommandAckMsg):
-            self.acks[msg.command] = msg
-            self.ack_count[msg.command] = self.ack_count.get(msg.command, 0) + 1
-        elif isinstance(msg, StatusTextMsg):
-            self.statustexts.append((self.fc_time_s, msg))
-            if len(self.statustexts) > 100:
-                del self.statustexts[:-100]
+        counters). Unknown message types are ignored (True)."""
+        handler = _HANDLERS.get(type(msg))
+        if handler is None:
+            handler = _handler_of(msg)
+            if handler is None:
+                return True
+        return handler(self, msg)
+
+    # ---------------------------------------------------------------- stamped messages (time-checked)
+
+    def _in_step(self, t: float, last: float | None) -> bool:
+        """The fast time check: newer than its type's last sample, at most a step beyond the clock."""
+        return last is not None and last < t <= self.fc_time_s + FC_MAX_STEP_S
+
+    def _file_imu(self, msg: ImuMsg) -> bool:
+        t = msg.t_fc_s
+        last = self.imu_fc_s
+        if not self._in_step(t, last) and not self._time_ok("imu", t, last):
+            return False
+        self.imu = msg
+        self.imu_fc_s = self._stamp(t)
+        self.imu_count += 1
+        return True
+
+    def _file_attitude(self, msg: AttitudeMsg) -> bool:
+        t = msg.t_fc_s
+        last = self.attitude_fc_s
+        if not self._in_step(t, last) and not self._time_ok("att", t, last):
+            return False
+        self.attitude = msg
+        self.attitude_fc_s = self._stamp(t)
+        return True
+
+    def _file_position(self, msg: PositionMsg) -> bool:
+        t = msg.t_fc_s
+        last = self.position_fc_s
+        if not self._in_step(t, last) and not self._time_ok("pos", t, last):
+            return False
+        self.position = msg
+        self.position_fc_s = self._stamp(t)
+        return True
+
+    def _file_esc(self, msg: EscMsg) -> bool:
+        t = msg.t_fc_s
+        last = self.esc_fc_s.get(msg.index)
+        if not self._in_step(t, last) and not self._time_ok(("esc", msg.index), t, last):
+            return False
+        self.esc[msg.index] = msg
+        self.esc_fc_s[msg.index] = self._stamp(t)
+        return True
+
+    # ---------------------------------------------------------------- unstamped messages (FC clock at arrival)
+
+    def _file_heartbeat(self, msg: HeartbeatMsg) -> bool:
+        if msg.src_component == self.autopilot_component or msg.src_component == 0:
+            self.heartbeat = msg
+            self.heartbeat_fc_s = self.fc_time_s
+            self.heartbeat_count += 1
+        return True
+
+    def _file_ext_state(self, msg: ExtSysStateMsg) -> bool:
+        self.ext_state = msg
+        self.ext_state_fc_s = self.fc_time_s
+        return True
+
+    def _file_vibration(self, msg: VibrationMsg) -> bool:
+        self.vibration = msg
+        self.vibration_fc_s = self.fc_time_s
+        return True
+
+    def _file_home(self, msg: HomeMsg) -> bool:
+        self.home = msg
+        self.home_fc_s = self.fc_time_s
+        self.home_count += 1
+        return True
+
+    def _file_estimator(self, msg: EstimatorStatusMsg) -> bool:
+        self.estimator = msg
+        self.estimator_fc_s = self.fc_time_s
+        return True
+
+    def _file_timesync(self, msg: TimesyncMsg) -> bool:
+        if msg.tc1 == 0 and len(self.timesync_requests) < 8:
+            self.timesync_requests.append(msg)
+        return True
+
+    def _file_ack(self, msg: CommandAckMsg) -> bool:
+        self.acks[msg.command] = msg
+        self.ack_count[msg.command] = self.ack_count.get(msg.command, 0) + 1
+        return True
+
+    def _file_statustext(self, msg: StatusTextMsg) -> bool:
+        self.statustexts.append((self.fc_time_s, msg))
+        if len(self.statustexts) > 100:
+            del self.statustexts[:-100]
         return True
 
     # ---------------------------------------------------------------- time sanity (slow path)
@@ -245,3 +279,28 @@ class TelemetryStore:
         """Time-sanity counters (JSON-able)."""
         return {"time_rejects": {k: dict(v) for k, v in sorted(self.time_rejects.items())},
                 "fc_reboots": self.fc_reboots}
+
+
+# message type -> TelemetryStore method that files it (isinstance order as before, for subclasses)
+_HANDLERS: dict[type, Callable[[TelemetryStore, Telemetry], bool]] = {
+    ImuMsg: TelemetryStore._file_imu,
+    AttitudeMsg: TelemetryStore._file_attitude,
+    PositionMsg: TelemetryStore._file_position,
+    EscMsg: TelemetryStore._file_esc,
+    HeartbeatMsg: TelemetryStore._file_heartbeat,
+    ExtSysStateMsg: TelemetryStore._file_ext_state,
+    VibrationMsg: TelemetryStore._file_vibration,
+    HomeMsg: TelemetryStore._file_home,
+    EstimatorStatusMsg: TelemetryStore._file_estimator,
+    TimesyncMsg: TelemetryStore._file_timesync,
+    CommandAckMsg: TelemetryStore._file_ack,
+    StatusTextMsg: TelemetryStore._file_statustext,
+}
+
+
+def _handler_of(msg: Telemetry) -> Callable[[TelemetryStore, Telemetry], bool] | None:
+    """The handler of a subclass of a known message type (first match in table order), else None."""
+    for cls, handler in _HANDLERS.items():
+        if isinstance(msg, cls):
+            return handler
+    return None
