@@ -35,8 +35,8 @@ of the data-only fit (``N_eff = W²/Σw²``) and ``rms = sqrt(λ_min)``; with a 
 ``prior_confidence`` (the prior comes from an APPROACH that accumulated ``Σw > W_min``, and SLIDE
 needs some confidence to move tangentially, which is what spreads the points).
 
-Also here: the APPROACH confidence weights ``w_r``, ``w_n``, the confidence-weighted circular yaw
-mean, the cage-face yaw choice and the saturating yaw-rate law.
+The APPROACH confidence weights, the circular yaw mean, the cage-face yaw choice and the yaw-rate
+law are in :mod:`companion.contact.approach_helpers` (re-exported here).
 
 Parameters: :class:`companion.config.WallMapConfig` (``wall_map:`` in the companion file).
 
@@ -50,112 +50,22 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from companion.config import WallMapConfig
+from companion.contact.approach_helpers import (  # noqa: F401 (re-exported: the approach helpers lived here)
+    FACES,
+    CircularMean,
+    approach_weight,
+    circular_mean,
+    face_for_wall,
+    face_yaw_for_wall,
+    w_normal,
+    w_rot,
+    wall_normal_from_yaw,
+    yaw_for_face,
+    yaw_rate_law,
+)
 from companion.maths.rotations import wrap_pi
 
 Vec2 = tuple[float, float]
-_TWO_PI = 2.0 * math.pi
-_EXP_MAX = 60.0  # exp() argument clamp (no overflow)
-
-# cage faces: (name, yaw offset of the face's outward normal from the body x axis)
-FACES: tuple[tuple[str, float], ...] = (("+x", 0.0), ("+y", 0.5 * math.pi), ("-x", math.pi), ("-y", -0.5 * math.pi))
-_FACE_OFFSET = dict(FACES)
-
-
-# --------------------------------------------------------------------------- approach helpers
-def w_rot(omega_z: float, k_r: float) -> float:
-    """Rotational confidence ``w_r = 1 / (1 + k_r |ω_z|)`` (thesis 2.63)."""
-    return 1.0 / (1.0 + k_r * abs(omega_z))
-
-
-def w_normal(v_n: float, k_n: float, v0: float) -> float:
-    """Translational confidence ``w_n = 1 / (1 + exp(k_n (|v_n| - v0)))`` (thesis 2.64)."""
-    x = k_n * (abs(v_n) - v0)
-    return 1.0 / (1.0 + math.exp(_EXP_MAX if x > _EXP_MAX else x))
-
-
-def approach_weight(omega_z: float, v_n: float, k_r: float, k_n: float, v0: float) -> float:
-    """``w = w_r w_n``; 0 for non-finite inputs."""
-    w = w_rot(omega_z, k_r) * w_normal(v_n, k_n, v0)
-    return w if w == w else 0.0  # NaN -> 0
-
-
-class CircularMean:
-    """Confidence-weighted mean of angles on the circle (handles the ±π wrap)."""
-
-    __slots__ = ("c", "s", "w")
-
-    def __init__(self) -> None:
-        self.c = self.s = self.w = 0.0
-
-    def reset(self) -> None:
-        self.c = self.s = self.w = 0.0
-
-    def add(self, angle_rad: float, weight: float) -> None:
-        if weight > 0.0 and math.isfinite(weight) and math.isfinite(angle_rad):
-            self.c += weight * math.cos(angle_rad)
-            self.s += weight * math.sin(angle_rad)
-            self.w += weight
-
-    @property
-    def total_weight(self) -> float:
-        return self.w
-
-    def mean(self) -> float | None:
-        """Mean angle in [-π, π), or None without (or with cancelling) samples."""
-        if self.w <= 0.0 or math.hypot(self.c, self.s) < 1e-9 * self.w:
-            return None
-        return wrap_pi(math.atan2(self.s, self.c))
-
-    def resultant(self) -> float:
-        """Mean resultant length in [0, 1] (1: all samples agree)."""
-        return math.hypot(self.c, self.s) / self.w if self.w > 0.0 else 0.0
-
-
-def circular_mean(angles_rad: Sequence[float], weights: Sequence[float] | None = None) -> float | None:
-    cm = CircularMean()
-    for i, a in enumerate(angles_rad):
-        cm.add(a, 1.0 if weights is None else weights[i])
-    return cm.mean()
-
-
-def face_for_wall(wall_normal_xy: Sequence[float], current_yaw: float) -> tuple[float, str]:
-    """(yaw, face) among the four cage faces: the yaw that puts ``face``'s outward normal square
-    against the wall (along ``-n``, ``n`` from the wall into the vehicle), closest to ``current_yaw``."""
-    phi = math.atan2(-wall_normal_xy[1], -wall_normal_xy[0])  # direction from the vehicle to the wall
-    best, best_e, best_face = 0.0, math.inf, "+x"
-    for name, off in FACES:
-        yaw = wrap_pi(phi - off)
-        e = abs(wrap_pi(yaw - current_yaw))
-        if e < best_e - 1e-12:
-            best, best_e, best_face = yaw, e, name
-    return best, best_face
-
-
-def face_yaw_for_wall(wall_normal_xy: Sequence[float], current_yaw: float) -> float:
-    """Yaw (rad, [-π, π)) among the four face orientations (0/90/180/270° offsets) that squares a
-    cage face to the wall, closest to the current heading."""
-    return face_for_wall(wall_normal_xy, current_yaw)[0]
-
-
-def yaw_for_face(wall_normal_xy: Sequence[float], face: str) -> float:
-    """Yaw that puts a given face square against the wall."""
-    return wrap_pi(math.atan2(-wall_normal_xy[1], -wall_normal_xy[0]) - _FACE_OFFSET[face])
-
-
-def wall_normal_from_yaw(yaw: float, face: str) -> Vec2:
-    """Wall normal (from the wall into the vehicle) when ``face`` is flush against it at ``yaw``."""
-    a = yaw + _FACE_OFFSET[face]
-    return (-math.cos(a), -math.sin(a))
-
-
-def yaw_rate_law(yaw_err: float, yaw_rate_max: float, k: float) -> float:
-    """Saturating yaw-rate law ``ψ̇ = sgn(e) ψ̇_max (1 - exp(-k |e|))`` (thesis 2.3.1); 0 for NaN."""
-    if not math.isfinite(yaw_err):
-        return 0.0
-    x = k * abs(yaw_err)
-    r = yaw_rate_max * (1.0 - math.exp(-(_EXP_MAX if x > _EXP_MAX else x)))
-    return r if yaw_err >= 0.0 else -r
-
 
 # --------------------------------------------------------------------------- wall line
 @dataclass(frozen=True, slots=True)
@@ -403,34 +313,61 @@ class WallMap:
         self._refit(-math.inf if t is None else t)
         return self._line
 
-    def _refit(self, t: float) -> None:  # noqa: C901 (over the complexity target of 15: to split, issue 13)
-        c = self.cfg
+    def _refit(self, t: float) -> None:
+        """Refit the line from the running sums and the prior (module docstring); keeps the last
+        line when there is nothing to fit or the fit is not finite."""
         self._t_fit = t
         self._dirty = False
-        pr = self._prior
+        data_ok, conf, rms = self._data_quality()
+        fit = self._fit_line(data_ok, conf)
+        if fit is None:
+            return
+        nx, ny, cx, cy, source, conf = fit
+        hx, hy = self._sign_reference()
+        if nx * hx + ny * hy < 0.0:
+            nx, ny = -nx, -ny
+        d = nx * cx + ny * cy
+        theta = math.atan2(ny, nx)
+        tx, ty = -ny, nx
+        if not math.isfinite(d + theta + conf):
+            return
+        self._fitted = data_ok
+        ext = self._update_extent(tx, ty)
+        self._line = WallLine(wrap_pi(theta), d, (nx, ny), (tx, ty), min(1.0, max(0.0, conf)), self._n, ext,
+                              rms, source)
+        self._infer_direction(tx, ty)
+
+    def _data_quality(self) -> tuple[bool, float, float]:
+        """(data_ok, confidence, rms) of the data-only fit: enough span and aspect for a direction."""
+        c = self.cfg
         W = self._sw
-        ox = self._ox if self._ox is not None else 0.0
-        oy = self._oy if self._oy is not None else 0.0
-        data_ok = False
+        if not (W > 0.0 and self._n >= 2):
+            return False, 0.0, 0.0
+        mx, my = self._sx / W, self._sy / W
+        cxx = max(0.0, self._sxx / W - mx * mx)
+        cyy = max(0.0, self._syy / W - my * my)
+        cxy = self._sxy / W - mx * my
+        half, dd = 0.5 * (cxx + cyy), math.hypot(0.5 * (cxx - cyy), cxy)
+        lmax, lmin = half + dd, max(0.0, half - dd)
+        data_ok = lmax >= c.min_span_m ** 2 and lmax >= c.min_aspect * lmin
+        rms = math.sqrt(lmin)
+        n_eff = W * W / self._sw2 if self._sw2 > 0.0 else 1.0
         conf = 0.0
-        rms = 0.0
-        if W > 0.0 and self._n >= 2:
-            mx, my = self._sx / W, self._sy / W
-            cxx = max(0.0, self._sxx / W - mx * mx)
-            cyy = max(0.0, self._syy / W - my * my)
-            cxy = self._sxy / W - mx * my
-            half, dd = 0.5 * (cxx + cyy), math.hypot(0.5 * (cxx - cyy), cxy)
-            lmax, lmin = half + dd, max(0.0, half - dd)
-            data_ok = lmax >= c.min_span_m ** 2 and lmax >= c.min_aspect * lmin
-            rms = math.sqrt(lmin)
-            n_eff = W * W / self._sw2 if self._sw2 > 0.0 else 1.0
-            if data_ok:
-                sig_th = math.sqrt(lmin / (lmax * max(n_eff - 2.0, 1.0)))
-                conf = (1.0 - math.exp(-W / c.w_conf)) / (1.0 + (sig_th / c.theta_ref_rad) ** 2) \
-                    / (1.0 + (rms / c.rms_ref_m) ** 2)
-        # combined scatter (data + prior pseudo-observation)
-        Wt, Sx, Sy, Sxx, Sxy, Syy = W, self._sx, self._sy, self._sxx, self._sxy, self._syy
+        if data_ok:
+            sig_th = math.sqrt(lmin / (lmax * max(n_eff - 2.0, 1.0)))
+            conf = (1.0 - math.exp(-W / c.w_conf)) / (1.0 + (sig_th / c.theta_ref_rad) ** 2) \
+                / (1.0 + (rms / c.rms_ref_m) ** 2)
+        return data_ok, conf, rms
+
+    def _origin(self) -> Vec2:
+        return (self._ox if self._ox is not None else 0.0, self._oy if self._oy is not None else 0.0)
+
+    def _combined_scatter(self) -> tuple[float, float, float, float, float, float]:
+        """(W, Σx, Σy, Σxx, Σxy, Σyy) of the data plus the prior pseudo-observation (about the origin)."""
+        Wt, Sx, Sy, Sxx, Sxy, Syy = self._sw, self._sx, self._sy, self._sxx, self._sxy, self._syy
+        pr = self._prior
         if pr is not None:
+            ox, oy = self._origin()
             pnx, pny, ppx, ppy, wp_pt, wp = pr
             dx, dy = ppx - ox, ppy - oy
             Wt += wp_pt
@@ -440,45 +377,42 @@ class WallMap:
             Sxy += wp_pt * dx * dy
             Syy += wp_pt * dy * dy
             ptx, pty = -pny, pnx
-            l2 = wp * c.prior_length_m ** 2
+            l2 = wp * self.cfg.prior_length_m ** 2
             Sxx += l2 * ptx * ptx
             Sxy += l2 * ptx * pty
             Syy += l2 * pty * pty
-        # reference for the sign of n: hints, then prior, then the previous line
+        return Wt, Sx, Sy, Sxx, Sxy, Syy
+
+    def _sign_reference(self) -> Vec2:
+        """The reference for the sign of n: the hints, then the prior, then the previous line."""
         hx, hy = self._hint_x, self._hint_y
         if math.hypot(hx, hy) < 1e-9:
-            if pr is not None:
-                hx, hy = pr[0], pr[1]
+            if self._prior is not None:
+                hx, hy = self._prior[0], self._prior[1]
             elif self._line is not None:
                 hx, hy = self._line.n_xy
-        source = "fit"
+        return hx, hy
+
+    def _fit_line(self, data_ok: bool, conf: float) -> tuple[float, float, float, float, str, float] | None:
+        """(nx, ny, point x, point y, source, confidence) before the sign choice; None: nothing to fit."""
+        pr = self._prior
+        W = self._sw
+        Wt, Sx, Sy, Sxx, Sxy, Syy = self._combined_scatter()
+        ox, oy = self._origin()
         if data_ok or (pr is not None and Wt > 0.0):
             mx, my = Sx / Wt, Sy / Wt
             cxx, cyy, cxy = Sxx - Wt * mx * mx, Syy - Wt * my * my, Sxy - Wt * mx * my
             phi = 0.5 * math.atan2(2.0 * cxy, cxx - cyy)  # tangent direction
-            nx, ny = -math.sin(phi), math.cos(phi)
-            if not data_ok:
-                source = "prior"
-            conf = max(conf, c.prior_confidence) if pr is not None else conf
-            cx, cy = mx + ox, my + oy
-        elif W > 0.0 and math.hypot(self._hint_x, self._hint_y) > 1e-9:
+            conf = max(conf, self.cfg.prior_confidence) if pr is not None else conf
+            return -math.sin(phi), math.cos(phi), mx + ox, my + oy, "fit" if data_ok else "prior", conf
+        if W > 0.0 and math.hypot(self._hint_x, self._hint_y) > 1e-9:
             # points without a direction: the line through their mean, normal to the hints
             h = math.hypot(self._hint_x, self._hint_y)
-            nx, ny = self._hint_x / h, self._hint_y / h
-            cx, cy = self._sx / W + ox, self._sy / W + oy
-            source = "hint"
-            conf = 0.0
-        else:
-            return
-        if nx * hx + ny * hy < 0.0:
-            nx, ny = -nx, -ny
-        d = nx * cx + ny * cy
-        theta = math.atan2(ny, nx)
-        tx, ty = -ny, nx
-        if not math.isfinite(d + theta + conf):
-            return
-        self._fitted = data_ok
-        ext = (0.0, 0.0)
+            return self._hint_x / h, self._hint_y / h, self._sx / W + ox, self._sy / W + oy, "hint", 0.0
+        return None
+
+    def _update_extent(self, tx: float, ty: float) -> tuple[float, float]:
+        """The traced span (s_min, s_max) along the tangent; re-orders the extreme points if needed."""
         if self._ext_stale and self._n > 0:
             self._ext_stale = False
             for k in range(self._n):
@@ -488,17 +422,19 @@ class WallMap:
                     self._lo = (x, y)
                 if s > tx * self._hi[0] + ty * self._hi[1]:
                     self._hi = (x, y)
-        if self._lo is not None:
-            a, b = tx * self._lo[0] + ty * self._lo[1], tx * self._hi[0] + ty * self._hi[1]
-            if a > b:
-                self._lo, self._hi, a, b = self._hi, self._lo, b, a
-            ext = (a, b)
-        self._line = WallLine(wrap_pi(theta), d, (nx, ny), (tx, ty), min(1.0, max(0.0, conf)), self._n, ext,
-                              rms, source)
+        if self._lo is None:
+            return (0.0, 0.0)
+        a, b = tx * self._lo[0] + ty * self._lo[1], tx * self._hi[0] + ty * self._hi[1]
+        if a > b:
+            self._lo, self._hi, a, b = self._hi, self._lo, b, a
+        return (a, b)
+
+    def _infer_direction(self, tx: float, ty: float) -> None:
+        """The travel direction from the traced span, unless set by :meth:`set_direction`."""
         if not self._dir_fixed and self._first_xy is not None and self._n >= 2:
-            j = (self._head - 1) % c.capacity
+            j = (self._head - 1) % self.cfg.capacity
             span = tx * (self._x[j] - self._first_xy[0]) + ty * (self._y[j] - self._first_xy[1])
-            if abs(span) >= c.direction_span_m:
+            if abs(span) >= self.cfg.direction_span_m:
                 self._dir = 1 if span > 0.0 else -1
 
     # ------------------------------------------------------------------ output
