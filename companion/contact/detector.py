@@ -255,86 +255,96 @@ class ContactDetector:
     # ------------------------------------------------------------------ hot path
 
     def update(self, est: WrenchEstimate) -> DetectorOutput:
+        """One estimate: the channels' statistics, then the debounced onset / release decision."""
         t = est.t_s
         thr_f, thr_m = self._thr_f, self._thr_m
         if not est.valid:  # nothing new: hold the decision
             return DetectorOutput(t, self._in_contact, False, False, self._stat_f, self._stat_m, thr_f, thr_m, "")
-        fx, fy, fz = est.f_ext_frd
-        mx, my, mz = est.m_ext_frd
         mval = est.moment_valid and self.moment_enabled
-        method = self.method
-        if method == "threshold":
+        if self.method == "threshold":
+            fx, fy, fz = est.f_ext_frd
+            mx, my, mz = est.m_ext_frd
             sf = math.sqrt(fx * fx + fy * fy + fz * fz)
             sm = math.sqrt(mx * mx + my * my + mz * mz) if mval else 0.0
         else:
-            mu = self._mu_f
-            x, y, z = fx - mu[0], fy - mu[1], fz - mu[2]
-            a = self._If
-            df = a[0] * x * x + a[1] * y * y + a[2] * z * z + 2.0 * (a[3] * x * y + a[4] * x * z + a[5] * y * z)
-            s2 = est.thrust_sigma_n
-            if s2 > 0.0:  # (Σ + s² e_z e_zᵀ)⁻¹ = Σ⁻¹ - s² (Σ⁻¹e_z)(Σ⁻¹e_z)ᵀ / (1 + s² e_zᵀΣ⁻¹e_z)
-                s2 *= s2
-                pz = a[4] * x + a[5] * y + a[2] * z
-                df -= s2 * pz * pz / (1.0 + s2 * a[2])
-                if df < 0.0:
-                    df = 0.0
-            if mval:
-                mu = self._mu_m
-                x, y, z = mx - mu[0], my - mu[1], mz - mu[2]
-                a = self._Im
-                dm = a[0] * x * x + a[1] * y * y + a[2] * z * z + 2.0 * (a[3] * x * y + a[4] * x * z + a[5] * y * z)
-            else:
-                dm = 0.0
-            if method == "chi2":
-                sf = math.sqrt(df) if df > 0.0 else 0.0
-                sm = math.sqrt(dm) if dm > 0.0 else 0.0
-            else:  # cusum
-                k = self._k_cusum
-                w = self._w
-                s = self._S_f + w[0] * (df - k)
-                sf = 0.0 if s < 0.0 else (thr_f if s > thr_f else s)
-                self._S_f = sf
-                if mval:
-                    s = self._S_m + w[1] * (dm - k)
-                    sm = 0.0 if s < 0.0 else (thr_m if s > thr_m else s)
-                else:
-                    sm = 0.0
-                self._S_m = sm
+            sf, sm = self._normalized(est, mval)
         self._stat_f, self._stat_m = sf, sm
+        onset, ended, channel = self._decide(t, sf, sm)
+        return DetectorOutput(t, self._in_contact, onset, ended, sf, sm, thr_f, thr_m, channel)
+
+    def _distances2(self, est: WrenchEstimate, mval: bool) -> tuple[float, float]:
+        """Squared Mahalanobis distances (force with the thrust-axis uncertainty, moment or 0)."""
+        fx, fy, fz = est.f_ext_frd
+        mu = self._mu_f
+        x, y, z = fx - mu[0], fy - mu[1], fz - mu[2]
+        a = self._If
+        df = a[0] * x * x + a[1] * y * y + a[2] * z * z + 2.0 * (a[3] * x * y + a[4] * x * z + a[5] * y * z)
+        s2 = est.thrust_sigma_n
+        if s2 > 0.0:  # (Σ + s² e_z e_zᵀ)⁻¹ = Σ⁻¹ - s² (Σ⁻¹e_z)(Σ⁻¹e_z)ᵀ / (1 + s² e_zᵀΣ⁻¹e_z)
+            s2 *= s2
+            pz = a[4] * x + a[5] * y + a[2] * z
+            df -= s2 * pz * pz / (1.0 + s2 * a[2])
+            if df < 0.0:
+                df = 0.0
+        if not mval:
+            return df, 0.0
+        mx, my, mz = est.m_ext_frd
+        mu = self._mu_m
+        x, y, z = mx - mu[0], my - mu[1], mz - mu[2]
+        a = self._Im
+        return df, a[0] * x * x + a[1] * y * y + a[2] * z * z + 2.0 * (a[3] * x * y + a[4] * x * z + a[5] * y * z)
+
+    def _normalized(self, est: WrenchEstimate, mval: bool) -> tuple[float, float]:
+        """(force, moment) statistics of the chi2 (distance d) and cusum (S, capped at h) methods."""
+        df, dm = self._distances2(est, mval)
+        if self.method == "chi2":
+            return (math.sqrt(df) if df > 0.0 else 0.0), (math.sqrt(dm) if dm > 0.0 else 0.0)
+        thr_f, thr_m = self._thr_f, self._thr_m
+        k = self._k_cusum
+        w = self._w
+        s = self._S_f + w[0] * (df - k)
+        sf = 0.0 if s < 0.0 else (thr_f if s > thr_f else s)
+        self._S_f = sf
+        if mval:
+            s = self._S_m + w[1] * (dm - k)
+            sm = 0.0 if s < 0.0 else (thr_m if s > thr_m else s)
+        else:
+            sm = 0.0
+        self._S_m = sm
+        return sf, sm
+
+    def _decide(self, t: float, sf: float, sm: float) -> tuple[bool, bool, str]:
+        """Debounced onset / release from the statistics: (onset, ended, channel)."""
+        thr_f, thr_m = self._thr_f, self._thr_m
         n = self._n
         # cusum: S is capped at h, so "exceeds" means "reached"
-        if method == "cusum":
+        if self.method == "cusum":
             above_f, above_m = sf >= thr_f, sm >= thr_m
         else:
             above_f, above_m = sf > thr_f, sm > thr_m
         self._cnt_f = self._cnt_f + 1 if above_f else 0
         self._cnt_m = self._cnt_m + 1 if above_m else 0
-        onset = ended = False
-        channel = ""
         if not self._in_contact:
             ff = self._cnt_f >= n
             fm = self._cnt_m >= n
             if (ff or fm) and t - self._t_end >= self._min_free:
                 self._in_contact = True
-                onset = True
                 self._t_onset = t
                 self._cnt_rel = 0
-                channel = "both" if (ff and fm) else ("force" if ff else "moment")
-        else:
-            r = self._ratio
-            hf = sf >= r * thr_f
-            hm = sm >= r * thr_m
-            if hf or hm:
-                self._cnt_rel = 0
-                channel = "both" if (hf and hm) else ("force" if hf else "moment")
-            else:
-                self._cnt_rel += 1
-                if self._cnt_rel >= n and t - self._t_onset >= self._min_contact:
-                    self._in_contact = False
-                    ended = True
-                    self._t_end = t
-                    self._cnt_f = self._cnt_m = 0
-        return DetectorOutput(t, self._in_contact, onset, ended, sf, sm, thr_f, thr_m, channel)
-
+                return True, False, "both" if (ff and fm) else ("force" if ff else "moment")
+            return False, False, ""
+        r = self._ratio
+        hf = sf >= r * thr_f
+        hm = sm >= r * thr_m
+        if hf or hm:
+            self._cnt_rel = 0
+            return False, False, "both" if (hf and hm) else ("force" if hf else "moment")
+        self._cnt_rel += 1
+        if self._cnt_rel >= n and t - self._t_onset >= self._min_contact:
+            self._in_contact = False
+            self._t_end = t
+            self._cnt_f = self._cnt_m = 0
+            return False, True, ""
+        return False, False, ""
 
 __all__ = ["ContactDetector", "DetectorOutput", "cusum_theta"]

@@ -70,6 +70,73 @@ def _ray_from_centre(c: Vec3, h: Vec3, d: Vec3) -> tuple[Vec3, str]:
     return (c[0] + best_t * d[0], c[1] + best_t * d[1], c[2] + best_t * d[2]), face
 
 
+def _moment_line_face(c: Vec3, h: Vec3, fx: float, fy: float, p0x: float, p0y: float) -> tuple[Vec3 | None, str]:
+    """The moment line's entry point into the box through a vertical face (smallest α), and its face."""
+    point: Vec3 | None = None
+    face = ""
+    best_a = math.inf
+    # vertical faces: (axis, sign, name)
+    for axis, sgn, name in ((0, 1.0, "+x"), (0, -1.0, "-x"), (1, 1.0, "+y"), (1, -1.0, "-y")):
+        fa = fx if axis == 0 else fy
+        if not sgn * fa < 0.0:  # force must push inward through this face
+            continue
+        plane = c[axis] + sgn * h[axis]
+        p0a = p0x if axis == 0 else p0y
+        alpha = (plane - p0a) / fa
+        other = 1 - axis
+        po = (p0y + alpha * fy) if axis == 0 else (p0x + alpha * fx)
+        if abs(po - c[other]) <= h[other] + _TOL_M and alpha < best_a:
+            best_a = alpha
+            po = max(c[other] - h[other], min(c[other] + h[other], po))
+            point = (plane, po, c[2]) if axis == 0 else (po, plane, c[2])
+            face = name
+    return point, face
+
+
+def _closest_edge(c: Vec3, h: Vec3, fx: float, fy: float, fxy: float, p0x: float, p0y: float) -> tuple[Vec3, str]:
+    """The line misses the box: the vertical edge closest to it (upstream of two), and the face at
+    that edge most opposed to the force."""
+    ux, uy = fx / fxy, fy / fxy
+    # signed offset of the line from the centre, perpendicular direction e
+    off = ux * (p0y - c[1]) - uy * (p0x - c[0])
+    ex, ey = (-uy, ux) if off > 0.0 else (uy, -ux)
+    corners = [(c[0] + sx * h[0], c[1] + sy * h[1]) for sx in (1.0, -1.0) for sy in (1.0, -1.0)]
+    sup = [ex * (x - c[0]) + ey * (y - c[1]) for x, y in corners]
+    smax = max(sup)
+    cand = [corners[i] for i in range(4) if sup[i] >= smax - 1e-9]
+    x, y = min(cand, key=lambda p: ux * p[0] + uy * p[1])  # upstream: where the force enters
+    # face most opposed to the force among the two at that edge
+    fx_face = ("+x" if x > c[0] else "-x", (1.0 if x > c[0] else -1.0) * ux)
+    fy_face = ("+y" if y > c[1] else "-y", (1.0 if y > c[1] else -1.0) * uy)
+    return (x, y, c[2]), fx_face[0] if fx_face[1] <= fy_face[1] else fy_face[0]
+
+
+def _with_moment_height(point: Vec3, c: Vec3, h: Vec3, f: Vec3, mx: float, my: float, fxy2: float) -> Vec3:
+    """The point's height from the roll / pitch moments (least squares) when it lies on the face."""
+    fx, fy, fz = f
+    rx, ry = point[0], point[1]
+    rz = (fx * (my + rx * fz) - fy * (mx - ry * fz)) / fxy2
+    if math.isfinite(rz) and abs(rz - c[2]) <= h[2] + _TOL_Z_M:
+        rz = max(c[2] - h[2], min(c[2] + h[2], rz))
+        return (rx, ry, rz)
+    return point
+
+
+def _face_normal(point: Vec3, face: str, c: Vec3, h: Vec3, fx: float, fy: float, fxy: float,
+                 face_margin_m: float, mu_max: float) -> Vec3 | None:
+    """A contact inside a flat face (not near its vertical edges): the common normal of the two
+    surfaces is the face's (inward), whatever the friction; returned if f̂ lies in its friction cone."""
+    axis = 0 if face[1] == "x" else 1
+    other = 1 - axis
+    inward = [0.0, 0.0, 0.0]
+    inward[axis] = -1.0 if face[0] == "+" else 1.0
+    inside = abs(point[other] - c[other]) <= h[other] - face_margin_m
+    fxy_n = fx * inward[0] + fy * inward[1]
+    if inside and fxy > 0.0 and fxy_n > 0.0 and math.acos(min(1.0, fxy_n / fxy)) <= math.atan(mu_max):
+        return (inward[0], inward[1], inward[2])
+    return None
+
+
 def contact_geometry(
     f_frd: Vec3,
     m_frd: Vec3,
@@ -82,6 +149,7 @@ def contact_geometry(
     face_margin_m: float | None = None,
     mu_max: float = 0.6,
 ) -> ContactGeometry:
+    """Contact point and normal (body and world) from the wrench and the cage box (module docstring)."""
     fx, fy, fz = (float(v) for v in f_frd)
     c = tuple(float(v) for v in cage.center_m)
     h = tuple(0.5 * float(s) for s in cage.size_m)
@@ -100,67 +168,26 @@ def contact_geometry(
     method = "force_only"
     if m_ok and fxy >= min_force_xy_n and fxy >= 0.1 * fn:
         p0x, p0y = mz * fy / fxy2, -mz * fx / fxy2
-        # vertical faces: (axis, sign, name)
-        best_a = math.inf
-        for axis, sgn, name in ((0, 1.0, "+x"), (0, -1.0, "-x"), (1, 1.0, "+y"), (1, -1.0, "-y")):
-            fa = fx if axis == 0 else fy
-            if not sgn * fa < 0.0:  # force must push inward through this face
-                continue
-            plane = c[axis] + sgn * h[axis]
-            p0a = p0x if axis == 0 else p0y
-            alpha = (plane - p0a) / fa
-            other = 1 - axis
-            po = (p0y + alpha * fy) if axis == 0 else (p0x + alpha * fx)
-            if abs(po - c[other]) <= h[other] + _TOL_M and alpha < best_a:
-                best_a = alpha
-                po = max(c[other] - h[other], min(c[other] + h[other], po))
-                point = (plane, po, c[2]) if axis == 0 else (po, plane, c[2])
-                face = name
+        point, face = _moment_line_face(c, h, fx, fy, p0x, p0y)
         if point is not None:
             method = "moment_line"
         else:
-            # the line misses the box: closest vertical edge to the line
-            ux, uy = fx / fxy, fy / fxy
-            # signed offset of the line from the centre, perpendicular direction e
-            off = ux * (p0y - c[1]) - uy * (p0x - c[0])
-            ex, ey = (-uy, ux) if off > 0.0 else (uy, -ux)
-            corners = [(c[0] + sx * h[0], c[1] + sy * h[1]) for sx in (1.0, -1.0) for sy in (1.0, -1.0)]
-            sup = [ex * (x - c[0]) + ey * (y - c[1]) for x, y in corners]
-            smax = max(sup)
-            cand = [corners[i] for i in range(4) if sup[i] >= smax - 1e-9]
-            x, y = min(cand, key=lambda p: ux * p[0] + uy * p[1])  # upstream: where the force enters
-            point = (x, y, c[2])
-            # face most opposed to the force among the two at that edge
-            fx_face = ("+x" if x > c[0] else "-x", (1.0 if x > c[0] else -1.0) * ux)
-            fy_face = ("+y" if y > c[1] else "-y", (1.0 if y > c[1] else -1.0) * uy)
-            face = fx_face[0] if fx_face[1] <= fy_face[1] else fy_face[0]
+            point, face = _closest_edge(c, h, fx, fy, fxy, p0x, p0y)
             method = "closest_hull"
         if use_moment_z:
-            rx, ry = point[0], point[1]
-            rz = (fx * (my + rx * fz) - fy * (mx - ry * fz)) / fxy2
-            if math.isfinite(rz) and abs(rz - c[2]) <= h[2] + _TOL_Z_M:
-                rz = max(c[2] - h[2], min(c[2] + h[2], rz))
-                point = (rx, ry, rz)
+            point = _with_moment_height(point, c, h, (fx, fy, fz), mx, my, fxy2)
     if point is None:
         point, face = _ray_from_centre(c, h, (-n_b[0], -n_b[1], -n_b[2]))
         method = "force_only"
     normal_method = "force"
     if face_margin_m is not None and method == "moment_line" and face in ("+x", "-x", "+y", "-y"):
-        # a contact inside a flat face (not near its vertical edges): the common normal of the two
-        # surfaces is the face's, whatever the friction; accepted if f̂ lies in its friction cone
-        axis = 0 if face[1] == "x" else 1
-        other = 1 - axis
-        inward = [0.0, 0.0, 0.0]
-        inward[axis] = -1.0 if face[0] == "+" else 1.0
-        inside = abs(point[other] - c[other]) <= h[other] - face_margin_m
-        fxy_n = fx * inward[0] + fy * inward[1]
-        if inside and fxy > 0.0 and fxy_n > 0.0 and math.acos(min(1.0, fxy_n / fxy)) <= math.atan(mu_max):
-            n_b = (inward[0], inward[1], inward[2])
+        n_face = _face_normal(point, face, c, h, fx, fy, fxy, face_margin_m, mu_max)
+        if n_face is not None:
+            n_b = n_face
             normal_method = "face"
     pw = q_rotate(q_ned_frd, point)
     nw = q_rotate(q_ned_frd, n_b)
     return ContactGeometry(point, (p_ned[0] + pw[0], p_ned[1] + pw[1], p_ned[2] + pw[2]), n_b, nw, face, method, True,
                            normal_method)
-
 
 __all__ = ["ContactGeometry", "contact_geometry"]
