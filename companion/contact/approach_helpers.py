@@ -117,5 +117,6 @@ def yaw_rate_law(yaw_err: float, yaw_rate_max: float, k: float) -> float:
 
 
 __all__ = [
-    "FACES", "CircularMean", "approach_weight", "circular_mean", "face_for_wall", "face_yaw_for_wall", "w_normal", "w_rot", "wall_normal_from_yaw", "yaw_for_face", "yaw_rate_law",
+    "FACES", "CircularMean", "approach_weight", "circular_mean", "face_for_wall", "face_yaw_for_wall",
+    "w_normal", "w_rot", "wall_normal_from_yaw", "yaw_for_face", "yaw_rate_law",
 ]

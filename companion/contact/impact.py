@@ -72,6 +72,7 @@ from dataclasses import dataclass
 
 from companion.config import Cage, ImpactNormalConfig
 from companion.contact.geometry import contact_geometry
+from companion.contact.normal_bounds import refine_normal, rotation_rad
 from companion.maths.vectors import unit_xy
 from companion.maths.rotations import Quat, Vec3, cross, norm, q_rotate, q_rotate_inv
 
@@ -91,86 +92,6 @@ class ImpactNormal:
     contact_point_frd: Vec3 | None = None  # the corner-contact point, when that branch ran
     raw_impulse_ned_n_s: Vec3 | None = None  # the raw burst's impulse (corner branch)
     omega_post_frd: Vec3 | None = None  # the gyro right after the burst (corner branch)
-
-
-def _rot(a: Vec2, b: Vec2) -> float:
-    """Signed angle from unit ``a`` to unit ``b`` (rad, counter-clockwise in the NE plane viewed from below)."""
-    return math.atan2(a[0] * b[1] - a[1] * b[0], a[0] * b[0] + a[1] * b[1])
-
-
-def refine_normal(f_hat_xy: Vec2, v_c_pre_xy: Vec2, v_c_post_xy: Vec2, mu_max: float, v_min: float,
-                  face_xy: Vec2 | None = None, tol_rad: float = math.radians(5.0), sigma_v: float = 0.0
-                  ) -> tuple[Vec2, str, str]:
-    """The impact normal from the force direction and the contact point's velocity before and after
-    the impact (all horizontal, NED). Returns (normal, method, why).
-
-    ``face_xy``: the normal of the cage face the contact point lies inside (:mod:`companion.contact.geometry`);
-    exact when the contact really is inside that face, so it is taken when it is consistent with the
-    bounds: on the slip side of the tighter bound (within ``tol_rad``) and inside the friction cone.
-    A corner contact that the contact-point estimate placed inside a face fails this test.
-
-    ``sigma_v``: uncertainty of ``v_c_post_xy`` (m/s); the velocity bound counts only when it lies
-    farther from f̂ than its angular uncertainty ``atan(sigma_v / |v_c'|)``."""
-    n, method, why, side = _bound(f_hat_xy, v_c_pre_xy, v_c_post_xy, mu_max, v_min, sigma_v)
-    if face_xy is None or method == "none":
-        return n, method if method != "none" else "force", why
-    fh = unit_xy(f_hat_xy, 1e-9)
-    nf = unit_xy(face_xy, 1e-9)
-    if fh is None or nf is None:
-        return n, method, why
-    r_face = _rot(fh, nf)
-    if abs(r_face) > math.atan(mu_max):
-        return n, method, why + "; face normal outside the friction cone"
-    if side == 0.0:
-        return nf, "face", "no slip information: face normal"
-    r_bound = _rot(fh, n)
-    if r_face * side >= r_bound * side - tol_rad:
-        return nf, "face", "face normal consistent with the bounds"
-    return n, method, why + "; face normal behind the velocity bound"
-
-
-def _bound(f_hat_xy: Vec2, v_c_pre_xy: Vec2, v_c_post_xy: Vec2, mu_max: float, v_min: float, sigma_v: float = 0.0
-           ) -> tuple[Vec2, str, str, float]:
-    """The tighter of the two lower bounds (f̂ and the post-impact velocity normal): (normal, method,
-    why, side) with ``side`` the sign of the slip relative to f̂ (0: no slip information; method
-    "none": no horizontal force)."""
-    fh = unit_xy(f_hat_xy, 1e-9)
-    if fh is None:
-        return (0.0, 0.0), "none", "no horizontal force", 0.0
-    fx, fy = fh
-    ax, ay = v_c_pre_xy
-    an = ax * fx + ay * fy
-    tx, ty = ax - an * fx, ay - an * fy  # pre-impact slip relative to f̂
-    bx, by = v_c_post_xy
-    bn = bx * fx + by * fy
-    ux, uy = bx - bn * fx, by - bn * fy  # post-impact slip relative to f̂
-    # the slip during the impact, which friction opposes: the post-impact slip when there is one
-    # (it also covers slip that the impact's own rotation creates, e.g. an off-centre hit), else
-    # the pre-impact slip (a sticking impact)
-    if math.hypot(ux, uy) >= v_min:
-        side = 1.0 if fx * uy - fy * ux > 0.0 else -1.0  # +1: the slip is counter-clockwise of f̂
-    elif math.hypot(tx, ty) >= v_min:
-        side = 1.0 if fx * ty - fy * tx > 0.0 else -1.0
-    else:
-        return (fx, fy), "force", "no slip", 0.0
-    if not math.isfinite(side):
-        return (fx, fy), "force", "no slip", 0.0
-    if an >= 0.0:
-        return (fx, fy), "force", "contact point not approaching along f", side
-    sp = math.hypot(bx, by)
-    if not math.isfinite(sp) or sp < v_min:
-        return (fx, fy), "force", "contact point at rest after the impact", side
-    nx, ny = -by / sp, bx / sp  # perpendicular to v_c', on the side of f̂
-    if nx * fx + ny * fy < 0.0:
-        nx, ny = -nx, -ny
-    rot = _rot((fx, fy), (nx, ny))  # from f̂ to n_v
-    if rot * side <= 0.0:
-        return (fx, fy), "force", "velocity bound not on the slip side", side
-    if abs(rot) > math.atan(mu_max):
-        return (fx, fy), "force", "velocity bound outside the friction cone", side
-    if abs(rot) <= math.atan2(sigma_v, sp):
-        return (fx, fy), "force", "velocity bound within its own uncertainty of f", side
-    return (nx, ny), "post_impact_velocity", "ok", side
 
 
 @dataclass(frozen=True, slots=True)
@@ -381,14 +302,14 @@ class ImpactNormalEstimator:
         sigma = c.stick_sigma_v_m_s + norm(w1) * c.stick_sigma_r_m
         if sp >= c.v_min_m_s and math.isfinite(sp):
             u = (post[0] / sp, post[1] / sp)
-            rot = _rot(jh, u)
+            rot = rotation_rad(jh, u)
             receding = pre[0] * u[0] + pre[1] * u[1] < 0.0  # the contact point came in against it
             if abs(rot) <= math.atan(c.mu_max) and receding:
                 return ImpactNormal(u, "sticking", "contact point leaves along the normal", math.degrees(rot),
                                     **common)
         n, method, why = refine_normal(jh, pre, post, c.mu_max, c.v_min_m_s, None, sigma_v=sigma)
         fh = unit_xy(jh, 1e-9)
-        rot = math.degrees(_rot(fh, n)) if fh is not None and unit_xy(n, 1e-9) is not None else 0.0
+        rot = math.degrees(rotation_rad(fh, n)) if fh is not None and unit_xy(n, 1e-9) is not None else 0.0
         return ImpactNormal(n, method, "corner contact: " + why, rot, **common)
 
     def _planar(self) -> ImpactNormal:
@@ -404,7 +325,7 @@ class ImpactNormalEstimator:
         sigma = c.sigma_v_m_s + abs(w1) * c.sigma_r_m
         n, method, why = refine_normal(self._f_hat, pre, post, c.mu_max, c.v_min_m_s, self._face, sigma_v=sigma)
         fh = unit_xy(self._f_hat, 1e-9)
-        rot = math.degrees(_rot(fh, n)) if fh is not None and unit_xy(n, 1e-9) is not None else 0.0
+        rot = math.degrees(rotation_rad(fh, n)) if fh is not None and unit_xy(n, 1e-9) is not None else 0.0
         return ImpactNormal(n, method, why, rot, pre, post, (jx, jy), hz)
 
     def _omega_post(self) -> Vec3:

@@ -47,7 +47,6 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
 
 from companion.config import WallMapConfig
 from companion.contact.approach_helpers import (  # noqa: F401 (re-exported: the approach helpers lived here)
@@ -63,43 +62,10 @@ from companion.contact.approach_helpers import (  # noqa: F401 (re-exported: the
     yaw_for_face,
     yaw_rate_law,
 )
+from companion.contact.wall_line import WallLine, line_from  # noqa: F401 (line_from re-exported)
 from companion.maths.rotations import wrap_pi
 
 Vec2 = tuple[float, float]
-
-# --------------------------------------------------------------------------- wall line
-@dataclass(frozen=True, slots=True)
-class WallLine:
-    theta_rad: float  # angle of n from north, toward east, [-π, π)
-    offset_m: float  # d in n·x = d
-    n_xy: Vec2  # unit normal, from the wall into the vehicle side
-    t_xy: Vec2  # unit tangent, n turned +90° about down
-    confidence: float  # [0, 1]
-    n_points: int  # stored points used by the fit
-    extent: tuple[float, float]  # (s_min, s_max) of the traced span along t
-    rms_m: float = 0.0  # weighted residual of the data
-    source: str = "fit"  # "fit" | "prior" | "hint"
-
-    def signed_distance(self, p_xy: Sequence[float]) -> float:
-        return self.n_xy[0] * p_xy[0] + self.n_xy[1] * p_xy[1] - self.offset_m
-
-    def along(self, p_xy: Sequence[float]) -> float:
-        return self.t_xy[0] * p_xy[0] + self.t_xy[1] * p_xy[1]
-
-    def point_at(self, s: float) -> Vec2:
-        """The point of the line at tangential coordinate ``s``."""
-        d = self.offset_m
-        return (d * self.n_xy[0] + s * self.t_xy[0], d * self.n_xy[1] + s * self.t_xy[1])
-
-
-def line_from(theta: float, offset: float, **kw) -> WallLine:
-    """A WallLine from angle and offset (tests, priors)."""
-    c, s = math.cos(theta), math.sin(theta)
-    kw.setdefault("confidence", 1.0)
-    kw.setdefault("n_points", 0)
-    kw.setdefault("extent", (0.0, 0.0))
-    return WallLine(wrap_pi(theta), offset, (c, s), (-s, c), **kw)
-
 
 class WallMap:
     """Online weighted-TLS wall line from gated contact points (see the module docstring)."""
