@@ -7,6 +7,8 @@ module by name. About 40 s of wall time on 2 cores, most of it the smoke suite.
 
 from __future__ import annotations
 
+import hashlib
+
 import json
 import os
 import signal
@@ -298,7 +300,7 @@ def test_changed_inputs_rerun_only_their_jobs(tmp_path: Path) -> None:
 
 def test_changed_code_reruns_everything(tmp_path: Path, monkeypatch) -> None:
     """Results of other code are not reused: the code fingerprint is one of the job's inputs."""
-    import companion.evaluation.sweep as sweep_mod
+    import companion.evaluation.sweep_suite as sweep_mod
 
     suite = two_scenarios(tmp_path)
     out = tmp_path / "out"
@@ -307,6 +309,7 @@ def test_changed_code_reruns_everything(tmp_path: Path, monkeypatch) -> None:
     assert calls(out, "hover__contact__s1") == 1  # same code: reused
     real = sweep_mod.code_sha256()
     assert len(real) == 64 and real == sweep_mod.code_sha256()  # deterministic
+    assert real != hashlib.sha256().hexdigest()  # it hashed the sources (not an empty set of files)
     monkeypatch.setattr(sweep_mod, "code_sha256", lambda: "0" * 64)
     assert run_sweep(suite, out, jobs=1, runner=ok_runner, progress=False, log=lambda s: None) == 0
     assert calls(out, "hover__contact__s1") == 2 and calls(out, "perp__contact__s1") == 2
