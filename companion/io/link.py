@@ -20,6 +20,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+from companion.io.flush_timer import FlushTimer
+
 try:
     from fastcrc.crc16 import mcrf4xx as _crc16  # what pymavlink itself uses when present
 except Exception:  # pragma: no cover - fastcrc is a pymavlink dependency
@@ -96,9 +98,7 @@ class TlogWriter:
         self.path = Path(path)
         self._f = open(self.path, "wb", buffering=0)
         self._buf = bytearray()
-        self._flush_every = flush_every_s
-        self._last_flush = time.monotonic()
-        self._timer: asyncio.TimerHandle | None = None
+        self._flush_timer = FlushTimer(self.flush, flush_every_s)
         self._specs = _frame_specs()
         self.frames = 0
         self.dropped_bytes = 0
@@ -118,16 +118,7 @@ class TlogWriter:
             buf += stamp
             buf += frame
         self.frames += len(frames)
-        if self._timer is None:
-            try:
-                self._timer = asyncio.get_running_loop().call_later(self._flush_every, self._timed_flush)
-            except RuntimeError:  # no event loop (a synchronous user): judged on every write
-                if time.monotonic() - self._last_flush >= self._flush_every:
-                    self.flush()
-
-    def _timed_flush(self) -> None:
-        self._timer = None
-        self.flush()
+        self._flush_timer.wrote()
 
     def flush(self) -> None:
         if self._f.closed or not self._buf:
@@ -136,12 +127,10 @@ class TlogWriter:
         view = memoryview(data)
         while view:  # whole records per write; a short write is continued
             view = view[self._f.write(view):]
-        self._last_flush = time.monotonic()
+        self._flush_timer.flushed()
 
     def close(self) -> None:
-        if self._timer is not None:
-            self._timer.cancel()
-            self._timer = None
+        self._flush_timer.cancel()
         if not self._f.closed:
             try:
                 self.flush()

@@ -11,13 +11,12 @@ the operating system (a write, no fsync): they survive the process, not a power 
 
 from __future__ import annotations
 
-import asyncio
 import json
 import math
-import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Iterable
 
+from companion.io.flush_timer import FlushTimer
 from companion.types import Event
 
 if TYPE_CHECKING:
@@ -76,9 +75,7 @@ class RunLog:
         self._events = open(self.events_path, "w", encoding="utf-8")
         self._ticks = open(self.ticks_path, "w", encoding="utf-8", buffering=1 << 16)
         self._ticks.write(",".join(TICK_COLUMNS) + "\n")
-        self._flush_every = flush_every_s
-        self._last_flush = time.monotonic()
-        self._timer: asyncio.TimerHandle | None = None
+        self._flush_timer = FlushTimer(self.flush, flush_every_s)
         self.n_events = 0
         self.n_ticks = 0
 
@@ -119,30 +116,16 @@ class RunLog:
         ]
         self._ticks.write(",".join(row) + "\n")
         self.n_ticks += 1
-        if self._timer is None:
-            self._schedule_flush()
-
-    def _schedule_flush(self) -> None:
-        try:
-            self._timer = asyncio.get_running_loop().call_later(self._flush_every, self._timed_flush)
-        except RuntimeError:  # no event loop: judged on every row
-            if time.monotonic() - self._last_flush >= self._flush_every:
-                self.flush()
-
-    def _timed_flush(self) -> None:
-        self._timer = None
-        self.flush()
+        self._flush_timer.wrote()
 
     def flush(self) -> None:
         for f in (self._events, self._ticks):
             if not f.closed:
                 f.flush()
-        self._last_flush = time.monotonic()
+        self._flush_timer.flushed()
 
     def close(self) -> None:
-        if self._timer is not None:
-            self._timer.cancel()
-            self._timer = None
+        self._flush_timer.cancel()
         for f in (self._events, self._ticks):
             if not f.closed:
                 try:
