@@ -173,58 +173,84 @@ class _Runner:
         d["foreign_addresses"] = dict(self.link.rx_foreign_addr)
         return d
 
-    async def tick(self) -> None:  # noqa: C901 (over the complexity target of 15: to split, issue 13)
-        store, core, codec = self.store, self.core, self.codec
+    async def tick(self) -> None:
+        """One core step per IMU sample; other messages only update the store (and answer TIMESYNC)."""
         while True:
             m = await self.msgs.get()
-            hb_before = store.heartbeat
-            if not store.update(m):  # dropped by the time checks (counted in the store)
-                if store.time_events:
-                    self._notices(store.time_events)
+            if not self._accept(m):
                 continue
+            if isinstance(m, ImuMsg):
+                self._step_imu(m)
+            else:
+                self._between_imu()
+
+    def _accept(self, m: Telemetry) -> bool:
+        """Put ``m`` into the store (False: dropped by its time checks); adopt the FC's system id on its
+        first heartbeat."""
+        store = self.store
+        hb_before = store.heartbeat
+        if not store.update(m):  # dropped by the time checks (counted in the store)
             if store.time_events:
                 self._notices(store.time_events)
-            if hb_before is None and store.heartbeat is not None:
-                codec.adopt_system(store.heartbeat.src_system)
-            if not isinstance(m, ImuMsg):
-                if store.timesync_requests:
-                    for req in store.timesync_requests:
-                        self.link.send(codec.encode_timesync_reply(req, time.monotonic_ns()))
-                    store.timesync_requests.clear()
-                if self._imu_stale():  # the FC's clock runs on, its IMU stream does not
-                    self._step_without_imu(store.fc_time_s)
-                continue
-            self.last_imu_mono = time.monotonic()
-            self.pacing.update(self.last_imu_mono, m.t_fc_s)
-            t0 = time.perf_counter_ns()
-            out = core.step(m.t_fc_s, store)
-            packets = self._encode_commands(out)
-            for name, xyz in out.debug:
-                try:
-                    packets.append(codec.encode_debug_vect_at(m, name, xyz))
-                except ValueError:
-                    pass  # a non-finite estimate is not sent (it is in the run log)
-            sp_bytes = None
-            sp = out.setpoint
-            if sp is not None:
-                try:
-                    sp_bytes = codec.encode_setpoint(m, sp.q_ned_frd, sp.thrust_norm)
-                except ValueError as e:  # the core must not produce these; never send them
-                    self.encode_refusals += 1
-                    out.events.append(Event(m.t_fc_s, "warning", f"setpoint refused by codec: {e}"))
-            tick_us = (time.perf_counter_ns() - t0) / 1000.0
-            if sp_bytes is not None:
-                packets.append(sp_bytes)  # last: the shim's lockstep waits for it
-                self.setpoints_sent += 1
-            if packets:
-                self.link.send(b"".join(packets))  # one datagram per tick, in order
-            self.tick_us.append(tick_us)
-            self._log(out, tick_us)
-            reason = self._should_stop(out)
-            if reason:
-                raise _Stop(reason)
-            if self.time_limit_s is not None and self._past_time_limit(m.t_fc_s):
-                raise _Stop("time_limit")
+            return False
+        if store.time_events:
+            self._notices(store.time_events)
+        if hb_before is None and store.heartbeat is not None:
+            self.codec.adopt_system(store.heartbeat.src_system)
+        return True
+
+    def _between_imu(self) -> None:
+        """After a message other than IMU: answer TIMESYNC requests, step the watchdog if the IMU went stale."""
+        store = self.store
+        if store.timesync_requests:
+            for req in store.timesync_requests:
+                self.link.send(self.codec.encode_timesync_reply(req, time.monotonic_ns()))
+            store.timesync_requests.clear()
+        if self._imu_stale():  # the FC's clock runs on, its IMU stream does not
+            self._step_without_imu(store.fc_time_s)
+
+    def _step_imu(self, m: ImuMsg) -> None:
+        """The tick: core step on IMU sample ``m``, one datagram with its commands and setpoint, the log."""
+        self.last_imu_mono = time.monotonic()
+        self.pacing.update(self.last_imu_mono, m.t_fc_s)
+        t0 = time.perf_counter_ns()
+        out = self.core.step(m.t_fc_s, self.store)
+        packets = self._encode_commands(out)
+        self._encode_debug(m, out, packets)
+        sp_bytes = self._encode_setpoint(m, out)
+        tick_us = (time.perf_counter_ns() - t0) / 1000.0
+        if sp_bytes is not None:
+            packets.append(sp_bytes)  # last: the shim's lockstep waits for it
+            self.setpoints_sent += 1
+        if packets:
+            self.link.send(b"".join(packets))  # one datagram per tick, in order
+        self.tick_us.append(tick_us)
+        self._log(out, tick_us)
+        reason = self._should_stop(out)
+        if reason:
+            raise _Stop(reason)
+        if self.time_limit_s is not None and self._past_time_limit(m.t_fc_s):
+            raise _Stop("time_limit")
+
+    def _encode_debug(self, m: ImuMsg, out: StepOutput, packets: list[bytes]) -> None:
+        """The core's debug vectors as DEBUG_VECT, appended to ``packets`` (non-finite ones skipped)."""
+        for name, xyz in out.debug:
+            try:
+                packets.append(self.codec.encode_debug_vect_at(m, name, xyz))
+            except ValueError:
+                pass  # a non-finite estimate is not sent (it is in the run log)
+
+    def _encode_setpoint(self, m: ImuMsg, out: StepOutput) -> bytes | None:
+        """The tick's SET_ATTITUDE_TARGET, None without a setpoint or if the codec refuses it (a warning event)."""
+        sp = out.setpoint
+        if sp is None:
+            return None
+        try:
+            return self.codec.encode_setpoint(m, sp.q_ned_frd, sp.thrust_norm)
+        except ValueError as e:  # the core must not produce these; never send them
+            self.encode_refusals += 1
+            out.events.append(Event(m.t_fc_s, "warning", f"setpoint refused by codec: {e}"))
+            return None
 
     async def heartbeat(self) -> None:
         while True:
@@ -346,42 +372,57 @@ async def run_companion(
         gc.collect()
         gc.freeze()  # start-up objects leave the collector's working set: shorter pauses in the tick
         try:
-            async with asyncio.TaskGroup() as tg:
-                tg.create_task(runner.receive(), name="receive")
-                tg.create_task(runner.tick(), name="tick")
-                tg.create_task(runner.heartbeat(), name="heartbeat")
-                tg.create_task(runner.silence_watch(), name="silence_watch")
-                if busy_poll:
-                    tg.create_task(runner.busy_poll(), name="busy_poll")
+            await _run_tasks(runner, busy_poll)
         except* _Stop as eg:
             reason = eg.exceptions[0].reason  # type: ignore[attr-defined]
         except* Exception as eg:
             reason = f"error: {eg.exceptions[0]!r}"
             raise
     finally:
-        if runner is not None and runner.core.phase in COMMANDING_PHASES:
-            # we were flying the vehicle: hand it back to the FC's hold mode before going away
-            try:
-                link.send(runner.codec.encode_command_long(cmd_set_mode(PX4_MAIN_AUTO, PX4_AUTO_LOITER)))
-                if runlog is not None:
-                    runlog.event(Event(runner.store.fc_time_s or 0.0, "handover",
-                                       "companion stopping: requested AUTO.LOITER"))
-            except Exception:  # the link may already be gone; the FC's setpoint-loss failsafe remains
-                pass
-        link.close()
-        result = _result(runner, reason, out_path)
-        if runlog is not None and link.tlog is not None:  # malformed bytes kept out of mavlink.tlog
-            runlog.event(Event(result.fc_time_s or 0.0, "tlog", f"{link.tlog.frames} frames written, "
-                               f"{link.tlog.dropped_bytes} bytes dropped (not whole CRC-valid frames)",
-                               {"frames": link.tlog.frames, "dropped_bytes": link.tlog.dropped_bytes}))
-        if runlog is not None:
-            if result.link_stats is not None:
-                runlog.event(Event(result.fc_time_s or 0.0, "link_stats", "link drops", result.link_stats))
-            runlog.event(Event(result.fc_time_s or 0.0, "run_end", reason, {"final_phase": result.final_phase}))
-            runlog.close()
-        if out_path is not None:
-            (out_path / "result.json").write_text(json.dumps(result.as_dict(), indent=2) + "\n")
+        result = _shutdown(runner, link, runlog, reason, out_path)
     return result
+
+
+async def _run_tasks(runner: _Runner, busy_poll: bool) -> None:
+    """The app's tasks until one ends the run (``_Stop``) or fails: receive, tick, heartbeat, silence watch."""
+    async with asyncio.TaskGroup() as tg:
+        tg.create_task(runner.receive(), name="receive")
+        tg.create_task(runner.tick(), name="tick")
+        tg.create_task(runner.heartbeat(), name="heartbeat")
+        tg.create_task(runner.silence_watch(), name="silence_watch")
+        if busy_poll:
+            tg.create_task(runner.busy_poll(), name="busy_poll")
+
+def _shutdown(runner: _Runner | None, link: UdpLink, runlog: RunLog | None, reason: str,
+              out_path: Path | None) -> RunResult:
+    """End of a run, whatever ended it: hand the vehicle back, close the link, the closing events, result.json."""
+    if runner is not None and runner.core.phase in COMMANDING_PHASES:
+        _hand_back(runner, link, runlog)
+    link.close()
+    result = _result(runner, reason, out_path)
+    if runlog is not None and link.tlog is not None:  # malformed bytes kept out of mavlink.tlog
+        runlog.event(Event(result.fc_time_s or 0.0, "tlog", f"{link.tlog.frames} frames written, "
+                           f"{link.tlog.dropped_bytes} bytes dropped (not whole CRC-valid frames)",
+                           {"frames": link.tlog.frames, "dropped_bytes": link.tlog.dropped_bytes}))
+    if runlog is not None:
+        if result.link_stats is not None:
+            runlog.event(Event(result.fc_time_s or 0.0, "link_stats", "link drops", result.link_stats))
+        runlog.event(Event(result.fc_time_s or 0.0, "run_end", reason, {"final_phase": result.final_phase}))
+        runlog.close()
+    if out_path is not None:
+        (out_path / "result.json").write_text(json.dumps(result.as_dict(), indent=2) + "\n")
+    return result
+
+
+def _hand_back(runner: _Runner, link: UdpLink, runlog: RunLog | None) -> None:
+    """We were flying the vehicle: hand it back to the FC's hold mode (AUTO.LOITER) before going away."""
+    try:
+        link.send(runner.codec.encode_command_long(cmd_set_mode(PX4_MAIN_AUTO, PX4_AUTO_LOITER)))
+        if runlog is not None:
+            runlog.event(Event(runner.store.fc_time_s or 0.0, "handover",
+                               "companion stopping: requested AUTO.LOITER"))
+    except Exception:  # the link may already be gone; the FC's setpoint-loss failsafe remains
+        pass
 
 
 def _result(runner: _Runner | None, reason: str, out_path: Path | None) -> RunResult:
