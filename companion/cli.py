@@ -11,10 +11,15 @@ import json
 import signal
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from companion.io.codec import SigningKeyError, load_signing_key
 from companion.config import ConfigError, load_companion_config, load_scenario, load_vehicle, read_yaml
 from companion.flight_plan import load_flight_plan
+
+if TYPE_CHECKING:
+    from companion.config import CompanionConfig, Scenario, Vehicle
+    from companion.flight_plan import FlightPlan
 
 EXIT_CONFIG = 2
 ADDRESS_ERRNOS = (errno.EADDRINUSE, errno.EADDRNOTAVAIL, errno.EACCES)  # a UDP bind that failed
@@ -125,27 +130,15 @@ def _check(files: list[Path]) -> int:
     return 0
 
 
-def main(argv: list[str] | None = None) -> int:  # noqa: C901 (over the complexity target of 15: to split, issue 13)
+def main(argv: list[str] | None = None) -> int:
+    """``companion``: parse ``argv`` and run the command; returns its exit code."""
     argv = sys.argv[1:] if argv is None else argv
     args = build_parser(sweep_arguments=bool(argv) and argv[0] == "sweep").parse_args(argv)
     signal.signal(signal.SIGTERM, signal.default_int_handler)  # a service stop is handled like Ctrl-C
     try:
-        if args.cmd == "check":
-            return _check(args.files)
-        if args.cmd in SIM_COMMANDS:
-            missing = _missing_sim_dependencies(SIM_COMMANDS[args.cmd])
-            if missing:
-                print(f"companion {args.cmd}: needs {', '.join(missing)} (the simulator and evaluation tools): "
-                      "pip install 'bumpfly[sim]'", file=sys.stderr)
-                return EXIT_CONFIG
-        if args.cmd == "plot":
-            from companion.evaluation.plot import plot_command
-
-            return plot_command(args.path, baseline=args.baseline, out=args.out)
-        if args.cmd == "sweep":
-            from companion.evaluation.sweep import main_sweep
-
-            return main_sweep(args)  # exit 0 all jobs ran, 1 some crashed, 2 bad suite, 130 interrupted
+        code = _tool_command(args)
+        if code is not None:
+            return code
         if args.cmd == "sim":
             scenario, vehicle = load_scenario(args.scenario)
         else:
@@ -155,29 +148,59 @@ def main(argv: list[str] | None = None) -> int:  # noqa: C901 (over the complexi
     except (ConfigError, SigningKeyError) as e:
         print(f"companion: {e}", file=sys.stderr)
         return EXIT_CONFIG
-
     if args.cmd == "sim":
-        from companion.evaluation.sim import SimOptions, run_sim, summary_lines
+        return _sim_command(args, scenario, vehicle, cfg)
+    return _run_command(args, plan, cfg, signing_key)
 
-        out = args.out or Path("runs") / scenario.name
-        opts = SimOptions(args.scenario, out, controller=args.controller, seed=args.seed, realtime=args.realtime,
-                          gui=args.gui, quiet=args.quiet, until=args.until, signing_key=args.signing_key)
-        try:
-            report = asyncio.run(run_sim(opts, scenario, vehicle, cfg))
-        except KeyboardInterrupt:
-            print(f"companion: interrupted; logs kept in {out}", file=sys.stderr)
-            return 130
-        except OSError as e:  # no local UDP port, or the run directory cannot be written
-            if e.errno not in ADDRESS_ERRNOS and e.filename is None:
-                raise
-            print(_os_error_line(e, "local UDP port 127.0.0.1:0"), file=sys.stderr)
+
+def _tool_command(args: argparse.Namespace) -> int | None:
+    """``check``, ``plot`` and ``sweep`` (and a missing simulator dependency): their exit code; None for
+    ``sim`` and ``run``. ConfigError propagates (exit 2)."""
+    if args.cmd == "check":
+        return _check(args.files)
+    if args.cmd in SIM_COMMANDS:
+        missing = _missing_sim_dependencies(SIM_COMMANDS[args.cmd])
+        if missing:
+            print(f"companion {args.cmd}: needs {', '.join(missing)} (the simulator and evaluation tools): "
+                  "pip install 'bumpfly[sim]'", file=sys.stderr)
             return EXIT_CONFIG
-        if not args.quiet:
-            for line in summary_lines(report):
-                print(line)
-            print(f"[sim] report: {out / 'report.json'}")
-        return 0 if report["success"] else 1
+    if args.cmd == "plot":
+        from companion.evaluation.plot import plot_command
 
+        return plot_command(args.path, baseline=args.baseline, out=args.out)
+    if args.cmd == "sweep":
+        from companion.evaluation.sweep import main_sweep
+
+        return main_sweep(args)  # exit 0 all jobs ran, 1 some crashed, 2 bad suite, 130 interrupted
+    return None
+
+
+def _sim_command(args: argparse.Namespace, scenario: Scenario, vehicle: Vehicle, cfg: CompanionConfig) -> int:
+    """``companion sim``: a lockstep run against the shim; 0 if the report says success, 1 if not."""
+    from companion.evaluation.sim import SimOptions, run_sim, summary_lines
+
+    out = args.out or Path("runs") / scenario.name
+    opts = SimOptions(args.scenario, out, controller=args.controller, seed=args.seed, realtime=args.realtime,
+                      gui=args.gui, quiet=args.quiet, until=args.until, signing_key=args.signing_key)
+    try:
+        report = asyncio.run(run_sim(opts, scenario, vehicle, cfg))
+    except KeyboardInterrupt:
+        print(f"companion: interrupted; logs kept in {out}", file=sys.stderr)
+        return 130
+    except OSError as e:  # no local UDP port, or the run directory cannot be written
+        if e.errno not in ADDRESS_ERRNOS and e.filename is None:
+            raise
+        print(_os_error_line(e, "local UDP port 127.0.0.1:0"), file=sys.stderr)
+        return EXIT_CONFIG
+    if not args.quiet:
+        for line in summary_lines(report):
+            print(line)
+        print(f"[sim] report: {out / 'report.json'}")
+    return 0 if report["success"] else 1
+
+
+def _run_command(args: argparse.Namespace, plan: FlightPlan, cfg: CompanionConfig, signing_key: bytes | None) -> int:
+    """``companion run``: fly the flight plan with the FC on ``--listen``; 0 if completed or landed, 1 if not."""
     from companion.app import run_companion
 
     if args.link_timeout is not None and not 0.0 < args.link_timeout <= 60.0:
