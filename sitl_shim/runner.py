@@ -43,7 +43,7 @@ from sitl_shim.fc.wire import Signing, mavlink, split_frames
 from sitl_shim.physics.groundtruth import GroundTruthLog
 from sitl_shim.fc.inner_loop import InnerLoop, PositionController
 from sitl_shim.physics.sensors import Sensors
-from sitl_shim.physics.world import SimWorld
+from sitl_shim.physics.world import SimWorld, TrueState
 
 FREE_RUN_AFTER_TIMEOUTS = 5  # timeouts before the client first answers: it does not stream setpoints
 LOCKSTEP_RESEND_S = 0.2  # engaged: wall time without the tagged setpoint after which the IMU datagram is resent
@@ -281,23 +281,15 @@ class ShimRunner:
         self._stop = True
 
     def run(self) -> ShimStats:  # noqa: C901 (over the complexity target of 15: to split, issue 13)
+        """The lockstep loop: physics for one IMU period, the FC's messages, then wait for (or pace without) the answer."""
         sim = self.scenario.sim
         wall0 = time.perf_counter()
         consecutive_timeouts = 0
         engaged = False  # the client has answered IMU samples with tagged setpoints
         answers_paused = False  # outside OFFBOARD the client stopped answering: do not wait for it
         st = self.world.state()
-        step = 0
-        # Before any client speaks, hold time at zero and announce ourselves (like PX4 at boot).
-        last_hb = -1.0
-        while not self.ep.client_seen and not self._stop and self._parent_alive():
-            now = time.perf_counter()
-            if now - last_hb > 0.5:
-                self._send([self.ep.heartbeat_bytes()])
-                last_hb = now
-            r, _, _ = select.select(self._rlist, [], [], 0.1)
-            if r:
-                self._drain(st.t_s, st.p_ned, yaw_of(st.q_ned_frd))
+        self._physics_steps = 0
+        self._await_client(st)
         gc.collect()
         gc.freeze()  # start-up objects (pybullet, numpy, pymavlink) leave the collector's working set
         self._impair_live = True  # sim time runs from here: sim.link's delays can be released
@@ -305,40 +297,13 @@ class ShimRunner:
         reason = "stopped"
         try:
             while not self._stop:
-                for _ in range(self.steps_per_imu):
-                    if step % self.inner_div == 0:
-                        self._rotor_cmd = self._control(st)
-                    self.world.step(self._rotor_cmd)
-                    st = self.world.state()
-                    self.sensors.accumulate(st)
-                    if self.gt:
-                        self._gt_capture(st)
-                    step += 1
+                st = self._physics_period(st)
                 t = st.t_s
                 yaw = yaw_of(st.q_ned_frd)
-                imu = self.sensors.read_imu(t)
-                att = self.sensors.read_attitude(st)
-                pos = self.sensors.read_position(st)
-                esc = self.sensors.read_esc_rpm(st)
-                self._t_s = t
-                self._drain(t, st.p_ned, yaw)
-                imu_due = self.ep.highres_imu_due_next(t)
-                self._wire_imu_tag, self._wire_imu_n = None, 0
-                if self._impair:
-                    self._flush_out()  # delayed datagrams due by now go first
-                self._send(self.ep.outgoing(t, imu, att, pos, esc, BATTERY_V, sum(self.sensors.accel_clipping)))
-                if not self._impair and imu_due:
-                    self._wire_imu_tag, self._imu_datagram = imu.time_usec // 1000, self._last_datagram
-                elif self.lockstep and imu_due and self._wire_imu_tag is None:
-                    self.stats.lockstep_skipped += 1  # lost or delayed on purpose: no answer to wait for
+                imu_due = self._publish(st, t, yaw)
                 # bookkeeping while the client computes its setpoint (mode changes made here
                 # show in the next period's messages, 1/imu_hz later)
-                if self.gt:
-                    self._gt_flush()
-                height_m = -(st.p_ned[2] + self._cage_bottom_d)  # cage bottom above the floor
-                on_ground = height_m < 0.08 and abs(st.v_ned[2]) < 0.5
-                self.ep.supervise(t, st.p_ned, st.v_ned, yaw, on_ground, height_m)
-                self._log_fc_changes(t)
+                self._supervise(st, t, yaw)
                 if t >= self.time_limit_s:
                     reason = "time_limit"
                     break
@@ -395,27 +360,85 @@ class ShimRunner:
                         if rest > 0:
                             time.sleep(rest)
         finally:
-            # last words of the client (e.g. a hand-over to AUTO.LOITER sent just before it stopped us)
-            try:
-                self._drain(st.t_s, st.p_ned, yaw_of(st.q_ned_frd))
-                self._log_fc_changes(st.t_s)
-            except OSError:
-                pass
-            self.stats.sim_time_s = st.t_s
-            self.stats.wall_time_s = time.perf_counter() - wall0
-            self.stats.physics_steps = step
-            if self._parent_gone:
-                reason = "parent_died"
-            self.stats.reason = reason
-            self._event(st.t_s, "shim_exit", reason=reason, wall_time_s=self.stats.wall_time_s,
-                        lockstep_waits=self.stats.lockstep_waits, lockstep_timeouts=self.stats.lockstep_timeouts,
-                        lockstep_resends=self.stats.lockstep_resends, lockstep_skipped=self.stats.lockstep_skipped,
-                        link={c.direction: c.stats.as_dict() for c in self._impair} if self._impair else None,
-                        lockstep_wait_s=round(self.stats.lockstep_wait_s, 3),
-                        accel_clipping=list(self.sensors.accel_clipping),
-                        link_stats=self.link_stats())
-            self.close()
+            self._finish(st, reason, wall0)
         return self.stats
+
+    def _await_client(self, st: TrueState) -> None:
+        """Before any client speaks, hold time at zero and announce ourselves (like PX4 at boot)."""
+        last_hb = -1.0
+        while not self.ep.client_seen and not self._stop and self._parent_alive():
+            now = time.perf_counter()
+            if now - last_hb > 0.5:
+                self._send([self.ep.heartbeat_bytes()])
+                last_hb = now
+            r, _, _ = select.select(self._rlist, [], [], 0.1)
+            if r:
+                self._drain(st.t_s, st.p_ned, yaw_of(st.q_ned_frd))
+
+    def _physics_period(self, st: TrueState) -> TrueState:
+        """One IMU period of physics steps (the inner loop every ``inner_div`` steps); the last state."""
+        for _ in range(self.steps_per_imu):
+            if self._physics_steps % self.inner_div == 0:
+                self._rotor_cmd = self._control(st)
+            self.world.step(self._rotor_cmd)
+            st = self.world.state()
+            self.sensors.accumulate(st)
+            if self.gt:
+                self._gt_capture(st)
+            self._physics_steps += 1
+        return st
+
+    def _publish(self, st: TrueState, t: float, yaw: float) -> bool:
+        """Read the client's datagrams, then send this period's FC messages; True if a HIGHRES_IMU was due
+        (its wire tag, if it went out unimpaired, is the answer to wait for)."""
+        imu = self.sensors.read_imu(t)
+        att = self.sensors.read_attitude(st)
+        pos = self.sensors.read_position(st)
+        esc = self.sensors.read_esc_rpm(st)
+        self._t_s = t
+        self._drain(t, st.p_ned, yaw)
+        imu_due = self.ep.highres_imu_due_next(t)
+        self._wire_imu_tag, self._wire_imu_n = None, 0
+        if self._impair:
+            self._flush_out()  # delayed datagrams due by now go first
+        self._send(self.ep.outgoing(t, imu, att, pos, esc, BATTERY_V, sum(self.sensors.accel_clipping)))
+        if not self._impair and imu_due:
+            self._wire_imu_tag, self._imu_datagram = imu.time_usec // 1000, self._last_datagram
+        elif self.lockstep and imu_due and self._wire_imu_tag is None:
+            self.stats.lockstep_skipped += 1  # lost or delayed on purpose: no answer to wait for
+        return imu_due
+
+    def _supervise(self, st: TrueState, t: float, yaw: float) -> None:
+        """Ground truth to disk, the FC's supervision (landing, failsafes) and its logged changes."""
+        if self.gt:
+            self._gt_flush()
+        height_m = -(st.p_ned[2] + self._cage_bottom_d)  # cage bottom above the floor
+        on_ground = height_m < 0.08 and abs(st.v_ned[2]) < 0.5
+        self.ep.supervise(t, st.p_ned, st.v_ned, yaw, on_ground, height_m)
+        self._log_fc_changes(t)
+
+    def _finish(self, st: TrueState, reason: str, wall0: float) -> None:
+        """End of the run: the client's last words, the stats, the ``shim_exit`` event, close."""
+        # last words of the client (e.g. a hand-over to AUTO.LOITER sent just before it stopped us)
+        try:
+            self._drain(st.t_s, st.p_ned, yaw_of(st.q_ned_frd))
+            self._log_fc_changes(st.t_s)
+        except OSError:
+            pass
+        self.stats.sim_time_s = st.t_s
+        self.stats.wall_time_s = time.perf_counter() - wall0
+        self.stats.physics_steps = self._physics_steps
+        if self._parent_gone:
+            reason = "parent_died"
+        self.stats.reason = reason
+        self._event(st.t_s, "shim_exit", reason=reason, wall_time_s=self.stats.wall_time_s,
+                    lockstep_waits=self.stats.lockstep_waits, lockstep_timeouts=self.stats.lockstep_timeouts,
+                    lockstep_resends=self.stats.lockstep_resends, lockstep_skipped=self.stats.lockstep_skipped,
+                    link={c.direction: c.stats.as_dict() for c in self._impair} if self._impair else None,
+                    lockstep_wait_s=round(self.stats.lockstep_wait_s, 3),
+                    accel_clipping=list(self.sensors.accel_clipping),
+                    link_stats=self.link_stats())
+        self.close()
 
     def _wait_engaged(self, tag: int, t_s: float, p_ned, yaw: float, resend_after_s: float) -> bool:
         """Wait for the answer to ``tag``; resend its IMU datagram every ``resend_after_s`` (it may
