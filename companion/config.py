@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Annotated, Literal
+from typing import Annotated, Any, ClassVar, Literal
 
 from pydantic import AfterValidator, Field, model_validator
 
@@ -74,6 +74,22 @@ Timeout = Annotated[float, Field(gt=0.0, le=3600.0), AfterValidator(_finite)]  #
 Accel = Annotated[float, Field(gt=0.0, le=100.0), AfterValidator(_finite)]  # m/s^2
 
 
+class _Settings(_Model):
+    """A settings section whose keys were renamed (issue 13: the unit in every name) refuses an old
+    key with one line naming the new one (no silent aliases: a file means one thing)."""
+
+    RENAMED: ClassVar[dict[str, str]] = {}  # old file key -> new file key
+
+    @model_validator(mode="before")
+    @classmethod
+    def _refuse_renamed(cls, data: Any) -> Any:
+        if isinstance(data, dict):
+            for old, new in cls.RENAMED.items():
+                if old in data:
+                    raise ValueError(f"{old!r} was renamed: use {new!r} (the unit is in its name)")
+        return data
+
+
 class StreamRates(_Model):
     highres_imu_hz: Positive = 250.0
     attitude_quaternion_hz: Positive = 250.0
@@ -89,12 +105,14 @@ class StreamRates(_Model):
     attitude_hz: NonNeg = 0.0  # Euler ATTITUDE is not used; 0 turns PX4's default 100 Hz stream off on this link
 
 
-class TrackingGains(_Model):
-    """Lee-Leok-McClamroch position loop; gains are per unit mass."""
+class TrackingGains(_Settings):
+    """Lee-Leok-McClamroch position loop; gains per unit mass (acceleration per error), NED axes."""
 
-    kp: tuple[Positive, Positive, Positive] = (4.0, 4.0, 6.0)  # 1/s^2
-    kv: tuple[Positive, Positive, Positive] = (3.5, 3.5, 4.5)  # 1/s
-    ki: tuple[NonNeg, NonNeg, NonNeg] = (0.0, 0.0, 0.8)
+    RENAMED: ClassVar[dict[str, str]] = {"kp": "kp_1_s2", "kv": "kv_1_s", "ki": "ki_1_s3"}
+
+    kp_1_s2: tuple[Positive, Positive, Positive] = (4.0, 4.0, 6.0)  # m/s^2 per m of position error
+    kv_1_s: tuple[Positive, Positive, Positive] = (3.5, 3.5, 4.5)  # m/s^2 per m/s of velocity error
+    ki_1_s3: tuple[NonNeg, NonNeg, NonNeg] = (0.0, 0.0, 0.8)  # m/s^2 per m s of integrated position error
     integral_limit_m_s2: NonNeg = 2.0
     max_tilt_rad: TiltRad = deg_field("max_tilt_deg", default=math.radians(30.0))
     max_accel_m_s2: Accel = 6.0
@@ -208,35 +226,51 @@ ThrustFrac = Annotated[float, Field(gt=0.0, le=1.0)]  # of the thrust curve's ma
 Fraction = Annotated[float, Field(ge=0.0, le=1.0)]
 
 
-class RetreatConfig(_Model):
+class OutputStageConfig(_Settings):
+    """The altitude PD and the output stage (companion.modes.shaper.ForceShaper) that RETREAT, APPROACH
+    and SLIDE share, with their keys in each mode's section (``retreat.max_tilt_deg``, ...). These are
+    APPROACH's defaults; RETREAT overrides the yaw rate and lead, SLIDE the tilt limit."""
+
+    kp_z_1_s2: Positive = 6.0  # altitude error -> vertical acceleration
+    kd_z_1_s: Positive = 4.5  # vertical speed error -> vertical acceleration
+    a_z_max_m_s2: Positive = 4.9  # bound of the altitude PD's acceleration
+    max_tilt_rad: TiltRad = deg_field("max_tilt_deg", default=math.radians(15.0))
+    thrust_max_frac: ThrustFrac = 0.9  # |F| at most this fraction of the thrust curve's maximum
+    yaw_rate_max_rad_s: PosAngleRad = deg_field("yaw_rate_max_deg_s", default=math.radians(20.0))
+    yaw_k_1_rad: Positive = 3.0  # yaw-rate law's slope: rate = max (1 - exp(-k |e|))
+    max_yaw_lead_rad: PosAngleRad = deg_field("max_yaw_lead_deg", default=math.radians(15.0))
+    tau_blend_s: Positive = 0.1  # bumpless blend from the previous command's force
+
+
+class RetreatConfig(OutputStageConfig):
     """RETREAT (thesis 2.3.1): back off along the contact normal, square the face up."""
+
+    RENAMED: ClassVar[dict[str, str]] = {"n_hold": "hold_s"}
 
     d_s_m: Positive = 1.0  # retreat point: this far from the contact point along the normal
     kp_pos_1_s: Positive = 1.2  # position error -> velocity reference
     v_max_m_s: Positive = 0.5
     kv_1_s: Positive = 2.5  # velocity error -> acceleration
     a_max_m_s2: Positive = 2.0
-    kp_z_1_s2: Positive = 6.0
-    kd_z_1_s: Positive = 4.5
-    a_z_max_m_s2: Positive = 4.9
-    max_tilt_rad: TiltRad = deg_field("max_tilt_deg", default=math.radians(15.0))
-    thrust_max_frac: ThrustFrac = 0.9
+    # output stage (OutputStageConfig), RETREAT's own defaults: a faster, longer-leading yaw turn
     yaw_rate_max_rad_s: PosAngleRad = deg_field("yaw_rate_max_deg_s", default=math.radians(30.0))
-    yaw_k_1_rad: Positive = 3.0
     max_yaw_lead_rad: PosAngleRad = deg_field("max_yaw_lead_deg", default=math.radians(20.0))
-    tau_blend_s: Positive = 0.1
     pos_tol_m: Positive = 0.10
     yaw_tol_rad: PosAngleRad = deg_field("yaw_tol_deg", default=math.radians(5.0))
     yaw_rate_tol_rad_s: PosAngleRad = deg_field("yaw_rate_tol_deg_s", default=math.radians(10.0))
     speed_tol_m_s: Positive = 0.10
-    n_hold: Annotated[int, Field(ge=1)] = 50  # 0.2 s at 250 Hz
+    # done once progress, yaw, yaw rate and speed are all within tolerance for this long, counted in IMU
+    # samples: round(hold_s * streams.highres_imu_hz), 50 at 250 Hz
+    hold_s: Positive = 0.2
     stuck_time_s: Positive = 2.0
     stuck_progress_m: Positive = 0.03
     timeout_s: Timeout = 20.0
 
 
-class ApproachConfig(_Model):
+class ApproachConfig(OutputStageConfig):
     """APPROACH (thesis 2.3.2): toward the wall until touching, then square up and start moving along it."""
+
+    RENAMED: ClassVar[dict[str, str]] = {"w_min": "w_min_s"}
 
     v_app_m_s: Positive = 0.15  # speed toward the wall
     v_tan_m_s: Positive = 0.10  # tangential speed once touching (sliding direction)
@@ -249,15 +283,17 @@ class ApproachConfig(_Model):
     k_r_s_rad: NonNeg = 2.0  # w_r = 1 / (1 + k_r |omega_z|)
     k_n_s_m: Positive = 40.0  # w_n = 1 / (1 + exp(k_n (|v_n| - v0)))
     v0_m_s: NonNeg = 0.05
-    w_min: Positive = 60.0  # sum of w before SLIDE (samples at 250 Hz: ~0.3 s of good contact)
+    # good contact before SLIDE: the sum of the per-sample weights w (each at most 1) must exceed
+    # W_min = w_min_s * streams.highres_imu_hz (60 at 250 Hz), i.e. at least w_min_s of full-weight samples
+    w_min_s: Positive = 0.24
     yaw_align_rad: PosAngleRad = deg_field("yaw_align_deg", default=math.radians(4.0))
     # force-based wall normal: the horizontal estimated contact force with the component along the
     # horizontal velocity (Coulomb friction opposes the slip) removed, circular-mean weighted by w;
-    # it is usable once its weight exceeds n_force_frac * w_min (the activation normal comes from
+    # it is usable once its weight exceeds n_force_frac * W_min (the activation normal comes from
     # the impact force, skewed by friction)
     n_force_frac: NonNeg = 0.2
-    # fallback only: the yaw-mean normal is kept unless the contact has lasted this many w_min
-    # (x w_min) without getting ready (a friction-skewed activation normal: creeping, never square)
+    # fallback only: the yaw-mean normal is kept unless the contact has gathered this many W_min
+    # (x W_min) without getting ready (a friction-skewed activation normal: creeping, never square)
     n_force_after_w: NonNeg = 10.0
     force_normal_fallback: bool = False  # off: the yaw admittance squares the face up instead
     v_slip_min_m_s: NonNeg = 0.03  # below this speed the slip direction is not trusted (sample skipped)
@@ -282,18 +318,9 @@ class ApproachConfig(_Model):
     alpha_v: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.5  # tangential motion valid if s v_t > alpha_v v_tan
     max_travel_m: Positive = 2.5  # toward the wall without touching -> no_contact
     timeout_s: Timeout = 15.0
-    kp_z_1_s2: Positive = 6.0
-    kd_z_1_s: Positive = 4.5
-    a_z_max_m_s2: Positive = 4.9
-    max_tilt_rad: TiltRad = deg_field("max_tilt_deg", default=math.radians(15.0))
-    thrust_max_frac: ThrustFrac = 0.9
-    yaw_rate_max_rad_s: PosAngleRad = deg_field("yaw_rate_max_deg_s", default=math.radians(20.0))
-    yaw_k_1_rad: Positive = 3.0
-    max_yaw_lead_rad: PosAngleRad = deg_field("max_yaw_lead_deg", default=math.radians(15.0))
-    tau_blend_s: Positive = 0.1
 
 
-class SlideConfig(_Model):
+class SlideConfig(OutputStageConfig):
     """SLIDE (thesis 2.4-2.6): normal admittance against the wall, tangential motion along it."""
 
     # normal channel (admittance)
@@ -327,19 +354,13 @@ class SlideConfig(_Model):
     c_damp_n_s_m: NonNeg = 0.0  # extra horizontal velocity damping
     k_dist: NonNeg = 0.5  # fraction of the estimated tangential external force (friction) compensated
     f_dist_max_n: NonNeg = 5.0
-    # altitude, output
-    kp_z_1_s2: Positive = 6.0
-    kd_z_1_s: Positive = 4.5
-    a_z_max_m_s2: Positive = 4.9
+    # output stage (OutputStageConfig), SLIDE's own default: more tilt for the normal and tangential forces
     max_tilt_rad: TiltRad = deg_field("max_tilt_deg", default=math.radians(20.0))
-    thrust_max_frac: ThrustFrac = 0.9
-    yaw_rate_max_rad_s: PosAngleRad = deg_field("yaw_rate_max_deg_s", default=math.radians(20.0))
-    yaw_k_1_rad: Positive = 3.0
-    max_yaw_lead_rad: PosAngleRad = deg_field("max_yaw_lead_deg", default=math.radians(15.0))
-    tau_blend_s: Positive = 0.1
     # safety and wall end
     psi_reset_rad: PosAngleRad = deg_field("psi_reset_deg", default=math.radians(25.0))
-    face_offset_m: NonNeg = 0.4  # centre to the contact face along n (half the cage)
+    # centre to the contact face along n; None: half the vehicle file's cage.size_m[0] (as the mode
+    # manager's face half size; 0.4 m on the X8's 0.8 m cage)
+    face_offset_m: NonNeg | None = None
     pass_margin_m: Positive = 0.15  # Delta
     v_pass_min_m_s: NonNeg = 0.05  # low-passed tangential speed in the sliding direction
     tau_v_pass_s: Positive = 0.5

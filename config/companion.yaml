@@ -8,9 +8,9 @@ streams:
   extended_sys_state_hz: 5
   attitude_hz: 0            # Euler ATTITUDE unused: turned off on this link
 tracking:
-  kp: [4.0, 4.0, 6.0]
-  kv: [3.5, 3.5, 4.5]
-  ki: [0.0, 0.0, 0.8]
+  kp_1_s2: [4.0, 4.0, 6.0]   # m/s^2 per m of position error
+  kv_1_s: [3.5, 3.5, 4.5]    # m/s^2 per m/s of velocity error
+  ki_1_s3: [0.0, 0.0, 0.8]   # m/s^2 per m s of integrated position error
   max_tilt_deg: 30
 watchdog:
   imu_timeout_s: 0.1

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 import subprocess
 import sys
@@ -11,8 +12,9 @@ import numpy as np
 import pytest
 import yaml
 
-from companion.config import (ApproachConfig, CompanionConfig, ConfigError, SlideConfig, load_companion_config,
-                              load_scenario, load_vehicle, parse_model)
+from companion.config import (ApproachConfig, CompanionConfig, ConfigError, OutputStageConfig, ResumeConfig,
+                              RetreatConfig, SlideConfig, TrackingGains, load_companion_config, load_scenario,
+                              load_vehicle, parse_model)
 from companion.maths.vehicle import GRAVITY_M_S2, allocation_matrix, check_allocation, hover_rotor_speed_rad_s, thrust_curve
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -137,9 +139,9 @@ def test_cli_exit_code_2_and_one_line(tmp_path: Path) -> None:
 def test_contact_sections_defaults_match_the_mode_laws() -> None:
     """The CompanionConfig sections carry the contact modes' historical defaults (radians stored)."""
     cfg = CompanionConfig()
-    assert cfg.retreat.d_s_m == 1.0 and cfg.retreat.n_hold == 50
+    assert cfg.retreat.d_s_m == 1.0 and cfg.retreat.hold_s == 0.2
     assert cfg.retreat.max_yaw_lead_rad == math.radians(20.0) and cfg.retreat.yaw_k_1_rad == 3.0
-    assert cfg.approach.yaw_align_rad == math.radians(4.0) and cfg.approach.w_min == 60.0
+    assert cfg.approach.yaw_align_rad == math.radians(4.0) and cfg.approach.w_min_s == 0.24
     assert cfg.approach.k_yaw_adm_rad_nm == 0.5 and cfg.approach.force_normal_fallback is False
     assert cfg.slide.psi_alpha_rad == math.radians(16.0) and cfg.slide.k_alpha_psi_1_rad == 40.0
     assert cfg.slide.max_tilt_rad == math.radians(20.0) and cfg.slide.f_contact_n == 4.0 and cfg.slide.n_pass == 5
@@ -171,7 +173,7 @@ def test_contact_section_deg_key_is_converted(tmp_path: Path) -> None:
     assert cfg.slide.psi_reset_rad == math.radians(30)
     assert cfg.slide.k_adm_1_rad == 7.0  # a gain per radian, not an angle: not converted
     assert cfg.pipeline.map_face_align_rad == math.radians(6) and cfg.pipeline.slide_timeout_s == 45.0
-    assert cfg.approach.w_min == CompanionConfig().approach.w_min  # the rest keeps its defaults
+    assert cfg.approach.w_min_s == CompanionConfig().approach.w_min_s  # the rest keeps its defaults
 
 
 @pytest.mark.parametrize("text, field, what", [
@@ -206,3 +208,66 @@ def test_contact_models_by_attribute_name() -> None:
         ApproachConfig(yaw_align_rad=0.1)
     with pytest.raises(ValueError):
         SlideConfig(n_pass=0)
+
+
+# --------------------------------------------------------------------------- issue 13: same defaults, units in names
+# attribute names before issue 13 -> now (tests/data/companion_defaults_before_issue13.json is
+# CompanionConfig().model_dump(mode="json") of the tree before the restructuring)
+_RENAMED_ATTRS = {("tracking", "kp"): "kp_1_s2", ("tracking", "kv"): "kv_1_s", ("tracking", "ki"): "ki_1_s3",
+                  ("retreat", "n_hold"): "hold_s", ("approach", "w_min"): "w_min_s"}
+
+
+def test_defaults_are_the_ones_before_the_restructuring() -> None:
+    old = json.loads((ROOT / "tests/data/companion_defaults_before_issue13.json").read_text())
+    new = CompanionConfig().model_dump(mode="json")
+    for (section, key), new_key in _RENAMED_ATTRS.items():
+        old[section][new_key] = old[section].pop(key)
+    # counts now given in seconds: the same counts at the default 250 Hz IMU stream
+    rate = CompanionConfig().streams.highres_imu_hz
+    assert rate == 250.0
+    assert round(new["retreat"]["hold_s"] * rate) == old["retreat"]["hold_s"] == 50
+    assert new["approach"]["w_min_s"] * rate == old["approach"]["w_min_s"] == 60.0
+    old["retreat"]["hold_s"], old["approach"]["w_min_s"] = new["retreat"]["hold_s"], new["approach"]["w_min_s"]
+    # the face offset is derived from the cage when not set: 0.4 m was half the X8's 0.8 m cage
+    assert old["slide"]["face_offset_m"] == 0.4 == 0.5 * load_vehicle(ROOT / "config/x8_coaxial.yaml").cage.size_m[0]
+    assert new["slide"]["face_offset_m"] is None
+    old["slide"]["face_offset_m"] = None
+    assert new == old  # every other value, bit for bit (JSON floats round-trip exactly)
+
+
+@pytest.mark.parametrize("model, mode", [(RetreatConfig, "retreat"), (ApproachConfig, "approach"),
+                                         (SlideConfig, "slide")])
+def test_output_stage_block_defined_once_with_each_modes_defaults(model, mode: str) -> None:
+    old = json.loads((ROOT / "tests/data/companion_defaults_before_issue13.json").read_text())[mode]
+    assert issubclass(model, OutputStageConfig)
+    cfg = model()
+    for name in OutputStageConfig.model_fields:
+        assert getattr(cfg, name) == old[name], name
+    # the file keys are the same in every mode's section
+    f = model.model_validate({"max_tilt_deg": 12, "yaw_rate_max_deg_s": 25, "max_yaw_lead_deg": 11, "kp_z_1_s2": 5})
+    assert (f.max_tilt_rad, f.yaw_rate_max_rad_s, f.max_yaw_lead_rad, f.kp_z_1_s2) == (
+        math.radians(12), math.radians(25), math.radians(11), 5.0)
+    assert not issubclass(ResumeConfig, OutputStageConfig)  # RESUME has the tracking controller's output
+
+
+@pytest.mark.parametrize("text, field, old, new", [
+    ("tracking: {kp: [4, 4, 6]}", "tracking", "kp", "kp_1_s2"),
+    ("tracking: {kv: [3.5, 3.5, 4.5]}", "tracking", "kv", "kv_1_s"),
+    ("tracking: {ki: [0, 0, 0.8]}", "tracking", "ki", "ki_1_s3"),
+    ("retreat: {n_hold: 50}", "retreat", "n_hold", "hold_s"),
+    ("approach: {w_min: 60}", "approach", "w_min", "w_min_s"),
+    ("tracking: {kp: [4, 4, 6], kp_1_s2: [4, 4, 6]}", "tracking", "kp", "kp_1_s2"),  # not both either
+])
+def test_renamed_key_is_refused_with_its_new_name(tmp_path: Path, text: str, field: str, old: str, new: str) -> None:
+    f = _write(tmp_path, "c.yaml", text + "\n")
+    with pytest.raises(ConfigError) as err:
+        load_companion_config(f)
+    msg = str(err.value)
+    assert "\n" not in msg and msg == f"{f}: {field}: {old!r} was renamed: use {new!r} (the unit is in its name)"
+
+
+def test_tracking_gains_by_their_new_names(tmp_path: Path) -> None:
+    f = _write(tmp_path, "c.yaml", "tracking: {kp_1_s2: [1, 2, 3], kv_1_s: [4, 5, 6], ki_1_s3: [0, 0, 0.5]}\n")
+    t = load_companion_config(f).tracking
+    assert (t.kp_1_s2, t.kv_1_s, t.ki_1_s3) == ((1.0, 2.0, 3.0), (4.0, 5.0, 6.0), (0.0, 0.0, 0.5))
+    assert load_companion_config(ROOT / "config/companion.yaml").tracking == TrackingGains()

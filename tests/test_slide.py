@@ -69,7 +69,7 @@ def run(ctrl, n, p=P_AT_WALL, v=V0, q=Q0, est=None, wall=None, t0=0.0):
 
 def make_slide(cfg=None, p=P_AT_WALL, v=V0, q=Q0, target=(1.0, 5.0), prev=None, wall=WALL):
     s = Slide(VEH, cfg or SlideConfig())
-    assert s.activate(0.0, KinState(p, v, q), prev or hover_cmd(q), wall, target)
+    assert s.activate(0.0, KinState(p, v, q), prev or hover_cmd(q), wall, slide_direction(wall.t_xy, p, target))
     return s
 
 
@@ -169,7 +169,7 @@ def test_tilt_and_thrust_bounds_for_extreme_inputs() -> None:
         for ctrl in (Slide(VEH, c), Retreat(VEH), Approach(VEH)):
             st = KinState(p, v, q)
             if isinstance(ctrl, Slide):
-                ctrl.activate(0.0, st, hover_cmd(), wall, (0.0, 0.0))
+                ctrl.activate(0.0, st, hover_cmd(), wall, slide_direction(wall.t_xy, p, (0.0, 0.0)))
                 max_tilt = c.max_tilt_rad
             elif isinstance(ctrl, Retreat):
                 ctrl.activate(0.0, st, hover_cmd(), (p[0] + 0.4, p[1]), (rnd.uniform(-1, 1), rnd.uniform(-1, 1), 0.0))
@@ -209,8 +209,9 @@ def test_nan_gives_none() -> None:
 
 def test_wall_passed_only_beyond_margin_and_moving_in_sliding_direction() -> None:
     c = SlideConfig()
-    # the sliding direction is +y; the face is c.face_offset_m north of the centre
-    x_line = 2.0 - c.face_offset_m  # centre x where the face is on the wall line
+    # the sliding direction is +y; the face is half the X8's cage (0.4 m) north of the centre
+    assert c.face_offset_m is None and Slide(VEH, c).face_offset_m == 0.4
+    x_line = 2.0 - Slide(VEH, c).face_offset_m  # centre x where the face is on the wall line
 
     def status_after(x: float, vy: float, n: int = 40) -> str:
         p, v = (x, 3.0, Z), (0.0, vy, 0.0)
@@ -252,9 +253,17 @@ def test_heading_of_inverts_attitude_from_force() -> None:
 
 
 def test_slide_direction_helper() -> None:
-    assert slide_direction(WALL, (1.6, 0.0), (1.6, 4.0)) == -1
-    assert slide_direction(WALL, (1.6, 0.0), (1.6, -4.0)) == 1
-    assert slide_direction(WALL, (1.6, 0.0), (0.0, 0.0), v_xy=(0.0, 0.2)) == -1
+    assert slide_direction(WALL.t_xy, (1.6, 0.0), (1.6, 4.0)) == -1
+    assert slide_direction(WALL.t_xy, (1.6, 0.0), (1.6, -4.0)) == 1
+    # straight behind the wall (within SLIDE_DIRECTION_TIE_M along the tangent): +1, whatever the velocity
+    assert slide_direction(WALL.t_xy, (1.6, 0.0), (1.6, 0.05)) == 1
+    assert slide_direction(WALL.t_xy, (1.6, 0.0), (1.6, -0.05)) == 1
+
+
+def test_face_offset_is_half_the_cage_unless_set() -> None:
+    quad = load_vehicle(ROOT / "config/quad_x.yaml")
+    assert Slide(quad).face_offset_m == 0.5 * quad.cage.size_m[0] == 0.25
+    assert Slide(quad, SlideConfig(face_offset_m=0.3)).face_offset_m == 0.3
 
 
 # --------------------------------------------------------------------------- RETREAT
@@ -279,13 +288,13 @@ def test_retreat_done_and_stuck() -> None:
     r = Retreat(VEH, c)
     r.activate(0.0, KinState(P_AT_WALL, V0, Q0), hover_cmd(), (2.0, 0.0), (-1.0, 0.0, 0.0))
     p_r = (r.p_r[0], r.p_r[1], Z)
-    _, d = run(r, c.n_hold - 1, p=p_r)
+    _, d = run(r, r.n_hold - 1, p=p_r)
     assert d.status == "active"
-    _, d = run(r, 1, p=p_r, t0=(c.n_hold - 1) * DT)
+    _, d = run(r, 1, p=p_r, t0=(r.n_hold - 1) * DT)
     assert d.status == "done" and r.done()
     # moving too fast at the retreat point is not done
     r.activate(0.0, KinState(P_AT_WALL, V0, Q0), hover_cmd(), (2.0, 0.0), (-1.0, 0.0, 0.0))
-    _, d = run(r, 2 * c.n_hold, p=p_r, v=(0.0, 0.3, 0.0))
+    _, d = run(r, 2 * r.n_hold, p=p_r, v=(0.0, 0.3, 0.0))
     assert d.status == "active"
     # pinned at the wall: no progress for stuck_time_s
     r.activate(0.0, KinState(P_AT_WALL, V0, Q0), hover_cmd(), (2.0, 0.0), (-1.0, 0.0, 0.0))
@@ -338,7 +347,7 @@ def test_approach_moves_toward_wall_then_slides_and_gets_ready() -> None:
         cmd, d = law(a, 1.2 + k * DT, DT, P_AT_WALL, v, q, V0, est, None)
         if d.status == "ready":
             break
-    assert d.status == "ready" and d.sum_w > c.w_min
+    assert d.status == "ready" and d.sum_w > a.w_min
     assert a.wall_normal() == pytest.approx((-math.cos(math.radians(2.0)), -math.sin(math.radians(2.0))), abs=1e-9)
     # moving the wrong way is not ready
     a2 = Approach(VEH, c)

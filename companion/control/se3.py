@@ -54,9 +54,9 @@ class Se3Controller:
         self.g = GRAVITY_M_S2
         self.gains = gains
         self.curve = curve if curve is not None else thrust_curve(vehicle)
-        self.kp = tuple(float(k) for k in gains.kp)
-        self.kv = tuple(float(k) for k in gains.kv)
-        self.ki = tuple(float(k) for k in gains.ki)
+        self.kp = tuple(float(k) for k in gains.kp_1_s2)
+        self.kv = tuple(float(k) for k in gains.kv_1_s)
+        self.ki = tuple(float(k) for k in gains.ki_1_s3)
         self.i_lim = float(gains.integral_limit_m_s2)
         self.max_tilt = float(gains.max_tilt_rad)
         self.tan_tilt = math.tan(self.max_tilt)

@@ -5,7 +5,8 @@
 then a tangential speed ``s v_tan`` in the sliding direction. While touching, every sample adds
 ``w = w_r w_n`` and the yaw to a confidence-weighted circular mean (the wall yaw); the yaw target
 is the chosen face's yaw before contact, then the measured yaw (the contact squares the face up)
-and, once a fifth of ``W_min`` is in, the weighted mean. ``ready`` when touching, ``Σw > W_min``,
+and, once ``WALL_YAW_WEIGHT_FRAC`` (a fifth) of ``W_min`` is in, the weighted mean. ``ready`` when
+touching, ``Σw > W_min`` (``W_min = w_min_s * imu_rate_hz``),
 ``|ψ - ψ_wall| < yaw_align``, ``|ω_z|`` small and ``s v_t > α_v v_tan``; ``no_contact`` after
 ``timeout_s`` or ``max_travel_m`` toward the wall without touching.
 
@@ -28,9 +29,11 @@ from companion.maths.vehicle import GRAVITY_M_S2, ThrustCurve, thrust_curve
 from companion.modes.interface import ModeInputs, ModeOutput, ModeStatus
 from companion.control.force import altitude_pd
 from companion.maths.vectors import clamp, unit_xy
-from companion.modes.shaper import KinState, Quat, Vec2, Vec3, f_ext_ned, law_shaper, status_of
+from companion.modes.shaper import DEFAULT_IMU_RATE_HZ, KinState, Quat, Vec2, Vec3, f_ext_ned, law_shaper, status_of
 
 _STATUS = {"ready": ModeStatus.DONE, "no_contact": ModeStatus.NO_CONTACT, "failed": ModeStatus.FAILED}
+TOUCH_RELEASE_FRAC = 0.5  # touching ends below this fraction of f_touch_n (hysteresis)
+WALL_YAW_WEIGHT_FRAC = 0.2  # the wall-yaw mean steers the normal and the yaw once this fraction of W_min is in
 
 
 @dataclass(slots=True)
@@ -46,9 +49,11 @@ class ApproachDiag:
 
 
 class Approach:
-    def __init__(self, vehicle: Vehicle, cfg: ApproachConfig | None = None, curve: ThrustCurve | None = None):
+    def __init__(self, vehicle: Vehicle, cfg: ApproachConfig | None = None, curve: ThrustCurve | None = None,
+                 imu_rate_hz: float = DEFAULT_IMU_RATE_HZ):
         self.cfg = c = cfg if cfg is not None else ApproachConfig()
         self.m = float(vehicle.mass_kg)
+        self.w_min = c.w_min_s * imu_rate_hz  # W_min: the weight sum before SLIDE (one per full-weight sample)
         self.out = law_shaper(self.m, curve or thrust_curve(vehicle), c)
         self.mean = CircularMean()
         self.nmean = CircularMean()  # force-based wall normal angle
@@ -62,7 +67,7 @@ class Approach:
         self._mz = 0.0  # low-passed external yaw moment (N m)
         self._s_hold = 0.0
         self._vt_ref = 0.0
-        self._n0 = 0.0
+        self._n0 = 0.0  # position along n at the activation (m): the travel toward the wall is from here
         self._t0 = 0.0
         self.z_hold = 0.0
 
@@ -107,8 +112,8 @@ class Approach:
         """Force-based wall normal (friction removed), None before enough weight."""
         a = self.nmean.mean()
         c = self.cfg
-        if (not c.force_normal_fallback or a is None or self.nmean.total_weight < c.n_force_frac * c.w_min
-                or self.mean.total_weight < c.n_force_after_w * c.w_min):
+        if (not c.force_normal_fallback or a is None or self.nmean.total_weight < c.n_force_frac * self.w_min
+                or self.mean.total_weight < c.n_force_after_w * self.w_min):
             return None
         return (math.cos(a), math.sin(a))
 
@@ -140,7 +145,7 @@ class Approach:
         f = f_ext_ned(est, q_ned_frd)
         f_n = nx * f[0] + ny * f[1] if f is not None else 0.0
         if self.touching:
-            self.touching = f_n > 0.5 * self.cfg.f_touch_n
+            self.touching = f_n > TOUCH_RELEASE_FRAC * self.cfg.f_touch_n
         else:
             self.touching = f_n > self.cfg.f_touch_n
         a_n, a_t, az = self._accel(dt, p_ned, v_ned, v_n, v_t, f)
@@ -206,7 +211,7 @@ class Approach:
         c = self.cfg
         nf = self.force_normal()
         wy = self.mean.mean()
-        if nf is None and wy is not None and self.mean.total_weight >= 0.2 * c.w_min:
+        if nf is None and wy is not None and self.mean.total_weight >= WALL_YAW_WEIGHT_FRAC * self.w_min:
             nf_yaw = wall_normal_from_yaw(wy, self.face)  # the flush face's normal is the wall's
             self.n, self.t_xy = nf_yaw, (-nf_yaw[1], nf_yaw[0])
         elif nf is not None:
@@ -218,7 +223,7 @@ class Approach:
             target = self.yaw_face
         elif self.touching:  # yaw admittance: comply with (and help) the wall's squaring moment
             target = yaw + clamp(c.k_yaw_adm_rad_nm * self._mz, -c.yaw_adm_max_rad, c.yaw_adm_max_rad)
-        elif wy is not None and self.mean.total_weight >= 0.2 * c.w_min:
+        elif wy is not None and self.mean.total_weight >= WALL_YAW_WEIGHT_FRAC * self.w_min:
             target = wy
         else:
             target = yaw
@@ -230,7 +235,7 @@ class Approach:
         c = self.cfg
         nx, ny = n_xy
         if self.status != "no_contact":
-            ready = (self.touching and self.mean.total_weight > c.w_min and wy is not None
+            ready = (self.touching and self.mean.total_weight > self.w_min and wy is not None
                      and abs(wrap_pi(yaw - wy)) < c.yaw_align_rad and abs(omega_frd[2]) < c.yaw_rate_align_rad_s
                      and self.s * v_t > c.alpha_v * c.v_tan_m_s)
             if ready:

@@ -1,7 +1,7 @@
 """Hover-calibration sequencing and the thrust-source log of the contact pipeline. Pure.
 
 The hover calibration runs while the vehicle hovers before the mission (PRESTREAM and OFFBOARD,
-after ``CALIBRATION_SETTLE_S``) with fresh ESC data, or in the first
+after ``HOVER_SETTLE_S`` of hover) with fresh ESC data, or in the first
 ``estimator.command_calibration_s`` of the mission without (the FC flies the companion's thrust only
 from then on): accelerometer bias / thrust-model offset or hover thrust, the estimate's noise
 covariance, and from it the detector thresholds (a ``calibration`` event with the thrust source, the
@@ -24,8 +24,12 @@ from companion.mission.sequencer import Phase
 from companion.types import Event
 from companion.modes.interface import PipelineOut
 
-CALIBRATION_SETTLE_S = 0.3
+# Two waits before a calibration window starts; not to be confused with estimator.calibration_settle_s,
+# the first part of the window itself that the covariance leaves out (the filter's transient).
+HOVER_SETTLE_S = 0.3  # ESC calibration: hover in PRESTREAM / OFFBOARD this long first
 COMMAND_SETTLE_S = 0.1  # command-model calibration: after the mission start, 5 / K_f (unapplied commands forgotten)
+HOVER_LOG_CHANGE = 0.005  # a hover_thrust event when the normalized hover thrust moved by this (0.5 %) ...
+HOVER_LOG_PERIOD_S = 1.0  # ... at most once in this long
 CALIBRATION_PHASES = frozenset({Phase.PRESTREAM, Phase.OFFBOARD})
 ACTIVE_PHASES = frozenset({Phase.MISSION, Phase.DONE})
 
@@ -87,13 +91,13 @@ class HoverCalibration:
         """A ``hover_thrust`` event when the refined hover thrust moved by 0.5 % (at most 1 Hz)."""
         if self.state == "done" and est.source == "command" and now >= self._next_hover_log:
             h = self.curve.normalized(self.estimator.hover_thrust_n())
-            if not abs(h - self._hover_logged) < 0.005:
-                self._hover_logged, self._next_hover_log = h, now + 1.0
+            if not abs(h - self._hover_logged) < HOVER_LOG_CHANGE:
+                self._hover_logged, self._next_hover_log = h, now + HOVER_LOG_PERIOD_S
                 out.events.append(Event(now, "hover_thrust", f"hover thrust {100.0 * h:.1f} %", self.esc_info()))
 
     def step(self, now: float, phase: Phase, out: PipelineOut) -> None:
         """The hover calibration. With fresh ESC data (monitor "full"): a ``calibration_s`` window
-        in PRESTREAM / OFFBOARD, after ``CALIBRATION_SETTLE_S`` of hover. Without: the command
+        in PRESTREAM / OFFBOARD, after ``HOVER_SETTLE_S`` of hover. Without: the command
         model can only be calibrated while the FC flies the companion's commands, i.e. from
         MISSION on (before, PX4 flies its own takeoff / hold thrust and the companion's prestream
         commands are not applied), so the window (``estimator.command_calibration_s``) starts
@@ -116,7 +120,7 @@ class HoverCalibration:
         if self._mode == "esc" and phase in CALIBRATION_PHASES:
             if self._hover_t0 is None:
                 self._hover_t0 = now
-            if now - self._hover_t0 >= CALIBRATION_SETTLE_S:
+            if now - self._hover_t0 >= HOVER_SETTLE_S:
                 self.estimator.calibration_start(now)
                 self.state, self._t0 = "running", now
                 self._len_s = self.cfg.estimator.calibration_s

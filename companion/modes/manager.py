@@ -34,13 +34,14 @@ from companion.modes.rejoin import RejoinPlanner
 from companion.modes.resume import Resume
 from companion.modes.retreat import Retreat
 from companion.modes.shaper import KinState
-from companion.modes.slide import Slide
+from companion.modes.slide import Slide, slide_direction
 from companion.modes.stabilize import Hold, Stabilizer
 from companion.modes.transitions import (AFTER_STABILIZE, FAILURES, HANDBACK_POLICIES, LIMITS, MAX_RETREAT_CONTACTS,
                                          ON_CONTACT, ORDER, TRANSITIONS, Act, Rule)
 from companion.modes.wallfeed import WallMapFeeder
 
 M = ContactMode
+SLIDE_DIAG_PERIOD_S = 0.5  # the slide_diag event at most this often (FC time)
 _RANK = {m: i for i, m in enumerate(ORDER)}
 
 
@@ -54,8 +55,9 @@ class ModeManager:
         self.face_half_m = 0.5 * float(vehicle.cage.size_m[0])
         self.wallmap = WallMap(cfg.wall_map)
         self.feeder = WallMapFeeder(self.wallmap, self.face_half_m, cfg.approach, cfg.pipeline)
-        self.retreat = Retreat(vehicle, cfg.retreat, curve)
-        self.approach = Approach(vehicle, cfg.approach, curve)
+        imu_rate_hz = cfg.streams.highres_imu_hz  # the sample counts and weight sums of the laws, from seconds
+        self.retreat = Retreat(vehicle, cfg.retreat, curve, imu_rate_hz)
+        self.approach = Approach(vehicle, cfg.approach, curve, imu_rate_hz)
         self.slide = Slide(vehicle, cfg.slide, curve)
         self.rejoin = RejoinPlanner(self.wallmap, self.face_half_m, cfg.pipeline, cfg.resume.rejoin_tol_m)
         self.resume = Resume(vehicle, cfg.resume, curve, self.rejoin)
@@ -119,7 +121,7 @@ class ModeManager:
             mo.status = ModeStatus.TIMEOUT
         if mode == M.SLIDE and mo.status not in (ModeStatus.NO_COMMAND, ModeStatus.TIMEOUT) \
                 and now >= self.next_slide_diag:
-            self.next_slide_diag = now + 0.5
+            self.next_slide_diag = now + SLIDE_DIAG_PERIOD_S
             events.slide_diag(out, now, mo.diag, self.wallmap.line(), self.wallmap.n_points)
         elif mode == M.RESUME and mo.diag is not None and mo.diag.rejoin_ned is not None:
             events.rejoin(out, now, mo.diag.rejoin_ned, mo.diag.rejoin_segment)
@@ -197,15 +199,9 @@ class ModeManager:
         return True
 
     def slide_direction(self, p_ned, n_xy) -> int:
-        """+1 / -1 along t = (-n_y, n_x) toward the remaining mission path (the final waypoint). When the
-        final waypoint lies (within 0.1 m) straight behind the wall, nothing tells which way is shorter:
-        +1 (documented tie-break)."""
-        fp = self.mission.waypoints[-1].position_m
-        tx, ty = -n_xy[1], n_xy[0]
-        a = tx * (fp[0] - p_ned[0]) + ty * (fp[1] - p_ned[1])
-        if abs(a) < 0.1:
-            return 1
-        return 1 if a > 0.0 else -1
+        """+1 / -1 along t = (-n_y, n_x) toward the remaining mission path (the final waypoint), by
+        :func:`companion.modes.slide.slide_direction` (a waypoint straight behind the wall: +1)."""
+        return slide_direction((-n_xy[1], n_xy[0]), p_ned, self.mission.waypoints[-1].position_m)
 
     def _enter_approach(self, now: float, state: KinState, prev: AttitudeCommand | None, out: PipelineOut,
                         n_xy, face: str, why: str) -> bool:
@@ -223,9 +219,10 @@ class ModeManager:
         n = ap.wall_normal()
         p = state.p_ned
         line, point = self.feeder.start(now, p, n, self.direction)
-        if line is None or not self.slide.activate(now, state, prev, line, (0.0, 0.0), ap.face, self.z_hold,
-                                                   self.direction * (1 if (line.t_xy[0] * -n[1] + line.t_xy[1] * n[0])
-                                                                     >= 0.0 else -1)):
+        # self.direction is along the approach's tangent (-n_y, n_x); SLIDE's along the line's own tangent
+        same_tangent = line is not None and (line.t_xy[0] * -n[1] + line.t_xy[1] * n[0]) >= 0.0
+        if line is None or not self.slide.activate(now, state, prev, line, self.direction * (1 if same_tangent else -1),
+                                                   ap.face, self.z_hold):
             self.escalate(now, state, out, "slide could not start")
             return False
         self._set_mode(now, M.SLIDE, out, why, {

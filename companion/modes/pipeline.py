@@ -39,6 +39,8 @@ from companion.modes.calibration import ACTIVE_PHASES, HoverCalibration
 from companion.modes.interface import ContactMode, ModeInputs, PipelineOut
 from companion.modes.manager import ModeManager
 
+MIN_HORIZONTAL_NORMAL = 1e-6  # a planar contact normal needs at least this horizontal part (of a unit normal)
+MIN_NORMAL_NORM = 0.5  # the refined impact normal (a unit vector when the refinement worked) is used above this
 _FREE_MODES = frozenset({ContactMode.NOMINAL, ContactMode.HOLD, ContactMode.RESUME})  # not pressing on an obstacle
 
 
@@ -170,7 +172,7 @@ class ContactPipeline:
         f_hat = q_rotate(store.attitude.q_ned_frd, unit3_or_zero(est.f_hp_frd)) if geo and geo.ok else None
         if normal is not None and self.cfg.contact_normal == "planar":
             h = math.hypot(normal[0], normal[1])
-            normal = [normal[0] / h, normal[1] / h, 0.0] if h > 1e-6 else None
+            normal = [normal[0] / h, normal[1] / h, 0.0] if h > MIN_HORIZONTAL_NORMAL else None
         # the contact the slide pipeline starts from: a first one, or one met while retreating (which
         # restarts STABILIZE/RETREAT from it)
         mgr = self.manager
@@ -200,7 +202,7 @@ class ContactPipeline:
         """The impact window ended: log the refined normal and use it for RETREAT/APPROACH if the
         slide pipeline has not left STABILIZE yet."""
         n = res.normal_xy
-        usable = math.isfinite(n[0] + n[1]) and math.hypot(n[0], n[1]) > 0.5
+        usable = math.isfinite(n[0] + n[1]) and math.hypot(n[0], n[1]) > MIN_NORMAL_NORM
         events.impact_normal(out, now, res, usable, self._clipped_since_impact(), self.mode)
         if usable and self.mode == ContactMode.STABILIZE:
             self.manager.contact_normal = (n[0], n[1], 0.0)

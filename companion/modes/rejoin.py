@@ -18,6 +18,8 @@ from companion.mission.reference import AccelBudget, MissionReference, RefSample
 from companion.maths.vectors import clamp
 from companion.modes.shaper import Vec2, Vec3
 
+PATH_SAMPLE_STEP_M = 0.05  # the mission path is searched for a rejoin point beyond the wall at most this apart
+CLEAR_POINT_TOL_FACTOR = 2.0  # stage 1 -> 2 within this many rejoin_tol_m of the clear point
 
 def closest_point_on_path(p_ned: Sequence[float], mission: MissionReference, from_segment: int = 0,
                           ahead_m: float = 0.0) -> tuple[Vec3, int]:
@@ -72,7 +74,7 @@ class RejoinPlanner:
     def target(self, p_ned: Vec3, yaw: float) -> tuple[RefSample, bool]:
         """The current target; True when this sample moved it to the path (stage 1 -> 2, close to the
         clear point): the waypoint's yaw, else the current yaw."""
-        if self.stage == 1 and math.dist(p_ned, self.rejoin.p_ned) < 2.0 * self.rejoin_tol_m:
+        if self.stage == 1 and math.dist(p_ned, self.rejoin.p_ned) < CLEAR_POINT_TOL_FACTOR * self.rejoin_tol_m:
             point, seg = self.rejoin_point(p_ned, self._mission_ref)
             self.segment = seg
             wps = self._mission.waypoints
@@ -95,7 +97,7 @@ class RejoinPlanner:
         d_clear = -(self.face_half_m + self.pcfg.resume_wall_thickness_m)
         best: tuple[float, int, float] | None = None
         for i, sg in enumerate(mission_ref.segments):
-            k_max = max(1, math.ceil(sg.length / 0.05))
+            k_max = max(1, math.ceil(sg.length / PATH_SAMPLE_STEP_M))
             for k in range(k_max + 1):
                 a = sg.length * k / k_max
                 pt = (sg.start[0] + a * sg.unit[0], sg.start[1] + a * sg.unit[1], sg.start[2] + a * sg.unit[2])

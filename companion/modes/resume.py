@@ -27,6 +27,10 @@ from companion.maths.vectors import clamp
 from companion.modes.shaper import KinState, Vec3, heading_of, smoothstep
 from companion.control.force import attitude_from_force
 
+LAG_SPEED_FRAC = 0.5  # the reference held back at max_lag_m: its speed at most this fraction of v_max
+DIST_EPS_M = 1e-9  # closer to the target than this: no direction to move in
+ARRIVED_EPS = 1e-6  # the reference's remaining distance (m) and yaw step (rad) below this: at the target
+
 
 @dataclass(slots=True)
 class ResumeDiag:
@@ -170,7 +174,7 @@ class Resume:
         v_allow = min(c.v_max_m_s, math.sqrt(2.0 * c.a_max_m_s2 * dist), self._ref_speed + c.a_max_m_s2 * dt)
         step = min(v_allow * dt, dist)
         self._ref_speed = v_allow
-        if dist > 1e-9:
+        if dist > DIST_EPS_M:
             ux, uy, uz = ex / dist, ey / dist, ez / dist
         else:
             ux = uy = uz = 0.0
@@ -181,13 +185,13 @@ class Resume:
         if lag > c.max_lag_m:
             k = c.max_lag_m / lag
             nx_, ny_, nz_ = p_ned[0] + lx * k, p_ned[1] + ly * k, p_ned[2] + lz * k
-            self._ref_speed = min(self._ref_speed, c.v_max_m_s * 0.5)
+            self._ref_speed = min(self._ref_speed, c.v_max_m_s * LAG_SPEED_FRAC)
         self._ref_p = (nx_, ny_, nz_)
         ye = wrap_pi(mission_ref_target.yaw_rad - self._ref_yaw)
         ys = clamp(ye, -c.yaw_rate_max_rad_s * dt, c.yaw_rate_max_rad_s * dt)
         self._ref_yaw = wrap_pi(self._ref_yaw + ys)
         left = dist - step
-        if left < 1e-6 and abs(ye - ys) < 1e-6:
+        if left < ARRIVED_EPS and abs(ye - ys) < ARRIVED_EPS:
             if math.dist(p_ned, tp) < c.rejoin_tol_m:
                 self._reached = True
             return mission_ref_target if self._reached else RefSample(tp, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0),

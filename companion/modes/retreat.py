@@ -5,7 +5,8 @@ from the contact point ``p_c`` along the contact normal (purely normal motion, n
 velocity reference ``sat(kp (p_r - p), v_max)``, acceleration ``kv (v_ref - v)`` bounded, vertical
 PD on the activation altitude; yaw to :func:`face_yaw_for_wall`. ``stuck`` when ``s`` has not
 increased by ``stuck_progress_m`` for ``stuck_time_s``; ``done`` when progress (``d_s - s <
-pos_tol``), ``|ω_z|``, planar speed and yaw error are all within limits for ``n_hold`` samples.
+pos_tol``), ``|ω_z|``, planar speed and yaw error are all within limits for ``hold_s`` (counted in
+IMU samples: ``round(hold_s * imu_rate_hz)``).
 
 
 Parameters: :class:`companion.config.RetreatConfig` (``retreat:`` in the companion file).
@@ -25,7 +26,8 @@ from companion.maths.vehicle import GRAVITY_M_S2, ThrustCurve, thrust_curve
 from companion.modes.interface import ModeInputs, ModeOutput, ModeStatus
 from companion.control.force import altitude_pd
 from companion.maths.vectors import unit_xy
-from companion.modes.shaper import KinState, Quat, Vec2, Vec3, law_shaper, status_of
+from companion.modes.shaper import (DEFAULT_IMU_RATE_HZ, KinState, Quat, Vec2, Vec3, law_shaper, samples_in,
+                                    status_of)
 
 _STATUS = {"done": ModeStatus.DONE, "stuck": ModeStatus.STUCK, "timeout": ModeStatus.TIMEOUT,
            "failed": ModeStatus.FAILED}
@@ -42,9 +44,11 @@ class RetreatDiag:
 
 
 class Retreat:
-    def __init__(self, vehicle: Vehicle, cfg: RetreatConfig | None = None, curve: ThrustCurve | None = None):
+    def __init__(self, vehicle: Vehicle, cfg: RetreatConfig | None = None, curve: ThrustCurve | None = None,
+                 imu_rate_hz: float = DEFAULT_IMU_RATE_HZ):
         self.cfg = c = cfg if cfg is not None else RetreatConfig()
         self.m = float(vehicle.mass_kg)
+        self.n_hold = samples_in(c.hold_s, imu_rate_hz)  # samples the done conditions must hold
         self.out = law_shaper(self.m, curve or thrust_curve(vehicle), c)
         self.status = "idle"
         self.n: Vec2 = (1.0, 0.0)
@@ -122,7 +126,7 @@ class Retreat:
               c.speed_tol_m_s and abs(e_yaw) < c.yaw_tol_rad)
         self._hold = self._hold + 1 if ok else 0
         if self.status == "active":
-            if self._hold >= c.n_hold:
+            if self._hold >= self.n_hold:
                 self.status = "done"
             elif rem >= c.pos_tol_m and t - self._t_best > c.stuck_time_s:
                 self.status = "stuck"

@@ -4,12 +4,13 @@ World NED, body FRD, thrust along ``-z_b``; ``n`` is a wall normal pointing from
 vehicle side, ``t = (-n_y, n_x)`` the wall tangent (see :mod:`companion.contact.wallmap`).
 
 **Output stage** (shared, :class:`ForceShaper`): the laws build a thrust force vector ``F`` (NED, the
-force the rotors must produce; ``F_g = -m g e3``). ``F_z`` is bounded to ``[-thrust_max, -0.2 m g]``,
+force the rotors must produce; ``F_g = -m g e3``). ``F_z`` is bounded to ``[-FZ_MAX_FRAC thrust_max,
+-MIN_LIFT_FRACTION m g]``,
 the horizontal part to ``|F_z| tan(max_tilt)`` and ``|F| <= thrust_max``; attitude: body z along
 ``-F``, heading the yaw set-point; thrust ``T = F·(-b3_current)`` (Lee's projection), in
 ``[0, thrust_max]``. *Bumpless*: for ``t - t_activate`` the output force is
-``β F_prev + (1-β) F`` with ``β = exp(-(t - t_act)/tau_blend)`` and ``F_prev = -T_prev b3(q_prev)``
-the force the previous command asked for; the yaw set-point starts at the previous command's yaw
+``β F_prev + (1-β) F`` with ``β = exp(-(t - t_act)/tau_blend)`` (until ``BLEND_END_TAUS`` time
+constants) and ``F_prev = -T_prev b3(q_prev)`` the force the previous command asked for; the yaw set-point starts at the previous command's yaw
 and moves with the saturating law ``ψ̇ = sgn(e) ψ̇_max (1 - e^{-k|e|})`` (never past the target,
 never more than ``max_yaw_lead_rad`` from the measured yaw).
 """
@@ -19,6 +20,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from companion.config import OutputStageConfig, StreamRates
 from companion.types import AttitudeCommand
 from companion.estimation.wrench import WrenchEstimate
 from companion.maths.rotations import q_rotate, wrap_pi, yaw_of
@@ -32,6 +34,18 @@ Vec3 = tuple[float, float, float]
 Quat = tuple[float, float, float, float]
 Vec2 = tuple[float, float]
 _EXP_MAX = 60.0
+# |F_z| at most this fraction of thrust_max: the tilt bound then always leaves a horizontal force of
+# at least sqrt(1 - 0.98^2) ~ 0.2 thrust_max within |F| <= thrust_max
+FZ_MAX_FRAC = 0.98
+# the bumpless blend ends this many tau_blend after the activation (beta = exp(-6) ~ 0.25 %)
+BLEND_END_TAUS = 6.0
+# the IMU rate the sample counts and weight sums of the mode laws are converted at when none is given
+DEFAULT_IMU_RATE_HZ = StreamRates().highres_imu_hz
+
+
+def samples_in(duration_s: float, rate_hz: float) -> int:
+    """``duration_s`` as a whole number of samples at ``rate_hz`` (at least one)."""
+    return max(1, round(duration_s * rate_hz))
 
 
 def sig(x: float) -> float:
@@ -93,7 +107,7 @@ class ForceShaper:
 
     def bound(self, Fx: float, Fy: float, Fz: float) -> Vec3:
         tm = self.t_max
-        Fz = clamp(Fz, -0.98 * tm, -self.f_lift_min)
+        Fz = clamp(Fz, -FZ_MAX_FRAC * tm, -self.f_lift_min)
         h = math.sqrt(Fx * Fx + Fy * Fy)
         h_lim = min(-Fz * self.tan_tilt, math.sqrt(tm * tm - Fz * Fz))
         if h > h_lim:
@@ -118,7 +132,7 @@ class ForceShaper:
     def emit(self, t: float, Fx: float, Fy: float, Fz: float, q_cur: Quat) -> tuple[AttitudeCommand | None, Vec3]:
         Fx, Fy, Fz = self.bound(Fx, Fy, Fz)
         el = t - self.t0
-        if el < 6.0 * self.tau:
+        if el < BLEND_END_TAUS * self.tau:
             b = math.exp(-max(el, 0.0) / self.tau)
             Fp = self.Fp
             Fx, Fy, Fz = self.bound(b * Fp[0] + (1.0 - b) * Fx, b * Fp[1] + (1.0 - b) * Fy, b * Fp[2] + (1.0 - b) * Fz)
@@ -143,16 +157,12 @@ def f_ext_ned(est: WrenchEstimate | None, q: Quat) -> Vec3 | None:
     return q_rotate(q, f)
 
 
-
-
-
-
 def smoothstep(x: float) -> float:
     x = clamp(x, 0.0, 1.0)
     return x * x * (3.0 - 2.0 * x)
 
 
-def law_shaper(mass: float, curve: ThrustCurve, c) -> ForceShaper:
+def law_shaper(mass: float, curve: ThrustCurve, c: OutputStageConfig) -> ForceShaper:
     """The output stage with a law config's tilt, thrust, blend and yaw-rate limits."""
     return ForceShaper(mass, curve, c.max_tilt_rad, c.thrust_max_frac, c.tau_blend_s, c.yaw_rate_max_rad_s,
                        c.yaw_k_1_rad, c.max_yaw_lead_rad)

@@ -14,8 +14,10 @@ below ``min_confidence``, smoothed first-order with ``tau_acc`` when speeding up
 disturbance term ``F_d = c_damp v_xy + k_dist (f̂_ned·t) t`` (friction compensation, bounded) and
 the altitude PD ``F_z``. Yaw: the chosen face square to the current wall line. Status
 ``reset_to_approach`` when ``|e_ψ| > psi_reset`` (2.5.1), ``passed`` when the contact face
-(``face_offset_m`` from the centre) is beyond the wall line by ``pass_margin_m`` while the
-(low-passed) tangential velocity is in the sliding direction, for ``n_pass`` samples (2.6).
+(``face_offset_m`` from the centre; by default half the cage's x size) is beyond the wall line by
+``pass_margin_m`` while the (low-passed) tangential velocity is in the sliding direction, for ``n_pass``
+samples (2.6). The sliding direction is the mode manager's (:func:`slide_direction`, toward the remaining
+path), kept through refits of the wall line.
 
 
 Parameters: :class:`companion.config.SlideConfig` (``slide:`` in the companion file).
@@ -39,6 +41,8 @@ from companion.maths.vectors import clamp
 from companion.modes.shaper import KinState, Quat, Vec2, Vec3, f_ext_ned, law_shaper, sig, status_of
 
 _STATUS = {"passed": ModeStatus.DONE, "reset_to_approach": ModeStatus.RESET}
+# the target lies within this of straight behind the wall (along the tangent): no side is shorter, +1
+SLIDE_DIRECTION_TIE_M = 0.1
 
 
 @dataclass(slots=True)
@@ -57,14 +61,14 @@ class SlideDiag:
     status: str = "idle"
 
 
-def slide_direction(wall: WallLine, p_xy: Sequence[float], target_xy: Sequence[float],
-                    v_xy: Sequence[float] | None = None) -> int:
-    """+1 / -1 along ``wall.t_xy`` toward the target (the remaining mission path); ties: the velocity, then +1."""
-    tx, ty = wall.t_xy
+def slide_direction(t_xy: Sequence[float], p_xy: Sequence[float], target_xy: Sequence[float]) -> int:
+    """+1 / -1 along the wall tangent ``t_xy`` from ``p_xy`` toward ``target_xy`` (NED, m); a target within
+    ``SLIDE_DIRECTION_TIE_M`` of straight behind the wall gives +1 (documented tie-break)."""
+    tx, ty = t_xy
     a = tx * (target_xy[0] - p_xy[0]) + ty * (target_xy[1] - p_xy[1])
-    if abs(a) < 1e-3 and v_xy is not None:
-        a = tx * v_xy[0] + ty * v_xy[1]
-    return -1 if a < 0.0 else 1
+    if abs(a) < SLIDE_DIRECTION_TIE_M:
+        return 1
+    return 1 if a > 0.0 else -1
 
 
 class Slide:
@@ -72,6 +76,8 @@ class Slide:
         self.cfg = c = cfg if cfg is not None else SlideConfig()
         self.m = float(vehicle.mass_kg)
         self.out = law_shaper(self.m, curve or thrust_curve(vehicle), c)
+        # centre to the contact face along n (m): the setting, else half the cage's x size
+        self.face_offset_m = c.face_offset_m if c.face_offset_m is not None else 0.5 * float(vehicle.cage.size_m[0])
         self.status = "idle"
         self.wall: WallLine | None = None
         self.u: Vec2 = (0.0, 1.0)  # sliding direction (world)
@@ -85,15 +91,15 @@ class Slide:
         self._pass = 0
 
     def activate(self, t: float, state: KinState, prev_cmd: AttitudeCommand | None, wall: WallLine,
-                 target_xy: Sequence[float], face: str | None = None, z_ref: float | None = None,
-                 direction: int = 0) -> bool:
-        """Start sliding along ``wall`` toward ``target_xy`` (``direction`` ±1 overrides the target)."""
+                 direction: int, face: str | None = None, z_ref: float | None = None) -> bool:
+        """Start sliding along ``wall`` in ``direction`` (+1 along ``wall.t_xy``, -1 against it; the mode
+        manager picks it toward the remaining path with :func:`slide_direction`)."""
         p, v = state.p_ned, state.v_ned
         if wall is None or not math.isfinite(wall.offset_m + wall.theta_rad + p[0] + p[1] + p[2] + v[0] + v[1]):
             self.status = "failed"
             return False
         self.wall = wall
-        self.s = (1 if direction > 0 else -1) if direction else slide_direction(wall, p, target_xy, v)
+        self.s = 1 if direction > 0 else -1
         tx, ty = wall.t_xy
         self.u = (self.s * tx, self.s * ty)
         self.face = face if face is not None else face_for_wall(wall.n_xy, yaw_of(state.q_ned_frd))[1]
@@ -194,14 +200,11 @@ class Slide:
         """Wall end (``passed``, after n_pass samples beyond it) and yaw reset."""
         c = self.cfg
         self.v_t_lp += (1.0 - math.exp(-dt / c.tau_v_pass_s)) * (v_t - self.v_t_lp)
-        beyond = d - c.face_offset_m < -c.pass_margin_m
+        beyond = d - self.face_offset_m < -c.pass_margin_m
         self._pass = self._pass + 1 if (beyond and self.s * self.v_t_lp > c.v_pass_min_m_s) else 0
         if self.status == "sliding":
             if ae > c.psi_reset_rad:
                 self.status = "reset_to_approach"
             elif self._pass >= c.n_pass:
                 self.status = "passed"
-
-    def passed(self) -> bool:
-        return self.status == "passed"
 

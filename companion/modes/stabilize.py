@@ -39,7 +39,9 @@ from companion.modes.interface import ModeInputs, ModeOutput, ModeStatus
 Vec3 = tuple[float, float, float]
 Quat = tuple[float, float, float, float]
 
-THRUST_BLEND_TAU_S = 0.05
+THRUST_BLEND_TAU_S = 0.05  # the thrust converges from the last command's with this time constant (bumpless)
+# the altitude PD's acceleration bound, in g: half a g up or down, a level vehicle's thrust in [0.5, 1.5] m g
+A_Z_MAX_G = 0.5
 
 
 @dataclass(slots=True)
@@ -85,7 +87,7 @@ class Stabilizer:
         if not all(math.isfinite(x) for x in vals):
             return None
         # vertical PD on the altitude at the impact; horizontal velocity damping
-        az = altitude_pd(c.kp_z_1_s2, c.kd_z_1_s, st.z_hold, p_ned[2], v_ned[2], 0.5 * GRAVITY_M_S2)
+        az = altitude_pd(c.kp_z_1_s2, c.kd_z_1_s, st.z_hold, p_ned[2], v_ned[2], A_Z_MAX_G * GRAVITY_M_S2)
         fz = az - GRAVITY_M_S2
         ax, ay = -c.kd_xy_1_s * v_ned[0], -c.kd_xy_1_s * v_ned[1]
         h, h_lim = math.hypot(ax, ay), -fz * self.tan_tilt
@@ -112,7 +114,7 @@ class Stabilizer:
         st, c = self.state, self.cfg
         if st is None:
             return False
-        w, x, y, z = q_ned_frd
+        x, y = q_ned_frd[1], q_ned_frd[2]
         tilt = math.acos(max(-1.0, min(1.0, 1.0 - 2.0 * (x * x + y * y))))
         rate = math.sqrt(omega_frd[0] ** 2 + omega_frd[1] ** 2 + omega_frd[2] ** 2)
         if tilt < c.eps_tilt_rad and rate < c.eps_rate_rad_s:
