@@ -323,6 +323,8 @@ class ApproachConfig(OutputStageConfig):
 class SlideConfig(OutputStageConfig):
     """SLIDE (thesis 2.4-2.6): normal admittance against the wall, tangential motion along it."""
 
+    RENAMED: ClassVar[dict[str, str]] = {"n_pass": "pass_s"}
+
     # normal channel (admittance)
     v_adm_m_s: Positive = 0.10  # normal velocity reference scale, toward the wall
     k_adm_1_rad: Positive = 5.0  # logistic slope of v_n,ref in |e_psi| (thesis: 5)
@@ -364,7 +366,9 @@ class SlideConfig(OutputStageConfig):
     pass_margin_m: Positive = 0.15  # Delta
     v_pass_min_m_s: NonNeg = 0.05  # low-passed tangential speed in the sliding direction
     tau_v_pass_s: Positive = 0.5
-    n_pass: Annotated[int, Field(ge=1)] = 5
+    # beyond the wall end this long before "passed", counted in IMU samples: round(pass_s * streams.highres_imu_hz),
+    # 5 at 250 Hz
+    pass_s: Positive = 0.02
 
     @model_validator(mode="after")
     def _check(self) -> "SlideConfig":

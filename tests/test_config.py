@@ -144,7 +144,7 @@ def test_contact_sections_defaults_match_the_mode_laws() -> None:
     assert cfg.approach.yaw_align_rad == math.radians(4.0) and cfg.approach.w_min_s == 0.24
     assert cfg.approach.k_yaw_adm_rad_nm == 0.5 and cfg.approach.force_normal_fallback is False
     assert cfg.slide.psi_alpha_rad == math.radians(16.0) and cfg.slide.k_alpha_psi_1_rad == 40.0
-    assert cfg.slide.max_tilt_rad == math.radians(20.0) and cfg.slide.f_contact_n == 4.0 and cfg.slide.n_pass == 5
+    assert cfg.slide.max_tilt_rad == math.radians(20.0) and cfg.slide.f_contact_n == 4.0 and cfg.slide.pass_s == 0.02
     assert cfg.resume.t_blend_s == 1.0 and cfg.resume.yaw_rate_max_rad_s == math.radians(30.0)
     assert cfg.wall_map.capacity == 256 and cfg.wall_map.normal_gate_rad == math.radians(40.0)
     assert cfg.impact.pre_samples == 8 and cfg.impact.mu_max == 0.6
@@ -202,19 +202,19 @@ def test_bad_contact_section_rejected_with_file_field_and_reason(tmp_path: Path,
 
 def test_contact_models_by_attribute_name() -> None:
     """Non-angle fields construct by name (tests do); angle fields only through their degree key."""
-    assert SlideConfig(n_pass=3).n_pass == 3
+    assert SlideConfig(pass_s=0.012).pass_s == 0.012
     assert ApproachConfig.model_validate({"yaw_align_deg": 2.0}).yaw_align_rad == math.radians(2.0)
     with pytest.raises(ValueError):
         ApproachConfig(yaw_align_rad=0.1)
     with pytest.raises(ValueError):
-        SlideConfig(n_pass=0)
+        SlideConfig(pass_s=0.0)
 
 
 # --------------------------------------------------------------------------- issue 13: same defaults, units in names
 # attribute names before issue 13 -> now (tests/data/companion_defaults_before_issue13.json is
 # CompanionConfig().model_dump(mode="json") of the tree before the restructuring)
 _RENAMED_ATTRS = {("tracking", "kp"): "kp_1_s2", ("tracking", "kv"): "kv_1_s", ("tracking", "ki"): "ki_1_s3",
-                  ("retreat", "n_hold"): "hold_s", ("approach", "w_min"): "w_min_s"}
+                  ("retreat", "n_hold"): "hold_s", ("approach", "w_min"): "w_min_s", ("slide", "n_pass"): "pass_s"}
 
 
 def test_defaults_are_the_ones_before_the_restructuring() -> None:
@@ -227,7 +227,9 @@ def test_defaults_are_the_ones_before_the_restructuring() -> None:
     assert rate == 250.0
     assert round(new["retreat"]["hold_s"] * rate) == old["retreat"]["hold_s"] == 50
     assert new["approach"]["w_min_s"] * rate == old["approach"]["w_min_s"] == 60.0
-    old["retreat"]["hold_s"], old["approach"]["w_min_s"] = new["retreat"]["hold_s"], new["approach"]["w_min_s"]
+    assert round(new["slide"]["pass_s"] * rate) == old["slide"]["pass_s"] == 5
+    for section, key in (("retreat", "hold_s"), ("approach", "w_min_s"), ("slide", "pass_s")):
+        old[section][key] = new[section][key]
     # the face offset is derived from the cage when not set: 0.4 m was half the X8's 0.8 m cage
     assert old["slide"]["face_offset_m"] == 0.4 == 0.5 * load_vehicle(ROOT / "config/x8_coaxial.yaml").cage.size_m[0]
     assert new["slide"]["face_offset_m"] is None
@@ -256,6 +258,7 @@ def test_output_stage_block_defined_once_with_each_modes_defaults(model, mode: s
     ("tracking: {ki: [0, 0, 0.8]}", "tracking", "ki", "ki_1_s3"),
     ("retreat: {n_hold: 50}", "retreat", "n_hold", "hold_s"),
     ("approach: {w_min: 60}", "approach", "w_min", "w_min_s"),
+    ("slide: {n_pass: 5}", "slide", "n_pass", "pass_s"),
     ("tracking: {kp: [4, 4, 6], kp_1_s2: [4, 4, 6]}", "tracking", "kp", "kp_1_s2"),  # not both either
 ])
 def test_renamed_key_is_refused_with_its_new_name(tmp_path: Path, text: str, field: str, old: str, new: str) -> None:

@@ -224,7 +224,7 @@ def test_wall_passed_only_beyond_margin_and_moving_in_sliding_direction() -> Non
     assert status_after(x_line + c.pass_margin_m + 0.03, 0.0) == "sliding"  # beyond but not moving
     assert status_after(x_line + c.pass_margin_m + 0.03, -0.3) == "sliding"  # beyond, moving backwards
     assert status_after(x_line + c.pass_margin_m + 0.03, 0.3) == "passed"
-    assert status_after(x_line + c.pass_margin_m + 0.03, 0.3, n=c.n_pass - 1) == "sliding"  # persistence
+    assert status_after(x_line + c.pass_margin_m + 0.03, 0.3, n=Slide(VEH, c).n_pass - 1) == "sliding"  # persistence
 
 
 def test_yaw_deviation_resets_to_approach() -> None:

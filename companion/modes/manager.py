@@ -58,7 +58,7 @@ class ModeManager:
         imu_rate_hz = cfg.streams.highres_imu_hz  # the sample counts and weight sums of the laws, from seconds
         self.retreat = Retreat(vehicle, cfg.retreat, curve, imu_rate_hz)
         self.approach = Approach(vehicle, cfg.approach, curve, imu_rate_hz)
-        self.slide = Slide(vehicle, cfg.slide, curve)
+        self.slide = Slide(vehicle, cfg.slide, curve, imu_rate_hz)
         self.rejoin = RejoinPlanner(self.wallmap, self.face_half_m, cfg.pipeline, cfg.resume.rejoin_tol_m)
         self.resume = Resume(vehicle, cfg.resume, curve, self.rejoin)
         self.hold = Hold()

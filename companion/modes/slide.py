@@ -15,8 +15,8 @@ disturbance term ``F_d = c_damp v_xy + k_dist (f̂_ned·t) t`` (friction compens
 the altitude PD ``F_z``. Yaw: the chosen face square to the current wall line. Status
 ``reset_to_approach`` when ``|e_ψ| > psi_reset`` (2.5.1), ``passed`` when the contact face
 (``face_offset_m`` from the centre; by default half the cage's x size) is beyond the wall line by
-``pass_margin_m`` while the (low-passed) tangential velocity is in the sliding direction, for ``n_pass``
-samples (2.6). The sliding direction is the mode manager's (:func:`slide_direction`, toward the remaining
+``pass_margin_m`` while the (low-passed) tangential velocity is in the sliding direction, for ``pass_s``
+(counted in IMU samples, ``round(pass_s * imu_rate_hz)``) (2.6). The sliding direction is the mode manager's (:func:`slide_direction`, toward the remaining
 path), kept through refits of the wall line.
 
 
@@ -38,7 +38,8 @@ from companion.maths.vehicle import GRAVITY_M_S2, ThrustCurve, thrust_curve
 from companion.modes.interface import ModeInputs, ModeOutput, ModeStatus
 from companion.control.force import altitude_pd
 from companion.maths.vectors import clamp
-from companion.modes.shaper import KinState, Quat, Vec2, Vec3, f_ext_ned, law_shaper, sig, status_of
+from companion.modes.shaper import (DEFAULT_IMU_RATE_HZ, KinState, Quat, Vec2, Vec3, f_ext_ned, law_shaper, samples_in, sig,
+                                    status_of)
 
 _STATUS = {"passed": ModeStatus.DONE, "reset_to_approach": ModeStatus.RESET}
 # the target lies within this of straight behind the wall (along the tangent): no side is shorter, +1
@@ -72,9 +73,11 @@ def slide_direction(t_xy: Sequence[float], p_xy: Sequence[float], target_xy: Seq
 
 
 class Slide:
-    def __init__(self, vehicle: Vehicle, cfg: SlideConfig | None = None, curve: ThrustCurve | None = None):
+    def __init__(self, vehicle: Vehicle, cfg: SlideConfig | None = None, curve: ThrustCurve | None = None,
+                 imu_rate_hz: float = DEFAULT_IMU_RATE_HZ):
         self.cfg = c = cfg if cfg is not None else SlideConfig()
         self.m = float(vehicle.mass_kg)
+        self.n_pass = samples_in(c.pass_s, imu_rate_hz)  # samples beyond the wall end before "passed"
         self.out = law_shaper(self.m, curve or thrust_curve(vehicle), c)
         # centre to the contact face along n (m): the setting, else half the cage's x size
         self.face_offset_m = c.face_offset_m if c.face_offset_m is not None else 0.5 * float(vehicle.cage.size_m[0])
@@ -197,7 +200,7 @@ class Slide:
         return v_t, f_t, v_tgt, a_n
 
     def _update_status(self, dt: float, d: float, v_t: float, ae: float) -> None:
-        """Wall end (``passed``, after n_pass samples beyond it) and yaw reset."""
+        """Wall end (``passed``, after ``n_pass`` samples beyond it) and yaw reset."""
         c = self.cfg
         self.v_t_lp += (1.0 - math.exp(-dt / c.tau_v_pass_s)) * (v_t - self.v_t_lp)
         beyond = d - self.face_offset_m < -c.pass_margin_m
@@ -205,6 +208,6 @@ class Slide:
         if self.status == "sliding":
             if ae > c.psi_reset_rad:
                 self.status = "reset_to_approach"
-            elif self._pass >= c.n_pass:
+            elif self._pass >= self.n_pass:
                 self.status = "passed"
 
