@@ -30,7 +30,7 @@ from companion.maths.rotations import yaw_of
 from companion.control.se3 import Se3Controller
 from companion.mission.sequencer import GUARDED_PHASES, Phase, Sequencer
 from companion.telemetry import TelemetryStore
-from companion.types import AttitudeCommand, CommandLong, Event, StatusText
+from companion.types import AttitudeCommand, AttitudeMsg, CommandLong, Event, PositionMsg, StatusText
 from companion.mission.watchdog import Watchdog
 
 MAX_CONTROL_DT_S = 0.1  # larger gaps (dropped samples) integrate as this much
@@ -162,7 +162,7 @@ class CompanionCore:
             ref = cp.ref
         return ref
 
-    def step(self, now_fc_s: float, telemetry: TelemetryStore, new_imu: bool = True,  # noqa: C901 (over the complexity target of 15: to split, issue 13)
+    def step(self, now_fc_s: float, telemetry: TelemetryStore, new_imu: bool = True,
              link_lost: str = "") -> StepOutput:
         """One tick. ``new_imu=False`` is the silence path (no new IMU sample): only the
         watchdog and the sequencer run, no setpoint is produced and no controller
@@ -171,129 +171,168 @@ class CompanionCore:
         st = telemetry
         now = now_fc_s
         pos, att = st.position, st.attitude
-
-        # 1. watchdog on the FC's clock, judged while the companion flies (or is about to)
-        wd_ok, wd_reason = True, ""
-        if self.sequencer.phase in GUARDED_PHASES:
-            if link_lost:
-                self.watchdog.trip(link_lost)
-            wd = self.watchdog.check(now, st.imu_fc_s, st.position_fc_s)
-            wd_ok, wd_reason = wd.ok, wd.reason
-
-        # mission progress for the sequencer's completion test
-        ref_finished, dist = False, math.inf
-        if self.reference is not None and pos is not None:
-            ref_finished = now - self.reference.t0_s >= self.reference.duration_s
-            fp = self.reference.final_p_ned
-            p = pos.p_ned
-            dist = math.sqrt((p[0] - fp[0]) ** 2 + (p[1] - fp[1]) ** 2 + (p[2] - fp[2]) ** 2)
-
-        # the OFFBOARD hold reached and steady (only asked for after a short takeoff)
-        settled_s = 0.0
-        if self._hold is not None and pos is not None and self.sequencer.climb_to_hold_m is not None:
-            hp, p, v = self._hold.p_ned, pos.p_ned, pos.v_ned
-            if (math.dist(hp, p) <= HOLD_SETTLED_M and math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
-                    <= HOLD_SETTLED_SPEED_M_S):
-                if self._hold_settled_t0 is None:
-                    self._hold_settled_t0 = now
-                settled_s = now - self._hold_settled_t0
-            else:
-                self._hold_settled_t0 = None
-
-        # 2. sequencer
-        seq = self.sequencer.step(
+        wd_ok, wd_reason = self._judge_watchdog(now, st, link_lost)  # 1.
+        ref_finished, dist = self._mission_progress(now, pos)
+        seq = self.sequencer.step(  # 2.
             now, st, watchdog_ok=wd_ok, watchdog_reason=wd_reason, ref_finished=ref_finished, dist_to_goal_m=dist,
-            hold_settled_s=settled_s,
+            hold_settled_s=self._hold_settled_s(now, pos),
         )
         out = StepOutput(None, seq.commands, seq.statustexts, seq.events, TickDiag(now, seq.phase.value), seq.phase)
         out.diag.watchdog = wd_reason
         phase = seq.phase
+        self._take_sequencer_events(now, st, seq.events, out)
+        if new_imu:
+            self._update_kinematic_observer(now, st)
+        if not new_imu or not seq.stream_setpoints or pos is None or att is None:
+            return out
+        ref = self._choose_reference(now, phase, pos, att)  # 3.
+        cp = self.contact.step(now, st, phase, self._last_cmd, self.reference)  # 4.
+        ref = self._take_contact_output(now, cp, out, ref)
+        cmd = _contact_command(cp, self._tracking_command(now, phase, pos, att, ref, cp, out))  # 5.
+        out.setpoint = cmd
+        self._last_cmd = cmd
+        if phase is Phase.MISSION and ref.segment_index >= 0 and cp.ref is None:
+            self._segment = self._segment_base + ref.segment_index  # of the whole mission
+        self._fill_diag(out.diag, pos, ref, cmd)
+        return out
 
-        for ev in seq.events:  # phase entries that change the reference
+    # ------------------------------------------------------------------ the steps of one tick
+
+    def _judge_watchdog(self, now: float, st: TelemetryStore, link_lost: str) -> tuple[bool, str]:
+        """1. The watchdog on the FC's clock, judged while the companion flies (or is about to):
+        (ok, reason); ``link_lost`` trips it first."""
+        if self.sequencer.phase not in GUARDED_PHASES:
+            return True, ""
+        if link_lost:
+            self.watchdog.trip(link_lost)
+        wd = self.watchdog.check(now, st.imu_fc_s, st.position_fc_s)
+        return wd.ok, wd.reason
+
+    def _mission_progress(self, now: float, pos: PositionMsg | None) -> tuple[bool, float]:
+        """Mission progress for the sequencer's completion test: (reference finished, distance in m
+        to its final point; inf without a reference or position)."""
+        if self.reference is None or pos is None:
+            return False, math.inf
+        ref_finished = now - self.reference.t0_s >= self.reference.duration_s
+        fp = self.reference.final_p_ned
+        p = pos.p_ned
+        return ref_finished, math.sqrt((p[0] - fp[0]) ** 2 + (p[1] - fp[1]) ** 2 + (p[2] - fp[2]) ** 2)
+
+    def _hold_settled_s(self, now: float, pos: PositionMsg | None) -> float:
+        """How long in s the vehicle has been at the OFFBOARD hold point and steady (tracked only
+        after a short takeoff, when the sequencer waits for it); 0 otherwise."""
+        if self._hold is None or pos is None or self.sequencer.climb_to_hold_m is None:
+            return 0.0
+        hp, p, v = self._hold.p_ned, pos.p_ned, pos.v_ned
+        if (math.dist(hp, p) <= HOLD_SETTLED_M and math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+                <= HOLD_SETTLED_SPEED_M_S):
+            if self._hold_settled_t0 is None:
+                self._hold_settled_t0 = now
+            return now - self._hold_settled_t0
+        self._hold_settled_t0 = None
+        return 0.0
+
+    def _take_sequencer_events(self, now: float, st: TelemetryStore, events: list[Event], out: StepOutput) -> None:
+        """The sequencer's events that change the core's state: a failsafe recovery resets the
+        watchdog and the contact pipeline; entering PRESTREAM / OFFBOARD latches the hold point,
+        entering MISSION starts the mission reference."""
+        for ev in events:
             if ev.kind == "recovered":  # telemetry back after a failsafe: judged afresh from here
                 self.watchdog.reset()
                 out.events.extend(self.contact.reset_after_failsafe(now))
             if ev.kind != "phase":
                 continue
             entered = ev.data.get("phase")
-            if entered in (Phase.PRESTREAM.value, Phase.OFFBOARD.value) and pos is not None and att is not None:
-                # latched again when OFFBOARD is requested: PX4's AUTO.LOITER may still be settling
-                # (EKF2's z moves by decimetres after a takeoff), and the first OFFBOARD setpoint
-                # should hold where the vehicle is, not where it was 1.2 s before
-                p_hold = pos.p_ned
-                if entered == Phase.OFFBOARD.value and st.home is not None:
-                    # PX4 may report its takeoff done short of the height asked: on PX4 SITL its EKF2
-                    # height drifted up by up to 1 m with the vehicle still on the ground (SIH's
-                    # ground truth), and AUTO.TAKEOFF ended there. The hold is then the takeoff
-                    # height above the ground: under OFFBOARD the companion climbs to it (MISSION,
-                    # and the hover calibration, wait until it is settled there)
-                    z_to = self.ground_z_ned(st) - self.mission.takeoff_altitude_m
-                    if pos.p_ned[2] - z_to > CLIMB_IF_SHORT_M:
-                        self.sequencer.climb_to_hold_m = pos.p_ned[2] - z_to
-                        p_hold = (pos.p_ned[0], pos.p_ned[1], z_to)
-                        out.events.append(Event(now, "takeoff_short", f"PX4's takeoff ended "
-                                                f"{pos.p_ned[2] - z_to:.2f} m short of the height asked: "
-                                                "climbing to it under OFFBOARD", {"climb_m": pos.p_ned[2] - z_to}))
-                self._hold = hold_sample(p_hold, yaw_of(att.q_ned_frd))
-                self._hold_settled_t0 = None
+            if entered in (Phase.PRESTREAM.value, Phase.OFFBOARD.value) \
+                    and st.position is not None and st.attitude is not None:
+                self._latch_hold(now, st, entered == Phase.OFFBOARD.value, out)
             elif entered == Phase.MISSION.value:
-                hold = self._hold
-                if hold is None and pos is not None and att is not None:
-                    hold = hold_sample(pos.p_ned, yaw_of(att.q_ned_frd))
-                if hold is not None:
-                    z0 = self.ground_z_ned(st)
-                    local = mission_in_local_frame(self.mission, z0)
-                    self.contact.mission = local  # the remaining path after a contact, in the same frame
-                    first = 0
-                    if self.reference is not None:  # after a failsafe recovery: the waypoints not yet reached
-                        first = min(self._segment, len(local.waypoints) - 1)
-                        local = local.model_copy(update={"waypoints": list(local.waypoints[first:])})
-                    self.reference = MissionReference(local, hold.p_ned, hold.yaw_rad, now, self.budget)
-                    out.events.append(Event(now, "mission_start", "mission reference started",
-                                            {"p0_ned": list(hold.p_ned), "yaw0_rad": hold.yaw_rad,
-                                             "ground_z_ned_m": z0, "duration_s": self.reference.duration_s,
-                                             "first_waypoint": first,
-                                             "accel_capped_segments": self.reference.capped_segments}))
-                    self._segment_base = first
+                self._start_mission_reference(now, st, out)
 
-        kin = self.kin
-        if kin is not None and new_imu and st.imu is not None and att is not None:
-            kin.predict(now, st.imu.acc_frd, att.q_ned_frd)
-            if pos is not None and st.position_fc_s != self._kin_pos_t:
-                self._kin_pos_t = st.position_fc_s
-                kin.correct(st.position_fc_s, pos.p_ned, pos.v_ned)
+    def _latch_hold(self, now: float, st: TelemetryStore, offboard: bool, out: StepOutput) -> None:
+        """The hold point where the vehicle is. Latched again when OFFBOARD is requested: PX4's
+        AUTO.LOITER may still be settling (EKF2's z moves by decimetres after a takeoff), and the
+        first OFFBOARD setpoint should hold where the vehicle is, not where it was 1.2 s before."""
+        pos, att = st.position, st.attitude
+        p_hold = pos.p_ned
+        if offboard and st.home is not None:
+            # PX4 may report its takeoff done short of the height asked: on PX4 SITL its EKF2
+            # height drifted up by up to 1 m with the vehicle still on the ground (SIH's
+            # ground truth), and AUTO.TAKEOFF ended there. The hold is then the takeoff
+            # height above the ground: under OFFBOARD the companion climbs to it (MISSION,
+            # and the hover calibration, wait until it is settled there)
+            z_to = self.ground_z_ned(st) - self.mission.takeoff_altitude_m
+            if pos.p_ned[2] - z_to > CLIMB_IF_SHORT_M:
+                self.sequencer.climb_to_hold_m = pos.p_ned[2] - z_to
+                p_hold = (pos.p_ned[0], pos.p_ned[1], z_to)
+                out.events.append(Event(now, "takeoff_short", f"PX4's takeoff ended "
+                                        f"{pos.p_ned[2] - z_to:.2f} m short of the height asked: "
+                                        "climbing to it under OFFBOARD", {"climb_m": pos.p_ned[2] - z_to}))
+        self._hold = hold_sample(p_hold, yaw_of(att.q_ned_frd))
+        self._hold_settled_t0 = None
 
-        if not new_imu or not seq.stream_setpoints or pos is None or att is None:
-            return out
+    def _start_mission_reference(self, now: float, st: TelemetryStore, out: StepOutput) -> None:
+        """MISSION entered: the mission reference from the hold point (or where the vehicle is), in
+        the FC's local frame; after a failsafe recovery only the waypoints not yet reached."""
+        pos, att = st.position, st.attitude
+        hold = self._hold
+        if hold is None and pos is not None and att is not None:
+            hold = hold_sample(pos.p_ned, yaw_of(att.q_ned_frd))
+        if hold is None:
+            return
+        z0 = self.ground_z_ned(st)
+        local = mission_in_local_frame(self.mission, z0)
+        self.contact.mission = local  # the remaining path after a contact, in the same frame
+        first = 0
+        if self.reference is not None:  # after a failsafe recovery: the waypoints not yet reached
+            first = min(self._segment, len(local.waypoints) - 1)
+            local = local.model_copy(update={"waypoints": list(local.waypoints[first:])})
+        self.reference = MissionReference(local, hold.p_ned, hold.yaw_rad, now, self.budget)
+        out.events.append(Event(now, "mission_start", "mission reference started",
+                                {"p0_ned": list(hold.p_ned), "yaw0_rad": hold.yaw_rad,
+                                 "ground_z_ned_m": z0, "duration_s": self.reference.duration_s,
+                                 "first_waypoint": first,
+                                 "accel_capped_segments": self.reference.capped_segments}))
+        self._segment_base = first
 
-        # 3. reference
+    def _update_kinematic_observer(self, now: float, st: TelemetryStore) -> None:
+        """A new IMU sample: the velocity observer predicts on it and corrects on a new position."""
+        kin, pos, att = self.kin, st.position, st.attitude
+        if kin is None or st.imu is None or att is None:
+            return
+        kin.predict(now, st.imu.acc_frd, att.q_ned_frd)
+        if pos is not None and st.position_fc_s != self._kin_pos_t:
+            self._kin_pos_t = st.position_fc_s
+            kin.correct(st.position_fc_s, pos.p_ned, pos.v_ned)
+
+    def _choose_reference(self, now: float, phase: Phase, pos: PositionMsg, att: AttitudeMsg) -> RefSample:
+        """3. The mission reference in MISSION / DONE, the latched hold in PRESTREAM / OFFBOARD,
+        otherwise a hold of the current position and yaw."""
         if phase in (Phase.MISSION, Phase.DONE) and self.reference is not None:
-            ref = self.reference.sample(now)
-        elif phase in (Phase.PRESTREAM, Phase.OFFBOARD) and self._hold is not None:
-            ref = self._hold
-        else:
-            ref = hold_sample(pos.p_ned, yaw_of(att.q_ned_frd))
+            return self.reference.sample(now)
+        if phase in (Phase.PRESTREAM, Phase.OFFBOARD) and self._hold is not None:
+            return self._hold
+        return hold_sample(pos.p_ned, yaw_of(att.q_ned_frd))
 
-        # 4. contact pipeline: estimator -> detector -> contact geometry -> mode manager
-        cp = self.contact.step(now, st, phase, self._last_cmd, self.reference)
-        ref = self._take_contact_output(now, cp, out, ref)
-
-        # 5. controller (the tracking controller keeps its state in STABILIZE for a bumpless return)
+    def _tracking_command(self, now: float, phase: Phase, pos: PositionMsg, att: AttitudeMsg,
+                          ref: RefSample, cp: PipelineOut, out: StepOutput) -> AttitudeCommand | None:
+        """5. The SE(3) controller's command (it keeps its state in STABILIZE for a bumpless return);
+        None, with one warning event, when it refuses its input (NaN)."""
         dt = 0.0 if self._last_ctrl_t is None else min(MAX_CONTROL_DT_S, max(0.0, now - self._last_ctrl_t))
         self._last_ctrl_t = now
+        kin = self.kin
         try:
             v_ctrl = kin.v_ned if kin is not None and kin.ready else pos.v_ned
-            cmd = self.controller.update(dt, pos.p_ned, v_ctrl, att.q_ned_frd, ref,
-                                         integrate=phase in INTEGRATING_PHASES and cp.command is None)
+            return self.controller.update(dt, pos.p_ned, v_ctrl, att.q_ned_frd, ref,
+                                          integrate=phase in INTEGRATING_PHASES and cp.command is None)
         except ValueError as e:
             if not self._nan_reported:
                 out.events.append(Event(now, "warning", f"controller refused input, no setpoint: {e}"))
                 self._nan_reported = True
-            cmd = None
-        cmd = _contact_command(cp, cmd)
-        out.setpoint = cmd
-        self._last_cmd = cmd
-        d = out.diag
+            return None
+
+    def _fill_diag(self, d: TickDiag, pos: PositionMsg, ref: RefSample, cmd: AttitudeCommand | None) -> None:
+        """The tick's diagnostics: contact mode, estimator and detector, reference, measurement, command."""
         d.mode = self.contact.mode
         est, det = self.contact.est, self.contact.det
         if est is not None:
@@ -301,11 +340,7 @@ class CompanionCore:
             d.f_raw_frd, d.m_raw_frd = est.f_raw_frd, est.m_raw_frd
         if det is not None:
             d.det_stat_f, d.det_stat_m, d.in_contact = det.stat_force, det.stat_moment, det.in_contact
-        d = out.diag
         d.ref_p_ned, d.ref_v_ned, d.ref_yaw_rad, d.segment_index = ref.p_ned, ref.v_ned, ref.yaw_rad, ref.segment_index
-        if phase is Phase.MISSION and ref.segment_index >= 0 and cp.ref is None:
-            self._segment = self._segment_base + ref.segment_index  # of the whole mission
         d.meas_p_ned, d.meas_v_ned = pos.p_ned, pos.v_ned
         if cmd is not None:
             d.cmd_q_ned_frd, d.thrust_norm, d.thrust_n = cmd.q_ned_frd, cmd.thrust_norm, cmd.thrust_n
-        return out
