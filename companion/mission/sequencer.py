@@ -61,111 +61,42 @@ Outputs are descriptions (:class:`~companion.io.codec.CommandLong`,
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from enum import Enum
-from typing import Any
 
 from companion import types as T
 from companion.config import CompanionConfig, Mission
+from companion.mission.arming import ARM_UNREPORTED, ARM_WAIT, arm_back_off_s, arm_estimator_gate
+from companion.mission.fc_state import (estimate_invalid, fc_in_mode, in_air_or_unknown, on_ground_or_unknown,
+                                        rejected, telemetry_fresh)
+from companion.mission.phase import (AIRBORNE_PHASES, GUARDED_PHASES, SETPOINT_PHASES, TERMINAL_PHASES, Phase,
+                                     SeqOutput)
+from companion.mission.phase_machine import PhaseMachine
+from companion.mission.streams import MAX_TRIES, setup_commands, stream_requests
+from companion.mission.takeoff import (HEIGHT_WARN_M, TakeoffState, height_reached_m, takeoff_done,
+                                       takeoff_seen_started)
 from companion.telemetry import TelemetryStore
-from companion.types import CommandLong, Event, StatusText
+from companion.types import CommandLong
 
-MAX_TRIES = 5
-
-
-class Phase(str, Enum):
-    WAIT_LINK = "WAIT_LINK"
-    REQUEST_STREAMS = "REQUEST_STREAMS"
-    ARM = "ARM"
-    TAKEOFF = "TAKEOFF"
-    PRESTREAM = "PRESTREAM"
-    OFFBOARD = "OFFBOARD"
-    MISSION = "MISSION"
-    DONE = "DONE"
-    LAND = "LAND"
-    LANDED = "LANDED"
-    FAILSAFE = "FAILSAFE"
-    PILOT = "PILOT"
-    DISARMED = "DISARMED"
-    FAILED = "FAILED"
+__all__ = ["AIRBORNE_PHASES", "GUARDED_PHASES", "MAX_TRIES", "SETPOINT_PHASES", "TERMINAL_PHASES", "Phase",
+           "SeqOutput", "Sequencer", "setup_commands", "stream_requests"]
 
 
-SETPOINT_PHASES = frozenset(
-    {Phase.REQUEST_STREAMS, Phase.ARM, Phase.TAKEOFF, Phase.PRESTREAM, Phase.OFFBOARD, Phase.MISSION, Phase.DONE}
-)
-# the watchdog and the FC's estimate validity are judged in these (the vehicle is, or is about to
-# be, flown by the companion); before arming a gap only delays the arming
-GUARDED_PHASES = frozenset({Phase.TAKEOFF, Phase.PRESTREAM, Phase.OFFBOARD, Phase.MISSION, Phase.DONE})
-# the vehicle is in the air under the companion's setpoints (or about to be): a disarm here is unexpected
-AIRBORNE_PHASES = frozenset({Phase.PRESTREAM, Phase.OFFBOARD, Phase.MISSION, Phase.DONE, Phase.LAND})
-TERMINAL_PHASES = frozenset({Phase.LANDED, Phase.DISARMED, Phase.FAILED})
+class Sequencer(PhaseMachine):
+    """The PX4 flow above: one :meth:`step` per tick, a handler per phase."""
 
-
-@dataclass(slots=True)
-class SeqOutput:
-    phase: Phase
-    commands: list[CommandLong]
-    statustexts: list[StatusText]
-    events: list[Event]
-    entered: Phase | None  # the phase entered on this step, if any
-
-    @property
-    def stream_setpoints(self) -> bool:
-        return self.phase in SETPOINT_PHASES
-
-
-def stream_requests(cfg: CompanionConfig) -> list[tuple[int, float]]:
-    s = cfg.streams
-    return [
-        (T.MSG_ID_HIGHRES_IMU, s.highres_imu_hz),
-        (T.MSG_ID_ATTITUDE_QUATERNION, s.attitude_quaternion_hz),
-        (T.MSG_ID_LOCAL_POSITION_NED, s.local_position_ned_hz),
-        (T.MSG_ID_ESC_STATUS, s.esc_status_hz),
-        (T.MSG_ID_EXTENDED_SYS_STATE, s.extended_sys_state_hz),
-        (T.MSG_ID_VIBRATION, s.vibration_hz),
-        (T.MSG_ID_ESTIMATOR_STATUS, s.estimator_status_hz),
-        (T.MSG_ID_ATTITUDE, s.attitude_hz),
-    ]
-
-
-def setup_commands(cfg: CompanionConfig) -> list[CommandLong]:
-    """REQUEST_STREAMS' commands, in order: the stream intervals, then HOME_POSITION once."""
-    cmds = [T.cmd_set_message_interval(mid, hz) for mid, hz in stream_requests(cfg)]
-    cmds.append(T.cmd_request_message(T.MSG_ID_HOME_POSITION))
-    return cmds
-
-
-def _rejected(result: int) -> bool:
-    return result in (T.MAV_RESULT_TEMPORARILY_REJECTED, T.MAV_RESULT_DENIED, T.MAV_RESULT_FAILED,
-                      T.MAV_RESULT_UNSUPPORTED)
-
-
-class Sequencer:
     def __init__(self, mission: Mission, cfg: CompanionConfig):
+        super().__init__(cfg.command_retry_s)
         self.mission = mission
         self.cfg = cfg
-        self.retry_s = float(cfg.command_retry_s)
-        self.phase = Phase.WAIT_LINK
-        self.phase_t0: float | None = None
         self._setup = setup_commands(cfg)
         self._setup_k = 0
-        self._last_send: float | None = None  # FC time of the last (re)send in this phase
-        self._next_send: float | None = None  # FC time the next (re)send is due (back-off)
-        self._tries = 0
         self._ack_base = 0
         self._hb_base = 0
-        self._ground_z: float | None = None
         self._handback: str | None = None
-        self._takeoff_started = False
-        self._takeoff_sent_t: float | None = None
-        self._takeoff_target_m: float | None = None
+        self._takeoff = TakeoffState()
         self._settle_t0: float | None = None
         self._arm_attempts = 0
-        self._home_base = 0
-        self._already_flying = False
         self._armed_by_us = False
         self._arm_t0: float | None = None
-        self._warned: set[str] = set()
         self._land_warned = False
         self._land_confirmed = False
         self.mission_completed = False  # DONE was reached (the vehicle may have landed since)
@@ -173,64 +104,16 @@ class Sequencer:
         self._failsafe_recoverable = False  # this FAILSAFE is for lost/invalid telemetry
         self._fresh_since: float | None = None  # telemetry fresh and valid since (FAILSAFE)
         self.recoveries = 0
-        self._out: SeqOutput | None = None
-
-    # ------------------------------------------------------------------ helpers
-
-    def _emit(self, now: float, kind: str, text: str, **data: Any) -> None:
-        assert self._out is not None
-        self._out.events.append(Event(now, kind, text, data))
-
-    def _warn_once(self, now: float, key: str, text: str, **data: Any) -> None:
-        if key not in self._warned:
-            self._warned.add(key)
-            self._emit(now, "warning", text, **data)
-
-    def _status(self, severity: int, text: str) -> None:
-        assert self._out is not None
-        self._out.statustexts.append(StatusText(severity, text[:T.STATUSTEXT_MAX_CHARS]))
-
-    def _goto(self, now: float, phase: Phase, why: str = "") -> None:
-        assert self._out is not None
-        old = self.phase
-        self.phase = phase
-        self.phase_t0 = now
-        self._last_send = None
-        self._next_send = None
-        self._tries = 0
-        self._out.phase = phase
-        self._out.entered = phase
-        self._emit(now, "phase", f"{old.value} -> {phase.value}" + (f": {why}" if why else ""), phase=phase.value, prev=old.value)
-
-    def _send(self, now: float, cmd: CommandLong, next_in_s: float | None = None) -> None:
-        assert self._out is not None
-        self._out.commands.append(cmd)
-        self._last_send = now
-        self._next_send = now + (self.retry_s if next_in_s is None else next_in_s)
-        self._tries += 1
-        self._emit(now, "command", cmd.label, command=cmd.command, params=[_jsonable(p) for p in cmd.params],
-                   attempt=self._tries)
-
-    def _due(self, now: float) -> bool:
-        return self._next_send is None or now >= self._next_send
-
-    def _fresh(self, now: float, store: TelemetryStore) -> bool:
-        wd = self.cfg.watchdog
-        return (
-            store.imu_fc_s is not None
-            and store.attitude_fc_s is not None
-            and store.position_fc_s is not None
-            and now - store.imu_fc_s <= wd.imu_timeout_s
-            and now - store.attitude_fc_s <= wd.imu_timeout_s
-            and now - store.position_fc_s <= wd.position_timeout_s
-        )
-
-    def _failsafe(self, now: float, reason: str, kind: str = "failsafe", recoverable: bool = False) -> None:
-        self._goto(now, Phase.FAILSAFE, reason)
-        self._failsafe_recoverable = recoverable
-        self._fresh_since = None
-        self._status(T.MAV_SEVERITY_WARNING, f"companion failsafe: {reason}")
-        self._emit(now, kind, f"{reason}; requesting AUTO.LOITER", reason=reason)
+        # this step's judgements by the core (see step)
+        self._ref_finished = False
+        self._dist_to_goal_m = math.inf
+        self._hold_settled_s = 0.0
+        self._handlers = {
+            Phase.WAIT_LINK: self._wait_link_step, Phase.REQUEST_STREAMS: self._setup_step,
+            Phase.ARM: self._arm_step, Phase.TAKEOFF: self._takeoff_step, Phase.PRESTREAM: self._prestream_step,
+            Phase.OFFBOARD: self._offboard_step, Phase.MISSION: self._mission_step, Phase.DONE: self._mission_step,
+            Phase.LAND: self._land_step, Phase.FAILSAFE: self._failsafe_step,
+        }  # PILOT, LANDED, DISARMED, FAILED: nothing, by design
 
     # ------------------------------------------------------------------ API
 
@@ -245,12 +128,9 @@ class Sequencer:
 
     def estimate_invalid(self, store: TelemetryStore) -> str:
         """Why the FC's own estimate may not be flown on ("" when it may: valid, or never reported)."""
-        est = store.estimator
-        if est is None or est.valid_for_flight():
-            return ""
-        return "FC estimate invalid: " + ", ".join(est.missing())
+        return estimate_invalid(store)
 
-    def step(  # noqa: C901 (over the complexity target of 15: to split, issue 13)
+    def step(
         self,
         now: float,
         store: TelemetryStore,
@@ -261,24 +141,48 @@ class Sequencer:
         dist_to_goal_m: float = math.inf,
         hold_settled_s: float = 0.0,
     ) -> SeqOutput:
-        """``hold_settled_s``: how long the vehicle has been at the OFFBOARD hold point (the core's
-        judgement); used only when the core raised that point (:attr:`climb_to_hold_m`)."""
-        out = self._out = SeqOutput(self.phase, [], [], [], None)
-        if self.phase_t0 is None:
-            self.phase_t0 = now
-        hb = store.heartbeat
-
+        """One tick on FC time: the guards (watchdog, estimate, hand-back, an unexpected disarm),
+        then the current phase's handler. ``hold_settled_s``: how long the vehicle has been at the
+        OFFBOARD hold point (the core's judgement); used only when the core raised that point
+        (:attr:`climb_to_hold_m`)."""
+        out = self._begin(now)
+        self._ref_finished, self._dist_to_goal_m, self._hold_settled_s = ref_finished, dist_to_goal_m, hold_settled_s
         if self.phase in GUARDED_PHASES:
-            invalid = self.estimate_invalid(store)
-            if not watchdog_ok:
-                self._failsafe(now, watchdog_reason, recoverable=True)
-            elif invalid:
-                self._failsafe(now, invalid, recoverable=True)
-            elif self._handback:
-                reason, self._handback = self._handback, None
-                self._goto(now, Phase.FAILSAFE, reason)  # same latched hand-back: no setpoints, AUTO.LOITER
-                self._status(T.MAV_SEVERITY_WARNING, f"companion: {reason}")
-                self._emit(now, "handback", f"{reason}; requesting AUTO.LOITER", reason=reason)
+            self._guard(now, store, watchdog_ok, watchdog_reason)
+        self._check_disarmed(now, store.heartbeat)
+        handler = self._handlers.get(self.phase)
+        if handler is not None:
+            handler(now, store)
+        return out
+
+    # ------------------------------------------------------------------ guards
+
+    def _fresh(self, now: float, store: TelemetryStore) -> bool:
+        return telemetry_fresh(now, store, self.cfg.watchdog)
+
+    def _failsafe(self, now: float, reason: str, kind: str = "failsafe", recoverable: bool = False) -> None:
+        self._goto(now, Phase.FAILSAFE, reason)
+        self._failsafe_recoverable = recoverable
+        self._fresh_since = None
+        self._status(T.MAV_SEVERITY_WARNING, f"companion failsafe: {reason}")
+        self._emit(now, kind, f"{reason}; requesting AUTO.LOITER", reason=reason)
+
+    def _guard(self, now: float, store: TelemetryStore, watchdog_ok: bool, watchdog_reason: str) -> None:
+        """In GUARDED_PHASES: FAILSAFE on the watchdog, an invalid FC estimate (both recoverable) or a
+        hand-back request (latched)."""
+        invalid = estimate_invalid(store)
+        if not watchdog_ok:
+            self._failsafe(now, watchdog_reason, recoverable=True)
+        elif invalid:
+            self._failsafe(now, invalid, recoverable=True)
+        elif self._handback:
+            reason, self._handback = self._handback, None
+            self._goto(now, Phase.FAILSAFE, reason)  # same latched hand-back: no setpoints, AUTO.LOITER
+            self._status(T.MAV_SEVERITY_WARNING, f"companion: {reason}")
+            self._emit(now, "handback", f"{reason}; requesting AUTO.LOITER", reason=reason)
+
+    def _check_disarmed(self, now: float, hb: T.HeartbeatMsg | None) -> None:
+        """DISARMED when the FC disarms in the air (but while landing) or in FAILSAFE / PILOT."""
         if (self.phase in AIRBORNE_PHASES or self.phase in (Phase.FAILSAFE, Phase.PILOT)) and hb is not None \
                 and not hb.armed and self.phase is not Phase.LAND:
             prev = self.phase
@@ -286,71 +190,231 @@ class Sequencer:
             self._status(T.MAV_SEVERITY_WARNING, "companion: vehicle disarmed, stopping")
             self._emit(now, "disarmed", f"the FC reports disarmed in {prev.value}; the companion stops", prev=prev.value)
 
-        ph = self.phase
-        if ph is Phase.WAIT_LINK:
-            if hb is not None and self._fresh(now, store):
-                self._goto(now, Phase.REQUEST_STREAMS, f"FC {hb.mode_name}, armed={hb.armed}")
-                self._setup_step(now, store)
-        elif ph is Phase.REQUEST_STREAMS:
-            self._setup_step(now, store)
-        elif ph is Phase.ARM:
-            self._arm_step(now, store)
-        elif ph is Phase.TAKEOFF:
-            self._takeoff_step(now, store)
-        elif ph is Phase.PRESTREAM:
-            if now - self.phase_t0 >= self.cfg.offboard_prestream_s:
-                self._goto(now, Phase.OFFBOARD, f"{self.cfg.offboard_prestream_s:.1f} s of setpoints streamed")
-                self._send(now, T.cmd_set_mode(T.PX4_MAIN_OFFBOARD))
-        elif ph is Phase.OFFBOARD:
-            granted = hb is not None and hb.main == T.PX4_MAIN_OFFBOARD
-            if granted and self.climb_to_hold_m is not None and hold_settled_s < self.cfg.climb_settle_s \
-                    and now - self.phase_t0 <= self.cfg.offboard_timeout_s:
-                pass  # PX4's takeoff ended short: climbing to the takeoff height under OFFBOARD first
-            elif granted:
-                self._goto(now, Phase.MISSION, "FC in OFFBOARD" + (
-                    f", climbed {self.climb_to_hold_m:.2f} m to the takeoff height" if self.climb_to_hold_m else ""))
-            elif now - self.phase_t0 > self.cfg.offboard_timeout_s:
-                self._failsafe(now, f"OFFBOARD not granted in {self.cfg.offboard_timeout_s:.0f} s", "handback")
-            elif self._due(now):
-                self._send(now, T.cmd_set_mode(T.PX4_MAIN_OFFBOARD))
-        elif ph in (Phase.MISSION, Phase.DONE):
-            if hb is not None and hb.main != T.PX4_MAIN_OFFBOARD:
-                name = hb.mode_name
-                self._goto(now, Phase.PILOT, f"FC switched to {name}")
-                self._status(T.MAV_SEVERITY_NOTICE, f"companion: FC left OFFBOARD ({name}), standing by")
-                self._emit(now, "pilot", f"FC left OFFBOARD for {name} without a request; companion stops commanding", mode=name)
-            elif ph is Phase.MISSION:
-                if ref_finished and dist_to_goal_m <= self.mission.acceptance_radius_m:
-                    if self._settle_t0 is None:
-                        self._settle_t0 = now
-                    if now - self._settle_t0 >= self.cfg.mission_settle_s:
-                        self._goto(now, Phase.DONE, "mission complete")
-                        self.mission_completed = True
-                        self._emit(now, "mission_complete", "reference finished and vehicle settled at the last waypoint",
-                                   dist_m=dist_to_goal_m)
-                        self._status(T.MAV_SEVERITY_INFO, "companion: mission complete")
-                else:
-                    self._settle_t0 = None
-            elif self.mission.end == "land":
-                self._goto(now, Phase.LAND, "mission end: land")
-                self._send(now, T.cmd_set_mode(T.PX4_MAIN_AUTO, T.PX4_AUTO_LAND))
-        elif ph is Phase.LAND:
-            self._land_step(now, store)
-        elif ph is Phase.FAILSAFE:
-            loiter = hb is not None and hb.main == T.PX4_MAIN_AUTO and hb.sub == T.PX4_AUTO_LOITER
-            if self._tries >= 0:
-                if loiter and self._last_send is not None and store.heartbeat_count > self._hb_base:
-                    self._emit(now, "failsafe", "FC in AUTO.LOITER", mode=hb.mode_name)
-                    self._tries = -1  # confirmed: stop sending
-                elif self._due(now):
-                    self._hb_base = store.heartbeat_count
-                    self._send(now, T.cmd_set_mode(T.PX4_MAIN_AUTO, T.PX4_AUTO_LOITER))
-            else:
-                self._recover_step(now, store, loiter)
-        # PILOT, LANDED, DISARMED, FAILED: nothing, by design
-        return out
-
     # ------------------------------------------------------------------ phases
+
+    def _wait_link_step(self, now: float, store: TelemetryStore) -> None:
+        hb = store.heartbeat
+        if hb is not None and self._fresh(now, store):
+            self._goto(now, Phase.REQUEST_STREAMS, f"FC {hb.mode_name}, armed={hb.armed}")
+            self._setup_step(now, store)
+
+    def _setup_step(self, now: float, store: TelemetryStore) -> None:
+        if self._setup_k < len(self._setup):
+            cmd = self._setup[self._setup_k]
+            acks = store.ack_count.get(cmd.command, 0)
+            if self._last_send is not None:
+                if acks > self._ack_base:
+                    ack = store.acks.get(cmd.command)
+                    if ack is not None and ack.result != T.MAV_RESULT_ACCEPTED:
+                        self._emit(now, "warning", f"{cmd.label} answered {ack.result}", command=cmd.command,
+                                   param1=cmd.params[0], result=ack.result)
+                    self._next_setup_command()
+                elif self._due(now) and self._tries >= MAX_TRIES:
+                    self._emit(now, "warning", f"no ack for {cmd.label} after {MAX_TRIES} tries; going on",
+                               command=cmd.command, param1=cmd.params[0])
+                    self._next_setup_command()
+        if self._setup_k >= len(self._setup):
+            self._goto(now, Phase.ARM, "streams requested")
+            self._arm_t0 = now
+            self._arm_step(now, store)
+            return
+        if self._due(now):
+            cmd = self._setup[self._setup_k]
+            self._ack_base = store.ack_count.get(cmd.command, 0)
+            self._send(now, cmd)
+
+    def _next_setup_command(self) -> None:
+        self._setup_k += 1
+        self._last_send = self._next_send = None
+        self._tries = 0
+
+    def _arm_step(self, now: float, store: TelemetryStore) -> None:
+        hb = store.heartbeat
+        if hb is not None and hb.armed:
+            self._armed_by_us = self._last_send is not None
+            self._goto(now, Phase.TAKEOFF, "armed")
+            self._takeoff_enter(now, store)
+            self._takeoff_step(now, store)
+            return
+        t_arm0 = self._arm_t0 if self._arm_t0 is not None else self.phase_t0
+        if now - t_arm0 > self.cfg.arm_timeout_s:
+            self._fail(now, f"not armed in {self.cfg.arm_timeout_s:.0f} s")
+            return
+        self._take_arm_ack(now, store)
+        if not self._fresh(now, store):
+            return  # arm only on live telemetry
+        gate = arm_estimator_gate(store, now - (self.phase_t0 or now), self.cfg.estimator_wait_s)
+        if gate == ARM_WAIT:
+            return  # the FC may still report its estimator's state, or EKF2 is not ready (PX4 would reject)
+        if gate == ARM_UNREPORTED:
+            self._warn_once(now, "no_estimator", "no ESTIMATOR_STATUS from the FC: arming on its own checks")
+        if self._due(now):
+            self._ack_base = store.ack_count.get(T.MAV_CMD_COMPONENT_ARM_DISARM, 0)
+            self._send(now, T.cmd_arm(True), next_in_s=arm_back_off_s(self.retry_s, self.cfg.arm_retry_max_s,
+                                                                      self._tries))
+
+    def _take_arm_ack(self, now: float, store: TelemetryStore) -> None:
+        """An answer to the last ARM: a rejection doubles the wait before the next one."""
+        ack = store.acks.get(T.MAV_CMD_COMPONENT_ARM_DISARM)
+        if self._last_send is not None and store.ack_count.get(T.MAV_CMD_COMPONENT_ARM_DISARM, 0) > self._ack_base:
+            self._ack_base = store.ack_count.get(T.MAV_CMD_COMPONENT_ARM_DISARM, 0)
+            if ack is not None and rejected(ack.result):
+                back_off = arm_back_off_s(self.retry_s, self.cfg.arm_retry_max_s, self._tries - 1)
+                self._next_send = self._last_send + back_off
+                self._emit(now, "arm_rejected", f"ARM answered {ack.result}; next try in {back_off:.1f} s",
+                           result=ack.result, retry_in_s=back_off)
+
+    def _takeoff_enter(self, now: float, store: TelemetryStore) -> None:
+        ext = store.ext_state
+        self._arm_attempts += 1
+        # armed (not by us) and in the air already: the companion started on a flying vehicle, no
+        # NAV_TAKEOFF. After our own ARM the vehicle is on the ground whatever a stale
+        # EXTENDED_SYS_STATE says
+        self._takeoff = TakeoffState(
+            ground_z_ned_m=store.position.p_ned[2] if store.position is not None else 0.0,
+            home_base=store.home_count,
+            already_flying=(not self._armed_by_us and ext is not None and ext.landed_state == T.MAV_LANDED_STATE_IN_AIR))
+        self._ack_base = store.ack_count.get(T.MAV_CMD_NAV_TAKEOFF, 0)
+        self._next_send = None
+        self._out.commands.append(T.cmd_request_message(T.MSG_ID_HOME_POSITION))
+
+    def _takeoff_cmd(self, now: float, store: TelemetryStore) -> CommandLong | None:
+        """NAV_TAKEOFF to the home's AMSL altitude + the takeoff height; None while waiting for the home."""
+        # PX4 sets the home anew on arming (commander ``HomePosition.cpp``): use one sent after it
+        home = store.home if store.home_count > self._takeoff.home_base else None
+        alt = self.mission.takeoff_altitude_m
+        if home is not None and math.isfinite(home.alt_amsl_m):
+            self._takeoff.target_m = alt
+            return T.cmd_takeoff(home.alt_amsl_m + alt)
+        if now - (self.phase_t0 or now) < self.cfg.home_wait_s:
+            if self._last_send is not None and now - self._last_send >= self.retry_s:  # ask again
+                self._out.commands.append(T.cmd_request_message(T.MSG_ID_HOME_POSITION))
+                self._last_send = now
+            elif self._last_send is None:
+                self._last_send = now
+            return None
+        self._warn_once(now, "no_home", "no HOME_POSITION: NAV_TAKEOFF without an altitude (PX4 takes MIS_TAKEOFF_ALT)")
+        self._takeoff.target_m = None
+        return T.cmd_takeoff(math.nan)
+
+    def _takeoff_step(self, now: float, store: TelemetryStore) -> None:
+        hb, pos, to = store.heartbeat, store.position, self._takeoff
+        if hb is not None and not hb.armed:  # heartbeats arrive in order: this one is newer than "armed"
+            if self._arm_attempts >= self.cfg.max_arm_attempts:
+                self._fail(now, f"disarmed by the FC before take-off {self._arm_attempts} times")
+            else:
+                self._goto(now, Phase.ARM, "disarmed during takeoff")
+                self._arm_t0 = now
+            return
+        if now - (self.phase_t0 or now) > self.cfg.takeoff_timeout_s:
+            self._failsafe(now, f"takeoff not complete in {self.cfg.takeoff_timeout_s:.0f} s", "handback")
+            return
+        if not to.started:
+            if takeoff_seen_started(store, to, self._ack_base):
+                to.started = True
+                self._emit(now, "takeoff", "takeoff started", target_height_m=to.target_m)
+            elif self._due(now):
+                cmd = self._takeoff_cmd(now, store)
+                if cmd is not None:
+                    self._ack_base = store.ack_count.get(T.MAV_CMD_NAV_TAKEOFF, 0)
+                    if to.sent_t is None:
+                        to.sent_t = now
+                    self._send(now, cmd)
+                return
+        if to.started and pos is not None and hb is not None and takeoff_done(store):
+            self._takeoff_done(now, height_reached_m(store, to, pos.p_ned), to.target_m)
+
+    def _takeoff_done(self, now: float, height: float, asked: float | None) -> None:
+        self._goto(now, Phase.PRESTREAM, f"the FC reports the takeoff done, at {height:.2f} m in AUTO.LOITER")
+        self._emit(now, "takeoff_done", "takeoff complete (the FC's AUTO.LOITER)", height_m=height, asked_m=asked)
+        if asked is not None and abs(height - asked) > HEIGHT_WARN_M:
+            self._emit(now, "warning", f"takeoff ended at {height:.2f} m, asked {asked:.2f} m "
+                       "(PX4 may have used MIS_TAKEOFF_ALT); the mission starts from here",
+                       height_m=height, asked_m=asked)
+
+    def _prestream_step(self, now: float, store: TelemetryStore) -> None:
+        if now - self.phase_t0 >= self.cfg.offboard_prestream_s:
+            self._goto(now, Phase.OFFBOARD, f"{self.cfg.offboard_prestream_s:.1f} s of setpoints streamed")
+            self._send(now, T.cmd_set_mode(T.PX4_MAIN_OFFBOARD))
+
+    def _offboard_step(self, now: float, store: TelemetryStore) -> None:
+        hb = store.heartbeat
+        granted = hb is not None and hb.main == T.PX4_MAIN_OFFBOARD
+        if granted and self.climb_to_hold_m is not None and self._hold_settled_s < self.cfg.climb_settle_s \
+                and now - self.phase_t0 <= self.cfg.offboard_timeout_s:
+            pass  # PX4's takeoff ended short: climbing to the takeoff height under OFFBOARD first
+        elif granted:
+            self._goto(now, Phase.MISSION, "FC in OFFBOARD" + (
+                f", climbed {self.climb_to_hold_m:.2f} m to the takeoff height" if self.climb_to_hold_m else ""))
+        elif now - self.phase_t0 > self.cfg.offboard_timeout_s:
+            self._failsafe(now, f"OFFBOARD not granted in {self.cfg.offboard_timeout_s:.0f} s", "handback")
+        elif self._due(now):
+            self._send(now, T.cmd_set_mode(T.PX4_MAIN_OFFBOARD))
+
+    def _mission_step(self, now: float, store: TelemetryStore) -> None:
+        """MISSION and DONE: PILOT when the FC leaves OFFBOARD; MISSION -> DONE once settled at the
+        end, DONE -> LAND for mission.end ``land``."""
+        hb = store.heartbeat
+        if hb is not None and hb.main != T.PX4_MAIN_OFFBOARD:
+            name = hb.mode_name
+            self._goto(now, Phase.PILOT, f"FC switched to {name}")
+            self._status(T.MAV_SEVERITY_NOTICE, f"companion: FC left OFFBOARD ({name}), standing by")
+            self._emit(now, "pilot", f"FC left OFFBOARD for {name} without a request; companion stops commanding", mode=name)
+        elif self.phase is Phase.MISSION:
+            self._mission_settle(now)
+        elif self.mission.end == "land":
+            self._goto(now, Phase.LAND, "mission end: land")
+            self._send(now, T.cmd_set_mode(T.PX4_MAIN_AUTO, T.PX4_AUTO_LAND))
+
+    def _mission_settle(self, now: float) -> None:
+        """DONE once the reference is finished and the vehicle has stayed within acceptance_radius_m
+        of the last waypoint for mission_settle_s."""
+        dist_to_goal_m = self._dist_to_goal_m
+        if self._ref_finished and dist_to_goal_m <= self.mission.acceptance_radius_m:
+            if self._settle_t0 is None:
+                self._settle_t0 = now
+            if now - self._settle_t0 >= self.cfg.mission_settle_s:
+                self._goto(now, Phase.DONE, "mission complete")
+                self.mission_completed = True
+                self._emit(now, "mission_complete", "reference finished and vehicle settled at the last waypoint",
+                           dist_m=dist_to_goal_m)
+                self._status(T.MAV_SEVERITY_INFO, "companion: mission complete")
+        else:
+            self._settle_t0 = None
+
+    def _land_step(self, now: float, store: TelemetryStore) -> None:
+        hb = store.heartbeat
+        if hb is not None and not hb.armed:
+            on_ground = on_ground_or_unknown(store.ext_state)
+            self._goto(now, Phase.LANDED, "landed and disarmed" if on_ground else "disarmed")
+            self._emit(now, "landed", "the FC landed and disarmed")
+            self._status(T.MAV_SEVERITY_INFO, "companion: landed")
+            return
+        if fc_in_mode(hb, T.PX4_MAIN_AUTO, T.PX4_AUTO_LAND):
+            self._land_confirmed = True
+        elif self._land_confirmed and hb is not None:  # left AUTO.LAND without us: the pilot's
+            self._goto(now, Phase.PILOT, f"FC switched to {hb.mode_name} while landing")
+            self._emit(now, "pilot", f"FC left AUTO.LAND for {hb.mode_name}; companion stands by", mode=hb.mode_name)
+            return
+        elif self._due(now):
+            self._send(now, T.cmd_set_mode(T.PX4_MAIN_AUTO, T.PX4_AUTO_LAND))
+        if not self._land_warned and now - (self.phase_t0 or now) > self.cfg.land_timeout_s:
+            self._land_warned = True
+            self._emit(now, "warning", f"not landed {self.cfg.land_timeout_s:.0f} s after AUTO.LAND")
+
+    def _failsafe_step(self, now: float, store: TelemetryStore) -> None:
+        """AUTO.LOITER requested until the HEARTBEAT shows it, then (lost telemetry only) the recovery."""
+        hb = store.heartbeat
+        loiter = fc_in_mode(hb, T.PX4_MAIN_AUTO, T.PX4_AUTO_LOITER)
+        if self._tries >= 0:
+            if loiter and self._last_send is not None and store.heartbeat_count > self._hb_base:
+                self._emit(now, "failsafe", "FC in AUTO.LOITER", mode=hb.mode_name)
+                self._tries = -1  # confirmed: stop sending
+            elif self._due(now):
+                self._hb_base = store.heartbeat_count
+                self._send(now, T.cmd_set_mode(T.PX4_MAIN_AUTO, T.PX4_AUTO_LOITER))
+        else:
+            self._recover_step(now, store, loiter)
 
     def _recover_step(self, now: float, store: TelemetryStore, loiter: bool) -> None:
         """FAILSAFE for lost/invalid telemetry, AUTO.LOITER confirmed: take the vehicle back once the
@@ -358,9 +422,8 @@ class Sequencer:
         wd = self.cfg.watchdog
         if not self._failsafe_recoverable or self.recoveries >= wd.max_recoveries:
             return
-        hb, ext = store.heartbeat, store.ext_state
-        ok = (loiter and hb.armed and (ext is None or ext.landed_state == T.MAV_LANDED_STATE_IN_AIR)
-              and self._fresh(now, store) and not self.estimate_invalid(store))
+        ok = (loiter and store.heartbeat.armed and in_air_or_unknown(store.ext_state)
+              and self._fresh(now, store) and not estimate_invalid(store))
         if not ok:
             self._fresh_since = None
             return
@@ -375,179 +438,3 @@ class Sequencer:
         self._emit(now, "recovered", "telemetry back: the companion flies the rest of the mission from here",
                    recoveries=self.recoveries, mission_completed=self.mission_completed)
         self._status(T.MAV_SEVERITY_NOTICE, f"companion: telemetry back, resuming ({self.recoveries})")
-
-    def _setup_step(self, now: float, store: TelemetryStore) -> None:
-        if self._setup_k < len(self._setup):
-            cmd = self._setup[self._setup_k]
-            acks = store.ack_count.get(cmd.command, 0)
-            if self._last_send is not None:
-                if acks > self._ack_base:
-                    ack = store.acks.get(cmd.command)
-                    if ack is not None and ack.result != T.MAV_RESULT_ACCEPTED:
-                        self._emit(now, "warning", f"{cmd.label} answered {ack.result}", command=cmd.command,
-                                   param1=cmd.params[0], result=ack.result)
-                    self._setup_k += 1
-                    self._last_send = self._next_send = None
-                    self._tries = 0
-                elif self._due(now) and self._tries >= MAX_TRIES:
-                    self._emit(now, "warning", f"no ack for {cmd.label} after {MAX_TRIES} tries; going on",
-                               command=cmd.command, param1=cmd.params[0])
-                    self._setup_k += 1
-                    self._last_send = self._next_send = None
-                    self._tries = 0
-        if self._setup_k >= len(self._setup):
-            self._goto(now, Phase.ARM, "streams requested")
-            self._arm_t0 = now
-            self._arm_step(now, store)
-            return
-        if self._due(now):
-            cmd = self._setup[self._setup_k]
-            self._ack_base = store.ack_count.get(cmd.command, 0)
-            self._send(now, cmd)
-
-    def _arm_step(self, now: float, store: TelemetryStore) -> None:
-        hb = store.heartbeat
-        if hb is not None and hb.armed:
-            self._armed_by_us = self._last_send is not None
-            self._goto(now, Phase.TAKEOFF, "armed")
-            self._takeoff_enter(now, store)
-            self._takeoff_step(now, store)
-            return
-        t_arm0 = self._arm_t0 if self._arm_t0 is not None else self.phase_t0
-        if now - t_arm0 > self.cfg.arm_timeout_s:
-            self._fail(now, f"not armed in {self.cfg.arm_timeout_s:.0f} s")
-            return
-        # an answer to the last ARM: a rejection doubles the wait before the next one
-        ack = store.acks.get(T.MAV_CMD_COMPONENT_ARM_DISARM)
-        if self._last_send is not None and store.ack_count.get(T.MAV_CMD_COMPONENT_ARM_DISARM, 0) > self._ack_base:
-            self._ack_base = store.ack_count.get(T.MAV_CMD_COMPONENT_ARM_DISARM, 0)
-            if ack is not None and _rejected(ack.result):
-                back_off = min(self.cfg.arm_retry_max_s, self.retry_s * 2.0 ** max(0, self._tries - 1))
-                self._next_send = self._last_send + back_off
-                self._emit(now, "arm_rejected", f"ARM answered {ack.result}; next try in {back_off:.1f} s",
-                           result=ack.result, retry_in_s=back_off)
-        if not self._fresh(now, store):
-            return  # arm only on live telemetry
-        since = now - (self.phase_t0 or now)
-        if store.estimator is None and since < self.cfg.estimator_wait_s:
-            return  # the FC may still report its estimator's state
-        if store.estimator is None:
-            self._warn_once(now, "no_estimator", "no ESTIMATOR_STATUS from the FC: arming on its own checks")
-        elif not store.estimator.valid_for_flight():
-            return  # PX4 would reject the arming anyway; wait for EKF2
-        if self._due(now):
-            self._ack_base = store.ack_count.get(T.MAV_CMD_COMPONENT_ARM_DISARM, 0)
-            self._send(now, T.cmd_arm(True), next_in_s=min(self.cfg.arm_retry_max_s,
-                                                           self.retry_s * 2.0 ** max(0, self._tries)))
-
-    def _fail(self, now: float, reason: str) -> None:
-        self._goto(now, Phase.FAILED, reason)
-        self._status(T.MAV_SEVERITY_ERROR, f"companion: {reason}")
-        self._emit(now, "failed", reason, reason=reason)
-
-    def _takeoff_enter(self, now: float, store: TelemetryStore) -> None:
-        self._ground_z = store.position.p_ned[2] if store.position is not None else 0.0
-        self._takeoff_started = False
-        self._takeoff_sent_t = None
-        self._takeoff_target_m = None
-        self._arm_attempts += 1
-        self._home_base = store.home_count
-        self._ack_base = store.ack_count.get(T.MAV_CMD_NAV_TAKEOFF, 0)
-        ext = store.ext_state
-        # armed (not by us) and in the air already: the companion started on a flying vehicle, no
-        # NAV_TAKEOFF. After our own ARM the vehicle is on the ground whatever a stale
-        # EXTENDED_SYS_STATE says
-        self._already_flying = (not self._armed_by_us and ext is not None
-                                and ext.landed_state == T.MAV_LANDED_STATE_IN_AIR)
-        self._next_send = None
-        self._out.commands.append(T.cmd_request_message(T.MSG_ID_HOME_POSITION))
-
-    def _takeoff_cmd(self, now: float, store: TelemetryStore) -> CommandLong | None:
-        """NAV_TAKEOFF to the home's AMSL altitude + the takeoff height; None while waiting for the home."""
-        # PX4 sets the home anew on arming (commander ``HomePosition.cpp``): use one sent after it
-        home = store.home if store.home_count > self._home_base else None
-        alt = self.mission.takeoff_altitude_m
-        if home is not None and math.isfinite(home.alt_amsl_m):
-            self._takeoff_target_m = alt
-            return T.cmd_takeoff(home.alt_amsl_m + alt)
-        if now - (self.phase_t0 or now) < self.cfg.home_wait_s:
-            if self._last_send is not None and now - self._last_send >= self.retry_s:  # ask again
-                self._out.commands.append(T.cmd_request_message(T.MSG_ID_HOME_POSITION))
-                self._last_send = now
-            elif self._last_send is None:
-                self._last_send = now
-            return None
-        self._warn_once(now, "no_home", "no HOME_POSITION: NAV_TAKEOFF without an altitude (PX4 takes MIS_TAKEOFF_ALT)")
-        self._takeoff_target_m = None
-        return T.cmd_takeoff(math.nan)
-
-    def _takeoff_step(self, now: float, store: TelemetryStore) -> None:
-        hb, ext, pos = store.heartbeat, store.ext_state, store.position
-        if hb is not None and not hb.armed:  # heartbeats arrive in order: this one is newer than "armed"
-            if self._arm_attempts >= self.cfg.max_arm_attempts:
-                self._fail(now, f"disarmed by the FC before take-off {self._arm_attempts} times")
-            else:
-                self._goto(now, Phase.ARM, "disarmed during takeoff")
-                self._arm_t0 = now
-            return
-        if now - (self.phase_t0 or now) > self.cfg.takeoff_timeout_s:
-            self._failsafe(now, f"takeoff not complete in {self.cfg.takeoff_timeout_s:.0f} s", "handback")
-            return
-        if not self._takeoff_started:
-            ack = store.acks.get(T.MAV_CMD_NAV_TAKEOFF)
-            acked = store.ack_count.get(T.MAV_CMD_NAV_TAKEOFF, 0) > self._ack_base
-            sent = self._takeoff_sent_t is not None
-            started = self._already_flying or (sent and (
-                (hb is not None and hb.main == T.PX4_MAIN_AUTO and hb.sub == T.PX4_AUTO_TAKEOFF)
-                or (ext is not None and ext.landed_state in (T.MAV_LANDED_STATE_TAKEOFF, T.MAV_LANDED_STATE_IN_AIR))
-                or (acked and ack is not None and ack.result == T.MAV_RESULT_ACCEPTED)))
-            if started:
-                self._takeoff_started = True
-                self._emit(now, "takeoff", "takeoff started", target_height_m=self._takeoff_target_m)
-            elif self._due(now):
-                cmd = self._takeoff_cmd(now, store)
-                if cmd is not None:
-                    self._ack_base = store.ack_count.get(T.MAV_CMD_NAV_TAKEOFF, 0)
-                    if self._takeoff_sent_t is None:
-                        self._takeoff_sent_t = now
-                    self._send(now, cmd)
-                return
-        if self._takeoff_started and pos is not None and hb is not None:
-            in_air = ext is None or ext.landed_state == T.MAV_LANDED_STATE_IN_AIR
-            loiter = hb.main == T.PX4_MAIN_AUTO and hb.sub == T.PX4_AUTO_LOITER
-            if in_air and loiter:
-                ground = store.home.p_ned[2] if store.home is not None else (self._ground_z or 0.0)
-                height = -(pos.p_ned[2] - ground)
-                asked = self._takeoff_target_m
-                self._goto(now, Phase.PRESTREAM, f"the FC reports the takeoff done, at {height:.2f} m in AUTO.LOITER")
-                self._emit(now, "takeoff_done", "takeoff complete (the FC's AUTO.LOITER)", height_m=height,
-                           asked_m=asked)
-                if asked is not None and abs(height - asked) > 0.5:
-                    self._emit(now, "warning", f"takeoff ended at {height:.2f} m, asked {asked:.2f} m "
-                               "(PX4 may have used MIS_TAKEOFF_ALT); the mission starts from here",
-                               height_m=height, asked_m=asked)
-
-    def _land_step(self, now: float, store: TelemetryStore) -> None:
-        hb, ext = store.heartbeat, store.ext_state
-        if hb is not None and not hb.armed:
-            on_ground = ext is None or ext.landed_state in (T.MAV_LANDED_STATE_ON_GROUND, T.MAV_LANDED_STATE_UNDEFINED)
-            self._goto(now, Phase.LANDED, "landed and disarmed" if on_ground else "disarmed")
-            self._emit(now, "landed", "the FC landed and disarmed")
-            self._status(T.MAV_SEVERITY_INFO, "companion: landed")
-            return
-        landing = hb is not None and hb.main == T.PX4_MAIN_AUTO and hb.sub == T.PX4_AUTO_LAND
-        if landing:
-            self._land_confirmed = True
-        elif self._land_confirmed and hb is not None:  # left AUTO.LAND without us: the pilot's
-            self._goto(now, Phase.PILOT, f"FC switched to {hb.mode_name} while landing")
-            self._emit(now, "pilot", f"FC left AUTO.LAND for {hb.mode_name}; companion stands by", mode=hb.mode_name)
-            return
-        elif self._due(now):
-            self._send(now, T.cmd_set_mode(T.PX4_MAIN_AUTO, T.PX4_AUTO_LAND))
-        if not self._land_warned and now - (self.phase_t0 or now) > self.cfg.land_timeout_s:
-            self._land_warned = True
-            self._emit(now, "warning", f"not landed {self.cfg.land_timeout_s:.0f} s after AUTO.LAND")
-
-
-def _jsonable(v: float) -> float | None:
-    return v if math.isfinite(v) else None
