@@ -1,7 +1,10 @@
 """ARM's judgements: the doubling back-off between ARM_DISARM commands, and whether the FC's
 estimator allows arming yet. PX4 answers ARM with TEMPORARILY_REJECTED until EKF2 has converged
 (commander ``Commander.cpp``, arming checks); the companion waits for ESTIMATOR_STATUS to say
-attitude, velocity and local position are valid, or for estimator_wait_s without one."""
+attitude, velocity and local position are valid, or for estimator_wait_s without one (the FC's own
+arming checks decide), then sends ARM_DISARM, re-sent with a doubling back-off (command_retry_s up
+to arm_retry_max_s) while the FC rejects it. PX4 disarms itself after COM_DISARM_PRFLT (10 s) armed
+on the ground."""
 
 from __future__ import annotations
 

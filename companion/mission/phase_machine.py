@@ -17,7 +17,10 @@ def _jsonable(v: float) -> float | None:
 
 
 class PhaseMachine:
-    """Phase, send clock and output of one step; the base of :class:`~companion.mission.sequencer.Sequencer`."""
+    """Phase, send clock and output of one step; the base of :class:`~companion.mission.sequencer.Sequencer`.
+
+    Phase units (:mod:`~companion.mission.landing`, :mod:`~companion.mission.failsafe`) act through
+    its public methods."""
 
     def __init__(self, retry_s: float):
         self.retry_s = float(retry_s)
@@ -29,27 +32,27 @@ class PhaseMachine:
         self._warned: set[str] = set()
         self._out: SeqOutput | None = None
 
-    def _begin(self, now: float) -> SeqOutput:
+    def begin(self, now: float) -> SeqOutput:
         """A new step's (empty) output; the first step starts the first phase's clock."""
         out = self._out = SeqOutput(self.phase, [], [], [], None)
         if self.phase_t0 is None:
             self.phase_t0 = now
         return out
 
-    def _emit(self, now: float, kind: str, text: str, **data: Any) -> None:
+    def emit(self, now: float, kind: str, text: str, **data: Any) -> None:
         assert self._out is not None
         self._out.events.append(Event(now, kind, text, data))
 
-    def _warn_once(self, now: float, key: str, text: str, **data: Any) -> None:
+    def warn_once(self, now: float, key: str, text: str, **data: Any) -> None:
         if key not in self._warned:
             self._warned.add(key)
-            self._emit(now, "warning", text, **data)
+            self.emit(now, "warning", text, **data)
 
-    def _status(self, severity: int, text: str) -> None:
+    def status(self, severity: int, text: str) -> None:
         assert self._out is not None
         self._out.statustexts.append(StatusText(severity, text[:T.STATUSTEXT_MAX_CHARS]))
 
-    def _goto(self, now: float, phase: Phase, why: str = "") -> None:
+    def goto(self, now: float, phase: Phase, why: str = "") -> None:
         """Enter ``phase`` now: its clock and send clock restart; a ``phase`` event."""
         assert self._out is not None
         old = self.phase
@@ -60,23 +63,37 @@ class PhaseMachine:
         self._tries = 0
         self._out.phase = phase
         self._out.entered = phase
-        self._emit(now, "phase", f"{old.value} -> {phase.value}" + (f": {why}" if why else ""), phase=phase.value, prev=old.value)
+        self.emit(now, "phase", f"{old.value} -> {phase.value}" + (f": {why}" if why else ""), phase=phase.value, prev=old.value)
 
-    def _send(self, now: float, cmd: CommandLong, next_in_s: float | None = None) -> None:
+    def send(self, now: float, cmd: CommandLong, next_in_s: float | None = None) -> None:
         """Send ``cmd``; the next (re)send is due after ``next_in_s`` (default: retry_s)."""
         assert self._out is not None
         self._out.commands.append(cmd)
         self._last_send = now
         self._next_send = now + (self.retry_s if next_in_s is None else next_in_s)
         self._tries += 1
-        self._emit(now, "command", cmd.label, command=cmd.command, params=[_jsonable(p) for p in cmd.params],
+        self.emit(now, "command", cmd.label, command=cmd.command, params=[_jsonable(p) for p in cmd.params],
                    attempt=self._tries)
 
-    def _due(self, now: float) -> bool:
+    def due(self, now: float) -> bool:
+        """The phase's command is due for a (re)send."""
         return self._next_send is None or now >= self._next_send
 
-    def _fail(self, now: float, reason: str) -> None:
+    @property
+    def sent(self) -> bool:
+        """The phase's command was sent at least once since the phase began."""
+        return self._last_send is not None
+
+    def stop_sending(self) -> None:
+        """The phase's command took effect: no more sends until the next phase."""
+        self._tries = -1
+
+    @property
+    def sending_stopped(self) -> bool:
+        return self._tries < 0
+
+    def fail(self, now: float, reason: str) -> None:
         """FAILED (terminal: the vehicle is on the ground)."""
-        self._goto(now, Phase.FAILED, reason)
-        self._status(T.MAV_SEVERITY_ERROR, f"companion: {reason}")
-        self._emit(now, "failed", reason, reason=reason)
+        self.goto(now, Phase.FAILED, reason)
+        self.status(T.MAV_SEVERITY_ERROR, f"companion: {reason}")
+        self.emit(now, "failed", reason, reason=reason)

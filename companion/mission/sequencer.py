@@ -11,29 +11,24 @@
 LANDED, DISARMED, FAILED are terminal: ``companion run`` exits on them. PILOT is latched and
 FAILSAFE latched but for a telemetry recovery (below): no setpoints, the vehicle is the FC's.
 
-What PX4 does and where (read before imitating it): arming is TEMPORARILY_REJECTED until EKF2 has
-converged (commander ``Commander.cpp``, arming checks), the vehicle disarms itself after
-COM_DISARM_PRFLT (10 s) armed on the ground, NAV_TAKEOFF's param7 is an AMSL altitude and NaN
-param4-6 mean "current heading/position" (navigator ``takeoff.cpp``), AUTO.TAKEOFF switches to
-AUTO.LOITER when the takeoff altitude is reached (navigator), OFFBOARD needs a setpoint stream
-first (commander), AUTO.LAND lands and the land detector disarms (COM_DISARM_LAND).
+What PX4 does and where (read before imitating it) is told in the units that judge it:
+:mod:`~companion.mission.arming` (EKF2 and the arming checks), :mod:`~companion.mission.takeoff`
+(NAV_TAKEOFF, AUTO.TAKEOFF -> AUTO.LOITER), :mod:`~companion.mission.landing` (AUTO.LAND);
+OFFBOARD needs a setpoint stream first (commander), the vehicle disarms itself after
+COM_DISARM_PRFLT (10 s) armed on the ground.
 
 - WAIT_LINK: a HEARTBEAT from the autopilot component and fresh IMU, attitude and position.
-- REQUEST_STREAMS: one command at a time: SET_MESSAGE_INTERVAL for each stream of
-  CompanionConfig.streams, then REQUEST_MESSAGE(HOME_POSITION); each counts as answered by the
-  next COMMAND_ACK for its command (any result: a rejected stream is logged, not fatal),
-  re-sent after command_retry_s, given up (warning event) after MAX_TRIES.
-- ARM: waits until the FC's ESTIMATOR_STATUS says attitude, velocity and local position are
-  valid (when the FC sends ESTIMATOR_STATUS; none within estimator_wait_s: the FC's own arming
-  checks decide) and telemetry is fresh; then ARM_DISARM, re-sent with a doubling back-off
-  (command_retry_s up to arm_retry_max_s) while the FC rejects it; FAILED after arm_timeout_s.
+- REQUEST_STREAMS: one command at a time (:mod:`~companion.mission.streams`), each counted as
+  answered by the next COMMAND_ACK for it (a rejected stream is logged, not fatal), re-sent after
+  command_retry_s, given up (warning event) after MAX_TRIES.
+- ARM: once the FC's estimate is valid (or unreported for estimator_wait_s) and telemetry is
+  fresh: ARM_DISARM, re-sent with a doubling back-off while the FC rejects it; FAILED after
+  arm_timeout_s.
 - TAKEOFF: NAV_TAKEOFF with param7 = HOME_POSITION altitude (AMSL) + mission.takeoff_altitude_m
-  and NaN yaw/latitude/longitude (no HOME_POSITION within home_wait_s: param7 NaN, PX4 then
-  takes MIS_TAKEOFF_ALT), re-sent until the FC shows the takeoff started; done when PX4 reports
-  it (AUTO.LOITER after the takeoff, in the air): PX4 decides the tolerance, and may have used
-  MIS_TAKEOFF_ALT; the height reached is logged against the one asked. FAILSAFE after
-  takeoff_timeout_s. A disarm on the ground (COM_DISARM_PRFLT) goes back to ARM, at most
-  max_arm_attempts times, then FAILED.
+  (no HOME_POSITION within home_wait_s: NaN, PX4 takes MIS_TAKEOFF_ALT), re-sent until the FC
+  shows the takeoff started; done when PX4 reports it (AUTO.LOITER in the air; the height
+  reached is logged against the one asked). FAILSAFE after takeoff_timeout_s. A disarm on the
+  ground goes back to ARM, at most max_arm_attempts times, then FAILED.
 - PRESTREAM: offboard_prestream_s of setpoints (PX4 refuses OFFBOARD otherwise; the
   core streams setpoints in SETPOINT_PHASES).
 - OFFBOARD: DO_SET_MODE OFFBOARD every command_retry_s until the HEARTBEAT shows it; FAILSAFE
@@ -41,15 +36,9 @@ first (commander), AUTO.LAND lands and the land detector disarms (COM_DISARM_LAN
 - MISSION: the core tracks the reference; complete when the reference is finished and the
   vehicle has stayed within acceptance_radius_m of the last waypoint for mission_settle_s ->
   DONE (holds the last waypoint in OFFBOARD), then with mission.end ``land`` -> LAND.
-- LAND: no setpoints; DO_SET_MODE AUTO.LAND until the HEARTBEAT shows it; LANDED once the FC is
-  disarmed (its land detector) or reports ON_GROUND and disarmed. A warning after land_timeout_s.
-- FAILSAFE: no setpoints; DO_SET_MODE AUTO.LOITER every command_retry_s until the HEARTBEAT
-  shows it; a STATUSTEXT warning on entry. Latched, except after lost or invalid telemetry (the
-  watchdog, the FC's estimate): once IMU, attitude, position and the estimate are fresh and valid
-  again for watchdog.recover_s, with the vehicle armed, in the air and still in the AUTO.LOITER
-  the companion asked for (a pilot or the FC that chose another mode keeps the vehicle), the
-  companion takes it back: ``recovered`` event, PRESTREAM -> OFFBOARD -> MISSION on the rest of the
-  mission from where the vehicle is; at most watchdog.max_recoveries times in a flight.
+- LAND: AUTO.LAND until LANDED (:mod:`~companion.mission.landing`).
+- FAILSAFE: AUTO.LOITER; latched but for a recovery after lost or invalid telemetry
+  (:mod:`~companion.mission.failsafe`): PRESTREAM -> OFFBOARD -> MISSION on the rest of the mission.
 - PILOT (latched): no setpoints, no commands: do not fight the pilot / the FC.
 - The armed state comes from the HEARTBEAT only; position and attitude are used only while the
   FC's ESTIMATOR_STATUS says they are valid (a loss in the air is a FAILSAFE).
@@ -65,8 +54,9 @@ import math
 from companion import types as T
 from companion.config import CompanionConfig, Mission
 from companion.mission.arming import ARM_UNREPORTED, ARM_WAIT, arm_back_off_s, arm_estimator_gate
-from companion.mission.fc_state import (estimate_invalid, fc_in_mode, in_air_or_unknown, on_ground_or_unknown,
-                                        rejected, telemetry_fresh)
+from companion.mission.failsafe import Failsafe
+from companion.mission.fc_state import estimate_invalid, rejected, telemetry_fresh
+from companion.mission.landing import Landing
 from companion.mission.phase import (AIRBORNE_PHASES, GUARDED_PHASES, SETPOINT_PHASES, TERMINAL_PHASES, Phase,
                                      SeqOutput)
 from companion.mission.phase_machine import PhaseMachine
@@ -90,20 +80,16 @@ class Sequencer(PhaseMachine):
         self._setup = setup_commands(cfg)
         self._setup_k = 0
         self._ack_base = 0
-        self._hb_base = 0
         self._handback: str | None = None
         self._takeoff = TakeoffState()
         self._settle_t0: float | None = None
         self._arm_attempts = 0
         self._armed_by_us = False
         self._arm_t0: float | None = None
-        self._land_warned = False
-        self._land_confirmed = False
+        self._landing = Landing(cfg.land_timeout_s)
         self.mission_completed = False  # DONE was reached (the vehicle may have landed since)
         self.climb_to_hold_m: float | None = None  # set by the core when PX4's takeoff ended short
-        self._failsafe_recoverable = False  # this FAILSAFE is for lost/invalid telemetry
-        self._fresh_since: float | None = None  # telemetry fresh and valid since (FAILSAFE)
-        self.recoveries = 0
+        self._failsafe_unit = Failsafe(cfg.watchdog)
         # this step's judgements by the core (see step)
         self._ref_finished = False
         self._dist_to_goal_m = math.inf
@@ -121,6 +107,11 @@ class Sequencer(PhaseMachine):
         """Stop commanding and hand the vehicle to the FC's hold mode at the next step (latched,
         like the watchdog's FAILSAFE), e.g. for the ``abort`` contact policy."""
         self._handback = reason
+
+    @property
+    def recoveries(self) -> int:
+        """Failsafe recoveries in this flight (at most watchdog.max_recoveries)."""
+        return self._failsafe_unit.recoveries
 
     @property
     def terminal(self) -> bool:
@@ -145,7 +136,7 @@ class Sequencer(PhaseMachine):
         then the current phase's handler. ``hold_settled_s``: how long the vehicle has been at the
         OFFBOARD hold point (the core's judgement); used only when the core raised that point
         (:attr:`climb_to_hold_m`)."""
-        out = self._begin(now)
+        out = self.begin(now)
         self._ref_finished, self._dist_to_goal_m, self._hold_settled_s = ref_finished, dist_to_goal_m, hold_settled_s
         if self.phase in GUARDED_PHASES:
             self._guard(now, store, watchdog_ok, watchdog_reason)
@@ -161,11 +152,7 @@ class Sequencer(PhaseMachine):
         return telemetry_fresh(now, store, self.cfg.watchdog)
 
     def _failsafe(self, now: float, reason: str, kind: str = "failsafe", recoverable: bool = False) -> None:
-        self._goto(now, Phase.FAILSAFE, reason)
-        self._failsafe_recoverable = recoverable
-        self._fresh_since = None
-        self._status(T.MAV_SEVERITY_WARNING, f"companion failsafe: {reason}")
-        self._emit(now, kind, f"{reason}; requesting AUTO.LOITER", reason=reason)
+        self._failsafe_unit.enter(self, now, reason, kind, recoverable)
 
     def _guard(self, now: float, store: TelemetryStore, watchdog_ok: bool, watchdog_reason: str) -> None:
         """In GUARDED_PHASES: FAILSAFE on the watchdog, an invalid FC estimate (both recoverable) or a
@@ -177,25 +164,25 @@ class Sequencer(PhaseMachine):
             self._failsafe(now, invalid, recoverable=True)
         elif self._handback:
             reason, self._handback = self._handback, None
-            self._goto(now, Phase.FAILSAFE, reason)  # same latched hand-back: no setpoints, AUTO.LOITER
-            self._status(T.MAV_SEVERITY_WARNING, f"companion: {reason}")
-            self._emit(now, "handback", f"{reason}; requesting AUTO.LOITER", reason=reason)
+            self.goto(now, Phase.FAILSAFE, reason)  # same latched hand-back: no setpoints, AUTO.LOITER
+            self.status(T.MAV_SEVERITY_WARNING, f"companion: {reason}")
+            self.emit(now, "handback", f"{reason}; requesting AUTO.LOITER", reason=reason)
 
     def _check_disarmed(self, now: float, hb: T.HeartbeatMsg | None) -> None:
         """DISARMED when the FC disarms in the air (but while landing) or in FAILSAFE / PILOT."""
         if (self.phase in AIRBORNE_PHASES or self.phase in (Phase.FAILSAFE, Phase.PILOT)) and hb is not None \
                 and not hb.armed and self.phase is not Phase.LAND:
             prev = self.phase
-            self._goto(now, Phase.DISARMED, f"the FC disarmed (was {prev.value})")
-            self._status(T.MAV_SEVERITY_WARNING, "companion: vehicle disarmed, stopping")
-            self._emit(now, "disarmed", f"the FC reports disarmed in {prev.value}; the companion stops", prev=prev.value)
+            self.goto(now, Phase.DISARMED, f"the FC disarmed (was {prev.value})")
+            self.status(T.MAV_SEVERITY_WARNING, "companion: vehicle disarmed, stopping")
+            self.emit(now, "disarmed", f"the FC reports disarmed in {prev.value}; the companion stops", prev=prev.value)
 
     # ------------------------------------------------------------------ phases
 
     def _wait_link_step(self, now: float, store: TelemetryStore) -> None:
         hb = store.heartbeat
         if hb is not None and self._fresh(now, store):
-            self._goto(now, Phase.REQUEST_STREAMS, f"FC {hb.mode_name}, armed={hb.armed}")
+            self.goto(now, Phase.REQUEST_STREAMS, f"FC {hb.mode_name}, armed={hb.armed}")
             self._setup_step(now, store)
 
     def _setup_step(self, now: float, store: TelemetryStore) -> None:
@@ -206,22 +193,22 @@ class Sequencer(PhaseMachine):
                 if acks > self._ack_base:
                     ack = store.acks.get(cmd.command)
                     if ack is not None and ack.result != T.MAV_RESULT_ACCEPTED:
-                        self._emit(now, "warning", f"{cmd.label} answered {ack.result}", command=cmd.command,
+                        self.emit(now, "warning", f"{cmd.label} answered {ack.result}", command=cmd.command,
                                    param1=cmd.params[0], result=ack.result)
                     self._next_setup_command()
-                elif self._due(now) and self._tries >= MAX_TRIES:
-                    self._emit(now, "warning", f"no ack for {cmd.label} after {MAX_TRIES} tries; going on",
+                elif self.due(now) and self._tries >= MAX_TRIES:
+                    self.emit(now, "warning", f"no ack for {cmd.label} after {MAX_TRIES} tries; going on",
                                command=cmd.command, param1=cmd.params[0])
                     self._next_setup_command()
         if self._setup_k >= len(self._setup):
-            self._goto(now, Phase.ARM, "streams requested")
+            self.goto(now, Phase.ARM, "streams requested")
             self._arm_t0 = now
             self._arm_step(now, store)
             return
-        if self._due(now):
+        if self.due(now):
             cmd = self._setup[self._setup_k]
             self._ack_base = store.ack_count.get(cmd.command, 0)
-            self._send(now, cmd)
+            self.send(now, cmd)
 
     def _next_setup_command(self) -> None:
         self._setup_k += 1
@@ -232,13 +219,13 @@ class Sequencer(PhaseMachine):
         hb = store.heartbeat
         if hb is not None and hb.armed:
             self._armed_by_us = self._last_send is not None
-            self._goto(now, Phase.TAKEOFF, "armed")
+            self.goto(now, Phase.TAKEOFF, "armed")
             self._takeoff_enter(now, store)
             self._takeoff_step(now, store)
             return
         t_arm0 = self._arm_t0 if self._arm_t0 is not None else self.phase_t0
         if now - t_arm0 > self.cfg.arm_timeout_s:
-            self._fail(now, f"not armed in {self.cfg.arm_timeout_s:.0f} s")
+            self.fail(now, f"not armed in {self.cfg.arm_timeout_s:.0f} s")
             return
         self._take_arm_ack(now, store)
         if not self._fresh(now, store):
@@ -247,10 +234,10 @@ class Sequencer(PhaseMachine):
         if gate == ARM_WAIT:
             return  # the FC may still report its estimator's state, or EKF2 is not ready (PX4 would reject)
         if gate == ARM_UNREPORTED:
-            self._warn_once(now, "no_estimator", "no ESTIMATOR_STATUS from the FC: arming on its own checks")
-        if self._due(now):
+            self.warn_once(now, "no_estimator", "no ESTIMATOR_STATUS from the FC: arming on its own checks")
+        if self.due(now):
             self._ack_base = store.ack_count.get(T.MAV_CMD_COMPONENT_ARM_DISARM, 0)
-            self._send(now, T.cmd_arm(True), next_in_s=arm_back_off_s(self.retry_s, self.cfg.arm_retry_max_s,
+            self.send(now, T.cmd_arm(True), next_in_s=arm_back_off_s(self.retry_s, self.cfg.arm_retry_max_s,
                                                                       self._tries))
 
     def _take_arm_ack(self, now: float, store: TelemetryStore) -> None:
@@ -261,7 +248,7 @@ class Sequencer(PhaseMachine):
             if ack is not None and rejected(ack.result):
                 back_off = arm_back_off_s(self.retry_s, self.cfg.arm_retry_max_s, self._tries - 1)
                 self._next_send = self._last_send + back_off
-                self._emit(now, "arm_rejected", f"ARM answered {ack.result}; next try in {back_off:.1f} s",
+                self.emit(now, "arm_rejected", f"ARM answered {ack.result}; next try in {back_off:.1f} s",
                            result=ack.result, retry_in_s=back_off)
 
     def _takeoff_enter(self, now: float, store: TelemetryStore) -> None:
@@ -293,7 +280,7 @@ class Sequencer(PhaseMachine):
             elif self._last_send is None:
                 self._last_send = now
             return None
-        self._warn_once(now, "no_home", "no HOME_POSITION: NAV_TAKEOFF without an altitude (PX4 takes MIS_TAKEOFF_ALT)")
+        self.warn_once(now, "no_home", "no HOME_POSITION: NAV_TAKEOFF without an altitude (PX4 takes MIS_TAKEOFF_ALT)")
         self._takeoff.target_m = None
         return T.cmd_takeoff(math.nan)
 
@@ -301,9 +288,9 @@ class Sequencer(PhaseMachine):
         hb, pos, to = store.heartbeat, store.position, self._takeoff
         if hb is not None and not hb.armed:  # heartbeats arrive in order: this one is newer than "armed"
             if self._arm_attempts >= self.cfg.max_arm_attempts:
-                self._fail(now, f"disarmed by the FC before take-off {self._arm_attempts} times")
+                self.fail(now, f"disarmed by the FC before take-off {self._arm_attempts} times")
             else:
-                self._goto(now, Phase.ARM, "disarmed during takeoff")
+                self.goto(now, Phase.ARM, "disarmed during takeoff")
                 self._arm_t0 = now
             return
         if now - (self.phase_t0 or now) > self.cfg.takeoff_timeout_s:
@@ -312,30 +299,30 @@ class Sequencer(PhaseMachine):
         if not to.started:
             if takeoff_seen_started(store, to, self._ack_base):
                 to.started = True
-                self._emit(now, "takeoff", "takeoff started", target_height_m=to.target_m)
-            elif self._due(now):
+                self.emit(now, "takeoff", "takeoff started", target_height_m=to.target_m)
+            elif self.due(now):
                 cmd = self._takeoff_cmd(now, store)
                 if cmd is not None:
                     self._ack_base = store.ack_count.get(T.MAV_CMD_NAV_TAKEOFF, 0)
                     if to.sent_t is None:
                         to.sent_t = now
-                    self._send(now, cmd)
+                    self.send(now, cmd)
                 return
         if to.started and pos is not None and hb is not None and takeoff_done(store):
             self._takeoff_done(now, height_reached_m(store, to, pos.p_ned), to.target_m)
 
     def _takeoff_done(self, now: float, height: float, asked: float | None) -> None:
-        self._goto(now, Phase.PRESTREAM, f"the FC reports the takeoff done, at {height:.2f} m in AUTO.LOITER")
-        self._emit(now, "takeoff_done", "takeoff complete (the FC's AUTO.LOITER)", height_m=height, asked_m=asked)
+        self.goto(now, Phase.PRESTREAM, f"the FC reports the takeoff done, at {height:.2f} m in AUTO.LOITER")
+        self.emit(now, "takeoff_done", "takeoff complete (the FC's AUTO.LOITER)", height_m=height, asked_m=asked)
         if asked is not None and abs(height - asked) > HEIGHT_WARN_M:
-            self._emit(now, "warning", f"takeoff ended at {height:.2f} m, asked {asked:.2f} m "
+            self.emit(now, "warning", f"takeoff ended at {height:.2f} m, asked {asked:.2f} m "
                        "(PX4 may have used MIS_TAKEOFF_ALT); the mission starts from here",
                        height_m=height, asked_m=asked)
 
     def _prestream_step(self, now: float, store: TelemetryStore) -> None:
         if now - self.phase_t0 >= self.cfg.offboard_prestream_s:
-            self._goto(now, Phase.OFFBOARD, f"{self.cfg.offboard_prestream_s:.1f} s of setpoints streamed")
-            self._send(now, T.cmd_set_mode(T.PX4_MAIN_OFFBOARD))
+            self.goto(now, Phase.OFFBOARD, f"{self.cfg.offboard_prestream_s:.1f} s of setpoints streamed")
+            self.send(now, T.cmd_set_mode(T.PX4_MAIN_OFFBOARD))
 
     def _offboard_step(self, now: float, store: TelemetryStore) -> None:
         hb = store.heartbeat
@@ -344,12 +331,12 @@ class Sequencer(PhaseMachine):
                 and now - self.phase_t0 <= self.cfg.offboard_timeout_s:
             pass  # PX4's takeoff ended short: climbing to the takeoff height under OFFBOARD first
         elif granted:
-            self._goto(now, Phase.MISSION, "FC in OFFBOARD" + (
+            self.goto(now, Phase.MISSION, "FC in OFFBOARD" + (
                 f", climbed {self.climb_to_hold_m:.2f} m to the takeoff height" if self.climb_to_hold_m else ""))
         elif now - self.phase_t0 > self.cfg.offboard_timeout_s:
             self._failsafe(now, f"OFFBOARD not granted in {self.cfg.offboard_timeout_s:.0f} s", "handback")
-        elif self._due(now):
-            self._send(now, T.cmd_set_mode(T.PX4_MAIN_OFFBOARD))
+        elif self.due(now):
+            self.send(now, T.cmd_set_mode(T.PX4_MAIN_OFFBOARD))
 
     def _mission_step(self, now: float, store: TelemetryStore) -> None:
         """MISSION and DONE: PILOT when the FC leaves OFFBOARD; MISSION -> DONE once settled at the
@@ -357,14 +344,14 @@ class Sequencer(PhaseMachine):
         hb = store.heartbeat
         if hb is not None and hb.main != T.PX4_MAIN_OFFBOARD:
             name = hb.mode_name
-            self._goto(now, Phase.PILOT, f"FC switched to {name}")
-            self._status(T.MAV_SEVERITY_NOTICE, f"companion: FC left OFFBOARD ({name}), standing by")
-            self._emit(now, "pilot", f"FC left OFFBOARD for {name} without a request; companion stops commanding", mode=name)
+            self.goto(now, Phase.PILOT, f"FC switched to {name}")
+            self.status(T.MAV_SEVERITY_NOTICE, f"companion: FC left OFFBOARD ({name}), standing by")
+            self.emit(now, "pilot", f"FC left OFFBOARD for {name} without a request; companion stops commanding", mode=name)
         elif self.phase is Phase.MISSION:
             self._mission_settle(now)
         elif self.mission.end == "land":
-            self._goto(now, Phase.LAND, "mission end: land")
-            self._send(now, T.cmd_set_mode(T.PX4_MAIN_AUTO, T.PX4_AUTO_LAND))
+            self.goto(now, Phase.LAND, "mission end: land")
+            self.send(now, T.cmd_set_mode(T.PX4_MAIN_AUTO, T.PX4_AUTO_LAND))
 
     def _mission_settle(self, now: float) -> None:
         """DONE once the reference is finished and the vehicle has stayed within acceptance_radius_m
@@ -374,67 +361,16 @@ class Sequencer(PhaseMachine):
             if self._settle_t0 is None:
                 self._settle_t0 = now
             if now - self._settle_t0 >= self.cfg.mission_settle_s:
-                self._goto(now, Phase.DONE, "mission complete")
+                self.goto(now, Phase.DONE, "mission complete")
                 self.mission_completed = True
-                self._emit(now, "mission_complete", "reference finished and vehicle settled at the last waypoint",
+                self.emit(now, "mission_complete", "reference finished and vehicle settled at the last waypoint",
                            dist_m=dist_to_goal_m)
-                self._status(T.MAV_SEVERITY_INFO, "companion: mission complete")
+                self.status(T.MAV_SEVERITY_INFO, "companion: mission complete")
         else:
             self._settle_t0 = None
 
     def _land_step(self, now: float, store: TelemetryStore) -> None:
-        hb = store.heartbeat
-        if hb is not None and not hb.armed:
-            on_ground = on_ground_or_unknown(store.ext_state)
-            self._goto(now, Phase.LANDED, "landed and disarmed" if on_ground else "disarmed")
-            self._emit(now, "landed", "the FC landed and disarmed")
-            self._status(T.MAV_SEVERITY_INFO, "companion: landed")
-            return
-        if fc_in_mode(hb, T.PX4_MAIN_AUTO, T.PX4_AUTO_LAND):
-            self._land_confirmed = True
-        elif self._land_confirmed and hb is not None:  # left AUTO.LAND without us: the pilot's
-            self._goto(now, Phase.PILOT, f"FC switched to {hb.mode_name} while landing")
-            self._emit(now, "pilot", f"FC left AUTO.LAND for {hb.mode_name}; companion stands by", mode=hb.mode_name)
-            return
-        elif self._due(now):
-            self._send(now, T.cmd_set_mode(T.PX4_MAIN_AUTO, T.PX4_AUTO_LAND))
-        if not self._land_warned and now - (self.phase_t0 or now) > self.cfg.land_timeout_s:
-            self._land_warned = True
-            self._emit(now, "warning", f"not landed {self.cfg.land_timeout_s:.0f} s after AUTO.LAND")
+        self._landing.step(self, now, store)
 
     def _failsafe_step(self, now: float, store: TelemetryStore) -> None:
-        """AUTO.LOITER requested until the HEARTBEAT shows it, then (lost telemetry only) the recovery."""
-        hb = store.heartbeat
-        loiter = fc_in_mode(hb, T.PX4_MAIN_AUTO, T.PX4_AUTO_LOITER)
-        if self._tries >= 0:
-            if loiter and self._last_send is not None and store.heartbeat_count > self._hb_base:
-                self._emit(now, "failsafe", "FC in AUTO.LOITER", mode=hb.mode_name)
-                self._tries = -1  # confirmed: stop sending
-            elif self._due(now):
-                self._hb_base = store.heartbeat_count
-                self._send(now, T.cmd_set_mode(T.PX4_MAIN_AUTO, T.PX4_AUTO_LOITER))
-        else:
-            self._recover_step(now, store, loiter)
-
-    def _recover_step(self, now: float, store: TelemetryStore, loiter: bool) -> None:
-        """FAILSAFE for lost/invalid telemetry, AUTO.LOITER confirmed: take the vehicle back once the
-        telemetry has been fresh and valid for recover_s and the FC still holds where we left it."""
-        wd = self.cfg.watchdog
-        if not self._failsafe_recoverable or self.recoveries >= wd.max_recoveries:
-            return
-        ok = (loiter and store.heartbeat.armed and in_air_or_unknown(store.ext_state)
-              and self._fresh(now, store) and not estimate_invalid(store))
-        if not ok:
-            self._fresh_since = None
-            return
-        if self._fresh_since is None:
-            self._fresh_since = now
-        if now - self._fresh_since < wd.recover_s:
-            return
-        self.recoveries += 1
-        self._failsafe_recoverable = False
-        self._goto(now, Phase.PRESTREAM, f"telemetry fresh for {wd.recover_s:.1f} s: taking the vehicle back "
-                   f"({self.recoveries} of at most {wd.max_recoveries})")
-        self._emit(now, "recovered", "telemetry back: the companion flies the rest of the mission from here",
-                   recoveries=self.recoveries, mission_completed=self.mission_completed)
-        self._status(T.MAV_SEVERITY_NOTICE, f"companion: telemetry back, resuming ({self.recoveries})")
+        self._failsafe_unit.step(self, now, store, self.mission_completed)
