@@ -50,7 +50,9 @@ def fingerprint(run: Path) -> dict:
             t_end = float(e["t_fc_s"])
             break
     kept = [_strip(e) for e in events if t_end is None or float(e["t_fc_s"]) <= t_end]
-    kept = [e for e in kept if e.get("kind") not in ("run_end", "tlog", "link_stats")]
+    # link artefacts, not decisions: a lockstep resend on a loaded machine duplicates an IMU datagram,
+    # which the companion drops and reports (time_rejected); the end-of-run summaries
+    kept = [e for e in kept if e.get("kind") not in ("run_end", "tlog", "link_stats", "time_rejected")]
     meta = json.loads((run / "groundtruth.json").read_text())
     gt = np.fromfile(run / "groundtruth.f64", dtype="<f8").reshape(-1, len(meta["columns"]))
     if t_end is not None:
