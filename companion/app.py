@@ -31,13 +31,10 @@ from __future__ import annotations
 
 import asyncio
 import gc
-import json
 import logging
 import os
 import socket
-import statistics
 import time
-from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Callable
 
@@ -48,41 +45,16 @@ from companion.io.link import UdpLink
 from companion.io.runlog import RunLog
 from companion.mission.sequencer import Phase
 from companion.telemetry import TelemetryStore
-from companion.types import PX4_AUTO_LOITER, PX4_MAIN_AUTO, Event, ImuMsg, Telemetry, cmd_set_mode
+from companion.types import Event, ImuMsg, Telemetry
 from companion.mission.watchdog import FcPacing
+from companion.run_end import RunResult, shutdown  # noqa: F401  (RunResult re-exported)
 
 log = logging.getLogger("companion.io.link")
 
 SILENCE_POLL_S = 0.005
-COMMANDING_PHASES = frozenset({Phase.OFFBOARD, Phase.MISSION, Phase.DONE})
 HEARTBEAT_PERIOD_S = 1.0
 
 StopWhen = None | str | Callable[[StepOutput], bool]
-
-
-def tick_stats(samples: list[float]) -> dict[str, float]:
-    """{"n", "median", "p99", "max"} of per-tick times in microseconds (zeros when empty)."""
-    if not samples:
-        return {"n": 0, "median": 0.0, "p99": 0.0, "max": 0.0}
-    s = sorted(samples)
-    return {"n": len(s), "median": float(statistics.median(s)), "p99": float(s[min(len(s) - 1, int(0.99 * len(s)))]),
-            "max": float(s[-1])}
-
-
-@dataclass(frozen=True)
-class RunResult:
-    mission_completed: bool
-    reason: str  # "mission_complete", "stop_when", "time_limit", "cancelled", "error: ..."
-    tick_us: dict[str, float]  # {"n", "median", "p99", "max"} of core.step + encoding per IMU tick, us
-    final_phase: str
-    fc_time_s: float | None  # FC (sim) time at the end
-    imu_ticks: int
-    setpoints_sent: int
-    out_dir: str | None
-    link_stats: dict[str, Any] | None = None  # what the link dropped and why (Codec.link_stats + time sanity)
-
-    def as_dict(self) -> dict[str, Any]:
-        return asdict(self)
 
 
 class _Stop(Exception):
@@ -379,7 +351,7 @@ async def run_companion(
             reason = f"error: {eg.exceptions[0]!r}"
             raise
     finally:
-        result = _shutdown(runner, link, runlog, reason, out_path)
+        result = shutdown(runner, link, runlog, reason, out_path)
     return result
 
 
@@ -392,51 +364,3 @@ async def _run_tasks(runner: _Runner, busy_poll: bool) -> None:
         tg.create_task(runner.silence_watch(), name="silence_watch")
         if busy_poll:
             tg.create_task(runner.busy_poll(), name="busy_poll")
-
-def _shutdown(runner: _Runner | None, link: UdpLink, runlog: RunLog | None, reason: str,
-              out_path: Path | None) -> RunResult:
-    """End of a run, whatever ended it: hand the vehicle back, close the link, the closing events, result.json."""
-    if runner is not None and runner.core.phase in COMMANDING_PHASES:
-        _hand_back(runner, link, runlog)
-    link.close()
-    result = _result(runner, reason, out_path)
-    if runlog is not None and link.tlog is not None:  # malformed bytes kept out of mavlink.tlog
-        runlog.event(Event(result.fc_time_s or 0.0, "tlog", f"{link.tlog.frames} frames written, "
-                           f"{link.tlog.dropped_bytes} bytes dropped (not whole CRC-valid frames)",
-                           {"frames": link.tlog.frames, "dropped_bytes": link.tlog.dropped_bytes}))
-    if runlog is not None:
-        if result.link_stats is not None:
-            runlog.event(Event(result.fc_time_s or 0.0, "link_stats", "link drops", result.link_stats))
-        runlog.event(Event(result.fc_time_s or 0.0, "run_end", reason, {"final_phase": result.final_phase}))
-        runlog.close()
-    if out_path is not None:
-        (out_path / "result.json").write_text(json.dumps(result.as_dict(), indent=2) + "\n")
-    return result
-
-
-def _hand_back(runner: _Runner, link: UdpLink, runlog: RunLog | None) -> None:
-    """We were flying the vehicle: hand it back to the FC's hold mode (AUTO.LOITER) before going away."""
-    try:
-        link.send(runner.codec.encode_command_long(cmd_set_mode(PX4_MAIN_AUTO, PX4_AUTO_LOITER)))
-        if runlog is not None:
-            runlog.event(Event(runner.store.fc_time_s or 0.0, "handover",
-                               "companion stopping: requested AUTO.LOITER"))
-    except Exception:  # the link may already be gone; the FC's setpoint-loss failsafe remains
-        pass
-
-
-def _result(runner: _Runner | None, reason: str, out_path: Path | None) -> RunResult:
-    if runner is None:
-        return RunResult(False, reason, tick_stats([]), Phase.WAIT_LINK.value, None, 0, 0,
-                         str(out_path) if out_path else None)
-    return RunResult(
-        mission_completed=runner.core.mission_completed,
-        reason=reason,
-        tick_us=tick_stats(runner.tick_us),
-        final_phase=runner.core.phase.value,
-        fc_time_s=runner.store.fc_time_s,
-        imu_ticks=len(runner.tick_us),
-        setpoints_sent=runner.setpoints_sent,
-        out_dir=str(out_path) if out_path else None,
-        link_stats=runner.link_stats(),
-    )

@@ -5,7 +5,7 @@
   exception is the command line's dispatcher (``cli.py``), which imports an evaluation module only
   inside the branch of its own subcommand (sim, sweep, plot), after checking the ``sim`` extra is
   installed; never at module level.
-* The pure core (maths, estimation, contact, control, modes, mission, ``core.py``, ``config.py``,
+* The pure core (maths, estimation, contact, control, modes, mission, ``core.py``, ``config/``,
   ``types.py``, ``telemetry.py``)
   imports no asyncio, sockets, clocks, threads or processes, nor the app, the link or the logs:
   it takes time and measurements as arguments and returns commands.
@@ -25,9 +25,9 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 PKG = ROOT / "companion"
 FLIGHT = sorted(p for p in PKG.rglob("*.py") if "evaluation" not in p.relative_to(PKG).parts)
-CORE_DIRS = ("maths", "estimation", "contact", "control", "modes", "mission")
+CORE_DIRS = ("maths", "estimation", "contact", "control", "modes", "mission", "config")
 CORE = sorted([p for d in CORE_DIRS for p in (PKG / d).rglob("*.py")]
-              + [PKG / "core.py", PKG / "config.py", PKG / "types.py", PKG / "telemetry.py"])
+              + [PKG / "core.py", PKG / "types.py", PKG / "telemetry.py"])
 
 NOT_IN_FLIGHT = ("companion.evaluation", "sitl_shim", "pybullet", "matplotlib", "tqdm")
 NOT_IN_CORE = ("asyncio", "socket", "select", "selectors", "threading", "time", "datetime", "subprocess",

@@ -23,7 +23,7 @@ from companion.modes.retreat import Retreat
 from companion.modes.shaper import KinState, heading_of
 from companion.modes.slide import Slide, slide_direction
 from companion.maths.vehicle import GRAVITY_M_S2, thrust_curve
-from companion.contact.wallmap import line_from
+from companion.contact.wall_line import line_from
 
 ROOT = Path(__file__).resolve().parents[1]
 VEH = load_vehicle(ROOT / "config/x8_coaxial.yaml")

@@ -9,8 +9,11 @@ import time
 import pytest
 
 from companion.config import WallMapConfig
-from companion.contact.wallmap import (CircularMean, WallMap, approach_weight, circular_mean, face_for_wall, face_yaw_for_wall,
-                               line_from, w_normal, w_rot, wall_normal_from_yaw, yaw_for_face, yaw_rate_law)
+from companion.contact.approach_helpers import (CircularMean, approach_weight, circular_mean, face_for_wall,
+                                                face_yaw_for_wall, w_normal, w_rot, wall_normal_from_yaw, yaw_for_face,
+                                                yaw_rate_law)
+from companion.contact.wall_line import line_from
+from companion.contact.wallmap import WallMap
 from companion.maths.rotations import wrap_pi
 
 

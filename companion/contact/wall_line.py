@@ -38,6 +38,27 @@ class WallLine:
         d = self.offset_m
         return (d * self.n_xy[0] + s * self.t_xy[0], d * self.n_xy[1] + s * self.t_xy[1])
 
+    def to_dict(self, z_ned: float | None) -> dict:
+        """map.json's line: angle and offset in NED, the traced extent as two end points at ``z_ned``."""
+        p0, p1 = self.point_at(self.extent[0]), self.point_at(self.extent[1])
+        zz = 0.0 if z_ned is None else z_ned
+        return {
+            "valid": True,
+            "source": self.source,
+            "theta_rad": self.theta_rad,
+            "theta_deg": math.degrees(self.theta_rad),
+            "offset_m": self.offset_m,
+            "normal_ned": [self.n_xy[0], self.n_xy[1], 0.0],
+            "tangent_ned": [self.t_xy[0], self.t_xy[1], 0.0],
+            "wall_yaw_deg": math.degrees(wrap_pi(math.atan2(self.t_xy[1], self.t_xy[0]))),
+            "end_points_ned": [[p0[0], p0[1], zz], [p1[0], p1[1], zz]],
+            "extent_m": [self.extent[0], self.extent[1]],
+            "length_m": self.extent[1] - self.extent[0],
+            "z_ned": z_ned,
+            "confidence": self.confidence,
+            "rms_m": self.rms_m,
+        }
+
 
 def line_from(theta: float, offset: float, **kw) -> WallLine:
     """A WallLine from angle and offset (tests, priors)."""

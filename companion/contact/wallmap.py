@@ -35,8 +35,9 @@ of the data-only fit (``N_eff = W²/Σw²``) and ``rms = sqrt(λ_min)``; with a 
 ``prior_confidence`` (the prior comes from an APPROACH that accumulated ``Σw > W_min``, and SLIDE
 needs some confidence to move tangentially, which is what spreads the points).
 
-The APPROACH confidence weights, the circular yaw mean, the cage-face yaw choice and the yaw-rate
-law are in :mod:`companion.contact.approach_helpers` (re-exported here).
+The line itself (:class:`WallLine`) is in :mod:`companion.contact.wall_line`; the APPROACH
+confidence weights, the circular yaw mean, the cage-face yaw choice and the yaw-rate law are in
+:mod:`companion.contact.approach_helpers`.
 
 Parameters: :class:`companion.config.WallMapConfig` (``wall_map:`` in the companion file).
 
@@ -49,20 +50,7 @@ import math
 from collections.abc import Sequence
 
 from companion.config import WallMapConfig
-from companion.contact.approach_helpers import (  # noqa: F401 (re-exported: the approach helpers lived here)
-    FACES,
-    CircularMean,
-    approach_weight,
-    circular_mean,
-    face_for_wall,
-    face_yaw_for_wall,
-    w_normal,
-    w_rot,
-    wall_normal_from_yaw,
-    yaw_for_face,
-    yaw_rate_law,
-)
-from companion.contact.wall_line import WallLine, line_from  # noqa: F401 (line_from re-exported)
+from companion.contact.wall_line import WallLine
 from companion.maths.rotations import wrap_pi
 
 Vec2 = tuple[float, float]
@@ -418,29 +406,4 @@ class WallMap:
                 "travel_direction": self._dir}
         if ln is None:
             return {"valid": False, **base}
-        p0, p1 = ln.point_at(ln.extent[0]), ln.point_at(ln.extent[1])
-        zz = 0.0 if z is None else z
-        return {
-            "valid": True,
-            "source": ln.source,
-            "theta_rad": ln.theta_rad,
-            "theta_deg": math.degrees(ln.theta_rad),
-            "offset_m": ln.offset_m,
-            "normal_ned": [ln.n_xy[0], ln.n_xy[1], 0.0],
-            "tangent_ned": [ln.t_xy[0], ln.t_xy[1], 0.0],
-            "wall_yaw_deg": math.degrees(wrap_pi(math.atan2(ln.t_xy[1], ln.t_xy[0]))),
-            "end_points_ned": [[p0[0], p0[1], zz], [p1[0], p1[1], zz]],
-            "extent_m": [ln.extent[0], ln.extent[1]],
-            "length_m": ln.extent[1] - ln.extent[0],
-            "z_ned": z,
-            "confidence": ln.confidence,
-            "rms_m": ln.rms_m,
-            **base,
-        }
-
-
-__all__ = [
-    "FACES", "CircularMean", "WallLine", "WallMap", "approach_weight", "circular_mean",
-    "face_for_wall", "face_yaw_for_wall", "line_from", "w_normal", "w_rot", "wall_normal_from_yaw",
-    "yaw_for_face", "yaw_rate_law",
-]
+        return {**ln.to_dict(z), **base}

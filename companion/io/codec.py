@@ -1,192 +1,59 @@
 """The one place where MAVLink meets the companion: encoding, decoding, units, modes.
 
-Everything that knows about MAVLink field names, field order, units, the
-quaternion order on the wire, thrust normalization clipping or PX4's
-``custom_mode`` layout lives here. The rest of the companion sees the typed, SI,
-frame-named values of :mod:`companion.types` (``acc_frd``, ``q_ned_frd`` scalar first,
-``p_ned``, FC times ``t_fc_s`` in seconds, rotor speeds in rad/s ...): every unit and time
-conversion of telemetry happens in :func:`decode` and the fast path below, nowhere else.
-
-MAVLink 2 is forced (``MAVLINK20=1`` before pymavlink is imported) and the
-``common`` dialect is used; MAVLink numbers come from pymavlink, not typed by hand.
-pymavlink 2.4.50's ``common`` lacks ESC_INFO/ESC_STATUS, which PX4 sends for ESC telemetry;
-:mod:`companion.io.mavlink_ext` adds them (upstream layout and CRC extra) and is imported here;
-:func:`esc_status_message` builds one.
+Everything that knows about MAVLink field names, field order, units, the quaternion order on the
+wire, thrust normalization clipping or PX4's ``custom_mode`` layout lives in this package part:
+this module (the :class:`Codec`: trust, parsing, encoding), :mod:`companion.io.decoding` (message
+ids, unit conversions, :func:`decode`), :mod:`companion.io.framing` (the fast path) and
+:mod:`companion.io.signing` (MAVLink 2 signing); every name of those is re-exported here. The rest
+of the companion sees the typed, SI, frame-named values of :mod:`companion.types` (``acc_frd``,
+``q_ned_frd`` scalar first, ``p_ned``, FC times ``t_fc_s`` in seconds, rotor speeds in rad/s ...).
 """
 
 from __future__ import annotations
 
 import math
-import os
-import struct
 from typing import Any, Sequence
 
-os.environ["MAVLINK20"] = "1"
-
-from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
-
-from companion.io import mavlink_ext  # noqa: E402,F401  (registers ESC_INFO / ESC_STATUS in the common dialect)
-from companion.io.mavlink_ext import MAVLink_esc_status_message  # noqa: E402
-from companion.types import (  # noqa: E402
-    AttitudeMsg,
-    CommandAckMsg,
-    CommandLong,
-    EscMsg,
-    EstimatorStatusMsg,
-    ExtSysStateMsg,
-    HeartbeatMsg,
-    HomeMsg,
-    ImuMsg,
-    PositionMsg,
-    StatusText,
-    StatusTextMsg,
-    Telemetry,
-    TimesyncMsg,
-    VibrationMsg,
-    cmd_arm,
-    cmd_set_message_interval,
-    cmd_set_mode,
-    cmd_takeoff,
-    px4_decode_mode,
+from companion.io.decoding import (  # noqa: F401  (re-exported: the codec's users import from here)
+    _src,
+    decode,
+    esc_msg,
+    esc_status_message,
+    imu_msg,
+    mavlink,
+    MAVLink_esc_status_message,
+    ATT_IGNORE_PITCH_RATE,
+    ATT_IGNORE_ROLL_RATE,
+    ATT_IGNORE_YAW_RATE,
+    MSEC_TO_S,
+    MSG_ID_ATTITUDE_QUATERNION,
+    MSG_ID_COMMAND_ACK,
+    MSG_ID_ESC_STATUS,
+    MSG_ID_ESTIMATOR_STATUS,
+    MSG_ID_EXTENDED_SYS_STATE,
+    MSG_ID_HEARTBEAT,
+    MSG_ID_HIGHRES_IMU,
+    MSG_ID_HOME_POSITION,
+    MSG_ID_LOCAL_POSITION_NED,
+    MSG_ID_STATUSTEXT,
+    MSG_ID_TIMESYNC,
+    MSG_ID_VIBRATION,
+    NAMED_VALUE_MAX_CHARS,
+    NON_VEHICLE_MAV_TYPES,
+    RPM_TO_RAD_S,
+    STATUSTEXT_MAX_CHARS,
+    USEC_TO_S,
 )
-
-# --------------------------------------------------------------------------- ids and constants (pymavlink's)
-
-MSG_ID_HEARTBEAT = mavlink.MAVLINK_MSG_ID_HEARTBEAT
-MSG_ID_HIGHRES_IMU = mavlink.MAVLINK_MSG_ID_HIGHRES_IMU
-MSG_ID_ATTITUDE_QUATERNION = mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION
-MSG_ID_LOCAL_POSITION_NED = mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED
-MSG_ID_EXTENDED_SYS_STATE = mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE
-MSG_ID_COMMAND_ACK = mavlink.MAVLINK_MSG_ID_COMMAND_ACK
-MSG_ID_STATUSTEXT = mavlink.MAVLINK_MSG_ID_STATUSTEXT
-MSG_ID_ESC_STATUS = MAVLink_esc_status_message.id
-MSG_ID_VIBRATION = mavlink.MAVLINK_MSG_ID_VIBRATION
-MSG_ID_HOME_POSITION = mavlink.MAVLINK_MSG_ID_HOME_POSITION
-MSG_ID_ESTIMATOR_STATUS = mavlink.MAVLINK_MSG_ID_ESTIMATOR_STATUS
-MSG_ID_TIMESYNC = mavlink.MAVLINK_MSG_ID_TIMESYNC
-
-# SET_ATTITUDE_TARGET type_mask bits
-ATT_IGNORE_ROLL_RATE = mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE
-ATT_IGNORE_PITCH_RATE = mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_PITCH_RATE_IGNORE
-ATT_IGNORE_YAW_RATE = mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE
-
-STATUSTEXT_MAX_CHARS = 50  # STATUSTEXT.text is char[50]
-NAMED_VALUE_MAX_CHARS = 10  # DEBUG_VECT / NAMED_VALUE_FLOAT name is char[10]
-
-# unit and time conversions of the wire's integers (applied here only)
-RPM_TO_RAD_S = 2.0 * math.pi / 60.0
-USEC_TO_S = 1e-6
-MSEC_TO_S = 1e-3
-
-
-
-# --------------------------------------------------------------------------- ESC_STATUS (291)
-
-
-def esc_status_message(
-    time_usec: int,
-    index: int,
-    rpm: Sequence[int],
-    voltage: Sequence[float] = (0.0, 0.0, 0.0, 0.0),
-    current: Sequence[float] = (0.0, 0.0, 0.0, 0.0),
-) -> MAVLink_esc_status_message:
-    """An ESC_STATUS message object (for an FC/simulator side); ``msg.pack(mav)`` gives bytes."""
-    if len(rpm) != 4 or len(voltage) != 4 or len(current) != 4:
-        raise ValueError("ESC_STATUS carries exactly 4 ESCs")
-    return MAVLink_esc_status_message(int(index), int(time_usec), [int(r) for r in rpm], list(voltage), list(current))
-
-
-# --------------------------------------------------------------------------- typed telemetry
-
-
-MAX_SOURCE_NOTICES = 16  # foreign sources logged one by one; the rest only counted
-MAX_SOURCE_STATS = 32  # foreign sources listed in link_stats (the busiest)
-
-
-def _src(msg: Any) -> tuple[int, int]:
-    try:
-        return int(msg.get_srcSystem()), int(msg.get_srcComponent())
-    except Exception:  # a message built locally, never on the wire
-        return 0, 0
-
-
-def imu_msg(time_usec: int, acc_frd: tuple[float, float, float], gyro_frd: tuple[float, float, float]) -> ImuMsg:
-    """HIGHRES_IMU's values as the core sees them (FC time in s; the wire stamp kept to echo)."""
-    return ImuMsg(time_usec * USEC_TO_S, acc_frd, gyro_frd, time_usec)
-
-
-def esc_msg(time_usec: int, index: int, rpm: Sequence[int]) -> EscMsg:
-    """ESC_STATUS's values as the core sees them: FC time in s, unsigned rotor speeds in rad/s."""
-    return EscMsg(time_usec * USEC_TO_S, index, tuple(abs(r) * RPM_TO_RAD_S for r in rpm))
-
-
-def decode(msg: Any) -> Telemetry | None:
-    """Typed telemetry from a pymavlink message; None for messages the companion ignores."""
-    mid = msg.get_msgId()
-    if mid == MSG_ID_HIGHRES_IMU:
-        return imu_msg(
-            int(msg.time_usec),
-            (float(msg.xacc), float(msg.yacc), float(msg.zacc)),
-            (float(msg.xgyro), float(msg.ygyro), float(msg.zgyro)),
-        )
-    if mid == MSG_ID_ATTITUDE_QUATERNION:
-        return AttitudeMsg(
-            int(msg.time_boot_ms) * MSEC_TO_S,
-            (float(msg.q1), float(msg.q2), float(msg.q3), float(msg.q4)),
-            (float(msg.rollspeed), float(msg.pitchspeed), float(msg.yawspeed)),
-        )
-    if mid == MSG_ID_LOCAL_POSITION_NED:
-        return PositionMsg(
-            int(msg.time_boot_ms) * MSEC_TO_S,
-            (float(msg.x), float(msg.y), float(msg.z)),
-            (float(msg.vx), float(msg.vy), float(msg.vz)),
-        )
-    if mid == MSG_ID_ESC_STATUS:
-        r = msg.rpm
-        return esc_msg(int(msg.time_usec), int(msg.index), (int(r[0]), int(r[1]), int(r[2]), int(r[3])))
-    if mid == MSG_ID_HEARTBEAT:
-        main, sub = px4_decode_mode(msg.custom_mode)
-        s, c = _src(msg)
-        return HeartbeatMsg(
-            armed=bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED),
-            main=main,
-            sub=sub,
-            system_status=int(msg.system_status),
-            type=int(msg.type),
-            autopilot=int(msg.autopilot),
-            base_mode=int(msg.base_mode),
-            custom_mode=int(msg.custom_mode),
-            src_system=s,
-            src_component=c,
-        )
-    if mid == MSG_ID_VIBRATION:
-        return VibrationMsg(int(msg.time_usec) * USEC_TO_S,
-                            (int(msg.clipping_0), int(msg.clipping_1), int(msg.clipping_2)))
-    if mid == MSG_ID_EXTENDED_SYS_STATE:
-        return ExtSysStateMsg(int(msg.landed_state), int(msg.vtol_state))
-    if mid == MSG_ID_HOME_POSITION:
-        return HomeMsg(msg.latitude * 1e-7, msg.longitude * 1e-7, msg.altitude * 1e-3,
-                       (float(msg.x), float(msg.y), float(msg.z)),
-                       int(getattr(msg, "time_usec", 0) or 0) * USEC_TO_S)
-    if mid == MSG_ID_ESTIMATOR_STATUS:
-        return EstimatorStatusMsg(int(msg.time_usec) * USEC_TO_S, int(msg.flags))
-    if mid == MSG_ID_TIMESYNC:
-        return TimesyncMsg(int(msg.tc1), int(msg.ts1))
-    if mid == MSG_ID_COMMAND_ACK:
-        s, c = _src(msg)
-        return CommandAckMsg(int(msg.command), int(msg.result), s, c)
-    if mid == MSG_ID_STATUSTEXT:
-        text = msg.text
-        if isinstance(text, (bytes, bytearray)):
-            text = text.decode("utf-8", errors="replace")
-        s, c = _src(msg)
-        return StatusTextMsg(int(msg.severity), str(text).rstrip("\x00"), s, c)
-    return None
-
-
-# --------------------------------------------------------------------------- MAVLink 2 signing (companion.io.signing)
-
-from companion.io.signing import (  # noqa: E402,F401  (re-exported: the codec's users import them from here)
+from companion.io.framing import (  # noqa: F401  (re-exported)
+    _fast_decode,
+    _wire_to_fields,
+    fast_pack,
+    fast_unpack,
+    frame_msg_id,
+    pack,
+    split_packets,
+)
+from companion.io.signing import (  # noqa: F401  (re-exported: the codec's users import them from here)
     MAVLINK_IFLAG_SIGNED,
     SIGNATURE_LEN,
     SIGNING_KEY_LEN,
@@ -202,9 +69,21 @@ from companion.io.signing import (  # noqa: E402,F401  (re-exported: the codec's
     signing_time_now,
     MavlinkSigning,
 )
+from companion.types import (  # noqa: F401
+    CommandLong,
+    ImuMsg,
+    StatusText,
+    Telemetry,
+    TimesyncMsg,
+    cmd_arm,
+    cmd_set_message_interval,
+    cmd_set_mode,
+    cmd_takeoff,
+)
 
 
-# --------------------------------------------------------------------------- the codec object
+MAX_SOURCE_NOTICES = 16  # foreign sources logged one by one; the rest only counted
+MAX_SOURCE_STATS = 32  # foreign sources listed in link_stats (the busiest)
 
 
 def _finite_all(vals: Sequence[float]) -> bool:
@@ -212,150 +91,6 @@ def _finite_all(vals: Sequence[float]) -> bool:
         if not math.isfinite(v):
             return False
     return True
-
-
-def split_packets(data: bytes) -> list[bytes]:
-    """Split a datagram into MAVLink packets by their framing (v1 0xFE, v2 0xFD incl. signature).
-
-    Bytes that do not start a packet are kept as one trailing chunk so nothing is lost.
-    """
-    out: list[bytes] = []
-    i, n = 0, len(data)
-    while i < n:
-        magic = data[i]
-        if magic == 0xFD and i + 3 <= n:
-            size = 12 + data[i + 1] + (13 if data[i + 2] & 0x01 else 0)
-        elif magic == 0xFE and i + 2 <= n:
-            size = 8 + data[i + 1]
-        else:
-            out.append(data[i:])
-            break
-        out.append(data[i:i + size])
-        i += size
-    return out
-
-
-try:
-    from fastcrc.crc16 import mcrf4xx as _crc16  # what pymavlink itself uses when present
-except Exception:  # pragma: no cover - fastcrc is a pymavlink dependency
-    _crc16 = None
-
-
-def _imu(v: tuple) -> Telemetry:
-    return imu_msg(v[0], (v[1], v[2], v[3]), (v[4], v[5], v[6]))
-
-
-def _att(v: tuple) -> Telemetry:
-    return AttitudeMsg(v[0] * MSEC_TO_S, (v[1], v[2], v[3], v[4]), (v[5], v[6], v[7]))
-
-
-def _pos(v: tuple) -> Telemetry:
-    return PositionMsg(v[0] * MSEC_TO_S, (v[1], v[2], v[3]), (v[4], v[5], v[6]))
-
-
-def _esc(v: tuple) -> Telemetry:
-    return esc_msg(v[0], v[13], (v[1], v[2], v[3], v[4]))
-
-
-# msg id -> (wire struct incl. extensions, crc_extra, builder from the unpacked wire-order tuple)
-_FAST: dict[int, tuple[Any, int, Any]] = {
-    cls.id: (cls.unpacker, cls.crc_extra, build)
-    for cls, build in ((mavlink.MAVLink_highres_imu_message, _imu),
-                       (mavlink.MAVLink_attitude_quaternion_message, _att),
-                       (mavlink.MAVLink_local_position_ned_message, _pos),
-                       (MAVLink_esc_status_message, _esc))
-}
-
-
-def frame_msg_id(frame: bytes) -> int | None:
-    """Message id of an unsigned MAVLink 2 frame (None for MAVLink 1, signed or short frames)."""
-    if len(frame) < 12 or frame[0] != 0xFD or frame[2] & 0x01:
-        return None
-    return frame[7] | (frame[8] << 8) | (frame[9] << 16)
-
-
-def fast_unpack(frame: bytes, unpacker: Any, crc_extra: int, signed: bool = False) -> tuple | None:
-    """Wire-order field values of one MAVLink 2 frame, CRC-checked; None if the length or CRC is
-    wrong. The caller has checked the message id (:func:`frame_msg_id`) and, for a ``signed`` frame
-    (13-byte signature block after the CRC), the signature."""
-    plen = frame[1]
-    if len(frame) != 12 + plen + (SIGNATURE_LEN if signed else 0) or _crc16 is None:
-        return None
-    crc = _crc16(frame[1:10 + plen] + bytes((crc_extra,)), 0xFFFF)
-    if crc != frame[10 + plen] | (frame[11 + plen] << 8):
-        return None
-    payload = frame[10:10 + plen]
-    size = unpacker.size
-    if plen < size:  # MAVLink 2 drops trailing zero bytes
-        payload += bytes(size - plen)
-    return unpacker.unpack_from(payload)
-
-
-def _fast_decode(frame: bytes, signed_ok: bool = False) -> Telemetry | None:
-    """Typed message from one frame of a hot message type; None otherwise (other types,
-    MAVLink 1, signed unless ``signed_ok`` (its signature checked by the caller), bad length or bad
-    CRC: the caller falls back to pymavlink)."""
-    if len(frame) < 12 or frame[0] != 0xFD:
-        return None
-    signed = frame[2] & MAVLINK_IFLAG_SIGNED
-    if signed and not signed_ok:
-        return None
-    spec = _FAST.get(frame[7] | (frame[8] << 8) | (frame[9] << 16))
-    if spec is None:
-        return None
-    unpacker, crc_extra, build = spec
-    values = fast_unpack(frame, unpacker, crc_extra, signed)
-    return build(values) if values is not None else None
-
-
-_V2_HEADER = struct.Struct("<BBBBBBBHB")
-_CRC = struct.Struct("<H")
-
-
-def pack(mav: Any, msg: Any) -> bytes:
-    """Bytes of a pymavlink message on link ``mav``, advancing its sequence number (pymavlink only
-    advances it in ``MAVLink.send``, which a byte-moving link does not use)."""
-    b = msg.pack(mav)
-    mav.seq = (mav.seq + 1) % 256
-    return b
-
-
-def fast_pack(mav: Any, cls: Any, *wire_values: Any, signing: MavlinkSigning | None = None) -> bytes:
-    """MAVLink 2 packet of message class ``cls`` from its field values in wire order
-    (``cls.ordered_fieldnames``, arrays flattened), as pymavlink would pack it but without
-    building a message object; signed by ``signing`` if given. A pymavlink link set up to sign by
-    itself (``mav.signing.sign_outgoing``, no ``signing``) goes through pymavlink."""
-    payload = cls.unpacker.pack(*wire_values)
-    if signing is None and mav.signing.sign_outgoing:
-        return pack(mav, cls(*_wire_to_fields(cls, wire_values)))
-    plen = len(payload)
-    while plen > 1 and payload[plen - 1] == 0:  # MAVLink 2 payload truncation
-        plen -= 1
-    mid = cls.id
-    iflags = MAVLINK_IFLAG_SIGNED if signing is not None else 0
-    body = _V2_HEADER.pack(0xFD, plen, iflags, 0, mav.seq, mav.srcSystem, mav.srcComponent, mid & 0xFFFF, mid >> 16)
-    body += payload[:plen]
-    crc = _crc16(body[1:] + bytes((cls.crc_extra,)), 0xFFFF) if _crc16 is not None \
-        else mavlink.x25crc(body[1:] + bytes((cls.crc_extra,))).crc
-    mav.seq = (mav.seq + 1) % 256
-    if signing is not None:
-        return signing.sign(body + _CRC.pack(crc))
-    return body + _CRC.pack(crc)
-
-
-def _wire_to_fields(cls: Any, wire_values: tuple) -> list[Any]:
-    """Constructor arguments (``cls.fieldnames`` order) from flattened wire-order values."""
-    grouped, i = [], 0
-    for n in cls.lengths:
-        grouped.append(list(wire_values[i:i + n]) if n > 1 else wire_values[i])
-        i += n
-    return [grouped[o] for o in cls.orders]
-
-
-# MAV_TYPE values that are not a vehicle: their HEARTBEAT never identifies the FC
-NON_VEHICLE_MAV_TYPES = frozenset(getattr(mavlink, f"MAV_TYPE_{name}") for name in (
-    "GCS", "ONBOARD_CONTROLLER", "GIMBAL", "ADSB", "CAMERA", "CHARGING_STATION", "FLARM", "SERVO", "ODID", "BATTERY",
-    "PARACHUTE", "LOG", "OSD", "IMU", "GPS", "WINCH", "ILLUMINATOR"))
 
 
 class Codec:

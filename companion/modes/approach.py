@@ -21,7 +21,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from companion.config import ApproachConfig, Vehicle
-from companion.contact.wallmap import CircularMean, face_for_wall, w_normal, w_rot, wall_normal_from_yaw, yaw_for_face
+from companion.contact.approach_helpers import CircularMean, face_for_wall, w_normal, w_rot, wall_normal_from_yaw, yaw_for_face
 from companion.types import AttitudeCommand
 from companion.estimation.wrench import WrenchEstimate
 from companion.maths.rotations import wrap_pi, yaw_of

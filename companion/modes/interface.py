@@ -24,7 +24,7 @@ from companion.types import Event
 from companion.types import StatusText
 
 if TYPE_CHECKING:
-    from companion.contact.wallmap import WallLine
+    from companion.contact.wall_line import WallLine
     from companion.estimation.wrench import WrenchEstimate
     from companion.modes.resume import ResumeBlend
 

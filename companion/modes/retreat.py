@@ -19,7 +19,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from companion.config import RetreatConfig, Vehicle
-from companion.contact.wallmap import face_for_wall
+from companion.contact.approach_helpers import face_for_wall
 from companion.types import AttitudeCommand
 from companion.maths.rotations import wrap_pi, yaw_of
 from companion.maths.vehicle import GRAVITY_M_S2, ThrustCurve, thrust_curve

@@ -25,7 +25,7 @@ from companion.types import AttitudeCommand
 from companion.estimation.wrench import WrenchEstimate
 from companion.maths.rotations import q_rotate, wrap_pi, yaw_of
 from companion.maths.vehicle import GRAVITY_M_S2, ThrustCurve
-from companion.contact.wallmap import yaw_rate_law
+from companion.contact.approach_helpers import yaw_rate_law
 from companion.modes.interface import ModeStatus
 from companion.control.force import MIN_LIFT_FRACTION, attitude_from_force
 from companion.maths.vectors import clamp

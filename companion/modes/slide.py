@@ -30,7 +30,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from companion.config import SlideConfig, Vehicle
-from companion.contact.wallmap import WallLine, face_for_wall, yaw_for_face
+from companion.contact.approach_helpers import face_for_wall, yaw_for_face
+from companion.contact.wall_line import WallLine
 from companion.types import AttitudeCommand
 from companion.estimation.wrench import WrenchEstimate
 from companion.maths.rotations import wrap_pi, yaw_of

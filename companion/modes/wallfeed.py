@@ -14,7 +14,9 @@ from __future__ import annotations
 import math
 
 from companion.config import ApproachConfig, PipelineConfig
-from companion.contact.wallmap import WallLine, WallMap, w_normal, w_rot, wall_normal_from_yaw
+from companion.contact.wallmap import WallMap
+from companion.contact.approach_helpers import w_normal, w_rot, wall_normal_from_yaw
+from companion.contact.wall_line import WallLine
 from companion.estimation.wrench import WrenchEstimate
 from companion.maths.rotations import q_rotate, yaw_of
 from companion.modes import events

@@ -1,0 +1,130 @@
+"""Settings of free flight: stream rates, tracking, the watchdog, the estimator, the detector and
+the post-impact stabilizer."""
+
+from __future__ import annotations
+
+import math
+from typing import Annotated, ClassVar, Literal
+
+from pydantic import AfterValidator, Field
+
+from scenario_schema import AngleRad, NonNeg, Positive, _Model, _finite, deg_field
+from companion.config.base import _Settings, TiltRad, Accel
+
+
+class StreamRates(_Model):
+    highres_imu_hz: Positive = 250.0
+    attitude_quaternion_hz: Positive = 250.0
+    local_position_ned_hz: Positive = 50.0
+    # rotor speeds at the IMU rate: the moment observer needs current torques; 0 asks the FC to
+    # stop the stream (interval -1): flight on the command model (what a PX4 without ESC telemetry gives)
+    esc_status_hz: NonNeg = 250.0
+    extended_sys_state_hz: Positive = 5.0
+    # VIBRATION's accelerometer clipping count (PX4 onboard default 0.5 Hz): impacts that clipped
+    # the accelerometer are flagged (their impulse direction is distorted)
+    vibration_hz: Positive = 20.0
+    estimator_status_hz: Positive = 5.0  # ESTIMATOR_STATUS flags: position/attitude used only while valid
+    attitude_hz: NonNeg = 0.0  # Euler ATTITUDE is not used; 0 turns PX4's default 100 Hz stream off on this link
+
+
+class TrackingGains(_Settings):
+    """Lee-Leok-McClamroch position loop; gains per unit mass (acceleration per error), NED axes."""
+
+    RENAMED: ClassVar[dict[str, str]] = {"kp": "kp_1_s2", "kv": "kv_1_s", "ki": "ki_1_s3"}
+
+    kp_1_s2: tuple[Positive, Positive, Positive] = (4.0, 4.0, 6.0)  # m/s^2 per m of position error
+    kv_1_s: tuple[Positive, Positive, Positive] = (3.5, 3.5, 4.5)  # m/s^2 per m/s of velocity error
+    ki_1_s3: tuple[NonNeg, NonNeg, NonNeg] = (0.0, 0.0, 0.8)  # m/s^2 per m s of integrated position error
+    integral_limit_m_s2: NonNeg = 2.0
+    max_tilt_rad: TiltRad = deg_field("max_tilt_deg", default=math.radians(30.0))
+    max_accel_m_s2: Accel = 6.0
+    # the mission reference asks at most this fraction of max_tilt for its own acceleration plus the vehicle
+    # file's drag at the segment's speed (companion.mission.reference.AccelBudget); the rest is the feedback's
+    reference_tilt_fraction: Annotated[float, Field(gt=0.0, le=1.0)] = 0.8
+    max_position_error_m: Positive = 2.0
+    max_velocity_error_m_s: Positive = 3.0
+    # the vehicle file's drag at the reference velocity as feed-forward (companion.control.se3); off by default:
+    # on the X8 thesis mission in the shim it made tracking rms 0.041 m instead of 0.036 m
+    drag_feedforward: bool = False
+    # the velocity the position loop feeds back: the FC's ("fc"), or the rate of the FC's position from a
+    # complementary filter with the IMU ("position", companion.estimation.kinematic_observer: for an EKF whose
+    # velocity wanders apart from its position, as EKF2's does on PX4 SIH)
+    velocity_source: Literal["fc", "position"] = "fc"
+    velocity_observer_omega_rad_s: Annotated[float, Field(gt=0.0, le=20.0)] = 2.0
+
+
+class Watchdog(_Model):
+    # judged on the FC's clock: a message whose FC time shows the IMU (position) older than this
+    imu_timeout_s: Annotated[float, Field(gt=0.0, le=0.5), AfterValidator(_finite)] = 0.1
+    position_timeout_s: Annotated[float, Field(gt=0.0, le=2.0), AfterValidator(_finite)] = 0.3
+    # An FC whose clock follows the wall clock (every real one: companion.mission.watchdog.FcPacing) is judged
+    # on the wall clock too: the hold request leaves within imu_timeout_s of its last IMU sample,
+    # whatever else still arrives. For one whose clock does not (a lockstep simulator, slowed or sped
+    # up), silence is judged here: no datagram at all for this long (wall clock, the only clock left
+    # when the link is silent). PX4's own offboard-loss failsafe acts after COM_OF_LOSS_T (1 s); until
+    # then the companion sends nothing anyway (it commands only on a fresh IMU sample). A lockstep
+    # simulator starved by a busy machine is silent for up to ~0.8 s (measured on PX4 SITL) while its clock stands
+    link_timeout_s: Annotated[float, Field(gt=0.0, le=60.0)] = 1.0
+    # after a failsafe for lost or invalid telemetry, once the FC's IMU, attitude, position and estimate are
+    # fresh and valid again for recover_s with the vehicle armed, in the air and still in the hold mode the
+    # companion asked for (nobody else took over), the companion takes it back (PRESTREAM -> OFFBOARD ->
+    # the rest of the mission), at most max_recoveries times in a flight (0: the failsafe latches)
+    recover_s: Annotated[float, Field(gt=0.0, le=60.0)] = 1.0
+    max_recoveries: Annotated[int, Field(ge=0, le=100)] = 3
+
+
+class EstimatorConfig(_Model):
+    """Hybrid external-wrench estimator (DESIGN.md 4): acceleration-based force, momentum-based moment."""
+
+    k_force_1_s: tuple[Positive, Positive, Positive] = (50.0, 50.0, 50.0)  # first-order force filter gains
+    k_moment_1_s: tuple[Positive, Positive, Positive] = (30.0, 30.0, 30.0)  # momentum-observer gains
+    esc_timeout_s: Positive = 0.05  # older ESC rpm: fall back to the command-implied thrust
+    max_gap_s: Positive = 0.05  # an IMU gap longer than this restarts the moment observer
+    drag_compensation: bool = True
+    calibration_s: Positive = 1.0  # hover calibration window before the mission (bias, noise, k_f check)
+    calibration_settle_s: NonNeg = 0.2  # first part of the window not used for the covariance (filter transient)
+    min_calibration_samples: Annotated[int, Field(ge=10)] = 100  # fewer valid ESC samples: calibration fails
+    highpass_tau_s: Positive = 0.5  # high-pass copy used for the contact point (DESIGN.md 4, 6)
+    # Without (usable) ESC telemetry (companion.estimation.wrench, "Without ESC telemetry"):
+    hover_thrust_tau_s: Positive = 5.0  # free-flight refinement of the command model's thrust scale (slow integrator)
+    gyro_torque_tau_s: Positive = 0.2  # gyro moment channel: the unknown control torque's low-pass (slowly varying part)
+    # the command model's calibration window, in the mission (the FC flies the companion's commands
+    # only from then on; the detector is armed when it ends): >= min_calibration_samples at the IMU rate
+    command_calibration_s: Positive = 0.5
+    esc_recover_s: Positive = 1.0  # ESC data are used again only after arriving fresh (<= esc_timeout_s apart) this long
+    esc_absent_s: Positive = 1.0  # no ESC_STATUS for this long: "absent" (else "slow" when not fresh enough)
+
+
+class DetectorConfig(_Model):
+    """Contact detection on the estimated wrench (DESIGN.md 5)."""
+
+    method: Literal["chi2", "cusum", "threshold"] = "chi2"
+    false_alarms_per_hour: Positive = 0.01  # design rate for chi2/cusum thresholds (from hover noise), both channels together
+    force_threshold_n: Positive = 10.0  # thesis-style fixed thresholds ("threshold" method, and before calibration)
+    moment_threshold_nm: Positive = 1.5
+    n_consecutive: Annotated[int, Field(ge=1, le=50)] = 2
+    release_ratio: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.5  # hysteresis: leave below ratio * threshold
+    min_contact_s: NonNeg = 0.1  # dwell before a contact may end
+    min_free_s: NonNeg = 0.2  # dwell before a new contact may start
+    # Lower bounds on the per-axis std used in the normalization. The hover calibration sees
+    # only sensor noise (~0.02 N, ~0.004 N m); in flight the estimate also carries external forces
+    # that are not contact (wind gusts: ~1-1.5 N rms at 1 m/s gusts on this airframe) and
+    # manoeuvre model error (~0.02 N m rms with ESC rpm at the IMU rate). The floors stand for
+    # that free-flight disturbance level; they set the chi2/cusum thresholds (d ~ 6 at 0.01/h:
+    # ~9 N and ~0.3 N m) well below an impact's first-sample force (> 50 N at 0.5 m/s).
+    noise_floor_n: Positive = 1.5
+    noise_floor_nm: Positive = 0.05
+    cusum_shift_sigma: Positive = 3.0  # CUSUM designed for a shift of this many (Mahalanobis) sigmas: k = 3 + shift^2 / 2
+
+
+class StabilizeConfig(_Model):
+    """Post-impact STABILIZE (thesis 2.2.2): level, hold altitude, damp rates, bound yaw."""
+
+    kp_z_1_s2: Positive = 6.0
+    kd_z_1_s: Positive = 4.5
+    kd_xy_1_s: NonNeg = 1.5  # horizontal velocity damping while levelling
+    max_tilt_rad: TiltRad = deg_field("max_tilt_deg", default=math.radians(15.0))
+    max_yaw_rate_rad_s: AngleRad = deg_field("max_yaw_rate_deg_s", default=math.radians(30.0))
+    eps_tilt_rad: AngleRad = deg_field("eps_tilt_deg", default=math.radians(5.0))
+    eps_rate_rad_s: AngleRad = deg_field("eps_rate_deg_s", default=math.radians(10.0))
+    t_min_s: NonNeg = 0.5
