@@ -38,6 +38,8 @@ Suites:
   missions/contact/impact_v??_i?? (speed x incidence), the surface family
   missions/contact/impact_v10_i??_{slick,grippy,bouncy} and the off-centre pole; seed 1, both controllers by default (``--controller contact`` for the
   contact controller alone).
+- ``vehicles``: missions/vehicles/<vehicle>/ for every vehicle file besides the X8: the contact suite
+  (seed 1) and the thesis full mission (seeds 1-10), contact controller (issue 14: no per-vehicle settings).
 - ``freeflight``: missions/freeflight_aggressive.yaml over seeds 1-12 (about 12.7 minutes of
   flight per controller), both controllers, for the false-positive rate.
 """
@@ -67,6 +69,7 @@ def _load(name: str, path: Path) -> Any:
 
 contact_gen = _load("contact_generate", MISSIONS / "contact" / "generate.py")
 mission_gen = _load("mission_generate", MISSIONS / "mission" / "generate.py")
+vehicles_gen = _load("vehicles_generate", MISSIONS / "vehicles" / "generate.py")
 
 
 def _yaml_scalar(v: Any) -> str:
@@ -247,6 +250,19 @@ def _check_surfaces(entries: list[dict[str, Any]]) -> None:
                                  f"{e['params'][key]}")
 
 
+def vehicles_suite(contact_entries: list[dict[str, Any]], full: dict[str, Any]) -> list[dict[str, Any]]:
+    """missions/vehicles/<vehicle>/: the contact suite (seed 1) and the thesis full mission (seeds 1-10) per vehicle."""
+    out = []
+    for vehicle in vehicles_gen.VEHICLES:
+        d = MISSIONS / "vehicles" / vehicle
+        for e in contact_entries:
+            out.append({**e, "path": d / e["path"].name, "name": f"{vehicle}.{e['path'].stem}",
+                        "params": {**e["params"], "vehicle": vehicle}})
+        out.append({**full, "path": d / "thesis_full_mission.yaml", "name": f"{vehicle}.thesis_full_mission",
+                    "params": {**full["params"], "vehicle": vehicle}, "seeds": list(range(1, 11))})
+    return out
+
+
 def main() -> None:
     thesis_c = contact_thesis()
     impacts = impact_grid() + impact_surfaces() + pole()
@@ -261,6 +277,10 @@ def main() -> None:
     perp = next(e for e in thesis_c if e["path"].stem == "thesis_perpendicular")
     hover = entry(MISSIONS / "hover.yaml", {"family": "hover", "obstacle": "none", "speed_m_s": 0.5})
     sweep_entries = with_surface(missions + impacts)
+    vehicle_entries = vehicles_suite(thesis_c + impacts, full)
+    for vehicle in vehicles_gen.VEHICLES:
+        _check_covered([e for e in vehicle_entries if e["params"]["vehicle"] == vehicle], MISSIONS / "vehicles" / vehicle,
+                       "*.yaml")
     thesis_c5 = [{**e, "seeds": [1, 2, 3, 4, 5]} for e in thesis_c]
     suites = {
         "smoke": suite_text(
@@ -278,11 +298,17 @@ def main() -> None:
                      "family (slick / grippy / bouncy walls) and the off-centre pole; params friction and "
                      "restitution on every entry.",
             [1], "both", sweep_entries),
+        "vehicles": suite_text(
+            "vehicles", "Every vehicle file besides the X8 (quad X, octo X, PX4 SIH quad, small quad), the same "
+                        "companion settings: the contact suite (thesis contact cases, impact grid, surface family, "
+                        "off-centre pole; seed 1) and the thesis full mission (seeds 1-10) per vehicle "
+                        "(missions/vehicles/generate.py).",
+            [1], "contact", vehicle_entries),
         "freeflight": suite_text(
             "freeflight", "Aggressive free flight (5 m/s^2, 90 deg/s yaw, 3 m/s, gusty wind) over 12 seeds: "
                           "false positives per flight hour.", list(range(1, 13)), "both", [ff]),
     }
-    _check_speeds(thesis_c + impacts + missions + [full, ff, hover])
+    _check_speeds(thesis_c + impacts + missions + [full, ff, hover] + vehicle_entries)
     _check_surfaces(sweep_entries)
     for name, text in suites.items():
         (HERE / f"{name}.yaml").write_text(text)
