@@ -17,17 +17,19 @@ watchdog:
   position_timeout_s: 0.3
 # Contact modes: sections retreat, approach, slide, resume (companion.modes.slide), wall_map
 # (companion.contact.wallmap), impact (companion.contact.impact), pipeline (mode-manager limits); every key is
-# optional, the full lists with their defaults are in companion/config.py. Angles in degrees
+# optional, the full lists with their defaults are in companion/config/contact.py. Angles in degrees
 # (keys ending in _deg / _deg_s); gains per radian (k_adm_1_rad, yaw_k_1_rad, ...) are plain numbers.
+# Relative to the vehicle file, so one file flies every airframe: _mg forces in units of the weight m g,
+# _mg_cage moments in m g times the cage half-size, _cage distances in cage half-sizes.
 # approach:
 #   v_app_m_s: 0.15         # speed toward the wall
-#   f_touch_n: 2.0          # estimated force along the wall normal that means touching
+#   f_touch_mg: 0.0272      # estimated force along the wall normal that means touching (2 N on the X8)
 #   yaw_align_deg: 4        # face this square to the wall before SLIDE
-#   k_yaw_adm_rad_nm: 0.5  # yaw admittance gain (rad per N m)
+#   k_yaw_adm_rad: 14.7     # yaw admittance gain (rad per m g cage; 0.5 rad per N m on the X8)
 #   timeout_s: 15
 # slide:
 #   v_slide_m_s: 0.30       # tangential speed along the wall
-#   f_contact_n: 4.0        # contact force pressing into the wall
+#   f_contact_mg: 0.0544    # contact force pressing into the wall (4 N on the X8)
 #   psi_alpha_deg: 16       # yaw error at which the tangential motion halves
 #   psi_reset_deg: 25       # yaw error that resets to APPROACH
 #   max_tilt_deg: 20

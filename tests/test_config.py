@@ -15,7 +15,7 @@ import yaml
 from companion.config import (ApproachConfig, CompanionConfig, ConfigError, OutputStageConfig, ResumeConfig,
                               RetreatConfig, SlideConfig, TrackingGains, load_companion_config, load_scenario,
                               load_vehicle, parse_model)
-from companion.maths.vehicle import GRAVITY_M_S2, allocation_matrix, check_allocation, hover_rotor_speed_rad_s, thrust_curve
+from companion.maths.vehicle import GRAVITY_M_S2, allocation_matrix, check_allocation, hover_rotor_speed_rad_s, thrust_curve, vehicle_scale
 
 ROOT = Path(__file__).resolve().parents[1]
 VEHICLES = sorted((ROOT / "config").glob("*.yaml"))
@@ -139,18 +139,18 @@ def test_cli_exit_code_2_and_one_line(tmp_path: Path) -> None:
 def test_contact_sections_defaults_match_the_mode_laws() -> None:
     """The CompanionConfig sections carry the contact modes' historical defaults (radians stored)."""
     cfg = CompanionConfig()
-    assert cfg.retreat.d_s_m == 1.0 and cfg.retreat.hold_s == 0.2
+    assert cfg.retreat.d_s_cage == 2.5 and cfg.retreat.hold_s == 0.2
     assert cfg.retreat.max_yaw_lead_rad == math.radians(20.0) and cfg.retreat.yaw_k_1_rad == 3.0
     assert cfg.approach.yaw_align_rad == math.radians(4.0) and cfg.approach.w_min_s == 0.24
-    assert cfg.approach.k_yaw_adm_rad_nm == 0.5 and cfg.approach.force_normal_fallback is False
+    assert cfg.approach.k_yaw_adm_rad == 14.7 and cfg.approach.force_normal_fallback is False
     assert cfg.slide.psi_alpha_rad == math.radians(16.0) and cfg.slide.k_alpha_psi_1_rad == 40.0
-    assert cfg.slide.max_tilt_rad == math.radians(20.0) and cfg.slide.f_contact_n == 4.0 and cfg.slide.pass_s == 0.02
+    assert cfg.slide.max_tilt_rad == math.radians(20.0) and cfg.slide.f_contact_mg == 0.0544 and cfg.slide.pass_s == 0.02
     assert cfg.resume.t_blend_s == 1.0 and cfg.resume.yaw_rate_max_rad_s == math.radians(30.0)
     assert cfg.wall_map.capacity == 256 and cfg.wall_map.normal_gate_rad == math.radians(40.0)
-    assert cfg.impact.pre_samples == 8 and cfg.impact.mu_max == 0.6
+    assert cfg.impact.pre_s == 0.032 and cfg.impact.mu_max == 0.6
     p = cfg.pipeline
     assert p.map_face_align_rad == math.radians(4.0) and p.resume_ahead_m == 1.0
-    assert p.resume_wall_thickness_m == 0.3 and p.face_normal_margin_m == 0.1
+    assert p.resume_wall_thickness_m == 0.3 and p.face_normal_margin_cage == 0.25
     assert (p.slide_timeout_s, p.approach_timeout_s, p.resume_timeout_s) == (60.0, 20.0, 15.0)
     # the shipped file sets none of them
     assert load_companion_config(ROOT / "config/companion.yaml").slide == cfg.slide
@@ -188,7 +188,7 @@ def test_contact_section_deg_key_is_converted(tmp_path: Path) -> None:
     ("impact: {decay_ratio: 1.5}", "impact.decay_ratio", "less than 1"),
     ("pipeline: {approach_timeout_s: 0}", "pipeline.approach_timeout_s", "greater than 0"),
     ("slide: {tau_dec_s: 2.0}", "slide", "tau_dec_s must be <= tau_acc_s"),
-    ("slide: {f_contact_n: 20}", "slide", "f_contact_n must be <= f_n_max_n"),
+    ("slide: {f_contact_mg: 0.5}", "slide", "f_contact_mg must be <= f_n_max_mg"),
     ("wall_map: {capacity: 4}", "wall_map", "n_establish (8) must be <= capacity (4)"),
 ])
 def test_bad_contact_section_rejected_with_file_field_and_reason(tmp_path: Path, text: str, field: str,
@@ -217,6 +217,24 @@ _RENAMED_ATTRS = {("tracking", "kp"): "kp_1_s2", ("tracking", "kv"): "kv_1_s", (
                   ("retreat", "n_hold"): "hold_s", ("approach", "w_min"): "w_min_s", ("slide", "n_pass"): "pass_s"}
 
 
+# issue 14: (section, former key) -> (key now, what it is relative to)
+_RELATIVE = {
+    ("retreat", "d_s_m"): ("d_s_cage", "cage"),
+    ("approach", "f_push_max_n"): ("f_push_max_mg", "mg"), ("approach", "f_touch_n"): ("f_touch_mg", "mg"),
+    ("approach", "m_flush_nm"): ("m_flush_mg_cage", "mg_cage"), ("approach", "f_fric_max_n"): ("f_fric_max_mg", "mg"),
+    ("approach", "k_yaw_adm_rad_nm"): ("k_yaw_adm_rad", "per_mg_cage"), ("approach", "max_travel_m"): ("max_travel_cage", "cage"),
+    ("slide", "k_n_n_m"): ("k_n_1_s2", "mass"), ("slide", "d_n_n_s_m"): ("d_n_1_s", "mass"),
+    ("slide", "f_contact_n"): ("f_contact_mg", "mg"), ("slide", "f_n_max_n"): ("f_n_max_mg", "mg"),
+    ("slide", "k_t_n_m"): ("k_t_1_s2", "mass"), ("slide", "d_t_n_s_m"): ("d_t_1_s", "mass"),
+    ("slide", "c_damp_n_s_m"): ("c_damp_1_s", "mass"), ("slide", "f_dist_max_n"): ("f_dist_max_mg", "mg"),
+    ("detector", "force_threshold_n"): ("force_threshold_mg", "mg"),
+    ("detector", "moment_threshold_nm"): ("moment_threshold_mg_cage", "mg_cage"),
+    ("detector", "noise_floor_n"): ("noise_floor_mg", "mg"), ("detector", "noise_floor_nm"): ("noise_floor_mg_cage", "mg_cage"),
+    ("impact", "pre_samples"): ("pre_s", "samples"), ("impact", "corner_snap_m"): ("corner_snap_cage", "cage"),
+    ("pipeline", "face_normal_margin_m"): ("face_normal_margin_cage", "cage"),
+}
+
+
 def test_defaults_are_the_ones_before_the_restructuring() -> None:
     old = json.loads((ROOT / "tests/data/companion_defaults_before_issue13.json").read_text())
     new = CompanionConfig().model_dump(mode="json")
@@ -234,6 +252,15 @@ def test_defaults_are_the_ones_before_the_restructuring() -> None:
     assert old["slide"]["face_offset_m"] == 0.4 == 0.5 * load_vehicle(ROOT / "config/x8_coaxial.yaml").cage.size_m[0]
     assert new["slide"]["face_offset_m"] is None
     old["slide"]["face_offset_m"] = None
+    # issue 14: forces, moments, distances and gains relative to the vehicle give the former values on the X8
+    sc = vehicle_scale(load_vehicle(ROOT / "config/x8_coaxial.yaml"))
+    unit = {"mg": sc.weight_n, "mg_cage": sc.moment_scale_nm, "cage": sc.cage_half_m, "mass": sc.mass_kg,
+            "per_mg_cage": 1.0 / sc.moment_scale_nm}
+    for (section, old_key), (new_key, kind) in _RELATIVE.items():
+        was = old[section].pop(old_key)
+        now = new[section][new_key] * unit[kind] if kind != "samples" else round(new[section][new_key] * rate)
+        assert now == pytest.approx(was, rel=0.01, abs=1e-12), (section, old_key)
+        old[section][new_key] = new[section][new_key]
     assert new == old  # every other value, bit for bit (JSON floats round-trip exactly)
 
 

@@ -12,18 +12,25 @@ from scipy.stats import chi2
 from companion.config import DetectorConfig
 from companion.contact.detector import ContactDetector
 from companion.estimation.wrench import CalibrationResult, WrenchEstimate
+from companion.maths.vehicle import VehicleScale
 
 FS = 250.0
 DT = 1.0 / FS
 K_F, K_M = 50.0, 30.0
 SIG_F, SIG_M = 0.5, 0.05  # filtered-estimate std per axis, above the floors used in these tests
+# a vehicle of 73.5 N weight and a 0.4 m cage half-size (the X8's, rounded): the settings' relative
+# forces and moments times these are the newtons and newton metres the detector works in
+SCALE = VehicleScale(7.5, 73.5, 0.4, 29.4, 5.0, 0.28)
+THR_N = (10.0, 1.5)  # the fixed thresholds _cfg sets
 
 
 def _cfg(**kw) -> DetectorConfig:
     """Detector settings with std floors below the synthetic noise, so the statistics under test
     come from the calibration (the shipped floors stand for free-flight disturbances)."""
-    kw.setdefault("noise_floor_n", 0.3)
-    kw.setdefault("noise_floor_nm", 0.03)
+    kw.setdefault("noise_floor_mg", 0.3 / SCALE.weight_n)  # 0.3 N
+    kw.setdefault("noise_floor_mg_cage", 0.03 / SCALE.moment_scale_nm)  # 0.03 N m
+    kw.setdefault("force_threshold_mg", 10.0 / SCALE.weight_n)  # the thesis's 10 N
+    kw.setdefault("moment_threshold_mg_cage", 1.5 / SCALE.moment_scale_nm)  # and 1.5 N m
     return DetectorConfig(**kw)
 
 
@@ -62,8 +69,8 @@ def _run(det, F, M, t0=0.0):
 
 def test_thresholds_from_calibration_and_implied_rate():
     cfg = _cfg(method="chi2")
-    det = ContactDetector(cfg, FS)
-    assert det.method == "threshold" and det.thresholds == (10.0, 1.5)  # before calibration
+    det = ContactDetector(cfg, FS, SCALE)
+    assert det.method == "threshold" and det.thresholds == pytest.approx(THR_N)  # before calibration
     det.set_noise(_cal())
     assert det.method == "chi2"
     p = cfg.false_alarms_per_hour / 2.0 / (3600.0 * K_F / 2.0)
@@ -81,16 +88,16 @@ def test_thresholds_from_calibration_and_implied_rate():
     det.set_noise(_cal(ok=False))
     assert det.method == "threshold" and det.implied_false_alarm_rate_per_h()["force"] is None
     # threshold method: implied rate from the noise model
-    det = ContactDetector(_cfg(method="threshold"), FS)
+    det = ContactDetector(_cfg(method="threshold"), FS, SCALE)
     det.set_noise(_cal())
     r = det.implied_false_alarm_rate_per_h()
-    assert det.thresholds == (10.0, 1.5) and r["force"] < 1e-50
+    assert det.thresholds == pytest.approx(THR_N) and r["force"] < 1e-50
     # cusum: h from the ARL approximation
-    det = ContactDetector(_cfg(method="cusum"), FS)
+    det = ContactDetector(_cfg(method="cusum"), FS, SCALE)
     det.set_noise(_cal())
     r = det.implied_false_alarm_rate_per_h()
     assert r["force"] == pytest.approx(cfg.false_alarms_per_hour / 2.0, rel=1e-6)
-    assert det.thresholds[0] > 10.0
+    assert det.thresholds[0] > THR_N[0]
 
 
 def test_no_false_alarm_in_10_minutes_of_hover_noise():
@@ -101,14 +108,14 @@ def test_no_false_alarm_in_10_minutes_of_hover_noise():
     assert F.std() == pytest.approx(SIG_F, rel=0.05)
     assert np.corrcoef(F[1:, 0], F[:-1, 0])[0, 1] == pytest.approx(math.exp(-K_F * DT), abs=0.01)
     for method in ("chi2", "cusum"):
-        det = ContactDetector(_cfg(method=method), FS)
+        det = ContactDetector(_cfg(method=method), FS, SCALE)
         det.set_noise(_cal())
         outs = _run(det, F, M)
         assert sum(o.onset for o in outs) == 0, method
         assert max(o.stat_force for o in outs) < det.thresholds[0]
     # the same noise with a design rate of 600/h does alarm, in the right order of magnitude:
     # the test can fail, and the K/2 effective-sample model is not wildly off
-    det = ContactDetector(_cfg(method="chi2", false_alarms_per_hour=600.0, min_free_s=0.0, min_contact_s=0.0), FS)
+    det = ContactDetector(_cfg(method="chi2", false_alarms_per_hour=600.0, min_free_s=0.0, min_contact_s=0.0), FS, SCALE)
     det.set_noise(_cal())
     onsets = sum(o.onset for o in _run(det, F, M))
     assert 5 <= onsets <= 500, onsets
@@ -132,7 +139,7 @@ def _step_detect(det, f_step, m_step, n_pre=250, n_post=250, seed=1):
 
 def test_force_step_detected_within_bound():
     cfg = _cfg(method="chi2")
-    det = ContactDetector(cfg, FS)
+    det = ContactDetector(cfg, FS, SCALE)
     det.set_noise(_cal())
     thr = det.thresholds[0]  # ~5.8 sigma
     outs, on, n0 = _step_detect(det, (10.0 * SIG_F, 0.0, 0.0), (0.0, 0.0, 0.0))
@@ -145,20 +152,20 @@ def test_force_step_detected_within_bound():
 
 
 def test_moment_only_step_uses_moment_channel():
-    det = ContactDetector(_cfg(method="chi2"), FS)
+    det = ContactDetector(_cfg(method="chi2"), FS, SCALE)
     det.set_noise(_cal())
     outs, on, n0 = _step_detect(det, (0.0, 0.0, 0.0), (0.0, 0.0, 10.0 * SIG_M))
     assert len(on) == 1 and n0 < on[0] < n0 + 40
     assert outs[on[0]].channel == "moment"
     # and the thesis threshold method on the same data (0.5 N m << 1.5 N m) does not see it
-    det = ContactDetector(_cfg(method="threshold"), FS)
+    det = ContactDetector(_cfg(method="threshold"), FS, SCALE)
     _, on, _ = _step_detect(det, (0.0, 0.0, 0.0), (0.0, 0.0, 10.0 * SIG_M))
     assert on == []
 
 
 def test_debounce_ignores_single_sample_spike():
     for n_cons, expect in ((2, 0), (1, 1)):
-        det = ContactDetector(_cfg(method="chi2", n_consecutive=n_cons), FS)
+        det = ContactDetector(_cfg(method="chi2", n_consecutive=n_cons), FS, SCALE)
         det.set_noise(_cal())
         outs = [det.update(_est(i * DT, (20.0 if i == 10 else 0.0, 0.0, 0.0))) for i in range(50)]
         assert sum(o.onset for o in outs) == expect
@@ -166,7 +173,7 @@ def test_debounce_ignores_single_sample_spike():
 
 def test_hysteresis_and_dwell_times():
     cfg = _cfg(method="threshold", n_consecutive=2, release_ratio=0.5, min_contact_s=0.1, min_free_s=0.2)
-    det = ContactDetector(cfg, FS)
+    det = ContactDetector(cfg, FS, SCALE)
     t = [0.0]
 
     def step(fx, k=1):
@@ -204,10 +211,10 @@ def test_hysteresis_and_dwell_times():
 
 def test_threshold_method_is_the_thesis_test():
     cfg = _cfg(method="threshold", n_consecutive=3)
-    det = ContactDetector(cfg, FS)
+    det = ContactDetector(cfg, FS, SCALE)
     outs = [det.update(_est(i * DT, (0.0, 9.9, 0.0), (0.0, 0.0, 1.49))) for i in range(50)]
     assert not any(o.in_contact for o in outs)
-    assert outs[-1].stat_force == pytest.approx(9.9) and outs[-1].threshold_force == 10.0
+    assert outs[-1].stat_force == pytest.approx(9.9) and outs[-1].threshold_force == pytest.approx(10.0)
     det.reset()
     outs = [det.update(_est(i * DT, (0.0, 6.0, -8.1))) for i in range(5)]  # |f| = 10.08
     assert [o.onset for o in outs] == [False, False, True, False, False]
@@ -218,9 +225,9 @@ def test_threshold_method_is_the_thesis_test():
     outs = [det.update(_est(i * DT, (11.0, 0.0, 0.0), (0.0, 0.0, 1.6))) for i in range(5)]
     assert outs[2].onset and outs[2].channel == "both"
     # chi2 configured but never calibrated: falls back to the thesis thresholds
-    det = ContactDetector(_cfg(method="chi2", n_consecutive=3), FS)
+    det = ContactDetector(_cfg(method="chi2", n_consecutive=3), FS, SCALE)
     outs = [det.update(_est(i * DT, (0.0, 6.0, -8.1))) for i in range(5)]
-    assert outs[2].onset and outs[2].threshold_force == 10.0
+    assert outs[2].onset and outs[2].threshold_force == pytest.approx(10.0)
     # invalid estimates are not counted
     det.reset()
     outs = [det.update(_est(i * DT, (20.0, 0.0, 0.0), valid=(i % 2 == 0))) for i in range(6)]
@@ -231,7 +238,7 @@ def test_cusum_detects_small_sustained_shift_sooner():
     shift = (4.0 * SIG_F, 0.0, 0.0)  # below the chi2 threshold (~5.8 sigma), far below 10 N
     res = {}
     for method in ("cusum", "chi2", "threshold"):
-        det = ContactDetector(_cfg(method=method), FS)
+        det = ContactDetector(_cfg(method=method), FS, SCALE)
         det.set_noise(_cal())
         _, on, n0 = _step_detect(det, shift, (0.0, 0.0, 0.0), n_post=750, seed=5)
         res[method] = (on[0] - n0) * DT if on else math.inf
@@ -243,7 +250,7 @@ def test_cusum_detects_small_sustained_shift_sooner():
 def test_detector_update_cost():
     import time
 
-    det = ContactDetector(_cfg(method="chi2"), FS)
+    det = ContactDetector(_cfg(method="chi2"), FS, SCALE)
     det.set_noise(_cal())
     e = _est(0.0, (0.1, 0.2, 0.1), (0.01, 0.0, 0.0))
     ts = []
@@ -255,3 +262,15 @@ def test_detector_update_cost():
     med = float(np.median(ts)) * 1e6
     print(f"detector update median {med:.2f} us")
     assert med < 30.0  # target < 10 us; loose for shared CI machines
+
+
+def test_fixed_thresholds_and_floors_scale_with_the_vehicle():
+    """The same settings on a vehicle of a fifth of the weight and cage: thresholds and std floors in N and
+    N m scale with its weight and with weight times cage half-size (issue 14)."""
+    cfg = DetectorConfig(method="threshold")
+    small = VehicleScale(1.5, 14.7, 0.2, 2.94, 0.2, 0.02)
+    big, little = ContactDetector(cfg, FS, SCALE), ContactDetector(cfg, FS, small)
+    assert little.thresholds[0] == pytest.approx(big.thresholds[0] * 14.7 / 73.5)
+    assert little.thresholds[1] == pytest.approx(big.thresholds[1] * 2.94 / 29.4)
+    assert little.noise_floor_n == pytest.approx(big.noise_floor_n / 5.0)
+    assert little.noise_floor_nm == pytest.approx(big.noise_floor_nm / 10.0)

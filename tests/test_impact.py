@@ -90,7 +90,7 @@ def test_estimator_integrates_the_impulse_in_the_window():
     """A rectangular 2-sample impulse on a 2 kg body moving at 1 m/s along +x into a wall with
     normal -x rotated: the impulse and the post-impact velocity come out of the ring + window."""
     m = 2.0
-    est = ImpactNormalEstimator(m, 0.3, ImpactNormalConfig(pre_samples=4, window_s=0.02, decay_ratio=0.01))
+    est = ImpactNormalEstimator(m, 0.3, ImpactNormalConfig(pre_s=0.016, window_s=0.02, decay_ratio=0.01))
     dt = 0.004
     n, f_hat, v_pre, v_post = _slipping_impact(e=0.0, wall_deg=180.0)
     dv = (v_post[0] - v_pre[0], v_post[1] - v_pre[1])
@@ -170,7 +170,7 @@ def _fly_impact(est, J, w1, r, v_pre, dt=0.004, moment_scale=1.0):
 
 
 def _est(cage=CAGE):
-    return ImpactNormalEstimator(M, INERTIA[2], ImpactNormalConfig(pre_samples=8, window_s=0.1), cage)
+    return ImpactNormalEstimator(M, INERTIA[2], ImpactNormalConfig(pre_s=0.032, window_s=0.1), cage)
 
 
 @pytest.mark.parametrize("wall_deg, v_pre", [(-150.0, (1.0, 0.0, 0.0)), (-120.0, (1.5, 0.3, 0.0)),
@@ -238,7 +238,7 @@ def test_pre_impact_velocity_filter_follows_acceleration_and_ignores_nan():
 
 def test_config_rejects_bad_values():
     with pytest.raises(ValueError):
-        ImpactNormalConfig(pre_samples=0)
+        ImpactNormalConfig(pre_s=0)
     with pytest.raises(ValueError):
         ImpactNormalConfig(mu_max=0.0)
 

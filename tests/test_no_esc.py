@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from companion.io.codec import RPM_TO_RAD_S, esc_msg
+from companion.maths.vehicle import vehicle_scale
 from companion.config import DetectorConfig, EstimatorConfig, load_companion_config, load_scenario
 from companion.estimation.esc_monitor import EscMonitor
 from companion.contact.detector import ContactDetector
@@ -198,7 +199,7 @@ def _est(f, m=(0.0, 0.0, 0.0), sigma=0.0, t=0.0, moment_valid=False):
 
 def test_detector_force_only_without_esc_and_thrust_axis_uncertainty(veh):
     est, h, cal = _calibrated(veh, 0.9)
-    det = ContactDetector(DetectorConfig(), 250.0)
+    det = ContactDetector(DetectorConfig(), 250.0, vehicle_scale(veh))
     det.set_noise(cal)
     assert not det.moment_enabled
     fa = det.implied_false_alarm_rate_per_h()

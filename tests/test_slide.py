@@ -280,7 +280,7 @@ def test_retreat_moves_away_from_wall_and_turns_to_face() -> None:
     assert heading_of(cmd.q_ned_frd) < math.radians(20.0)
     assert d.status == "active"
     # the target is d_s from the contact point along the normal
-    assert r.progress(r.p_r + (Z,)) == pytest.approx(RetreatConfig().d_s_m)
+    assert r.progress(r.p_r + (Z,)) == pytest.approx(r.d_s_m)
 
 
 def test_retreat_done_and_stuck() -> None:
@@ -340,7 +340,7 @@ def test_approach_moves_toward_wall_then_slides_and_gets_ready() -> None:
     cmd, d = run(a, 200, p=P_AT_WALL, q=q, est=est, t0=0.4)
     assert d.status == "touching" and d.sum_w > 0.0 and d.F_ned[1] > 0.0
     assert d.wall_yaw == pytest.approx(math.radians(2.0), abs=1e-9)
-    assert d.F_ned[0] < c.f_push_max_n + 1e-6  # bounded push
+    assert d.F_ned[0] < a.f_push_max_n + 1e-6  # bounded push
     # settled, moving tangentially in the right direction: ready once sum(w) > W_min
     v = (0.0, 0.1, 0.0)
     for k in range(1, 400):
@@ -457,3 +457,22 @@ def test_per_call_cost() -> None:
             ts.append(time.perf_counter() - t0)
         ts.sort()
         assert ts[len(ts) // 2] < 30e-6, (type(ctrl).__name__, ts[len(ts) // 2])
+
+
+def test_contact_settings_resolve_relative_to_the_vehicle():
+    """One settings file, two airframes (issue 14): forces scale with the weight, stiffness and damping with
+    the mass, distances with the cage half-size, the yaw admittance with weight times cage."""
+    quad = load_vehicle(ROOT / "config/quad_x.yaml")
+    g = GRAVITY_M_S2
+    a8, aq = Approach(VEH), Approach(quad)
+    assert a8.f_touch_n == pytest.approx(2.0, rel=0.01)  # the thesis X8's former absolute value
+    assert aq.f_touch_n == pytest.approx(ApproachConfig().f_touch_mg * 1.6 * g)
+    assert aq.f_push_max_n / a8.f_push_max_n == pytest.approx(1.6 / 7.5)
+    assert aq.max_travel_m / a8.max_travel_m == pytest.approx(0.25 / 0.4)
+    assert aq.k_yaw_adm_rad_nm / a8.k_yaw_adm_rad_nm == pytest.approx((7.5 * 0.4) / (1.6 * 0.25))
+    s8, sq = Slide(VEH), Slide(quad)
+    assert sq.f_contact_n / s8.f_contact_n == pytest.approx(1.6 / 7.5)
+    assert sq.k_n_n_m / s8.k_n_n_m == pytest.approx(1.6 / 7.5) and s8.k_n_n_m == pytest.approx(30.0)
+    assert sq.face_offset_m == 0.25 and s8.face_offset_m == 0.4
+    r8, rq = Retreat(VEH), Retreat(quad)
+    assert r8.d_s_m == pytest.approx(1.0) and rq.d_s_m == pytest.approx(0.625)

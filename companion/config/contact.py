@@ -14,8 +14,14 @@ from companion.config.base import _Settings, TiltRad, Timeout
 # --------------------------------------------------------------------------- contact modes
 # RETREAT / APPROACH / SLIDE / RESUME (companion.modes.slide), the wall map (companion.contact.wallmap), the
 # impact normal (companion.contact.impact) and the mode manager's limits (companion.modes.manager).
-# Gains "per radian" (k_*_1_rad, yaw_k_1_rad, k_r_s_rad, k_yaw_adm_rad_nm) are plain numbers,
-# not angles: they keep their names and are not converted.
+# Gains "per radian" (k_*_1_rad, yaw_k_1_rad, k_r_s_rad) are plain numbers, not angles: they keep
+# their names and are not converted.
+#
+# Relative to the vehicle (issue 14; companion.maths.vehicle.VehicleScale, from the vehicle file), so
+# one settings file flies every airframe: keys ending in ``_mg`` are forces in units of the weight
+# m g; ``_mg_cage`` moments in units of m g times the cage half-size (half the larger horizontal cage
+# size, 0.4 m on the X8); ``_cage`` distances in cage half-sizes; ``_1_s2`` / ``_1_s`` gains per unit
+# mass (force = m k e). The X8's figures in the comments are what the defaults give on the thesis vehicle.
 
 
 def _at_most_half_turn(v: float) -> float:
@@ -48,9 +54,9 @@ class OutputStageConfig(_Settings):
 class RetreatConfig(OutputStageConfig):
     """RETREAT (thesis 2.3.1): back off along the contact normal, square the face up."""
 
-    RENAMED: ClassVar[dict[str, str]] = {"n_hold": "hold_s"}
+    RENAMED: ClassVar[dict[str, str]] = {"n_hold": "hold_s", "d_s_m": "d_s_cage"}
 
-    d_s_m: Positive = 1.0  # retreat point: this far from the contact point along the normal
+    d_s_cage: Positive = 2.5  # retreat point: this far from the contact point along the normal (1.0 m on the X8)
     kp_pos_1_s: Positive = 1.2  # position error -> velocity reference
     v_max_m_s: Positive = 0.5
     kv_1_s: Positive = 2.5  # velocity error -> acceleration
@@ -73,7 +79,9 @@ class RetreatConfig(OutputStageConfig):
 class ApproachConfig(OutputStageConfig):
     """APPROACH (thesis 2.3.2): toward the wall until touching, then square up and start moving along it."""
 
-    RENAMED: ClassVar[dict[str, str]] = {"w_min": "w_min_s"}
+    RENAMED: ClassVar[dict[str, str]] = {
+        "w_min": "w_min_s", "f_push_max_n": "f_push_max_mg", "f_touch_n": "f_touch_mg", "m_flush_nm": "m_flush_mg_cage",
+        "k_yaw_adm_rad_nm": "k_yaw_adm_rad", "f_fric_max_n": "f_fric_max_mg", "max_travel_m": "max_travel_cage"}
 
     v_app_m_s: Positive = 0.15  # speed toward the wall
     v_tan_m_s: Positive = 0.10  # tangential speed once touching (sliding direction)
@@ -81,8 +89,8 @@ class ApproachConfig(OutputStageConfig):
     a_max_m_s2: Positive = 1.5
     kp_t_1_s: NonNeg = 1.0  # tangential position hold before touching
     tau_tan_s: Positive = 0.5  # ramp of the tangential speed once touching
-    f_push_max_n: Positive = 6.0  # bound of the normal push toward the wall
-    f_touch_n: Positive = 2.0  # estimated force along n that means touching (released below half)
+    f_push_max_mg: Positive = 0.0816  # bound of the normal push toward the wall (6.0 N on the X8)
+    f_touch_mg: Positive = 0.0272  # estimated force along n that means touching, released below half (2.0 N)
     k_r_s_rad: NonNeg = 2.0  # w_r = 1 / (1 + k_r |omega_z|)
     k_n_s_m: Positive = 40.0  # w_n = 1 / (1 + exp(k_n (|v_n| - v0)))
     v0_m_s: NonNeg = 0.05
@@ -107,36 +115,40 @@ class ApproachConfig(OutputStageConfig):
     # holding it skewed. A face touching under one corner feels m_z ~ f_n * half face (~2 N m at 6 N);
     # a flush face settles where the centre of pressure balances the moment (m_z -> 0). Friction at
     # the touching corner opposes the turn and leaves a smaller net moment on a grippy wall (mu 0.8):
-    # 0.5 rad/N m turns it there within the APPROACH timeout (0.25 took 19.5 s of the 20 s)
-    k_yaw_adm_rad_nm: NonNeg = 0.5  # rad per N m: a gain, not an angle
+    # 0.5 rad/N m on the X8 turns it there within the APPROACH timeout (0.25 took 19.5 s of the 20 s).
+    # Per unit of m_z / (m g cage half-size): 14.7 is 0.5 rad/N m on the X8
+    k_yaw_adm_rad: NonNeg = 14.7
     yaw_adm_max_rad: TiltRad = deg_field("yaw_adm_max_deg", default=math.radians(10.0))
     tau_mz_s: NonNeg = 0.1
     # wall-yaw samples weigh w_r w_n w_m with w_m = 1 / (1 + (|m_z| / m_flush)^4): a face still
     # turning under a corner contact (|m_z| >> m_flush) does not vote for its own yaw
-    m_flush_nm: NonNeg = 0.15
+    m_flush_mg_cage: NonNeg = 0.0051  # 0.15 N m on the X8
     # while touching, Coulomb friction holds the face: this fraction of the estimated tangential
     # external force is compensated (bounded), as in SLIDE's F_d
     k_fric: NonNeg = 0.5
-    f_fric_max_n: NonNeg = 5.0
+    f_fric_max_mg: NonNeg = 0.068  # 5.0 N on the X8
     alpha_v: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.5  # tangential motion valid if s v_t > alpha_v v_tan
-    max_travel_m: Positive = 2.5  # toward the wall without touching -> no_contact
+    max_travel_cage: Positive = 6.25  # toward the wall without touching -> no_contact (2.5 m on the X8)
     timeout_s: Timeout = 15.0
 
 
 class SlideConfig(OutputStageConfig):
     """SLIDE (thesis 2.4-2.6): normal admittance against the wall, tangential motion along it."""
 
-    RENAMED: ClassVar[dict[str, str]] = {"n_pass": "pass_s"}
+    RENAMED: ClassVar[dict[str, str]] = {
+        "n_pass": "pass_s", "k_n_n_m": "k_n_1_s2", "d_n_n_s_m": "d_n_1_s", "f_contact_n": "f_contact_mg",
+        "f_n_max_n": "f_n_max_mg", "k_t_n_m": "k_t_1_s2", "d_t_n_s_m": "d_t_1_s", "c_damp_n_s_m": "c_damp_1_s",
+        "f_dist_max_n": "f_dist_max_mg"}
 
     # normal channel (admittance)
     v_adm_m_s: Positive = 0.10  # normal velocity reference scale, toward the wall
     k_adm_1_rad: Positive = 5.0  # logistic slope of v_n,ref in |e_psi| (thesis: 5)
     psi_0_rad: PosAngleRad = deg_field("psi_0_deg", default=math.radians(10.0))
-    k_n_n_m: NonNeg = 30.0  # normal stiffness
-    d_n_n_s_m: NonNeg = 15.0  # normal damping
+    k_n_1_s2: NonNeg = 4.0  # normal stiffness per unit mass (30 N/m on the X8)
+    d_n_1_s: NonNeg = 2.0  # normal damping per unit mass (15 N s/m)
     e_pn_max_m: Positive = 0.10  # reference distance kept within this of the measured one
-    f_contact_n: NonNeg = 4.0  # desired contact force pressing into the wall
-    f_n_max_n: Positive = 12.0  # bound of |f_n|
+    f_contact_mg: NonNeg = 0.0544  # desired contact force pressing into the wall (4.0 N on the X8)
+    f_n_max_mg: Positive = 0.163  # bound of |f_n| (12.0 N)
     # tangential channel
     v_slide_m_s: Positive = 0.30
     v_t_max_m_s: Positive = 0.50
@@ -152,13 +164,13 @@ class SlideConfig(OutputStageConfig):
     min_confidence: Fraction = 0.3  # wall confidence needed for tangential motion (2.5.2)
     tau_acc_s: Positive = 0.8  # smoothing when speeding up
     tau_dec_s: Positive = 0.15  # ... and (faster) when slowing down
-    k_t_n_m: NonNeg = 20.0
-    d_t_n_s_m: NonNeg = 12.0
+    k_t_1_s2: NonNeg = 2.667  # tangential stiffness per unit mass (20 N/m on the X8)
+    d_t_1_s: NonNeg = 1.6  # tangential damping per unit mass (12 N s/m)
     e_pt_max_m: Positive = 0.20
     # damping / disturbance term F_d
-    c_damp_n_s_m: NonNeg = 0.0  # extra horizontal velocity damping
+    c_damp_1_s: NonNeg = 0.0  # extra horizontal velocity damping per unit mass
     k_dist: NonNeg = 0.5  # fraction of the estimated tangential external force (friction) compensated
-    f_dist_max_n: NonNeg = 5.0
+    f_dist_max_mg: NonNeg = 0.068  # 5.0 N on the X8
     # output stage (OutputStageConfig), SLIDE's own default: more tilt for the normal and tangential forces
     max_tilt_rad: TiltRad = deg_field("max_tilt_deg", default=math.radians(20.0))
     # safety and wall end
@@ -177,8 +189,8 @@ class SlideConfig(OutputStageConfig):
     def _check(self) -> "SlideConfig":
         if self.tau_dec_s > self.tau_acc_s:
             raise ValueError("tau_dec_s must be <= tau_acc_s (decelerate faster)")
-        if self.f_contact_n > self.f_n_max_n:
-            raise ValueError("f_contact_n must be <= f_n_max_n")
+        if self.f_contact_mg > self.f_n_max_mg:
+            raise ValueError("f_contact_mg must be <= f_n_max_mg")
         return self
 
 
@@ -227,11 +239,13 @@ class WallMapConfig(_Model):
         return self
 
 
-class ImpactNormalConfig(_Model):
+class ImpactNormalConfig(_Settings):
     """Impact normal from the impulse's kinematics (companion.contact.impact)."""
 
-    # ring of samples before the confirmation (~30 ms at 250 Hz) in the impulse
-    pre_samples: Annotated[int, Field(ge=1)] = 8
+    RENAMED: ClassVar[dict[str, str]] = {"pre_samples": "pre_s", "corner_snap_m": "corner_snap_cage"}
+
+    # the impulse starts this long before the confirmation (a ring of round(pre_s * IMU rate) samples, 8 at 250 Hz)
+    pre_s: Positive = 0.032
     window_s: Positive = 0.15  # impulse window after the confirmation (the filtered estimate decays)
     # ... or until |f| has fallen below this fraction of its peak
     decay_ratio: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.03
@@ -244,7 +258,7 @@ class ImpactNormalConfig(_Model):
     sigma_r_m: NonNeg = 0.03
     # corner contacts (the impulse's line of action meets a vertical cage face this close to its
     # edge: the contact is the edge) and their 3-D post-impact kinematics
-    corner_snap_m: NonNeg = 0.04
+    corner_snap_cage: NonNeg = 0.1  # 0.04 m on the X8
     # the raw impulse: the burst of samples with at least this share of the peak raw force
     raw_share: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.2
     # pre-impact velocity: accelerometer-propagated, pulled toward each LOCAL_POSITION_NED sample
@@ -255,8 +269,10 @@ class ImpactNormalConfig(_Model):
     stick_sigma_r_m: NonNeg = 0.005
 
 
-class PipelineConfig(_Model):
+class PipelineConfig(_Settings):
     """Mode manager limits of the slide pipeline (companion.modes.manager)."""
+
+    RENAMED: ClassVar[dict[str, str]] = {"face_normal_margin_m": "face_normal_margin_cage"}
 
     # wall-map points only with the face this square to the line
     map_face_align_rad: PosAngleRad = deg_field("map_face_align_deg", default=math.radians(4.0))
@@ -268,4 +284,5 @@ class PipelineConfig(_Model):
     # safe hover (HOLD) this long: the companion cannot finish the mission, so it stops commanding and hands
     # the vehicle to the FC's hold mode (AUTO.LOITER), for the pilot or the FC's own failsafes
     hold_timeout_s: Timeout = 30.0
-    face_normal_margin_m: NonNeg = 0.1  # contact point this far inside a face's vertical edges: the face normal
+    # contact point this far inside a face's vertical edges: the face normal (0.1 m on the X8)
+    face_normal_margin_cage: NonNeg = 0.25

@@ -95,13 +95,19 @@ class EstimatorConfig(_Model):
     esc_absent_s: Positive = 1.0  # no ESC_STATUS for this long: "absent" (else "slow" when not fresh enough)
 
 
-class DetectorConfig(_Model):
-    """Contact detection on the estimated wrench (DESIGN.md 5)."""
+class DetectorConfig(_Settings):
+    """Contact detection on the estimated wrench (DESIGN.md 5). Forces in units of the weight m g (``_mg``),
+    moments of m g times the cage half-size (``_mg_cage``): companion.maths.vehicle.VehicleScale."""
+
+    RENAMED: ClassVar[dict[str, str]] = {
+        "force_threshold_n": "force_threshold_mg", "moment_threshold_nm": "moment_threshold_mg_cage",
+        "noise_floor_n": "noise_floor_mg", "noise_floor_nm": "noise_floor_mg_cage"}
 
     method: Literal["chi2", "cusum", "threshold"] = "chi2"
     false_alarms_per_hour: Positive = 0.01  # design rate for chi2/cusum thresholds (from hover noise), both channels together
-    force_threshold_n: Positive = 10.0  # thesis-style fixed thresholds ("threshold" method, and before calibration)
-    moment_threshold_nm: Positive = 1.5
+    # thesis-style fixed thresholds ("threshold" method, and before calibration): 10 N and 1.5 N m on the X8
+    force_threshold_mg: Positive = 0.136
+    moment_threshold_mg_cage: Positive = 0.051
     n_consecutive: Annotated[int, Field(ge=1, le=50)] = 2
     release_ratio: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.5  # hysteresis: leave below ratio * threshold
     min_contact_s: NonNeg = 0.1  # dwell before a contact may end
@@ -112,8 +118,9 @@ class DetectorConfig(_Model):
     # manoeuvre model error (~0.02 N m rms with ESC rpm at the IMU rate). The floors stand for
     # that free-flight disturbance level; they set the chi2/cusum thresholds (d ~ 6 at 0.01/h:
     # ~9 N and ~0.3 N m) well below an impact's first-sample force (> 50 N at 0.5 m/s).
-    noise_floor_n: Positive = 1.5
-    noise_floor_nm: Positive = 0.05
+    # 1.5 N and 0.05 N m on the X8
+    noise_floor_mg: Positive = 0.0204
+    noise_floor_mg_cage: Positive = 0.0017
     cusum_shift_sigma: Positive = 3.0  # CUSUM designed for a shift of this many (Mahalanobis) sigmas: k = 3 + shift^2 / 2
 
 

@@ -2,7 +2,7 @@
 
 Two channels, always both evaluated: force (f̂) and moment (m̂). Methods (``cfg.method``):
 
-* ``"threshold"`` — the thesis's test: ``‖f̂‖ > force_threshold_n`` or ``‖m̂‖ > moment_threshold_nm``.
+* ``"threshold"`` — the thesis's test: ``‖f̂‖ > force_threshold_mg m g`` or ``‖m̂‖ > moment_threshold_mg_cage m g h`` (h the cage half-size).
   Used by every method until :meth:`ContactDetector.set_noise` has a good calibration.
 * ``"chi2"`` — normalized residual ``d² = (x-μ)ᵀ Σ⁻¹ (x-μ)`` per channel with the hover mean and
   covariance (diagonal floored at ``noise_floor²``); the statistic is the Mahalanobis distance
@@ -59,6 +59,7 @@ from scipy.stats import chi2  # imported once here: set_noise() runs inside a co
 
 from companion.config import DetectorConfig
 from companion.estimation.wrench import CalibrationResult, WrenchEstimate
+from companion.maths.vehicle import VehicleScale
 
 @dataclass(slots=True)
 class DetectorOutput:
@@ -112,10 +113,15 @@ def cusum_theta(k: float, scale: float = 1.0) -> float:
 
 
 class ContactDetector:
-    def __init__(self, cfg: DetectorConfig, sample_rate_hz: float):
+    def __init__(self, cfg: DetectorConfig, sample_rate_hz: float, scale: VehicleScale):
         if not sample_rate_hz > 0.0:
             raise ValueError("sample_rate_hz must be positive")
         self.cfg = cfg
+        # the settings' forces and moments in N and N m (relative to the vehicle's weight and cage)
+        self.force_threshold_n = cfg.force_threshold_mg * scale.weight_n
+        self.moment_threshold_nm = cfg.moment_threshold_mg_cage * scale.moment_scale_nm
+        self.noise_floor_n = cfg.noise_floor_mg * scale.weight_n
+        self.noise_floor_nm = cfg.noise_floor_mg_cage * scale.moment_scale_nm
         self.sample_rate_hz = float(sample_rate_hz)
         self._n = int(cfg.n_consecutive)
         self._ratio = float(cfg.release_ratio)
@@ -123,8 +129,8 @@ class ContactDetector:
         self._min_free = float(cfg.min_free_s)
         self.calibration: CalibrationResult | None = None
         self.method = "threshold"  # effective method (cfg.method once set_noise succeeded)
-        self._thr_f = float(cfg.force_threshold_n)
-        self._thr_m = float(cfg.moment_threshold_nm)
+        self._thr_f = self.force_threshold_n
+        self._thr_m = self.moment_threshold_nm
         self._info: dict = {}
         self.moment_enabled = True
         self.reset()
@@ -138,7 +144,7 @@ class ContactDetector:
         if cal is None or not cal.ok:
             self.calibration = None
             self.method = "threshold"
-            self._thr_f, self._thr_m = float(cfg.force_threshold_n), float(cfg.moment_threshold_nm)
+            self._thr_f, self._thr_m = self.force_threshold_n, self.moment_threshold_nm
             self.reset()
             return
         self.calibration = cal
@@ -147,8 +153,8 @@ class ContactDetector:
         neff_f = min(fs, 0.5 * sum(cal.k_force_1_s) / 3.0)
         neff_m = min(fs, 0.5 * sum(cal.k_moment_1_s) / 3.0)
         rate_ch = cfg.false_alarms_per_hour / 2.0
-        Sf = _floored(cal.force_cov, cfg.noise_floor_n)
-        Sm = _floored(cal.moment_cov, cfg.noise_floor_nm)
+        Sf = _floored(cal.force_cov, self.noise_floor_n)
+        Sm = _floored(cal.moment_cov, self.noise_floor_nm)
         self._Sf, self._Sm = Sf, Sm
         self._If, self._Im = _inv_sym3(Sf), _inv_sym3(Sm)
         self._mu_f, self._mu_m = tuple(cal.force_mean_frd), tuple(cal.moment_mean_frd)
@@ -171,7 +177,7 @@ class ContactDetector:
             info["cusum_k"] = k
             info["cusum_theta"] = th
         else:
-            self._thr_f, self._thr_m = float(cfg.force_threshold_n), float(cfg.moment_threshold_nm)
+            self._thr_f, self._thr_m = self.force_threshold_n, self.moment_threshold_nm
         self._info = info
         self.method = cfg.method
         self.reset()

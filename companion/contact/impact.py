@@ -32,7 +32,7 @@ Corner contacts (cage geometry given): a level box that meets a wall or a pole a
 touches it with a vertical edge. The burst's raw impulse ``J`` (below) and the window's angular
 impulse ``H`` give the impulse's line of action ``r x J = H`` (:func:`companion.contact.geometry.contact_geometry`,
 in the body frame of the attitude before the burst); when it meets a vertical face within
-``corner_snap_m`` of its edge the contact point is that edge, and when it passes outside the box
+``corner_snap_cage`` cage half-sizes of its edge the contact point is that edge, and when it passes outside the box
 (a later touch in the window) its closest vertical edge; the height is the one the roll and pitch
 angular impulse give. The kinematics are then 3-D and taken at the impact itself: the raw
 (unfiltered) impulse of the burst (the samples with at least ``raw_share`` of the peak raw force;
@@ -70,7 +70,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from companion.config import Cage, ImpactNormalConfig
+from companion.config import Cage, ImpactNormalConfig, StreamRates
 from companion.contact.geometry import contact_geometry
 from companion.contact.normal_bounds import refine_normal, rotation_rad
 from companion.maths.vectors import unit_xy
@@ -116,15 +116,20 @@ class ImpactNormalEstimator:
     cage geometry is given (module docstring)."""
 
     def __init__(self, mass_kg: float, izz_kgm2: float, cfg: ImpactNormalConfig | None = None,
-                 cage: Cage | None = None, inertia_kgm2: Vec3 | None = None):
+                 cage: Cage | None = None, inertia_kgm2: Vec3 | None = None,
+                 imu_rate_hz: float = StreamRates().highres_imu_hz):
         self.cfg = c = cfg if cfg is not None else ImpactNormalConfig()
+        # the ring before the confirmation, in samples at the IMU rate (pre_s seconds)
+        self.pre_samples = max(1, round(c.pre_s * imu_rate_hz))
+        # corner snap distance (m): relative to the cage's half-size (none without a cage)
+        self.corner_snap_m = c.corner_snap_cage * 0.5 * max(cage.size_m[0], cage.size_m[1]) if cage is not None else 0.0
         self.m = float(mass_kg)
         self.izz = float(izz_kgm2)
         # diagonal inertia for the gyro-based angular impulse (default: izz about every axis)
         self.inertia = tuple(float(j) for j in inertia_kgm2) if inertia_kgm2 is not None else (self.izz,) * 3
         self._gyro_moment = False  # a window sample had no torque information
         self.cage = cage
-        n = c.pre_samples
+        n = self.pre_samples
         self._ring: list[ImpactSample | None] = [None] * n
         self._vhat_ring: list[Vec2] = [(0.0, 0.0)] * n  # filtered horizontal velocity after each sample
         self._i = 0
@@ -175,13 +180,13 @@ class ImpactNormalEstimator:
         i = self._i
         self._ring[i] = s
         self._vhat_ring[i] = v if v is not None else (vm[0], vm[1])
-        self._i = (i + 1) % self.cfg.pre_samples
+        self._i = (i + 1) % self.pre_samples
         self._count += 1
 
     def start(self, t: float, r_xy: Vec2, f_hat_xy: Vec2, face_xy: Vec2 | None = None) -> None:
         """Begin a window at the confirmation: ``r_xy`` the contact point relative to the CoM (NED),
         ``f_hat_xy`` the force direction, ``face_xy`` the face normal if the point lies inside a face."""
-        n = self.cfg.pre_samples
+        n = self.pre_samples
         k = min(self._count, n)
         if k == 0:  # nothing pushed yet: no impulse to refine
             return
@@ -249,7 +254,7 @@ class ImpactNormalEstimator:
         """After :meth:`push` of this sample while running: the refined normal once the window ends."""
         if not self.running:
             return None
-        s = self._ring[(self._i - 1) % self.cfg.pre_samples]
+        s = self._ring[(self._i - 1) % self.pre_samples]
         f_ned = q_rotate(s.q_ned_frd, s.f_frd)
         if t > self._t0:  # the confirmation sample is already in the ring's sum
             self._add_window(s, f_ned)
@@ -356,7 +361,7 @@ class ImpactNormalEstimator:
         cx, cy = cage.center_m[0], cage.center_m[1]
         hx, hy = 0.5 * cage.size_m[0], 0.5 * cage.size_m[1]
         x, y, z = geo.point_frd
-        snap = self.cfg.corner_snap_m
+        snap = self.corner_snap_m
         if geo.method == "closest_hull":  # the line passes outside the box: its nearest vertical edge
             pass
         elif geo.face in ("+x", "-x") and hy - abs(y - cy) <= snap:

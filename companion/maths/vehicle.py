@@ -96,3 +96,42 @@ def check_allocation(vehicle: Vehicle) -> None:
     A = allocation_matrix(vehicle)
     if np.linalg.matrix_rank(A, tol=1e-12 * float(np.abs(A).max())) < 4:
         raise ValueError(f"vehicle {vehicle.name!r}: rotor layout is not fully actuated in thrust, roll, pitch and yaw")
+
+
+@dataclass(frozen=True)
+class VehicleScale:
+    """The vehicle's own scales, to which every contact setting is relative (issue 14): forces to its
+    weight, distances to its cage, moments to weight times cage, yaw to its yaw authority.
+
+    ``cage_half_m``: half the larger horizontal cage size (0.4 m on the X8's 0.8 m cage) — a cage
+    face's half-width and the centre-to-face distance. ``moment_scale_nm``: weight times that (what a
+    contact at a face's edge pressing with the whole weight would turn). ``yaw_authority_nm``: the yaw
+    moment the rotors can add around hover, each rotor's reaction torque between hover and the nearer
+    of its minimum and maximum thrust (PX4's allocation saturates there first)."""
+
+    mass_kg: float
+    weight_n: float
+    cage_half_m: float
+    moment_scale_nm: float
+    yaw_authority_nm: float
+    inertia_zz_kgm2: float
+
+    @property
+    def yaw_authority_ratio(self) -> float:
+        """Yaw authority over the moment scale (0.17 on the X8, 0.06 on a 1.6 kg quad)."""
+        return self.yaw_authority_nm / self.moment_scale_nm
+
+
+def vehicle_scale(vehicle: Vehicle) -> VehicleScale:
+    m = float(vehicle.mass_kg)
+    w = m * GRAVITY_M_S2
+    half = 0.5 * max(float(vehicle.cage.size_m[0]), float(vehicle.cage.size_m[1]))
+    n = len(vehicle.rotors)
+    mot = vehicle.motor
+    yaw = 0.0
+    for r in vehicle.rotors:
+        f_hover = w / n
+        f_max = r.k_f * float(mot.max_speed_rad_s) ** 2
+        f_min = r.k_f * float(mot.min_speed_rad_s) ** 2
+        yaw += r.k_m * max(0.0, min(f_max - f_hover, f_hover - f_min))
+    return VehicleScale(m, w, half, w * half, yaw, float(vehicle.inertia_kgm2[2]))

@@ -1,14 +1,17 @@
 """APPROACH: slowly back to the wall with the face RETREAT chose, learning the wall's yaw. Pure.
 
 **APPROACH** (2.3.2): toward the wall at ``v_app`` along ``-n`` (normal push bounded by
-``f_push_max_n``), tangential position held until touching (``f̂_ned·n > f_touch_n``, hysteresis),
+``f_push_max_mg``), tangential position held until touching (``f̂_ned·n > f_touch_mg m g``, hysteresis),
 then a tangential speed ``s v_tan`` in the sliding direction. While touching, every sample adds
 ``w = w_r w_n`` and the yaw to a confidence-weighted circular mean (the wall yaw); the yaw target
 is the chosen face's yaw before contact, then the measured yaw (the contact squares the face up)
 and, once ``WALL_YAW_WEIGHT_FRAC`` (a fifth) of ``W_min`` is in, the weighted mean. ``ready`` when
 touching, ``Σw > W_min`` (``W_min = w_min_s * imu_rate_hz``),
 ``|ψ - ψ_wall| < yaw_align``, ``|ω_z|`` small and ``s v_t > α_v v_tan``; ``no_contact`` after
-``timeout_s`` or ``max_travel_m`` toward the wall without touching.
+``timeout_s`` or ``max_travel_cage`` toward the wall without touching.
+
+Forces, moments and distances of the settings are relative to the vehicle (:class:`VehicleScale`) and
+resolved here once, into ``self.f_touch_n`` and its siblings.
 
 
 Parameters: :class:`companion.config.ApproachConfig` (``approach:`` in the companion file).
@@ -25,14 +28,14 @@ from companion.contact.approach_helpers import CircularMean, face_for_wall, w_no
 from companion.types import AttitudeCommand
 from companion.estimation.wrench import WrenchEstimate
 from companion.maths.rotations import wrap_pi, yaw_of
-from companion.maths.vehicle import GRAVITY_M_S2, ThrustCurve, thrust_curve
+from companion.maths.vehicle import GRAVITY_M_S2, ThrustCurve, thrust_curve, vehicle_scale
 from companion.modes.interface import ModeInputs, ModeOutput, ModeStatus
 from companion.control.force import altitude_pd
 from companion.maths.vectors import clamp, unit_xy
 from companion.modes.shaper import DEFAULT_IMU_RATE_HZ, KinState, Quat, Vec2, Vec3, f_ext_ned, law_shaper, status_of
 
 _STATUS = {"ready": ModeStatus.DONE, "no_contact": ModeStatus.NO_CONTACT, "failed": ModeStatus.FAILED}
-TOUCH_RELEASE_FRAC = 0.5  # touching ends below this fraction of f_touch_n (hysteresis)
+TOUCH_RELEASE_FRAC = 0.5  # touching ends below this fraction of f_touch (hysteresis)
 WALL_YAW_WEIGHT_FRAC = 0.2  # the wall-yaw mean steers the normal and the yaw once this fraction of W_min is in
 
 
@@ -54,6 +57,13 @@ class Approach:
         self.cfg = c = cfg if cfg is not None else ApproachConfig()
         self.m = float(vehicle.mass_kg)
         self.w_min = c.w_min_s * imu_rate_hz  # W_min: the weight sum before SLIDE (one per full-weight sample)
+        sc = vehicle_scale(vehicle)
+        self.f_touch_n = c.f_touch_mg * sc.weight_n
+        self.f_push_max_n = c.f_push_max_mg * sc.weight_n
+        self.f_fric_max_n = c.f_fric_max_mg * sc.weight_n
+        self.m_flush_nm = c.m_flush_mg_cage * sc.moment_scale_nm
+        self.k_yaw_adm_rad_nm = c.k_yaw_adm_rad / sc.moment_scale_nm
+        self.max_travel_m = c.max_travel_cage * sc.cage_half_m
         self.out = law_shaper(self.m, curve or thrust_curve(vehicle), c)
         self.mean = CircularMean()
         self.nmean = CircularMean()  # force-based wall normal angle
@@ -145,9 +155,9 @@ class Approach:
         f = f_ext_ned(est, q_ned_frd)
         f_n = nx * f[0] + ny * f[1] if f is not None else 0.0
         if self.touching:
-            self.touching = f_n > TOUCH_RELEASE_FRAC * self.cfg.f_touch_n
+            self.touching = f_n > TOUCH_RELEASE_FRAC * self.f_touch_n
         else:
-            self.touching = f_n > self.cfg.f_touch_n
+            self.touching = f_n > self.f_touch_n
         a_n, a_t, az = self._accel(dt, p_ned, v_ned, v_n, v_t, f)
         yaw = yaw_of(q_ned_frd)
         w = self._learn(dt, yaw, v_n, v_ned, omega_frd, f, est)
@@ -167,7 +177,7 @@ class Approach:
         c, m = self.cfg, self.m
         tx, ty = self.t_xy
         # normal: toward the wall at v_app, push bounded
-        a_n = clamp(c.kv_1_s * (-c.v_app_m_s - v_n), -c.f_push_max_n / m, c.a_max_m_s2)
+        a_n = clamp(c.kv_1_s * (-c.v_app_m_s - v_n), -self.f_push_max_n / m, c.a_max_m_s2)
         # tangential: hold, then move in the sliding direction while touching
         s_t = tx * p_ned[0] + ty * p_ned[1]
         a = 1.0 - math.exp(-max(dt, 0.0) / c.tau_tan_s)
@@ -178,7 +188,7 @@ class Approach:
             self._vt_ref += a * (clamp(c.kp_t_1_s * (self._s_hold - s_t), -c.v_tan_m_s, c.v_tan_m_s) - self._vt_ref)
         a_t = clamp(c.kv_1_s * (self._vt_ref - v_t), -c.a_max_m_s2, c.a_max_m_s2)
         if self.touching and f is not None and c.k_fric > 0.0:
-            a_t -= clamp(c.k_fric * (tx * f[0] + ty * f[1]), -c.f_fric_max_n, c.f_fric_max_n) / m
+            a_t -= clamp(c.k_fric * (tx * f[0] + ty * f[1]), -self.f_fric_max_n, self.f_fric_max_n) / m
         az = altitude_pd(c.kp_z_1_s2, c.kd_z_1_s, self.z_hold, p_ned[2], v_ned[2], c.a_z_max_m_s2)
         return a_n, a_t, az
 
@@ -192,7 +202,7 @@ class Approach:
         self._mz += (1.0 - math.exp(-max(dt, 0.0) / c.tau_mz_s)) * (mz - self._mz)
         w = 0.0
         if self.touching:
-            w_m = 1.0 / (1.0 + (self._mz / c.m_flush_nm) ** 4) if c.m_flush_nm > 0.0 else 1.0
+            w_m = 1.0 / (1.0 + (self._mz / self.m_flush_nm) ** 4) if self.m_flush_nm > 0.0 else 1.0
             w = w_rot(omega_frd[2], c.k_r_s_rad) * w_normal(v_n, c.k_n_s_m, c.v0_m_s) * w_m
             self.mean.add(yaw, w)
             if f is not None and c.force_normal_fallback:  # the force-based normal is only kept for the fallback
@@ -202,7 +212,7 @@ class Approach:
                     ux, uy = v_ned[0] / sp, v_ned[1] / sp
                     fu = fx * ux + fy * uy
                     fx, fy = fx - fu * ux, fy - fu * uy
-                    if math.hypot(fx, fy) > c.f_touch_n:
+                    if math.hypot(fx, fy) > self.f_touch_n:
                         self.nmean.add(math.atan2(fy, fx), w)
         return w
 
@@ -222,7 +232,7 @@ class Approach:
         elif not self.touching and self.mean.total_weight <= 0.0:
             target = self.yaw_face
         elif self.touching:  # yaw admittance: comply with (and help) the wall's squaring moment
-            target = yaw + clamp(c.k_yaw_adm_rad_nm * self._mz, -c.yaw_adm_max_rad, c.yaw_adm_max_rad)
+            target = yaw + clamp(self.k_yaw_adm_rad_nm * self._mz, -c.yaw_adm_max_rad, c.yaw_adm_max_rad)
         elif wy is not None and self.mean.total_weight >= WALL_YAW_WEIGHT_FRAC * self.w_min:
             target = wy
         else:
@@ -243,7 +253,7 @@ class Approach:
             elif self.touching:
                 self.status = "touching"
             elif self.mean.total_weight <= 0.0 and (t - self._t0 > c.timeout_s or
-                                                    self._n0 - (nx * p_ned[0] + ny * p_ned[1]) > c.max_travel_m):
+                                                    self._n0 - (nx * p_ned[0] + ny * p_ned[1]) > self.max_travel_m):
                 self.status = "no_contact"
             else:
                 self.status = "approaching" if self.mean.total_weight <= 0.0 else "touching"

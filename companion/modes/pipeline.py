@@ -30,6 +30,7 @@ from companion.estimation.esc_monitor import EscMonitor
 from companion.estimation.wrench import WrenchEstimate, WrenchEstimator
 from companion.telemetry import TelemetryStore
 from companion.maths.vectors import unit3_or_zero
+from companion.maths.vehicle import vehicle_scale
 from companion.maths.rotations import q_rotate
 from companion.mission.reference import MissionReference
 from companion.mission.sequencer import Phase
@@ -53,11 +54,13 @@ class ContactPipeline:
         self.estimator = WrenchEstimator(vehicle, cfg.estimator)
         ec = cfg.estimator
         self.esc_monitor = EscMonitor(len(vehicle.rotors), ec.esc_timeout_s, ec.esc_recover_s, ec.esc_absent_s)
-        self.detector = ContactDetector(cfg.detector, imu_rate_hz or cfg.streams.highres_imu_hz)
+        self.scale = vehicle_scale(vehicle)
+        self.detector = ContactDetector(cfg.detector, imu_rate_hz or cfg.streams.highres_imu_hz, self.scale)
         self.manager = ModeManager(vehicle, mission, cfg)
         self.calibration = HoverCalibration(self.estimator, self.detector, self.esc_monitor,
                                             self.manager.stabilizer.curve, vehicle.mass_kg, cfg)
-        self.impact = ImpactNormalEstimator(vehicle.mass_kg, float(vehicle.inertia_kgm2[2]), cfg.impact, vehicle.cage)
+        self.impact = ImpactNormalEstimator(vehicle.mass_kg, float(vehicle.inertia_kgm2[2]), cfg.impact, vehicle.cage,
+                                            imu_rate_hz=imu_rate_hz or cfg.streams.highres_imu_hz)
         self.pcfg = cfg.pipeline
         self.est: WrenchEstimate | None = None
         self.det = None
@@ -167,7 +170,7 @@ class ContactPipeline:
         geo = None
         if pos is not None:
             geo = contact_geometry(est.f_hp_frd, est.m_hp_frd, self.vehicle.cage, pos.p_ned, att.q_ned_frd,
-                                   face_margin_m=self.pcfg.face_normal_margin_m, mu_max=self.impact.cfg.mu_max)
+                                   face_margin_m=self.pcfg.face_normal_margin_cage * self.scale.cage_half_m, mu_max=self.impact.cfg.mu_max)
         normal = list(geo.normal_ned) if geo and geo.ok else None
         f_hat = q_rotate(store.attitude.q_ned_frd, unit3_or_zero(est.f_hp_frd)) if geo and geo.ok else None
         if normal is not None and self.cfg.contact_normal == "planar":

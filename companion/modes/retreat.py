@@ -22,7 +22,7 @@ from companion.config import RetreatConfig, Vehicle
 from companion.contact.approach_helpers import face_for_wall
 from companion.types import AttitudeCommand
 from companion.maths.rotations import wrap_pi, yaw_of
-from companion.maths.vehicle import GRAVITY_M_S2, ThrustCurve, thrust_curve
+from companion.maths.vehicle import GRAVITY_M_S2, ThrustCurve, thrust_curve, vehicle_scale
 from companion.modes.interface import ModeInputs, ModeOutput, ModeStatus
 from companion.control.force import altitude_pd
 from companion.maths.vectors import unit_xy
@@ -49,6 +49,7 @@ class Retreat:
         self.cfg = c = cfg if cfg is not None else RetreatConfig()
         self.m = float(vehicle.mass_kg)
         self.n_hold = samples_in(c.hold_s, imu_rate_hz)  # samples the done conditions must hold
+        self.d_s_m = c.d_s_cage * vehicle_scale(vehicle).cage_half_m  # retreat distance (m)
         self.out = law_shaper(self.m, curve or thrust_curve(vehicle), c)
         self.status = "idle"
         self.n: Vec2 = (1.0, 0.0)
@@ -75,7 +76,7 @@ class Retreat:
         self.n = n
         self.p_c = (float(contact_point_ned[0]), float(contact_point_ned[1]))
         s = (p[0] - self.p_c[0]) * n[0] + (p[1] - self.p_c[1]) * n[1]
-        k = self.cfg.d_s_m - s
+        k = self.d_s_m - s
         self.p_r = (p[0] + k * n[0], p[1] + k * n[1])
         self.z_hold = p[2] if z_hold is None else z_hold
         self.yaw_target, self.face = face_for_wall(n, yaw_of(state.q_ned_frd))
@@ -118,7 +119,7 @@ class Retreat:
         cmd, F = self.out.emit(t, m * ax, m * ay, m * (az - GRAVITY_M_S2), q_ned_frd)
         # progress, stuck, done
         s = self.progress(p_ned)
-        rem = c.d_s_m - s
+        rem = self.d_s_m - s
         e_yaw = wrap_pi(self.yaw_target - yaw)
         if s > self._best + c.stuck_progress_m:
             self._best, self._t_best = s, t

@@ -35,7 +35,7 @@ from companion.contact.wall_line import WallLine
 from companion.types import AttitudeCommand
 from companion.estimation.wrench import WrenchEstimate
 from companion.maths.rotations import wrap_pi, yaw_of
-from companion.maths.vehicle import GRAVITY_M_S2, ThrustCurve, thrust_curve
+from companion.maths.vehicle import GRAVITY_M_S2, ThrustCurve, thrust_curve, vehicle_scale
 from companion.modes.interface import ModeInputs, ModeOutput, ModeStatus
 from companion.control.force import altitude_pd
 from companion.maths.vectors import clamp
@@ -82,6 +82,12 @@ class Slide:
         self.out = law_shaper(self.m, curve or thrust_curve(vehicle), c)
         # centre to the contact face along n (m): the setting, else half the cage's x size
         self.face_offset_m = c.face_offset_m if c.face_offset_m is not None else 0.5 * float(vehicle.cage.size_m[0])
+        # the settings' forces in N and gains per N (they are relative to the vehicle: VehicleScale)
+        w = vehicle_scale(vehicle).weight_n
+        self.f_contact_n, self.f_n_max_n, self.f_dist_max_n = c.f_contact_mg * w, c.f_n_max_mg * w, c.f_dist_max_mg * w
+        m = self.m
+        self.k_n_n_m, self.d_n_n_s_m, self.k_t_n_m, self.d_t_n_s_m = m * c.k_n_1_s2, m * c.d_n_1_s, m * c.k_t_1_s2, m * c.d_t_1_s
+        self.c_damp_n_s_m = m * c.c_damp_1_s
         self.status = "idle"
         self.wall: WallLine | None = None
         self.u: Vec2 = (0.0, 1.0)  # sliding direction (world)
@@ -147,10 +153,10 @@ class Slide:
         d, v_n, f_n, a_psi = self._normal(dt, p_ned, v_ned, ae)
         v_t, f_t, v_tgt, a_n = self._tangential(dt, p_ned, v_ned, v_n, ae, a_psi)
         # damping / disturbance compensation
-        Fdx, Fdy = c.c_damp_n_s_m * v_ned[0], c.c_damp_n_s_m * v_ned[1]
+        Fdx, Fdy = self.c_damp_n_s_m * v_ned[0], self.c_damp_n_s_m * v_ned[1]
         f = f_ext_ned(est, q_ned_frd)
         if f is not None and c.k_dist > 0.0:
-            ft = clamp(c.k_dist * (tx * f[0] + ty * f[1]), -c.f_dist_max_n, c.f_dist_max_n)
+            ft = clamp(c.k_dist * (tx * f[0] + ty * f[1]), -self.f_dist_max_n, self.f_dist_max_n)
             Fdx += ft * tx
             Fdy += ft * ty
         az = altitude_pd(c.kp_z_1_s2, c.kd_z_1_s, self.z_ref, p_ned[2], v_ned[2], c.a_z_max_m_s2)
@@ -177,8 +183,8 @@ class Slide:
         # the contact force is pressed only with the face square (alpha_psi): a contact off the face
         # centre (a wall end under one side of the face) turns the vehicle, and pressing on would hold
         # the yaw error (and with it the tangential motion) at bay
-        f_n = clamp(c.k_n_n_m * (self.d_ref - d) + c.d_n_n_s_m * (v_n_ref - v_n) - c.f_contact_n * a_psi,
-                    -c.f_n_max_n, c.f_n_max_n)
+        f_n = clamp(self.k_n_n_m * (self.d_ref - d) + self.d_n_n_s_m * (v_n_ref - v_n) - self.f_contact_n * a_psi,
+                    -self.f_n_max_n, self.f_n_max_n)
         return d, v_n, f_n, a_psi
 
     def _tangential(self, dt: float, p_ned: Vec3, v_ned: Vec3, v_n: float, ae: float,
@@ -197,7 +203,7 @@ class Slide:
         tau = c.tau_acc_s if (abs(v_tgt) > abs(self.v_f) and v_tgt * self.v_f >= 0.0) else c.tau_dec_s
         self.v_f += (1.0 - math.exp(-dt / tau)) * (v_tgt - self.v_f)
         self.s_ref = clamp(self.s_ref + self.v_f * dt, s_t - c.e_pt_max_m, s_t + c.e_pt_max_m)
-        f_t = c.k_t_n_m * (self.s_ref - s_t) + c.d_t_n_s_m * (self.v_f - v_t)
+        f_t = self.k_t_n_m * (self.s_ref - s_t) + self.d_t_n_s_m * (self.v_f - v_t)
         return v_t, f_t, v_tgt, a_n
 
     def _update_status(self, dt: float, d: float, v_t: float, ae: float) -> None:

@@ -1,7 +1,7 @@
 """Wall-map point acquisition while sliding, and the ``wall_map`` log. Pure.
 
 Points (SLIDE, while touching: estimated external force along the wall normal above APPROACH's
-``f_touch_n``): the centre of the cage face in contact, i.e. the vehicle position moved by the
+APPROACH's touch force): the centre of the cage face in contact, i.e. the vehicle position moved by the
 cage's half size against the wall normal ``n_face`` computed from the *measured* yaw and the chosen
 face (``p - h n_face``, not from the line estimate, so the fit is not circular). It needs no
 contact-point estimate from the wrench (whose moment arm is noisy for a flat face contact) and with
@@ -27,10 +27,12 @@ from companion.modes.shaper import Quat, Vec2, Vec3
 class WallMapFeeder:
     """Feeds :class:`companion.contact.wallmap.WallMap` with face-centre points and logs it."""
 
-    def __init__(self, wallmap: WallMap, face_half_m: float, approach_cfg: ApproachConfig, pcfg: PipelineConfig):
+    def __init__(self, wallmap: WallMap, face_half_m: float, approach_cfg: ApproachConfig, pcfg: PipelineConfig,
+                 f_touch_n: float):
         self.wallmap = wallmap
         self.face_half_m = face_half_m
         self.acfg = approach_cfg
+        self.f_touch_n = f_touch_n  # APPROACH's touch force (N): the face presses on the line
         self.pcfg = pcfg
         self.maps_logged = 0
 
@@ -57,7 +59,7 @@ class WallMapFeeder:
         f = est.f_ext_frd
         fn = q_rotate(q_ned_frd, f)
         f_n = line.n_xy[0] * fn[0] + line.n_xy[1] * fn[1]
-        if not f_n > self.acfg.f_touch_n:
+        if not f_n > self.f_touch_n:
             return
         c = self.acfg
         v_n = line.n_xy[0] * v_ned[0] + line.n_xy[1] * v_ned[1]
