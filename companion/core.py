@@ -65,6 +65,7 @@ class TickDiag:
     det_stat_m: float | None = None
     in_contact: bool | None = None
     est_source: str = ""
+    dist_ned: Vec3 | None = None  # N, NED: the world-frame disturbance removed from f_ext (wind; None: off)
 
 
 @dataclass(slots=True)
@@ -338,6 +339,8 @@ class CompanionCore:
         if est is not None:
             d.f_ext_frd, d.m_ext_frd, d.est_source = est.f_ext_frd, est.m_ext_frd, est.source
             d.f_raw_frd, d.m_raw_frd = est.f_raw_frd, est.m_raw_frd
+        if self.contact.disturbance.active:
+            d.dist_ned = self.contact.disturbance.d_ned
         if det is not None:
             d.det_stat_f, d.det_stat_m, d.in_contact = det.stat_force, det.stat_moment, det.in_contact
         d.ref_p_ned, d.ref_v_ned, d.ref_yaw_rad, d.segment_index = ref.p_ned, ref.v_ned, ref.yaw_rad, ref.segment_index

@@ -85,6 +85,10 @@ class EstimatorConfig(_Model):
     calibration_settle_s: NonNeg = 0.2  # first part of the window not used for the covariance (filter transient)
     min_calibration_samples: Annotated[int, Field(ge=10)] = 100  # fewer valid ESC samples: calibration fails
     highpass_tau_s: Positive = 0.5  # high-pass copy used for the contact point (DESIGN.md 4, 6)
+    # the slowly varying world-frame disturbance (wind; companion.estimation.disturbance), learned in free flight
+    # with this time constant and removed from the force that detection and the contact modes use
+    world_disturbance: bool = True
+    disturbance_tau_s: Positive = 1.0
     # Without (usable) ESC telemetry (companion.estimation.wrench, "Without ESC telemetry"):
     hover_thrust_tau_s: Positive = 5.0  # free-flight refinement of the command model's thrust scale (slow integrator)
     gyro_torque_tau_s: Positive = 0.2  # gyro moment channel: the unknown control torque's low-pass (slowly varying part)

@@ -337,5 +337,16 @@ class WrenchEstimator:
     def calibrating(self) -> bool:
         return self._cal is not None
 
+    def release_horizontal_offset(self) -> Vec3:
+        """Stop subtracting the horizontal force offset (FRD x, y) and return it: the world-frame disturbance
+        (:mod:`companion.estimation.disturbance`) takes it over. The filter states are shifted by it, so
+        the estimate is continuous (it now contains the offset)."""
+        ox, oy, oz = self._f_off
+        self._f_off = (0.0, 0.0, oz)
+        for i, o in ((0, ox), (1, oy)):
+            self._f[i] += o
+            self._f_lp[i] += o
+        return (ox, oy, 0.0)
+
 
 __all__ = ["CalibrationResult", "Mat3T", "WrenchEstimate", "WrenchEstimator"]

@@ -38,12 +38,14 @@ TICK_VECTORS: dict[str, tuple[str, ...]] = {
     "m_ext": _axes("m_ext_frd", "xyz", "nm"),
     "f_raw": _axes("f_raw_frd", "xyz", "n"),
     "m_raw": _axes("m_raw_frd", "xyz", "nm"),
+    "dist": _axes("dist_ned", "ne", "n"),
 }
 _V = TICK_VECTORS
 TICK_COLUMNS = [
     "t_fc_s", "phase", *_V["ref_p"], *_V["ref_v"], "ref_yaw_rad", "segment_index", *_V["meas_p"], *_V["meas_v"],
     *_V["cmd_q"], "thrust_norm", "thrust_n", "tick_wall_us", "watchdog", "mode",
     *_V["f_ext"], *_V["m_ext"], *_V["f_raw"], *_V["m_raw"], "det_stat_f", "det_stat_m", "in_contact", "est_source",
+    *_V["dist"],
 ]
 
 
@@ -103,6 +105,7 @@ class RunLog:
         q = d.cmd_q_ned_frd or (None, None, None, None)
         fe, me = d.f_ext_frd or n3, d.m_ext_frd or n3
         fr, mr = d.f_raw_frd or n3, d.m_raw_frd or n3
+        di = d.dist_ned or n3
         row = [
             f"{d.t_fc_s:.6f}", d.phase,
             _f(rp[0]), _f(rp[1]), _f(rp[2]), _f(rv[0]), _f(rv[1]), _f(rv[2]), _f(d.ref_yaw_rad),
@@ -113,6 +116,7 @@ class RunLog:
             _f(fe[0]), _f(fe[1]), _f(fe[2]), _f(me[0]), _f(me[1]), _f(me[2]),
             _f(fr[0]), _f(fr[1]), _f(fr[2]), _f(mr[0]), _f(mr[1]), _f(mr[2]),
             _f(d.det_stat_f), _f(d.det_stat_m), "" if d.in_contact is None else str(int(d.in_contact)), d.est_source,
+            _f(di[0]), _f(di[1]),
         ]
         self._ticks.write(",".join(row) + "\n")
         self.n_ticks += 1

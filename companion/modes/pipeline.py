@@ -26,12 +26,13 @@ from companion.contact.detector import ContactDetector
 from companion.contact.geometry import contact_geometry
 from companion.contact.impact import ImpactNormalEstimator, ImpactSample
 from companion.types import AttitudeCommand
+from companion.estimation.disturbance import WorldDisturbance
 from companion.estimation.esc_monitor import EscMonitor
 from companion.estimation.wrench import WrenchEstimate, WrenchEstimator
 from companion.telemetry import TelemetryStore
 from companion.maths.vectors import unit3_or_zero
 from companion.maths.vehicle import vehicle_scale
-from companion.maths.rotations import q_rotate
+from companion.maths.rotations import Quat, q_rotate
 from companion.mission.reference import MissionReference
 from companion.mission.sequencer import Phase
 from companion.types import Event
@@ -56,6 +57,7 @@ class ContactPipeline:
         self.esc_monitor = EscMonitor(len(vehicle.rotors), ec.esc_timeout_s, ec.esc_recover_s, ec.esc_absent_s)
         self.scale = vehicle_scale(vehicle)
         self.detector = ContactDetector(cfg.detector, imu_rate_hz or cfg.streams.highres_imu_hz, self.scale)
+        self.disturbance = WorldDisturbance(cfg.estimator.disturbance_tau_s)
         self.manager = ModeManager(vehicle, mission, cfg)
         self.calibration = HoverCalibration(self.estimator, self.detector, self.esc_monitor,
                                             self.manager.stabilizer.curve, vehicle.mass_kg, cfg)
@@ -110,6 +112,7 @@ class ContactPipeline:
         cal.step(now, phase, out)
         if phase not in ACTIVE_PHASES or not cal.done:
             return out
+        est = self._contact_force(dt, est, att.q_ned_frd)
         det = self.detector.update(est)
         self.det = det
         if pos is not None and est.valid:
@@ -150,6 +153,20 @@ class ContactPipeline:
         est = self.estimator.update(now, imu.acc_frd, imu.gyro_frd, att.q_ned_frd, v_ned, rotors,
                                     last_cmd.thrust_n if last_cmd is not None else None, free,
                                     command_applied=phase in ACTIVE_PHASES)
+        self.est = est
+        return est
+
+    def _contact_force(self, dt: float, est: WrenchEstimate, q_ned_frd: Quat) -> WrenchEstimate:
+        """The estimate less the world-frame disturbance (wind), learned while flying free in NOMINAL."""
+        dist = self.disturbance
+        if not self.cfg.estimator.world_disturbance:
+            return est
+        if not dist.active:  # the hover calibration just ended: its horizontal mean is the first disturbance
+            dist.start(q_rotate(q_ned_frd, self.estimator.release_horizontal_offset()))
+            return est
+        det_prev = self.det
+        learn = self.mode == ContactMode.NOMINAL and (det_prev is None or not det_prev.in_contact)
+        est = dist.remove(dt, est, q_ned_frd, learn)
         self.est = est
         return est
 

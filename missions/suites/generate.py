@@ -40,6 +40,8 @@ Suites:
   contact controller alone).
 - ``vehicles``: missions/vehicles/<vehicle>/ for every vehicle file besides the X8: the contact suite
   (seed 1) and the thesis full mission (seeds 1-10), contact controller (issue 14: no per-vehicle settings).
+- ``wind``: missions/wind/ (3 m/s wind, 1.5 m/s gusts): the aggressive free flight toward each compass
+  direction (seeds 1-15 each) and the thesis mission in a crosswind either way (seeds 1-10 each), contact controller.
 - ``freeflight``: missions/freeflight_aggressive.yaml over seeds 1-12 (about 12.7 minutes of
   flight per controller), both controllers, for the false-positive rate.
 """
@@ -70,6 +72,7 @@ def _load(name: str, path: Path) -> Any:
 contact_gen = _load("contact_generate", MISSIONS / "contact" / "generate.py")
 mission_gen = _load("mission_generate", MISSIONS / "mission" / "generate.py")
 vehicles_gen = _load("vehicles_generate", MISSIONS / "vehicles" / "generate.py")
+wind_gen = _load("wind_generate", MISSIONS / "wind" / "generate.py")
 
 
 def _yaml_scalar(v: Any) -> str:
@@ -263,6 +266,20 @@ def vehicles_suite(contact_entries: list[dict[str, Any]], full: dict[str, Any]) 
     return out
 
 
+def wind_suite() -> list[dict[str, Any]]:
+    """missions/wind/: the windy free flights (seeds 1-15 each: about an hour in all) and the thesis mission in
+    a crosswind either way (seeds 1-10 each)."""
+    d = MISSIONS / "wind"
+    wind = {"wind_m_s": wind_gen.WIND_M_S, "gust_std_m_s": wind_gen.GUST_STD_M_S}
+    out = [entry(d / f"freeflight_wind_{k}.yaml", {"family": "freeflight_wind", "obstacle": "none", "speed_m_s": 3.0,
+                                                   "wind_toward": k, **wind}, seeds=list(range(1, 16)))
+           for k in wind_gen.TOWARD]
+    out += [entry(d / f"thesis_crosswind_{k}.yaml", {**_mission_params("thesis_crosswind", 90, 1.0, 0, "L", 0,
+                                                                       "tie_break"), "wind_toward": k, **wind},
+                  seeds=list(range(1, 11))) for k in wind_gen.CROSS]
+    return out
+
+
 def main() -> None:
     thesis_c = contact_thesis()
     impacts = impact_grid() + impact_surfaces() + pole()
@@ -278,6 +295,8 @@ def main() -> None:
     hover = entry(MISSIONS / "hover.yaml", {"family": "hover", "obstacle": "none", "speed_m_s": 0.5})
     sweep_entries = with_surface(missions + impacts)
     vehicle_entries = vehicles_suite(thesis_c + impacts, full)
+    wind_entries = wind_suite()
+    _check_covered(wind_entries, MISSIONS / "wind", "*.yaml")
     for vehicle in vehicles_gen.VEHICLES:
         _check_covered([e for e in vehicle_entries if e["params"]["vehicle"] == vehicle], MISSIONS / "vehicles" / vehicle,
                        "*.yaml")
@@ -304,6 +323,11 @@ def main() -> None:
                         "off-centre pole; seed 1) and the thesis full mission (seeds 1-10) per vehicle "
                         "(missions/vehicles/generate.py).",
             [1], "contact", vehicle_entries),
+        "wind": suite_text(
+            "wind", "Wind (issue 14): the aggressive free flight in a 3 m/s wind with 1.5 m/s gusts toward each of "
+                    "north, east, south and west (seeds 1-15 each, about an hour: false positives), and the thesis "
+                    "full mission in that wind across the path either way (seeds 1-10 each).",
+            [1], "contact", wind_entries),
         "freeflight": suite_text(
             "freeflight", "Aggressive free flight (5 m/s^2, 90 deg/s yaw, 3 m/s, gusty wind) over 12 seeds: "
                           "false positives per flight hour.", list(range(1, 13)), "both", [ff]),

@@ -1,0 +1,78 @@
+"""World-frame disturbance (companion.estimation.disturbance): wind kept apart from contact (issue 14)."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from companion.estimation.disturbance import WorldDisturbance
+from companion.estimation.wrench import WrenchEstimate
+from companion.maths.rotations import q_from_euler, q_rotate_inv
+
+DT = 0.004
+
+
+def _est(f_frd, valid=True) -> WrenchEstimate:
+    z = (0.0, 0.0, 0.0)
+    return WrenchEstimate(0.0, tuple(f_frd), z, tuple(f_frd), z, z, 73.5, "esc", valid, True)
+
+
+def _wind_in_body(yaw: float, wind_ned=(3.0, -2.0, 0.0)):
+    q = q_from_euler(0.0, 0.0, yaw)
+    return q, q_rotate_inv(q, wind_ned)
+
+
+def test_a_world_fixed_force_is_removed_at_every_yaw():
+    dist = WorldDisturbance(1.0)
+    dist.start((0.0, 0.0, 0.0))
+    q, f = _wind_in_body(0.0)
+    for _ in range(int(10.0 / DT)):  # learn for 10 tau at yaw 0
+        dist.remove(DT, _est(f), q, learn=True)
+    assert dist.d_ned[0] == pytest.approx(3.0, abs=1e-3) and dist.d_ned[1] == pytest.approx(-2.0, abs=1e-3)
+    for yaw in (0.5 * math.pi, math.pi, -2.0):  # the same wind seen from other headings: nothing left
+        q, f = _wind_in_body(yaw)
+        r = dist.remove(DT, _est(f), q, learn=False)
+        assert max(abs(c) for c in r.f_ext_frd) < 1e-2 and max(abs(c) for c in r.f_raw_frd) < 1e-2
+
+
+def test_held_while_not_learning_so_a_contact_keeps_its_whole_force():
+    dist = WorldDisturbance(1.0)
+    q, wind = _wind_in_body(0.3)
+    dist.start((3.0, -2.0, 0.0))
+    contact = (-6.0, 0.0, 0.0)  # pushed back, FRD
+    f = tuple(w + c for w, c in zip(wind, contact))
+    for _ in range(500):
+        r = dist.remove(DT, _est(f), q, learn=False)
+    assert dist.d_ned == (3.0, -2.0, 0.0)
+    assert r.f_ext_frd == pytest.approx(contact, abs=1e-9)
+
+
+def test_learning_follows_with_its_time_constant_and_ignores_invalid_or_non_finite_samples():
+    dist = WorldDisturbance(0.5)
+    dist.start((0.0, 0.0, 0.0))
+    q = (1.0, 0.0, 0.0, 0.0)
+    n = round(0.5 / DT)  # one time constant
+    for _ in range(n):
+        dist.remove(DT, _est((1.0, 0.0, 0.0)), q, learn=True)
+    assert dist.d_ned[0] == pytest.approx(1.0 - math.exp(-1.0), rel=1e-6)
+    before = dist.d_ned
+    dist.remove(DT, _est((7.0, 0.0, 0.0), valid=False), q, learn=True)
+    assert dist.d_ned == before
+    dist.remove(DT, _est((math.inf, 0.0, 0.0)), q, learn=True)
+    assert dist.d_ned == before
+    dist.remove(0.0, _est((5.0, 0.0, 0.0)), q, learn=True)  # no time passed: nothing learned
+    assert dist.d_ned == before
+
+
+def test_inactive_until_started_and_vertical_untouched():
+    dist = WorldDisturbance(1.0)
+    e = _est((1.0, 2.0, 3.0))
+    assert dist.remove(DT, e, (1.0, 0.0, 0.0, 0.0), learn=True) is e
+    dist.start((math.nan, 1.0, 5.0))  # a non-finite start is no disturbance
+    assert dist.d_ned == (0.0, 0.0, 0.0)
+    dist.start((1.0, 1.0, 5.0))
+    r = dist.remove(DT, e, (1.0, 0.0, 0.0, 0.0), learn=False)
+    assert r.f_ext_frd == pytest.approx((0.0, 1.0, 3.0))  # z is the body's (thrust model), not the wind's
+    with pytest.raises(ValueError):
+        WorldDisturbance(0.0)
