@@ -274,3 +274,17 @@ def test_fixed_thresholds_and_floors_scale_with_the_vehicle():
     assert little.thresholds[1] == pytest.approx(big.thresholds[1] * 2.94 / 29.4)
     assert little.noise_floor_n == pytest.approx(big.noise_floor_n / 5.0)
     assert little.noise_floor_nm == pytest.approx(big.noise_floor_nm / 10.0)
+
+
+def test_a_velocity_jump_starts_a_contact_that_then_ends_like_any_other():
+    cfg = _cfg(method="chi2")
+    det = ContactDetector(cfg, FS, SCALE)
+    det.set_noise(_cal())
+    o = det.update(_est(0.0), velocity_jump=True)
+    assert o.onset and o.in_contact and o.channel == "velocity"
+    assert not det.update(_est(DT), velocity_jump=True).onset  # already in contact: no second onset
+    outs = [det.update(_est((i + 2) * DT)) for i in range(int(cfg.min_contact_s / DT) + 5)]
+    assert any(x.ended for x in outs)  # quiet wrench: released after the dwell
+    t = outs[-1].t_s
+    assert not det.update(_est(t + DT), velocity_jump=True).onset  # within min_free_s of the end
+    assert det.update(_est(t + cfg.min_free_s + DT), velocity_jump=True).onset

@@ -126,6 +126,10 @@ class DetectorConfig(_Settings):
     noise_floor_mg: Positive = 0.0204
     noise_floor_mg_cage: Positive = 0.0017
     cusum_shift_sigma: Positive = 3.0  # CUSUM designed for a shift of this many (Mahalanobis) sigmas: k = 3 + shift^2 / 2
+    # velocity channel (companion.contact.velocity_jump): the FC's velocity change between two position samples
+    # this far from the IMU-integrated one (m/s) is an impact the accelerometer did not see (sparse HIGHRES_IMU);
+    # 0: off. The FC velocity estimate's noise is about 1-2 cm/s; an impact at 0.5 m/s gives ~0.55 m/s
+    velocity_jump_m_s: NonNeg = 0.15
 
 
 class StabilizeConfig(_Model):

@@ -260,10 +260,15 @@ class ContactDetector:
 
     # ------------------------------------------------------------------ hot path
 
-    def update(self, est: WrenchEstimate) -> DetectorOutput:
-        """One estimate: the channels' statistics, then the debounced onset / release decision."""
+    def update(self, est: WrenchEstimate, velocity_jump: bool = False) -> DetectorOutput:
+        """One estimate: the channels' statistics, then the debounced onset / release decision.
+        ``velocity_jump``: the velocity channel (:mod:`companion.contact.velocity_jump`) found an impulse the
+        wrench did not show; it starts a contact (channel ``"velocity"``) like a confirmed force onset."""
         t = est.t_s
         thr_f, thr_m = self._thr_f, self._thr_m
+        if velocity_jump and not self._in_contact and t - self._t_end >= self._min_free:
+            self._in_contact, self._t_onset, self._cnt_rel = True, t, 0
+            return DetectorOutput(t, True, True, False, self._stat_f, self._stat_m, thr_f, thr_m, "velocity")
         if not est.valid:  # nothing new: hold the decision
             return DetectorOutput(t, self._in_contact, False, False, self._stat_f, self._stat_m, thr_f, thr_m, "")
         mval = est.moment_valid and self.moment_enabled

@@ -25,6 +25,7 @@ from companion.config import CompanionConfig, Mission, Vehicle
 from companion.contact.detector import ContactDetector
 from companion.contact.geometry import contact_geometry
 from companion.contact.impact import ImpactNormalEstimator, ImpactSample
+from companion.contact.velocity_jump import VelocityJump
 from companion.types import AttitudeCommand
 from companion.estimation.disturbance import WorldDisturbance
 from companion.estimation.esc_monitor import EscMonitor
@@ -58,6 +59,8 @@ class ContactPipeline:
         self.scale = vehicle_scale(vehicle)
         self.detector = ContactDetector(cfg.detector, imu_rate_hz or cfg.streams.highres_imu_hz, self.scale)
         self.disturbance = WorldDisturbance(cfg.estimator.disturbance_tau_s)
+        self.velocity_jump = VelocityJump(cfg.detector.velocity_jump_m_s)
+        self._vj_pos_seen: float | None = None
         self.manager = ModeManager(vehicle, mission, cfg)
         self.calibration = HoverCalibration(self.estimator, self.detector, self.esc_monitor,
                                             self.manager.stabilizer.curve, vehicle.mass_kg, cfg)
@@ -106,6 +109,7 @@ class ContactPipeline:
         dt = 0.0 if self._last_t is None else now - self._last_t
         self._last_t = now
         est = self._estimate(now, store, phase, last_cmd)
+        jump = self._velocity_jump(store)
         cal = self.calibration
         cal.log_thrust_source(now, est, out)
         cal.log_hover_thrust(now, est, out)
@@ -113,7 +117,7 @@ class ContactPipeline:
         if phase not in ACTIVE_PHASES or not cal.done:
             return out
         est = self._contact_force(dt, est, att.q_ned_frd)
-        det = self.detector.update(est)
+        det = self.detector.update(est, jump)
         self.det = det
         if pos is not None and est.valid:
             self._push_impact(dt, est, store)
@@ -156,6 +160,15 @@ class ContactPipeline:
         self.est = est
         return est
 
+    def _velocity_jump(self, store: TelemetryStore) -> bool:
+        """The velocity channel: this sample's IMU and, when a new one came, the position; True on a jump."""
+        vj, imu, att, pos = self.velocity_jump, store.imu, store.attitude, store.position
+        vj.imu(imu.t_fc_s, imu.acc_frd, att.q_ned_frd)
+        if pos is not None and store.position_fc_s != self._vj_pos_seen:
+            self._vj_pos_seen = store.position_fc_s
+            vj.position(pos.t_fc_s, pos.v_ned)
+        return vj.jumped(vj.take())
+
     def _contact_force(self, dt: float, est: WrenchEstimate, q_ned_frd: Quat) -> WrenchEstimate:
         """The estimate less the world-frame disturbance (wind), learned while flying free in NOMINAL."""
         dist = self.disturbance
@@ -190,6 +203,11 @@ class ContactPipeline:
                                    face_margin_m=self.pcfg.face_normal_margin_cage * self.scale.cage_half_m, mu_max=self.impact.cfg.mu_max)
         normal = list(geo.normal_ned) if geo and geo.ok else None
         f_hat = q_rotate(store.attitude.q_ned_frd, unit3_or_zero(est.f_hp_frd)) if geo and geo.ok else None
+        if det.channel == "velocity":  # the impulse the IMU missed: its direction is the FC velocity's jump
+            r = self.velocity_jump.residual_ned
+            rn = math.sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2])
+            normal = [r[0] / rn, r[1] / rn, r[2] / rn] if rn > 0.0 else None
+            geo = f_hat = None
         if normal is not None and self.cfg.contact_normal == "planar":
             h = math.hypot(normal[0], normal[1])
             normal = [normal[0] / h, normal[1] / h, 0.0] if h > MIN_HORIZONTAL_NORMAL else None
