@@ -102,6 +102,24 @@ def test_paths_resolve_relative_to_the_suite_and_seeds_override(tmp_path: Path) 
     assert ls.scenarios[1].params == {"a": "x", "b": 2.5}
 
 
+def test_a_scenario_may_have_its_own_companion_settings(tmp_path: Path) -> None:
+    from companion.evaluation.sweep_suite import make_jobs
+
+    (tmp_path / "suite_cfg.yaml").write_text("streams: {highres_imu_hz: 100}\n")
+    (tmp_path / "own.yaml").write_text("streams: {highres_imu_hz: 50}\n")
+    p = write_suite(tmp_path, f"name: t\nseeds: [1]\ncompanion_config: suite_cfg.yaml\nscenarios:\n"
+                              f"  - {{path: {HOVER}}}\n  - {{path: {HOVER}, name: h2, companion_config: own.yaml}}\n")
+    ls = load_suite(p)
+    jobs = make_jobs(ls, tmp_path / "out", controllers=["contact"])
+    assert [Path(j["companion_config"]).name for j in jobs] == ["suite_cfg.yaml", "own.yaml"]
+    assert jobs[0]["inputs"]["config_sha256"] != jobs[1]["inputs"]["config_sha256"]  # a change re-flies only its jobs
+    (tmp_path / "bad.yaml").write_text("streams: {highres_imu_hz: -1}\n")
+    for ref, problem in (("missing.yaml", "scenarios[0].companion_config: file not found"), ("bad.yaml", "bad.yaml")):
+        p = write_suite(tmp_path, f"name: t\nseeds: [1]\nscenarios:\n  - {{path: {HOVER}, companion_config: {ref}}}\n")
+        with pytest.raises(ConfigError, match=problem.replace("[", r"\[").replace("]", r"\]")):
+            load_suite(p)
+
+
 def test_duplicate_scenario_names_and_bad_scenario_files_are_config_errors(tmp_path: Path) -> None:
     p = write_suite(tmp_path, f"name: t\nseeds: [1]\nscenarios:\n  - {{path: {HOVER}}}\n  - {{path: {HOVER}}}\n")
     with pytest.raises(ConfigError, match=r"scenarios\[1\]\.name: duplicate scenario name 'hover'"):

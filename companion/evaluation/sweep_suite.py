@@ -74,6 +74,7 @@ class SuiteScenario(_SuiteModel):
     params: dict[str, ParamValue] = {}
     seeds: Seeds | None = None
     success: Literal["report", "safe", "recovered"] = "report"
+    companion_config: str | None = None  # this scenario's companion settings (else the suite's)
 
 
 class Suite(_SuiteModel):
@@ -97,6 +98,7 @@ class LoadedScenario(BaseModel):
     success: str
     time_limit_s: float
     inputs: dict[str, str | None]
+    companion_config: Path | None = None  # the scenario's own settings (overrides the suite's)
 
 
 class LoadedSuite(BaseModel):
@@ -138,11 +140,7 @@ def load_suite(path: str | Path) -> LoadedSuite:
     cfg_path = None
     cfg_hash = None
     if suite.companion_config is not None:
-        cfg_path = _resolve(path, suite.companion_config)
-        if not cfg_path.is_file():
-            raise ConfigError(f"{path}: companion_config: file not found: {suite.companion_config} "
-                              f"(looked for {cfg_path})")
-        load_companion_config(cfg_path)
+        cfg_path = _companion_config(path, suite.companion_config, "companion_config")
         cfg_hash = _sha256(cfg_path)
     loaded: list[LoadedScenario] = []
     seen: dict[str, int] = {}
@@ -160,13 +158,25 @@ def load_suite(path: str | Path) -> LoadedSuite:
                               f"scenarios[{seen[name]}]); set a distinct name:")
         seen[name] = i
         scenario, _vehicle = load_scenario(spath)  # ConfigError names the scenario (or vehicle) file
+        own = _companion_config(path, sc.companion_config, f"scenarios[{i}].companion_config") \
+            if sc.companion_config is not None else None
         loaded.append(LoadedScenario(
             name=name, path=spath, params=dict(sc.params), seeds=list(sc.seeds or suite.seeds), success=sc.success,
             time_limit_s=scenario.sim.time_limit_s,
             inputs={"scenario_sha256": _sha256(spath),
                     "vehicle_sha256": _sha256(scenario_vehicle_path(spath, scenario)),
-                    "config_sha256": cfg_hash, "code_sha256": code}))
+                    "config_sha256": _sha256(own) if own is not None else cfg_hash, "code_sha256": code},
+            companion_config=own))
     return LoadedSuite(file=path.resolve(), suite=suite, scenarios=loaded, companion_config=cfg_path)
+
+
+def _companion_config(suite_path: Path, rel: str, field: str) -> Path:
+    """A companion settings file named by the suite (relative to it), checked now: ConfigError if bad."""
+    p = _resolve(suite_path, rel)
+    if not p.is_file():
+        raise ConfigError(f"{suite_path}: {field}: file not found: {rel} (looked for {p})")
+    load_companion_config(p)
+    return p
 
 
 def parse_seeds(items: list[str]) -> list[int]:
@@ -194,6 +204,11 @@ def parse_seeds(items: list[str]) -> list[int]:
     return list(dict.fromkeys(out))
 
 
+def _job_config(ls: LoadedSuite, sc: LoadedScenario) -> str | None:
+    cfg = sc.companion_config or ls.companion_config
+    return str(cfg) if cfg is not None else None
+
+
 def make_jobs(ls: LoadedSuite, out: Path, *, controllers: list[str], seeds: list[int] | None = None,
               timeout_s: float | None = None, hard_grace_s: float = HARD_TIMEOUT_GRACE_S) -> list[dict[str, Any]]:
     """Every (scenario, seed, controller) in suite order: per scenario, per controller, per seed."""
@@ -207,7 +222,7 @@ def make_jobs(ls: LoadedSuite, out: Path, *, controllers: list[str], seeds: list
                 jobs.append({"id": jid, "scenario": sc.name, "path": str(sc.path), "seed": seed, "controller": ctl,
                              "params": sc.params, "success_criterion": sc.success, "run_dir": str(runs / jid),
                              "timeout_s": float(limit), "hard_grace_s": float(hard_grace_s), "inputs": sc.inputs,
-                             "companion_config": str(ls.companion_config) if ls.companion_config else None})
+                             "companion_config": _job_config(ls, sc)})
     return jobs
 
 
