@@ -28,11 +28,11 @@ def test_a_world_fixed_force_is_removed_at_every_yaw():
     dist.start((0.0, 0.0, 0.0))
     q, f = _wind_in_body(0.0)
     for _ in range(int(10.0 / DT)):  # learn for 10 tau at yaw 0
-        dist.remove(DT, _est(f), q, learn=True)
+        dist.learn(DT, _est(f), q)
     assert dist.d_ned[0] == pytest.approx(3.0, abs=1e-3) and dist.d_ned[1] == pytest.approx(-2.0, abs=1e-3)
     for yaw in (0.5 * math.pi, math.pi, -2.0):  # the same wind seen from other headings: nothing left
         q, f = _wind_in_body(yaw)
-        r = dist.remove(DT, _est(f), q, learn=False)
+        r = dist.remove(_est(f), q)
         assert max(abs(c) for c in r.f_ext_frd) < 1e-2 and max(abs(c) for c in r.f_raw_frd) < 1e-2
 
 
@@ -43,7 +43,7 @@ def test_held_while_not_learning_so_a_contact_keeps_its_whole_force():
     contact = (-6.0, 0.0, 0.0)  # pushed back, FRD
     f = tuple(w + c for w, c in zip(wind, contact))
     for _ in range(500):
-        r = dist.remove(DT, _est(f), q, learn=False)
+        r = dist.remove(_est(f), q)
     assert dist.d_ned == (3.0, -2.0, 0.0)
     assert r.f_ext_frd == pytest.approx(contact, abs=1e-9)
 
@@ -54,25 +54,27 @@ def test_learning_follows_with_its_time_constant_and_ignores_invalid_or_non_fini
     q = (1.0, 0.0, 0.0, 0.0)
     n = round(0.5 / DT)  # one time constant
     for _ in range(n):
-        dist.remove(DT, _est((1.0, 0.0, 0.0)), q, learn=True)
+        dist.learn(DT, _est((1.0, 0.0, 0.0)), q)
     assert dist.d_ned[0] == pytest.approx(1.0 - math.exp(-1.0), rel=1e-6)
     before = dist.d_ned
-    dist.remove(DT, _est((7.0, 0.0, 0.0), valid=False), q, learn=True)
+    dist.learn(DT, _est((7.0, 0.0, 0.0), valid=False), q)
     assert dist.d_ned == before
-    dist.remove(DT, _est((math.inf, 0.0, 0.0)), q, learn=True)
+    dist.learn(DT, _est((math.inf, 0.0, 0.0)), q)
     assert dist.d_ned == before
-    dist.remove(0.0, _est((5.0, 0.0, 0.0)), q, learn=True)  # no time passed: nothing learned
+    dist.learn(0.0, _est((5.0, 0.0, 0.0)), q)  # no time passed: nothing learned
     assert dist.d_ned == before
 
 
 def test_inactive_until_started_and_vertical_untouched():
     dist = WorldDisturbance(1.0)
     e = _est((1.0, 2.0, 3.0))
-    assert dist.remove(DT, e, (1.0, 0.0, 0.0, 0.0), learn=True) is e
+    assert dist.remove(e, (1.0, 0.0, 0.0, 0.0)) is e
+    dist.learn(DT, e, (1.0, 0.0, 0.0, 0.0))
+    assert dist.d_ned == (0.0, 0.0, 0.0)  # not started: nothing learned
     dist.start((math.nan, 1.0, 5.0))  # a non-finite start is no disturbance
     assert dist.d_ned == (0.0, 0.0, 0.0)
     dist.start((1.0, 1.0, 5.0))
-    r = dist.remove(DT, e, (1.0, 0.0, 0.0, 0.0), learn=False)
+    r = dist.remove(e, (1.0, 0.0, 0.0, 0.0))
     assert r.f_ext_frd == pytest.approx((0.0, 1.0, 3.0))  # z is the body's (thrust model), not the wind's
     with pytest.raises(ValueError):
         WorldDisturbance(0.0)

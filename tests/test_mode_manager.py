@@ -552,3 +552,30 @@ def test_command_model_calibration_starts_after_the_mission_settle_time() -> Non
         pl.step(1.0 + k * DT, st, Phase.MISSION, LAST)
     assert pl.calibration.state == "running" and len(started) == 1
     assert 0.1 <= started[0] - 1.0 < 0.1 + 2 * DT  # 0.1 s (5 / K_f) after the mission start
+
+
+class _Det:
+    def __init__(self, stat_force: float, in_contact: bool = False):
+        self.stat_force, self.stat_moment, self.in_contact = stat_force, 0.0, in_contact
+        self.threshold_force = self.threshold_moment = 6.0
+
+
+def test_the_wind_is_learned_only_from_free_flight_far_from_a_detection() -> None:
+    """The world-frame disturbance follows a sample only in NOMINAL, out of contact, with the detector's
+    statistics below the release level: the first samples of an impact (above it, not yet confirmed) are
+    never learned (issue 14; an impact's 250 N moved the wind estimate by 2 N and spoiled APPROACH)."""
+    from companion.estimation.wrench import WrenchEstimate
+    from companion.modes.pipeline import ContactPipeline
+    pl = ContactPipeline(VEH, mission(), CFG)
+    pl.disturbance.start((0.0, 0.0, 0.0))
+    z = (0.0, 0.0, 0.0)
+    pl._raw_est = WrenchEstimate(1.0, (-250.0, 0.0, 0.0), z, (-250.0, 0.0, 0.0), z, z, 73.5, "esc", True, True)
+    for det in (_Det(4.0), _Det(40.0), _Det(0.5, in_contact=True)):  # above 0.5 x 6, above the threshold, in contact
+        pl._learn_disturbance(0.004, det, Q0)
+        assert pl.disturbance.d_ned == (0.0, 0.0, 0.0)
+    pl.manager.mode = ContactMode.SLIDE
+    pl._learn_disturbance(0.004, _Det(0.5), Q0)
+    assert pl.disturbance.d_ned == (0.0, 0.0, 0.0)  # a contact mode: held
+    pl.manager.mode = ContactMode.NOMINAL
+    pl._learn_disturbance(0.004, _Det(0.5), Q0)
+    assert pl.disturbance.d_ned[0] < 0.0  # free flight, quiet statistics: learned

@@ -6,7 +6,10 @@ drag model uses the ground velocity (the companion does not know the wind), and 
 world, not in the body. In free flight (no contact, no contact mode) this learns the horizontal NED low-pass
 ``d`` of ``R f̂`` (time constant ``tau_s``), and every sample it hands on ``f̂ - R^T d``: the force that
 contact detection and the contact modes use. While a contact lasts, ``d`` is held, so the contact modes
-press and slide with the contact's force, not the wind's.
+press and slide with the contact's force, not the wind's. The caller learns a sample only after the
+detector has judged it (with the previous ``d``) and only when its statistic stayed below the release
+level: the first samples of an impact, before the detector confirms it, are never learned (an impact's
+hundreds of newtons would otherwise move ``d`` by newtons in two samples).
 
 The hover calibration therefore keeps the horizontal force mean out of the body-frame offsets
 (:meth:`start` takes it, rotated to NED, as the first ``d``): a wind baked in as a body offset would
@@ -49,24 +52,27 @@ class WorldDisturbance:
     def d_ned(self) -> Vec3:
         return (self.d_n, self.d_e, 0.0)
 
-    def remove(self, dt: float, est: WrenchEstimate, q_ned_frd: Quat, learn: bool) -> WrenchEstimate:
-        """The estimate less the disturbance (``est`` itself before :meth:`start` or when invalid); with
-        ``learn`` (free flight) the disturbance follows this sample first."""
+    def learn(self, dt: float, est: WrenchEstimate, q_ned_frd: Quat) -> None:
+        """Follow one free-flight sample (the caller judged it free: no contact, nothing near a detection)."""
+        if not self.active or not est.valid or not dt > 0.0:
+            return
+        fn = q_rotate(q_ned_frd, est.f_ext_frd)
+        if not math.isfinite(fn[0] + fn[1]):
+            return
+        if dt != self._dt:
+            self._dt, self._a = dt, 1.0 - math.exp(-dt / self.tau_s)
+        a = self._a
+        self.d_n += a * (fn[0] - self.d_n)
+        self.d_e += a * (fn[1] - self.d_e)
+
+    def remove(self, est: WrenchEstimate, q_ned_frd: Quat) -> WrenchEstimate:
+        """The estimate less the disturbance (``est`` itself before :meth:`start` or when invalid)."""
         if not self.active or not est.valid:
             return est
         f = est.f_ext_frd
-        if learn and dt > 0.0:
-            fn = q_rotate(q_ned_frd, f)
-            if dt != self._dt:
-                self._dt, self._a = dt, 1.0 - math.exp(-dt / self.tau_s)
-            a = self._a
-            if math.isfinite(fn[0] + fn[1]):
-                self.d_n += a * (fn[0] - self.d_n)
-                self.d_e += a * (fn[1] - self.d_e)
         d = q_rotate_inv(q_ned_frd, (self.d_n, self.d_e, 0.0))
         r = est.f_raw_frd
         return replace(est, f_ext_frd=(f[0] - d[0], f[1] - d[1], f[2] - d[2]),
                        f_raw_frd=(r[0] - d[0], r[1] - d[1], r[2] - d[2]))
-
 
 __all__ = ["WorldDisturbance"]

@@ -60,6 +60,7 @@ class ContactPipeline:
         self.detector = ContactDetector(cfg.detector, imu_rate_hz or cfg.streams.highres_imu_hz, self.scale)
         self.disturbance = WorldDisturbance(cfg.estimator.disturbance_tau_s)
         self.velocity_jump = VelocityJump(cfg.detector.velocity_jump_m_s)
+        self._raw_est: WrenchEstimate | None = None  # this sample's estimate before the disturbance is removed
         self._vj_pos_seen: float | None = None
         self.manager = ModeManager(vehicle, mission, cfg)
         self.calibration = HoverCalibration(self.estimator, self.detector, self.esc_monitor,
@@ -116,9 +117,10 @@ class ContactPipeline:
         cal.step(now, phase, out)
         if phase not in ACTIVE_PHASES or not cal.done:
             return out
-        est = self._contact_force(dt, est, att.q_ned_frd)
+        est = self._contact_force(est, att.q_ned_frd)
         det = self.detector.update(est, jump)
         self.det = det
+        self._learn_disturbance(dt, det, att.q_ned_frd)
         if pos is not None and est.valid:
             self._push_impact(dt, est, store)
         vib = store.vibration
@@ -169,19 +171,29 @@ class ContactPipeline:
             vj.position(pos.t_fc_s, pos.v_ned)
         return vj.jumped(vj.take())
 
-    def _contact_force(self, dt: float, est: WrenchEstimate, q_ned_frd: Quat) -> WrenchEstimate:
-        """The estimate less the world-frame disturbance (wind), learned while flying free in NOMINAL."""
+    def _contact_force(self, est: WrenchEstimate, q_ned_frd: Quat) -> WrenchEstimate:
+        """The estimate less the world-frame disturbance (wind): the force detection and the modes use."""
         dist = self.disturbance
         if not self.cfg.estimator.world_disturbance:
             return est
         if not dist.active:  # the hover calibration just ended: its horizontal mean is the first disturbance
             dist.start(q_rotate(q_ned_frd, self.estimator.release_horizontal_offset()))
+            self._raw_est = None
             return est
-        det_prev = self.det
-        learn = self.mode == ContactMode.NOMINAL and (det_prev is None or not det_prev.in_contact)
-        est = dist.remove(dt, est, q_ned_frd, learn)
+        self._raw_est = est
+        est = dist.remove(est, q_ned_frd)
         self.est = est
         return est
+
+    def _learn_disturbance(self, dt: float, det, q_ned_frd: Quat) -> None:
+        """Learn the disturbance from this sample when it is free flight: NOMINAL, no contact, and the
+        detector's statistics below its release level (nothing building up toward a detection)."""
+        raw = self._raw_est
+        if raw is None or self.mode != ContactMode.NOMINAL or det.in_contact:
+            return
+        r = self.cfg.detector.release_ratio
+        if det.stat_force < r * det.threshold_force and det.stat_moment < r * det.threshold_moment:
+            self.disturbance.learn(dt, raw, q_ned_frd)
 
     def _push_impact(self, dt: float, est: WrenchEstimate, store: TelemetryStore) -> None:
         """The accelerometer less its hover-calibrated offset (the force block's offset / m; its x/y
