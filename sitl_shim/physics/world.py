@@ -30,7 +30,9 @@ import pybullet as p
 from scenario_schema import Scenario, Vehicle
 from sitl_shim.physics.shim_math import GRAVITY_M_S2, body_to_world, quat_matrix, world_to_body
 
-from sitl_shim.physics.frames import ned_to_pb, q_ned_frd_to_pb, yaw_ned_to_pb
+from sitl_shim.physics.bodies import connect_engine, create_obstacles, create_vehicle_body
+from sitl_shim.physics.contacts import ContactSample, sum_contacts
+from sitl_shim.physics.frames import ned_to_pb, q_ned_frd_to_pb
 
 Vec3 = tuple[float, float, float]
 Quat = tuple[float, float, float, float]
@@ -50,18 +52,6 @@ class TrueState:
     rotor_speed_rad_s: tuple[float, ...]
 
 
-@dataclass(frozen=True, slots=True)
-class ContactSample:
-    obstacle: str
-    force_ned: Vec3  # total contact force ON THE VEHICLE from this obstacle (normal + friction)
-    point_ned: Vec3 | None  # force-weighted mean contact point on the vehicle; None without contact
-    in_contact: bool
-
-
-def _yaw_quat_pb(yaw_pb: float) -> tuple[float, float, float, float]:
-    return (0.0, 0.0, math.sin(0.5 * yaw_pb), math.cos(0.5 * yaw_pb))
-
-
 class SimWorld:
     def __init__(self, scenario: Scenario, vehicle: Vehicle, *, gui: bool = False, seed: int | None = None):
         self.scenario = scenario
@@ -69,81 +59,30 @@ class SimWorld:
         self._no_contact: tuple | None = None
         sim = scenario.sim
         self.dt: float = 1.0 / sim.physics_hz
-        self._cid = p.connect(p.GUI if gui else p.DIRECT)
-        cid = self._cid
-        p.resetSimulation(physicsClientId=cid)
-        p.setGravity(0.0, 0.0, -GRAVITY_M_S2, physicsClientId=cid)
-        p.setPhysicsEngineParameter(
-            fixedTimeStep=self.dt,
-            numSubSteps=0,
-            numSolverIterations=50,
-            deterministicOverlappingPairs=1,
-            physicsClientId=cid,
-        )
-
-        # ---------------------------------------------------------------- obstacles
-        self.obstacle_names: list[str] = ["floor"]
-        self._obstacle_ids: list[int] = []
-        world = scenario.world
-        floor_shape = p.createCollisionShape(p.GEOM_PLANE, physicsClientId=cid)
-        floor = p.createMultiBody(0.0, floor_shape, physicsClientId=cid)
-        p.changeDynamics(
-            floor, -1, lateralFriction=world.floor.friction, restitution=world.floor.restitution, physicsClientId=cid
-        )
-        self._obstacle_ids.append(floor)
-        for w in world.walls:
-            shape = p.createCollisionShape(
-                p.GEOM_BOX, halfExtents=(0.5 * w.length_m, 0.5 * w.thickness_m, 0.5 * w.height_m), physicsClientId=cid
-            )
-            pos = ned_to_pb((w.position_m[0], w.position_m[1], -0.5 * w.height_m))
-            body = p.createMultiBody(
-                0.0, shape, basePosition=pos, baseOrientation=_yaw_quat_pb(yaw_ned_to_pb(w.yaw_rad)), physicsClientId=cid
-            )
-            p.changeDynamics(body, -1, lateralFriction=w.friction, restitution=w.restitution, physicsClientId=cid)
-            self.obstacle_names.append(w.name)
-            self._obstacle_ids.append(body)
-        for c in world.cylinders:
-            shape = p.createCollisionShape(p.GEOM_CYLINDER, radius=c.radius_m, height=c.length_m, physicsClientId=cid)
-            if c.axis == "vertical":
-                orn = (0.0, 0.0, 0.0, 1.0)
-            else:  # cylinder axis (local z) along the NED heading yaw_rad
-                orn = p.getQuaternionFromEuler((0.0, 0.5 * math.pi, yaw_ned_to_pb(c.yaw_rad)), physicsClientId=cid)
-            body = p.createMultiBody(0.0, shape, basePosition=ned_to_pb(c.position_m), baseOrientation=orn, physicsClientId=cid)
-            p.changeDynamics(body, -1, lateralFriction=c.friction, restitution=c.restitution, physicsClientId=cid)
-            self.obstacle_names.append(c.name)
-            self._obstacle_ids.append(body)
+        self._cid = cid = connect_engine(self.dt, gui)
+        self.obstacle_names, self._obstacle_ids = create_obstacles(cid, scenario.world)
         self._obstacle_index = {bid: i for i, bid in enumerate(self._obstacle_ids)}
-
-        # ---------------------------------------------------------------- vehicle
-        cage = vehicle.cage
-        half = tuple(0.5 * s for s in cage.size_m)
-        vshape = p.createCollisionShape(
-            p.GEOM_BOX, halfExtents=half, collisionFramePosition=ned_to_pb(cage.center_m), physicsClientId=cid
-        )
-        self._body = p.createMultiBody(vehicle.mass_kg, vshape, physicsClientId=cid)
+        self._body = create_vehicle_body(cid, vehicle)
         self._mass = float(vehicle.mass_kg)
         self._J = tuple(float(j) for j in vehicle.inertia_kgm2)
         self._f_ext_frd: Vec3 = _ZERO3
         self._m_ext_frd: Vec3 = _ZERO3
-        # Bullet combines restitution and friction as products: 1.0 on the vehicle makes the
-        # obstacle's values (from the scenario file) the effective ones.
-        p.changeDynamics(
-            self._body,
-            -1,
-            mass=vehicle.mass_kg,
-            localInertiaDiagonal=tuple(vehicle.inertia_kgm2),  # diagonal: same numbers in FRD and FLU
-            linearDamping=0.0,
-            angularDamping=0.0,
-            lateralFriction=1.0,
-            spinningFriction=0.0,
-            rollingFriction=0.0,
-            restitution=1.0,
-            physicsClientId=cid,
-        )
-        if cage.contact_stiffness_n_m is not None:  # a compliant cage (validated as a pair)
-            p.changeDynamics(self._body, -1, contactStiffness=float(cage.contact_stiffness_n_m),
-                             contactDamping=float(cage.contact_damping_n_s_m), physicsClientId=cid)
+        self._init_model(vehicle)
+        self._init_wind(sim, seed)
+        self._test_f_ned: Vec3 = _ZERO3
+        self._test_m_frd: Vec3 = _ZERO3
 
+        # spawn landed at scenario.start
+        cage = vehicle.cage
+        st = scenario.start
+        z_ned = -(cage.center_m[2] + 0.5 * cage.size_m[2])  # cage bottom on the floor
+        half_yaw = 0.5 * st.yaw_rad
+        q0 = (math.cos(half_yaw), 0.0, 0.0, math.sin(half_yaw))
+        self._t = 0.0
+        self.reset_pose((st.position_m[0], st.position_m[1], z_ned), q0)
+
+    def _init_model(self, vehicle: Vehicle) -> None:
+        """Rotor, motor and drag constants."""
         # rotor constants: per rotor (k_f, -y k_f, x k_f, s k_m k_f)
         self._n = len(vehicle.rotors)
         self._rotor_coef = tuple(
@@ -157,7 +96,8 @@ class SimWorld:
         self._k_lin = tuple(float(c) for c in vehicle.drag.body_linear_n_per_m_s)
         self._k_ang = tuple(float(c) for c in vehicle.drag.angular_nm_per_rad_s)
 
-        # wind
+    def _init_wind(self, sim, seed: int | None) -> None:
+        """Mean wind and the gusts' Ornstein-Uhlenbeck state (a stationary start drawn from the seed)."""
         wind = sim.wind
         self._rng = np.random.default_rng(sim.seed if seed is None else seed)
         self._wind_mean = tuple(float(x) for x in wind.mean_ned_m_s)
@@ -170,17 +110,6 @@ class SimWorld:
         self._gust_buf = np.empty((0, 3))
         self._gust_i = 0
         self._wind: Vec3 = self._current_wind()
-
-        self._test_f_ned: Vec3 = _ZERO3
-        self._test_m_frd: Vec3 = _ZERO3
-
-        # spawn landed at scenario.start
-        st = scenario.start
-        z_ned = -(cage.center_m[2] + 0.5 * cage.size_m[2])  # cage bottom on the floor
-        half_yaw = 0.5 * st.yaw_rad
-        q0 = (math.cos(half_yaw), 0.0, 0.0, math.sin(half_yaw))
-        self._t = 0.0
-        self.reset_pose((st.position_m[0], st.position_m[1], z_ned), q0)
 
     # ------------------------------------------------------------------ helpers
 
@@ -217,13 +146,34 @@ class SimWorld:
         n = self._n
         if len(rotor_cmd_rad_s) != n:
             raise ValueError(f"expected {n} rotor commands, got {len(rotor_cmd_rad_s)}")
-        cid = self._cid
+        T, tx, ty, tz, wsum = self._motors(rotor_cmd_rad_s)
+        # R(q) rows, built once for this step's four rotations (shim_math's matrix)
+        R = quat_matrix(self._q)
+        if self._gust_std > 0.0:
+            self._advance_gust()
+        fn = self._thrust_drag_ned(R, T, wsum)
+        ka = self._k_ang
+        if ka[0] or ka[1] or ka[2]:  # rotational damping (PX4 SIH's SIH_KDW): a modelled torque, not external
+            om = self._omega
+            tx -= ka[0] * om[0]
+            ty -= ka[1] * om[1]
+            tz -= ka[2] * om[2]
+        self._apply_and_step(R, fn, tx, ty, tz)
+        v_prev, w_prev = self._v, self._omega
+        self._read_pose()
+        self._update_external_wrench(R, fn, (tx, ty, tz), v_prev, w_prev)
+        self._state = None
+        self._contacts = None
+        self._contacts_valid = True
+
+    def _motors(self, rotor_cmd_rad_s: Sequence[float]) -> tuple[float, float, float, float, float]:
+        """Motor lag toward the saturated commands; (thrust, rotor torques x y z FRD, sum of speeds)."""
         alpha = self._motor_alpha
         wmax = self._max_speed
         w = self._w
         T = tx = ty = tz = 0.0
         wsum = 0.0
-        for i in range(n):
+        for i in range(self._n):
             c = rotor_cmd_rad_s[i]
             if not c > 0.0:  # also NaN -> 0
                 c = 0.0
@@ -238,12 +188,11 @@ class SimWorld:
             tx += k[1] * w2
             ty += k[2] * w2
             tz += k[3] * w2
+        return T, tx, ty, tz, wsum
 
-        q = self._q
-        # R(q) rows, built once for this step's four rotations (shim_math's matrix)
-        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = quat_matrix(q)
-        if self._gust_std > 0.0:
-            self._advance_gust()
+    def _thrust_drag_ned(self, R, T: float, wsum: float) -> Vec3:
+        """Thrust plus rotor and body drag (relative to the wind), NED."""
+        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R
         wind = self._wind
         v = self._v
         ux, uy, uz = v[0] - wind[0], v[1] - wind[1], v[2] - wind[2]
@@ -256,14 +205,13 @@ class SimWorld:
             -krd * vr[1] - cb[1] * abs(vr[1]) * vr[1] - kl[1] * vr[1],
             -T - cb[2] * abs(vr[2]) * vr[2] - kl[2] * vr[2],
         )
-        ka = self._k_ang
-        if ka[0] or ka[1] or ka[2]:  # rotational damping (PX4 SIH's SIH_KDW): a modelled torque, not external
-            om = self._omega
-            tx -= ka[0] * om[0]
-            ty -= ka[1] * om[1]
-            tz -= ka[2] * om[2]
-        fn = (r00 * fb[0] + r01 * fb[1] + r02 * fb[2], r10 * fb[0] + r11 * fb[1] + r12 * fb[2],
-              r20 * fb[0] + r21 * fb[1] + r22 * fb[2])
+        return (r00 * fb[0] + r01 * fb[1] + r02 * fb[2], r10 * fb[0] + r11 * fb[1] + r12 * fb[2],
+                r20 * fb[0] + r21 * fb[1] + r22 * fb[2])
+
+    def _apply_and_step(self, R, fn: Vec3, tx: float, ty: float, tz: float) -> None:
+        """Apply the force ``fn`` (NED) plus the test force, the rotor torques plus the test moment; step."""
+        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R
+        cid = self._cid
         tf = self._test_f_ned
         tm = self._test_m_frd
         mb0, mb1, mb2 = tx + tm[0], ty + tm[1], tz + tm[2]
@@ -280,8 +228,10 @@ class SimWorld:
         p.stepSimulation(physicsClientId=cid)
         self._t += self.dt
 
-        v_prev, w_prev = self._v, self._omega
-        self._read_pose()
+    def _update_external_wrench(self, R, fn: Vec3, t_rot: Vec3, v_prev: Vec3, w_prev: Vec3) -> None:
+        """This step's acceleration and the external wrench the engine applied, from the motion."""
+        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R
+        tx, ty, tz = t_rot
         v = self._v
         inv = 1.0 / self.dt
         acc = self._acc = ((v[0] - v_prev[0]) * inv, (v[1] - v_prev[1]) * inv, (v[2] - v_prev[2]) * inv)
@@ -301,9 +251,6 @@ class SimWorld:
             J[1] * ay + (mz * J[0] * mx - mx * J[2] * mz) - ty,
             J[2] * az + (mx * J[1] * my - my * J[0] * mx) - tz,
         )
-        self._state = None
-        self._contacts = None
-        self._contacts_valid = True
 
     def state(self) -> TrueState:
         s = self._state
@@ -334,74 +281,7 @@ class SimWorld:
                 self._no_contact = ([ContactSample(name, _ZERO3, None, False) for name in self.obstacle_names],
                                     _ZERO3, _ZERO3)
             return self._no_contact
-        nobs = len(self._obstacle_ids)
-        F = [[0.0, 0.0, 0.0] for _ in range(nobs)]
-        P = [[0.0, 0.0, 0.0] for _ in range(nobs)]
-        W = [0.0] * nobs
-        cnt = [0] * nobs
-        touch = [False] * nobs
-        mx = my = mz = 0.0
-        body = self._body
-        for cp in pts:
-            # The force on the manifold's body A is fnrm * contactNormalOnB (B to A) + the friction;
-            # on body B it is the opposite. The vehicle may be either.
-            if cp[1] == body:
-                sgn, other, pa = 1.0, cp[2], cp[5]
-            elif cp[2] == body:
-                sgn, other, pa = -1.0, cp[1], cp[6]
-            else:
-                continue
-            j = self._obstacle_index.get(other)
-            if j is None:
-                continue
-            fnrm = cp[9]
-            n, d1, d2 = cp[7], cp[11], cp[13]
-            f1, f2 = cp[10], cp[12]
-            fx = sgn * (fnrm * n[0] + f1 * d1[0] + f2 * d2[0])
-            fy = sgn * (fnrm * n[1] + f1 * d1[1] + f2 * d2[1])
-            fz = sgn * (fnrm * n[2] + f1 * d1[2] + f2 * d2[2])
-            f_ned = (fx, -fy, -fz)
-            pt = (pa[0], -pa[1], -pa[2])
-            Fj = F[j]
-            Fj[0] += f_ned[0]
-            Fj[1] += f_ned[1]
-            Fj[2] += f_ned[2]
-            wgt = fnrm if fnrm > 0.0 else 0.0
-            Pj = P[j]
-            if wgt > 0.0:
-                if W[j] == 0.0:  # first loaded point: discard unloaded ones
-                    Pj[0] = Pj[1] = Pj[2] = 0.0
-                    cnt[j] = 0
-                Pj[0] += wgt * pt[0]
-                Pj[1] += wgt * pt[1]
-                Pj[2] += wgt * pt[2]
-                W[j] += wgt
-            elif W[j] == 0.0:
-                Pj[0] += pt[0]
-                Pj[1] += pt[1]
-                Pj[2] += pt[2]
-                cnt[j] += 1
-            if wgt > 0.0 or cp[8] <= 0.0:
-                touch[j] = True
-            rx, ry, rz = pt[0] - pc[0], pt[1] - pc[1], pt[2] - pc[2]
-            mx += ry * f_ned[2] - rz * f_ned[1]
-            my += rz * f_ned[0] - rx * f_ned[2]
-            mz += rx * f_ned[1] - ry * f_ned[0]
-        out = []
-        Ft = [0.0, 0.0, 0.0]
-        for j, name in enumerate(self.obstacle_names):
-            Fj = F[j]
-            Ft[0] += Fj[0]
-            Ft[1] += Fj[1]
-            Ft[2] += Fj[2]
-            if touch[j]:
-                d = W[j] if W[j] > 0.0 else float(cnt[j])
-                Pj = P[j]
-                point = (Pj[0] / d, Pj[1] / d, Pj[2] / d)
-            else:
-                point = None
-            out.append(ContactSample(name, (Fj[0], Fj[1], Fj[2]), point, touch[j]))
-        return out, world_to_body(q, (Ft[0], Ft[1], Ft[2])), world_to_body(q, (mx, my, mz))
+        return sum_contacts(pts, q, pc, self._body, self._obstacle_index, self.obstacle_names)
 
     def _ensure_contacts(self):
         if self._contacts is None:
