@@ -70,6 +70,16 @@ class ShimStats:
     reason: str = ""
 
 
+@dataclass
+class _LoopState:
+    """The main loop's view of the client (see the module doc)."""
+
+    consecutive_timeouts: int = 0
+    engaged: bool = False  # the client has answered IMU samples with tagged setpoints
+    answers_paused: bool = False  # outside OFFBOARD the client stopped answering: do not wait for it
+    pace_wall0: float = 0.0  # wall time at sim time 0 for real-time pacing
+
+
 class ShimRunner:
     def __init__(self, scenario: Scenario, vehicle: Vehicle, *, target: tuple[str, int],
                  bind: tuple[str, int] = ("127.0.0.1", 0), out_dir: Path | None = None,
@@ -93,18 +103,7 @@ class ShimRunner:
         if self.steps_per_imu * sim.imu_hz != sim.physics_hz or self.inner_div * sim.inner_loop_hz != sim.physics_hz:
             raise ValueError("imu_hz and inner_loop_hz must divide physics_hz")
         self.dt_inner = 1.0 / sim.inner_loop_hz
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.bind(bind)
-        self.sock.setblocking(False)
-        self.port = self.sock.getsockname()[1]
-        # a signal (stop request) wakes any select(): signal.set_wakeup_fd writes to _wake_w
-        self._wake_r, self._wake_w = socket.socketpair()
-        self._wake_r.setblocking(False)
-        self._wake_w.setblocking(False)
-        self._rlist = [self.sock, self._wake_r]
-        self.peer = target  # where telemetry goes: the target until the client speaks, then the client's address
-        self._client_addr: tuple[str, int] | None = None  # fixed at the client's first admitted frame
-        self.foreign_addresses: dict[str, int] = {}  # datagrams from other addresses once it is known
+        self._open_sockets(bind, target)
         self.parser = mavlink.MAVLink(None)
         self.parser.robust_parsing = True
         self.out_dir = out_dir
@@ -121,6 +120,30 @@ class ShimRunner:
         self._stop = False
         self.spin_wait_s = spin_wait_s
         self._impair = channels(sim.link, self.seed)  # (to_client, from_client) or None
+        self._init_link_state()
+        self.parent_pid = parent_pid
+        self._next_parent_check = 0.0
+        if parent_pid is not None:
+            exit_with_parent(parent_pid)
+            self._parent_alive()
+
+    def _open_sockets(self, bind: tuple[str, int], target: tuple[str, int]) -> None:
+        """The UDP socket (non-blocking) and the wake-up pair a signal writes to."""
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(bind)
+        self.sock.setblocking(False)
+        self.port = self.sock.getsockname()[1]
+        # a signal (stop request) wakes any select(): signal.set_wakeup_fd writes to _wake_w
+        self._wake_r, self._wake_w = socket.socketpair()
+        self._wake_r.setblocking(False)
+        self._wake_w.setblocking(False)
+        self._rlist = [self.sock, self._wake_r]
+        self.peer = target  # where telemetry goes: the target until the client speaks, then the client's address
+        self._client_addr: tuple[str, int] | None = None  # fixed at the client's first admitted frame
+        self.foreign_addresses: dict[str, int] = {}  # datagrams from other addresses once it is known
+
+    def _init_link_state(self) -> None:
+        """The lockstep's view of the link: what arrived, what went on the wire."""
         self._t_s = 0.0  # sim time for the impairment's clock
         self._impair_live = False  # from the first IMU period on (the handshake before it is not impaired)
         self._arrived_tag = -1  # time_boot_ms of the last SET_ATTITUDE_TARGET that reached the socket
@@ -131,11 +154,6 @@ class ShimRunner:
         self._last_datagram = b""
         self._parent_gone = False
         self._last_rx_wall = 0.0
-        self.parent_pid = parent_pid
-        self._next_parent_check = 0.0
-        if parent_pid is not None:
-            exit_with_parent(parent_pid)
-            self._parent_alive()
 
     # ------------------------------------------------------------------ io
     def _drain(self, t_s: float, p_ned, yaw: float) -> None:
@@ -280,20 +298,17 @@ class ShimRunner:
     def request_stop(self, *_args) -> None:
         self._stop = True
 
-    def run(self) -> ShimStats:  # noqa: C901 (over the complexity target of 15: to split, issue 13)
+    def run(self) -> ShimStats:
         """The lockstep loop: physics for one IMU period, the FC's messages, then wait for (or pace without) the answer."""
-        sim = self.scenario.sim
         wall0 = time.perf_counter()
-        consecutive_timeouts = 0
-        engaged = False  # the client has answered IMU samples with tagged setpoints
-        answers_paused = False  # outside OFFBOARD the client stopped answering: do not wait for it
+        ls = _LoopState()
         st = self.world.state()
         self._physics_steps = 0
         self._await_client(st)
         gc.collect()
         gc.freeze()  # start-up objects (pybullet, numpy, pymavlink) leave the collector's working set
         self._impair_live = True  # sim time runs from here: sim.link's delays can be released
-        pace_wall0 = time.perf_counter()  # wall time at sim time 0 for real-time pacing
+        ls.pace_wall0 = time.perf_counter()  # wall time at sim time 0 for real-time pacing
         reason = "stopped"
         try:
             while not self._stop:
@@ -310,58 +325,73 @@ class ShimRunner:
                 if not self._parent_alive():
                     reason = "parent_died"
                     break
-                tag = self._wire_imu_tag  # the answer to wait for (None: no IMU sample reached the client)
-                sp = self.ep.setpoint
-                off_offboard = self.ep.main_mode != PX4_MAIN_OFFBOARD
-                # outside OFFBOARD the FC does not fly the setpoints: once one period went unanswered there
-                # (the client stopped streaming, e.g. for AUTO.LAND) nothing is waited for until it answers
-                # again, instead of a LOCKSTEP_GIVE_UP_S wait per period until CLIENT_STOPPED_S has passed
-                if sp is not None and sp.t_s >= t - 2.0 / sim.imu_hz:
-                    answers_paused = False
-                client_stopped = off_offboard and (answers_paused or (sp is not None and t - sp.t_s > CLIENT_STOPPED_S))
-                if self.lockstep and client_stopped:
-                    # setpoints stopped and not needed (FC not in OFFBOARD): run on as fast as possible
-                    pace_wall0 = time.perf_counter() - t
-                elif (self.lockstep and self._impair and imu_due and tag is None
-                      and (engaged or consecutive_timeouts < FREE_RUN_AFTER_TIMEOUTS)):
-                    pace_wall0 = time.perf_counter() - t  # sim.link lost it: nothing to wait for, run on
-                elif self.lockstep and tag is not None and (engaged or consecutive_timeouts < FREE_RUN_AFTER_TIMEOUTS):
-                    self.stats.lockstep_waits += 1
-                    w0 = time.perf_counter()
-                    if engaged:  # resend until answered; move on after LOCKSTEP_GIVE_UP_S
-                        ok = self._wait_engaged(tag, t, st.p_ned, yaw, max(sim.lockstep_timeout_s, LOCKSTEP_RESEND_S))
-                    else:
-                        ok = self._wait_for_tag(tag, t, st.p_ned, yaw, sim.lockstep_timeout_s)
-                    self.stats.lockstep_wait_s += time.perf_counter() - w0
-                    if ok:
-                        consecutive_timeouts = 0
-                        engaged = True
-                    elif not self._stop:
-                        consecutive_timeouts += 1
-                        self.stats.lockstep_timeouts += 1
-                        if engaged and off_offboard:
-                            answers_paused = True
-                        if engaged:
-                            self._event(t, "lockstep_timeout", tag_ms=tag, waited_s=round(time.perf_counter() - w0, 3))
-                            if time.perf_counter() - self._last_rx_wall > CLIENT_SILENT_S:
-                                engaged = False  # the client is gone: pace at real time from here
-                                self._event(t, "lockstep_client_silent", silent_s=CLIENT_SILENT_S)
-                    pace_wall0 = time.perf_counter() - t  # real-time pacing, if it takes over, starts from here
-                else:
-                    # real-time pacing (realtime mode, or a client that does not stream setpoints)
-                    if self._arrived_tag == tag:
-                        consecutive_timeouts = 0
-                    delay = pace_wall0 + t - time.perf_counter()
-                    if delay > 0:
-                        r, _, _ = select.select(self._rlist, [], [], delay)
-                        if r:
-                            self._drain(t, st.p_ned, yaw)
-                        rest = pace_wall0 + t - time.perf_counter()
-                        if rest > 0:
-                            time.sleep(rest)
+                self._sync(ls, st, t, yaw, imu_due)
         finally:
             self._finish(st, reason, wall0)
         return self.stats
+
+    def _sync(self, ls: _LoopState, st: TrueState, t: float, yaw: float, imu_due: bool) -> None:
+        """End of a period: wait for the client's answer (lockstep), run on, or pace at real time."""
+        sim = self.scenario.sim
+        tag = self._wire_imu_tag  # the answer to wait for (None: no IMU sample reached the client)
+        sp = self.ep.setpoint
+        off_offboard = self.ep.main_mode != PX4_MAIN_OFFBOARD
+        # outside OFFBOARD the FC does not fly the setpoints: once one period went unanswered there
+        # (the client stopped streaming, e.g. for AUTO.LAND) nothing is waited for until it answers
+        # again, instead of a LOCKSTEP_GIVE_UP_S wait per period until CLIENT_STOPPED_S has passed
+        if sp is not None and sp.t_s >= t - 2.0 / sim.imu_hz:
+            ls.answers_paused = False
+        client_stopped = off_offboard and (ls.answers_paused or (sp is not None and t - sp.t_s > CLIENT_STOPPED_S))
+        if self.lockstep and client_stopped:
+            # setpoints stopped and not needed (FC not in OFFBOARD): run on as fast as possible
+            ls.pace_wall0 = time.perf_counter() - t
+        elif (self.lockstep and self._impair and imu_due and tag is None
+              and (ls.engaged or ls.consecutive_timeouts < FREE_RUN_AFTER_TIMEOUTS)):
+            ls.pace_wall0 = time.perf_counter() - t  # sim.link lost it: nothing to wait for, run on
+        elif self.lockstep and tag is not None and (ls.engaged or ls.consecutive_timeouts < FREE_RUN_AFTER_TIMEOUTS):
+            self._lockstep_wait(ls, tag, st, t, yaw, off_offboard)
+            ls.pace_wall0 = time.perf_counter() - t  # real-time pacing, if it takes over, starts from here
+        else:
+            # real-time pacing (realtime mode, or a client that does not stream setpoints)
+            self._pace(ls, tag, st, t, yaw)
+
+    def _lockstep_wait(self, ls: _LoopState, tag: int, st: TrueState, t: float, yaw: float,
+                       off_offboard: bool) -> None:
+        """Wait for the setpoint tagged ``tag``; a timeout is counted and may end the engagement."""
+        sim = self.scenario.sim
+        self.stats.lockstep_waits += 1
+        w0 = time.perf_counter()
+        if ls.engaged:  # resend until answered; move on after LOCKSTEP_GIVE_UP_S
+            ok = self._wait_engaged(tag, t, st.p_ned, yaw, max(sim.lockstep_timeout_s, LOCKSTEP_RESEND_S))
+        else:
+            ok = self._wait_for_tag(tag, t, st.p_ned, yaw, sim.lockstep_timeout_s)
+        self.stats.lockstep_wait_s += time.perf_counter() - w0
+        if ok:
+            ls.consecutive_timeouts = 0
+            ls.engaged = True
+        elif not self._stop:
+            ls.consecutive_timeouts += 1
+            self.stats.lockstep_timeouts += 1
+            if ls.engaged and off_offboard:
+                ls.answers_paused = True
+            if ls.engaged:
+                self._event(t, "lockstep_timeout", tag_ms=tag, waited_s=round(time.perf_counter() - w0, 3))
+                if time.perf_counter() - self._last_rx_wall > CLIENT_SILENT_S:
+                    ls.engaged = False  # the client is gone: pace at real time from here
+                    self._event(t, "lockstep_client_silent", silent_s=CLIENT_SILENT_S)
+
+    def _pace(self, ls: _LoopState, tag: int | None, st: TrueState, t: float, yaw: float) -> None:
+        """Real-time pacing: sleep (reading datagrams) until the wall clock reaches sim time ``t``."""
+        if self._arrived_tag == tag:
+            ls.consecutive_timeouts = 0
+        delay = ls.pace_wall0 + t - time.perf_counter()
+        if delay > 0:
+            r, _, _ = select.select(self._rlist, [], [], delay)
+            if r:
+                self._drain(t, st.p_ned, yaw)
+            rest = ls.pace_wall0 + t - time.perf_counter()
+            if rest > 0:
+                time.sleep(rest)
 
     def _await_client(self, st: TrueState) -> None:
         """Before any client speaks, hold time at zero and announce ourselves (like PX4 at boot)."""

@@ -504,7 +504,7 @@ class Px4Endpoint:
                 interval_s = max(interval_s, ESC_10HZ_MIN_INTERVAL_S)
         return interval_s
 
-    def _on_command(self, msg, t_s: float, p_ned, yaw: float) -> None:  # noqa: C901 (over the complexity target of 15: to split, issue 13)
+    def _on_command(self, msg, t_s: float, p_ned, yaw: float) -> None:
         cmd = msg.command
         if cmd == MAV_CMD_COMPONENT_ARM_DISARM:
             self._on_arm(msg, t_s, p_ned, yaw)
@@ -517,49 +517,64 @@ class Px4Endpoint:
             self._set_mode(PX4_MAIN_AUTO, PX4_AUTO_LAND, t_s, p_ned, yaw)
             self._ack(cmd, MAV_RESULT_ACCEPTED)
         elif cmd == MAV_CMD_DO_SET_MODE:
-            main, sub = _int(msg.param2), _int(msg.param3)
-            if not _int(msg.param1) & MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
-                self._ack(cmd, MAV_RESULT_UNSUPPORTED)
-            elif main == PX4_MAIN_OFFBOARD:
-                if self._stream_ok(t_s):
-                    self._set_mode(main, 0, t_s, p_ned, yaw)
-                    self._ack(cmd, MAV_RESULT_ACCEPTED)
-                else:
-                    self._ack(cmd, MAV_RESULT_TEMPORARILY_REJECTED)
-                    self.statustext(t_s, MAV_SEVERITY_WARNING, "Offboard refused: no setpoint stream")
-            elif main == PX4_MAIN_AUTO and sub in (PX4_AUTO_LOITER, PX4_AUTO_LAND):
-                if sub == PX4_AUTO_LAND and not self.estimator_ready:
-                    self._ack(cmd, MAV_RESULT_TEMPORARILY_REJECTED)
-                    return
-                self._set_mode(main, sub, t_s, p_ned, yaw)
-                self._ack(cmd, MAV_RESULT_ACCEPTED)
-            else:
-                self._ack(cmd, MAV_RESULT_UNSUPPORTED)
+            self._on_set_mode(msg, t_s, p_ned, yaw)
         elif cmd == MAV_CMD_SET_MESSAGE_INTERVAL:
-            mid, interval_us = _int(msg.param1, -1), msg.param2
-            if mid not in DEFAULT_RATES_HZ or not math.isfinite(interval_us):
-                self._ack(cmd, MAV_RESULT_UNSUPPORTED)
-                return
-            if interval_us == 0:
-                self._streams[mid] = _Stream(self._clamp_interval(mid, 1.0 / DEFAULT_RATES_HZ[mid]), t_s)
-            elif interval_us < 0:
-                self._streams[mid] = _Stream(math.inf, math.inf)
-            else:
-                self._streams[mid] = _Stream(self._clamp_interval(mid, interval_us * 1e-6), t_s)
-            self._ack(cmd, MAV_RESULT_ACCEPTED)  # also for ESC telemetry that never comes (PX4 SIH)
+            self._on_message_interval(msg, t_s)
         elif cmd == MAV_CMD_REQUEST_MESSAGE:
-            mid = _int(msg.param1, -1)
-            if mid == MSG_HOME_POSITION and self.home is None:
-                self._ack(cmd, MAV_RESULT_DENIED)  # mavlink_receiver.cpp: the stream sent nothing
-            elif mid in ESC_MSGS and self.sim.esc_telemetry == "off":
-                self._ack(cmd, MAV_RESULT_DENIED)
-            elif mid in DEFAULT_RATES_HZ or mid in (MSG_AUTOPILOT_VERSION, MSG_HEARTBEAT):
-                self._once.append(mid)
-                self._ack(cmd, MAV_RESULT_ACCEPTED)
-            else:
-                self._ack(cmd, MAV_RESULT_UNSUPPORTED)
+            self._on_request_message(msg)
         elif cmd == MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
             self._once.append(MSG_AUTOPILOT_VERSION)
+            self._ack(cmd, MAV_RESULT_ACCEPTED)
+        else:
+            self._ack(cmd, MAV_RESULT_UNSUPPORTED)
+
+    def _on_set_mode(self, msg, t_s: float, p_ned, yaw: float) -> None:
+        """MAV_CMD_DO_SET_MODE: OFFBOARD (with a setpoint stream), AUTO.LOITER and AUTO.LAND."""
+        cmd = msg.command
+        main, sub = _int(msg.param2), _int(msg.param3)
+        if not _int(msg.param1) & MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+            self._ack(cmd, MAV_RESULT_UNSUPPORTED)
+        elif main == PX4_MAIN_OFFBOARD:
+            if self._stream_ok(t_s):
+                self._set_mode(main, 0, t_s, p_ned, yaw)
+                self._ack(cmd, MAV_RESULT_ACCEPTED)
+            else:
+                self._ack(cmd, MAV_RESULT_TEMPORARILY_REJECTED)
+                self.statustext(t_s, MAV_SEVERITY_WARNING, "Offboard refused: no setpoint stream")
+        elif main == PX4_MAIN_AUTO and sub in (PX4_AUTO_LOITER, PX4_AUTO_LAND):
+            if sub == PX4_AUTO_LAND and not self.estimator_ready:
+                self._ack(cmd, MAV_RESULT_TEMPORARILY_REJECTED)
+                return
+            self._set_mode(main, sub, t_s, p_ned, yaw)
+            self._ack(cmd, MAV_RESULT_ACCEPTED)
+        else:
+            self._ack(cmd, MAV_RESULT_UNSUPPORTED)
+
+    def _on_message_interval(self, msg, t_s: float) -> None:
+        """MAV_CMD_SET_MESSAGE_INTERVAL: 0 the default rate, negative off, else the interval in us."""
+        cmd = msg.command
+        mid, interval_us = _int(msg.param1, -1), msg.param2
+        if mid not in DEFAULT_RATES_HZ or not math.isfinite(interval_us):
+            self._ack(cmd, MAV_RESULT_UNSUPPORTED)
+            return
+        if interval_us == 0:
+            self._streams[mid] = _Stream(self._clamp_interval(mid, 1.0 / DEFAULT_RATES_HZ[mid]), t_s)
+        elif interval_us < 0:
+            self._streams[mid] = _Stream(math.inf, math.inf)
+        else:
+            self._streams[mid] = _Stream(self._clamp_interval(mid, interval_us * 1e-6), t_s)
+        self._ack(cmd, MAV_RESULT_ACCEPTED)  # also for ESC telemetry that never comes (PX4 SIH)
+
+    def _on_request_message(self, msg) -> None:
+        """MAV_CMD_REQUEST_MESSAGE: the message goes out once with the next outgoing()."""
+        cmd = msg.command
+        mid = _int(msg.param1, -1)
+        if mid == MSG_HOME_POSITION and self.home is None:
+            self._ack(cmd, MAV_RESULT_DENIED)  # mavlink_receiver.cpp: the stream sent nothing
+        elif mid in ESC_MSGS and self.sim.esc_telemetry == "off":
+            self._ack(cmd, MAV_RESULT_DENIED)
+        elif mid in DEFAULT_RATES_HZ or mid in (MSG_AUTOPILOT_VERSION, MSG_HEARTBEAT):
+            self._once.append(mid)
             self._ack(cmd, MAV_RESULT_ACCEPTED)
         else:
             self._ack(cmd, MAV_RESULT_UNSUPPORTED)
@@ -736,7 +751,7 @@ class Px4Endpoint:
         return self.link.pack(self.mav.heartbeat_encode(self.vehicle.mav_type, MAV_AUTOPILOT_PX4, base,
                                                         self.custom_mode, status, 3))
 
-    def outgoing(self, t_s: float, imu, att, pos, esc_rpm, battery_v: float, accel_clipping: int = 0) -> list[bytes]:  # noqa: C901 (over the complexity target of 15: to split, issue 13)
+    def outgoing(self, t_s: float, imu, att, pos, esc_rpm, battery_v: float, accel_clipping: int = 0) -> list[bytes]:
         """Packed messages due at sim time ``t_s``: queued replies first, HIGHRES_IMU last.
 
         ``imu`` is an ImuSample, ``att`` (q_ned_frd, omega_frd), ``pos`` (p_ned, v_ned) in the
@@ -744,17 +759,32 @@ class Px4Endpoint:
         the accelerometer's cumulative clipping count (summed over its axes, as PX4 fills
         VIBRATION.clipping_0).
         """
-        mav, link = self.mav, self.link
-        fast = link.fast
         out, self._out = self._out, []
         t_ms = int(round(t_s * 1000.0))
         t_us = imu.time_usec
         once = set(self._once) if self._once else ()
         self._once = []
+        self._out_status(out, t_s, t_us, once, battery_v)
+        self._out_state(out, t_s, t_ms, once, att, pos)
+        self._out_esc(out, t_s, t_us, once, esc_rpm, battery_v)
         st = self._streams
         due = self._due
-        q, w = att
-        ready = self.estimator_ready
+        if due(st[MSG_VIBRATION], t_s) or MSG_VIBRATION in once:
+            # vibration levels are not modelled (0); one accelerometer
+            out.append(self.link.pack(self.mav.vibration_encode(t_us, 0.0, 0.0, 0.0, int(accel_clipping), 0, 0)))
+        if due(st[MSG_HIGHRES_IMU], t_s) or MSG_HIGHRES_IMU in once:
+            a, g = imu.acc_frd, imu.gyro_frd
+            out.append(self.link.fast(wire.HIGHRES_IMU, t_us, a[0], a[1], a[2], g[0], g[1], g[2],
+                                      0.0, 0.0, 0.0, 1013.25, 0.0, 0.0, 25.0, 0b111111, 0))
+        return out
+
+    def _out_status(self, out: list[bytes], t_s: float, t_us: int, once, battery_v: float) -> None:
+        """outgoing(): HEARTBEAT, TIMESYNC, AUTOPILOT_VERSION, HOME_POSITION, SYS_STATUS,
+        ESTIMATOR_STATUS, EXTENDED_SYS_STATE, those due."""
+        mav, link = self.mav, self.link
+        fast = link.fast
+        st = self._streams
+        due = self._due
         if due(self._hb, t_s) or MSG_HEARTBEAT in once:
             out.append(self.heartbeat_bytes())
         if due(st[MSG_TIMESYNC], t_s) or MSG_TIMESYNC in once:
@@ -772,7 +802,7 @@ class Px4Endpoint:
                 hp[0], hp[1], hp[2], [math.cos(0.5 * home.yaw), 0.0, 0.0, math.sin(0.5 * home.yaw)],
                 0.0, 0.0, 0.0, t_us)))
         if due(st[MSG_SYS_STATUS], t_s) or MSG_SYS_STATUS in once:
-            health = SYS_STATUS_SENSORS if ready else SYS_STATUS_SENSORS & ~SYS_STATUS_PREARM
+            health = SYS_STATUS_SENSORS if self.estimator_ready else SYS_STATUS_SENSORS & ~SYS_STATUS_PREARM
             out.append(link.pack(mav.sys_status_encode(SYS_STATUS_SENSORS, SYS_STATUS_SENSORS, health, 200,
                                                        int(battery_v * 1000), -1, -1, 0, 0, 0, 0, 0, 0)))
         if due(st[MSG_ESTIMATOR_STATUS], t_s) or MSG_ESTIMATOR_STATUS in once:
@@ -780,6 +810,13 @@ class Px4Endpoint:
                             self.estimator_flags))
         if due(st[MSG_EXTENDED_SYS_STATE], t_s) or MSG_EXTENDED_SYS_STATE in once:
             out.append(link.pack(mav.extended_sys_state_encode(MAV_VTOL_STATE_MC, self.landed_state())))
+
+    def _out_state(self, out: list[bytes], t_s: float, t_ms: int, once, att, pos) -> None:
+        """outgoing(): ATTITUDE, ATTITUDE_QUATERNION, LOCAL_POSITION_NED, GLOBAL_POSITION_INT, those due."""
+        fast = self.link.fast
+        st = self._streams
+        due = self._due
+        q, w = att
         if due(st[MSG_ATTITUDE], t_s) or MSG_ATTITUDE in once:
             r, p, y = euler_zyx(q)
             out.append(fast(wire.ATTITUDE, t_ms, r, p, y, w[0], w[1], w[2]))
@@ -787,19 +824,26 @@ class Px4Endpoint:
             out.append(fast(wire.ATTITUDE_QUATERNION, t_ms, q[0], q[1], q[2], q[3], w[0], w[1], w[2],
                             0.0, 0.0, 0.0, 0.0))
         lpn = due(st[MSG_LOCAL_POSITION_NED], t_s) or MSG_LOCAL_POSITION_NED in once
-        gpi = (due(st[MSG_GLOBAL_POSITION_INT], t_s) or MSG_GLOBAL_POSITION_INT in once) and ready
+        gpi = (due(st[MSG_GLOBAL_POSITION_INT], t_s) or MSG_GLOBAL_POSITION_INT in once) and self.estimator_ready
         if lpn or gpi:
             v = pos[1]
             p = self.to_fc(pos[0], t_s)
             if lpn:
                 out.append(fast(wire.LOCAL_POSITION_NED, t_ms, p[0], p[1], p[2], v[0], v[1], v[2]))
             if gpi:
+                home = self.home
                 lat, lon, alt = self.global_of(p)
                 rel = alt - home.alt_amsl_m if home is not None else 0.0
                 hdg = int(round(math.degrees(heading(q)) * 100.0)) % 36000
                 out.append(fast(wire.GLOBAL_POSITION_INT, t_ms, int(round(lat * 1e7)), int(round(lon * 1e7)),
                                 int(round(alt * 1000.0)), int(round(rel * 1000.0)), _cm_s(v[0]), _cm_s(v[1]),
                                 _cm_s(v[2]), hdg))
+
+    def _out_esc(self, out: list[bytes], t_s: float, t_us: int, once, esc_rpm, battery_v: float) -> None:
+        """outgoing(): ESC_STATUS and ESC_INFO (one message per four ESCs), those due."""
+        fast = self.link.fast
+        st = self._streams
+        due = self._due
         n = len(esc_rpm)
         if due(st[MSG_ESC_STATUS], t_s) or MSG_ESC_STATUS in once:
             self.esc_counter = (self.esc_counter + 1) & 0xFFFF
@@ -814,14 +858,6 @@ class Px4Endpoint:
                 # count, connection_type (ESC_CONNECTION_TYPE: 5 DSHOT for "full", 1 SERIAL for "10hz"), info
                 out.append(fast(wire.ESC_INFO, t_us, 0, 0, 0, 0, self.esc_counter, 0, 0, 0, 0,
                                 3500, 3500, 3500, 3500, i0, n, self._esc_connection, online))
-        if due(st[MSG_VIBRATION], t_s) or MSG_VIBRATION in once:
-            # vibration levels are not modelled (0); one accelerometer
-            out.append(link.pack(mav.vibration_encode(t_us, 0.0, 0.0, 0.0, int(accel_clipping), 0, 0)))
-        if due(st[MSG_HIGHRES_IMU], t_s) or MSG_HIGHRES_IMU in once:
-            a, g = imu.acc_frd, imu.gyro_frd
-            out.append(fast(wire.HIGHRES_IMU, t_us, a[0], a[1], a[2], g[0], g[1], g[2],
-                            0.0, 0.0, 0.0, 1013.25, 0.0, 0.0, 25.0, 0b111111, 0))
-        return out
 
     def highres_imu_due_next(self, t_s: float) -> bool:
         """True when the next call to :meth:`outgoing` at ``t_s`` will include HIGHRES_IMU."""
