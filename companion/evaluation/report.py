@@ -49,13 +49,7 @@ def build_report(run_dir: Path, scenario: Scenario, vehicle: Vehicle, *, control
 
     gt = read_groundtruth(run_dir)
     t_end = mission_end_fc_s(read_events(run_dir / "events.jsonl"), companion)
-    if t_end is not None and len(gt):
-        # every metric ends at the FC time of the event that ended the mission: what the shim and the
-        # companion did after it (the stop signal's race, the hand-over, waiting on the wall clock)
-        # differs between same-seed runs
-        keep = gt["t_s"] <= t_end + 1e-9
-        if keep.any():
-            gt.data = gt.data[keep]
+    _trim_to(gt, t_end)
     t = gt["t_s"]
     p = gt.cols("p_n", "p_e", "p_d")
     q = gt.cols("q_w", "q_x", "q_y", "q_z")
@@ -69,53 +63,13 @@ def build_report(run_dir: Path, scenario: Scenario, vehicle: Vehicle, *, control
     lifted = np.flatnonzero(height > LIFTOFF_HEIGHT_M)
     t_liftoff = float(t[lifted[0]]) if lifted.size else math.inf
 
-    contacts = []
-    floor_after_takeoff = False
-    for ob in gt.obstacles:
-        name = ob["name"]
-        active = gt[f"{name}.in_contact"] > 0.5
-        fmag = np.linalg.norm(gt.cols(f"{name}.f_n", f"{name}.f_e", f"{name}.f_d"), axis=1)
-        for t0, t1, peak in contact_windows(t, active, fmag):
-            if name == "floor" and t0 < t_liftoff:
-                continue  # resting on the ground before take-off
-            if name == "floor":
-                floor_after_takeoff = True
-            contacts.append({"obstacle": name, "t_start_s": round(t0, 4), "t_end_s": round(t1, 4),
-                             "peak_force_n": round(peak, 2)})
-    contacts.sort(key=lambda c: c["t_start_s"])
+    contacts, floor_after_takeoff = _true_contacts(gt, t, t_liftoff)
 
     tilt = tilt_deg(q) if len(t) else np.array([0.0])
     airborne = t >= t_liftoff
     max_tilt = float(tilt[airborne].max()) if airborne.any() else 0.0
 
-    # tracking error: true position against the companion's reference (its plan) in MISSION/DONE
-    max_track = rms_track = hover_err = math.nan
-    ticks_path = run_dir / "ticks.csv"
-    if ticks_path.exists() and len(t):
-        ticks = _ticks_until(read_ticks(ticks_path), t_end)
-        if ticks and "t_fc_s" in ticks and len(ticks["t_fc_s"]):
-            tt = ticks["t_fc_s"]
-            phase = ticks.get("phase", np.array([""] * len(tt), dtype=object))
-            mode = ticks.get("mode", np.array([""] * len(tt), dtype=object))
-            # tracking is judged where the tracking controller follows the mission (not in the
-            # contact modes, which fly their own references)
-            mission = np.array([str(ph) in ("MISSION", "DONE") and str(md) in ("", "NOMINAL", "nan")
-                                for ph, md in zip(phase, mode)])
-            if mission.any():
-                ref = np.stack([ticks[c] for c in TICK_VECTORS["ref_p"]], axis=1)[mission]
-                # the reference is in the FC's local frame, whose z on the ground is the simulated
-                # EKF's offset (sim.estimator): the plan is heights above the ground at home, so it
-                # is put back on the world's floor with the frame's ground z the mission started from
-                # (the FC's drift after that stays in the error: the vehicle really is off)
-                ref[:, 2] -= _mission_ground_z(run_dir)
-                k = np.clip(np.searchsorted(t, tt[mission]), 0, len(t) - 1)
-                err = np.linalg.norm(p[k] - ref, axis=1)
-                max_track = float(err.max())
-                rms_track = float(np.sqrt(np.mean(err ** 2)))
-            done = np.array([str(ph) == "DONE" for ph in phase])
-            if done.any():
-                k = np.clip(np.searchsorted(t, tt[done]), 0, len(t) - 1)
-                hover_err = float(np.mean(np.linalg.norm(p[k] - final_wp, axis=1)))
+    max_track, rms_track, hover_err = _tracking_errors(run_dir, t, p, t_end, final_wp)
 
     mission_completed = bool(companion.get("mission_completed")) and final_err <= scenario.mission.acceptance_radius_m
     # success (issue 4): the companion completed the mission before the time limit (its sequencer
@@ -149,6 +103,73 @@ def build_report(run_dir: Path, scenario: Scenario, vehicle: Vehicle, *, control
     report.update(mission_phase_metrics(run_dir, gt, scenario, sim_time, t_stop=t_end))
     report.update(thrust_source_metrics(run_dir, t_end=t_end))
     return report
+
+
+def _trim_to(gt: Any, t_end: float | None) -> None:
+    """Drop the ground truth after ``t_end`` (None: keep it all)."""
+    if t_end is not None and len(gt):
+        # every metric ends at the FC time of the event that ended the mission: what the shim and the
+        # companion did after it (the stop signal's race, the hand-over, waiting on the wall clock)
+        # differs between same-seed runs
+        keep = gt["t_s"] <= t_end + 1e-9
+        if keep.any():
+            gt.data = gt.data[keep]
+
+
+def _true_contacts(gt: Any, t: np.ndarray, t_liftoff: float) -> tuple[list[dict[str, Any]], bool]:
+    """The true contact episodes (floor contacts before the lift-off left out), in time order, and
+    whether the floor was touched after the lift-off."""
+    contacts = []
+    floor_after_takeoff = False
+    for ob in gt.obstacles:
+        name = ob["name"]
+        active = gt[f"{name}.in_contact"] > 0.5
+        fmag = np.linalg.norm(gt.cols(f"{name}.f_n", f"{name}.f_e", f"{name}.f_d"), axis=1)
+        for t0, t1, peak in contact_windows(t, active, fmag):
+            if name == "floor" and t0 < t_liftoff:
+                continue  # resting on the ground before take-off
+            if name == "floor":
+                floor_after_takeoff = True
+            contacts.append({"obstacle": name, "t_start_s": round(t0, 4), "t_end_s": round(t1, 4),
+                             "peak_force_n": round(peak, 2)})
+    contacts.sort(key=lambda c: c["t_start_s"])
+    return contacts, floor_after_takeoff
+
+
+def _tracking_errors(run_dir: Path, t: np.ndarray, p: np.ndarray, t_end: float | None,
+                     final_wp: np.ndarray) -> tuple[float, float, float]:
+    """(max, rms) tracking error: true position against the companion's reference (its plan) in
+    MISSION/DONE; the mean hover error in DONE (NaN where not computed)."""
+    max_track = rms_track = hover_err = math.nan
+    ticks_path = run_dir / "ticks.csv"
+    if not (ticks_path.exists() and len(t)):
+        return max_track, rms_track, hover_err
+    ticks = _ticks_until(read_ticks(ticks_path), t_end)
+    if not (ticks and "t_fc_s" in ticks and len(ticks["t_fc_s"])):
+        return max_track, rms_track, hover_err
+    tt = ticks["t_fc_s"]
+    phase = ticks.get("phase", np.array([""] * len(tt), dtype=object))
+    mode = ticks.get("mode", np.array([""] * len(tt), dtype=object))
+    # tracking is judged where the tracking controller follows the mission (not in the
+    # contact modes, which fly their own references)
+    mission = np.array([str(ph) in ("MISSION", "DONE") and str(md) in ("", "NOMINAL", "nan")
+                        for ph, md in zip(phase, mode)])
+    if mission.any():
+        ref = np.stack([ticks[c] for c in TICK_VECTORS["ref_p"]], axis=1)[mission]
+        # the reference is in the FC's local frame, whose z on the ground is the simulated
+        # EKF's offset (sim.estimator): the plan is heights above the ground at home, so it
+        # is put back on the world's floor with the frame's ground z the mission started from
+        # (the FC's drift after that stays in the error: the vehicle really is off)
+        ref[:, 2] -= _mission_ground_z(run_dir)
+        k = np.clip(np.searchsorted(t, tt[mission]), 0, len(t) - 1)
+        err = np.linalg.norm(p[k] - ref, axis=1)
+        max_track = float(err.max())
+        rms_track = float(np.sqrt(np.mean(err ** 2)))
+    done = np.array([str(ph) == "DONE" for ph in phase])
+    if done.any():
+        k = np.clip(np.searchsorted(t, tt[done]), 0, len(t) - 1)
+        hover_err = float(np.mean(np.linalg.norm(p[k] - final_wp, axis=1)))
+    return max_track, rms_track, hover_err
 
 
 def thrust_source_metrics(run_dir: Path, *, t_end: float | None = None) -> dict[str, Any]:
@@ -227,16 +248,7 @@ def mission_phase_metrics(run_dir: Path, gt: Any, scenario: Scenario, t_end: flo
         return out
     modes = [ev for ev in events if ev.get("kind") == "mode"]
     start = [ev for ev in events if ev.get("kind") == "mission_start"]
-    phases: list[dict[str, Any]] = []
-    if start or modes:
-        t0 = float(start[0]["t_fc_s"]) if start else float(modes[0]["t_fc_s"])
-        cur, cur_t = "NOMINAL", t0
-        for ev in modes:
-            te = float(ev["t_fc_s"])
-            phases.append({"name": cur, "t_start_s": _r(cur_t), "t_end_s": _r(te)})
-            cur, cur_t = str(ev.get("mode")), te
-        phases.append({"name": cur, "t_start_s": _r(cur_t), "t_end_s": _r(max(t_end, cur_t))})
-    out["phases"] = phases
+    out["phases"] = _phases(modes, start, t_end)
     resume_t = [float(ev["t_fc_s"]) for ev in modes if ev.get("prev") == "RESUME" and ev.get("mode") == "NOMINAL"]
     out["resumed"] = bool(resume_t)
 
@@ -247,35 +259,9 @@ def mission_phase_metrics(run_dir: Path, gt: Any, scenario: Scenario, t_end: flo
     for ev in events:
         if ev.get("kind") != "wall_map" or not ev.get("valid"):
             continue
-        n_est = _vec3(ev.get("normal_ned"))
-        ends = ev.get("end_points_ned")
-        if n_est is None or not isinstance(ends, list) or len(ends) != 2:
-            continue
-        mid = 0.5 * (np.array(ends[0], dtype=float) + np.array(ends[1], dtype=float))
-        est = {"t_s": _r(float(ev["t_fc_s"])), "reason": ev.get("reason"),
-               "yaw_deg": _r(ev.get("wall_yaw_deg"), 3), "offset_m": _r(ev.get("offset_m")),
-               "confidence": _r(ev.get("confidence")), "length_m": _r(ev.get("length_m")),
-               "points_used": ev.get("points_used"), "true_wall": None, "true_yaw_deg": None,
-               "yaw_error_deg": None, "offset_error_m": None}
-        k = int(np.clip(np.searchsorted(t, float(ev["t_fc_s"])), 0, max(len(t) - 1, 0))) if len(t) else None
-        pv = p[k] if k is not None else mid
-        best = None
-        for ob in walls:
-            n = true_normal_ned(ob, None, pv)
-            c = np.array(ob["center_ned_m"], dtype=float)
-            d_face = float(np.dot(c, n)) + 0.5 * float(ob.get("thickness_m", 0.0))  # face on the vehicle side
-            err = float(np.dot(mid, n)) - d_face
-            if best is None or abs(err) < abs(best[2]):
-                best = (ob, n, err, d_face)
-        if best is not None:
-            ob, n, err, d_face = best
-            tan_true = (-n[1], n[0])
-            true_yaw = math.degrees(math.atan2(tan_true[1], tan_true[0]))
-            th_err = math.degrees(math.atan2(n_est[0] * n[1] - n_est[1] * n[0], n_est[0] * n[0] + n_est[1] * n[1]))
-            th_err = (th_err + 90.0) % 180.0 - 90.0
-            est.update(true_wall=ob["name"], true_yaw_deg=_r(true_yaw, 3), true_offset_m=_r(d_face),
-                       yaw_error_deg=_r(abs(th_err), 3), offset_error_m=_r(err))
-        estimates.append(est)
+        est = _wall_estimate(ev, t, p, walls)
+        if est is not None:
+            estimates.append(est)
     out["wall_estimates"] = estimates
 
     if resume_t and len(t):
@@ -285,6 +271,54 @@ def mission_phase_metrics(run_dir: Path, gt: Any, scenario: Scenario, t_end: flo
         if after.any() and len(path) >= 1:
             out["max_cross_track_after_resume_m"] = _r(float(_polyline_distance(p[after], path).max()))
     return out
+
+
+def _phases(modes: list[dict[str, Any]], start: list[dict[str, Any]], t_end: float) -> list[dict[str, Any]]:
+    """mission_phase_metrics' ``phases`` from the ``mode`` and ``mission_start`` events."""
+    phases: list[dict[str, Any]] = []
+    if start or modes:
+        t0 = float(start[0]["t_fc_s"]) if start else float(modes[0]["t_fc_s"])
+        cur, cur_t = "NOMINAL", t0
+        for ev in modes:
+            te = float(ev["t_fc_s"])
+            phases.append({"name": cur, "t_start_s": _r(cur_t), "t_end_s": _r(te)})
+            cur, cur_t = str(ev.get("mode")), te
+        phases.append({"name": cur, "t_start_s": _r(cur_t), "t_end_s": _r(max(t_end, cur_t))})
+    return phases
+
+
+def _wall_estimate(ev: dict[str, Any], t: np.ndarray, p: np.ndarray,
+                   walls: list[dict[str, Any]]) -> dict[str, Any] | None:
+    """One valid ``wall_map`` event against the nearest true wall face (None: no usable line)."""
+    n_est = _vec3(ev.get("normal_ned"))
+    ends = ev.get("end_points_ned")
+    if n_est is None or not isinstance(ends, list) or len(ends) != 2:
+        return None
+    mid = 0.5 * (np.array(ends[0], dtype=float) + np.array(ends[1], dtype=float))
+    est = {"t_s": _r(float(ev["t_fc_s"])), "reason": ev.get("reason"),
+           "yaw_deg": _r(ev.get("wall_yaw_deg"), 3), "offset_m": _r(ev.get("offset_m")),
+           "confidence": _r(ev.get("confidence")), "length_m": _r(ev.get("length_m")),
+           "points_used": ev.get("points_used"), "true_wall": None, "true_yaw_deg": None,
+           "yaw_error_deg": None, "offset_error_m": None}
+    k = int(np.clip(np.searchsorted(t, float(ev["t_fc_s"])), 0, max(len(t) - 1, 0))) if len(t) else None
+    pv = p[k] if k is not None else mid
+    best = None
+    for ob in walls:
+        n = true_normal_ned(ob, None, pv)
+        c = np.array(ob["center_ned_m"], dtype=float)
+        d_face = float(np.dot(c, n)) + 0.5 * float(ob.get("thickness_m", 0.0))  # face on the vehicle side
+        err = float(np.dot(mid, n)) - d_face
+        if best is None or abs(err) < abs(best[2]):
+            best = (ob, n, err, d_face)
+    if best is not None:
+        ob, n, err, d_face = best
+        tan_true = (-n[1], n[0])
+        true_yaw = math.degrees(math.atan2(tan_true[1], tan_true[0]))
+        th_err = math.degrees(math.atan2(n_est[0] * n[1] - n_est[1] * n[0], n_est[0] * n[0] + n_est[1] * n[1]))
+        th_err = (th_err + 90.0) % 180.0 - 90.0
+        est.update(true_wall=ob["name"], true_yaw_deg=_r(true_yaw, 3), true_offset_m=_r(d_face),
+                   yaw_error_deg=_r(abs(th_err), 3), offset_error_m=_r(err))
+    return est
 
 
 def _polyline_distance(pts: np.ndarray, path: list[np.ndarray]) -> np.ndarray:

@@ -106,11 +106,7 @@ async def _stop_shim(proc: asyncio.subprocess.Process) -> int:
 async def run_sim(opts: SimOptions, scenario: Scenario, vehicle: Vehicle, cfg: CompanionConfig) -> dict[str, Any]:
     opts = dataclasses.replace(opts, busy_poll=_busy_poll(opts))  # decided once per run
     out = opts.out_dir
-    out.mkdir(parents=True, exist_ok=True)
-    shutil.copyfile(opts.scenario_path, out / "scenario.yaml")
-    shutil.copyfile(scenario_vehicle_path(opts.scenario_path, scenario), out / "vehicle.yaml")
-    for stale in ("report.json", "groundtruth.f64", "groundtruth.json"):
-        (out / stale).unlink(missing_ok=True)
+    _prepare_run_dir(opts, scenario, out)
     seed = scenario.sim.seed if opts.seed is None else opts.seed
     from companion.io.codec import load_signing_key
 
@@ -123,6 +119,28 @@ async def run_sim(opts: SimOptions, scenario: Scenario, vehicle: Vehicle, cfg: C
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.bind(("127.0.0.1", 0))
     wall0 = time.perf_counter()
+    result, error, interrupted = await _fly(opts, scenario, vehicle, cfg, sock, signing_key)
+    wall = time.perf_counter() - wall0
+    report = _write_report(opts, scenario, vehicle, seed, wall, result, error)
+    if interrupted:
+        raise asyncio.CancelledError
+    return report
+
+
+def _prepare_run_dir(opts: SimOptions, scenario: Scenario, out: Path) -> None:
+    """The run directory with the scenario's and vehicle's copies, without an earlier run's outputs."""
+    out.mkdir(parents=True, exist_ok=True)
+    shutil.copyfile(opts.scenario_path, out / "scenario.yaml")
+    shutil.copyfile(scenario_vehicle_path(opts.scenario_path, scenario), out / "vehicle.yaml")
+    for stale in ("report.json", "groundtruth.f64", "groundtruth.json"):
+        (out / stale).unlink(missing_ok=True)
+
+
+async def _fly(opts: SimOptions, scenario: Scenario, vehicle: Vehicle, cfg: CompanionConfig, sock: socket.socket,
+               signing_key: bytes | None) -> tuple[Any, str | None, bool]:
+    """Start the shim, run the companion on ``sock`` until either ends, stop both: (the companion's
+    result or None, an error or None, interrupted)."""
+    out = opts.out_dir
     proc: asyncio.subprocess.Process | None = None
     result = None
     error: str | None = None
@@ -153,20 +171,30 @@ async def run_sim(opts: SimOptions, scenario: Scenario, vehicle: Vehicle, cfg: C
         interrupted = True
         error = "interrupted"
     finally:
-        if comp is not None and not comp.done():
-            comp.cancel()
-            try:
-                await comp
-            except (asyncio.CancelledError, Exception):
-                pass
-        if comp is None:
-            sock.close()
-        if proc is not None:
-            await _stop_shim(proc)
-    wall = time.perf_counter() - wall0
+        await _stop_all(comp, sock, proc)
+    return result, error, interrupted
 
+
+async def _stop_all(comp: asyncio.Future | None, sock: socket.socket, proc: asyncio.subprocess.Process | None) -> None:
+    """Cancel the companion if it still runs (it closes its socket; without it, close it here), stop the shim."""
+    if comp is not None and not comp.done():
+        comp.cancel()
+        try:
+            await comp
+        except (asyncio.CancelledError, Exception):
+            pass
+    if comp is None:
+        sock.close()
+    if proc is not None:
+        await _stop_shim(proc)
+
+
+def _write_report(opts: SimOptions, scenario: Scenario, vehicle: Vehicle, seed: int, wall: float, result: Any,
+                  error: str | None) -> dict[str, Any]:
+    """map.json and report.json (from the ground truth) of the run just flown; the report."""
     from companion.evaluation.report import build_report
 
+    out = opts.out_dir
     companion = {"mission_completed": getattr(result, "mission_completed", False),
                  "reason": error or getattr(result, "reason", "unknown"),
                  "final_phase": getattr(result, "final_phase", None),
@@ -180,8 +208,6 @@ async def run_sim(opts: SimOptions, scenario: Scenario, vehicle: Vehicle, cfg: C
     tmp = out / "report.json.tmp"
     tmp.write_text(json.dumps(report, indent=2))
     tmp.replace(out / "report.json")
-    if interrupted:
-        raise asyncio.CancelledError
     return report
 
 
