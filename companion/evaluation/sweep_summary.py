@@ -156,7 +156,58 @@ def _ms(s: dict[str, Any], nd: int = 2) -> str:
     return f"{_f(s['median'], nd)} / {_f(s['max'], nd)}"
 
 
+# the per-controller table: (label, cell of an aggregate)
+_METRIC_ROWS = [
+    ("runs (crashed)", lambda a: f"{a['runs']} ({a['crashed']})"),
+    ("success rate", lambda a: f"{a['successes']}/{a['runs']} = {100 * a['success_rate']:.0f} %"
+     if a["runs"] else "–"),
+    ("detection latency ms, median / p95 / max (n)",
+     lambda a: "–" if not a["detection_latency_ms"]["n"] else
+     f"{_f(a['detection_latency_ms']['median'], 1)} / {_f(a['detection_latency_ms']['p95'], 1)} / "
+     f"{_f(a['detection_latency_ms']['max'], 1)} ({a['detection_latency_ms']['n']})"),
+    ("first impact not detected (runs with an obstacle contact)", lambda a: str(a["impacts_missed"])),
+    ("undetected contact episodes (report.json, re-touches included)", lambda a: str(a["missed_detections"])),
+    ("false positives (per flight hour)",
+     lambda a: f"{a['false_positives']} in {60 * a['flight_time_h']:.1f} min "
+               f"({_f(a['false_positives_per_hour'])}/h)"),
+    ("peak tilt after contact deg, median / max", lambda a: _ms(a["peak_tilt_deg_after_contact"], 1)),
+    ("recovery time s, median / max (recovered)",
+     lambda a: f"{_ms(a['recovery_time_s'])} ({a['recovery_time_s']['recovered']}/{a['recovery_time_s']['of']})"),
+    ("wall yaw error deg, median / max", lambda a: _ms(a["wall_yaw_error_deg"])),
+    ("wall offset error m, median / max", lambda a: _ms(a["wall_offset_error_m"], 3)),
+    ("cross-track after resume m, median / max", lambda a: _ms(a["max_cross_track_after_resume_m"], 3)),
+    ("resumed", lambda a: str(a["resumed"])),
+    ("realtime factor per run, median", lambda a: _f(a["realtime_factor"]["median"], 1)),
+    ("simulated time s", lambda a: _f(a["sim_time_s"], 0)),
+]
+
+
 def summary_markdown(s: dict[str, Any]) -> str:
+    lines = _md_header(s)
+    lines += [
+        "",
+        "## Per controller",
+        "",
+    ]
+    ctls = s["controllers"]
+    ag = s["aggregates"]
+    lines.append("| metric | " + " | ".join(ctls) + " |")
+    lines.append("|---|" + "---|" * len(ctls))
+    for label, fn in _METRIC_ROWS:
+        lines.append(f"| {label} | " + " | ".join(fn(ag[c]) for c in ctls) + " |")
+    lines += ["", "## Per scenario", "",
+              "Per controller: successes/runs, detection latency ms, peak tilt deg, recovery s, wall yaw error deg, "
+              "wall offset error m, cross-track after resume m, false positives (median / max over seeds).", ""]
+    lines += _md_scenarios(s)
+    if s["failures"]:
+        lines += ["", "## Crashed runs", ""]
+        for f in s["failures"]:
+            lines.append(f"- `{f['id']}`: {f['error']}")
+    return "\n".join(lines) + "\n"
+
+
+def _md_header(s: dict[str, Any]) -> list[str]:
+    """summary.md's title, description and the invocations' lines."""
     tp = s["throughput"]
     m = s["machine"]
     lines = [f"# Sweep `{s['suite']}`", ""]
@@ -178,43 +229,13 @@ def summary_markdown(s: dict[str, Any]) -> str:
                          f"{_f(inv['wall_time_s'], 1)} s with {inv['workers']} worker(s), "
                          f"{_f(inv['sim_time_executed_s'] / inv['wall_time_s'])} sim-s per wall-s"
                          + (" (interrupted)" if inv.get("interrupted") else ""))
-    lines += [
-        "",
-        "## Per controller",
-        "",
-    ]
+    return lines
+
+
+def _md_scenarios(s: dict[str, Any]) -> list[str]:
+    """summary.md's per-scenario table (the parameters that vary across the scenarios only)."""
+    lines: list[str] = []
     ctls = s["controllers"]
-    ag = s["aggregates"]
-    metric_rows = [
-        ("runs (crashed)", lambda a: f"{a['runs']} ({a['crashed']})"),
-        ("success rate", lambda a: f"{a['successes']}/{a['runs']} = {100 * a['success_rate']:.0f} %"
-         if a["runs"] else "–"),
-        ("detection latency ms, median / p95 / max (n)",
-         lambda a: "–" if not a["detection_latency_ms"]["n"] else
-         f"{_f(a['detection_latency_ms']['median'], 1)} / {_f(a['detection_latency_ms']['p95'], 1)} / "
-         f"{_f(a['detection_latency_ms']['max'], 1)} ({a['detection_latency_ms']['n']})"),
-        ("first impact not detected (runs with an obstacle contact)", lambda a: str(a["impacts_missed"])),
-        ("undetected contact episodes (report.json, re-touches included)", lambda a: str(a["missed_detections"])),
-        ("false positives (per flight hour)",
-         lambda a: f"{a['false_positives']} in {60 * a['flight_time_h']:.1f} min "
-                   f"({_f(a['false_positives_per_hour'])}/h)"),
-        ("peak tilt after contact deg, median / max", lambda a: _ms(a["peak_tilt_deg_after_contact"], 1)),
-        ("recovery time s, median / max (recovered)",
-         lambda a: f"{_ms(a['recovery_time_s'])} ({a['recovery_time_s']['recovered']}/{a['recovery_time_s']['of']})"),
-        ("wall yaw error deg, median / max", lambda a: _ms(a["wall_yaw_error_deg"])),
-        ("wall offset error m, median / max", lambda a: _ms(a["wall_offset_error_m"], 3)),
-        ("cross-track after resume m, median / max", lambda a: _ms(a["max_cross_track_after_resume_m"], 3)),
-        ("resumed", lambda a: str(a["resumed"])),
-        ("realtime factor per run, median", lambda a: _f(a["realtime_factor"]["median"], 1)),
-        ("simulated time s", lambda a: _f(a["sim_time_s"], 0)),
-    ]
-    lines.append("| metric | " + " | ".join(ctls) + " |")
-    lines.append("|---|" + "---|" * len(ctls))
-    for label, fn in metric_rows:
-        lines.append(f"| {label} | " + " | ".join(fn(ag[c]) for c in ctls) + " |")
-    lines += ["", "## Per scenario", "",
-              "Per controller: successes/runs, detection latency ms, peak tilt deg, recovery s, wall yaw error deg, "
-              "wall offset error m, cross-track after resume m, false positives (median / max over seeds).", ""]
     # only the parameters that vary across the suite's scenarios (the rest is the same everywhere and
     # is listed once above the table)
     keys: list[str] = []
@@ -242,11 +263,7 @@ def summary_markdown(s: dict[str, Any]) -> str:
                       _ms(e["wall_yaw_error_deg"]), _ms(e["wall_offset_error_m"], 3),
                       _ms(e["max_cross_track_after_resume_m"], 3), str(e["false_positives"])]
         lines.append("| " + " | ".join(cells) + " |")
-    if s["failures"]:
-        lines += ["", "## Crashed runs", ""]
-        for f in s["failures"]:
-            lines.append(f"- `{f['id']}`: {f['error']}")
-    return "\n".join(lines) + "\n"
+    return lines
 
 
 def write_summary(out: Path, summary: dict[str, Any]) -> None:
