@@ -545,7 +545,7 @@ def obstacle_footprints(run: Run) -> list[dict[str, Any]]:
     return out
 
 
-def fig_trajectory_top(run: Run, out: Path, baseline: Run | None = None) -> Path | str:  # noqa: C901 (over the complexity target of 15: to split, issue 13)
+def fig_trajectory_top(run: Run, out: Path, baseline: Run | None = None) -> Path | str:
     """Thesis Fig. 3.8: top view of the true trajectory by mode, obstacles, wall map, mission."""
     gt = run.gt
     t = gt["t_s"]
@@ -560,94 +560,15 @@ def fig_trajectory_top(run: Run, out: Path, baseline: Run | None = None) -> Path
     colors = _shade_colors(run)
     for a_t in (axn, axe):
         _shade_contacts(a_t, run, float(t[0]), float(t[-1]), colors)
-    notes = []
-    for fp in obstacle_footprints(run):
-        if fp["kind"] == "box":
-            ax.add_patch(Polygon(fp["corners"], closed=True, facecolor="0.55", edgecolor="black", lw=1.0,
-                                 zorder=2, label="true obstacle"))
-            cx, cy = np.mean(fp["corners"], axis=0)
-        else:
-            ax.add_patch(Circle(fp["center"], fp["radius"], facecolor="0.55", edgecolor="black", lw=1.0, zorder=2,
-                                label="true obstacle"))
-            ax.plot(*fp["center"], marker="o", ms=6, mfc="0.55", mec="black", zorder=2)
-            cx, cy = fp["center"]
-        ax.annotate(fp["name"], (cx, cy), xytext=(6, 6), textcoords="offset points", fontsize=9)
+    notes: list[str] = []
+    _draw_obstacles(ax, run)
     if baseline is not None:
-        ax.plot(baseline.gt["p_e"], baseline.gt["p_n"], color="black", ls="--", lw=1.0, zorder=6,
-                label=f"baseline ({baseline.path.name})")
-        ax.plot(baseline.gt["p_e"][-1], baseline.gt["p_n"][-1], marker="s", ms=7, mfc="white", mec="black",
-                ls="none", zorder=8, label="baseline end")
-        axn.plot(baseline.gt["t_s"], baseline.gt["p_n"], color="black", ls="--", lw=1.0, zorder=6)
-        axe.plot(baseline.gt["t_s"], baseline.gt["p_e"], color="black", ls="--", lw=1.0, zorder=6)
-    seen: set[str] = set()
-    for k, (mode, a, b) in enumerate(mode_intervals(run)):
-        sel = (t >= a - 1e-9) & (t <= b + 1e-9)
-        if not sel.any():
-            continue
-        color = MODE_COLORS.get(mode, f"C{k % 10}")
-        # later intervals narrower, so a path flown again (RETREAT/APPROACH on the NOMINAL line) shows
-        ax.plot(pe[sel], pn[sel], color=color, lw=max(1.2, 6.0 - 0.9 * k), zorder=4, solid_capstyle="butt",
-                label=None if mode in seen else f"mode {mode}")
-        axn.plot(t[sel], pn[sel], color=color, lw=2.0, zorder=4)
-        axe.plot(t[sel], pe[sel], color=color, lw=2.0, zorder=4)
-        seen.add(mode)
-    # mission: start of the reference and the waypoints
-    path = [_ne(ev["p0_ned"]) for ev in run.events if ev.get("kind") == "mission_start" and ev.get("p0_ned")][:1]
-    if run.scenario is not None:
-        wps = [_ne(wp.position_m) for wp in run.scenario.mission.waypoints]
-        path += wps
-        ax.plot(*zip(*wps), ls="none", marker="D", ms=13, mfc="white", mec="black", zorder=7, label="mission waypoint")
-        for i, w in enumerate(wps):
-            ax.annotate(f"WP{i + 1}", w, xytext=(8, -4), textcoords="offset points", fontsize=9)
-    else:
-        notes.append("no scenario.yaml: waypoints not drawn")
-    if len(path) >= 2:
-        ax.plot(*zip(*path), color="0.3", ls=":", lw=1.2, zorder=3, label="mission path")
-    # wall map
-    maps = (run.wall_map or {}).get("walls") or ([run.wall_map["wall"]] if run.wall_map and "wall" in run.wall_map
-                                                  else [])
-    drew_map = False
-    for i, wm in enumerate(maps):
-        ends = wm.get("end_points_ned")
-        n = wm.get("normal_ned")
-        if not wm.get("valid") or not isinstance(ends, list) or len(ends) != 2 or n is None:
-            continue
-        e0, e1 = np.array(ends[0][:2], float), np.array(ends[1][:2], float)
-        tan = np.array([-n[1], n[0]], float)
-        tan /= max(float(np.linalg.norm(tan)), 1e-12)
-        d = wm.get("offset_m")
-        mid = 0.5 * (e0 + e1)
-        if isinstance(d, (int, float)):  # the line n . p = d through the projection of the mid point
-            nn = np.array(n[:2], float) / max(float(np.linalg.norm(n[:2])), 1e-12)
-            mid = mid + (d - float(mid @ nn)) * nn
-        ext = 0.5 * float(np.linalg.norm(e1 - e0)) + 1.5
-        line = [mid - ext * tan, mid + ext * tan]
-        lab = "" if len(maps) == 1 else f" #{i + 1}"
-        yaw = wm.get("wall_yaw_deg")
-        ax.plot(*zip(*[_ne(p) for p in line]), color="tab:red", ls="--", lw=1.2, zorder=5,
-                label=f"mapped wall line{lab}" + (f" (yaw {yaw:.1f} deg)" if isinstance(yaw, (int, float)) else ""))
-        ax.plot(*zip(_ne(e0), _ne(e1)), color="tab:red", lw=4.0, alpha=0.8, solid_capstyle="butt", zorder=5,
-                label=f"mapped wall extent{lab}")
-        drew_map = True
-    if not drew_map:
+        _draw_baseline(ax, axn, axe, baseline)
+    _draw_modes(ax, axn, axe, run)
+    _draw_mission(ax, run, notes)
+    if not _draw_wall_map(ax, run):
         notes.append("no map.json: no wall estimate" if run.wall_map is None else "map.json has no valid wall line")
-    # estimated contact points and the cage at the first detection
-    pts = [_ne(ev["point_ned"]) for ev in run.events if ev.get("kind") == "contact" and ev.get("point_ned")]
-    if pts:
-        ax.plot(*zip(*pts), ls="none", marker="x", ms=9, mew=2, color="black", zorder=7,
-                label="estimated contact point")
-    if run.detections and run.vehicle is not None:
-        k = int(np.clip(np.searchsorted(t, run.detections[0]), 0, len(t) - 1))
-        yaw = float(euler_deg(gt.cols("q_w", "q_x", "q_y", "q_z")[k:k + 1])[0, 2]) * math.pi / 180.0
-        sx, sy = run.vehicle.cage.size_m[0] / 2, run.vehicle.cage.size_m[1] / 2
-        cxo, cyo = run.vehicle.cage.center_m[0], run.vehicle.cage.center_m[1]
-        cy_, sy_ = math.cos(yaw), math.sin(yaw)
-        corners = []
-        for bx, by in ((sx, sy), (sx, -sy), (-sx, -sy), (-sx, sy)):
-            fx, fy = bx + cxo, by + cyo  # body forward, right -> north, east
-            corners.append((pe[k] + sy_ * fx + cy_ * fy, pn[k] + cy_ * fx - sy_ * fy))
-        ax.add_patch(Polygon(corners, closed=True, fill=False, edgecolor="black", lw=1.0, ls=":", zorder=6,
-                             label="cage at 1st detection"))
+    _draw_detections(ax, run)
     ax.plot(pe[0], pn[0], marker="o", ms=10, color="tab:green", mec="black", ls="none", zorder=8, label="start")
     ax.plot(pe[-1], pn[-1], marker="s", ms=7, color="tab:red", mec="black", ls="none", zorder=8, label="end")
     ax.set_aspect("equal", adjustable="datalim")
@@ -672,6 +593,131 @@ def fig_trajectory_top(run: Run, out: Path, baseline: Run | None = None) -> Path
         title += " (" + "; ".join(notes) + ")"
     fig.suptitle(title, fontsize=11)
     return _save(fig, out / "trajectory_top.png")
+
+
+def _draw_obstacles(ax: Any, run: Run) -> None:
+    """Top view: the true obstacles' footprints, named."""
+    for fp in obstacle_footprints(run):
+        if fp["kind"] == "box":
+            ax.add_patch(Polygon(fp["corners"], closed=True, facecolor="0.55", edgecolor="black", lw=1.0,
+                                 zorder=2, label="true obstacle"))
+            cx, cy = np.mean(fp["corners"], axis=0)
+        else:
+            ax.add_patch(Circle(fp["center"], fp["radius"], facecolor="0.55", edgecolor="black", lw=1.0, zorder=2,
+                                label="true obstacle"))
+            ax.plot(*fp["center"], marker="o", ms=6, mfc="0.55", mec="black", zorder=2)
+            cx, cy = fp["center"]
+        ax.annotate(fp["name"], (cx, cy), xytext=(6, 6), textcoords="offset points", fontsize=9)
+
+
+def _draw_baseline(ax: Any, axn: Any, axe: Any, baseline: Run) -> None:
+    """The baseline run's true trajectory (dashed), in the top view and against time."""
+    ax.plot(baseline.gt["p_e"], baseline.gt["p_n"], color="black", ls="--", lw=1.0, zorder=6,
+            label=f"baseline ({baseline.path.name})")
+    ax.plot(baseline.gt["p_e"][-1], baseline.gt["p_n"][-1], marker="s", ms=7, mfc="white", mec="black",
+            ls="none", zorder=8, label="baseline end")
+    axn.plot(baseline.gt["t_s"], baseline.gt["p_n"], color="black", ls="--", lw=1.0, zorder=6)
+    axe.plot(baseline.gt["t_s"], baseline.gt["p_e"], color="black", ls="--", lw=1.0, zorder=6)
+
+
+def _draw_modes(ax: Any, axn: Any, axe: Any, run: Run) -> None:
+    """The true trajectory coloured by the companion's mode, in the top view and against time."""
+    gt = run.gt
+    t = gt["t_s"]
+    pn, pe = gt["p_n"], gt["p_e"]
+    seen: set[str] = set()
+    for k, (mode, a, b) in enumerate(mode_intervals(run)):
+        sel = (t >= a - 1e-9) & (t <= b + 1e-9)
+        if not sel.any():
+            continue
+        color = MODE_COLORS.get(mode, f"C{k % 10}")
+        # later intervals narrower, so a path flown again (RETREAT/APPROACH on the NOMINAL line) shows
+        ax.plot(pe[sel], pn[sel], color=color, lw=max(1.2, 6.0 - 0.9 * k), zorder=4, solid_capstyle="butt",
+                label=None if mode in seen else f"mode {mode}")
+        axn.plot(t[sel], pn[sel], color=color, lw=2.0, zorder=4)
+        axe.plot(t[sel], pe[sel], color=color, lw=2.0, zorder=4)
+        seen.add(mode)
+
+
+def _draw_mission(ax: Any, run: Run, notes: list[str]) -> None:
+    """The mission: start of the reference and the waypoints, the path through them."""
+    path = [_ne(ev["p0_ned"]) for ev in run.events if ev.get("kind") == "mission_start" and ev.get("p0_ned")][:1]
+    if run.scenario is not None:
+        wps = [_ne(wp.position_m) for wp in run.scenario.mission.waypoints]
+        path += wps
+        ax.plot(*zip(*wps), ls="none", marker="D", ms=13, mfc="white", mec="black", zorder=7, label="mission waypoint")
+        for i, w in enumerate(wps):
+            ax.annotate(f"WP{i + 1}", w, xytext=(8, -4), textcoords="offset points", fontsize=9)
+    else:
+        notes.append("no scenario.yaml: waypoints not drawn")
+    if len(path) >= 2:
+        ax.plot(*zip(*path), color="0.3", ls=":", lw=1.2, zorder=3, label="mission path")
+
+
+def _draw_wall_map(ax: Any, run: Run) -> bool:
+    """The mapped wall lines (map.json) and their extents; False when there was none to draw."""
+    maps = (run.wall_map or {}).get("walls") or ([run.wall_map["wall"]] if run.wall_map and "wall" in run.wall_map
+                                                  else [])
+    drew_map = False
+    for i, wm in enumerate(maps):
+        geom = _wall_line(wm)
+        if geom is None:
+            continue
+        e0, e1, line = geom
+        lab = "" if len(maps) == 1 else f" #{i + 1}"
+        yaw = wm.get("wall_yaw_deg")
+        ax.plot(*zip(*[_ne(p) for p in line]), color="tab:red", ls="--", lw=1.2, zorder=5,
+                label=f"mapped wall line{lab}" + (f" (yaw {yaw:.1f} deg)" if isinstance(yaw, (int, float)) else ""))
+        ax.plot(*zip(_ne(e0), _ne(e1)), color="tab:red", lw=4.0, alpha=0.8, solid_capstyle="butt", zorder=5,
+                label=f"mapped wall extent{lab}")
+        drew_map = True
+    return drew_map
+
+
+def _wall_line(wm: dict[str, Any]) -> tuple[np.ndarray, np.ndarray, list[np.ndarray]] | None:
+    """(end point, end point, the line's two drawn ends) of a valid map.json wall (north, east); None if invalid."""
+    ends = wm.get("end_points_ned")
+    n = wm.get("normal_ned")
+    if not wm.get("valid") or not isinstance(ends, list) or len(ends) != 2 or n is None:
+        return None
+    e0, e1 = np.array(ends[0][:2], float), np.array(ends[1][:2], float)
+    tan = np.array([-n[1], n[0]], float)
+    tan /= max(float(np.linalg.norm(tan)), 1e-12)
+    d = wm.get("offset_m")
+    mid = 0.5 * (e0 + e1)
+    if isinstance(d, (int, float)):  # the line n . p = d through the projection of the mid point
+        nn = np.array(n[:2], float) / max(float(np.linalg.norm(n[:2])), 1e-12)
+        mid = mid + (d - float(mid @ nn)) * nn
+    ext = 0.5 * float(np.linalg.norm(e1 - e0)) + 1.5
+    return e0, e1, [mid - ext * tan, mid + ext * tan]
+
+
+def _draw_detections(ax: Any, run: Run) -> None:
+    """The estimated contact points and the cage at the first detection."""
+    pts = [_ne(ev["point_ned"]) for ev in run.events if ev.get("kind") == "contact" and ev.get("point_ned")]
+    if pts:
+        ax.plot(*zip(*pts), ls="none", marker="x", ms=9, mew=2, color="black", zorder=7,
+                label="estimated contact point")
+    if run.detections and run.vehicle is not None:
+        ax.add_patch(Polygon(_cage_corners(run, run.detections[0]), closed=True, fill=False, edgecolor="black",
+                             lw=1.0, ls=":", zorder=6, label="cage at 1st detection"))
+
+
+def _cage_corners(run: Run, t_s: float) -> list[tuple[float, float]]:
+    """The cage's top-view corners (x = east, y = north) at the ground-truth sample nearest after ``t_s``."""
+    gt = run.gt
+    t = gt["t_s"]
+    pn, pe = gt["p_n"], gt["p_e"]
+    k = int(np.clip(np.searchsorted(t, t_s), 0, len(t) - 1))
+    yaw = float(euler_deg(gt.cols("q_w", "q_x", "q_y", "q_z")[k:k + 1])[0, 2]) * math.pi / 180.0
+    sx, sy = run.vehicle.cage.size_m[0] / 2, run.vehicle.cage.size_m[1] / 2
+    cxo, cyo = run.vehicle.cage.center_m[0], run.vehicle.cage.center_m[1]
+    cy_, sy_ = math.cos(yaw), math.sin(yaw)
+    corners = []
+    for bx, by in ((sx, sy), (sx, -sy), (-sx, -sy), (-sx, sy)):
+        fx, fy = bx + cxo, by + cyo  # body forward, right -> north, east
+        corners.append((pe[k] + sy_ * fx + cy_ * fy, pn[k] + cy_ * fx - sy_ * fy))
+    return corners
 
 
 # --------------------------------------------------------------------------- sweep figures
