@@ -18,7 +18,7 @@ def _est(f_frd, valid=True) -> WrenchEstimate:
     return WrenchEstimate(0.0, tuple(f_frd), z, tuple(f_frd), z, z, 73.5, "esc", valid, True)
 
 
-def _wind_in_body(yaw: float, wind_ned=(3.0, -2.0, 0.0)):
+def _wind_in_body(yaw: float, wind_ned=(3.0, -2.0, 1.0)):
     q = q_from_euler(0.0, 0.0, yaw)
     return q, q_rotate_inv(q, wind_ned)
 
@@ -29,7 +29,7 @@ def test_a_world_fixed_force_is_removed_at_every_yaw():
     q, f = _wind_in_body(0.0)
     for _ in range(int(10.0 / DT)):  # learn for 10 tau at yaw 0
         dist.learn(DT, _est(f), q)
-    assert dist.d_ned[0] == pytest.approx(3.0, abs=1e-3) and dist.d_ned[1] == pytest.approx(-2.0, abs=1e-3)
+    assert dist.d_ned == pytest.approx((3.0, -2.0, 1.0), abs=1e-3)
     for yaw in (0.5 * math.pi, math.pi, -2.0):  # the same wind seen from other headings: nothing left
         q, f = _wind_in_body(yaw)
         r = dist.remove(_est(f), q)
@@ -39,12 +39,12 @@ def test_a_world_fixed_force_is_removed_at_every_yaw():
 def test_held_while_not_learning_so_a_contact_keeps_its_whole_force():
     dist = WorldDisturbance(1.0)
     q, wind = _wind_in_body(0.3)
-    dist.start((3.0, -2.0, 0.0))
+    dist.start((3.0, -2.0, 1.0))
     contact = (-6.0, 0.0, 0.0)  # pushed back, FRD
     f = tuple(w + c for w, c in zip(wind, contact))
     for _ in range(500):
         r = dist.remove(_est(f), q)
-    assert dist.d_ned == (3.0, -2.0, 0.0)
+    assert dist.d_ned == (3.0, -2.0, 1.0)
     assert r.f_ext_frd == pytest.approx(contact, abs=1e-9)
 
 
@@ -65,7 +65,7 @@ def test_learning_follows_with_its_time_constant_and_ignores_invalid_or_non_fini
     assert dist.d_ned == before
 
 
-def test_inactive_until_started_and_vertical_untouched():
+def test_inactive_until_started_and_all_three_axes_removed():
     dist = WorldDisturbance(1.0)
     e = _est((1.0, 2.0, 3.0))
     assert dist.remove(e, (1.0, 0.0, 0.0, 0.0)) is e
@@ -73,8 +73,8 @@ def test_inactive_until_started_and_vertical_untouched():
     assert dist.d_ned == (0.0, 0.0, 0.0)  # not started: nothing learned
     dist.start((math.nan, 1.0, 5.0))  # a non-finite start is no disturbance
     assert dist.d_ned == (0.0, 0.0, 0.0)
-    dist.start((1.0, 1.0, 5.0))
+    dist.start((1.0, 1.0, 2.0))
     r = dist.remove(e, (1.0, 0.0, 0.0, 0.0))
-    assert r.f_ext_frd == pytest.approx((0.0, 1.0, 3.0))  # z is the body's (thrust model), not the wind's
+    assert r.f_ext_frd == pytest.approx((0.0, 1.0, 1.0))  # a downdraft's push is removed too
     with pytest.raises(ValueError):
         WorldDisturbance(0.0)

@@ -18,7 +18,6 @@ UNITLESS = {"phase", "segment_index", "watchdog", "mode", "det_stat_f", "det_sta
 VECTOR_FIELDS = {"ref_p_ned": "ref_p", "ref_v_ned": "ref_v", "meas_p_ned": "meas_p", "meas_v_ned": "meas_v",
                  "cmd_q_ned_frd": "cmd_q", "f_ext_frd": "f_ext", "m_ext_frd": "m_ext", "f_raw_frd": "f_raw",
                  "m_raw_frd": "m_raw", "dist_ned": "dist"}
-HORIZONTAL = {"dist_ned"}  # horizontal by design (its z is always 0): north and east logged
 
 
 def _diag() -> TickDiag:
@@ -53,8 +52,7 @@ def test_every_tickdiag_field_is_logged(tmp_path: Path) -> None:
         v = getattr(d, f.name)
         if isinstance(v, tuple):
             key = VECTOR_FIELDS[f.name]
-            want = list(v)[:2] if f.name in HORIZONTAL else list(v)
-            assert [float(row[c]) for c in TICK_VECTORS[key]] == want, f.name
+            assert [float(row[c]) for c in TICK_VECTORS[key]] == list(v), f.name
         elif isinstance(v, bool):
             assert row[f.name] == "1"
         elif isinstance(v, str):

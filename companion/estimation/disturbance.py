@@ -3,8 +3,9 @@ contact (issue 14). Pure, plain floats.
 
 The wrench estimator's force ``f̂`` (FRD) contains, besides contact, the wind's force on the airframe: the
 drag model uses the ground velocity (the companion does not know the wind), and the wind is fixed in the
-world, not in the body. In free flight (no contact, no contact mode) this learns the horizontal NED low-pass
-``d`` of ``R f̂`` (time constant ``tau_s``), and every sample it hands on ``f̂ - R^T d``: the force that
+world, not in the body. In free flight (no contact, no contact mode) this learns the NED low-pass ``d`` of
+``R f̂``, vertical included (a downdraft, and the body's anisotropic drag of a tilted vehicle, push it
+vertically), (time constant ``tau_s``), and every sample it hands on ``f̂ - R^T d``: the force that
 contact detection and the contact modes use. While a contact lasts, ``d`` is held, so the contact modes
 press and slide with the contact's force, not the wind's. The caller learns a sample only after the
 detector has judged it (with the previous ``d``) and only when its statistic stayed below the release
@@ -12,7 +13,7 @@ level: the first samples of an impact, before the detector confirms it, are neve
 hundreds of newtons would otherwise move ``d`` by newtons in two samples).
 
 The hover calibration therefore keeps the horizontal force mean out of the body-frame offsets
-(:meth:`start` takes it, rotated to NED, as the first ``d``): a wind baked in as a body offset would
+(:meth:`start` takes it, rotated to NED, as the first ``d``; the vertical one stays the thrust model's): a wind baked in as a body offset would
 turn with the vehicle and read as a force of twice the wind's at the opposite yaw. The accelerometer's
 horizontal bias, a body-frame quantity, is then in ``d`` too; yawing turns it in NED slowly enough for
 ``d`` to follow (0.4 N on the X8).
@@ -37,40 +38,42 @@ class WorldDisturbance:
         self.tau_s = float(tau_s)
         self.d_n = 0.0  # N, NED north
         self.d_e = 0.0  # N, NED east
+        self.d_d = 0.0  # N, NED down
         self.active = False
         self._dt = -1.0
         self._a = 0.0
 
     def start(self, d_ned: Vec3) -> None:
-        """Begin (after the hover calibration) from the disturbance ``d_ned`` (N, NED; z ignored)."""
-        self.d_n, self.d_e = float(d_ned[0]), float(d_ned[1])
-        if not math.isfinite(self.d_n + self.d_e):
-            self.d_n = self.d_e = 0.0
+        """Begin (after the hover calibration) from the disturbance ``d_ned`` (N, NED)."""
+        self.d_n, self.d_e, self.d_d = float(d_ned[0]), float(d_ned[1]), float(d_ned[2])
+        if not math.isfinite(self.d_n + self.d_e + self.d_d):
+            self.d_n = self.d_e = self.d_d = 0.0
         self.active = True
 
     @property
     def d_ned(self) -> Vec3:
-        return (self.d_n, self.d_e, 0.0)
+        return (self.d_n, self.d_e, self.d_d)
 
     def learn(self, dt: float, est: WrenchEstimate, q_ned_frd: Quat) -> None:
         """Follow one free-flight sample (the caller judged it free: no contact, nothing near a detection)."""
         if not self.active or not est.valid or not dt > 0.0:
             return
         fn = q_rotate(q_ned_frd, est.f_ext_frd)
-        if not math.isfinite(fn[0] + fn[1]):
+        if not math.isfinite(fn[0] + fn[1] + fn[2]):
             return
         if dt != self._dt:
             self._dt, self._a = dt, 1.0 - math.exp(-dt / self.tau_s)
         a = self._a
         self.d_n += a * (fn[0] - self.d_n)
         self.d_e += a * (fn[1] - self.d_e)
+        self.d_d += a * (fn[2] - self.d_d)
 
     def remove(self, est: WrenchEstimate, q_ned_frd: Quat) -> WrenchEstimate:
         """The estimate less the disturbance (``est`` itself before :meth:`start` or when invalid)."""
         if not self.active or not est.valid:
             return est
         f = est.f_ext_frd
-        d = q_rotate_inv(q_ned_frd, (self.d_n, self.d_e, 0.0))
+        d = q_rotate_inv(q_ned_frd, (self.d_n, self.d_e, self.d_d))
         r = est.f_raw_frd
         return replace(est, f_ext_frd=(f[0] - d[0], f[1] - d[1], f[2] - d[2]),
                        f_raw_frd=(r[0] - d[0], r[1] - d[1], r[2] - d[2]))

@@ -38,7 +38,7 @@ TICK_VECTORS: dict[str, tuple[str, ...]] = {
     "m_ext": _axes("m_ext_frd", "xyz", "nm"),
     "f_raw": _axes("f_raw_frd", "xyz", "n"),
     "m_raw": _axes("m_raw_frd", "xyz", "nm"),
-    "dist": _axes("dist_ned", "ne", "n"),
+    "dist": _axes("dist_ned", "ned", "n"),
 }
 _V = TICK_VECTORS
 TICK_COLUMNS = [
@@ -116,7 +116,7 @@ class RunLog:
             _f(fe[0]), _f(fe[1]), _f(fe[2]), _f(me[0]), _f(me[1]), _f(me[2]),
             _f(fr[0]), _f(fr[1]), _f(fr[2]), _f(mr[0]), _f(mr[1]), _f(mr[2]),
             _f(d.det_stat_f), _f(d.det_stat_m), "" if d.in_contact is None else str(int(d.in_contact)), d.est_source,
-            _f(di[0]), _f(di[1]),
+            _f(di[0]), _f(di[1]), _f(di[2]),
         ]
         self._ticks.write(",".join(row) + "\n")
         self.n_ticks += 1
