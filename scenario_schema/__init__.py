@@ -460,6 +460,11 @@ class SimOptions(_Model):
     # imu_hz, like DShot telemetry), "10hz" (at most 10 Hz whatever is requested, like UART ESC
     # telemetry), "off" (never sent, requests still ACCEPTED, like PX4 SIH or PWM ESCs)
     esc_telemetry: Literal["full", "10hz", "off"] = "full"
+    # the companion's SET_MESSAGE_INTERVAL requests: "honour" (PX4 itself, up to its limits), "ignore" (ACKed
+    # ACCEPTED, the FC's onboard default rates kept: HIGHRES_IMU and ATTITUDE_QUATERNION 50 Hz,
+    # LOCAL_POSITION_NED 30 Hz, ESC 10 Hz, as behind a router or a link that rate-limits), "deny" (ACKed DENIED,
+    # defaults kept)
+    stream_requests: Literal["honour", "ignore", "deny"] = "honour"
 
     @model_validator(mode="after")
     def _ratios(self) -> "SimOptions":

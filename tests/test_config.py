@@ -235,6 +235,9 @@ _RELATIVE = {
 }
 
 
+_NEW_IN_14 = (("estimator", "world_disturbance"), ("estimator", "disturbance_tau_s"), ("detector", "velocity_jump_m_s"))
+
+
 def test_defaults_are_the_ones_before_the_restructuring() -> None:
     old = json.loads((ROOT / "tests/data/companion_defaults_before_issue13.json").read_text())
     new = CompanionConfig().model_dump(mode="json")
@@ -261,6 +264,8 @@ def test_defaults_are_the_ones_before_the_restructuring() -> None:
         now = new[section][new_key] * unit[kind] if kind != "samples" else round(new[section][new_key] * rate)
         assert now == pytest.approx(was, rel=0.01, abs=1e-12), (section, old_key)
         old[section][new_key] = new[section][new_key]
+    for section, key in _NEW_IN_14:  # settings that did not exist before
+        new[section].pop(key)
     assert new == old  # every other value, bit for bit (JSON floats round-trip exactly)
 
 

@@ -323,7 +323,7 @@ def test_approach_ready_slides_in_the_same_sample() -> None:
     f["approach"].status = S.DONE
     out = step(mgr, t + DT)
     assert mgr.mode == M.SLIDE and f["slide"].updates == [t + DT]
-    assert mode_texts(out) == ["APPROACH -> SLIDE: approach ready: sum w 7"]
+    assert mode_texts(out) == ["APPROACH -> SLIDE: approach ready: sum w dt 7.00 s"]
     assert kinds(out) == ["mode", "slide_diag"]
 
 

@@ -37,10 +37,11 @@ ON_GROUND, IN_AIR, LS_TAKEOFF, LANDING = 1, 2, 3, 4
 
 
 def make_ep(*, ready_s: float = 0.0, z_offset: float = 0.0, drift: float = 0.0, seed: int = 0,
-            esc: str = "full", mission: str = "missions/demo.yaml") -> Px4Endpoint:
+            esc: str = "full", mission: str = "missions/demo.yaml", requests: str = "honour") -> Px4Endpoint:
     scenario, vehicle = load_scenario(ROOT / mission)
     est = EstimatorModel(ready_after_s=(ready_s, ready_s), z_offset_m=(z_offset, z_offset), z_drift_max_m_s=drift)
-    return Px4Endpoint(vehicle, scenario.sim.model_copy(update={"estimator": est, "esc_telemetry": esc}), seed=seed)
+    return Px4Endpoint(vehicle, scenario.sim.model_copy(update={"estimator": est, "esc_telemetry": esc,
+                                                               "stream_requests": requests}), seed=seed)
 
 
 def decode(packets: list[bytes]) -> list:
@@ -330,6 +331,18 @@ def test_set_message_interval_up_to_the_imu_rate() -> None:
     assert len(b.of("ATTITUDE_QUATERNION", since=t0)) == pytest.approx(500, abs=2)
     assert len(b.of("HIGHRES_IMU", since=t0)) == pytest.approx(500, abs=2)
     assert b.tick()[-1].get_type() == "HIGHRES_IMU"  # still the last message of a tick
+
+
+@pytest.mark.parametrize("requests, ack", [("ignore", 0), ("deny", 2)])  # MAV_RESULT_ACCEPTED / DENIED
+def test_stream_requests_ignored_or_denied_keep_the_onboard_defaults(requests: str, ack: int) -> None:
+    b = ready_bench(requests=requests)
+    assert b.cmd(511, 105, 4000) == ack  # HIGHRES_IMU at 250 Hz asked
+    assert b.cmd(511, 31, 4000) == ack
+    assert b.cmd(511, 32, -1) == ack  # nor is a stream turned off
+    t0 = b.t
+    b.run(2.0)
+    for name, hz in (("HIGHRES_IMU", 50), ("ATTITUDE_QUATERNION", 50), ("LOCAL_POSITION_NED", 30)):
+        assert len(b.of(name, since=t0)) == pytest.approx(2 * hz, abs=2), name
 
 
 @pytest.mark.parametrize("mode,hz", [("full", 250), ("10hz", 10), ("off", 0)])

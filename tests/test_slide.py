@@ -224,7 +224,7 @@ def test_wall_passed_only_beyond_margin_and_moving_in_sliding_direction() -> Non
     assert status_after(x_line + c.pass_margin_m + 0.03, 0.0) == "sliding"  # beyond but not moving
     assert status_after(x_line + c.pass_margin_m + 0.03, -0.3) == "sliding"  # beyond, moving backwards
     assert status_after(x_line + c.pass_margin_m + 0.03, 0.3) == "passed"
-    assert status_after(x_line + c.pass_margin_m + 0.03, 0.3, n=Slide(VEH, c).n_pass - 1) == "sliding"  # persistence
+    assert status_after(x_line + c.pass_margin_m + 0.03, 0.3, n=round(c.pass_s / DT) - 1) == "sliding"  # persistence
 
 
 def test_yaw_deviation_resets_to_approach() -> None:
@@ -288,13 +288,14 @@ def test_retreat_done_and_stuck() -> None:
     r = Retreat(VEH, c)
     r.activate(0.0, KinState(P_AT_WALL, V0, Q0), hover_cmd(), (2.0, 0.0), (-1.0, 0.0, 0.0))
     p_r = (r.p_r[0], r.p_r[1], Z)
-    _, d = run(r, r.n_hold - 1, p=p_r)
+    n_hold = round(r.cfg.hold_s / DT)
+    _, d = run(r, n_hold - 1, p=p_r)
     assert d.status == "active"
-    _, d = run(r, 1, p=p_r, t0=(r.n_hold - 1) * DT)
+    _, d = run(r, 1, p=p_r, t0=(n_hold - 1) * DT)
     assert d.status == "done" and r.done()
     # moving too fast at the retreat point is not done
     r.activate(0.0, KinState(P_AT_WALL, V0, Q0), hover_cmd(), (2.0, 0.0), (-1.0, 0.0, 0.0))
-    _, d = run(r, 2 * r.n_hold, p=p_r, v=(0.0, 0.3, 0.0))
+    _, d = run(r, 2 * n_hold, p=p_r, v=(0.0, 0.3, 0.0))
     assert d.status == "active"
     # pinned at the wall: no progress for stuck_time_s
     r.activate(0.0, KinState(P_AT_WALL, V0, Q0), hover_cmd(), (2.0, 0.0), (-1.0, 0.0, 0.0))

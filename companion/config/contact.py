@@ -68,8 +68,8 @@ class RetreatConfig(OutputStageConfig):
     yaw_tol_rad: PosAngleRad = deg_field("yaw_tol_deg", default=math.radians(5.0))
     yaw_rate_tol_rad_s: PosAngleRad = deg_field("yaw_rate_tol_deg_s", default=math.radians(10.0))
     speed_tol_m_s: Positive = 0.10
-    # done once progress, yaw, yaw rate and speed are all within tolerance for this long, counted in IMU
-    # samples: round(hold_s * streams.highres_imu_hz), 50 at 250 Hz
+    # done once progress, yaw, yaw rate and speed are all within tolerance for this long (time summed over the
+    # samples, so the same at any IMU rate the FC sends; 50 samples at 250 Hz)
     hold_s: Positive = 0.2
     stuck_time_s: Positive = 2.0
     stuck_progress_m: Positive = 0.03
@@ -94,8 +94,8 @@ class ApproachConfig(OutputStageConfig):
     k_r_s_rad: NonNeg = 2.0  # w_r = 1 / (1 + k_r |omega_z|)
     k_n_s_m: Positive = 40.0  # w_n = 1 / (1 + exp(k_n (|v_n| - v0)))
     v0_m_s: NonNeg = 0.05
-    # good contact before SLIDE: the sum of the per-sample weights w (each at most 1) must exceed
-    # W_min = w_min_s * streams.highres_imu_hz (60 at 250 Hz), i.e. at least w_min_s of full-weight samples
+    # good contact before SLIDE: the sum of the per-sample weights w (each at most 1) times the sample interval
+    # must exceed w_min_s, i.e. at least w_min_s seconds of full-weight contact (60 samples at 250 Hz)
     w_min_s: Positive = 0.24
     yaw_align_rad: PosAngleRad = deg_field("yaw_align_deg", default=math.radians(4.0))
     # force-based wall normal: the horizontal estimated contact force with the component along the
@@ -181,8 +181,7 @@ class SlideConfig(OutputStageConfig):
     pass_margin_m: Positive = 0.15  # Delta
     v_pass_min_m_s: NonNeg = 0.05  # low-passed tangential speed in the sliding direction
     tau_v_pass_s: Positive = 0.5
-    # beyond the wall end this long before "passed", counted in IMU samples: round(pass_s * streams.highres_imu_hz),
-    # 5 at 250 Hz
+    # beyond the wall end this long before "passed" (time summed over the samples; 5 at 250 Hz)
     pass_s: Positive = 0.02
 
     @model_validator(mode="after")

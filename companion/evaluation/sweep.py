@@ -19,7 +19,7 @@ every scenario file loaded and validated before anything flies)::
         params: {speed_m_s: 1.0, incidence_deg: 30, obstacle: wall}   # numbers/strings for plot axes
         seeds: [1]                     # optional override of the suite's seeds
         success: report                # report | safe | recovered (see below)
-        companion_config: ../../config/px4_default_rates.yaml   # optional: this scenario's settings
+        companion_config: ../../config/streams/px4_default_rates.yaml   # optional: this scenario's settings
 
 ``success`` says what a successful run is: ``report`` is report.json's ``success`` (mission
 completed, tilt <= 45 deg, no floor contact after take-off). ``safe`` is for scenarios that cannot

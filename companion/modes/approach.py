@@ -6,7 +6,7 @@ then a tangential speed ``s v_tan`` in the sliding direction. While touching, ev
 ``w = w_r w_n`` and the yaw to a confidence-weighted circular mean (the wall yaw); the yaw target
 is the chosen face's yaw before contact, then the measured yaw (the contact squares the face up)
 and, once ``WALL_YAW_WEIGHT_FRAC`` (a fifth) of ``W_min`` is in, the weighted mean. ``ready`` when
-touching, ``Σw > W_min`` (``W_min = w_min_s * imu_rate_hz``),
+touching, ``Σ w dt > W_min`` (``W_min = w_min_s``: seconds of full-weight contact, at any IMU rate),
 ``|ψ - ψ_wall| < yaw_align``, ``|ω_z|`` small and ``s v_t > α_v v_tan``; ``no_contact`` after
 ``timeout_s`` or ``max_travel_cage`` toward the wall without touching.
 
@@ -32,7 +32,7 @@ from companion.maths.vehicle import GRAVITY_M_S2, ThrustCurve, thrust_curve, veh
 from companion.modes.interface import ModeInputs, ModeOutput, ModeStatus
 from companion.control.force import altitude_pd
 from companion.maths.vectors import clamp, unit_xy
-from companion.modes.shaper import DEFAULT_IMU_RATE_HZ, KinState, Quat, Vec2, Vec3, f_ext_ned, law_shaper, status_of
+from companion.modes.shaper import KinState, Quat, Vec2, Vec3, f_ext_ned, law_shaper, status_of, MAX_SAMPLE_DT_S
 
 _STATUS = {"ready": ModeStatus.DONE, "no_contact": ModeStatus.NO_CONTACT, "failed": ModeStatus.FAILED}
 TOUCH_RELEASE_FRAC = 0.5  # touching ends below this fraction of f_touch (hysteresis)
@@ -52,11 +52,10 @@ class ApproachDiag:
 
 
 class Approach:
-    def __init__(self, vehicle: Vehicle, cfg: ApproachConfig | None = None, curve: ThrustCurve | None = None,
-                 imu_rate_hz: float = DEFAULT_IMU_RATE_HZ):
+    def __init__(self, vehicle: Vehicle, cfg: ApproachConfig | None = None, curve: ThrustCurve | None = None):
         self.cfg = c = cfg if cfg is not None else ApproachConfig()
         self.m = float(vehicle.mass_kg)
-        self.w_min = c.w_min_s * imu_rate_hz  # W_min: the weight sum before SLIDE (one per full-weight sample)
+        self.w_min = c.w_min_s  # W_min: the weight sum before SLIDE, Σ w dt (s of full-weight contact)
         sc = vehicle_scale(vehicle)
         self.f_touch_n = c.f_touch_mg * sc.weight_n
         self.f_push_max_n = c.f_push_max_mg * sc.weight_n
@@ -204,7 +203,8 @@ class Approach:
         if self.touching:
             w_m = 1.0 / (1.0 + (self._mz / self.m_flush_nm) ** 4) if self.m_flush_nm > 0.0 else 1.0
             w = w_rot(omega_frd[2], c.k_r_s_rad) * w_normal(v_n, c.k_n_s_m, c.v0_m_s) * w_m
-            self.mean.add(yaw, w)
+            wdt = w * min(max(dt, 0.0), MAX_SAMPLE_DT_S)  # weights in seconds: the same at any IMU rate
+            self.mean.add(yaw, wdt)
             if f is not None and c.force_normal_fallback:  # the force-based normal is only kept for the fallback
                 fx, fy = f[0], f[1]
                 sp = math.hypot(v_ned[0], v_ned[1])
@@ -213,7 +213,7 @@ class Approach:
                     fu = fx * ux + fy * uy
                     fx, fy = fx - fu * ux, fy - fu * uy
                     if math.hypot(fx, fy) > self.f_touch_n:
-                        self.nmean.add(math.atan2(fy, fx), w)
+                        self.nmean.add(math.atan2(fy, fx), wdt)
         return w
 
     def _yaw_target(self, yaw: float) -> tuple[float, float | None]:

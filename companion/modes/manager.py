@@ -54,11 +54,10 @@ class ModeManager:
         curve = self.stabilizer.curve
         self.face_half_m = 0.5 * float(vehicle.cage.size_m[0])
         self.wallmap = WallMap(cfg.wall_map)
-        imu_rate_hz = cfg.streams.highres_imu_hz  # the sample counts and weight sums of the laws, from seconds
-        self.retreat = Retreat(vehicle, cfg.retreat, curve, imu_rate_hz)
-        self.approach = Approach(vehicle, cfg.approach, curve, imu_rate_hz)
+        self.retreat = Retreat(vehicle, cfg.retreat, curve)
+        self.approach = Approach(vehicle, cfg.approach, curve)
         self.feeder = WallMapFeeder(self.wallmap, self.face_half_m, cfg.approach, cfg.pipeline, self.approach.f_touch_n)
-        self.slide = Slide(vehicle, cfg.slide, curve, imu_rate_hz)
+        self.slide = Slide(vehicle, cfg.slide, curve)
         self.rejoin = RejoinPlanner(self.wallmap, self.face_half_m, cfg.pipeline, cfg.resume.rejoin_tol_m)
         self.resume = Resume(vehicle, cfg.resume, curve, self.rejoin)
         self.hold = Hold()

@@ -5,8 +5,8 @@ from the contact point ``p_c`` along the contact normal (purely normal motion, n
 velocity reference ``sat(kp (p_r - p), v_max)``, acceleration ``kv (v_ref - v)`` bounded, vertical
 PD on the activation altitude; yaw to :func:`face_yaw_for_wall`. ``stuck`` when ``s`` has not
 increased by ``stuck_progress_m`` for ``stuck_time_s``; ``done`` when progress (``d_s - s <
-pos_tol``), ``|ω_z|``, planar speed and yaw error are all within limits for ``hold_s`` (counted in
-IMU samples: ``round(hold_s * imu_rate_hz)``).
+pos_tol``), ``|ω_z|``, planar speed and yaw error are all within limits for ``hold_s`` (time, summed
+over the samples: the same at any IMU rate).
 
 
 Parameters: :class:`companion.config.RetreatConfig` (``retreat:`` in the companion file).
@@ -26,7 +26,7 @@ from companion.maths.vehicle import GRAVITY_M_S2, ThrustCurve, thrust_curve, veh
 from companion.modes.interface import ModeInputs, ModeOutput, ModeStatus
 from companion.control.force import altitude_pd
 from companion.maths.vectors import unit_xy
-from companion.modes.shaper import (DEFAULT_IMU_RATE_HZ, KinState, Quat, Vec2, Vec3, law_shaper, samples_in,
+from companion.modes.shaper import (KinState, Quat, Vec2, Vec3, law_shaper, held_for, DURATION_TOL_S,
                                     status_of)
 
 _STATUS = {"done": ModeStatus.DONE, "stuck": ModeStatus.STUCK, "timeout": ModeStatus.TIMEOUT,
@@ -39,16 +39,14 @@ class RetreatDiag:
     remaining_m: float = 0.0
     yaw_err_rad: float = 0.0
     F_ned: Vec3 = (0.0, 0.0, 0.0)
-    hold_count: int = 0
+    hold_s: float = 0.0  # how long the done conditions have held
     status: str = "idle"
 
 
 class Retreat:
-    def __init__(self, vehicle: Vehicle, cfg: RetreatConfig | None = None, curve: ThrustCurve | None = None,
-                 imu_rate_hz: float = DEFAULT_IMU_RATE_HZ):
+    def __init__(self, vehicle: Vehicle, cfg: RetreatConfig | None = None, curve: ThrustCurve | None = None):
         self.cfg = c = cfg if cfg is not None else RetreatConfig()
         self.m = float(vehicle.mass_kg)
-        self.n_hold = samples_in(c.hold_s, imu_rate_hz)  # samples the done conditions must hold
         self.d_s_m = c.d_s_cage * vehicle_scale(vehicle).cage_half_m  # retreat distance (m)
         self.out = law_shaper(self.m, curve or thrust_curve(vehicle), c)
         self.status = "idle"
@@ -60,7 +58,7 @@ class Retreat:
         self.face = "+x"
         self._t0 = self._t_best = 0.0
         self._best = 0.0
-        self._hold = 0
+        self._hold = 0.0  # s the done conditions have held
 
     def activate(self, t: float, state: KinState, prev_cmd: AttitudeCommand | None, contact_point_ned: Sequence[float],
                  contact_normal_ned: Sequence[float] | None, z_hold: float | None = None) -> bool:
@@ -83,7 +81,7 @@ class Retreat:
         self.out.start(t, prev_cmd, state.q_ned_frd)
         self._t0 = self._t_best = t
         self._best = s
-        self._hold = 0
+        self._hold = 0.0  # s the done conditions have held
         self.status = "active"
         return True
 
@@ -125,16 +123,16 @@ class Retreat:
             self._best, self._t_best = s, t
         ok = (rem < c.pos_tol_m and abs(omega_frd[2]) < c.yaw_rate_tol_rad_s and math.hypot(v_ned[0], v_ned[1]) <
               c.speed_tol_m_s and abs(e_yaw) < c.yaw_tol_rad)
-        self._hold = self._hold + 1 if ok else 0
+        self._hold = held_for(self._hold, dt, ok)
         if self.status == "active":
-            if self._hold >= self.n_hold:
+            if self._hold >= c.hold_s - DURATION_TOL_S:
                 self.status = "done"
             elif rem >= c.pos_tol_m and t - self._t_best > c.stuck_time_s:
                 self.status = "stuck"
             elif t - self._t0 > c.timeout_s:
                 self.status = "timeout"
         diag.progress_m, diag.remaining_m, diag.yaw_err_rad, diag.F_ned = s, rem, e_yaw, F
-        diag.hold_count, diag.status = self._hold, self.status
+        diag.hold_s, diag.status = self._hold, self.status
         return cmd, diag
 
     def done(self) -> bool:

@@ -43,9 +43,15 @@ BLEND_END_TAUS = 6.0
 DEFAULT_IMU_RATE_HZ = StreamRates().highres_imu_hz
 
 
-def samples_in(duration_s: float, rate_hz: float) -> int:
-    """``duration_s`` as a whole number of samples at ``rate_hz`` (at least one)."""
-    return max(1, round(duration_s * rate_hz))
+# a duration accumulated sample by sample (seconds) counts as reached this close below it (float sums)
+DURATION_TOL_S = 1e-6
+MAX_SAMPLE_DT_S = 0.1  # a sample's share of a duration or a weight sum is at most this (a gap counts no more)
+
+
+def held_for(acc_s: float, dt: float, ok: bool) -> float:
+    """How long a condition has held: ``acc_s`` plus this sample's interval while ``ok``, else 0. Time, not
+    samples: the same settings at any IMU rate the FC actually sends (the requested one may be refused)."""
+    return acc_s + min(max(dt, 0.0), MAX_SAMPLE_DT_S) if ok else 0.0
 
 
 def sig(x: float) -> float:

@@ -16,7 +16,7 @@ the altitude PD ``F_z``. Yaw: the chosen face square to the current wall line. S
 ``reset_to_approach`` when ``|e_ψ| > psi_reset`` (2.5.1), ``passed`` when the contact face
 (``face_offset_m`` from the centre; by default half the cage's x size) is beyond the wall line by
 ``pass_margin_m`` while the (low-passed) tangential velocity is in the sliding direction, for ``pass_s``
-(counted in IMU samples, ``round(pass_s * imu_rate_hz)``) (2.6). The sliding direction is the mode manager's (:func:`slide_direction`, toward the remaining
+(time summed over the samples, at any IMU rate) (2.6). The sliding direction is the mode manager's (:func:`slide_direction`, toward the remaining
 path), kept through refits of the wall line.
 
 
@@ -39,7 +39,7 @@ from companion.maths.vehicle import GRAVITY_M_S2, ThrustCurve, thrust_curve, veh
 from companion.modes.interface import ModeInputs, ModeOutput, ModeStatus
 from companion.control.force import altitude_pd
 from companion.maths.vectors import clamp
-from companion.modes.shaper import (DEFAULT_IMU_RATE_HZ, KinState, Quat, Vec2, Vec3, f_ext_ned, law_shaper, samples_in, sig,
+from companion.modes.shaper import (KinState, Quat, Vec2, Vec3, f_ext_ned, law_shaper, held_for, DURATION_TOL_S, sig,
                                     status_of)
 
 _STATUS = {"passed": ModeStatus.DONE, "reset_to_approach": ModeStatus.RESET}
@@ -74,11 +74,9 @@ def slide_direction(t_xy: Sequence[float], p_xy: Sequence[float], target_xy: Seq
 
 
 class Slide:
-    def __init__(self, vehicle: Vehicle, cfg: SlideConfig | None = None, curve: ThrustCurve | None = None,
-                 imu_rate_hz: float = DEFAULT_IMU_RATE_HZ):
+    def __init__(self, vehicle: Vehicle, cfg: SlideConfig | None = None, curve: ThrustCurve | None = None):
         self.cfg = c = cfg if cfg is not None else SlideConfig()
         self.m = float(vehicle.mass_kg)
-        self.n_pass = samples_in(c.pass_s, imu_rate_hz)  # samples beyond the wall end before "passed"
         self.out = law_shaper(self.m, curve or thrust_curve(vehicle), c)
         # centre to the contact face along n (m): the setting, else half the cage's x size
         self.face_offset_m = c.face_offset_m if c.face_offset_m is not None else 0.5 * float(vehicle.cage.size_m[0])
@@ -98,7 +96,7 @@ class Slide:
         self.s_ref = 0.0
         self.v_f = 0.0
         self.v_t_lp = 0.0
-        self._pass = 0
+        self._pass = 0.0
 
     def activate(self, t: float, state: KinState, prev_cmd: AttitudeCommand | None, wall: WallLine,
                  direction: int, face: str | None = None, z_ref: float | None = None) -> bool:
@@ -119,7 +117,7 @@ class Slide:
         v_t = tx * v[0] + ty * v[1]
         self.v_f = clamp(v_t, -self.cfg.v_t_max_m_s, self.cfg.v_t_max_m_s) if self.s * v_t > 0.0 else 0.0
         self.v_t_lp = v_t
-        self._pass = 0
+        self._pass = 0.0
         self.out.start(t, prev_cmd, state.q_ned_frd)
         self.status = "sliding"
         return True
@@ -207,14 +205,14 @@ class Slide:
         return v_t, f_t, v_tgt, a_n
 
     def _update_status(self, dt: float, d: float, v_t: float, ae: float) -> None:
-        """Wall end (``passed``, after ``n_pass`` samples beyond it) and yaw reset."""
+        """Wall end (``passed``, after ``pass_s`` beyond it) and yaw reset."""
         c = self.cfg
         self.v_t_lp += (1.0 - math.exp(-dt / c.tau_v_pass_s)) * (v_t - self.v_t_lp)
         beyond = d - self.face_offset_m < -c.pass_margin_m
-        self._pass = self._pass + 1 if (beyond and self.s * self.v_t_lp > c.v_pass_min_m_s) else 0
+        self._pass = held_for(self._pass, dt, beyond and self.s * self.v_t_lp > c.v_pass_min_m_s)
         if self.status == "sliding":
             if ae > c.psi_reset_rad:
                 self.status = "reset_to_approach"
-            elif self._pass >= self.n_pass:
+            elif self._pass >= c.pass_s - DURATION_TOL_S:
                 self.status = "passed"
 

@@ -84,7 +84,7 @@ TRANSITIONS: dict[tuple[M, S], Rule] = {
     (M.RETREAT, S.STUCK): _esc("retreat stuck"),
     (M.RETREAT, S.TIMEOUT): _esc("retreat timeout"),
     (M.RETREAT, S.FAILED): _esc("retreat failed"),
-    (M.APPROACH, S.DONE): Rule(Act.ENTER, M.SLIDE, "approach ready: sum w {sum_w:.0f}"),
+    (M.APPROACH, S.DONE): Rule(Act.ENTER, M.SLIDE, "approach ready: sum w dt {sum_w:.2f} s"),
     (M.APPROACH, S.NO_COMMAND): _esc("approach: no command"),
     (M.APPROACH, S.NO_CONTACT): _esc("approach: no_contact"),
     (M.APPROACH, S.FAILED): _esc("approach: failed"),

@@ -80,6 +80,9 @@ class CommandHandling:
         if mid not in DEFAULT_RATES_HZ or not math.isfinite(interval_us):
             self._ack(cmd, MAV_RESULT_UNSUPPORTED)
             return
+        if self.sim.stream_requests != "honour":  # the onboard defaults stay whatever is asked
+            self._ack(cmd, MAV_RESULT_DENIED if self.sim.stream_requests == "deny" else MAV_RESULT_ACCEPTED)
+            return
         if interval_us == 0:
             self._streams[mid] = _Stream(self._clamp_interval(mid, 1.0 / DEFAULT_RATES_HZ[mid]), t_s)
         elif interval_us < 0:
