@@ -42,6 +42,8 @@ Suites:
   (seed 1) and the thesis full mission (seeds 1-10), contact controller (issue 14: no per-vehicle settings).
 - ``wind``: missions/wind/ (3 m/s wind, 1.5 m/s gusts): the aggressive free flight toward each compass
   direction (seeds 1-15 each) and the thesis mission in a crosswind either way (seeds 1-10 each), contact controller.
+- ``px4_rates``: missions/rates/ (the FC keeps PX4's onboard default rates): the contact suite (seeds 1-3)
+  and the aggressive free flight (seeds 1-10), contact controller.
 - ``freeflight``: missions/freeflight_aggressive.yaml over seeds 1-12 (about 12.7 minutes of
   flight per controller), both controllers, for the false-positive rate.
 """
@@ -73,6 +75,7 @@ contact_gen = _load("contact_generate", MISSIONS / "contact" / "generate.py")
 mission_gen = _load("mission_generate", MISSIONS / "mission" / "generate.py")
 vehicles_gen = _load("vehicles_generate", MISSIONS / "vehicles" / "generate.py")
 wind_gen = _load("wind_generate", MISSIONS / "wind" / "generate.py")
+rates_gen = _load("rates_generate", MISSIONS / "rates" / "generate.py")
 
 
 def _yaml_scalar(v: Any) -> str:
@@ -280,6 +283,17 @@ def wind_suite() -> list[dict[str, Any]]:
     return out
 
 
+def rates_suite(contact_entries: list[dict[str, Any]], ff: dict[str, Any]) -> list[dict[str, Any]]:
+    """missions/rates/: the contact suite (seeds 1-3) and the aggressive free flight (seeds 1-10) with the FC
+    keeping PX4's onboard default rates (HIGHRES_IMU 50 Hz, LOCAL_POSITION_NED 30 Hz, ESC 10 Hz)."""
+    d = MISSIONS / "rates"
+    out = [{**e, "path": d / e["path"].name, "params": {**e["params"], "rates": "px4_default"}, "seeds": [1, 2, 3]}
+           for e in contact_entries]
+    out.append({**ff, "path": d / ff["path"].name, "params": {**ff["params"], "rates": "px4_default"},
+                "seeds": list(range(1, 11))})
+    return out
+
+
 def main() -> None:
     thesis_c = contact_thesis()
     impacts = impact_grid() + impact_surfaces() + pole()
@@ -291,6 +305,7 @@ def main() -> None:
     ff = entry(MISSIONS / "freeflight_aggressive.yaml",
                {"family": "freeflight", "obstacle": "none", "speed_m_s": 3.0, "max_accel_m_s2": 5.0,
                 "max_yaw_rate_deg_s": 90.0, "gust_std_m_s": 1.0})
+    rates_entries = rates_suite(thesis_c + impact_grid() + impact_surfaces() + pole(), ff)
     perp = next(e for e in thesis_c if e["path"].stem == "thesis_perpendicular")
     hover = entry(MISSIONS / "hover.yaml", {"family": "hover", "obstacle": "none", "speed_m_s": 0.5})
     sweep_entries = with_surface(missions + impacts)
@@ -328,11 +343,17 @@ def main() -> None:
                     "north, east, south and west (seeds 1-15 each, about an hour: false positives), and the thesis "
                     "full mission in that wind across the path either way (seeds 1-10 each).",
             [1], "contact", wind_entries),
+        "px4_rates": suite_text(
+            "px4_rates", "PX4's default onboard rates (issue 14): the FC ignores the rate requests and sends "
+                         "HIGHRES_IMU at 50 Hz, LOCAL_POSITION_NED at 30 Hz, ESC telemetry at 10 Hz: the contact suite "
+                         "(seeds 1-3) and the aggressive free flight (seeds 1-10).",
+            [1], "contact", rates_entries),
         "freeflight": suite_text(
             "freeflight", "Aggressive free flight (5 m/s^2, 90 deg/s yaw, 3 m/s, gusty wind) over 12 seeds: "
                           "false positives per flight hour.", list(range(1, 13)), "both", [ff]),
     }
     _check_speeds(thesis_c + impacts + missions + [full, ff, hover] + vehicle_entries)
+    _check_covered(rates_entries, MISSIONS / "rates", "*.yaml")
     _check_surfaces(sweep_entries)
     for name, text in suites.items():
         (HERE / f"{name}.yaml").write_text(text)
