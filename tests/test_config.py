@@ -235,7 +235,8 @@ _RELATIVE = {
 }
 
 
-_NEW_IN_14 = (("estimator", "world_disturbance"), ("estimator", "disturbance_tau_s"), ("detector", "velocity_jump_m_s"))
+_NEW_IN_14 = (("estimator", "world_disturbance"), ("estimator", "disturbance_tau_s"), ("estimator", "disturbance_delay_s"),
+              ("detector", "velocity_jump_m_s"))
 
 
 def test_defaults_are_the_ones_before_the_restructuring() -> None:

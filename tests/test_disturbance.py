@@ -78,3 +78,23 @@ def test_inactive_until_started_and_all_three_axes_removed():
     assert r.f_ext_frd == pytest.approx((0.0, 1.0, 1.0))  # a downdraft's push is removed too
     with pytest.raises(ValueError):
         WorldDisturbance(0.0)
+
+
+def test_a_sample_waits_its_delay_and_a_discard_drops_what_waits():
+    dist = WorldDisturbance(1.0, delay_s=0.1)
+    dist.start((0.0, 0.0, 0.0))
+    q = (1.0, 0.0, 0.0, 0.0)
+
+    def at(t, fx):
+        z = (0.0, 0.0, 0.0)
+        return WrenchEstimate(t, (fx, 0.0, 0.0), z, (fx, 0.0, 0.0), z, z, 73.5, "esc", True, True)
+
+    dist.learn(DT, at(0.0, 2.0), q)
+    dist.learn(DT, at(0.05, 2.0), q)
+    assert dist.d_ned == (0.0, 0.0, 0.0)
+    dist.discard()  # a contact confirmed: both dropped
+    dist.learn(DT, at(0.2, 2.0), q)
+    dist.learn(DT, at(0.31, 0.0), q)  # 0.2 is now over 0.1 s old: learned, 0.31 waits
+    assert dist.d_ned[0] == pytest.approx(2.0 * (1.0 - math.exp(-DT)), rel=1e-9)
+    with pytest.raises(ValueError):
+        WorldDisturbance(1.0, delay_s=-1.0)

@@ -555,27 +555,33 @@ def test_command_model_calibration_starts_after_the_mission_settle_time() -> Non
 
 
 class _Det:
-    def __init__(self, stat_force: float, in_contact: bool = False):
-        self.stat_force, self.stat_moment, self.in_contact = stat_force, 0.0, in_contact
-        self.threshold_force = self.threshold_moment = 6.0
+    def __init__(self, in_contact: bool = False):
+        self.in_contact = in_contact
 
 
-def test_the_wind_is_learned_only_from_free_flight_far_from_a_detection() -> None:
-    """The world-frame disturbance follows a sample only in NOMINAL, out of contact, with the detector's
-    statistics below the release level: the first samples of an impact (above it, not yet confirmed) are
-    never learned (issue 14; an impact's 250 N moved the wind estimate by 2 N and spoiled APPROACH)."""
+def test_the_wind_is_learned_only_from_free_flight_and_never_from_an_impacts_first_samples() -> None:
+    """The world-frame disturbance learns a NOMINAL, out-of-contact sample only after a delay; a confirmed
+    contact (or a contact mode) drops the samples still waiting, so the first samples of an impact, before
+    its confirmation, are never learned (issue 14: an impact's 250 N moved the wind estimate by 2 N and
+    kept APPROACH from getting ready)."""
     from companion.estimation.wrench import WrenchEstimate
     from companion.modes.pipeline import ContactPipeline
     pl = ContactPipeline(VEH, mission(), CFG)
     pl.disturbance.start((0.0, 0.0, 0.0))
     z = (0.0, 0.0, 0.0)
-    pl._raw_est = WrenchEstimate(1.0, (-250.0, 0.0, 0.0), z, (-250.0, 0.0, 0.0), z, z, 73.5, "esc", True, True)
-    for det in (_Det(4.0), _Det(40.0), _Det(0.5, in_contact=True)):  # above 0.5 x 6, above the threshold, in contact
+
+    def feed(t: float, fx: float, det: _Det) -> None:
+        pl._raw_est = WrenchEstimate(t, (fx, 0.0, 0.0), z, (fx, 0.0, 0.0), z, z, 73.5, "esc", True, True)
         pl._learn_disturbance(0.004, det, Q0)
-        assert pl.disturbance.d_ned == (0.0, 0.0, 0.0)
-    pl.manager.mode = ContactMode.SLIDE
-    pl._learn_disturbance(0.004, _Det(0.5), Q0)
-    assert pl.disturbance.d_ned == (0.0, 0.0, 0.0)  # a contact mode: held
+
+    feed(1.000, -250.0, _Det())  # the impact's first sample: not yet a contact
+    feed(1.004, -250.0, _Det(in_contact=True))  # confirmed: the waiting samples are dropped
+    for k in range(50):  # the contact goes on
+        feed(1.008 + 0.004 * k, -250.0, _Det(in_contact=True))
+    pl.manager.mode = ContactMode.STABILIZE
+    feed(1.3, -5.0, _Det())  # a contact mode: nothing learned either
     pl.manager.mode = ContactMode.NOMINAL
-    pl._learn_disturbance(0.004, _Det(0.5), Q0)
-    assert pl.disturbance.d_ned[0] < 0.0  # free flight, quiet statistics: learned
+    feed(1.5, -1.0, _Det())
+    assert pl.disturbance.d_ned == (0.0, 0.0, 0.0)  # nothing learned yet: the quiet sample waits its delay
+    feed(1.5 + CFG.estimator.disturbance_delay_s, -1.0, _Det())
+    assert -1.0 < pl.disturbance.d_ned[0] < 0.0  # now learned: free flight only

@@ -88,7 +88,10 @@ class EstimatorConfig(_Model):
     # the slowly varying world-frame disturbance (wind; companion.estimation.disturbance), learned in free flight
     # with this time constant and removed from the force that detection and the contact modes use
     world_disturbance: bool = True
-    disturbance_tau_s: Positive = 1.0
+    disturbance_tau_s: Positive = 0.5
+    # a free-flight sample is learned only this long after it arrived, unless a contact is confirmed first (then
+    # dropped): longer than a confirmation takes (detector.n_consecutive samples, 40 ms at 50 Hz)
+    disturbance_delay_s: NonNeg = 0.1
     # Without (usable) ESC telemetry (companion.estimation.wrench, "Without ESC telemetry"):
     hover_thrust_tau_s: Positive = 5.0  # free-flight refinement of the command model's thrust scale (slow integrator)
     gyro_torque_tau_s: Positive = 0.2  # gyro moment channel: the unknown control torque's low-pass (slowly varying part)

@@ -7,10 +7,11 @@ world, not in the body. In free flight (no contact, no contact mode) this learns
 ``R f̂``, vertical included (a downdraft, and the body's anisotropic drag of a tilted vehicle, push it
 vertically), (time constant ``tau_s``), and every sample it hands on ``f̂ - R^T d``: the force that
 contact detection and the contact modes use. While a contact lasts, ``d`` is held, so the contact modes
-press and slide with the contact's force, not the wind's. The caller learns a sample only after the
-detector has judged it (with the previous ``d``) and only when its statistic stayed below the release
-level: the first samples of an impact, before the detector confirms it, are never learned (an impact's
-hundreds of newtons would otherwise move ``d`` by newtons in two samples).
+press and slide with the contact's force, not the wind's. A sample is learned only ``delay_s`` after it
+arrived, and :meth:`discard` drops the samples still waiting when a contact is confirmed: the first
+samples of an impact, before the detector confirms it, are never learned (an impact's hundreds of
+newtons would otherwise move ``d`` by newtons in two samples). Gating on the statistic instead (learn
+only while it is low) fails the other way: a growing gust stops the learning and becomes an alarm.
 
 The hover calibration therefore keeps the horizontal force mean out of the body-frame offsets
 (:meth:`start` takes it, rotated to NED, as the first ``d``; the vertical one stays the thrust model's): a wind baked in as a body offset would
@@ -25,6 +26,7 @@ against gusts, whose force changes over seconds.
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import replace
 
 from companion.estimation.wrench import WrenchEstimate
@@ -32,10 +34,14 @@ from companion.maths.rotations import Quat, Vec3, q_rotate, q_rotate_inv
 
 
 class WorldDisturbance:
-    def __init__(self, tau_s: float):
+    def __init__(self, tau_s: float, delay_s: float = 0.0):
         if not tau_s > 0.0:
             raise ValueError("tau_s must be positive")
+        if not delay_s >= 0.0:
+            raise ValueError("delay_s must be >= 0")
         self.tau_s = float(tau_s)
+        self.delay_s = float(delay_s)
+        self._pending: deque[tuple[float, float, Vec3]] = deque()  # (t_s, dt, f_ned) not yet learned
         self.d_n = 0.0  # N, NED north
         self.d_e = 0.0  # N, NED east
         self.d_d = 0.0  # N, NED down
@@ -55,18 +61,27 @@ class WorldDisturbance:
         return (self.d_n, self.d_e, self.d_d)
 
     def learn(self, dt: float, est: WrenchEstimate, q_ned_frd: Quat) -> None:
-        """Follow one free-flight sample (the caller judged it free: no contact, nothing near a detection)."""
+        """A free-flight sample: it is learned once it is ``delay_s`` old, unless :meth:`discard` came first."""
         if not self.active or not est.valid or not dt > 0.0:
             return
         fn = q_rotate(q_ned_frd, est.f_ext_frd)
         if not math.isfinite(fn[0] + fn[1] + fn[2]):
             return
-        if dt != self._dt:
-            self._dt, self._a = dt, 1.0 - math.exp(-dt / self.tau_s)
-        a = self._a
-        self.d_n += a * (fn[0] - self.d_n)
-        self.d_e += a * (fn[1] - self.d_e)
-        self.d_d += a * (fn[2] - self.d_d)
+        t = est.t_s
+        pend = self._pending
+        pend.append((t, dt, fn))
+        while pend and pend[0][0] <= t - self.delay_s:
+            _, dti, f = pend.popleft()
+            if dti != self._dt:
+                self._dt, self._a = dti, 1.0 - math.exp(-dti / self.tau_s)
+            a = self._a
+            self.d_n += a * (f[0] - self.d_n)
+            self.d_e += a * (f[1] - self.d_e)
+            self.d_d += a * (f[2] - self.d_d)
+
+    def discard(self) -> None:
+        """Forget the samples not yet learned: a contact has been confirmed (its first samples are in there)."""
+        self._pending.clear()
 
     def remove(self, est: WrenchEstimate, q_ned_frd: Quat) -> WrenchEstimate:
         """The estimate less the disturbance (``est`` itself before :meth:`start` or when invalid)."""

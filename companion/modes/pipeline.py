@@ -58,7 +58,8 @@ class ContactPipeline:
         self.esc_monitor = EscMonitor(len(vehicle.rotors), ec.esc_timeout_s, ec.esc_recover_s, ec.esc_absent_s)
         self.scale = vehicle_scale(vehicle)
         self.detector = ContactDetector(cfg.detector, imu_rate_hz or cfg.streams.highres_imu_hz, self.scale)
-        self.disturbance = WorldDisturbance(cfg.estimator.disturbance_tau_s)
+        # learned with a delay longer than a confirmation takes at any IMU rate (n_consecutive samples at 50 Hz)
+        self.disturbance = WorldDisturbance(cfg.estimator.disturbance_tau_s, cfg.estimator.disturbance_delay_s)
         self.velocity_jump = VelocityJump(cfg.detector.velocity_jump_m_s)
         self._raw_est: WrenchEstimate | None = None  # this sample's estimate before the disturbance is removed
         self._vj_pos_seen: float | None = None
@@ -186,14 +187,15 @@ class ContactPipeline:
         return est
 
     def _learn_disturbance(self, dt: float, det, q_ned_frd: Quat) -> None:
-        """Learn the disturbance from this sample when it is free flight: NOMINAL, no contact, and the
-        detector's statistics below its release level (nothing building up toward a detection)."""
+        """Free flight (NOMINAL, no contact): the sample joins the disturbance's delay line; a contact (or a
+        contact mode) drops what the line still holds, so the impact's first samples are never learned."""
         raw = self._raw_est
-        if raw is None or self.mode != ContactMode.NOMINAL or det.in_contact:
+        if raw is None:
             return
-        r = self.cfg.detector.release_ratio
-        if det.stat_force < r * det.threshold_force and det.stat_moment < r * det.threshold_moment:
-            self.disturbance.learn(dt, raw, q_ned_frd)
+        if self.mode != ContactMode.NOMINAL or det.in_contact:
+            self.disturbance.discard()
+            return
+        self.disturbance.learn(dt, raw, q_ned_frd)
 
     def _push_impact(self, dt: float, est: WrenchEstimate, store: TelemetryStore) -> None:
         """The accelerometer less its hover-calibrated offset (the force block's offset / m; its x/y
