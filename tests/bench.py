@@ -8,7 +8,8 @@ ground truth (report.json); the tick cost is measured twice: inside the running 
 (report.json, core.step + encoding) and by replaying the demo run's recorded telemetry
 (mavlink.tlog) through the pure core without sockets, for the free-flight demo and for the
 thesis full mission (impact, retreat, approach, slide, resume: the contact pipeline's whole path).
-Sweep throughput: ``companion sweep`` of ``--sweep-suite`` (default the thesis suite, contact
+The per-sample pieces (estimator, detector, wind disturbance, velocity channel) are timed alone on
+synthetic inputs (``hot_path``). Sweep throughput: ``companion sweep`` of ``--sweep-suite`` (default the thesis suite, contact
 controller) from scratch on ``--jobs`` workers (default the CPU count). The machine is in the output.
 """
 
@@ -101,6 +102,55 @@ def replay_core(run_dir: Path, scenario: str) -> dict:
             "final_phase": core.phase.value}
 
 
+def _median_us(fn, n: int = 5000) -> float:
+    ts = []
+    for i in range(n):
+        t0 = time.perf_counter_ns()
+        fn(i)
+        ts.append(time.perf_counter_ns() - t0)
+    return round(statistics.median(ts) / 1000.0, 2)
+
+
+def hot_path() -> dict:
+    """Per-IMU-sample cost (median, µs) of the per-sample pieces on the X8, synthetic steady inputs: the wrench
+    estimator, the detector, the world-frame disturbance (remove + learn) and the velocity channel (IMU sample)."""
+    from companion.config import load_vehicle
+    from companion.contact.detector import ContactDetector
+    from companion.contact.velocity_jump import VelocityJump
+    from companion.estimation.disturbance import WorldDisturbance
+    from companion.estimation.wrench import WrenchEstimator
+    from companion.maths.vehicle import hover_rotor_speed_rad_s, vehicle_scale
+
+    veh = load_vehicle(ROOT / "config" / "x8_coaxial.yaml")
+    cfg = CompanionConfig()
+    est = WrenchEstimator(veh, cfg.estimator)
+    w_h = hover_rotor_speed_rad_s(veh)
+    rotors = tuple(w_h for _ in veh.rotors)
+    q, acc, gyro, v = (1.0, 0.0, 0.0, 0.0), (0.01, -0.02, -9.81), (0.001, 0.0, -0.002), (1.0, 0.5, 0.0)
+    dt = 0.004
+    e_last = [est.update(0.0, acc, gyro, q, v, rotors, None)]
+
+    def step_est(i: int) -> None:
+        e_last[0] = est.update((i + 1) * dt, acc, gyro, q, v, rotors, None)
+
+    out = {"estimator_update_us": _median_us(step_est)}
+    det = ContactDetector(cfg.detector, 250.0, vehicle_scale(veh))
+    e = e_last[0]
+    out["detector_update_us"] = _median_us(lambda i: det.update(e))
+    dist = WorldDisturbance(cfg.estimator.disturbance_tau_s, cfg.estimator.disturbance_delay_s)
+    dist.start((0.0, 0.0, 0.0))
+
+    def step_dist(i: int) -> None:
+        e.t_s = i * dt
+        dist.remove(e, q)
+        dist.learn(dt, e, q)
+
+    out["disturbance_us"] = _median_us(step_dist)
+    vj = VelocityJump(cfg.detector.velocity_jump_m_s)
+    out["velocity_jump_imu_us"] = _median_us(lambda i: vj.imu(i * dt, acc, q))
+    return out
+
+
 def sweep_throughput(suite: Path, out: Path, jobs: int) -> dict:
     """``companion sweep SUITE --controller contact`` from scratch (no reused runs); its throughput."""
     shutil.rmtree(out, ignore_errors=True)
@@ -141,6 +191,8 @@ def main() -> int:
                "max_tilt_deg": r["max_tilt_deg"], "success": r["success"]}
         result["demo"].append(row)
         print(f"demo run {k}: {row}")
+    result["hot_path"] = hot_path()
+    print(f"per-sample hot path (median us): {result['hot_path']}")
     result["core_replay"] = replay_core(args.out / "demo0", "demo.yaml")
     print(f"core.step on recorded telemetry: {result['core_replay']}")
     th = fly("thesis_full_mission.yaml", args.out / "thesis_full_mission")

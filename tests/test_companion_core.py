@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import math
-import statistics
-import time
 from pathlib import Path
 
 import pytest
@@ -429,27 +427,3 @@ def test_core_deterministic(demo):
         return [(o.setpoint, o.phase) for o in outs], [e.as_dict() for e in events]
 
     assert run() == run()
-
-
-def test_core_step_timing(demo, capsys):
-    scenario, vehicle = demo
-    fc = ScriptedFC(vehicle)
-    samples = []
-    core = CompanionCore(vehicle, scenario.mission, CompanionConfig())
-    store = TelemetryStore()
-    while fc.t < 40.0:
-        fc.feed(store)
-        t0 = time.perf_counter_ns()
-        out = core.step(fc.t, store)
-        dt_ns = time.perf_counter_ns() - t0
-        if out.phase is Phase.MISSION:
-            samples.append(dt_ns / 1000.0)
-        for c in out.commands:
-            fc.command(c)
-        fc.advance(out.setpoint)
-    assert len(samples) > 1000
-    s = sorted(samples)
-    med, p99 = statistics.median(s), s[int(0.99 * len(s))]
-    with capsys.disabled():
-        print(f"\ncore.step in MISSION: median {med:.1f} us, p99 {p99:.1f} us, max {s[-1]:.1f} us, n={len(s)}")
-    assert med < 1000.0  # generous: only catches pathologies

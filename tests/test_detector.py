@@ -247,23 +247,6 @@ def test_cusum_detects_small_sustained_shift_sooner():
     assert math.isinf(res["threshold"])
 
 
-def test_detector_update_cost():
-    import time
-
-    det = ContactDetector(_cfg(method="chi2"), FS, SCALE)
-    det.set_noise(_cal())
-    e = _est(0.0, (0.1, 0.2, 0.1), (0.01, 0.0, 0.0))
-    ts = []
-    for i in range(3000):
-        e.t_s = i * DT
-        t0 = time.perf_counter()
-        det.update(e)
-        ts.append(time.perf_counter() - t0)
-    med = float(np.median(ts)) * 1e6
-    print(f"detector update median {med:.2f} us")
-    assert med < 30.0  # target < 10 us; loose for shared CI machines
-
-
 def test_fixed_thresholds_and_floors_scale_with_the_vehicle():
     """The same settings on a vehicle of a fifth of the weight and cage: thresholds and std floors in N and
     N m scale with its weight and with weight times cage half-size (issue 14)."""

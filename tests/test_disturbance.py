@@ -98,3 +98,18 @@ def test_a_sample_waits_its_delay_and_a_discard_drops_what_waits():
     assert dist.d_ned[0] == pytest.approx(2.0 * (1.0 - math.exp(-DT)), rel=1e-9)
     with pytest.raises(ValueError):
         WorldDisturbance(1.0, delay_s=-1.0)
+
+
+def test_remove_keeps_every_other_field_of_the_estimate():
+    import dataclasses
+
+    z = (0.0, 0.0, 0.0)
+    e = WrenchEstimate(3.0, (1.0, 2.0, 3.0), (0.1, 0.2, 0.3), (1.5, 2.5, 3.5), (0.4, 0.5, 0.6), (0.7, 0.8, 0.9), 70.0,
+                       "command", True, False, False, "gyro", 1.25, (0.01, 0.02, 0.03))
+    dist = WorldDisturbance(1.0)
+    dist.start((1.0, 0.0, 0.0))
+    r = dist.remove(e, (1.0, 0.0, 0.0, 0.0))
+    for f in dataclasses.fields(WrenchEstimate):
+        if f.name not in ("f_ext_frd", "f_raw_frd"):
+            assert getattr(r, f.name) == getattr(e, f.name), f.name
+    assert r.f_ext_frd == (0.0, 2.0, 3.0) and r.f_raw_frd == (0.5, 2.5, 3.5) and z == (0.0, 0.0, 0.0)

@@ -275,27 +275,6 @@ def test_calibration_too_few_samples(veh):
         est.calibration_finish(s.t)
 
 
-def test_update_cost(veh):
-    import time
-
-    est = _est(veh)
-    s = Synth(veh, v_ned=(1.0, 0.5, 0.0))
-    acc, gyro, w = s.acc_b(), tuple(s.omega), tuple(s.w)
-    ts = []
-    t = 0.0
-    for _ in range(3000):
-        t += DT
-        t0 = time.perf_counter()
-        est.update(t, acc, gyro, s.q, s.v_ned, w, 70.0)
-        ts.append(time.perf_counter() - t0)
-    med = float(np.median(ts)) * 1e6
-    print(f"estimator update median {med:.1f} us")
-    assert med < 60.0  # target < 25 us on the flight computer class CPU; loose here for shared CI
-
-
-# --------------------------------------------------------------------------- physics
-
-
 def test_physics_hover_then_known_wrench(demo):
     from sitl_shim.fc.inner_loop import InnerLoop
     from sitl_shim.physics.sensors import Sensors

@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import replace
 
 from companion.estimation.wrench import WrenchEstimate
 from companion.maths.rotations import Quat, Vec3, q_rotate, q_rotate_inv
@@ -90,7 +89,10 @@ class WorldDisturbance:
         f = est.f_ext_frd
         d = q_rotate_inv(q_ned_frd, (self.d_n, self.d_e, self.d_d))
         r = est.f_raw_frd
-        return replace(est, f_ext_frd=(f[0] - d[0], f[1] - d[1], f[2] - d[2]),
-                       f_raw_frd=(r[0] - d[0], r[1] - d[1], r[2] - d[2]))
+        # a new estimate, field by field (dataclasses.replace costs 2.5 us on the per-sample path)
+        return WrenchEstimate(est.t_s, (f[0] - d[0], f[1] - d[1], f[2] - d[2]), est.m_ext_frd,
+                              (r[0] - d[0], r[1] - d[1], r[2] - d[2]), est.f_hp_frd, est.m_hp_frd, est.thrust_n,
+                              est.source, est.valid, est.calibrated, est.moment_valid, est.moment_source,
+                              est.thrust_sigma_n, est.m_raw_frd)
 
 __all__ = ["WorldDisturbance"]
