@@ -65,10 +65,13 @@ CoM flies x_run = max(3.6 m, v^2 / (2 a) + 2 m + 0.5 s * v) (a = mission.max_acc
 the leading cage point (the cage's size from the vehicle file) touches the obstacle, so the reference
 holds the speed for >= 2 m before the impact (missions/contact/generate.py's and
 missions/mission/generate.py's rule). Walls are 3 m high, 0.2 m thick; a wall's far end extends
-2 m + the cage diagonal + the contact's lateral offset beyond the crossing. Single walls: the final
-waypoint 3.5 m + the cage half-size beyond the crossing along the path, with a dogleg (a second waypoint
-1 m toward the nearer end) where that point would lie less than 1 m toward it, as
-missions/mission/generate.py does at theta = 0. Then the scene is translated so that the start is at
+2 m + the cage's half-diagonal + the contact's lateral offset beyond the crossing. Walls and corners:
+waypoint 1 on the path line max(3.5 m + the cage half-size, (0.2 m + half-diagonal + 0.3 m) / cos theta)
+beyond the crossing (the cage clear of the wall's back); a single wall's final waypoint is that point,
+with a dogleg (a second waypoint 1 m toward the nearer end) where it would lie less than 1 m toward it,
+as missions/mission/generate.py does at theta = 0 (SLIDE goes toward the final waypoint:
+companion/modes/manager.py). Pole and branch: the final waypoint 3.5 m + the cage half-size beyond the
+obstacle along the path. The wall yaw in a file is given mod 180 (a wall is symmetric). Then the scene is translated so that the start is at
 (0, 0) and rotated by the wall yaw. Every scenario is checked: ``companion.config.load_scenario`` (the
 cage at the start and every waypoint clear of the obstacles) and here the start's cage at least 0.3 m
 from every obstacle and the approach (start to first touch) at least 0.2 m from every obstacle but
@@ -91,6 +94,7 @@ import json
 import math
 import random
 import sys
+from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
@@ -156,6 +160,7 @@ def _wrap(deg: float) -> float:
     return (deg + 180.0) % 360.0 - 180.0
 
 
+@lru_cache(maxsize=None)
 def vehicle_info(vehicle: str) -> dict[str, float]:
     import yaml
 
@@ -355,7 +360,7 @@ def build(d: dict[str, Any]) -> dict[str, Any]:
                                      "radius_m": r, "length_m": length, "axis": "horizontal", "yaw": "wall"})
             walls.append(_Wall("branch", (x_face, y_a), (x_face, y_b), (1.0, 0.0), thick))
             out.update(radius_m=r)
-            wps = [(x_face + BEYOND_M * dv[0] + half, BEYOND_M * dv[1])]
+            wps = [(x_face + (BEYOND_M + half) * dv[0], (BEYOND_M + half) * dv[1])]
             first = "branch"
         else:
             near = max(d["near_end_m"], lead_near + LEAD_MARGIN_M)

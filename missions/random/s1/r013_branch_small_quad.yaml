@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [4.926, -5.841, -1.5], speed_m_s: 1.57, yaw_deg: -32}
+    - {position_m: [4.856, -5.932, -1.5], speed_m_s: 1.57, yaw_deg: -32}
 sim:
   time_limit_s: 60
   seed: 1

@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [-0.548, -9.32, -1.5], speed_m_s: 2.74, yaw_deg: -53.2}
+    - {position_m: [-0.425, -9.359, -1.5], speed_m_s: 2.74, yaw_deg: -53.2}
 sim:
   time_limit_s: 59
   seed: 1

@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [-0.064, 9.179, -1.5], speed_m_s: 2.22, yaw_deg: 129.3}
+    - {position_m: [0.18, 9.356, -1.5], speed_m_s: 2.22, yaw_deg: 129.3}
 sim:
   time_limit_s: 59
   seed: 1

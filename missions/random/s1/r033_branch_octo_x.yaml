@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [-11.132, -0.959, -1.5], speed_m_s: 2.92, yaw_deg: -95}
+    - {position_m: [-11.488, -0.401, -1.5], speed_m_s: 2.92, yaw_deg: -95}
 sim:
   time_limit_s: 59
   seed: 1

@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [-6.093, 4.717, -1.5], speed_m_s: 0.8, yaw_deg: 145.8}
+    - {position_m: [-6.04, 4.839, -1.5], speed_m_s: 0.8, yaw_deg: 145.8}
 sim:
   time_limit_s: 64
   seed: 1

@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [3.422, -7.435, -1.5], speed_m_s: 1.91, yaw_deg: -25.4}
+    - {position_m: [3.689, -7.464, -1.5], speed_m_s: 1.91, yaw_deg: -25.4}
 sim:
   time_limit_s: 59
   seed: 1

@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [-7.448, 4.021, -1.5], speed_m_s: 2.18, yaw_deg: -133.1}
+    - {position_m: [-7.607, 3.893, -1.5], speed_m_s: 2.18, yaw_deg: -133.1}
 sim:
   time_limit_s: 59
   seed: 1

@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [8.847, 0.301, -1.5], speed_m_s: 2.29, yaw_deg: 36.4}
+    - {position_m: [8.953, 0.031, -1.5], speed_m_s: 2.29, yaw_deg: 36.4}
 sim:
   time_limit_s: 59
   seed: 1

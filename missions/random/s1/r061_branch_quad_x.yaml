@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [9.25, -2.353, -1.5], speed_m_s: 2.87, yaw_deg: 36.1}
+    - {position_m: [9.315, -2.236, -1.5], speed_m_s: 2.87, yaw_deg: 36.1}
 sim:
   time_limit_s: 59
   seed: 1

@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [-1.173, -8.366, -1.5], speed_m_s: 2.23, yaw_deg: -31.9}
+    - {position_m: [-1.022, -8.441, -1.5], speed_m_s: 2.23, yaw_deg: -31.9}
 sim:
   time_limit_s: 59
   seed: 1

@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [-3.53, -9.162, -1.5], speed_m_s: 2.69, yaw_deg: -103.6}
+    - {position_m: [-3.28, -9.42, -1.5], speed_m_s: 2.69, yaw_deg: -103.6}
 sim:
   time_limit_s: 59
   seed: 1

@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [-2.827, 7.507, -1.5], speed_m_s: 1.65, yaw_deg: 157.9}
+    - {position_m: [-3.007, 7.479, -1.5], speed_m_s: 1.65, yaw_deg: 157.9}
 sim:
   time_limit_s: 60
   seed: 1

@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [-6.276, -4.703, -1.5], speed_m_s: 1.81, yaw_deg: -113}
+    - {position_m: [-6.226, -4.899, -1.5], speed_m_s: 1.81, yaw_deg: -113}
 sim:
   time_limit_s: 59
   seed: 1

@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [-1.059, -7.756, -1.5], speed_m_s: 0.6, yaw_deg: -80.1}
+    - {position_m: [-0.858, -7.901, -1.5], speed_m_s: 0.6, yaw_deg: -80.1}
 sim:
   time_limit_s: 68
   seed: 1

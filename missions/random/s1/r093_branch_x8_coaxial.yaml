@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [8.049, 1.541, -1.5], speed_m_s: 1.63, yaw_deg: 45.7}
+    - {position_m: [8.172, 1.932, -1.5], speed_m_s: 1.63, yaw_deg: 45.7}
 sim:
   time_limit_s: 60
   seed: 1

@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [7.441, 3.508, -1.5], speed_m_s: 1.42, yaw_deg: 36.9}
+    - {position_m: [7.688, 3.359, -1.5], speed_m_s: 1.42, yaw_deg: 36.9}
 sim:
   time_limit_s: 61
   seed: 1

@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [-2.113, 10.59, -1.5], speed_m_s: 2.73, yaw_deg: 132.5}
+    - {position_m: [-1.604, 10.992, -1.5], speed_m_s: 2.73, yaw_deg: 132.5}
 sim:
   time_limit_s: 59
   seed: 1

@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [9.616, 1.242, -1.5], speed_m_s: 2.42, yaw_deg: 22.6}
+    - {position_m: [9.611, 1.368, -1.5], speed_m_s: 2.42, yaw_deg: 22.6}
 sim:
   time_limit_s: 59
   seed: 1

@@ -13,9 +13,9 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [8.103, 2.629, -1.5], speed_m_s: 1.53, yaw_deg: 37.4}
+    - {position_m: [8.273, 2.341, -1.5], speed_m_s: 1.53, yaw_deg: 37.4}
 sim:
-  time_limit_s: 60
+  time_limit_s: 61
   seed: 1
   wind: {mean_ned_m_s: [0.274, 1.424, 0.0], gust_std_m_s: 0.11, gust_tau_s: 2}
   esc_telemetry: "full"

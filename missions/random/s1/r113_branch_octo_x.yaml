@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [-5.036, 9.157, -1.5], speed_m_s: 2.91, yaw_deg: -153.9}
+    - {position_m: [-4.988, 9.186, -1.5], speed_m_s: 2.91, yaw_deg: -153.9}
 sim:
   time_limit_s: 59
   seed: 1

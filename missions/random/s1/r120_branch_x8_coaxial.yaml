@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [6.14, 5.128, -1.5], speed_m_s: 0.43, yaw_deg: 124.8}
+    - {position_m: [6.066, 5.254, -1.5], speed_m_s: 0.43, yaw_deg: 124.8}
 sim:
   time_limit_s: 73
   seed: 1

@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [7.398, -4.015, -1.5], speed_m_s: 2.22, yaw_deg: 25}
+    - {position_m: [7.441, -3.956, -1.5], speed_m_s: 2.22, yaw_deg: 25}
 sim:
   time_limit_s: 59
   seed: 1

@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [-2.005, -8.361, -1.5], speed_m_s: 2.35, yaw_deg: -57.2}
+    - {position_m: [-2.201, -8.391, -1.5], speed_m_s: 2.35, yaw_deg: -57.2}
 sim:
   time_limit_s: 59
   seed: 1

@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [6.847, 7.894, -1.5], speed_m_s: 2.96, yaw_deg: 125.5}
+    - {position_m: [7.26, 7.812, -1.5], speed_m_s: 2.96, yaw_deg: 125.5}
 sim:
   time_limit_s: 59
   seed: 1

@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [7.417, -4.844, -1.5], speed_m_s: 1.41, yaw_deg: -24.6}
+    - {position_m: [7.808, -4.544, -1.5], speed_m_s: 1.41, yaw_deg: -24.6}
 sim:
   time_limit_s: 61
   seed: 1

@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [8.39, 5.254, -1.5], speed_m_s: 2.91, yaw_deg: 110.3}
+    - {position_m: [8.343, 5.356, -1.5], speed_m_s: 2.91, yaw_deg: 110.3}
 sim:
   time_limit_s: 59
   seed: 1

@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [-2.26, 7.319, -1.5], speed_m_s: 0.34, yaw_deg: -167.8}
+    - {position_m: [-2.346, 7.307, -1.5], speed_m_s: 0.34, yaw_deg: -167.8}
 sim:
   time_limit_s: 77
   seed: 1

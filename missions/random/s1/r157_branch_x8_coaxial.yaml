@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [-7.421, -2.843, -1.5], speed_m_s: 0.85, yaw_deg: -130.5}
+    - {position_m: [-7.508, -2.703, -1.5], speed_m_s: 0.85, yaw_deg: -130.5}
 sim:
   time_limit_s: 64
   seed: 1

@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [-0.325, 7.692, -1.5], speed_m_s: 0.66, yaw_deg: 105.4}
+    - {position_m: [-0.404, 7.7, -1.5], speed_m_s: 0.66, yaw_deg: 105.4}
 sim:
   time_limit_s: 66
   seed: 1

@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [-3.128, 7.289, -1.5], speed_m_s: 0.83, yaw_deg: 136.2}
+    - {position_m: [-2.974, 7.399, -1.5], speed_m_s: 0.83, yaw_deg: 136.2}
 sim:
   time_limit_s: 64
   seed: 1

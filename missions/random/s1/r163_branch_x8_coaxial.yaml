@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [4.481, -7.391, -1.5], speed_m_s: 2.17, yaw_deg: -17.3}
+    - {position_m: [4.317, -7.569, -1.5], speed_m_s: 2.17, yaw_deg: -17.3}
 sim:
   time_limit_s: 59
   seed: 1

@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [-5.214, -6.854, -1.5], speed_m_s: 0.93, yaw_deg: -104.6}
+    - {position_m: [-5.195, -6.869, -1.5], speed_m_s: 0.93, yaw_deg: -104.6}
 sim:
   time_limit_s: 64
   seed: 1

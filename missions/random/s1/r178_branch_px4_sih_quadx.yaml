@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [2.641, 7.306, -1.5], speed_m_s: 0.65, yaw_deg: 145.8}
+    - {position_m: [2.836, 7.312, -1.5], speed_m_s: 0.65, yaw_deg: 145.8}
 sim:
   time_limit_s: 67
   seed: 1

@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [0.836, 7.877, -1.5], speed_m_s: 1.85, yaw_deg: 94.8}
+    - {position_m: [0.694, 7.937, -1.5], speed_m_s: 1.85, yaw_deg: 94.8}
 sim:
   time_limit_s: 59
   seed: 1

@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [-4.695, 8.835, -1.5], speed_m_s: 2.98, yaw_deg: -157.2}
+    - {position_m: [-4.937, 8.833, -1.5], speed_m_s: 2.98, yaw_deg: -157.2}
 sim:
   time_limit_s: 59
   seed: 1

@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [3.595, 7.979, -1.5], speed_m_s: 1.74, yaw_deg: 66.3}
+    - {position_m: [4.044, 8.041, -1.5], speed_m_s: 1.74, yaw_deg: 66.3}
 sim:
   time_limit_s: 60
   seed: 1

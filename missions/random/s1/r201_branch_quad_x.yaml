@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [7.42, -1.968, -1.5], speed_m_s: 0.5, yaw_deg: 22.4}
+    - {position_m: [7.411, -2.041, -1.5], speed_m_s: 0.5, yaw_deg: 22.4}
 sim:
   time_limit_s: 70
   seed: 1

@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [8.772, -0.303, -1.5], speed_m_s: 1.74, yaw_deg: 83.5}
+    - {position_m: [8.859, -0.682, -1.5], speed_m_s: 1.74, yaw_deg: 83.5}
 sim:
   time_limit_s: 60
   seed: 1

@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [1.824, 7.442, -1.5], speed_m_s: 0.72, yaw_deg: 153}
+    - {position_m: [1.841, 7.439, -1.5], speed_m_s: 0.72, yaw_deg: 153}
 sim:
   time_limit_s: 65
   seed: 1

@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [-2.735, 7.498, -1.5], speed_m_s: 1.89, yaw_deg: 175.4}
+    - {position_m: [-2.585, 7.637, -1.5], speed_m_s: 1.89, yaw_deg: 175.4}
 sim:
   time_limit_s: 59
   seed: 1

@@ -13,9 +13,9 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [7.001, -3.102, -1.5], speed_m_s: 0.35, yaw_deg: 17.2}
+    - {position_m: [7.15, -2.961, -1.5], speed_m_s: 0.35, yaw_deg: 17.2}
 sim:
-  time_limit_s: 76
+  time_limit_s: 77
   seed: 1
   wind: {mean_ned_m_s: [0.943, -0.334, 0.0], gust_std_m_s: 0.44, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [6.816, -6.843, -1.5], speed_m_s: 2.68, yaw_deg: 20}
+    - {position_m: [6.69, -7.124, -1.5], speed_m_s: 2.68, yaw_deg: 20}
 sim:
   time_limit_s: 59
   seed: 1

@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [1.671, -7.744, -1.5], speed_m_s: 0.53, yaw_deg: -17.4}
+    - {position_m: [1.471, -7.939, -1.5], speed_m_s: 0.53, yaw_deg: -17.4}
 sim:
   time_limit_s: 70
   seed: 1

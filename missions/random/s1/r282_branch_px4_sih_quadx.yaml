@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [8.075, 1.552, -1.5], speed_m_s: 2.07, yaw_deg: 33.5}
+    - {position_m: [8.076, 1.658, -1.5], speed_m_s: 2.07, yaw_deg: 33.5}
 sim:
   time_limit_s: 59
   seed: 1

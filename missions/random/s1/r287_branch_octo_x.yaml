@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [8.313, -2.505, -1.5], speed_m_s: 0.74, yaw_deg: 11.6}
+    - {position_m: [8.384, -2.341, -1.5], speed_m_s: 0.74, yaw_deg: 11.6}
 sim:
   time_limit_s: 66
   seed: 1

@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [6.014, -6.154, -1.5], speed_m_s: 2.36, yaw_deg: 21.3}
+    - {position_m: [6.07, -6.112, -1.5], speed_m_s: 2.36, yaw_deg: 21.3}
 sim:
   time_limit_s: 59
   seed: 1

@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [8.023, 3.098, -1.5], speed_m_s: 2.35, yaw_deg: 67.1}
+    - {position_m: [8.018, 3.272, -1.5], speed_m_s: 2.35, yaw_deg: 67.1}
 sim:
   time_limit_s: 59
   seed: 1

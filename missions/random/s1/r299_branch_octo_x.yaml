@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [-8.293, 2.904, -1.5], speed_m_s: 0.74, yaw_deg: -110.6}
+    - {position_m: [-8.553, 2.55, -1.5], speed_m_s: 0.74, yaw_deg: -110.6}
 sim:
   time_limit_s: 67
   seed: 1

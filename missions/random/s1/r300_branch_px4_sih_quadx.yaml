@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [-5.947, 6.845, -1.5], speed_m_s: 2.61, yaw_deg: 143}
+    - {position_m: [-5.961, 6.834, -1.5], speed_m_s: 2.61, yaw_deg: 143}
 sim:
   time_limit_s: 59
   seed: 1

@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [-1.862, 9.935, -1.5], speed_m_s: 2.57, yaw_deg: 165.5}
+    - {position_m: [-1.432, 10.19, -1.5], speed_m_s: 2.57, yaw_deg: 165.5}
 sim:
   time_limit_s: 59
   seed: 1

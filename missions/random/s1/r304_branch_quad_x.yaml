@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [-8.3, 0.739, -1.5], speed_m_s: 2.15, yaw_deg: -122.2}
+    - {position_m: [-8.3, 0.785, -1.5], speed_m_s: 2.15, yaw_deg: -122.2}
 sim:
   time_limit_s: 59
   seed: 1

@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [7.294, -2.192, -1.5], speed_m_s: 0.53, yaw_deg: 57.8}
+    - {position_m: [7.331, -2.116, -1.5], speed_m_s: 0.53, yaw_deg: 57.8}
 sim:
   time_limit_s: 69
   seed: 1

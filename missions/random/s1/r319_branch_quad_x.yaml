@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [8.441, -0.802, -1.5], speed_m_s: 1.68, yaw_deg: 70.1}
+    - {position_m: [8.641, -0.574, -1.5], speed_m_s: 1.68, yaw_deg: 70.1}
 sim:
   time_limit_s: 60
   seed: 1

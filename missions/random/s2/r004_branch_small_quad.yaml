@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [-3.279, -8.158, -1.5], speed_m_s: 2.42, yaw_deg: -39.2}
+    - {position_m: [-3.388, -8.139, -1.5], speed_m_s: 2.42, yaw_deg: -39.2}
 sim:
   time_limit_s: 59
   seed: 1

@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [-1.865, 9.25, -1.5], speed_m_s: 2.34, yaw_deg: 141.8}
+    - {position_m: [-1.544, 9.534, -1.5], speed_m_s: 2.34, yaw_deg: 141.8}
 sim:
   time_limit_s: 59
   seed: 1

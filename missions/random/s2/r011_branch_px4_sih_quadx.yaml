@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [8.695, 2.346, -1.5], speed_m_s: 2.56, yaw_deg: 59.7}
+    - {position_m: [8.688, 2.442, -1.5], speed_m_s: 2.56, yaw_deg: 59.7}
 sim:
   time_limit_s: 59
   seed: 1

@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [7.655, -0.811, -1.5], speed_m_s: 0.56, yaw_deg: 16.9}
+    - {position_m: [7.664, -0.765, -1.5], speed_m_s: 0.56, yaw_deg: 16.9}
 sim:
   time_limit_s: 68
   seed: 1

@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [-7.587, -1.333, -1.5], speed_m_s: 0.91, yaw_deg: -125.8}
+    - {position_m: [-7.585, -1.351, -1.5], speed_m_s: 0.91, yaw_deg: -125.8}
 sim:
   time_limit_s: 63
   seed: 1

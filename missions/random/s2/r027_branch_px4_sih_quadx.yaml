@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [5.132, 5.726, -1.5], speed_m_s: 1.21, yaw_deg: 104.7}
+    - {position_m: [5.116, 5.742, -1.5], speed_m_s: 1.21, yaw_deg: 104.7}
 sim:
   time_limit_s: 61
   seed: 1

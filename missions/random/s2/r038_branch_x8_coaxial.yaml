@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [5.34, -6.583, -1.5], speed_m_s: 2.02, yaw_deg: 2.3}
+    - {position_m: [5.187, -6.834, -1.5], speed_m_s: 2.02, yaw_deg: 2.3}
 sim:
   time_limit_s: 59
   seed: 1

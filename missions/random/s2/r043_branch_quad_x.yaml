@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [-8.656, -1.88, -1.5], speed_m_s: 2.4, yaw_deg: -157.4}
+    - {position_m: [-8.783, -1.707, -1.5], speed_m_s: 2.4, yaw_deg: -157.4}
 sim:
   time_limit_s: 59
   seed: 1

@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [-6.054, -4.761, -1.5], speed_m_s: 1.54, yaw_deg: -96.4}
+    - {position_m: [-6.037, -4.785, -1.5], speed_m_s: 1.54, yaw_deg: -96.4}
 sim:
   time_limit_s: 60
   seed: 1

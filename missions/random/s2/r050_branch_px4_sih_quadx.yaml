@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [2.186, -7.435, -1.5], speed_m_s: 0.48, yaw_deg: -72.1}
+    - {position_m: [2.047, -7.533, -1.5], speed_m_s: 0.48, yaw_deg: -72.1}
 sim:
   time_limit_s: 71
   seed: 1

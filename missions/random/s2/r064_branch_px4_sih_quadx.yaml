@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [7.15, -3.532, -1.5], speed_m_s: 0.84, yaw_deg: 50.3}
+    - {position_m: [7.364, -3.387, -1.5], speed_m_s: 0.84, yaw_deg: 50.3}
 sim:
   time_limit_s: 64
   seed: 1

@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [10.037, 2.573, -1.5], speed_m_s: 2.94, yaw_deg: 60.5}
+    - {position_m: [10.143, 2.851, -1.5], speed_m_s: 2.94, yaw_deg: 60.5}
 sim:
   time_limit_s: 59
   seed: 1

@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [2.008, 7.428, -1.5], speed_m_s: 0.75, yaw_deg: 152.8}
+    - {position_m: [1.884, 7.502, -1.5], speed_m_s: 0.75, yaw_deg: 152.8}
 sim:
   time_limit_s: 65
   seed: 1

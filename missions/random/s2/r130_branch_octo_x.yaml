@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [9.458, 1.798, -1.5], speed_m_s: 2.33, yaw_deg: 70.9}
+    - {position_m: [9.61, 1.47, -1.5], speed_m_s: 2.33, yaw_deg: 70.9}
 sim:
   time_limit_s: 59
   seed: 1

@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [5.999, -5.472, -1.5], speed_m_s: 0.57, yaw_deg: -8.9}
+    - {position_m: [6.282, -5.403, -1.5], speed_m_s: 0.57, yaw_deg: -8.9}
 sim:
   time_limit_s: 69
   seed: 1

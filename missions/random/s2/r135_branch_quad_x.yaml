@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [-7.539, 5.25, -1.5], speed_m_s: 2.67, yaw_deg: -177.3}
+    - {position_m: [-7.501, 5.331, -1.5], speed_m_s: 2.67, yaw_deg: -177.3}
 sim:
   time_limit_s: 59
   seed: 1

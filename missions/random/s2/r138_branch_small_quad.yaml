@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [7.824, 4.244, -1.5], speed_m_s: 2.47, yaw_deg: 86.3}
+    - {position_m: [7.806, 4.453, -1.5], speed_m_s: 2.47, yaw_deg: 86.3}
 sim:
   time_limit_s: 59
   seed: 1

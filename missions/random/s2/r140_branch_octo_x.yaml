@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [1.556, 8.524, -1.5], speed_m_s: 1.34, yaw_deg: 140.5}
+    - {position_m: [1.655, 8.512, -1.5], speed_m_s: 1.34, yaw_deg: 140.5}
 sim:
   time_limit_s: 61
   seed: 1

@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [1.318, 7.497, -1.5], speed_m_s: 0.64, yaw_deg: 150.6}
+    - {position_m: [1.245, 7.521, -1.5], speed_m_s: 0.64, yaw_deg: 150.6}
 sim:
   time_limit_s: 67
   seed: 1

@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [7.749, 0.864, -1.5], speed_m_s: 1.65, yaw_deg: 55.7}
+    - {position_m: [7.832, 1.087, -1.5], speed_m_s: 1.65, yaw_deg: 55.7}
 sim:
   time_limit_s: 60
   seed: 1

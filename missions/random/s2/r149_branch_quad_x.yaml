@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [-5.727, 5.253, -1.5], speed_m_s: 0.46, yaw_deg: -149.3}
+    - {position_m: [-5.658, 5.445, -1.5], speed_m_s: 0.46, yaw_deg: -149.3}
 sim:
   time_limit_s: 72
   seed: 1

@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [-8.052, 1.121, -1.5], speed_m_s: 0.8, yaw_deg: -154.5}
+    - {position_m: [-8.141, 1.45, -1.5], speed_m_s: 0.8, yaw_deg: -154.5}
 sim:
   time_limit_s: 65
   seed: 1

@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [8.245, 2.692, -1.5], speed_m_s: 1.44, yaw_deg: 48.9}
+    - {position_m: [8.216, 2.813, -1.5], speed_m_s: 1.44, yaw_deg: 48.9}
 sim:
   time_limit_s: 61
   seed: 1

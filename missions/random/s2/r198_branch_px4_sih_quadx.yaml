@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [-8.764, 1.011, -1.5], speed_m_s: 2.36, yaw_deg: -170}
+    - {position_m: [-8.84, 1.227, -1.5], speed_m_s: 2.36, yaw_deg: -170}
 sim:
   time_limit_s: 59
   seed: 1

@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [-1.464, -8.795, -1.5], speed_m_s: 0.37, yaw_deg: -30.6}
+    - {position_m: [-2.05, -8.951, -1.5], speed_m_s: 0.37, yaw_deg: -30.6}
 sim:
   time_limit_s: 79
   seed: 1

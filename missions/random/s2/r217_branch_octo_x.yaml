@@ -13,9 +13,9 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [-6.132, -8.441, -1.5], speed_m_s: 2.41, yaw_deg: -129}
+    - {position_m: [-6.813, -8.354, -1.5], speed_m_s: 2.41, yaw_deg: -129}
 sim:
-  time_limit_s: 59
+  time_limit_s: 60
   seed: 1
   wind: {mean_ned_m_s: [0.005, -0.12, 0.0], gust_std_m_s: 0.65, gust_tau_s: 2}
   esc_telemetry: "off"

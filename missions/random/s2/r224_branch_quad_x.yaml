@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [2.888, 7.114, -1.5], speed_m_s: 1.14, yaw_deg: 107}
+    - {position_m: [2.968, 7.095, -1.5], speed_m_s: 1.14, yaw_deg: 107}
 sim:
   time_limit_s: 62
   seed: 1

@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [10.026, 0.184, -1.5], speed_m_s: 2.91, yaw_deg: 31.1}
+    - {position_m: [10.183, 0.427, -1.5], speed_m_s: 2.91, yaw_deg: 31.1}
 sim:
   time_limit_s: 59
   seed: 1

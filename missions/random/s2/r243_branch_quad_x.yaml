@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [-7.068, -3.452, -1.5], speed_m_s: 1.9, yaw_deg: -120.1}
+    - {position_m: [-7.167, -3.342, -1.5], speed_m_s: 1.9, yaw_deg: -120.1}
 sim:
   time_limit_s: 59
   seed: 1

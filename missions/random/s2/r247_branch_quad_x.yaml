@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [4.598, 6.661, -1.5], speed_m_s: 2, yaw_deg: 95.1}
+    - {position_m: [4.518, 6.748, -1.5], speed_m_s: 2, yaw_deg: 95.1}
 sim:
   time_limit_s: 59
   seed: 1

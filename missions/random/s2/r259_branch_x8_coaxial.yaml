@@ -13,9 +13,9 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [8.018, -3.365, -1.5], speed_m_s: 0.59, yaw_deg: 8.1}
+    - {position_m: [8.082, -3.803, -1.5], speed_m_s: 0.59, yaw_deg: 8.1}
 sim:
-  time_limit_s: 69
+  time_limit_s: 70
   seed: 1
   wind: {mean_ned_m_s: [0.892, -0.382, 0.0], gust_std_m_s: 0.53, gust_tau_s: 2}
   esc_telemetry: "10hz"

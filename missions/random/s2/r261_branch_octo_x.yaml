@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [5.504, 7.315, -1.5], speed_m_s: 1.95, yaw_deg: 53}
+    - {position_m: [5.949, 7.165, -1.5], speed_m_s: 1.95, yaw_deg: 53}
 sim:
   time_limit_s: 60
   seed: 1

@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [-1.345, 9.98, -1.5], speed_m_s: 1.69, yaw_deg: 139.5}
+    - {position_m: [-2.04, 10.303, -1.5], speed_m_s: 1.69, yaw_deg: 139.5}
 sim:
   time_limit_s: 61
   seed: 1

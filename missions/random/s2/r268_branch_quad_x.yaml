@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [1.401, 7.546, -1.5], speed_m_s: 1.21, yaw_deg: 106.6}
+    - {position_m: [1.425, 7.543, -1.5], speed_m_s: 1.21, yaw_deg: 106.6}
 sim:
   time_limit_s: 61
   seed: 1

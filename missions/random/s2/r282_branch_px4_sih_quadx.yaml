@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [-4.306, -6.42, -1.5], speed_m_s: 0.99, yaw_deg: -52.2}
+    - {position_m: [-4.199, -6.566, -1.5], speed_m_s: 0.99, yaw_deg: -52.2}
 sim:
   time_limit_s: 63
   seed: 1

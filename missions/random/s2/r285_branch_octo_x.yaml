@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [8.576, 6.268, -1.5], speed_m_s: 2.93, yaw_deg: 102.6}
+    - {position_m: [8.583, 6.259, -1.5], speed_m_s: 2.93, yaw_deg: 102.6}
 sim:
   time_limit_s: 59
   seed: 1

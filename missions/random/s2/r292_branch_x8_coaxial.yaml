@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [8.863, -5.044, -1.5], speed_m_s: 3, yaw_deg: -17.8}
+    - {position_m: [8.934, -4.952, -1.5], speed_m_s: 3, yaw_deg: -17.8}
 sim:
   time_limit_s: 59
   seed: 1

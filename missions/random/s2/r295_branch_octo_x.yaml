@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [-5.13, 6.991, -1.5], speed_m_s: 0.62, yaw_deg: 176.5}
+    - {position_m: [-5.052, 7.057, -1.5], speed_m_s: 0.62, yaw_deg: 176.5}
 sim:
   time_limit_s: 69
   seed: 1

@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [5.797, 8.981, -1.5], speed_m_s: 2.99, yaw_deg: 73.7}
+    - {position_m: [6.117, 8.868, -1.5], speed_m_s: 2.99, yaw_deg: 73.7}
 sim:
   time_limit_s: 59
   seed: 1

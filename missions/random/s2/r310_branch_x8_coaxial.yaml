@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [-2.894, -7.568, -1.5], speed_m_s: 0.67, yaw_deg: -106.7}
+    - {position_m: [-2.711, -7.699, -1.5], speed_m_s: 0.67, yaw_deg: -106.7}
 sim:
   time_limit_s: 67
   seed: 1

@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [-9.261, -1.151, -1.5], speed_m_s: 2.73, yaw_deg: -120}
+    - {position_m: [-9.283, -1.074, -1.5], speed_m_s: 2.73, yaw_deg: -120}
 sim:
   time_limit_s: 59
   seed: 1

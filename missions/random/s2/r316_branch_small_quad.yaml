@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [5.617, 5.868, -1.5], speed_m_s: 1.52, yaw_deg: 134}
+    - {position_m: [5.551, 6.144, -1.5], speed_m_s: 1.52, yaw_deg: 134}
 sim:
   time_limit_s: 60
   seed: 1

@@ -13,7 +13,7 @@ mission:
   contact_policy: slide
   end: hold  # success is 'safe' (airborne at the end): a run that gets past holds the goal
   waypoints:
-    - {position_m: [2.692, 8.318, -1.5], speed_m_s: 2.23, yaw_deg: 117.9}
+    - {position_m: [3.02, 8.344, -1.5], speed_m_s: 2.23, yaw_deg: 117.9}
 sim:
   time_limit_s: 59
   seed: 1
