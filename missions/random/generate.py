@@ -77,8 +77,10 @@ cage at the start and every waypoint clear of the obstacles) and here the start'
 from every obstacle and the approach (start to first touch) at least 0.2 m from every obstacle but
 the one hit; a draw that fails is drawn again (never happened for the committed seeds; counted).
 
-Time limit: the expected first touch (14 s PX4-like start + v / a + the run at v) + 40 s + the path
-length after the impact / v, + 30 s per further obstacle to get around (corner: 1, two walls: 1), rounded up.
+Time limit: the expected first touch (14 s PX4-like start + v / a + the run at v) + 40 s + (the path
+length after the impact + the distance along the first obstacle from the contact to its nearer end) /
+min(v, 1 m/s) (SLIDE is slower than a fast approach), + 30 s per further obstacle to get around (corner: 1,
+two walls: 1), rounded up.
 
 Success per suite entry: ``report`` (report.json's success: mission completed, tilt <= 45 deg, no floor
 contact) for wall, pole, corner and two walls; ``safe`` for the branch. Params per entry: family
@@ -138,6 +140,7 @@ MISSION_START_S = 14.0
 MIN_RUN_M = 3.6
 EXTRA_S = 40.0
 EXTRA_OBSTACLE_S = 30.0
+SLOW_M_S = 1.0  # the time limit's speed for the path after the impact: at most 1 m/s (slides are slower)
 BEYOND_M = 3.5
 DOGLEG_M = 1.0
 LEAD_MARGIN_M = 0.15
@@ -323,6 +326,7 @@ def build(d: dict[str, Any]) -> dict[str, Any]:
     walls: list[_Wall] = []  # for the checks (in the wall frame)
     out: dict[str, Any] = {"walls": [], "cylinders": [], "near_end_m": 0.0, "radius_m": 0.0, "offset_m": 0.0}
     n_extra = 0
+    around = 0.0  # along the first obstacle from the contact to its nearer end (to get around it)
     x_face = 0.0
     if ob == "pole":
         r = d["radius_m"]
@@ -353,6 +357,7 @@ def build(d: dict[str, Any]) -> dict[str, Any]:
             length = d["branch_length_m"]
             ys = d["branch_shift_m"]
             y_a, y_b = ys - length / 2.0, ys + length / 2.0
+            around = min(abs(y_a - contact[1]), abs(y_b - contact[1]))
             if not (y_a < min(contact[1] + y_lo, 0.0) - 0.3 and y_b > max(contact[1] + y_hi, 0.0) + 0.3):
                 raise ValueError("branch does not span the path")
             dz = d["branch_dz_fraction"] * half_h
@@ -368,6 +373,7 @@ def build(d: dict[str, Any]) -> dict[str, Any]:
                 near = max(near, hd + START_CLEARANCE_M)
             near = round(near, 2)
             out["near_end_m"] = near
+            around = near + lat
             y_near, y_far = sgn * near, -sgn * far
             walls.append(_Wall("wall", (x_face, y_far), (x_face, y_near), (1.0, 0.0), t))
             first = "wall"
@@ -409,7 +415,7 @@ def build(d: dict[str, Any]) -> dict[str, Any]:
     for w in wps:
         path_after += math.hypot(w[0] - p[0], w[1] - p[1])
         p = w
-    limit = math.ceil(t_impact + EXTRA_S + path_after / v + EXTRA_OBSTACLE_S * n_extra)
+    limit = math.ceil(t_impact + EXTRA_S + (path_after + around) / min(v, SLOW_M_S) + EXTRA_OBSTACLE_S * n_extra)
     # checks in the wall frame
     for w in walls:
         if w.dist(start) < hd + START_CLEARANCE_M:

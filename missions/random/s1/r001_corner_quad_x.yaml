@@ -16,7 +16,7 @@ mission:
     - {position_m: [6.474, -5.995, -1.5], speed_m_s: 2.47, yaw_deg: 25.7}
     - {position_m: [8.001, -3.188, -1.5], speed_m_s: 2.47, yaw_deg: 25.7}
 sim:
-  time_limit_s: 90
+  time_limit_s: 96
   seed: 1
   wind: {mean_ned_m_s: [0.65, -0.233, 0.0], gust_std_m_s: 0.9, gust_tau_s: 2}
   esc_telemetry: "full"

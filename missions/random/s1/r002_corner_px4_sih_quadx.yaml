@@ -16,7 +16,7 @@ mission:
     - {position_m: [-8.953, 4.309, -1.5], speed_m_s: 2.92, yaw_deg: -137}
     - {position_m: [-9.072, 4.813, -1.5], speed_m_s: 2.92, yaw_deg: -137}
 sim:
-  time_limit_s: 89
+  time_limit_s: 94
   seed: 1
   wind: {mean_ned_m_s: [-0.312, -1.864, 0.0], gust_std_m_s: 0.3, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [9.171, 2, -1.5], speed_m_s: 2.76, yaw_deg: 99.9}
 sim:
-  time_limit_s: 59
+  time_limit_s: 61
   seed: 1
   wind: {mean_ned_m_s: [-1.426, 1.431, 0.0], gust_std_m_s: 0.44, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [-3.158, -5.154, -1.5], speed_m_s: 1.57, yaw_deg: -66.2}
     - {position_m: [-5.143, -10.049, -1.5], speed_m_s: 1.57, yaw_deg: -66.2}
 sim:
-  time_limit_s: 92
+  time_limit_s: 97
   seed: 1
   wind: {mean_ned_m_s: [0.894, -0.57, 0.0], gust_std_m_s: 0.66, gust_tau_s: 2}
   esc_telemetry: "off"

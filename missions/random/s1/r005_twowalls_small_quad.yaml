@@ -16,7 +16,7 @@ mission:
     - {position_m: [-1.836, 6.621, -1.5], speed_m_s: 1.7, yaw_deg: 110.6}
     - {position_m: [-1.299, 11.467, -1.5], speed_m_s: 1.7, yaw_deg: 110.6}
 sim:
-  time_limit_s: 92
+  time_limit_s: 97
   seed: 1
   wind: {mean_ned_m_s: [0.01, 0.079, 0.0], gust_std_m_s: 0.18, gust_tau_s: 2}
   esc_telemetry: "off"

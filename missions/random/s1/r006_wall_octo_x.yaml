@@ -15,7 +15,7 @@ mission:
     - {position_m: [-7.072, -7.8, -1.5], speed_m_s: 2.85, yaw_deg: -91.4}
     - {position_m: [-6.656, -8.254, -1.5], speed_m_s: 2.85, yaw_deg: -91.4}
 sim:
-  time_limit_s: 59
+  time_limit_s: 64
   seed: 1
   wind: {mean_ned_m_s: [-0.594, 1.223, 0.0], gust_std_m_s: 0.47, gust_tau_s: 2}
   esc_telemetry: "full"

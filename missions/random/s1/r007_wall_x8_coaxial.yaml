@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-10.23, -0.769, -1.5], speed_m_s: 2.27, yaw_deg: -136.9}
 sim:
-  time_limit_s: 60
+  time_limit_s: 66
   seed: 1
   wind: {mean_ned_m_s: [-1.991, 0.635, 0.0], gust_std_m_s: 0.52, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-7.575, 3.927, -1.5], speed_m_s: 1.11, yaw_deg: -179.8}
 sim:
-  time_limit_s: 62
+  time_limit_s: 65
   seed: 1
   wind: {mean_ned_m_s: [0.811, 1.506, 0.0], gust_std_m_s: 0.87, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [7.837, -2.837, -1.5], speed_m_s: 1.63, yaw_deg: 25.5}
     - {position_m: [7.966, -1.08, -1.5], speed_m_s: 1.63, yaw_deg: 25.5}
 sim:
-  time_limit_s: 91
+  time_limit_s: 96
   seed: 1
   wind: {mean_ned_m_s: [1.058, -1.72, 0.0], gust_std_m_s: 0.93, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [5.179, 7.396, -1.5], speed_m_s: 0.76, yaw_deg: 123.3}
 sim:
-  time_limit_s: 67
+  time_limit_s: 70
   seed: 1
   wind: {mean_ned_m_s: [0.108, 0.053, 0.0], gust_std_m_s: 0.87, gust_tau_s: 2}
   esc_telemetry: "full"

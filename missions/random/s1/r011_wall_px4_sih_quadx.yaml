@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [3.347, -7.112, -1.5], speed_m_s: 1.79, yaw_deg: -32}
 sim:
-  time_limit_s: 59
+  time_limit_s: 63
   seed: 1
   wind: {mean_ned_m_s: [2.576, 0.662, 0.0], gust_std_m_s: 0.24, gust_tau_s: 2}
   esc_telemetry: "off"

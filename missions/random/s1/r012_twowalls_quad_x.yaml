@@ -16,7 +16,7 @@ mission:
     - {position_m: [-4.156, 9.12, -1.5], speed_m_s: 0.58, yaw_deg: -158.2}
     - {position_m: [-1.769, 13.126, -1.5], speed_m_s: 0.58, yaw_deg: -158.2}
 sim:
-  time_limit_s: 110
+  time_limit_s: 115
   seed: 1
   wind: {mean_ned_m_s: [-0.941, 0.696, 0.0], gust_std_m_s: 0.06, gust_tau_s: 2}
   esc_telemetry: "10hz"

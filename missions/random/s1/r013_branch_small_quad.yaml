@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [4.856, -5.932, -1.5], speed_m_s: 1.57, yaw_deg: -32}
 sim:
-  time_limit_s: 60
+  time_limit_s: 66
   seed: 1
   wind: {mean_ned_m_s: [-0.399, 0.895, 0.0], gust_std_m_s: 0.85, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [8.018, -0.843, -1.5], speed_m_s: 0.89, yaw_deg: 18.1}
 sim:
-  time_limit_s: 64
+  time_limit_s: 67
   seed: 1
   wind: {mean_ned_m_s: [-0.777, -1.318, 0.0], gust_std_m_s: 0.18, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [5.888, -2.758, -1.5], speed_m_s: 1.93, yaw_deg: 24}
     - {position_m: [9.656, -6.811, -1.5], speed_m_s: 1.93, yaw_deg: 24}
 sim:
-  time_limit_s: 91
+  time_limit_s: 98
   seed: 1
   wind: {mean_ned_m_s: [0.097, -0.114, 0.0], gust_std_m_s: 0.25, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [7.637, 0.387, -1.5], speed_m_s: 1.37, yaw_deg: 5.1}
 sim:
-  time_limit_s: 60
+  time_limit_s: 62
   seed: 1
   wind: {mean_ned_m_s: [-0.269, 0.024, 0.0], gust_std_m_s: 0.18, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [4.188, 6.808, -1.5], speed_m_s: 1.59, yaw_deg: 108.8}
 sim:
-  time_limit_s: 60
+  time_limit_s: 62
   seed: 1
   wind: {mean_ned_m_s: [-0.852, -0.29, 0.0], gust_std_m_s: 0.17, gust_tau_s: 2}
   esc_telemetry: "off"

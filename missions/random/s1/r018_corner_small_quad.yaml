@@ -16,7 +16,7 @@ mission:
     - {position_m: [6.647, -3.915, -1.5], speed_m_s: 0.78, yaw_deg: 20.8}
     - {position_m: [5.464, -5.439, -1.5], speed_m_s: 0.78, yaw_deg: 20.8}
 sim:
-  time_limit_s: 97
+  time_limit_s: 99
   seed: 1
   wind: {mean_ned_m_s: [-0.025, -0.299, 0.0], gust_std_m_s: 0.08, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [-0.425, -9.359, -1.5], speed_m_s: 2.74, yaw_deg: -53.2}
 sim:
-  time_limit_s: 59
+  time_limit_s: 65
   seed: 1
   wind: {mean_ned_m_s: [1.308, 0.175, 0.0], gust_std_m_s: 0.63, gust_tau_s: 2}
   esc_telemetry: "off"

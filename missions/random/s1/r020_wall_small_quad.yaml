@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-7.042, 3.619, -1.5], speed_m_s: 1.14, yaw_deg: -167}
 sim:
-  time_limit_s: 62
+  time_limit_s: 65
   seed: 1
   wind: {mean_ned_m_s: [-2.15, -0.629, 0.0], gust_std_m_s: 0.96, gust_tau_s: 2}
   esc_telemetry: "off"

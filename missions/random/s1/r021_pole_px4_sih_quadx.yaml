@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [0.041, -7.776, -1.5], speed_m_s: 1.26, yaw_deg: -49.9}
 sim:
-  time_limit_s: 61
+  time_limit_s: 62
   seed: 1
   wind: {mean_ned_m_s: [-0.332, -1.881, 0.0], gust_std_m_s: 0.74, gust_tau_s: 2}
   esc_telemetry: "off"

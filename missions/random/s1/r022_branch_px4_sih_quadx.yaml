@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [0.18, 9.356, -1.5], speed_m_s: 2.22, yaw_deg: 129.3}
 sim:
-  time_limit_s: 59
+  time_limit_s: 66
   seed: 1
   wind: {mean_ned_m_s: [-0.039, -1.479, 0.0], gust_std_m_s: 0.64, gust_tau_s: 2}
   esc_telemetry: "off"

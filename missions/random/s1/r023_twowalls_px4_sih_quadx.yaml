@@ -16,7 +16,7 @@ mission:
     - {position_m: [-1.448, -9.244, -1.5], speed_m_s: 2.58, yaw_deg: -44.4}
     - {position_m: [-4.84, -12.813, -1.5], speed_m_s: 2.58, yaw_deg: -44.4}
 sim:
-  time_limit_s: 91
+  time_limit_s: 100
   seed: 1
   wind: {mean_ned_m_s: [-0.253, -0.162, 0.0], gust_std_m_s: 0.07, gust_tau_s: 2}
   esc_telemetry: "full"

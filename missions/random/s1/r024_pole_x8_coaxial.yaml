@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [7.876, -2.081, -1.5], speed_m_s: 2.16, yaw_deg: 3.9}
 sim:
-  time_limit_s: 59
+  time_limit_s: 61
   seed: 1
   wind: {mean_ned_m_s: [-0.303, 2.431, 0.0], gust_std_m_s: 0.61, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-0.301, 8.217, -1.5], speed_m_s: 0.9, yaw_deg: 168}
 sim:
-  time_limit_s: 64
+  time_limit_s: 68
   seed: 1
   wind: {mean_ned_m_s: [-1.517, -0.852, 0.0], gust_std_m_s: 0.93, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-8.511, -0.97, -1.5], speed_m_s: 2.33, yaw_deg: -108.8}
 sim:
-  time_limit_s: 59
+  time_limit_s: 62
   seed: 1
   wind: {mean_ned_m_s: [-1.456, -0.265, 0.0], gust_std_m_s: 0.72, gust_tau_s: 2}
   esc_telemetry: "off"

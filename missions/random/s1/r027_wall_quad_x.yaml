@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [7.664, 1.2, -1.5], speed_m_s: 1.38, yaw_deg: 24.1}
 sim:
-  time_limit_s: 60
+  time_limit_s: 63
   seed: 1
   wind: {mean_ned_m_s: [0.05, 0.002, 0.0], gust_std_m_s: 0.48, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [-1.607, -5.795, -1.5], speed_m_s: 0.38, yaw_deg: -56.7}
     - {position_m: [-3.154, -10.322, -1.5], speed_m_s: 0.38, yaw_deg: -56.7}
 sim:
-  time_limit_s: 113
+  time_limit_s: 116
   seed: 1
   wind: {mean_ned_m_s: [0.479, 1.209, 0.0], gust_std_m_s: 0.5, gust_tau_s: 2}
   esc_telemetry: "full"

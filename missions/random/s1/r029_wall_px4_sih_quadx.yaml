@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-3.733, 6.651, -1.5], speed_m_s: 1.02, yaw_deg: 141.4}
 sim:
-  time_limit_s: 62
+  time_limit_s: 64
   seed: 1
   wind: {mean_ned_m_s: [-0.451, -1.938, 0.0], gust_std_m_s: 0.74, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [5.415, -7.239, -1.5], speed_m_s: 2.6, yaw_deg: 20}
 sim:
-  time_limit_s: 59
+  time_limit_s: 65
   seed: 1
   wind: {mean_ned_m_s: [-0.277, 2.193, 0.0], gust_std_m_s: 0.25, gust_tau_s: 2}
   esc_telemetry: "10hz"

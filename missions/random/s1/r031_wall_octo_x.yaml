@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-1.645, -9.423, -1.5], speed_m_s: 0.65, yaw_deg: -22.9}
 sim:
-  time_limit_s: 69
+  time_limit_s: 73
   seed: 1
   wind: {mean_ned_m_s: [-2.413, -0.361, 0.0], gust_std_m_s: 0.56, gust_tau_s: 2}
   esc_telemetry: "off"

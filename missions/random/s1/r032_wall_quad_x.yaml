@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [6.433, 4.193, -1.5], speed_m_s: 1.35, yaw_deg: 44.5}
 sim:
-  time_limit_s: 61
+  time_limit_s: 62
   seed: 1
   wind: {mean_ned_m_s: [0.387, -0.23, 0.0], gust_std_m_s: 0.33, gust_tau_s: 2}
   esc_telemetry: "10hz"

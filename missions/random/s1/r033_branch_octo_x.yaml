@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [-11.488, -0.401, -1.5], speed_m_s: 2.92, yaw_deg: -95}
 sim:
-  time_limit_s: 59
+  time_limit_s: 66
   seed: 1
   wind: {mean_ned_m_s: [-1.18, 0.268, 0.0], gust_std_m_s: 0.98, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [-6.04, 4.839, -1.5], speed_m_s: 0.8, yaw_deg: 145.8}
 sim:
-  time_limit_s: 64
+  time_limit_s: 70
   seed: 1
   wind: {mean_ned_m_s: [-2.504, -0.179, 0.0], gust_std_m_s: 0.43, gust_tau_s: 2}
   esc_telemetry: "off"

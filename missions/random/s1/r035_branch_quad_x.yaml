@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [3.689, -7.464, -1.5], speed_m_s: 1.91, yaw_deg: -25.4}
 sim:
-  time_limit_s: 59
+  time_limit_s: 64
   seed: 1
   wind: {mean_ned_m_s: [-1.535, 0.126, 0.0], gust_std_m_s: 0.4, gust_tau_s: 2}
   esc_telemetry: "off"

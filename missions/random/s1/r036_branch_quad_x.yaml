@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [-7.607, 3.893, -1.5], speed_m_s: 2.18, yaw_deg: -133.1}
 sim:
-  time_limit_s: 59
+  time_limit_s: 66
   seed: 1
   wind: {mean_ned_m_s: [-0.295, 0.871, 0.0], gust_std_m_s: 0.51, gust_tau_s: 2}
   esc_telemetry: "off"

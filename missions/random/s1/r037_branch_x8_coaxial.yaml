@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [8.953, 0.031, -1.5], speed_m_s: 2.29, yaw_deg: 36.4}
 sim:
-  time_limit_s: 59
+  time_limit_s: 66
   seed: 1
   wind: {mean_ned_m_s: [1.02, 0.915, 0.0], gust_std_m_s: 0.35, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [1.845, 8.46, -1.5], speed_m_s: 1.08, yaw_deg: 123.9}
     - {position_m: [3.569, 8.358, -1.5], speed_m_s: 1.08, yaw_deg: 123.9}
 sim:
-  time_limit_s: 94
+  time_limit_s: 98
   seed: 1
   wind: {mean_ned_m_s: [0.379, 2.875, 0.0], gust_std_m_s: 0.03, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [5.023, -5.13, -1.5], speed_m_s: 0.54, yaw_deg: 3.9}
     - {position_m: [6.739, -9.895, -1.5], speed_m_s: 0.54, yaw_deg: 3.9}
 sim:
-  time_limit_s: 107
+  time_limit_s: 110
   seed: 1
   wind: {mean_ned_m_s: [0.387, -1.387, 0.0], gust_std_m_s: 0.86, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [0.999, 7.586, -1.5], speed_m_s: 1.36, yaw_deg: 95.9}
 sim:
-  time_limit_s: 60
+  time_limit_s: 62
   seed: 1
   wind: {mean_ned_m_s: [1.202, -1.433, 0.0], gust_std_m_s: 0.1, gust_tau_s: 2}
   esc_telemetry: "off"

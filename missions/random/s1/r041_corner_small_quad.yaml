@@ -16,7 +16,7 @@ mission:
     - {position_m: [7.973, 2.003, -1.5], speed_m_s: 1.11, yaw_deg: 59.8}
     - {position_m: [8.731, 0.967, -1.5], speed_m_s: 1.11, yaw_deg: 59.8}
 sim:
-  time_limit_s: 93
+  time_limit_s: 97
   seed: 1
   wind: {mean_ned_m_s: [-0.23, 1.218, 0.0], gust_std_m_s: 0.7, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [4.493, 9.051, -1.5], speed_m_s: 2.35, yaw_deg: 104.2}
 sim:
-  time_limit_s: 59
+  time_limit_s: 64
   seed: 1
   wind: {mean_ned_m_s: [-0.017, 0.42, 0.0], gust_std_m_s: 0.09, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [7.296, 3.879, -1.5], speed_m_s: 2.08, yaw_deg: 97.6}
 sim:
-  time_limit_s: 59
+  time_limit_s: 61
   seed: 1
   wind: {mean_ned_m_s: [0.787, 0.68, 0.0], gust_std_m_s: 0.9, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -15,7 +15,7 @@ mission:
     - {position_m: [2.2, -8.269, -1.5], speed_m_s: 1.03, yaw_deg: -62.6}
     - {position_m: [2.919, -8.127, -1.5], speed_m_s: 1.03, yaw_deg: -62.6}
 sim:
-  time_limit_s: 64
+  time_limit_s: 65
   seed: 1
   wind: {mean_ned_m_s: [-0.383, -2.339, 0.0], gust_std_m_s: 0.13, gust_tau_s: 2}
   esc_telemetry: "10hz"

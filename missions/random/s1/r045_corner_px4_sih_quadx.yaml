@@ -16,7 +16,7 @@ mission:
     - {position_m: [-7.111, -3.151, -1.5], speed_m_s: 1.75, yaw_deg: -99.2}
     - {position_m: [-6.777, -2.696, -1.5], speed_m_s: 1.75, yaw_deg: -99.2}
 sim:
-  time_limit_s: 90
+  time_limit_s: 93
   seed: 1
   wind: {mean_ned_m_s: [0.961, 0.735, 0.0], gust_std_m_s: 0.37, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [0.675, -7.869, -1.5], speed_m_s: 1.13, yaw_deg: -2.9}
 sim:
-  time_limit_s: 62
+  time_limit_s: 65
   seed: 1
   wind: {mean_ned_m_s: [1.207, -0.178, 0.0], gust_std_m_s: 0.15, gust_tau_s: 2}
   esc_telemetry: "10hz"

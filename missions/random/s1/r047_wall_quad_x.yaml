@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-6.555, 5.195, -1.5], speed_m_s: 1.82, yaw_deg: -148.3}
 sim:
-  time_limit_s: 60
+  time_limit_s: 64
   seed: 1
   wind: {mean_ned_m_s: [-1.728, -0.336, 0.0], gust_std_m_s: 0.76, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [-6.664, -5.474, -1.5], speed_m_s: 2.51, yaw_deg: -119}
     - {position_m: [-10.626, -9.619, -1.5], speed_m_s: 2.51, yaw_deg: -119}
 sim:
-  time_limit_s: 91
+  time_limit_s: 100
   seed: 1
   wind: {mean_ned_m_s: [-1.592, 0.942, 0.0], gust_std_m_s: 0.36, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [6.864, 5.539, -1.5], speed_m_s: 2.12, yaw_deg: 96.7}
 sim:
-  time_limit_s: 59
+  time_limit_s: 65
   seed: 1
   wind: {mean_ned_m_s: [0.741, -0.117, 0.0], gust_std_m_s: 0.33, gust_tau_s: 2}
   esc_telemetry: "full"

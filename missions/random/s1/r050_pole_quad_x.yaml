@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [0.559, 7.615, -1.5], speed_m_s: 1.38, yaw_deg: 109.8}
 sim:
-  time_limit_s: 60
+  time_limit_s: 61
   seed: 1
   wind: {mean_ned_m_s: [0.463, -0.082, 0.0], gust_std_m_s: 0.83, gust_tau_s: 2}
   esc_telemetry: "10hz"

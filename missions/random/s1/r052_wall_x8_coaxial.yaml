@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [6.995, 4.772, -1.5], speed_m_s: 1.81, yaw_deg: 122.3}
 sim:
-  time_limit_s: 60
+  time_limit_s: 65
   seed: 1
   wind: {mean_ned_m_s: [1.908, -0.097, 0.0], gust_std_m_s: 0.8, gust_tau_s: 2}
   esc_telemetry: "off"

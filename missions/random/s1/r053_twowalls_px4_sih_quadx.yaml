@@ -16,7 +16,7 @@ mission:
     - {position_m: [-1.329, 5.897, -1.5], speed_m_s: 1.27, yaw_deg: 178.7}
     - {position_m: [-1.768, 10.7, -1.5], speed_m_s: 1.27, yaw_deg: 178.7}
 sim:
-  time_limit_s: 93
+  time_limit_s: 97
   seed: 1
   wind: {mean_ned_m_s: [0.188, -0.559, 0.0], gust_std_m_s: 0.54, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-2.563, -7.402, -1.5], speed_m_s: 0.83, yaw_deg: -38.3}
 sim:
-  time_limit_s: 64
+  time_limit_s: 65
   seed: 1
   wind: {mean_ned_m_s: [-0.118, -0.598, 0.0], gust_std_m_s: 0.4, gust_tau_s: 2}
   esc_telemetry: "off"

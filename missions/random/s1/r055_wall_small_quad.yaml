@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-6.024, 4.792, -1.5], speed_m_s: 1.69, yaw_deg: 143.5}
 sim:
-  time_limit_s: 59
+  time_limit_s: 63
   seed: 1
   wind: {mean_ned_m_s: [-1.713, -1.902, 0.0], gust_std_m_s: 0.25, gust_tau_s: 2}
   esc_telemetry: "full"

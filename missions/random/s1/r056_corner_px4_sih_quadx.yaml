@@ -16,7 +16,7 @@ mission:
     - {position_m: [4.281, 6.643, -1.5], speed_m_s: 1.7, yaw_deg: 122.5}
     - {position_m: [4.252, 7.628, -1.5], speed_m_s: 1.7, yaw_deg: 122.5}
 sim:
-  time_limit_s: 90
+  time_limit_s: 95
   seed: 1
   wind: {mean_ned_m_s: [-0.592, 0.373, 0.0], gust_std_m_s: 0.27, gust_tau_s: 2}
   esc_telemetry: "off"

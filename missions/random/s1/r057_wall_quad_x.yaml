@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-6.186, 4.781, -1.5], speed_m_s: 0.34, yaw_deg: 177.8}
 sim:
-  time_limit_s: 78
+  time_limit_s: 87
   seed: 1
   wind: {mean_ned_m_s: [0.514, 1.484, 0.0], gust_std_m_s: 0.36, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [4.704, -6.768, -1.5], speed_m_s: 0.7, yaw_deg: -51.3}
 sim:
-  time_limit_s: 66
+  time_limit_s: 72
   seed: 1
   wind: {mean_ned_m_s: [-2.651, -0.902, 0.0], gust_std_m_s: 0.91, gust_tau_s: 2}
   esc_telemetry: "10hz"

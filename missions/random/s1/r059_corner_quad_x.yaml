@@ -16,7 +16,7 @@ mission:
     - {position_m: [8.705, 1.301, -1.5], speed_m_s: 1.8, yaw_deg: 63.1}
     - {position_m: [8.591, -0.624, -1.5], speed_m_s: 1.8, yaw_deg: 63.1}
 sim:
-  time_limit_s: 91
+  time_limit_s: 97
   seed: 1
   wind: {mean_ned_m_s: [-1.072, -1.255, 0.0], gust_std_m_s: 0.58, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [6.141, -4.696, -1.5], speed_m_s: 0.73, yaw_deg: 43.2}
 sim:
-  time_limit_s: 65
+  time_limit_s: 68
   seed: 1
   wind: {mean_ned_m_s: [0.187, -0.716, 0.0], gust_std_m_s: 0.75, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [9.315, -2.236, -1.5], speed_m_s: 2.87, yaw_deg: 36.1}
 sim:
-  time_limit_s: 59
+  time_limit_s: 64
   seed: 1
   wind: {mean_ned_m_s: [-0.291, 0.977, 0.0], gust_std_m_s: 0.52, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-4.812, -6.138, -1.5], speed_m_s: 0.98, yaw_deg: -59.3}
 sim:
-  time_limit_s: 63
+  time_limit_s: 65
   seed: 1
   wind: {mean_ned_m_s: [0.681, 1.645, 0.0], gust_std_m_s: 0.62, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [-1.328, -8.388, -1.5], speed_m_s: 1.86, yaw_deg: -24.5}
     - {position_m: [-1.499, -8.167, -1.5], speed_m_s: 1.86, yaw_deg: -24.5}
 sim:
-  time_limit_s: 90
+  time_limit_s: 94
   seed: 1
   wind: {mean_ned_m_s: [-0.132, -1.795, 0.0], gust_std_m_s: 0.91, gust_tau_s: 2}
   esc_telemetry: "10hz"

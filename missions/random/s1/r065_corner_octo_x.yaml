@@ -16,7 +16,7 @@ mission:
     - {position_m: [7.467, -6.794, -1.5], speed_m_s: 2.48, yaw_deg: -14.4}
     - {position_m: [7.303, -7.49, -1.5], speed_m_s: 2.48, yaw_deg: -14.4}
 sim:
-  time_limit_s: 89
+  time_limit_s: 96
   seed: 1
   wind: {mean_ned_m_s: [0.123, 0.103, 0.0], gust_std_m_s: 0.87, gust_tau_s: 2}
   esc_telemetry: "full"

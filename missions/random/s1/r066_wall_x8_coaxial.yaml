@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-6.848, 5.565, -1.5], speed_m_s: 1.13, yaw_deg: 145.4}
 sim:
-  time_limit_s: 63
+  time_limit_s: 66
   seed: 1
   wind: {mean_ned_m_s: [0.072, -2.069, 0.0], gust_std_m_s: 0.76, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [11.624, -2.834, -1.5], speed_m_s: 2.62, yaw_deg: 7.1}
     - {position_m: [15.155, 0.19, -1.5], speed_m_s: 2.62, yaw_deg: 7.1}
 sim:
-  time_limit_s: 91
+  time_limit_s: 102
   seed: 1
   wind: {mean_ned_m_s: [-0.742, 1.975, 0.0], gust_std_m_s: 0.5, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-7.642, 5.864, -1.5], speed_m_s: 2.84, yaw_deg: -144.6}
 sim:
-  time_limit_s: 59
+  time_limit_s: 61
   seed: 1
   wind: {mean_ned_m_s: [0.281, -1.279, 0.0], gust_std_m_s: 0.05, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-6.276, 6.061, -1.5], speed_m_s: 2.12, yaw_deg: 137.9}
 sim:
-  time_limit_s: 59
+  time_limit_s: 62
   seed: 1
   wind: {mean_ned_m_s: [0.171, 0.679, 0.0], gust_std_m_s: 0.89, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [3.095, -7.857, -1.5], speed_m_s: 2.03, yaw_deg: -52.6}
 sim:
-  time_limit_s: 59
+  time_limit_s: 63
   seed: 1
   wind: {mean_ned_m_s: [0.084, 0.594, 0.0], gust_std_m_s: 0.19, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [-1.022, -8.441, -1.5], speed_m_s: 2.23, yaw_deg: -31.9}
 sim:
-  time_limit_s: 59
+  time_limit_s: 65
   seed: 1
   wind: {mean_ned_m_s: [-2.495, 0.166, 0.0], gust_std_m_s: 0.34, gust_tau_s: 2}
   esc_telemetry: "full"

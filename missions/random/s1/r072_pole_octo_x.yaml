@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-9.846, -0.292, -1.5], speed_m_s: 2.79, yaw_deg: -145}
 sim:
-  time_limit_s: 59
+  time_limit_s: 62
   seed: 1
   wind: {mean_ned_m_s: [-0.306, -0.395, 0.0], gust_std_m_s: 0.15, gust_tau_s: 2}
   esc_telemetry: "full"

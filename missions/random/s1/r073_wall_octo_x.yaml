@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [0.456, 10.033, -1.5], speed_m_s: 2.61, yaw_deg: 136.9}
 sim:
-  time_limit_s: 59
+  time_limit_s: 65
   seed: 1
   wind: {mean_ned_m_s: [-2.887, -0.141, 0.0], gust_std_m_s: 0.87, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [-3.28, -9.42, -1.5], speed_m_s: 2.69, yaw_deg: -103.6}
 sim:
-  time_limit_s: 59
+  time_limit_s: 65
   seed: 1
   wind: {mean_ned_m_s: [1.691, 2.066, 0.0], gust_std_m_s: 0.23, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [3.469, -6.897, -1.5], speed_m_s: 1.26, yaw_deg: -44.8}
 sim:
-  time_limit_s: 61
+  time_limit_s: 62
   seed: 1
   wind: {mean_ned_m_s: [0.638, 1.822, 0.0], gust_std_m_s: 0.34, gust_tau_s: 2}
   esc_telemetry: "off"

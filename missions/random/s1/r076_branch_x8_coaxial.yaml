@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [-3.007, 7.479, -1.5], speed_m_s: 1.65, yaw_deg: 157.9}
 sim:
-  time_limit_s: 60
+  time_limit_s: 65
   seed: 1
   wind: {mean_ned_m_s: [-0.253, 0.477, 0.0], gust_std_m_s: 0.31, gust_tau_s: 2}
   esc_telemetry: "10hz"

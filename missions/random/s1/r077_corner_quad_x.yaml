@@ -16,7 +16,7 @@ mission:
     - {position_m: [0.839, -7.72, -1.5], speed_m_s: 0.43, yaw_deg: -64.2}
     - {position_m: [2.49, -8.013, -1.5], speed_m_s: 0.43, yaw_deg: -64.2}
 sim:
-  time_limit_s: 107
+  time_limit_s: 113
   seed: 1
   wind: {mean_ned_m_s: [0.742, 1.954, 0.0], gust_std_m_s: 0.98, gust_tau_s: 2}
   esc_telemetry: "full"

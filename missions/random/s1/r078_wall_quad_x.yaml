@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-3.715, 6.757, -1.5], speed_m_s: 0.49, yaw_deg: 162.4}
 sim:
-  time_limit_s: 70
+  time_limit_s: 77
   seed: 1
   wind: {mean_ned_m_s: [-0.023, -0.148, 0.0], gust_std_m_s: 0.82, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [7.129, -6.308, -1.5], speed_m_s: 2.65, yaw_deg: 42.2}
 sim:
-  time_limit_s: 59
+  time_limit_s: 62
   seed: 1
   wind: {mean_ned_m_s: [1.525, -0.12, 0.0], gust_std_m_s: 0.99, gust_tau_s: 2}
   esc_telemetry: "full"

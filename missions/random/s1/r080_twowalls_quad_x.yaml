@@ -16,7 +16,7 @@ mission:
     - {position_m: [6.743, 4.565, -1.5], speed_m_s: 2.3, yaw_deg: 97.7}
     - {position_m: [11.953, 6.236, -1.5], speed_m_s: 2.3, yaw_deg: 97.7}
 sim:
-  time_limit_s: 91
+  time_limit_s: 98
   seed: 1
   wind: {mean_ned_m_s: [2.154, 2.001, 0.0], gust_std_m_s: 0.38, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -15,7 +15,7 @@ mission:
     - {position_m: [4.106, -6.52, -1.5], speed_m_s: 0.86, yaw_deg: -9.4}
     - {position_m: [3.651, -6.883, -1.5], speed_m_s: 0.86, yaw_deg: -9.4}
 sim:
-  time_limit_s: 64
+  time_limit_s: 66
   seed: 1
   wind: {mean_ned_m_s: [1.076, 2.067, 0.0], gust_std_m_s: 0.6, gust_tau_s: 2}
   esc_telemetry: "full"

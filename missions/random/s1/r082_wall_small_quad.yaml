@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-8.722, -2.65, -1.5], speed_m_s: 2.59, yaw_deg: -154}
 sim:
-  time_limit_s: 59
+  time_limit_s: 64
   seed: 1
   wind: {mean_ned_m_s: [-0.642, 1.378, 0.0], gust_std_m_s: 0.35, gust_tau_s: 2}
   esc_telemetry: "full"

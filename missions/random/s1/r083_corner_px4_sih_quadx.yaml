@@ -16,7 +16,7 @@ mission:
     - {position_m: [-3.35, 7.024, -1.5], speed_m_s: 0.72, yaw_deg: 156.3}
     - {position_m: [-3.279, 7.45, -1.5], speed_m_s: 0.72, yaw_deg: 156.3}
 sim:
-  time_limit_s: 96
+  time_limit_s: 99
   seed: 1
   wind: {mean_ned_m_s: [0.703, 0.513, 0.0], gust_std_m_s: 0.18, gust_tau_s: 2}
   esc_telemetry: "full"

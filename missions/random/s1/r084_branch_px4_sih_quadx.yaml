@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [-6.226, -4.899, -1.5], speed_m_s: 1.81, yaw_deg: -113}
 sim:
-  time_limit_s: 59
+  time_limit_s: 66
   seed: 1
   wind: {mean_ned_m_s: [1.722, 0.703, 0.0], gust_std_m_s: 0.42, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [6.649, -7.622, -1.5], speed_m_s: 2.74, yaw_deg: -20.7}
 sim:
-  time_limit_s: 59
+  time_limit_s: 65
   seed: 1
   wind: {mean_ned_m_s: [-1.371, 1.213, 0.0], gust_std_m_s: 0.71, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [-0.858, -7.901, -1.5], speed_m_s: 0.6, yaw_deg: -80.1}
 sim:
-  time_limit_s: 68
+  time_limit_s: 73
   seed: 1
   wind: {mean_ned_m_s: [0.471, -0.095, 0.0], gust_std_m_s: 0.12, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [6.087, 7.229, -1.5], speed_m_s: 0.36, yaw_deg: 112.3}
     - {position_m: [6.442, 6.049, -1.5], speed_m_s: 0.36, yaw_deg: 112.3}
 sim:
-  time_limit_s: 114
+  time_limit_s: 122
   seed: 1
   wind: {mean_ned_m_s: [1.13, 0.214, 0.0], gust_std_m_s: 0.46, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-9.888, -0.484, -1.5], speed_m_s: 2.51, yaw_deg: -104}
 sim:
-  time_limit_s: 59
+  time_limit_s: 65
   seed: 1
   wind: {mean_ned_m_s: [-2.084, 1.87, 0.0], gust_std_m_s: 0.44, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [2.919, 7.298, -1.5], speed_m_s: 1.53, yaw_deg: 73.1}
     - {position_m: [2.096, 7.039, -1.5], speed_m_s: 1.53, yaw_deg: 73.1}
 sim:
-  time_limit_s: 91
+  time_limit_s: 93
   seed: 1
   wind: {mean_ned_m_s: [1.046, 1.103, 0.0], gust_std_m_s: 0.92, gust_tau_s: 2}
   esc_telemetry: "10hz"

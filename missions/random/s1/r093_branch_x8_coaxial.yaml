@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [8.172, 1.932, -1.5], speed_m_s: 1.63, yaw_deg: 45.7}
 sim:
-  time_limit_s: 60
+  time_limit_s: 65
   seed: 1
   wind: {mean_ned_m_s: [1.153, 1.153, 0.0], gust_std_m_s: 0.98, gust_tau_s: 2}
   esc_telemetry: "off"

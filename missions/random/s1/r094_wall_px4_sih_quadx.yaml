@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-6.907, 4.818, -1.5], speed_m_s: 2.05, yaw_deg: 147}
 sim:
-  time_limit_s: 59
+  time_limit_s: 63
   seed: 1
   wind: {mean_ned_m_s: [0.774, 1.887, 0.0], gust_std_m_s: 0.06, gust_tau_s: 2}
   esc_telemetry: "full"

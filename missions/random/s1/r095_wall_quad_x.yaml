@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [7.941, 1.003, -1.5], speed_m_s: 0.71, yaw_deg: 39}
 sim:
-  time_limit_s: 66
+  time_limit_s: 68
   seed: 1
   wind: {mean_ned_m_s: [-1.308, 0.553, 0.0], gust_std_m_s: 0.81, gust_tau_s: 2}
   esc_telemetry: "full"

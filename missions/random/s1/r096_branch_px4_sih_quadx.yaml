@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [7.688, 3.359, -1.5], speed_m_s: 1.42, yaw_deg: 36.9}
 sim:
-  time_limit_s: 61
+  time_limit_s: 65
   seed: 1
   wind: {mean_ned_m_s: [1.219, 0.973, 0.0], gust_std_m_s: 0.68, gust_tau_s: 2}
   esc_telemetry: "off"

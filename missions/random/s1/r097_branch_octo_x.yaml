@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [-1.604, 10.992, -1.5], speed_m_s: 2.73, yaw_deg: 132.5}
 sim:
-  time_limit_s: 59
+  time_limit_s: 65
   seed: 1
   wind: {mean_ned_m_s: [0.007, 1, 0.0], gust_std_m_s: 0.49, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-7.76, -0.244, -1.5], speed_m_s: 1.79, yaw_deg: -121.9}
 sim:
-  time_limit_s: 59
+  time_limit_s: 61
   seed: 1
   wind: {mean_ned_m_s: [0.919, -0.342, 0.0], gust_std_m_s: 0.56, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [3.39, 8.651, -1.5], speed_m_s: 1.53, yaw_deg: 140.9}
     - {position_m: [7.917, 11.808, -1.5], speed_m_s: 1.53, yaw_deg: 140.9}
 sim:
-  time_limit_s: 95
+  time_limit_s: 102
   seed: 1
   wind: {mean_ned_m_s: [1.045, 0.429, 0.0], gust_std_m_s: 0.6, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [5.68, 9.233, -1.5], speed_m_s: 0.48, yaw_deg: 90.3}
     - {position_m: [5.09, 14.688, -1.5], speed_m_s: 0.48, yaw_deg: 90.3}
 sim:
-  time_limit_s: 119
+  time_limit_s: 126
   seed: 1
   wind: {mean_ned_m_s: [-0.571, -1.812, 0.0], gust_std_m_s: 0.31, gust_tau_s: 2}
   esc_telemetry: "10hz"

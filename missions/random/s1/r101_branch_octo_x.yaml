@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [9.611, 1.368, -1.5], speed_m_s: 2.42, yaw_deg: 22.6}
 sim:
-  time_limit_s: 59
+  time_limit_s: 65
   seed: 1
   wind: {mean_ned_m_s: [-1.088, 0.782, 0.0], gust_std_m_s: 0.11, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [7.72, 2.04, -1.5], speed_m_s: 0.49, yaw_deg: 56.5}
 sim:
-  time_limit_s: 71
+  time_limit_s: 73
   seed: 1
   wind: {mean_ned_m_s: [-0.245, 1.021, 0.0], gust_std_m_s: 0.03, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -15,7 +15,7 @@ mission:
     - {position_m: [0.404, -9.251, -1.5], speed_m_s: 2.12, yaw_deg: -30.2}
     - {position_m: [0.01, -9.327, -1.5], speed_m_s: 2.12, yaw_deg: -30.2}
 sim:
-  time_limit_s: 60
+  time_limit_s: 65
   seed: 1
   wind: {mean_ned_m_s: [0.019, 0.023, 0.0], gust_std_m_s: 0.02, gust_tau_s: 2}
   esc_telemetry: "full"

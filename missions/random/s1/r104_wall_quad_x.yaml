@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [2.87, -7.25, -1.5], speed_m_s: 1.77, yaw_deg: -33.7}
 sim:
-  time_limit_s: 59
+  time_limit_s: 63
   seed: 1
   wind: {mean_ned_m_s: [0.185, 0.932, 0.0], gust_std_m_s: 0.4, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [7.551, -2.959, -1.5], speed_m_s: 1.41, yaw_deg: -17.4}
 sim:
-  time_limit_s: 61
+  time_limit_s: 63
   seed: 1
   wind: {mean_ned_m_s: [0.322, 0.542, 0.0], gust_std_m_s: 0.66, gust_tau_s: 2}
   esc_telemetry: "10hz"

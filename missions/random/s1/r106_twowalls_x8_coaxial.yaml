@@ -16,7 +16,7 @@ mission:
     - {position_m: [10.376, -8.492, -1.5], speed_m_s: 1.46, yaw_deg: -19.7}
     - {position_m: [9.578, -13.725, -1.5], speed_m_s: 1.46, yaw_deg: -19.7}
 sim:
-  time_limit_s: 98
+  time_limit_s: 106
   seed: 1
   wind: {mean_ned_m_s: [-2.13, -1.21, 0.0], gust_std_m_s: 0.85, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [7.524, 6.314, -1.5], speed_m_s: 2.74, yaw_deg: 118.1}
 sim:
-  time_limit_s: 59
+  time_limit_s: 63
   seed: 1
   wind: {mean_ned_m_s: [1.175, -0.996, 0.0], gust_std_m_s: 0.68, gust_tau_s: 2}
   esc_telemetry: "10hz"

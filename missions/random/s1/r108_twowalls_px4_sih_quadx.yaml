@@ -16,7 +16,7 @@ mission:
     - {position_m: [1.566, -6.012, -1.5], speed_m_s: 1.62, yaw_deg: -52.5}
     - {position_m: [2.019, -10.705, -1.5], speed_m_s: 1.62, yaw_deg: -52.5}
 sim:
-  time_limit_s: 92
+  time_limit_s: 96
   seed: 1
   wind: {mean_ned_m_s: [1.923, -2.158, 0.0], gust_std_m_s: 0.68, gust_tau_s: 2}
   esc_telemetry: "off"

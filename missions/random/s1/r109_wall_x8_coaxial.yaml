@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [8.024, -0.886, -1.5], speed_m_s: 1.05, yaw_deg: 36.7}
 sim:
-  time_limit_s: 62
+  time_limit_s: 63
   seed: 1
   wind: {mean_ned_m_s: [0.337, 2.961, 0.0], gust_std_m_s: 0.4, gust_tau_s: 2}
   esc_telemetry: "full"

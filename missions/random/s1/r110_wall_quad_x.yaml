@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [3.545, 7.172, -1.5], speed_m_s: 1.44, yaw_deg: 110.4}
 sim:
-  time_limit_s: 60
+  time_limit_s: 63
   seed: 1
   wind: {mean_ned_m_s: [-1.924, 1.067, 0.0], gust_std_m_s: 0.9, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [8.273, 2.341, -1.5], speed_m_s: 1.53, yaw_deg: 37.4}
 sim:
-  time_limit_s: 61
+  time_limit_s: 66
   seed: 1
   wind: {mean_ned_m_s: [0.274, 1.424, 0.0], gust_std_m_s: 0.11, gust_tau_s: 2}
   esc_telemetry: "full"

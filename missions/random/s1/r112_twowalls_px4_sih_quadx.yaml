@@ -16,7 +16,7 @@ mission:
     - {position_m: [1.438, 5.856, -1.5], speed_m_s: 0.46, yaw_deg: 143}
     - {position_m: [4.51, 9.974, -1.5], speed_m_s: 0.46, yaw_deg: 143}
 sim:
-  time_limit_s: 109
+  time_limit_s: 112
   seed: 1
   wind: {mean_ned_m_s: [-2.698, 1.241, 0.0], gust_std_m_s: 0.91, gust_tau_s: 2}
   esc_telemetry: "off"

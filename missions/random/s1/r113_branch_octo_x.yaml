@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [-4.988, 9.186, -1.5], speed_m_s: 2.91, yaw_deg: -153.9}
 sim:
-  time_limit_s: 59
+  time_limit_s: 66
   seed: 1
   wind: {mean_ned_m_s: [-0.705, 2.21, 0.0], gust_std_m_s: 0.85, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -15,7 +15,7 @@ mission:
     - {position_m: [-2.737, -7.206, -1.5], speed_m_s: 1.29, yaw_deg: -70.9}
     - {position_m: [-2.535, -7.335, -1.5], speed_m_s: 1.29, yaw_deg: -70.9}
 sim:
-  time_limit_s: 61
+  time_limit_s: 64
   seed: 1
   wind: {mean_ned_m_s: [0.529, 0.027, 0.0], gust_std_m_s: 0.02, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [-10.083, 3.374, -1.5], speed_m_s: 2.62, yaw_deg: -120.3}
     - {position_m: [-9.769, 3.591, -1.5], speed_m_s: 2.62, yaw_deg: -120.3}
 sim:
-  time_limit_s: 89
+  time_limit_s: 96
   seed: 1
   wind: {mean_ned_m_s: [2.774, 0.296, 0.0], gust_std_m_s: 0.62, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [-8.189, -2.804, -1.5], speed_m_s: 2.35, yaw_deg: -120.9}
     - {position_m: [-8.197, -0.085, -1.5], speed_m_s: 2.35, yaw_deg: -120.9}
 sim:
-  time_limit_s: 90
+  time_limit_s: 95
   seed: 1
   wind: {mean_ned_m_s: [1.171, 0.305, 0.0], gust_std_m_s: 0.93, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [-10.416, 1.132, -1.5], speed_m_s: 2.94, yaw_deg: -116.1}
     - {position_m: [-10.038, -0.914, -1.5], speed_m_s: 2.94, yaw_deg: -116.1}
 sim:
-  time_limit_s: 90
+  time_limit_s: 96
   seed: 1
   wind: {mean_ned_m_s: [2.355, 1.279, 0.0], gust_std_m_s: 0.59, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [8.712, -1.773, -1.5], speed_m_s: 2.01, yaw_deg: 11.5}
 sim:
-  time_limit_s: 59
+  time_limit_s: 65
   seed: 1
   wind: {mean_ned_m_s: [-0.39, -2.773, 0.0], gust_std_m_s: 0.58, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [7.697, 12.318, -1.5], speed_m_s: 2.76, yaw_deg: 131.9}
     - {position_m: [6.22, 17.373, -1.5], speed_m_s: 2.76, yaw_deg: 131.9}
 sim:
-  time_limit_s: 92
+  time_limit_s: 105
   seed: 1
   wind: {mean_ned_m_s: [1.436, 0.682, 0.0], gust_std_m_s: 0.63, gust_tau_s: 2}
   esc_telemetry: "full"

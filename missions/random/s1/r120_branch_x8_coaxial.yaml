@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [6.066, 5.254, -1.5], speed_m_s: 0.43, yaw_deg: 124.8}
 sim:
-  time_limit_s: 73
+  time_limit_s: 82
   seed: 1
   wind: {mean_ned_m_s: [1.766, 1.191, 0.0], gust_std_m_s: 0.43, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [2.856, -7.681, -1.5], speed_m_s: 1.98, yaw_deg: -68.9}
 sim:
-  time_limit_s: 59
+  time_limit_s: 63
   seed: 1
   wind: {mean_ned_m_s: [0.319, -0.531, 0.0], gust_std_m_s: 0.24, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-6.649, -3.792, -1.5], speed_m_s: 1.61, yaw_deg: -141.3}
 sim:
-  time_limit_s: 60
+  time_limit_s: 61
   seed: 1
   wind: {mean_ned_m_s: [-2.045, -0.915, 0.0], gust_std_m_s: 0.15, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [0, -10.422, -1.5], speed_m_s: 2.76, yaw_deg: -71.9}
 sim:
-  time_limit_s: 59
+  time_limit_s: 64
   seed: 1
   wind: {mean_ned_m_s: [-1.314, 1.985, 0.0], gust_std_m_s: 0.59, gust_tau_s: 2}
   esc_telemetry: "off"

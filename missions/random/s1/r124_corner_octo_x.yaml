@@ -16,7 +16,7 @@ mission:
     - {position_m: [-8.772, 8.295, -1.5], speed_m_s: 2.81, yaw_deg: -168.3}
     - {position_m: [-8.07, 9.331, -1.5], speed_m_s: 2.81, yaw_deg: -168.3}
 sim:
-  time_limit_s: 90
+  time_limit_s: 100
   seed: 1
   wind: {mean_ned_m_s: [1.2, 0.034, 0.0], gust_std_m_s: 0.4, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [9.103, 2.94, -1.5], speed_m_s: 2.78, yaw_deg: 82.2}
 sim:
-  time_limit_s: 59
+  time_limit_s: 63
   seed: 1
   wind: {mean_ned_m_s: [-0.432, 0.902, 0.0], gust_std_m_s: 0.28, gust_tau_s: 2}
   esc_telemetry: "10hz"

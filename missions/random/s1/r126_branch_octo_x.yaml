@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [-7.086, 7.037, -1.5], speed_m_s: 1, yaw_deg: -165.6}
 sim:
-  time_limit_s: 65
+  time_limit_s: 68
   seed: 1
   wind: {mean_ned_m_s: [-2.015, -2.044, 0.0], gust_std_m_s: 0.32, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [-3.278, 7.648, -1.5], speed_m_s: 2.12, yaw_deg: -168.9}
     - {position_m: [-1.396, 8.723, -1.5], speed_m_s: 2.12, yaw_deg: -168.9}
 sim:
-  time_limit_s: 90
+  time_limit_s: 96
   seed: 1
   wind: {mean_ned_m_s: [-0.053, 0.848, 0.0], gust_std_m_s: 0.09, gust_tau_s: 2}
   esc_telemetry: "off"

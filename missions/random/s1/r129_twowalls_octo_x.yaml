@@ -16,7 +16,7 @@ mission:
     - {position_m: [-10.535, 2.086, -1.5], speed_m_s: 1.59, yaw_deg: -179.9}
     - {position_m: [-13.524, 6.514, -1.5], speed_m_s: 1.59, yaw_deg: -179.9}
 sim:
-  time_limit_s: 95
+  time_limit_s: 103
   seed: 1
   wind: {mean_ned_m_s: [-1.24, 1.206, 0.0], gust_std_m_s: 0.57, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-6.817, -4.26, -1.5], speed_m_s: 1.97, yaw_deg: -143.2}
 sim:
-  time_limit_s: 59
+  time_limit_s: 61
   seed: 1
   wind: {mean_ned_m_s: [-0.556, -1.029, 0.0], gust_std_m_s: 0.62, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [-8.259, -2.604, -1.5], speed_m_s: 1.07, yaw_deg: -119}
     - {position_m: [-8.692, -0.173, -1.5], speed_m_s: 1.07, yaw_deg: -119}
 sim:
-  time_limit_s: 95
+  time_limit_s: 98
   seed: 1
   wind: {mean_ned_m_s: [-1.084, -2.242, 0.0], gust_std_m_s: 0.5, gust_tau_s: 2}
   esc_telemetry: "10hz"

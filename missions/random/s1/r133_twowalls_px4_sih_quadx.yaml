@@ -16,7 +16,7 @@ mission:
     - {position_m: [6.168, -7.482, -1.5], speed_m_s: 2.3, yaw_deg: -41.8}
     - {position_m: [11.099, -9.079, -1.5], speed_m_s: 2.3, yaw_deg: -41.8}
 sim:
-  time_limit_s: 92
+  time_limit_s: 100
   seed: 1
   wind: {mean_ned_m_s: [-1.533, 1.376, 0.0], gust_std_m_s: 0.69, gust_tau_s: 2}
   esc_telemetry: "full"

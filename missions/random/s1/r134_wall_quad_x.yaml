@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [3.904, -8.727, -1.5], speed_m_s: 2.85, yaw_deg: -20.6}
 sim:
-  time_limit_s: 59
+  time_limit_s: 64
   seed: 1
   wind: {mean_ned_m_s: [-0.076, -0.372, 0.0], gust_std_m_s: 0.59, gust_tau_s: 2}
   esc_telemetry: "10hz"

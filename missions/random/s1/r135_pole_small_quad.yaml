@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [0.526, 8.601, -1.5], speed_m_s: 2.41, yaw_deg: 140.8}
 sim:
-  time_limit_s: 59
+  time_limit_s: 61
   seed: 1
   wind: {mean_ned_m_s: [2.221, -1.272, 0.0], gust_std_m_s: 0.99, gust_tau_s: 2}
   esc_telemetry: "10hz"

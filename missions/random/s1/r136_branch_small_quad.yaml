@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [7.441, -3.956, -1.5], speed_m_s: 2.22, yaw_deg: 25}
 sim:
-  time_limit_s: 59
+  time_limit_s: 63
   seed: 1
   wind: {mean_ned_m_s: [-2.522, 0.591, 0.0], gust_std_m_s: 0.66, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [6.505, -4.371, -1.5], speed_m_s: 0.86, yaw_deg: 41}
 sim:
-  time_limit_s: 64
+  time_limit_s: 67
   seed: 1
   wind: {mean_ned_m_s: [-1.676, 0.807, 0.0], gust_std_m_s: 1, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [13.917, -3.444, -1.5], speed_m_s: 2.86, yaw_deg: 30.7}
     - {position_m: [16.228, -8.238, -1.5], speed_m_s: 2.86, yaw_deg: 30.7}
 sim:
-  time_limit_s: 92
+  time_limit_s: 104
   seed: 1
   wind: {mean_ned_m_s: [1.883, -1.69, 0.0], gust_std_m_s: 0.65, gust_tau_s: 2}
   esc_telemetry: "10hz"

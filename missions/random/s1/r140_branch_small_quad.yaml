@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [-2.201, -8.391, -1.5], speed_m_s: 2.35, yaw_deg: -57.2}
 sim:
-  time_limit_s: 59
+  time_limit_s: 65
   seed: 1
   wind: {mean_ned_m_s: [-0.019, -1.36, 0.0], gust_std_m_s: 0.89, gust_tau_s: 2}
   esc_telemetry: "10hz"

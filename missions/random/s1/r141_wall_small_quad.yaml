@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [9.037, -1.415, -1.5], speed_m_s: 2.55, yaw_deg: 62.8}
 sim:
-  time_limit_s: 59
+  time_limit_s: 63
   seed: 1
   wind: {mean_ned_m_s: [-0.535, 0.128, 0.0], gust_std_m_s: 0.97, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [10.208, -3.199, -1.5], speed_m_s: 0.97, yaw_deg: 71.5}
     - {position_m: [12.927, -7.608, -1.5], speed_m_s: 0.97, yaw_deg: 71.5}
 sim:
-  time_limit_s: 101
+  time_limit_s: 104
   seed: 1
   wind: {mean_ned_m_s: [0.01, -0.028, 0.0], gust_std_m_s: 0.98, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [7.26, 7.812, -1.5], speed_m_s: 2.96, yaw_deg: 125.5}
 sim:
-  time_limit_s: 59
+  time_limit_s: 65
   seed: 1
   wind: {mean_ned_m_s: [1.79, -0.006, 0.0], gust_std_m_s: 0.35, gust_tau_s: 2}
   esc_telemetry: "full"

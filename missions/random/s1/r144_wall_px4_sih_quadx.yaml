@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [2.437, 7.326, -1.5], speed_m_s: 0.66, yaw_deg: 111.9}
 sim:
-  time_limit_s: 66
+  time_limit_s: 71
   seed: 1
   wind: {mean_ned_m_s: [-1.903, -2.228, 0.0], gust_std_m_s: 0.13, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [-10.351, 1.088, -1.5], speed_m_s: 0.74, yaw_deg: -96.9}
     - {position_m: [-14.571, -2.149, -1.5], speed_m_s: 0.74, yaw_deg: -96.9}
 sim:
-  time_limit_s: 106
+  time_limit_s: 108
   seed: 1
   wind: {mean_ned_m_s: [1.124, 2.433, 0.0], gust_std_m_s: 0.1, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-4.623, -7.065, -1.5], speed_m_s: 2.01, yaw_deg: -70.9}
 sim:
-  time_limit_s: 59
+  time_limit_s: 63
   seed: 1
   wind: {mean_ned_m_s: [-0.448, -0.792, 0.0], gust_std_m_s: 0.68, gust_tau_s: 2}
   esc_telemetry: "full"

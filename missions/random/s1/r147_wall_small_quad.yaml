@@ -15,7 +15,7 @@ mission:
     - {position_m: [-6.441, 7.306, -1.5], speed_m_s: 2.99, yaw_deg: 141.4}
     - {position_m: [-6.145, 7.656, -1.5], speed_m_s: 2.99, yaw_deg: 141.4}
 sim:
-  time_limit_s: 59
+  time_limit_s: 64
   seed: 1
   wind: {mean_ned_m_s: [-2.481, -1.089, 0.0], gust_std_m_s: 0.13, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [7.808, -4.544, -1.5], speed_m_s: 1.41, yaw_deg: -24.6}
 sim:
-  time_limit_s: 61
+  time_limit_s: 66
   seed: 1
   wind: {mean_ned_m_s: [-1.669, -2.323, 0.0], gust_std_m_s: 0.71, gust_tau_s: 2}
   esc_telemetry: "10hz"

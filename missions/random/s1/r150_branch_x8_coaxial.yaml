@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [8.343, 5.356, -1.5], speed_m_s: 2.91, yaw_deg: 110.3}
 sim:
-  time_limit_s: 59
+  time_limit_s: 64
   seed: 1
   wind: {mean_ned_m_s: [0.854, -1.984, 0.0], gust_std_m_s: 0.41, gust_tau_s: 2}
   esc_telemetry: "full"

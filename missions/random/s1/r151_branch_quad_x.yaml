@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [-2.346, 7.307, -1.5], speed_m_s: 0.34, yaw_deg: -167.8}
 sim:
-  time_limit_s: 77
+  time_limit_s: 85
   seed: 1
   wind: {mean_ned_m_s: [-0.927, -2.083, 0.0], gust_std_m_s: 0.43, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [0.141, -8.087, -1.5], speed_m_s: 0.87, yaw_deg: -47.1}
     - {position_m: [0.424, -7.817, -1.5], speed_m_s: 0.87, yaw_deg: -47.1}
 sim:
-  time_limit_s: 94
+  time_limit_s: 96
   seed: 1
   wind: {mean_ned_m_s: [-0.592, 0.148, 0.0], gust_std_m_s: 0.89, gust_tau_s: 2}
   esc_telemetry: "10hz"

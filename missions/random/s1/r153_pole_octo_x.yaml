@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-0.99, 8.306, -1.5], speed_m_s: 2.14, yaw_deg: 170.6}
 sim:
-  time_limit_s: 59
+  time_limit_s: 61
   seed: 1
   wind: {mean_ned_m_s: [0.112, 0.19, 0.0], gust_std_m_s: 0.6, gust_tau_s: 2}
   esc_telemetry: "10hz"

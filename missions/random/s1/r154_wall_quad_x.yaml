@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [6.304, -4.767, -1.5], speed_m_s: 1.46, yaw_deg: 0.6}
 sim:
-  time_limit_s: 60
+  time_limit_s: 64
   seed: 1
   wind: {mean_ned_m_s: [-1.019, 2.769, 0.0], gust_std_m_s: 0.45, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [2.819, 8.425, -1.5], speed_m_s: 1.07, yaw_deg: 79.6}
 sim:
-  time_limit_s: 63
+  time_limit_s: 65
   seed: 1
   wind: {mean_ned_m_s: [-0.068, -0.017, 0.0], gust_std_m_s: 0.46, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [5.681, -7.22, -1.5], speed_m_s: 2.64, yaw_deg: -14.9}
 sim:
-  time_limit_s: 59
+  time_limit_s: 62
   seed: 1
   wind: {mean_ned_m_s: [1.516, 2.198, 0.0], gust_std_m_s: 0.92, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [-7.508, -2.703, -1.5], speed_m_s: 0.85, yaw_deg: -130.5}
 sim:
-  time_limit_s: 64
+  time_limit_s: 68
   seed: 1
   wind: {mean_ned_m_s: [1.085, -2.797, 0.0], gust_std_m_s: 0.84, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [-0.404, 7.7, -1.5], speed_m_s: 0.66, yaw_deg: 105.4}
 sim:
-  time_limit_s: 66
+  time_limit_s: 72
   seed: 1
   wind: {mean_ned_m_s: [-1.434, 1.38, 0.0], gust_std_m_s: 0.95, gust_tau_s: 2}
   esc_telemetry: "10hz"

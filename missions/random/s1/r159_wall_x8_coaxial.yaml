@@ -15,7 +15,7 @@ mission:
     - {position_m: [-5.674, 5.654, -1.5], speed_m_s: 0.91, yaw_deg: -163.7}
     - {position_m: [-5.849, 5.539, -1.5], speed_m_s: 0.91, yaw_deg: -163.7}
 sim:
-  time_limit_s: 64
+  time_limit_s: 67
   seed: 1
   wind: {mean_ned_m_s: [-1.293, -2.221, 0.0], gust_std_m_s: 0.82, gust_tau_s: 2}
   esc_telemetry: "full"

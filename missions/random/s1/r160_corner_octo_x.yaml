@@ -16,7 +16,7 @@ mission:
     - {position_m: [7.143, -5.994, -1.5], speed_m_s: 1.26, yaw_deg: -3.1}
     - {position_m: [5.775, -6.467, -1.5], speed_m_s: 1.26, yaw_deg: -3.1}
 sim:
-  time_limit_s: 93
+  time_limit_s: 97
   seed: 1
   wind: {mean_ned_m_s: [0.411, -0.451, 0.0], gust_std_m_s: 0.9, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [6.229, -3.496, -1.5], speed_m_s: 1.52, yaw_deg: 59.9}
     - {position_m: [12.279, -3.982, -1.5], speed_m_s: 1.52, yaw_deg: 59.9}
 sim:
-  time_limit_s: 94
+  time_limit_s: 97
   seed: 1
   wind: {mean_ned_m_s: [-1.684, -2.11, 0.0], gust_std_m_s: 0.24, gust_tau_s: 2}
   esc_telemetry: "off"

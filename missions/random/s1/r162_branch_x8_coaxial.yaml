@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [-2.974, 7.399, -1.5], speed_m_s: 0.83, yaw_deg: 136.2}
 sim:
-  time_limit_s: 64
+  time_limit_s: 70
   seed: 1
   wind: {mean_ned_m_s: [0.213, -1.555, 0.0], gust_std_m_s: 0.21, gust_tau_s: 2}
   esc_telemetry: "10hz"

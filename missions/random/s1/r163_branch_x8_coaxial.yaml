@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [4.317, -7.569, -1.5], speed_m_s: 2.17, yaw_deg: -17.3}
 sim:
-  time_limit_s: 59
+  time_limit_s: 64
   seed: 1
   wind: {mean_ned_m_s: [2.658, 1.184, 0.0], gust_std_m_s: 0.04, gust_tau_s: 2}
   esc_telemetry: "10hz"

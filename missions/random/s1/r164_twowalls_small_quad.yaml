@@ -16,7 +16,7 @@ mission:
     - {position_m: [5.451, -4.943, -1.5], speed_m_s: 2.06, yaw_deg: 46.5}
     - {position_m: [8.413, -9.224, -1.5], speed_m_s: 2.06, yaw_deg: 46.5}
 sim:
-  time_limit_s: 91
+  time_limit_s: 97
   seed: 1
   wind: {mean_ned_m_s: [0.625, -0.242, 0.0], gust_std_m_s: 0.72, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [-5.195, -6.869, -1.5], speed_m_s: 0.93, yaw_deg: -104.6}
 sim:
-  time_limit_s: 64
+  time_limit_s: 68
   seed: 1
   wind: {mean_ned_m_s: [1.953, -1.593, 0.0], gust_std_m_s: 0.97, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [-0.841, -6.566, -1.5], speed_m_s: 1.38, yaw_deg: -94}
     - {position_m: [-2.159, -11.533, -1.5], speed_m_s: 1.38, yaw_deg: -94}
 sim:
-  time_limit_s: 93
+  time_limit_s: 98
   seed: 1
   wind: {mean_ned_m_s: [1.119, -0.306, 0.0], gust_std_m_s: 0.06, gust_tau_s: 2}
   esc_telemetry: "off"

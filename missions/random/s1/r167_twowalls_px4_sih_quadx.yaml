@@ -16,7 +16,7 @@ mission:
     - {position_m: [4.177, 5.443, -1.5], speed_m_s: 1.87, yaw_deg: 67.8}
     - {position_m: [5.656, 10.005, -1.5], speed_m_s: 1.87, yaw_deg: 67.8}
 sim:
-  time_limit_s: 91
+  time_limit_s: 97
   seed: 1
   wind: {mean_ned_m_s: [-2.611, -1.24, 0.0], gust_std_m_s: 0.18, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-5.764, -7.847, -1.5], speed_m_s: 2.77, yaw_deg: -40.1}
 sim:
-  time_limit_s: 59
+  time_limit_s: 62
   seed: 1
   wind: {mean_ned_m_s: [-0.396, 0.774, 0.0], gust_std_m_s: 0.51, gust_tau_s: 2}
   esc_telemetry: "full"

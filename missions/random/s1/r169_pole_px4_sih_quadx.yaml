@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-1.437, 9.615, -1.5], speed_m_s: 2.9, yaw_deg: -179.6}
 sim:
-  time_limit_s: 59
+  time_limit_s: 61
   seed: 1
   wind: {mean_ned_m_s: [1.412, -1.271, 0.0], gust_std_m_s: 0.98, gust_tau_s: 2}
   esc_telemetry: "off"

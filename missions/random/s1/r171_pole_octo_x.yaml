@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-8.011, 2.852, -1.5], speed_m_s: 1.51, yaw_deg: -113.7}
 sim:
-  time_limit_s: 61
+  time_limit_s: 62
   seed: 1
   wind: {mean_ned_m_s: [1.139, -1.458, 0.0], gust_std_m_s: 0.48, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [5.884, -4.937, -1.5], speed_m_s: 1.73, yaw_deg: -5.7}
 sim:
-  time_limit_s: 59
+  time_limit_s: 64
   seed: 1
   wind: {mean_ned_m_s: [-0.458, 0.339, 0.0], gust_std_m_s: 0.64, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-6.183, -6.425, -1.5], speed_m_s: 2.49, yaw_deg: -102.4}
 sim:
-  time_limit_s: 59
+  time_limit_s: 64
   seed: 1
   wind: {mean_ned_m_s: [-0.039, 0.769, 0.0], gust_std_m_s: 0.96, gust_tau_s: 2}
   esc_telemetry: "full"

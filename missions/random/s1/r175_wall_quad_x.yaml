@@ -15,7 +15,7 @@ mission:
     - {position_m: [4.299, 6.349, -1.5], speed_m_s: 0.45, yaw_deg: 120.2}
     - {position_m: [3.933, 6.677, -1.5], speed_m_s: 0.45, yaw_deg: 120.2}
 sim:
-  time_limit_s: 73
+  time_limit_s: 79
   seed: 1
   wind: {mean_ned_m_s: [-1.003, -1.298, 0.0], gust_std_m_s: 0.71, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-8.332, -4.657, -1.5], speed_m_s: 2.78, yaw_deg: -150.5}
 sim:
-  time_limit_s: 59
+  time_limit_s: 64
   seed: 1
   wind: {mean_ned_m_s: [-2.431, 0.771, 0.0], gust_std_m_s: 0.74, gust_tau_s: 2}
   esc_telemetry: "10hz"

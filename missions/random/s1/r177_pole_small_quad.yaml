@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-6.562, 6.404, -1.5], speed_m_s: 2.63, yaw_deg: 148.4}
 sim:
-  time_limit_s: 59
+  time_limit_s: 61
   seed: 1
   wind: {mean_ned_m_s: [1.223, 1.181, 0.0], gust_std_m_s: 0.68, gust_tau_s: 2}
   esc_telemetry: "full"

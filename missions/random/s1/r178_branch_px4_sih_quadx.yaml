@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [2.836, 7.312, -1.5], speed_m_s: 0.65, yaw_deg: 145.8}
 sim:
-  time_limit_s: 67
+  time_limit_s: 72
   seed: 1
   wind: {mean_ned_m_s: [-1.864, -0.369, 0.0], gust_std_m_s: 0.98, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [0.483, 8.122, -1.5], speed_m_s: 2.6, yaw_deg: 160.6}
     - {position_m: [1.781, 13.335, -1.5], speed_m_s: 2.6, yaw_deg: 160.6}
 sim:
-  time_limit_s: 90
+  time_limit_s: 97
   seed: 1
   wind: {mean_ned_m_s: [2.496, 1.609, 0.0], gust_std_m_s: 0.35, gust_tau_s: 2}
   esc_telemetry: "10hz"

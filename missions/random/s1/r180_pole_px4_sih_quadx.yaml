@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-7.267, -5.241, -1.5], speed_m_s: 2.58, yaw_deg: -75.5}
 sim:
-  time_limit_s: 59
+  time_limit_s: 61
   seed: 1
   wind: {mean_ned_m_s: [2.708, -0.099, 0.0], gust_std_m_s: 0.19, gust_tau_s: 2}
   esc_telemetry: "full"

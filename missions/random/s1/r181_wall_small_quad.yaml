@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [7.516, -1.818, -1.5], speed_m_s: 0.96, yaw_deg: 4.1}
 sim:
-  time_limit_s: 63
+  time_limit_s: 64
   seed: 1
   wind: {mean_ned_m_s: [1.633, -1.222, 0.0], gust_std_m_s: 0.95, gust_tau_s: 2}
   esc_telemetry: "10hz"

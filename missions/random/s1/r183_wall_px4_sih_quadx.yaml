@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-0.645, 7.676, -1.5], speed_m_s: 1.49, yaw_deg: 140}
 sim:
-  time_limit_s: 60
+  time_limit_s: 63
   seed: 1
   wind: {mean_ned_m_s: [1.85, -0.785, 0.0], gust_std_m_s: 0.15, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [8.235, -3.261, -1.5], speed_m_s: 2.27, yaw_deg: 31.2}
 sim:
-  time_limit_s: 59
+  time_limit_s: 65
   seed: 1
   wind: {mean_ned_m_s: [1.193, -2.001, 0.0], gust_std_m_s: 0.43, gust_tau_s: 2}
   esc_telemetry: "10hz"

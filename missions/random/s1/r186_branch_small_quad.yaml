@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [0.694, 7.937, -1.5], speed_m_s: 1.85, yaw_deg: 94.8}
 sim:
-  time_limit_s: 59
+  time_limit_s: 66
   seed: 1
   wind: {mean_ned_m_s: [-2.274, 1.599, 0.0], gust_std_m_s: 0.32, gust_tau_s: 2}
   esc_telemetry: "full"

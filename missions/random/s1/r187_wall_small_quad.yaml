@@ -15,7 +15,7 @@ mission:
     - {position_m: [-1.414, 8.273, -1.5], speed_m_s: 2.22, yaw_deg: 167.6}
     - {position_m: [-1.757, 8.276, -1.5], speed_m_s: 2.22, yaw_deg: 167.6}
 sim:
-  time_limit_s: 59
+  time_limit_s: 63
   seed: 1
   wind: {mean_ned_m_s: [2.086, 1.304, 0.0], gust_std_m_s: 0.39, gust_tau_s: 2}
   esc_telemetry: "10hz"

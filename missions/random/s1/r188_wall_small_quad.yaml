@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-1.433, 8.382, -1.5], speed_m_s: 2.07, yaw_deg: 120.5}
 sim:
-  time_limit_s: 59
+  time_limit_s: 64
   seed: 1
   wind: {mean_ned_m_s: [-0.051, 0.048, 0.0], gust_std_m_s: 0.52, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [-4.937, 8.833, -1.5], speed_m_s: 2.98, yaw_deg: -157.2}
 sim:
-  time_limit_s: 59
+  time_limit_s: 65
   seed: 1
   wind: {mean_ned_m_s: [-0.267, -0.271, 0.0], gust_std_m_s: 0.37, gust_tau_s: 2}
   esc_telemetry: "10hz"

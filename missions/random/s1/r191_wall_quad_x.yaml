@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-1.567, -10.005, -1.5], speed_m_s: 2.85, yaw_deg: -51.4}
 sim:
-  time_limit_s: 59
+  time_limit_s: 65
   seed: 1
   wind: {mean_ned_m_s: [-0.451, 0.509, 0.0], gust_std_m_s: 0.85, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-0.88, -7.846, -1.5], speed_m_s: 1.25, yaw_deg: -12.4}
 sim:
-  time_limit_s: 61
+  time_limit_s: 64
   seed: 1
   wind: {mean_ned_m_s: [0.62, 0.404, 0.0], gust_std_m_s: 0.39, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-0.787, 8.486, -1.5], speed_m_s: 2.19, yaw_deg: 127.6}
 sim:
-  time_limit_s: 59
+  time_limit_s: 61
   seed: 1
   wind: {mean_ned_m_s: [-0.55, -1.374, 0.0], gust_std_m_s: 0.44, gust_tau_s: 2}
   esc_telemetry: "10hz"

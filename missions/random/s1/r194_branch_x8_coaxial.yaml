@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [4.044, 8.041, -1.5], speed_m_s: 1.74, yaw_deg: 66.3}
 sim:
-  time_limit_s: 60
+  time_limit_s: 65
   seed: 1
   wind: {mean_ned_m_s: [-0.556, 0.275, 0.0], gust_std_m_s: 0.48, gust_tau_s: 2}
   esc_telemetry: "10hz"

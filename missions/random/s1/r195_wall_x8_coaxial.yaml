@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [9.479, 0.596, -1.5], speed_m_s: 2.51, yaw_deg: 91.1}
 sim:
-  time_limit_s: 59
+  time_limit_s: 64
   seed: 1
   wind: {mean_ned_m_s: [1.099, 1.513, 0.0], gust_std_m_s: 0.12, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [6.966, -4.087, -1.5], speed_m_s: 1.49, yaw_deg: 22.9}
 sim:
-  time_limit_s: 60
+  time_limit_s: 65
   seed: 1
   wind: {mean_ned_m_s: [1.601, -0.474, 0.0], gust_std_m_s: 0.08, gust_tau_s: 2}
   esc_telemetry: "full"

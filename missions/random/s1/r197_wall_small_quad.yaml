@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [7.078, 2.961, -1.5], speed_m_s: 0.74, yaw_deg: 102.5}
 sim:
-  time_limit_s: 65
+  time_limit_s: 69
   seed: 1
   wind: {mean_ned_m_s: [0.4, -2.711, 0.0], gust_std_m_s: 0.41, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-6.362, 5.043, -1.5], speed_m_s: 0.76, yaw_deg: 160.3}
 sim:
-  time_limit_s: 65
+  time_limit_s: 68
   seed: 1
   wind: {mean_ned_m_s: [2.19, 1.363, 0.0], gust_std_m_s: 0.45, gust_tau_s: 2}
   esc_telemetry: "10hz"

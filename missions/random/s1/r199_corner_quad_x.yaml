@@ -16,7 +16,7 @@ mission:
     - {position_m: [-1.967, -9.175, -1.5], speed_m_s: 2.61, yaw_deg: -80.6}
     - {position_m: [-2.964, -9.789, -1.5], speed_m_s: 2.61, yaw_deg: -80.6}
 sim:
-  time_limit_s: 89
+  time_limit_s: 96
   seed: 1
   wind: {mean_ned_m_s: [0.6, -1.939, 0.0], gust_std_m_s: 0.05, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [7.739, -2.381, -1.5], speed_m_s: 1.92, yaw_deg: 18.1}
 sim:
-  time_limit_s: 59
+  time_limit_s: 61
   seed: 1
   wind: {mean_ned_m_s: [-2.287, -0.116, 0.0], gust_std_m_s: 0.95, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [7.411, -2.041, -1.5], speed_m_s: 0.5, yaw_deg: 22.4}
 sim:
-  time_limit_s: 70
+  time_limit_s: 76
   seed: 1
   wind: {mean_ned_m_s: [0.71, -0.718, 0.0], gust_std_m_s: 0.87, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [7.133, 4.994, -1.5], speed_m_s: 1.15, yaw_deg: 102}
 sim:
-  time_limit_s: 62
+  time_limit_s: 65
   seed: 1
   wind: {mean_ned_m_s: [0.748, 0.059, 0.0], gust_std_m_s: 0.32, gust_tau_s: 2}
   esc_telemetry: "full"

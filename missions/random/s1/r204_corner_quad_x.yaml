@@ -16,7 +16,7 @@ mission:
     - {position_m: [-6.34, -4.341, -1.5], speed_m_s: 1.22, yaw_deg: -96.3}
     - {position_m: [-6.049, -6.14, -1.5], speed_m_s: 1.22, yaw_deg: -96.3}
 sim:
-  time_limit_s: 93
+  time_limit_s: 97
   seed: 1
   wind: {mean_ned_m_s: [-0.153, 0.487, 0.0], gust_std_m_s: 0.51, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [-3.946, -4.907, -1.5], speed_m_s: 0.86, yaw_deg: -69.5}
     - {position_m: [-5.841, -9.165, -1.5], speed_m_s: 0.86, yaw_deg: -69.5}
 sim:
-  time_limit_s: 97
+  time_limit_s: 100
   seed: 1
   wind: {mean_ned_m_s: [-2.161, -0.551, 0.0], gust_std_m_s: 0.78, gust_tau_s: 2}
   esc_telemetry: "full"

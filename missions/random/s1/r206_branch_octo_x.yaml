@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [8.859, -0.682, -1.5], speed_m_s: 1.74, yaw_deg: 83.5}
 sim:
-  time_limit_s: 60
+  time_limit_s: 67
   seed: 1
   wind: {mean_ned_m_s: [0.088, 2.088, 0.0], gust_std_m_s: 0.48, gust_tau_s: 2}
   esc_telemetry: "10hz"

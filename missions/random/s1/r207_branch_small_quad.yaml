@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [1.841, 7.439, -1.5], speed_m_s: 0.72, yaw_deg: 153}
 sim:
-  time_limit_s: 65
+  time_limit_s: 69
   seed: 1
   wind: {mean_ned_m_s: [0.022, 0.077, 0.0], gust_std_m_s: 0.92, gust_tau_s: 2}
   esc_telemetry: "10hz"

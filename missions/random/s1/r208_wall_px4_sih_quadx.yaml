@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-1.06, 7.638, -1.5], speed_m_s: 1.14, yaw_deg: -173.4}
 sim:
-  time_limit_s: 62
+  time_limit_s: 63
   seed: 1
   wind: {mean_ned_m_s: [-0.046, -0.122, 0.0], gust_std_m_s: 0.65, gust_tau_s: 2}
   esc_telemetry: "10hz"

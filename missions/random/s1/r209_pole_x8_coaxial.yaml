@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-7.218, -3.108, -1.5], speed_m_s: 1.18, yaw_deg: -142}
 sim:
-  time_limit_s: 61
+  time_limit_s: 62
   seed: 1
   wind: {mean_ned_m_s: [2.178, 0.431, 0.0], gust_std_m_s: 0.7, gust_tau_s: 2}
   esc_telemetry: "10hz"

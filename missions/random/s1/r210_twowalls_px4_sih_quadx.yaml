@@ -16,7 +16,7 @@ mission:
     - {position_m: [2.215, -8.444, -1.5], speed_m_s: 2.92, yaw_deg: -52.2}
     - {position_m: [2.421, -13.625, -1.5], speed_m_s: 2.92, yaw_deg: -52.2}
 sim:
-  time_limit_s: 90
+  time_limit_s: 98
   seed: 1
   wind: {mean_ned_m_s: [-0.542, -0.489, 0.0], gust_std_m_s: 0.85, gust_tau_s: 2}
   esc_telemetry: "off"

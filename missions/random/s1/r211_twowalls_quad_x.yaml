@@ -16,7 +16,7 @@ mission:
     - {position_m: [0.905, -7.065, -1.5], speed_m_s: 2.12, yaw_deg: -64.8}
     - {position_m: [0.592, -12.099, -1.5], speed_m_s: 2.12, yaw_deg: -64.8}
 sim:
-  time_limit_s: 91
+  time_limit_s: 96
   seed: 1
   wind: {mean_ned_m_s: [0.319, -1.792, 0.0], gust_std_m_s: 0.67, gust_tau_s: 2}
   esc_telemetry: "full"

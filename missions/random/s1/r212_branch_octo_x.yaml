@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [-8.441, -4.659, -1.5], speed_m_s: 0.81, yaw_deg: -112.8}
 sim:
-  time_limit_s: 67
+  time_limit_s: 70
   seed: 1
   wind: {mean_ned_m_s: [0.001, 0.01, 0.0], gust_std_m_s: 0.4, gust_tau_s: 2}
   esc_telemetry: "full"

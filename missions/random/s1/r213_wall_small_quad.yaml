@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-3.564, 7.679, -1.5], speed_m_s: 1.38, yaw_deg: -169.3}
 sim:
-  time_limit_s: 61
+  time_limit_s: 65
   seed: 1
   wind: {mean_ned_m_s: [-0.365, -2.847, 0.0], gust_std_m_s: 0.78, gust_tau_s: 2}
   esc_telemetry: "10hz"

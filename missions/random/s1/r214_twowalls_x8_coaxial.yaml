@@ -16,7 +16,7 @@ mission:
     - {position_m: [4.581, -4.912, -1.5], speed_m_s: 1.01, yaw_deg: -25.4}
     - {position_m: [7.302, -9.444, -1.5], speed_m_s: 1.01, yaw_deg: -25.4}
 sim:
-  time_limit_s: 97
+  time_limit_s: 99
   seed: 1
   wind: {mean_ned_m_s: [-1.922, 1.15, 0.0], gust_std_m_s: 0.29, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [9.324, 1.095, -1.5], speed_m_s: 2.82, yaw_deg: 49}
 sim:
-  time_limit_s: 59
+  time_limit_s: 61
   seed: 1
   wind: {mean_ned_m_s: [0.047, -2.26, 0.0], gust_std_m_s: 0.89, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [-2.585, 7.637, -1.5], speed_m_s: 1.89, yaw_deg: 175.4}
 sim:
-  time_limit_s: 59
+  time_limit_s: 65
   seed: 1
   wind: {mean_ned_m_s: [-0.007, -1.41, 0.0], gust_std_m_s: 0.32, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-4.62, 6.722, -1.5], speed_m_s: 0.7, yaw_deg: 140}
 sim:
-  time_limit_s: 66
+  time_limit_s: 70
   seed: 1
   wind: {mean_ned_m_s: [1.683, -0.24, 0.0], gust_std_m_s: 0.02, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [4.799, -6.164, -1.5], speed_m_s: 1.37, yaw_deg: -38.2}
 sim:
-  time_limit_s: 61
+  time_limit_s: 63
   seed: 1
   wind: {mean_ned_m_s: [0.731, -0.525, 0.0], gust_std_m_s: 0.62, gust_tau_s: 2}
   esc_telemetry: "off"

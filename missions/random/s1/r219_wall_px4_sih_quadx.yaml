@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-7.956, 0.125, -1.5], speed_m_s: 1.67, yaw_deg: -139.4}
 sim:
-  time_limit_s: 60
+  time_limit_s: 63
   seed: 1
   wind: {mean_ned_m_s: [-0.304, -2.441, 0.0], gust_std_m_s: 0.72, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [7.728, -1.97, -1.5], speed_m_s: 1.88, yaw_deg: -10.5}
 sim:
-  time_limit_s: 59
+  time_limit_s: 64
   seed: 1
   wind: {mean_ned_m_s: [-2.685, 1.173, 0.0], gust_std_m_s: 0.39, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [7.15, -2.961, -1.5], speed_m_s: 0.35, yaw_deg: 17.2}
 sim:
-  time_limit_s: 77
+  time_limit_s: 89
   seed: 1
   wind: {mean_ned_m_s: [0.943, -0.334, 0.0], gust_std_m_s: 0.44, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-6.979, 4.227, -1.5], speed_m_s: 1.97, yaw_deg: 170.7}
 sim:
-  time_limit_s: 59
+  time_limit_s: 62
   seed: 1
   wind: {mean_ned_m_s: [0.381, -0.575, 0.0], gust_std_m_s: 0.09, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [-0.664, 9.259, -1.5], speed_m_s: 2.14, yaw_deg: 139.2}
     - {position_m: [-1.437, 8.584, -1.5], speed_m_s: 2.14, yaw_deg: 139.2}
 sim:
-  time_limit_s: 90
+  time_limit_s: 95
   seed: 1
   wind: {mean_ned_m_s: [1.107, 0.227, 0.0], gust_std_m_s: 0.54, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [6.656, -5.016, -1.5], speed_m_s: 1.07, yaw_deg: 12.3}
 sim:
-  time_limit_s: 63
+  time_limit_s: 66
   seed: 1
   wind: {mean_ned_m_s: [-0.329, -0.364, 0.0], gust_std_m_s: 0.68, gust_tau_s: 2}
   esc_telemetry: "off"

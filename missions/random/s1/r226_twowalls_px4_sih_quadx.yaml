@@ -16,7 +16,7 @@ mission:
     - {position_m: [-2.334, -6.178, -1.5], speed_m_s: 1.43, yaw_deg: -79.5}
     - {position_m: [-4.505, -10.892, -1.5], speed_m_s: 1.43, yaw_deg: -79.5}
 sim:
-  time_limit_s: 93
+  time_limit_s: 97
   seed: 1
   wind: {mean_ned_m_s: [-1.257, 1.189, 0.0], gust_std_m_s: 0.74, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [9.205, -5.293, -1.5], speed_m_s: 2.54, yaw_deg: 7}
     - {position_m: [8.99, -6.893, -1.5], speed_m_s: 2.54, yaw_deg: 7}
 sim:
-  time_limit_s: 90
+  time_limit_s: 99
   seed: 1
   wind: {mean_ned_m_s: [0.171, -1.41, 0.0], gust_std_m_s: 0.53, gust_tau_s: 2}
   esc_telemetry: "off"

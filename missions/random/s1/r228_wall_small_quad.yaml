@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [4.561, -6.97, -1.5], speed_m_s: 2.07, yaw_deg: 12.9}
 sim:
-  time_limit_s: 59
+  time_limit_s: 64
   seed: 1
   wind: {mean_ned_m_s: [0.153, -0.045, 0.0], gust_std_m_s: 0.38, gust_tau_s: 2}
   esc_telemetry: "off"

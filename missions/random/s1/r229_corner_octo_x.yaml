@@ -16,7 +16,7 @@ mission:
     - {position_m: [-1.586, -9.183, -1.5], speed_m_s: 1.73, yaw_deg: -31.6}
     - {position_m: [-1.711, -9.622, -1.5], speed_m_s: 1.73, yaw_deg: -31.6}
 sim:
-  time_limit_s: 91
+  time_limit_s: 97
   seed: 1
   wind: {mean_ned_m_s: [0.751, -0.548, 0.0], gust_std_m_s: 0.35, gust_tau_s: 2}
   esc_telemetry: "off"

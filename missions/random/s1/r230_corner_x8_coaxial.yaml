@@ -16,7 +16,7 @@ mission:
     - {position_m: [1.064, -7.872, -1.5], speed_m_s: 1.55, yaw_deg: -69.9}
     - {position_m: [-0.915, -7.606, -1.5], speed_m_s: 1.55, yaw_deg: -69.9}
 sim:
-  time_limit_s: 91
+  time_limit_s: 95
   seed: 1
   wind: {mean_ned_m_s: [1.485, 2.386, 0.0], gust_std_m_s: 0.22, gust_tau_s: 2}
   esc_telemetry: "10hz"

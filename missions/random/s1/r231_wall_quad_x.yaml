@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [5.462, -7.573, -1.5], speed_m_s: 2.76, yaw_deg: -20.3}
 sim:
-  time_limit_s: 59
+  time_limit_s: 64
   seed: 1
   wind: {mean_ned_m_s: [0.085, 0.785, 0.0], gust_std_m_s: 0.8, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [5.097, -4.974, -1.5], speed_m_s: 1.77, yaw_deg: 1.9}
     - {position_m: [7.666, -9.619, -1.5], speed_m_s: 1.77, yaw_deg: 1.9}
 sim:
-  time_limit_s: 92
+  time_limit_s: 97
   seed: 1
   wind: {mean_ned_m_s: [-1.808, 0.832, 0.0], gust_std_m_s: 0.54, gust_tau_s: 2}
   esc_telemetry: "10hz"

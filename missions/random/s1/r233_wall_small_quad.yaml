@@ -15,7 +15,7 @@ mission:
     - {position_m: [0.98, -7.865, -1.5], speed_m_s: 1.9, yaw_deg: -55.4}
     - {position_m: [0.499, -7.992, -1.5], speed_m_s: 1.9, yaw_deg: -55.4}
 sim:
-  time_limit_s: 59
+  time_limit_s: 64
   seed: 1
   wind: {mean_ned_m_s: [-0.279, 0.11, 0.0], gust_std_m_s: 0.63, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [-7.886, -3.059, -1.5], speed_m_s: 0.82, yaw_deg: -101.6}
     - {position_m: [-7.65, -1.772, -1.5], speed_m_s: 0.82, yaw_deg: -101.6}
 sim:
-  time_limit_s: 97
+  time_limit_s: 99
   seed: 1
   wind: {mean_ned_m_s: [-0.993, 0.929, 0.0], gust_std_m_s: 0.39, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [7.706, -2.519, -1.5], speed_m_s: 1.98, yaw_deg: 18}
     - {position_m: [8.626, -1.363, -1.5], speed_m_s: 1.98, yaw_deg: 18}
 sim:
-  time_limit_s: 90
+  time_limit_s: 95
   seed: 1
   wind: {mean_ned_m_s: [-0.533, 0.469, 0.0], gust_std_m_s: 0.61, gust_tau_s: 2}
   esc_telemetry: "10hz"

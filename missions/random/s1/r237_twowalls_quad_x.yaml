@@ -16,7 +16,7 @@ mission:
     - {position_m: [-6.656, -3.033, -1.5], speed_m_s: 2.6, yaw_deg: -104.7}
     - {position_m: [-11.471, -4.015, -1.5], speed_m_s: 2.6, yaw_deg: -104.7}
 sim:
-  time_limit_s: 90
+  time_limit_s: 97
   seed: 1
   wind: {mean_ned_m_s: [-0.434, -0.429, 0.0], gust_std_m_s: 0.8, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [2.127, 8.167, -1.5], speed_m_s: 1.87, yaw_deg: 75.6}
 sim:
-  time_limit_s: 59
+  time_limit_s: 64
   seed: 1
   wind: {mean_ned_m_s: [-0.568, -2.229, 0.0], gust_std_m_s: 0.56, gust_tau_s: 2}
   esc_telemetry: "10hz"

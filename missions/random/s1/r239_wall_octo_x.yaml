@@ -15,7 +15,7 @@ mission:
     - {position_m: [-8.107, -4.293, -1.5], speed_m_s: 2.06, yaw_deg: -98.4}
     - {position_m: [-8.287, -4.06, -1.5], speed_m_s: 2.06, yaw_deg: -98.4}
 sim:
-  time_limit_s: 60
+  time_limit_s: 64
   seed: 1
   wind: {mean_ned_m_s: [-1.261, -2.042, 0.0], gust_std_m_s: 0.79, gust_tau_s: 2}
   esc_telemetry: "full"

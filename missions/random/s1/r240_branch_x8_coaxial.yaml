@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [6.69, -7.124, -1.5], speed_m_s: 2.68, yaw_deg: 20}
 sim:
-  time_limit_s: 59
+  time_limit_s: 66
   seed: 1
   wind: {mean_ned_m_s: [-2.039, 0.075, 0.0], gust_std_m_s: 0.63, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [-8.449, 7.371, -1.5], speed_m_s: 2.98, yaw_deg: -174.8}
     - {position_m: [-8.799, 7.164, -1.5], speed_m_s: 2.98, yaw_deg: -174.8}
 sim:
-  time_limit_s: 89
+  time_limit_s: 96
   seed: 1
   wind: {mean_ned_m_s: [-0.095, -1.387, 0.0], gust_std_m_s: 0.67, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -15,7 +15,7 @@ mission:
     - {position_m: [8.165, -6.471, -1.5], speed_m_s: 2.86, yaw_deg: -33.8}
     - {position_m: [8.428, -6.229, -1.5], speed_m_s: 2.86, yaw_deg: -33.8}
 sim:
-  time_limit_s: 59
+  time_limit_s: 64
   seed: 1
   wind: {mean_ned_m_s: [1.204, 1.039, 0.0], gust_std_m_s: 0.59, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -15,7 +15,7 @@ mission:
     - {position_m: [-6.144, 7.348, -1.5], speed_m_s: 2.86, yaw_deg: 174.8}
     - {position_m: [-6.306, 7.265, -1.5], speed_m_s: 2.86, yaw_deg: 174.8}
 sim:
-  time_limit_s: 59
+  time_limit_s: 64
   seed: 1
   wind: {mean_ned_m_s: [-0.673, -1.17, 0.0], gust_std_m_s: 0.21, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [8.076, -0.085, -1.5], speed_m_s: 0.76, yaw_deg: 37.4}
     - {position_m: [7.388, 1.822, -1.5], speed_m_s: 0.76, yaw_deg: 37.4}
 sim:
-  time_limit_s: 98
+  time_limit_s: 100
   seed: 1
   wind: {mean_ned_m_s: [-0.135, 0.492, 0.0], gust_std_m_s: 0.11, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-3.582, 7.092, -1.5], speed_m_s: 1.75, yaw_deg: 173.4}
 sim:
-  time_limit_s: 59
+  time_limit_s: 63
   seed: 1
   wind: {mean_ned_m_s: [0.142, -1.895, 0.0], gust_std_m_s: 0.29, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [4.876, 8.761, -1.5], speed_m_s: 2.95, yaw_deg: 130}
 sim:
-  time_limit_s: 59
+  time_limit_s: 63
   seed: 1
   wind: {mean_ned_m_s: [-1.742, 1.361, 0.0], gust_std_m_s: 0.19, gust_tau_s: 2}
   esc_telemetry: "off"

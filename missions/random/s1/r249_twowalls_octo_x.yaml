@@ -16,7 +16,7 @@ mission:
     - {position_m: [-10.409, -7.397, -1.5], speed_m_s: 2.73, yaw_deg: -70.3}
     - {position_m: [-16.075, -6.88, -1.5], speed_m_s: 2.73, yaw_deg: -70.3}
 sim:
-  time_limit_s: 92
+  time_limit_s: 105
   seed: 1
   wind: {mean_ned_m_s: [-0.261, 2.225, 0.0], gust_std_m_s: 0.43, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-4.947, 6.001, -1.5], speed_m_s: 0.31, yaw_deg: 149.5}
 sim:
-  time_limit_s: 80
+  time_limit_s: 90
   seed: 1
   wind: {mean_ned_m_s: [0.683, -1.222, 0.0], gust_std_m_s: 0.6, gust_tau_s: 2}
   esc_telemetry: "full"

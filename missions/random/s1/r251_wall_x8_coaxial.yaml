@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [5.684, -6.357, -1.5], speed_m_s: 1.91, yaw_deg: -22}
 sim:
-  time_limit_s: 59
+  time_limit_s: 64
   seed: 1
   wind: {mean_ned_m_s: [1.012, 0.348, 0.0], gust_std_m_s: 0.06, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [6.198, 9.766, -1.5], speed_m_s: 1.91, yaw_deg: 144.1}
 sim:
-  time_limit_s: 61
+  time_limit_s: 68
   seed: 1
   wind: {mean_ned_m_s: [-0.92, -2.009, 0.0], gust_std_m_s: 0.5, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [7.389, 2.077, -1.5], speed_m_s: 0.4, yaw_deg: 70.9}
     - {position_m: [12.444, 1.278, -1.5], speed_m_s: 0.4, yaw_deg: 70.9}
 sim:
-  time_limit_s: 117
+  time_limit_s: 123
   seed: 1
   wind: {mean_ned_m_s: [-0.119, 0.22, 0.0], gust_std_m_s: 0.81, gust_tau_s: 2}
   esc_telemetry: "full"

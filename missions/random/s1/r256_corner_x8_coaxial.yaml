@@ -16,7 +16,7 @@ mission:
     - {position_m: [-5.052, 6.329, -1.5], speed_m_s: 0.48, yaw_deg: 145.2}
     - {position_m: [-7.203, 4.623, -1.5], speed_m_s: 0.48, yaw_deg: 145.2}
 sim:
-  time_limit_s: 107
+  time_limit_s: 113
   seed: 1
   wind: {mean_ned_m_s: [-1.958, -0.671, 0.0], gust_std_m_s: 0.5, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [2.084, 7.464, -1.5], speed_m_s: 0.86, yaw_deg: 127.3}
     - {position_m: [0.67, 12.367, -1.5], speed_m_s: 0.86, yaw_deg: 127.3}
 sim:
-  time_limit_s: 100
+  time_limit_s: 102
   seed: 1
   wind: {mean_ned_m_s: [-1.836, -1.156, 0.0], gust_std_m_s: 0.9, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -15,7 +15,7 @@ mission:
     - {position_m: [-3.577, -7.886, -1.5], speed_m_s: 0.73, yaw_deg: -71.9}
     - {position_m: [-3.635, -7.874, -1.5], speed_m_s: 0.73, yaw_deg: -71.9}
 sim:
-  time_limit_s: 67
+  time_limit_s: 68
   seed: 1
   wind: {mean_ned_m_s: [0.029, 0.075, 0.0], gust_std_m_s: 0.85, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [-4.563, 6.714, -1.5], speed_m_s: 1.55, yaw_deg: 134.1}
     - {position_m: [-9.29, 9.456, -1.5], speed_m_s: 1.55, yaw_deg: 134.1}
 sim:
-  time_limit_s: 94
+  time_limit_s: 100
   seed: 1
   wind: {mean_ned_m_s: [-1.559, 1.851, 0.0], gust_std_m_s: 0.08, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [1.571, -8.731, -1.5], speed_m_s: 2.48, yaw_deg: -71.5}
 sim:
-  time_limit_s: 59
+  time_limit_s: 63
   seed: 1
   wind: {mean_ned_m_s: [-0.482, 1.547, 0.0], gust_std_m_s: 0.86, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [-8.306, 1.584, -1.5], speed_m_s: 0.53, yaw_deg: 174.6}
     - {position_m: [-9.536, 0.437, -1.5], speed_m_s: 0.53, yaw_deg: 174.6}
 sim:
-  time_limit_s: 104
+  time_limit_s: 111
   seed: 1
   wind: {mean_ned_m_s: [-2.307, -1.533, 0.0], gust_std_m_s: 0.27, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-1.433, -9.589, -1.5], speed_m_s: 2.36, yaw_deg: -80}
 sim:
-  time_limit_s: 59
+  time_limit_s: 63
   seed: 1
   wind: {mean_ned_m_s: [-1.756, 1.038, 0.0], gust_std_m_s: 0.05, gust_tau_s: 2}
   esc_telemetry: "10hz"

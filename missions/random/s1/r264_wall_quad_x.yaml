@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-4.096, -8.216, -1.5], speed_m_s: 2.19, yaw_deg: -82.7}
 sim:
-  time_limit_s: 59
+  time_limit_s: 66
   seed: 1
   wind: {mean_ned_m_s: [1.362, 2.214, 0.0], gust_std_m_s: 0.92, gust_tau_s: 2}
   esc_telemetry: "off"

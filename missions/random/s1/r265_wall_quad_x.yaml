@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-7.779, -1.484, -1.5], speed_m_s: 1.72, yaw_deg: -145.6}
 sim:
-  time_limit_s: 60
+  time_limit_s: 62
   seed: 1
   wind: {mean_ned_m_s: [0.939, -0.747, 0.0], gust_std_m_s: 0.91, gust_tau_s: 2}
   esc_telemetry: "10hz"

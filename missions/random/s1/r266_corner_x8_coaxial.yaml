@@ -16,7 +16,7 @@ mission:
     - {position_m: [1.372, -9.288, -1.5], speed_m_s: 2.51, yaw_deg: -4.5}
     - {position_m: [-0.173, -9.717, -1.5], speed_m_s: 2.51, yaw_deg: -4.5}
 sim:
-  time_limit_s: 90
+  time_limit_s: 96
   seed: 1
   wind: {mean_ned_m_s: [-1.186, -2.701, 0.0], gust_std_m_s: 0.24, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [1.471, -7.939, -1.5], speed_m_s: 0.53, yaw_deg: -17.4}
 sim:
-  time_limit_s: 70
+  time_limit_s: 74
   seed: 1
   wind: {mean_ned_m_s: [0.642, 0.326, 0.0], gust_std_m_s: 0.53, gust_tau_s: 2}
   esc_telemetry: "full"

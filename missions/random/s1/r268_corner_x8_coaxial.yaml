@@ -16,7 +16,7 @@ mission:
     - {position_m: [7.615, 3.406, -1.5], speed_m_s: 1.88, yaw_deg: 77.4}
     - {position_m: [7.641, 2.856, -1.5], speed_m_s: 1.88, yaw_deg: 77.4}
 sim:
-  time_limit_s: 90
+  time_limit_s: 94
   seed: 1
   wind: {mean_ned_m_s: [-2.722, 0.214, 0.0], gust_std_m_s: 0.32, gust_tau_s: 2}
   esc_telemetry: "off"

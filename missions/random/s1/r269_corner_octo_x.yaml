@@ -16,7 +16,7 @@ mission:
     - {position_m: [8.709, -0.122, -1.5], speed_m_s: 1.44, yaw_deg: 7.3}
     - {position_m: [8.923, -2.489, -1.5], speed_m_s: 1.44, yaw_deg: 7.3}
 sim:
-  time_limit_s: 93
+  time_limit_s: 98
   seed: 1
   wind: {mean_ned_m_s: [0.916, 1.744, 0.0], gust_std_m_s: 0.11, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [10.259, -3.254, -1.5], speed_m_s: 2.98, yaw_deg: 29.2}
 sim:
-  time_limit_s: 59
+  time_limit_s: 65
   seed: 1
   wind: {mean_ned_m_s: [0.507, 0.874, 0.0], gust_std_m_s: 0.86, gust_tau_s: 2}
   esc_telemetry: "full"

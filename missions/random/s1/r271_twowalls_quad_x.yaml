@@ -16,7 +16,7 @@ mission:
     - {position_m: [-3.936, 10.415, -1.5], speed_m_s: 0.69, yaw_deg: -166.5}
     - {position_m: [-8.806, 12.134, -1.5], speed_m_s: 0.69, yaw_deg: -166.5}
 sim:
-  time_limit_s: 108
+  time_limit_s: 112
   seed: 1
   wind: {mean_ned_m_s: [-2.238, -0.382, 0.0], gust_std_m_s: 0.17, gust_tau_s: 2}
   esc_telemetry: "10hz"

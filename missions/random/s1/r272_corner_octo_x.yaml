@@ -16,7 +16,7 @@ mission:
     - {position_m: [-1.231, 10.806, -1.5], speed_m_s: 0.73, yaw_deg: 145.4}
     - {position_m: [0.699, 9.697, -1.5], speed_m_s: 0.73, yaw_deg: 145.4}
 sim:
-  time_limit_s: 103
+  time_limit_s: 108
   seed: 1
   wind: {mean_ned_m_s: [0.091, 0.42, 0.0], gust_std_m_s: 0.16, gust_tau_s: 2}
   esc_telemetry: "off"

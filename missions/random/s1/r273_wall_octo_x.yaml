@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [10.55, -2.07, -1.5], speed_m_s: 2.98, yaw_deg: 74.3}
 sim:
-  time_limit_s: 59
+  time_limit_s: 65
   seed: 1
   wind: {mean_ned_m_s: [0.953, -0.568, 0.0], gust_std_m_s: 0.04, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [5.956, -5.087, -1.5], speed_m_s: 2.54, yaw_deg: -28.3}
     - {position_m: [10.41, -7.158, -1.5], speed_m_s: 2.54, yaw_deg: -28.3}
 sim:
-  time_limit_s: 90
+  time_limit_s: 96
   seed: 1
   wind: {mean_ned_m_s: [-0.917, 0.571, 0.0], gust_std_m_s: 0.92, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [5.628, -7.256, -1.5], speed_m_s: 2.98, yaw_deg: -50.3}
     - {position_m: [9.57, -11.033, -1.5], speed_m_s: 2.98, yaw_deg: -50.3}
 sim:
-  time_limit_s: 90
+  time_limit_s: 97
   seed: 1
   wind: {mean_ned_m_s: [0.082, 0.073, 0.0], gust_std_m_s: 0.39, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [9.669, -0.846, -1.5], speed_m_s: 2.66, yaw_deg: 51.5}
 sim:
-  time_limit_s: 59
+  time_limit_s: 63
   seed: 1
   wind: {mean_ned_m_s: [1.683, -2.25, 0.0], gust_std_m_s: 0.4, gust_tau_s: 2}
   esc_telemetry: "full"

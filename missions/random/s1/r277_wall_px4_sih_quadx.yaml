@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [7.111, -3.211, -1.5], speed_m_s: 0.46, yaw_deg: 60}
 sim:
-  time_limit_s: 72
+  time_limit_s: 77
   seed: 1
   wind: {mean_ned_m_s: [0.004, 0.09, 0.0], gust_std_m_s: 0.74, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -15,7 +15,7 @@ mission:
     - {position_m: [3.9, -7.367, -1.5], speed_m_s: 2.15, yaw_deg: -15.3}
     - {position_m: [3.513, -7.647, -1.5], speed_m_s: 2.15, yaw_deg: -15.3}
 sim:
-  time_limit_s: 59
+  time_limit_s: 63
   seed: 1
   wind: {mean_ned_m_s: [1.876, 0.125, 0.0], gust_std_m_s: 0.17, gust_tau_s: 2}
   esc_telemetry: "10hz"

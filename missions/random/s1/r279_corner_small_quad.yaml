@@ -16,7 +16,7 @@ mission:
     - {position_m: [8.668, -0.819, -1.5], speed_m_s: 0.41, yaw_deg: 53.4}
     - {position_m: [8.909, -2.526, -1.5], speed_m_s: 0.41, yaw_deg: 53.4}
 sim:
-  time_limit_s: 110
+  time_limit_s: 119
   seed: 1
   wind: {mean_ned_m_s: [-0.982, -1.673, 0.0], gust_std_m_s: 0.03, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-7.986, 5.387, -1.5], speed_m_s: 2.31, yaw_deg: -156.5}
 sim:
-  time_limit_s: 59
+  time_limit_s: 63
   seed: 1
   wind: {mean_ned_m_s: [-0.208, 0.721, 0.0], gust_std_m_s: 0.25, gust_tau_s: 2}
   esc_telemetry: "off"

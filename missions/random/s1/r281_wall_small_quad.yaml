@@ -15,7 +15,7 @@ mission:
     - {position_m: [-7.27, 2.546, -1.5], speed_m_s: 0.63, yaw_deg: -152.4}
     - {position_m: [-7.571, 1.822, -1.5], speed_m_s: 0.63, yaw_deg: -152.4}
 sim:
-  time_limit_s: 68
+  time_limit_s: 72
   seed: 1
   wind: {mean_ned_m_s: [0.086, -2.579, 0.0], gust_std_m_s: 0.17, gust_tau_s: 2}
   esc_telemetry: "10hz"

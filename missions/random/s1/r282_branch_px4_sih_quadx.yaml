@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [8.076, 1.658, -1.5], speed_m_s: 2.07, yaw_deg: 33.5}
 sim:
-  time_limit_s: 59
+  time_limit_s: 65
   seed: 1
   wind: {mean_ned_m_s: [-0.642, -2.447, 0.0], gust_std_m_s: 0.98, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [0.086, -9.882, -1.5], speed_m_s: 0.39, yaw_deg: -34.4}
     - {position_m: [-3.605, -13.192, -1.5], speed_m_s: 0.39, yaw_deg: -34.4}
 sim:
-  time_limit_s: 123
+  time_limit_s: 131
   seed: 1
   wind: {mean_ned_m_s: [-0.581, -0.1, 0.0], gust_std_m_s: 0.15, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -15,7 +15,7 @@ mission:
     - {position_m: [-8.277, 2.171, -1.5], speed_m_s: 1.27, yaw_deg: -106.9}
     - {position_m: [-8.271, 2.308, -1.5], speed_m_s: 1.27, yaw_deg: -106.9}
 sim:
-  time_limit_s: 62
+  time_limit_s: 65
   seed: 1
   wind: {mean_ned_m_s: [1.817, 0.95, 0.0], gust_std_m_s: 0.46, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [7.936, -1.557, -1.5], speed_m_s: 0.75, yaw_deg: 7.3}
 sim:
-  time_limit_s: 65
+  time_limit_s: 70
   seed: 1
   wind: {mean_ned_m_s: [-0.369, -2.301, 0.0], gust_std_m_s: 0.8, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [-5.14, 9.668, -1.5], speed_m_s: 0.6, yaw_deg: 136.7}
     - {position_m: [-3.24, 14.619, -1.5], speed_m_s: 0.6, yaw_deg: 136.7}
 sim:
-  time_limit_s: 112
+  time_limit_s: 115
   seed: 1
   wind: {mean_ned_m_s: [-0.668, -1.917, 0.0], gust_std_m_s: 0.67, gust_tau_s: 2}
   esc_telemetry: "10hz"

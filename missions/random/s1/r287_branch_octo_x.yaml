@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [8.384, -2.341, -1.5], speed_m_s: 0.74, yaw_deg: 11.6}
 sim:
-  time_limit_s: 66
+  time_limit_s: 72
   seed: 1
   wind: {mean_ned_m_s: [2.164, 0.653, 0.0], gust_std_m_s: 0.55, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [5.58, -5.503, -1.5], speed_m_s: 1.11, yaw_deg: 27.9}
 sim:
-  time_limit_s: 62
+  time_limit_s: 64
   seed: 1
   wind: {mean_ned_m_s: [1.249, -1.651, 0.0], gust_std_m_s: 0.2, gust_tau_s: 2}
   esc_telemetry: "off"

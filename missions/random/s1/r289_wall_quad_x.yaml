@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [4.948, -6.736, -1.5], speed_m_s: 2.11, yaw_deg: 18.6}
 sim:
-  time_limit_s: 59
+  time_limit_s: 63
   seed: 1
   wind: {mean_ned_m_s: [0.197, 0.371, 0.0], gust_std_m_s: 0.4, gust_tau_s: 2}
   esc_telemetry: "off"

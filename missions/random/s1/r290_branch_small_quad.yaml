@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [6.07, -6.112, -1.5], speed_m_s: 2.36, yaw_deg: 21.3}
 sim:
-  time_limit_s: 59
+  time_limit_s: 64
   seed: 1
   wind: {mean_ned_m_s: [-0.135, -0.95, 0.0], gust_std_m_s: 0.29, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [8.018, 3.272, -1.5], speed_m_s: 2.35, yaw_deg: 67.1}
 sim:
-  time_limit_s: 59
+  time_limit_s: 64
   seed: 1
   wind: {mean_ned_m_s: [1.572, 0.502, 0.0], gust_std_m_s: 0.1, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [-7.976, 1.608, -1.5], speed_m_s: 0.71, yaw_deg: -148.4}
     - {position_m: [-13.13, 4.213, -1.5], speed_m_s: 0.71, yaw_deg: -148.4}
 sim:
-  time_limit_s: 104
+  time_limit_s: 107
   seed: 1
   wind: {mean_ned_m_s: [-0.152, -0.13, 0.0], gust_std_m_s: 0.32, gust_tau_s: 2}
   esc_telemetry: "off"

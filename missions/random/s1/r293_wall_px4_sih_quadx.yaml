@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-7.422, 2.016, -1.5], speed_m_s: 0.87, yaw_deg: -112}
 sim:
-  time_limit_s: 64
+  time_limit_s: 66
   seed: 1
   wind: {mean_ned_m_s: [-1.215, 0.294, 0.0], gust_std_m_s: 0.95, gust_tau_s: 2}
   esc_telemetry: "10hz"

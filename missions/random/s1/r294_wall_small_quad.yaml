@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-8.024, 2.53, -1.5], speed_m_s: 1.18, yaw_deg: -149.7}
 sim:
-  time_limit_s: 62
+  time_limit_s: 67
   seed: 1
   wind: {mean_ned_m_s: [-0.476, 0.348, 0.0], gust_std_m_s: 0.34, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [7.431, 4.789, -1.5], speed_m_s: 2.45, yaw_deg: 117.8}
     - {position_m: [12.545, 5.528, -1.5], speed_m_s: 2.45, yaw_deg: 117.8}
 sim:
-  time_limit_s: 91
+  time_limit_s: 98
   seed: 1
   wind: {mean_ned_m_s: [0, -0.1, 0.0], gust_std_m_s: 0.19, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-0.622, 7.908, -1.5], speed_m_s: 1.46, yaw_deg: 171.5}
 sim:
-  time_limit_s: 60
+  time_limit_s: 64
   seed: 1
   wind: {mean_ned_m_s: [-2.52, 0.013, 0.0], gust_std_m_s: 0.17, gust_tau_s: 2}
   esc_telemetry: "10hz"

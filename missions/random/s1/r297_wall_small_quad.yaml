@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-1.474, 8.276, -1.5], speed_m_s: 2.16, yaw_deg: 161.7}
 sim:
-  time_limit_s: 59
+  time_limit_s: 62
   seed: 1
   wind: {mean_ned_m_s: [0.356, -1.887, 0.0], gust_std_m_s: 0.69, gust_tau_s: 2}
   esc_telemetry: "off"

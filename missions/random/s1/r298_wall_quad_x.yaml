@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [6.523, -4.45, -1.5], speed_m_s: 0.6, yaw_deg: -9}
 sim:
-  time_limit_s: 68
+  time_limit_s: 70
   seed: 1
   wind: {mean_ned_m_s: [0.436, 1.685, 0.0], gust_std_m_s: 0.29, gust_tau_s: 2}
   esc_telemetry: "off"

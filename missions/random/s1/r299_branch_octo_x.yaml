@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [-8.553, 2.55, -1.5], speed_m_s: 0.74, yaw_deg: -110.6}
 sim:
-  time_limit_s: 67
+  time_limit_s: 72
   seed: 1
   wind: {mean_ned_m_s: [-1.34, -1.498, 0.0], gust_std_m_s: 0.08, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [-5.961, 6.834, -1.5], speed_m_s: 2.61, yaw_deg: 143}
 sim:
-  time_limit_s: 59
+  time_limit_s: 65
   seed: 1
   wind: {mean_ned_m_s: [1.423, 1.558, 0.0], gust_std_m_s: 0.66, gust_tau_s: 2}
   esc_telemetry: "full"

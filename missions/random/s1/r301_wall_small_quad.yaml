@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [7.491, -2.594, -1.5], speed_m_s: 1.78, yaw_deg: 24.2}
 sim:
-  time_limit_s: 59
+  time_limit_s: 65
   seed: 1
   wind: {mean_ned_m_s: [0.189, 0.715, 0.0], gust_std_m_s: 0.51, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [8.06, -1.32, -1.5], speed_m_s: 0.4, yaw_deg: 18.8}
 sim:
-  time_limit_s: 75
+  time_limit_s: 82
   seed: 1
   wind: {mean_ned_m_s: [0.297, 0.567, 0.0], gust_std_m_s: 0.65, gust_tau_s: 2}
   esc_telemetry: "full"

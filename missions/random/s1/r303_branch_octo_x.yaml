@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [-1.432, 10.19, -1.5], speed_m_s: 2.57, yaw_deg: 165.5}
 sim:
-  time_limit_s: 59
+  time_limit_s: 64
   seed: 1
   wind: {mean_ned_m_s: [2.468, 0.091, 0.0], gust_std_m_s: 0.2, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [-8.3, 0.785, -1.5], speed_m_s: 2.15, yaw_deg: -122.2}
 sim:
-  time_limit_s: 59
+  time_limit_s: 65
   seed: 1
   wind: {mean_ned_m_s: [0.623, -1.037, 0.0], gust_std_m_s: 0.61, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [-7.147, 5.564, -1.5], speed_m_s: 2.6, yaw_deg: 161.9}
     - {position_m: [-6.484, 5.731, -1.5], speed_m_s: 2.6, yaw_deg: 161.9}
 sim:
-  time_limit_s: 89
+  time_limit_s: 93
   seed: 1
   wind: {mean_ned_m_s: [0.264, 1.334, 0.0], gust_std_m_s: 0.28, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [0.833, -7.67, -1.5], speed_m_s: 1.31, yaw_deg: -54.8}
     - {position_m: [4.049, -7.221, -1.5], speed_m_s: 1.31, yaw_deg: -54.8}
 sim:
-  time_limit_s: 93
+  time_limit_s: 98
   seed: 1
   wind: {mean_ned_m_s: [1.38, 0.661, 0.0], gust_std_m_s: 0.55, gust_tau_s: 2}
   esc_telemetry: "full"

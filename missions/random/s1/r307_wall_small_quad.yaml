@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-6.463, 4.133, -1.5], speed_m_s: 0.99, yaw_deg: -179.4}
 sim:
-  time_limit_s: 62
+  time_limit_s: 64
   seed: 1
   wind: {mean_ned_m_s: [-1.912, 0.819, 0.0], gust_std_m_s: 0.89, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-0.656, 7.656, -1.5], speed_m_s: 1.45, yaw_deg: 179.3}
 sim:
-  time_limit_s: 60
+  time_limit_s: 61
   seed: 1
   wind: {mean_ned_m_s: [0.247, 2.387, 0.0], gust_std_m_s: 0.55, gust_tau_s: 2}
   esc_telemetry: "off"

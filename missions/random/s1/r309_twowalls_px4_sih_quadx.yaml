@@ -16,7 +16,7 @@ mission:
     - {position_m: [-5.598, -5.637, -1.5], speed_m_s: 2.62, yaw_deg: -96.1}
     - {position_m: [-9.354, -9.411, -1.5], speed_m_s: 2.62, yaw_deg: -96.1}
 sim:
-  time_limit_s: 90
+  time_limit_s: 97
   seed: 1
   wind: {mean_ned_m_s: [-0.488, -2.737, 0.0], gust_std_m_s: 0.11, gust_tau_s: 2}
   esc_telemetry: "off"

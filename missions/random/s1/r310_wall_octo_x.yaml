@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [3.869, -7.528, -1.5], speed_m_s: 1.55, yaw_deg: 7.3}
 sim:
-  time_limit_s: 60
+  time_limit_s: 64
   seed: 1
   wind: {mean_ned_m_s: [0.174, -0.257, 0.0], gust_std_m_s: 0.77, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [-5.569, 2.104, -1.5], speed_m_s: 0.68, yaw_deg: 160.5}
     - {position_m: [-9.797, 4.889, -1.5], speed_m_s: 0.68, yaw_deg: 160.5}
 sim:
-  time_limit_s: 101
+  time_limit_s: 104
   seed: 1
   wind: {mean_ned_m_s: [1.755, 1.206, 0.0], gust_std_m_s: 0.78, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-1.333, -9.988, -1.5], speed_m_s: 0.52, yaw_deg: -69.2}
 sim:
-  time_limit_s: 74
+  time_limit_s: 79
   seed: 1
   wind: {mean_ned_m_s: [-0.746, 0.503, 0.0], gust_std_m_s: 0.49, gust_tau_s: 2}
   esc_telemetry: "off"

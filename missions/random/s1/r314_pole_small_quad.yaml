@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [6.663, 5.957, -1.5], speed_m_s: 2.45, yaw_deg: 81.2}
 sim:
-  time_limit_s: 59
+  time_limit_s: 61
   seed: 1
   wind: {mean_ned_m_s: [-0.138, -0.144, 0.0], gust_std_m_s: 0.09, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [5.869, -5.138, -1.5], speed_m_s: 1.68, yaw_deg: 27.5}
 sim:
-  time_limit_s: 60
+  time_limit_s: 63
   seed: 1
   wind: {mean_ned_m_s: [1.139, -0.16, 0.0], gust_std_m_s: 0.75, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-1.76, 9.313, -1.5], speed_m_s: 1.34, yaw_deg: -179.7}
 sim:
-  time_limit_s: 62
+  time_limit_s: 66
   seed: 1
   wind: {mean_ned_m_s: [0.731, 0.887, 0.0], gust_std_m_s: 0.34, gust_tau_s: 2}
   esc_telemetry: "10hz"

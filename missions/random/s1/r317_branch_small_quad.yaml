@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [7.331, -2.116, -1.5], speed_m_s: 0.53, yaw_deg: 57.8}
 sim:
-  time_limit_s: 69
+  time_limit_s: 78
   seed: 1
   wind: {mean_ned_m_s: [1.565, 1.37, 0.0], gust_std_m_s: 0.19, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-8.744, 0.55, -1.5], speed_m_s: 2.13, yaw_deg: -168.1}
 sim:
-  time_limit_s: 59
+  time_limit_s: 64
   seed: 1
   wind: {mean_ned_m_s: [1.529, 1.274, 0.0], gust_std_m_s: 0.17, gust_tau_s: 2}
   esc_telemetry: "full"

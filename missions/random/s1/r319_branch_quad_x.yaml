@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [8.641, -0.574, -1.5], speed_m_s: 1.68, yaw_deg: 70.1}
 sim:
-  time_limit_s: 60
+  time_limit_s: 64
   seed: 1
   wind: {mean_ned_m_s: [-1.567, 1.6, 0.0], gust_std_m_s: 0.48, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [3.634, 9.878, -1.5], speed_m_s: 2.17, yaw_deg: 119.1}
     - {position_m: [8.015, 12.337, -1.5], speed_m_s: 2.17, yaw_deg: 119.1}
 sim:
-  time_limit_s: 92
+  time_limit_s: 102
   seed: 1
   wind: {mean_ned_m_s: [-0.026, 0.89, 0.0], gust_std_m_s: 0.28, gust_tau_s: 2}
   esc_telemetry: "off"

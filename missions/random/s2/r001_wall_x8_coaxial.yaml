@@ -15,7 +15,7 @@ mission:
     - {position_m: [-6.568, -4.414, -1.5], speed_m_s: 1.27, yaw_deg: -69.3}
     - {position_m: [-6.517, -4.547, -1.5], speed_m_s: 1.27, yaw_deg: -69.3}
 sim:
-  time_limit_s: 61
+  time_limit_s: 64
   seed: 1
   wind: {mean_ned_m_s: [-0.153, 1.321, 0.0], gust_std_m_s: 0.04, gust_tau_s: 2}
   esc_telemetry: "full"

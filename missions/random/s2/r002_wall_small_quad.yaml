@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [7.615, -1.22, -1.5], speed_m_s: 0.78, yaw_deg: 6.5}
 sim:
-  time_limit_s: 65
+  time_limit_s: 69
   seed: 1
   wind: {mean_ned_m_s: [2.856, -0.696, 0.0], gust_std_m_s: 0.16, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-6.069, -6.693, -1.5], speed_m_s: 2.55, yaw_deg: -51.2}
 sim:
-  time_limit_s: 59
+  time_limit_s: 61
   seed: 1
   wind: {mean_ned_m_s: [-2.301, 0.295, 0.0], gust_std_m_s: 0.3, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [-3.388, -8.139, -1.5], speed_m_s: 2.42, yaw_deg: -39.2}
 sim:
-  time_limit_s: 59
+  time_limit_s: 65
   seed: 1
   wind: {mean_ned_m_s: [-2.337, 1.227, 0.0], gust_std_m_s: 0.72, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -15,7 +15,7 @@ mission:
     - {position_m: [-4.313, -6.796, -1.5], speed_m_s: 0.48, yaw_deg: -88.8}
     - {position_m: [-5.001, -6.409, -1.5], speed_m_s: 0.48, yaw_deg: -88.8}
 sim:
-  time_limit_s: 73
+  time_limit_s: 78
   seed: 1
   wind: {mean_ned_m_s: [-0.087, -1.848, 0.0], gust_std_m_s: 0.11, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [-1.544, 9.534, -1.5], speed_m_s: 2.34, yaw_deg: 141.8}
 sim:
-  time_limit_s: 59
+  time_limit_s: 66
   seed: 1
   wind: {mean_ned_m_s: [-1.419, 2.202, 0.0], gust_std_m_s: 0.26, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -15,7 +15,7 @@ mission:
     - {position_m: [-5.734, 6.504, -1.5], speed_m_s: 0.74, yaw_deg: 177.1}
     - {position_m: [-5.417, 6.864, -1.5], speed_m_s: 0.74, yaw_deg: 177.1}
 sim:
-  time_limit_s: 67
+  time_limit_s: 71
   seed: 1
   wind: {mean_ned_m_s: [1.579, 0.047, 0.0], gust_std_m_s: 0.04, gust_tau_s: 2}
   esc_telemetry: "10hz"

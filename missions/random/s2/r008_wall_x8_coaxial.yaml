@@ -15,7 +15,7 @@ mission:
     - {position_m: [2.571, -8.57, -1.5], speed_m_s: 2.33, yaw_deg: -13}
     - {position_m: [3.03, -8.499, -1.5], speed_m_s: 2.33, yaw_deg: -13}
 sim:
-  time_limit_s: 59
+  time_limit_s: 63
   seed: 1
   wind: {mean_ned_m_s: [-1.235, -0.196, 0.0], gust_std_m_s: 0.18, gust_tau_s: 2}
   esc_telemetry: "full"

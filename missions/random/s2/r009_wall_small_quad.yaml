@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-0.141, 8.995, -1.5], speed_m_s: 2.16, yaw_deg: 169.6}
 sim:
-  time_limit_s: 59
+  time_limit_s: 63
   seed: 1
   wind: {mean_ned_m_s: [-0.047, 0.215, 0.0], gust_std_m_s: 0.37, gust_tau_s: 2}
   esc_telemetry: "off"

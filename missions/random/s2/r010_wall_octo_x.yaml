@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [9.389, -0.706, -1.5], speed_m_s: 1.55, yaw_deg: 6.7}
 sim:
-  time_limit_s: 61
+  time_limit_s: 65
   seed: 1
   wind: {mean_ned_m_s: [0.842, -0.218, 0.0], gust_std_m_s: 0.14, gust_tau_s: 2}
   esc_telemetry: "10hz"

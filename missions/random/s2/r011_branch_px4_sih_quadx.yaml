@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [8.688, 2.442, -1.5], speed_m_s: 2.56, yaw_deg: 59.7}
 sim:
-  time_limit_s: 59
+  time_limit_s: 64
   seed: 1
   wind: {mean_ned_m_s: [0.809, -2.565, 0.0], gust_std_m_s: 0.91, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-2.163, 8.246, -1.5], speed_m_s: 1.71, yaw_deg: -169.8}
 sim:
-  time_limit_s: 60
+  time_limit_s: 62
   seed: 1
   wind: {mean_ned_m_s: [1.057, 1.357, 0.0], gust_std_m_s: 0.44, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-3.12, 7.279, -1.5], speed_m_s: 0.99, yaw_deg: 171.5}
 sim:
-  time_limit_s: 63
+  time_limit_s: 66
   seed: 1
   wind: {mean_ned_m_s: [-1.941, -2.194, 0.0], gust_std_m_s: 0.01, gust_tau_s: 2}
   esc_telemetry: "10hz"

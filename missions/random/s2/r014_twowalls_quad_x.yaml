@@ -16,7 +16,7 @@ mission:
     - {position_m: [-10.224, 3.601, -1.5], speed_m_s: 1.94, yaw_deg: 169.6}
     - {position_m: [-14.145, 0.709, -1.5], speed_m_s: 1.94, yaw_deg: 169.6}
 sim:
-  time_limit_s: 93
+  time_limit_s: 101
   seed: 1
   wind: {mean_ned_m_s: [2.108, -0.368, 0.0], gust_std_m_s: 0.76, gust_tau_s: 2}
   esc_telemetry: "10hz"

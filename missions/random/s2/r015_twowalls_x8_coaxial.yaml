@@ -16,7 +16,7 @@ mission:
     - {position_m: [1.291, 8.341, -1.5], speed_m_s: 1.61, yaw_deg: 105.2}
     - {position_m: [4.356, 13.14, -1.5], speed_m_s: 1.61, yaw_deg: 105.2}
 sim:
-  time_limit_s: 94
+  time_limit_s: 99
   seed: 1
   wind: {mean_ned_m_s: [0.209, 0.341, 0.0], gust_std_m_s: 0.38, gust_tau_s: 2}
   esc_telemetry: "10hz"

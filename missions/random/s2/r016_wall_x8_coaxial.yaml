@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-1.143, 8.029, -1.5], speed_m_s: 1.75, yaw_deg: 176.4}
 sim:
-  time_limit_s: 60
+  time_limit_s: 64
   seed: 1
   wind: {mean_ned_m_s: [-1.918, -0.218, 0.0], gust_std_m_s: 0.92, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [-0.296, 7.713, -1.5], speed_m_s: 1.13, yaw_deg: 113.1}
     - {position_m: [-1.224, 7.058, -1.5], speed_m_s: 1.13, yaw_deg: 113.1}
 sim:
-  time_limit_s: 93
+  time_limit_s: 94
   seed: 1
   wind: {mean_ned_m_s: [-2.532, 0.631, 0.0], gust_std_m_s: 0.13, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -15,7 +15,7 @@ mission:
     - {position_m: [-7.557, 1.551, -1.5], speed_m_s: 0.94, yaw_deg: -158}
     - {position_m: [-7.592, 1.479, -1.5], speed_m_s: 0.94, yaw_deg: -158}
 sim:
-  time_limit_s: 63
+  time_limit_s: 64
   seed: 1
   wind: {mean_ned_m_s: [-0.194, -1.729, 0.0], gust_std_m_s: 0.32, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [9.053, -6.199, -1.5], speed_m_s: 0.77, yaw_deg: 8.5}
 sim:
-  time_limit_s: 69
+  time_limit_s: 74
   seed: 1
   wind: {mean_ned_m_s: [0.436, -0.855, 0.0], gust_std_m_s: 0.59, gust_tau_s: 2}
   esc_telemetry: "off"

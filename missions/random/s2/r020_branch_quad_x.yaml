@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [7.664, -0.765, -1.5], speed_m_s: 0.56, yaw_deg: 16.9}
 sim:
-  time_limit_s: 68
+  time_limit_s: 76
   seed: 1
   wind: {mean_ned_m_s: [0.489, 0.205, 0.0], gust_std_m_s: 0.44, gust_tau_s: 2}
   esc_telemetry: "10hz"

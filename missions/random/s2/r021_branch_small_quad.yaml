@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [-7.585, -1.351, -1.5], speed_m_s: 0.91, yaw_deg: -125.8}
 sim:
-  time_limit_s: 63
+  time_limit_s: 67
   seed: 1
   wind: {mean_ned_m_s: [0.985, -0.938, 0.0], gust_std_m_s: 0.45, gust_tau_s: 2}
   esc_telemetry: "off"

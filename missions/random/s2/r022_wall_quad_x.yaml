@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [7.12, -3.628, -1.5], speed_m_s: 1.13, yaw_deg: -17.5}
 sim:
-  time_limit_s: 62
+  time_limit_s: 64
   seed: 1
   wind: {mean_ned_m_s: [0.412, 0.079, 0.0], gust_std_m_s: 0.7, gust_tau_s: 2}
   esc_telemetry: "off"

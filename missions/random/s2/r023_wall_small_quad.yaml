@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [6.927, 3.349, -1.5], speed_m_s: 1.73, yaw_deg: 25.9}
 sim:
-  time_limit_s: 59
+  time_limit_s: 62
   seed: 1
   wind: {mean_ned_m_s: [-1.055, -2.089, 0.0], gust_std_m_s: 0.51, gust_tau_s: 2}
   esc_telemetry: "full"

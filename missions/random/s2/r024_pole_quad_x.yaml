@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-7.225, -2.934, -1.5], speed_m_s: 1.38, yaw_deg: -107.3}
 sim:
-  time_limit_s: 60
+  time_limit_s: 62
   seed: 1
   wind: {mean_ned_m_s: [-0.497, 0.404, 0.0], gust_std_m_s: 0.04, gust_tau_s: 2}
   esc_telemetry: "full"

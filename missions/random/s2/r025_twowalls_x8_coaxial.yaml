@@ -16,7 +16,7 @@ mission:
     - {position_m: [4.748, -6.731, -1.5], speed_m_s: 2.63, yaw_deg: -26.7}
     - {position_m: [8.029, -10.792, -1.5], speed_m_s: 2.63, yaw_deg: -26.7}
 sim:
-  time_limit_s: 90
+  time_limit_s: 99
   seed: 1
   wind: {mean_ned_m_s: [-0.212, 0.42, 0.0], gust_std_m_s: 0.82, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-5.554, 7.478, -1.5], speed_m_s: 2.63, yaw_deg: -148.4}
 sim:
-  time_limit_s: 59
+  time_limit_s: 63
   seed: 1
   wind: {mean_ned_m_s: [-1.285, 0.378, 0.0], gust_std_m_s: 0.35, gust_tau_s: 2}
   esc_telemetry: "10hz"

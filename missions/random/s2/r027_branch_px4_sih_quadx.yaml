@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [5.116, 5.742, -1.5], speed_m_s: 1.21, yaw_deg: 104.7}
 sim:
-  time_limit_s: 61
+  time_limit_s: 66
   seed: 1
   wind: {mean_ned_m_s: [0.841, 2.471, 0.0], gust_std_m_s: 0.31, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-4.464, 8.153, -1.5], speed_m_s: 2.55, yaw_deg: 130.6}
 sim:
-  time_limit_s: 59
+  time_limit_s: 61
   seed: 1
   wind: {mean_ned_m_s: [0.984, -1.374, 0.0], gust_std_m_s: 0.86, gust_tau_s: 2}
   esc_telemetry: "full"

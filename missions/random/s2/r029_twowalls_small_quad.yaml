@@ -16,7 +16,7 @@ mission:
     - {position_m: [5.637, -3.373, -1.5], speed_m_s: 1.71, yaw_deg: -25.3}
     - {position_m: [10.126, -6.264, -1.5], speed_m_s: 1.71, yaw_deg: -25.3}
 sim:
-  time_limit_s: 92
+  time_limit_s: 96
   seed: 1
   wind: {mean_ned_m_s: [0.658, -1.458, 0.0], gust_std_m_s: 0.09, gust_tau_s: 2}
   esc_telemetry: "off"

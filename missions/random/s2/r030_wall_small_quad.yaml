@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-5.723, -5.153, -1.5], speed_m_s: 1.28, yaw_deg: -93.7}
 sim:
-  time_limit_s: 61
+  time_limit_s: 64
   seed: 1
   wind: {mean_ned_m_s: [1.816, -0.683, 0.0], gust_std_m_s: 0.1, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [2.315, -8.348, -1.5], speed_m_s: 2.08, yaw_deg: -42.5}
 sim:
-  time_limit_s: 59
+  time_limit_s: 64
   seed: 1
   wind: {mean_ned_m_s: [1.061, 1.454, 0.0], gust_std_m_s: 0.04, gust_tau_s: 2}
   esc_telemetry: "10hz"

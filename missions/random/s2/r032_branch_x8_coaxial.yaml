@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [-7.988, 1.409, -1.5], speed_m_s: 0.51, yaw_deg: -150.8}
 sim:
-  time_limit_s: 71
+  time_limit_s: 76
   seed: 1
   wind: {mean_ned_m_s: [-2.665, -1.17, 0.0], gust_std_m_s: 0.93, gust_tau_s: 2}
   esc_telemetry: "full"

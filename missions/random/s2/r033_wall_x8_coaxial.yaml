@@ -15,7 +15,7 @@ mission:
     - {position_m: [-7.879, 1.834, -1.5], speed_m_s: 1.79, yaw_deg: 174.1}
     - {position_m: [-8.049, 1.387, -1.5], speed_m_s: 1.79, yaw_deg: 174.1}
 sim:
-  time_limit_s: 60
+  time_limit_s: 64
   seed: 1
   wind: {mean_ned_m_s: [0.154, -0.042, 0.0], gust_std_m_s: 0.18, gust_tau_s: 2}
   esc_telemetry: "10hz"

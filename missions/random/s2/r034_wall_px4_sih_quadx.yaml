@@ -15,7 +15,7 @@ mission:
     - {position_m: [7.059, 3.55, -1.5], speed_m_s: 1.91, yaw_deg: 28.8}
     - {position_m: [7.281, 3.248, -1.5], speed_m_s: 1.91, yaw_deg: 28.8}
 sim:
-  time_limit_s: 59
+  time_limit_s: 64
   seed: 1
   wind: {mean_ned_m_s: [1.24, -2.577, 0.0], gust_std_m_s: 0.62, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-9.521, 0.649, -1.5], speed_m_s: 2.84, yaw_deg: -101.7}
 sim:
-  time_limit_s: 59
+  time_limit_s: 61
   seed: 1
   wind: {mean_ned_m_s: [-0.836, 2.62, 0.0], gust_std_m_s: 0.71, gust_tau_s: 2}
   esc_telemetry: "10hz"

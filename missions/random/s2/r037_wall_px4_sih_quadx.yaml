@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [0.152, 7.908, -1.5], speed_m_s: 0.33, yaw_deg: 117.4}
 sim:
-  time_limit_s: 79
+  time_limit_s: 83
   seed: 1
   wind: {mean_ned_m_s: [-0.09, 0.004, 0.0], gust_std_m_s: 0.71, gust_tau_s: 2}
   esc_telemetry: "full"

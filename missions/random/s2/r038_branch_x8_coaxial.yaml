@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [5.187, -6.834, -1.5], speed_m_s: 2.02, yaw_deg: 2.3}
 sim:
-  time_limit_s: 59
+  time_limit_s: 64
   seed: 1
   wind: {mean_ned_m_s: [0.355, -1.062, 0.0], gust_std_m_s: 0.89, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [3.222, 8.056, -1.5], speed_m_s: 1.68, yaw_deg: 110.8}
     - {position_m: [0.431, 8.296, -1.5], speed_m_s: 1.68, yaw_deg: 110.8}
 sim:
-  time_limit_s: 92
+  time_limit_s: 97
   seed: 1
   wind: {mean_ned_m_s: [-0.471, -0.448, 0.0], gust_std_m_s: 0.46, gust_tau_s: 2}
   esc_telemetry: "off"

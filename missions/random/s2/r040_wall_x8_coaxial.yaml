@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-0.451, 9.561, -1.5], speed_m_s: 2.67, yaw_deg: 135.2}
 sim:
-  time_limit_s: 59
+  time_limit_s: 62
   seed: 1
   wind: {mean_ned_m_s: [2.182, -1.657, 0.0], gust_std_m_s: 0.71, gust_tau_s: 2}
   esc_telemetry: "10hz"

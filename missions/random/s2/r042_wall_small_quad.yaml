@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-6.331, 4.319, -1.5], speed_m_s: 0.65, yaw_deg: 173.6}
 sim:
-  time_limit_s: 66
+  time_limit_s: 70
   seed: 1
   wind: {mean_ned_m_s: [-0.578, 1.904, 0.0], gust_std_m_s: 0.89, gust_tau_s: 2}
   esc_telemetry: "full"

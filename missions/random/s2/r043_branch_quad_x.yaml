@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [-8.783, -1.707, -1.5], speed_m_s: 2.4, yaw_deg: -157.4}
 sim:
-  time_limit_s: 59
+  time_limit_s: 65
   seed: 1
   wind: {mean_ned_m_s: [0.893, -0.451, 0.0], gust_std_m_s: 0.65, gust_tau_s: 2}
   esc_telemetry: "10hz"

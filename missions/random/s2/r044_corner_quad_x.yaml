@@ -16,7 +16,7 @@ mission:
     - {position_m: [-6.183, -4.693, -1.5], speed_m_s: 1.32, yaw_deg: -122.7}
     - {position_m: [-5.567, -5.914, -1.5], speed_m_s: 1.32, yaw_deg: -122.7}
 sim:
-  time_limit_s: 92
+  time_limit_s: 95
   seed: 1
   wind: {mean_ned_m_s: [1.951, 2.063, 0.0], gust_std_m_s: 0.24, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-5.948, 5.624, -1.5], speed_m_s: 1.36, yaw_deg: 159.9}
 sim:
-  time_limit_s: 61
+  time_limit_s: 64
   seed: 1
   wind: {mean_ned_m_s: [1.279, 0.06, 0.0], gust_std_m_s: 0.42, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [-6.906, -3.075, -1.5], speed_m_s: 2.59, yaw_deg: -83.1}
     - {position_m: [-12.284, -3.72, -1.5], speed_m_s: 2.59, yaw_deg: -83.1}
 sim:
-  time_limit_s: 90
+  time_limit_s: 98
   seed: 1
   wind: {mean_ned_m_s: [0.318, -1.219, 0.0], gust_std_m_s: 0.46, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [-6.037, -4.785, -1.5], speed_m_s: 1.54, yaw_deg: -96.4}
 sim:
-  time_limit_s: 60
+  time_limit_s: 65
   seed: 1
   wind: {mean_ned_m_s: [0.448, -1.081, 0.0], gust_std_m_s: 0.87, gust_tau_s: 2}
   esc_telemetry: "10hz"

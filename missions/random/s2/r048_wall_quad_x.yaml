@@ -15,7 +15,7 @@ mission:
     - {position_m: [-3.745, 7.852, -1.5], speed_m_s: 2.42, yaw_deg: -163.7}
     - {position_m: [-4.477, 7.552, -1.5], speed_m_s: 2.42, yaw_deg: -163.7}
 sim:
-  time_limit_s: 59
+  time_limit_s: 63
   seed: 1
   wind: {mean_ned_m_s: [0.991, 1.526, 0.0], gust_std_m_s: 0.65, gust_tau_s: 2}
   esc_telemetry: "10hz"

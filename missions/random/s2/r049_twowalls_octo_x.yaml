@@ -16,7 +16,7 @@ mission:
     - {position_m: [8.177, 4.202, -1.5], speed_m_s: 2.74, yaw_deg: 67.4}
     - {position_m: [13.492, 6.079, -1.5], speed_m_s: 2.74, yaw_deg: 67.4}
 sim:
-  time_limit_s: 91
+  time_limit_s: 98
   seed: 1
   wind: {mean_ned_m_s: [1.352, 1.528, 0.0], gust_std_m_s: 0.69, gust_tau_s: 2}
   esc_telemetry: "10hz"

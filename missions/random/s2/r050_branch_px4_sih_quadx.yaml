@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [2.047, -7.533, -1.5], speed_m_s: 0.48, yaw_deg: -72.1}
 sim:
-  time_limit_s: 71
+  time_limit_s: 77
   seed: 1
   wind: {mean_ned_m_s: [-0.113, -0.61, 0.0], gust_std_m_s: 0.85, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [6.759, 3.716, -1.5], speed_m_s: 1.24, yaw_deg: 110.1}
 sim:
-  time_limit_s: 61
+  time_limit_s: 63
   seed: 1
   wind: {mean_ned_m_s: [-0.32, -0.566, 0.0], gust_std_m_s: 0.68, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [1.264, -8.771, -1.5], speed_m_s: 2.17, yaw_deg: -69.9}
 sim:
-  time_limit_s: 59
+  time_limit_s: 65
   seed: 1
   wind: {mean_ned_m_s: [1.537, -0.544, 0.0], gust_std_m_s: 0.31, gust_tau_s: 2}
   esc_telemetry: "off"

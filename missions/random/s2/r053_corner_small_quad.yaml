@@ -16,7 +16,7 @@ mission:
     - {position_m: [1.861, -7.753, -1.5], speed_m_s: 1.94, yaw_deg: -20.4}
     - {position_m: [4.192, -7.625, -1.5], speed_m_s: 1.94, yaw_deg: -20.4}
 sim:
-  time_limit_s: 90
+  time_limit_s: 96
   seed: 1
   wind: {mean_ned_m_s: [-0.064, 0.063, 0.0], gust_std_m_s: 0.48, gust_tau_s: 2}
   esc_telemetry: "off"

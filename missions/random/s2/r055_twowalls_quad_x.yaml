@@ -16,7 +16,7 @@ mission:
     - {position_m: [-6.425, 3.635, -1.5], speed_m_s: 0.52, yaw_deg: -161.2}
     - {position_m: [-9.171, 7.785, -1.5], speed_m_s: 0.52, yaw_deg: -161.2}
 sim:
-  time_limit_s: 108
+  time_limit_s: 111
   seed: 1
   wind: {mean_ned_m_s: [0.863, -2.579, 0.0], gust_std_m_s: 0.46, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [-7.037, 5.968, -1.5], speed_m_s: 0.95, yaw_deg: -132.5}
     - {position_m: [-7.01, 5.1, -1.5], speed_m_s: 0.95, yaw_deg: -132.5}
 sim:
-  time_limit_s: 95
+  time_limit_s: 98
   seed: 1
   wind: {mean_ned_m_s: [0.281, 1.737, 0.0], gust_std_m_s: 0.86, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-7.03, 4.059, -1.5], speed_m_s: 1.46, yaw_deg: -146.1}
 sim:
-  time_limit_s: 60
+  time_limit_s: 62
   seed: 1
   wind: {mean_ned_m_s: [1.683, -1.494, 0.0], gust_std_m_s: 0.99, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [7.102, 5.255, -1.5], speed_m_s: 2.19, yaw_deg: 102.3}
 sim:
-  time_limit_s: 59
+  time_limit_s: 64
   seed: 1
   wind: {mean_ned_m_s: [-0.56, -1.941, 0.0], gust_std_m_s: 0.99, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [-4.968, -4.124, -1.5], speed_m_s: 0.46, yaw_deg: -78.6}
     - {position_m: [-8.648, -8.112, -1.5], speed_m_s: 0.46, yaw_deg: -78.6}
 sim:
-  time_limit_s: 110
+  time_limit_s: 114
   seed: 1
   wind: {mean_ned_m_s: [-0.861, -1.325, 0.0], gust_std_m_s: 0.56, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-9.202, 0.837, -1.5], speed_m_s: 2.41, yaw_deg: -128.7}
 sim:
-  time_limit_s: 59
+  time_limit_s: 63
   seed: 1
   wind: {mean_ned_m_s: [1.797, -1.809, 0.0], gust_std_m_s: 0.05, gust_tau_s: 2}
   esc_telemetry: "10hz"

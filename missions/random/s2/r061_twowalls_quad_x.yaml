@@ -16,7 +16,7 @@ mission:
     - {position_m: [7.095, -0.658, -1.5], speed_m_s: 1.9, yaw_deg: 42.4}
     - {position_m: [12.259, 0.127, -1.5], speed_m_s: 1.9, yaw_deg: 42.4}
 sim:
-  time_limit_s: 91
+  time_limit_s: 96
   seed: 1
   wind: {mean_ned_m_s: [0, 0, 0.0], gust_std_m_s: 0.59, gust_tau_s: 2}
   esc_telemetry: "full"

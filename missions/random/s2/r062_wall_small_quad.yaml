@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [3.145, -8.784, -1.5], speed_m_s: 2.35, yaw_deg: -68.7}
 sim:
-  time_limit_s: 59
+  time_limit_s: 65
   seed: 1
   wind: {mean_ned_m_s: [0.917, 1.967, 0.0], gust_std_m_s: 0.66, gust_tau_s: 2}
   esc_telemetry: "full"

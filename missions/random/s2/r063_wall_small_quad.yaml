@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-7.385, 2.601, -1.5], speed_m_s: 1.83, yaw_deg: -149.4}
 sim:
-  time_limit_s: 59
+  time_limit_s: 64
   seed: 1
   wind: {mean_ned_m_s: [-0.892, -0.817, 0.0], gust_std_m_s: 0.97, gust_tau_s: 2}
   esc_telemetry: "10hz"

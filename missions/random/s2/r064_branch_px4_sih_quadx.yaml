@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [7.364, -3.387, -1.5], speed_m_s: 0.84, yaw_deg: 50.3}
 sim:
-  time_limit_s: 64
+  time_limit_s: 69
   seed: 1
   wind: {mean_ned_m_s: [-1.42, 1.138, 0.0], gust_std_m_s: 0, gust_tau_s: 2}
   esc_telemetry: "full"

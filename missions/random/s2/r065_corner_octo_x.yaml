@@ -16,7 +16,7 @@ mission:
     - {position_m: [-9.752, 0.409, -1.5], speed_m_s: 2.34, yaw_deg: -129.6}
     - {position_m: [-9.197, -0.265, -1.5], speed_m_s: 2.34, yaw_deg: -129.6}
 sim:
-  time_limit_s: 90
+  time_limit_s: 95
   seed: 1
   wind: {mean_ned_m_s: [0.25, 0.989, 0.0], gust_std_m_s: 0.95, gust_tau_s: 2}
   esc_telemetry: "off"

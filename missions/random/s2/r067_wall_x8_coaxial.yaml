@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [4.28, 6.903, -1.5], speed_m_s: 0.99, yaw_deg: 71.4}
 sim:
-  time_limit_s: 63
+  time_limit_s: 64
   seed: 1
   wind: {mean_ned_m_s: [-1.248, -0.236, 0.0], gust_std_m_s: 0.18, gust_tau_s: 2}
   esc_telemetry: "full"

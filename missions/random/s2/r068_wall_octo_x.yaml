@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-7.744, -5.73, -1.5], speed_m_s: 1.43, yaw_deg: -129.1}
 sim:
-  time_limit_s: 62
+  time_limit_s: 67
   seed: 1
   wind: {mean_ned_m_s: [-0.846, 2.171, 0.0], gust_std_m_s: 0.6, gust_tau_s: 2}
   esc_telemetry: "full"

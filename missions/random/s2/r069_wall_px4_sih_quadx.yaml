@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-6.572, -5.514, -1.5], speed_m_s: 1.77, yaw_deg: -81.8}
 sim:
-  time_limit_s: 60
+  time_limit_s: 65
   seed: 1
   wind: {mean_ned_m_s: [2.411, 0.305, 0.0], gust_std_m_s: 0.79, gust_tau_s: 2}
   esc_telemetry: "full"

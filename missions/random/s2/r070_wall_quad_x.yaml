@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [1.948, -7.477, -1.5], speed_m_s: 0.44, yaw_deg: -12.7}
 sim:
-  time_limit_s: 72
+  time_limit_s: 78
   seed: 1
   wind: {mean_ned_m_s: [-0.36, 0.455, 0.0], gust_std_m_s: 0.48, gust_tau_s: 2}
   esc_telemetry: "10hz"

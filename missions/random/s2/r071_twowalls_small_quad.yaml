@@ -16,7 +16,7 @@ mission:
     - {position_m: [6.549, -1.464, -1.5], speed_m_s: 0.37, yaw_deg: 9.3}
     - {position_m: [11.02, -0.204, -1.5], speed_m_s: 0.37, yaw_deg: 9.3}
 sim:
-  time_limit_s: 115
+  time_limit_s: 119
   seed: 1
   wind: {mean_ned_m_s: [0.974, -0.228, 0.0], gust_std_m_s: 0.1, gust_tau_s: 2}
   esc_telemetry: "full"

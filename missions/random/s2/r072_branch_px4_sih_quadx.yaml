@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [10.143, 2.851, -1.5], speed_m_s: 2.94, yaw_deg: 60.5}
 sim:
-  time_limit_s: 59
+  time_limit_s: 65
   seed: 1
   wind: {mean_ned_m_s: [-0.581, -2.184, 0.0], gust_std_m_s: 0.46, gust_tau_s: 2}
   esc_telemetry: "10hz"

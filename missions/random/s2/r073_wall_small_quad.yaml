@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [9.344, 0.326, -1.5], speed_m_s: 2.75, yaw_deg: 6.1}
 sim:
-  time_limit_s: 59
+  time_limit_s: 62
   seed: 1
   wind: {mean_ned_m_s: [1.853, 1.396, 0.0], gust_std_m_s: 0.19, gust_tau_s: 2}
   esc_telemetry: "full"

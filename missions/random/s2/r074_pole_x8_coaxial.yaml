@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [7.762, -5.723, -1.5], speed_m_s: 2.73, yaw_deg: 52}
 sim:
-  time_limit_s: 59
+  time_limit_s: 62
   seed: 1
   wind: {mean_ned_m_s: [0.042, -0.091, 0.0], gust_std_m_s: 0.24, gust_tau_s: 2}
   esc_telemetry: "10hz"

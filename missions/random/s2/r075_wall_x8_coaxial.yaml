@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-2.138, -7.979, -1.5], speed_m_s: 1.2, yaw_deg: -63.3}
 sim:
-  time_limit_s: 62
+  time_limit_s: 66
   seed: 1
   wind: {mean_ned_m_s: [-0.532, 1.772, 0.0], gust_std_m_s: 0.92, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [-1.564, -5.837, -1.5], speed_m_s: 1.16, yaw_deg: -53.1}
     - {position_m: [-2.465, -10.415, -1.5], speed_m_s: 1.16, yaw_deg: -53.1}
 sim:
-  time_limit_s: 94
+  time_limit_s: 97
   seed: 1
   wind: {mean_ned_m_s: [0.014, -0.014, 0.0], gust_std_m_s: 0.29, gust_tau_s: 2}
   esc_telemetry: "full"

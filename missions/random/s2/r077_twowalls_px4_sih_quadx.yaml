@@ -16,7 +16,7 @@ mission:
     - {position_m: [13, 0.318, -1.5], speed_m_s: 2.35, yaw_deg: 76.3}
     - {position_m: [16.593, -3.666, -1.5], speed_m_s: 2.35, yaw_deg: 76.3}
 sim:
-  time_limit_s: 93
+  time_limit_s: 104
   seed: 1
   wind: {mean_ned_m_s: [0.557, 0.273, 0.0], gust_std_m_s: 0.51, gust_tau_s: 2}
   esc_telemetry: "off"

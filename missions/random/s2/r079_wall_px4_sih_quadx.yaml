@@ -15,7 +15,7 @@ mission:
     - {position_m: [3.534, 8.127, -1.5], speed_m_s: 2.52, yaw_deg: 144.7}
     - {position_m: [3.191, 8.347, -1.5], speed_m_s: 2.52, yaw_deg: 144.7}
 sim:
-  time_limit_s: 59
+  time_limit_s: 64
   seed: 1
   wind: {mean_ned_m_s: [-0.191, -1.629, 0.0], gust_std_m_s: 0.97, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [-6.203, -7.798, -1.5], speed_m_s: 2.54, yaw_deg: -86.6}
     - {position_m: [-4.094, -8.492, -1.5], speed_m_s: 2.54, yaw_deg: -86.6}
 sim:
-  time_limit_s: 90
+  time_limit_s: 96
   seed: 1
   wind: {mean_ned_m_s: [-0.337, -1.462, 0.0], gust_std_m_s: 0.87, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [-6.135, -5.277, -1.5], speed_m_s: 1.67, yaw_deg: -98.5}
     - {position_m: [-5.544, -5.578, -1.5], speed_m_s: 1.67, yaw_deg: -98.5}
 sim:
-  time_limit_s: 90
+  time_limit_s: 94
   seed: 1
   wind: {mean_ned_m_s: [0.82, -0.013, 0.0], gust_std_m_s: 0.5, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [6.028, 3.975, -1.5], speed_m_s: 2.14, yaw_deg: 83.8}
     - {position_m: [10.612, 6.598, -1.5], speed_m_s: 2.14, yaw_deg: 83.8}
 sim:
-  time_limit_s: 91
+  time_limit_s: 98
   seed: 1
   wind: {mean_ned_m_s: [0.626, -0.646, 0.0], gust_std_m_s: 0.61, gust_tau_s: 2}
   esc_telemetry: "off"

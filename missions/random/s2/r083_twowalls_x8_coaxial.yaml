@@ -16,7 +16,7 @@ mission:
     - {position_m: [8.633, 2.378, -1.5], speed_m_s: 2.93, yaw_deg: 33.5}
     - {position_m: [13.702, 2.679, -1.5], speed_m_s: 2.93, yaw_deg: 33.5}
 sim:
-  time_limit_s: 90
+  time_limit_s: 99
   seed: 1
   wind: {mean_ned_m_s: [-1.42, -1.984, 0.0], gust_std_m_s: 0.56, gust_tau_s: 2}
   esc_telemetry: "off"

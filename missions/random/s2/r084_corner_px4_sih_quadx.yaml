@@ -16,7 +16,7 @@ mission:
     - {position_m: [-7.368, 3.389, -1.5], speed_m_s: 0.73, yaw_deg: -122.7}
     - {position_m: [-7.752, 2.046, -1.5], speed_m_s: 0.73, yaw_deg: -122.7}
 sim:
-  time_limit_s: 98
+  time_limit_s: 101
   seed: 1
   wind: {mean_ned_m_s: [0.932, -0.621, 0.0], gust_std_m_s: 0.69, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-6.994, -2.259, -1.5], speed_m_s: 1.51, yaw_deg: -144.7}
 sim:
-  time_limit_s: 60
+  time_limit_s: 61
   seed: 1
   wind: {mean_ned_m_s: [-1.07, -1.642, 0.0], gust_std_m_s: 0.19, gust_tau_s: 2}
   esc_telemetry: "off"

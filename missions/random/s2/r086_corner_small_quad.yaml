@@ -16,7 +16,7 @@ mission:
     - {position_m: [-1.154, 9.011, -1.5], speed_m_s: 2.41, yaw_deg: 146.5}
     - {position_m: [0.12, 8.808, -1.5], speed_m_s: 2.41, yaw_deg: 146.5}
 sim:
-  time_limit_s: 89
+  time_limit_s: 95
   seed: 1
   wind: {mean_ned_m_s: [0.349, -0.372, 0.0], gust_std_m_s: 0.8, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-1.537, 7.692, -1.5], speed_m_s: 1.82, yaw_deg: 169.8}
 sim:
-  time_limit_s: 59
+  time_limit_s: 61
   seed: 1
   wind: {mean_ned_m_s: [1.633, -1.662, 0.0], gust_std_m_s: 0.59, gust_tau_s: 2}
   esc_telemetry: "10hz"

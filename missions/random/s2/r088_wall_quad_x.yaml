@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [1.47, -7.633, -1.5], speed_m_s: 1.1, yaw_deg: -62.1}
 sim:
-  time_limit_s: 62
+  time_limit_s: 65
   seed: 1
   wind: {mean_ned_m_s: [2.901, -0.59, 0.0], gust_std_m_s: 0.83, gust_tau_s: 2}
   esc_telemetry: "off"

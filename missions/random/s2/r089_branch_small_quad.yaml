@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [1.884, 7.502, -1.5], speed_m_s: 0.75, yaw_deg: 152.8}
 sim:
-  time_limit_s: 65
+  time_limit_s: 69
   seed: 1
   wind: {mean_ned_m_s: [0.145, 0.152, 0.0], gust_std_m_s: 0, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-1.16, -8.929, -1.5], speed_m_s: 2.14, yaw_deg: -14}
 sim:
-  time_limit_s: 59
+  time_limit_s: 64
   seed: 1
   wind: {mean_ned_m_s: [2.222, -0.412, 0.0], gust_std_m_s: 0.8, gust_tau_s: 2}
   esc_telemetry: "10hz"

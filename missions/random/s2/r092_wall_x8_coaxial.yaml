@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-4.723, -7.245, -1.5], speed_m_s: 1.35, yaw_deg: -35.5}
 sim:
-  time_limit_s: 61
+  time_limit_s: 66
   seed: 1
   wind: {mean_ned_m_s: [-0.224, 0.39, 0.0], gust_std_m_s: 0.59, gust_tau_s: 2}
   esc_telemetry: "full"

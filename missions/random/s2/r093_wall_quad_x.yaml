@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-0.342, -8.511, -1.5], speed_m_s: 0.79, yaw_deg: -58.2}
 sim:
-  time_limit_s: 65
+  time_limit_s: 71
   seed: 1
   wind: {mean_ned_m_s: [0.12, -0.761, 0.0], gust_std_m_s: 0.56, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [-4.857, 4.739, -1.5], speed_m_s: 0.64, yaw_deg: 146.6}
     - {position_m: [-6.697, 9.178, -1.5], speed_m_s: 0.64, yaw_deg: 146.6}
 sim:
-  time_limit_s: 103
+  time_limit_s: 105
   seed: 1
   wind: {mean_ned_m_s: [-1.093, -0.246, 0.0], gust_std_m_s: 0.66, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [1.157, -7.141, -1.5], speed_m_s: 0.95, yaw_deg: -5.7}
     - {position_m: [0.246, -12.35, -1.5], speed_m_s: 0.95, yaw_deg: -5.7}
 sim:
-  time_limit_s: 98
+  time_limit_s: 100
   seed: 1
   wind: {mean_ned_m_s: [2.515, 0.769, 0.0], gust_std_m_s: 0.7, gust_tau_s: 2}
   esc_telemetry: "10hz"

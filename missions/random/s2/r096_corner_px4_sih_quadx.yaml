@@ -16,7 +16,7 @@ mission:
     - {position_m: [1.593, -8.768, -1.5], speed_m_s: 2.49, yaw_deg: -32.5}
     - {position_m: [1.445, -9.058, -1.5], speed_m_s: 2.49, yaw_deg: -32.5}
 sim:
-  time_limit_s: 89
+  time_limit_s: 94
   seed: 1
   wind: {mean_ned_m_s: [-0.675, 0.711, 0.0], gust_std_m_s: 0.99, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-6.387, 4.341, -1.5], speed_m_s: 1.46, yaw_deg: -161.8}
 sim:
-  time_limit_s: 60
+  time_limit_s: 64
   seed: 1
   wind: {mean_ned_m_s: [1.086, -1.385, 0.0], gust_std_m_s: 0, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [7.166, -1.576, -1.5], speed_m_s: 2.47, yaw_deg: 32.1}
     - {position_m: [11.504, -3.924, -1.5], speed_m_s: 2.47, yaw_deg: 32.1}
 sim:
-  time_limit_s: 90
+  time_limit_s: 96
   seed: 1
   wind: {mean_ned_m_s: [0.005, 0.68, 0.0], gust_std_m_s: 0.31, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [-3.816, 5.101, -1.5], speed_m_s: 1.54, yaw_deg: 158.6}
     - {position_m: [-7.556, 8.286, -1.5], speed_m_s: 1.54, yaw_deg: 158.6}
 sim:
-  time_limit_s: 92
+  time_limit_s: 97
   seed: 1
   wind: {mean_ned_m_s: [-0.956, -0.327, 0.0], gust_std_m_s: 0.22, gust_tau_s: 2}
   esc_telemetry: "off"

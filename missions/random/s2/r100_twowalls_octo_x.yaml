@@ -16,7 +16,7 @@ mission:
     - {position_m: [6.104, 4.684, -1.5], speed_m_s: 0.93, yaw_deg: 103.6}
     - {position_m: [10.711, 8.303, -1.5], speed_m_s: 0.93, yaw_deg: 103.6}
 sim:
-  time_limit_s: 99
+  time_limit_s: 103
   seed: 1
   wind: {mean_ned_m_s: [1.63, -0.406, 0.0], gust_std_m_s: 0.3, gust_tau_s: 2}
   esc_telemetry: "off"

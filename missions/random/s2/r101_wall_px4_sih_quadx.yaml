@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [5.467, -7.47, -1.5], speed_m_s: 2.54, yaw_deg: -20.7}
 sim:
-  time_limit_s: 59
+  time_limit_s: 64
   seed: 1
   wind: {mean_ned_m_s: [0.117, -0.424, 0.0], gust_std_m_s: 0.19, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [-6.367, 7.376, -1.5], speed_m_s: 1.73, yaw_deg: 178.6}
     - {position_m: [-5.404, 12.175, -1.5], speed_m_s: 1.73, yaw_deg: 178.6}
 sim:
-  time_limit_s: 93
+  time_limit_s: 101
   seed: 1
   wind: {mean_ned_m_s: [0.495, -2.144, 0.0], gust_std_m_s: 0.6, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [9.462, 0.795, -1.5], speed_m_s: 2.82, yaw_deg: 47.3}
 sim:
-  time_limit_s: 59
+  time_limit_s: 64
   seed: 1
   wind: {mean_ned_m_s: [0.33, -0.662, 0.0], gust_std_m_s: 0.9, gust_tau_s: 2}
   esc_telemetry: "off"

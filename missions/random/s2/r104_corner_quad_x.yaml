@@ -16,7 +16,7 @@ mission:
     - {position_m: [6.229, -5.008, -1.5], speed_m_s: 1.72, yaw_deg: 13.2}
     - {position_m: [6.686, -3.601, -1.5], speed_m_s: 1.72, yaw_deg: 13.2}
 sim:
-  time_limit_s: 90
+  time_limit_s: 95
   seed: 1
   wind: {mean_ned_m_s: [-0.206, -0.283, 0.0], gust_std_m_s: 0.25, gust_tau_s: 2}
   esc_telemetry: "off"

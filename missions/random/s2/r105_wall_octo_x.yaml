@@ -15,7 +15,7 @@ mission:
     - {position_m: [8.286, 2.376, -1.5], speed_m_s: 1.06, yaw_deg: 50.5}
     - {position_m: [8.372, 2.21, -1.5], speed_m_s: 1.06, yaw_deg: 50.5}
 sim:
-  time_limit_s: 63
+  time_limit_s: 65
   seed: 1
   wind: {mean_ned_m_s: [-2.564, -0.668, 0.0], gust_std_m_s: 0.84, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-9.17, -3.428, -1.5], speed_m_s: 2.97, yaw_deg: -113.8}
 sim:
-  time_limit_s: 59
+  time_limit_s: 64
   seed: 1
   wind: {mean_ned_m_s: [-1.405, 1.324, 0.0], gust_std_m_s: 0.65, gust_tau_s: 2}
   esc_telemetry: "full"

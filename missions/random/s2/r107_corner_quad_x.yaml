@@ -16,7 +16,7 @@ mission:
     - {position_m: [3.16, 7.031, -1.5], speed_m_s: 0.61, yaw_deg: 97.8}
     - {position_m: [1.628, 6.884, -1.5], speed_m_s: 0.61, yaw_deg: 97.8}
 sim:
-  time_limit_s: 100
+  time_limit_s: 101
   seed: 1
   wind: {mean_ned_m_s: [-0.02, -0.004, 0.0], gust_std_m_s: 0.65, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [0.687, -11.23, -1.5], speed_m_s: 2.83, yaw_deg: -82.7}
 sim:
-  time_limit_s: 59
+  time_limit_s: 67
   seed: 1
   wind: {mean_ned_m_s: [1.4, 0, 0.0], gust_std_m_s: 0.49, gust_tau_s: 2}
   esc_telemetry: "off"

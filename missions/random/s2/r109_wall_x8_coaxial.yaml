@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [6.357, 5.297, -1.5], speed_m_s: 0.45, yaw_deg: 109.8}
 sim:
-  time_limit_s: 73
+  time_limit_s: 80
   seed: 1
   wind: {mean_ned_m_s: [1.79, 1.507, 0.0], gust_std_m_s: 0.06, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [-8.317, -4.311, -1.5], speed_m_s: 2.42, yaw_deg: -130}
     - {position_m: [-7.68, -5.552, -1.5], speed_m_s: 2.42, yaw_deg: -130}
 sim:
-  time_limit_s: 90
+  time_limit_s: 96
   seed: 1
   wind: {mean_ned_m_s: [0.512, -0.521, 0.0], gust_std_m_s: 0.29, gust_tau_s: 2}
   esc_telemetry: "off"

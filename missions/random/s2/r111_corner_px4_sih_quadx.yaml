@@ -16,7 +16,7 @@ mission:
     - {position_m: [-4.56, 6.345, -1.5], speed_m_s: 1.65, yaw_deg: 142.9}
     - {position_m: [-4.264, 7.866, -1.5], speed_m_s: 1.65, yaw_deg: 142.9}
 sim:
-  time_limit_s: 91
+  time_limit_s: 96
   seed: 1
   wind: {mean_ned_m_s: [0.249, -0.128, 0.0], gust_std_m_s: 0.25, gust_tau_s: 2}
   esc_telemetry: "10hz"

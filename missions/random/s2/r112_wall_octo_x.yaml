@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [8.369, -1.871, -1.5], speed_m_s: 0.54, yaw_deg: 42.1}
 sim:
-  time_limit_s: 71
+  time_limit_s: 77
   seed: 1
   wind: {mean_ned_m_s: [2.7, 0.231, 0.0], gust_std_m_s: 0.93, gust_tau_s: 2}
   esc_telemetry: "10hz"

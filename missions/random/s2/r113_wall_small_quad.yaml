@@ -15,7 +15,7 @@ mission:
     - {position_m: [-1.934, -7.372, -1.5], speed_m_s: 1.22, yaw_deg: -96.5}
     - {position_m: [-2.154, -7.362, -1.5], speed_m_s: 1.22, yaw_deg: -96.5}
 sim:
-  time_limit_s: 61
+  time_limit_s: 64
   seed: 1
   wind: {mean_ned_m_s: [-0.32, 1.188, 0.0], gust_std_m_s: 0.62, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-6.687, 4.77, -1.5], speed_m_s: 0.5, yaw_deg: 147.3}
 sim:
-  time_limit_s: 71
+  time_limit_s: 74
   seed: 1
   wind: {mean_ned_m_s: [-1.408, -0.518, 0.0], gust_std_m_s: 0.41, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [-0.75, -7.648, -1.5], speed_m_s: 1.63, yaw_deg: -56.1}
     - {position_m: [-1.105, -7.108, -1.5], speed_m_s: 1.63, yaw_deg: -56.1}
 sim:
-  time_limit_s: 90
+  time_limit_s: 93
   seed: 1
   wind: {mean_ned_m_s: [0.116, -0.517, 0.0], gust_std_m_s: 0.19, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -15,7 +15,7 @@ mission:
     - {position_m: [1.85, -7.476, -1.5], speed_m_s: 0.62, yaw_deg: -50.4}
     - {position_m: [2.268, -7.44, -1.5], speed_m_s: 0.62, yaw_deg: -50.4}
 sim:
-  time_limit_s: 68
+  time_limit_s: 69
   seed: 1
   wind: {mean_ned_m_s: [1.098, -0.947, 0.0], gust_std_m_s: 0.24, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [3.191, 7.857, -1.5], speed_m_s: 2.26, yaw_deg: 85.7}
 sim:
-  time_limit_s: 59
+  time_limit_s: 61
   seed: 1
   wind: {mean_ned_m_s: [0.044, 0.024, 0.0], gust_std_m_s: 0.69, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -15,7 +15,7 @@ mission:
     - {position_m: [-4.249, 7.572, -1.5], speed_m_s: 1.32, yaw_deg: 147.4}
     - {position_m: [-4.427, 7.514, -1.5], speed_m_s: 1.32, yaw_deg: 147.4}
 sim:
-  time_limit_s: 62
+  time_limit_s: 65
   seed: 1
   wind: {mean_ned_m_s: [-0.549, -1.299, 0.0], gust_std_m_s: 0.13, gust_tau_s: 2}
   esc_telemetry: "10hz"

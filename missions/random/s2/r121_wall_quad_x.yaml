@@ -15,7 +15,7 @@ mission:
     - {position_m: [-3.875, 6.658, -1.5], speed_m_s: 1.14, yaw_deg: 165.4}
     - {position_m: [-4.735, 6.16, -1.5], speed_m_s: 1.14, yaw_deg: 165.4}
 sim:
-  time_limit_s: 62
+  time_limit_s: 64
   seed: 1
   wind: {mean_ned_m_s: [1.237, -1.722, 0.0], gust_std_m_s: 0.56, gust_tau_s: 2}
   esc_telemetry: "full"

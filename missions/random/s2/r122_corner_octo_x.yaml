@@ -16,7 +16,7 @@ mission:
     - {position_m: [-5.794, -6.93, -1.5], speed_m_s: 0.71, yaw_deg: -70}
     - {position_m: [-5.88, -7.562, -1.5], speed_m_s: 0.71, yaw_deg: -70}
 sim:
-  time_limit_s: 98
+  time_limit_s: 104
   seed: 1
   wind: {mean_ned_m_s: [-0.067, -1.418, 0.0], gust_std_m_s: 0.24, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [2.249, -7.844, -1.5], speed_m_s: 1.67, yaw_deg: -61.6}
 sim:
-  time_limit_s: 60
+  time_limit_s: 64
   seed: 1
   wind: {mean_ned_m_s: [-0.197, 1.163, 0.0], gust_std_m_s: 0.47, gust_tau_s: 2}
   esc_telemetry: "full"

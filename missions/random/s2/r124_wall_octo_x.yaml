@@ -15,7 +15,7 @@ mission:
     - {position_m: [6.622, -6.576, -1.5], speed_m_s: 2.24, yaw_deg: -32.2}
     - {position_m: [7.17, -6.091, -1.5], speed_m_s: 2.24, yaw_deg: -32.2}
 sim:
-  time_limit_s: 60
+  time_limit_s: 65
   seed: 1
   wind: {mean_ned_m_s: [-0.744, -2.875, 0.0], gust_std_m_s: 0.75, gust_tau_s: 2}
   esc_telemetry: "full"

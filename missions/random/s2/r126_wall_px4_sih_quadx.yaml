@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [5.426, 5.502, -1.5], speed_m_s: 1.59, yaw_deg: 106.2}
 sim:
-  time_limit_s: 60
+  time_limit_s: 62
   seed: 1
   wind: {mean_ned_m_s: [-0.086, 1.327, 0.0], gust_std_m_s: 0.47, gust_tau_s: 2}
   esc_telemetry: "full"

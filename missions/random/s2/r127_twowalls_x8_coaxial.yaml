@@ -16,7 +16,7 @@ mission:
     - {position_m: [-6.958, -3.809, -1.5], speed_m_s: 1.58, yaw_deg: -82.2}
     - {position_m: [-12.46, -4.506, -1.5], speed_m_s: 1.58, yaw_deg: -82.2}
 sim:
-  time_limit_s: 93
+  time_limit_s: 99
   seed: 1
   wind: {mean_ned_m_s: [1.264, 1.196, 0.0], gust_std_m_s: 0.03, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -15,7 +15,7 @@ mission:
     - {position_m: [-5.576, 5.31, -1.5], speed_m_s: 1.4, yaw_deg: 176.5}
     - {position_m: [-5.069, 5.908, -1.5], speed_m_s: 1.4, yaw_deg: 176.5}
 sim:
-  time_limit_s: 61
+  time_limit_s: 63
   seed: 1
   wind: {mean_ned_m_s: [-0.074, 2.239, 0.0], gust_std_m_s: 0.99, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [-3.936, -6.628, -1.5], speed_m_s: 0.34, yaw_deg: -72.6}
     - {position_m: [-5.388, -5.352, -1.5], speed_m_s: 0.34, yaw_deg: -72.6}
 sim:
-  time_limit_s: 113
+  time_limit_s: 118
   seed: 1
   wind: {mean_ned_m_s: [1.104, -2.254, 0.0], gust_std_m_s: 0.11, gust_tau_s: 2}
   esc_telemetry: "10hz"

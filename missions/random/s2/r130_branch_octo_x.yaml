@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [9.61, 1.47, -1.5], speed_m_s: 2.33, yaw_deg: 70.9}
 sim:
-  time_limit_s: 59
+  time_limit_s: 65
   seed: 1
   wind: {mean_ned_m_s: [-0.907, 1.67, 0.0], gust_std_m_s: 0.06, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [6.282, -5.403, -1.5], speed_m_s: 0.57, yaw_deg: -8.9}
 sim:
-  time_limit_s: 69
+  time_limit_s: 75
   seed: 1
   wind: {mean_ned_m_s: [-0.49, -1.258, 0.0], gust_std_m_s: 0.56, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -15,7 +15,7 @@ mission:
     - {position_m: [-7.623, -1.058, -1.5], speed_m_s: 1.54, yaw_deg: -132.3}
     - {position_m: [-7.72, -0.77, -1.5], speed_m_s: 1.54, yaw_deg: -132.3}
 sim:
-  time_limit_s: 60
+  time_limit_s: 63
   seed: 1
   wind: {mean_ned_m_s: [-0.959, -1.18, 0.0], gust_std_m_s: 0.75, gust_tau_s: 2}
   esc_telemetry: "10hz"

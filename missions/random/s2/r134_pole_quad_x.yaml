@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [8.831, -3.425, -1.5], speed_m_s: 2.78, yaw_deg: 68.5}
 sim:
-  time_limit_s: 59
+  time_limit_s: 61
   seed: 1
   wind: {mean_ned_m_s: [0.474, -0.812, 0.0], gust_std_m_s: 0.25, gust_tau_s: 2}
   esc_telemetry: "full"

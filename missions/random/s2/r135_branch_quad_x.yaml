@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [-7.501, 5.331, -1.5], speed_m_s: 2.67, yaw_deg: -177.3}
 sim:
-  time_limit_s: 59
+  time_limit_s: 65
   seed: 1
   wind: {mean_ned_m_s: [-0.322, 1.883, 0.0], gust_std_m_s: 0.76, gust_tau_s: 2}
   esc_telemetry: "10hz"

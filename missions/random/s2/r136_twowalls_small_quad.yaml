@@ -16,7 +16,7 @@ mission:
     - {position_m: [-5.504, 4.133, -1.5], speed_m_s: 1.16, yaw_deg: -129.4}
     - {position_m: [-10.283, 5.997, -1.5], speed_m_s: 1.16, yaw_deg: -129.4}
 sim:
-  time_limit_s: 95
+  time_limit_s: 98
   seed: 1
   wind: {mean_ned_m_s: [0.005, -0.3, 0.0], gust_std_m_s: 0.49, gust_tau_s: 2}
   esc_telemetry: "full"

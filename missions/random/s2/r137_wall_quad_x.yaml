@@ -15,7 +15,7 @@ mission:
     - {position_m: [-3.933, 6.572, -1.5], speed_m_s: 0.75, yaw_deg: 127.1}
     - {position_m: [-4.334, 6.409, -1.5], speed_m_s: 0.75, yaw_deg: 127.1}
 sim:
-  time_limit_s: 65
+  time_limit_s: 68
   seed: 1
   wind: {mean_ned_m_s: [0.079, 0.104, 0.0], gust_std_m_s: 0.32, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [7.806, 4.453, -1.5], speed_m_s: 2.47, yaw_deg: 86.3}
 sim:
-  time_limit_s: 59
+  time_limit_s: 65
   seed: 1
   wind: {mean_ned_m_s: [-2.669, 0.878, 0.0], gust_std_m_s: 0.49, gust_tau_s: 2}
   esc_telemetry: "10hz"

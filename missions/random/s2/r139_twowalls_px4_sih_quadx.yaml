@@ -16,7 +16,7 @@ mission:
     - {position_m: [-8.241, 2.394, -1.5], speed_m_s: 2.98, yaw_deg: -176.3}
     - {position_m: [-12.99, 2.142, -1.5], speed_m_s: 2.98, yaw_deg: -176.3}
 sim:
-  time_limit_s: 90
+  time_limit_s: 96
   seed: 1
   wind: {mean_ned_m_s: [0.715, 2.614, 0.0], gust_std_m_s: 0.3, gust_tau_s: 2}
   esc_telemetry: "10hz"

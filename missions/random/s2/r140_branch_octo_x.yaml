@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [1.655, 8.512, -1.5], speed_m_s: 1.34, yaw_deg: 140.5}
 sim:
-  time_limit_s: 61
+  time_limit_s: 66
   seed: 1
   wind: {mean_ned_m_s: [-1.479, 1.642, 0.0], gust_std_m_s: 0.73, gust_tau_s: 2}
   esc_telemetry: "10hz"

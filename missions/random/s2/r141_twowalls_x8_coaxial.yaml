@@ -16,7 +16,7 @@ mission:
     - {position_m: [-8.159, -1.974, -1.5], speed_m_s: 2.57, yaw_deg: -112.5}
     - {position_m: [-13.431, -1.97, -1.5], speed_m_s: 2.57, yaw_deg: -112.5}
 sim:
-  time_limit_s: 90
+  time_limit_s: 97
   seed: 1
   wind: {mean_ned_m_s: [1.862, 1.786, 0.0], gust_std_m_s: 0.32, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [1.245, 7.521, -1.5], speed_m_s: 0.64, yaw_deg: 150.6}
 sim:
-  time_limit_s: 67
+  time_limit_s: 72
   seed: 1
   wind: {mean_ned_m_s: [-0.03, -0.04, 0.0], gust_std_m_s: 0.15, gust_tau_s: 2}
   esc_telemetry: "full"

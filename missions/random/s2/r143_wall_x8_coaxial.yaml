@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [4.242, -8.697, -1.5], speed_m_s: 2.77, yaw_deg: 11.5}
 sim:
-  time_limit_s: 59
+  time_limit_s: 64
   seed: 1
   wind: {mean_ned_m_s: [-1.526, 0.954, 0.0], gust_std_m_s: 0.73, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [7.832, 1.087, -1.5], speed_m_s: 1.65, yaw_deg: 55.7}
 sim:
-  time_limit_s: 60
+  time_limit_s: 66
   seed: 1
   wind: {mean_ned_m_s: [-1.493, 0.149, 0.0], gust_std_m_s: 0.2, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-9.851, -0.931, -1.5], speed_m_s: 1.21, yaw_deg: -85.6}
 sim:
-  time_limit_s: 63
+  time_limit_s: 67
   seed: 1
   wind: {mean_ned_m_s: [0.107, 1.396, 0.0], gust_std_m_s: 0.92, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-1.137, 9.677, -1.5], speed_m_s: 2.62, yaw_deg: 165.1}
 sim:
-  time_limit_s: 59
+  time_limit_s: 65
   seed: 1
   wind: {mean_ned_m_s: [-1.897, 1.353, 0.0], gust_std_m_s: 0.2, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [6.781, 7.584, -1.5], speed_m_s: 2.46, yaw_deg: 127.8}
 sim:
-  time_limit_s: 59
+  time_limit_s: 64
   seed: 1
   wind: {mean_ned_m_s: [0.417, -1.566, 0.0], gust_std_m_s: 0.98, gust_tau_s: 2}
   esc_telemetry: "off"

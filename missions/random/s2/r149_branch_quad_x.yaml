@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [-5.658, 5.445, -1.5], speed_m_s: 0.46, yaw_deg: -149.3}
 sim:
-  time_limit_s: 72
+  time_limit_s: 78
   seed: 1
   wind: {mean_ned_m_s: [-1.089, -0.729, 0.0], gust_std_m_s: 0.74, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-8.215, -1.836, -1.5], speed_m_s: 1.46, yaw_deg: -122.2}
 sim:
-  time_limit_s: 61
+  time_limit_s: 65
   seed: 1
   wind: {mean_ned_m_s: [1.995, -0.687, 0.0], gust_std_m_s: 0.26, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -15,7 +15,7 @@ mission:
     - {position_m: [-6.986, 5.399, -1.5], speed_m_s: 2.47, yaw_deg: 166.2}
     - {position_m: [-6.613, 5.976, -1.5], speed_m_s: 2.47, yaw_deg: 166.2}
 sim:
-  time_limit_s: 59
+  time_limit_s: 63
   seed: 1
   wind: {mean_ned_m_s: [0.066, 0.075, 0.0], gust_std_m_s: 0.39, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [1.755, -9.471, -1.5], speed_m_s: 2.57, yaw_deg: -20.5}
 sim:
-  time_limit_s: 59
+  time_limit_s: 63
   seed: 1
   wind: {mean_ned_m_s: [0.328, 1.06, 0.0], gust_std_m_s: 0.36, gust_tau_s: 2}
   esc_telemetry: "10hz"

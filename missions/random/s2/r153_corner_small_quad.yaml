@@ -16,7 +16,7 @@ mission:
     - {position_m: [4.953, -6.767, -1.5], speed_m_s: 2.16, yaw_deg: -32.5}
     - {position_m: [5.961, -5.84, -1.5], speed_m_s: 2.16, yaw_deg: -32.5}
 sim:
-  time_limit_s: 90
+  time_limit_s: 94
   seed: 1
   wind: {mean_ned_m_s: [1.645, -1.594, 0.0], gust_std_m_s: 0.73, gust_tau_s: 2}
   esc_telemetry: "full"

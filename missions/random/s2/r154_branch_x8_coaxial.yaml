@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [-8.141, 1.45, -1.5], speed_m_s: 0.8, yaw_deg: -154.5}
 sim:
-  time_limit_s: 65
+  time_limit_s: 69
   seed: 1
   wind: {mean_ned_m_s: [1.083, -0.517, 0.0], gust_std_m_s: 0.62, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [8.558, -2.649, -1.5], speed_m_s: 2.01, yaw_deg: -6.4}
 sim:
-  time_limit_s: 59
+  time_limit_s: 62
   seed: 1
   wind: {mean_ned_m_s: [1.239, -1.135, 0.0], gust_std_m_s: 0.08, gust_tau_s: 2}
   esc_telemetry: "off"

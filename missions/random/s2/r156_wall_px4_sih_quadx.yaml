@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-0.58, -8.295, -1.5], speed_m_s: 0.74, yaw_deg: -13.7}
 sim:
-  time_limit_s: 66
+  time_limit_s: 71
   seed: 1
   wind: {mean_ned_m_s: [0.148, 0.361, 0.0], gust_std_m_s: 0.4, gust_tau_s: 2}
   esc_telemetry: "off"

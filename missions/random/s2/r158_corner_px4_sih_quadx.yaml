@@ -16,7 +16,7 @@ mission:
     - {position_m: [1.897, -8.848, -1.5], speed_m_s: 2.45, yaw_deg: -57.3}
     - {position_m: [0.554, -8.581, -1.5], speed_m_s: 2.45, yaw_deg: -57.3}
 sim:
-  time_limit_s: 89
+  time_limit_s: 94
   seed: 1
   wind: {mean_ned_m_s: [-1.186, -1.354, 0.0], gust_std_m_s: 0.23, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [2.116, 8.615, -1.5], speed_m_s: 0.66, yaw_deg: 92.7}
     - {position_m: [1.165, 8.68, -1.5], speed_m_s: 0.66, yaw_deg: 92.7}
 sim:
-  time_limit_s: 100
+  time_limit_s: 103
   seed: 1
   wind: {mean_ned_m_s: [-1.508, -0.071, 0.0], gust_std_m_s: 0.06, gust_tau_s: 2}
   esc_telemetry: "10hz"

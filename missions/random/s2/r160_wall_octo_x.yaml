@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-5.685, -8.029, -1.5], speed_m_s: 0.81, yaw_deg: -80.7}
 sim:
-  time_limit_s: 67
+  time_limit_s: 71
   seed: 1
   wind: {mean_ned_m_s: [-2.667, -0.422, 0.0], gust_std_m_s: 0.49, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [5.351, 7.205, -1.5], speed_m_s: 2.48, yaw_deg: 118.5}
 sim:
-  time_limit_s: 59
+  time_limit_s: 61
   seed: 1
   wind: {mean_ned_m_s: [-2.754, 0.606, 0.0], gust_std_m_s: 0.47, gust_tau_s: 2}
   esc_telemetry: "off"

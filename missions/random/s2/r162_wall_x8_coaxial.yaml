@@ -15,7 +15,7 @@ mission:
     - {position_m: [7.296, 3.433, -1.5], speed_m_s: 1.1, yaw_deg: 67.6}
     - {position_m: [7.637, 2.837, -1.5], speed_m_s: 1.1, yaw_deg: 67.6}
 sim:
-  time_limit_s: 63
+  time_limit_s: 64
   seed: 1
   wind: {mean_ned_m_s: [1.634, -0.97, 0.0], gust_std_m_s: 0.51, gust_tau_s: 2}
   esc_telemetry: "off"

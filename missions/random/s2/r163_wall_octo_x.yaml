@@ -15,7 +15,7 @@ mission:
     - {position_m: [-8.527, -1.565, -1.5], speed_m_s: 1.1, yaw_deg: -124.6}
     - {position_m: [-8.517, -1.93, -1.5], speed_m_s: 1.1, yaw_deg: -124.6}
 sim:
-  time_limit_s: 63
+  time_limit_s: 66
   seed: 1
   wind: {mean_ned_m_s: [-0.084, -0.604, 0.0], gust_std_m_s: 0.25, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [-5.273, -8.916, -1.5], speed_m_s: 0.96, yaw_deg: -110.9}
     - {position_m: [-10.6, -10.625, -1.5], speed_m_s: 0.96, yaw_deg: -110.9}
 sim:
-  time_limit_s: 101
+  time_limit_s: 104
   seed: 1
   wind: {mean_ned_m_s: [0.046, -0.038, 0.0], gust_std_m_s: 0.75, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -15,7 +15,7 @@ mission:
     - {position_m: [-3.69, 6.881, -1.5], speed_m_s: 1.83, yaw_deg: -175.9}
     - {position_m: [-3.968, 6.795, -1.5], speed_m_s: 1.83, yaw_deg: -175.9}
 sim:
-  time_limit_s: 59
+  time_limit_s: 63
   seed: 1
   wind: {mean_ned_m_s: [1.276, -1.078, 0.0], gust_std_m_s: 0.71, gust_tau_s: 2}
   esc_telemetry: "10hz"

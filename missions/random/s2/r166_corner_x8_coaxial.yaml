@@ -16,7 +16,7 @@ mission:
     - {position_m: [-7.492, -6.353, -1.5], speed_m_s: 2.77, yaw_deg: -102.7}
     - {position_m: [-7.041, -7.067, -1.5], speed_m_s: 2.77, yaw_deg: -102.7}
 sim:
-  time_limit_s: 89
+  time_limit_s: 95
   seed: 1
   wind: {mean_ned_m_s: [-0.069, 0.04, 0.0], gust_std_m_s: 0.15, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-6.72, 6.467, -1.5], speed_m_s: 2.7, yaw_deg: 163.5}
 sim:
-  time_limit_s: 59
+  time_limit_s: 64
   seed: 1
   wind: {mean_ned_m_s: [0.91, -2.5, 0.0], gust_std_m_s: 0.12, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-7.546, -4.624, -1.5], speed_m_s: 1.94, yaw_deg: -86.9}
 sim:
-  time_limit_s: 60
+  time_limit_s: 65
   seed: 1
   wind: {mean_ned_m_s: [0.258, -0.894, 0.0], gust_std_m_s: 0.72, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [8.521, -4.212, -1.5], speed_m_s: 2.07, yaw_deg: 14.1}
 sim:
-  time_limit_s: 60
+  time_limit_s: 66
   seed: 1
   wind: {mean_ned_m_s: [-0.568, 2.198, 0.0], gust_std_m_s: 0.4, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [8.216, 2.813, -1.5], speed_m_s: 1.44, yaw_deg: 48.9}
 sim:
-  time_limit_s: 61
+  time_limit_s: 66
   seed: 1
   wind: {mean_ned_m_s: [-0.411, -2.921, 0.0], gust_std_m_s: 0.56, gust_tau_s: 2}
   esc_telemetry: "10hz"

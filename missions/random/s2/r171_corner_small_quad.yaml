@@ -16,7 +16,7 @@ mission:
     - {position_m: [-8.542, -1.614, -1.5], speed_m_s: 2.17, yaw_deg: -82.4}
     - {position_m: [-9.479, -1.384, -1.5], speed_m_s: 2.17, yaw_deg: -82.4}
 sim:
-  time_limit_s: 89
+  time_limit_s: 96
   seed: 1
   wind: {mean_ned_m_s: [-2.459, 0.988, 0.0], gust_std_m_s: 0.39, gust_tau_s: 2}
   esc_telemetry: "off"

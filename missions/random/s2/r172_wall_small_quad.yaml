@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [8.646, 1.261, -1.5], speed_m_s: 2.35, yaw_deg: 44.4}
 sim:
-  time_limit_s: 59
+  time_limit_s: 64
   seed: 1
   wind: {mean_ned_m_s: [1.18, -0.635, 0.0], gust_std_m_s: 0.68, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [-1.301, 7.692, -1.5], speed_m_s: 1.09, yaw_deg: 105.9}
     - {position_m: [-1.986, 7.796, -1.5], speed_m_s: 1.09, yaw_deg: 105.9}
 sim:
-  time_limit_s: 93
+  time_limit_s: 95
   seed: 1
   wind: {mean_ned_m_s: [0.094, 2.338, 0.0], gust_std_m_s: 0.54, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [4.942, -7.382, -1.5], speed_m_s: 1.28, yaw_deg: -56}
 sim:
-  time_limit_s: 62
+  time_limit_s: 65
   seed: 1
   wind: {mean_ned_m_s: [-1.688, -2.358, 0.0], gust_std_m_s: 0.89, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -15,7 +15,7 @@ mission:
     - {position_m: [-9.249, 0.874, -1.5], speed_m_s: 2.17, yaw_deg: -131.3}
     - {position_m: [-9.297, 0.716, -1.5], speed_m_s: 2.17, yaw_deg: -131.3}
 sim:
-  time_limit_s: 59
+  time_limit_s: 63
   seed: 1
   wind: {mean_ned_m_s: [0.767, 0.857, 0.0], gust_std_m_s: 0.7, gust_tau_s: 2}
   esc_telemetry: "full"

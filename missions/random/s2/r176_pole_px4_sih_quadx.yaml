@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [7.323, -2.464, -1.5], speed_m_s: 1.32, yaw_deg: 50.9}
 sim:
-  time_limit_s: 61
+  time_limit_s: 62
   seed: 1
   wind: {mean_ned_m_s: [0.151, 0.078, 0.0], gust_std_m_s: 0.51, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [7.807, -0.876, -1.5], speed_m_s: 0.96, yaw_deg: 37.5}
 sim:
-  time_limit_s: 63
+  time_limit_s: 66
   seed: 1
   wind: {mean_ned_m_s: [2.293, 0.741, 0.0], gust_std_m_s: 0.05, gust_tau_s: 2}
   esc_telemetry: "off"

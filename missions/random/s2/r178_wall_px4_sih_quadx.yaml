@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-7.559, 5.157, -1.5], speed_m_s: 2.46, yaw_deg: 152.3}
 sim:
-  time_limit_s: 59
+  time_limit_s: 63
   seed: 1
   wind: {mean_ned_m_s: [-0.017, -0.068, 0.0], gust_std_m_s: 0.9, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-3.246, -6.993, -1.5], speed_m_s: 1.31, yaw_deg: -41.4}
 sim:
-  time_limit_s: 61
+  time_limit_s: 64
   seed: 1
   wind: {mean_ned_m_s: [-0.629, 0.329, 0.0], gust_std_m_s: 0.87, gust_tau_s: 2}
   esc_telemetry: "off"

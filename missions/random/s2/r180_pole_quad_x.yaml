@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [7.044, 3.21, -1.5], speed_m_s: 1.35, yaw_deg: 114.1}
 sim:
-  time_limit_s: 61
+  time_limit_s: 62
   seed: 1
   wind: {mean_ned_m_s: [-0.301, 0.996, 0.0], gust_std_m_s: 0.88, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [11.622, 8.078, -1.5], speed_m_s: 2.69, yaw_deg: 66.7}
     - {position_m: [11.402, 13.275, -1.5], speed_m_s: 2.69, yaw_deg: 66.7}
 sim:
-  time_limit_s: 92
+  time_limit_s: 104
   seed: 1
   wind: {mean_ned_m_s: [-1.543, -1.825, 0.0], gust_std_m_s: 0.84, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-0.033, -9.381, -1.5], speed_m_s: 2.5, yaw_deg: -34.5}
 sim:
-  time_limit_s: 59
+  time_limit_s: 62
   seed: 1
   wind: {mean_ned_m_s: [0.503, 0.166, 0.0], gust_std_m_s: 0.56, gust_tau_s: 2}
   esc_telemetry: "10hz"

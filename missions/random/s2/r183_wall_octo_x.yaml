@@ -15,7 +15,7 @@ mission:
     - {position_m: [-6.695, -6.861, -1.5], speed_m_s: 2.34, yaw_deg: -106.1}
     - {position_m: [-6.211, -7.401, -1.5], speed_m_s: 2.34, yaw_deg: -106.1}
 sim:
-  time_limit_s: 59
+  time_limit_s: 64
   seed: 1
   wind: {mean_ned_m_s: [-0.613, 0.338, 0.0], gust_std_m_s: 0.31, gust_tau_s: 2}
   esc_telemetry: "full"

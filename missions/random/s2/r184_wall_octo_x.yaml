@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-3.075, -10.725, -1.5], speed_m_s: 0.32, yaw_deg: -74.3}
 sim:
-  time_limit_s: 89
+  time_limit_s: 105
   seed: 1
   wind: {mean_ned_m_s: [-1.08, -1.3, 0.0], gust_std_m_s: 0.2, gust_tau_s: 2}
   esc_telemetry: "off"

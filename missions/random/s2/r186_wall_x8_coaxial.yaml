@@ -15,7 +15,7 @@ mission:
     - {position_m: [-4.099, 6.849, -1.5], speed_m_s: 1.17, yaw_deg: 136.9}
     - {position_m: [-3.425, 7.298, -1.5], speed_m_s: 1.17, yaw_deg: 136.9}
 sim:
-  time_limit_s: 62
+  time_limit_s: 64
   seed: 1
   wind: {mean_ned_m_s: [-0.837, -0.846, 0.0], gust_std_m_s: 0.6, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-1.566, 7.496, -1.5], speed_m_s: 1.28, yaw_deg: 164.5}
 sim:
-  time_limit_s: 61
+  time_limit_s: 62
   seed: 1
   wind: {mean_ned_m_s: [-0.695, -0.761, 0.0], gust_std_m_s: 0.08, gust_tau_s: 2}
   esc_telemetry: "off"

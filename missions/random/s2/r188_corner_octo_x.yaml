@@ -16,7 +16,7 @@ mission:
     - {position_m: [7.538, -4.23, -1.5], speed_m_s: 0.39, yaw_deg: 23.4}
     - {position_m: [7.533, -1.91, -1.5], speed_m_s: 0.39, yaw_deg: 23.4}
 sim:
-  time_limit_s: 113
+  time_limit_s: 116
   seed: 1
   wind: {mean_ned_m_s: [-2.082, 1.976, 0.0], gust_std_m_s: 0.83, gust_tau_s: 2}
   esc_telemetry: "10hz"

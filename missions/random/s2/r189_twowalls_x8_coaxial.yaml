@@ -16,7 +16,7 @@ mission:
     - {position_m: [-1.366, 7.746, -1.5], speed_m_s: 2.56, yaw_deg: 138.8}
     - {position_m: [0.435, 13.119, -1.5], speed_m_s: 2.56, yaw_deg: 138.8}
 sim:
-  time_limit_s: 90
+  time_limit_s: 96
   seed: 1
   wind: {mean_ned_m_s: [0.528, 1.275, 0.0], gust_std_m_s: 0.33, gust_tau_s: 2}
   esc_telemetry: "10hz"

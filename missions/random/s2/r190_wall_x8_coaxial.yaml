@@ -15,7 +15,7 @@ mission:
     - {position_m: [4.868, -8.534, -1.5], speed_m_s: 2.82, yaw_deg: -45.2}
     - {position_m: [5.334, -8.342, -1.5], speed_m_s: 2.82, yaw_deg: -45.2}
 sim:
-  time_limit_s: 59
+  time_limit_s: 64
   seed: 1
   wind: {mean_ned_m_s: [-2.762, 0.617, 0.0], gust_std_m_s: 0.18, gust_tau_s: 2}
   esc_telemetry: "10hz"

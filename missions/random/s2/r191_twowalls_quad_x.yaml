@@ -16,7 +16,7 @@ mission:
     - {position_m: [-5.979, -1.977, -1.5], speed_m_s: 1.03, yaw_deg: -95.1}
     - {position_m: [-10.746, -2.458, -1.5], speed_m_s: 1.03, yaw_deg: -95.1}
 sim:
-  time_limit_s: 96
+  time_limit_s: 98
   seed: 1
   wind: {mean_ned_m_s: [-0.872, -0.446, 0.0], gust_std_m_s: 0.3, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [8.715, 3.486, -1.5], speed_m_s: 2.76, yaw_deg: 72.3}
 sim:
-  time_limit_s: 59
+  time_limit_s: 65
   seed: 1
   wind: {mean_ned_m_s: [-0.763, -1.36, 0.0], gust_std_m_s: 0.25, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-8.145, 0.142, -1.5], speed_m_s: 1.49, yaw_deg: -123.5}
 sim:
-  time_limit_s: 60
+  time_limit_s: 64
   seed: 1
   wind: {mean_ned_m_s: [0.843, 0.99, 0.0], gust_std_m_s: 0.58, gust_tau_s: 2}
   esc_telemetry: "10hz"

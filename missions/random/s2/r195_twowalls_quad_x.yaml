@@ -16,7 +16,7 @@ mission:
     - {position_m: [2.086, 11.147, -1.5], speed_m_s: 2.97, yaw_deg: 107}
     - {position_m: [6.331, 14.309, -1.5], speed_m_s: 2.97, yaw_deg: 107}
 sim:
-  time_limit_s: 91
+  time_limit_s: 101
   seed: 1
   wind: {mean_ned_m_s: [0.15, -0.004, 0.0], gust_std_m_s: 0.21, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-8.524, 1.874, -1.5], speed_m_s: 2.33, yaw_deg: -157.6}
 sim:
-  time_limit_s: 59
+  time_limit_s: 61
   seed: 1
   wind: {mean_ned_m_s: [2.445, -0.569, 0.0], gust_std_m_s: 0.75, gust_tau_s: 2}
   esc_telemetry: "off"

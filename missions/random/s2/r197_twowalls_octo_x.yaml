@@ -16,7 +16,7 @@ mission:
     - {position_m: [-7.049, -0.518, -1.5], speed_m_s: 1.54, yaw_deg: -145.4}
     - {position_m: [-12.166, -1.462, -1.5], speed_m_s: 1.54, yaw_deg: -145.4}
 sim:
-  time_limit_s: 93
+  time_limit_s: 97
   seed: 1
   wind: {mean_ned_m_s: [0.346, 1.572, 0.0], gust_std_m_s: 0.9, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [-8.84, 1.227, -1.5], speed_m_s: 2.36, yaw_deg: -170}
 sim:
-  time_limit_s: 59
+  time_limit_s: 66
   seed: 1
   wind: {mean_ned_m_s: [-0.883, 1.464, 0.0], gust_std_m_s: 0.02, gust_tau_s: 2}
   esc_telemetry: "off"

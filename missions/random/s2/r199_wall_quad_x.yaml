@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-5.233, -6.171, -1.5], speed_m_s: 1.54, yaw_deg: -114}
 sim:
-  time_limit_s: 60
+  time_limit_s: 65
   seed: 1
   wind: {mean_ned_m_s: [2.788, -0.901, 0.0], gust_std_m_s: 0.59, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-0.08, -9.189, -1.5], speed_m_s: 2.46, yaw_deg: -7.2}
 sim:
-  time_limit_s: 59
+  time_limit_s: 64
   seed: 1
   wind: {mean_ned_m_s: [-0.89, -0.333, 0.0], gust_std_m_s: 0.56, gust_tau_s: 2}
   esc_telemetry: "10hz"

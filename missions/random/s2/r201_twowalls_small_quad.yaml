@@ -16,7 +16,7 @@ mission:
     - {position_m: [-1.475, -7.317, -1.5], speed_m_s: 0.79, yaw_deg: -24.6}
     - {position_m: [-4.233, -11.969, -1.5], speed_m_s: 0.79, yaw_deg: -24.6}
 sim:
-  time_limit_s: 101
+  time_limit_s: 105
   seed: 1
   wind: {mean_ned_m_s: [-0.079, 0.216, 0.0], gust_std_m_s: 0.24, gust_tau_s: 2}
   esc_telemetry: "off"

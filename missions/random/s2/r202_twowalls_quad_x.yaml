@@ -16,7 +16,7 @@ mission:
     - {position_m: [2.624, -6.73, -1.5], speed_m_s: 0.32, yaw_deg: -33.6}
     - {position_m: [3.062, -12.16, -1.5], speed_m_s: 0.32, yaw_deg: -33.6}
 sim:
-  time_limit_s: 124
+  time_limit_s: 132
   seed: 1
   wind: {mean_ned_m_s: [-2.019, 1.7, 0.0], gust_std_m_s: 0.95, gust_tau_s: 2}
   esc_telemetry: "10hz"

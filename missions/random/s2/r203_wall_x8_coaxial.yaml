@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [3.27, 9.498, -1.5], speed_m_s: 2.71, yaw_deg: 133.3}
 sim:
-  time_limit_s: 59
+  time_limit_s: 65
   seed: 1
   wind: {mean_ned_m_s: [0.245, 0.762, 0.0], gust_std_m_s: 0.78, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [8.71, -4.592, -1.5], speed_m_s: 2.65, yaw_deg: -16}
     - {position_m: [9.041, -4.955, -1.5], speed_m_s: 2.65, yaw_deg: -16}
 sim:
-  time_limit_s: 89
+  time_limit_s: 95
   seed: 1
   wind: {mean_ned_m_s: [1.04, -0.326, 0.0], gust_std_m_s: 0.48, gust_tau_s: 2}
   esc_telemetry: "off"

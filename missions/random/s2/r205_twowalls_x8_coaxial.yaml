@@ -16,7 +16,7 @@ mission:
     - {position_m: [-7.248, 3.805, -1.5], speed_m_s: 2.77, yaw_deg: -170.4}
     - {position_m: [-11.736, 6.137, -1.5], speed_m_s: 2.77, yaw_deg: -170.4}
 sim:
-  time_limit_s: 90
+  time_limit_s: 96
   seed: 1
   wind: {mean_ned_m_s: [0.223, 0.737, 0.0], gust_std_m_s: 0.67, gust_tau_s: 2}
   esc_telemetry: "full"

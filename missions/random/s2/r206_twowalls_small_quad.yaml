@@ -16,7 +16,7 @@ mission:
     - {position_m: [0.16, 6.101, -1.5], speed_m_s: 0.32, yaw_deg: 110.8}
     - {position_m: [1.057, 10.876, -1.5], speed_m_s: 0.32, yaw_deg: 110.8}
 sim:
-  time_limit_s: 119
+  time_limit_s: 124
   seed: 1
   wind: {mean_ned_m_s: [0.445, -0.604, 0.0], gust_std_m_s: 0.45, gust_tau_s: 2}
   esc_telemetry: "full"

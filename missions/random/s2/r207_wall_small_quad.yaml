@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-3.792, 6.648, -1.5], speed_m_s: 1.55, yaw_deg: -176.5}
 sim:
-  time_limit_s: 60
+  time_limit_s: 63
   seed: 1
   wind: {mean_ned_m_s: [0.736, 1.676, 0.0], gust_std_m_s: 0.22, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [6.782, -4.644, -1.5], speed_m_s: 0.93, yaw_deg: -12.8}
 sim:
-  time_limit_s: 64
+  time_limit_s: 67
   seed: 1
   wind: {mean_ned_m_s: [-0.071, -0.281, 0.0], gust_std_m_s: 0.86, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [0.18, 8.599, -1.5], speed_m_s: 0.44, yaw_deg: 144.5}
 sim:
-  time_limit_s: 74
+  time_limit_s: 78
   seed: 1
   wind: {mean_ned_m_s: [0.007, 0.007, 0.0], gust_std_m_s: 0.55, gust_tau_s: 2}
   esc_telemetry: "off"

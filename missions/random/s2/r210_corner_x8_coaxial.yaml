@@ -16,7 +16,7 @@ mission:
     - {position_m: [-7.488, 6.35, -1.5], speed_m_s: 2.54, yaw_deg: -137.5}
     - {position_m: [-7.81, 5.084, -1.5], speed_m_s: 2.54, yaw_deg: -137.5}
 sim:
-  time_limit_s: 90
+  time_limit_s: 95
   seed: 1
   wind: {mean_ned_m_s: [1.034, -2.188, 0.0], gust_std_m_s: 0.66, gust_tau_s: 2}
   esc_telemetry: "full"

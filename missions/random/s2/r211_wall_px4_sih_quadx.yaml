@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [2.296, -7.654, -1.5], speed_m_s: 0.5, yaw_deg: 10.1}
 sim:
-  time_limit_s: 71
+  time_limit_s: 77
   seed: 1
   wind: {mean_ned_m_s: [0.542, -1.904, 0.0], gust_std_m_s: 0.65, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -15,7 +15,7 @@ mission:
     - {position_m: [7.467, 1.862, -1.5], speed_m_s: 1.1, yaw_deg: 65.2}
     - {position_m: [7.437, 2.242, -1.5], speed_m_s: 1.1, yaw_deg: 65.2}
 sim:
-  time_limit_s: 62
+  time_limit_s: 63
   seed: 1
   wind: {mean_ned_m_s: [0.217, 0.038, 0.0], gust_std_m_s: 0.12, gust_tau_s: 2}
   esc_telemetry: "10hz"

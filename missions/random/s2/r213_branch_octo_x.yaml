@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [-2.05, -8.951, -1.5], speed_m_s: 0.37, yaw_deg: -30.6}
 sim:
-  time_limit_s: 79
+  time_limit_s: 82
   seed: 1
   wind: {mean_ned_m_s: [-0.76, -0.016, 0.0], gust_std_m_s: 0.18, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [-9.356, -4.563, -1.5], speed_m_s: 2.79, yaw_deg: -108.7}
     - {position_m: [-6.843, -7.219, -1.5], speed_m_s: 2.79, yaw_deg: -108.7}
 sim:
-  time_limit_s: 90
+  time_limit_s: 98
   seed: 1
   wind: {mean_ned_m_s: [1.021, 0.836, 0.0], gust_std_m_s: 0.54, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [0.665, 7.754, -1.5], speed_m_s: 1.52, yaw_deg: 98.1}
     - {position_m: [-0.227, 8.036, -1.5], speed_m_s: 1.52, yaw_deg: 98.1}
 sim:
-  time_limit_s: 91
+  time_limit_s: 94
   seed: 1
   wind: {mean_ned_m_s: [0.056, -0.117, 0.0], gust_std_m_s: 0.1, gust_tau_s: 2}
   esc_telemetry: "full"

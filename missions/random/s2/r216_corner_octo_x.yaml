@@ -16,7 +16,7 @@ mission:
     - {position_m: [-7.452, 6.853, -1.5], speed_m_s: 1.94, yaw_deg: 141.3}
     - {position_m: [-7.807, 5.276, -1.5], speed_m_s: 1.94, yaw_deg: 141.3}
 sim:
-  time_limit_s: 91
+  time_limit_s: 98
   seed: 1
   wind: {mean_ned_m_s: [0.973, 1.168, 0.0], gust_std_m_s: 0.68, gust_tau_s: 2}
   esc_telemetry: "10hz"

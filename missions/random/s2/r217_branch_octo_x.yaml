@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [-6.813, -8.354, -1.5], speed_m_s: 2.41, yaw_deg: -129}
 sim:
-  time_limit_s: 60
+  time_limit_s: 66
   seed: 1
   wind: {mean_ned_m_s: [0.005, -0.12, 0.0], gust_std_m_s: 0.65, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-4.647, 7.889, -1.5], speed_m_s: 2.67, yaw_deg: -161.8}
 sim:
-  time_limit_s: 59
+  time_limit_s: 61
   seed: 1
   wind: {mean_ned_m_s: [1.987, -1.987, 0.0], gust_std_m_s: 0.08, gust_tau_s: 2}
   esc_telemetry: "10hz"

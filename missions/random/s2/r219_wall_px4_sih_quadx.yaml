@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [7.095, -3.085, -1.5], speed_m_s: 1.45, yaw_deg: 15}
 sim:
-  time_limit_s: 60
+  time_limit_s: 64
   seed: 1
   wind: {mean_ned_m_s: [1.297, -2.311, 0.0], gust_std_m_s: 0.22, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [5.697, -7.929, -1.5], speed_m_s: 2.91, yaw_deg: -23}
 sim:
-  time_limit_s: 59
+  time_limit_s: 63
   seed: 1
   wind: {mean_ned_m_s: [-1.026, -0.583, 0.0], gust_std_m_s: 0.32, gust_tau_s: 2}
   esc_telemetry: "full"

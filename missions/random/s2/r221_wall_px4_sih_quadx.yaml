@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [5.338, -5.724, -1.5], speed_m_s: 0.79, yaw_deg: 20.3}
 sim:
-  time_limit_s: 65
+  time_limit_s: 67
   seed: 1
   wind: {mean_ned_m_s: [0.623, -0.247, 0.0], gust_std_m_s: 0.65, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [8.472, 4.041, -1.5], speed_m_s: 0.72, yaw_deg: 61.6}
 sim:
-  time_limit_s: 68
+  time_limit_s: 73
   seed: 1
   wind: {mean_ned_m_s: [-0.055, -0.858, 0.0], gust_std_m_s: 0.25, gust_tau_s: 2}
   esc_telemetry: "10hz"

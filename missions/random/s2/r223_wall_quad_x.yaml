@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-9.602, -1.026, -1.5], speed_m_s: 2.55, yaw_deg: -93.7}
 sim:
-  time_limit_s: 59
+  time_limit_s: 64
   seed: 1
   wind: {mean_ned_m_s: [-0.459, -0.142, 0.0], gust_std_m_s: 0.46, gust_tau_s: 2}
   esc_telemetry: "off"

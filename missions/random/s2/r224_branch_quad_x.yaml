@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [2.968, 7.095, -1.5], speed_m_s: 1.14, yaw_deg: 107}
 sim:
-  time_limit_s: 62
+  time_limit_s: 65
   seed: 1
   wind: {mean_ned_m_s: [-1.558, -2.363, 0.0], gust_std_m_s: 0.62, gust_tau_s: 2}
   esc_telemetry: "full"

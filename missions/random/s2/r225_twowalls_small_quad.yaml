@@ -16,7 +16,7 @@ mission:
     - {position_m: [4.736, 5.604, -1.5], speed_m_s: 1.48, yaw_deg: 116.2}
     - {position_m: [9.348, 8.297, -1.5], speed_m_s: 1.48, yaw_deg: 116.2}
 sim:
-  time_limit_s: 93
+  time_limit_s: 99
   seed: 1
   wind: {mean_ned_m_s: [0.683, -2.007, 0.0], gust_std_m_s: 0.55, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-7.728, 1.349, -1.5], speed_m_s: 1.32, yaw_deg: -144.2}
 sim:
-  time_limit_s: 61
+  time_limit_s: 63
   seed: 1
   wind: {mean_ned_m_s: [-0.099, 0.273, 0.0], gust_std_m_s: 0.36, gust_tau_s: 2}
   esc_telemetry: "off"

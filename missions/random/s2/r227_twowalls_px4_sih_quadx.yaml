@@ -16,7 +16,7 @@ mission:
     - {position_m: [-5.979, -7.101, -1.5], speed_m_s: 2.23, yaw_deg: -73.8}
     - {position_m: [-11.117, -9.081, -1.5], speed_m_s: 2.23, yaw_deg: -73.8}
 sim:
-  time_limit_s: 92
+  time_limit_s: 101
   seed: 1
   wind: {mean_ned_m_s: [-0.29, -0.136, 0.0], gust_std_m_s: 0.27, gust_tau_s: 2}
   esc_telemetry: "off"

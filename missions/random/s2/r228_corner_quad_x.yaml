@@ -16,7 +16,7 @@ mission:
     - {position_m: [-6.761, 5.754, -1.5], speed_m_s: 2.42, yaw_deg: 169.3}
     - {position_m: [-6.789, 4.871, -1.5], speed_m_s: 2.42, yaw_deg: 169.3}
 sim:
-  time_limit_s: 89
+  time_limit_s: 93
   seed: 1
   wind: {mean_ned_m_s: [-1.346, -2.489, 0.0], gust_std_m_s: 0.33, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -15,7 +15,7 @@ mission:
     - {position_m: [7.968, 1.333, -1.5], speed_m_s: 1.32, yaw_deg: 67.7}
     - {position_m: [8.035, 1.164, -1.5], speed_m_s: 1.32, yaw_deg: 67.7}
 sim:
-  time_limit_s: 61
+  time_limit_s: 64
   seed: 1
   wind: {mean_ned_m_s: [0.596, 2.107, 0.0], gust_std_m_s: 0.79, gust_tau_s: 2}
   esc_telemetry: "full"

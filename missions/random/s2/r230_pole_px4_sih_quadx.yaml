@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-6.438, 7.125, -1.5], speed_m_s: 2.87, yaw_deg: 162.4}
 sim:
-  time_limit_s: 59
+  time_limit_s: 61
   seed: 1
   wind: {mean_ned_m_s: [-0.17, -0.481, 0.0], gust_std_m_s: 0.62, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [-0.945, 7.809, -1.5], speed_m_s: 0.73, yaw_deg: -180}
     - {position_m: [-0.176, 7.343, -1.5], speed_m_s: 0.73, yaw_deg: -180}
 sim:
-  time_limit_s: 97
+  time_limit_s: 98
   seed: 1
   wind: {mean_ned_m_s: [-0.451, -0.089, 0.0], gust_std_m_s: 0.25, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-4.497, 6.281, -1.5], speed_m_s: 1.17, yaw_deg: 138}
 sim:
-  time_limit_s: 61
+  time_limit_s: 63
   seed: 1
   wind: {mean_ned_m_s: [-0.898, 0.735, 0.0], gust_std_m_s: 0.01, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [10.183, 0.427, -1.5], speed_m_s: 2.91, yaw_deg: 31.1}
 sim:
-  time_limit_s: 59
+  time_limit_s: 66
   seed: 1
   wind: {mean_ned_m_s: [1.991, -0.445, 0.0], gust_std_m_s: 0.48, gust_tau_s: 2}
   esc_telemetry: "full"

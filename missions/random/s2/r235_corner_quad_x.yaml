@@ -16,7 +16,7 @@ mission:
     - {position_m: [-7.519, 2.199, -1.5], speed_m_s: 1.66, yaw_deg: -173.1}
     - {position_m: [-7.838, 2.363, -1.5], speed_m_s: 1.66, yaw_deg: -173.1}
 sim:
-  time_limit_s: 90
+  time_limit_s: 94
   seed: 1
   wind: {mean_ned_m_s: [2.515, 1.541, 0.0], gust_std_m_s: 0.43, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [-5.862, -4.884, -1.5], speed_m_s: 1.27, yaw_deg: -76.1}
     - {position_m: [-4.82, -6.365, -1.5], speed_m_s: 1.27, yaw_deg: -76.1}
 sim:
-  time_limit_s: 92
+  time_limit_s: 96
   seed: 1
   wind: {mean_ned_m_s: [-1.772, -1.848, 0.0], gust_std_m_s: 0.1, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [-8.256, 2.524, -1.5], speed_m_s: 2.27, yaw_deg: -154.8}
     - {position_m: [-8.683, 2.51, -1.5], speed_m_s: 2.27, yaw_deg: -154.8}
 sim:
-  time_limit_s: 89
+  time_limit_s: 94
   seed: 1
   wind: {mean_ned_m_s: [-2.37, -0.697, 0.0], gust_std_m_s: 0.72, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-8.796, 4.521, -1.5], speed_m_s: 2.97, yaw_deg: -178.2}
 sim:
-  time_limit_s: 59
+  time_limit_s: 61
   seed: 1
   wind: {mean_ned_m_s: [-0.137, 0.026, 0.0], gust_std_m_s: 0.95, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-6.971, 5.849, -1.5], speed_m_s: 2.43, yaw_deg: -142.1}
 sim:
-  time_limit_s: 59
+  time_limit_s: 61
   seed: 1
   wind: {mean_ned_m_s: [2.114, -2.114, 0.0], gust_std_m_s: 0.81, gust_tau_s: 2}
   esc_telemetry: "10hz"

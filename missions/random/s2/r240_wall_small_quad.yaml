@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-5.071, -6.537, -1.5], speed_m_s: 1.92, yaw_deg: -116.4}
 sim:
-  time_limit_s: 59
+  time_limit_s: 64
   seed: 1
   wind: {mean_ned_m_s: [-0.23, 0.011, 0.0], gust_std_m_s: 0.15, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [2.915, 6.9, -1.5], speed_m_s: 2.42, yaw_deg: 125.3}
     - {position_m: [3.358, 11.576, -1.5], speed_m_s: 2.42, yaw_deg: 125.3}
 sim:
-  time_limit_s: 90
+  time_limit_s: 96
   seed: 1
   wind: {mean_ned_m_s: [-0.981, -0.883, 0.0], gust_std_m_s: 0.6, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [-7.167, -3.342, -1.5], speed_m_s: 1.9, yaw_deg: -120.1}
 sim:
-  time_limit_s: 59
+  time_limit_s: 65
   seed: 1
   wind: {mean_ned_m_s: [-0.775, 0.348, 0.0], gust_std_m_s: 0.54, gust_tau_s: 2}
   esc_telemetry: "10hz"

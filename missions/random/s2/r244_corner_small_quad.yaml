@@ -16,7 +16,7 @@ mission:
     - {position_m: [-5.953, -4.855, -1.5], speed_m_s: 0.42, yaw_deg: -91.7}
     - {position_m: [-5.781, -4.652, -1.5], speed_m_s: 0.42, yaw_deg: -91.7}
 sim:
-  time_limit_s: 104
+  time_limit_s: 106
   seed: 1
   wind: {mean_ned_m_s: [1.639, -1.821, 0.0], gust_std_m_s: 0.99, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -15,7 +15,7 @@ mission:
     - {position_m: [-2.665, 8.251, -1.5], speed_m_s: 0.6, yaw_deg: 156.1}
     - {position_m: [-1.992, 8.52, -1.5], speed_m_s: 0.6, yaw_deg: 156.1}
 sim:
-  time_limit_s: 70
+  time_limit_s: 74
   seed: 1
   wind: {mean_ned_m_s: [0.62, 0.011, 0.0], gust_std_m_s: 0.28, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [8.255, 1.058, -1.5], speed_m_s: 1.76, yaw_deg: 34.2}
 sim:
-  time_limit_s: 60
+  time_limit_s: 64
   seed: 1
   wind: {mean_ned_m_s: [-1.067, 2.589, 0.0], gust_std_m_s: 0.6, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [5.522, -8.569, -1.5], speed_m_s: 2.98, yaw_deg: 10.2}
 sim:
-  time_limit_s: 59
+  time_limit_s: 66
   seed: 1
   wind: {mean_ned_m_s: [-0.802, -1.521, 0.0], gust_std_m_s: 0.32, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [7.598, 1.671, -1.5], speed_m_s: 1.28, yaw_deg: 26.7}
     - {position_m: [7.274, 1.88, -1.5], speed_m_s: 1.28, yaw_deg: 26.7}
 sim:
-  time_limit_s: 91
+  time_limit_s: 93
   seed: 1
   wind: {mean_ned_m_s: [2.473, 0.925, 0.0], gust_std_m_s: 0.22, gust_tau_s: 2}
   esc_telemetry: "10hz"

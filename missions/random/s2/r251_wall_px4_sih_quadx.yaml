@@ -15,7 +15,7 @@ mission:
     - {position_m: [-3.484, -7.175, -1.5], speed_m_s: 1.98, yaw_deg: -26.2}
     - {position_m: [-2.696, -7.587, -1.5], speed_m_s: 1.98, yaw_deg: -26.2}
 sim:
-  time_limit_s: 59
+  time_limit_s: 63
   seed: 1
   wind: {mean_ned_m_s: [-1.027, 0.951, 0.0], gust_std_m_s: 0.68, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [-5.902, -2.652, -1.5], speed_m_s: 0.56, yaw_deg: -143.9}
     - {position_m: [-10.686, -5.134, -1.5], speed_m_s: 0.56, yaw_deg: -143.9}
 sim:
-  time_limit_s: 106
+  time_limit_s: 110
   seed: 1
   wind: {mean_ned_m_s: [0.555, -0.393, 0.0], gust_std_m_s: 0.28, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [2.03, 9.157, -1.5], speed_m_s: 2.76, yaw_deg: 98.9}
 sim:
-  time_limit_s: 59
+  time_limit_s: 61
   seed: 1
   wind: {mean_ned_m_s: [-1.763, 0.652, 0.0], gust_std_m_s: 0.84, gust_tau_s: 2}
   esc_telemetry: "full"

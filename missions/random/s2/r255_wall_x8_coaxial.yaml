@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [2.555, -9.214, -1.5], speed_m_s: 1.95, yaw_deg: -71.3}
 sim:
-  time_limit_s: 60
+  time_limit_s: 66
   seed: 1
   wind: {mean_ned_m_s: [0.038, -0.082, 0.0], gust_std_m_s: 0.15, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [6.283, 4.432, -1.5], speed_m_s: 1.1, yaw_deg: 97.5}
     - {position_m: [7.845, 0.484, -1.5], speed_m_s: 1.1, yaw_deg: 97.5}
 sim:
-  time_limit_s: 96
+  time_limit_s: 99
   seed: 1
   wind: {mean_ned_m_s: [-1.256, -1.385, 0.0], gust_std_m_s: 0.08, gust_tau_s: 2}
   esc_telemetry: "10hz"

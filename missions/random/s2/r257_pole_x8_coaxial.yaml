@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [6.846, -6.611, -1.5], speed_m_s: 2.7, yaw_deg: 20.8}
 sim:
-  time_limit_s: 59
+  time_limit_s: 61
   seed: 1
   wind: {mean_ned_m_s: [-0.447, -0.05, 0.0], gust_std_m_s: 0.95, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [-9.087, 1.084, -1.5], speed_m_s: 2.43, yaw_deg: -137.2}
     - {position_m: [-8.275, -0.933, -1.5], speed_m_s: 2.43, yaw_deg: -137.2}
 sim:
-  time_limit_s: 90
+  time_limit_s: 95
   seed: 1
   wind: {mean_ned_m_s: [-2.207, 0.571, 0.0], gust_std_m_s: 0.35, gust_tau_s: 2}
   esc_telemetry: "off"

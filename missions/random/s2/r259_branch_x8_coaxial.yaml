@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [8.082, -3.803, -1.5], speed_m_s: 0.59, yaw_deg: 8.1}
 sim:
-  time_limit_s: 70
+  time_limit_s: 74
   seed: 1
   wind: {mean_ned_m_s: [0.892, -0.382, 0.0], gust_std_m_s: 0.53, gust_tau_s: 2}
   esc_telemetry: "10hz"

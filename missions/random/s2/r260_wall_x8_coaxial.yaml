@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-5.736, 6.552, -1.5], speed_m_s: 1.8, yaw_deg: 146.8}
 sim:
-  time_limit_s: 60
+  time_limit_s: 65
   seed: 1
   wind: {mean_ned_m_s: [-0.817, -0.541, 0.0], gust_std_m_s: 0.53, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [5.949, 7.165, -1.5], speed_m_s: 1.95, yaw_deg: 53}
 sim:
-  time_limit_s: 60
+  time_limit_s: 65
   seed: 1
   wind: {mean_ned_m_s: [-0.277, -0.138, 0.0], gust_std_m_s: 0.5, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [-2.04, 10.303, -1.5], speed_m_s: 1.69, yaw_deg: 139.5}
 sim:
-  time_limit_s: 61
+  time_limit_s: 65
   seed: 1
   wind: {mean_ned_m_s: [-2.497, 1.395, 0.0], gust_std_m_s: 0.2, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-8.395, 3.581, -1.5], speed_m_s: 2.59, yaw_deg: -146.1}
 sim:
-  time_limit_s: 59
+  time_limit_s: 64
   seed: 1
   wind: {mean_ned_m_s: [-0.275, 0.357, 0.0], gust_std_m_s: 0.8, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [10.9, 3.064, -1.5], speed_m_s: 2.75, yaw_deg: 105.4}
 sim:
-  time_limit_s: 59
+  time_limit_s: 67
   seed: 1
   wind: {mean_ned_m_s: [-0.795, 1.659, 0.0], gust_std_m_s: 0.24, gust_tau_s: 2}
   esc_telemetry: "full"

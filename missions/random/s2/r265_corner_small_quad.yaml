@@ -16,7 +16,7 @@ mission:
     - {position_m: [5.7, -5.353, -1.5], speed_m_s: 1.77, yaw_deg: 37.6}
     - {position_m: [4.95, -5.933, -1.5], speed_m_s: 1.77, yaw_deg: 37.6}
 sim:
-  time_limit_s: 90
+  time_limit_s: 94
   seed: 1
   wind: {mean_ned_m_s: [-0.167, 0.319, 0.0], gust_std_m_s: 0.05, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [5.25, 7.992, -1.5], speed_m_s: 2.51, yaw_deg: 70.4}
 sim:
-  time_limit_s: 59
+  time_limit_s: 64
   seed: 1
   wind: {mean_ned_m_s: [-1.118, 0.074, 0.0], gust_std_m_s: 0.99, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-4.294, 8.612, -1.5], speed_m_s: 2.72, yaw_deg: 125.3}
 sim:
-  time_limit_s: 59
+  time_limit_s: 63
   seed: 1
   wind: {mean_ned_m_s: [-0.172, -0.051, 0.0], gust_std_m_s: 0.94, gust_tau_s: 2}
   esc_telemetry: "10hz"

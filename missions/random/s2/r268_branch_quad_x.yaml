@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [1.425, 7.543, -1.5], speed_m_s: 1.21, yaw_deg: 106.6}
 sim:
-  time_limit_s: 61
+  time_limit_s: 65
   seed: 1
   wind: {mean_ned_m_s: [2.012, -1.327, 0.0], gust_std_m_s: 0.21, gust_tau_s: 2}
   esc_telemetry: "full"

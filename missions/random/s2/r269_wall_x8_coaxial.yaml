@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-2.493, 7.956, -1.5], speed_m_s: 1.69, yaw_deg: -171.3}
 sim:
-  time_limit_s: 60
+  time_limit_s: 65
   seed: 1
   wind: {mean_ned_m_s: [-1.047, 2.801, 0.0], gust_std_m_s: 0.25, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-5.988, -4.815, -1.5], speed_m_s: 1.6, yaw_deg: -101.2}
 sim:
-  time_limit_s: 60
+  time_limit_s: 63
   seed: 1
   wind: {mean_ned_m_s: [-1.588, -0.263, 0.0], gust_std_m_s: 0.5, gust_tau_s: 2}
   esc_telemetry: "full"

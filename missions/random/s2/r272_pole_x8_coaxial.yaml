@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-6.964, -3.13, -1.5], speed_m_s: 1.18, yaw_deg: -118.8}
 sim:
-  time_limit_s: 61
+  time_limit_s: 62
   seed: 1
   wind: {mean_ned_m_s: [1.206, 0.185, 0.0], gust_std_m_s: 0.4, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [-1.607, -9.208, -1.5], speed_m_s: 2.74, yaw_deg: -55.8}
     - {position_m: [-1.802, -8.689, -1.5], speed_m_s: 2.74, yaw_deg: -55.8}
 sim:
-  time_limit_s: 89
+  time_limit_s: 93
   seed: 1
   wind: {mean_ned_m_s: [2.924, -0.574, 0.0], gust_std_m_s: 0.07, gust_tau_s: 2}
   esc_telemetry: "off"

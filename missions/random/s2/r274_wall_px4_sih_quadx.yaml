@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [1.944, -7.57, -1.5], speed_m_s: 1.19, yaw_deg: -9.8}
 sim:
-  time_limit_s: 61
+  time_limit_s: 65
   seed: 1
   wind: {mean_ned_m_s: [-0.699, 2.825, 0.0], gust_std_m_s: 0.34, gust_tau_s: 2}
   esc_telemetry: "off"

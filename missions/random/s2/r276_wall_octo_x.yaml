@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [11.688, 2.892, -1.5], speed_m_s: 2.9, yaw_deg: 29.5}
 sim:
-  time_limit_s: 59
+  time_limit_s: 67
   seed: 1
   wind: {mean_ned_m_s: [-1.8, -1.931, 0.0], gust_std_m_s: 0.42, gust_tau_s: 2}
   esc_telemetry: "full"

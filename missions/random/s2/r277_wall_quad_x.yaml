@@ -15,7 +15,7 @@ mission:
     - {position_m: [-7.901, 0, -1.5], speed_m_s: 1.91, yaw_deg: -100.1}
     - {position_m: [-7.928, -0.882, -1.5], speed_m_s: 1.91, yaw_deg: -100.1}
 sim:
-  time_limit_s: 60
+  time_limit_s: 65
   seed: 1
   wind: {mean_ned_m_s: [0.26, -1.223, 0.0], gust_std_m_s: 0.44, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [6.171, 5.123, -1.5], speed_m_s: 1.22, yaw_deg: 127.9}
 sim:
-  time_limit_s: 61
+  time_limit_s: 62
   seed: 1
   wind: {mean_ned_m_s: [-0.328, -0.04, 0.0], gust_std_m_s: 0.78, gust_tau_s: 2}
   esc_telemetry: "off"

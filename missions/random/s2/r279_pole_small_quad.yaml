@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-7.502, 5.117, -1.5], speed_m_s: 2.65, yaw_deg: 169.8}
 sim:
-  time_limit_s: 59
+  time_limit_s: 61
   seed: 1
   wind: {mean_ned_m_s: [0.343, 0.417, 0.0], gust_std_m_s: 0.46, gust_tau_s: 2}
   esc_telemetry: "off"

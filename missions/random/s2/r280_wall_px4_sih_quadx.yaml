@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-3.049, -7.29, -1.5], speed_m_s: 0.68, yaw_deg: -74.7}
 sim:
-  time_limit_s: 66
+  time_limit_s: 69
   seed: 1
   wind: {mean_ned_m_s: [2.42, -0.224, 0.0], gust_std_m_s: 0.5, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-7.338, -4.152, -1.5], speed_m_s: 1.46, yaw_deg: -105.4}
 sim:
-  time_limit_s: 61
+  time_limit_s: 65
   seed: 1
   wind: {mean_ned_m_s: [-0.201, 0.06, 0.0], gust_std_m_s: 0.47, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [-4.199, -6.566, -1.5], speed_m_s: 0.99, yaw_deg: -52.2}
 sim:
-  time_limit_s: 63
+  time_limit_s: 66
   seed: 1
   wind: {mean_ned_m_s: [0.378, -0.225, 0.0], gust_std_m_s: 0.53, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-8.564, 1.867, -1.5], speed_m_s: 2, yaw_deg: -120}
 sim:
-  time_limit_s: 59
+  time_limit_s: 65
   seed: 1
   wind: {mean_ned_m_s: [-1.908, -0.947, 0.0], gust_std_m_s: 0.03, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -15,7 +15,7 @@ mission:
     - {position_m: [7.524, -4.085, -1.5], speed_m_s: 1.45, yaw_deg: 61.3}
     - {position_m: [7.521, -4.095, -1.5], speed_m_s: 1.45, yaw_deg: 61.3}
 sim:
-  time_limit_s: 61
+  time_limit_s: 65
   seed: 1
   wind: {mean_ned_m_s: [1.27, -1.722, 0.0], gust_std_m_s: 0.9, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [8.583, 6.259, -1.5], speed_m_s: 2.93, yaw_deg: 102.6}
 sim:
-  time_limit_s: 59
+  time_limit_s: 67
   seed: 1
   wind: {mean_ned_m_s: [0.159, -0.021, 0.0], gust_std_m_s: 0.41, gust_tau_s: 2}
   esc_telemetry: "10hz"

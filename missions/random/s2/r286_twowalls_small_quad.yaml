@@ -16,7 +16,7 @@ mission:
     - {position_m: [7.328, 1.108, -1.5], speed_m_s: 1.24, yaw_deg: 95.3}
     - {position_m: [12.353, -0.117, -1.5], speed_m_s: 1.24, yaw_deg: 95.3}
 sim:
-  time_limit_s: 95
+  time_limit_s: 99
   seed: 1
   wind: {mean_ned_m_s: [-0.394, 0.146, 0.0], gust_std_m_s: 0.36, gust_tau_s: 2}
   esc_telemetry: "off"

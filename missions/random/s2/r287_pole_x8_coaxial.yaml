@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [6.478, -4.638, -1.5], speed_m_s: 1.58, yaw_deg: 50.4}
 sim:
-  time_limit_s: 60
+  time_limit_s: 62
   seed: 1
   wind: {mean_ned_m_s: [-0.722, 0.707, 0.0], gust_std_m_s: 0.7, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [3.482, -8.284, -1.5], speed_m_s: 2.56, yaw_deg: -31.3}
 sim:
-  time_limit_s: 59
+  time_limit_s: 61
   seed: 1
   wind: {mean_ned_m_s: [-0.451, -1.058, 0.0], gust_std_m_s: 0.82, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [2.641, 6.951, -1.5], speed_m_s: 2.41, yaw_deg: 91.9}
     - {position_m: [4.222, 11.722, -1.5], speed_m_s: 2.41, yaw_deg: 91.9}
 sim:
-  time_limit_s: 90
+  time_limit_s: 97
   seed: 1
   wind: {mean_ned_m_s: [-1.192, -1.007, 0.0], gust_std_m_s: 0.62, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -15,7 +15,7 @@ mission:
     - {position_m: [-6.487, 3.991, -1.5], speed_m_s: 0.67, yaw_deg: 157.8}
     - {position_m: [-6.217, 4.55, -1.5], speed_m_s: 0.67, yaw_deg: 157.8}
 sim:
-  time_limit_s: 67
+  time_limit_s: 70
   seed: 1
   wind: {mean_ned_m_s: [0.388, 0.677, 0.0], gust_std_m_s: 0.77, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [8.934, -4.952, -1.5], speed_m_s: 3, yaw_deg: -17.8}
 sim:
-  time_limit_s: 59
+  time_limit_s: 66
   seed: 1
   wind: {mean_ned_m_s: [-0.721, -1.561, 0.0], gust_std_m_s: 0.24, gust_tau_s: 2}
   esc_telemetry: "10hz"

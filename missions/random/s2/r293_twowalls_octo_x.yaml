@@ -16,7 +16,7 @@ mission:
     - {position_m: [-6.619, -5.246, -1.5], speed_m_s: 2.37, yaw_deg: -52.7}
     - {position_m: [-9.565, -9.435, -1.5], speed_m_s: 2.37, yaw_deg: -52.7}
 sim:
-  time_limit_s: 91
+  time_limit_s: 99
   seed: 1
   wind: {mean_ned_m_s: [-0.193, -0.052, 0.0], gust_std_m_s: 0.69, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [-6.726, 3.023, -1.5], speed_m_s: 2.45, yaw_deg: 157.3}
     - {position_m: [-11.824, 4.689, -1.5], speed_m_s: 2.45, yaw_deg: 157.3}
 sim:
-  time_limit_s: 90
+  time_limit_s: 96
   seed: 1
   wind: {mean_ned_m_s: [-0.441, -0.131, 0.0], gust_std_m_s: 0.32, gust_tau_s: 2}
   esc_telemetry: "full"

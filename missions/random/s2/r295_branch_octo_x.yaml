@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [-5.052, 7.057, -1.5], speed_m_s: 0.62, yaw_deg: 176.5}
 sim:
-  time_limit_s: 69
+  time_limit_s: 73
   seed: 1
   wind: {mean_ned_m_s: [-0.727, -1.054, 0.0], gust_std_m_s: 0.92, gust_tau_s: 2}
   esc_telemetry: "full"

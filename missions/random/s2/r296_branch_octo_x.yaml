@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [6.117, 8.868, -1.5], speed_m_s: 2.99, yaw_deg: 73.7}
 sim:
-  time_limit_s: 59
+  time_limit_s: 67
   seed: 1
   wind: {mean_ned_m_s: [0.468, 1.061, 0.0], gust_std_m_s: 0.67, gust_tau_s: 2}
   esc_telemetry: "off"

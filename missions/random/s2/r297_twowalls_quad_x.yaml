@@ -16,7 +16,7 @@ mission:
     - {position_m: [4.52, -5.425, -1.5], speed_m_s: 1.11, yaw_deg: -43.2}
     - {position_m: [5.451, -10.029, -1.5], speed_m_s: 1.11, yaw_deg: -43.2}
 sim:
-  time_limit_s: 95
+  time_limit_s: 98
   seed: 1
   wind: {mean_ned_m_s: [-0.808, -1.552, 0.0], gust_std_m_s: 0.46, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [6.392, 5.981, -1.5], speed_m_s: 2.29, yaw_deg: 67.2}
     - {position_m: [7.077, 5.415, -1.5], speed_m_s: 2.29, yaw_deg: 67.2}
 sim:
-  time_limit_s: 89
+  time_limit_s: 94
   seed: 1
   wind: {mean_ned_m_s: [0.709, -0.274, 0.0], gust_std_m_s: 0.48, gust_tau_s: 2}
   esc_telemetry: "full"

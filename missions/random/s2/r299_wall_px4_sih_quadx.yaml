@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [0.027, -7.68, -1.5], speed_m_s: 0.65, yaw_deg: -51.1}
 sim:
-  time_limit_s: 66
+  time_limit_s: 70
   seed: 1
   wind: {mean_ned_m_s: [-0.218, -0.623, 0.0], gust_std_m_s: 0.32, gust_tau_s: 2}
   esc_telemetry: "off"

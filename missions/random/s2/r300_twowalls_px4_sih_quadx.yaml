@@ -16,7 +16,7 @@ mission:
     - {position_m: [-3.186, 6.225, -1.5], speed_m_s: 2.3, yaw_deg: 177}
     - {position_m: [-6.683, 10.161, -1.5], speed_m_s: 2.3, yaw_deg: 177}
 sim:
-  time_limit_s: 90
+  time_limit_s: 98
   seed: 1
   wind: {mean_ned_m_s: [-0.93, -1.252, 0.0], gust_std_m_s: 0.03, gust_tau_s: 2}
   esc_telemetry: "off"

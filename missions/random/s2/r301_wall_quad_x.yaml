@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-7.465, -2.155, -1.5], speed_m_s: 1.36, yaw_deg: -132.6}
 sim:
-  time_limit_s: 61
+  time_limit_s: 63
   seed: 1
   wind: {mean_ned_m_s: [-0.019, -0.005, 0.0], gust_std_m_s: 0.85, gust_tau_s: 2}
   esc_telemetry: "full"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-7.535, -5.044, -1.5], speed_m_s: 2.43, yaw_deg: -59.7}
 sim:
-  time_limit_s: 59
+  time_limit_s: 61
   seed: 1
   wind: {mean_ned_m_s: [0.017, 1.66, 0.0], gust_std_m_s: 0.22, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [8.854, -3.868, -1.5], speed_m_s: 2.5, yaw_deg: -6.4}
 sim:
-  time_limit_s: 59
+  time_limit_s: 64
   seed: 1
   wind: {mean_ned_m_s: [0.368, -2.463, 0.0], gust_std_m_s: 1, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [-9.091, 1.165, -1.5], speed_m_s: 2.59, yaw_deg: -111}
     - {position_m: [-8.742, 1.104, -1.5], speed_m_s: 2.59, yaw_deg: -111}
 sim:
-  time_limit_s: 89
+  time_limit_s: 93
   seed: 1
   wind: {mean_ned_m_s: [-0.212, 0.278, 0.0], gust_std_m_s: 0.25, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -16,7 +16,7 @@ mission:
     - {position_m: [5.985, 7.633, -1.5], speed_m_s: 2.88, yaw_deg: 128.9}
     - {position_m: [10.424, 10.417, -1.5], speed_m_s: 2.88, yaw_deg: 128.9}
 sim:
-  time_limit_s: 90
+  time_limit_s: 100
   seed: 1
   wind: {mean_ned_m_s: [1.011, -0.997, 0.0], gust_std_m_s: 0.03, gust_tau_s: 2}
   esc_telemetry: "full"

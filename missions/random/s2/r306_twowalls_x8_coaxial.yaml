@@ -16,7 +16,7 @@ mission:
     - {position_m: [-8.363, 3.9, -1.5], speed_m_s: 1.25, yaw_deg: -175.2}
     - {position_m: [-11.844, 8.597, -1.5], speed_m_s: 1.25, yaw_deg: -175.2}
 sim:
-  time_limit_s: 97
+  time_limit_s: 101
   seed: 1
   wind: {mean_ned_m_s: [0.678, -0.954, 0.0], gust_std_m_s: 0.5, gust_tau_s: 2}
   esc_telemetry: "10hz"

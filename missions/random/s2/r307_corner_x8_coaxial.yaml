@@ -16,7 +16,7 @@ mission:
     - {position_m: [-3.028, -7.806, -1.5], speed_m_s: 1.94, yaw_deg: -68.5}
     - {position_m: [-4.207, -6.376, -1.5], speed_m_s: 1.94, yaw_deg: -68.5}
 sim:
-  time_limit_s: 90
+  time_limit_s: 94
   seed: 1
   wind: {mean_ned_m_s: [0.167, 0.884, 0.0], gust_std_m_s: 0.07, gust_tau_s: 2}
   esc_telemetry: "full"

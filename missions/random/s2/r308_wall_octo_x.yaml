@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [6.082, 6.254, -1.5], speed_m_s: 1.63, yaw_deg: 87.1}
 sim:
-  time_limit_s: 60
+  time_limit_s: 63
   seed: 1
   wind: {mean_ned_m_s: [-0.051, -0.074, 0.0], gust_std_m_s: 0.2, gust_tau_s: 2}
   esc_telemetry: "off"

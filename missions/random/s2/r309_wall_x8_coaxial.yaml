@@ -15,7 +15,7 @@ mission:
     - {position_m: [-6.188, 7.978, -1.5], speed_m_s: 2.94, yaw_deg: 174.8}
     - {position_m: [-5.411, 8.585, -1.5], speed_m_s: 2.94, yaw_deg: 174.8}
 sim:
-  time_limit_s: 59
+  time_limit_s: 64
   seed: 1
   wind: {mean_ned_m_s: [-0.702, -0.563, 0.0], gust_std_m_s: 0.18, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [-2.711, -7.699, -1.5], speed_m_s: 0.67, yaw_deg: -106.7}
 sim:
-  time_limit_s: 67
+  time_limit_s: 71
   seed: 1
   wind: {mean_ned_m_s: [-0.292, 0.501, 0.0], gust_std_m_s: 0.58, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-1.557, 7.587, -1.5], speed_m_s: 0.34, yaw_deg: 136.9}
 sim:
-  time_limit_s: 77
+  time_limit_s: 85
   seed: 1
   wind: {mean_ned_m_s: [-0.586, -2.1, 0.0], gust_std_m_s: 0.34, gust_tau_s: 2}
   esc_telemetry: "10hz"

@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [-9.283, -1.074, -1.5], speed_m_s: 2.73, yaw_deg: -120}
 sim:
-  time_limit_s: 59
+  time_limit_s: 64
   seed: 1
   wind: {mean_ned_m_s: [0.405, 0.725, 0.0], gust_std_m_s: 0.55, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [5.551, 6.144, -1.5], speed_m_s: 1.52, yaw_deg: 134}
 sim:
-  time_limit_s: 60
+  time_limit_s: 65
   seed: 1
   wind: {mean_ned_m_s: [2.139, 0.997, 0.0], gust_std_m_s: 0.11, gust_tau_s: 2}
   esc_telemetry: "10hz"

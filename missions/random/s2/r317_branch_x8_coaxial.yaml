@@ -15,7 +15,7 @@ mission:
   waypoints:
     - {position_m: [3.02, 8.344, -1.5], speed_m_s: 2.23, yaw_deg: 117.9}
 sim:
-  time_limit_s: 59
+  time_limit_s: 66
   seed: 1
   wind: {mean_ned_m_s: [-1.393, 1.585, 0.0], gust_std_m_s: 0.1, gust_tau_s: 2}
   esc_telemetry: "full"

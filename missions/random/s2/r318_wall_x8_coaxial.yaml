@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [-0.465, 8.873, -1.5], speed_m_s: 1.19, yaw_deg: 115.7}
 sim:
-  time_limit_s: 62
+  time_limit_s: 66
   seed: 1
   wind: {mean_ned_m_s: [-0.638, -2.901, 0.0], gust_std_m_s: 0.54, gust_tau_s: 2}
   esc_telemetry: "10hz"

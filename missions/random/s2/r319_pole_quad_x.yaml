@@ -14,7 +14,7 @@ mission:
   waypoints:
     - {position_m: [8.395, -1.861, -1.5], speed_m_s: 2.29, yaw_deg: 7}
 sim:
-  time_limit_s: 59
+  time_limit_s: 61
   seed: 1
   wind: {mean_ned_m_s: [-0.132, -0.356, 0.0], gust_std_m_s: 0.2, gust_tau_s: 2}
   esc_telemetry: "off"

@@ -15,7 +15,7 @@ mission:
     - {position_m: [-8.591, 3.11, -1.5], speed_m_s: 2.62, yaw_deg: -149.9}
     - {position_m: [-8.591, 3.114, -1.5], speed_m_s: 2.62, yaw_deg: -149.9}
 sim:
-  time_limit_s: 59
+  time_limit_s: 62
   seed: 1
   wind: {mean_ned_m_s: [-0.087, 0.401, 0.0], gust_std_m_s: 0.49, gust_tau_s: 2}
   esc_telemetry: "10hz"
