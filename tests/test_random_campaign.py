@@ -112,7 +112,7 @@ def test_every_file_loads():
             scenario, vehicle = load_scenario(path)  # schema and geometry (start and waypoints clear)
             assert scenario.name == path.stem
             if sc["params"]["rates"] == "px4":
-                assert (SUITES / sc["companion_config"]).resolve() == ROOT / "config" / "px4_default_rates.yaml"
+                assert (SUITES / sc["companion_config"]).resolve() == ROOT / "config" / "streams" / "px4_default_rates.yaml"
             else:
                 assert "companion_config" not in sc
             if sc["params"]["cage"] == "compliant":

@@ -49,7 +49,7 @@ over the options unless weights are given):
   (Ornstein-Uhlenbeck per axis, tau 2 s) std U(0, 1.0) m/s; both rounded to 0.01.
 - ESC telemetry (``sim.esc_telemetry``): choice full / 10hz / off.
 - stream rates: choice ``default`` (the companion's own requests) / ``px4`` (the suite entry's
-  ``companion_config: ../../config/px4_default_rates.yaml``: PX4's onboard-link defaults, HIGHRES_IMU 50 Hz).
+  ``companion_config: ../../config/streams/px4_default_rates.yaml``: PX4's onboard-link defaults, HIGHRES_IMU 50 Hz).
 - IMU noise (``sim.sensors.imu.scale``): U(1, 2), rounded to 0.01.
 - accelerometer range: +-16 g (``sim.sensors.imu.accel_range_m_s2: 156.9``) with probability 1/3,
   else unclipped (params.accel_range_g 16 or 0).
@@ -126,7 +126,7 @@ GUST = (0.0, 1.0)
 GUST_TAU_S = 2.0
 ESC = ("full", "10hz", "off")
 RATES = ("default", "px4")
-PX4_RATES_CONFIG = "../../config/px4_default_rates.yaml"  # relative to the suite file
+PX4_RATES_CONFIG = "../../config/streams/px4_default_rates.yaml"  # relative to the suite file
 IMU_SCALE = (1.0, 2.0)
 P_CLIP = 1.0 / 3.0
 ACCEL_RANGE_M_S2 = 156.9  # +-16 g
