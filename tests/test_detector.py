@@ -271,3 +271,19 @@ def test_a_velocity_jump_starts_a_contact_that_then_ends_like_any_other():
     t = outs[-1].t_s
     assert not det.update(_est(t + DT), velocity_jump=True).onset  # within min_free_s of the end
     assert det.update(_est(t + cfg.min_free_s + DT), velocity_jump=True).onset
+
+
+def test_the_noise_learned_in_flight_floors_the_force_covariance():
+    """A vehicle flying noisier than it hovered: the force floors rise to the learned std (never below the
+    fixed floor), the threshold in sigma units stays, so the threshold in newtons rises with the noise."""
+    cfg = _cfg(method="chi2")
+    det = ContactDetector(cfg, FS, SCALE)
+    assert not det.set_flight_noise((1.0, 1.0, 1.0))  # before a calibration: nothing to floor
+    det.set_noise(_cal())
+    f = (0.0, 2.0, 0.0)  # 2 N: 4 sigma of the hover's 0.5 N, 2 sigma of a 1 N flight noise
+    before = det.update(_est(0.0, f)).stat_force
+    assert det.set_flight_noise((1.0, 1.0, 0.0))
+    after = det.update(_est(DT, f)).stat_force
+    assert before == pytest.approx(4.0, rel=1e-6) and after == pytest.approx(2.0, rel=1e-6)
+    assert det.flight_floor_n == (1.0, 1.0, det.noise_floor_n)  # z: the fixed floor (0.3 N) still holds
+    assert not det.set_flight_noise((math.nan, 1.0, 1.0))

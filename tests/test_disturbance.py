@@ -113,3 +113,14 @@ def test_remove_keeps_every_other_field_of_the_estimate():
         if f.name not in ("f_ext_frd", "f_raw_frd"):
             assert getattr(r, f.name) == getattr(e, f.name), f.name
     assert r.f_ext_frd == (0.0, 2.0, 3.0) and r.f_raw_frd == (0.5, 2.5, 3.5) and z == (0.0, 0.0, 0.0)
+
+
+def test_the_free_flight_noise_is_learned_from_what_the_disturbance_leaves():
+    dist = WorldDisturbance(0.5, noise_tau_s=1.0)
+    dist.start((0.0, 0.0, 0.0), (0.04, 0.04, 0.01))
+    assert dist.sigma_hv() == pytest.approx((0.2, 0.1))  # the hover's, to begin with
+    q = (1.0, 0.0, 0.0, 0.0)
+    for k in range(int(20.0 / DT)):  # +-1 N square wave on north: std 1 N (the slow mean is learned away)
+        dist.learn(DT, _est((1.0 if (k // 2) % 2 else -1.0, 0.0, 0.0)), q)
+    sh, sv = dist.sigma_hv()
+    assert sh == pytest.approx(math.sqrt(0.5), rel=0.05) and sv < 1e-3  # horizontal: mean of north and east

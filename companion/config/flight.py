@@ -133,6 +133,13 @@ class DetectorConfig(_Settings):
     # this far from the IMU-integrated one (m/s) is an impact the accelerometer did not see (sparse HIGHRES_IMU);
     # 0: off. The FC velocity estimate's noise is about 1-2 cm/s; an impact at 0.5 m/s gives ~0.55 m/s
     velocity_jump_m_s: NonNeg = 0.15
+    # noise floor learned in flight (companion.estimation.disturbance): the force residual's std in free flight
+    # (an EWMA of its square with this time constant, learned with the wind's delay line, starting from the
+    # hover's), times the margin, floors the force covariance besides noise_floor_mg; updated every period.
+    # The margin: the std of the last seconds understates the next manoeuvre's peak. 0 margin: off
+    flight_noise_tau_s: Positive = 10.0
+    flight_noise_margin: NonNeg = 1.5
+    flight_noise_period_s: Positive = 1.0
 
 
 class StabilizeConfig(_Model):

@@ -60,6 +60,7 @@ from scipy.stats import chi2  # imported once here: set_noise() runs inside a co
 from companion.config import DetectorConfig
 from companion.estimation.wrench import CalibrationResult, WrenchEstimate
 from companion.maths.vehicle import VehicleScale
+from companion.maths.rotations import Vec3
 
 @dataclass(slots=True)
 class DetectorOutput:
@@ -122,6 +123,7 @@ class ContactDetector:
         self.moment_threshold_nm = cfg.moment_threshold_mg_cage * scale.moment_scale_nm
         self.noise_floor_n = cfg.noise_floor_mg * scale.weight_n
         self.noise_floor_nm = cfg.noise_floor_mg_cage * scale.moment_scale_nm
+        self.flight_floor_n: Vec3 | None = None  # the force std floors now in use (set_flight_noise), N per FRD axis
         self.sample_rate_hz = float(sample_rate_hz)
         self._n = int(cfg.n_consecutive)
         self._ratio = float(cfg.release_ratio)
@@ -181,6 +183,21 @@ class ContactDetector:
         self._info = info
         self.method = cfg.method
         self.reset()
+
+    def set_flight_noise(self, sigma_frd: Vec3) -> bool:
+        """Floor the force covariance's diagonal with the residual std learned in free flight too (per FRD axis,
+        N, margin included), besides the fixed floor: a vehicle flying noisier than it hovered (the command
+        model in manoeuvres, gusts) keeps its design false-alarm rate. False (nothing changed) before a good
+        calibration or for the threshold method."""
+        cal = self.calibration
+        if cal is None or self.method == "threshold" or not all(math.isfinite(s) for s in sigma_frd):
+            return False
+        floors = tuple(max(self.noise_floor_n, s) for s in sigma_frd)
+        S = cal.force_cov
+        Sf = tuple(tuple(max(S[i][j], floors[i] * floors[i]) if i == j else S[i][j] for j in range(3)) for i in range(3))
+        self._Sf, self._If = Sf, _inv_sym3(Sf)
+        self.flight_floor_n = floors
+        return True
 
     @property
     def thresholds(self) -> tuple[float, float]:

@@ -33,13 +33,18 @@ from companion.maths.rotations import Quat, Vec3, q_rotate, q_rotate_inv
 
 
 class WorldDisturbance:
-    def __init__(self, tau_s: float, delay_s: float = 0.0):
+    def __init__(self, tau_s: float, delay_s: float = 0.0, noise_tau_s: float = 10.0):
         if not tau_s > 0.0:
             raise ValueError("tau_s must be positive")
         if not delay_s >= 0.0:
             raise ValueError("delay_s must be >= 0")
         self.tau_s = float(tau_s)
         self.delay_s = float(delay_s)
+        self.noise_tau_s = float(noise_tau_s)
+        # N^2, NED: the free-flight variance of what is left after the disturbance (learned with the same delay)
+        self.var_ned = [0.0, 0.0, 0.0]
+        self._dt_n = -1.0
+        self._a_n = 0.0
         self._pending: deque[tuple[float, float, Vec3]] = deque()  # (t_s, dt, f_ned) not yet learned
         self.d_n = 0.0  # N, NED north
         self.d_e = 0.0  # N, NED east
@@ -48,12 +53,19 @@ class WorldDisturbance:
         self._dt = -1.0
         self._a = 0.0
 
-    def start(self, d_ned: Vec3) -> None:
-        """Begin (after the hover calibration) from the disturbance ``d_ned`` (N, NED)."""
+    def start(self, d_ned: Vec3, var_ned: Vec3 = (0.0, 0.0, 0.0)) -> None:
+        """Begin (after the hover calibration) from the disturbance ``d_ned`` (N, NED) and, for the noise left
+        after it, the hover's variance ``var_ned`` (N^2)."""
+        self.var_ned = [float(v) if math.isfinite(v) and v >= 0.0 else 0.0 for v in var_ned]
         self.d_n, self.d_e, self.d_d = float(d_ned[0]), float(d_ned[1]), float(d_ned[2])
         if not math.isfinite(self.d_n + self.d_e + self.d_d):
             self.d_n = self.d_e = self.d_d = 0.0
         self.active = True
+
+    def sigma_hv(self) -> tuple[float, float]:
+        """(horizontal, vertical) std (N) of the free-flight residual: the noise the detector must live with."""
+        v = self.var_ned
+        return math.sqrt(0.5 * (v[0] + v[1])), math.sqrt(v[2])
 
     @property
     def d_ned(self) -> Vec3:
@@ -73,7 +85,12 @@ class WorldDisturbance:
             _, dti, f = pend.popleft()
             if dti != self._dt:
                 self._dt, self._a = dti, 1.0 - math.exp(-dti / self.tau_s)
-            a = self._a
+                self._a_n = 1.0 - math.exp(-dti / self.noise_tau_s)
+            a, an, var = self._a, self._a_n, self.var_ned
+            rn, re, rd = f[0] - self.d_n, f[1] - self.d_e, f[2] - self.d_d
+            var[0] += an * (rn * rn - var[0])
+            var[1] += an * (re * re - var[1])
+            var[2] += an * (rd * rd - var[2])
             self.d_n += a * (f[0] - self.d_n)
             self.d_e += a * (f[1] - self.d_e)
             self.d_d += a * (f[2] - self.d_d)

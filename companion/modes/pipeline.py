@@ -59,7 +59,10 @@ class ContactPipeline:
         self.scale = vehicle_scale(vehicle)
         self.detector = ContactDetector(cfg.detector, imu_rate_hz or cfg.streams.highres_imu_hz, self.scale)
         # learned with a delay longer than a confirmation takes at any IMU rate (n_consecutive samples at 50 Hz)
-        self.disturbance = WorldDisturbance(cfg.estimator.disturbance_tau_s, cfg.estimator.disturbance_delay_s)
+        self.disturbance = WorldDisturbance(cfg.estimator.disturbance_tau_s, cfg.estimator.disturbance_delay_s,
+                                            cfg.detector.flight_noise_tau_s)
+        self._next_noise_t = -math.inf
+        self._noise_logged: float | None = None
         self.velocity_jump = VelocityJump(cfg.detector.velocity_jump_m_s)
         self._raw_est: WrenchEstimate | None = None  # this sample's estimate before the disturbance is removed
         self._vj_pos_seen: float | None = None
@@ -122,6 +125,8 @@ class ContactPipeline:
         det = self.detector.update(est, jump)
         self.det = det
         self._learn_disturbance(dt, det, att.q_ned_frd)
+        if now >= self._next_noise_t:
+            self._flight_noise(now, out)
         if pos is not None and est.valid:
             self._push_impact(dt, est, store)
         vib = store.vibration
@@ -178,7 +183,9 @@ class ContactPipeline:
         if not self.cfg.estimator.world_disturbance:
             return est
         if not dist.active:  # the hover calibration just ended: its horizontal mean is the first disturbance
-            dist.start(q_rotate(q_ned_frd, self.estimator.release_horizontal_offset()))
+            cal = self.estimator.calibration
+            var = tuple(cal.force_cov[i][i] for i in range(3)) if cal is not None and cal.ok else (0.0, 0.0, 0.0)
+            dist.start(q_rotate(q_ned_frd, self.estimator.release_horizontal_offset()), var)
             self._raw_est = None
             return est
         self._raw_est = est
@@ -196,6 +203,24 @@ class ContactPipeline:
             self.disturbance.discard()
             return
         self.disturbance.learn(dt, raw, q_ned_frd)
+
+    def _flight_noise(self, now: float, out: PipelineOut) -> None:
+        """Every period: the detector's force floors from the noise learned in free flight; a ``flight_noise``
+        event (with the false-alarm rate it implies) when the floor moved by a quarter since the last one."""
+        dc = self.cfg.detector
+        self._next_noise_t = now + dc.flight_noise_period_s
+        dist = self.disturbance
+        if not dist.active or dc.flight_noise_margin <= 0.0:
+            return
+        sh, sv = dist.sigma_hv()
+        k = dc.flight_noise_margin
+        if not self.detector.set_flight_noise((k * sh, k * sh, k * sv)):
+            return
+        floor = max(self.detector.flight_floor_n)
+        if self._noise_logged is None or abs(floor - self._noise_logged) > 0.25 * self._noise_logged:
+            self._noise_logged = floor
+            events.flight_noise(out, now, (sh, sv), self.detector.flight_floor_n,
+                                self.detector.implied_false_alarm_rate_per_h(), self.mode)
 
     def _push_impact(self, dt: float, est: WrenchEstimate, store: TelemetryStore) -> None:
         """The accelerometer less its hover-calibrated offset (the force block's offset / m; its x/y
