@@ -18,7 +18,7 @@ from companion.config import CompanionConfig
 from companion.contact.detector import ContactDetector
 from companion.estimation.esc_monitor import EscMonitor
 from companion.estimation.wrench import WrenchEstimate, WrenchEstimator
-from companion.types import StatusText
+from companion.types import StatusText, MAV_SEVERITY_INFO, MAV_SEVERITY_WARNING
 from companion.maths.vehicle import ThrustCurve
 from companion.mission.sequencer import Phase
 from companion.types import Event
@@ -83,9 +83,9 @@ class HoverCalibration:
         if self.state != "done":
             return  # before the calibration only the event: the calibration's STATUSTEXT says what is flown
         if est.source == "esc":
-            out.statustexts.append(StatusText(6, f"thrust from ESC rpm ({mon.rate_hz:.0f} Hz)"[:50]))
+            out.statustexts.append(StatusText(MAV_SEVERITY_INFO, f"thrust from ESC rpm ({mon.rate_hz:.0f} Hz)"[:50]))
         else:
-            out.statustexts.append(StatusText(4, f"ESC telem {mon.state}: thrust from cmd"[:50]))
+            out.statustexts.append(StatusText(MAV_SEVERITY_WARNING, f"ESC telem {mon.state}: thrust from cmd"[:50]))
 
     def log_hover_thrust(self, now: float, est: WrenchEstimate, out: PipelineOut) -> None:
         """A ``hover_thrust`` event when the refined hover thrust moved by 0.5 % (at most 1 Hz)."""
@@ -164,7 +164,7 @@ class HoverCalibration:
             "moment_cov_diag": [cal.moment_cov[i][i] for i in range(3)],
             "moment_detection": cal.thrust_source == "esc" or not cal.ok, **self.esc_info()}))
         if cal.ok and cal.thrust_source == "command":
-            out.statustexts.append(StatusText(4, f"no ESC telem: hover thrust {100.0 * self.esc_info()['hover_thrust_norm']:.0f}%"
+            out.statustexts.append(StatusText(MAV_SEVERITY_WARNING, f"no ESC telem: hover thrust {100.0 * self.esc_info()['hover_thrust_norm']:.0f}%"
                                               f", force only"[:50]))
         elif not cal.ok:
-            out.statustexts.append(StatusText(4, "hover calibration failed: fixed thresholds"))
+            out.statustexts.append(StatusText(MAV_SEVERITY_WARNING, "hover calibration failed: fixed thresholds"))

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 
-from companion.types import StatusText
+from companion.types import StatusText, MAV_SEVERITY_WARNING
 from companion.types import Event
 from companion.modes.interface import ContactMode, PipelineOut
 
@@ -22,7 +22,7 @@ def mode_change(out: PipelineOut, now: float, prev: ContactMode, mode: ContactMo
 def escalation(out: PipelineOut, now: float, mode: ContactMode, why: str) -> None:
     """A mode gave up: the event and a STATUSTEXT (the safe hover follows)."""
     out.events.append(Event(now, "escalation", f"{mode}: {why}: safe hover", {"mode": mode.value}))
-    out.statustexts.append(StatusText(4, f"contact: {why[:30]}, hold"))
+    out.statustexts.append(StatusText(MAV_SEVERITY_WARNING, f"contact: {why[:30]}, hold"))
 
 
 def start_failed(out: PipelineOut, now: float, text: str) -> None:
@@ -73,7 +73,7 @@ def contact(out: PipelineOut, now: float, number: int, est, det, geo, normal, mo
             "moment_source": est.moment_source}
     out.events.append(Event(now, "contact", f"contact #{number} ({det.channel}), |F| {fmag:.1f} N", data))
     face = f" face {geo.face}" if geo and geo.face else ""
-    out.statustexts.append(StatusText(4, f"contact {det.channel} {fmag:.0f}N{face}"[:50]))
+    out.statustexts.append(StatusText(MAV_SEVERITY_WARNING, f"contact {det.channel} {fmag:.0f}N{face}"[:50]))
 
 
 def _list_or_none(v) -> list | None:
@@ -100,7 +100,7 @@ def impact_normal(out: PipelineOut, now: float, res, usable: bool, clipped: bool
 def clipping(out: PipelineOut, now: float, count: int, prev: int, mode: ContactMode) -> None:
     out.events.append(Event(now, "accel_clipping", f"accelerometer clipping +{count - prev}", {
         "count": count, "delta": count - prev, "mode": mode.value}))
-    out.statustexts.append(StatusText(4, f"accel clipping +{count - prev}"[:50]))
+    out.statustexts.append(StatusText(MAV_SEVERITY_WARNING, f"accel clipping +{count - prev}"[:50]))
 
 
 def contact_end(out: PipelineOut, now: float, mode: ContactMode) -> None:
