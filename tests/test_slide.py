@@ -477,3 +477,20 @@ def test_contact_settings_resolve_relative_to_the_vehicle():
     assert sq.face_offset_m == 0.25 and s8.face_offset_m == 0.4
     r8, rq = Retreat(VEH), Retreat(quad)
     assert r8.d_s_m == pytest.approx(1.0) and rq.d_s_m == pytest.approx(0.625)
+
+
+def test_contact_modes_counteract_the_wind_they_are_given():
+    """The output stage commands the mode's force minus the world-frame disturbance (wind), so the net force
+    on the vehicle is the mode's: a wind pushing east tilts a hovering command into it (west)."""
+    from companion.modes.shaper import law_shaper
+
+    curve = thrust_curve(VEH)
+    calm, windy = law_shaper(7.5, curve, RetreatConfig()), law_shaper(7.5, curve, RetreatConfig())
+    for s in (calm, windy):
+        s.start(0.0, None, (1.0, 0.0, 0.0, 0.0))
+    windy.d_ned = (0.0, 3.0, 0.0)  # 3 N toward east
+    F = (0.0, 0.0, -7.5 * GRAVITY_M_S2)
+    _, Fc = calm.emit(10.0, *F, (1.0, 0.0, 0.0, 0.0))
+    cmd, Fw = windy.emit(10.0, *F, (1.0, 0.0, 0.0, 0.0))
+    assert Fc == pytest.approx(F) and Fw == pytest.approx((0.0, -3.0, F[2]))
+    assert q_rotate(cmd.q_ned_frd, (0.0, 0.0, -1.0))[1] < 0.0  # thrust axis leans west, into the wind

@@ -70,6 +70,7 @@ class ModeInputs:
     wall: WallLine | None = None  # SLIDE: the online wall line
     last_cmd: AttitudeCommand | None = None  # the command sent at the previous sample
     target: RefSample | None = None  # RESUME: the rejoin target
+    dist_ned: Vec3 = (0.0, 0.0, 0.0)  # N: the world-frame disturbance (wind) the contact modes counteract
 
 
 @dataclass(slots=True)

@@ -120,7 +120,7 @@ class ModeManager:
         if mode == M.SLIDE:
             self.feeder.feed(now, inp.p_ned, inp.v_ned, inp.q_ned_frd, inp.omega_frd, inp.est, self.slide.face)
             inp = ModeInputs(inp.dt, inp.p_ned, inp.v_ned, inp.q_ned_frd, inp.omega_frd, inp.est,
-                             self.wallmap.line(), inp.last_cmd)
+                             self.wallmap.line(), inp.last_cmd, dist_ned=inp.dist_ned)
         mo = self.modes[mode].update(now, inp)
         if over and mo.status not in FAILURES:
             mo.status = ModeStatus.TIMEOUT

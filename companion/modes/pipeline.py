@@ -145,7 +145,9 @@ class ContactPipeline:
             out.debug.append(("f_ext", est.f_ext_frd))
             out.debug.append(("m_ext", est.m_ext_frd))
         if self.enabled and pos is not None:
-            inp = ModeInputs(dt, pos.p_ned, pos.v_ned, att.q_ned_frd, att.omega_frd, est, None, last_cmd)
+            dist = self.disturbance
+            d = dist.d_ned if dist.active and self.cfg.estimator.world_disturbance else (0.0, 0.0, 0.0)
+            inp = ModeInputs(dt, pos.p_ned, pos.v_ned, att.q_ned_frd, att.omega_frd, est, None, last_cmd, dist_ned=d)
             self.manager.step(now, inp, det.onset, mission_ref, out, det.channel if det.onset else None)
         return out
 

@@ -90,6 +90,7 @@ class Retreat:
 
     def update(self, now: float, inp: ModeInputs) -> ModeOutput:
         """One sample: DONE when retreated and square, STUCK / TIMEOUT (escalations), NO_COMMAND."""
+        self.out.d_ned = inp.dist_ned  # the wind's force: counteracted, the rest is the law's
         cmd, diag = self._law(now, inp.dt, inp.p_ned, inp.v_ned, inp.q_ned_frd, inp.omega_frd)
         return ModeOutput(cmd, None, status_of(cmd, diag.status, _STATUS), diag)
 

@@ -82,7 +82,7 @@ class ForceShaper:
     """Force vector -> bounded, bumpless AttitudeCommand (see the module docstring)."""
 
     __slots__ = ("m", "curve", "tan_tilt", "t_max", "f_lift_min", "tau", "yr_max", "yk", "lead", "t0", "Fp", "yaw_sp",
-                 "yaw_rate")
+                 "yaw_rate", "d_ned")
 
     def __init__(self, mass: float, curve: ThrustCurve, max_tilt: float, thrust_max_frac: float, tau_blend: float,
                  yaw_rate_max: float, yaw_k: float, yaw_lead: float):
@@ -95,6 +95,9 @@ class ForceShaper:
         self.Fp: Vec3 = (0.0, 0.0, -mass * GRAVITY_M_S2)
         self.yaw_sp = 0.0
         self.yaw_rate = 0.0
+        # N, NED: the world-frame disturbance (wind) the mode's force is corrected for, set every sample
+        # (ModeInputs.dist_ned): the commanded force is the mode's minus it, so the net force is the mode's
+        self.d_ned: Vec3 = (0.0, 0.0, 0.0)
 
     def start(self, t: float, prev: AttitudeCommand | None, q_cur: Quat) -> None:
         self.t0 = t
@@ -136,7 +139,8 @@ class ForceShaper:
         return ys
 
     def emit(self, t: float, Fx: float, Fy: float, Fz: float, q_cur: Quat) -> tuple[AttitudeCommand | None, Vec3]:
-        Fx, Fy, Fz = self.bound(Fx, Fy, Fz)
+        d = self.d_ned
+        Fx, Fy, Fz = self.bound(Fx - d[0], Fy - d[1], Fz - d[2])
         el = t - self.t0
         if el < BLEND_END_TAUS * self.tau:
             b = math.exp(-max(el, 0.0) / self.tau)

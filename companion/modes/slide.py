@@ -125,6 +125,7 @@ class Slide:
     def update(self, now: float, inp: ModeInputs) -> ModeOutput:
         """One sample along ``inp.wall``: DONE when the wall end is passed, RESET on a large yaw
         deviation, NO_COMMAND."""
+        self.out.d_ned = inp.dist_ned  # the wind's force: counteracted, the rest is the law's
         cmd, diag = self._law(now, inp.dt, inp.p_ned, inp.v_ned, inp.q_ned_frd, inp.omega_frd, inp.est, inp.wall)
         return ModeOutput(cmd, None, status_of(cmd, diag.status, _STATUS), diag)
 
