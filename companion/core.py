@@ -324,13 +324,22 @@ class CompanionCore:
         kin = self.kin
         try:
             v_ctrl = kin.v_ned if kin is not None and kin.ready else pos.v_ned
-            return self.controller.update(dt, pos.p_ned, v_ctrl, att.q_ned_frd, ref,
+            return self.controller.update(dt, pos.p_ned, v_ctrl, att.q_ned_frd, ref, ext_ff_ned=self._wind_ff(),
                                           integrate=phase in INTEGRATING_PHASES and cp.command is None)
         except ValueError as e:
             if not self._nan_reported:
                 out.events.append(Event(now, "warning", f"controller refused input, no setpoint: {e}"))
                 self._nan_reported = True
             return None
+
+    def _wind_ff(self) -> Vec3 | None:
+        """The wind the contact pipeline learned, for the tracking controller to counteract (contact handling
+        on and ``tracking.wind_feedforward``; the baseline tracks without it)."""
+        dist = self.contact.disturbance
+        if not (self.cfg.tracking.wind_feedforward and self.contact.enabled and dist.active
+                and self.cfg.estimator.world_disturbance):
+            return None
+        return dist.d_ned
 
     def _fill_diag(self, d: TickDiag, pos: PositionMsg, ref: RefSample, cmd: AttitudeCommand | None) -> None:
         """The tick's diagnostics: contact mode, estimator and detector, reference, measurement, command."""

@@ -46,6 +46,10 @@ class TrackingGains(_Settings):
     # the vehicle file's drag at the reference velocity as feed-forward (companion.control.se3); off by default:
     # on the X8 thesis mission in the shim it made tracking rms 0.041 m instead of 0.036 m
     drag_feedforward: bool = False
+    # the wind the contact pipeline learned (estimator.world_disturbance) as feed-forward, so the vehicle holds its
+    # path in a crosswind instead of leaning on the position error (the position loop has no horizontal integrator);
+    # with contact handling only (the baseline tracks without it)
+    wind_feedforward: bool = True
     # the velocity the position loop feeds back: the FC's ("fc"), or the rate of the FC's position from a
     # complementary filter with the IMU ("position", companion.estimation.kinematic_observer: for an EKF whose
     # velocity wanders apart from its position, as EKF2's does on PX4 SIH)

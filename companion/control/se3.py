@@ -88,7 +88,10 @@ class Se3Controller:
         q_ned_frd: Quat,
         ref: RefSample,
         integrate: bool = True,
+        ext_ff_ned: Vec3 | None = None,
     ) -> AttitudeCommand:
+        """``ext_ff_ned``: a known external force (N, NED: the wind the contact pipeline learned) that the
+        command counteracts, as the drag feed-forward does."""
         px, py, pz = p_ned
         vx, vy, vz = v_ned
         rp, rv, ra = ref.p_ned, ref.v_ned, ref.a_ned
@@ -110,6 +113,11 @@ class Se3Controller:
         ax = -kp[0] * epx - kv[0] * evx - acc_i[0] + ra[0] + (kl + kb[0]) * rv[0] + cq[0] * abs(rv[0]) * rv[0]
         ay = -kp[1] * epy - kv[1] * evy - acc_i[1] + ra[1] + (kl + kb[1]) * rv[1] + cq[1] * abs(rv[1]) * rv[1]
         az = -kp[2] * epz - kv[2] * evz - acc_i[2] + ra[2] + kb[2] * rv[2] + cq[2] * abs(rv[2]) * rv[2]
+        if ext_ff_ned is not None:
+            im = 1.0 / self.mass
+            ax -= ext_ff_ned[0] * im
+            ay -= ext_ff_ned[1] * im
+            az -= ext_ff_ned[2] * im
         # vertical first (lift), then horizontal within the tilt cone and accel limit
         az = clamp(az, -self.max_acc, self.a_z_max)
         fz = az - self.g  # per unit mass, < 0 (up)
