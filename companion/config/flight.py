@@ -48,8 +48,9 @@ class TrackingGains(_Settings):
     drag_feedforward: bool = False
     # the wind the contact pipeline learned (estimator.world_disturbance) as feed-forward, so the vehicle holds its
     # path in a crosswind instead of leaning on the position error (the position loop has no horizontal integrator);
-    # with contact handling only (the baseline tracks without it)
-    wind_feedforward: bool = True
+    # with contact handling only (the baseline tracks without it). Off by default: on, the sweep fell from 85/85 to
+    # 77/85 (APPROACH not getting ready after the impact), although it made RESUME rejoin in a crosswind
+    wind_feedforward: bool = False
     # the velocity the position loop feeds back: the FC's ("fc"), or the rate of the FC's position from a
     # complementary filter with the IMU ("position", companion.estimation.kinematic_observer: for an EKF whose
     # velocity wanders apart from its position, as EKF2's does on PX4 SIH)
