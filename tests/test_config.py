@@ -235,7 +235,7 @@ _RELATIVE = {
 }
 
 
-_NEW_IN_14 = (("estimator", "world_disturbance"), ("estimator", "disturbance_tau_s"), ("estimator", "disturbance_delay_s"),
+_NEW_IN_14 = (("estimator", "world_disturbance"), ("estimator", "disturbance_tau_s"), ("estimator", "disturbance_delay_s"), ("estimator", "disturbance_feedforward"),
               ("detector", "velocity_jump_m_s"), ("detector", "flight_noise_tau_s"), ("detector", "flight_noise_margin"),
               ("detector", "flight_noise_period_s"), ("tracking", "wind_feedforward"))
 

@@ -97,6 +97,11 @@ class EstimatorConfig(_Model):
     # a free-flight sample is learned only this long after it arrived, unless a contact is confirmed first (then
     # dropped): longer than a confirmation takes (detector.n_consecutive samples, 40 ms at 50 Hz)
     disturbance_delay_s: NonNeg = 0.1
+    # the contact modes (RETREAT, APPROACH, SLIDE) command their force minus the disturbance held since the contact,
+    # so they push against a crosswind. Off by default: the disturbance also holds the accelerometer's bias (a
+    # body-frame sensor error the hover cannot tell from the wind), and counteracting that took 0.5 N off
+    # APPROACH's push on the X8: the sweep fell to 78/85 (touching flickered at the threshold)
+    disturbance_feedforward: bool = False
     # Without (usable) ESC telemetry (companion.estimation.wrench, "Without ESC telemetry"):
     hover_thrust_tau_s: Positive = 5.0  # free-flight refinement of the command model's thrust scale (slow integrator)
     gyro_torque_tau_s: Positive = 0.2  # gyro moment channel: the unknown control torque's low-pass (slowly varying part)

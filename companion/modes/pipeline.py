@@ -146,7 +146,8 @@ class ContactPipeline:
             out.debug.append(("m_ext", est.m_ext_frd))
         if self.enabled and pos is not None:
             dist = self.disturbance
-            d = dist.d_ned if dist.active and self.cfg.estimator.world_disturbance else (0.0, 0.0, 0.0)
+            ec = self.cfg.estimator
+            d = dist.d_ned if dist.active and ec.world_disturbance and ec.disturbance_feedforward else (0.0, 0.0, 0.0)
             inp = ModeInputs(dt, pos.p_ned, pos.v_ned, att.q_ned_frd, att.omega_frd, est, None, last_cmd, dist_ned=d)
             self.manager.step(now, inp, det.onset, mission_ref, out, det.channel if det.onset else None)
         return out
