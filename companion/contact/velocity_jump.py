@@ -70,7 +70,6 @@ class VelocityJump:
         """∫ a dt over (t0, t1] from the held samples; None if the ring does not reach back to t0."""
         sn = se = sd = 0.0
         cap = self.capacity
-        t_end = t1
         covered = False
         for k in range(1, self._n + 1):
             j = (self._head - k) % cap
@@ -87,7 +86,7 @@ class VelocityJump:
             if t_start <= t0:
                 covered = True
                 break
-        if not covered or self._ring[(self._head - 1) % cap][0] < t_end:
+        if not covered or self._ring[(self._head - 1) % cap][0] < t1:
             return None
         return (sn, se, sd)
 

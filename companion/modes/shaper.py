@@ -20,7 +20,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from companion.config import OutputStageConfig, StreamRates
+from companion.config import OutputStageConfig
 from companion.types import AttitudeCommand
 from companion.estimation.wrench import WrenchEstimate
 from companion.maths.rotations import q_rotate, wrap_pi, yaw_of
@@ -39,8 +39,6 @@ _EXP_MAX = 60.0
 FZ_MAX_FRAC = 0.98
 # the bumpless blend ends this many tau_blend after the activation (beta = exp(-6) ~ 0.25 %)
 BLEND_END_TAUS = 6.0
-# the IMU rate the sample counts and weight sums of the mode laws are converted at when none is given
-DEFAULT_IMU_RATE_HZ = StreamRates().highres_imu_hz
 
 
 # a duration accumulated sample by sample (seconds) counts as reached this close below it (float sums)
