@@ -252,7 +252,7 @@ def outage_experiment(out_dir, outages: int) -> tuple[list[float], list[dict], l
         fc, task, fc_task = await fly_against_fake_fc(vehicle, scenario.mission, cfg, out_dir)
         windows = []
         try:
-            await asyncio.sleep(3.0)  # two 1 s windows of pacing, then in MISSION
+            await asyncio.sleep(4.0)  # three 1 s windows of pacing, then in MISSION
             for _ in range(outages):
                 fc.telemetry_on = fc.heartbeat_on = False
                 await asyncio.sleep(0.3)

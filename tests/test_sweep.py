@@ -29,6 +29,15 @@ HOVER = ROOT / "missions" / "hover.yaml"
 PERP = ROOT / "missions" / "contact" / "thesis_perpendicular.yaml"
 
 
+@pytest.fixture(autouse=True)
+def default_sigint_handler():
+    """The Ctrl-C tests need Python's own SIGINT handler (KeyboardInterrupt): an earlier test in the
+    same process may have left another installed (a fresh clone's full run hung here once)."""
+    prev = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, prev)
+
+
 def write_suite(tmp_path: Path, body: str, name: str = "suite.yaml") -> Path:
     p = tmp_path / name
     p.write_text(body)

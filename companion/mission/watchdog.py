@@ -64,11 +64,15 @@ _OK = WatchdogStatus(True, "")
 class FcPacing:
     """Does the FC's clock follow the wall clock? Fed one (wall, FC) time pair per IMU sample.
 
-    The offset ``fc - wall`` of a wall-paced FC is constant but for the link's latency jitter; a
-    lockstep simulator's drifts (sped up: grows, starved: shrinks or jumps). Each ``window_s`` of wall
-    time the spread (max - min) of the offset is taken; the FC is wall-paced while each of the last
-    two windows spread at most ``jitter_s`` (a 3 % rate error fails it over 1 s). Not wall-paced
-    until two windows are seen. O(1) per sample, no allocation.
+    The offset ``fc - wall`` of a wall-paced FC is constant less the link's latency, which is never
+    negative: a sample held up (a busy companion, a buffered UART or USB link, a burst after a stall)
+    only lowers it. So the upper envelope is taken: the offset's maximum over each ``window_s`` of wall
+    time (the window's least-delayed sample). A lockstep simulator's drifts (sped up: grows; slowed or
+    starved: shrinks). The FC is wall-paced while the maxima of the last three windows agree within
+    ``jitter_s`` (a 3 % rate error fails it over 1 s); it stops being so at once when the current
+    window's maximum already runs ahead of the last by more. Not wall-paced until three windows are
+    seen. Judging on the spread (max - min) instead lets one burst of delayed samples call a real FC
+    not wall-paced, and then the IMU's silence goes unjudged. O(1) per sample, no allocation.
     """
 
     def __init__(self, window_s: float = 1.0, jitter_s: float = 0.03):
@@ -78,8 +82,9 @@ class FcPacing:
 
     def reset(self) -> None:
         self._w0: float | None = None  # wall time the current window began
-        self._lo = self._hi = 0.0
-        self._good = 0  # consecutive windows within the jitter bound
+        self._hi = 0.0  # the current window's maximum offset
+        self._prev_hi: float | None = None  # the last complete window's
+        self._good = 0  # consecutive window pairs within the jitter bound
         self.realtime = False
 
     def update(self, wall_s: float, fc_s: float) -> bool:
@@ -87,17 +92,18 @@ class FcPacing:
         if not off == off:  # NaN: ignore
             return self.realtime
         if self._w0 is None:
-            self._w0, self._lo, self._hi = wall_s, off, off
+            self._w0, self._hi = wall_s, off
             return self.realtime
-        if off < self._lo:
-            self._lo = off
-        elif off > self._hi:
+        if off > self._hi:
             self._hi = off
+        prev = self._prev_hi
         if wall_s - self._w0 >= self.window_s:
-            self._good = self._good + 1 if self._hi - self._lo <= self.jitter_s else 0
-            self.realtime = self._good >= 2
-            self._w0, self._lo, self._hi = wall_s, off, off
-        elif self.realtime and self._hi - self._lo > self.jitter_s:
-            self._good = 0  # already drifting in this window: no longer wall-paced
+            if prev is not None:
+                self._good = self._good + 1 if abs(self._hi - prev) <= self.jitter_s else 0
+                self.realtime = self._good >= 2
+            self._prev_hi = self._hi
+            self._w0, self._hi = wall_s, off
+        elif self.realtime and prev is not None and self._hi - prev > self.jitter_s:
+            self._good = 0  # the FC's clock already runs ahead of the wall clock in this window
             self.realtime = False
         return self.realtime
