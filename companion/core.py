@@ -335,11 +335,9 @@ class CompanionCore:
     def _wind_ff(self) -> Vec3 | None:
         """The wind the contact pipeline learned, for the tracking controller to counteract (contact handling
         on and ``tracking.wind_feedforward``; the baseline tracks without it)."""
-        dist = self.contact.disturbance
-        if not (self.cfg.tracking.wind_feedforward and self.contact.enabled and dist.active
-                and self.cfg.estimator.world_disturbance):
+        if not (self.cfg.tracking.wind_feedforward and self.contact.enabled):
             return None
-        return dist.d_ned
+        return self.contact.wind_feedforward()
 
     def _fill_diag(self, d: TickDiag, pos: PositionMsg, ref: RefSample, cmd: AttitudeCommand | None) -> None:
         """The tick's diagnostics: contact mode, estimator and detector, reference, measurement, command."""

@@ -181,6 +181,12 @@ class LinkIO:
         elif (self.lockstep and self._impair and imu_due and tag is None
               and (ls.engaged or ls.consecutive_timeouts < FREE_RUN_AFTER_TIMEOUTS)):
             ls.pace_wall0 = time.perf_counter() - t  # sim.link lost it: nothing to wait for, run on
+        elif self.lockstep and ls.engaged and not imu_due:
+            # no HIGHRES_IMU this period (its rate below the physics rate, e.g. PX4's default 50 Hz):
+            # nothing to answer, so run on to the next sample the client will answer (PX4's lockstep
+            # likewise waits only on what the simulation is paced by); real-time pacing here made a
+            # 50 Hz run 8x slower than lockstep at 250 Hz with the same ground truth
+            ls.pace_wall0 = time.perf_counter() - t
         elif self.lockstep and tag is not None and (ls.engaged or ls.consecutive_timeouts < FREE_RUN_AFTER_TIMEOUTS):
             self._lockstep_wait(ls, tag, st, t, yaw, off_offboard)
             ls.pace_wall0 = time.perf_counter() - t  # real-time pacing, if it takes over, starts from here

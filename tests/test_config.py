@@ -237,7 +237,10 @@ _RELATIVE = {
 
 _NEW_IN_14 = (("estimator", "world_disturbance"), ("estimator", "disturbance_tau_s"), ("estimator", "disturbance_delay_s"), ("estimator", "disturbance_feedforward"),
               ("detector", "velocity_jump_m_s"), ("detector", "flight_noise_tau_s"), ("detector", "flight_noise_margin"),
-              ("detector", "flight_noise_period_s"), ("tracking", "wind_feedforward"))
+              ("detector", "flight_noise_period_s"), ("tracking", "wind_feedforward"),
+              ("estimator", "disturbance_ff_deadband_mg"), ("pipeline", "stabilize_timeout_s"),
+              ("pipeline", "detour_margin_m"), ("pipeline", "detour_radius_m"), ("pipeline", "detour_speed_m_s"),
+              ("pipeline", "max_detours"), ("slide", "stall_s"), ("slide", "stall_progress_m"))
 
 
 def test_defaults_are_the_ones_before_the_restructuring() -> None:

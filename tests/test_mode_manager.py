@@ -51,6 +51,7 @@ class FakeMode:
         self.activations: list[tuple] = []
         self.updates: list[float] = []
         self.n, self.face, self.yaw_target, self.sum_w = (-1.0, 0.0), "+x", 0.0, 7.0
+        self.u = (0.0, 1.0)  # SLIDE's sliding direction
 
     def activate(self, now, state, last_cmd, *args) -> bool:
         self.activations.append((now, last_cmd, args))
@@ -156,6 +157,17 @@ def test_stabilize_without_safe_command_sends_nothing() -> None:
     f["stabilizer"].status = S.NO_COMMAND
     out = step(mgr, 1.004)
     assert out.unsafe and out.command is None and mgr.mode == M.STABILIZE and out.events == []
+
+
+def test_stabilize_that_never_settles_escalates_after_its_limit() -> None:
+    mgr, f = manager()
+    step(mgr, 1.0, onset=True)
+    limit = CFG.pipeline.stabilize_timeout_s
+    out = step(mgr, 1.0 + limit)  # not over yet (strictly greater)
+    assert mgr.mode == M.STABILIZE and out.events == []
+    out = step(mgr, 1.0 + limit + DT)
+    assert mgr.mode == M.HOLD
+    assert escalations(out) == [f"STABILIZE: stabilize: not stable after {limit:.0f} s: safe hover"]
 
 
 def test_policy_hold_hovers_after_stabilize() -> None:
@@ -268,7 +280,7 @@ def test_a_moment_only_touch_while_retreating_does_not_restart_it() -> None:
 
 
 def test_contact_in_other_modes_changes_nothing() -> None:
-    for target in (M.APPROACH, M.SLIDE, M.RESUME):
+    for target in (M.APPROACH, M.SLIDE):
         mgr, f = manager()
         t = drive_to(mgr, f, target)
         assert not mgr.takes_fresh_contact()
@@ -288,15 +300,93 @@ def test_a_new_episode_after_nominal_resets_the_retreat_count() -> None:
 
 
 # --------------------------------------------------------------------------- APPROACH
-def test_approach_timeout_after_the_pipeline_limit_only() -> None:
+def test_approach_timeout_after_the_pipeline_limit_only_goes_around() -> None:
     mgr, f = manager()
     t0 = drive_to(mgr, f, M.APPROACH)
     limit = CFG.pipeline.approach_timeout_s
-    out = step(mgr, t0 + limit)  # not over yet (strictly greater)
+    out = step(mgr, t0 + limit, mission_ref=ref())  # not over yet (strictly greater)
     assert mgr.mode == M.APPROACH and out.events == []
+    out = step(mgr, t0 + limit + DT, mission_ref=ref())
+    assert mgr.mode == M.NOMINAL and out.new_reference is not None and mgr.detours == 1
+    assert mode_texts(out) == [f"APPROACH -> NOMINAL: approach: not ready to slide after {limit:.0f} s: going around"]
+
+
+def test_approach_timeout_without_a_mission_reference_holds() -> None:
+    mgr, f = manager()
+    t0 = drive_to(mgr, f, M.APPROACH)
+    limit = CFG.pipeline.approach_timeout_s
     out = step(mgr, t0 + limit + DT)
     assert mgr.mode == M.HOLD
-    assert escalations(out) == [f"APPROACH: approach: not ready to slide after {limit:.0f} s: safe hover"]
+    assert escalations(out) == [f"APPROACH: approach: not ready to slide after {limit:.0f} s: going around: "
+                                "no mission reference: safe hover"]
+
+
+def test_no_wall_along_the_normal_goes_around_the_contact_point() -> None:
+    """APPROACH found nothing along n = -x from the contact at (0.4, 0): the detour backs off along n to the
+    clearance (half the cage's diagonal plus the margin), steps aside toward the goal (+y side? the goal is
+    straight behind: +t), passes the contact plane and flies the rest of the mission from there."""
+    mgr, f = manager()
+    t = drive_to(mgr, f, M.APPROACH)
+    f["approach"].status = S.NO_CONTACT
+    out = step(mgr, t + DT, mission_ref=ref())
+    assert mgr.mode == M.NOMINAL and mode_texts(out) == ["APPROACH -> NOMINAL: approach: no wall along the normal: "
+                                                         "going around"]
+    ev = next(e for e in out.events if e.kind == "mode")
+    c = mgr.detour_clearance_m
+    assert c == pytest.approx(0.5 * math.hypot(*VEH.cage.size_m[:2]) + CFG.pipeline.detour_margin_m)
+    # the fake approach's normal is (-1, 0): from the obstacle toward the vehicle is -x
+    back, side, passed = ev.data["back_off_ned"], ev.data["sidestep_ned"], ev.data["pass_ned"]
+    assert back[0] == pytest.approx(0.4 - c) and back[2] == mgr.z_hold
+    lateral = max(CFG.pipeline.detour_radius_m, 2 * c)
+    assert abs(side[1]) == pytest.approx(lateral) and side[0] == pytest.approx(back[0])
+    assert passed[0] == pytest.approx(0.4 + c + CFG.pipeline.resume_wall_thickness_m) and passed[1] == side[1]
+    wps = out.new_reference.mission.waypoints
+    assert [tuple(w.position_m) for w in wps[:3]] == [tuple(back), tuple(side), tuple(passed)]
+    assert tuple(wps[-1].position_m) == (6.0, 0.0, -1.5)  # then the rest of the mission
+    assert all(w.speed_m_s == CFG.pipeline.detour_speed_m_s for w in wps[:3])
+
+
+def test_detours_are_limited_per_mission() -> None:
+    mgr, f = manager()
+    for k in range(CFG.pipeline.max_detours):
+        t = drive_to(mgr, f, M.APPROACH, t=1.0 + 10.0 * k)
+        f["approach"].status = S.NO_CONTACT
+        step(mgr, t + DT, mission_ref=ref())
+        f["approach"].status = S.RUNNING
+        assert mgr.mode == M.NOMINAL and mgr.detours == k + 1
+    t = drive_to(mgr, f, M.APPROACH, t=100.0)
+    f["approach"].status = S.NO_CONTACT
+    out = step(mgr, t + DT, mission_ref=ref())
+    assert mgr.mode == M.HOLD and escalations(out)[0].endswith("no detour left: safe hover")
+
+
+def test_slide_blocked_reverses_once_then_goes_around() -> None:
+    mgr, f = manager()
+    t = drive_to(mgr, f, M.SLIDE)
+    mgr.wallmap.init_prior((-1.0, 0.0), (0.4, 0.0), 1.0, t)  # the fakes do not map: a wall line x = 0.4
+    f["slide"].status = S.BLOCKED
+    out = step(mgr, t + DT, mission_ref=ref())
+    assert mgr.mode == M.SLIDE and mgr.reversed
+    assert mode_texts(out) == ["SLIDE -> SLIDE: slide blocked: reversing along the wall"]
+    assert "wall_map" in kinds(out)
+    t_xy = mgr.wallmap.line().t_xy  # (0, -1) for n = (-1, 0); the fake slid along u = (0, 1)
+    d = f["slide"].activations[-1][2][1]
+    assert (d * t_xy[0], d * t_xy[1]) == pytest.approx((0.0, -1.0))  # now against u
+    out = step(mgr, t + 2 * DT, mission_ref=ref())
+    assert mgr.mode == M.NOMINAL and out.new_reference is not None
+    assert mode_texts(out) == ["SLIDE -> NOMINAL: slide blocked both ways: going around"]
+    ev = next(e for e in out.events if e.kind == "mode")
+    assert ev.data["contact_point_ned"][:2] == pytest.approx([0.4, 0.0])
+
+
+def test_contact_while_resuming_is_a_new_episode() -> None:
+    mgr, f = manager()
+    t = drive_to(mgr, f, M.RESUME)
+    mgr.reversed = True
+    assert mgr.takes_fresh_contact("moment")
+    out = step(mgr, t + DT, onset=True, mission_ref=ref())
+    assert mgr.mode == M.STABILIZE and not mgr.reversed
+    assert mode_texts(out)[0] == "RESUME -> STABILIZE: contact while resuming: a new episode"
 
 
 def test_approach_timeout_wins_over_ready() -> None:
@@ -307,7 +397,7 @@ def test_approach_timeout_wins_over_ready() -> None:
     assert mgr.mode == M.HOLD
 
 
-@pytest.mark.parametrize("status, text", [(S.NO_CONTACT, "approach: no_contact"), (S.FAILED, "approach: failed"),
+@pytest.mark.parametrize("status, text", [(S.FAILED, "approach: failed"),
                                           (S.NO_COMMAND, "approach: no command")])
 def test_approach_escalations(status: ModeStatus, text: str) -> None:
     mgr, f = manager()
@@ -460,7 +550,7 @@ def test_failsafe_reset_returns_to_nominal_and_rearms_the_hand_back() -> None:
 
 def test_limits_cover_the_documented_modes() -> None:
     assert {m: lim.cfg_field for m, lim in LIMITS.items()} == {
-        M.APPROACH: "approach_timeout_s", M.SLIDE: "slide_timeout_s", M.RESUME: "resume_timeout_s",
+        M.STABILIZE: "stabilize_timeout_s", M.APPROACH: "approach_timeout_s", M.SLIDE: "slide_timeout_s", M.RESUME: "resume_timeout_s",
         M.HOLD: "hold_timeout_s"}
 
 

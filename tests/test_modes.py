@@ -100,3 +100,34 @@ def test_exit_needs_tilt_and_rate_held_for_t_min() -> None:
 def test_nan_gives_no_command() -> None:
     s = make()
     assert law(s, 0.004, 0.004, (math.nan, 0.0, -1.5), (0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0)) is None
+
+
+def test_wind_is_counteracted_and_stable_is_judged_from_the_wind_equilibrium() -> None:
+    """A 0.15 m g wind force toward east (d_ned, the external force): STABILIZE leans west into it (roll
+    negative, the thrust's horizontal part -d) and judges 'stable' on the tilt from that equilibrium."""
+    cfg = StabilizeConfig()
+    s = make(cfg=cfg, yaw=0.0)
+    d = (0.0, 0.15 * W, 0.0)
+    lean = math.atan(0.15)
+    level = q_from_euler(0.0, 0.0, 0.0)
+    cmd = s.update(0.004, ModeInputs(0.004, (0.0, 0.0, -1.5), V0, level, V0, dist_ned=d)).command
+    roll = q_to_euler(cmd.q_ned_frd)[0]
+    assert roll == pytest.approx(-lean, abs=0.01)  # right side up: force toward west
+    leaning = q_from_euler(-lean, 0.0, 0.0)
+    assert s.tilt_from_equilibrium(leaning) == pytest.approx(0.0, abs=1e-9)
+    assert s.tilt_from_equilibrium(level) == pytest.approx(lean, abs=1e-9)
+    t = 0.008
+    while t < 0.008 + cfg.t_min_s + 0.01:
+        s.update(t, ModeInputs(0.004, (0.0, 0.0, -1.5), V0, leaning, V0, dist_ned=d))
+        t += 0.004
+    assert s.stable(t, leaning, V0) and not s.stable(t + 0.004, level, V0)
+
+
+def test_a_huge_or_nan_wind_is_capped_or_ignored() -> None:
+    s = make(yaw=0.0)
+    cmd = s.update(0.004, ModeInputs(0.004, (0.0, 0.0, -1.5), V0, (1.0, 0.0, 0.0, 0.0), V0,
+                                     dist_ned=(5.0 * W, 0.0, 0.0))).command
+    assert tilt_rad(cmd.q_ned_frd) <= math.radians(25.0) + math.radians(2.0)
+    cmd = s.update(0.008, ModeInputs(0.004, (0.0, 0.0, -1.5), V0, (1.0, 0.0, 0.0, 0.0), V0,
+                                     dist_ned=(math.nan, 0.0, 0.0))).command
+    assert cmd is not None and all(math.isfinite(x) for x in cmd.q_ned_frd)

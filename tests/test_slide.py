@@ -494,3 +494,34 @@ def test_contact_modes_counteract_the_wind_they_are_given():
     cmd, Fw = windy.emit(10.0, *F, (1.0, 0.0, 0.0, 0.0))
     assert Fc == pytest.approx(F) and Fw == pytest.approx((0.0, -3.0, F[2]))
     assert q_rotate(cmd.q_ned_frd, (0.0, 0.0, -1.0))[1] < 0.0  # thrust axis leans west, into the wind
+
+
+def test_slide_held_in_place_is_blocked_after_stall_s_and_progress_restarts_the_clock() -> None:
+    cfg = SlideConfig()
+    s = make_slide(cfg)
+    n_stall = int(round(cfg.stall_s / DT))
+    _, d = run(s, n_stall - 5, est=est_ned((-4.0, 0.0, 0.0)), wall=WALL)  # pressed, not moving
+    assert d.status == "sliding"
+    # it moves 6 cm along u (+y) over a few samples: the clock restarts there
+    t = (n_stall - 5) * DT
+    for k in range(1, 4):
+        law(s, t + k * DT, DT, (1.6, 0.02 * k, Z), V0, Q0, V0, est_ned((-4.0, 0.0, 0.0)), WALL)
+    t += 3 * DT
+    _, d = run(s, n_stall - 5, p=(1.6, 0.06, Z), est=est_ned((-4.0, 0.0, 0.0)), wall=WALL, t0=t)
+    assert d.status == "sliding"
+    _, d = run(s, 10, p=(1.6, 0.06, Z), est=est_ned((-4.0, 0.0, 0.0)), wall=WALL, t0=t + (n_stall - 5) * DT)
+    assert d.status == "blocked"
+    out = s.update(t + n_stall * DT + 0.1, ModeInputs(DT, (1.6, 0.06, Z), V0, Q0, V0, est_ned((-4.0, 0.0, 0.0)), WALL))
+    assert out.status is ModeStatus.BLOCKED
+
+
+def test_slide_moving_backwards_is_blocked_too() -> None:
+    cfg = SlideConfig()
+    s = make_slide(cfg)  # slides along +y
+    n = int(round(cfg.stall_s / DT)) + 10
+    y = 0.0
+    d = None
+    for k in range(1, n + 1):
+        y -= 0.0005  # pushed back along -y
+        _, d = law(s, k * DT, DT, (1.6, y, Z), (0.0, -0.125, 0.0), Q0, V0, est_ned((-4.0, 0.0, 0.0)), WALL)
+    assert d.status == "blocked"

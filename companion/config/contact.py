@@ -183,6 +183,10 @@ class SlideConfig(OutputStageConfig):
     tau_v_pass_s: Positive = 0.5
     # beyond the wall end this long before "passed" (time summed over the samples; 5 at 250 Hz)
     pass_s: Positive = 0.02
+    # blocked: less than stall_progress_m along the sliding direction in stall_s (a corner ahead, a wall end
+    # reached the wrong way, a crosswind it cannot slide against); the mode manager reverses, then goes around
+    stall_s: Timeout = 4.0
+    stall_progress_m: NonNeg = 0.05
 
     @model_validator(mode="after")
     def _check(self) -> "SlideConfig":
@@ -277,6 +281,7 @@ class PipelineConfig(_Settings):
     map_face_align_rad: PosAngleRad = deg_field("map_face_align_deg", default=math.radians(4.0))
     resume_ahead_m: NonNeg = 1.0  # rejoin point: this far along the path beyond the closest point
     resume_wall_thickness_m: NonNeg = 0.3  # assumed maximum wall thickness (the map sees only the face)
+    stabilize_timeout_s: Timeout = 5.0  # not stable this long after the contact (pressed on an obstacle): safe hover
     slide_timeout_s: Timeout = 60.0  # sliding this long without passing the wall end: safe hover
     approach_timeout_s: Timeout = 20.0  # approaching/touching this long without being ready to slide: safe hover
     resume_timeout_s: Timeout = 15.0  # rejoining the path this long (e.g. pushed against the wall): safe hover
@@ -285,3 +290,11 @@ class PipelineConfig(_Settings):
     hold_timeout_s: Timeout = 30.0
     # contact point this far inside a face's vertical edges: the face normal (0.1 m on the X8)
     face_normal_margin_cage: NonNeg = 0.25
+    # around the obstacle (companion.modes.detour) when the slide sequence cannot follow it: the cage's
+    # half-diagonal plus detour_margin_m from the contact point's plane, the sidestep at least detour_radius_m
+    # beside the contact point (an obstacle's size, not the vehicle's), at detour_speed_m_s; at most max_detours
+    # in a mission (then the safe hover)
+    detour_margin_m: NonNeg = 0.4
+    detour_radius_m: NonNeg = 2.0
+    detour_speed_m_s: Annotated[float, Field(gt=0.0, le=3.0)] = 0.5
+    max_detours: Annotated[int, Field(ge=0, le=20)] = 3

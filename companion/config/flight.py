@@ -48,9 +48,10 @@ class TrackingGains(_Settings):
     drag_feedforward: bool = False
     # the wind the contact pipeline learned (estimator.world_disturbance) as feed-forward, so the vehicle holds its
     # path in a crosswind instead of leaning on the position error (the position loop has no horizontal integrator);
-    # with contact handling only (the baseline tracks without it). Off by default: on, the sweep fell from 85/85 to
-    # 77/85 (APPROACH not getting ready after the impact), although it made RESUME rejoin in a crosswind
-    wind_feedforward: bool = False
+    # with contact handling only (the baseline tracks without it); the same horizontal, deadbanded part as the contact
+    # modes' (estimator.disturbance_ff_deadband_mg): undeadbanded, the sweep fell from 85/85 to 77/85 (the bias
+    # counteracted before the impact left APPROACH short of its push)
+    wind_feedforward: bool = True
     # the velocity the position loop feeds back: the FC's ("fc"), or the rate of the FC's position from a
     # complementary filter with the IMU ("position", companion.estimation.kinematic_observer: for an EKF whose
     # velocity wanders apart from its position, as EKF2's does on PX4 SIH)
@@ -97,11 +98,13 @@ class EstimatorConfig(_Model):
     # a free-flight sample is learned only this long after it arrived, unless a contact is confirmed first (then
     # dropped): longer than a confirmation takes (detector.n_consecutive samples, 40 ms at 50 Hz)
     disturbance_delay_s: NonNeg = 0.1
-    # the contact modes (RETREAT, APPROACH, SLIDE) command their force minus the disturbance held since the contact,
-    # so they push against a crosswind. Off by default: the disturbance also holds the accelerometer's bias (a
-    # body-frame sensor error the hover cannot tell from the wind), and counteracting that took 0.5 N off
-    # APPROACH's push on the X8: the sweep fell to 78/85 (touching flickered at the threshold)
-    disturbance_feedforward: bool = False
+    # the contact modes (STABILIZE, RETREAT, APPROACH, SLIDE) command their force minus the disturbance held since
+    # the contact, so they push and slide against a crosswind; only its horizontal part, and only beyond
+    # disturbance_ff_deadband_mg (soft threshold: |d| - deadband along d). The disturbance also holds the
+    # accelerometer's bias (a body-frame sensor error the hover cannot tell from the wind, ~0.5 N on the X8): without
+    # the deadband, counteracting it took that off APPROACH's push and the sweep fell to 78/85
+    disturbance_feedforward: bool = True
+    disturbance_ff_deadband_mg: Annotated[float, Field(ge=0.0, le=0.5)] = 0.02
     # Without (usable) ESC telemetry (companion.estimation.wrench, "Without ESC telemetry"):
     hover_thrust_tau_s: Positive = 5.0  # free-flight refinement of the command model's thrust scale (slow integrator)
     gyro_torque_tau_s: Positive = 0.2  # gyro moment channel: the unknown control torque's low-pass (slowly varying part)

@@ -109,6 +109,7 @@ class _Segment:
 class MissionReference:
     def __init__(self, mission: Mission, p0_ned: Vec3, yaw0_rad: float, t0_s: float,
                  budget: AccelBudget | None = None):
+        self.mission = mission  # the waypoints this reference flies (after a contact: the remaining ones)
         self.t0_s = float(t0_s)
         self.p0_ned = (float(p0_ned[0]), float(p0_ned[1]), float(p0_ned[2]))
         self.yaw0_rad = float(yaw0_rad)

@@ -55,6 +55,7 @@ class ModeStatus(Enum):
     FAILED = "failed"
     NO_CONTACT = "no_contact"  # APPROACH: no wall met
     RESET = "reset_to_approach"  # SLIDE: yaw deviation too large, the wall estimate is reset
+    BLOCKED = "blocked"  # SLIDE: no progress along the wall for slide.stall_s (a corner, a wall end the wrong way)
 
 
 @dataclass(frozen=True, slots=True)

@@ -29,6 +29,7 @@ from companion.maths.vehicle import thrust_curve
 from companion.mission.reference import AccelBudget, MissionReference
 from companion.modes import events
 from companion.modes.approach import Approach
+from companion.modes.detour import cage_half_diagonal_m, detour_mission
 from companion.modes.interface import ContactMode, ModeInputs, ModeOutput, ModeStatus, PipelineOut
 from companion.modes.rejoin import RejoinPlanner
 from companion.modes.resume import Resume
@@ -58,6 +59,7 @@ class ModeManager:
         self.approach = Approach(vehicle, cfg.approach, curve)
         self.feeder = WallMapFeeder(self.wallmap, self.face_half_m, cfg.approach, cfg.pipeline, self.approach.f_touch_n)
         self.slide = Slide(vehicle, cfg.slide, curve)
+        self.budget = AccelBudget.for_vehicle(vehicle, cfg.tracking)
         self.rejoin = RejoinPlanner(self.wallmap, self.face_half_m, cfg.pipeline, cfg.resume.rejoin_tol_m)
         self.resume = Resume(vehicle, cfg.resume, curve, self.rejoin)
         self.hold = Hold()
@@ -72,13 +74,16 @@ class ModeManager:
         self.z_hold = 0.0
         self.direction = 1
         self.next_slide_diag = -math.inf
+        self.reversed = False  # SLIDE reversed once in this episode
+        self.detours = 0  # detours started in this mission
+        self.detour_clearance_m = cage_half_diagonal_m(vehicle.cage.size_m) + cfg.pipeline.detour_margin_m
 
     def takes_fresh_contact(self, channel: str | None = None) -> bool:
         """A contact onset now starts (or restarts) an episode: its point and normal are the ones used.
         While retreating only a contact the force channel saw restarts it (``channel`` "force" or
         "both"; None: not known, taken as force): a moment-only detection (a light re-touch of the same
         obstacle, the cage turning against it) gives no usable force direction for a new normal."""
-        if self.mode == M.NOMINAL:
+        if self.mode in (M.NOMINAL, M.RESUME):
             return True
         return (self.mode == M.RETREAT and self.retreat_contacts < MAX_RETREAT_CONTACTS
                 and channel not in RETREAT_IGNORED_CHANNELS)
@@ -95,6 +100,7 @@ class ModeManager:
             else:
                 self._set_mode(now, M.STABILIZE, out, rule.why)
                 self.retreat_contacts = 0
+                self.reversed = False
             self.stabilizer.activate(now, state, inp.last_cmd)
         while self.mode != M.NOMINAL:
             mode = self.mode
@@ -154,6 +160,10 @@ class ModeManager:
             self.feeder.log(now, out, rule.log_map)
         if rule.act is Act.POLICY:
             return self._after_stabilize(now, state, mo.command, out)
+        if rule.act is Act.DETOUR:
+            return self._detour(now, state, out, why, mission_ref)
+        if rule.act is Act.REVERSE:
+            return self._reverse_slide(now, state, mo.command, out, why, mission_ref)
         return self._enter(now, rule.to, state, mo.command, out, why, mission_ref)
 
     def _limit_s(self) -> float:
@@ -241,16 +251,70 @@ class ModeManager:
             self.escalate(now, state, out, "no mission reference to resume")
             return False
         clear = self.rejoin.start(state.p_ned, yaw_of(state.q_ned_frd), self.approach.n, self.z_hold,
-                                  self.mission, mission_ref)
+                                  self.mission, mission_ref, self.slide.u if self.mode == M.SLIDE else None)
         self.resume.activate(now, state, prev)
         self._set_mode(now, M.RESUME, out, why, {"clear_ned": list(clear)})
         return True
 
     def _finish_resume(self, now: float, state: KinState, out: PipelineOut, why: str) -> bool:
         ref, n_wps = self.rejoin.remaining_reference(now, state.p_ned, yaw_of(state.q_ned_frd), self.mission,
-                                                     AccelBudget.for_vehicle(self.vehicle, self.cfg.tracking))
+                                                     self.budget)
         out.new_reference = ref
         self._set_mode(now, M.NOMINAL, out, why, {"waypoints_left": n_wps, "duration_s": ref.duration_s})
+        return True
+
+    def _reverse_slide(self, now: float, state: KinState, prev: AttitudeCommand | None, out: PipelineOut, why: str,
+                       mission_ref: MissionReference | None) -> bool:
+        """SLIDE blocked: the other way along the same wall line, once per episode; blocked again: around."""
+        line = self.wallmap.line()
+        if self.reversed or line is None:
+            return self._detour(now, state, out, "slide blocked both ways: going around", mission_ref)
+        u = self.slide.u
+        direction = -1 if u[0] * line.t_xy[0] + u[1] * line.t_xy[1] >= 0.0 else 1  # against u, along the line's t
+        if not self.slide.activate(now, state, prev, line, direction, self.slide.face, self.z_hold):
+            return self._detour(now, state, out, "slide could not reverse: going around", mission_ref)
+        self.reversed = True
+        self.direction = -self.direction
+        self.wallmap.set_direction(direction)
+        self._set_mode(now, M.SLIDE, out, why, {"direction": self.direction, "u_ned": [self.slide.u[0], self.slide.u[1], 0.0]})
+        return False  # SLIDE again: it runs from the next sample
+
+    def _detour(self, now: float, state: KinState, out: PipelineOut, why: str,
+                mission_ref: MissionReference | None) -> bool:
+        """Around the contact point on a new mission reference (:mod:`companion.modes.detour`), flown in NOMINAL;
+        the safe hover without a reference, a normal, or detours left."""
+        pc = self.pcfg
+        if mission_ref is None or self.detours >= pc.max_detours:
+            self.escalate(now, state, out, f"{why}: no detour left" if mission_ref is not None else
+                          f"{why}: no mission reference")
+            return False
+        p = state.p_ned
+        if self.mode == M.SLIDE and self.wallmap.line() is not None:  # the wall where the vehicle touches it
+            line = self.wallmap.line()
+            n = line.n_xy
+            d = line.signed_distance(p)
+            point = (p[0] - d * n[0], p[1] - d * n[1])
+        else:
+            n = self.approach.n if self.mode == M.APPROACH else None
+            cn = self.contact_normal
+            if n is None and cn is not None and math.hypot(cn[0], cn[1]) > 0.0:
+                h = math.hypot(cn[0], cn[1])
+                n = (cn[0] / h, cn[1] / h)
+            if n is None:
+                self.escalate(now, state, out, f"{why}: no contact normal")
+                return False
+            cp = self.contact_point
+            point = (cp[0], cp[1]) if cp is not None else (p[0] - self.face_half_m * n[0], p[1] - self.face_half_m * n[1])
+        c = self.detour_clearance_m
+        mission, pts, first = detour_mission(mission_ref, self.mission, p, point, n, self.z_hold, c, pc.detour_radius_m,
+                                             c + pc.resume_wall_thickness_m, pc.detour_speed_m_s)
+        self.detours += 1
+        ref = MissionReference(mission, p, yaw_of(state.q_ned_frd), now, self.budget)
+        out.new_reference = ref
+        self._set_mode(now, M.NOMINAL, out, why, {
+            "detour": self.detours, "contact_point_ned": [point[0], point[1], self.z_hold], "normal_ned": [n[0], n[1], 0.0],
+            "back_off_ned": list(pts[0]), "sidestep_ned": list(pts[1]), "pass_ned": list(pts[2]),
+            "first_waypoint": first, "duration_s": ref.duration_s})
         return True
 
     # ------------------------------------------------------------------ hold, escalation, reset

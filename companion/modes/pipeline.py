@@ -44,6 +44,7 @@ from companion.modes.manager import ModeManager
 
 MIN_HORIZONTAL_NORMAL = 1e-6  # a planar contact normal needs at least this horizontal part (of a unit normal)
 MIN_NORMAL_NORM = 0.5  # the refined impact normal (a unit vector when the refinement worked) is used above this
+_ZERO3 = (0.0, 0.0, 0.0)
 _FREE_MODES = frozenset({ContactMode.NOMINAL, ContactMode.HOLD, ContactMode.RESUME})  # not pressing on an obstacle
 
 
@@ -61,6 +62,7 @@ class ContactPipeline:
         # learned with a delay longer than a confirmation takes at any IMU rate (n_consecutive samples at 50 Hz)
         self.disturbance = WorldDisturbance(cfg.estimator.disturbance_tau_s, cfg.estimator.disturbance_delay_s,
                                             cfg.detector.flight_noise_tau_s)
+        self._ff_deadband_n = cfg.estimator.disturbance_ff_deadband_mg * self.scale.weight_n
         self._next_noise_t = -math.inf
         self._noise_logged: float | None = None
         self.velocity_jump = VelocityJump(cfg.detector.velocity_jump_m_s)
@@ -145,12 +147,26 @@ class ContactPipeline:
             out.debug.append(("f_ext", est.f_ext_frd))
             out.debug.append(("m_ext", est.m_ext_frd))
         if self.enabled and pos is not None:
-            dist = self.disturbance
-            ec = self.cfg.estimator
-            d = dist.d_ned if dist.active and ec.world_disturbance and ec.disturbance_feedforward else (0.0, 0.0, 0.0)
-            inp = ModeInputs(dt, pos.p_ned, pos.v_ned, att.q_ned_frd, att.omega_frd, est, None, last_cmd, dist_ned=d)
+            d = self.wind_feedforward() if self.cfg.estimator.disturbance_feedforward else _ZERO3
+            inp = ModeInputs(dt, pos.p_ned, pos.v_ned, att.q_ned_frd, att.omega_frd, est, None, last_cmd,
+                             dist_ned=d or _ZERO3)
             self.manager.step(now, inp, det.onset, mission_ref, out, det.channel if det.onset else None)
         return out
+
+    def wind_feedforward(self) -> tuple[float, float, float] | None:
+        """The learned world-frame disturbance the vehicle counteracts (N, NED): its horizontal part less
+        ``estimator.disturbance_ff_deadband_mg`` of the weight along it (a soft threshold: the
+        accelerometer's bias, which the disturbance holds too, stays below it), or None before one is
+        learned (or without ``estimator.world_disturbance``)."""
+        dist = self.disturbance
+        if not (dist.active and self.cfg.estimator.world_disturbance):
+            return None
+        d = dist.d_ned
+        h = math.hypot(d[0], d[1])
+        if not h > self._ff_deadband_n:  # also NaN
+            return _ZERO3
+        k = 1.0 - self._ff_deadband_n / h
+        return (k * d[0], k * d[1], 0.0)
 
     def _estimate(self, now: float, store: TelemetryStore, phase: Phase,
                   last_cmd: AttitudeCommand | None) -> WrenchEstimate:
@@ -197,12 +213,14 @@ class ContactPipeline:
         return est
 
     def _learn_disturbance(self, dt: float, det, q_ned_frd: Quat) -> None:
-        """Free flight (NOMINAL, no contact): the sample joins the disturbance's delay line; a contact (or a
-        contact mode) drops what the line still holds, so the impact's first samples are never learned."""
+        """Free flight (NOMINAL, RESUME or HOLD, no contact): the sample joins the disturbance's delay line; a
+        contact (or a mode that presses on an obstacle) drops what the line still holds, so the impact's
+        first samples are never learned. RESUME and HOLD learn too: a wind that changed while the vehicle
+        slid is caught up before the next contact (or the rejoin) rather than taken for one."""
         raw = self._raw_est
         if raw is None:
             return
-        if self.mode != ContactMode.NOMINAL or det.in_contact:
+        if self.mode not in _FREE_MODES or det.in_contact:
             self.disturbance.discard()
             return
         self.disturbance.learn(dt, raw, q_ned_frd)

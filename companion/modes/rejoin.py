@@ -57,15 +57,21 @@ class RejoinPlanner:
         self._mission_ref: MissionReference | None = None
 
     def start(self, p_ned: Vec3, yaw: float, n_fallback: Vec2, z_hold: float, mission: Mission,
-              mission_ref: MissionReference) -> Vec3:
+              mission_ref: MissionReference, slide_u: Vec2 | None = None) -> Vec3:
         """Stage 1: the point straight across the wall line (``n_fallback`` without a line) beyond its
-        assumed thickness, at the SLIDE altitude ``z_hold``."""
-        self._mission, self._mission_ref = mission, mission_ref
+        assumed thickness, at the SLIDE altitude ``z_hold``, and a cage size further along the sliding
+        direction ``slide_u`` when given (the wall end was passed by the face's edge: crossing the line
+        straight from there clips the end with the cage's rear half)."""
+        # the reference being flown holds the waypoints its segments index (after an earlier contact,
+        # the remaining ones: not the whole mission's)
+        self._mission, self._mission_ref = getattr(mission_ref, "mission", None) or mission, mission_ref
         line = self.wallmap.line()
         n = line.n_xy if line is not None else n_fallback
         d = line.signed_distance(p_ned) if line is not None else 0.0
         go = max(0.0, d + 2.0 * self.face_half_m + self.pcfg.resume_wall_thickness_m)
-        clear = (p_ned[0] - go * n[0], p_ned[1] - go * n[1], z_hold)
+        ahead = 2.0 * self.face_half_m if slide_u is not None else 0.0
+        u = slide_u if slide_u is not None else (0.0, 0.0)
+        clear = (p_ned[0] - go * n[0] + ahead * u[0], p_ned[1] - go * n[1] + ahead * u[1], z_hold)
         self.stage = 1
         self.rejoin = hold_sample(clear, yaw)
         self.rejoin_ned = None
@@ -117,6 +123,7 @@ class RejoinPlanner:
                             budget: AccelBudget) -> tuple[MissionReference, int]:
         """The mission reference from ``p_ned`` through the waypoints from the rejoin segment on, and
         how many waypoints that is."""
+        mission = self._mission or mission
         wps = mission.waypoints[min(self.segment, len(mission.waypoints) - 1):]
         remaining = mission.model_copy(update={"waypoints": list(wps)})
         return MissionReference(remaining, p_ned, yaw, now, budget), len(wps)

@@ -16,7 +16,8 @@ the altitude PD ``F_z``. Yaw: the chosen face square to the current wall line. S
 ``reset_to_approach`` when ``|e_ψ| > psi_reset`` (2.5.1), ``passed`` when the contact face
 (``face_offset_m`` from the centre; by default half the cage's x size) is beyond the wall line by
 ``pass_margin_m`` while the (low-passed) tangential velocity is in the sliding direction, for ``pass_s``
-(time summed over the samples, at any IMU rate) (2.6). The sliding direction is the mode manager's (:func:`slide_direction`, toward the remaining
+(time summed over the samples, at any IMU rate) (2.6); ``blocked`` when it has not moved
+``stall_progress_m`` along the sliding direction in ``stall_s``. The sliding direction is the mode manager's (:func:`slide_direction`, toward the remaining
 path), kept through refits of the wall line.
 
 
@@ -42,7 +43,7 @@ from companion.maths.vectors import clamp
 from companion.modes.shaper import (KinState, Quat, Vec2, Vec3, f_ext_ned, law_shaper, held_for, DURATION_TOL_S, sig,
                                     status_of)
 
-_STATUS = {"passed": ModeStatus.DONE, "reset_to_approach": ModeStatus.RESET}
+_STATUS = {"passed": ModeStatus.DONE, "reset_to_approach": ModeStatus.RESET, "blocked": ModeStatus.BLOCKED}
 # the target lies within this of straight behind the wall (along the tangent): no side is shorter, +1
 SLIDE_DIRECTION_TIE_M = 0.1
 
@@ -97,6 +98,8 @@ class Slide:
         self.v_f = 0.0
         self.v_t_lp = 0.0
         self._pass = 0.0
+        self._stall_t0 = 0.0
+        self._stall_s0 = 0.0
 
     def activate(self, t: float, state: KinState, prev_cmd: AttitudeCommand | None, wall: WallLine,
                  direction: int, face: str | None = None, z_ref: float | None = None) -> bool:
@@ -118,6 +121,8 @@ class Slide:
         self.v_f = clamp(v_t, -self.cfg.v_t_max_m_s, self.cfg.v_t_max_m_s) if self.s * v_t > 0.0 else 0.0
         self.v_t_lp = v_t
         self._pass = 0.0
+        self._stall_t0 = t  # progress along u is measured from here ...
+        self._stall_s0 = self.u[0] * p[0] + self.u[1] * p[1]  # ... and this position along it
         self.out.start(t, prev_cmd, state.q_ned_frd)
         self.status = "sliding"
         return True
@@ -165,6 +170,7 @@ class Slide:
         self.out.yaw_step(dt, yaw_des, yaw)
         cmd, F = self.out.emit(t, Fx, Fy, Fz, q_ned_frd)
         self._update_status(dt, d, v_t, ae)
+        self._check_progress(t, p_ned)
         diag.e_psi, diag.dist_m, diag.d_ref_m, diag.f_n, diag.f_t = e_psi, d, self.d_ref, f_n, f_t
         diag.v_t_target, diag.v_t_cmd, diag.alpha_psi, diag.alpha_n = v_tgt, self.v_f, a_psi, a_n
         diag.direction, diag.F_ned, diag.status = s, F, self.status
@@ -204,6 +210,16 @@ class Slide:
         self.s_ref = clamp(self.s_ref + self.v_f * dt, s_t - c.e_pt_max_m, s_t + c.e_pt_max_m)
         f_t = self.k_t_n_m * (self.s_ref - s_t) + self.d_t_n_s_m * (self.v_f - v_t)
         return v_t, f_t, v_tgt, a_n
+
+    def _check_progress(self, t: float, p_ned: Vec3) -> None:
+        """``blocked`` when the vehicle has not moved ``stall_progress_m`` along the sliding direction in
+        ``stall_s`` (the clock restarts at every such step)."""
+        c = self.cfg
+        s_u = self.u[0] * p_ned[0] + self.u[1] * p_ned[1]
+        if s_u - self._stall_s0 >= c.stall_progress_m:
+            self._stall_t0, self._stall_s0 = t, s_u
+        elif self.status == "sliding" and t - self._stall_t0 > c.stall_s:
+            self.status = "blocked"
 
     def _update_status(self, dt: float, d: float, v_t: float, ae: float) -> None:
         """Wall end (``passed``, after ``pass_s`` beyond it) and yaw reset."""

@@ -3,11 +3,12 @@
 
 NOMINAL     the mission reference goes to the SE(3) tracking controller unchanged.
 STABILIZE   on a confirmed contact (thesis 2.2.2): stop tracking, level the vehicle (roll and
-            pitch to zero, with a little horizontal velocity damping inside a small tilt
-            bound), hold the altitude of the impact with a vertical PD, keep yaw where the
+            pitch to zero, or to the tilt that holds it against the learned wind, with a little
+            horizontal velocity damping inside a small tilt bound), hold the altitude of the impact with a vertical PD, keep yaw where the
             vehicle points (zero yaw error, so the FC's rate loop damps the yaw rate) with the
-            yaw demand moving at most ``max_yaw_rate``. Leaves when tilt < eps_tilt and
-            |omega| < eps_rate have held for t_min.
+            yaw demand moving at most ``max_yaw_rate``. Leaves when the tilt from that
+            equilibrium < eps_tilt and |omega| < eps_rate have held for t_min; the manager's
+            ``pipeline.stabilize_timeout_s`` escalates to HOLD (pressed on an obstacle, never stable).
 HOLD        hold the position and heading reached at the end of STABILIZE with the tracking
             controller (contact_policy "hold" or "abort", and the safe hover every escalation of
             the slide pipeline ends in).
@@ -42,6 +43,7 @@ Quat = tuple[float, float, float, float]
 THRUST_BLEND_TAU_S = 0.05  # the thrust converges from the last command's with this time constant (bumpless)
 # the altitude PD's acceleration bound, in g: half a g up or down, a level vehicle's thrust in [0.5, 1.5] m g
 A_Z_MAX_G = 0.5
+WIND_TILT_MAX_RAD = math.radians(25.0)  # the wind counteracted at most up to this equilibrium tilt
 
 
 @dataclass(slots=True)
@@ -61,6 +63,8 @@ class Stabilizer:
         self.cfg = cfg
         self.curve = curve
         self.tan_tilt = math.tan(cfg.max_tilt_rad)
+        self.tan_wind_max = math.tan(WIND_TILT_MAX_RAD)
+        self.wind_n: tuple[float, float] = (0.0, 0.0)  # N, NED: the horizontal wind force counteracted
         self.state: StabilizeState | None = None
 
     def activate(self, now: float, state, last_cmd: AttitudeCommand | None) -> bool:
@@ -73,6 +77,11 @@ class Stabilizer:
 
     def update(self, now: float, inp: ModeInputs) -> ModeOutput:
         """One sample: DONE once stable (:meth:`stable`), NO_COMMAND on non-finite input."""
+        d = inp.dist_ned
+        cap = self.m * GRAVITY_M_S2 * self.tan_wind_max
+        h = math.hypot(d[0], d[1])
+        k = cap / h if h > cap else 1.0
+        self.wind_n = (k * d[0], k * d[1]) if math.isfinite(h) else (0.0, 0.0)
         cmd = self._law(now, inp.dt, inp.p_ned, inp.v_ned, inp.q_ned_frd)
         if cmd is None:
             return ModeOutput(status=ModeStatus.NO_COMMAND)
@@ -93,7 +102,10 @@ class Stabilizer:
         h, h_lim = math.hypot(ax, ay), -fz * self.tan_tilt
         if h > h_lim:
             ax, ay = ax * h_lim / h, ay * h_lim / h
-        F = (self.m * ax, self.m * ay, self.m * fz)
+        # the learned wind counteracted (ModeInputs.dist_ned, deadbanded by the pipeline): the vehicle settles
+        # at the tilt that holds it against the wind instead of drifting downwind, level
+        wx, wy = self.wind_n
+        F = (self.m * ax - wx, self.m * ay - wy, self.m * fz)
         # yaw demand follows the vehicle's heading at a bounded rate (zero yaw error -> rate damping)
         yaw = q_to_euler(q_ned_frd)[2]
         step = c.max_yaw_rate_rad_s * max(dt, 0.0)
@@ -109,13 +121,23 @@ class Stabilizer:
         st.thrust_n += a * (T - st.thrust_n)
         return AttitudeCommand(q_sp, self.curve.normalized(st.thrust_n), st.thrust_n, 0.0)
 
+    def tilt_from_equilibrium(self, q_ned_frd: Quat) -> float:
+        """The angle (rad) between the body z axis and the one that holds the vehicle against the wind it
+        counteracts (level without wind)."""
+        w, x, y, z = q_ned_frd
+        b3 = (2.0 * (x * z + w * y), 2.0 * (y * z - w * x), 1.0 - 2.0 * (x * x + y * y))
+        wx, wy = self.wind_n
+        mg = self.m * GRAVITY_M_S2
+        norm = math.sqrt(wx * wx + wy * wy + mg * mg)
+        c = (b3[0] * wx + b3[1] * wy + b3[2] * mg) / norm
+        return math.acos(max(-1.0, min(1.0, c)))
+
     def stable(self, t: float, q_ned_frd: Quat, omega_frd: Vec3) -> bool:
         """Thesis 2.2.2 exit test: tilt and body rate below their bounds for t_min."""
         st, c = self.state, self.cfg
         if st is None:
             return False
-        x, y = q_ned_frd[1], q_ned_frd[2]
-        tilt = math.acos(max(-1.0, min(1.0, 1.0 - 2.0 * (x * x + y * y))))
+        tilt = self.tilt_from_equilibrium(q_ned_frd)
         rate = math.sqrt(omega_frd[0] ** 2 + omega_frd[1] ** 2 + omega_frd[2] ** 2)
         if tilt < c.eps_tilt_rad and rate < c.eps_rate_rad_s:
             if st.t_stable_since is None:
