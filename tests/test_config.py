@@ -240,7 +240,8 @@ _NEW_IN_14 = (("estimator", "world_disturbance"), ("estimator", "disturbance_tau
               ("detector", "flight_noise_period_s"), ("tracking", "wind_feedforward"),
               ("estimator", "disturbance_ff_deadband_mg"), ("pipeline", "stabilize_timeout_s"),
               ("pipeline", "detour_margin_m"), ("pipeline", "detour_radius_m"), ("pipeline", "detour_speed_m_s"),
-              ("pipeline", "max_detours"), ("slide", "stall_s"), ("slide", "stall_progress_m"))
+              ("pipeline", "max_detours"), ("slide", "stall_s"), ("slide", "stall_progress_m"),
+              ("estimator", "calibration_extend_max_s"))
 
 
 def test_defaults_are_the_ones_before_the_restructuring() -> None:

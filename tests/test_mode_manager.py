@@ -675,3 +675,36 @@ def test_the_wind_is_learned_only_from_free_flight_and_never_from_an_impacts_fir
     assert pl.disturbance.d_ned == (0.0, 0.0, 0.0)  # nothing learned yet: the quiet sample waits its delay
     feed(1.5 + CFG.estimator.disturbance_delay_s, -1.0, _Det())
     assert -1.0 < pl.disturbance.d_ned[0] < 0.0  # now learned: free flight only
+
+
+def test_command_calibration_at_50_hz_runs_on_until_it_has_its_samples() -> None:
+    """PX4's default 50 Hz HIGHRES_IMU: the 0.5 s command window holds 25 samples, fewer than
+    min_calibration_samples (100): it runs on until it has them (2 s), not failing at 0.5 s."""
+    from companion.mission.sequencer import Phase
+    from companion.modes.pipeline import ContactPipeline
+    pl = ContactPipeline(VEH, mission(), CFG, imu_rate_hz=50.0)
+    st = _store()
+    dt, t, ends = 0.02, 1.0, []
+    while t < 6.0 and pl.calibration.state != "done":
+        t += dt
+        st.imu = type(st.imu)(t, (0.0, 0.0, -GRAVITY_M_S2), V0)
+        st.imu_fc_s = st.attitude_fc_s = st.position_fc_s = t
+        out = pl.step(t, st, Phase.MISSION, LAST)
+        ends += [e for e in out.events if e.kind == "calibration"]
+    assert len(ends) == 1 and ends[0].data["ok"], ends
+    assert ends[0].data["samples"] >= CFG.estimator.min_calibration_samples
+    assert 1.0 + 0.1 + 1.9 < t < 1.0 + 0.1 + CFG.estimator.calibration_extend_max_s + 0.05
+
+
+def test_the_wind_feedforward_is_horizontal_and_deadbanded() -> None:
+    from companion.modes.pipeline import ContactPipeline
+    pl = ContactPipeline(VEH, mission(), CFG)
+    assert pl.wind_feedforward() is None  # nothing learned yet
+    db = CFG.estimator.disturbance_ff_deadband_mg * W
+    pl.disturbance.start((0.5 * db, 0.0, 3.0))
+    assert pl.wind_feedforward() == (0.0, 0.0, 0.0)  # a bias-sized disturbance: not counteracted
+    pl.disturbance.start((3.0 * db, 4.0 * db, 2.0))
+    ff = pl.wind_feedforward()
+    assert ff == pytest.approx((3.0 * db * 0.8, 4.0 * db * 0.8, 0.0))  # |d| - deadband along d, no vertical
+    pl.disturbance.start((math.nan, 0.0, 0.0))
+    assert pl.wind_feedforward() == (0.0, 0.0, 0.0)

@@ -72,3 +72,28 @@ def test_a_position_waits_for_the_imu_to_reach_its_time_and_bad_input_is_ignored
     assert vj.take() == pytest.approx(0.3)
     assert vj.take() is None  # once
     assert not VelocityJump(0.0).jumped(10.0)  # 0 turns the channel off
+
+
+def test_impulse_direction_is_the_fcs_change_when_an_imu_sample_caught_the_impact():
+    """The IMU's sample at t = 1.00 s caught the impact's peak, -60 m/s^2 along x for 4 ms (0.24 m/s of a
+    -0.5 m/s change in all), and its zero-order hold spreads it over the 20 ms interval (1.2 m/s): the
+    residual then points the wrong way (+x), while the FC's velocity change is the impulse."""
+    vj = VelocityJump(0.15)
+    vj.imu(0.98, (0.0, 0.0, -G), Q0)
+    vj.position(0.98, (0.0, 0.0, 0.0))
+    vj.imu(1.00, (-60.0, 0.0, -G), Q0)
+    vj.imu(1.02, (0.0, 0.0, -G), Q0)
+    vj.position(1.02, (-0.5, 0.0, 0.0))
+    assert vj.take() is not None
+    assert vj.residual_ned[0] > 0.0  # the residual: wrong way
+    d = vj.impulse_ned()
+    assert d[0] == pytest.approx(-0.5) and d[1] == d[2] == 0.0
+    # an impulse the IMU missed (a mild deceleration in its samples): the residual
+    vj2 = VelocityJump(0.15)
+    vj2.imu(0.98, (0.0, 0.0, -G), Q0)
+    vj2.position(0.98, (1.0, 0.0, 0.0))
+    vj2.imu(1.00, (-2.0, 0.0, -G), Q0)
+    vj2.imu(1.02, (-2.0, 0.0, -G), Q0)
+    vj2.position(1.02, (0.4, 0.1, 0.0))
+    assert vj2.take() == pytest.approx(math.hypot(0.52, 0.1))
+    assert vj2.impulse_ned() == vj2.residual_ned == pytest.approx((-0.52, 0.1, 0.0))

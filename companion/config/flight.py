@@ -90,6 +90,9 @@ class EstimatorConfig(_Model):
     calibration_s: Positive = 1.0  # hover calibration window before the mission (bias, noise, k_f check)
     calibration_settle_s: NonNeg = 0.2  # first part of the window not used for the covariance (filter transient)
     min_calibration_samples: Annotated[int, Field(ge=10)] = 100  # fewer valid ESC samples: calibration fails
+    # a window that has not got min_calibration_samples when its length has passed runs on, at most this long in all
+    # (a slow IMU stream: 25 samples in the 0.5 s command window at PX4's default 50 Hz)
+    calibration_extend_max_s: Annotated[float, Field(gt=0.0, le=10.0)] = 3.0
     highpass_tau_s: Positive = 0.5  # high-pass copy used for the contact point (DESIGN.md 4, 6)
     # the slowly varying world-frame disturbance (wind; companion.estimation.disturbance), learned in free flight
     # with this time constant and removed from the force that detection and the contact modes use

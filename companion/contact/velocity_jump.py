@@ -39,6 +39,8 @@ class VelocityJump:
         self._new = False
         self.residual_ned: Vec3 = (0.0, 0.0, 0.0)
         self.residual_m_s = 0.0
+        self.dv_ned: Vec3 = (0.0, 0.0, 0.0)  # the FC's velocity change over the last residual's interval
+        self.integral_ned: Vec3 = (0.0, 0.0, 0.0)  # the IMU's over it
 
     def reset(self) -> None:
         self._n = 0
@@ -46,6 +48,7 @@ class VelocityJump:
         self._pos = self._pending = None
         self._new = False
         self.residual_ned, self.residual_m_s = (0.0, 0.0, 0.0), 0.0
+        self.dv_ned = self.integral_ned = (0.0, 0.0, 0.0)
 
     def imu(self, t_s: float, acc_frd: Vec3, q_ned_frd: Quat) -> None:
         """One IMU sample (FC time, specific force FRD, attitude): held back to the previous sample's time."""
@@ -113,10 +116,22 @@ class VelocityJump:
         if integ is None:
             return
         v0, v1 = prev[1], pend[1]
-        r = (v1[0] - v0[0] - integ[0], v1[1] - v0[1] - integ[1], v1[2] - v0[2] - integ[2])
+        dv = (v1[0] - v0[0], v1[1] - v0[1], v1[2] - v0[2])
+        r = (dv[0] - integ[0], dv[1] - integ[1], dv[2] - integ[2])
+        self.dv_ned, self.integral_ned = dv, integ
         self.residual_ned = r
         self.residual_m_s = math.sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2])
         self._new = True
+
+    def impulse_ned(self) -> Vec3:
+        """The impact's velocity change, for its direction (the contact normal, from the obstacle into the
+        vehicle): the residual when the IMU missed the impact; the FC's own change when an IMU sample caught
+        a good part of it (its integral above half the change): the zero-order hold then spreads the peak
+        over the whole interval, overshoots, and the residual can point anywhere."""
+        dv, ig = self.dv_ned, self.integral_ned
+        ndv2 = dv[0] * dv[0] + dv[1] * dv[1] + dv[2] * dv[2]
+        nig2 = ig[0] * ig[0] + ig[1] * ig[1] + ig[2] * ig[2]
+        return dv if nig2 > 0.25 * ndv2 else self.residual_ned
 
     def take(self) -> float | None:
         """The residual's norm (m/s) formed since the last call, else None."""

@@ -183,6 +183,10 @@ class HoverCalibration:
             return
         c.add_covariance(f, r)
 
+    def has_samples(self, need: int) -> bool:
+        """Enough samples of one source for a solution (:meth:`solve`'s count test), to end the window."""
+        return any(c.n >= need and c.ncov >= max(10, need // 4) for c in (self.esc, self.command))
+
     def solve(self, t_s: float, need: int, st: EstimatorState) -> CalibrationResult | CalibrationSolution:
         """The failed result (too few samples: nothing to apply), or the solution to apply."""
         ce, cc = self.esc, self.command

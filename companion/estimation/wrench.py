@@ -311,6 +311,10 @@ class WrenchEstimator:
         """Start accumulating hover statistics; every following update() contributes."""
         self._cal = HoverCalibration(t_s, self.cfg.calibration_settle_s)
 
+    def calibration_has_samples(self) -> bool:
+        """The running calibration window has ``min_calibration_samples`` of one source (False if none runs)."""
+        return self._cal is not None and self._cal.has_samples(self.cfg.min_calibration_samples)
+
     def calibration_finish(self, t_s: float) -> CalibrationResult:
         """Compute and (if ok) apply the hover offsets. Needs a previous calibration_start()."""
         cal = self._cal

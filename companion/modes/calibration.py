@@ -108,9 +108,18 @@ class HoverCalibration:
             return
         if self.state == "idle":
             self._begin(now, phase)
-        if self.state == "running" and (now - self._t0 >= self._len_s
+        if self.state == "running" and (self._window_done(now)
                                         or (self._mode == "esc" and phase in ACTIVE_PHASES)):
             self._finish(now, out)
+
+    def _window_done(self, now: float) -> bool:
+        """The window's length has passed and it holds ``min_calibration_samples``; it runs on (at most
+        ``estimator.calibration_extend_max_s`` in all) for a slow IMU stream (PX4's default 50 Hz gives
+        25 samples in the 0.5 s command window)."""
+        el = now - self._t0
+        if el < self._len_s:
+            return False
+        return self.estimator.calibration_has_samples() or el >= max(self._len_s, self.cfg.estimator.calibration_extend_max_s)
 
     def _begin(self, now: float, phase: Phase) -> None:
         if self._mode is None and phase in CALIBRATION_PHASES:

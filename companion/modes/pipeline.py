@@ -264,7 +264,7 @@ class ContactPipeline:
         normal = list(geo.normal_ned) if geo and geo.ok else None
         f_hat = q_rotate(store.attitude.q_ned_frd, unit3_or_zero(est.f_hp_frd)) if geo and geo.ok else None
         if det.channel == "velocity":  # the impulse the IMU missed: its direction is the FC velocity's jump
-            r = self.velocity_jump.residual_ned
+            r = self.velocity_jump.impulse_ned()
             rn = math.sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2])
             normal = [r[0] / rn, r[1] / rn, r[2] / rn] if rn > 0.0 else None
             geo = f_hat = None
