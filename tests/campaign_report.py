@@ -46,7 +46,7 @@ def failure_class(row: dict) -> str:
                 e = json.loads(line)
             except json.JSONDecodeError:
                 continue
-            if e.get("kind") == "escalation":
+            if e.get("kind") == "escalation" and esc is None:  # the first: the cause (HOLD's hand-back follows it)
                 esc = e.get("text", "")
             elif e.get("kind") == "mode":
                 last_mode = e.get("text", "")

@@ -241,7 +241,8 @@ _NEW_IN_14 = (("estimator", "world_disturbance"), ("estimator", "disturbance_tau
               ("estimator", "disturbance_ff_deadband_mg"), ("pipeline", "stabilize_timeout_s"),
               ("pipeline", "detour_margin_m"), ("pipeline", "detour_radius_m"), ("pipeline", "detour_speed_m_s"),
               ("pipeline", "max_detours"), ("slide", "stall_s"), ("slide", "stall_progress_m"),
-              ("estimator", "calibration_extend_max_s"))
+              ("estimator", "calibration_extend_max_s"), ("approach", "push_integral_tau_s"),
+              ("retreat", "min_clear_cage"))
 
 
 def test_defaults_are_the_ones_before_the_restructuring() -> None:

@@ -504,6 +504,24 @@ def test_resume_timeout_is_checked_before_the_update() -> None:
     assert escalations(out) == [f"RESUME: resume: path not rejoined after {limit:.0f} s: safe hover"]
 
 
+def test_resume_limit_restarts_clear_of_the_wall_with_the_way_to_the_rejoin_point() -> None:
+    """Clear of the wall 10 s into RESUME, the rejoin point 4 m away: the limit runs from there, plus
+    4 m at resume.v_max_m_s."""
+    mgr, f = manager()
+    t0 = drive_to(mgr, f, M.RESUME)
+    f["resume"].diag = ResumeDiag(rejoin_ned=(P[0] + 4.0, P[1], P[2]), rejoin_segment=1)
+    t1 = t0 + 10.0
+    out = step(mgr, t1)
+    assert "resume" in kinds(out)
+    f["resume"].diag = ResumeDiag()
+    limit = CFG.pipeline.resume_timeout_s + 4.0 / CFG.resume.v_max_m_s
+    step(mgr, t1 + limit - DT)
+    assert mgr.mode == M.RESUME
+    out = step(mgr, t1 + limit + DT)
+    assert mgr.mode == M.HOLD
+    assert escalations(out) == [f"RESUME: resume: path not rejoined after {10.0 + limit:.0f} s: safe hover"]
+
+
 def test_resume_done_flies_the_remaining_mission() -> None:
     mgr, f = manager()
     t = drive_to(mgr, f, M.RESUME)

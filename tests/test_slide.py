@@ -525,3 +525,48 @@ def test_slide_moving_backwards_is_blocked_too() -> None:
         y -= 0.0005  # pushed back along -y
         _, d = law(s, k * DT, DT, (1.6, y, Z), (0.0, -0.125, 0.0), Q0, V0, est_ned((-4.0, 0.0, 0.0)), WALL)
     assert d.status == "blocked"
+
+
+def test_retreat_held_short_but_clear_and_square_is_done_not_stuck() -> None:
+    """Pushed back by a wind the feed-forward left: 0.25 m short of the retreat point, the +x face
+    0.25 m clear of the contact (more than min_clear_cage, 0.2 m on the X8) and square: done (short)."""
+    c = RetreatConfig()
+    r = Retreat(VEH, c)
+    r.activate(0.0, KinState(P_AT_WALL, V0, Q0), hover_cmd(), (2.0, 0.0), (-1.0, 0.0, 0.0))
+    assert r.s_clear_m == pytest.approx(0.4 + c.min_clear_cage * 0.4)
+    p_short = (r.p_r[0] + 0.35, 0.0, Z)  # progress 0.65 m of 1.0 m
+    assert r.progress(p_short) == pytest.approx(0.65)
+    _, d = run(r, int(c.stuck_time_s / DT) + 10, p=p_short)
+    assert d.status == "done" and r.short
+    # short and not clear (0.05 m from the wall): stuck, as before
+    r.activate(0.0, KinState(P_AT_WALL, V0, Q0), hover_cmd(), (2.0, 0.0), (-1.0, 0.0, 0.0))
+    _, d = run(r, int(c.stuck_time_s / DT) + 10, p=(1.55, 0.0, Z))
+    assert d.status == "stuck" and not r.short
+    # clear but not square (yawed 20 deg): stuck
+    q = q_from_euler(0.0, 0.0, math.radians(20.0))
+    r.activate(0.0, KinState(P_AT_WALL, V0, q), hover_cmd(q), (2.0, 0.0), (-1.0, 0.0, 0.0))
+    _, d = run(r, int(c.stuck_time_s / DT) + 10, p=p_short, q=q)
+    assert d.status == "stuck"
+
+
+def test_approach_held_short_of_the_wall_pushes_on_to_the_bound() -> None:
+    """Not moving and not touching (a bias holds it off the wall): the push grows from the velocity loop's
+    m kv v_app to f_push_max within a few integral time constants; with the integral off it stays."""
+    c = ApproachConfig()
+    a = Approach(VEH, c)
+    a.activate(0.0, KinState((0.9, 0.0, Z), V0, Q0), hover_cmd(), (-1.0, 0.0), 1)
+    _, d0 = run(a, 40, p=(0.9, 0.0, Z))  # past the bumpless blend
+    push0 = d0.F_ned[0]
+    assert push0 == pytest.approx(VEH.mass_kg * c.kv_1_s * c.v_app_m_s, rel=0.15)
+    _, d = run(a, int(4 * c.push_integral_tau_s / DT), p=(0.9, 0.0, Z), t0=40 * DT)
+    assert d.F_ned[0] == pytest.approx(a.f_push_max_n, rel=0.02) and d.status == "approaching"
+    off = Approach(VEH, ApproachConfig(push_integral_tau_s=0.0))
+    off.activate(0.0, KinState((0.9, 0.0, Z), V0, Q0), hover_cmd(), (-1.0, 0.0), 1)
+    _, d = run(off, 40 + int(4 * c.push_integral_tau_s / DT), p=(0.9, 0.0, Z))
+    assert d.F_ned[0] == pytest.approx(VEH.mass_kg * c.kv_1_s * c.v_app_m_s, rel=0.02)
+    # touching: the integral is held, the push does not grow further
+    b = Approach(VEH, c)
+    b.activate(0.0, KinState(P_AT_WALL, V0, Q0), hover_cmd(), (-1.0, 0.0), 1)
+    _, d2 = run(b, 1500, est=est_ned((-4.0, 0.0, 0.0)))  # touching from the start, past the bumpless blend
+    assert d2.status != "approaching"
+    assert d2.F_ned[0] == pytest.approx(VEH.mass_kg * c.kv_1_s * c.v_app_m_s, rel=0.02)

@@ -73,6 +73,9 @@ class RetreatConfig(OutputStageConfig):
     hold_s: Positive = 0.2
     stuck_time_s: Positive = 2.0
     stuck_progress_m: Positive = 0.03
+    # stuck short of the retreat point, but the face this far (cage half sizes) clear of the contact point and
+    # square: done (APPROACH starts from there) rather than the safe hover
+    min_clear_cage: NonNeg = 0.5
     timeout_s: Timeout = 20.0
 
 
@@ -90,6 +93,9 @@ class ApproachConfig(OutputStageConfig):
     kp_t_1_s: NonNeg = 1.0  # tangential position hold before touching
     tau_tan_s: Positive = 0.5  # ramp of the tangential speed once touching
     f_push_max_mg: Positive = 0.0816  # bound of the normal push toward the wall (6.0 N on the X8)
+    # before touching, the normal speed error is integrated with this time constant (x kv_1_s) into the push,
+    # within f_push_max_mg: held short of the wall, the vehicle pushes on until it touches; 0 turns it off
+    push_integral_tau_s: NonNeg = 1.0
     f_touch_mg: Positive = 0.0272  # estimated force along n that means touching, released below half (2.0 N)
     k_r_s_rad: NonNeg = 2.0  # w_r = 1 / (1 + k_r |omega_z|)
     k_n_s_m: Positive = 40.0  # w_n = 1 / (1 + exp(k_n (|v_n| - v0)))

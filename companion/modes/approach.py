@@ -76,6 +76,7 @@ class Approach:
         self._mz = 0.0  # low-passed external yaw moment (N m)
         self._s_hold = 0.0
         self._vt_ref = 0.0
+        self._i_n = 0.0  # m/s^2: the normal speed error's integral (toward the wall: negative)
         self._n0 = 0.0  # position along n at the activation (m): the travel toward the wall is from here
         self._t0 = 0.0
         self.z_hold = 0.0
@@ -103,6 +104,7 @@ class Approach:
         self._s_hold = self.t_xy[0] * p[0] + self.t_xy[1] * p[1]
         self._n0 = n[0] * p[0] + n[1] * p[1]
         self._vt_ref = 0.0
+        self._i_n = 0.0
         self._t0 = t
         self.z_hold = p[2] if z_hold is None else z_hold
         self.out.start(t, prev_cmd, state.q_ned_frd)
@@ -176,8 +178,14 @@ class Approach:
         """Normal, tangential and vertical acceleration demands (m/s^2)."""
         c, m = self.cfg, self.m
         tx, ty = self.t_xy
-        # normal: toward the wall at v_app, push bounded
-        a_n = clamp(c.kv_1_s * (-c.v_app_m_s - v_n), -self.f_push_max_n / m, c.a_max_m_s2)
+        # normal: toward the wall at v_app, push bounded; before touching, the speed error's integral (at most
+        # the push bound) adds to it, so a vehicle held short of the wall (a bias or wind the feed-forward
+        # left, a wall met with the velocity loop's push only just above f_touch) pushes on until it touches
+        e_vn = -c.v_app_m_s - v_n
+        a_push = self.f_push_max_n / m
+        if not self.touching and c.push_integral_tau_s > 0.0:
+            self._i_n = clamp(self._i_n + max(dt, 0.0) * c.kv_1_s / c.push_integral_tau_s * e_vn, -a_push, 0.0)
+        a_n = clamp(c.kv_1_s * e_vn + self._i_n, -a_push, c.a_max_m_s2)
         # tangential: hold, then move in the sliding direction while touching
         s_t = tx * p_ned[0] + ty * p_ned[1]
         a = 1.0 - math.exp(-max(dt, 0.0) / c.tau_tan_s)

@@ -67,6 +67,7 @@ class ModeManager:
                       M.SLIDE: self.slide, M.RESUME: self.resume, M.HOLD: self.hold}
         self.mode = M.NOMINAL
         self.t_mode = 0.0  # FC time the current mode was entered
+        self.limit_extra_s = 0.0  # added to the current mode's time limit (RESUME: the way to the rejoin point)
         self.handed_back = False  # HOLD's hand-back requested (once)
         self.retreat_contacts = 0  # contacts met while retreating in this episode
         self.contact_point: tuple[float, float, float] | None = None  # the episode's contact (pipeline)
@@ -120,7 +121,7 @@ class ModeManager:
     def _run(self, now: float, mode: ContactMode, inp: ModeInputs, out: PipelineOut) -> ModeOutput:
         """The mode's update with the manager's time limit and per-mode side work."""
         limit = LIMITS.get(mode)
-        over = limit is not None and now - self.t_mode > getattr(self.pcfg, limit.cfg_field)
+        over = limit is not None and now - self.t_mode > getattr(self.pcfg, limit.cfg_field) + self.limit_extra_s
         if over and limit.before:
             return ModeOutput(status=ModeStatus.TIMEOUT)
         if mode == M.SLIDE:
@@ -136,6 +137,9 @@ class ModeManager:
             events.slide_diag(out, now, mo.diag, self.wallmap.line(), self.wallmap.n_points)
         elif mode == M.RESUME and mo.diag is not None and mo.diag.rejoin_ned is not None:
             events.rejoin(out, now, mo.diag.rejoin_ned, mo.diag.rejoin_segment)
+            # clear of the wall: the limit restarts, with the way to the rejoin point at RESUME's speed on top
+            # (after a long slide the path can be metres away)
+            self.limit_extra_s = (now - self.t_mode) + math.dist(inp.p_ned, mo.diag.rejoin_ned) / self.cfg.resume.v_max_m_s
         return mo
 
     def _apply(self, now: float, rule: Rule, mo: ModeOutput, state: KinState, out: PipelineOut,
@@ -168,7 +172,7 @@ class ModeManager:
 
     def _limit_s(self) -> float:
         limit = LIMITS.get(self.mode)
-        return getattr(self.pcfg, limit.cfg_field) if limit is not None else 0.0
+        return getattr(self.pcfg, limit.cfg_field) + self.limit_extra_s if limit is not None else 0.0
 
     # ------------------------------------------------------------------ entries
     def _after_stabilize(self, now: float, state: KinState, cmd: AttitudeCommand | None, out: PipelineOut) -> bool:
@@ -341,3 +345,4 @@ class ModeManager:
         events.mode_change(out, now, self.mode, mode, why, data)
         self.mode = mode
         self.t_mode = now
+        self.limit_extra_s = 0.0

@@ -4,7 +4,8 @@
 from the contact point ``p_c`` along the contact normal (purely normal motion, no lateral shift);
 velocity reference ``sat(kp (p_r - p), v_max)``, acceleration ``kv (v_ref - v)`` bounded, vertical
 PD on the activation altitude; yaw to :func:`face_yaw_for_wall`. ``stuck`` when ``s`` has not
-increased by ``stuck_progress_m`` for ``stuck_time_s``; ``done`` when progress (``d_s - s <
+increased by ``stuck_progress_m`` for ``stuck_time_s``, unless the face is by then clear of the contact
+point by ``min_clear_cage`` and square (then ``done``, ``short``); ``done`` when progress (``d_s - s <
 pos_tol``), ``|ω_z|``, planar speed and yaw error are all within limits for ``hold_s`` (time, summed
 over the samples: the same at any IMU rate).
 
@@ -47,7 +48,12 @@ class Retreat:
     def __init__(self, vehicle: Vehicle, cfg: RetreatConfig | None = None, curve: ThrustCurve | None = None):
         self.cfg = c = cfg if cfg is not None else RetreatConfig()
         self.m = float(vehicle.mass_kg)
-        self.d_s_m = c.d_s_cage * vehicle_scale(vehicle).cage_half_m  # retreat distance (m)
+        sc = vehicle_scale(vehicle)
+        self.d_s_m = c.d_s_cage * sc.cage_half_m  # retreat distance (m)
+        self._size_xy = (float(vehicle.cage.size_m[0]), float(vehicle.cage.size_m[1]))
+        self._min_clear_m = c.min_clear_cage * sc.cage_half_m
+        self.s_clear_m = 0.5 * self._size_xy[0] + self._min_clear_m  # set per face at activation
+        self.short = False  # the last retreat ended short of its point (stuck, but clear and square)
         self.out = law_shaper(self.m, curve or thrust_curve(vehicle), c)
         self.status = "idle"
         self.n: Vec2 = (1.0, 0.0)
@@ -78,6 +84,8 @@ class Retreat:
         self.p_r = (p[0] + k * n[0], p[1] + k * n[1])
         self.z_hold = p[2] if z_hold is None else z_hold
         self.yaw_target, self.face = face_for_wall(n, yaw_of(state.q_ned_frd))
+        self.s_clear_m = 0.5 * self._size_xy[0 if self.face.endswith("x") else 1] + self._min_clear_m
+        self.short = False
         self.out.start(t, prev_cmd, state.q_ned_frd)
         self._t0 = self._t_best = t
         self._best = s
@@ -129,7 +137,12 @@ class Retreat:
             if self._hold >= c.hold_s - DURATION_TOL_S:
                 self.status = "done"
             elif rem >= c.pos_tol_m and t - self._t_best > c.stuck_time_s:
-                self.status = "stuck"
+                # held short of the retreat point (a wind the feed-forward left, gusts on a light vehicle):
+                # far enough when the face is clear of the contact by min_clear_cage and square
+                clear = (s >= self.s_clear_m and abs(e_yaw) < c.yaw_tol_rad
+                         and abs(omega_frd[2]) < c.yaw_rate_tol_rad_s)
+                self.status = "done" if clear else "stuck"
+                self.short = clear
             elif t - self._t0 > c.timeout_s:
                 self.status = "timeout"
         diag.progress_m, diag.remaining_m, diag.yaw_err_rad, diag.F_ned = s, rem, e_yaw, F
