@@ -726,3 +726,18 @@ def test_the_wind_feedforward_is_horizontal_and_deadbanded() -> None:
     assert ff == pytest.approx((3.0 * db * 0.8, 4.0 * db * 0.8, 0.0))  # |d| - deadband along d, no vertical
     pl.disturbance.start((math.nan, 0.0, 0.0))
     assert pl.wind_feedforward() == (0.0, 0.0, 0.0)
+
+
+def test_the_wind_is_learned_while_retreating_but_not_while_approaching_or_sliding() -> None:
+    from companion.estimation.wrench import WrenchEstimate
+    from companion.modes.pipeline import ContactPipeline
+    z = (0.0, 0.0, 0.0)
+    for mode, learns in ((ContactMode.RETREAT, True), (ContactMode.APPROACH, False), (ContactMode.SLIDE, False),
+                         (ContactMode.STABILIZE, False)):
+        pl = ContactPipeline(VEH, mission(), CFG)
+        pl.disturbance.start(z)
+        pl.manager.mode = mode
+        for k in range(100):
+            pl._raw_est = WrenchEstimate(1.0 + 0.004 * k, (-1.0, 0.0, 0.0), z, (-1.0, 0.0, 0.0), z, z, 73.5, "esc", True, True)
+            pl._learn_disturbance(0.004, _Det(), Q0)
+        assert (pl.disturbance.d_ned[0] < -0.1) is learns, mode

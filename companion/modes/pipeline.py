@@ -46,6 +46,12 @@ MIN_HORIZONTAL_NORMAL = 1e-6  # a planar contact normal needs at least this hori
 MIN_NORMAL_NORM = 0.5  # the refined impact normal (a unit vector when the refinement worked) is used above this
 _ZERO3 = (0.0, 0.0, 0.0)
 _FREE_MODES = frozenset({ContactMode.NOMINAL, ContactMode.HOLD, ContactMode.RESUME})  # not pressing on an obstacle
+# the world disturbance is learned (out of contact) in these: RETREAT too, which flies away from the obstacle. The
+# disturbance held from before the impact carries the drag model's error at the cruise speed; backing off at
+# 0.5 m/s, what changed of it read as a contact (19 of the 32 false positives of the campaign's seed 1 were in
+# RETREAT, all on the force channel). Not APPROACH or SLIDE: their touches are lighter than the detector's
+# threshold and would be learned away
+_LEARNING_MODES = _FREE_MODES | {ContactMode.RETREAT}
 
 
 class ContactPipeline:
@@ -213,14 +219,14 @@ class ContactPipeline:
         return est
 
     def _learn_disturbance(self, dt: float, det, q_ned_frd: Quat) -> None:
-        """Free flight (NOMINAL, RESUME or HOLD, no contact): the sample joins the disturbance's delay line; a
+        """Free flight (NOMINAL, RESUME, HOLD or RETREAT, no contact): the sample joins the disturbance's delay line; a
         contact (or a mode that presses on an obstacle) drops what the line still holds, so the impact's
         first samples are never learned. RESUME and HOLD learn too: a wind that changed while the vehicle
         slid is caught up before the next contact (or the rejoin) rather than taken for one."""
         raw = self._raw_est
         if raw is None:
             return
-        if self.mode not in _FREE_MODES or det.in_contact:
+        if self.mode not in _LEARNING_MODES or det.in_contact:
             self.disturbance.discard()
             return
         self.disturbance.learn(dt, raw, q_ned_frd)
