@@ -242,7 +242,7 @@ _NEW_IN_14 = (("estimator", "world_disturbance"), ("estimator", "disturbance_tau
               ("pipeline", "detour_margin_m"), ("pipeline", "detour_radius_m"), ("pipeline", "detour_speed_m_s"),
               ("pipeline", "max_detours"), ("slide", "stall_s"), ("slide", "stall_progress_m"),
               ("estimator", "calibration_extend_max_s"), ("approach", "push_integral_tau_s"),
-              ("retreat", "min_clear_cage"))
+              ("retreat", "min_clear_cage"), ("resume", "v_rejoin_m_s"))
 
 
 def test_defaults_are_the_ones_before_the_restructuring() -> None:

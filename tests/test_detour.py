@@ -31,7 +31,10 @@ def test_points_keep_clear_of_the_contact_point_and_pass_its_plane(side: int) ->
     p = (1.2, 2.3, Z)  # 0.3 m out along n: closer than the clearance
     back, side_pt, passed = detour_points(p, c, n, side, Z, 0.9, 2.0, 1.2)
     t = (-n[1] * side, n[0] * side)
-    rel = lambda q: ((q[0] - c[0]) * n[0] + (q[1] - c[1]) * n[1], (q[0] - c[0]) * t[0] + (q[1] - c[1]) * t[1])
+
+    def rel(q):  # (along n, along the side's tangent) from the contact point
+        return ((q[0] - c[0]) * n[0] + (q[1] - c[1]) * n[1], (q[0] - c[0]) * t[0] + (q[1] - c[1]) * t[1])
+
     assert rel(back)[0] == pytest.approx(0.9)  # backed off to the clearance, straight out
     assert rel(back)[1] == pytest.approx(rel(p)[1])
     assert rel(side_pt) == pytest.approx((0.9, 2.0))
@@ -61,3 +64,32 @@ def test_the_rest_of_the_mission_follows_from_the_segment_beyond_the_obstacle() 
 def test_cage_half_diagonal() -> None:
     assert cage_half_diagonal_m((0.8, 0.6, 0.3)) == pytest.approx(0.5)
     assert math.isfinite(cage_half_diagonal_m((0.5, 0.5, 0.2)))
+
+
+def test_rejoin_after_a_slide_goes_on_past_the_end_before_crossing_the_wall_line() -> None:
+    """Stage 0: a cage size on along the sliding direction at the same distance from the wall line,
+    then stage 1 straight across it, then the path (the trailing half of the cage clipped the wall's
+    end when it crossed at once)."""
+    from companion.config import CompanionConfig
+    from companion.contact.wallmap import WallMap
+    from companion.modes.rejoin import RejoinPlanner
+    cfg = CompanionConfig()
+    wm = WallMap(cfg.wall_map)
+    wm.init_prior((-1.0, 0.0), (2.0, 0.0), 1.0, 0.0)  # the wall x = 2, the vehicle south of it
+    rp = RejoinPlanner(wm, 0.4, cfg.pipeline, cfg.resume.rejoin_tol_m)
+    m = mission((0.0, 0.0), (6.0, 0.0))
+    ref = MissionReference(m, (0.0, 0.0, Z), 0.0, 0.0)
+    p = (1.6, 1.5, Z)  # the face at the wall line, slid along +y past its end
+    clear = rp.start(p, 0.0, (-1.0, 0.0), Z, m, ref, (0.0, 1.0))
+    assert rp.stage == 0 and rp.rejoin.p_ned == pytest.approx((1.6, 2.3, Z))
+    assert clear == pytest.approx((1.6 + 0.4 + 0.8 + cfg.pipeline.resume_wall_thickness_m, 2.3, Z))
+    tgt, switched = rp.target(p, 0.0)
+    assert not switched and rp.stage == 0
+    tgt, switched = rp.target((1.6, 2.25, Z), 0.0)
+    assert switched and rp.stage == 1 and tgt.p_ned == pytest.approx(clear) and rp.rejoin_ned is None
+    tgt, switched = rp.target(clear, 0.0)
+    assert switched and rp.stage == 2 and rp.rejoin_ned is not None
+    # without a sliding direction (not after a slide): straight across, stage 1 at once
+    rp2 = RejoinPlanner(wm, 0.4, cfg.pipeline, cfg.resume.rejoin_tol_m)
+    rp2.start(p, 0.0, (-1.0, 0.0), Z, m, ref)
+    assert rp2.stage == 1 and rp2.rejoin.p_ned[1] == pytest.approx(1.5)

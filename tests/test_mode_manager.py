@@ -354,6 +354,7 @@ def test_detours_are_limited_per_mission() -> None:
         step(mgr, t + DT, mission_ref=ref())
         f["approach"].status = S.RUNNING
         assert mgr.mode == M.NOMINAL and mgr.detours == k + 1
+        mgr._backoff = None  # its back-off leg flown (the fakes stay at P)
     t = drive_to(mgr, f, M.APPROACH, t=100.0)
     f["approach"].status = S.NO_CONTACT
     out = step(mgr, t + DT, mission_ref=ref())
@@ -506,7 +507,7 @@ def test_resume_timeout_is_checked_before_the_update() -> None:
 
 def test_resume_limit_restarts_clear_of_the_wall_with_the_way_to_the_rejoin_point() -> None:
     """Clear of the wall 10 s into RESUME, the rejoin point 4 m away: the limit runs from there, plus
-    4 m at resume.v_max_m_s."""
+    4 m at resume.v_rejoin_m_s."""
     mgr, f = manager()
     t0 = drive_to(mgr, f, M.RESUME)
     f["resume"].diag = ResumeDiag(rejoin_ned=(P[0] + 4.0, P[1], P[2]), rejoin_segment=1)
@@ -514,7 +515,7 @@ def test_resume_limit_restarts_clear_of_the_wall_with_the_way_to_the_rejoin_poin
     out = step(mgr, t1)
     assert "resume" in kinds(out)
     f["resume"].diag = ResumeDiag()
-    limit = CFG.pipeline.resume_timeout_s + 4.0 / CFG.resume.v_max_m_s
+    limit = CFG.pipeline.resume_timeout_s + 4.0 / CFG.resume.v_rejoin_m_s
     step(mgr, t1 + limit - DT)
     assert mgr.mode == M.RESUME
     out = step(mgr, t1 + limit + DT)
@@ -741,3 +742,22 @@ def test_the_wind_is_learned_while_retreating_but_not_while_approaching_or_slidi
             pl._raw_est = WrenchEstimate(1.0 + 0.004 * k, (-1.0, 0.0, 0.0), z, (-1.0, 0.0, 0.0), z, z, 73.5, "esc", True, True)
             pl._learn_disturbance(0.004, _Det(), Q0)
         assert (pl.disturbance.d_ned[0] < -0.1) is learns, mode
+
+
+def test_a_contact_on_the_detours_back_off_leg_is_the_obstacle_left_behind() -> None:
+    """APPROACH timed out pressing on the wall (x = 0.4): the detour backs off along -x; a contact onset
+    before the vehicle is its clearance out does not start a new episode, one after it does."""
+    mgr, f = manager()
+    t = drive_to(mgr, f, M.APPROACH)
+    out = step(mgr, t + CFG.pipeline.approach_timeout_s + DT, mission_ref=ref())
+    assert mgr.mode == M.NOMINAL and mgr.detours == 1
+    c = mgr.detour_clearance_m
+    near = (0.4 - 0.5 * c, 0.0, -1.5)
+    out = PipelineOut()
+    mgr.step(t + 21.0, ModeInputs(DT, near, V0, Q0, V0, None, None, LAST), True, ref(), out, "force")
+    assert mgr.mode == M.NOMINAL and not mgr.takes_fresh_contact("force", near)
+    far = (0.4 - c, 0.0, -1.5)
+    assert mgr.takes_fresh_contact("force", far)
+    out = PipelineOut()
+    mgr.step(t + 22.0, ModeInputs(DT, far, V0, Q0, V0, None, None, LAST), True, ref(), out, "force")
+    assert mgr.mode == M.STABILIZE and mgr._backoff is None  # the leg is over for good

@@ -207,7 +207,9 @@ class ResumeConfig(_Model):
     """RESUME: hand back from the last SLIDE command to the tracking controller on a rejoin reference."""
 
     t_blend_s: Positive = 1.0  # slide command -> tracking command
-    v_max_m_s: Positive = 0.5  # speed of the rejoin reference
+    v_max_m_s: Positive = 0.5  # speed of the rejoin reference near the wall (past its end, across its line)
+    # ... and from clear of the wall to the path (free space; after a long slide the path can be metres away)
+    v_rejoin_m_s: Positive = 1.0
     a_max_m_s2: Positive = 0.5
     max_lag_m: Positive = 0.5  # the reference never runs further than this ahead of the vehicle
     yaw_rate_max_rad_s: PosAngleRad = deg_field("yaw_rate_max_deg_s", default=math.radians(30.0))

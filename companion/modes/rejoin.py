@@ -1,6 +1,7 @@
 """Rejoin planning for RESUME: where the vehicle goes after the wall end, and the remaining mission. Pure.
 
-Two stages (DESIGN.md 7): first straight across the wall line until the whole cage is beyond a wall
+Two stages (DESIGN.md 7), after a slide a third before them (stage 0: a cage size on along the wall line, so
+the cage's trailing half is past the wall's end too): first straight across the wall line until the whole cage is beyond a wall
 up to ``pipeline.resume_wall_thickness_m`` thick (so the way to the path cannot clip the wall end),
 then to the closest point of the mission path beyond the wall line, moved ``pipeline.resume_ahead_m``
 along it. Once there, :meth:`RejoinPlanner.remaining_reference` is the new mission reference from the
@@ -53,6 +54,7 @@ class RejoinPlanner:
         self.segment = 0  # the rejoin point's segment of the reference RESUME started from
         self.rejoin: RefSample | None = None
         self.rejoin_ned: Vec3 | None = None  # stage 2: the rejoin point on the path
+        self._clear: RefSample | None = None  # stage 1's target
         self._mission: Mission | None = None
         self._mission_ref: MissionReference | None = None
 
@@ -71,15 +73,22 @@ class RejoinPlanner:
         go = max(0.0, d + 2.0 * self.face_half_m + self.pcfg.resume_wall_thickness_m)
         ahead = 2.0 * self.face_half_m if slide_u is not None else 0.0
         u = slide_u if slide_u is not None else (0.0, 0.0)
-        clear = (p_ned[0] - go * n[0] + ahead * u[0], p_ned[1] - go * n[1] + ahead * u[1], z_hold)
-        self.stage = 1
-        self.rejoin = hold_sample(clear, yaw)
+        along = (p_ned[0] + ahead * u[0], p_ned[1] + ahead * u[1], z_hold)
+        clear = (along[0] - go * n[0], along[1] - go * n[1], z_hold)
+        self._clear = hold_sample(clear, yaw)
+        # stage 0 (with a sliding direction): first a cage size on along the wall line, then across it: crossing
+        # at once from where the face passed the end swept the cage's trailing half into the wall's end
+        self.stage = 0 if slide_u is not None else 1
+        self.rejoin = hold_sample(along, yaw) if self.stage == 0 else self._clear
         self.rejoin_ned = None
         return clear
 
     def target(self, p_ned: Vec3, yaw: float) -> tuple[RefSample, bool]:
         """The current target; True when this sample moved it to the path (stage 1 -> 2, close to the
         clear point): the waypoint's yaw, else the current yaw."""
+        if self.stage == 0 and math.dist(p_ned, self.rejoin.p_ned) < CLEAR_POINT_TOL_FACTOR * self.rejoin_tol_m:
+            self.stage, self.rejoin = 1, self._clear
+            return self.rejoin, True  # a new target, not yet the path (rejoin_ned stays None)
         if self.stage == 1 and math.dist(p_ned, self.rejoin.p_ned) < CLEAR_POINT_TOL_FACTOR * self.rejoin_tol_m:
             point, seg = self.rejoin_point(p_ned, self._mission_ref)
             self.segment = seg

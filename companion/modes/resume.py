@@ -171,7 +171,8 @@ class Resume:
         dt = max(dt, 0.0)
         ex, ey, ez = tp[0] - rp[0], tp[1] - rp[1], tp[2] - rp[2]
         dist = math.sqrt(ex * ex + ey * ey + ez * ez)
-        v_allow = min(c.v_max_m_s, math.sqrt(2.0 * c.a_max_m_s2 * dist), self._ref_speed + c.a_max_m_s2 * dt)
+        v_cap = c.v_rejoin_m_s if self.planner is not None and self.planner.stage == 2 else c.v_max_m_s
+        v_allow = min(v_cap, math.sqrt(2.0 * c.a_max_m_s2 * dist), self._ref_speed + c.a_max_m_s2 * dt)
         step = min(v_allow * dt, dist)
         self._ref_speed = v_allow
         if dist > DIST_EPS_M:
@@ -185,7 +186,7 @@ class Resume:
         if lag > c.max_lag_m:
             k = c.max_lag_m / lag
             nx_, ny_, nz_ = p_ned[0] + lx * k, p_ned[1] + ly * k, p_ned[2] + lz * k
-            self._ref_speed = min(self._ref_speed, c.v_max_m_s * LAG_SPEED_FRAC)
+            self._ref_speed = min(self._ref_speed, v_cap * LAG_SPEED_FRAC)
         self._ref_p = (nx_, ny_, nz_)
         ye = wrap_pi(mission_ref_target.yaw_rad - self._ref_yaw)
         ys = clamp(ye, -c.yaw_rate_max_rad_s * dt, c.yaw_rate_max_rad_s * dt)
