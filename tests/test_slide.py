@@ -570,3 +570,28 @@ def test_approach_held_short_of_the_wall_pushes_on_to_the_bound() -> None:
     _, d2 = run(b, 1500, est=est_ned((-4.0, 0.0, 0.0)))  # touching from the start, past the bumpless blend
     assert d2.status != "approaching"
     assert d2.F_ned[0] == pytest.approx(VEH.mass_kg * c.kv_1_s * c.v_app_m_s, rel=0.02)
+
+
+def test_the_wind_is_counteracted_on_top_of_the_modes_tilt_bound_and_the_sum_is_bounded() -> None:
+    """RETREAT south from a wall in a wind pushing east with 0.27 of the weight (a 1 kg quad in 3 m/s):
+    the east force is cancelled beyond the mode's own 15 deg bound, and the mode keeps its full push south;
+    a wind of 5 weights is capped (25 deg of counteraction, 40 deg in all)."""
+    from companion.modes.shaper import TILT_WITH_WIND_MAX_RAD
+    c = RetreatConfig()
+    r = Retreat(VEH, c)
+    r.activate(0.0, KinState(P_AT_WALL, V0, Q0), hover_cmd(), (2.0, 0.0), (-1.0, 0.0, 0.0))
+    d = (0.0, 0.27 * W, 0.0)
+    out = None
+    for k in range(1, 1000):
+        out = r.update(k * DT, ModeInputs(DT, P_AT_WALL, V0, Q0, V0, dist_ned=d))
+    F = out.diag.F_ned
+    assert F[1] == pytest.approx(-0.27 * W, rel=0.02)  # the wind cancelled
+    assert F[0] == pytest.approx(-VEH.mass_kg * c.kv_1_s * c.v_max_m_s, rel=0.02)  # the retreat's own push, whole
+    tilt = tilt_rad(out.command.q_ned_frd)
+    assert c.max_tilt_rad < tilt <= TILT_WITH_WIND_MAX_RAD + 1e-9
+    r.activate(0.0, KinState(P_AT_WALL, V0, Q0), hover_cmd(), (2.0, 0.0), (-1.0, 0.0, 0.0))
+    for k in range(1, 1000):
+        out = r.update(k * DT, ModeInputs(DT, P_AT_WALL, V0, Q0, V0, dist_ned=(0.0, 5.0 * W, 0.0)))
+    assert tilt_rad(out.command.q_ned_frd) <= TILT_WITH_WIND_MAX_RAD + 1e-9
+    out = r.update(5.0, ModeInputs(DT, P_AT_WALL, V0, Q0, V0, dist_ned=(math.nan, 0.0, 0.0)))
+    assert out.command is not None and tilt_rad(out.command.q_ned_frd) <= c.max_tilt_rad + 1e-9

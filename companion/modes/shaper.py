@@ -6,7 +6,9 @@ vehicle side, ``t = (-n_y, n_x)`` the wall tangent (see :mod:`companion.contact.
 **Output stage** (shared, :class:`ForceShaper`): the laws build a thrust force vector ``F`` (NED, the
 force the rotors must produce; ``F_g = -m g e3``). ``F_z`` is bounded to ``[-FZ_MAX_FRAC thrust_max,
 -MIN_LIFT_FRACTION m g]``,
-the horizontal part to ``|F_z| tan(max_tilt)`` and ``|F| <= thrust_max``; attitude: body z along
+the horizontal part to ``|F_z| tan(max_tilt)`` and ``|F| <= thrust_max``; the learned wind ``d`` (capped at
+``WIND_TILT_MAX_RAD``) is then subtracted within that bound plus its equilibrium tilt (at most
+``TILT_WITH_WIND_MAX_RAD``); attitude: body z along
 ``-F``, heading the yaw set-point; thrust ``T = F·(-b3_current)`` (Lee's projection), in
 ``[0, thrust_max]``. *Bumpless*: for ``t - t_activate`` the output force is
 ``β F_prev + (1-β) F`` with ``β = exp(-(t - t_act)/tau_blend)`` (until ``BLEND_END_TAUS`` time
@@ -39,6 +41,11 @@ _EXP_MAX = 60.0
 FZ_MAX_FRAC = 0.98
 # the bumpless blend ends this many tau_blend after the activation (beta = exp(-6) ~ 0.25 %)
 BLEND_END_TAUS = 6.0
+# the wind counteracted (ModeInputs.dist_ned) at most up to this equilibrium tilt, on top of the mode's own
+# tilt bound, and the sum at most TILT_WITH_WIND_MAX_RAD: a 15 deg bound on the total left a 1 kg quad in a
+# 0.27 g wind nothing to retreat with (it drifted downwind for the whole RETREAT timeout)
+WIND_TILT_MAX_RAD = math.radians(25.0)
+TILT_WITH_WIND_MAX_RAD = math.radians(40.0)
 
 
 # a duration accumulated sample by sample (seconds) counts as reached this close below it (float sums)
@@ -80,12 +87,15 @@ class ForceShaper:
     """Force vector -> bounded, bumpless AttitudeCommand (see the module docstring)."""
 
     __slots__ = ("m", "curve", "tan_tilt", "t_max", "f_lift_min", "tau", "yr_max", "yk", "lead", "t0", "Fp", "yaw_sp",
-                 "yaw_rate", "d_ned")
+                 "yaw_rate", "d_ned", "max_tilt", "weight_n", "wind_cap_n")
 
     def __init__(self, mass: float, curve: ThrustCurve, max_tilt: float, thrust_max_frac: float, tau_blend: float,
                  yaw_rate_max: float, yaw_k: float, yaw_lead: float):
         self.m, self.curve = mass, curve
         self.tan_tilt = math.tan(max_tilt)
+        self.max_tilt = float(max_tilt)
+        self.weight_n = mass * GRAVITY_M_S2
+        self.wind_cap_n = self.weight_n * math.tan(WIND_TILT_MAX_RAD)
         self.t_max = thrust_max_frac * curve.max_thrust_n
         self.f_lift_min = MIN_LIFT_FRACTION * mass * GRAVITY_M_S2
         self.tau, self.yr_max, self.yk, self.lead = tau_blend, yaw_rate_max, yaw_k, yaw_lead
@@ -112,11 +122,11 @@ class ForceShaper:
                     self.Fp = self.bound(*F)
                 self.yaw_sp = heading_of(q)
 
-    def bound(self, Fx: float, Fy: float, Fz: float) -> Vec3:
+    def bound(self, Fx: float, Fy: float, Fz: float, tan_tilt: float | None = None) -> Vec3:
         tm = self.t_max
         Fz = clamp(Fz, -FZ_MAX_FRAC * tm, -self.f_lift_min)
         h = math.sqrt(Fx * Fx + Fy * Fy)
-        h_lim = min(-Fz * self.tan_tilt, math.sqrt(tm * tm - Fz * Fz))
+        h_lim = min(-Fz * (self.tan_tilt if tan_tilt is None else tan_tilt), math.sqrt(tm * tm - Fz * Fz))
         if h > h_lim:
             s = h_lim / h
             Fx, Fy = Fx * s, Fy * s
@@ -138,12 +148,20 @@ class ForceShaper:
 
     def emit(self, t: float, Fx: float, Fy: float, Fz: float, q_cur: Quat) -> tuple[AttitudeCommand | None, Vec3]:
         d = self.d_ned
-        Fx, Fy, Fz = self.bound(Fx - d[0], Fy - d[1], Fz - d[2])
+        if not math.isfinite(d[0] + d[1] + d[2]):
+            d = (0.0, 0.0, 0.0)  # no usable wind: nothing counteracted
+        Fx, Fy, Fz = self.bound(Fx, Fy, Fz)  # the mode's own force within its tilt bound ...
+        dh = math.sqrt(d[0] * d[0] + d[1] * d[1])
+        k = self.wind_cap_n / dh if dh > self.wind_cap_n else 1.0
+        # ... less the wind (capped), within that bound plus the wind's equilibrium tilt
+        tan_tilt = math.tan(min(self.max_tilt + math.atan(k * dh / self.weight_n), TILT_WITH_WIND_MAX_RAD))
+        Fx, Fy, Fz = self.bound(Fx - k * d[0], Fy - k * d[1], Fz - d[2], tan_tilt)
         el = t - self.t0
         if el < BLEND_END_TAUS * self.tau:
             b = math.exp(-max(el, 0.0) / self.tau)
             Fp = self.Fp
-            Fx, Fy, Fz = self.bound(b * Fp[0] + (1.0 - b) * Fx, b * Fp[1] + (1.0 - b) * Fy, b * Fp[2] + (1.0 - b) * Fz)
+            Fx, Fy, Fz = self.bound(b * Fp[0] + (1.0 - b) * Fx, b * Fp[1] + (1.0 - b) * Fy, b * Fp[2] + (1.0 - b) * Fz,
+                                    tan_tilt)
         F = (Fx, Fy, Fz)
         if not math.isfinite(Fx + Fy + Fz + self.yaw_sp):
             return None, F

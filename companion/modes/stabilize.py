@@ -36,6 +36,7 @@ from companion.maths.rotations import yaw_of
 from companion.maths.vehicle import GRAVITY_M_S2, ThrustCurve
 from companion.mission.reference import RefSample, hold_sample
 from companion.modes.interface import ModeInputs, ModeOutput, ModeStatus
+from companion.modes.shaper import WIND_TILT_MAX_RAD  # the wind counteracted at most up to this equilibrium tilt
 
 Vec3 = tuple[float, float, float]
 Quat = tuple[float, float, float, float]
@@ -43,7 +44,6 @@ Quat = tuple[float, float, float, float]
 THRUST_BLEND_TAU_S = 0.05  # the thrust converges from the last command's with this time constant (bumpless)
 # the altitude PD's acceleration bound, in g: half a g up or down, a level vehicle's thrust in [0.5, 1.5] m g
 A_Z_MAX_G = 0.5
-WIND_TILT_MAX_RAD = math.radians(25.0)  # the wind counteracted at most up to this equilibrium tilt
 
 
 @dataclass(slots=True)
