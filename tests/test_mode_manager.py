@@ -380,14 +380,10 @@ def test_slide_blocked_reverses_once_then_goes_around() -> None:
     assert ev.data["contact_point_ned"][:2] == pytest.approx([0.4, 0.0])
 
 
-def test_contact_while_resuming_is_a_new_episode_once_clear_of_the_wall() -> None:
+def test_contact_while_resuming_is_a_new_episode() -> None:
     mgr, f = manager()
     t = drive_to(mgr, f, M.RESUME)
     mgr.reversed = True
-    assert mgr.rejoin.stage in (0, 1) and not mgr.takes_fresh_contact("force")  # rounding the wall's end
-    out = step(mgr, t + DT / 2, onset=True, mission_ref=ref())
-    assert mgr.mode == M.RESUME and mode_texts(out) == []
-    mgr.rejoin.stage = 2  # clear of it, on the way to the path
     assert mgr.takes_fresh_contact("moment")
     out = step(mgr, t + DT, onset=True, mission_ref=ref())
     assert mgr.mode == M.STABILIZE and not mgr.reversed

@@ -86,10 +86,8 @@ class ModeManager:
         While retreating only a contact the force channel saw restarts it (``channel`` "force" or
         "both"; None: not known, taken as force): a moment-only detection (a light re-touch of the same
         obstacle, the cage turning against it) gives no usable force direction for a new normal."""
-        if self.mode == M.NOMINAL:
+        if self.mode in (M.NOMINAL, M.RESUME):
             return not self.backing_off(p_ned)
-        if self.mode == M.RESUME:  # only on the way to the path: rounding the end, a touch is the wall just passed
-            return self.rejoin.stage == 2
         return (self.mode == M.RETREAT and self.retreat_contacts < MAX_RETREAT_CONTACTS
                 and channel not in RETREAT_IGNORED_CHANNELS)
 

@@ -64,8 +64,7 @@ ORDER = (M.NOMINAL, M.STABILIZE, M.RETREAT, M.APPROACH, M.SLIDE, M.RESUME, M.HOL
 
 ON_CONTACT: dict[M, Rule] = {
     M.NOMINAL: Rule(Act.ENTER, M.STABILIZE, "contact confirmed"),
-    # rejoining the path, clear of the wall (RejoinPlanner stage 2), ran into something (a second obstacle): a new
-    # episode from it; while rounding the wall's end (stages 0 and 1) a touch is that wall's and changes nothing
+    # rejoining the path ran into something (the wall's far side, a second obstacle): a new episode from it
     M.RESUME: Rule(Act.ENTER, M.STABILIZE, "contact while resuming: a new episode"),
     # backing off along the normal ran into something: that normal was wrong (an impact seen through
     # lost samples, a corner) or there is a second obstacle; this contact's own point and normal replace it
