@@ -761,3 +761,21 @@ def test_a_contact_on_the_detours_back_off_leg_is_the_obstacle_left_behind() -> 
     out = PipelineOut()
     mgr.step(t + 22.0, ModeInputs(DT, far, V0, Q0, V0, None, None, LAST), True, ref(), out, "force")
     assert mgr.mode == M.STABILIZE and mgr._backoff is None  # the leg is over for good
+
+
+def test_the_detours_back_off_rule_expires_after_twice_the_legs_time() -> None:
+    """Held short of the clearance (by a second wall behind): after 2 c / v_detour a contact is a new
+    episode again, not ignored while the tracking controller presses on."""
+    mgr, f = manager()
+    t = drive_to(mgr, f, M.APPROACH)
+    t1 = t + CFG.pipeline.approach_timeout_s + DT
+    step(mgr, t1, mission_ref=ref())
+    assert mgr.mode == M.NOMINAL
+    c = mgr.detour_clearance_m
+    near = (0.4 - 0.5 * c, 0.0, -1.5)
+    t_end = t1 + 2.0 * c / CFG.pipeline.detour_speed_m_s
+    assert not mgr.takes_fresh_contact("force", near, t_end - 0.1)
+    assert mgr.takes_fresh_contact("force", near, t_end + 0.1)
+    out = PipelineOut()
+    mgr.step(t_end + 0.2, ModeInputs(DT, near, V0, Q0, V0, None, None, LAST), True, ref(), out, "force")
+    assert mgr.mode == M.STABILIZE

@@ -74,10 +74,10 @@ def test_a_position_waits_for_the_imu_to_reach_its_time_and_bad_input_is_ignored
     assert not VelocityJump(0.0).jumped(10.0)  # 0 turns the channel off
 
 
-def test_impulse_direction_is_the_fcs_change_when_an_imu_sample_caught_the_impact():
+def test_impulse_direction_is_the_imus_when_a_sample_caught_the_impact():
     """The IMU's sample at t = 1.00 s caught the impact's peak, -60 m/s^2 along x for 4 ms (0.24 m/s of a
     -0.5 m/s change in all), and its zero-order hold spreads it over the 20 ms interval (1.2 m/s): the
-    residual then points the wrong way (+x), while the FC's velocity change is the impulse."""
+    residual then points the wrong way (+x), the integral the impact's way."""
     vj = VelocityJump(0.15)
     vj.imu(0.98, (0.0, 0.0, -G), Q0)
     vj.position(0.98, (0.0, 0.0, 0.0))
@@ -87,7 +87,17 @@ def test_impulse_direction_is_the_fcs_change_when_an_imu_sample_caught_the_impac
     assert vj.take() is not None
     assert vj.residual_ned[0] > 0.0  # the residual: wrong way
     d = vj.impulse_ned()
-    assert d[0] == pytest.approx(-0.5) and d[1] == d[2] == 0.0
+    assert d[0] == pytest.approx(-1.2) and abs(d[1]) < 1e-12 and abs(d[2]) < 1e-9
+    # the FC's estimate lagging the impulse (it shows a little of it, sideways): still the IMU's direction
+    vj3 = VelocityJump(0.15)
+    vj3.imu(0.98, (0.0, 0.0, -G), Q0)
+    vj3.position(0.98, (2.0, 1.0, 0.0))
+    vj3.imu(1.00, (-60.0, -20.0, -G), Q0)
+    vj3.imu(1.02, (0.0, 0.0, -G), Q0)
+    vj3.position(1.02, (2.05, 1.1, 0.0))
+    vj3.take()
+    d3 = vj3.impulse_ned()
+    assert d3[0] < 0.0 and d3[1] < 0.0 and d3[0] / d3[1] == pytest.approx(3.0)
     # an impulse the IMU missed (a mild deceleration in its samples): the residual
     vj2 = VelocityJump(0.15)
     vj2.imu(0.98, (0.0, 0.0, -G), Q0)

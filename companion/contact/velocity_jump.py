@@ -125,13 +125,15 @@ class VelocityJump:
 
     def impulse_ned(self) -> Vec3:
         """The impact's velocity change, for its direction (the contact normal, from the obstacle into the
-        vehicle): the residual when the IMU missed the impact; the FC's own change when an IMU sample caught
-        a good part of it (its integral above half the change): the zero-order hold then spreads the peak
-        over the whole interval, overshoots, and the residual can point anywhere."""
+        vehicle): the residual when the IMU missed the impact; the IMU's own integral when a sample caught a
+        good part of it (the integral above half the FC's change): the zero-order hold then spreads the peak
+        over the whole interval and overshoots, so the residual points the other way, while the sample's
+        direction is the impact's. (The FC's change itself is no better there: an estimator lags a
+        millisecond impulse, and a 3 m/s impact of the X8 showed 0.1 m/s of it, pointing anywhere.)"""
         dv, ig = self.dv_ned, self.integral_ned
         ndv2 = dv[0] * dv[0] + dv[1] * dv[1] + dv[2] * dv[2]
         nig2 = ig[0] * ig[0] + ig[1] * ig[1] + ig[2] * ig[2]
-        return dv if nig2 > 0.25 * ndv2 else self.residual_ned
+        return ig if nig2 > 0.25 * ndv2 else self.residual_ned
 
     def take(self) -> float | None:
         """The residual's norm (m/s) formed since the last call, else None."""

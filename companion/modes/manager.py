@@ -78,16 +78,16 @@ class ModeManager:
         self.next_slide_diag = -math.inf
         self.reversed = False  # SLIDE reversed once in this episode
         self.detours = 0  # detours started in this mission
-        self._backoff: tuple | None = None  # the detour's first leg: (contact point xy, normal xy, clearance m)
+        self._backoff: tuple | None = None  # the detour's first leg: (contact point xy, normal xy, clearance m, end s)
         self.detour_clearance_m = cage_half_diagonal_m(vehicle.cage.size_m) + cfg.pipeline.detour_margin_m
 
-    def takes_fresh_contact(self, channel: str | None = None, p_ned=None) -> bool:
+    def takes_fresh_contact(self, channel: str | None = None, p_ned=None, now: float | None = None) -> bool:
         """A contact onset now starts (or restarts) an episode: its point and normal are the ones used.
         While retreating only a contact the force channel saw restarts it (``channel`` "force" or
         "both"; None: not known, taken as force): a moment-only detection (a light re-touch of the same
         obstacle, the cage turning against it) gives no usable force direction for a new normal."""
         if self.mode in (M.NOMINAL, M.RESUME):
-            return not self.backing_off(p_ned)
+            return not self.backing_off(p_ned, now)
         return (self.mode == M.RETREAT and self.retreat_contacts < MAX_RETREAT_CONTACTS
                 and channel not in RETREAT_IGNORED_CHANNELS)
 
@@ -95,7 +95,7 @@ class ModeManager:
     def step(self, now: float, inp: ModeInputs, onset: bool, mission_ref: MissionReference | None,
              out: PipelineOut, onset_channel: str | None = None) -> None:
         state = KinState(inp.p_ned, inp.v_ned, inp.q_ned_frd, inp.omega_frd)
-        if onset and self.takes_fresh_contact(onset_channel, inp.p_ned):
+        if onset and self.takes_fresh_contact(onset_channel, inp.p_ned, now):
             rule = ON_CONTACT[self.mode]
             if self.mode == M.RETREAT:
                 self.retreat_contacts += 1
@@ -269,15 +269,18 @@ class ModeManager:
         self._set_mode(now, M.NOMINAL, out, why, {"waypoints_left": n_wps, "duration_s": ref.duration_s})
         return True
 
-    def backing_off(self, p_ned) -> bool:
-        """On a detour's first leg, still short of the clearance from the obstacle it goes around: a contact
-        there is that obstacle's, left behind (a detour after APPROACH timed out pressing on it starts in
-        contact), not a new episode. Past it, the leg is over for good."""
+    def backing_off(self, p_ned, now: float | None = None) -> bool:
+        """On a detour's first leg, still short of the clearance from the obstacle it goes around, and for no
+        longer than twice that leg takes at the detour speed: a contact there is that obstacle's, left behind
+        (a detour after APPROACH timed out pressing on it starts in contact), not a new episode. Past the
+        clearance or the time, the leg is over for good (a vehicle held short of it by something else must
+        not press on into it with the tracking controller: 48 deg of tilt against a second wall)."""
         bo = self._backoff
         if bo is None or p_ned is None:
             return False
-        (cx, cy), (nx, ny), c = bo
-        if nx * (p_ned[0] - cx) + ny * (p_ned[1] - cy) >= c - DETOUR_BACKOFF_TOL_M:
+        (cx, cy), (nx, ny), c, t_end = bo
+        if (nx * (p_ned[0] - cx) + ny * (p_ned[1] - cy) >= c - DETOUR_BACKOFF_TOL_M
+                or (now is not None and now > t_end)):
             self._backoff = None
             return False
         return True
@@ -328,7 +331,7 @@ class ModeManager:
         mission, pts, first = detour_mission(mission_ref, self.mission, p, point, n, self.z_hold, c, pc.detour_radius_m,
                                              c + pc.resume_wall_thickness_m, pc.detour_speed_m_s)
         self.detours += 1
-        self._backoff = ((point[0], point[1]), (n[0], n[1]), c)
+        self._backoff = ((point[0], point[1]), (n[0], n[1]), c, now + 2.0 * c / pc.detour_speed_m_s)
         ref = MissionReference(mission, p, yaw_of(state.q_ned_frd), now, self.budget)
         out.new_reference = ref
         self._set_mode(now, M.NOMINAL, out, why, {

@@ -280,7 +280,7 @@ class ContactPipeline:
         # the contact the slide pipeline starts from: a first one, or one met while retreating (which
         # restarts STABILIZE/RETREAT from it)
         mgr = self.manager
-        if mgr.takes_fresh_contact(det.channel, pos.p_ned if pos is not None else None):
+        if mgr.takes_fresh_contact(det.channel, pos.p_ned if pos is not None else None, now):
             self._clip_at_impact = self._clip_seen
             mgr.contact_point = tuple(geo.point_ned) if geo and geo.ok else None
             mgr.contact_normal = tuple(normal) if normal is not None else None

@@ -42,10 +42,10 @@ FZ_MAX_FRAC = 0.98
 # the bumpless blend ends this many tau_blend after the activation (beta = exp(-6) ~ 0.25 %)
 BLEND_END_TAUS = 6.0
 # the wind counteracted (ModeInputs.dist_ned) at most up to this equilibrium tilt, on top of the mode's own
-# tilt bound, and the sum at most TILT_WITH_WIND_MAX_RAD: a 15 deg bound on the total left a 1 kg quad in a
+# tilt bound, and the sum at most TILT_WITH_WIND_MAX_RAD (10 deg short of the 45 deg safety bound): a 15 deg bound on the total left a 1 kg quad in a
 # 0.27 g wind nothing to retreat with (it drifted downwind for the whole RETREAT timeout)
 WIND_TILT_MAX_RAD = math.radians(25.0)
-TILT_WITH_WIND_MAX_RAD = math.radians(40.0)
+TILT_WITH_WIND_MAX_RAD = math.radians(35.0)
 
 
 # a duration accumulated sample by sample (seconds) counts as reached this close below it (float sums)
