@@ -14,6 +14,8 @@ from companion.config import ConfigError
 from companion.evaluation.plot_base import _figure, _read_json, _save
 
 SWEEP_PARAMS = (("speed_m_s", "approach speed [m/s]"), ("incidence_deg", "incidence [deg]"))
+MAX_CATEGORIES = 12  # more distinct values than this (a randomized campaign): binned
+BINS = 8
 CONTROLLER_STYLE = {"contact": ("tab:blue",), "baseline": ("tab:red",)}  # contact first, then baseline
 
 
@@ -25,8 +27,10 @@ def load_summary(path: Path) -> dict[str, Any]:
     return data
 
 
-def _groups(rows: list[dict[str, Any]], param: str) -> tuple[list[float], dict[str, list[dict[str, Any]]]]:
-    """Distinct values of ``params[param]`` and the rows by controller that carry it."""
+def _groups(rows: list[dict[str, Any]], param: str) -> tuple[list[float], dict[str, list[dict[str, Any]]], Any]:
+    """The categories of ``params[param]`` (its distinct values; more than ``MAX_CATEGORIES`` of them, a
+    randomized campaign's, are binned into ``BINS`` equal bins named by their centres), the rows by
+    controller that carry it, and the function giving a row's category."""
     by_ctrl: dict[str, list[dict[str, Any]]] = {}
     values: set[float] = set()
     for r in rows:
@@ -35,7 +39,20 @@ def _groups(rows: list[dict[str, Any]], param: str) -> tuple[list[float], dict[s
             continue
         values.add(float(v))
         by_ctrl.setdefault(str(r.get("controller", "?")), []).append(r)
-    return sorted(values), by_ctrl
+
+    def raw(r: dict[str, Any]) -> float:
+        return float(r["params"][param])
+
+    if len(values) <= MAX_CATEGORIES:
+        return sorted(values), by_ctrl, raw
+    lo, hi = min(values), max(values)
+    width = (hi - lo) / BINS
+
+    def binned(r: dict[str, Any]) -> float:
+        k = min(int((raw(r) - lo) / width), BINS - 1)
+        return float(f"{lo + (k + 0.5) * width:.3g}")
+
+    return sorted({binned(r) for rs in by_ctrl.values() for r in rs}), by_ctrl, binned
 
 
 def _ctrl_order(by_ctrl: dict[str, Any]) -> list[str]:
@@ -55,13 +72,13 @@ def _sweep_title(summary: dict[str, Any], what: str, rows: list[dict[str, Any]],
     return s + "; other parameters pooled)"
 
 
-def _panel_groups(ax: Any, rows: list[dict[str, Any]], param: str, xlabel: str) -> tuple[list[float], dict]:
+def _panel_groups(ax: Any, rows: list[dict[str, Any]], param: str, xlabel: str) -> tuple[list[float], dict, Any]:
     """The rows of one sweep panel grouped by ``params.param``; an empty panel says why."""
-    values, by_ctrl = _groups(rows, param)
+    values, by_ctrl, cat = _groups(rows, param)
     if not values:
         ax.text(0.5, 0.5, f"no rows with params.{param}", ha="center", va="center", transform=ax.transAxes)
         ax.set_xlabel(xlabel)
-    return values, by_ctrl
+    return values, by_ctrl, cat
 
 
 def _legend_entries(axs: Any) -> tuple[list[Any], list[str]]:
@@ -84,7 +101,7 @@ def fig_sweep_success(summary: dict[str, Any], out: Path) -> Path | str:
     axs = fig.subplots(1, 2, sharey=True)
     drawn = 0
     for ax, (param, xlabel) in zip(axs, SWEEP_PARAMS):
-        values, by_ctrl = _panel_groups(ax, rows, param, xlabel)
+        values, by_ctrl, cat = _panel_groups(ax, rows, param, xlabel)
         if not values:
             continue
         drawn += 1
@@ -94,7 +111,7 @@ def fig_sweep_success(summary: dict[str, Any], out: Path) -> Path | str:
             color, off = _ctrl_style(ctrl, k, len(ctrls))
             rates, labels = [], []
             for v in values:
-                grp = [r for r in by_ctrl[ctrl] if float(r["params"][param]) == v]
+                grp = [r for r in by_ctrl[ctrl] if cat(r) == v]
                 ok = sum(1 for r in grp if r.get("ok", True) and r.get("success") is True)
                 rates.append(100.0 * ok / len(grp) if grp else np.nan)
                 labels.append(f"{ok}/{len(grp)}" if grp else "")
@@ -104,7 +121,7 @@ def fig_sweep_success(summary: dict[str, Any], out: Path) -> Path | str:
                 ax.annotate(text, (b.get_x() + b.get_width() / 2, b.get_height()), xytext=(0, 2),
                             textcoords="offset points", ha="center", fontsize=8)
         ax.set_xticks(pos, [f"{v:g}" for v in values])
-        ax.set_xlabel(xlabel)
+        ax.set_xlabel(xlabel + (" (bins, centres)" if cat.__name__ == "binned" else ""))
         ax.grid(axis="y", alpha=0.3)
     if not drawn:
         return "no row carries params.speed_m_s or params.incidence_deg with a success value"
@@ -129,7 +146,7 @@ def _fig_sweep_metric(summary: dict[str, Any], out: Path, metric: str, ylabel: s
     drawn = 0
     rng = np.random.default_rng(0)  # fixed jitter: the same summary gives the same figure
     for ax, (param, xlabel) in zip(axs, SWEEP_PARAMS):
-        values, by_ctrl = _panel_groups(ax, rows, param, xlabel)
+        values, by_ctrl, cat = _panel_groups(ax, rows, param, xlabel)
         if not values:
             continue
         drawn += 1
@@ -140,7 +157,7 @@ def _fig_sweep_metric(summary: dict[str, Any], out: Path, metric: str, ylabel: s
             med = []
             n_none = 0
             for i, v in enumerate(values):
-                grp = [r for r in by_ctrl[ctrl] if float(r["params"][param]) == v]
+                grp = [r for r in by_ctrl[ctrl] if cat(r) == v]
                 ys = np.array([float(r[metric]) for r in grp
                                if isinstance(r.get(metric), (int, float)) and not isinstance(r.get(metric), bool)])
                 n_none += len(grp) - len(ys)
@@ -151,7 +168,7 @@ def _fig_sweep_metric(summary: dict[str, Any], out: Path, metric: str, ylabel: s
             lab = f"{ctrl} median" + (f" ({n_none} runs: {none_means})" if n_none else "")
             ax.plot(pos + off, med, color=color, marker="o", ms=7, lw=1.5, label=lab)
         ax.set_xticks(pos, [f"{v:g}" for v in values])
-        ax.set_xlabel(xlabel)
+        ax.set_xlabel(xlabel + (" (bins, centres)" if cat.__name__ == "binned" else ""))
         ax.grid(alpha=0.3)
     if not drawn:
         return "no row carries params.speed_m_s or params.incidence_deg"
