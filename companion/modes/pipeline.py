@@ -153,9 +153,8 @@ class ContactPipeline:
             out.debug.append(("f_ext", est.f_ext_frd))
             out.debug.append(("m_ext", est.m_ext_frd))
         if self.enabled and pos is not None:
-            d = self.wind_feedforward() if self.cfg.estimator.disturbance_feedforward else _ZERO3
-            inp = ModeInputs(dt, pos.p_ned, pos.v_ned, att.q_ned_frd, att.omega_frd, est, None, last_cmd,
-                             dist_ned=d or _ZERO3)
+            d = (self.wind_feedforward() or _ZERO3) if self.cfg.estimator.disturbance_feedforward else _ZERO3
+            inp = ModeInputs(dt, pos.p_ned, pos.v_ned, att.q_ned_frd, att.omega_frd, est, None, last_cmd, dist_ned=d)
             self.manager.step(now, inp, det.onset, mission_ref, out, det.channel if det.onset else None)
         return out
 

@@ -48,6 +48,18 @@ WIND_TILT_MAX_RAD = math.radians(25.0)
 TILT_WITH_WIND_MAX_RAD = math.radians(35.0)
 
 
+def capped_wind_xy(d_ned: Vec3, cap_n: float) -> tuple[float, float]:
+    """The horizontal part of the wind force ``d_ned`` (N) to counteract: at most ``cap_n`` long, zero if
+    not finite."""
+    dx, dy = d_ned[0], d_ned[1]
+    h = math.sqrt(dx * dx + dy * dy)
+    if not math.isfinite(h + d_ned[2]):
+        return 0.0, 0.0
+    if h > cap_n:
+        return dx * cap_n / h, dy * cap_n / h
+    return dx, dy
+
+
 # a duration accumulated sample by sample (seconds) counts as reached this close below it (float sums)
 DURATION_TOL_S = 1e-6
 MAX_SAMPLE_DT_S = 0.1  # a sample's share of a duration or a weight sum is at most this (a gap counts no more)
@@ -147,15 +159,13 @@ class ForceShaper:
         return ys
 
     def emit(self, t: float, Fx: float, Fy: float, Fz: float, q_cur: Quat) -> tuple[AttitudeCommand | None, Vec3]:
-        d = self.d_ned
-        if not math.isfinite(d[0] + d[1] + d[2]):
-            d = (0.0, 0.0, 0.0)  # no usable wind: nothing counteracted
         Fx, Fy, Fz = self.bound(Fx, Fy, Fz)  # the mode's own force within its tilt bound ...
-        dh = math.sqrt(d[0] * d[0] + d[1] * d[1])
-        k = self.wind_cap_n / dh if dh > self.wind_cap_n else 1.0
-        # ... less the wind (capped), within that bound plus the wind's equilibrium tilt
-        tan_tilt = math.tan(min(self.max_tilt + math.atan(k * dh / self.weight_n), TILT_WITH_WIND_MAX_RAD))
-        Fx, Fy, Fz = self.bound(Fx - k * d[0], Fy - k * d[1], Fz - d[2], tan_tilt)
+        wx, wy = capped_wind_xy(self.d_ned, self.wind_cap_n)
+        tan_tilt = self.tan_tilt
+        if wx or wy:  # ... less the wind (capped), within that bound plus the wind's equilibrium tilt
+            tilt = self.max_tilt + math.atan(math.sqrt(wx * wx + wy * wy) / self.weight_n)
+            tan_tilt = math.tan(min(tilt, TILT_WITH_WIND_MAX_RAD))
+            Fx, Fy, Fz = self.bound(Fx - wx, Fy - wy, Fz, tan_tilt)
         el = t - self.t0
         if el < BLEND_END_TAUS * self.tau:
             b = math.exp(-max(el, 0.0) / self.tau)

@@ -36,7 +36,7 @@ from companion.maths.rotations import yaw_of
 from companion.maths.vehicle import GRAVITY_M_S2, ThrustCurve
 from companion.mission.reference import RefSample, hold_sample
 from companion.modes.interface import ModeInputs, ModeOutput, ModeStatus
-from companion.modes.shaper import WIND_TILT_MAX_RAD  # the wind counteracted at most up to this equilibrium tilt
+from companion.modes.shaper import WIND_TILT_MAX_RAD, capped_wind_xy
 
 Vec3 = tuple[float, float, float]
 Quat = tuple[float, float, float, float]
@@ -63,7 +63,7 @@ class Stabilizer:
         self.cfg = cfg
         self.curve = curve
         self.tan_tilt = math.tan(cfg.max_tilt_rad)
-        self.tan_wind_max = math.tan(WIND_TILT_MAX_RAD)
+        self.wind_cap_n = self.m * GRAVITY_M_S2 * math.tan(WIND_TILT_MAX_RAD)  # counteracted up to this tilt
         self.wind_n: tuple[float, float] = (0.0, 0.0)  # N, NED: the horizontal wind force counteracted
         self.state: StabilizeState | None = None
 
@@ -77,11 +77,7 @@ class Stabilizer:
 
     def update(self, now: float, inp: ModeInputs) -> ModeOutput:
         """One sample: DONE once stable (:meth:`stable`), NO_COMMAND on non-finite input."""
-        d = inp.dist_ned
-        cap = self.m * GRAVITY_M_S2 * self.tan_wind_max
-        h = math.hypot(d[0], d[1])
-        k = cap / h if h > cap else 1.0
-        self.wind_n = (k * d[0], k * d[1]) if math.isfinite(h) else (0.0, 0.0)
+        self.wind_n = capped_wind_xy(inp.dist_ned, self.wind_cap_n)
         cmd = self._law(now, inp.dt, inp.p_ned, inp.v_ned, inp.q_ned_frd)
         if cmd is None:
             return ModeOutput(status=ModeStatus.NO_COMMAND)
