@@ -418,6 +418,24 @@ def test_approach_ready_slides_in_the_same_sample() -> None:
     assert kinds(out) == ["mode", "slide_diag"]
 
 
+def test_slide_direction_is_chosen_again_on_the_wall_approach_found() -> None:
+    """RETREAT's normal (the impact's) is 40 deg off: along its tangent the goal (6, 0) lies on the -1 side.
+    APPROACH found the wall 80 deg turned from it; SLIDE slides toward the goal along that wall."""
+    mgr, f = manager()
+    a = math.radians(40.0)
+    f["retreat"].n = (-math.cos(a), math.sin(a))
+    f["approach"].n = (-math.cos(a), -math.sin(a))
+    t = drive_to(mgr, f, M.APPROACH)
+    assert mgr.direction == -1  # along (-n_y, n_x) of RETREAT's normal
+    f["approach"].status = S.DONE
+    step(mgr, t + DT)
+    assert mgr.mode == M.SLIDE and mgr.direction == 1
+    line, direction = f["slide"].activations[-1][2][:2]
+    u = (direction * line.t_xy[0], direction * line.t_xy[1])
+    goal = mission().waypoints[-1].position_m
+    assert u[0] * (goal[0] - P[0]) + u[1] * (goal[1] - P[1]) > 0.0  # toward the goal along the found wall
+
+
 def test_approach_that_cannot_start_escalates_from_retreat() -> None:
     mgr, f = manager()
     t = drive_to(mgr, f, M.RETREAT)
@@ -779,3 +797,30 @@ def test_the_detours_back_off_rule_expires_after_twice_the_legs_time() -> None:
     out = PipelineOut()
     mgr.step(t_end + 0.2, ModeInputs(DT, near, V0, Q0, V0, None, None, LAST), True, ref(), out, "force")
     assert mgr.mode == M.STABILIZE
+
+
+def test_contact_modes_floor_the_detector_with_the_held_disturbances_noise() -> None:
+    """In free flight the detector's horizontal floor is margin x the residual's std; in a mode that holds the
+    disturbance (APPROACH here), margin x sigma_contact_h (the gusts it no longer follows), at once on the mode
+    change; back in free flight, the residual's again."""
+    from companion.modes.pipeline import ContactPipeline
+    from companion.modes.interface import PipelineOut
+    pl = ContactPipeline(VEH, mission(), CFG)
+    from companion.estimation.wrench import CalibrationResult
+    z = (0.0, 0.0, 0.0)
+    cov = ((1e-4, 0.0, 0.0), (0.0, 1e-4, 0.0), (0.0, 0.0, 1e-4))
+    pl.detector.set_noise(CalibrationResult(True, "ok", 250, 200, 0.0, 1.0, 250.0, z, z, z, z, cov, cov, 1.0, 1.0,
+                                            (30.0,) * 3, (30.0,) * 3))  # a good hover calibration, quiet
+    d = pl.disturbance
+    d.start((0.0, 0.0, 0.0), (4.0, 4.0, 0.01))  # residual std 2 N horizontal (above the X8's fixed 1.5 N floor)
+    d.var_d_h = 4.0  # the disturbance itself varied by 2 N
+    k = CFG.detector.flight_noise_margin
+    pl._flight_noise(1.0, PipelineOut())
+    assert pl.detector.flight_floor_n[0] == pytest.approx(k * 2.0)
+    pl.manager.mode = M.APPROACH
+    assert (pl.mode in (M.NOMINAL, M.RESUME, M.HOLD, M.RETREAT)) != pl._noise_learning  # the step's trigger
+    pl._flight_noise(1.004, PipelineOut())
+    assert pl.detector.flight_floor_n[0] == pytest.approx(k * d.sigma_contact_h()) == pytest.approx(k * math.sqrt(12.0))
+    pl.manager.mode = M.NOMINAL
+    pl._flight_noise(1.008, PipelineOut())
+    assert pl.detector.flight_floor_n[0] == pytest.approx(k * 2.0)

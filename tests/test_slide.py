@@ -227,6 +227,20 @@ def test_wall_passed_only_beyond_margin_and_moving_in_sliding_direction() -> Non
     assert status_after(x_line + c.pass_margin_m + 0.03, 0.3, n=round(c.pass_s / DT) - 1) == "sliding"  # persistence
 
 
+def test_wall_not_passed_while_it_still_pushes() -> None:
+    """A refit line that drifted past the vehicle while the face still presses on the wall is no wall end:
+    beyond the line and moving, but with the wall's force along n, SLIDE slides on; once the force is gone
+    (below pass_force_frac of the contact force), it has passed."""
+    c = SlideConfig()
+    x = 2.0 - Slide(VEH, c).face_offset_m + c.pass_margin_m + 0.03  # the face 3 cm beyond the margin
+    p, v = (x, 3.0, Z), (0.0, 0.3, 0.0)
+    f_c = c.f_contact_mg * GRAVITY_M_S2 * VEH.mass_kg
+    for f_wall, expected in ((f_c, "sliding"), (0.6 * c.pass_force_frac * f_c, "passed")):
+        s = make_slide(p=p, v=v)
+        _, d = run(s, 100, p=p, v=v, est=est_ned((-f_wall, 0.0, 0.0)), wall=WALL)  # n = (-1, 0): pushes south
+        assert d.status == expected, f_wall
+
+
 def test_yaw_deviation_resets_to_approach() -> None:
     q = q_from_euler(0.0, 0.0, math.radians(30.0))
     s = make_slide(q=q)

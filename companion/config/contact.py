@@ -94,9 +94,15 @@ class ApproachConfig(OutputStageConfig):
     tau_tan_s: Positive = 0.5  # ramp of the tangential speed once touching
     f_push_max_mg: Positive = 0.0816  # bound of the normal push toward the wall (6.0 N on the X8)
     # before touching, the normal speed error is integrated with this time constant (x kv_1_s) into the push,
-    # within f_push_max_mg: held short of the wall, the vehicle pushes on until it touches; 0 turns it off
+    # within f_push_max_mg: held short of the wall, the vehicle pushes on until it touches; once touching, the
+    # tangential speed error is integrated the same way (static friction under the push); 0 turns both off
     push_integral_tau_s: NonNeg = 1.0
     f_touch_mg: Positive = 0.0272  # estimated force along n that means touching, released below half (2.0 N)
+    # ... and at least this many times the horizontal force std a contact mode sees in free air (the gusts
+    # a held wind estimate no longer follows, on a light high-drag vehicle several times f_touch_mg), and the
+    # push bound at least push_noise_sigma times it: a touch is then a force the wind cannot fake
+    touch_noise_sigma: NonNeg = 2.5
+    push_noise_sigma: NonNeg = 5.0
     k_r_s_rad: NonNeg = 2.0  # w_r = 1 / (1 + k_r |omega_z|)
     k_n_s_m: Positive = 40.0  # w_n = 1 / (1 + exp(k_n (|v_n| - v0)))
     v0_m_s: NonNeg = 0.05
@@ -135,6 +141,17 @@ class ApproachConfig(OutputStageConfig):
     f_fric_max_mg: NonNeg = 0.068  # 5.0 N on the X8
     alpha_v: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.5  # tangential motion valid if s v_t > alpha_v v_tan
     max_travel_cage: Positive = 6.25  # toward the wall without touching -> no_contact (2.5 m on the X8)
+    # without a moment estimate (no ESC torques: the yaw admittance and the yaw mean's flush weighting are
+    # blind, the yaw mean is the vehicle's own held yaw) the wall's line comes from the motion instead: pressed
+    # on the wall and moving along it, the vehicle can only move along the wall, so the chord of its touching
+    # path, once kin_travel_cage cage half sizes long, is the wall's tangent (kin_max_dev_deg at most from the
+    # normal it started with); ready then waits for it
+    # the wall-yaw mean forgets its earlier samples with this time constant (0: never): the face turns square
+    # while touching, and the yaw it settles at is the wall's, not the average of the turn
+    yaw_mean_tau_s: NonNeg = 1.0
+    kinematic_normal: bool = True
+    kin_travel_cage: Positive = 0.5
+    kin_max_dev_rad: PosAngleRad = deg_field("kin_max_dev_deg", default=math.radians(35.0))
     timeout_s: Timeout = 15.0
 
 
@@ -154,6 +171,9 @@ class SlideConfig(OutputStageConfig):
     d_n_1_s: NonNeg = 2.0  # normal damping per unit mass (15 N s/m)
     e_pn_max_m: Positive = 0.10  # reference distance kept within this of the measured one
     f_contact_mg: NonNeg = 0.0544  # desired contact force pressing into the wall (4.0 N on the X8)
+    # ... and at least this many times the contact modes' free-air force std (ModeInputs.f_noise_n; as
+    # approach.push_noise_sigma), f_n_max_mg growing with it in proportion
+    contact_noise_sigma: NonNeg = 5.0
     f_n_max_mg: Positive = 0.163  # bound of |f_n| (12.0 N)
     # tangential channel
     v_slide_m_s: Positive = 0.30
@@ -173,6 +193,10 @@ class SlideConfig(OutputStageConfig):
     k_t_1_s2: NonNeg = 2.667  # tangential stiffness per unit mass (20 N/m on the X8)
     d_t_1_s: NonNeg = 1.6  # tangential damping per unit mass (12 N s/m)
     e_pt_max_m: Positive = 0.20
+    # the tangential speed error's integral while sliding (time constant; 0 turns it off), at most
+    # f_t_int_max_mg: friction, a gust or a crosswind the other terms leave does not stall the slide
+    t_integral_tau_s: NonNeg = 1.0
+    f_t_int_max_mg: NonNeg = 0.1
     # damping / disturbance term F_d
     c_damp_1_s: NonNeg = 0.0  # extra horizontal velocity damping per unit mass
     k_dist: NonNeg = 0.5  # fraction of the estimated tangential external force (friction) compensated
@@ -189,6 +213,11 @@ class SlideConfig(OutputStageConfig):
     tau_v_pass_s: Positive = 0.5
     # beyond the wall end this long before "passed" (time summed over the samples; 5 at 250 Hz)
     pass_s: Positive = 0.02
+    # ... and only while the wall no longer pushes: the estimated force along the line's normal, low-passed with
+    # pass_force_tau_s, below pass_force_frac of the contact force (a refit line that drifted past the vehicle
+    # while it still presses on the wall is not a wall end)
+    pass_force_frac: NonNeg = 0.5
+    pass_force_tau_s: Positive = 0.1
     # blocked: less than stall_progress_m along the sliding direction in stall_s (a corner ahead, a wall end
     # reached the wrong way, a crosswind it cannot slide against); the mode manager reverses, then goes around
     stall_s: Timeout = 4.0

@@ -55,6 +55,15 @@ class CircularMean:
             self.s += weight * math.sin(angle_rad)
             self.w += weight
 
+    def add_forgetting(self, angle_rad: float, weight: float, keep: float) -> None:
+        """Add a sample after scaling the earlier ones by ``keep`` (in (0, 1]): the mean follows the recent
+        samples; ``total_weight`` still sums every weight (the evidence gathered), so :meth:`resultant` is
+        not meaningful for a forgetting mean."""
+        if weight > 0.0 and math.isfinite(weight) and math.isfinite(angle_rad):
+            self.c = keep * self.c + weight * math.cos(angle_rad)
+            self.s = keep * self.s + weight * math.sin(angle_rad)
+            self.w += weight
+
     @property
     def total_weight(self) -> float:
         return self.w

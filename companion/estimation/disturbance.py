@@ -43,6 +43,11 @@ class WorldDisturbance:
         self.noise_tau_s = float(noise_tau_s)
         # N^2, NED: the free-flight variance of what is left after the disturbance (learned with the same delay)
         self.var_ned = [0.0, 0.0, 0.0]
+        # N^2: the horizontal variance of d itself about its own slow mean (time constant noise_tau_s): what a
+        # held d leaves of a gusty wind while a contact mode runs (sigma_contact_h)
+        self.var_d_h = 0.0
+        self._slow_n = 0.0
+        self._slow_e = 0.0
         self._dt_n = -1.0
         self._a_n = 0.0
         self._pending: deque[tuple[float, float, Vec3]] = deque()  # (t_s, dt, f_ned) not yet learned
@@ -60,12 +65,20 @@ class WorldDisturbance:
         self.d_n, self.d_e, self.d_d = float(d_ned[0]), float(d_ned[1]), float(d_ned[2])
         if not math.isfinite(self.d_n + self.d_e + self.d_d):
             self.d_n = self.d_e = self.d_d = 0.0
+        self._slow_n, self._slow_e, self.var_d_h = self.d_n, self.d_e, 0.0
         self.active = True
 
     def sigma_hv(self) -> tuple[float, float]:
         """(horizontal, vertical) std (N) of the free-flight residual: the noise the detector must live with."""
         v = self.var_ned
         return math.sqrt(0.5 * (v[0] + v[1])), math.sqrt(v[2])
+
+    def sigma_contact_h(self) -> float:
+        """Horizontal std (N) of the force a contact mode sees in free air with ``d`` held: the free-flight
+        residual and twice the variance of ``d`` about its slow mean (the gusts a held ``d`` no longer
+        follows: held at a random instant, it is off by one such deviation, and the wind by another)."""
+        v = self.var_ned
+        return math.sqrt(0.5 * (v[0] + v[1]) + 2.0 * self.var_d_h)
 
     @property
     def d_ned(self) -> Vec3:
@@ -94,6 +107,10 @@ class WorldDisturbance:
             self.d_n += a * (f[0] - self.d_n)
             self.d_e += a * (f[1] - self.d_e)
             self.d_d += a * (f[2] - self.d_d)
+            sn = self._slow_n = self._slow_n + an * (self.d_n - self._slow_n)
+            se = self._slow_e = self._slow_e + an * (self.d_e - self._slow_e)
+            dn, de = self.d_n - sn, self.d_e - se
+            self.var_d_h += an * (0.5 * (dn * dn + de * de) - self.var_d_h)
 
     def discard(self) -> None:
         """Forget the samples not yet learned: a contact has been confirmed (its first samples are in there)."""

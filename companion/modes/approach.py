@@ -1,7 +1,8 @@
 """APPROACH: slowly back to the wall with the face RETREAT chose, learning the wall's yaw. Pure.
 
 **APPROACH** (2.3.2): toward the wall at ``v_app`` along ``-n`` (normal push bounded by
-``f_push_max_mg``), tangential position held until touching (``f̂_ned·n > f_touch_mg m g``, hysteresis),
+``f_push_max_mg``), tangential position held until touching (``f̂_ned·n > f_touch_mg m g``, hysteresis;
+both at least a multiple of the free-air force std the wind leaves, ``ModeInputs.f_noise_n``),
 then a tangential speed ``s v_tan`` in the sliding direction. While touching, every sample adds
 ``w = w_r w_n`` and the yaw to a confidence-weighted circular mean (the wall yaw); the yaw target
 is the chosen face's yaw before contact, then the measured yaw (the contact squares the face up)
@@ -59,10 +60,13 @@ class Approach:
         sc = vehicle_scale(vehicle)
         self.f_touch_n = c.f_touch_mg * sc.weight_n
         self.f_push_max_n = c.f_push_max_mg * sc.weight_n
+        self.f_touch_eff_n = self.f_touch_n  # this sample's: at least touch_noise_sigma x the free-air force std
+        self.f_push_eff_n = self.f_push_max_n
         self.f_fric_max_n = c.f_fric_max_mg * sc.weight_n
         self.m_flush_nm = c.m_flush_mg_cage * sc.moment_scale_nm
         self.k_yaw_adm_rad_nm = c.k_yaw_adm_rad / sc.moment_scale_nm
         self.max_travel_m = c.max_travel_cage * sc.cage_half_m
+        self.kin_travel_m = c.kin_travel_cage * sc.cage_half_m
         self.out = law_shaper(self.m, curve or thrust_curve(vehicle), c)
         self.mean = CircularMean()
         self.nmean = CircularMean()  # force-based wall normal angle
@@ -77,9 +81,14 @@ class Approach:
         self._s_hold = 0.0
         self._vt_ref = 0.0
         self._i_n = 0.0  # m/s^2: the normal speed error's integral (toward the wall: negative)
+        self._i_t = 0.0  # m/s^2: the tangential speed error's integral while touching
         self._n0 = 0.0  # position along n at the activation (m): the travel toward the wall is from here
         self._t0 = 0.0
         self.z_hold = 0.0
+        self.moment_ok = True  # this sample's estimate has a moment (ESC torques): the yaw admittance can see
+        self.kin_normal: Vec2 | None = None  # the wall normal from the touching path's chord (no moment)
+        self._kin_p0: Vec2 | None = None  # where the current touching stretch began
+        self._n_act: Vec2 = (1.0, 0.0)  # the activation normal (kin_max_dev is from it)
 
     def activate(self, t: float, state: KinState, prev_cmd: AttitudeCommand | None, wall_normal_xy: Sequence[float],
                  direction: int, face: str | None = None, z_hold: float | None = None) -> bool:
@@ -91,6 +100,10 @@ class Approach:
             self.status = "failed"
             return False
         self.n, self.t_xy = n, (-n[1], n[0])
+        self._n_act = n
+        self.kin_normal = None
+        self._kin_p0 = None
+        self.moment_ok = True
         self.nmean.reset()
         self.s = 1 if direction >= 0 else -1
         yaw = yaw_of(state.q_ned_frd)
@@ -105,6 +118,7 @@ class Approach:
         self._n0 = n[0] * p[0] + n[1] * p[1]
         self._vt_ref = 0.0
         self._i_n = 0.0
+        self._i_t = 0.0
         self._t0 = t
         self.z_hold = p[2] if z_hold is None else z_hold
         self.out.start(t, prev_cmd, state.q_ned_frd)
@@ -120,7 +134,10 @@ class Approach:
         return self.mean.mean()
 
     def force_normal(self) -> Vec2 | None:
-        """Force-based wall normal (friction removed), None before enough weight."""
+        """Force-based wall normal (friction removed), None before enough weight; without a moment estimate,
+        the touching path's normal (:meth:`_kinematic`) once there is one."""
+        if not self.moment_ok and self.kin_normal is not None:
+            return self.kin_normal
         a = self.nmean.mean()
         c = self.cfg
         if (not c.force_normal_fallback or a is None or self.nmean.total_weight < c.n_force_frac * self.w_min
@@ -137,9 +154,17 @@ class Approach:
         y = self.mean.mean()
         return self.n if y is None else wall_normal_from_yaw(y, self.face)
 
+    def touch_force_n(self, f_noise_n: float) -> float:
+        """The force along n that means touching (N): ``f_touch_mg`` of the weight, at least
+        ``touch_noise_sigma`` times the contact modes' free-air force std ``f_noise_n``."""
+        k = self.cfg.touch_noise_sigma * f_noise_n
+        return k if k > self.f_touch_n else self.f_touch_n
+
     def update(self, now: float, inp: ModeInputs) -> ModeOutput:
         """One sample: DONE when ready to slide, NO_CONTACT when no wall was met, NO_COMMAND."""
         self.out.d_ned = inp.dist_ned  # the wind's force: counteracted, the rest is the law's
+        self.f_touch_eff_n = self.touch_force_n(inp.f_noise_n)
+        self.f_push_eff_n = max(self.f_push_max_n, self.cfg.push_noise_sigma * inp.f_noise_n)
         cmd, diag = self._law(now, inp.dt, inp.p_ned, inp.v_ned, inp.q_ned_frd, inp.omega_frd, inp.est)
         return ModeOutput(cmd, None, status_of(cmd, diag.status, _STATUS), diag)
 
@@ -157,9 +182,10 @@ class Approach:
         f = f_ext_ned(est, q_ned_frd)
         f_n = nx * f[0] + ny * f[1] if f is not None else 0.0
         if self.touching:
-            self.touching = f_n > TOUCH_RELEASE_FRAC * self.f_touch_n
+            self.touching = f_n > TOUCH_RELEASE_FRAC * self.f_touch_eff_n
         else:
-            self.touching = f_n > self.f_touch_n
+            self.touching = f_n > self.f_touch_eff_n
+        self._kinematic(p_ned)
         a_n, a_t, az = self._accel(dt, p_ned, v_ned, v_n, v_t, f)
         yaw = yaw_of(q_ned_frd)
         w = self._learn(dt, yaw, v_n, v_ned, omega_frd, f, est)
@@ -182,7 +208,7 @@ class Approach:
         # the push bound) adds to it, so a vehicle held short of the wall (a bias or wind the feed-forward
         # left, a wall met with the velocity loop's push only just above f_touch) pushes on until it touches
         e_vn = -c.v_app_m_s - v_n
-        a_push = self.f_push_max_n / m
+        a_push = self.f_push_eff_n / m
         if not self.touching and c.push_integral_tau_s > 0.0:
             self._i_n = clamp(self._i_n + max(dt, 0.0) * c.kv_1_s / c.push_integral_tau_s * e_vn, -a_push, 0.0)
         a_n = clamp(c.kv_1_s * e_vn + self._i_n, -a_push, c.a_max_m_s2)
@@ -194,17 +220,47 @@ class Approach:
             self._vt_ref += a * (self.s * c.v_tan_m_s - self._vt_ref)
         else:
             self._vt_ref += a * (clamp(c.kp_t_1_s * (self._s_hold - s_t), -c.v_tan_m_s, c.v_tan_m_s) - self._vt_ref)
-        a_t = clamp(c.kv_1_s * (self._vt_ref - v_t), -c.a_max_m_s2, c.a_max_m_s2)
+        # touching: the tangential speed error's integral (within the push bound: the friction it can meet) too,
+        # so static friction under the push does not hold the vehicle where it touched
+        if c.push_integral_tau_s > 0.0:
+            if self.touching:
+                self._i_t = clamp(self._i_t + max(dt, 0.0) * c.kv_1_s / c.push_integral_tau_s * (self._vt_ref - v_t),
+                                  -a_push, a_push)
+            else:  # released: it bleeds off (the tangential position hold is on again)
+                self._i_t *= math.exp(-max(dt, 0.0) / c.push_integral_tau_s)
+        a_t = clamp(c.kv_1_s * (self._vt_ref - v_t) + self._i_t, -c.a_max_m_s2, c.a_max_m_s2)
         if self.touching and f is not None and c.k_fric > 0.0:
             a_t -= clamp(c.k_fric * (tx * f[0] + ty * f[1]), -self.f_fric_max_n, self.f_fric_max_n) / m
         az = altitude_pd(c.kp_z_1_s2, c.kd_z_1_s, self.z_hold, p_ned[2], v_ned[2], c.a_z_max_m_s2)
         return a_n, a_t, az
 
+    def _kinematic(self, p_ned: Vec3) -> None:
+        """Without a moment: the chord of the touching path, once ``kin_travel_m`` long, gives the wall normal
+        (perpendicular to it, on the vehicle's side; dropped beyond ``kin_max_dev`` of the activation normal)."""
+        c = self.cfg
+        if not self.touching or not c.kinematic_normal:
+            self._kin_p0 = None  # a new stretch at the next touch (the chord must lie along the wall)
+            return
+        if self._kin_p0 is None:
+            self._kin_p0 = (p_ned[0], p_ned[1])
+            return
+        dx, dy = p_ned[0] - self._kin_p0[0], p_ned[1] - self._kin_p0[1]
+        L = math.hypot(dx, dy)
+        if L < self.kin_travel_m:
+            return
+        na = self._n_act
+        nx, ny = -dy / L, dx / L
+        if nx * na[0] + ny * na[1] < 0.0:
+            nx, ny = -nx, -ny
+        if nx * na[0] + ny * na[1] >= math.cos(c.kin_max_dev_rad):
+            self.kin_normal = (nx, ny)
+
     def _learn(self, dt: float, yaw: float, v_n: float, v_ned: Vec3, omega_frd: Vec3, f: Vec3 | None,
                est: WrenchEstimate | None) -> float:
         """While touching: the sample's weight into the wall-yaw mean (and the force-normal mean)."""
         c = self.cfg
-        mz = est.m_ext_frd[2] if est is not None and est.valid and est.moment_valid else 0.0
+        self.moment_ok = est is not None and est.valid and est.moment_valid
+        mz = est.m_ext_frd[2] if self.moment_ok else 0.0
         if not math.isfinite(mz):
             mz = 0.0
         self._mz += (1.0 - math.exp(-max(dt, 0.0) / c.tau_mz_s)) * (mz - self._mz)
@@ -212,8 +268,12 @@ class Approach:
         if self.touching:
             w_m = 1.0 / (1.0 + (self._mz / self.m_flush_nm) ** 4) if self.m_flush_nm > 0.0 else 1.0
             w = w_rot(omega_frd[2], c.k_r_s_rad) * w_normal(v_n, c.k_n_s_m, c.v0_m_s) * w_m
-            wdt = w * min(max(dt, 0.0), MAX_SAMPLE_DT_S)  # weights in seconds: the same at any IMU rate
-            self.mean.add(yaw, wdt)
+            dts = min(max(dt, 0.0), MAX_SAMPLE_DT_S)
+            wdt = w * dts  # weights in seconds: the same at any IMU rate
+            if c.yaw_mean_tau_s > 0.0:
+                self.mean.add_forgetting(yaw, wdt, math.exp(-dts / c.yaw_mean_tau_s))
+            else:
+                self.mean.add(yaw, wdt)
             if f is not None and c.force_normal_fallback:  # the force-based normal is only kept for the fallback
                 fx, fy = f[0], f[1]
                 sp = math.hypot(v_ned[0], v_ned[1])
@@ -221,7 +281,7 @@ class Approach:
                     ux, uy = v_ned[0] / sp, v_ned[1] / sp
                     fu = fx * ux + fy * uy
                     fx, fy = fx - fu * ux, fy - fu * uy
-                    if math.hypot(fx, fy) > self.f_touch_n:
+                    if math.hypot(fx, fy) > self.f_touch_eff_n:
                         self.nmean.add(math.atan2(fy, fx), wdt)
         return w
 
@@ -230,6 +290,10 @@ class Approach:
         c = self.cfg
         nf = self.force_normal()
         wy = self.mean.mean()
+        if wy is not None and self.moment_ok:
+            # the face the contact squared: the one whose square yaw for the activation normal lies nearest the
+            # wall yaw (an impact normal tens of degrees off can leave a neighbouring face flush)
+            self.face = face_for_wall(self._n_act, wy)[1]
         if nf is None and wy is not None and self.mean.total_weight >= WALL_YAW_WEIGHT_FRAC * self.w_min:
             nf_yaw = wall_normal_from_yaw(wy, self.face)  # the flush face's normal is the wall's
             self.n, self.t_xy = nf_yaw, (-nf_yaw[1], nf_yaw[0])
@@ -254,7 +318,8 @@ class Approach:
         c = self.cfg
         nx, ny = n_xy
         if self.status != "no_contact":
-            ready = (self.touching and self.mean.total_weight > self.w_min and wy is not None
+            kin_wait = not self.moment_ok and c.kinematic_normal and self.kin_normal is None
+            ready = (self.touching and not kin_wait and self.mean.total_weight > self.w_min and wy is not None
                      and abs(wrap_pi(yaw - wy)) < c.yaw_align_rad and abs(omega_frd[2]) < c.yaw_rate_align_rad_s
                      and self.s * v_t > c.alpha_v * c.v_tan_m_s)
             if ready:

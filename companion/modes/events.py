@@ -108,11 +108,13 @@ def contact_end(out: PipelineOut, now: float, mode: ContactMode) -> None:
 
 
 def flight_noise(out: PipelineOut, now: float, sigma_hv: tuple[float, float], floor_frd, rates: dict,
-                 mode: ContactMode) -> None:
-    """The force floors from the noise learned in free flight moved: the std, the floors, the implied rate."""
+                 mode: ContactMode, sigma_contact_h: float) -> None:
+    """The force floors from the noise learned in free flight moved: the std, the floors, the implied rate,
+    and the horizontal std the contact modes' force thresholds keep above."""
     out.events.append(Event(now, "flight_noise", f"free-flight force noise {sigma_hv[0]:.2f} N horizontal, "
                             f"{sigma_hv[1]:.2f} N vertical: floors {max(floor_frd):.2f} N", {
                                 "sigma_horizontal_n": sigma_hv[0], "sigma_vertical_n": sigma_hv[1],
+                                "sigma_contact_horizontal_n": sigma_contact_h,
                                 "force_floor_frd_n": list(floor_frd),
                                 "implied_false_alarms_per_h": rates.get("force"),
                                 "measured_false_alarms_per_h": rates.get("force_measured"), "mode": mode.value}))

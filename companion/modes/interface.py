@@ -72,6 +72,9 @@ class ModeInputs:
     last_cmd: AttitudeCommand | None = None  # the command sent at the previous sample
     target: RefSample | None = None  # RESUME: the rejoin target
     dist_ned: Vec3 = (0.0, 0.0, 0.0)  # N: the world-frame disturbance (wind) the contact modes counteract
+    # N: the horizontal force std a contact mode sees in free air (the free-flight residual and the gusts the
+    # held disturbance no longer follows: WorldDisturbance.sigma_contact_h); the force thresholds keep above it
+    f_noise_n: float = 0.0
 
 
 @dataclass(slots=True)

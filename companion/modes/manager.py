@@ -127,9 +127,10 @@ class ModeManager:
         if over and limit.before:
             return ModeOutput(status=ModeStatus.TIMEOUT)
         if mode == M.SLIDE:
-            self.feeder.feed(now, inp.p_ned, inp.v_ned, inp.q_ned_frd, inp.omega_frd, inp.est, self.slide.face)
+            self.feeder.feed(now, inp.p_ned, inp.v_ned, inp.q_ned_frd, inp.omega_frd, inp.est, self.slide.face,
+                             inp.f_noise_n)
             inp = ModeInputs(inp.dt, inp.p_ned, inp.v_ned, inp.q_ned_frd, inp.omega_frd, inp.est,
-                             self.wallmap.line(), inp.last_cmd, dist_ned=inp.dist_ned)
+                             self.wallmap.line(), inp.last_cmd, dist_ned=inp.dist_ned, f_noise_n=inp.f_noise_n)
         mo = self.modes[mode].update(now, inp)
         if over and mo.status not in FAILURES:
             mo.status = ModeStatus.TIMEOUT
@@ -239,6 +240,9 @@ class ModeManager:
         ap = self.approach
         n = ap.wall_normal()
         p = state.p_ned
+        # toward the remaining path along the wall APPROACH found (the impact normal it started from can be tens
+        # of degrees off, and with it the side chosen then); away from it once SLIDE was reversed in this episode
+        self.direction = -self.slide_direction(p, n) if self.reversed else self.slide_direction(p, n)
         line, point = self.feeder.start(now, p, n, self.direction)
         # self.direction is along the approach's tangent (-n_y, n_x); SLIDE's along the line's own tangent
         same_tangent = line is not None and (line.t_xy[0] * -n[1] + line.t_xy[1] * n[0]) >= 0.0

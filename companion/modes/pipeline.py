@@ -70,6 +70,8 @@ class ContactPipeline:
                                             cfg.detector.flight_noise_tau_s)
         self._ff_deadband_n = cfg.estimator.disturbance_ff_deadband_mg * self.scale.weight_n
         self._next_noise_t = -math.inf
+        self._f_noise_n = 0.0  # N: WorldDisturbance.sigma_contact_h, refreshed every flight_noise_period_s
+        self._noise_learning = True  # the detector's floors are the learning modes' (else the held disturbance's)
         self._noise_logged: float | None = None
         self.velocity_jump = VelocityJump(cfg.detector.velocity_jump_m_s)
         self._raw_est: WrenchEstimate | None = None  # this sample's estimate before the disturbance is removed
@@ -133,7 +135,7 @@ class ContactPipeline:
         det = self.detector.update(est, jump)
         self.det = det
         self._learn_disturbance(dt, det, att.q_ned_frd)
-        if now >= self._next_noise_t:
+        if now >= self._next_noise_t or (self.mode in _LEARNING_MODES) != self._noise_learning:
             self._flight_noise(now, out)
         if pos is not None and est.valid:
             self._push_impact(dt, est, store)
@@ -154,7 +156,8 @@ class ContactPipeline:
             out.debug.append(("m_ext", est.m_ext_frd))
         if self.enabled and pos is not None:
             d = (self.wind_feedforward() or _ZERO3) if self.cfg.estimator.disturbance_feedforward else _ZERO3
-            inp = ModeInputs(dt, pos.p_ned, pos.v_ned, att.q_ned_frd, att.omega_frd, est, None, last_cmd, dist_ned=d)
+            inp = ModeInputs(dt, pos.p_ned, pos.v_ned, att.q_ned_frd, att.omega_frd, est, None, last_cmd, dist_ned=d,
+                             f_noise_n=self._f_noise_n)
             self.manager.step(now, inp, det.onset, mission_ref, out, det.channel if det.onset else None)
         return out
 
@@ -231,22 +234,28 @@ class ContactPipeline:
         self.disturbance.learn(dt, raw, q_ned_frd)
 
     def _flight_noise(self, now: float, out: PipelineOut) -> None:
-        """Every period: the detector's force floors from the noise learned in free flight; a ``flight_noise``
-        event (with the false-alarm rate it implies) when the floor moved by a quarter since the last one."""
+        """Every period, and when the disturbance starts or stops being learned: the detector's force floors from
+        the noise learned in free flight (in a mode that holds the disturbance, at least its
+        ``sigma_contact_h``); a ``flight_noise`` event (with the false-alarm rate it implies) when the floor moved by
+        a quarter since the last one."""
         dc = self.cfg.detector
         self._next_noise_t = now + dc.flight_noise_period_s
         dist = self.disturbance
+        self._f_noise_n = dist.sigma_contact_h() if dist.active else 0.0
+        self._noise_learning = self.mode in _LEARNING_MODES
         if not dist.active or dc.flight_noise_margin <= 0.0:
             return
         sh, sv = dist.sigma_hv()
+        # in a contact mode the disturbance is held: the residual then carries the gusts it no longer follows
+        s_floor = sh if self._noise_learning else max(sh, self._f_noise_n)
         k = dc.flight_noise_margin
-        if not self.detector.set_flight_noise((k * sh, k * sh, k * sv)):
+        if not self.detector.set_flight_noise((k * s_floor, k * s_floor, k * sv)):
             return
         floor = max(self.detector.flight_floor_n)
         if self._noise_logged is None or abs(floor - self._noise_logged) > 0.25 * self._noise_logged:
             self._noise_logged = floor
             events.flight_noise(out, now, (sh, sv), self.detector.flight_floor_n,
-                                self.detector.implied_false_alarm_rate_per_h(), self.mode)
+                                self.detector.implied_false_alarm_rate_per_h(), self.mode, self._f_noise_n)
 
     def _push_impact(self, dt: float, est: WrenchEstimate, store: TelemetryStore) -> None:
         """The accelerometer less its hover-calibrated offset (the force block's offset / m; its x/y

@@ -10,12 +10,14 @@ and a full press would hold that yaw error, which stops the tangential motion), 
 ``v_t = sat(s v_slide α_ψ α_n)``, zero when ``α_ψ α_n < alpha_floor`` or the wall confidence is
 below ``min_confidence``, smoothed first-order with ``tau_acc`` when speeding up and the faster
 ``tau_dec`` when slowing down, integrated to a tangential reference (error bounded by ``e_pt_max``),
-``f_t = k_t e_pt + d_t e_vt``. ``F = F_g + F_n n + F_t t - F_d + F_z`` with the damping /
+``f_t = k_t e_pt + d_t e_vt + I_t`` (``I_t``: the speed error's integral while sliding, bounded, bled off
+while held). ``F = F_g + F_n n + F_t t - F_d + F_z`` with the damping /
 disturbance term ``F_d = c_damp v_xy + k_dist (f̂_ned·t) t`` (friction compensation, bounded) and
 the altitude PD ``F_z``. Yaw: the chosen face square to the current wall line. Status
 ``reset_to_approach`` when ``|e_ψ| > psi_reset`` (2.5.1), ``passed`` when the contact face
 (``face_offset_m`` from the centre; by default half the cage's x size) is beyond the wall line by
-``pass_margin_m`` while the (low-passed) tangential velocity is in the sliding direction, for ``pass_s``
+``pass_margin_m`` while the (low-passed) tangential velocity is in the sliding direction and the wall no longer
+pushes (the low-passed force along ``n`` below ``pass_force_frac`` of the contact force), for ``pass_s``
 (time summed over the samples, at any IMU rate) (2.6); ``blocked`` when it has not moved
 ``stall_progress_m`` along the sliding direction in ``stall_s``. The sliding direction is the mode manager's (:func:`slide_direction`, toward the remaining
 path), kept through refits of the wall line.
@@ -84,9 +86,14 @@ class Slide:
         # the settings' forces in N and gains per N (they are relative to the vehicle: VehicleScale)
         w = vehicle_scale(vehicle).weight_n
         self.f_contact_n, self.f_n_max_n, self.f_dist_max_n = c.f_contact_mg * w, c.f_n_max_mg * w, c.f_dist_max_mg * w
+        self._n_max_ratio = c.f_n_max_mg / c.f_contact_mg if c.f_contact_mg > 0.0 else 1.0
+        self.f_contact_eff_n, self.f_n_max_eff_n = self.f_contact_n, self.f_n_max_n  # this sample's (f_noise_n)
         m = self.m
         self.k_n_n_m, self.d_n_n_s_m, self.k_t_n_m, self.d_t_n_s_m = m * c.k_n_1_s2, m * c.d_n_1_s, m * c.k_t_1_s2, m * c.d_t_1_s
         self.c_damp_n_s_m = m * c.c_damp_1_s
+        self.f_t_int_max_n = c.f_t_int_max_mg * w
+        self._i_t = 0.0  # N: the tangential speed error's integral
+        self._f_wall_lp = 0.0  # N: the estimated force along n (the wall pushing), low-passed (pass_force_tau_s)
         self.status = "idle"
         self.wall: WallLine | None = None
         self.u: Vec2 = (0.0, 1.0)  # sliding direction (world)
@@ -120,6 +127,8 @@ class Slide:
         v_t = tx * v[0] + ty * v[1]
         self.v_f = clamp(v_t, -self.cfg.v_t_max_m_s, self.cfg.v_t_max_m_s) if self.s * v_t > 0.0 else 0.0
         self.v_t_lp = v_t
+        self._i_t = 0.0
+        self._f_wall_lp = self.f_contact_eff_n  # pressing, until the estimate says otherwise
         self._pass = 0.0
         self._stall_t0 = t  # progress along u is measured from here ...
         self._stall_s0 = self.u[0] * p[0] + self.u[1] * p[1]  # ... and this position along it
@@ -131,6 +140,11 @@ class Slide:
         """One sample along ``inp.wall``: DONE when the wall end is passed, RESET on a large yaw
         deviation, NO_COMMAND."""
         self.out.d_ned = inp.dist_ned  # the wind's force: counteracted, the rest is the law's
+        fc = self.cfg.contact_noise_sigma * inp.f_noise_n
+        if fc > self.f_contact_n:  # the contact force kept above the wind's noise, the bound in proportion
+            self.f_contact_eff_n, self.f_n_max_eff_n = fc, max(self.f_n_max_n, self._n_max_ratio * fc)
+        else:
+            self.f_contact_eff_n, self.f_n_max_eff_n = self.f_contact_n, self.f_n_max_n
         cmd, diag = self._law(now, inp.dt, inp.p_ned, inp.v_ned, inp.q_ned_frd, inp.omega_frd, inp.est, inp.wall)
         return ModeOutput(cmd, None, status_of(cmd, diag.status, _STATUS), diag)
 
@@ -159,6 +173,9 @@ class Slide:
         # damping / disturbance compensation
         Fdx, Fdy = self.c_damp_n_s_m * v_ned[0], self.c_damp_n_s_m * v_ned[1]
         f = f_ext_ned(est, q_ned_frd)
+        # no estimate: no force says the wall still pushes (the low-pass decays; the geometry decides)
+        f_wall = nx * f[0] + ny * f[1] if f is not None else 0.0
+        self._f_wall_lp += (1.0 - math.exp(-dt / c.pass_force_tau_s)) * (f_wall - self._f_wall_lp)
         if f is not None and c.k_dist > 0.0:
             ft = clamp(c.k_dist * (tx * f[0] + ty * f[1]), -self.f_dist_max_n, self.f_dist_max_n)
             Fdx += ft * tx
@@ -188,8 +205,8 @@ class Slide:
         # the contact force is pressed only with the face square (alpha_psi): a contact off the face
         # centre (a wall end under one side of the face) turns the vehicle, and pressing on would hold
         # the yaw error (and with it the tangential motion) at bay
-        f_n = clamp(self.k_n_n_m * (self.d_ref - d) + self.d_n_n_s_m * (v_n_ref - v_n) - self.f_contact_n * a_psi,
-                    -self.f_n_max_n, self.f_n_max_n)
+        f_n = clamp(self.k_n_n_m * (self.d_ref - d) + self.d_n_n_s_m * (v_n_ref - v_n) - self.f_contact_eff_n * a_psi,
+                    -self.f_n_max_eff_n, self.f_n_max_eff_n)
         return d, v_n, f_n, a_psi
 
     def _tangential(self, dt: float, p_ned: Vec3, v_ned: Vec3, v_n: float, ae: float,
@@ -208,7 +225,13 @@ class Slide:
         tau = c.tau_acc_s if (abs(v_tgt) > abs(self.v_f) and v_tgt * self.v_f >= 0.0) else c.tau_dec_s
         self.v_f += (1.0 - math.exp(-dt / tau)) * (v_tgt - self.v_f)
         self.s_ref = clamp(self.s_ref + self.v_f * dt, s_t - c.e_pt_max_m, s_t + c.e_pt_max_m)
-        f_t = self.k_t_n_m * (self.s_ref - s_t) + self.d_t_n_s_m * (self.v_f - v_t)
+        if c.t_integral_tau_s > 0.0:
+            if v_tgt != 0.0:  # sliding: integrate the speed error (a stall against friction or a crosswind)
+                self._i_t = clamp(self._i_t + dt * self.d_t_n_s_m / c.t_integral_tau_s * (self.v_f - v_t),
+                                  -self.f_t_int_max_n, self.f_t_int_max_n)
+            else:  # held (yaw off, moving off the wall): the integral bleeds off
+                self._i_t *= math.exp(-dt / c.t_integral_tau_s)
+        f_t = self.k_t_n_m * (self.s_ref - s_t) + self.d_t_n_s_m * (self.v_f - v_t) + self._i_t
         return v_t, f_t, v_tgt, a_n
 
     def _check_progress(self, t: float, p_ned: Vec3) -> None:
@@ -225,7 +248,7 @@ class Slide:
         """Wall end (``passed``, after ``pass_s`` beyond it) and yaw reset."""
         c = self.cfg
         self.v_t_lp += (1.0 - math.exp(-dt / c.tau_v_pass_s)) * (v_t - self.v_t_lp)
-        beyond = d - self.face_offset_m < -c.pass_margin_m
+        beyond = d - self.face_offset_m < -c.pass_margin_m and self._f_wall_lp < c.pass_force_frac * self.f_contact_eff_n
         self._pass = held_for(self._pass, dt, beyond and self.s * self.v_t_lp > c.v_pass_min_m_s)
         if self.status == "sliding":
             if ae > c.psi_reset_rad:

@@ -51,15 +51,17 @@ class WallMapFeeder:
         return (p_ned[0] - h * n[0], p_ned[1] - h * n[1], p_ned[2]), n
 
     def feed(self, now: float, p_ned: Vec3, v_ned: Vec3, q_ned_frd: Quat, omega_frd: Vec3,
-             est: WrenchEstimate | None, face: str) -> None:
-        """One SLIDE sample: add the face centre when touching with the face flush to the line."""
+             est: WrenchEstimate | None, face: str, f_noise_n: float = 0.0) -> None:
+        """One SLIDE sample: add the face centre when touching (the estimated force along the line's normal
+        above APPROACH's touch force, at least ``approach.touch_noise_sigma`` x ``f_noise_n``) with the face
+        flush to the line."""
         line = self.wallmap.line()
         if line is None or est is None or not est.valid:
             return
         f = est.f_ext_frd
         fn = q_rotate(q_ned_frd, f)
         f_n = line.n_xy[0] * fn[0] + line.n_xy[1] * fn[1]
-        if not f_n > self.f_touch_n:
+        if not f_n > max(self.f_touch_n, self.acfg.touch_noise_sigma * f_noise_n):
             return
         c = self.acfg
         v_n = line.n_xy[0] * v_ned[0] + line.n_xy[1] * v_ned[1]

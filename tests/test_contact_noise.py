@@ -1,0 +1,227 @@
+"""Session 11: the contact modes' forces kept above the wind's noise, the integrals that break static friction,
+the wall normal from the motion when there is no moment estimate, the forgetting wall-yaw mean and the face the
+contact squared. Pure-core unit tests (no simulator)."""
+
+from __future__ import annotations
+
+import math
+import random
+from pathlib import Path
+
+import pytest
+
+from companion.config import ApproachConfig, SlideConfig, load_vehicle
+from companion.contact.approach_helpers import CircularMean, wall_normal_from_yaw
+from companion.contact.wall_line import line_from
+from companion.estimation.disturbance import WorldDisturbance
+from companion.estimation.wrench import WrenchEstimate
+from companion.maths.rotations import q_from_euler, q_rotate_inv
+from companion.maths.vehicle import GRAVITY_M_S2, thrust_curve
+from companion.modes.approach import Approach
+from companion.modes.interface import ModeInputs
+from companion.modes.shaper import KinState
+from companion.modes.slide import Slide
+from companion.types import AttitudeCommand
+
+ROOT = Path(__file__).resolve().parents[1]
+VEH = load_vehicle(ROOT / "config/x8_coaxial.yaml")
+CURVE = thrust_curve(VEH)
+W = VEH.mass_kg * GRAVITY_M_S2
+DT = 0.004
+Z = -1.5
+Q0 = (1.0, 0.0, 0.0, 0.0)
+V0 = (0.0, 0.0, 0.0)
+P_AT_WALL = (1.6, 0.0, Z)  # the wall is the plane x = 2; the +x face (0.4 m ahead) touches it
+
+
+def hover_cmd(q=Q0) -> AttitudeCommand:
+    return AttitudeCommand(q, CURVE.normalized(W), W, 0.0)
+
+
+def est_ned(f_ned, q=Q0, moment_valid: bool = True, t: float = 0.0) -> WrenchEstimate:
+    f = q_rotate_inv(q, f_ned)
+    return WrenchEstimate(t, f, V0, f, V0, V0, W, "esc" if moment_valid else "command", True, True, moment_valid)
+
+
+def step(ctrl, t, p, v=V0, q=Q0, est=None, f_noise_n=0.0, wall=None):
+    return ctrl.update(t, ModeInputs(DT, p, v, q, V0, est, wall, f_noise_n=f_noise_n)).diag
+
+
+# ------------------------------------------------------------------ the contact modes' free-air force noise
+def test_sigma_contact_grows_with_the_gusts_a_held_disturbance_no_longer_follows() -> None:
+    """White noise alone: sigma_contact_h is the free-flight residual's std. A gust (a force varying over
+    seconds, which the 0.5 s disturbance follows and so hides from the residual) adds to it."""
+    rng = random.Random(3)
+
+    def sigmas(gust_n: float) -> tuple[float, float]:
+        d = WorldDisturbance(0.5, 0.0, 10.0)
+        d.start((2.0, 0.0, 0.0))
+        t = 0.0
+        for _ in range(int(60.0 / DT)):
+            t += DT
+            fx = 2.0 + gust_n * math.sin(2.0 * math.pi * t / 8.0) + rng.gauss(0.0, 0.2)
+            d.learn(DT, est_ned((fx, rng.gauss(0.0, 0.2), 0.0), t=t), Q0)
+        return d.sigma_hv()[0], d.sigma_contact_h()
+
+    sh0, sc0 = sigmas(0.0)
+    assert sh0 == pytest.approx(0.2, rel=0.15) and sc0 == pytest.approx(sh0, rel=0.1)
+    sh1, sc1 = sigmas(1.0)
+    assert sh1 < 0.35  # the residual hides most of the gust ...
+    assert sc1 > 2.5 * sh1 and sc1 == pytest.approx(1.0, rel=0.35)  # ... the held disturbance does not
+
+
+def test_touch_and_push_keep_above_the_noise() -> None:
+    """3 N along n is a touch on the X8 (f_touch 2 N) in calm air; with 2 N of free-air force noise the touch
+    needs 2.5 x 2 N and the push bound grows to 5 x 2 N."""
+    c = ApproachConfig()
+    est = est_ned((-3.0, 0.0, 0.0))
+    for f_noise, touching in ((0.0, True), (2.0, False)):
+        a = Approach(VEH, c)
+        a.activate(0.0, KinState(P_AT_WALL, V0, Q0), hover_cmd(), (-1.0, 0.0), 1)
+        d = None
+        for k in range(1, 50):
+            d = step(a, k * DT, P_AT_WALL, est=est, f_noise_n=f_noise)
+        assert a.touching is touching, f_noise
+        assert a.f_touch_eff_n == pytest.approx(max(a.f_touch_n, c.touch_noise_sigma * f_noise))
+        assert a.f_push_eff_n == pytest.approx(max(a.f_push_max_n, c.push_noise_sigma * f_noise))
+        assert d.status == ("touching" if touching else "approaching")
+
+
+def test_slide_presses_above_the_noise_with_its_bound_in_proportion() -> None:
+    c = SlideConfig()
+    s = Slide(VEH, c)
+    wall = line_from(math.pi, -2.0, confidence=1.0)
+    assert s.activate(0.0, KinState(P_AT_WALL, V0, Q0), hover_cmd(), wall, 1)
+    step(s, DT, P_AT_WALL, wall=wall)
+    assert s.f_contact_eff_n == pytest.approx(s.f_contact_n) and s.f_n_max_eff_n == pytest.approx(s.f_n_max_n)
+    step(s, 2 * DT, P_AT_WALL, wall=wall, f_noise_n=2.0)
+    assert s.f_contact_eff_n == pytest.approx(c.contact_noise_sigma * 2.0)
+    assert s.f_n_max_eff_n == pytest.approx(c.contact_noise_sigma * 2.0 * c.f_n_max_mg / c.f_contact_mg)
+
+
+# ------------------------------------------------------------------ integrals against static friction
+def test_approach_tangential_integral_grows_while_stuck_and_is_bounded() -> None:
+    """Touching and held still (static friction): the tangential force grows from the velocity loop's
+    m kv v_tan to at most m (kv v_tan + f_push / m); with the integral off it stays."""
+    c = ApproachConfig()
+    est = est_ned((-4.0, 0.0, 0.0))
+
+    def f_tan(cfg, seconds):
+        a = Approach(VEH, cfg)
+        a.activate(0.0, KinState(P_AT_WALL, V0, Q0), hover_cmd(), (-1.0, 0.0), -1)  # slides toward +y
+        d = None
+        for k in range(1, int(seconds / DT)):
+            d = step(a, k * DT, P_AT_WALL, est=est)
+        return d.F_ned[1]
+
+    m = VEH.mass_kg
+    loop = m * c.kv_1_s * c.v_tan_m_s
+    assert f_tan(ApproachConfig(push_integral_tau_s=0.0), 4.0) == pytest.approx(loop, rel=0.05)
+    f1, f8 = f_tan(c, 1.5), f_tan(c, 8.0)
+    assert loop * 1.5 < f1 < f8
+    assert f8 == pytest.approx(loop + c.f_push_max_mg * W, rel=0.05)
+
+
+def test_slide_tangential_integral_grows_while_stalled_and_is_bounded() -> None:
+    c = SlideConfig()
+    wall = line_from(math.pi, -2.0, confidence=1.0)  # n = (-1, 0), t = (0, -1)
+
+    def f_t(cfg, seconds):
+        s = Slide(VEH, cfg)
+        assert s.activate(0.0, KinState(P_AT_WALL, V0, Q0), hover_cmd(), wall, -1)  # along -t = +y
+        d = None
+        for k in range(1, int(seconds / DT)):
+            d = step(s, k * DT, P_AT_WALL, est=est_ned((-4.0, 0.0, 0.0)), wall=wall)
+        return d.f_t
+
+    off = f_t(SlideConfig(t_integral_tau_s=0.0), 10.0)
+    on = f_t(c, 10.0)
+    # held at the start: the position term is at its bound, the speed term at v_slide; the integral adds its bound
+    assert abs(on) - abs(off) == pytest.approx(c.f_t_int_max_mg * W, rel=0.05)
+    assert on * off > 0.0
+
+
+# ------------------------------------------------------------------ the wall's line from the motion (no moment)
+def test_kinematic_normal_without_a_moment_estimate() -> None:
+    """No moment estimate (ESC torques absent): the yaw mean is the vehicle's own held yaw, so APPROACH
+    learns the wall from the touching path instead. The activation normal is 20 deg off; pressed on the wall
+    x = 2 and moving along it (+y), the chord gives the true normal (-1, 0), and ready waits for it."""
+    c = ApproachConfig()
+    a = Approach(VEH, c)
+    err = math.radians(20.0)
+    n_act = (-math.cos(err), math.sin(err))
+    q = q_from_euler(0.0, 0.0, -err)  # square to the activation normal
+    assert a.activate(0.0, KinState(P_AT_WALL, V0, q), hover_cmd(q), n_act, -1)
+    est = est_ned((-4.0, 0.0, 0.0), q, moment_valid=False)
+    v = (0.0, 0.1, 0.0)
+    p = P_AT_WALL
+    d = None
+    travel = c.kin_travel_cage * 0.5 * VEH.cage.size_m[0]
+    t = 0.0
+    while p[1] < 0.9 * travel:
+        t += DT
+        p = (p[0], p[1] + v[1] * DT, Z)
+        d = step(a, t, p, v, q, est)
+        assert d.status != "ready"
+        assert a.kin_normal is None
+    for _ in range(int(0.2 * travel / 0.1 / DT)):
+        t += DT
+        p = (p[0], p[1] + v[1] * DT, Z)
+        d = step(a, t, p, v, q, est)
+    assert a.kin_normal == pytest.approx((-1.0, 0.0), abs=1e-6)
+    assert a.wall_normal() == pytest.approx((-1.0, 0.0), abs=1e-6)
+    assert d.wall_yaw == pytest.approx(0.0, abs=1e-6)  # the +x face square to it
+
+
+def test_kinematic_normal_not_used_with_a_moment_estimate() -> None:
+    a = Approach(VEH)
+    assert a.activate(0.0, KinState(P_AT_WALL, V0, Q0), hover_cmd(), (-1.0, 0.0), -1)
+    est = est_ned((-4.0, 0.0, 0.0))
+    p = P_AT_WALL
+    for k in range(1, 1500):
+        p = (p[0] + 0.02 * DT, p[1] + 0.1 * DT, Z)  # a chord 11 deg off the wall
+        step(a, k * DT, p, (0.02, 0.1, 0.0), Q0, est)
+    assert a.moment_ok and a.kin_normal is not None  # learned, but the yaw mean's normal is the one used
+    assert a.wall_normal() == pytest.approx((-1.0, 0.0), abs=1e-6)
+
+
+def test_kinematic_normal_rejects_a_chord_far_off_the_activation_normal() -> None:
+    c = ApproachConfig()
+    a = Approach(VEH, c)
+    assert a.activate(0.0, KinState(P_AT_WALL, V0, Q0), hover_cmd(), (-1.0, 0.0), -1)
+    est = est_ned((-4.0, 0.0, 0.0), moment_valid=False)
+    p = P_AT_WALL
+    for k in range(1, 2000):
+        p = (p[0] - 0.1 * DT, p[1] + 0.05 * DT, Z)  # away from the wall: the chord is 63 deg off
+        step(a, k * DT, p, (-0.1, 0.05, 0.0), Q0, est)
+    assert a.kin_normal is None
+
+
+# ------------------------------------------------------------------ the wall-yaw mean and the squared face
+def test_forgetting_mean_follows_the_recent_yaw() -> None:
+    keep = math.exp(-DT / 1.0)
+    f, plain = CircularMean(), CircularMean()
+    for _ in range(int(1.0 / DT)):
+        f.add_forgetting(0.0, DT, keep)
+        plain.add(0.0, DT)
+    for _ in range(int(3.0 / DT)):
+        f.add_forgetting(math.radians(30.0), DT, keep)
+        plain.add(math.radians(30.0), DT)
+    assert math.degrees(f.mean()) == pytest.approx(30.0, abs=1.0)
+    assert math.degrees(plain.mean()) == pytest.approx(22.5, abs=0.5)
+    assert f.total_weight == pytest.approx(plain.total_weight)
+
+
+def test_face_the_contact_squared_is_taken() -> None:
+    """The +x face was chosen for a normal 43 deg off; the contact turned the vehicle until its -y face lay
+    flush (yaw 80 deg): the wall normal is the -y face's."""
+    a = Approach(VEH)
+    assert a.activate(0.0, KinState(P_AT_WALL, V0, Q0), hover_cmd(), (-1.0, 0.0), -1)
+    assert a.face == "+x"
+    yaw = math.radians(80.0)
+    q = q_from_euler(0.0, 0.0, yaw)
+    est = est_ned((-4.0, 0.0, 0.0), q)
+    for k in range(1, 1000):
+        step(a, k * DT, P_AT_WALL, V0, q, est)
+    assert a.face == "-y"
+    assert a.wall_normal() == pytest.approx(wall_normal_from_yaw(yaw, "-y"), abs=1e-6)
