@@ -225,3 +225,37 @@ def test_face_the_contact_squared_is_taken() -> None:
         step(a, k * DT, P_AT_WALL, V0, q, est)
     assert a.face == "-y"
     assert a.wall_normal() == pytest.approx(wall_normal_from_yaw(yaw, "-y"), abs=1e-6)
+
+
+def test_kinematic_normal_forgets_the_stretchs_first_wobble() -> None:
+    """The touch began with the vehicle 5 cm off the wall (the touch force came before the face was on it), closing
+    in over the first 10 cm; the chord of the last kin_travel of the path, not of the whole stretch, gives the
+    wall (the whole stretch's chord is 5 deg off)."""
+    c = ApproachConfig()
+    a = Approach(VEH, c)
+    assert a.activate(0.0, KinState(P_AT_WALL, V0, Q0), hover_cmd(), (-1.0, 0.0), -1)
+    est = est_ned((-4.0, 0.0, 0.0), moment_valid=False)
+    t, y = 0.0, 0.0
+    while y < 0.1:  # the wobble: x dips by 5 cm and comes back
+        t += DT
+        y += 0.1 * DT
+        step(a, t, (P_AT_WALL[0] - 0.05 * (1.0 - y / 0.1), y, Z), (0.0, 0.1, 0.0), Q0, est)
+    while y < 0.1 + 2.0 * c.kin_travel_cage * 0.5 * VEH.cage.size_m[0]:
+        t += DT
+        y += 0.1 * DT
+        step(a, t, (P_AT_WALL[0], y, Z), (0.0, 0.1, 0.0), Q0, est)
+    assert a.kin_normal == pytest.approx((-1.0, 0.0), abs=0.02)
+
+
+def test_kinematic_normal_ignores_a_vehicle_drifting_off_the_wall() -> None:
+    """Still 'touching' (the force inside the release band or a gust's) but drifting off the wall at 0.15 m/s
+    along n: the path (20 deg off the wall, inside kin_max_dev) is no chord of the wall."""
+    a = Approach(VEH)
+    assert a.activate(0.0, KinState(P_AT_WALL, V0, Q0), hover_cmd(), (-1.0, 0.0), -1)
+    est = est_ned((-4.0, 0.0, 0.0), moment_valid=False)
+    v = (-0.15, 0.15 / math.tan(math.radians(20.0)), 0.0)  # 0.15 m/s off the wall, the path 20 deg off it
+    p = P_AT_WALL
+    for k in range(1, 1500):
+        p = (p[0] + v[0] * DT, p[1] + v[1] * DT, Z)
+        step(a, k * DT, p, v, Q0, est)
+    assert a.touching and a.kin_normal is None

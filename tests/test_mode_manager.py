@@ -802,8 +802,8 @@ def test_the_detours_back_off_rule_expires_after_twice_the_legs_time() -> None:
 def test_contact_modes_floor_the_detector_with_the_held_disturbances_noise() -> None:
     """In free flight the detector's horizontal floor is margin x the residual's std; in a mode that holds the
     disturbance (APPROACH here), margin x sigma_contact_h (the gusts it no longer follows), at once on the mode
-    change; back in free flight, the residual's again."""
-    from companion.modes.pipeline import ContactPipeline
+    change; back in free flight, the residual's again once the learning has had its settle time."""
+    from companion.modes.pipeline import NOISE_SETTLE_TAUS, ContactPipeline
     from companion.modes.interface import PipelineOut
     pl = ContactPipeline(VEH, mission(), CFG)
     from companion.estimation.wrench import CalibrationResult
@@ -815,12 +815,18 @@ def test_contact_modes_floor_the_detector_with_the_held_disturbances_noise() -> 
     d.start((0.0, 0.0, 0.0), (4.0, 4.0, 0.01))  # residual std 2 N horizontal (above the X8's fixed 1.5 N floor)
     d.var_d_h = 4.0  # the disturbance itself varied by 2 N
     k = CFG.detector.flight_noise_margin
-    pl._flight_noise(1.0, PipelineOut())
+    pl._update_noise(1.0, PipelineOut())
     assert pl.detector.flight_floor_n[0] == pytest.approx(k * 2.0)
     pl.manager.mode = M.APPROACH
-    assert (pl.mode in (M.NOMINAL, M.RESUME, M.HOLD, M.RETREAT)) != pl._noise_learning  # the step's trigger
-    pl._flight_noise(1.004, PipelineOut())
+    pl._update_noise(1.004, PipelineOut())  # at once, not at the next period
     assert pl.detector.flight_floor_n[0] == pytest.approx(k * d.sigma_contact_h()) == pytest.approx(k * math.sqrt(12.0))
     pl.manager.mode = M.NOMINAL
-    pl._flight_noise(1.008, PipelineOut())
+    pl._update_noise(1.008, PipelineOut())  # back: the held disturbance is stale for the settle time
+    settle = NOISE_SETTLE_TAUS * CFG.estimator.disturbance_tau_s + CFG.estimator.disturbance_delay_s
+    t = 1.008
+    while t < 1.008 + settle - DT:
+        assert pl.detector.flight_floor_n[0] == pytest.approx(k * math.sqrt(12.0)), t
+        t += DT
+        pl._update_noise(t, PipelineOut())
+    pl._update_noise(1.008 + settle + DT, PipelineOut())
     assert pl.detector.flight_floor_n[0] == pytest.approx(k * 2.0)

@@ -36,7 +36,7 @@ Q0 = (1.0, 0.0, 0.0, 0.0)
 V0 = (0.0, 0.0, 0.0)
 
 # wall: the plane x = 2 (north of the vehicle); n from the wall into the vehicle = (-1, 0)
-WALL = line_from(math.pi, -2.0, confidence=1.0)  # n·p = d: -x = -2
+WALL = line_from(math.pi, -2.0, confidence=0.75)  # n·p = d: -x = -2; below slide.trust_confidence
 P_AT_WALL = (1.6, 0.0, Z)  # +x face (0.4 m ahead of the centre) touching
 
 
@@ -227,6 +227,21 @@ def test_wall_passed_only_beyond_margin_and_moving_in_sliding_direction() -> Non
     assert status_after(x_line + c.pass_margin_m + 0.03, 0.3, n=round(c.pass_s / DT) - 1) == "sliding"  # persistence
 
 
+def test_wall_passed_deep_across_the_line_at_any_tangential_speed() -> None:
+    """Carried twice the margin across the line with nothing pushing: past the end even without tangential
+    motion (alpha_n stops it while the normal channel moves fast); pressed there, not."""
+    c = SlideConfig()
+    x = 2.0 - Slide(VEH, c).face_offset_m + 2.0 * c.pass_margin_m + 0.03
+    p = (x, 3.0, Z)
+    s = make_slide(p=p)
+    _, d = run(s, 100, p=p, wall=WALL)
+    assert d.status == "passed"
+    f_c = c.f_contact_mg * GRAVITY_M_S2 * VEH.mass_kg
+    s = make_slide(p=p)
+    _, d = run(s, 100, p=p, est=est_ned((-f_c, 0.0, 0.0)), wall=WALL)
+    assert d.status == "sliding"
+
+
 def test_wall_not_passed_while_it_still_pushes() -> None:
     """A refit line that drifted past the vehicle while the face still presses on the wall is no wall end:
     beyond the line and moving, but with the wall's force along n, SLIDE slides on; once the force is gone
@@ -246,6 +261,26 @@ def test_yaw_deviation_resets_to_approach() -> None:
     s = make_slide(q=q)
     cmd, d = run(s, 3, q=q, wall=WALL)
     assert d.status == "reset_to_approach" and cmd is not None and d.v_t_target == 0.0
+
+
+def test_a_trusted_line_keeps_sliding_through_a_wall_ends_yaw_error() -> None:
+    """A line the points fit with confidence 1: a 30 deg yaw error (a wall end under one side of the face turning
+    a vehicle of little yaw authority) is the vehicle's, not the line's: no reset below psi_reset_trusted, and the
+    tangential motion goes on at the trust's share; at 0.75 confidence (untrusted) the same error resets."""
+    c = SlideConfig()
+    q = q_from_euler(0.0, 0.0, math.radians(30.0))
+    trusted = line_from(math.pi, -2.0, confidence=1.0)
+    s = make_slide(q=q, wall=trusted)
+    _, d = run(s, 300, q=q, wall=trusted)
+    assert d.status == "sliding" and d.v_t_target == pytest.approx(-c.v_slide_m_s * d.alpha_n, rel=1e-6)
+    assert d.v_t_target != 0.0
+    q50 = q_from_euler(0.0, 0.0, math.radians(50.0))
+    s = make_slide(q=q, wall=trusted)  # the +x face chosen at 30 deg, then turned on to 50 deg
+    _, d = run(s, 3, q=q50, wall=trusted)
+    assert s.face == "+x" and d.status == "reset_to_approach"  # beyond psi_reset_trusted
+    s = make_slide(q=q)
+    _, d = run(s, 3, q=q, wall=WALL)
+    assert WALL.confidence < c.trust_confidence and d.status == "reset_to_approach"
 
 
 def test_slide_bumpless_activation() -> None:

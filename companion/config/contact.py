@@ -205,6 +205,12 @@ class SlideConfig(OutputStageConfig):
     max_tilt_rad: TiltRad = deg_field("max_tilt_deg", default=math.radians(20.0))
     # safety and wall end
     psi_reset_rad: PosAngleRad = deg_field("psi_reset_deg", default=math.radians(25.0))
+    # a line the contact points fit with at least this confidence is trusted: a yaw error is then the vehicle's
+    # (a wall end under one side of the face turns a vehicle of little yaw authority past psi_reset), not the
+    # line's, so the tangential motion is kept (alpha_psi floored by the trust, 0 at trust_confidence, 1 at 1) and
+    # the reset waits for psi_reset_trusted_deg; past the end the torque is gone and the yaw comes back
+    trust_confidence: Fraction = 0.8
+    psi_reset_trusted_rad: PosAngleRad = deg_field("psi_reset_trusted_deg", default=math.radians(45.0))
     # centre to the contact face along n; None: half the vehicle file's cage.size_m[0] (as the mode
     # manager's face half size; 0.4 m on the X8's 0.8 m cage)
     face_offset_m: NonNeg | None = None

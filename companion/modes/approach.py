@@ -21,6 +21,7 @@ Parameters: :class:`companion.config.ApproachConfig` (``approach:`` in the compa
 from __future__ import annotations
 
 import math
+from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -38,6 +39,8 @@ from companion.modes.shaper import KinState, Quat, Vec2, Vec3, f_ext_ned, law_sh
 _STATUS = {"ready": ModeStatus.DONE, "no_contact": ModeStatus.NO_CONTACT, "failed": ModeStatus.FAILED}
 TOUCH_RELEASE_FRAC = 0.5  # touching ends below this fraction of f_touch (hysteresis)
 WALL_YAW_WEIGHT_FRAC = 0.2  # the wall-yaw mean steers the normal and the yaw once this fraction of W_min is in
+KIN_POINTS_PER_CHORD = 8  # the touching path is kept as points this many to the chord length
+KIN_MIN_WEIGHT = 0.5  # a touching sample joins the path's chord at this approach weight w = w_r w_n (w_m) or more
 
 
 @dataclass(slots=True)
@@ -87,7 +90,9 @@ class Approach:
         self.z_hold = 0.0
         self.moment_ok = True  # this sample's estimate has a moment (ESC torques): the yaw admittance can see
         self.kin_normal: Vec2 | None = None  # the wall normal from the touching path's chord (no moment)
-        self._kin_p0: Vec2 | None = None  # where the current touching stretch began
+        # the current touching stretch: points kin_travel_m / KIN_POINTS_PER_CHORD apart, the chord from the newest
+        # one at least kin_travel_m back (the stretch's start forgotten as it grows: its first wobbles too)
+        self._kin_pts: deque[Vec2] = deque(maxlen=8 * KIN_POINTS_PER_CHORD)
         self._n_act: Vec2 = (1.0, 0.0)  # the activation normal (kin_max_dev is from it)
 
     def activate(self, t: float, state: KinState, prev_cmd: AttitudeCommand | None, wall_normal_xy: Sequence[float],
@@ -102,7 +107,7 @@ class Approach:
         self.n, self.t_xy = n, (-n[1], n[0])
         self._n_act = n
         self.kin_normal = None
-        self._kin_p0 = None
+        self._kin_pts.clear()
         self.moment_ok = True
         self.nmean.reset()
         self.s = 1 if direction >= 0 else -1
@@ -185,10 +190,10 @@ class Approach:
             self.touching = f_n > TOUCH_RELEASE_FRAC * self.f_touch_eff_n
         else:
             self.touching = f_n > self.f_touch_eff_n
-        self._kinematic(p_ned)
         a_n, a_t, az = self._accel(dt, p_ned, v_ned, v_n, v_t, f)
         yaw = yaw_of(q_ned_frd)
         w = self._learn(dt, yaw, v_n, v_ned, omega_frd, f, est)
+        self._kinematic(p_ned, f_n, w)
         target, wy = self._yaw_target(yaw)
         self.out.yaw_step(dt, target, yaw)
         Fx = m * (a_n * nx + a_t * tx)
@@ -234,17 +239,22 @@ class Approach:
         az = altitude_pd(c.kp_z_1_s2, c.kd_z_1_s, self.z_hold, p_ned[2], v_ned[2], c.a_z_max_m_s2)
         return a_n, a_t, az
 
-    def _kinematic(self, p_ned: Vec3) -> None:
-        """Without a moment: the chord of the touching path, once ``kin_travel_m`` long, gives the wall normal
-        (perpendicular to it, on the vehicle's side; dropped beyond ``kin_max_dev`` of the activation normal)."""
+    def _kinematic(self, p_ned: Vec3, f_n: float, w: float) -> None:
+        """Without a moment: the chord of the touching path's last ``kin_travel_m`` gives the wall normal
+        (perpendicular to it, on the vehicle's side; dropped beyond ``kin_max_dev`` of the activation normal).
+        The stretch holds only samples pressed on the wall (``f_n`` above the touch force, not just inside the
+        release band) and not moving along the normal (weight ``w`` at least ``KIN_MIN_WEIGHT``): a vehicle the
+        wind pushes off the wall moves freely, and its path says nothing of the wall."""
         c = self.cfg
-        if not self.touching or not c.kinematic_normal:
-            self._kin_p0 = None  # a new stretch at the next touch (the chord must lie along the wall)
+        if not self.touching or not c.kinematic_normal or f_n <= self.f_touch_eff_n or w < KIN_MIN_WEIGHT:
+            self._kin_pts.clear()  # a new stretch at the next touch (the chord must lie along the wall)
             return
-        if self._kin_p0 is None:
-            self._kin_p0 = (p_ned[0], p_ned[1])
-            return
-        dx, dy = p_ned[0] - self._kin_p0[0], p_ned[1] - self._kin_p0[1]
+        pts, x, y = self._kin_pts, p_ned[0], p_ned[1]
+        if not pts or math.hypot(x - pts[-1][0], y - pts[-1][1]) >= self.kin_travel_m / KIN_POINTS_PER_CHORD:
+            pts.append((x, y))
+        while len(pts) > 2 and math.hypot(x - pts[1][0], y - pts[1][1]) >= self.kin_travel_m:
+            pts.popleft()
+        dx, dy = x - pts[0][0], y - pts[0][1]
         L = math.hypot(dx, dy)
         if L < self.kin_travel_m:
             return

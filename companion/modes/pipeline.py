@@ -52,6 +52,9 @@ _FREE_MODES = frozenset({ContactMode.NOMINAL, ContactMode.HOLD, ContactMode.RESU
 # RETREAT, all on the force channel). Not APPROACH or SLIDE: their touches are lighter than the detector's
 # threshold and would be learned away
 _LEARNING_MODES = _FREE_MODES | {ContactMode.RETREAT}
+# back in a learning mode, the detector keeps the held disturbance's floor for this many disturbance time constants
+# (plus its delay): the disturbance learned before the contact is off by what the gusts did meanwhile
+NOISE_SETTLE_TAUS = 3.0
 
 
 class ContactPipeline:
@@ -72,6 +75,7 @@ class ContactPipeline:
         self._next_noise_t = -math.inf
         self._f_noise_n = 0.0  # N: WorldDisturbance.sigma_contact_h, refreshed every flight_noise_period_s
         self._noise_learning = True  # the detector's floors are the learning modes' (else the held disturbance's)
+        self._noise_settle_until = -math.inf  # FC time the floors return to the free-flight residual's
         self._noise_logged: float | None = None
         self.velocity_jump = VelocityJump(cfg.detector.velocity_jump_m_s)
         self._raw_est: WrenchEstimate | None = None  # this sample's estimate before the disturbance is removed
@@ -135,8 +139,7 @@ class ContactPipeline:
         det = self.detector.update(est, jump)
         self.det = det
         self._learn_disturbance(dt, det, att.q_ned_frd)
-        if now >= self._next_noise_t or (self.mode in _LEARNING_MODES) != self._noise_learning:
-            self._flight_noise(now, out)
+        self._update_noise(now, out)
         if pos is not None and est.valid:
             self._push_impact(dt, est, store)
         vib = store.vibration
@@ -233,6 +236,18 @@ class ContactPipeline:
             return
         self.disturbance.learn(dt, raw, q_ned_frd)
 
+    def _update_noise(self, now: float, out: PipelineOut) -> None:
+        """The detector's floors: every ``flight_noise_period_s``, and at once when the disturbance starts or stops
+        being learned (back in a learning mode, the held disturbance's floor stays for a settle time)."""
+        learning = self.mode in _LEARNING_MODES
+        if learning != self._noise_learning:
+            if learning:  # the held disturbance is stale until the learning has caught up with the wind again
+                self._noise_settle_until = now + NOISE_SETTLE_TAUS * self.cfg.estimator.disturbance_tau_s \
+                    + self.cfg.estimator.disturbance_delay_s
+            self._flight_noise(now, out)
+        elif now >= self._next_noise_t:
+            self._flight_noise(now, out)
+
     def _flight_noise(self, now: float, out: PipelineOut) -> None:
         """Every period, and when the disturbance starts or stops being learned: the detector's force floors from
         the noise learned in free flight (in a mode that holds the disturbance, at least its
@@ -246,8 +261,12 @@ class ContactPipeline:
         if not dist.active or dc.flight_noise_margin <= 0.0:
             return
         sh, sv = dist.sigma_hv()
-        # in a contact mode the disturbance is held: the residual then carries the gusts it no longer follows
-        s_floor = sh if self._noise_learning else max(sh, self._f_noise_n)
+        # in a contact mode the disturbance is held: the residual then carries the gusts it no longer follows; and
+        # so it does for the first NOISE_SETTLE_TAUS time constants after one, while the learning catches up
+        settled = self._noise_learning and now >= self._noise_settle_until
+        s_floor = sh if settled else max(sh, self._f_noise_n)
+        if self._noise_learning and not settled:
+            self._next_noise_t = min(self._next_noise_t, self._noise_settle_until)
         k = dc.flight_noise_margin
         if not self.detector.set_flight_noise((k * s_floor, k * s_floor, k * sv)):
             return

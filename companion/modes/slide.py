@@ -17,7 +17,8 @@ the altitude PD ``F_z``. Yaw: the chosen face square to the current wall line. S
 ``reset_to_approach`` when ``|e_ψ| > psi_reset`` (2.5.1), ``passed`` when the contact face
 (``face_offset_m`` from the centre; by default half the cage's x size) is beyond the wall line by
 ``pass_margin_m`` while the (low-passed) tangential velocity is in the sliding direction and the wall no longer
-pushes (the low-passed force along ``n`` below ``pass_force_frac`` of the contact force), for ``pass_s``
+pushes (the low-passed force along ``n`` below ``pass_force_frac`` of the contact force), or twice the margin
+across with nothing pushing at any tangential speed, for ``pass_s``
 (time summed over the samples, at any IMU rate) (2.6); ``blocked`` when it has not moved
 ``stall_progress_m`` along the sliding direction in ``stall_s``. The sliding direction is the mode manager's (:func:`slide_direction`, toward the remaining
 path), kept through refits of the wall line.
@@ -217,8 +218,9 @@ class Slide:
         s_t = tx * p_ned[0] + ty * p_ned[1]
         v_t = tx * v_ned[0] + ty * v_ned[1]
         a_n = sig(c.k_alpha_n_s_m * (abs(v_n) - c.v_n_alpha_m_s))
-        prod = a_psi * a_n
-        if prod < c.alpha_floor or self.wall.confidence < c.min_confidence or ae > c.psi_reset_rad:
+        trust = self._trust()
+        prod = max(a_psi, trust) * a_n
+        if prod < c.alpha_floor or self.wall.confidence < c.min_confidence or ae > self._psi_reset(trust):
             v_tgt = 0.0
         else:
             v_tgt = clamp(s * c.v_slide_m_s * prod, -c.v_t_max_m_s, c.v_t_max_m_s)
@@ -234,6 +236,16 @@ class Slide:
         f_t = self.k_t_n_m * (self.s_ref - s_t) + self.d_t_n_s_m * (self.v_f - v_t) + self._i_t
         return v_t, f_t, v_tgt, a_n
 
+    def _trust(self) -> float:
+        """0 for a line below ``trust_confidence``, rising to 1 at confidence 1."""
+        c = self.cfg
+        conf = self.wall.confidence if self.wall is not None else 0.0
+        return clamp((conf - c.trust_confidence) / (1.0 - c.trust_confidence), 0.0, 1.0) if c.trust_confidence < 1.0 else 0.0
+
+    def _psi_reset(self, trust: float) -> float:
+        c = self.cfg
+        return c.psi_reset_trusted_rad if trust > 0.0 and c.psi_reset_trusted_rad > c.psi_reset_rad else c.psi_reset_rad
+
     def _check_progress(self, t: float, p_ned: Vec3) -> None:
         """``blocked`` when the vehicle has not moved ``stall_progress_m`` along the sliding direction in
         ``stall_s`` (the clock restarts at every such step)."""
@@ -248,10 +260,15 @@ class Slide:
         """Wall end (``passed``, after ``pass_s`` beyond it) and yaw reset."""
         c = self.cfg
         self.v_t_lp += (1.0 - math.exp(-dt / c.tau_v_pass_s)) * (v_t - self.v_t_lp)
-        beyond = d - self.face_offset_m < -c.pass_margin_m and self._f_wall_lp < c.pass_force_frac * self.f_contact_eff_n
-        self._pass = held_for(self._pass, dt, beyond and self.s * self.v_t_lp > c.v_pass_min_m_s)
+        free = self._f_wall_lp < c.pass_force_frac * self.f_contact_eff_n
+        across = d - self.face_offset_m
+        beyond = across < -c.pass_margin_m and free
+        # twice the margin across the line with nothing pushing: past the end whatever the tangential speed (the
+        # normal channel carried it across faster than alpha_n lets the tangential one move)
+        deep = across < -2.0 * c.pass_margin_m and free
+        self._pass = held_for(self._pass, dt, deep or (beyond and self.s * self.v_t_lp > c.v_pass_min_m_s))
         if self.status == "sliding":
-            if ae > c.psi_reset_rad:
+            if ae > self._psi_reset(self._trust()):
                 self.status = "reset_to_approach"
             elif self._pass >= c.pass_s - DURATION_TOL_S:
                 self.status = "passed"
