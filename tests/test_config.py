@@ -245,7 +245,9 @@ _NEW_IN_14 = (("estimator", "world_disturbance"), ("estimator", "disturbance_tau
               ("retreat", "min_clear_cage"), ("resume", "v_rejoin_m_s"), ("approach", "touch_noise_sigma"),
               ("approach", "push_noise_sigma"), ("slide", "contact_noise_sigma"), ("slide", "t_integral_tau_s"),
               ("slide", "f_t_int_max_mg"), ("slide", "pass_force_frac"), ("slide", "pass_force_tau_s"),
-              ("slide", "trust_confidence"), ("slide", "psi_reset_trusted_rad"), ("approach", "kinematic_normal"), ("approach", "yaw_mean_tau_s"), ("approach", "kin_travel_cage"), ("approach", "kin_max_dev_rad"))
+              ("slide", "trust_confidence"), ("slide", "psi_reset_trusted_rad"), ("approach", "kinematic_normal"),
+              ("approach", "yaw_mean_tau_s"), ("approach", "kin_travel_cage"), ("approach", "kin_max_dev_rad"),
+              ("approach", "v_far_m_s"), ("approach", "slow_gap_cage"))
 
 
 def test_defaults_are_the_ones_before_the_restructuring() -> None:

@@ -259,3 +259,27 @@ def test_kinematic_normal_ignores_a_vehicle_drifting_off_the_wall() -> None:
         p = (p[0] + v[0] * DT, p[1] + v[1] * DT, Z)
         step(a, k * DT, p, v, Q0, est)
     assert a.touching and a.kin_normal is None
+
+
+# ------------------------------------------------------------------ the way back to the wall
+def test_the_way_back_is_faster_far_from_the_contact_and_slow_near_it() -> None:
+    """Wall x = 2 (the contact point on it), n = (-1, 0), the X8's face 0.4 m ahead of its centre: 1.1 m from
+    the plane the speed reference is v_far; within slow_gap_cage cage half sizes, v_app; without the contact
+    point (an APPROACH after a SLIDE reset), v_app everywhere."""
+    c = ApproachConfig()
+    m = VEH.mass_kg
+
+    def push(x: float, cp, n: int = 40) -> float:
+        a = Approach(VEH, c)
+        a.activate(0.0, KinState((x, 0.0, Z), V0, Q0), hover_cmd(), (-1.0, 0.0), 1, contact_point_xy=cp)
+        d = None
+        for k in range(1, n):  # past the bumpless blend, before the push integral grows
+            d = step(a, k * DT, (x, 0.0, Z))
+        return d.F_ned[0]
+
+    # far out: no push integral (it runs in the slow zone only), so the blend may take its time
+    # (the velocity loop's demand, within the push bound)
+    assert push(0.5, (2.0, 0.0), 300) == pytest.approx(min(m * c.kv_1_s * c.v_far_m_s, c.f_push_max_mg * W), rel=0.02)
+    assert push(0.5, (2.0, 0.0), 300) > 1.5 * push(0.5, None)
+    assert push(1.5, (2.0, 0.0)) == pytest.approx(m * c.kv_1_s * c.v_app_m_s, rel=0.15)
+    assert push(0.5, None) == pytest.approx(m * c.kv_1_s * c.v_app_m_s, rel=0.15)

@@ -141,6 +141,11 @@ class ApproachConfig(OutputStageConfig):
     f_fric_max_mg: NonNeg = 0.068  # 5.0 N on the X8
     alpha_v: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.5  # tangential motion valid if s v_t > alpha_v v_tan
     max_travel_cage: Positive = 6.25  # toward the wall without touching -> no_contact (2.5 m on the X8)
+    # the way back to the wall before the first touch: v_app_m_s within slow_gap_cage cage half sizes of the
+    # contact point's plane (the face's distance to it along the normal), faster farther out, up to v_far_m_s
+    # (1 m/s per m of gap beyond the slow zone); v_far_m_s = v_app_m_s turns it off
+    v_far_m_s: Positive = 0.4
+    slow_gap_cage: NonNeg = 1.0
     # without a moment estimate (no ESC torques: the yaw admittance and the yaw mean's flush weighting are
     # blind, the yaw mean is the vehicle's own held yaw) the wall's line comes from the motion instead: pressed
     # on the wall and moving along it, the vehicle can only move along the wall, so the chord of its touching

@@ -70,6 +70,8 @@ class Approach:
         self.k_yaw_adm_rad_nm = c.k_yaw_adm_rad / sc.moment_scale_nm
         self.max_travel_m = c.max_travel_cage * sc.cage_half_m
         self.kin_travel_m = c.kin_travel_cage * sc.cage_half_m
+        self.face_half_m = 0.5 * float(vehicle.cage.size_m[0])  # centre to the face (as SLIDE's default)
+        self.slow_gap_m = c.slow_gap_cage * sc.cage_half_m
         self.out = law_shaper(self.m, curve or thrust_curve(vehicle), c)
         self.mean = CircularMean()
         self.nmean = CircularMean()  # force-based wall normal angle
@@ -94,11 +96,14 @@ class Approach:
         # one at least kin_travel_m back (the stretch's start forgotten as it grows: its first wobbles too)
         self._kin_pts: deque[Vec2] = deque(maxlen=8 * KIN_POINTS_PER_CHORD)
         self._n_act: Vec2 = (1.0, 0.0)  # the activation normal (kin_max_dev is from it)
+        self._plane: float | None = None  # n_act . (contact point): the obstacle's plane before the first touch
 
     def activate(self, t: float, state: KinState, prev_cmd: AttitudeCommand | None, wall_normal_xy: Sequence[float],
-                 direction: int, face: str | None = None, z_hold: float | None = None) -> bool:
+                 direction: int, face: str | None = None, z_hold: float | None = None,
+                 contact_point_xy: Sequence[float] | None = None) -> bool:
         """Start approaching the wall with normal ``wall_normal_xy`` (from the wall into the vehicle);
-        ``direction`` (+1/-1) is the sliding direction along ``t = (-n_y, n_x)``."""
+        ``direction`` (+1/-1) is the sliding direction along ``t = (-n_y, n_x)``; ``contact_point_xy`` (NED, m),
+        when known, lets the way back go faster than ``v_app`` while the face is far from its plane."""
         n = unit_xy(wall_normal_xy)
         p = state.p_ned
         if n is None or not math.isfinite(p[0] + p[1] + p[2]):
@@ -106,6 +111,8 @@ class Approach:
             return False
         self.n, self.t_xy = n, (-n[1], n[0])
         self._n_act = n
+        cp = contact_point_xy
+        self._plane = (n[0] * cp[0] + n[1] * cp[1]) if cp is not None and math.isfinite(cp[0] + cp[1]) else None
         self.kin_normal = None
         self._kin_pts.clear()
         self.moment_ok = True
@@ -212,9 +219,13 @@ class Approach:
         # normal: toward the wall at v_app, push bounded; before touching, the speed error's integral (at most
         # the push bound) adds to it, so a vehicle held short of the wall (a bias or wind the feed-forward
         # left, a wall met with the velocity loop's push only just above f_touch) pushes on until it touches
-        e_vn = -c.v_app_m_s - v_n
+        v_ref = c.v_app_m_s
+        if self._plane is not None and self.mean.total_weight <= 0.0 and not self.touching:
+            gap = self._n_act[0] * p_ned[0] + self._n_act[1] * p_ned[1] - self._plane - self.face_half_m
+            v_ref = c.v_app_m_s + clamp(gap - self.slow_gap_m, 0.0, max(c.v_far_m_s - c.v_app_m_s, 0.0))
+        e_vn = -v_ref - v_n
         a_push = self.f_push_eff_n / m
-        if not self.touching and c.push_integral_tau_s > 0.0:
+        if not self.touching and c.push_integral_tau_s > 0.0 and v_ref <= c.v_app_m_s:  # in the slow zone only
             self._i_n = clamp(self._i_n + max(dt, 0.0) * c.kv_1_s / c.push_integral_tau_s * e_vn, -a_push, 0.0)
         a_n = clamp(c.kv_1_s * e_vn + self._i_n, -a_push, c.a_max_m_s2)
         # tangential: hold, then move in the sliding direction while touching

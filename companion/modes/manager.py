@@ -228,7 +228,9 @@ class ModeManager:
     def _enter_approach(self, now: float, state: KinState, prev: AttitudeCommand | None, out: PipelineOut,
                         n_xy, face: str, why: str) -> bool:
         self.direction = self.slide_direction(state.p_ned, n_xy)
-        if not self.approach.activate(now, state, prev, n_xy, self.direction, face, self.z_hold):
+        cp = self.contact_point if self.mode == M.RETREAT else None  # after RETREAT: the way back to that point
+        if not self.approach.activate(now, state, prev, n_xy, self.direction, face, self.z_hold,
+                                      None if cp is None else (cp[0], cp[1])):
             self.escalate(now, state, out, "approach could not start")
             return False
         self._set_mode(now, M.APPROACH, out, why, {"normal_ned": [n_xy[0], n_xy[1], 0.0], "face": face,
