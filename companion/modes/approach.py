@@ -43,6 +43,13 @@ KIN_POINTS_PER_CHORD = 8  # the touching path is kept as points this many to the
 KIN_MIN_WEIGHT = 0.5  # a touching sample joins the path's chord at this approach weight w = w_r w_n (w_m) or more
 
 
+def touch_force_n(f_touch_n: float, noise_sigma: float, f_noise_n: float) -> float:
+    """The force along n that means touching (N): ``f_touch_n`` (``f_touch_mg`` of the weight), at least
+    ``noise_sigma`` (``approach.touch_noise_sigma``) times the contact modes' free-air force std ``f_noise_n``."""
+    k = noise_sigma * f_noise_n
+    return k if k > f_touch_n else f_touch_n
+
+
 @dataclass(slots=True)
 class ApproachDiag:
     f_n: float = 0.0  # estimated external force along n (N)
@@ -167,10 +174,8 @@ class Approach:
         return self.n if y is None else wall_normal_from_yaw(y, self.face)
 
     def touch_force_n(self, f_noise_n: float) -> float:
-        """The force along n that means touching (N): ``f_touch_mg`` of the weight, at least
-        ``touch_noise_sigma`` times the contact modes' free-air force std ``f_noise_n``."""
-        k = self.cfg.touch_noise_sigma * f_noise_n
-        return k if k > self.f_touch_n else self.f_touch_n
+        """The force along n that means touching (N): :func:`touch_force_n`."""
+        return touch_force_n(self.f_touch_n, self.cfg.touch_noise_sigma, f_noise_n)
 
     def update(self, now: float, inp: ModeInputs) -> ModeOutput:
         """One sample: DONE when ready to slide, NO_CONTACT when no wall was met, NO_COMMAND."""

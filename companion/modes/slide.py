@@ -95,6 +95,7 @@ class Slide:
         self.f_t_int_max_n = c.f_t_int_max_mg * w
         self._i_t = 0.0  # N: the tangential speed error's integral
         self._f_wall_lp = 0.0  # N: the estimated force along n (the wall pushing), low-passed (pass_force_tau_s)
+        self._trust_now = 0.0  # this sample's trust in the wall line (_trust), for the reset threshold too
         self.status = "idle"
         self.wall: WallLine | None = None
         self.u: Vec2 = (0.0, 1.0)  # sliding direction (world)
@@ -218,7 +219,7 @@ class Slide:
         s_t = tx * p_ned[0] + ty * p_ned[1]
         v_t = tx * v_ned[0] + ty * v_ned[1]
         a_n = sig(c.k_alpha_n_s_m * (abs(v_n) - c.v_n_alpha_m_s))
-        trust = self._trust()
+        trust = self._trust_now = self._trust()
         prod = max(a_psi, trust) * a_n
         if prod < c.alpha_floor or self.wall.confidence < c.min_confidence or ae > self._psi_reset(trust):
             v_tgt = 0.0
@@ -268,7 +269,7 @@ class Slide:
         deep = across < -2.0 * c.pass_margin_m and free
         self._pass = held_for(self._pass, dt, deep or (beyond and self.s * self.v_t_lp > c.v_pass_min_m_s))
         if self.status == "sliding":
-            if ae > self._psi_reset(self._trust()):
+            if ae > self._psi_reset(self._trust_now):  # this sample's, from the tangential channel
                 self.status = "reset_to_approach"
             elif self._pass >= c.pass_s - DURATION_TOL_S:
                 self.status = "passed"

@@ -20,6 +20,7 @@ from companion.contact.wall_line import WallLine
 from companion.estimation.wrench import WrenchEstimate
 from companion.maths.rotations import q_rotate, yaw_of
 from companion.modes import events
+from companion.modes.approach import touch_force_n
 from companion.modes.interface import PipelineOut
 from companion.modes.shaper import Quat, Vec2, Vec3
 
@@ -61,7 +62,7 @@ class WallMapFeeder:
         f = est.f_ext_frd
         fn = q_rotate(q_ned_frd, f)
         f_n = line.n_xy[0] * fn[0] + line.n_xy[1] * fn[1]
-        if not f_n > max(self.f_touch_n, self.acfg.touch_noise_sigma * f_noise_n):
+        if not f_n > touch_force_n(self.f_touch_n, self.acfg.touch_noise_sigma, f_noise_n):
             return
         c = self.acfg
         v_n = line.n_xy[0] * v_ned[0] + line.n_xy[1] * v_ned[1]
