@@ -28,7 +28,7 @@ watchdog:
 #   k_yaw_adm_rad: 14.7     # yaw admittance gain (rad per m g cage; 0.5 rad per N m on the X8)
 #   timeout_s: 15
 # slide:
-#   v_slide_m_s: 0.30       # tangential speed along the wall
+#   v_slide_m_s: 0.40       # tangential speed along the wall
 #   f_contact_mg: 0.0544    # contact force pressing into the wall (4 N on the X8)
 #   psi_alpha_deg: 16       # yaw error at which the tangential motion halves
 #   psi_reset_deg: 25       # yaw error that resets to APPROACH

@@ -235,6 +235,7 @@ _RELATIVE = {
 }
 
 
+_CHANGED_IN_14 = {("slide", "v_slide_m_s"): (0.3, 0.4), ("resume", "a_max_m_s2"): (0.5, 1.0)}
 _NEW_IN_14 = (("estimator", "world_disturbance"), ("estimator", "disturbance_tau_s"), ("estimator", "disturbance_delay_s"), ("estimator", "disturbance_feedforward"),
               ("detector", "velocity_jump_m_s"), ("detector", "flight_noise_tau_s"), ("detector", "flight_noise_margin"),
               ("detector", "flight_noise_period_s"), ("tracking", "wind_feedforward"),
@@ -247,7 +248,7 @@ _NEW_IN_14 = (("estimator", "world_disturbance"), ("estimator", "disturbance_tau
               ("slide", "f_t_int_max_mg"), ("slide", "pass_force_frac"), ("slide", "pass_force_tau_s"),
               ("slide", "trust_confidence"), ("slide", "psi_reset_trusted_rad"), ("approach", "kinematic_normal"),
               ("approach", "yaw_mean_tau_s"), ("approach", "kin_travel_cage"), ("approach", "kin_max_dev_rad"),
-              ("approach", "v_far_m_s"), ("approach", "slow_gap_cage"))
+              ("approach", "v_far_m_s"), ("approach", "slow_gap_cage"), ("approach", "pass_gap_cage"))
 
 
 def test_defaults_are_the_ones_before_the_restructuring() -> None:
@@ -278,6 +279,9 @@ def test_defaults_are_the_ones_before_the_restructuring() -> None:
         old[section][new_key] = new[section][new_key]
     for section, key in _NEW_IN_14:  # settings that did not exist before
         new[section].pop(key)
+    for (section, key), (was, now) in _CHANGED_IN_14.items():  # defaults changed on purpose (their comments say why)
+        assert old[section][key] == was and new[section][key] == now, (section, key)
+        old[section][key] = now
     assert new == old  # every other value, bit for bit (JSON floats round-trip exactly)
 
 

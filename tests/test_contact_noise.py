@@ -283,3 +283,115 @@ def test_the_way_back_is_faster_far_from_the_contact_and_slow_near_it() -> None:
     assert push(0.5, (2.0, 0.0), 300) > 1.5 * push(0.5, None)
     assert push(1.5, (2.0, 0.0)) == pytest.approx(m * c.kv_1_s * c.v_app_m_s, rel=0.15)
     assert push(0.5, None) == pytest.approx(m * c.kv_1_s * c.v_app_m_s, rel=0.15)
+
+
+def test_face_the_contact_squared_is_taken_without_a_moment_estimate() -> None:
+    """No moment estimate (ESC telemetry slow): the yaw target holds the measured yaw, so a yaw mean 80 deg from
+    the chosen face's square yaw is the wall's turn, not the vehicle's own: the -y face is taken, and the
+    tangential speed integral built up along the old tangent is dropped."""
+    a = Approach(VEH)
+    assert a.activate(0.0, KinState(P_AT_WALL, V0, Q0), hover_cmd(), (-1.0, 0.0), -1)
+    yaw = math.radians(80.0)
+    q = q_from_euler(0.0, 0.0, yaw)
+    est = est_ned((-4.0, 0.0, 0.0), q, moment_valid=False)
+    for k in range(1, 1000):
+        step(a, k * DT, P_AT_WALL, V0, q, est)
+    assert a.face == "-y"
+    # held at the yaw the face was chosen for: the face stays
+    b = Approach(VEH)
+    assert b.activate(0.0, KinState(P_AT_WALL, V0, Q0), hover_cmd(), (-1.0, 0.0), -1)
+    est0 = est_ned((-4.0, 0.0, 0.0), Q0, moment_valid=False)
+    for k in range(1, 1000):
+        step(b, k * DT, P_AT_WALL, V0, Q0, est0)
+    assert b.face == "+x"
+
+
+def _approach_after_retreat(cp=(2.0, 0.0)) -> Approach:
+    a = Approach(VEH)
+    assert a.activate(0.0, KinState((0.8, 0.0, Z), V0, Q0), hover_cmd(), (-1.0, 0.0), 1, contact_point_xy=cp)
+    return a
+
+
+def test_approach_passes_a_narrow_obstacle_that_slipped_past_the_face() -> None:
+    """Touching a pole (wall x = 2 for the face), then the pole slips past the face's side and nothing pushes:
+    moving on toward where it was, a cage half size beyond the last touching position, APPROACH reports
+    passed (the mode manager resumes the mission) long before its time limit; short of that it keeps touching."""
+    c = ApproachConfig()
+    gap = c.pass_gap_cage * 0.5 * VEH.cage.size_m[0]
+    a = _approach_after_retreat()
+    t = 0.0
+    for _ in range(200):  # pressed on the obstacle
+        t += DT
+        d = step(a, t, P_AT_WALL, V0, Q0, est_ned((-4.0, 0.0, 0.0)))
+    assert d.status == "touching"
+    x = P_AT_WALL[0]
+    while x < P_AT_WALL[0] + 0.9 * gap:  # the obstacle is gone: free air, creeping on along -n
+        t += DT
+        x += 0.1 * DT
+        d = step(a, t, (x, 0.0, Z), (0.1, 0.0, 0.0), Q0, est_ned((0.0, 0.0, 0.0)))
+        assert d.status == "touching", x
+    while x < P_AT_WALL[0] + 1.1 * gap:
+        t += DT
+        x += 0.1 * DT
+        d = step(a, t, (x, 0.0, Z), (0.1, 0.0, 0.0), Q0, est_ned((0.0, 0.0, 0.0)))
+    assert d.status == "passed"
+    assert t < 0.5 * c.timeout_s
+
+
+def test_approach_with_nothing_at_the_contact_point_reports_passed_beyond_its_plane() -> None:
+    """Before any touch: the face a cage half size beyond the contact point's plane (the obstacle the impact
+    found is not there) is passed; the face just short of the plane is still approaching. Without a contact
+    point (an APPROACH after a SLIDE reset) only the travel limit applies."""
+    c = ApproachConfig()
+    gap = c.pass_gap_cage * 0.5 * VEH.cage.size_m[0]
+    face = 0.5 * VEH.cage.size_m[0]
+    zero = est_ned((0.0, 0.0, 0.0))
+    for cp, x, expect in (((2.0, 0.0), 2.0 - face + 0.9 * gap, "approaching"),
+                          ((2.0, 0.0), 2.0 - face + 1.1 * gap, "passed"),
+                          (None, 2.0 - face + 1.1 * gap, "approaching")):
+        a = _approach_after_retreat(cp)
+        d = step(a, DT, (x, 0.0, Z), V0, Q0, zero)
+        assert d.status == expect, (cp, x)
+
+
+def test_kinematic_normal_fits_a_wobbling_path_and_survives_dips_in_the_press() -> None:
+    """A light vehicle in gusts: pressed on the wall x = 2 and moving along it, its path wobbles by 2 cm (a
+    period of a fifth of kin_travel) and every other 0.2 s the press dips below the touch force (still touching).
+    The fitted line gives the wall within 2 deg; the dips neither restart the stretch nor feed it."""
+    c = ApproachConfig()
+    a = Approach(VEH, c)
+    assert a.activate(0.0, KinState(P_AT_WALL, V0, Q0), hover_cmd(), (-1.0, 0.0), -1)
+    L = c.kin_travel_cage * 0.5 * VEH.cage.size_m[0]
+    pressed = est_ned((-4.0, 0.0, 0.0), moment_valid=False)
+    f_touch = a.touch_force_n(0.0)
+    dip = est_ned((-0.8 * f_touch, 0.0, 0.0), moment_valid=False)  # inside the release band: touching, not pressed
+    t, y = 0.0, 0.0
+    worst = 0.0
+    while y < 3.0 * L:
+        t += DT
+        y += 0.1 * DT
+        x = P_AT_WALL[0] - 0.02 * math.sin(2.0 * math.pi * y / (0.2 * L))
+        step(a, t, (x, y, Z), (0.0, 0.1, 0.0), Q0, dip if int(t / 0.2) % 2 else pressed)
+        assert a.touching
+        if y > 1.2 * L:
+            assert a.kin_normal is not None
+            worst = max(worst, abs(math.degrees(math.atan2(a.kin_normal[1], -a.kin_normal[0]))))
+    assert worst < 2.0
+
+
+def test_approach_does_not_pass_an_obstacle_that_still_presses_on_the_cage() -> None:
+    """Beyond the last touch along n but something pushes on the cage in another direction (a branch the cage
+    slipped under presses it down): not passed, APPROACH keeps on (its time limit then sends the vehicle around)."""
+    c = ApproachConfig()
+    gap = c.pass_gap_cage * 0.5 * VEH.cage.size_m[0]
+    a = _approach_after_retreat()
+    t = 0.0
+    for _ in range(200):
+        t += DT
+        step(a, t, P_AT_WALL, V0, Q0, est_ned((-4.0, 0.0, 0.0)))
+    x = P_AT_WALL[0]
+    while x < P_AT_WALL[0] + 1.5 * gap:
+        t += DT
+        x += 0.1 * DT
+        d = step(a, t, (x, 0.0, Z), (0.1, 0.0, 0.0), Q0, est_ned((0.0, 0.0, 4.0)))
+        assert d.status == "touching", x

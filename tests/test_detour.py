@@ -93,3 +93,24 @@ def test_rejoin_after_a_slide_goes_on_past_the_end_before_crossing_the_wall_line
     rp2 = RejoinPlanner(wm, 0.4, cfg.pipeline, cfg.resume.rejoin_tol_m)
     rp2.start(p, 0.0, (-1.0, 0.0), Z, m, ref)
     assert rp2.stage == 1 and rp2.rejoin.p_ned[1] == pytest.approx(1.5)
+
+
+def test_from_beyond_the_obstacle_there_is_no_back_off_and_the_side_is_the_vehicles() -> None:
+    """APPROACH passed: the vehicle is beyond the obstacle's plane (the contact point (2, 0), n = (-1, 0): the
+    obstacle north, the vehicle's centre 0.3 m north of it and 0.5 m east, t = (0, -1)). No back-off: the first
+    point is where the vehicle is; the sidestep goes east, the side it is on, although the goal lies west."""
+    m = mission((0.0, 0.0), (6.0, -3.0))
+    ref = MissionReference(m, (0.0, 0.0, Z), 0.0, 0.0)
+    p = (2.3, 0.5, Z)
+    _, pts, _ = detour_mission(ref, m, p, (2.0, 0.0), (-1.0, 0.0), Z, 0.9, 2.0, 1.2, 0.5, beyond_obstacle=True)
+    back, side_pt, passed = pts
+    assert back == pytest.approx(p)
+    assert side_pt == pytest.approx((2.3, 2.0, Z))  # at its own depth, 2 m beside the contact point, east
+    assert passed == pytest.approx((3.2, 2.0, Z))  # then on beyond the plane
+    # the same from short of the plane: backs off, to the goal's side
+    _, pts2, _ = detour_mission(ref, m, (1.5, 0.5, Z), (2.0, 0.0), (-1.0, 0.0), Z, 0.9, 2.0, 1.2, 0.5)
+    assert pts2[0] == pytest.approx((1.1, 0.5, Z)) and pts2[1][1] == pytest.approx(-2.0)
+    # beyond, but straight in line with the contact point: the goal's side
+    _, pts3, _ = detour_mission(ref, m, (2.3, 0.02, Z), (2.0, 0.0), (-1.0, 0.0), Z, 0.9, 2.0, 1.2, 0.5,
+                                beyond_obstacle=True)
+    assert pts3[1][1] == pytest.approx(-2.0)

@@ -346,6 +346,20 @@ def test_no_wall_along_the_normal_goes_around_the_contact_point() -> None:
     assert all(w.speed_m_s == CFG.pipeline.detour_speed_m_s for w in wps[:3])
 
 
+def test_an_obstacle_that_slipped_past_the_face_is_gone_around_from_where_the_vehicle_is() -> None:
+    """APPROACH passed (the vehicle at P beyond its obstacle's plane): the detour has no back-off leg (its first
+    point is P) and ignores no contact on one: a contact right away is a new episode."""
+    mgr, f = manager()
+    t = drive_to(mgr, f, M.APPROACH)
+    f["approach"].status = S.PASSED
+    out = step(mgr, t + DT, mission_ref=ref())
+    assert mgr.mode == M.NOMINAL and mgr.detours == 1
+    assert mode_texts(out) == ["APPROACH -> NOMINAL: approach: the obstacle slipped past the face: going around"]
+    ev = next(e for e in out.events if e.kind == "mode")
+    assert ev.data["back_off_ned"] == pytest.approx([P[0], P[1], mgr.z_hold])
+    assert mgr._backoff is None and mgr.takes_fresh_contact("force", P, t + 2 * DT)
+
+
 def test_detours_are_limited_per_mission() -> None:
     mgr, f = manager()
     for k in range(CFG.pipeline.max_detours):

@@ -83,7 +83,7 @@ def test_slide_pushes_into_wall_and_along_toward_target() -> None:
     F = d.F_ned
     assert F[0] > 1.0  # into the wall (north)
     assert F[1] > 0.5  # along the wall toward the target (east)
-    assert d.v_t_target == pytest.approx(-0.3 * d.alpha_psi * d.alpha_n) and d.v_t_cmd < -0.1  # along t: negative
+    assert d.v_t_target == pytest.approx(-SlideConfig().v_slide_m_s * d.alpha_psi * d.alpha_n) and d.v_t_cmd < -0.1  # along t: negative
     # the attitude realizes F: body z along -F, the +x face square to the wall
     b3 = q_rotate(cmd.q_ned_frd, (0.0, 0.0, 1.0))
     nF = math.sqrt(sum(x * x for x in F))

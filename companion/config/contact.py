@@ -146,6 +146,11 @@ class ApproachConfig(OutputStageConfig):
     # (1 m/s per m of gap beyond the slow zone); v_far_m_s = v_app_m_s turns it off
     v_far_m_s: Positive = 0.4
     slow_gap_cage: NonNeg = 1.0
+    # not touching, this far (cage half sizes) beyond the last touch along the normal, or before any touch beyond
+    # the contact point's plane: nothing to slide along there (a pole or a wall end slipped past the face, the
+    # vehicle is beyond its plane): passed, and the mode manager goes around it (0: off; the travel and time
+    # limits remain)
+    pass_gap_cage: NonNeg = 1.0
     # without a moment estimate (no ESC torques: the yaw admittance and the yaw mean's flush weighting are
     # blind, the yaw mean is the vehicle's own held yaw) the wall's line comes from the motion instead: pressed
     # on the wall and moving along it, the vehicle can only move along the wall, so the chord of its touching
@@ -181,7 +186,8 @@ class SlideConfig(OutputStageConfig):
     contact_noise_sigma: NonNeg = 5.0
     f_n_max_mg: Positive = 0.163  # bound of |f_n| (12.0 N)
     # tangential channel
-    v_slide_m_s: Positive = 0.30
+    # 0.4: the thesis's 0.3 made SLIDE the longest mode (median 12.4 s of a ~35 s sequence on the campaign)
+    v_slide_m_s: Positive = 0.40
     v_t_max_m_s: Positive = 0.50
     # alpha_psi = 1 / (1 + exp(k (|e_psi| - psi_alpha))). 16 deg: above the yaw error that a contact
     # under one side of the face (at a wall end) holds against the X8's yaw authority, ~10 deg on a
@@ -250,7 +256,7 @@ class ResumeConfig(_Model):
     v_max_m_s: Positive = 0.5  # speed of the rejoin reference near the wall (past its end, across its line)
     # ... and from clear of the wall to the path (free space; after a long slide the path can be metres away)
     v_rejoin_m_s: Positive = 1.0
-    a_max_m_s2: Positive = 0.5
+    a_max_m_s2: Positive = 1.0  # the rejoin reference's acceleration (0.5 before issue 14: 2 s to v_rejoin_m_s)
     max_lag_m: Positive = 0.5  # the reference never runs further than this ahead of the vehicle
     yaw_rate_max_rad_s: PosAngleRad = deg_field("yaw_rate_max_deg_s", default=math.radians(30.0))
     rejoin_tol_m: Positive = 0.15

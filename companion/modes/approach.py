@@ -9,7 +9,9 @@ is the chosen face's yaw before contact, then the measured yaw (the contact squa
 and, once ``WALL_YAW_WEIGHT_FRAC`` (a fifth) of ``W_min`` is in, the weighted mean. ``ready`` when
 touching, ``Σ w dt > W_min`` (``W_min = w_min_s``: seconds of full-weight contact, at any IMU rate),
 ``|ψ - ψ_wall| < yaw_align``, ``|ω_z|`` small and ``s v_t > α_v v_tan``; ``no_contact`` after
-``timeout_s`` or ``max_travel_cage`` toward the wall without touching.
+``timeout_s`` or ``max_travel_cage`` toward the wall without touching; ``passed`` when, not touching, the
+vehicle is ``pass_gap_cage`` beyond its last touch along the normal (or, before any, its face beyond the
+contact point's plane): the obstacle slipped past the face (a pole, a wall end) and the vehicle is through.
 
 Forces, moments and distances of the settings are relative to the vehicle (:class:`VehicleScale`) and
 resolved here once, into ``self.f_touch_n`` and its siblings.
@@ -36,11 +38,13 @@ from companion.control.force import altitude_pd
 from companion.maths.vectors import clamp, unit_xy
 from companion.modes.shaper import KinState, Quat, Vec2, Vec3, f_ext_ned, law_shaper, status_of, MAX_SAMPLE_DT_S
 
-_STATUS = {"ready": ModeStatus.DONE, "no_contact": ModeStatus.NO_CONTACT, "failed": ModeStatus.FAILED}
+_STATUS = {"ready": ModeStatus.DONE, "no_contact": ModeStatus.NO_CONTACT, "passed": ModeStatus.PASSED,
+           "failed": ModeStatus.FAILED}
 TOUCH_RELEASE_FRAC = 0.5  # touching ends below this fraction of f_touch (hysteresis)
 WALL_YAW_WEIGHT_FRAC = 0.2  # the wall-yaw mean steers the normal and the yaw once this fraction of W_min is in
 KIN_POINTS_PER_CHORD = 8  # the touching path is kept as points this many to the chord length
 KIN_MIN_WEIGHT = 0.5  # a touching sample joins the path's chord at this approach weight w = w_r w_n (w_m) or more
+KIN_WINDOW_CHORDS = 2.0  # the path's line is fitted over its last this many kin_travel_m
 
 
 def touch_force_n(f_touch_n: float, noise_sigma: float, f_noise_n: float) -> float:
@@ -104,6 +108,9 @@ class Approach:
         self._kin_pts: deque[Vec2] = deque(maxlen=8 * KIN_POINTS_PER_CHORD)
         self._n_act: Vec2 = (1.0, 0.0)  # the activation normal (kin_max_dev is from it)
         self._plane: float | None = None  # n_act . (contact point): the obstacle's plane before the first touch
+        self._p_touch: Vec2 | None = None  # the last touching sample's position (NED x, y)
+        self._free = True  # this sample's external force is below the touch release in every direction
+        self.pass_gap_m = c.pass_gap_cage * sc.cage_half_m
 
     def activate(self, t: float, state: KinState, prev_cmd: AttitudeCommand | None, wall_normal_xy: Sequence[float],
                  direction: int, face: str | None = None, z_hold: float | None = None,
@@ -121,6 +128,7 @@ class Approach:
         cp = contact_point_xy
         self._plane = (n[0] * cp[0] + n[1] * cp[1]) if cp is not None and math.isfinite(cp[0] + cp[1]) else None
         self.kin_normal = None
+        self._p_touch = None
         self._kin_pts.clear()
         self.moment_ok = True
         self.nmean.reset()
@@ -178,7 +186,8 @@ class Approach:
         return touch_force_n(self.f_touch_n, self.cfg.touch_noise_sigma, f_noise_n)
 
     def update(self, now: float, inp: ModeInputs) -> ModeOutput:
-        """One sample: DONE when ready to slide, NO_CONTACT when no wall was met, NO_COMMAND."""
+        """One sample: DONE when ready to slide, NO_CONTACT when no wall was met, PASSED when the obstacle slipped
+        past the face, NO_COMMAND."""
         self.out.d_ned = inp.dist_ned  # the wind's force: counteracted, the rest is the law's
         self.f_touch_eff_n = self.touch_force_n(inp.f_noise_n)
         self.f_push_eff_n = max(self.f_push_max_n, self.cfg.push_noise_sigma * inp.f_noise_n)
@@ -211,6 +220,8 @@ class Approach:
         Fx = m * (a_n * nx + a_t * tx)
         Fy = m * (a_n * ny + a_t * ty)
         cmd, F = self.out.emit(t, Fx, Fy, m * (az - GRAVITY_M_S2), q_ned_frd)
+        # nothing pushes on the vehicle in any direction: only then may the obstacle have slipped past the face
+        self._free = f is None or f[0] * f[0] + f[1] * f[1] + f[2] * f[2] < (TOUCH_RELEASE_FRAC * self.f_touch_eff_n) ** 2
         self._update_status(t, p_ned, (nx, ny), yaw, wy, omega_frd, v_t)
         diag.f_n, diag.v_n, diag.v_t, diag.w, diag.sum_w = f_n, v_n, v_t, w, self.mean.total_weight
         diag.wall_yaw, diag.F_ned, diag.status = wy, F, self.status
@@ -256,26 +267,37 @@ class Approach:
         return a_n, a_t, az
 
     def _kinematic(self, p_ned: Vec3, f_n: float, w: float) -> None:
-        """Without a moment: the chord of the touching path's last ``kin_travel_m`` gives the wall normal
-        (perpendicular to it, on the vehicle's side; dropped beyond ``kin_max_dev`` of the activation normal).
-        The stretch holds only samples pressed on the wall (``f_n`` above the touch force, not just inside the
-        release band) and not moving along the normal (weight ``w`` at least ``KIN_MIN_WEIGHT``): a vehicle the
-        wind pushes off the wall moves freely, and its path says nothing of the wall."""
+        """Without a moment: the touching path's last stretch gives the wall normal (perpendicular to the path's
+        principal direction over the last ``KIN_WINDOW_CHORDS`` x ``kin_travel_m``, once it spans ``kin_travel_m``;
+        on the vehicle's side; dropped beyond ``kin_max_dev`` of the activation normal). The path holds only
+        samples pressed on the wall (``f_n`` above the touch force, not just inside the release band) and not
+        moving along the normal (weight ``w`` at least ``KIN_MIN_WEIGHT``): a vehicle the wind pushes off the wall
+        moves freely, and its path says nothing of the wall. Such a sample is skipped; a release (touching over)
+        starts a new stretch. A fit over the stretch, not the chord between its ends: a gusty light vehicle's
+        path wobbles by centimetres, tens of degrees of a chord a cage quarter long."""
         c = self.cfg
-        if not self.touching or not c.kinematic_normal or f_n <= self.f_touch_eff_n or w < KIN_MIN_WEIGHT:
-            self._kin_pts.clear()  # a new stretch at the next touch (the chord must lie along the wall)
+        if not self.touching or not c.kinematic_normal:
+            self._kin_pts.clear()  # a new stretch at the next touch (the path must lie along the wall)
             return
-        pts, x, y = self._kin_pts, p_ned[0], p_ned[1]
-        if not pts or math.hypot(x - pts[-1][0], y - pts[-1][1]) >= self.kin_travel_m / KIN_POINTS_PER_CHORD:
-            pts.append((x, y))
-        while len(pts) > 2 and math.hypot(x - pts[1][0], y - pts[1][1]) >= self.kin_travel_m:
+        if f_n <= self.f_touch_eff_n or w < KIN_MIN_WEIGHT:
+            return
+        pts, x, y, L = self._kin_pts, p_ned[0], p_ned[1], self.kin_travel_m
+        if pts and math.hypot(x - pts[-1][0], y - pts[-1][1]) < L / KIN_POINTS_PER_CHORD:
+            return  # no new point: nothing new to fit
+        pts.append((x, y))
+        while len(pts) > 2 and math.hypot(x - pts[1][0], y - pts[1][1]) >= KIN_WINDOW_CHORDS * L:
             pts.popleft()
-        dx, dy = x - pts[0][0], y - pts[0][1]
-        L = math.hypot(dx, dy)
-        if L < self.kin_travel_m:
+        if math.hypot(x - pts[0][0], y - pts[0][1]) < L:
             return
+        n_pts = len(pts)
+        mx = sum(q[0] for q in pts) / n_pts
+        my = sum(q[1] for q in pts) / n_pts
+        sxx = sum((q[0] - mx) ** 2 for q in pts)
+        syy = sum((q[1] - my) ** 2 for q in pts)
+        sxy = sum((q[0] - mx) * (q[1] - my) for q in pts)
+        a = 0.5 * math.atan2(2.0 * sxy, sxx - syy)  # the principal direction
         na = self._n_act
-        nx, ny = -dy / L, dx / L
+        nx, ny = -math.sin(a), math.cos(a)
         if nx * na[0] + ny * na[1] < 0.0:
             nx, ny = -nx, -ny
         if nx * na[0] + ny * na[1] >= math.cos(c.kin_max_dev_rad):
@@ -316,10 +338,16 @@ class Approach:
         c = self.cfg
         nf = self.force_normal()
         wy = self.mean.mean()
-        if wy is not None and self.moment_ok:
+        if wy is not None:
             # the face the contact squared: the one whose square yaw for the activation normal lies nearest the
-            # wall yaw (an impact normal tens of degrees off can leave a neighbouring face flush)
-            self.face = face_for_wall(self._n_act, wy)[1]
+            # wall yaw (an impact normal tens of degrees off can leave a neighbouring face flush). Without a moment
+            # estimate too: the yaw target then holds the measured yaw, so a yaw mean more than 45 deg from the
+            # chosen face's is the wall's turn (a quad turned 59 deg flush; its old face read the wall as a normal)
+            face = face_for_wall(self._n_act, wy)[1]
+            if face != self.face:  # the tangent turned: its speed integral and touching path were along the old one
+                self.face = face
+                self._i_t = 0.0
+                self._kin_pts.clear()
         if nf is None and wy is not None and self.mean.total_weight >= WALL_YAW_WEIGHT_FRAC * self.w_min:
             nf_yaw = wall_normal_from_yaw(wy, self.face)  # the flush face's normal is the wall's
             self.n, self.t_xy = nf_yaw, (-nf_yaw[1], nf_yaw[0])
@@ -343,7 +371,7 @@ class Approach:
         """ready / touching / no_contact / approaching (``n_xy``: the normal the sample started with)."""
         c = self.cfg
         nx, ny = n_xy
-        if self.status != "no_contact":
+        if self.status not in ("no_contact", "passed"):
             kin_wait = not self.moment_ok and c.kinematic_normal and self.kin_normal is None
             ready = (self.touching and not kin_wait and self.mean.total_weight > self.w_min and wy is not None
                      and abs(wrap_pi(yaw - wy)) < c.yaw_align_rad and abs(omega_frd[2]) < c.yaw_rate_align_rad_s
@@ -352,11 +380,30 @@ class Approach:
                 self.status = "ready"
             elif self.touching:
                 self.status = "touching"
+                self._p_touch = (p_ned[0], p_ned[1])
+            elif self._passed(p_ned, nx, ny):
+                self.status = "passed"
             elif self.mean.total_weight <= 0.0 and (t - self._t0 > c.timeout_s or
                                                     self._n0 - (nx * p_ned[0] + ny * p_ned[1]) > self.max_travel_m):
                 self.status = "no_contact"
             else:
                 self.status = "approaching" if self.mean.total_weight <= 0.0 else "touching"
+
+    def _passed(self, p_ned: Vec3, nx: float, ny: float) -> bool:
+        """Not touching and ``pass_gap_m`` beyond where the obstacle was along the normal: beyond the last touching
+        sample's position (the face left the obstacle's plane: a pole or a wall end slipped past it), or before any
+        touch, the face beyond the contact point's plane. Nothing is there to slide along. Only with no force on
+        the cage in any direction: a branch the cage slipped under still presses on it (down, not along n), and
+        the detour from there would run into it at once."""
+        if self.pass_gap_m <= 0.0 or not self._free:
+            return False
+        pt = self._p_touch
+        if pt is not None:
+            return nx * (pt[0] - p_ned[0]) + ny * (pt[1] - p_ned[1]) > self.pass_gap_m
+        if self._plane is None or self.mean.total_weight > 0.0:
+            return False
+        na = self._n_act
+        return na[0] * p_ned[0] + na[1] * p_ned[1] - self._plane - self.face_half_m < -self.pass_gap_m
 
     def ready(self) -> bool:
         return self.status == "ready"

@@ -54,6 +54,7 @@ class ModeStatus(Enum):
     TIMEOUT = "timeout"  # the mode's own or the manager's time limit
     FAILED = "failed"
     NO_CONTACT = "no_contact"  # APPROACH: no wall met
+    PASSED = "passed"  # APPROACH: the obstacle slipped past the face (a pole, a wall end): the vehicle is beyond it
     RESET = "reset_to_approach"  # SLIDE: yaw deviation too large, the wall estimate is reset
     BLOCKED = "blocked"  # SLIDE: no progress along the wall for slide.stall_s (a corner, a wall end the wrong way)
 

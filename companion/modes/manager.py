@@ -168,7 +168,7 @@ class ModeManager:
         if rule.act is Act.POLICY:
             return self._after_stabilize(now, state, mo.command, out)
         if rule.act is Act.DETOUR:
-            return self._detour(now, state, out, why, mission_ref)
+            return self._detour(now, state, out, why, mission_ref, beyond=mo.status == ModeStatus.PASSED)
         if rule.act is Act.REVERSE:
             return self._reverse_slide(now, state, mo.command, out, why, mission_ref)
         return self._enter(now, rule.to, state, mo.command, out, why, mission_ref)
@@ -308,9 +308,10 @@ class ModeManager:
         return False  # SLIDE again: it runs from the next sample
 
     def _detour(self, now: float, state: KinState, out: PipelineOut, why: str,
-                mission_ref: MissionReference | None) -> bool:
+                mission_ref: MissionReference | None, beyond: bool = False) -> bool:
         """Around the contact point on a new mission reference (:mod:`companion.modes.detour`), flown in NOMINAL;
-        the safe hover without a reference, a normal, or detours left."""
+        the safe hover without a reference, a normal, or detours left. ``beyond``: the vehicle is past the
+        obstacle's plane (APPROACH passed): no back-off leg, and so no contact ignored on one."""
         pc = self.pcfg
         if mission_ref is None or self.detours >= pc.max_detours:
             self.escalate(now, state, out, f"{why}: no detour left" if mission_ref is not None else
@@ -335,9 +336,9 @@ class ModeManager:
             point = (cp[0], cp[1]) if cp is not None else (p[0] - self.face_half_m * n[0], p[1] - self.face_half_m * n[1])
         c = self.detour_clearance_m
         mission, pts, first = detour_mission(mission_ref, self.mission, p, point, n, self.z_hold, c, pc.detour_radius_m,
-                                             c + pc.resume_wall_thickness_m, pc.detour_speed_m_s)
+                                             c + pc.resume_wall_thickness_m, pc.detour_speed_m_s, beyond)
         self.detours += 1
-        self._backoff = ((point[0], point[1]), (n[0], n[1]), c, now + 2.0 * c / pc.detour_speed_m_s)
+        self._backoff = None if beyond else ((point[0], point[1]), (n[0], n[1]), c, now + 2.0 * c / pc.detour_speed_m_s)
         ref = MissionReference(mission, p, yaw_of(state.q_ned_frd), now, self.budget)
         out.new_reference = ref
         self._set_mode(now, M.NOMINAL, out, why, {

@@ -96,6 +96,9 @@ TRANSITIONS: dict[tuple[M, S], Rule] = {
     # no wall along the normal (a pole hit off the face, a branch), or none the vehicle can square up to and
     # slide on in time (a corner): around the contact point
     (M.APPROACH, S.NO_CONTACT): Rule(Act.DETOUR, None, "approach: no wall along the normal: going around"),
+    # the obstacle slipped past the face (a pole, a wall end) and the vehicle is beyond its plane, nothing pushing
+    # on it: around it too (the mission path still runs through it)
+    (M.APPROACH, S.PASSED): Rule(Act.DETOUR, None, "approach: the obstacle slipped past the face: going around"),
     (M.APPROACH, S.FAILED): _esc("approach: failed"),
     (M.APPROACH, S.TIMEOUT): Rule(Act.DETOUR, None, "approach: not ready to slide after {limit_s:.0f} s: going around"),
     (M.SLIDE, S.DONE): Rule(Act.ENTER, M.RESUME, "wall passed", log_map="passed"),
