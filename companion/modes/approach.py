@@ -109,7 +109,6 @@ class Approach:
         self._n_act: Vec2 = (1.0, 0.0)  # the activation normal (kin_max_dev is from it)
         self._plane: float | None = None  # n_act . (contact point): the obstacle's plane before the first touch
         self._p_touch: Vec2 | None = None  # the last touching sample's position (NED x, y)
-        self._free = True  # this sample's external force is below the touch release in every direction
         self.pass_gap_m = c.pass_gap_cage * sc.cage_half_m
 
     def activate(self, t: float, state: KinState, prev_cmd: AttitudeCommand | None, wall_normal_xy: Sequence[float],
@@ -220,9 +219,7 @@ class Approach:
         Fx = m * (a_n * nx + a_t * tx)
         Fy = m * (a_n * ny + a_t * ty)
         cmd, F = self.out.emit(t, Fx, Fy, m * (az - GRAVITY_M_S2), q_ned_frd)
-        # nothing pushes on the vehicle in any direction: only then may the obstacle have slipped past the face
-        self._free = f is None or f[0] * f[0] + f[1] * f[1] + f[2] * f[2] < (TOUCH_RELEASE_FRAC * self.f_touch_eff_n) ** 2
-        self._update_status(t, p_ned, (nx, ny), yaw, wy, omega_frd, v_t)
+        self._update_status(t, p_ned, (nx, ny), yaw, wy, omega_frd, v_t, f)
         diag.f_n, diag.v_n, diag.v_t, diag.w, diag.sum_w = f_n, v_n, v_t, w, self.mean.total_weight
         diag.wall_yaw, diag.F_ned, diag.status = wy, F, self.status
         return cmd, diag
@@ -367,8 +364,9 @@ class Approach:
         return target, wy
 
     def _update_status(self, t: float, p_ned: Vec3, n_xy: Vec2, yaw: float, wy: float | None, omega_frd: Vec3,
-                       v_t: float) -> None:
-        """ready / touching / no_contact / approaching (``n_xy``: the normal the sample started with)."""
+                       v_t: float, f: Vec3 | None = None) -> None:
+        """ready / touching / passed / no_contact / approaching (``n_xy``: the normal the sample started with,
+        ``f`` its external force, NED)."""
         c = self.cfg
         nx, ny = n_xy
         if self.status not in ("no_contact", "passed"):
@@ -381,7 +379,7 @@ class Approach:
             elif self.touching:
                 self.status = "touching"
                 self._p_touch = (p_ned[0], p_ned[1])
-            elif self._passed(p_ned, nx, ny):
+            elif self._passed(p_ned, nx, ny, f):
                 self.status = "passed"
             elif self.mean.total_weight <= 0.0 and (t - self._t0 > c.timeout_s or
                                                     self._n0 - (nx * p_ned[0] + ny * p_ned[1]) > self.max_travel_m):
@@ -389,14 +387,16 @@ class Approach:
             else:
                 self.status = "approaching" if self.mean.total_weight <= 0.0 else "touching"
 
-    def _passed(self, p_ned: Vec3, nx: float, ny: float) -> bool:
+    def _passed(self, p_ned: Vec3, nx: float, ny: float, f: Vec3 | None) -> bool:
         """Not touching and ``pass_gap_m`` beyond where the obstacle was along the normal: beyond the last touching
         sample's position (the face left the obstacle's plane: a pole or a wall end slipped past it), or before any
         touch, the face beyond the contact point's plane. Nothing is there to slide along. Only with no force on
         the cage in any direction: a branch the cage slipped under still presses on it (down, not along n), and
         the detour from there would run into it at once."""
-        if self.pass_gap_m <= 0.0 or not self._free:
+        if self.pass_gap_m <= 0.0:
             return False
+        if f is not None and f[0] * f[0] + f[1] * f[1] + f[2] * f[2] >= (TOUCH_RELEASE_FRAC * self.f_touch_eff_n) ** 2:
+            return False  # something still pushes on the cage
         pt = self._p_touch
         if pt is not None:
             return nx * (pt[0] - p_ned[0]) + ny * (pt[1] - p_ned[1]) > self.pass_gap_m
