@@ -299,14 +299,53 @@ class Cylinder(_Model):
     restitution: Restitution = 0.1
 
 
+PUSH_FORCE_MAX_N = 200.0
+
+
+class Push(_Model):
+    """A scripted external force on the vehicle (simulator only): something leaning on or pushing the cage, the
+    light sustained touch an obstacle gives when the vehicle drifts onto it, without the impact a flight into a
+    rigid obstacle always has. Applied at ``point_frd_m`` (body FRD, from the CoM; default the CoM), fixed in
+    NED, ramped linearly from 0 over ``rise_s``, held, ramped back over ``rise_s``: ``duration_s`` from the start
+    of the rise to the end of the fall. ``start_s`` is simulation time since boot (the mission starts about 14 s
+    in). Ground truth logs it as an obstacle of kind ``push`` (in contact while its force is not zero)."""
+
+    name: str
+    start_s: NonNeg
+    duration_s: Positive
+    rise_s: NonNeg = 0.2
+    force_ned_n: tuple[Finite, Finite, Finite]
+    point_frd_m: tuple[VehicleCoord, VehicleCoord, VehicleCoord] = (0.0, 0.0, 0.0)
+
+    @model_validator(mode="after")
+    def _check(self) -> "Push":
+        if 2.0 * self.rise_s > self.duration_s:
+            raise ValueError(f"rise_s ({self.rise_s}) must be at most half of duration_s ({self.duration_s})")
+        mag = math.sqrt(sum(f * f for f in self.force_ned_n))
+        if not 0.0 < mag <= PUSH_FORCE_MAX_N:
+            raise ValueError(f"force_ned_n: magnitude {mag:.3g} N must be in (0, {PUSH_FORCE_MAX_N:g}]")
+        return self
+
+    def scale_at(self, t_s: float) -> float:
+        """The share (0..1) of ``force_ned_n`` applied at simulation time ``t_s``."""
+        u = t_s - self.start_s
+        if u <= 0.0 or u >= self.duration_s:
+            return 0.0
+        r = self.rise_s
+        if r <= 0.0:
+            return 1.0
+        return min(1.0, u / r, (self.duration_s - u) / r)
+
+
 class World(_Model):
     floor: Floor = Floor()
     walls: list[Wall] = []
     cylinders: list[Cylinder] = []
+    pushes: list[Push] = []
 
     @model_validator(mode="after")
     def _unique(self) -> "World":
-        names = [w.name for w in self.walls] + [c.name for c in self.cylinders]
+        names = [w.name for w in self.walls] + [c.name for c in self.cylinders] + [q.name for q in self.pushes]
         dup = {n for n in names if names.count(n) > 1}
         if dup:
             raise ValueError(f"obstacle names must be unique, repeated: {sorted(dup)}")

@@ -94,7 +94,8 @@ class ShimRunner(LinkIO):
         self.parser = mavlink.MAVLink(None)
         self.parser.robust_parsing = True
         self.out_dir = out_dir
-        self.gt = (GroundTruthLog(out_dir, scenario, vehicle, self.world.obstacle_names, sim.physics_hz)
+        self.gt = (GroundTruthLog(out_dir, scenario, vehicle, self.world.obstacle_names + self.world.push_names,
+                                  sim.physics_hz)
                    if out_dir else None)
         self._gt_pending: list[tuple] = []
         self._events = open(out_dir / "shim_events.jsonl", "w") if out_dir else None
@@ -177,14 +178,14 @@ class ShimRunner(LinkIO):
         """Take this step's ground truth cheaply; :meth:`_gt_flush` formats it off the critical path."""
         ep = self.ep
         self._gt_pending.append((st, self.world.contact_snapshot(), ep.main_mode, ep.sub_mode, ep.armed,
-                                 self.world.wind_ned(), self.world.external_wrench_frd()))
+                                 self.world.wind_ned(), self.world.external_wrench_frd(), self.world.push_snapshot()))
 
     def _gt_flush(self) -> None:
         for item in self._gt_pending:
             self.gt.append(self._gt_row(*item))
         self._gt_pending.clear()
 
-    def _gt_row(self, st, snapshot, main_mode, sub_mode, armed, wind, ext) -> list[float]:
+    def _gt_row(self, st, snapshot, main_mode, sub_mode, armed, wind, ext, pushes) -> list[float]:
         contacts, f_c, m_c = self.world.contacts_from(snapshot)
         row = [st.t_s, *st.p_ned, *st.v_ned, *st.q_ned_frd, *st.omega_frd, *st.acc_ned, *st.rotor_speed_rad_s,
                float(main_mode), float(sub_mode), float(armed), *wind, *f_c, *m_c, *ext[0], *ext[1]]
@@ -193,6 +194,10 @@ class ShimRunner(LinkIO):
             row.append(1.0 if c.in_contact else 0.0)
             row.extend(c.force_ned)
             row.extend(c.point_ned if c.point_ned is not None else nan3)
+        for f, pt in pushes:  # scripted pushes, as obstacles after the real ones (GroundTruthLog's columns)
+            row.append(0.0 if pt is None else 1.0)
+            row.extend(f)
+            row.extend(pt if pt is not None else nan3)
         return row
 
     # ------------------------------------------------------------------ loop

@@ -28,6 +28,7 @@ def _cfg(**kw) -> DetectorConfig:
     """Detector settings with std floors below the synthetic noise, so the statistics under test
     come from the calibration (the shipped floors stand for free-flight disturbances)."""
     kw.setdefault("noise_floor_mg", 0.3 / SCALE.weight_n)  # 0.3 N
+    kw.setdefault("noise_floor_min_mg", 0.1 / SCALE.weight_n)  # 0.1 N: as low as the learned floor goes
     kw.setdefault("noise_floor_mg_cage", 0.03 / SCALE.moment_scale_nm)  # 0.03 N m
     kw.setdefault("force_threshold_mg", 10.0 / SCALE.weight_n)  # the thesis's 10 N
     kw.setdefault("moment_threshold_mg_cage", 1.5 / SCALE.moment_scale_nm)  # and 1.5 N m
@@ -275,7 +276,8 @@ def test_a_velocity_jump_starts_a_contact_that_then_ends_like_any_other():
 
 def test_the_noise_learned_in_flight_floors_the_force_covariance():
     """A vehicle flying noisier than it hovered: the force floors rise to the learned std (never below the
-    fixed floor), the threshold in sigma units stays, so the threshold in newtons rises with the noise."""
+    lower bound noise_floor_min_mg), the threshold in sigma units stays, so the threshold in newtons rises with
+    the noise."""
     cfg = _cfg(method="chi2")
     det = ContactDetector(cfg, FS, SCALE)
     assert not det.set_flight_noise((1.0, 1.0, 1.0))  # before a calibration: nothing to floor
@@ -285,5 +287,25 @@ def test_the_noise_learned_in_flight_floors_the_force_covariance():
     assert det.set_flight_noise((1.0, 1.0, 0.0))
     after = det.update(_est(DT, f)).stat_force
     assert before == pytest.approx(4.0, rel=1e-6) and after == pytest.approx(2.0, rel=1e-6)
-    assert det.flight_floor_n == (1.0, 1.0, det.noise_floor_n)  # z: the fixed floor (0.3 N) still holds
+    assert det.flight_floor_n == (1.0, 1.0, det.noise_floor_min_n)  # z: the lower bound (0.1 N) holds
     assert not det.set_flight_noise((math.nan, 1.0, 1.0))
+
+
+def test_a_calm_flight_lowers_the_floor_to_its_lower_bound_and_no_further():
+    """Flight quieter than the fixed floor (0.3 N here): the floor follows the learned std down, so a light
+    sustained force that the fixed floor hid reaches the threshold; never below noise_floor_min_mg (0.1 N)."""
+    cfg = _cfg(method="chi2")
+    det = ContactDetector(cfg, FS, SCALE)
+    det.set_noise(_cal(sig_f=0.05))  # a quiet hover: the fixed floor 0.3 N binds
+    thr_sigma = det.threshold_force
+    f = (0.0, 1.0, 0.0)
+    assert det.update(_est(0.0, f)).stat_force == pytest.approx(1.0 / 0.3, rel=1e-6)
+    assert det.set_flight_noise((0.2, 0.2, 0.2))
+    assert det.flight_floor_n == pytest.approx((0.2, 0.2, 0.2))
+    assert det.update(_est(DT, f)).stat_force == pytest.approx(1.0 / 0.2, rel=1e-6)
+    assert det.set_flight_noise((0.01, 0.01, 0.01))
+    assert det.flight_floor_n == pytest.approx((0.1, 0.1, 0.1))  # the lower bound, not the 0.01 N learned
+    assert det.update(_est(2 * DT, f)).stat_force == pytest.approx(10.0, rel=1e-6)
+    assert det.threshold_force == thr_sigma  # the threshold in sigma units never moves
+    with pytest.raises(ValueError, match="noise_floor_min_mg"):
+        _cfg(noise_floor_min_mg=0.5 / SCALE.weight_n)  # above the fixed floor: refused

@@ -844,3 +844,46 @@ def test_contact_modes_floor_the_detector_with_the_held_disturbances_noise() -> 
         pl._update_noise(t, PipelineOut())
     pl._update_noise(1.008 + settle + DT, PipelineOut())
     assert pl.detector.flight_floor_n[0] == pytest.approx(k * 2.0)
+
+
+def test_the_learned_noise_floor_starts_at_the_fixed_floor_and_falls_only_as_calm_flight_shows() -> None:
+    """Issue 14's light touches: the in-flight noise learning starts from the fixed floor (noise_floor_mg, 1.5 N
+    on the X8) even after a quiet hover (0.02 N), so the mission's first seconds keep its threshold; in calm
+    flight the floor then falls toward the residual's, no lower than noise_floor_min_mg (0.37 N on the X8)."""
+    from types import SimpleNamespace
+    from companion.estimation.wrench import WrenchEstimate
+    from companion.modes.pipeline import ContactPipeline
+    from companion.modes.interface import PipelineOut
+    pl = ContactPipeline(VEH, mission(), CFG)
+    det = pl.detector
+    s2 = 0.02 ** 2
+    cov = ((s2, 0.0, 0.0), (0.0, s2, 0.0), (0.0, 0.0, s2))
+    z = (0.0, 0.0, 0.0)
+    cal = SimpleNamespace(ok=True, force_cov=cov)
+    pl.estimator.calibration = cal  # type: ignore[assignment]
+    pl.estimator.release_horizontal_offset = lambda: z  # type: ignore[method-assign]
+    from tests.test_detector import _cal
+    det.set_noise(_cal(sig_f=0.02, sig_m=0.002))
+    est = lambda t, fx: WrenchEstimate(t, (fx, 0.0, 0.0), z, (fx, 0.0, 0.0), z, z, 73.5, "esc", True, True)  # noqa: E731
+    pl._contact_force(est(0.0, 0.0), Q0)  # the first sample after the calibration starts the disturbance
+    k = CFG.detector.flight_noise_margin
+    assert pl.disturbance.sigma_hv()[0] == pytest.approx(det.noise_floor_n / k)  # not the hover's 0.02 N
+    out = PipelineOut()
+    pl._flight_noise(0.0, out)
+    assert max(det.flight_floor_n) == pytest.approx(det.noise_floor_n)  # the mission starts at the fixed floor
+    t, sign = 0.0, 1.0
+    while t < 10.0:  # 10 s of calm flight (residual +-0.05 N): the floor falls by e^-0.5 in std
+        t += DT
+        sign = -sign
+        pl._raw_est = est(t, 0.05 * sign)
+        pl._learn_disturbance(DT, _Det(), Q0)
+    pl._flight_noise(t, out)
+    assert det.noise_floor_min_n < max(det.flight_floor_n) < 0.7 * det.noise_floor_n
+    while t < 120.0:  # long calm flight: down to the lower bound, not to the residual's 0.05 N
+        t += DT
+        sign = -sign
+        pl._raw_est = est(t, 0.05 * sign)
+        pl._learn_disturbance(DT, _Det(), Q0)
+    pl._flight_noise(t, out)
+    assert det.flight_floor_n == pytest.approx((det.noise_floor_min_n,) * 3)
+    assert any(e.kind == "flight_noise" for e in out.events)  # logged with the false-alarm rate it implies

@@ -702,3 +702,55 @@ def test_position_estimate_error_is_gauss_markov_with_the_configured_std_and_tim
 def test_position_error_velocity_needs_a_position_std():
     with pytest.raises(ValueError, match="needs horizontal_std_m"):
         PositionError(horizontal_velocity_std_m_s=0.2)
+
+
+def test_a_scripted_push_ramps_acts_at_its_point_and_is_logged_as_an_obstacle(tmp_path, demo):
+    """world.pushes (issue 14's light touches): the force is fixed in NED, ramps linearly over rise_s, its moment
+    is r x F about the CoM, the motion-derived external wrench recovers it, and the ground truth logs it as an
+    obstacle of kind push (in contact while its force is not zero)."""
+    from sitl_shim.physics.groundtruth import GroundTruthLog, obstacle_geometry
+    push = {"name": "lean", "start_s": 0.1, "duration_s": 1.0, "rise_s": 0.2, "force_ned_n": [0.0, 3.0, 0.0],
+            "point_frd_m": [0.4, 0.0, 0.0]}
+    sc, veh = _scenario(pushes=[push])
+    q = sc.world.pushes[0]
+    assert [q.scale_at(t) for t in (0.0, 0.1, 0.2, 0.3, 0.6, 1.0, 1.1, 1.2)] == pytest.approx(
+        [0.0, 0.0, 0.5, 1.0, 1.0, 0.5, 0.0, 0.0])
+    w = SimWorld(sc, veh)
+    try:
+        yaw = math.radians(90.0)  # nose east: the push toward east comes in through the rear face
+        w.reset_pose((0.0, 0.0, -3.0), q_from_euler(0.0, 0.0, yaw))
+        w.set_test_wrench((0.0, 0.0, -veh.mass_kg * G), (0.0, 0.0, 0.0))  # gravity held off
+        while w.state().t_s < 0.5:
+            w.step([0.0] * len(veh.rotors))
+        f_ext, m_ext = w.external_wrench_frd()
+        s = w.state()
+        f_frd = q_rotate_inv(s.q_ned_frd, (0.0, 3.0, 0.0))
+        hold = q_rotate_inv(s.q_ned_frd, (0.0, 0.0, -veh.mass_kg * G))  # the test wrench's share
+        assert f_ext == pytest.approx(tuple(a + b for a, b in zip(f_frd, hold)), abs=0.02)
+        assert f_frd == pytest.approx((3.0, 0.0, 0.0), abs=0.05)  # along the nose: r x F = 0 at the face centre
+        assert m_ext == pytest.approx((0.0, 0.0, 0.0), abs=0.01)
+        (f, pt), = w.push_snapshot()
+        assert f == pytest.approx((0.0, 3.0, 0.0)) and pt[1] == pytest.approx(s.p_ned[1] + 0.4, abs=1e-3)
+        w.reset_pose((0.0, 0.0, -3.0), q_from_euler(0.0, 0.0, 0.0))  # nose north: r x F = +1.2 N m about z
+        w.step([0.0] * len(veh.rotors))
+        assert w.external_wrench_frd()[1] == pytest.approx((0.0, 0.0, 1.2), abs=0.01)
+    finally:
+        w.close()
+    geo = obstacle_geometry(sc)
+    assert geo[-1] == {"name": "lean", "kind": "push", "force_ned_n": [0.0, 3.0, 0.0], "start_s": 0.1,
+                       "duration_s": 1.0, "rise_s": 0.2, "point_frd_m": [0.4, 0.0, 0.0]}
+    with GroundTruthLog(tmp_path, sc, veh, ["floor", "lean"], physics_hz=1000) as log:
+        assert "lean.in_contact" in log.columns and "lean.f_e" in log.columns
+
+
+@pytest.mark.parametrize("push, message", [
+    ({"rise_s": 0.6}, "at most half of duration_s"),
+    ({"force_ned_n": [0.0, 0.0, 0.0]}, "magnitude"),
+    ({"force_ned_n": [300.0, 0.0, 0.0]}, "magnitude"),
+    ({"duration_s": 0.0}, "duration_s"),
+    ({"colour": "red"}, "colour"),
+])
+def test_bad_pushes_are_refused_with_the_field(push, message):
+    base = {"name": "p", "start_s": 1.0, "duration_s": 1.0, "rise_s": 0.2, "force_ned_n": [1.0, 0.0, 0.0]}
+    with pytest.raises(Exception, match=message):
+        _scenario(pushes=[{**base, **push}])

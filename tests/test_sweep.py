@@ -518,3 +518,31 @@ def test_a_real_run_over_its_timeout_is_cancelled_cleanly(tmp_path: Path) -> Non
     assert (run / "report.json").exists()  # the sim's cancellation path still wrote its report
     shim_events = (run / "shim_events.jsonl").read_text()
     assert shim_events.strip(), "the shim did not log its exit"
+
+
+@pytest.mark.parametrize("change, ok", [
+    ({}, True),
+    ({"detection_time_s": None}, False),  # nothing detected
+    ({"missed_detections": 1}, False),  # a second push missed
+    ({"false_positives": 1}, False),
+    ({"max_tilt_deg": 50.0}, False),  # not safe
+    ({"airborne_at_end": False}, False),
+    ({"ok": False}, False),
+])
+def test_the_detected_criterion_needs_every_push_found_nothing_else_and_a_safe_flight(change, ok) -> None:
+    """``success: detected`` (missions/light): safe, a detection, no missed true contact, no false positive;
+    recovery is not asked for (the light-touch runs hold, they need not recover from anything)."""
+    from companion.evaluation.sweep_worker import judge_success
+    row = {"ok": True, "max_tilt_deg": 8.0, "floor_contact_after_takeoff": False, "airborne_at_end": True,
+           "detection_time_s": 49.1, "missed_detections": 0, "false_positives": 0, "recovery_time_s": None}
+    assert judge_success({**row, **change}, "detected") is ok
+    assert judge_success(row, "recovered") is False  # the same row under the impact cases' rule
+
+
+def test_the_light_suite_judges_pushes_detected_and_calm_flights_safe() -> None:
+    suite = load_suite(ROOT / "missions/suites/light.yaml")
+    crit = {s.name: s.success for s in suite.scenarios}
+    pushes = [n for n in crit if n.startswith("push_")]
+    assert len(pushes) == 12 and all(crit[n] == "detected" for n in pushes)
+    assert {n for n in crit if n not in pushes} == {"free_calm", "free_aggressive_calm"}
+    assert all(crit[n] == "safe" for n in crit if n not in pushes)

@@ -6,7 +6,7 @@ from __future__ import annotations
 import math
 from typing import Annotated, ClassVar, Literal
 
-from pydantic import AfterValidator, Field
+from pydantic import AfterValidator, Field, model_validator
 
 from scenario_schema import AngleRad, NonNeg, Positive, _Model, _finite, deg_field
 from companion.config.base import _Settings, TiltRad, Accel
@@ -141,8 +141,10 @@ class DetectorConfig(_Settings):
     # manoeuvre model error (~0.02 N m rms with ESC rpm at the IMU rate). The floors stand for
     # that free-flight disturbance level; they set the chi2/cusum thresholds (d ~ 6 at 0.01/h:
     # ~9 N and ~0.3 N m) well below an impact's first-sample force (> 50 N at 0.5 m/s).
-    # 1.5 N and 0.05 N m on the X8
+    # 1.5 N and 0.05 N m on the X8. The force floor is where the in-flight learning starts (below): the floor
+    # until the flight has shown less; noise_floor_min_mg is as low as the learned floor may take it (0.37 N on the X8)
     noise_floor_mg: Positive = 0.0204
+    noise_floor_min_mg: Positive = 0.005
     noise_floor_mg_cage: Positive = 0.0017
     cusum_shift_sigma: Positive = 3.0  # CUSUM designed for a shift of this many (Mahalanobis) sigmas: k = 3 + shift^2 / 2
     # velocity channel (companion.contact.velocity_jump): the FC's velocity change between two position samples
@@ -151,11 +153,20 @@ class DetectorConfig(_Settings):
     velocity_jump_m_s: NonNeg = 0.15
     # noise floor learned in flight (companion.estimation.disturbance): the force residual's std in free flight
     # (an EWMA of its square with this time constant, learned with the wind's delay line, starting from the
-    # hover's), times the margin, floors the force covariance besides noise_floor_mg; updated every period.
+    # hover's or noise_floor_mg / margin, whichever is larger), times the margin, floors the force covariance
+    # besides noise_floor_min_mg; updated every period.
     # The margin: the std of the last seconds understates the next manoeuvre's peak. 0 margin: off
     flight_noise_tau_s: Positive = 10.0
     flight_noise_margin: NonNeg = 1.5
     flight_noise_period_s: Positive = 1.0
+
+    @model_validator(mode="after")
+    def _check(self) -> "DetectorConfig":
+        if self.noise_floor_min_mg > self.noise_floor_mg:
+            raise ValueError(f"noise_floor_min_mg ({self.noise_floor_min_mg}) must not exceed noise_floor_mg "
+                             f"({self.noise_floor_mg}): the learned floor starts at noise_floor_mg and falls no lower than "
+                             "noise_floor_min_mg")
+        return self
 
 
 class StabilizeConfig(_Model):

@@ -121,7 +121,8 @@ class ContactDetector:
         # the settings' forces and moments in N and N m (relative to the vehicle's weight and cage)
         self.force_threshold_n = cfg.force_threshold_mg * scale.weight_n
         self.moment_threshold_nm = cfg.moment_threshold_mg_cage * scale.moment_scale_nm
-        self.noise_floor_n = cfg.noise_floor_mg * scale.weight_n
+        self.noise_floor_n = cfg.noise_floor_mg * scale.weight_n  # until the flight noise is learned
+        self.noise_floor_min_n = cfg.noise_floor_min_mg * scale.weight_n  # the learned floor's lower bound
         self.noise_floor_nm = cfg.noise_floor_mg_cage * scale.moment_scale_nm
         self.flight_floor_n: Vec3 | None = None  # the force std floors now in use (set_flight_noise), N per FRD axis
         self.sample_rate_hz = float(sample_rate_hz)
@@ -185,14 +186,16 @@ class ContactDetector:
         self.reset()
 
     def set_flight_noise(self, sigma_frd: Vec3) -> bool:
-        """Floor the force covariance's diagonal with the residual std learned in free flight too (per FRD axis,
-        N, margin included), besides the fixed floor: a vehicle flying noisier than it hovered (the command
-        model in manoeuvres, gusts) keeps its design false-alarm rate. False (nothing changed) before a good
-        calibration or for the threshold method."""
+        """Floor the force covariance's diagonal with the residual std learned in free flight instead of the
+        hover's fixed floor (per FRD axis, N, margin included), at least ``noise_floor_min_mg``: a vehicle flying
+        noisier than it hovered (the command model in manoeuvres, gusts) keeps its design false-alarm rate, one
+        flying in calm air becomes more sensitive (the learning starts from the fixed floor, see
+        :class:`companion.modes.pipeline.ContactPipeline`). False (nothing changed) before a good calibration
+        or for the threshold method."""
         cal = self.calibration
         if cal is None or self.method == "threshold" or not all(math.isfinite(s) for s in sigma_frd):
             return False
-        floors = tuple(max(self.noise_floor_n, s) for s in sigma_frd)
+        floors = tuple(max(self.noise_floor_min_n, s) for s in sigma_frd)
         S = cal.force_cov
         Sf = tuple(tuple(max(S[i][j], floors[i] * floors[i]) if i == j else S[i][j] for j in range(3)) for i in range(3))
         self._Sf, self._If = Sf, _inv_sym3(Sf)

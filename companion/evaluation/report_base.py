@@ -154,6 +154,10 @@ def true_normal_ned(ob: dict[str, Any], point_ned: np.ndarray | None, p_vehicle:
         radial = r - float(np.dot(r, a)) * a
         nr = float(np.linalg.norm(radial))
         return radial / nr if nr > 1e-9 else None
+    if kind == "push":  # a scripted push (simulator): the force's own direction
+        f = np.array(ob["force_ned_n"], dtype=float)
+        nf = float(np.linalg.norm(f))
+        return f / nf if nf > 0.0 else None
     return None
 
 

@@ -18,7 +18,7 @@ every scenario file loaded and validated before anything flies)::
         name: impact_v10_i30           # optional, default the file stem; unique in the suite
         params: {speed_m_s: 1.0, incidence_deg: 30, obstacle: wall}   # numbers/strings for plot axes
         seeds: [1]                     # optional override of the suite's seeds
-        success: report                # report | safe | recovered (see below)
+        success: report                # report | safe | recovered | detected (see below)
         companion_config: ../../config/streams/px4_default_rates.yaml   # optional: this scenario's settings
 
 ``success`` says what a successful run is: ``report`` is report.json's ``success`` (mission
@@ -28,6 +28,8 @@ for the ``longwall_*`` cases): the run did not crash, tilt stayed below 45 deg, 
 after take-off, airborne at the end. ``recovered`` is for the impact scenarios (contact policy
 ``hold``, the waypoint lies beyond the obstacle): safe, and the vehicle recovered after the first
 contact (report.json's ``recovery_time_s``: tilt < 5 deg and |omega| < 10 deg/s held for 0.5 s).
+``detected`` is for the light-touch scenarios (missions/light: scripted pushes, no obstacle in reach): safe, a
+contact detected, no true contact missed and no false positive.
 
 Execution. Jobs run on a local ``ProcessPoolExecutor`` (spawn context, ``--jobs`` workers, default
 ``os.cpu_count()``), each job flying ``companion sim`` *in-process* in a worker (``run_sim``, as

@@ -73,7 +73,7 @@ class SuiteScenario(_SuiteModel):
     name: Annotated[str, Field(pattern=NAME_RE)] | None = None
     params: dict[str, ParamValue] = {}
     seeds: Seeds | None = None
-    success: Literal["report", "safe", "recovered"] = "report"
+    success: Literal["report", "safe", "recovered", "detected"] = "report"
     companion_config: str | None = None  # this scenario's companion settings (else the suite's)
 
 

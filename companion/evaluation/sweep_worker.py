@@ -137,9 +137,12 @@ def failure_row(job: dict[str, Any], error: str, tb: str | None = None) -> dict[
 def judge_success(row: dict[str, Any], criterion: str) -> bool:
     if not row.get("ok"):
         return False
-    if criterion in ("safe", "recovered"):
+    if criterion in ("safe", "recovered", "detected"):
         safe = bool((row.get("max_tilt_deg") if row.get("max_tilt_deg") is not None else math.inf) < TILT_LIMIT_DEG
                     and not row.get("floor_contact_after_takeoff") and row.get("airborne_at_end"))
+        if criterion == "detected":  # every true contact (a scripted push) found, nothing else
+            return safe and row.get("detection_time_s") is not None and row.get("missed_detections") == 0 \
+                and row.get("false_positives") == 0
         return safe and (criterion == "safe" or row.get("recovery_time_s") is not None)
     return bool(row.get("report_success"))
 

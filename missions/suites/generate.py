@@ -44,6 +44,9 @@ Suites:
   direction (seeds 1-15 each) and the thesis mission in a crosswind either way (seeds 1-10 each), contact controller.
 - ``px4_rates``: missions/rates/ (the FC keeps PX4's onboard default rates): the contact suite (seeds 1-3)
   and the aggressive free flight (seeds 1-10), contact controller.
+- ``light``: missions/light/ (issue 14's light touches): the X8 in calm air pushed by 1.5-3 N while cruising or
+  hovering (seeds 1-3, judged ``detected``) and the calm flights without a push (seeds 1-6, judged ``safe``; any
+  contact a false positive), contact controller.
 - ``freeflight``: missions/freeflight_aggressive.yaml over seeds 1-12 (about 12.7 minutes of
   flight per controller), both controllers, for the false-positive rate.
 """
@@ -76,6 +79,7 @@ mission_gen = _load("mission_generate", MISSIONS / "mission" / "generate.py")
 vehicles_gen = _load("vehicles_generate", MISSIONS / "vehicles" / "generate.py")
 wind_gen = _load("wind_generate", MISSIONS / "wind" / "generate.py")
 rates_gen = _load("rates_generate", MISSIONS / "rates" / "generate.py")
+light_gen = _load("light_generate", MISSIONS / "light" / "generate.py")
 
 
 def _yaml_scalar(v: Any) -> str:
@@ -294,6 +298,18 @@ def rates_suite(contact_entries: list[dict[str, Any]], ff: dict[str, Any]) -> li
     return out
 
 
+def light_suite() -> list[dict[str, Any]]:
+    """missions/light/: the X8's light sustained touches (scripted pushes of 1.5-3 N, seeds 1-3) and the calm
+    flights without one (seeds 1-6), judged ``detected`` / ``safe``."""
+    d = MISSIONS / "light"
+    out = []
+    for c in light_gen.cases():
+        push = c["params"]["obstacle"] == "push"
+        out.append(entry(d / f"{c['name']}.yaml", c["params"], seeds=[1, 2, 3] if push else list(range(1, 7)),
+                         success="detected" if push else "safe"))
+    return out
+
+
 def main() -> None:
     thesis_c = contact_thesis()
     impacts = impact_grid() + impact_surfaces() + pole()
@@ -312,6 +328,8 @@ def main() -> None:
     vehicle_entries = vehicles_suite(thesis_c + impacts, full)
     wind_entries = wind_suite()
     _check_covered(wind_entries, MISSIONS / "wind", "*.yaml")
+    light_entries = light_suite()
+    _check_covered(light_entries, MISSIONS / "light", "*.yaml")
     for vehicle in vehicles_gen.VEHICLES:
         _check_covered([e for e in vehicle_entries if e["params"]["vehicle"] == vehicle], MISSIONS / "vehicles" / vehicle,
                        "*.yaml")
@@ -348,6 +366,12 @@ def main() -> None:
                          "HIGHRES_IMU at 50 Hz, LOCAL_POSITION_NED at 30 Hz, ESC telemetry at 10 Hz: the contact suite "
                          "(seeds 1-3) and the aggressive free flight (seeds 1-10).",
             [1], "contact", rates_entries),
+        "light": suite_text(
+            "light", "Light touches (issue 14): the X8 in calm air pushed by 1.5, 2 and 3 N (rising over 0.1 or 0.3 s, "
+                     "held ~3.5 s) while cruising or hovering, after 35-60 s of flight (the noise floor learned in "
+                     "flight), seeds 1-3; the same calm flight and the aggressive free flight without wind, no push, "
+                     "seeds 1-6 (false positives).",
+            [1], "contact", light_entries),
         "freeflight": suite_text(
             "freeflight", "Aggressive free flight (5 m/s^2, 90 deg/s yaw, 3 m/s, gusty wind) over 12 seeds: "
                           "false positives per flight hour.", list(range(1, 13)), "both", [ff]),

@@ -48,6 +48,9 @@ def obstacle_geometry(scenario: Scenario) -> list[dict[str, Any]]:
     for c in scenario.world.cylinders:
         out.append({"name": c.name, "kind": "cylinder", "center_ned_m": list(c.position_m), "radius_m": c.radius_m,
                     "length_m": c.length_m, "axis": c.axis, "yaw_deg": math.degrees(c.yaw_rad)})
+    for q in scenario.world.pushes:
+        out.append({"name": q.name, "kind": "push", "force_ned_n": list(q.force_ned_n), "start_s": q.start_s,
+                    "duration_s": q.duration_s, "rise_s": q.rise_s, "point_frd_m": list(q.point_frd_m)})
     return out
 
 

@@ -71,6 +71,12 @@ class SimWorld:
         self._init_wind(sim, seed)
         self._test_f_ned: Vec3 = _ZERO3
         self._test_m_frd: Vec3 = _ZERO3
+        # scripted pushes (scenario world.pushes): applied like the test wrench, logged as obstacles
+        self._pushes = tuple(scenario.world.pushes)
+        self.push_names = [q.name for q in self._pushes]
+        self._push_f_ned: Vec3 = _ZERO3
+        self._push_m_frd: Vec3 = _ZERO3
+        self._push_now: tuple[tuple[Vec3, Vec3 | None], ...] = tuple((_ZERO3, None) for _ in self._pushes)
 
         # spawn landed at scenario.start
         cage = vehicle.cage
@@ -152,6 +158,8 @@ class SimWorld:
         if self._gust_std > 0.0:
             self._advance_gust()
         fn = self._thrust_drag_ned(R, T, wsum)
+        if self._pushes:
+            self._apply_pushes(R)
         ka = self._k_ang
         if ka[0] or ka[1] or ka[2]:  # rotational damping (PX4 SIH's SIH_KDW): a modelled torque, not external
             om = self._omega
@@ -165,6 +173,35 @@ class SimWorld:
         self._state = None
         self._contacts = None
         self._contacts_valid = True
+
+    def _apply_pushes(self, R) -> None:
+        """This step's scripted pushes: their total force (NED) and moment about the CoM (FRD), and each one's
+        force and world point for the ground truth."""
+        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R
+        fx = fy = fz = mx = my = mz = 0.0
+        now = []
+        pc = self._p
+        for q in self._pushes:
+            k = q.scale_at(self._t)
+            if k <= 0.0:
+                now.append((_ZERO3, None))
+                continue
+            f = (k * q.force_ned_n[0], k * q.force_ned_n[1], k * q.force_ned_n[2])
+            fb = (r00 * f[0] + r10 * f[1] + r20 * f[2], r01 * f[0] + r11 * f[1] + r21 * f[2],
+                  r02 * f[0] + r12 * f[1] + r22 * f[2])
+            r = q.point_frd_m
+            fx, fy, fz = fx + f[0], fy + f[1], fz + f[2]
+            mx += r[1] * fb[2] - r[2] * fb[1]
+            my += r[2] * fb[0] - r[0] * fb[2]
+            mz += r[0] * fb[1] - r[1] * fb[0]
+            pt = (pc[0] + r00 * r[0] + r01 * r[1] + r02 * r[2], pc[1] + r10 * r[0] + r11 * r[1] + r12 * r[2],
+                  pc[2] + r20 * r[0] + r21 * r[1] + r22 * r[2])
+            now.append((f, pt))
+        self._push_f_ned, self._push_m_frd, self._push_now = (fx, fy, fz), (mx, my, mz), tuple(now)
+
+    def push_snapshot(self) -> tuple[tuple[Vec3, Vec3 | None], ...]:
+        """Each scripted push's force (NED, on the vehicle) and world point (None while off) in the last step."""
+        return self._push_now
 
     def _motors(self, rotor_cmd_rad_s: Sequence[float]) -> tuple[float, float, float, float, float]:
         """Motor lag toward the saturated commands; (thrust, rotor torques x y z FRD, sum of speeds)."""
@@ -214,6 +251,10 @@ class SimWorld:
         cid = self._cid
         tf = self._test_f_ned
         tm = self._test_m_frd
+        if self._pushes:
+            pf, pm = self._push_f_ned, self._push_m_frd
+            tf = (tf[0] + pf[0], tf[1] + pf[1], tf[2] + pf[2])
+            tm = (tm[0] + pm[0], tm[1] + pm[1], tm[2] + pm[2])
         mb0, mb1, mb2 = tx + tm[0], ty + tm[1], tz + tm[2]
         mn = (r00 * mb0 + r01 * mb1 + r02 * mb2, r10 * mb0 + r11 * mb1 + r12 * mb2, r20 * mb0 + r21 * mb1 + r22 * mb2)
         p.applyExternalForce(
