@@ -249,7 +249,7 @@ _NEW_IN_14 = (("estimator", "world_disturbance"), ("estimator", "disturbance_tau
               ("slide", "trust_confidence"), ("slide", "psi_reset_trusted_rad"), ("approach", "kinematic_normal"),
               ("approach", "yaw_mean_tau_s"), ("approach", "kin_travel_cage"), ("approach", "kin_max_dev_rad"),
               ("approach", "v_far_m_s"), ("approach", "slow_gap_cage"), ("approach", "pass_gap_cage"),
-              ("detector", "noise_floor_min_mg"))
+              ("detector", "noise_floor_min_mg"), ("detector", "flight_noise_hold_s"))
 
 
 def test_defaults_are_the_ones_before_the_restructuring() -> None:

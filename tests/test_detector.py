@@ -287,13 +287,14 @@ def test_the_noise_learned_in_flight_floors_the_force_covariance():
     assert det.set_flight_noise((1.0, 1.0, 0.0))
     after = det.update(_est(DT, f)).stat_force
     assert before == pytest.approx(4.0, rel=1e-6) and after == pytest.approx(2.0, rel=1e-6)
-    assert det.flight_floor_n == (1.0, 1.0, det.noise_floor_min_n)  # z: the lower bound (0.1 N) holds
+    assert det.flight_floor_n == (1.0, 1.0, det.noise_floor_n)  # z: the fixed floor (0.3 N) holds
     assert not det.set_flight_noise((math.nan, 1.0, 1.0))
 
 
 def test_a_calm_flight_lowers_the_floor_to_its_lower_bound_and_no_further():
-    """Flight quieter than the fixed floor (0.3 N here): the floor follows the learned std down, so a light
-    sustained force that the fixed floor hid reaches the threshold; never below noise_floor_min_mg (0.1 N)."""
+    """Flight quieter than the fixed floor (0.3 N here): the horizontal floors follow the learned std down, so a
+    light sustained horizontal force that the fixed floor hid reaches the threshold; never below
+    noise_floor_min_mg (0.1 N). The vertical floor stays at the fixed one (the thrust model's error)."""
     cfg = _cfg(method="chi2")
     det = ContactDetector(cfg, FS, SCALE)
     det.set_noise(_cal(sig_f=0.05))  # a quiet hover: the fixed floor 0.3 N binds
@@ -301,11 +302,12 @@ def test_a_calm_flight_lowers_the_floor_to_its_lower_bound_and_no_further():
     f = (0.0, 1.0, 0.0)
     assert det.update(_est(0.0, f)).stat_force == pytest.approx(1.0 / 0.3, rel=1e-6)
     assert det.set_flight_noise((0.2, 0.2, 0.2))
-    assert det.flight_floor_n == pytest.approx((0.2, 0.2, 0.2))
+    assert det.flight_floor_n == pytest.approx((0.2, 0.2, 0.3))
     assert det.update(_est(DT, f)).stat_force == pytest.approx(1.0 / 0.2, rel=1e-6)
     assert det.set_flight_noise((0.01, 0.01, 0.01))
-    assert det.flight_floor_n == pytest.approx((0.1, 0.1, 0.1))  # the lower bound, not the 0.01 N learned
+    assert det.flight_floor_n == pytest.approx((0.1, 0.1, 0.3))  # the lower bound, not the 0.01 N learned
     assert det.update(_est(2 * DT, f)).stat_force == pytest.approx(10.0, rel=1e-6)
+    assert det.update(_est(3 * DT, (0.0, 0.0, 1.0))).stat_force == pytest.approx(1.0 / 0.3, rel=1e-6)  # vertical
     assert det.threshold_force == thr_sigma  # the threshold in sigma units never moves
     with pytest.raises(ValueError, match="noise_floor_min_mg"):
         _cfg(noise_floor_min_mg=0.5 / SCALE.weight_n)  # above the fixed floor: refused

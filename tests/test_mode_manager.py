@@ -848,42 +848,47 @@ def test_contact_modes_floor_the_detector_with_the_held_disturbances_noise() -> 
 
 def test_the_learned_noise_floor_starts_at_the_fixed_floor_and_falls_only_as_calm_flight_shows() -> None:
     """Issue 14's light touches: the in-flight noise learning starts from the fixed floor (noise_floor_mg, 1.5 N
-    on the X8) even after a quiet hover (0.02 N), so the mission's first seconds keep its threshold; in calm
-    flight the floor then falls toward the residual's, no lower than noise_floor_min_mg (0.37 N on the X8)."""
+    on the X8) even after a quiet hover (0.02 N), so the mission's first seconds keep its threshold; the floors
+    follow the largest std of the last flight_noise_hold_s (60 s), so they fall only after a minute of calm flight,
+    and then the horizontal ones go as low as noise_floor_min_mg (0.37 N on the X8), the vertical one stays."""
     from types import SimpleNamespace
     from companion.estimation.wrench import WrenchEstimate
     from companion.modes.pipeline import ContactPipeline
     from companion.modes.interface import PipelineOut
+    from tests.test_detector import _cal
     pl = ContactPipeline(VEH, mission(), CFG)
     det = pl.detector
-    s2 = 0.02 ** 2
-    cov = ((s2, 0.0, 0.0), (0.0, s2, 0.0), (0.0, 0.0, s2))
     z = (0.0, 0.0, 0.0)
-    cal = SimpleNamespace(ok=True, force_cov=cov)
-    pl.estimator.calibration = cal  # type: ignore[assignment]
+    s2 = 0.02 ** 2
+    pl.estimator.calibration = SimpleNamespace(ok=True, force_cov=((s2, 0.0, 0.0), (0.0, s2, 0.0), (0.0, 0.0, s2)))
     pl.estimator.release_horizontal_offset = lambda: z  # type: ignore[method-assign]
-    from tests.test_detector import _cal
     det.set_noise(_cal(sig_f=0.02, sig_m=0.002))
     est = lambda t, fx: WrenchEstimate(t, (fx, 0.0, 0.0), z, (fx, 0.0, 0.0), z, z, 73.5, "esc", True, True)  # noqa: E731
     pl._contact_force(est(0.0, 0.0), Q0)  # the first sample after the calibration starts the disturbance
     k = CFG.detector.flight_noise_margin
     assert pl.disturbance.sigma_hv()[0] == pytest.approx(det.noise_floor_n / k)  # not the hover's 0.02 N
     out = PipelineOut()
+    state = {"t": 0.0, "sign": 1.0}
+
+    def fly(until: float, amp: float) -> None:  # free flight with a +-amp N residual on north, floors every second
+        while state["t"] < until:
+            state["t"] += DT
+            state["sign"] = -state["sign"]
+            pl._raw_est = est(state["t"], amp * state["sign"])
+            pl._learn_disturbance(DT, _Det(), Q0)
+            pl._update_noise(state["t"], out)
+
     pl._flight_noise(0.0, out)
     assert max(det.flight_floor_n) == pytest.approx(det.noise_floor_n)  # the mission starts at the fixed floor
-    t, sign = 0.0, 1.0
-    while t < 10.0:  # 10 s of calm flight (residual +-0.05 N): the floor falls by e^-0.5 in std
-        t += DT
-        sign = -sign
-        pl._raw_est = est(t, 0.05 * sign)
-        pl._learn_disturbance(DT, _Det(), Q0)
-    pl._flight_noise(t, out)
-    assert det.noise_floor_min_n < max(det.flight_floor_n) < 0.7 * det.noise_floor_n
-    while t < 120.0:  # long calm flight: down to the lower bound, not to the residual's 0.05 N
-        t += DT
-        sign = -sign
-        pl._raw_est = est(t, 0.05 * sign)
-        pl._learn_disturbance(DT, _Det(), Q0)
-    pl._flight_noise(t, out)
-    assert det.flight_floor_n == pytest.approx((det.noise_floor_min_n,) * 3)
-    assert any(e.kind == "flight_noise" for e in out.events)  # logged with the false-alarm rate it implies
+    fly(50.0, 0.05)  # calm, but within the hold of the start: the floors stay
+    assert det.flight_floor_n == pytest.approx((det.noise_floor_n,) * 3, rel=1e-3)
+    fly(150.0, 0.05)  # a minute and more of calm flight: horizontal down to the lower bound, vertical kept
+    assert det.flight_floor_n == pytest.approx((det.noise_floor_min_n, det.noise_floor_min_n, det.noise_floor_n))
+    fly(170.0, 1.0)  # a gusty stretch: the floors rise at once ...
+    high = det.flight_floor_n[0]
+    assert high > 2.0 * det.noise_floor_min_n
+    fly(200.0, 0.05)  # ... and a lull of 30 s does not bring them down
+    assert det.flight_floor_n[0] >= 0.95 * high
+    fly(300.0, 0.05)  # only once the gusty stretch is older than the hold
+    assert det.flight_floor_n[0] == pytest.approx(det.noise_floor_min_n)
+    assert sum(e.kind == "flight_noise" for e in out.events) >= 3  # logged with the false-alarm rate they imply

@@ -543,6 +543,6 @@ def test_the_light_suite_judges_pushes_detected_and_calm_flights_safe() -> None:
     suite = load_suite(ROOT / "missions/suites/light.yaml")
     crit = {s.name: s.success for s in suite.scenarios}
     pushes = [n for n in crit if n.startswith("push_")]
-    assert len(pushes) == 12 and all(crit[n] == "detected" for n in pushes)
-    assert {n for n in crit if n not in pushes} == {"free_calm", "free_aggressive_calm"}
+    assert len(pushes) == 14 and all(crit[n] == "detected" for n in pushes)
+    assert {n for n in crit if n not in pushes} == {"free_calm", "free_wind_long", "free_aggressive_calm"}
     assert all(crit[n] == "safe" for n in crit if n not in pushes)

@@ -142,7 +142,8 @@ class DetectorConfig(_Settings):
     # that free-flight disturbance level; they set the chi2/cusum thresholds (d ~ 6 at 0.01/h:
     # ~9 N and ~0.3 N m) well below an impact's first-sample force (> 50 N at 0.5 m/s).
     # 1.5 N and 0.05 N m on the X8. The force floor is where the in-flight learning starts (below): the floor
-    # until the flight has shown less; noise_floor_min_mg is as low as the learned floor may take it (0.37 N on the X8)
+    # until the flight has shown less; noise_floor_min_mg is as low as the learned floor may take the horizontal
+    # axes (0.37 N on the X8); the vertical one keeps noise_floor_mg (the thrust model's error, gusts' lift)
     noise_floor_mg: Positive = 0.0204
     noise_floor_min_mg: Positive = 0.005
     noise_floor_mg_cage: Positive = 0.0017
@@ -159,6 +160,9 @@ class DetectorConfig(_Settings):
     flight_noise_tau_s: Positive = 10.0
     flight_noise_margin: NonNeg = 1.5
     flight_noise_period_s: Positive = 1.0
+    # the floors follow the largest std learned over this long (a lull in gusts is not calm air: a 10 s std of a
+    # gusty wind's residual halves in lulls, and the next gust came as 4 false contacts per hour); a rise at once
+    flight_noise_hold_s: NonNeg = 60.0
 
     @model_validator(mode="after")
     def _check(self) -> "DetectorConfig":

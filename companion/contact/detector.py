@@ -187,15 +187,19 @@ class ContactDetector:
 
     def set_flight_noise(self, sigma_frd: Vec3) -> bool:
         """Floor the force covariance's diagonal with the residual std learned in free flight instead of the
-        hover's fixed floor (per FRD axis, N, margin included), at least ``noise_floor_min_mg``: a vehicle flying
-        noisier than it hovered (the command model in manoeuvres, gusts) keeps its design false-alarm rate, one
-        flying in calm air becomes more sensitive (the learning starts from the fixed floor, see
-        :class:`companion.modes.pipeline.ContactPipeline`). False (nothing changed) before a good calibration
-        or for the threshold method."""
+        hover's fixed floor (per FRD axis, N, margin included), at least ``noise_floor_min_mg`` on the horizontal
+        axes and the fixed ``noise_floor_mg`` on the vertical one: a vehicle flying noisier than it hovered (the
+        command model in manoeuvres, gusts) keeps its design false-alarm rate, one flying in calm air becomes more
+        sensitive to horizontal forces (the learning starts from the fixed floor, see
+        :class:`companion.modes.pipeline.ContactPipeline`). The vertical axis carries the thrust model's error
+        (the collective's shifts, a gust's lift), which a quiet stretch of flight does not bound: in gusts its
+        residual reached 8 times its learned std. False (nothing changed) before a good calibration or for the
+        threshold method."""
         cal = self.calibration
         if cal is None or self.method == "threshold" or not all(math.isfinite(s) for s in sigma_frd):
             return False
-        floors = tuple(max(self.noise_floor_min_n, s) for s in sigma_frd)
+        floors = (max(self.noise_floor_min_n, sigma_frd[0]), max(self.noise_floor_min_n, sigma_frd[1]),
+                  max(self.noise_floor_n, sigma_frd[2]))
         S = cal.force_cov
         Sf = tuple(tuple(max(S[i][j], floors[i] * floors[i]) if i == j else S[i][j] for j in range(3)) for i in range(3))
         self._Sf, self._If = Sf, _inv_sym3(Sf)

@@ -109,10 +109,11 @@ def contact_end(out: PipelineOut, now: float, mode: ContactMode) -> None:
 
 def flight_noise(out: PipelineOut, now: float, sigma_hv: tuple[float, float], floor_frd, rates: dict,
                  mode: ContactMode, sigma_contact_h: float) -> None:
-    """The force floors from the noise learned in free flight moved: the std, the floors, the implied rate,
-    and the horizontal std the contact modes' force thresholds keep above."""
+    """The force floors from the noise learned in free flight moved: the std (the largest of the hold), the
+    floors, the implied rate, and the horizontal std the contact modes' force thresholds keep above."""
     out.events.append(Event(now, "flight_noise", f"free-flight force noise {sigma_hv[0]:.2f} N horizontal, "
-                            f"{sigma_hv[1]:.2f} N vertical: floors {max(floor_frd):.2f} N", {
+                            f"{sigma_hv[1]:.2f} N vertical: floors {max(floor_frd[0], floor_frd[1]):.2f} N "
+                            f"horizontal, {floor_frd[2]:.2f} N vertical", {
                                 "sigma_horizontal_n": sigma_hv[0], "sigma_vertical_n": sigma_hv[1],
                                 "sigma_contact_horizontal_n": sigma_contact_h,
                                 "force_floor_frd_n": list(floor_frd),

@@ -20,6 +20,7 @@ and log, but the vehicle keeps tracking the mission.
 from __future__ import annotations
 
 import math
+from collections import deque
 
 from companion.config import CompanionConfig, Mission, Vehicle
 from companion.contact.detector import ContactDetector
@@ -76,7 +77,8 @@ class ContactPipeline:
         self._f_noise_n = 0.0  # N: WorldDisturbance.sigma_contact_h, refreshed every flight_noise_period_s
         self._noise_learning = True  # the detector's floors are the learning modes' (else the held disturbance's)
         self._noise_settle_until = -math.inf  # FC time the floors return to the free-flight residual's
-        self._noise_logged: float | None = None
+        self._noise_logged: tuple[float, float, float] | None = None  # the floors of the last flight_noise event
+        self._noise_hist: deque[tuple[float, float, float]] = deque()  # (t, sigma_h, sigma_v), flight_noise_hold_s
         self.velocity_jump = VelocityJump(cfg.detector.velocity_jump_m_s)
         self._raw_est: WrenchEstimate | None = None  # this sample's estimate before the disturbance is removed
         self._vj_pos_seen: float | None = None
@@ -264,7 +266,7 @@ class ContactPipeline:
         self._noise_learning = self.mode in _LEARNING_MODES
         if not dist.active or dc.flight_noise_margin <= 0.0:
             return
-        sh, sv = dist.sigma_hv()
+        sh, sv = self._held_sigma(now, *dist.sigma_hv())
         # in a contact mode the disturbance is held: the residual then carries the gusts it no longer follows; and
         # so it does for the first NOISE_SETTLE_TAUS time constants after one, while the learning catches up
         settled = self._noise_learning and now >= self._noise_settle_until
@@ -274,11 +276,22 @@ class ContactPipeline:
         k = dc.flight_noise_margin
         if not self.detector.set_flight_noise((k * s_floor, k * s_floor, k * sv)):
             return
-        floor = max(self.detector.flight_floor_n)
-        if self._noise_logged is None or abs(floor - self._noise_logged) > 0.25 * self._noise_logged:
+        floor = self.detector.flight_floor_n
+        last = self._noise_logged
+        if last is None or any(abs(a - b) > 0.25 * b for a, b in zip(floor, last)):
             self._noise_logged = floor
             events.flight_noise(out, now, (sh, sv), self.detector.flight_floor_n,
                                 self.detector.implied_false_alarm_rate_per_h(), self.mode, self._f_noise_n)
+
+    def _held_sigma(self, now: float, sh: float, sv: float) -> tuple[float, float]:
+        """The largest (horizontal, vertical) free-flight std learned over the last ``flight_noise_hold_s``: a rise
+        counts at once, a fall only once the noisier stretch is that old (a lull in gusts is not calm air)."""
+        hist = self._noise_hist
+        hist.append((now, sh, sv))
+        hold = self.cfg.detector.flight_noise_hold_s
+        while hist and hist[0][0] < now - hold:
+            hist.popleft()
+        return max(h[1] for h in hist), max(h[2] for h in hist)
 
     def _push_impact(self, dt: float, est: WrenchEstimate, store: TelemetryStore) -> None:
         """The accelerometer less its hover-calibrated offset (the force block's offset / m; its x/y

@@ -16,7 +16,15 @@ mission:
     - {position_m: [0, 6, -1.5], speed_m_s: 1, yaw_deg: 0}
     - {position_m: [0, 0, -1.5], speed_m_s: 1, yaw_deg: 0}
     - {position_m: [10, 0, -1.5], speed_m_s: 1, yaw_deg: 0}
-    - {position_m: [10, 6, -1.5], speed_m_s: 1, yaw_deg: 0, hold_s: 60.0}
+    - {position_m: [10, 6, -1.5], speed_m_s: 1, yaw_deg: 0}
+    - {position_m: [0, 6, -1.5], speed_m_s: 1, yaw_deg: 0}
+    - {position_m: [0, 0, -1.5], speed_m_s: 1, yaw_deg: 0}
+    - {position_m: [10, 0, -1.5], speed_m_s: 1, yaw_deg: 0}
+    - {position_m: [10, 6, -1.5], speed_m_s: 1, yaw_deg: 0}
+    - {position_m: [0, 6, -1.5], speed_m_s: 1, yaw_deg: 0}
+    - {position_m: [0, 0, -1.5], speed_m_s: 1, yaw_deg: 0}
+    - {position_m: [10, 0, -1.5], speed_m_s: 1, yaw_deg: 0}
+    - {position_m: [10, 6, -1.5], speed_m_s: 1, yaw_deg: 0, hold_s: 120.0}
 sim:
-  time_limit_s: 88
+  time_limit_s: 162
   seed: 1

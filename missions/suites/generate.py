@@ -368,9 +368,9 @@ def main() -> None:
             [1], "contact", rates_entries),
         "light": suite_text(
             "light", "Light touches (issue 14): the X8 in calm air pushed by 1.5, 2 and 3 N (rising over 0.1 or 0.3 s, "
-                     "held ~3.5 s) while cruising or hovering, after 35-60 s of flight (the noise floor learned in "
-                     "flight), seeds 1-3; the same calm flight and the aggressive free flight without wind, no push, "
-                     "seeds 1-6 (false positives).",
+                     "held ~3.5 s) while cruising or hovering, after 100-140 s of flight (the noise floor learned in "
+                     "flight), seeds 1-3, and the 3 N push in a 1 m/s breeze; the same calm flight, its path in a 3 m/s "
+                     "gusty wind and the aggressive free flight without wind, no push, seeds 1-6 (false positives).",
             [1], "contact", light_entries),
         "freeflight": suite_text(
             "freeflight", "Aggressive free flight (5 m/s^2, 90 deg/s yaw, 3 m/s, gusty wind) over 12 seeds: "
