@@ -847,10 +847,11 @@ def test_contact_modes_floor_the_detector_with_the_held_disturbances_noise() -> 
 
 
 def test_the_learned_noise_floor_starts_at_the_fixed_floor_and_falls_only_as_calm_flight_shows() -> None:
-    """Issue 14's light touches: the in-flight noise learning starts from the fixed floor (noise_floor_mg, 1.5 N
-    on the X8) even after a quiet hover (0.02 N), so the mission's first seconds keep its threshold; the floors
-    follow the largest std of the last flight_noise_hold_s (60 s), so they fall only after a minute of calm flight,
-    and then the horizontal ones go as low as noise_floor_min_mg (0.37 N on the X8), the vertical one stays."""
+    """Issue 14's light touches: the floors start at the fixed floor (noise_floor_mg, 1.5 N on the X8) even after
+    a quiet hover (0.02 N: the learning itself starts from the hover's std), which counts as a learned std for the
+    first flight_noise_hold_s (60 s); the floors follow the largest std of the last 60 s, so they fall only after
+    a minute of calm flight, and then the horizontal ones go as low as noise_floor_min_mg (0.37 N on the X8),
+    the vertical one stays."""
     from types import SimpleNamespace
     from companion.estimation.wrench import WrenchEstimate
     from companion.modes.pipeline import ContactPipeline
@@ -866,7 +867,8 @@ def test_the_learned_noise_floor_starts_at_the_fixed_floor_and_falls_only_as_cal
     est = lambda t, fx: WrenchEstimate(t, (fx, 0.0, 0.0), z, (fx, 0.0, 0.0), z, z, 73.5, "esc", True, True)  # noqa: E731
     pl._contact_force(est(0.0, 0.0), Q0)  # the first sample after the calibration starts the disturbance
     k = CFG.detector.flight_noise_margin
-    assert pl.disturbance.sigma_hv()[0] == pytest.approx(det.noise_floor_n / k)  # not the hover's 0.02 N
+    assert pl.disturbance.sigma_hv()[0] == pytest.approx(0.02)  # the learning starts from the hover's
+    assert k > 0.0
     out = PipelineOut()
     state = {"t": 0.0, "sign": 1.0}
 

@@ -154,8 +154,9 @@ class DetectorConfig(_Settings):
     velocity_jump_m_s: NonNeg = 0.15
     # noise floor learned in flight (companion.estimation.disturbance): the force residual's std in free flight
     # (an EWMA of its square with this time constant, learned with the wind's delay line, starting from the
-    # hover's or noise_floor_mg / margin, whichever is larger), times the margin, floors the force covariance
-    # besides noise_floor_min_mg; updated every period.
+    # hover's), times the margin, floors the force covariance besides noise_floor_min_mg; updated every period.
+    # The floors use the largest std of the last flight_noise_hold_s, the fixed floor counting as one for the
+    # first flight_noise_hold_s of the flight (so they start at noise_floor_mg).
     # The margin: the std of the last seconds understates the next manoeuvre's peak. 0 margin: off
     flight_noise_tau_s: Positive = 10.0
     flight_noise_margin: NonNeg = 1.5

@@ -218,9 +218,9 @@ class ContactPipeline:
             cal = self.estimator.calibration
             var = tuple(cal.force_cov[i][i] for i in range(3)) if cal is not None and cal.ok else (0.0, 0.0, 0.0)
             k = self.cfg.detector.flight_noise_margin
-            if k > 0.0:  # the learned floor starts at the fixed one and falls only as the flight shows less noise
-                prior = (self.detector.noise_floor_n / k) ** 2
-                var = tuple(max(v, prior) for v in var)
+            if k > 0.0:  # the floors start at the fixed one: it is in the hold until the flight has lasted the hold
+                prior = self.detector.noise_floor_n / k
+                self._noise_hist.append((est.t_s, prior, prior))
             dist.start(q_rotate(q_ned_frd, self.estimator.release_horizontal_offset()), var)
             self._raw_est = None
             return est

@@ -11,8 +11,8 @@ down), the way a branch or a wall the vehicle drifted onto leans on it. No obsta
 
 The X8 flies a calm mission (a 10 m x 6 m rectangle three and a half times at 1 m/s, 1.5 m up, then a hover at
 the last corner): long enough for the noise floor learned in flight to settle (the detector starts from the fixed
-floor, 2 % of the weight, keeps the largest std of the last minute and lowers the horizontal floors only as the
-flight shows less noise, time constant 10 s: about 90 s in calm air). One push per scenario, either while
+floor, 2 % of the weight, for the first minute, then uses the largest std learned over the last minute, the
+horizontal floors down to 0.5 % of the weight in calm air). One push per scenario, either while
 cruising (``phase: cruise``, 100 s into the mission) or in the final hover (``phase: hover``, 140 s in): magnitude MAGNITUDES_N x rise time RISES_S x phase, the push's compass direction DIRECTIONS_DEG taken in
 turn. ``*_breeze``: the 3 N push (rise 0.1 s) in a 1 m/s wind with 0.3 m/s gusts, where the floor learned in
 flight is higher (the gusts' residual): reported apart, the light-touch target is for calm air. ``free_calm`` is
