@@ -506,7 +506,10 @@ def test_per_call_cost() -> None:
             law(ctrl, k * DT, DT, P_AT_WALL, (0.01, 0.2, 0.0), q, (0.0, 0.0, 0.01), est, WALL)
             ts.append(time.perf_counter() - t0)
         ts.sort()
-        assert ts[len(ts) // 2] < 30e-6, (type(ctrl).__name__, ts[len(ts) // 2])
+        # a sanity bound against an accidental blow-up (a per-sample allocation, an O(n) scan), not a benchmark: the
+        # medians are 15-31 us on this 2-core VM depending on its day (30 us failed on a slow one); the figures
+        # are make bench's (tests/bench.py), the budget at 250 Hz is 4 ms per sample
+        assert ts[len(ts) // 2] < 100e-6, (type(ctrl).__name__, ts[len(ts) // 2])
 
 
 def test_contact_settings_resolve_relative_to_the_vehicle():
