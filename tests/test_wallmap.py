@@ -231,7 +231,9 @@ def test_add_cost() -> None:
         wm.add(0.004 * i, p, 0.8, (-1.0, 0.0))
         ts.append(time.perf_counter() - a)
     ts.sort()
-    assert ts[len(ts) // 2] < 30e-6
+    # a sanity bound against an accidental blow-up, not a benchmark (make bench has the figures): 30 us was close
+    # to the median on this 2-core VM's slow days
+    assert ts[len(ts) // 2] < 100e-6
 
 
 # --------------------------------------------------------------------------- approach helpers
