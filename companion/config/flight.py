@@ -141,7 +141,7 @@ class DetectorConfig(_Settings):
     # manoeuvre model error (~0.02 N m rms with ESC rpm at the IMU rate). The floors stand for
     # that free-flight disturbance level; they set the chi2/cusum thresholds (d ~ 6 at 0.01/h:
     # ~9 N and ~0.3 N m) well below an impact's first-sample force (> 50 N at 0.5 m/s).
-    # 1.5 N and 0.05 N m on the X8. The force floor is where the in-flight learning starts (below): the floor
+    # 1.5 N and 0.05 N m on the X8. The force floor holds for the flight's first flight_noise_hold_s (below) and
     # until the flight has shown less; noise_floor_min_mg is as low as the learned floor may take the horizontal
     # axes (0.37 N on the X8); the vertical one keeps noise_floor_mg (the thrust model's error, gusts' lift)
     noise_floor_mg: Positive = 0.0204

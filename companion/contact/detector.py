@@ -190,8 +190,8 @@ class ContactDetector:
         hover's fixed floor (per FRD axis, N, margin included), at least ``noise_floor_min_mg`` on the horizontal
         axes and the fixed ``noise_floor_mg`` on the vertical one: a vehicle flying noisier than it hovered (the
         command model in manoeuvres, gusts) keeps its design false-alarm rate, one flying in calm air becomes more
-        sensitive to horizontal forces (the learning starts from the fixed floor, see
-        :class:`companion.modes.pipeline.ContactPipeline`). The vertical axis carries the thrust model's error
+        sensitive to horizontal forces (the fixed floor holds for the flight's first minute, see
+        :meth:`companion.modes.pipeline.ContactPipeline._held_sigma`). The vertical axis carries the thrust model's error
         (the collective's shifts, a gust's lift), which a quiet stretch of flight does not bound: in gusts its
         residual reached 8 times its learned std. False (nothing changed) before a good calibration or for the
         threshold method."""

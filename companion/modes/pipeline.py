@@ -280,7 +280,7 @@ class ContactPipeline:
         last = self._noise_logged
         if last is None or any(abs(a - b) > 0.25 * b for a, b in zip(floor, last)):
             self._noise_logged = floor
-            events.flight_noise(out, now, (sh, sv), self.detector.flight_floor_n,
+            events.flight_noise(out, now, (sh, sv), floor,
                                 self.detector.implied_false_alarm_rate_per_h(), self.mode, self._f_noise_n)
 
     def _held_sigma(self, now: float, sh: float, sv: float) -> tuple[float, float]:
