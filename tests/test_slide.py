@@ -406,34 +406,6 @@ def test_approach_moves_toward_wall_then_slides_and_gets_ready() -> None:
     assert d2.status == "touching"
 
 
-def test_approach_pauses_the_tangential_drive_while_the_face_spins() -> None:
-    """Touching, the face turning faster than spin_pause_deg_s: the tangential speed reference decays to zero and its
-    integral is cleared (sliding friction turns the face); turning slower, the drive resumes; 0 turns the pause off."""
-    q = Q0
-    est = est_ned((-4.0, 0.0, 0.0), q)
-    spin = (0.0, 0.0, math.radians(15.0))
-
-    def drive(cfg, omega):
-        a = Approach(VEH, cfg)
-        a.activate(0.0, KinState(P_AT_WALL, V0, q), hover_cmd(q), (-1.0, 0.0), direction=-1)
-        cmd = d = None
-        for k in range(1, 300):
-            out = a.update(k * DT, ModeInputs(DT, P_AT_WALL, V0, q, omega, est, None))
-            cmd, d = out.command, out.diag
-        return a, cmd, d
-
-    a, cmd, d = drive(ApproachConfig(), V0)
-    assert d.status == "touching" and a.s * a._vt_ref > 0.08 and a.s * a._i_t > 0.0 and cmd.thrust_n > 0.0  # driving
-    a, cmd, d = drive(ApproachConfig(), spin)
-    assert d.status == "touching" and abs(a._vt_ref) < 1e-3 and a._i_t == 0.0  # paused, pressed on
-    assert d.F_ned[0] > 0.0  # still pushing toward the wall
-    for k in range(300, 600):  # the spin stops: the drive comes back
-        a.update(k * DT, ModeInputs(DT, P_AT_WALL, V0, q, V0, est, None))
-    assert a.s * a._vt_ref > 0.08
-    a, cmd, d = drive(ApproachConfig(spin_pause_deg_s=0.0), spin)
-    assert a.s * a._vt_ref > 0.08  # off
-
-
 def test_approach_weights_penalize_motion() -> None:
     a = Approach(VEH)
     a.activate(0.0, KinState(P_AT_WALL, V0, Q0), hover_cmd(), (-1.0, 0.0), 1)

@@ -121,11 +121,6 @@ class ApproachConfig(OutputStageConfig):
     force_normal_fallback: bool = False  # off: the yaw admittance squares the face up instead
     v_slip_min_m_s: NonNeg = 0.03  # below this speed the slip direction is not trusted (sample skipped)
     yaw_rate_align_rad_s: PosAngleRad = deg_field("yaw_rate_align_deg_s", default=math.radians(2.0))
-    # touching with the face turning faster than this: the tangential drive pauses (speed reference to zero, its
-    # integral cleared) until it turns slower. Friction at a face sliding under the push turns the vehicle about
-    # its centre with f_t x half the cage, more than a light quad's yaw authority (a quad pressed with 1 N turned
-    # 55 deg at up to 20 deg/s while sliding at 0.1 m/s); a face at rest has only static friction. 0: off
-    spin_pause_rad_s: Annotated[AngleRad, Field(ge=0.0)] = deg_field("spin_pause_deg_s", default=math.radians(6.0))
     # yaw admittance while touching ("let the contact square the face up", DESIGN.md 7): the yaw
     # setpoint leads the measured yaw by k_yaw_adm * m_z (estimated external yaw moment, low-passed
     # with tau_mz_s), so the autopilot's yaw loop helps the wall turn a skewed face flush instead of

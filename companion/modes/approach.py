@@ -94,7 +94,6 @@ class Approach:
         self.yaw_face = 0.0
         self.touching = False
         self._mz = 0.0  # low-passed external yaw moment (N m)
-        self._wz = 0.0  # this sample's body yaw rate (rad/s): the tangential drive pauses while the face spins
         self._s_hold = 0.0
         self._vt_ref = 0.0
         self._i_n = 0.0  # m/s^2: the normal speed error's integral (toward the wall: negative)
@@ -211,7 +210,6 @@ class Approach:
             self.touching = f_n > TOUCH_RELEASE_FRAC * self.f_touch_eff_n
         else:
             self.touching = f_n > self.f_touch_eff_n
-        self._wz = omega_frd[2]
         a_n, a_t, az = self._accel(dt, p_ned, v_ned, v_n, v_t, f)
         yaw = yaw_of(q_ned_frd)
         w = self._learn(dt, yaw, v_n, v_ned, omega_frd, f, est)
@@ -248,11 +246,7 @@ class Approach:
         a = 1.0 - math.exp(-max(dt, 0.0) / c.tau_tan_s)
         if self.touching:
             self._s_hold = s_t
-            # a face spinning under sliding friction: the tangential drive pauses (its friction turns the face)
-            spin = c.spin_pause_rad_s > 0.0 and abs(self._wz) > c.spin_pause_rad_s
-            self._vt_ref += a * ((0.0 if spin else self.s * c.v_tan_m_s) - self._vt_ref)
-            if spin:
-                self._i_t = 0.0
+            self._vt_ref += a * (self.s * c.v_tan_m_s - self._vt_ref)
         else:
             self._vt_ref += a * (clamp(c.kp_t_1_s * (self._s_hold - s_t), -c.v_tan_m_s, c.v_tan_m_s) - self._vt_ref)
         # touching: the tangential speed error's integral (within the push bound: the friction it can meet) too,
