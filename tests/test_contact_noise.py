@@ -338,6 +338,33 @@ def test_approach_passes_a_narrow_obstacle_that_slipped_past_the_face() -> None:
     assert t < 0.5 * c.timeout_s
 
 
+def test_a_touch_short_of_the_contact_points_plane_does_not_make_the_obstacle_pass() -> None:
+    """A gust read as a touch a quarter metre before the wall (the face short of the contact point's plane), then
+    free air on toward the wall: a cage half size beyond that "touch" the face has only reached the plane, so
+    APPROACH keeps approaching (the wall is still ahead); only with the face a cage half size beyond the plane too
+    (nothing there after all) is it passed."""
+    c = ApproachConfig()
+    gap = c.pass_gap_cage * 0.5 * VEH.cage.size_m[0]
+    a = _approach_after_retreat()  # contact point (2, 0): the face's plane is at x = P_AT_WALL[0]
+    t, x = 0.0, P_AT_WALL[0] - 0.25
+    for _ in range(100):  # the gust: a force along n, the face 0.25 m short of the plane
+        t += DT
+        d = step(a, t, (x, 0.0, Z), V0, Q0, est_ned((-4.0, 0.0, 0.0)))
+    assert d.status == "touching"
+    x_touch = x
+    while x < P_AT_WALL[0] + 0.9 * gap:
+        t += DT
+        x += 0.1 * DT
+        d = step(a, t, (x, 0.0, Z), (0.1, 0.0, 0.0), Q0, est_ned((0.0, 0.0, 0.0)))
+        assert d.status != "passed", x
+    assert x - x_touch > 1.1 * gap  # the old rule (beyond the last touch alone) would have passed long before
+    while x < P_AT_WALL[0] + 1.1 * gap:
+        t += DT
+        x += 0.1 * DT
+        d = step(a, t, (x, 0.0, Z), (0.1, 0.0, 0.0), Q0, est_ned((0.0, 0.0, 0.0)))
+    assert d.status == "passed"
+
+
 def test_approach_with_nothing_at_the_contact_point_reports_passed_beyond_its_plane() -> None:
     """Before any touch: the face a cage half size beyond the contact point's plane (the obstacle the impact
     found is not there) is passed; the face just short of the plane is still approaching. Without a contact

@@ -389,18 +389,23 @@ class Approach:
 
     def _passed(self, p_ned: Vec3, nx: float, ny: float, f: Vec3 | None) -> bool:
         """Not touching and ``pass_gap_m`` beyond where the obstacle was along the normal: beyond the last touching
-        sample's position (the face left the obstacle's plane: a pole or a wall end slipped past it), or before any
-        touch, the face beyond the contact point's plane. Nothing is there to slide along. Only with no force on
-        the cage in any direction: a branch the cage slipped under still presses on it (down, not along n), and
-        the detour from there would run into it at once."""
+        sample's position (the face left the obstacle's plane: a pole or a wall end slipped past it), and, when the
+        contact point is known, the face beyond its plane too (before any touch, that plane alone). Nothing is
+        there to slide along. A touch short of the plane does not count on its own: a light vehicle's gust, with
+        the wind estimate held, can read as a touch a quarter metre before the wall, and the way on to the wall
+        then looked like the obstacle slipping past (the mode manager went around a wall it had not reached).
+        Only with no force on the cage in any direction: a branch the cage slipped under still presses on it
+        (down, not along n), and the detour from there would run into it at once."""
         if self.pass_gap_m <= 0.0:
             return False
         if f is not None and f[0] * f[0] + f[1] * f[1] + f[2] * f[2] >= (TOUCH_RELEASE_FRAC * self.f_touch_eff_n) ** 2:
             return False  # something still pushes on the cage
         pt = self._p_touch
-        if pt is not None:
-            return nx * (pt[0] - p_ned[0]) + ny * (pt[1] - p_ned[1]) > self.pass_gap_m
-        if self._plane is None or self.mean.total_weight > 0.0:
+        if pt is not None and nx * (pt[0] - p_ned[0]) + ny * (pt[1] - p_ned[1]) <= self.pass_gap_m:
+            return False
+        if self._plane is None:
+            return pt is not None
+        if pt is None and self.mean.total_weight > 0.0:
             return False
         na = self._n_act
         return na[0] * p_ned[0] + na[1] * p_ned[1] - self._plane - self.face_half_m < -self.pass_gap_m
