@@ -146,10 +146,10 @@ class ApproachConfig(OutputStageConfig):
     # (1 m/s per m of gap beyond the slow zone); v_far_m_s = v_app_m_s turns it off
     v_far_m_s: Positive = 0.4
     slow_gap_cage: NonNeg = 1.0
-    # not touching, this far (cage half sizes) beyond the last touch along the normal, or before any touch beyond
-    # the contact point's plane: nothing to slide along there (a pole or a wall end slipped past the face, the
-    # vehicle is beyond its plane): passed, and the mode manager goes around it (0: off; the travel and time
-    # limits remain)
+    # not touching, this far (cage half sizes) beyond the last touch along the normal and, when the contact point
+    # is known, beyond its plane too (before any touch, the plane alone; a touch short of the plane can be a gust):
+    # nothing to slide along there (a pole or a wall end slipped past the face, the vehicle is beyond its plane):
+    # passed, and the mode manager goes around it (0: off; the travel and time limits remain)
     pass_gap_cage: NonNeg = 1.0
     # without a moment estimate (no ESC torques: the yaw admittance and the yaw mean's flush weighting are
     # blind, the yaw mean is the vehicle's own held yaw) the wall's line comes from the motion instead: pressed

@@ -10,8 +10,9 @@ and, once ``WALL_YAW_WEIGHT_FRAC`` (a fifth) of ``W_min`` is in, the weighted me
 touching, ``Σ w dt > W_min`` (``W_min = w_min_s``: seconds of full-weight contact, at any IMU rate),
 ``|ψ - ψ_wall| < yaw_align``, ``|ω_z|`` small and ``s v_t > α_v v_tan``; ``no_contact`` after
 ``timeout_s`` or ``max_travel_cage`` toward the wall without touching; ``passed`` when, not touching, the
-vehicle is ``pass_gap_cage`` beyond its last touch along the normal (or, before any, its face beyond the
-contact point's plane): the obstacle slipped past the face (a pole, a wall end) and the vehicle is through.
+vehicle is ``pass_gap_cage`` beyond its last touch along the normal and, when the contact point is known, its face
+that far beyond the contact point's plane (before any touch, the plane alone): the obstacle slipped past the face
+(a pole, a wall end) and the vehicle is through.
 
 Forces, moments and distances of the settings are relative to the vehicle (:class:`VehicleScale`) and
 resolved here once, into ``self.f_touch_n`` and its siblings.
