@@ -192,22 +192,40 @@ def test_hysteresis_and_dwell_times():
     # between release (5 N) and threshold (10 N): stays in contact (hysteresis)
     o = step(7.0, 100)
     assert o.in_contact and not o.ended
-    # a short drop below release right after onset would end it, but the min contact dwell holds it
+    # a drop below release right after the onset ends it only after the quiet time (and the min contact dwell)
     det.reset()
     t[0] = 0.0
     step(12.0, 2)
-    outs = [step(0.0) for _ in range(40)]
+    outs = [step(0.0) for _ in range(120)]
     ended = [i for i, o in enumerate(outs) if o.ended]
     assert len(ended) == 1
-    assert (ended[0] + 1) * DT >= cfg.min_contact_s - 1e-9  # not before the dwell
-    assert (ended[0] + 1) * DT <= cfg.min_contact_s + 3 * DT
-    # a new exceedance within min_free_s is not a new contact until the dwell has passed
-    t_end = outs[ended[0]].t_s
-    outs = [step(12.0) for _ in range(100)]
+    quiet = cfg.min_contact_s + cfg.min_free_s  # released after the min contact dwell, ended after the quiet time
+    assert (ended[0] + 1) * DT >= quiet - 1e-9  # not before the quiet time
+    assert (ended[0] + 1) * DT <= quiet + 3 * DT
+    # once ended, a new exceedance is a new contact at once (after n_consecutive samples)
+    outs = [step(12.0) for _ in range(10)]
     on = [i for i, o in enumerate(outs) if o.onset]
-    assert len(on) == 1
-    assert outs[on[0]].t_s - t_end >= cfg.min_free_s - 1e-9
-    assert outs[on[0]].t_s - t_end <= cfg.min_free_s + DT + 1e-9  # and as soon as allowed
+    assert on == [1]
+    # a bounce within the quiet time is the same contact: no end, no second onset
+    step(0.0, int(0.5 * cfg.min_free_s / DT))
+    outs = [step(12.0, 3)] + [step(0.0) for _ in range(int(0.9 * cfg.min_free_s / DT))]
+    assert all(o.in_contact and not o.onset and not o.ended for o in outs)
+    outs = [step(0.0) for _ in range(int(0.2 * cfg.min_free_s / DT) + 3)]
+    assert sum(o.ended for o in outs) == 1  # the quiet time counts from the bounce's end
+
+
+def test_a_bounce_inside_the_quiet_time_does_not_fire_after_it():
+    """The bounce that a dwell after the end turned into a false contact: a 0.1 s contact, 0.17 s after it a 30 ms
+    bounce, whose estimate decays over the next 0.1 s (still above the threshold 0.2 s after the first contact's
+    release, where a dwell after its end would have let the bounce's tail start a contact with none there). One
+    contact, ended once, no second onset."""
+    cfg = _cfg(method="threshold", n_consecutive=2, release_ratio=0.5, min_contact_s=0.1, min_free_s=0.2)
+    det = ContactDetector(cfg, FS, SCALE)
+    f = [0.0] * 10 + [30.0] * int(0.1 / DT) + [0.0] * int(0.17 / DT) + [30.0] * int(0.03 / DT)
+    f += [30.0 * math.exp(-k * DT / 0.03) for k in range(int(0.1 / DT))] + [0.0] * int(0.5 / DT)
+    outs = [det.update(_est(i * DT, (fx, 0.0, 0.0))) for i, fx in enumerate(f)]
+    assert sum(o.onset for o in outs) == 1
+    assert sum(o.ended for o in outs) == 1
 
 
 def test_threshold_method_is_the_thesis_test():
@@ -267,11 +285,19 @@ def test_a_velocity_jump_starts_a_contact_that_then_ends_like_any_other():
     o = det.update(_est(0.0), velocity_jump=True)
     assert o.onset and o.in_contact and o.channel == "velocity"
     assert not det.update(_est(DT), velocity_jump=True).onset  # already in contact: no second onset
-    outs = [det.update(_est((i + 2) * DT)) for i in range(int(cfg.min_contact_s / DT) + 5)]
+    outs = [det.update(_est((i + 2) * DT)) for i in range(int((cfg.min_contact_s + cfg.min_free_s) / DT) + 5)]
     assert any(x.ended for x in outs)  # quiet wrench: released after the dwell
     t = outs[-1].t_s
-    assert not det.update(_est(t + DT), velocity_jump=True).onset  # within min_free_s of the end
-    assert det.update(_est(t + cfg.min_free_s + DT), velocity_jump=True).onset
+    assert det.update(_est(t + DT), velocity_jump=True).onset  # ended: a new contact at once
+    # released, a velocity jump within the quiet time: the contact goes on (its quiet time starts again)
+    quiet = [det.update(_est(t + (i + 2) * DT)) for i in range(int((cfg.min_contact_s + 0.5 * cfg.min_free_s) / DT))]
+    assert quiet[-1].in_contact and not any(o.ended for o in quiet)
+    assert not det.update(_est(quiet[-1].t_s + DT), velocity_jump=True).onset
+    t = quiet[-1].t_s + DT
+    outs = [det.update(_est(t + (i + 1) * DT)) for i in range(int(0.9 * cfg.min_free_s / DT))]
+    assert not any(o.ended for o in outs)
+    outs = [det.update(_est(t + (i + 1) * DT)) for i in range(len(outs), len(outs) + int(cfg.min_free_s / DT))]
+    assert sum(o.ended for o in outs) == 1
 
 
 def test_the_noise_learned_in_flight_floors_the_force_covariance():

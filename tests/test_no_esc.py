@@ -189,6 +189,48 @@ def test_calibration_with_intermittent_esc_uses_the_command_model(veh):
     assert cal.ok and cal.thrust_source == "command" and 0 < cal.n_samples_esc < 0.9 * 300
 
 
+def test_yaw_thrust_bound_is_zero_in_ordinary_yaw_and_the_shortfall_of_a_saturated_one():
+    from companion.estimation.command_thrust import yaw_thrust_bound_n
+
+    # the 1.6 kg quad X (k_f 8.5e-6, k_m 0.016, 100..1000 rad/s) braking a 2.6 rad/s spin at its full yaw
+    # torque, 0.26 N m, with 19.9 N commanded: the rotors can give at most 34 - 16.25 = 17.75 N (true: 17.2 N)
+    t_min, t_max = 4 * 8.5e-6 * 100.0**2, 4 * 8.5e-6 * 1000.0**2
+    assert yaw_thrust_bound_n(19.9, -0.26, 0.016, t_min, t_max) == pytest.approx(19.9 - (t_max - 0.26 / 0.016))
+    assert yaw_thrust_bound_n(19.9, 0.26, 0.016, t_min, t_max) == yaw_thrust_bound_n(19.9, -0.26, 0.016, t_min, t_max)
+    assert yaw_thrust_bound_n(15.7, 0.037, 0.016, t_min, t_max) == 0.0  # 1 rad/s^2 of yaw at hover
+    # the low side: a light collective cannot make a large yaw torque either
+    assert yaw_thrust_bound_n(2.0, 0.05, 0.016, t_min, t_max) == pytest.approx(t_min + 0.05 / 0.016 - 2.0)
+
+
+def test_command_model_thrust_sigma_grows_only_while_the_yaw_torque_leaves_the_rotors_no_room(veh):
+    """The gyro channel's yaw torque feeds the yaw bound: a mild yaw leaves thrust_sigma_n at the roll/pitch
+    term (0 here), a yaw torque the rotors can only make with less collective than modelled raises it by the
+    shortfall."""
+    est, h, _ = _calibrated(veh, 1.0)
+    kappa = sum(r.k_m for r in veh.rotors) / len(veh.rotors)
+    t_max = sum(r.k_f for r in veh.rotors) * veh.motor.max_speed_rad_s ** 2
+    t_min = sum(r.k_f for r in veh.rotors) * veh.motor.min_speed_rad_s ** 2
+    T = veh.mass_kg * GRAVITY_M_S2
+    jz = veh.inertia_kgm2[2]
+
+    def spin(tau_z, seconds):
+        wz, e = 0.0, None
+        for _ in range(int(seconds / DT)):
+            h.t += DT
+            wz += tau_z / jz * DT
+            acc = (0.05, -0.03, -T / h.m)
+            e = est.update(h.t, acc, (0.0, 0.0, wz), (1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0), None, T, False,
+                           command_applied=True)
+        return e
+
+    tau_sat = 1.2 * kappa * min(t_max - T, T - t_min)  # beyond what the rotors can make at the hover collective
+    assert spin(0.1 * tau_sat, 0.5).thrust_sigma_n == pytest.approx(0.0, abs=1e-9)
+    e = spin(tau_sat, 0.5)
+    d = tau_sat / kappa  # the thrust difference between the spin directions: the tighter side binds
+    assert e.thrust_sigma_n == pytest.approx(max(T - (t_max - d), t_min + d - T), rel=0.02)
+    assert e.thrust_sigma_n > 0.1 * T
+
+
 # --------------------------------------------------------------------------- detector
 
 

@@ -134,7 +134,7 @@ class DetectorConfig(_Settings):
     n_consecutive: Annotated[int, Field(ge=1, le=50)] = 2
     release_ratio: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.5  # hysteresis: leave below ratio * threshold
     min_contact_s: NonNeg = 0.1  # dwell before a contact may end
-    min_free_s: NonNeg = 0.2  # dwell before a new contact may start
+    min_free_s: NonNeg = 0.2  # quiet time from a contact's release to its end: a bounce within it is the same contact
     # Lower bounds on the per-axis std used in the normalization. The hover calibration sees
     # only sensor noise (~0.02 N, ~0.004 N m); in flight the estimate also carries external forces
     # that are not contact (wind gusts: ~1-1.5 N rms at 1 m/s gusts on this airframe) and

@@ -27,9 +27,12 @@ noise), so the stated rates are conservative.
   ``h = ln(3600 n_eff / rate_ch) / θ*``. ``S`` is capped at ``h`` so the release time is bounded.
 
 Debounce: a channel must exceed its threshold for ``n_consecutive`` samples to start a contact;
-a contact ends when every channel is below ``release_ratio ×`` its threshold for
-``n_consecutive`` samples and at least ``min_contact_s`` have passed since the onset; a new
-contact needs ``min_free_s`` since the last end.
+a contact is released when every channel is below ``release_ratio ×`` its threshold for
+``n_consecutive`` samples and at least ``min_contact_s`` have passed since the onset, and it ends
+``min_free_s`` later (the quiet time; ``in_contact`` holds through it). An onset-level exceedance (or a
+velocity jump) within the quiet time is the same contact going on (a bounce), not a new one; a new contact
+may start as soon as one has ended. (A dwell *after* the end instead held a bounce's onset back until the
+bounce was over, and its estimate's tail then fired as a contact with none there.)
 
 **Without ESC telemetry** (a calibration on the command model, ``cal.thrust_source ==
 "command"``) the moment estimate has no torque input (:mod:`companion.estimation.wrench`: a gyro channel
@@ -270,6 +273,8 @@ class ContactDetector:
         self._in_contact = False
         self._t_onset = -math.inf
         self._t_end = -math.inf
+        self._releasing = False  # in contact, released: the quiet time (min_free_s) before the end runs
+        self._t_quiet = -math.inf  # ... since this sample
         self._cnt_f = 0
         self._cnt_m = 0
         self._cnt_rel = 0
@@ -290,9 +295,11 @@ class ContactDetector:
         wrench did not show; it starts a contact (channel ``"velocity"``) like a confirmed force onset."""
         t = est.t_s
         thr_f, thr_m = self._thr_f, self._thr_m
-        if velocity_jump and not self._in_contact and t - self._t_end >= self._min_free:
-            self._in_contact, self._t_onset, self._cnt_rel = True, t, 0
-            return DetectorOutput(t, True, True, False, self._stat_f, self._stat_m, thr_f, thr_m, "velocity")
+        if velocity_jump:
+            if not self._in_contact:
+                self._in_contact, self._t_onset, self._cnt_rel = True, t, 0
+                return DetectorOutput(t, True, True, False, self._stat_f, self._stat_m, thr_f, thr_m, "velocity")
+            self._releasing, self._cnt_rel = False, 0  # an impulse in the quiet time: the contact goes on
         if not est.valid:  # nothing new: hold the decision
             return DetectorOutput(t, self._in_contact, False, False, self._stat_f, self._stat_m, thr_f, thr_m, "")
         mval = est.moment_valid and self.moment_enabled
@@ -359,14 +366,22 @@ class ContactDetector:
             above_f, above_m = sf > thr_f, sm > thr_m
         self._cnt_f = self._cnt_f + 1 if above_f else 0
         self._cnt_m = self._cnt_m + 1 if above_m else 0
+        ff = self._cnt_f >= n
+        fm = self._cnt_m >= n
         if not self._in_contact:
-            ff = self._cnt_f >= n
-            fm = self._cnt_m >= n
-            if (ff or fm) and t - self._t_end >= self._min_free:
+            if ff or fm:
                 self._in_contact = True
                 self._t_onset = t
                 self._cnt_rel = 0
                 return True, False, "both" if (ff and fm) else ("force" if ff else "moment")
+            return False, False, ""
+        if self._releasing:  # released, in the quiet time: an onset-level exceedance is the same contact going on
+            if ff or fm:
+                self._releasing = False
+                self._cnt_rel = 0
+                return False, False, "both" if (ff and fm) else ("force" if ff else "moment")
+            if t - self._t_quiet >= self._min_free:
+                return self._end(t)
             return False, False, ""
         r = self._ratio
         hf = sf >= r * thr_f
@@ -376,10 +391,16 @@ class ContactDetector:
             return False, False, "both" if (hf and hm) else ("force" if hf else "moment")
         self._cnt_rel += 1
         if self._cnt_rel >= n and t - self._t_onset >= self._min_contact:
-            self._in_contact = False
-            self._t_end = t
-            self._cnt_f = self._cnt_m = 0
-            return False, True, ""
+            if self._min_free <= 0.0:
+                return self._end(t)
+            self._releasing, self._t_quiet = True, t
         return False, False, ""
+
+    def _end(self, t: float) -> tuple[bool, bool, str]:
+        self._in_contact = self._releasing = False
+        self._t_end = t
+        self._cnt_f = self._cnt_m = 0
+        return False, True, ""
+
 
 __all__ = ["ContactDetector", "DetectorOutput", "cusum_theta"]

@@ -27,6 +27,17 @@
   to the body-z variance of the force channel (:mod:`companion.contact.detector`), so the thrust-axis
   sensitivity drops only while the FC is torquing hard; the body-x/y force (independent of the
   thrust model) keeps full sensitivity.
+* *Yaw.* PX4's ``mixYaw`` adds yaw after roll/pitch, lets it push the outputs 15 % above the maximum,
+  then reduces the collective until they fit: a hard yaw (a cage-edge impact spun a 1.6 kg quad X at
+  2.6 rad/s; the FC braked it at its full yaw torque for 0.4 s) flies a collective below the command
+  (17.2 N true against 19.9 N commanded), which the model reads as a 2.5 N downward external force.
+  The gyro channel's yaw torque ``|τ_z|`` (achieved, so the mixer's real output) bounds the collective
+  without any mixer model: rotors of drag-torque ratio ``κ`` (``k_m``) making ``τ_z`` differ in thrust
+  by ``D = |τ_z| / κ`` between the two spin directions, so the collective lies in
+  ``[N T_min + D, N T_max - D]`` (``T_min``, ``T_max`` one rotor's thrust at the motor's speed bounds).
+  A modelled thrust outside that interval is at least its distance from it wrong:
+  :func:`yaw_thrust_bound_n`, added to ``thrust_sigma_n``. Zero in any ordinary yaw manoeuvre (the
+  interval then holds the command with room to spare).
 
 Pure functions on plain floats (called once per IMU sample on the command path).
 """
@@ -53,10 +64,22 @@ def equivalent_speed_sum(thrust_n: float, n_rotors: int, kf_sum: float) -> float
     return n_rotors * math.sqrt(thrust_n / kf_sum) if thrust_n > 0.0 else 0.0
 
 
+def yaw_thrust_bound_n(thrust_n: float, tau_z_nm: float, kappa_m: float, t_min_n: float, t_max_n: float) -> float:
+    """How far the modelled collective ``thrust_n`` lies outside what the rotors can give while making the yaw
+    torque ``tau_z_nm`` (``[t_min_n + D, t_max_n - D]``, ``D = |tau_z| / kappa_m``; ``t_min_n`` / ``t_max_n``: all
+    rotors at their lowest / highest speed): 0 inside it."""
+    d = (tau_z_nm if tau_z_nm >= 0.0 else -tau_z_nm) / kappa_m
+    over = thrust_n - (t_max_n - d)
+    under = (t_min_n + d) - thrust_n
+    m = over if over > under else under
+    return m if m > 0.0 else 0.0
+
+
 def refined_thrust_scale(scale: float, a_hover: float, f_raw_z_n: float, thrust_n: float) -> float:
     """One free-flight step of the thrust scale: ``s (1 - a_h f_raw_z / T)``."""
     scale *= 1.0 - a_hover * f_raw_z_n / thrust_n
     return scale
 
 
-__all__ = ["HOVER_REFINE_MIN_WEIGHT_SHARE", "equivalent_speed_sum", "lagged_sqrt_thrust", "refined_thrust_scale"]
+__all__ = ["HOVER_REFINE_MIN_WEIGHT_SHARE", "equivalent_speed_sum", "lagged_sqrt_thrust", "refined_thrust_scale",
+           "yaw_thrust_bound_n"]

@@ -70,6 +70,7 @@ class MomentChannels:
         self._mg_lp = [0.0, 0.0, 0.0]
         self._tau_start = True
         self.tau_xy_f = 0.0  # filtered |u_xy| of the gyro channel (roll/pitch torque), N m
+        self.tau_z_f = 0.0  # filtered |u_z| of the gyro channel (yaw torque), N m
         self.source = "none"  # the channel of the last step: "esc" | "gyro" | "none"
 
     def observer(self, gx: float, gy: float, gz: float, tx: float, ty: float, tz: float,
@@ -139,6 +140,7 @@ class MomentChannels:
             r[1] += a[4] * (mraw[1] - r[1])
             r[2] += a[5] * (mraw[2] - r[2])
             self.tau_xy_f += a[2] * (math.sqrt(ux * ux + uy * uy) - self.tau_xy_f)
+            self.tau_z_f += a[2] * ((uz if uz >= 0.0 else -uz) - self.tau_z_f)
             ag = a[9]
             ts[0] += ag * (ux - ts[0])
             ts[1] += ag * (uy - ts[1])

@@ -49,6 +49,7 @@ from companion.estimation.command_thrust import (
     equivalent_speed_sum,
     lagged_sqrt_thrust,
     refined_thrust_scale,
+    yaw_thrust_bound_n,
 )
 from companion.estimation.hover_calibration import (
     CalibrationResult,
@@ -128,6 +129,12 @@ class WrenchEstimator:
         self._weight = self._m * 9.80665
         # mean horizontal lever of the rotors (thrust difference per unit roll/pitch torque)
         self._lever = sum(math.hypot(r.position_m[0], r.position_m[1]) for r in vehicle.rotors) / max(1, len(vehicle.rotors))
+        # the yaw bound of the command model's collective (command_thrust.yaw_thrust_bound_n): the rotors' mean drag-torque
+        # ratio and the collective at every rotor's lowest / highest speed
+        mot = vehicle.motor
+        self._kappa = sum(float(r.k_m) for r in vehicle.rotors) / max(1, len(vehicle.rotors))
+        self._t_min_all = sum(float(r.k_f) for r in vehicle.rotors) * float(mot.min_speed_rad_s) ** 2
+        self._t_max_all = sum(float(r.k_f) for r in vehicle.rotors) * float(mot.max_speed_rad_s) ** 2
         self.calibration: CalibrationResult | None = None
         self._f_off: Vec3 = _ZERO3
         self._mom = MomentChannels(self._J, self._k_ang, self._max_gap)  # the moment block (offset: m_off)
@@ -221,6 +228,8 @@ class WrenchEstimator:
             r, mlp, mraw, m_in = self._mom.gyro(gx, gy, gz, a, dt)
             moment_valid = False
             sigma_T = self._mom.tau_xy_f / self._lever
+            if self._kappa > 0.0:
+                sigma_T += yaw_thrust_bound_n(T, self._mom.tau_z_f, self._kappa, self._t_min_all, self._t_max_all)
         else:
             r, mlp, mraw, m_in = self._mom.observer(gx, gy, gz, tx, ty, tz, a, dt)
             moment_valid = mraw is not None
