@@ -124,3 +124,54 @@ def test_the_free_flight_noise_is_learned_from_what_the_disturbance_leaves():
         dist.learn(DT, _est((1.0 if (k // 2) % 2 else -1.0, 0.0, 0.0)), q)
     sh, sv = dist.sigma_hv()
     assert sh == pytest.approx(math.sqrt(0.5), rel=0.05) and sv < 1e-3  # horizontal: mean of north and east
+
+
+# --------------------------------------------------------------------------- PreflightNoise
+
+
+def _preflight(f_of_t, seconds, q=(1.0, 0.0, 0.0, 0.0), acc_z=-9.81, mass=1.0, dt=0.004):
+    from companion.estimation.disturbance import PreflightNoise
+    pn = PreflightNoise(mass, 0.5, 50.0, 1.5)
+    for k in range(int(seconds / dt)):
+        t = k * dt
+        fx, fy = f_of_t(t)
+        pn.add(t, dt, (fx / mass, fy / mass, acc_z), q)
+    return pn
+
+
+def test_preflight_noise_learns_a_gusts_share_and_not_a_bias_or_a_slow_drift():
+    # a 1 Hz, 0.5 N force on both axes: the residual after the 0.5 s low-pass keeps |H| = w tau / sqrt(1 + (w tau)^2)
+    w = 2.0 * math.pi
+    pn = _preflight(lambda t: (0.5 * math.sin(w * t), 0.5 * math.cos(w * t)), 10.0)
+    h = w * 0.5 / math.sqrt(1.0 + (w * 0.5) ** 2) / math.sqrt(1.0 + (w / 50.0) ** 2)
+    assert pn.var_h() == pytest.approx(0.5 * (0.5 * h) ** 2, rel=0.05)  # per axis: the residual amplitude squared / 2
+    assert pn.duration_s == pytest.approx(10.0 - 1.5, abs=0.01)  # the first 3 time constants left out
+    # a bias (the accelerometer's, a steady wind) and a slow drift leave next to nothing
+    assert _preflight(lambda t: (0.3, -0.2 + 0.01 * t), 10.0).var_h() < 1e-4  # the drift lags by 0.005 N
+
+
+def test_preflight_noise_takes_no_thrust_and_follows_the_yaw():
+    """Only the body x/y specific force: any thrust (body z), at any tilt, leaves it unchanged; a world-fixed gust seen
+    from a yawed body is the same gust."""
+    w = 2.0 * math.pi
+
+    def gust(t):
+        return (0.4 * math.sin(w * t), 0.0)
+    ref = _preflight(gust, 6.0).var_h()
+    assert _preflight(gust, 6.0, acc_z=-14.0).var_h() == pytest.approx(ref, rel=1e-9)
+    tilted = q_from_euler(0.1, -0.05, 0.0)
+    assert _preflight(gust, 6.0, q=tilted, acc_z=-20.0).var_h() == pytest.approx(
+        _preflight(gust, 6.0, q=tilted, acc_z=-5.0).var_h(), rel=1e-9)
+    yawed = q_from_euler(0.0, 0.0, 1.0)
+    assert _preflight(gust, 6.0, q=yawed).var_h() == pytest.approx(ref, rel=1e-6)
+
+
+def test_preflight_noise_skips_non_finite_samples_and_restarts_after_a_gap():
+    from companion.estimation.disturbance import PreflightNoise
+    pn = PreflightNoise(1.0, 0.5, 50.0, 0.0)
+    pn.add(0.0, 0.004, (math.nan, 0.0, -9.8), (1.0, 0.0, 0.0, 0.0))
+    assert pn.duration_s == 0.0 and pn.var_h() == 0.0
+    pn.add(0.004, 0.004, (0.0, 0.0, -9.8), (1.0, 0.0, 0.0, 0.0))
+    pn.add(5.0, 4.996, (3.0, 0.0, -9.8), (1.0, 0.0, 0.0, 0.0))  # after a gap: a fresh start, not a 3 N step
+    pn.add(5.004, 0.004, (3.0, 0.0, -9.8), (1.0, 0.0, 0.0, 0.0))
+    assert pn.var_h() < 1e-9

@@ -894,3 +894,46 @@ def test_the_learned_noise_floor_starts_at_the_fixed_floor_and_falls_only_as_cal
     fly(300.0, 0.05)  # only once the gusty stretch is older than the hold
     assert det.flight_floor_n[0] == pytest.approx(det.noise_floor_min_n)
     assert sum(e.kind == "flight_noise" for e in out.events) >= 3  # logged with the false-alarm rate they imply
+
+
+@pytest.mark.parametrize("landed_state", ["in_air", "on_ground", "none"])
+def test_the_flight_before_the_calibration_seeds_the_first_noise_floors_when_airborne(landed_state: str) -> None:
+    """A 1 Hz gust on body x during PX4's takeoff and hold, then the command-model calibration's window in a lull:
+    the first free-flight noise (and so the floors) comes from the seconds in the air, not the lull; on the ground
+    (or without EXTENDED_SYS_STATE) the window's alone, as before."""
+    from companion.mission.sequencer import Phase
+    from companion.modes.pipeline import ContactPipeline
+    from companion.types import ExtSysStateMsg, MAV_LANDED_STATE_IN_AIR, MAV_LANDED_STATE_ON_GROUND
+    pl = ContactPipeline(VEH, mission(), CFG)
+    st = _store()
+    if landed_state != "none":
+        st.update(ExtSysStateMsg(MAV_LANDED_STATE_IN_AIR if landed_state == "in_air" else MAV_LANDED_STATE_ON_GROUND, 0))
+    m, amp, t = VEH.mass_kg, 6.0, 1.0  # N: well above the X8's fixed floor (1.5 N, i.e. 1.0 N of std)
+    events = []
+    for phase, seconds, gust in ((Phase.TAKEOFF, 4.0, True), (Phase.OFFBOARD, 1.0, True), (Phase.MISSION, 1.5, False)):
+        for _ in range(int(seconds / DT)):
+            t += DT
+            ax = amp / m * math.sin(2.0 * math.pi * t) if gust else 0.0
+            st.imu = type(st.imu)(t, (ax, 0.0, -GRAVITY_M_S2), V0)
+            st.imu_fc_s = st.attitude_fc_s = st.position_fc_s = t
+            events += pl.step(t, st, phase, LAST).events
+    noise = [e for e in events if e.kind == "flight_noise"]
+    pre = [e for e in events if e.kind == "preflight_noise"]
+    assert noise, [e.kind for e in events]
+    if landed_state == "in_air":
+        assert len(pre) == 1 and pre[0].data["duration_s"] > 3.0
+        assert noise[0].data["sigma_horizontal_n"] > 0.4 * amp  # the gust's share: 0.45 amp per axis
+    else:  # the window's noise is nil: the fixed floor's std holds
+        assert pre == [] and noise[0].data["sigma_horizontal_n"] == pytest.approx(pl.detector.noise_floor_n / CFG.detector.flight_noise_margin)
+
+
+def test_the_vertical_share_of_the_preflight_noise_follows_the_vehicles_vertical_drag() -> None:
+    """The pre-flight learning sees the horizontal force only; the vertical floor's seed is it times the vehicle's
+    vertical over horizontal linear gust drag, squared: PX4 SIH's quad (1 N/(m/s) on every axis) 1, the X8 (rotor and
+    quadratic body drag only, nothing linear vertically) 0."""
+    from pathlib import Path
+    from companion.config import load_vehicle
+    from companion.modes.pipeline import ContactPipeline
+    sih = load_vehicle(Path(__file__).resolve().parents[1] / "config" / "px4_sih_quadx.yaml")
+    assert ContactPipeline(sih, mission(), CFG)._gust_v_per_h2 == pytest.approx(1.0)
+    assert ContactPipeline(VEH, mission(), CFG)._gust_v_per_h2 == 0.0

@@ -129,4 +129,56 @@ class WorldDisturbance:
                               est.source, est.valid, est.calibrated, est.moment_valid, est.moment_source,
                               est.thrust_sigma_n, est.m_raw_frd)
 
-__all__ = ["WorldDisturbance"]
+class PreflightNoise:
+    """The horizontal force noise of the flight before the hover calibration ends (PX4's takeoff and hold, the
+    vehicle in the air): the first flight-noise estimate, which the calibration window alone (half a second) makes
+    far too small in gusts, whose force changes over seconds. The accelerometer's body x/y alone, times the mass:
+    the thrust acts along body z, so the body-horizontal specific force is the external force and the drag with no
+    thrust model at all (without ESC data the force estimate only starts with the mission); turned to NED, through
+    the force estimate's own low-pass (``k_force_1_s``), less its low-pass with the disturbance's time constant:
+    the residual :meth:`WorldDisturbance.learn` learns in flight. The drag, the accelerometer's bias and the wind's
+    mean vary slowly and go into that low-pass; the mean square is taken over the samples after ``settle_s``."""
+
+    def __init__(self, mass_kg: float, tau_s: float, k_force_1_s: float, settle_s: float):
+        self.m = float(mass_kg)
+        self.tau_s = float(tau_s)
+        self.k_force = float(k_force_1_s)
+        self.settle_s = float(settle_s)
+        self.reset()
+
+    def reset(self) -> None:
+        self._t0: float | None = None
+        self._f = [0.0, 0.0]  # N, NED: the accelerometer force through the estimate's low-pass
+        self._d = [0.0, 0.0]  # N, NED: its slow part
+        self._sum = 0.0  # N^2 s
+        self.duration_s = 0.0  # s of samples in the mean
+
+    def add(self, t_s: float, dt: float, acc_frd: Vec3, q_ned_frd: Quat) -> None:
+        """One airborne sample (``dt`` since the previous one; a gap restarts the low-passes' transient)."""
+        f = q_rotate(q_ned_frd, (self.m * acc_frd[0], self.m * acc_frd[1], 0.0))
+        fn, fe = f[0], f[1]
+        if not math.isfinite(fn + fe + t_s + dt):
+            return
+        if self._t0 is None or not 0.0 < dt <= 0.1:
+            self._t0 = t_s
+            self._f[0], self._f[1] = fn, fe
+            self._d[0], self._d[1] = fn, fe
+            return
+        a_f = 1.0 - math.exp(-self.k_force * dt)
+        a_d = 1.0 - math.exp(-dt / self.tau_s)
+        F, D = self._f, self._d
+        F[0] += a_f * (fn - F[0])
+        F[1] += a_f * (fe - F[1])
+        rn, re = F[0] - D[0], F[1] - D[1]
+        D[0] += a_d * (F[0] - D[0])
+        D[1] += a_d * (F[1] - D[1])
+        if t_s - self._t0 >= self.settle_s:
+            self._sum += 0.5 * (rn * rn + re * re) * dt
+            self.duration_s += dt
+
+    def var_h(self) -> float:
+        """Mean square of the horizontal residual per axis (N^2); 0 before any sample counted."""
+        return self._sum / self.duration_s if self.duration_s > 0.0 else 0.0
+
+
+__all__ = ["PreflightNoise", "WorldDisturbance"]

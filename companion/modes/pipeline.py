@@ -27,13 +27,13 @@ from companion.contact.detector import ContactDetector
 from companion.contact.geometry import contact_geometry
 from companion.contact.impact import ImpactNormalEstimator, ImpactSample
 from companion.contact.velocity_jump import VelocityJump
-from companion.types import AttitudeCommand
-from companion.estimation.disturbance import WorldDisturbance
+from companion.types import MAV_LANDED_STATE_IN_AIR, MAV_LANDED_STATE_TAKEOFF, AttitudeCommand
+from companion.estimation.disturbance import PreflightNoise, WorldDisturbance
 from companion.estimation.esc_monitor import EscMonitor
 from companion.estimation.wrench import WrenchEstimate, WrenchEstimator
 from companion.telemetry import TelemetryStore
 from companion.maths.vectors import unit3_or_zero
-from companion.maths.vehicle import vehicle_scale
+from companion.maths.vehicle import drag_per_mass, vehicle_scale
 from companion.maths.rotations import Quat, q_rotate
 from companion.mission.reference import MissionReference
 from companion.mission.sequencer import Phase
@@ -56,6 +56,14 @@ _LEARNING_MODES = _FREE_MODES | {ContactMode.RETREAT}
 # back in a learning mode, the detector keeps the held disturbance's floor for this many disturbance time constants
 # (plus its delay): the disturbance learned before the contact is off by what the gusts did meanwhile
 NOISE_SETTLE_TAUS = 3.0
+# before the hover calibration ends the flight noise is learned in these phases while the FC says the vehicle is
+# in the air (EXTENDED_SYS_STATE: taking off or in the air), PX4 flying its takeoff and hold (PreflightNoise), after
+# this many disturbance time constants in the air
+PREFLIGHT_PHASES = frozenset({Phase.TAKEOFF, Phase.PRESTREAM, Phase.OFFBOARD, Phase.MISSION})
+PREFLIGHT_SETTLE_TAUS = 3.0
+# PX4's EXTENDED_SYS_STATE (mavlink/streams/EXTENDED_SYS_STATE.hpp): TAKEOFF and IN_AIR only once its land detector
+# says the vehicle is not landed
+_AIRBORNE = frozenset({MAV_LANDED_STATE_IN_AIR, MAV_LANDED_STATE_TAKEOFF})
 
 
 class ContactPipeline:
@@ -82,6 +90,17 @@ class ContactPipeline:
         self.velocity_jump = VelocityJump(cfg.detector.velocity_jump_m_s)
         self._raw_est: WrenchEstimate | None = None  # this sample's estimate before the disturbance is removed
         self._vj_pos_seen: float | None = None
+        ec = cfg.estimator
+        self.preflight = PreflightNoise(vehicle.mass_kg, ec.disturbance_tau_s, ec.k_force_1_s[0],
+                                        PREFLIGHT_SETTLE_TAUS * ec.disturbance_tau_s)
+        self._preflight_used: tuple[float, float] | None = None  # (std N, s) taken at the calibration: logged once
+        # the vertical gust force per horizontal one, squared, at hover: the vehicle file's linear drag (N per m/s of
+        # air speed) vertically over horizontally (rotor drag included), the turbulence taken as isotropic (sigma_w =
+        # sigma_u: the low-altitude Dryden model's vertical gusts are weaker, so this errs toward the higher floor);
+        # 0 for a vehicle with no vertical linear drag (its vertical gust force is second order at hover)
+        dpm = drag_per_mass(vehicle)
+        c_h = dpm.rotor_1_s + 0.5 * (dpm.body_linear_1_s[0] + dpm.body_linear_1_s[1])
+        self._gust_v_per_h2 = (dpm.body_linear_1_s[2] / c_h) ** 2 if c_h > 0.0 else 0.0
         self.manager = ModeManager(vehicle, mission, cfg)
         self.calibration = HoverCalibration(self.estimator, self.detector, self.esc_monitor,
                                             self.manager.stabilizer.curve, vehicle.mass_kg, cfg)
@@ -135,9 +154,19 @@ class ContactPipeline:
         cal.log_thrust_source(now, est, out)
         cal.log_hover_thrust(now, est, out)
         cal.step(now, phase, out)
+        if not cal.done and phase in PREFLIGHT_PHASES:
+            ext = store.ext_state
+            if ext is not None and ext.landed_state in _AIRBORNE:
+                self.preflight.add(imu.t_fc_s, dt, imu.acc_frd, att.q_ned_frd)
         if phase not in ACTIVE_PHASES or not cal.done:
             return out
         est = self._contact_force(est, att.q_ned_frd)
+        if self._preflight_used is not None:
+            sd, dur = self._preflight_used
+            self._preflight_used = None
+            out.events.append(Event(now, "preflight_noise",
+                                    f"force noise in the air before the calibration: {sd:.2f} N horizontal over {dur:.1f} s",
+                                    {"sigma_horizontal_n": sd, "duration_s": dur, "mode": self.mode.value}))
         det = self.detector.update(est, jump)
         self.det = det
         self._learn_disturbance(dt, det, att.q_ned_frd)
@@ -217,6 +246,11 @@ class ContactPipeline:
         if not dist.active:  # the hover calibration just ended: its horizontal mean is the first disturbance
             cal = self.estimator.calibration
             var = tuple(cal.force_cov[i][i] for i in range(3)) if cal is not None and cal.ok else (0.0, 0.0, 0.0)
+            pre = self.preflight
+            if pre.duration_s > 0.0:  # the flight before it: seconds of gusts, where the window saw a fraction of one
+                vh = pre.var_h()
+                var = (max(var[0], vh), max(var[1], vh), max(var[2], self._gust_v_per_h2 * vh))
+                self._preflight_used = (math.sqrt(vh), pre.duration_s)
             k = self.cfg.detector.flight_noise_margin
             if k > 0.0:  # the floors start at the fixed one: it is in the hold until the flight has lasted the hold
                 prior = self.detector.noise_floor_n / k
