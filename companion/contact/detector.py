@@ -272,7 +272,6 @@ class ContactDetector:
     def reset(self) -> None:
         self._in_contact = False
         self._t_onset = -math.inf
-        self._t_end = -math.inf
         self._releasing = False  # in contact, released: the quiet time (min_free_s) before the end runs
         self._t_quiet = -math.inf  # ... since this sample
         self._cnt_f = 0
@@ -381,7 +380,7 @@ class ContactDetector:
                 self._cnt_rel = 0
                 return False, False, "both" if (ff and fm) else ("force" if ff else "moment")
             if t - self._t_quiet >= self._min_free:
-                return self._end(t)
+                return self._end()
             return False, False, ""
         r = self._ratio
         hf = sf >= r * thr_f
@@ -392,13 +391,12 @@ class ContactDetector:
         self._cnt_rel += 1
         if self._cnt_rel >= n and t - self._t_onset >= self._min_contact:
             if self._min_free <= 0.0:
-                return self._end(t)
+                return self._end()
             self._releasing, self._t_quiet = True, t
         return False, False, ""
 
-    def _end(self, t: float) -> tuple[bool, bool, str]:
+    def _end(self) -> tuple[bool, bool, str]:
         self._in_contact = self._releasing = False
-        self._t_end = t
         self._cnt_f = self._cnt_m = 0
         return False, True, ""
 

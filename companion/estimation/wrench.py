@@ -133,8 +133,8 @@ class WrenchEstimator:
         # ratio and the collective at every rotor's lowest / highest speed
         mot = vehicle.motor
         self._kappa = sum(float(r.k_m) for r in vehicle.rotors) / max(1, len(vehicle.rotors))
-        self._t_min_all = sum(float(r.k_f) for r in vehicle.rotors) * float(mot.min_speed_rad_s) ** 2
-        self._t_max_all = sum(float(r.k_f) for r in vehicle.rotors) * float(mot.max_speed_rad_s) ** 2
+        self._t_min_all = self._kf_sum * float(mot.min_speed_rad_s) ** 2
+        self._t_max_all = self._kf_sum * float(mot.max_speed_rad_s) ** 2
         self.calibration: CalibrationResult | None = None
         self._f_off: Vec3 = _ZERO3
         self._mom = MomentChannels(self._J, self._k_ang, self._max_gap)  # the moment block (offset: m_off)
