@@ -112,6 +112,15 @@ class WorldDisturbance:
             dn, de = self.d_n - sn, self.d_e - se
             self.var_d_h += an * (0.5 * (dn * dn + de * de) - self.var_d_h)
 
+    def cap_along(self, n_xy: tuple[float, float], d_ref: Vec3, limit_n: float) -> None:
+        """Keep the horizontal ``d`` within ``limit_n`` (N) of ``d_ref`` along the unit ``n_xy`` (only above: what
+        was learned in the other direction stays)."""
+        nx, ny = n_xy
+        s = (self.d_n - d_ref[0]) * nx + (self.d_e - d_ref[1]) * ny - limit_n
+        if s > 0.0:
+            self.d_n -= s * nx
+            self.d_e -= s * ny
+
     def discard(self) -> None:
         """Forget the samples not yet learned: a contact has been confirmed (its first samples are in there)."""
         self._pending.clear()

@@ -84,6 +84,10 @@ class Approach:
         self.kin_travel_m = c.kin_travel_cage * sc.cage_half_m
         self.face_half_m = 0.5 * float(vehicle.cage.size_m[0])  # centre to the face (as SLIDE's default)
         self.slow_gap_m = c.slow_gap_cage * sc.cage_half_m
+        self.learn_gap_m = c.learn_gap_cage * sc.cage_half_m
+        # the last sample's face was more than learn_gap_m from the contact point's plane: no obstacle can touch it
+        # there, and the wind may be learned (the pipeline reads it)
+        self.clear = False
         self.out = law_shaper(self.m, curve or thrust_curve(vehicle), c)
         self.mean = CircularMean()
         self.nmean = CircularMean()  # force-based wall normal angle
@@ -150,6 +154,7 @@ class Approach:
         self.z_hold = p[2] if z_hold is None else z_hold
         self.out.start(t, prev_cmd, state.q_ned_frd)
         self.status = "approaching"
+        self.clear = self._clear_of_plane(p)
         return True
 
     @property
@@ -197,10 +202,12 @@ class Approach:
     def _law(self, t: float, dt: float, p_ned: Vec3, v_ned: Vec3, q_ned_frd: Quat, omega_frd: Vec3,
              est: WrenchEstimate | None) -> tuple[AttitudeCommand | None, ApproachDiag]:
         diag = ApproachDiag(status=self.status)
+        self.clear = False
         if self.status in ("idle", "failed"):
             return None, diag
         if not math.isfinite(sum(p_ned) + sum(v_ned) + sum(q_ned_frd) + sum(omega_frd) + dt + t):
             return None, diag
+        self.clear = self._clear_of_plane(p_ned)
         m = self.m
         (nx, ny), (tx, ty) = self.n, self.t_xy
         v_n = nx * v_ned[0] + ny * v_ned[1]
@@ -387,6 +394,14 @@ class Approach:
                 self.status = "no_contact"
             else:
                 self.status = "approaching" if self.mean.total_weight <= 0.0 else "touching"
+
+    def _clear_of_plane(self, p_ned: Sequence[float]) -> bool:
+        """The face is more than ``learn_gap_m`` short of the contact point's plane (along the activation normal);
+        False when the contact point is unknown."""
+        if self._plane is None or not self.learn_gap_m > 0.0:
+            return False
+        na = self._n_act
+        return na[0] * p_ned[0] + na[1] * p_ned[1] - self._plane - self.face_half_m > self.learn_gap_m
 
     def _passed(self, p_ned: Vec3, nx: float, ny: float, f: Vec3 | None) -> bool:
         """Not touching and ``pass_gap_m`` beyond where the obstacle was along the normal: beyond the last touching

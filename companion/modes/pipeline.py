@@ -34,7 +34,7 @@ from companion.estimation.wrench import WrenchEstimate, WrenchEstimator
 from companion.telemetry import TelemetryStore
 from companion.maths.vectors import unit3_or_zero
 from companion.maths.vehicle import drag_per_mass, vehicle_scale
-from companion.maths.rotations import Quat, q_rotate
+from companion.maths.rotations import Quat, Vec3, q_rotate
 from companion.mission.reference import MissionReference
 from companion.mission.sequencer import Phase
 from companion.types import Event
@@ -51,7 +51,8 @@ _FREE_MODES = frozenset({ContactMode.NOMINAL, ContactMode.HOLD, ContactMode.RESU
 # disturbance held from before the impact carries the drag model's error at the cruise speed; backing off at
 # 0.5 m/s, what changed of it read as a contact (19 of the 32 false positives of the campaign's seed 1 were in
 # RETREAT, all on the force channel). Not APPROACH or SLIDE: their touches are lighter than the detector's
-# threshold and would be learned away
+# threshold and would be learned away (APPROACH learns only while its face is clear of the contact point's plane:
+# Approach.clear, approach.learn_gap_cage)
 _LEARNING_MODES = _FREE_MODES | {ContactMode.RETREAT}
 # back in a learning mode, the detector keeps the held disturbance's floor for this many disturbance time constants
 # (plus its delay): the disturbance learned before the contact is off by what the gusts did meanwhile
@@ -118,6 +119,7 @@ class ContactPipeline:
         # count when the current impact was confirmed
         self._clip_seen: int | None = None
         self._clip_at_impact: int | None = None
+        self._approach_d_ref: Vec3 | None = None  # the disturbance when the running APPROACH began (N, NED)
 
     @property
     def mode(self) -> ContactMode:
@@ -267,14 +269,23 @@ class ContactPipeline:
         """Free flight (NOMINAL, RESUME, HOLD or RETREAT, no contact): the sample joins the disturbance's delay line; a
         contact (or a mode that presses on an obstacle) drops what the line still holds, so the impact's
         first samples are never learned. RESUME and HOLD learn too: a wind that changed while the vehicle
-        slid is caught up before the next contact (or the rejoin) rather than taken for one."""
+        slid is caught up before the next contact (or the rejoin) rather than taken for one. APPROACH while its face is
+        clear of the obstacle's plane, what it learns away from the wall capped at its push bound."""
         raw = self._raw_est
         if raw is None:
             return
-        if self.mode not in _LEARNING_MODES or det.in_contact:
-            self.disturbance.discard()
+        dist, mode = self.disturbance, self.mode
+        ap = self.manager.approach if mode is ContactMode.APPROACH else None
+        if ap is None:
+            self._approach_d_ref = None
+        elif self._approach_d_ref is None:
+            self._approach_d_ref = dist.d_ned  # what the wind was when APPROACH began
+        if det.in_contact or (mode not in _LEARNING_MODES and (ap is None or not ap.clear)):
+            dist.discard()
             return
-        self.disturbance.learn(dt, raw, q_ned_frd)
+        dist.learn(dt, raw, q_ned_frd)
+        if ap is not None:  # clear of the obstacle's plane: away from the wall, at most the push bound
+            dist.cap_along(ap.n, self._approach_d_ref, ap.f_push_eff_n)
 
     def _update_noise(self, now: float, out: PipelineOut) -> None:
         """The detector's floors: every ``flight_noise_period_s``, and at once when the disturbance starts or stops
