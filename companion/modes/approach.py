@@ -3,7 +3,11 @@
 **APPROACH** (2.3.2): toward the wall at ``v_app`` along ``-n`` (normal push bounded by
 ``f_push_max_mg``), tangential position held until touching (``f̂_ned·n > f_touch_mg m g``, hysteresis;
 both at least a multiple of the free-air force std the wind leaves, ``ModeInputs.f_noise_n``),
-then a tangential speed ``s v_tan`` in the sliding direction. While touching, every sample adds
+then a tangential speed ``s v_tan`` in the sliding direction; touching, the push integral holds the measured
+force along ``n`` at ``PRESS_TOUCH_FRAC`` of the touch force (the held wind's error no longer leaves the touch
+flickering at its threshold), the push then bounded by ``PUSH_TOUCHING_BOUND`` times ``f_push_max_mg``. While the
+face is more than ``learn_gap_cage`` from the contact point's plane, ``clear`` tells the pipeline to learn the
+wind (the obstacle cannot be touching the cage there). While touching, every sample adds
 ``w = w_r w_n`` and the yaw to a confidence-weighted circular mean (the wall yaw); the yaw target
 is the chosen face's yaw before contact, then the measured yaw (the contact squares the face up)
 and, once ``WALL_YAW_WEIGHT_FRAC`` (a fifth) of ``W_min`` is in, the weighted mean. ``ready`` when
@@ -42,6 +46,8 @@ from companion.modes.shaper import KinState, Quat, Vec2, Vec3, f_ext_ned, law_sh
 _STATUS = {"ready": ModeStatus.DONE, "no_contact": ModeStatus.NO_CONTACT, "passed": ModeStatus.PASSED,
            "failed": ModeStatus.FAILED}
 TOUCH_RELEASE_FRAC = 0.5  # touching ends below this fraction of f_touch (hysteresis)
+PRESS_TOUCH_FRAC = 1.25  # touching, the push integral holds the measured force along n at this many f_touch ...
+PUSH_TOUCHING_BOUND = 2.0  # ... with the push (beyond the wind) up to this many times the push bound
 WALL_YAW_WEIGHT_FRAC = 0.2  # the wall-yaw mean steers the normal and the yaw once this fraction of W_min is in
 KIN_POINTS_PER_CHORD = 8  # the touching path is kept as points this many to the chord length
 KIN_MIN_WEIGHT = 0.5  # a touching sample joins the path's chord at this approach weight w = w_r w_n (w_m) or more
@@ -246,9 +252,21 @@ class Approach:
             v_ref = c.v_app_m_s + clamp(gap - self.slow_gap_m, 0.0, max(c.v_far_m_s - c.v_app_m_s, 0.0))
         e_vn = -v_ref - v_n
         a_push = self.f_push_eff_n / m
-        if not self.touching and c.push_integral_tau_s > 0.0 and v_ref <= c.v_app_m_s:  # in the slow zone only
-            self._i_n = clamp(self._i_n + max(dt, 0.0) * c.kv_1_s / c.push_integral_tau_s * e_vn, -a_push, 0.0)
-        a_n = clamp(c.kv_1_s * e_vn + self._i_n, -a_push, c.a_max_m_s2)
+        a_lim = a_push
+        if c.push_integral_tau_s > 0.0:
+            if self.touching:
+                # pressed on the wall: the integral holds the measured force along n at the press force, so the
+                # wind's error (the held estimate against the gust now) does not leave the touch flickering at its
+                # threshold; the command may then push up to twice the bound beyond the wind it counteracts
+                a_lim = PUSH_TOUCHING_BOUND * a_push
+                f_n = (self.n[0] * f[0] + self.n[1] * f[1]) if f is not None else 0.0
+                f_press = min(PRESS_TOUCH_FRAC * self.f_touch_eff_n, self.f_push_eff_n)
+                self._i_n = clamp(self._i_n + max(dt, 0.0) / c.push_integral_tau_s * (f_n - f_press) / m, -a_lim, 0.0)
+            elif v_ref <= c.v_app_m_s:  # in the slow zone only
+                self._i_n = clamp(self._i_n + max(dt, 0.0) * c.kv_1_s / c.push_integral_tau_s * e_vn, -a_push, 0.0)
+            else:
+                self._i_n = clamp(self._i_n, -a_push, 0.0)
+        a_n = clamp(c.kv_1_s * e_vn + self._i_n, -a_lim, c.a_max_m_s2)
         # tangential: hold, then move in the sliding direction while touching
         s_t = tx * p_ned[0] + ty * p_ned[1]
         a = 1.0 - math.exp(-max(dt, 0.0) / c.tau_tan_s)

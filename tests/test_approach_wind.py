@@ -1,0 +1,146 @@
+"""Session 16: APPROACH in a gusty wind. The wind is learned while the face is clear of the contact point's plane
+(what it learns away from the wall capped at the push bound), and, touching, the push integral holds the measured
+force along the normal at the press force. Pure-core unit tests (no simulator)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from companion.config import ApproachConfig, CompanionConfig, load_vehicle
+from companion.estimation.disturbance import WorldDisturbance
+from companion.estimation.wrench import WrenchEstimate
+from companion.maths.rotations import q_rotate_inv
+from companion.maths.vehicle import GRAVITY_M_S2, thrust_curve
+from companion.modes.approach import PRESS_TOUCH_FRAC, PUSH_TOUCHING_BOUND, Approach
+from companion.modes.interface import ContactMode, ModeInputs
+from companion.modes.shaper import KinState
+from companion.types import AttitudeCommand
+
+ROOT = Path(__file__).resolve().parents[1]
+VEH = load_vehicle(ROOT / "config/x8_coaxial.yaml")
+CURVE = thrust_curve(VEH)
+W = VEH.mass_kg * GRAVITY_M_S2
+DT = 0.004
+Z = -1.5
+Q0 = (1.0, 0.0, 0.0, 0.0)
+V0 = (0.0, 0.0, 0.0)
+N_WALL = (-1.0, 0.0)  # the wall is the plane x = 2, its normal into the vehicle -x; the X8's +x face is 0.4 m ahead
+CP = (2.0, 0.0)
+
+
+def est_ned(f_ned, t: float = 0.0) -> WrenchEstimate:
+    f = q_rotate_inv(Q0, f_ned)
+    return WrenchEstimate(t, f, V0, f, V0, V0, W, "esc", True, True, True)
+
+
+def activated(x: float, cp=CP, cfg: ApproachConfig | None = None) -> Approach:
+    a = Approach(VEH, cfg)
+    assert a.activate(0.0, KinState((x, 0.0, Z), V0, Q0), AttitudeCommand(Q0, CURVE.normalized(W), W, 0.0), N_WALL, 1,
+                      contact_point_xy=cp)
+    return a
+
+
+def step(a: Approach, t: float, x: float, est=None):
+    return a.update(t, ModeInputs(DT, (x, 0.0, Z), V0, Q0, V0, est, None)).diag
+
+
+# ------------------------------------------------------------------ clear of the plane
+def test_clear_only_farther_than_learn_gap_from_the_contact_points_plane() -> None:
+    """The face's gap to the plane x = 2 is 1.6 - x on the X8; learn_gap_cage 1 cage half size is 0.4 m."""
+    gap = ApproachConfig().learn_gap_cage * 0.5 * VEH.cage.size_m[0]
+    for x, clear in ((0.5, True), (1.6 - gap - 0.02, True), (1.6 - gap + 0.02, False), (1.55, False)):
+        a = activated(x)
+        assert a.clear is clear, x
+        step(a, DT, x)
+        assert a.clear is clear, x
+    assert not activated(0.5, cp=None).clear  # no contact point: no plane, nothing is known to be clear
+    assert not activated(0.5, cfg=ApproachConfig(learn_gap_cage=0.0)).clear  # off
+
+
+def test_not_clear_once_failed_or_on_bad_input() -> None:
+    a = activated(0.5)
+    step(a, DT, float("nan"))
+    assert not a.clear
+    assert not Approach(VEH).clear  # never activated
+
+
+# ------------------------------------------------------------------ the learned wind, capped
+def test_cap_along_bounds_only_what_points_along_the_direction() -> None:
+    d = WorldDisturbance(0.5)
+    d.start((0.0, 0.0, 0.0))
+    d.d_n, d.d_e = -3.0, 0.5
+    d.cap_along(N_WALL, (0.0, 0.0, 0.0), 1.0)
+    assert (d.d_n, d.d_e) == pytest.approx((-1.0, 0.5))  # 3 N along n capped at 1 N; the tangential part kept
+    d.d_n = 3.0
+    d.cap_along(N_WALL, (0.0, 0.0, 0.0), 1.0)
+    assert d.d_n == 3.0  # toward the wall: not capped
+    d.d_n = -1.5
+    d.cap_along(N_WALL, (-1.0, 0.0, 0.0), 1.0)
+    assert d.d_n == -1.5  # within the limit beyond the reference
+
+
+class _Det:
+    in_contact = False
+
+
+def _learned(clear: bool, fx: float, n_samples: int = 1000) -> float:
+    from companion.config import Mission, Waypoint
+    from companion.modes.pipeline import ContactPipeline
+    mission = Mission(contact_policy="slide", waypoints=[Waypoint(position_m=(0.0, 0.0, Z), speed_m_s=1.0),
+                                                         Waypoint(position_m=(6.0, 0.0, Z), speed_m_s=1.0)])
+    pl = ContactPipeline(VEH, mission, CompanionConfig())
+    pl.disturbance.start((0.0, 0.0, 0.0))
+    pl.manager.mode = ContactMode.APPROACH
+    ap = pl.manager.approach
+    ap.clear, ap.n, ap.f_push_eff_n = clear, N_WALL, 1.0
+    z = (0.0, 0.0, 0.0)
+    for k in range(n_samples):
+        pl._raw_est = WrenchEstimate(1.0 + DT * k, (fx, 0.0, 0.0), z, (fx, 0.0, 0.0), z, z, W, "esc", True, True)
+        pl._learn_disturbance(DT, _Det(), Q0)
+    return pl.disturbance.d_ned[0]
+
+
+def test_approach_learns_the_wind_only_while_clear_and_caps_what_looks_like_the_wall() -> None:
+    """Clear of the plane: a gust toward the wall (+x) is learned in full, one away from it (-x, as the wall's
+    reaction would be) only up to the push bound beyond the wind APPROACH began with; not clear: held."""
+    assert _learned(True, 3.0) == pytest.approx(3.0, abs=0.05)
+    assert _learned(True, -3.0) == pytest.approx(-1.0, abs=1e-9)
+    assert _learned(False, 3.0) == 0.0 and _learned(False, -3.0) == 0.0
+
+
+# ------------------------------------------------------------------ the press, touching
+def _push_after(f_n: float, seconds: float) -> tuple[float, Approach]:
+    """At the wall (face on the plane), the estimate reading ``f_n`` along n (a force into the vehicle, -x):
+    the commanded force toward the wall (N, +x) after ``seconds``."""
+    a = activated(1.6)
+    d = None
+    for k in range(1, int(seconds / DT)):
+        d = step(a, k * DT, 1.6, est_ned((-f_n, 0.0, 0.0), k * DT))
+    return d.F_ned[0], a
+
+
+def test_touching_the_push_holds_the_measured_force_at_the_press_force() -> None:
+    """A touch read below the press force (the wind's error takes part of the push) makes the integral push on,
+    beyond the push bound but within PUSH_TOUCHING_BOUND of it; one read above it eases the push off."""
+    c = ApproachConfig()
+    f_touch, f_push = c.f_touch_mg * W, c.f_push_max_mg * W
+    f_press = PRESS_TOUCH_FRAC * f_touch
+    assert f_touch < f_press < f_push
+    light, a = _push_after(0.5 * (f_touch + f_press), 20.0)
+    assert a.touching
+    assert f_push < light <= PUSH_TOUCHING_BOUND * f_push + 1e-6
+    p_term = VEH.mass_kg * c.kv_1_s * c.v_app_m_s  # the speed loop's push at rest on the wall
+    hard, a = _push_after(2.0 * f_press, 20.0)
+    assert a.touching and hard == pytest.approx(p_term, rel=0.05)
+
+
+def test_released_the_push_is_back_within_its_bound() -> None:
+    """After a touch the integral built up beyond the push bound, a release (nothing read) brings the command back
+    within the bound at once."""
+    c = ApproachConfig()
+    f_touch, f_push = c.f_touch_mg * W, c.f_push_max_mg * W
+    _, a = _push_after(0.5 * (f_touch + PRESS_TOUCH_FRAC * f_touch), 20.0)
+    d = step(a, 20.0, 1.6, est_ned((0.0, 0.0, 0.0), 20.0))
+    assert not a.touching and d.F_ned[0] <= f_push + 1e-6
