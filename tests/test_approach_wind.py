@@ -59,6 +59,19 @@ def test_clear_only_farther_than_learn_gap_from_the_contact_points_plane() -> No
     assert not activated(0.5, cfg=ApproachConfig(learn_gap_cage=0.0)).clear  # off
 
 
+def test_not_clear_once_touched_in_this_activation() -> None:
+    """A touch, however far from the plane (a normal tens of degrees off puts the plane wrong by more than the
+    learning gap a cage length along the wall), ends the learning for the activation: from then on the wall may be
+    anywhere near, and a wall learned as wind would be pushed on without bound."""
+    a = activated(0.5)
+    assert a.clear
+    step(a, DT, 0.5, est_ned((-(ApproachConfig().f_touch_mg * W + 1.0), 0.0, 0.0)))
+    assert a.touching and not a.clear
+    for k in range(2, 200):
+        step(a, k * DT, 0.5, est_ned((0.0, 0.0, 0.0)))
+    assert not a.touching and not a.clear
+
+
 def test_not_clear_once_failed_or_on_bad_input() -> None:
     a = activated(0.5)
     step(a, DT, float("nan"))

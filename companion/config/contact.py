@@ -146,11 +146,12 @@ class ApproachConfig(OutputStageConfig):
     # (1 m/s per m of gap beyond the slow zone); v_far_m_s = v_app_m_s turns it off
     v_far_m_s: Positive = 0.4
     slow_gap_cage: NonNeg = 1.0
-    # the world disturbance (wind) is learned while the face is farther than this (cage half sizes) from the
-    # contact point's plane, as in free flight: a gust the held wind no longer follows otherwise reads as a
-    # touch a metre short of the wall and holds the vehicle there. What it learns along the normal, away from
-    # the wall (a wall's reaction looks so), is capped at the push bound, so a wall met short of its plane and
-    # learned as wind presses with at most twice the push bound (0: off; held as in the other contact modes)
+    # before the activation's first touch, the world disturbance (wind) is learned while the face is farther
+    # than this (cage half sizes) from the contact point's plane, as in free flight: a gust the held wind no
+    # longer follows otherwise reads as a touch a metre short of the wall and holds the vehicle there. A touch
+    # ends it (the plane of a normal 30 deg off is wrong by more than this a cage length along the wall); what
+    # it learns along the normal away from the wall (as a wall's reaction would be) is capped at the push bound
+    # (0: off; held as in the other contact modes)
     learn_gap_cage: NonNeg = 1.0
     # not touching, this far (cage half sizes) beyond the last touch along the normal and, when the contact point
     # is known, beyond its plane too (before any touch, the plane alone; a touch short of the plane can be a gust):

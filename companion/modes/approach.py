@@ -5,8 +5,8 @@
 both at least a multiple of the free-air force std the wind leaves, ``ModeInputs.f_noise_n``),
 then a tangential speed ``s v_tan`` in the sliding direction; touching, the push integral holds the measured
 force along ``n`` at ``PRESS_TOUCH_FRAC`` of the touch force (the held wind's error no longer leaves the touch
-flickering at its threshold), the push then bounded by ``PUSH_TOUCHING_BOUND`` times ``f_push_max_mg``. While the
-face is more than ``learn_gap_cage`` from the contact point's plane, ``clear`` tells the pipeline to learn the
+flickering at its threshold), the push then bounded by ``PUSH_TOUCHING_BOUND`` times ``f_push_max_mg``. Until the
+first touch, while the face is more than ``learn_gap_cage`` from the contact point's plane, ``clear`` tells the pipeline to learn the
 wind (the obstacle cannot be touching the cage there). While touching, every sample adds
 ``w = w_r w_n`` and the yaw to a confidence-weighted circular mean (the wall yaw); the yaw target
 is the chosen face's yaw before contact, then the measured yaw (the contact squares the face up)
@@ -414,9 +414,9 @@ class Approach:
                 self.status = "approaching" if self.mean.total_weight <= 0.0 else "touching"
 
     def _clear_of_plane(self, p_ned: Sequence[float]) -> bool:
-        """The face is more than ``learn_gap_m`` short of the contact point's plane (along the activation normal);
-        False when the contact point is unknown."""
-        if self._plane is None or not self.learn_gap_m > 0.0:
+        """Not touched yet in this activation and the face more than ``learn_gap_m`` short of the contact point's
+        plane (along the activation normal); False when the contact point is unknown."""
+        if self._plane is None or not self.learn_gap_m > 0.0 or self.touching or self._p_touch is not None:
             return False
         na = self._n_act
         return na[0] * p_ned[0] + na[1] * p_ned[1] - self._plane - self.face_half_m > self.learn_gap_m
