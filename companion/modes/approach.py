@@ -213,7 +213,6 @@ class Approach:
             return None, diag
         if not math.isfinite(sum(p_ned) + sum(v_ned) + sum(q_ned_frd) + sum(omega_frd) + dt + t):
             return None, diag
-        self.clear = self._clear_of_plane(p_ned)
         m = self.m
         (nx, ny), (tx, ty) = self.n, self.t_xy
         v_n = nx * v_ned[0] + ny * v_ned[1]
@@ -234,6 +233,7 @@ class Approach:
         Fy = m * (a_n * ny + a_t * ty)
         cmd, F = self.out.emit(t, Fx, Fy, m * (az - GRAVITY_M_S2), q_ned_frd)
         self._update_status(t, p_ned, (nx, ny), yaw, wy, omega_frd, v_t, f)
+        self.clear = self._clear_of_plane(p_ned)
         diag.f_n, diag.v_n, diag.v_t, diag.w, diag.sum_w = f_n, v_n, v_t, w, self.mean.total_weight
         diag.wall_yaw, diag.F_ned, diag.status = wy, F, self.status
         return cmd, diag
