@@ -13,7 +13,7 @@ from companion.estimation.disturbance import WorldDisturbance
 from companion.estimation.wrench import WrenchEstimate
 from companion.maths.rotations import q_rotate_inv
 from companion.maths.vehicle import GRAVITY_M_S2, thrust_curve
-from companion.modes.approach import PRESS_TOUCH_FRAC, PUSH_TOUCHING_BOUND, Approach
+from companion.modes.approach import PRESS_TOUCH_FRAC, PUSH_TOUCHING_BOUND, TOUCH_RELEASE_FRAC, Approach
 from companion.modes.interface import ContactMode, ModeInputs
 from companion.modes.shaper import KinState
 from companion.types import AttitudeCommand
@@ -125,12 +125,14 @@ def test_approach_learns_the_wind_only_while_clear_and_caps_what_looks_like_the_
 
 # ------------------------------------------------------------------ the press, touching
 def _push_after(f_n: float, seconds: float) -> tuple[float, Approach]:
-    """At the wall (face on the plane), the estimate reading ``f_n`` along n (a force into the vehicle, -x):
-    the commanded force toward the wall (N, +x) after ``seconds``."""
+    """At the wall (face on the plane), the estimate reading 1.1 f_touch along n (a force into the vehicle, -x) for
+    0.1 s (touching), then ``f_n``: the commanded force toward the wall (N, +x) after ``seconds``."""
     a = activated(1.6)
     d = None
+    f_touch = ApproachConfig().f_touch_mg * W
     for k in range(1, int(seconds / DT)):
-        d = step(a, k * DT, 1.6, est_ned((-f_n, 0.0, 0.0), k * DT))
+        f = 1.1 * f_touch if k * DT < 0.1 else f_n
+        d = step(a, k * DT, 1.6, est_ned((-f, 0.0, 0.0), k * DT))
     return d.F_ned[0], a
 
 
@@ -140,8 +142,8 @@ def test_touching_the_push_holds_the_measured_force_at_the_press_force() -> None
     c = ApproachConfig()
     f_touch, f_push = c.f_touch_mg * W, c.f_push_max_mg * W
     f_press = PRESS_TOUCH_FRAC * f_touch
-    assert f_touch < f_press < f_push
-    light, a = _push_after(0.5 * (f_touch + f_press), 20.0)
+    assert TOUCH_RELEASE_FRAC * f_touch < 0.75 * f_press and f_press < f_push
+    light, a = _push_after(0.75 * f_press, 20.0)
     assert a.touching
     assert f_push < light <= PUSH_TOUCHING_BOUND * f_push + 1e-6
     p_term = VEH.mass_kg * c.kv_1_s * c.v_app_m_s  # the speed loop's push at rest on the wall
@@ -154,6 +156,31 @@ def test_released_the_push_is_back_within_its_bound() -> None:
     within the bound at once."""
     c = ApproachConfig()
     f_touch, f_push = c.f_touch_mg * W, c.f_push_max_mg * W
-    _, a = _push_after(0.5 * (f_touch + PRESS_TOUCH_FRAC * f_touch), 20.0)
+    _, a = _push_after(0.75 * PRESS_TOUCH_FRAC * f_touch, 20.0)
     d = step(a, 20.0, 1.6, est_ned((0.0, 0.0, 0.0), 20.0))
     assert not a.touching and d.F_ned[0] <= f_push + 1e-6
+
+
+# ------------------------------------------------------------------ stalled touching
+def test_a_stalled_touch_reverses_the_sliding_direction() -> None:
+    """Touching, held still (a second wall ahead in a corner): after stall_s the sliding direction reverses and
+    the tangential command turns round; moving along the wall, it never does."""
+    c = ApproachConfig()
+    f = est_ned((-(c.f_touch_mg * W + 1.0), 0.0, 0.0))
+    a = activated(1.6)
+    s0 = a.s
+    d = None
+    for k in range(1, int((c.stall_s + 0.5) / DT)):
+        d = step(a, k * DT, 1.6, f)
+    assert a.touching and a.s == -s0 and a.reversals == 1
+    k0 = int((c.stall_s + 0.5) / DT)
+    for k in range(k0, k0 + int(1.0 / DT)):
+        d = step(a, k * DT, 1.6, f)
+    t_xy = a.t_xy
+    assert (d.F_ned[0] * t_xy[0] + d.F_ned[1] * t_xy[1]) * a.s > 0.0  # pushing the new way
+    b = activated(1.6)
+    y = 0.0
+    for k in range(1, int(3 * c.stall_s / DT)):
+        y += b.s * c.v_tan_m_s * DT * b.t_xy[1]
+        b.update(k * DT, ModeInputs(DT, (1.6, y, Z), V0, Q0, V0, f, None))
+    assert b.reversals == 0

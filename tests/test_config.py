@@ -248,7 +248,7 @@ _NEW_IN_14 = (("estimator", "world_disturbance"), ("estimator", "disturbance_tau
               ("slide", "f_t_int_max_mg"), ("slide", "pass_force_frac"), ("slide", "pass_force_tau_s"),
               ("slide", "trust_confidence"), ("slide", "psi_reset_trusted_rad"), ("approach", "kinematic_normal"),
               ("approach", "yaw_mean_tau_s"), ("approach", "kin_travel_cage"), ("approach", "kin_max_dev_rad"),
-              ("approach", "v_far_m_s"), ("approach", "slow_gap_cage"), ("approach", "pass_gap_cage"), ("approach", "learn_gap_cage"),
+              ("approach", "v_far_m_s"), ("approach", "slow_gap_cage"), ("approach", "pass_gap_cage"), ("approach", "learn_gap_cage"), ("approach", "stall_s"), ("approach", "stall_progress_cage"),
               ("detector", "noise_floor_min_mg"), ("detector", "flight_noise_hold_s"))
 
 

@@ -17,7 +17,7 @@ from companion.estimation.disturbance import WorldDisturbance
 from companion.estimation.wrench import WrenchEstimate
 from companion.maths.rotations import q_from_euler, q_rotate_inv
 from companion.maths.vehicle import GRAVITY_M_S2, thrust_curve
-from companion.modes.approach import Approach
+from companion.modes.approach import PUSH_TOUCHING_BOUND, Approach
 from companion.modes.interface import ModeInputs
 from companion.modes.shaper import KinState
 from companion.modes.slide import Slide
@@ -102,8 +102,9 @@ def test_slide_presses_above_the_noise_with_its_bound_in_proportion() -> None:
 # ------------------------------------------------------------------ integrals against static friction
 def test_approach_tangential_integral_grows_while_stuck_and_is_bounded() -> None:
     """Touching and held still (static friction): the tangential force grows from the velocity loop's
-    m kv v_tan to at most m (kv v_tan + f_push / m); with the integral off it stays."""
-    c = ApproachConfig()
+    m kv v_tan to at most m (kv v_tan + PUSH_TOUCHING_BOUND f_push / m), within m a_max; with the integral off it stays. (The stall
+    reversal off.)"""
+    c = ApproachConfig(stall_s=0.0)
     est = est_ned((-4.0, 0.0, 0.0))
 
     def f_tan(cfg, seconds):
@@ -116,10 +117,11 @@ def test_approach_tangential_integral_grows_while_stuck_and_is_bounded() -> None
 
     m = VEH.mass_kg
     loop = m * c.kv_1_s * c.v_tan_m_s
-    assert f_tan(ApproachConfig(push_integral_tau_s=0.0), 4.0) == pytest.approx(loop, rel=0.05)
+    assert f_tan(ApproachConfig(push_integral_tau_s=0.0, stall_s=0.0), 4.0) == pytest.approx(loop, rel=0.05)
     f1, f8 = f_tan(c, 1.5), f_tan(c, 8.0)
     assert loop * 1.5 < f1 < f8
-    assert f8 == pytest.approx(loop + c.f_push_max_mg * W, rel=0.05)
+    # touching, the tangential integral may go as far as the push (the friction grows with the press), within a_max
+    assert f8 == pytest.approx(min(loop + PUSH_TOUCHING_BOUND * c.f_push_max_mg * W, m * c.a_max_m_s2), rel=0.05)
 
 
 def test_slide_tangential_integral_grows_while_stalled_and_is_bounded() -> None:

@@ -140,6 +140,11 @@ class ApproachConfig(OutputStageConfig):
     k_fric: NonNeg = 0.5
     f_fric_max_mg: NonNeg = 0.068  # 5.0 N on the X8
     alpha_v: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.5  # tangential motion valid if s v_t > alpha_v v_tan
+    # touching without getting ready and less than stall_progress_cage cage half sizes along the sliding direction
+    # in stall_s (a second wall ahead in a concave corner, the tangential integral at its bound): the sliding
+    # direction is reversed (SLIDE then chooses its own, and reverses when blocked); 0: off
+    stall_s: NonNeg = 4.0
+    stall_progress_cage: NonNeg = 0.2
     max_travel_cage: Positive = 6.25  # toward the wall without touching -> no_contact (2.5 m on the X8)
     # the way back to the wall before the first touch: v_app_m_s within slow_gap_cage cage half sizes of the
     # contact point's plane (the face's distance to it along the normal), faster farther out, up to v_far_m_s

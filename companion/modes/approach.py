@@ -46,7 +46,7 @@ from companion.modes.shaper import KinState, Quat, Vec2, Vec3, f_ext_ned, law_sh
 _STATUS = {"ready": ModeStatus.DONE, "no_contact": ModeStatus.NO_CONTACT, "passed": ModeStatus.PASSED,
            "failed": ModeStatus.FAILED}
 TOUCH_RELEASE_FRAC = 0.5  # touching ends below this fraction of f_touch (hysteresis)
-PRESS_TOUCH_FRAC = 1.25  # touching, the push integral holds the measured force along n at this many f_touch ...
+PRESS_TOUCH_FRAC = 1.0  # touching, the push integral holds the measured force along n at this many f_touch ...
 PUSH_TOUCHING_BOUND = 2.0  # ... with the push (beyond the wind) up to this many times the push bound
 WALL_YAW_WEIGHT_FRAC = 0.2  # the wall-yaw mean steers the normal and the yaw once this fraction of W_min is in
 KIN_POINTS_PER_CHORD = 8  # the touching path is kept as points this many to the chord length
@@ -121,6 +121,10 @@ class Approach:
         self._plane: float | None = None  # n_act . (contact point): the obstacle's plane before the first touch
         self._p_touch: Vec2 | None = None  # the last touching sample's position (NED x, y)
         self.pass_gap_m = c.pass_gap_cage * sc.cage_half_m
+        self.stall_progress_m = c.stall_progress_cage * sc.cage_half_m
+        self._stall_t0 = 0.0  # touching: when the current stall window began (s) ...
+        self._stall_s0: float | None = None  # ... and the tangential position then (m; None: not touching)
+        self.reversals = 0  # of the sliding direction in this activation (stalled)
 
     def activate(self, t: float, state: KinState, prev_cmd: AttitudeCommand | None, wall_normal_xy: Sequence[float],
                  direction: int, face: str | None = None, z_hold: float | None = None,
@@ -157,6 +161,8 @@ class Approach:
         self._i_n = 0.0
         self._i_t = 0.0
         self._t0 = t
+        self._stall_s0 = None
+        self.reversals = 0
         self.z_hold = p[2] if z_hold is None else z_hold
         self.out.start(t, prev_cmd, state.q_ned_frd)
         self.status = "approaching"
@@ -234,6 +240,7 @@ class Approach:
         cmd, F = self.out.emit(t, Fx, Fy, m * (az - GRAVITY_M_S2), q_ned_frd)
         self._update_status(t, p_ned, (nx, ny), yaw, wy, omega_frd, v_t, f)
         self.clear = self._clear_of_plane(p_ned)
+        self._stall(t, p_ned)
         diag.f_n, diag.v_n, diag.v_t, diag.w, diag.sum_w = f_n, v_n, v_t, w, self.mean.total_weight
         diag.wall_yaw, diag.F_ned, diag.status = wy, F, self.status
         return cmd, diag
@@ -280,7 +287,7 @@ class Approach:
         if c.push_integral_tau_s > 0.0:
             if self.touching:
                 self._i_t = clamp(self._i_t + max(dt, 0.0) * c.kv_1_s / c.push_integral_tau_s * (self._vt_ref - v_t),
-                                  -a_push, a_push)
+                                  -a_lim, a_lim)  # the friction grows with the press: as far as the push may go
             else:  # released: it bleeds off (the tangential position hold is on again)
                 self._i_t *= math.exp(-max(dt, 0.0) / c.push_integral_tau_s)
         a_t = clamp(c.kv_1_s * (self._vt_ref - v_t) + self._i_t, -c.a_max_m_s2, c.a_max_m_s2)
@@ -412,6 +419,22 @@ class Approach:
                 self.status = "no_contact"
             else:
                 self.status = "approaching" if self.mean.total_weight <= 0.0 else "touching"
+
+    def _stall(self, t: float, p_ned: Vec3) -> None:
+        """Touching and not ready: less than ``stall_progress_m`` along ``s t`` in ``stall_s`` reverses ``s`` (the
+        tangential integral and speed reference start again from zero)."""
+        c = self.cfg
+        if self.status != "touching" or not self.touching or not c.stall_s > 0.0:
+            self._stall_s0 = None
+            return
+        s_t = self.t_xy[0] * p_ned[0] + self.t_xy[1] * p_ned[1]
+        if self._stall_s0 is None or self.s * (s_t - self._stall_s0) >= self.stall_progress_m:
+            self._stall_t0, self._stall_s0 = t, s_t
+        elif t - self._stall_t0 > c.stall_s:
+            self.s = -self.s
+            self._i_t = self._vt_ref = 0.0
+            self._stall_t0, self._stall_s0 = t, s_t
+            self.reversals += 1
 
     def _clear_of_plane(self, p_ned: Sequence[float]) -> bool:
         """Not touched yet in this activation and the face more than ``learn_gap_m`` short of the contact point's
