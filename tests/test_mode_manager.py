@@ -606,6 +606,23 @@ def test_limits_cover_the_documented_modes() -> None:
 
 
 # --------------------------------------------------------------------------- policies of the units
+def test_the_heading_before_the_episodes_contact_breaks_a_near_tie_of_the_slide_direction() -> None:
+    """The final waypoint 2.6 m behind the wall (normal (-1, 0), t = (0, -1)) and 0.3 m along +y (7 deg off straight
+    behind): without a heading the target's side (-1); flown toward -y before the contact, the way the path headed
+    (+1). The heading is the free-flight velocity of the sample before the onset, kept for the episode."""
+    mgr, _ = manager()
+    mgr.mission = Mission(waypoints=[Waypoint(position_m=(P[0] + 2.6, P[1] + 0.3, -1.5), speed_m_s=1.0)])
+    assert mgr.heading_xy is None and mgr.slide_direction(P, (-1.0, 0.0)) == -1
+    out = PipelineOut()
+    mgr.step(1.0, ModeInputs(DT, P, (0.8, -0.6, 0.0), Q0, V0, None, None, LAST), False, ref(), out)
+    out = PipelineOut()
+    mgr.step(1.0 + DT, ModeInputs(DT, P, (0.0, 0.0, 0.0), Q0, V0, None, None, LAST), True, ref(), out, "force")
+    assert mgr.mode == M.STABILIZE and mgr.heading_xy == pytest.approx((0.8, -0.6))
+    assert mgr.slide_direction(P, (-1.0, 0.0)) == 1
+    step(mgr, 1.0 + 2 * DT, mission_ref=ref())  # a contact mode: the heading stays the episode's
+    assert mgr.heading_xy == pytest.approx((0.8, -0.6))
+
+
 @pytest.mark.parametrize("final_y, expected", [(3.0, -1), (-3.0, 1), (0.05, 1)])
 def test_slide_direction_toward_the_final_waypoint(final_y: float, expected: int) -> None:
     mgr, _ = manager()

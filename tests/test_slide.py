@@ -309,6 +309,26 @@ def test_slide_direction_helper() -> None:
     assert slide_direction(WALL.t_xy, (1.6, 0.0), (1.6, -0.05)) == 1
 
 
+def test_slide_direction_takes_the_paths_heading_for_a_target_nearly_straight_behind() -> None:
+    """WALL: t = (0, -1), the vehicle at x = 1.6, the wall at 2. A target 2.7 m behind the vehicle's line and 0.5 m
+    along -t (10.5 deg off straight behind, within SLIDE_DIRECTION_TIE_BEARING_RAD): the heading the path had
+    before the impact decides (+y heading: along -t); at 30 deg the target's side does; a heading square to the
+    wall (less than HEADING_MIN along it), or none, leaves the target's side too."""
+    from companion.modes.slide import SLIDE_DIRECTION_TIE_BEARING_RAD
+    p = (1.6, 0.0)
+    near = (1.6 + 2.7, -0.5)  # along +t (-y): +1 by the target alone
+    assert math.degrees(math.atan2(0.5, 2.7)) < math.degrees(SLIDE_DIRECTION_TIE_BEARING_RAD)
+    assert slide_direction(WALL.t_xy, p, near) == 1
+    assert slide_direction(WALL.t_xy, p, near, (0.6, 0.8)) == -1  # the path headed +y: -t
+    assert slide_direction(WALL.t_xy, p, near, (0.6, -0.8)) == 1
+    assert slide_direction(WALL.t_xy, p, near, (1.0, 0.05)) == 1  # no heading along the wall: the target's side
+    far = (1.6 + 2.7, -2.7 * math.tan(math.radians(30.0)))
+    assert slide_direction(WALL.t_xy, p, far, (0.6, 0.8)) == 1  # clearly to one side: the target's
+    # straight behind: the heading, else the +1 tie-break
+    assert slide_direction(WALL.t_xy, p, (4.3, 0.0), (0.6, 0.8)) == -1
+    assert slide_direction(WALL.t_xy, p, (4.3, 0.0), (1.0, 0.0)) == 1
+
+
 def test_face_offset_is_half_the_cage_unless_set() -> None:
     quad = load_vehicle(ROOT / "config/quad_x.yaml")
     assert Slide(quad).face_offset_m == 0.5 * quad.cage.size_m[0] == 0.25

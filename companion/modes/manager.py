@@ -34,7 +34,7 @@ from companion.modes.interface import ContactMode, ModeInputs, ModeOutput, ModeS
 from companion.modes.rejoin import RejoinPlanner
 from companion.modes.resume import Resume
 from companion.modes.retreat import Retreat
-from companion.modes.shaper import KinState
+from companion.modes.shaper import KinState, Vec2
 from companion.modes.slide import Slide, slide_direction
 from companion.modes.stabilize import Hold, Stabilizer
 from companion.modes.transitions import (AFTER_STABILIZE, FAILURES, HANDBACK_POLICIES, LIMITS, MAX_RETREAT_CONTACTS,
@@ -44,6 +44,7 @@ from companion.modes.wallfeed import WallMapFeeder
 M = ContactMode
 SLIDE_DIAG_PERIOD_S = 0.5  # the slide_diag event at most this often (FC time)
 DETOUR_BACKOFF_TOL_M = 0.1  # the detour's back-off leg is over this close to its clearance
+HEADING_MIN_SPEED_M_S = 0.1  # slower than this before a contact, the vehicle had no heading (hovering)
 _RANK = {m: i for i, m in enumerate(ORDER)}
 
 
@@ -77,6 +78,11 @@ class ModeManager:
         self.direction = 1
         self.next_slide_diag = -math.inf
         self.reversed = False  # SLIDE reversed once in this episode
+        # the unit horizontal velocity the vehicle had in free flight (NOMINAL, RESUME) just before the episode's
+        # contact, None below HEADING_MIN_SPEED_M_S: the path's way along a wall whose far side the goal is
+        # straight behind (slide_direction's tie-break)
+        self.heading_xy: Vec2 | None = None
+        self._v_free_xy: Vec2 = (0.0, 0.0)
         self.detours = 0  # detours started in this mission
         self._backoff: tuple | None = None  # the detour's first leg: (contact point xy, normal xy, clearance m, end s)
         self.detour_clearance_m = cage_half_diagonal_m(vehicle.cage.size_m) + cfg.pipeline.detour_margin_m
@@ -95,6 +101,8 @@ class ModeManager:
     def step(self, now: float, inp: ModeInputs, onset: bool, mission_ref: MissionReference | None,
              out: PipelineOut, onset_channel: str | None = None) -> None:
         state = KinState(inp.p_ned, inp.v_ned, inp.q_ned_frd, inp.omega_frd)
+        if not onset and self.mode in (M.NOMINAL, M.RESUME):
+            self._v_free_xy = (inp.v_ned[0], inp.v_ned[1])
         if onset and self.takes_fresh_contact(onset_channel, inp.p_ned, now):
             rule = ON_CONTACT[self.mode]
             if self.mode == M.RETREAT:
@@ -104,6 +112,9 @@ class ModeManager:
                 self._set_mode(now, M.STABILIZE, out, rule.why)
                 self.retreat_contacts = 0
                 self.reversed = False
+                vx, vy = self._v_free_xy
+                sp = math.hypot(vx, vy)
+                self.heading_xy = (vx / sp, vy / sp) if sp >= HEADING_MIN_SPEED_M_S else None
             self.stabilizer.activate(now, state, inp.last_cmd)
         while self.mode != M.NOMINAL:
             mode = self.mode
@@ -222,8 +233,9 @@ class ModeManager:
 
     def slide_direction(self, p_ned, n_xy) -> int:
         """+1 / -1 along t = (-n_y, n_x) toward the remaining mission path (the final waypoint), by
-        :func:`companion.modes.slide.slide_direction` (a waypoint straight behind the wall: +1)."""
-        return slide_direction((-n_xy[1], n_xy[0]), p_ned, self.mission.waypoints[-1].position_m)
+        :func:`companion.modes.slide.slide_direction` (a waypoint within 20 deg of straight behind the wall: the way
+        the vehicle was heading before the episode's contact; without a heading, straight behind: +1)."""
+        return slide_direction((-n_xy[1], n_xy[0]), p_ned, self.mission.waypoints[-1].position_m, self.heading_xy)
 
     def _enter_approach(self, now: float, state: KinState, prev: AttitudeCommand | None, out: PipelineOut,
                         n_xy, face: str, why: str) -> bool:

@@ -49,6 +49,13 @@ from companion.modes.shaper import (KinState, Quat, Vec2, Vec3, f_ext_ned, law_s
 _STATUS = {"passed": ModeStatus.DONE, "reset_to_approach": ModeStatus.RESET, "blocked": ModeStatus.BLOCKED}
 # the target lies within this of straight behind the wall (along the tangent): no side is shorter, +1
 SLIDE_DIRECTION_TIE_M = 0.1
+# ... or, with the heading the path had before the impact given, within this bearing of straight behind the wall
+# (from the vehicle, beyond the tie above): the way the path was heading along the wall decides. The vehicle's
+# own drift along the wall between the impact and the slide (RETREAT, APPROACH squaring up: up to a metre) is as
+# large as such a target's offset, and had flipped the side from run to run (session 16: seven two-wall runs
+# slid the second wall the long way after a few decimetres of drift)
+SLIDE_DIRECTION_TIE_BEARING_RAD = math.radians(20.0)
+HEADING_MIN = 0.1  # the heading decides only with at least this much of it along the wall (unit vector)
 
 
 @dataclass(slots=True)
@@ -67,11 +74,23 @@ class SlideDiag:
     status: str = "idle"
 
 
-def slide_direction(t_xy: Sequence[float], p_xy: Sequence[float], target_xy: Sequence[float]) -> int:
-    """+1 / -1 along the wall tangent ``t_xy`` from ``p_xy`` toward ``target_xy`` (NED, m); a target within
-    ``SLIDE_DIRECTION_TIE_M`` of straight behind the wall gives +1 (documented tie-break)."""
+def slide_direction(t_xy: Sequence[float], p_xy: Sequence[float], target_xy: Sequence[float],
+                    heading_xy: Sequence[float] | None = None) -> int:
+    """+1 / -1 along the wall tangent ``t_xy`` from ``p_xy`` toward ``target_xy`` (NED, m). A target within
+    ``SLIDE_DIRECTION_TIE_M`` of straight behind the wall gives +1 (documented tie-break); with ``heading_xy`` (the
+    unit horizontal direction the path had before the impact), a target within ``SLIDE_DIRECTION_TIE_BEARING_RAD``
+    of straight behind (or within the tie) takes the heading's side along the wall, when it has one."""
     tx, ty = t_xy
-    a = tx * (target_xy[0] - p_xy[0]) + ty * (target_xy[1] - p_xy[1])
+    dx, dy = target_xy[0] - p_xy[0], target_xy[1] - p_xy[1]
+    a = tx * dx + ty * dy
+    tie = SLIDE_DIRECTION_TIE_M
+    if heading_xy is not None:
+        behind = abs(ty * dx - tx * dy)  # |n . d|: the target's distance from the wall's line through p
+        tie = max(tie, math.tan(SLIDE_DIRECTION_TIE_BEARING_RAD) * behind)
+        if abs(a) < tie:
+            h = tx * heading_xy[0] + ty * heading_xy[1]
+            if abs(h) >= HEADING_MIN:
+                return 1 if h > 0.0 else -1
     if abs(a) < SLIDE_DIRECTION_TIE_M:
         return 1
     return 1 if a > 0.0 else -1
