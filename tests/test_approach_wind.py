@@ -1,31 +1,22 @@
 """Session 16: APPROACH in a gusty wind. The wind is learned while the face is clear of the contact point's plane
 (what it learns away from the wall capped at the push bound), and, touching, the push integral holds the measured
-force along the normal at the press force. Pure-core unit tests (no simulator)."""
+force along the normal at the press force; a stalled touch reverses the sliding direction. Pure-core unit tests (no
+simulator)."""
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import pytest
 
-from companion.config import ApproachConfig, CompanionConfig, load_vehicle
+from companion.config import ApproachConfig, CompanionConfig
 from companion.estimation.disturbance import WorldDisturbance
 from companion.estimation.wrench import WrenchEstimate
 from companion.maths.rotations import q_rotate_inv
-from companion.maths.vehicle import GRAVITY_M_S2, thrust_curve
 from companion.modes.approach import PRESS_TOUCH_FRAC, PUSH_TOUCHING_BOUND, TOUCH_RELEASE_FRAC, Approach
 from companion.modes.interface import ContactMode, ModeInputs
 from companion.modes.shaper import KinState
 from companion.types import AttitudeCommand
+from test_contact_noise import CURVE, DT, Q0, V0, VEH, W, Z  # the X8 and the sample interval of the session 11 tests
 
-ROOT = Path(__file__).resolve().parents[1]
-VEH = load_vehicle(ROOT / "config/x8_coaxial.yaml")
-CURVE = thrust_curve(VEH)
-W = VEH.mass_kg * GRAVITY_M_S2
-DT = 0.004
-Z = -1.5
-Q0 = (1.0, 0.0, 0.0, 0.0)
-V0 = (0.0, 0.0, 0.0)
 N_WALL = (-1.0, 0.0)  # the wall is the plane x = 2, its normal into the vehicle -x; the X8's +x face is 0.4 m ahead
 CP = (2.0, 0.0)
 
