@@ -207,7 +207,9 @@ def test_shim_exits_when_its_parent_is_killed(tmp_path: Path) -> None:
     gone_s = time.monotonic() - t0
     if _alive(shim_pid):
         os.kill(shim_pid, signal.SIGKILL)
-    assert gone_s < 1.0, gone_s
+    # promptly, not after the parent's 60 s: the shim polls every PARENT_POLL_S (0.1 s) and has PR_SET_PDEATHSIG;
+    # its shutdown (pybullet, the run's files) took 1.03 s beside a 2-worker campaign, so 3 s, not 1
+    assert gone_s < 3.0, gone_s
 
 
 def _alive(pid: int) -> bool:
