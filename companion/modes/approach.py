@@ -229,7 +229,7 @@ class Approach:
             self.touching = f_n > TOUCH_RELEASE_FRAC * self.f_touch_eff_n
         else:
             self.touching = f_n > self.f_touch_eff_n
-        a_n, a_t, az = self._accel(dt, p_ned, v_ned, v_n, v_t, f)
+        a_n, a_t, az = self._accel(dt, p_ned, v_ned, v_n, v_t, f, f_n)
         yaw = yaw_of(q_ned_frd)
         w = self._learn(dt, yaw, v_n, v_ned, omega_frd, f, est)
         self._kinematic(p_ned, f_n, w)
@@ -246,8 +246,8 @@ class Approach:
         return cmd, diag
 
     def _accel(self, dt: float, p_ned: Vec3, v_ned: Vec3, v_n: float, v_t: float,
-               f: Vec3 | None) -> tuple[float, float, float]:
-        """Normal, tangential and vertical acceleration demands (m/s^2)."""
+               f: Vec3 | None, f_n: float) -> tuple[float, float, float]:
+        """Normal, tangential and vertical acceleration demands (m/s^2); ``f_n``: the sample's external force along n."""
         c, m = self.cfg, self.m
         tx, ty = self.t_xy
         # normal: toward the wall at v_app, push bounded; before touching, the speed error's integral (at most
@@ -266,7 +266,6 @@ class Approach:
                 # wind's error (the held estimate against the gust now) does not leave the touch flickering at its
                 # threshold; the command may then push up to twice the bound beyond the wind it counteracts
                 a_lim = PUSH_TOUCHING_BOUND * a_push
-                f_n = (self.n[0] * f[0] + self.n[1] * f[1]) if f is not None else 0.0
                 f_press = min(PRESS_TOUCH_FRAC * self.f_touch_eff_n, self.f_push_eff_n)
                 self._i_n = clamp(self._i_n + max(dt, 0.0) / c.push_integral_tau_s * (f_n - f_press) / m, -a_lim, 0.0)
             elif v_ref <= c.v_app_m_s:  # in the slow zone only
