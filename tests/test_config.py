@@ -249,6 +249,7 @@ _NEW_IN_14 = (("estimator", "world_disturbance"), ("estimator", "disturbance_tau
               ("slide", "trust_confidence"), ("slide", "psi_reset_trusted_rad"), ("approach", "kinematic_normal"),
               ("approach", "yaw_mean_tau_s"), ("approach", "kin_travel_cage"), ("approach", "kin_max_dev_rad"),
               ("approach", "v_far_m_s"), ("approach", "slow_gap_cage"), ("approach", "pass_gap_cage"), ("approach", "learn_gap_cage"), ("approach", "stall_s"), ("approach", "stall_progress_cage"),
+              ("pipeline", "held_error_cage"), ("pipeline", "held_speed_m_s"), ("pipeline", "held_s"),
               ("detector", "noise_floor_min_mg"), ("detector", "flight_noise_hold_s"))
 
 

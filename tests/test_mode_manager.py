@@ -683,7 +683,7 @@ def test_baseline_controller_never_steps_the_manager(handling: bool) -> None:
     called = []
     pl.manager.step = lambda *a, **k: called.append(a)  # type: ignore[method-assign]
     pl.calibration.state = "done"
-    pl.detector.update = lambda est, jump=False: _Onset()  # type: ignore[method-assign]
+    pl.detector.update = lambda est, jump=False, held=False: _Onset()  # type: ignore[method-assign]
     out = pl.step(1.0, _store(), Phase.MISSION, LAST)
     assert "contact" in kinds(out)  # detected and logged either way
     assert (len(called) == 1) is handling and pl.mode == M.NOMINAL

@@ -364,3 +364,12 @@ class PipelineConfig(_Settings):
     detour_radius_m: NonNeg = 2.0
     detour_speed_m_s: Annotated[float, Field(gt=0.0, le=3.0)] = 0.5
     max_detours: Annotated[int, Field(ge=0, le=20)] = 3
+    # held in NOMINAL (companion.modes.pipeline): farther than held_error_cage cage half-sizes from the reference
+    # horizontally and slower than held_speed_m_s. Something holds the vehicle back (a press below the detector's
+    # threshold, e.g. pinned in a corner): from the first such sample the world disturbance is not learned (it
+    # took a 3-5 N wall reaction for wind within 1.5 s, and the feed-forward then pressed harder); held this long, a
+    # contact (channel "held"). In free flight, gusts up to 3 m/s with the wind learned, the vehicle was never so for
+    # more than 0.4 s (campaign seeds 1 and 2, the wind suite)
+    held_error_cage: Annotated[float, Field(gt=0.0, le=20.0)] = 1.0
+    held_speed_m_s: Annotated[float, Field(gt=0.0, le=2.0)] = 0.15
+    held_s: Annotated[float, Field(gt=0.0, le=30.0)] = 1.0

@@ -75,7 +75,7 @@ class DetectorOutput:
     stat_moment: float
     threshold_force: float
     threshold_moment: float
-    channel: str  # "force" | "moment" | "both" | ""
+    channel: str  # "force" | "moment" | "both" | "velocity" | "held" | ""
 
 
 def _inv_sym3(S) -> tuple[float, float, float, float, float, float]:
@@ -288,16 +288,19 @@ class ContactDetector:
 
     # ------------------------------------------------------------------ hot path
 
-    def update(self, est: WrenchEstimate, velocity_jump: bool = False) -> DetectorOutput:
+    def update(self, est: WrenchEstimate, velocity_jump: bool = False, held: bool = False) -> DetectorOutput:
         """One estimate: the channels' statistics, then the debounced onset / release decision.
         ``velocity_jump``: the velocity channel (:mod:`companion.contact.velocity_jump`) found an impulse the
-        wrench did not show; it starts a contact (channel ``"velocity"``) like a confirmed force onset."""
+        wrench did not show; it starts a contact (channel ``"velocity"``) like a confirmed force onset.
+        ``held``: the vehicle is held back from its reference (the pipeline's kinematic test, a press below the
+        thresholds): a contact (channel ``"held"``) that goes on while it lasts."""
         t = est.t_s
         thr_f, thr_m = self._thr_f, self._thr_m
-        if velocity_jump:
+        if velocity_jump or held:
             if not self._in_contact:
                 self._in_contact, self._t_onset, self._cnt_rel = True, t, 0
-                return DetectorOutput(t, True, True, False, self._stat_f, self._stat_m, thr_f, thr_m, "velocity")
+                return DetectorOutput(t, True, True, False, self._stat_f, self._stat_m, thr_f, thr_m,
+                                      "velocity" if velocity_jump else "held")
             self._releasing, self._cnt_rel = False, 0  # an impulse in the quiet time: the contact goes on
         if not est.valid:  # nothing new: hold the decision
             return DetectorOutput(t, self._in_contact, False, False, self._stat_f, self._stat_m, thr_f, thr_m, "")

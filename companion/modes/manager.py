@@ -92,8 +92,8 @@ class ModeManager:
         While retreating only a contact the force channel saw restarts it (``channel`` "force" or
         "both"; None: not known, taken as force): a moment-only detection (a light re-touch of the same
         obstacle, the cage turning against it) gives no usable force direction for a new normal."""
-        if self.mode in (M.NOMINAL, M.RESUME):
-            return not self.backing_off(p_ned, now)
+        if self.mode in (M.NOMINAL, M.RESUME):  # held on a back-off leg: by something else (the obstacle left
+            return channel == "held" or not self.backing_off(p_ned, now)  # behind pushes the way it goes)
         return (self.mode == M.RETREAT and self.retreat_contacts < MAX_RETREAT_CONTACTS
                 and channel not in RETREAT_IGNORED_CHANNELS)
 

@@ -44,6 +44,7 @@ from companion.modes.interface import ContactMode, ModeInputs, PipelineOut
 from companion.modes.manager import ModeManager
 
 MIN_HORIZONTAL_NORMAL = 1e-6  # a planar contact normal needs at least this horizontal part (of a unit normal)
+HELD_FORCE_SIGMAS = 3.0  # a held contact's normal is its force's direction beyond this many free-flight stds
 MIN_NORMAL_NORM = 0.5  # the refined impact normal (a unit vector when the refinement worked) is used above this
 _ZERO3 = (0.0, 0.0, 0.0)
 _FREE_MODES = frozenset({ContactMode.NOMINAL, ContactMode.HOLD, ContactMode.RESUME})  # not pressing on an obstacle
@@ -120,6 +121,13 @@ class ContactPipeline:
         self._clip_seen: int | None = None
         self._clip_at_impact: int | None = None
         self._approach_d_ref: Vec3 | None = None  # the disturbance when the running APPROACH began (N, NED)
+        pc = cfg.pipeline  # the held test (_held_test)
+        self._held_e2 = (pc.held_error_cage * self.scale.cage_half_m) ** 2
+        self._held_v2 = pc.held_speed_m_s ** 2
+        self._held_s = pc.held_s
+        self._held_t0: float | None = None  # FC time the vehicle was first held back (None: it is not)
+        self._held_push_xy = (0.0, 0.0)  # the reference less the position then (m, NED)
+        self._held_fired = False  # this held episode's contact onset was given
 
     @property
     def mode(self) -> ContactMode:
@@ -143,7 +151,8 @@ class ContactPipeline:
 
     # ------------------------------------------------------------------ step
     def step(self, now: float, store: TelemetryStore, phase: Phase, last_cmd: AttitudeCommand | None,
-             mission_ref: MissionReference | None = None) -> PipelineOut:
+             mission_ref: MissionReference | None = None, ref_p_ned: Vec3 | None = None) -> PipelineOut:
+        """One IMU sample. ``ref_p_ned``: where the tracking reference is this sample (the held test in NOMINAL)."""
         out = PipelineOut()
         imu, att, pos = store.imu, store.attitude, store.position
         if imu is None or att is None:
@@ -169,9 +178,9 @@ class ContactPipeline:
             out.events.append(Event(now, "preflight_noise",
                                     f"force noise in the air before the calibration: {sd:.2f} N horizontal over {dur:.1f} s",
                                     {"sigma_horizontal_n": sd, "duration_s": dur, "mode": self.mode.value}))
-        det = self.detector.update(est, jump)
-        self.det = det
-        self._learn_disturbance(dt, det, att.q_ned_frd)
+        held = self._held_test(now, pos, ref_p_ned)
+        det = self._detect(now, est, jump, held)
+        self._learn_disturbance(dt, det, att.q_ned_frd, held)
         self._update_noise(now, out)
         if pos is not None and est.valid:
             self._push_impact(dt, est, store)
@@ -265,12 +274,41 @@ class ContactPipeline:
         self.est = est
         return est
 
-    def _learn_disturbance(self, dt: float, det, q_ned_frd: Quat) -> None:
+    def _detect(self, now: float, est: WrenchEstimate, jump: bool, held: bool):
+        """The detector on this sample, a held test longer than ``pipeline.held_s`` one of its channels; its onset
+        once per held episode, also inside a contact a detour's back-off leg ignored."""
+        held_long = held and now - self._held_t0 >= self._held_s
+        det = self.detector.update(est, jump, held_long)
+        if held_long and not self._held_fired:
+            self._held_fired = True
+            if not det.onset:
+                det.onset, det.channel = True, "held"
+        self.det = det
+        return det
+
+    def _held_test(self, now: float, pos, ref_p_ned: Vec3 | None) -> bool:
+        """NOMINAL, the vehicle farther than ``pipeline.held_error_cage`` from its reference and slower than
+        ``pipeline.held_speed_m_s`` (horizontally): held back by something. ``self._held_t0``: since when."""
+        if self.mode is not ContactMode.NOMINAL or pos is None or ref_p_ned is None:
+            self._held_t0, self._held_fired = None, False
+            return False
+        p, v = pos.p_ned, pos.v_ned
+        ex, ey = ref_p_ned[0] - p[0], ref_p_ned[1] - p[1]
+        if ex * ex + ey * ey > self._held_e2 and v[0] * v[0] + v[1] * v[1] < self._held_v2:
+            if self._held_t0 is None:
+                self._held_t0 = now
+                self._held_push_xy = (ex, ey)
+            return True
+        self._held_t0, self._held_fired = None, False
+        return False
+
+    def _learn_disturbance(self, dt: float, det, q_ned_frd: Quat, held: bool = False) -> None:
         """Free flight (NOMINAL, RESUME, HOLD or RETREAT, no contact): the sample joins the disturbance's delay line; a
         contact (or a mode that presses on an obstacle) drops what the line still holds, so the impact's
         first samples are never learned. RESUME and HOLD learn too: a wind that changed while the vehicle
         slid is caught up before the next contact (or the rejoin) rather than taken for one. APPROACH while its face is
-        clear of the obstacle's plane, what it learns away from the wall capped at its push bound."""
+        clear of the obstacle's plane, what it learns away from the wall capped at its push bound. Not while the
+        vehicle is held back from its reference (``_held_test``): what holds it is not wind."""
         raw = self._raw_est
         if raw is None:
             return
@@ -280,7 +318,7 @@ class ContactPipeline:
             self._approach_d_ref = None
         elif self._approach_d_ref is None:
             self._approach_d_ref = dist.d_ned  # what the wind was when APPROACH began
-        if det.in_contact or (mode not in _LEARNING_MODES and (ap is None or not ap.clear)):
+        if det.in_contact or held or (mode not in _LEARNING_MODES and (ap is None or not ap.clear)):
             dist.discard()
             return
         dist.learn(dt, raw, q_ned_frd)
@@ -363,6 +401,8 @@ class ContactPipeline:
             rn = math.sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2])
             normal = [r[0] / rn, r[1] / rn, r[2] / rn] if rn > 0.0 else None
             geo = f_hat = None
+        elif det.channel == "held":  # a press with no impulse: the force along which the vehicle is held
+            normal, geo, f_hat = self._held_normal(est, att.q_ned_frd), None, None
         if normal is not None and self.cfg.contact_normal == "planar":
             h = math.hypot(normal[0], normal[1])
             normal = [normal[0] / h, normal[1] / h, 0.0] if h > MIN_HORIZONTAL_NORMAL else None
@@ -378,6 +418,18 @@ class ContactPipeline:
                 self.impact.start(now, (geo.point_ned[0] - p[0], geo.point_ned[1] - p[1]), (f_hat[0], f_hat[1]),
                                   (normal[0], normal[1]) if geo.normal_method == "face" else None)
         events.contact(out, now, self.contacts, est, det, geo, normal, self.mode)
+
+    def _held_normal(self, est: WrenchEstimate, q_ned_frd: Quat) -> list[float] | None:
+        """A held contact's normal (horizontal, NED): the contact force's direction when it stands out of the
+        free-flight noise (the disturbance was not learned while held), else straight back from where the
+        reference was when the vehicle was first held (what held it is ahead)."""
+        f = q_rotate(q_ned_frd, est.f_ext_frd)
+        h = math.hypot(f[0], f[1])
+        if h > HELD_FORCE_SIGMAS * self._f_noise_n and h > 0.0:
+            return [f[0] / h, f[1] / h, 0.0]
+        ex, ey = self._held_push_xy
+        e = math.hypot(ex, ey)
+        return [-ex / e, -ey / e, 0.0] if e > 0.0 else None
 
     def _on_clipping(self, now: float, count: int, out: PipelineOut) -> None:
         """The FC's accelerometer clipping count changed: log it, and say so on the ground station
