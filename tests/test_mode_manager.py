@@ -52,6 +52,7 @@ class FakeMode:
         self.updates: list[float] = []
         self.n, self.face, self.yaw_target, self.sum_w = (-1.0, 0.0), "+x", 0.0, 7.0
         self.u = (0.0, 1.0)  # SLIDE's sliding direction
+        self.s, self.reversals = 1, 0  # APPROACH's sliding direction and its stall reversals
 
     def activate(self, now, state, last_cmd, *args) -> bool:
         self.activations.append((now, last_cmd, args))
@@ -954,3 +955,23 @@ def test_the_vertical_share_of_the_preflight_noise_follows_the_vehicles_vertical
     sih = load_vehicle(Path(__file__).resolve().parents[1] / "config" / "px4_sih_quadx.yaml")
     assert ContactPipeline(sih, mission(), CFG)._gust_v_per_h2 == pytest.approx(1.0)
     assert ContactPipeline(VEH, mission(), CFG)._gust_v_per_h2 == 0.0
+
+
+def test_an_approach_stall_reversal_is_logged() -> None:
+    """APPROACH reversing its sliding direction (a stalled touch) gives an approach_reversal event, once."""
+    mgr, f = manager()
+    mgr.mode = M.APPROACH
+    step(mgr, 1.0)
+    assert "approach_reversal" not in kinds(step(mgr, 1.0 + DT))
+    f["approach"].s, f["approach"].reversals = -1, 1
+    real_update = f["approach"].update
+
+    def reversing(now, inp):
+        mo = real_update(now, inp)
+        f["approach"].reversals, f["approach"].s = 2, 1
+        return mo
+    f["approach"].update = reversing
+    out = step(mgr, 1.0 + 2 * DT)
+    ev = [e for e in out.events if e.kind == "approach_reversal"]
+    assert len(ev) == 1 and ev[0].data == {"direction": 1, "reversals": 2}
+    assert "approach_reversal" not in kinds(step(mgr, 1.0 + 3 * DT))

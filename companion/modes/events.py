@@ -60,6 +60,12 @@ def rejoin(out: PipelineOut, now: float, point, segment: int) -> None:
                             {"rejoin_ned": list(point), "segment": segment}))
 
 
+def approach_reversal(out: PipelineOut, now: float, direction: int, count: int) -> None:
+    """APPROACH, touching, made no progress along the wall for ``approach.stall_s``: it slides the other way."""
+    out.events.append(Event(now, "approach_reversal", f"approach stalled touching: sliding direction {direction:+d}",
+                            {"direction": direction, "reversals": count}))
+
+
 def contact(out: PipelineOut, now: float, number: int, est, det, geo, normal, mode: ContactMode) -> None:
     """A confirmed contact onset: the event and ``contact <channel> <|F|>N face <face>``."""
     f = est.f_ext_frd

@@ -142,7 +142,10 @@ class ModeManager:
                              inp.f_noise_n)
             inp = ModeInputs(inp.dt, inp.p_ned, inp.v_ned, inp.q_ned_frd, inp.omega_frd, inp.est,
                              self.wallmap.line(), inp.last_cmd, dist_ned=inp.dist_ned, f_noise_n=inp.f_noise_n)
+        rev = self.approach.reversals
         mo = self.modes[mode].update(now, inp)
+        if mode == M.APPROACH and self.approach.reversals != rev:  # a stalled touch turned the sliding direction
+            events.approach_reversal(out, now, self.approach.s, self.approach.reversals)
         if over and mo.status not in FAILURES:
             mo.status = ModeStatus.TIMEOUT
         if mode == M.SLIDE and mo.status not in (ModeStatus.NO_COMMAND, ModeStatus.TIMEOUT) \
