@@ -4,8 +4,7 @@
 
 1. the watchdog (once the link is up; latches),
 2. the sequencer (PX4 flow; returns command descriptions and events),
-3. the reference: the mission reference in MISSION/DONE (in MISSION only once the hover
-   calibration is done: until then the latched hold), otherwise a hold of the
+3. the reference: the mission reference in MISSION/DONE, otherwise a hold of the
    current position and yaw (latched when PRESTREAM begins and again when OFFBOARD is
    requested, so the switch to OFFBOARD sees a steady setpoint where the vehicle is),
 4. the contact pipeline (estimator -> detector -> contact geometry -> mode manager,
@@ -24,7 +23,6 @@ import math
 from dataclasses import dataclass, field
 
 from companion.config import CompanionConfig, Mission, Vehicle
-from companion.modes.calibration import COMMAND_SETTLE_S
 from companion.modes.pipeline import ContactPipeline, PipelineOut
 from companion.estimation.kinematic_observer import KinematicObserver
 from companion.mission.reference import AccelBudget, MissionReference, RefSample, hold_sample
@@ -39,12 +37,6 @@ MAX_CONTROL_DT_S = 0.1  # larger gaps (dropped samples) integrate as this much
 CLIMB_IF_SHORT_M = 0.3  # PX4's takeoff ended this far below the height asked: climb to it in OFFBOARD
 HOLD_SETTLED_M = 0.15  # ... and start the mission once within this of that point
 HOLD_SETTLED_SPEED_M_S = 0.2  # ... at most this fast (for CompanionConfig.climb_settle_s)
-# without fresh ESC data the hover calibration runs in MISSION (the FC flies the companion's thrust only in OFFBOARD):
-# the vehicle holds its start point until it ends, and the mission reference starts then (flying the path meanwhile
-# put a contact inside the window: a 1.45 m/s wall hit 1.8 s into the mission, at PX4's 50 Hz IMU still 0.3 s short of
-# its 100 samples, was calibrated away as an offset and never detected). The wait is bounded by this beyond the
-# window's longest (COMMAND_SETTLE_S + estimator.calibration_extend_max_s), in case the pipeline never runs it
-CALIBRATION_WAIT_MARGIN_S = 0.5
 INTEGRATING_PHASES = frozenset({Phase.OFFBOARD, Phase.MISSION, Phase.DONE})
 
 Vec3 = tuple[float, float, float]
@@ -126,9 +118,6 @@ class CompanionCore:
         self._last_ctrl_t: float | None = None
         self._nan_reported = False
         self._hold_settled_t0: float | None = None
-        self._await_calibration_t0: float | None = None  # MISSION entered, the hover calibration not done yet
-        self._calibration_wait_max_s = COMMAND_SETTLE_S + cfg.estimator.calibration_extend_max_s \
-            + CALIBRATION_WAIT_MARGIN_S
         tg = cfg.tracking
         self.kin = KinematicObserver(tg.velocity_observer_omega_rad_s) \
             if tg.velocity_source == "position" else None
@@ -200,10 +189,6 @@ class CompanionCore:
         ref = self._choose_reference(now, phase, pos, att)  # 3.
         cp = self.contact.step(now, st, phase, self._last_cmd, self.reference, ref.p_ned)  # 4.
         ref = self._take_contact_output(now, cp, out, ref)
-        if self._await_calibration_t0 is not None and (
-                self.contact.calibration.done or now - self._await_calibration_t0 >= self._calibration_wait_max_s):
-            self._await_calibration_t0 = None
-            self._start_mission_reference(now, st, out)
         cmd = _contact_command(cp, self._tracking_command(now, phase, pos, att, ref, cp, out))  # 5.
         out.setpoint = cmd
         self._last_cmd = cmd
@@ -263,10 +248,7 @@ class CompanionCore:
                     and st.position is not None and st.attitude is not None:
                 self._latch_hold(now, st, entered == Phase.OFFBOARD.value, out)
             elif entered == Phase.MISSION.value:
-                if self.contact.calibration.done:
-                    self._start_mission_reference(now, st, out)
-                else:  # the hover calibration runs first, at the hold point (CALIBRATION_WAIT_MARGIN_S)
-                    self._await_calibration_t0 = now
+                self._start_mission_reference(now, st, out)
 
     def _latch_hold(self, now: float, st: TelemetryStore, offboard: bool, out: StepOutput) -> None:
         """The hold point where the vehicle is. Latched again when OFFBOARD is requested: PX4's
@@ -329,8 +311,8 @@ class CompanionCore:
         otherwise a hold of the current position and yaw."""
         if phase in (Phase.MISSION, Phase.DONE) and self.reference is not None:
             return self.reference.sample(now)
-        if phase in (Phase.PRESTREAM, Phase.OFFBOARD, Phase.MISSION) and self._hold is not None:
-            return self._hold  # in MISSION: the hover calibration before the mission reference starts
+        if phase in (Phase.PRESTREAM, Phase.OFFBOARD) and self._hold is not None:
+            return self._hold
         return hold_sample(pos.p_ned, yaw_of(att.q_ned_frd))
 
     def _tracking_command(self, now: float, phase: Phase, pos: PositionMsg, att: AttitudeMsg,

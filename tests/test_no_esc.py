@@ -287,10 +287,6 @@ def test_hover_without_esc_is_calibrated_and_quiet(tmp_path, esc_hz, state):
     cal = [e for e in events if e["kind"] == "calibration"][0]
     assert cal["calibration_source"] == "command" and cal["samples_esc"] == 0
     assert all(e["kind"] != "contact" for e in events)
-    # the command model is calibrated in MISSION hovering at the hold point: the mission reference starts after it
-    t_mission = [e["t_fc_s"] for e in events if e["kind"] == "phase" and e.get("phase") == "MISSION"][0]
-    t_ref = [e["t_fc_s"] for e in events if e["kind"] == "mission_start"][0]
-    assert t_mission < cal["t_fc_s"] <= t_ref < cal["t_fc_s"] + 0.1
 
 
 def test_observer_resumes_after_dropout_not_from_the_gyro_channel(veh):

@@ -2,8 +2,8 @@
 
 The hover calibration runs while the vehicle hovers before the mission (PRESTREAM and OFFBOARD,
 after ``HOVER_SETTLE_S`` of hover) with fresh ESC data, or in the first
-``estimator.command_calibration_s`` of MISSION without (the FC flies the companion's thrust only
-from then on; the core holds the start point until it ends and only then starts the mission reference): accelerometer bias / thrust-model offset or hover thrust, the estimate's noise
+``estimator.command_calibration_s`` of the mission without (the FC flies the companion's thrust only
+from then on): accelerometer bias / thrust-model offset or hover thrust, the estimate's noise
 covariance, and from it the detector thresholds (a ``calibration`` event with the thrust source, the
 hover thrust and the false-alarm rate they imply). A ``thrust_source`` event (and, after the
 calibration, a STATUSTEXT) on every change of the force channel's thrust source; a ``hover_thrust``
