@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from companion.config import ApproachConfig, SlideConfig, load_vehicle
+from companion.config import ApproachConfig, CompanionConfig, SlideConfig, load_vehicle
 from companion.contact.approach_helpers import CircularMean, wall_normal_from_yaw
 from companion.contact.wall_line import line_from
 from companion.estimation.disturbance import WorldDisturbance
@@ -381,6 +381,34 @@ def test_approach_with_nothing_at_the_contact_point_reports_passed_beyond_its_pl
         a = _approach_after_retreat(cp)
         d = step(a, DT, (x, 0.0, Z), V0, Q0, zero)
         assert d.status == expect, (cp, x)
+
+
+def test_the_contact_points_plane_is_as_uncertain_as_the_normal_away_from_the_contact_point() -> None:
+    """Before any touch, 0.6 m along the plane from the contact point: a surface through the contact point turned
+    by the normal's uncertainty (atan(mu_max), the friction cone the impulse lies in) may stand 0.6 tan of it
+    beyond the plane there, so the face a cage half size beyond the plane is not passed yet, only that much farther
+    on (the wall 37 deg off its estimate that seed 1's r167 went around before reaching it). At the contact point
+    itself the plane is exact (the test above). The slow zone and the wind learning take the surface nearer by
+    the same amount."""
+    c = ApproachConfig()
+    gap = c.pass_gap_cage * 0.5 * VEH.cage.size_m[0]
+    face = 0.5 * VEH.cage.size_m[0]
+    tilt = 0.6 * math.tan(math.atan(CompanionConfig().impact.mu_max))
+    zero = est_ned((0.0, 0.0, 0.0))
+    for x, expect in ((2.0 - face + 1.1 * gap, "approaching"), (2.0 - face + gap + 0.9 * tilt, "approaching"),
+                      (2.0 - face + gap + 1.1 * tilt, "passed")):
+        a = Approach(VEH, c, plane_tilt_rad=math.atan(CompanionConfig().impact.mu_max))
+        assert a.activate(0.0, KinState((0.8, 0.6, Z), V0, Q0), hover_cmd(), (-1.0, 0.0), 1,
+                          contact_point_xy=(2.0, 0.0))
+        d = step(a, DT, (x, 0.6, Z), V0, Q0, zero)
+        assert d.status == expect, x
+    # learning: clear only with the face learn_gap beyond the nearer surface
+    learn = c.learn_gap_cage * 0.5 * VEH.cage.size_m[0]
+    for x, clear in ((2.0 - face - learn - 0.9 * tilt, False), (2.0 - face - learn - 1.1 * tilt, True)):
+        a = Approach(VEH, c, plane_tilt_rad=math.atan(CompanionConfig().impact.mu_max))
+        assert a.activate(0.0, KinState((x, 0.6, Z), V0, Q0), hover_cmd(), (-1.0, 0.0), 1,
+                          contact_point_xy=(2.0, 0.0))
+        assert a.clear is clear, x
 
 
 def test_kinematic_normal_fits_a_wobbling_path_and_survives_dips_in_the_press() -> None:

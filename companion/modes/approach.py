@@ -16,7 +16,11 @@ touching, ``Σ w dt > W_min`` (``W_min = w_min_s``: seconds of full-weight conta
 ``timeout_s`` or ``max_travel_cage`` toward the wall without touching; ``passed`` when, not touching, the
 vehicle is ``pass_gap_cage`` beyond its last touch along the normal and, when the contact point is known, its face
 that far beyond the contact point's plane (before any touch, the plane alone): the obstacle slipped past the face
-(a pole, a wall end) and the vehicle is through.
+(a pole, a wall end) and the vehicle is through. The plane is only as good as the normal: the surface through the
+contact point may be turned from it by up to the friction cone's half-angle (``atan(impact.mu_max)``), so at an
+offset ``s`` along the plane from the contact point it may stand ``|s| tan`` of that nearer or farther; the slow
+zone and ``clear`` take it nearer, ``passed`` farther (seed 1's ``r167``: a normal 37 deg off and a quad drifting
+0.7 m along the plane in the wind crossed it 0.4 m short of the wall, and went around a wall it had not reached).
 
 Forces, moments and distances of the settings are relative to the vehicle (:class:`VehicleScale`) and
 resolved here once, into ``self.f_touch_n`` and its siblings.
@@ -74,8 +78,13 @@ class ApproachDiag:
 
 
 class Approach:
-    def __init__(self, vehicle: Vehicle, cfg: ApproachConfig | None = None, curve: ThrustCurve | None = None):
+    def __init__(self, vehicle: Vehicle, cfg: ApproachConfig | None = None, curve: ThrustCurve | None = None,
+                 plane_tilt_rad: float = math.atan(0.6)):
+        """``plane_tilt_rad``: how far the obstacle's surface through the contact point may be turned from the
+        activation normal (the friction cone's half-angle, ``atan(impact.mu_max)``: the impulse the normal came
+        from lies inside it); the contact point's plane is that uncertain away from the contact point."""
         self.cfg = c = cfg if cfg is not None else ApproachConfig()
+        self.tan_tilt = math.tan(min(max(plane_tilt_rad, 0.0), math.radians(80.0)))
         self.m = float(vehicle.mass_kg)
         self.w_min = c.w_min_s  # W_min: the weight sum before SLIDE, Σ w dt (s of full-weight contact)
         sc = vehicle_scale(vehicle)
@@ -119,6 +128,7 @@ class Approach:
         self._kin_pts: deque[Vec2] = deque(maxlen=8 * KIN_POINTS_PER_CHORD)
         self._n_act: Vec2 = (1.0, 0.0)  # the activation normal (kin_max_dev is from it)
         self._plane: float | None = None  # n_act . (contact point): the obstacle's plane before the first touch
+        self._cp_t = 0.0  # t_act . (contact point): the contact point's place along the plane
         self._p_touch: Vec2 | None = None  # the last touching sample's position (NED x, y)
         self.pass_gap_m = c.pass_gap_cage * sc.cage_half_m
         self.stall_progress_m = c.stall_progress_cage * sc.cage_half_m
@@ -141,6 +151,7 @@ class Approach:
         self._n_act = n
         cp = contact_point_xy
         self._plane = (n[0] * cp[0] + n[1] * cp[1]) if cp is not None and math.isfinite(cp[0] + cp[1]) else None
+        self._cp_t = (-n[1] * cp[0] + n[0] * cp[1]) if self._plane is not None else 0.0
         self.kin_normal = None
         self._p_touch = None
         self._kin_pts.clear()
@@ -255,7 +266,8 @@ class Approach:
         # left, a wall met with the velocity loop's push only just above f_touch) pushes on until it touches
         v_ref = c.v_app_m_s
         if self._plane is not None and self.mean.total_weight <= 0.0 and not self.touching:
-            gap = self._n_act[0] * p_ned[0] + self._n_act[1] * p_ned[1] - self._plane - self.face_half_m
+            gap, tilt = self._plane_gap(p_ned)
+            gap -= tilt  # the surface may be that much nearer
             v_ref = c.v_app_m_s + clamp(gap - self.slow_gap_m, 0.0, max(c.v_far_m_s - c.v_app_m_s, 0.0))
         e_vn = -v_ref - v_n
         a_push = self.f_push_eff_n / m
@@ -435,13 +447,24 @@ class Approach:
             self._stall_t0, self._stall_s0 = t, s_t
             self.reversals += 1
 
+    def _plane_gap(self, p_ned: Sequence[float]) -> tuple[float, float]:
+        """The face's distance to the contact point's plane along the activation normal (m; negative beyond it)
+        and how far the obstacle's surface may stand off that plane here: ``|s| tan(plane_tilt)`` with ``s`` the
+        vehicle's offset along the plane from the contact point (a surface turned about the contact point by the
+        normal's uncertainty). ``_plane`` must be set."""
+        na = self._n_act
+        gap = na[0] * p_ned[0] + na[1] * p_ned[1] - self._plane - self.face_half_m
+        s = -na[1] * p_ned[0] + na[0] * p_ned[1] - self._cp_t
+        return gap, abs(s) * self.tan_tilt
+
     def _clear_of_plane(self, p_ned: Sequence[float]) -> bool:
         """Not touched yet in this activation and the face more than ``learn_gap_m`` short of the contact point's
-        plane (along the activation normal); False when the contact point is unknown."""
+        plane (along the activation normal), the plane's uncertainty (:meth:`_plane_gap`) counted against it;
+        False when the contact point is unknown."""
         if self._plane is None or not self.learn_gap_m > 0.0 or self.touching or self._p_touch is not None:
             return False
-        na = self._n_act
-        return na[0] * p_ned[0] + na[1] * p_ned[1] - self._plane - self.face_half_m > self.learn_gap_m
+        gap, tilt = self._plane_gap(p_ned)
+        return gap - tilt > self.learn_gap_m
 
     def _passed(self, p_ned: Vec3, nx: float, ny: float, f: Vec3 | None) -> bool:
         """Not touching and ``pass_gap_m`` beyond where the obstacle was along the normal: beyond the last touching
@@ -463,8 +486,8 @@ class Approach:
             return pt is not None
         if pt is None and self.mean.total_weight > 0.0:
             return False
-        na = self._n_act
-        return na[0] * p_ned[0] + na[1] * p_ned[1] - self._plane - self.face_half_m < -self.pass_gap_m
+        gap, tilt = self._plane_gap(p_ned)
+        return gap + tilt < -self.pass_gap_m  # beyond any surface the normal's uncertainty allows
 
     def ready(self) -> bool:
         return self.status == "ready"

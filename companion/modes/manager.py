@@ -58,7 +58,7 @@ class ModeManager:
         self.face_half_m = 0.5 * float(vehicle.cage.size_m[0])
         self.wallmap = WallMap(cfg.wall_map)
         self.retreat = Retreat(vehicle, cfg.retreat, curve)
-        self.approach = Approach(vehicle, cfg.approach, curve)
+        self.approach = Approach(vehicle, cfg.approach, curve, math.atan(cfg.impact.mu_max))
         self.feeder = WallMapFeeder(self.wallmap, self.face_half_m, cfg.approach, cfg.pipeline, self.approach.f_touch_n)
         self.slide = Slide(vehicle, cfg.slide, curve)
         self.budget = AccelBudget.for_vehicle(vehicle, cfg.tracking)
