@@ -118,3 +118,21 @@ def test_world_transform_yaw_45():
     assert g.point_ned == pytest.approx((1.0 + 0.4 * c, 2.0 + 0.4 * c, -3.0), abs=1e-9)
     assert g.normal_ned == pytest.approx((-c, -c, 0.0), abs=1e-9)  # from the obstacle (north-east) into the vehicle
     assert math.isclose(np.linalg.norm(g.normal_ned), 1.0)
+
+
+def test_support_point_is_the_corner_of_a_yawed_box_and_the_face_centre_of_a_flush_one():
+    """A contact with no point from the wrench (velocity jump, held): where the box meets a surface with normal n.
+    Yawed 45 deg to it, the vertical edge half a diagonal out; flush (within 10 deg), the face centre; an offset
+    cage centre moves it; the height is the cage centre's; NaN or a vertical normal: None."""
+    from companion.contact.geometry import support_point_ned
+    n = (-1.0, 0.0, 0.0)  # the surface ahead (north), pushing back south
+    p = support_point_ned(CAGE, (1.0, 2.0, -1.5), q_from_euler(0.0, 0.0, math.radians(45.0)), n)
+    assert p == pytest.approx((1.0 + 0.4 * math.sqrt(2.0), 2.0, -1.5), abs=1e-9)
+    p = support_point_ned(CAGE, (1.0, 2.0, -1.5), q_from_euler(0.0, 0.0, math.radians(5.0)), n)
+    assert p[0] - 1.0 == pytest.approx(0.4 * math.cos(math.radians(5.0)), abs=1e-9)
+    assert abs(p[1] - 2.0) < 0.4 * math.sin(math.radians(5.0)) + 1e-9  # the face centre, not a corner
+    off = Cage(size_m=(0.8, 0.8, 0.4), center_m=(0.1, 0.0, -0.05))
+    p = support_point_ned(off, P0, Q0, n)
+    assert p == pytest.approx((0.5, 0.0, -0.05), abs=1e-9)
+    for bad_n, bad_p in (((0.0, 0.0, 1.0), P0), ((float("nan"), 0.0, 0.0), P0), (n, (float("nan"), 0.0, 0.0))):
+        assert support_point_ned(CAGE, bad_p, Q0, bad_n) is None

@@ -130,3 +130,15 @@ def test_held_on_a_back_off_leg_is_a_fresh_contact_unlike_the_obstacle_left_behi
     contacts = [e for e in ev if e.kind == "contact"]
     assert len(contacts) == 1 and contacts[0].data["channel"] == "held" and pl.mode is ContactMode.STABILIZE
     assert contacts[0].data["normal_ned"] == pytest.approx([1.0, 0.0, 0.0])
+
+
+def test_a_held_contacts_point_is_where_the_cage_meets_what_holds_it() -> None:
+    """No point from the wrench: the contact point RETREAT backs off from is the cage's support point along the
+    normal at the detection (the X8 at P, level, held from ahead: the front face's centre), not where the vehicle
+    is when RETREAT starts."""
+    pl = _pipeline()
+    _fly(pl, PipelineConfig().held_s + 0.05, _ahead(2.0 * HALF))
+    cp = pl.manager.contact_point
+    assert cp is not None
+    assert cp == pytest.approx((P[0] + 0.5 * VEH.cage.size_m[0] + VEH.cage.center_m[0], P[1], P[2] + VEH.cage.center_m[2]),
+                               abs=1e-6)

@@ -39,7 +39,7 @@ import math
 from dataclasses import dataclass
 
 from companion.config import Cage
-from companion.maths.rotations import Quat, Vec3, q_rotate
+from companion.maths.rotations import Quat, Vec3, q_rotate, q_rotate_inv
 
 _TOL_M = 1e-3
 _TOL_Z_M = 0.02
@@ -190,4 +190,25 @@ def contact_geometry(
     return ContactGeometry(point, (p_ned[0] + pw[0], p_ned[1] + pw[1], p_ned[2] + pw[2]), n_b, nw, face, method, True,
                            normal_method)
 
-__all__ = ["ContactGeometry", "contact_geometry"]
+def support_point_ned(cage: Cage, p_ned: Vec3, q_ned_frd: Quat, normal_ned: Vec3,
+                      flush_sin: float = math.sin(math.radians(10.0))) -> Vec3 | None:
+    """Where the cage box meets an obstacle whose surface normal (into the vehicle) is ``normal_ned``, when the
+    wrench gives no contact point (a contact found by the velocity jump or by being held): the box's farthest
+    point along ``-normal`` (horizontal), at the cage centre's height. That is its vertical edge when the box
+    meets the surface at an angle (a yawed box hits a wall with a corner, a cage half-diagonal from the centre),
+    the face centre along a body axis within ``flush_sin`` of flush. None for a non-finite or vertical normal."""
+    nx, ny = float(normal_ned[0]), float(normal_ned[1])
+    h = math.hypot(nx, ny)
+    if not (h > 1e-6 and math.isfinite(h)) or not all(math.isfinite(v) for v in (*p_ned, *q_ned_frd)):
+        return None
+    d = q_rotate_inv(q_ned_frd, (-nx / h, -ny / h, 0.0))  # toward the obstacle, body frame
+    c = cage.center_m
+    r = [float(c[0]), float(c[1]), float(c[2])]
+    for a in (0, 1):
+        if abs(d[a]) > flush_sin:
+            r[a] += math.copysign(0.5 * float(cage.size_m[a]), d[a])
+    w = q_rotate(q_ned_frd, (r[0], r[1], r[2]))
+    return (p_ned[0] + w[0], p_ned[1] + w[1], p_ned[2] + w[2])
+
+
+__all__ = ["ContactGeometry", "contact_geometry", "support_point_ned"]

@@ -24,7 +24,7 @@ from collections import deque
 
 from companion.config import CompanionConfig, Mission, Vehicle
 from companion.contact.detector import ContactDetector
-from companion.contact.geometry import contact_geometry
+from companion.contact.geometry import contact_geometry, support_point_ned
 from companion.contact.impact import ImpactNormalEstimator, ImpactSample
 from companion.contact.velocity_jump import VelocityJump
 from companion.types import MAV_LANDED_STATE_IN_AIR, MAV_LANDED_STATE_TAKEOFF, AttitudeCommand
@@ -412,6 +412,10 @@ class ContactPipeline:
         if mgr.takes_fresh_contact(det.channel, pos.p_ned if pos is not None else None, now):
             self._clip_at_impact = self._clip_seen
             mgr.contact_point = tuple(geo.point_ned) if geo and geo.ok else None
+            if mgr.contact_point is None and normal is not None and pos is not None:
+                # no point from the wrench (the velocity jump, held): where the cage meets a surface with that
+                # normal, now (not where the rebound has carried the vehicle by the time RETREAT starts)
+                mgr.contact_point = support_point_ned(self.vehicle.cage, pos.p_ned, att.q_ned_frd, normal)
             mgr.contact_normal = tuple(normal) if normal is not None else None
             if normal is not None and f_hat is not None and pos is not None and self.cfg.contact_normal == "planar":
                 p = pos.p_ned  # refine the normal once the impulse is over (companion.contact.impact)
