@@ -32,7 +32,7 @@ from companion.estimation.disturbance import PreflightNoise, WorldDisturbance
 from companion.estimation.esc_monitor import EscMonitor
 from companion.estimation.wrench import WrenchEstimate, WrenchEstimator
 from companion.telemetry import TelemetryStore
-from companion.maths.vectors import unit3_or_zero
+from companion.maths.vectors import unit3_or_zero, unit_xy
 from companion.maths.vehicle import drag_per_mass, vehicle_scale
 from companion.maths.rotations import Quat, Vec3, q_rotate
 from companion.mission.reference import MissionReference
@@ -428,12 +428,12 @@ class ContactPipeline:
         free-flight noise (the disturbance was not learned while held), else straight back from where the
         reference was when the vehicle was first held (what held it is ahead)."""
         f = q_rotate(q_ned_frd, est.f_ext_frd)
-        h = math.hypot(f[0], f[1])
-        if h > HELD_FORCE_SIGMAS * self._f_noise_n and h > 0.0:
-            return [f[0] / h, f[1] / h, 0.0]
+        u = unit_xy(f, 0.0)
+        if u is not None and math.hypot(f[0], f[1]) > HELD_FORCE_SIGMAS * self._f_noise_n:
+            return [u[0], u[1], 0.0]
         ex, ey = self._held_push_xy
-        e = math.hypot(ex, ey)
-        return [-ex / e, -ey / e, 0.0] if e > 0.0 else None
+        u = unit_xy((-ex, -ey), 0.0)
+        return None if u is None else [u[0], u[1], 0.0]
 
     def _on_clipping(self, now: float, count: int, out: PipelineOut) -> None:
         """The FC's accelerometer clipping count changed: log it, and say so on the ground station
