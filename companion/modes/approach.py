@@ -114,7 +114,7 @@ class Approach:
         self.yaw_face = 0.0
         self.touching = False
         self._mz = 0.0  # low-passed external yaw moment (N m)
-        self._s_hold = 0.0
+        self._p_hold: Vec2 = (0.0, 0.0)  # the tangential position hold's point (NED x, y; not touching)
         self._vt_ref = 0.0
         self._i_n = 0.0  # m/s^2: the normal speed error's integral (toward the wall: negative)
         self._i_t = 0.0  # m/s^2: the tangential speed error's integral while touching
@@ -133,7 +133,7 @@ class Approach:
         self.pass_gap_m = c.pass_gap_cage * sc.cage_half_m
         self.stall_progress_m = c.stall_progress_cage * sc.cage_half_m
         self._stall_t0 = 0.0  # touching: when the current stall window began (s) ...
-        self._stall_s0: float | None = None  # ... and the tangential position then (m; None: not touching)
+        self._stall_p0: Vec2 | None = None  # ... and the position then (NED x, y; None: not touching)
         self.reversals = 0  # of the sliding direction in this activation (stalled)
 
     def activate(self, t: float, state: KinState, prev_cmd: AttitudeCommand | None, wall_normal_xy: Sequence[float],
@@ -166,13 +166,13 @@ class Approach:
         self.mean.reset()
         self.touching = False
         self._mz = 0.0
-        self._s_hold = self.t_xy[0] * p[0] + self.t_xy[1] * p[1]
+        self._p_hold = (p[0], p[1])
         self._n0 = n[0] * p[0] + n[1] * p[1]
         self._vt_ref = 0.0
         self._i_n = 0.0
         self._i_t = 0.0
         self._t0 = t
-        self._stall_s0 = None
+        self._stall_p0 = None
         self.reversals = 0
         self.z_hold = p[2] if z_hold is None else z_hold
         self.out.start(t, prev_cmd, state.q_ned_frd)
@@ -285,14 +285,17 @@ class Approach:
             else:
                 self._i_n = clamp(self._i_n, -a_push, 0.0)
         a_n = clamp(c.kv_1_s * e_vn + self._i_n, -a_lim, c.a_max_m_s2)
-        # tangential: hold, then move in the sliding direction while touching
-        s_t = tx * p_ned[0] + ty * p_ned[1]
+        # tangential: hold, then move in the sliding direction while touching. The hold is a point, its error
+        # taken along this sample's tangent: a tangential coordinate kept across samples would be measured from
+        # the world origin, and the tangent turns as the wall's yaw is learned (1 deg at 10 m from the origin is
+        # 0.17 m of false error)
         a = 1.0 - math.exp(-max(dt, 0.0) / c.tau_tan_s)
         if self.touching:
-            self._s_hold = s_t
+            self._p_hold = (p_ned[0], p_ned[1])
             self._vt_ref += a * (self.s * c.v_tan_m_s - self._vt_ref)
         else:
-            self._vt_ref += a * (clamp(c.kp_t_1_s * (self._s_hold - s_t), -c.v_tan_m_s, c.v_tan_m_s) - self._vt_ref)
+            e_hold = tx * (self._p_hold[0] - p_ned[0]) + ty * (self._p_hold[1] - p_ned[1])
+            self._vt_ref += a * (clamp(c.kp_t_1_s * e_hold, -c.v_tan_m_s, c.v_tan_m_s) - self._vt_ref)
         # touching: the tangential speed error's integral (within the push bound: the friction it can meet) too,
         # so static friction under the push does not hold the vehicle where it touched
         if c.push_integral_tau_s > 0.0:
@@ -433,18 +436,23 @@ class Approach:
 
     def _stall(self, t: float, p_ned: Vec3) -> None:
         """Touching and not ready: less than ``stall_progress_m`` along ``s t`` in ``stall_s`` reverses ``s`` (the
-        tangential integral and speed reference start again from zero)."""
+        tangential integral and speed reference start again from zero). The progress is the displacement from the
+        window's start along this sample's tangent (not a difference of tangential coordinates, which are
+        measured from the world origin: the tangent turns as the wall's yaw is learned, and 1 deg at 10 m from the
+        origin moved the coordinate 0.17 m, more than the progress asked, so a vehicle sliding steadily was
+        reversed; seed 1's ``r048``)."""
         c = self.cfg
         if self.status != "touching" or not self.touching or not c.stall_s > 0.0:
-            self._stall_s0 = None
+            self._stall_p0 = None
             return
-        s_t = self.t_xy[0] * p_ned[0] + self.t_xy[1] * p_ned[1]
-        if self._stall_s0 is None or self.s * (s_t - self._stall_s0) >= self.stall_progress_m:
-            self._stall_t0, self._stall_s0 = t, s_t
+        p0 = self._stall_p0
+        if p0 is None or self.s * (self.t_xy[0] * (p_ned[0] - p0[0]) + self.t_xy[1] * (p_ned[1] - p0[1])) \
+                >= self.stall_progress_m:
+            self._stall_t0, self._stall_p0 = t, (p_ned[0], p_ned[1])
         elif t - self._stall_t0 > c.stall_s:
             self.s = -self.s
             self._i_t = self._vt_ref = 0.0
-            self._stall_t0, self._stall_s0 = t, s_t
+            self._stall_t0, self._stall_p0 = t, (p_ned[0], p_ned[1])
             self.reversals += 1
 
     def _plane_gap(self, p_ned: Sequence[float]) -> tuple[float, float]:

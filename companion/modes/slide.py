@@ -122,12 +122,15 @@ class Slide:
         self.face = "+x"
         self.z_ref = 0.0
         self.d_ref = 0.0
-        self.s_ref = 0.0
+        # the tangential reference's lead over the vehicle along the line (m): a lead, not a coordinate along the
+        # line, which is measured from the world origin and jumps as a refit turns the line (1 deg at 10 m: 0.17 m)
+        self.e_t_ref = 0.0
+        self._p_t_prev: tuple[float, float] = (0.0, 0.0)  # the position the lead was last updated at (NED x, y)
         self.v_f = 0.0
         self.v_t_lp = 0.0
         self._pass = 0.0
         self._stall_t0 = 0.0
-        self._stall_s0 = 0.0
+        self._stall_p0: tuple[float, float] = (0.0, 0.0)
 
     def activate(self, t: float, state: KinState, prev_cmd: AttitudeCommand | None, wall: WallLine,
                  direction: int, face: str | None = None, z_ref: float | None = None) -> bool:
@@ -144,7 +147,8 @@ class Slide:
         self.face = face if face is not None else face_for_wall(wall.n_xy, yaw_of(state.q_ned_frd))[1]
         self.z_ref = p[2] if z_ref is None else z_ref
         self.d_ref = wall.signed_distance(p)
-        self.s_ref = wall.along(p)
+        self.e_t_ref = 0.0
+        self._p_t_prev = (p[0], p[1])
         v_t = tx * v[0] + ty * v[1]
         self.v_f = clamp(v_t, -self.cfg.v_t_max_m_s, self.cfg.v_t_max_m_s) if self.s * v_t > 0.0 else 0.0
         self.v_t_lp = v_t
@@ -152,7 +156,7 @@ class Slide:
         self._f_wall_lp = self.f_contact_eff_n  # pressing, until the estimate says otherwise
         self._pass = 0.0
         self._stall_t0 = t  # progress along u is measured from here ...
-        self._stall_s0 = self.u[0] * p[0] + self.u[1] * p[1]  # ... and this position along it
+        self._stall_p0 = (p[0], p[1])  # ... and this position
         self.out.start(t, prev_cmd, state.q_ned_frd)
         self.status = "sliding"
         return True
@@ -235,7 +239,6 @@ class Slide:
         """Tangential channel: speed, force, speed target and alpha_n."""
         c, s = self.cfg, self.s
         tx, ty = self.wall.t_xy
-        s_t = tx * p_ned[0] + ty * p_ned[1]
         v_t = tx * v_ned[0] + ty * v_ned[1]
         a_n = sig(c.k_alpha_n_s_m * (abs(v_n) - c.v_n_alpha_m_s))
         trust = self._trust_now = self._trust()
@@ -246,14 +249,17 @@ class Slide:
             v_tgt = clamp(s * c.v_slide_m_s * prod, -c.v_t_max_m_s, c.v_t_max_m_s)
         tau = c.tau_acc_s if (abs(v_tgt) > abs(self.v_f) and v_tgt * self.v_f >= 0.0) else c.tau_dec_s
         self.v_f += (1.0 - math.exp(-dt / tau)) * (v_tgt - self.v_f)
-        self.s_ref = clamp(self.s_ref + self.v_f * dt, s_t - c.e_pt_max_m, s_t + c.e_pt_max_m)
+        pp = self._p_t_prev
+        ds_t = tx * (p_ned[0] - pp[0]) + ty * (p_ned[1] - pp[1])  # the vehicle's step along the line
+        self._p_t_prev = (p_ned[0], p_ned[1])
+        self.e_t_ref = clamp(self.e_t_ref + self.v_f * dt - ds_t, -c.e_pt_max_m, c.e_pt_max_m)
         if c.t_integral_tau_s > 0.0:
             if v_tgt != 0.0:  # sliding: integrate the speed error (a stall against friction or a crosswind)
                 self._i_t = clamp(self._i_t + dt * self.d_t_n_s_m / c.t_integral_tau_s * (self.v_f - v_t),
                                   -self.f_t_int_max_n, self.f_t_int_max_n)
             else:  # held (yaw off, moving off the wall): the integral bleeds off
                 self._i_t *= math.exp(-dt / c.t_integral_tau_s)
-        f_t = self.k_t_n_m * (self.s_ref - s_t) + self.d_t_n_s_m * (self.v_f - v_t) + self._i_t
+        f_t = self.k_t_n_m * self.e_t_ref + self.d_t_n_s_m * (self.v_f - v_t) + self._i_t
         return v_t, f_t, v_tgt, a_n
 
     def _trust(self) -> float:
@@ -268,11 +274,13 @@ class Slide:
 
     def _check_progress(self, t: float, p_ned: Vec3) -> None:
         """``blocked`` when the vehicle has not moved ``stall_progress_m`` along the sliding direction in
-        ``stall_s`` (the clock restarts at every such step)."""
+        ``stall_s`` (the clock restarts at every such step): the displacement from the step's start along this
+        sample's direction (a coordinate along ``u`` would be measured from the world origin, and ``u`` turns with
+        every refit of the line)."""
         c = self.cfg
-        s_u = self.u[0] * p_ned[0] + self.u[1] * p_ned[1]
-        if s_u - self._stall_s0 >= c.stall_progress_m:
-            self._stall_t0, self._stall_s0 = t, s_u
+        p0 = self._stall_p0
+        if self.u[0] * (p_ned[0] - p0[0]) + self.u[1] * (p_ned[1] - p0[1]) >= c.stall_progress_m:
+            self._stall_t0, self._stall_p0 = t, (p_ned[0], p_ned[1])
         elif self.status == "sliding" and t - self._stall_t0 > c.stall_s:
             self.status = "blocked"
 
