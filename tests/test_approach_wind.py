@@ -5,6 +5,8 @@ simulator)."""
 
 from __future__ import annotations
 
+import math
+
 import pytest
 
 from companion.config import ApproachConfig, CompanionConfig
@@ -174,4 +176,23 @@ def test_a_stalled_touch_reverses_the_sliding_direction() -> None:
     for k in range(1, int(3 * c.stall_s / DT)):
         y += b.s * c.v_tan_m_s * DT * b.t_xy[1]
         b.update(k * DT, ModeInputs(DT, (1.6, y, Z), V0, Q0, V0, f, None))
+    assert b.reversals == 0
+
+
+def test_a_touch_moving_at_an_angle_to_the_estimated_tangent_is_not_stalled() -> None:
+    """Before the wall's yaw is learned the tangent can be tens of degrees off the wall the vehicle slides along:
+    moving steadily at 80 deg to it (on the sliding direction's side) is progress, not a stall (its projection on
+    the tangent, 0.07 m in stall_s, was under the X8's stall_progress); held still it still reverses (above)."""
+    c = ApproachConfig()
+    f = est_ned((-(c.f_touch_mg * W + 1.0), 0.0, 0.0))
+    b = activated(1.6)
+    x = y = 0.0
+    for k in range(1, int(3 * c.stall_s / DT)):
+        tx, ty = b.t_xy
+        nx, ny = -ty, tx  # the normal (into the vehicle) for this tangent
+        ca, sa = math.cos(math.radians(80.0)), math.sin(math.radians(80.0))
+        ux, uy = ca * b.s * tx + sa * nx, ca * b.s * ty + sa * ny  # 80 deg from s t, off the wall
+        x += c.v_tan_m_s * DT * ux
+        y += c.v_tan_m_s * DT * uy
+        b.update(k * DT, ModeInputs(DT, (1.6 + x, y, Z), V0, Q0, V0, f, None))
     assert b.reversals == 0

@@ -175,6 +175,44 @@ def test_kinematic_normal_without_a_moment_estimate() -> None:
     assert d.wall_yaw == pytest.approx(0.0, abs=1e-6)  # the +x face square to it
 
 
+def test_kinematic_normal_is_not_refitted_over_the_turn_it_commands() -> None:
+    """The kinematic line in (the test above: the true normal, 20 deg from the yaw the vehicle holds), the yaw
+    target turns 20 deg; while the vehicle turns to it (20 deg/s) pressed on the wall, its centre moves off the
+    wall (a box turning from a corner onto its face) and that bent path is no wall: the line stays, and a fresh
+    stretch starts once the turn is over (seed 1's r028: a refit over such a turn put the line 21 deg off)."""
+    c = ApproachConfig()
+    a = Approach(VEH, c)
+    err = math.radians(20.0)
+    n_act = (-math.cos(err), math.sin(err))
+    q = q_from_euler(0.0, 0.0, -err)
+    assert a.activate(0.0, KinState(P_AT_WALL, V0, q), hover_cmd(q), n_act, -1)
+    v = (0.0, 0.1, 0.0)
+    p, t = P_AT_WALL, 0.0
+    travel = c.kin_travel_cage * 0.5 * VEH.cage.size_m[0]
+    while a.kin_normal is None and t < 20.0:
+        t += DT
+        p = (p[0], p[1] + v[1] * DT, Z)
+        step(a, t, p, v, q, est_ned((-4.0, 0.0, 0.0), q, moment_valid=False))
+    assert a.kin_normal == pytest.approx((-1.0, 0.0), abs=1e-6)
+    rate = math.radians(20.0)
+    yaw = -err
+    while yaw < -math.radians(1.0):
+        t += DT
+        yaw += rate * DT
+        qy = q_from_euler(0.0, 0.0, yaw)
+        p = (p[0] - 0.3 * rate * DT, p[1] + v[1] * DT, Z)  # 0.1 m off the wall over the turn: no wall line
+        a.update(t, ModeInputs(DT, p, v, qy, (0.0, 0.0, rate), est_ned((-4.0, 0.0, 0.0), qy, moment_valid=False),
+                               None))
+        assert a.kin_normal == pytest.approx((-1.0, 0.0), abs=1e-6)
+    assert len(a._kin_pts) <= 1  # the turning path was not kept
+    q0 = q_from_euler(0.0, 0.0, 0.0)
+    for _ in range(int(2.5 * travel / 0.1 / DT)):  # square, sliding on: a new stretch along the wall
+        t += DT
+        p = (p[0], p[1] + v[1] * DT, Z)
+        step(a, t, p, v, q0, est_ned((-4.0, 0.0, 0.0), q0, moment_valid=False))
+    assert a.kin_normal == pytest.approx((-1.0, 0.0), abs=1e-6)
+
+
 def test_kinematic_normal_not_used_with_a_moment_estimate() -> None:
     a = Approach(VEH)
     assert a.activate(0.0, KinState(P_AT_WALL, V0, Q0), hover_cmd(), (-1.0, 0.0), -1)
@@ -285,6 +323,26 @@ def test_the_way_back_is_faster_far_from_the_contact_and_slow_near_it() -> None:
     assert push(0.5, (2.0, 0.0), 300) > 1.5 * push(0.5, None)
     assert push(1.5, (2.0, 0.0)) == pytest.approx(m * c.kv_1_s * c.v_app_m_s, rel=0.15)
     assert push(0.5, None) == pytest.approx(m * c.kv_1_s * c.v_app_m_s, rel=0.15)
+
+
+def test_the_way_back_is_fast_far_along_the_plane_from_the_contact_point_too() -> None:
+    """1 m along the plane from the contact point, the face 1.1 m short of the plane: the way back is as fast as
+    straight in front of it (the slow zone takes the plane itself; the surface the normal's uncertainty allows
+    there, 0.6 m nearer, held seed 1's r074 at v_app for 7.4 s), and slow within the slow zone."""
+    c = ApproachConfig()
+    m = VEH.mass_kg
+
+    def push(x: float, y: float, n: int) -> float:
+        a = Approach(VEH, c, plane_tilt_rad=math.atan(CompanionConfig().impact.mu_max))
+        a.activate(0.0, KinState((x, y, Z), V0, Q0), hover_cmd(), (-1.0, 0.0), 1, contact_point_xy=(2.0, 0.0))
+        d = None
+        for k in range(1, n):
+            d = step(a, k * DT, (x, y, Z))
+        return d.F_ned[0]
+
+    assert push(0.5, 1.0, 300) == pytest.approx(push(0.5, 0.0, 300), rel=1e-6)
+    assert push(0.5, 1.0, 300) == pytest.approx(min(m * c.kv_1_s * c.v_far_m_s, c.f_push_max_mg * W), rel=0.02)
+    assert push(1.5, 1.0, 40) == pytest.approx(m * c.kv_1_s * c.v_app_m_s, rel=0.15)
 
 
 def test_face_the_contact_squared_is_taken_without_a_moment_estimate() -> None:

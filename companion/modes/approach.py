@@ -18,9 +18,10 @@ vehicle is ``pass_gap_cage`` beyond its last touch along the normal and, when th
 that far beyond the contact point's plane (before any touch, the plane alone): the obstacle slipped past the face
 (a pole, a wall end) and the vehicle is through. The plane is only as good as the normal: the surface through the
 contact point may be turned from it by up to the friction cone's half-angle (``atan(impact.mu_max)``), so at an
-offset ``s`` along the plane from the contact point it may stand ``|s| tan`` of that nearer or farther; the slow
-zone and ``clear`` take it nearer, ``passed`` farther (seed 1's ``r167``: a normal 37 deg off and a quad drifting
-0.7 m along the plane in the wind crossed it 0.4 m short of the wall, and went around a wall it had not reached).
+offset ``s`` along the plane from the contact point it may stand ``|s| tan`` of that nearer or farther; ``clear``
+takes it nearer, ``passed`` farther (seed 1's ``r167``: a normal 37 deg off and a quad drifting 0.7 m along the
+plane in the wind crossed it 0.4 m short of the wall, and went around a wall it had not reached). The slow zone
+takes the plane itself: a touch at ``v_far`` is a gentle one, and the margin held whole ways back at ``v_app``.
 
 Forces, moments and distances of the settings are relative to the vehicle (:class:`VehicleScale`) and
 resolved here once, into ``self.f_touch_n`` and its siblings.
@@ -127,6 +128,11 @@ class Approach:
         # one at least kin_travel_m back (the stretch's start forgotten as it grows: its first wobbles too)
         self._kin_pts: deque[Vec2] = deque(maxlen=8 * KIN_POINTS_PER_CHORD)
         self._n_act: Vec2 = (1.0, 0.0)  # the activation normal (kin_max_dev is from it)
+        # the last sample's yaw was more than yaw_align from its target and turning faster than yaw_rate_align: the
+        # vehicle turns to a new wall yaw, and its path, pressed on the wall, is no rigid slide along it (the box's
+        # centre moves off the wall as it turns); a vehicle held off its target (a torque it cannot beat) is not
+        # turning, and its path counts again
+        self._turning = False
         self._plane: float | None = None  # n_act . (contact point): the obstacle's plane before the first touch
         self._cp_t = 0.0  # t_act . (contact point): the contact point's place along the plane
         self._p_touch: Vec2 | None = None  # the last touching sample's position (NED x, y)
@@ -155,6 +161,7 @@ class Approach:
         self.kin_normal = None
         self._p_touch = None
         self._kin_pts.clear()
+        self._turning = False
         self.moment_ok = True
         self.nmean.reset()
         self.s = 1 if direction >= 0 else -1
@@ -245,6 +252,8 @@ class Approach:
         w = self._learn(dt, yaw, v_n, v_ned, omega_frd, f, est)
         self._kinematic(p_ned, f_n, w)
         target, wy = self._yaw_target(yaw)
+        self._turning = (abs(wrap_pi(target - yaw)) > self.cfg.yaw_align_rad
+                         and abs(omega_frd[2]) > self.cfg.yaw_rate_align_rad_s)
         self.out.yaw_step(dt, target, yaw)
         Fx = m * (a_n * nx + a_t * tx)
         Fy = m * (a_n * ny + a_t * ty)
@@ -266,8 +275,11 @@ class Approach:
         # left, a wall met with the velocity loop's push only just above f_touch) pushes on until it touches
         v_ref = c.v_app_m_s
         if self._plane is not None and self.mean.total_weight <= 0.0 and not self.touching:
-            gap, tilt = self._plane_gap(p_ned)
-            gap -= tilt  # the surface may be that much nearer
+            # the plane itself, not the nearer surface its uncertainty allows (``passed`` and ``clear`` take that):
+            # the whole friction cone, 31 deg, at the metre along the plane a retreat can leave the centre from the
+            # contact point held the way back at v_app all the way (seed 1's r074: 0.63 m of margin from the
+            # start, 7.4 s back to the wall), and a touch at v_far instead of v_app is a gentle one
+            gap = self._plane_gap(p_ned)[0]
             v_ref = c.v_app_m_s + clamp(gap - self.slow_gap_m, 0.0, max(c.v_far_m_s - c.v_app_m_s, 0.0))
         e_vn = -v_ref - v_n
         a_push = self.f_push_eff_n / m
@@ -320,8 +332,12 @@ class Approach:
         starts a new stretch. A fit over the stretch, not the chord between its ends: a gusty light vehicle's
         path wobbles by centimetres, tens of degrees of a chord a cage quarter long."""
         c = self.cfg
-        if not self.touching or not c.kinematic_normal:
-            self._kin_pts.clear()  # a new stretch at the next touch (the path must lie along the wall)
+        if not self.touching or not c.kinematic_normal or self._turning:
+            # a new stretch at the next touch (the path must lie along the wall), and after a turn to a new wall
+            # yaw: the centre of a box turning against the wall moves along the normal by up to the cage half size
+            # per radian, and a refit over the turn bent the line (seed 1's r028: the wall's line, 2 deg off,
+            # refitted 21 deg off during the 45 deg turn it commanded, 3.5 s lost turning back)
+            self._kin_pts.clear()
             return
         if f_n <= self.f_touch_eff_n or w < KIN_MIN_WEIGHT:
             return
@@ -437,7 +453,7 @@ class Approach:
     def _stall(self, t: float, p_ned: Vec3) -> None:
         """Touching and not ready: less than ``stall_progress_m`` along ``s t`` in ``stall_s`` reverses ``s`` (the
         tangential integral and speed reference start again from zero). The progress is the displacement from the
-        window's start along this sample's tangent (not a difference of tangential coordinates, which are
+        window's start, on the sliding direction's side (not a difference of tangential coordinates, which are
         measured from the world origin: the tangent turns as the wall's yaw is learned, and 1 deg at 10 m from the
         origin moved the coordinate 0.17 m, more than the progress asked, so a vehicle sliding steadily was
         reversed; seed 1's ``r048``)."""
@@ -446,8 +462,13 @@ class Approach:
             self._stall_p0 = None
             return
         p0 = self._stall_p0
-        if p0 is None or self.s * (self.t_xy[0] * (p_ned[0] - p0[0]) + self.t_xy[1] * (p_ned[1] - p0[1])) \
-                >= self.stall_progress_m:
+        dx, dy = (p_ned[0] - p0[0], p_ned[1] - p0[1]) if p0 is not None else (0.0, 0.0)
+        # the way made on the sliding direction's side of the normal: the whole displacement, not its projection on
+        # the tangent, which is only as good as the wall's yaw learned so far (tens of degrees off before the
+        # kinematic line is in, when a face under one corner turns; an X8 sliding along a corner's wall at 60 deg
+        # to its estimated tangent was reversed into the corner, seed 1's r064)
+        if p0 is None or (self.s * (self.t_xy[0] * dx + self.t_xy[1] * dy) > 0.0
+                          and dx * dx + dy * dy >= self.stall_progress_m * self.stall_progress_m):
             self._stall_t0, self._stall_p0 = t, (p_ned[0], p_ned[1])
         elif t - self._stall_t0 > c.stall_s:
             self.s = -self.s
