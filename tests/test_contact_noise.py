@@ -325,6 +325,31 @@ def test_the_way_back_is_faster_far_from_the_contact_and_slow_near_it() -> None:
     assert push(0.5, None) == pytest.approx(m * c.kv_1_s * c.v_app_m_s, rel=0.15)
 
 
+def test_held_short_of_the_slow_zone_the_way_back_pushes_on_to_the_bound() -> None:
+    """Held still (a wind error the held estimate leaves) 5 cm outside the slow zone, where the speed asked is
+    v_app + 0.05: the push integral runs there too and the push grows to its bound within a few seconds, instead
+    of staying at the velocity loop's kv (v_app + 0.05) (seed 1's r144: 15 s held 0.3 m short, never touching);
+    while the vehicle makes its speed, nothing is integrated outside the slow zone."""
+    c = ApproachConfig()
+    m = VEH.mass_kg
+    slow = c.slow_gap_cage * 0.5 * VEH.cage.size_m[0]
+    x = 2.0 - 0.5 * VEH.cage.size_m[0] - slow - 0.05
+    a = Approach(VEH, c)
+    a.activate(0.0, KinState((x, 0.0, Z), V0, Q0), hover_cmd(), (-1.0, 0.0), 1, contact_point_xy=(2.0, 0.0))
+    d = None
+    for k in range(1, int(4.0 / DT)):
+        d = step(a, k * DT, (x, 0.0, Z))
+    assert m * c.kv_1_s * (c.v_app_m_s + 0.05) < 0.8 * c.f_push_max_mg * W  # the velocity loop alone: short of it
+    assert d.F_ned[0] == pytest.approx(c.f_push_max_mg * W, rel=0.02)
+    b = Approach(VEH, c)
+    v_ref = c.v_app_m_s + 0.05
+    b.activate(0.0, KinState((x, 0.0, Z), (v_ref, 0.0, 0.0), Q0), hover_cmd(), (-1.0, 0.0), 1,
+               contact_point_xy=(2.0, 0.0))
+    for k in range(1, int(1.0 / DT)):  # making the speed asked: no integral
+        step(b, k * DT, (x, 0.0, Z), (v_ref, 0.0, 0.0))
+    assert b._i_n == 0.0
+
+
 def test_the_way_back_is_fast_far_along_the_plane_from_the_contact_point_too() -> None:
     """1 m along the plane from the contact point, the face 1.1 m short of the plane: the way back is as fast as
     straight in front of it (the slow zone takes the plane itself; the surface the normal's uncertainty allows

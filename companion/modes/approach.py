@@ -53,6 +53,7 @@ _STATUS = {"ready": ModeStatus.DONE, "no_contact": ModeStatus.NO_CONTACT, "passe
 TOUCH_RELEASE_FRAC = 0.5  # touching ends below this fraction of f_touch (hysteresis)
 PRESS_TOUCH_FRAC = 1.0  # touching, the push integral holds the measured force along n at this many f_touch ...
 PUSH_TOUCHING_BOUND = 2.0  # ... with the push (beyond the wind) up to this many times the push bound
+STALL_SPEED_FRAC = 0.5  # the way back's push integral also runs where the vehicle makes less than this of v_ref
 WALL_YAW_WEIGHT_FRAC = 0.2  # the wall-yaw mean steers the normal and the yaw once this fraction of W_min is in
 KIN_POINTS_PER_CHORD = 8  # the touching path is kept as points this many to the chord length
 KIN_MIN_WEIGHT = 0.5  # a touching sample joins the path's chord at this approach weight w = w_r w_n (w_m) or more
@@ -292,7 +293,10 @@ class Approach:
                 a_lim = PUSH_TOUCHING_BOUND * a_push
                 f_press = min(PRESS_TOUCH_FRAC * self.f_touch_eff_n, self.f_push_eff_n)
                 self._i_n = clamp(self._i_n + max(dt, 0.0) / c.push_integral_tau_s * (f_n - f_press) / m, -a_lim, 0.0)
-            elif v_ref <= c.v_app_m_s:  # in the slow zone only
+            elif v_ref <= c.v_app_m_s or -v_n < STALL_SPEED_FRAC * v_ref:
+                # in the slow zone, and farther out while held to under half the speed asked (not while speeding
+                # up: no wind-up on the way out of RETREAT): a wind error held the 1 kg SIH quad 0.3 m short of
+                # the slow zone for 15 s, its push the velocity loop's alone (seed 1's r144)
                 self._i_n = clamp(self._i_n + max(dt, 0.0) * c.kv_1_s / c.push_integral_tau_s * e_vn, -a_push, 0.0)
             else:
                 self._i_n = clamp(self._i_n, -a_push, 0.0)
