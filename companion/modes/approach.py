@@ -278,8 +278,8 @@ class Approach:
         if self._plane is not None and self.mean.total_weight <= 0.0 and not self.touching:
             # the plane itself, not the nearer surface its uncertainty allows (``passed`` and ``clear`` take that):
             # the whole friction cone, 31 deg, at the metre along the plane a retreat can leave the centre from the
-            # contact point held the way back at v_app all the way (seed 1's r074: 0.63 m of margin from the
-            # start, 7.4 s back to the wall), and a touch at v_far instead of v_app is a gentle one
+            # contact point asked v_app for the whole way back (seed 1's r074: 0.63 m of margin at the activation),
+            # and a touch at v_far instead of v_app is a gentle one
             gap = self._plane_gap(p_ned)[0]
             v_ref = c.v_app_m_s + clamp(gap - self.slow_gap_m, 0.0, max(c.v_far_m_s - c.v_app_m_s, 0.0))
         e_vn = -v_ref - v_n
