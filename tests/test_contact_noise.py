@@ -97,6 +97,24 @@ def test_slide_presses_above_the_noise_with_its_bound_in_proportion() -> None:
     step(s, 2 * DT, P_AT_WALL, wall=wall, f_noise_n=2.0)
     assert s.f_contact_eff_n == pytest.approx(c.contact_noise_sigma * 2.0)
     assert s.f_n_max_eff_n == pytest.approx(c.contact_noise_sigma * 2.0 * c.f_n_max_mg / c.f_contact_mg)
+    k = c.contact_noise_sigma * 2.0 / s.f_contact_n  # the press over calm air's
+    assert s.f_t_int_max_eff_n == pytest.approx(k * s.f_t_int_max_n)
+    assert s.f_dist_max_eff_n == pytest.approx(k * s.f_dist_max_n)
+
+
+def test_slide_stalled_by_the_friction_of_a_noise_floor_press_pulls_beyond_calm_airs_bound() -> None:
+    """Pressing with 5 x 2 N of noise (2.5 x calm air's 4 N) and held still by that press's friction: the
+    tangential integral grows past calm air's bound (the friction grew with the press), to the press's."""
+    c = SlideConfig()
+    s = Slide(VEH, c)
+    wall = line_from(math.pi, -2.0, confidence=1.0)
+    assert s.activate(0.0, KinState(P_AT_WALL, V0, Q0), hover_cmd(), wall, 1)
+    f_press = c.contact_noise_sigma * 2.0
+    est = est_ned((-f_press, -0.6 * f_press, 0.0))  # the wall's push and mu 0.6 friction against +t
+    for k in range(1, int(20.0 / DT)):
+        step(s, k * DT, P_AT_WALL, est=est, wall=wall, f_noise_n=2.0)
+    assert s._i_t * s.s > 1.5 * s.f_t_int_max_n
+    assert abs(s._i_t) <= s.f_t_int_max_eff_n + 1e-9
 
 
 # ------------------------------------------------------------------ integrals against static friction

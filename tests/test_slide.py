@@ -374,6 +374,25 @@ def test_retreat_done_and_stuck() -> None:
     assert d.status == "stuck"
 
 
+def test_retreat_at_its_point_in_gusts_is_done_after_stuck_time() -> None:
+    """At the retreat point and square, but buffeted above speed_tol the whole time (gusts on a light
+    vehicle): done once no way has been made for stuck_time_s, not at the timeout; yawed 20 deg there it
+    waits (the turn is still on)."""
+    c = RetreatConfig()
+    r = Retreat(VEH, c)
+    r.activate(0.0, KinState(P_AT_WALL, V0, Q0), hover_cmd(), (2.0, 0.0), (-1.0, 0.0, 0.0))
+    p_r = (r.p_r[0], r.p_r[1], Z)
+    gust = (0.0, 3.0 * c.speed_tol_m_s, 0.0)
+    _, d = run(r, int(c.stuck_time_s / DT) - 10, p=p_r, v=gust)
+    assert d.status == "active" and d.hold_s == 0.0
+    _, d = run(r, 20, p=p_r, v=gust, t0=c.stuck_time_s - 10 * DT)
+    assert d.status == "done" and not r.short
+    q = q_from_euler(0.0, 0.0, math.radians(20.0))
+    r.activate(0.0, KinState(P_AT_WALL, V0, q), hover_cmd(q), (2.0, 0.0), (-1.0, 0.0, 0.0))
+    _, d = run(r, int(2 * c.stuck_time_s / DT), p=p_r, v=gust, q=q)
+    assert d.status == "active"
+
+
 def test_retreat_bumpless() -> None:
     q_prev = attitude_from_force((-15.0, 5.0, -W), 0.4)
     prev = AttitudeCommand(q_prev, CURVE.normalized(W * 1.01), W * 1.01, 0.0)

@@ -7,7 +7,8 @@ PD on the activation altitude; yaw to :func:`face_yaw_for_wall`. ``stuck`` when 
 increased by ``stuck_progress_m`` for ``stuck_time_s``, unless the face is by then clear of the contact
 point by ``min_clear_cage`` and square (then ``done``, ``short``); ``done`` when progress (``d_s - s <
 pos_tol``), ``|ω_z|``, planar speed and yaw error are all within limits for ``hold_s`` (time, summed
-over the samples: the same at any IMU rate).
+over the samples: the same at any IMU rate), or, at the point and square, when no way has been made for
+``stuck_time_s`` (gusts that never leave a light vehicle still).
 
 
 Parameters: :class:`companion.config.RetreatConfig` (``retreat:`` in the companion file).
@@ -136,13 +137,21 @@ class Retreat:
         if self.status == "active":
             if self._hold >= c.hold_s - DURATION_TOL_S:
                 self.status = "done"
-            elif rem >= c.pos_tol_m and t - self._t_best > c.stuck_time_s:
-                # held short of the retreat point (a wind the feed-forward left, gusts on a light vehicle):
-                # far enough when the face is clear of the contact by min_clear_cage and square
-                clear = (s >= self.s_clear_m and abs(e_yaw) < c.yaw_tol_rad
-                         and abs(omega_frd[2]) < c.yaw_rate_tol_rad_s)
-                self.status = "done" if clear else "stuck"
-                self.short = clear
+            elif t - self._t_best > c.stuck_time_s:
+                square = abs(e_yaw) < c.yaw_tol_rad and abs(omega_frd[2]) < c.yaw_rate_tol_rad_s
+                if rem < c.pos_tol_m:
+                    # at the retreat point and square, but never still for hold_s: the gusts on a light vehicle
+                    # keep its planar speed above speed_tol (seed 1's r200: the 1 kg SIH quad at its point in 1 m/s
+                    # gusts, 0.1-0.4 m/s, done after 9 s there); no way left to make, so done (not yet square:
+                    # wait, the yaw turn is still on)
+                    if square:
+                        self.status = "done"
+                else:
+                    # held short of the retreat point (a wind the feed-forward left, gusts on a light vehicle):
+                    # far enough when the face is clear of the contact by min_clear_cage and square
+                    clear = s >= self.s_clear_m and square
+                    self.status = "done" if clear else "stuck"
+                    self.short = clear
             elif t - self._t0 > c.timeout_s:
                 self.status = "timeout"
         diag.progress_m, diag.remaining_m, diag.yaw_err_rad, diag.F_ned = s, rem, e_yaw, F

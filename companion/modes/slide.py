@@ -112,6 +112,7 @@ class Slide:
         self.k_n_n_m, self.d_n_n_s_m, self.k_t_n_m, self.d_t_n_s_m = m * c.k_n_1_s2, m * c.d_n_1_s, m * c.k_t_1_s2, m * c.d_t_1_s
         self.c_damp_n_s_m = m * c.c_damp_1_s
         self.f_t_int_max_n = c.f_t_int_max_mg * w
+        self.f_t_int_max_eff_n, self.f_dist_max_eff_n = self.f_t_int_max_n, self.f_dist_max_n  # this sample's
         self._i_t = 0.0  # N: the tangential speed error's integral
         self._f_wall_lp = 0.0  # N: the estimated force along n (the wall pushing), low-passed (pass_force_tau_s)
         self._trust_now = 0.0  # this sample's trust in the wall line (_trust), for the reset threshold too
@@ -166,10 +167,17 @@ class Slide:
         deviation, NO_COMMAND."""
         self.out.d_ned = inp.dist_ned  # the wind's force: counteracted, the rest is the law's
         fc = self.cfg.contact_noise_sigma * inp.f_noise_n
-        if fc > self.f_contact_n:  # the contact force kept above the wind's noise, the bound in proportion
+        if fc > self.f_contact_n:
+            # the contact force kept above the wind's noise, the normal bound in proportion, and the tangential
+            # bounds against friction too: the friction grows with the press (seed 1's r277: the 1 kg SIH quad in
+            # gusts pressed with 4.2 N, its tangential pull bounded for the 0.54 N press of calm air, 17 s to a
+            # stall on a plain wall)
+            k = fc / self.f_contact_n
             self.f_contact_eff_n, self.f_n_max_eff_n = fc, max(self.f_n_max_n, self._n_max_ratio * fc)
+            self.f_t_int_max_eff_n, self.f_dist_max_eff_n = k * self.f_t_int_max_n, k * self.f_dist_max_n
         else:
             self.f_contact_eff_n, self.f_n_max_eff_n = self.f_contact_n, self.f_n_max_n
+            self.f_t_int_max_eff_n, self.f_dist_max_eff_n = self.f_t_int_max_n, self.f_dist_max_n
         cmd, diag = self._law(now, inp.dt, inp.p_ned, inp.v_ned, inp.q_ned_frd, inp.omega_frd, inp.est, inp.wall)
         return ModeOutput(cmd, None, status_of(cmd, diag.status, _STATUS), diag)
 
@@ -202,7 +210,7 @@ class Slide:
         f_wall = nx * f[0] + ny * f[1] if f is not None else 0.0
         self._f_wall_lp += (1.0 - math.exp(-dt / c.pass_force_tau_s)) * (f_wall - self._f_wall_lp)
         if f is not None and c.k_dist > 0.0:
-            ft = clamp(c.k_dist * (tx * f[0] + ty * f[1]), -self.f_dist_max_n, self.f_dist_max_n)
+            ft = clamp(c.k_dist * (tx * f[0] + ty * f[1]), -self.f_dist_max_eff_n, self.f_dist_max_eff_n)
             Fdx += ft * tx
             Fdy += ft * ty
         az = altitude_pd(c.kp_z_1_s2, c.kd_z_1_s, self.z_ref, p_ned[2], v_ned[2], c.a_z_max_m_s2)
@@ -256,7 +264,7 @@ class Slide:
         if c.t_integral_tau_s > 0.0:
             if v_tgt != 0.0:  # sliding: integrate the speed error (a stall against friction or a crosswind)
                 self._i_t = clamp(self._i_t + dt * self.d_t_n_s_m / c.t_integral_tau_s * (self.v_f - v_t),
-                                  -self.f_t_int_max_n, self.f_t_int_max_n)
+                                  -self.f_t_int_max_eff_n, self.f_t_int_max_eff_n)
             else:  # held (yaw off, moving off the wall): the integral bleeds off
                 self._i_t *= math.exp(-dt / c.t_integral_tau_s)
         f_t = self.k_t_n_m * self.e_t_ref + self.d_t_n_s_m * (self.v_f - v_t) + self._i_t
