@@ -70,11 +70,13 @@ class WallMapFeeder:
         point, n_face = self.face_point(p_ned, q_ned_frd, face)
         if abs(math.atan2(n_face[0] * line.n_xy[1] - n_face[1] * line.n_xy[0],
                           n_face[0] * line.n_xy[0] + n_face[1] * line.n_xy[1])) > self.pcfg.map_face_align_rad \
-                and (self.wallmap.established() or abs(omega_frd[2]) > c.yaw_rate_align_rad_s):
-            # face not flush (e.g. turned by a contact at the wall end): its centre is off the wall. Against the
-            # prior alone (APPROACH's normal, no points fitted yet) a face held steady off it is flush with the
-            # wall, the prior being wrong: its points are what corrects the line (seed 1's r147: a prior 8.4 deg
-            # off, the face flush with the wall 8.4 deg from it, no point taken in 9 s of SLIDE, a false wall end)
+                and (line.extent[1] - line.extent[0] >= 2.0 * self.face_half_m
+                     or abs(omega_frd[2]) > c.yaw_rate_align_rad_s):
+            # face not flush (e.g. turned by a contact at the wall end): its centre is off the wall. While the
+            # points span less than a face (the line is still mostly APPROACH's prior) a face held steady off the
+            # line is flush with the wall, the line being wrong: its points are what corrects it (seed 1's r147: a
+            # prior 8.4 deg off, the face flush with the wall 8.4 deg from it, no point taken in 9 s of SLIDE, then
+            # a false wall end)
             return
         self.wallmap.add(now, point, w, n_face)
 
