@@ -87,6 +87,25 @@ def test_touch_and_push_keep_above_the_noise() -> None:
         assert d.status == ("touching" if touching else "approaching")
 
 
+def test_a_force_while_moving_off_the_wall_is_no_touch_and_the_push_grows() -> None:
+    """1.5 touch forces along n: at rest a touch; moving off the wall at 0.5 m/s (more than twice v_app) none, the
+    status stays approaching and the push integral grows to its bound (a held wind's error read as a touch had
+    turned it off, and the error blew a light quad 2 m back from a pole, "touching" all the way)."""
+    c = ApproachConfig()
+    v_off = (-0.5, 0.0, 0.0)  # n = (-1, 0): off the wall
+    for v, touching in ((V0, True), (v_off, False)):
+        a = Approach(VEH, c)
+        a.activate(0.0, KinState(P_AT_WALL, V0, Q0), hover_cmd(), (-1.0, 0.0), 1)
+        est = est_ned((-1.5 * a.f_touch_n, 0.0, 0.0))
+        d = None
+        for k in range(1, int(4 * c.push_integral_tau_s / DT)):
+            d = step(a, k * DT, P_AT_WALL, v=v, est=est)
+        assert a.touching is touching
+        assert d.status == ("touching" if touching else "approaching")
+        if not touching:
+            assert d.F_ned[0] == pytest.approx(a.f_push_max_n, rel=0.02)
+
+
 def test_slide_presses_above_the_noise_with_its_bound_in_proportion() -> None:
     c = SlideConfig()
     s = Slide(VEH, c)

@@ -1,8 +1,9 @@
 """APPROACH: slowly back to the wall with the face RETREAT chose, learning the wall's yaw. Pure.
 
 **APPROACH** (2.3.2): toward the wall at ``v_app`` along ``-n`` (normal push bounded by
-``f_push_max_mg``), tangential position held until touching (``f̂_ned·n > f_touch_mg m g``, hysteresis;
-both at least a multiple of the free-air force std the wind leaves, ``ModeInputs.f_noise_n``),
+``f_push_max_mg``), tangential position held until touching (``f̂_ned·n > f_touch_mg m g``, hysteresis,
+and not moving off the wall faster than ``TOUCH_AWAY_SPEED_FRAC v_app``; force and push bound both at least
+a multiple of the free-air force std the wind leaves, ``ModeInputs.f_noise_n``),
 then a tangential speed ``s v_tan`` in the sliding direction; touching, the push integral holds the measured
 force along ``n`` at ``PRESS_TOUCH_FRAC`` of the touch force (the held wind's error no longer leaves the touch
 flickering at its threshold), the push then bounded by ``PUSH_TOUCHING_BOUND`` times ``f_push_max_mg``. Until the
@@ -50,7 +51,8 @@ from companion.modes.shaper import KinState, Quat, Vec2, Vec3, f_ext_ned, law_sh
 
 _STATUS = {"ready": ModeStatus.DONE, "no_contact": ModeStatus.NO_CONTACT, "passed": ModeStatus.PASSED,
            "failed": ModeStatus.FAILED}
-TOUCH_RELEASE_FRAC = 0.5  # touching ends below this fraction of f_touch (hysteresis)
+TOUCH_RELEASE_FRAC = 0.5  # touching ends below this fraction of f_touch (hysteresis) ...
+TOUCH_AWAY_SPEED_FRAC = 2.0  # ... or moving off the wall faster than this many v_app
 PRESS_TOUCH_FRAC = 1.0  # touching, the push integral holds the measured force along n at this many f_touch ...
 PUSH_TOUCHING_BOUND = 2.0  # ... with the push (beyond the wind) up to this many times the push bound
 STALL_SPEED_FRAC = 0.5  # the way back's push integral also runs where the vehicle makes less than this of v_ref
@@ -248,6 +250,12 @@ class Approach:
             self.touching = f_n > TOUCH_RELEASE_FRAC * self.f_touch_eff_n
         else:
             self.touching = f_n > self.f_touch_eff_n
+        if v_n > TOUCH_AWAY_SPEED_FRAC * self.cfg.v_app_m_s:
+            # moving off the wall faster than twice the approach speed: the cage has left it (a wall holds the
+            # vehicle, it does not carry it), so the force is another's. A held wind's error read as a touch
+            # had turned the push integral off, and the same error then blew the 1 kg SIH quad 2 m back from a
+            # pole at up to 0.9 m/s, "touching" all the way (seed 1's r200)
+            self.touching = False
         a_n, a_t, az = self._accel(dt, p_ned, v_ned, v_n, v_t, f, f_n)
         yaw = yaw_of(q_ned_frd)
         w = self._learn(dt, yaw, v_n, v_ned, omega_frd, f, est)
