@@ -121,6 +121,19 @@ def test_slide_presses_above_the_noise_with_its_bound_in_proportion() -> None:
     assert s.f_dist_max_eff_n == pytest.approx(k * s.f_dist_max_n)
 
 
+def test_slide_with_no_calm_air_press_keeps_its_tangential_bounds_in_the_noise() -> None:
+    """f_contact_mg 0 (a valid setting): the noise floor's press has nothing to scale the tangential bounds
+    from, so they stay (no division by zero)."""
+    c = SlideConfig(f_contact_mg=0.0)
+    s = Slide(VEH, c)
+    wall = line_from(math.pi, -2.0, confidence=1.0)
+    assert s.activate(0.0, KinState(P_AT_WALL, V0, Q0), hover_cmd(), wall, 1)
+    step(s, DT, P_AT_WALL, wall=wall, f_noise_n=2.0)
+    assert s.f_contact_eff_n == pytest.approx(c.contact_noise_sigma * 2.0)
+    assert s.f_t_int_max_eff_n == pytest.approx(s.f_t_int_max_n)
+    assert s.f_dist_max_eff_n == pytest.approx(s.f_dist_max_n)
+
+
 def test_slide_stalled_by_the_friction_of_a_noise_floor_press_pulls_beyond_calm_airs_bound() -> None:
     """Pressing with 5 x 2 N of noise (2.5 x calm air's 4 N) and held still by that press's friction: the
     tangential integral grows past calm air's bound (the friction grew with the press), to the press's."""

@@ -172,7 +172,7 @@ class Slide:
             # bounds against friction too: the friction grows with the press (seed 1's r277: the 1 kg SIH quad in
             # gusts pressed with 4.2 N, its tangential pull bounded for the 0.54 N press of calm air, 17 s to a
             # stall on a plain wall)
-            k = fc / self.f_contact_n
+            k = fc / self.f_contact_n if self.f_contact_n > 0.0 else 1.0  # f_contact_mg 0: no calm-air press to scale from
             self.f_contact_eff_n, self.f_n_max_eff_n = fc, max(self.f_n_max_n, self._n_max_ratio * fc)
             self.f_t_int_max_eff_n, self.f_dist_max_eff_n = k * self.f_t_int_max_n, k * self.f_dist_max_n
         else:
