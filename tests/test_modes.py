@@ -131,3 +131,22 @@ def test_a_huge_or_nan_wind_is_capped_or_ignored() -> None:
     cmd = s.update(0.008, ModeInputs(0.004, (0.0, 0.0, -1.5), V0, (1.0, 0.0, 0.0, 0.0), V0,
                                      dist_ned=(math.nan, 0.0, 0.0))).command
     assert cmd is not None and all(math.isfinite(x) for x in cmd.q_ned_frd)
+
+
+def test_tipped_far_off_its_attitude_the_vehicle_keeps_hover_thrust_and_inverted_none() -> None:
+    """An obstacle below tips the vehicle and lifts it: far (> 20 deg) off the commanded attitude the thrust
+    does not drop under the hover value (PX4's allocator without airmode takes roll and pitch authority
+    from the collective), while the same bounce up, level, is answered by less thrust than the weight. Upside
+    down nothing is pushed (the projection on body z is negative)."""
+    above, rising = (0.0, 0.0, -1.8), (0.0, 0.0, -0.5)
+    tipped, level = make(), make()
+    for k in range(1, 100):
+        c_tip = law(tipped, 0.004 * k, 0.004, above, rising, q_from_euler(math.radians(35), 0.0, 0.3))
+        c_lvl = law(level, 0.004 * k, 0.004, above, rising, q_from_euler(0.0, 0.0, 0.3))
+    assert c_lvl.thrust_n < 0.7 * W  # the altitude PD pulls a level vehicle back down
+    assert c_tip.thrust_n >= W * (1.0 - 1e-6)  # not under hover while 35 deg off
+    assert c_tip.thrust_norm <= 1.0
+    upside = make()
+    for k in range(1, 100):
+        c_up = law(upside, 0.004 * k, 0.004, above, rising, q_from_euler(math.radians(120), 0.0, 0.3))
+    assert c_up.thrust_n < 0.01 * W

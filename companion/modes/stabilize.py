@@ -6,7 +6,9 @@ STABILIZE   on a confirmed contact (thesis 2.2.2): stop tracking, level the vehi
             pitch to zero, or to the tilt that holds it against the learned wind, with a little
             horizontal velocity damping inside a small tilt bound), hold the altitude of the impact with a vertical PD, keep yaw where the
             vehicle points (zero yaw error, so the FC's rate loop damps the yaw rate) with the
-            yaw demand moving at most ``max_yaw_rate``. Leaves when the tilt from that
+            yaw demand moving at most ``max_yaw_rate``. While the vehicle is more than 20 deg off
+            the commanded attitude (an obstacle tipping it) the thrust does not drop under the
+            hover value: the autopilot's allocator takes roll and pitch authority from it. Leaves when the tilt from that
             equilibrium < eps_tilt and |omega| < eps_rate have held for t_min; the manager's
             ``pipeline.stabilize_timeout_s`` escalates to HOLD (pressed on an obstacle, never stable).
 HOLD        hold the position and heading reached at the end of STABILIZE with the tracking
@@ -44,6 +46,7 @@ Quat = tuple[float, float, float, float]
 THRUST_BLEND_TAU_S = 0.05  # the thrust converges from the last command's with this time constant (bumpless)
 # the altitude PD's acceleration bound, in g: half a g up or down, a level vehicle's thrust in [0.5, 1.5] m g
 A_Z_MAX_G = 0.5
+STAB_FLOOR_COS = math.cos(math.radians(20.0))  # attitude error above which the thrust keeps its hover value
 
 
 @dataclass(slots=True)
@@ -112,6 +115,14 @@ class Stabilizer:
         w, x, y, z = q_ned_frd
         b3 = (2.0 * (x * z + w * y), 2.0 * (y * z - w * x), 1.0 - 2.0 * (x * x + y * y))
         T = -(F[0] * b3[0] + F[1] * b3[1] + F[2] * b3[2])
+        if T > 0.0:
+            # far off the commanded attitude (an obstacle tipping the vehicle), no descent: PX4's allocator
+            # without airmode takes roll and pitch from the collective, so a thrust cut (the altitude PD
+            # answering a bounce up, the projection answering the tilt) would hand the obstacle the vehicle
+            # (ControlAllocationSequentialDesaturation.cpp, MC_AIRMODE 0: thrust may only be reduced)
+            fh2 = F[0] * F[0] + F[1] * F[1]
+            if T < math.sqrt(fh2 + F[2] * F[2]) * STAB_FLOOR_COS:
+                T = max(T, math.sqrt(fh2 + (self.m * GRAVITY_M_S2) ** 2))
         T = max(0.0, T)
         a = 1.0 - math.exp(-max(dt, 0.0) / THRUST_BLEND_TAU_S)
         st.thrust_n += a * (T - st.thrust_n)
