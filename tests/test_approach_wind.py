@@ -196,3 +196,29 @@ def test_a_touch_moving_at_an_angle_to_the_estimated_tangent_is_not_stalled() ->
         y += c.v_tan_m_s * DT * uy
         b.update(k * DT, ModeInputs(DT, (1.6 + x, y, Z), V0, Q0, V0, f, None))
     assert b.reversals == 0
+
+
+def test_not_touching_a_wind_the_feed_forward_misses_does_not_carry_the_vehicle_along_the_wall() -> None:
+    """Before a touch the tangential position is held; a wind error along the wall (the held estimate against a
+    gust, the drag of a vehicle now moving) is no wall's friction, so the hold's speed error is integrated there
+    too (within a_max): a point mass under a 0.1 m g tangential force the feed-forward does not know drifts back
+    to its hold point instead of on along the wall (seed 1's r112: the 1 kg SIH quad blown 6 m along the second
+    wall, off its end, in a 3 m/s wind). No estimate: never touching."""
+    m = VEH.mass_kg
+    a = activated(0.5)
+    y, vy, dt = 0.0, 0.0, DT
+    ys = []
+    for k in range(1, int(20.0 / dt)):
+        d = a.update(k * dt, ModeInputs(dt, (0.5, y, Z), (0.0, vy, 0.0), Q0, V0, None, None)).diag
+        assert not a.touching
+        vy += dt * (d.F_ned[1] + 0.1 * W) / m  # the wind error pushes toward +y (the tangent's side is no matter)
+        y += dt * vy
+        ys.append(y)
+    assert max(ys) < 0.6  # held: the integral takes the error within seconds
+    assert abs(ys[-1]) < 0.05 and abs(vy) < 0.02  # and back at the hold point
+    # bounded: carried along at 2 m/s for 10 s, the tangential demand stays within a_max
+    b = activated(0.5)
+    for k in range(1, int(10.0 / dt)):
+        d = b.update(k * dt, ModeInputs(dt, (0.5, 5.0, Z), (0.0, 2.0, 0.0), Q0, V0, None, None)).diag
+    assert abs(d.F_ned[1]) <= m * ApproachConfig().a_max_m_s2 * 1.01
+    assert abs(b._i_t) == pytest.approx(ApproachConfig().a_max_m_s2)

@@ -326,8 +326,9 @@ class Approach:
             if self.touching:
                 self._i_t = clamp(self._i_t + max(dt, 0.0) * c.kv_1_s / c.push_integral_tau_s * (self._vt_ref - v_t),
                                   -a_lim, a_lim)  # the friction grows with the press: as far as the push may go
-            else:  # released: it bleeds off (the tangential position hold is on again)
-                self._i_t *= math.exp(-max(dt, 0.0) / c.push_integral_tau_s)
+            else:  # released: the hold's speed error (a wind the feed-forward misses: no wall is holding it)
+                self._i_t = clamp(self._i_t + max(dt, 0.0) * c.kv_1_s / c.push_integral_tau_s * (self._vt_ref - v_t),
+                                  -c.a_max_m_s2, c.a_max_m_s2)
         a_t = clamp(c.kv_1_s * (self._vt_ref - v_t) + self._i_t, -c.a_max_m_s2, c.a_max_m_s2)
         if self.touching and f is not None and c.k_fric > 0.0:
             a_t -= clamp(c.k_fric * (tx * f[0] + ty * f[1]), -self.f_fric_max_n, self.f_fric_max_n) / m
