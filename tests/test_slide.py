@@ -393,6 +393,31 @@ def test_retreat_at_its_point_in_gusts_is_done_after_stuck_time() -> None:
     assert d.status == "active"
 
 
+def test_retreat_held_short_by_a_wind_the_feed_forward_misses_reaches_its_point() -> None:
+    """A point mass under a 0.1 m g force toward the wall that the feed-forward does not know (whatever pulls the
+    vehicle toward the obstacle cannot be the obstacle): the P-P loops alone settle short of the retreat point (and
+    would be "stuck" there); with the velocity error integrated near the point it gets there and is done."""
+    def fly(cfg: RetreatConfig, seconds: float):
+        r = Retreat(VEH, cfg)
+        r.activate(0.0, KinState(P_AT_WALL, V0, Q0), hover_cmd(), (2.0, 0.0), (-1.0, 0.0, 0.0))
+        x, vx = P_AT_WALL[0], 0.0
+        d = None
+        for k in range(1, int(seconds / DT)):
+            cmd, d = law(r, k * DT, DT, (x, 0.0, Z), (vx, 0.0, 0.0), Q0, V0)
+            if d.status != "active":
+                break
+            vx += DT * (d.F_ned[0] + 0.1 * W) / M  # toward +x, the wall
+            x += DT * vx
+        return r, d, x
+    r_off, d_off, x_off = fly(RetreatConfig(integral_tau_s=0.0), 12.0)
+    r_on, d_on, x_on = fly(RetreatConfig(), 12.0)
+    short = x_off - r_off.p_r[0]
+    assert short > RetreatConfig().pos_tol_m  # held short, not at its point ...
+    assert d_off.status != "done" or r_off.short  # ... so not done there (stuck, or done short of it)
+    assert d_on.status == "done" and not r_on.short  # at its point with the integral
+    assert abs(x_on - r_on.p_r[0]) < RetreatConfig().pos_tol_m
+
+
 def test_retreat_bumpless() -> None:
     q_prev = attitude_from_force((-15.0, 5.0, -W), 0.4)
     prev = AttitudeCommand(q_prev, CURVE.normalized(W * 1.01), W * 1.01, 0.0)

@@ -61,6 +61,10 @@ class RetreatConfig(OutputStageConfig):
     v_max_m_s: Positive = 0.5
     kv_1_s: Positive = 2.5  # velocity error -> acceleration
     a_max_m_s2: Positive = 2.0
+    # near the retreat point (velocity reference under v_max) the velocity error is integrated with this time
+    # constant (x kv_1_s), within a_max_m_s2: whatever holds the vehicle short there pulls it toward the obstacle,
+    # so it is a wind the feed-forward missed, not the obstacle (0: off)
+    integral_tau_s: NonNeg = 1.0
     # output stage (OutputStageConfig), RETREAT's own defaults: a faster, longer-leading yaw turn
     yaw_rate_max_rad_s: PosAngleRad = deg_field("yaw_rate_max_deg_s", default=math.radians(30.0))
     max_yaw_lead_rad: PosAngleRad = deg_field("max_yaw_lead_deg", default=math.radians(20.0))

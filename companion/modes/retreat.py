@@ -2,7 +2,8 @@
 
 **RETREAT** (2.3.1): retreat point ``p_r = p + (d_s - s) n`` with ``s = (p - p_c)·n`` the progress
 from the contact point ``p_c`` along the contact normal (purely normal motion, no lateral shift);
-velocity reference ``sat(kp (p_r - p), v_max)``, acceleration ``kv (v_ref - v)`` bounded, vertical
+velocity reference ``sat(kp (p_r - p), v_max)``, acceleration ``kv (v_ref - v)`` bounded (plus, near the
+point, the velocity error's integral: ``integral_tau_s``), vertical
 PD on the activation altitude; yaw to :func:`face_yaw_for_wall`. ``stuck`` when ``s`` has not
 increased by ``stuck_progress_m`` for ``stuck_time_s``, unless the face is by then clear of the contact
 point by ``min_clear_cage`` and square (then ``done``, ``short``); ``done`` when progress (``d_s - s <
@@ -66,6 +67,7 @@ class Retreat:
         self._t0 = self._t_best = 0.0
         self._best = 0.0
         self._hold = 0.0  # s the done conditions have held
+        self._i: Vec2 = (0.0, 0.0)  # m/s^2, NED: the velocity error's integral near the point
 
     def activate(self, t: float, state: KinState, prev_cmd: AttitudeCommand | None, contact_point_ned: Sequence[float],
                  contact_normal_ned: Sequence[float] | None, z_hold: float | None = None) -> bool:
@@ -91,6 +93,7 @@ class Retreat:
         self._t0 = self._t_best = t
         self._best = s
         self._hold = 0.0  # s the done conditions have held
+        self._i = (0.0, 0.0)
         self.status = "active"
         return True
 
@@ -117,7 +120,17 @@ class Retreat:
         h = math.hypot(vrx, vry)
         if h > c.v_max_m_s:
             vrx, vry = vrx * c.v_max_m_s / h, vry * c.v_max_m_s / h
-        ax, ay = c.kv_1_s * (vrx - v_ned[0]), c.kv_1_s * (vry - v_ned[1])
+        elif c.integral_tau_s > 0.0:
+            # near the point: the velocity error's integral, so a wind error does not hold the vehicle short of it
+            # (seed 1's r108: the 1 kg SIH quad 0.25 m short in a 2.9 m/s wind for 2 s, then "stuck"); whatever
+            # holds it back pulls it toward the obstacle, so it is not the obstacle
+            k = max(dt, 0.0) * c.kv_1_s / c.integral_tau_s
+            ix, iy = self._i[0] + k * (vrx - v_ned[0]), self._i[1] + k * (vry - v_ned[1])
+            hi = math.hypot(ix, iy)
+            if hi > c.a_max_m_s2:
+                ix, iy = ix * c.a_max_m_s2 / hi, iy * c.a_max_m_s2 / hi
+            self._i = (ix, iy)
+        ax, ay = c.kv_1_s * (vrx - v_ned[0]) + self._i[0], c.kv_1_s * (vry - v_ned[1]) + self._i[1]
         h = math.hypot(ax, ay)
         if h > c.a_max_m_s2:
             ax, ay = ax * c.a_max_m_s2 / h, ay * c.a_max_m_s2 / h
