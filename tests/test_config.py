@@ -236,7 +236,8 @@ _RELATIVE = {
 
 
 _CHANGED_IN_14 = {("slide", "v_slide_m_s"): (0.3, 0.4), ("resume", "a_max_m_s2"): (0.5, 1.0)}
-_NEW_IN_14 = (("estimator", "world_disturbance"), ("estimator", "disturbance_tau_s"), ("estimator", "disturbance_delay_s"), ("estimator", "disturbance_feedforward"),
+_NEW_IN_14 = (("estimator", "world_disturbance"), ("estimator", "wind_max_m_s"), ("estimator", "disturbance_margin_mg"),
+              ("retreat", "integral_tau_s"), ("estimator", "disturbance_tau_s"), ("estimator", "disturbance_delay_s"), ("estimator", "disturbance_feedforward"),
               ("detector", "velocity_jump_m_s"), ("detector", "flight_noise_tau_s"), ("detector", "flight_noise_margin"),
               ("detector", "flight_noise_period_s"), ("tracking", "wind_feedforward"),
               ("estimator", "disturbance_ff_deadband_mg"), ("pipeline", "stabilize_timeout_s"),

@@ -8,7 +8,7 @@ import pytest
 
 from companion.estimation.disturbance import WorldDisturbance
 from companion.estimation.wrench import WrenchEstimate
-from companion.maths.rotations import q_from_euler, q_rotate_inv
+from companion.maths.rotations import q_from_euler, q_rotate, q_rotate_inv
 
 DT = 0.004
 
@@ -175,3 +175,59 @@ def test_preflight_noise_skips_non_finite_samples_and_restarts_after_a_gap():
     pn.add(5.0, 4.996, (3.0, 0.0, -9.8), (1.0, 0.0, 0.0, 0.0))  # after a gap: a fresh start, not a 3 N step
     pn.add(5.004, 0.004, (3.0, 0.0, -9.8), (1.0, 0.0, 0.0, 0.0))
     assert pn.var_h() < 1e-9
+
+
+def test_a_press_that_builds_slowly_is_learned_as_wind_only_up_to_the_cap():
+    """A 33 N horizontal press built over 3 s (seed 1's r283: the X8 pushed on into a wall it slid along by its
+    own wind feed-forward, in a 0.6 m/s breeze) is learned only up to the cap, in its direction, and the rest is
+    left for the detector; the vertical part is not capped."""
+    dist = WorldDisturbance(0.5)
+    dist.start((0.0, 0.0, 0.0))
+    q = q_from_euler(0.0, 0.0, 0.3)
+    cap = 16.5
+    for k in range(int(10.0 / DT)):
+        s = min(1.0, k * DT / 3.0)
+        f_ned = (20.0 * s, 26.0 * s, 9.0 * s)
+        dist.learn(DT, _est(q_rotate_inv(q, f_ned)), q, cap)
+        assert math.hypot(dist.d_n, dist.d_e) <= cap + 1e-9
+    assert math.hypot(dist.d_n, dist.d_e) == pytest.approx(cap, rel=1e-6)
+    assert math.atan2(dist.d_e, dist.d_n) == pytest.approx(math.atan2(26.0, 20.0), abs=1e-6)
+    assert dist.d_d == pytest.approx(9.0, abs=1e-3)
+    left = q_rotate(q, dist.remove(_est(q_rotate_inv(q, (20.0, 26.0, 9.0))), q).f_ext_frd)
+    assert math.hypot(left[0], left[1]) == pytest.approx(math.hypot(20.0, 26.0) - cap, rel=1e-3)
+
+
+@pytest.mark.parametrize("vehicle_file", ["x8_coaxial", "octo_x", "quad_x", "small_quad", "px4_sih_quadx"])
+def test_the_wind_cap_holds_every_wind_up_to_wind_max_at_any_ground_speed(vehicle_file: str):
+    """The cap bounds what the disturbance must learn: the vehicle file's drag at the air speed ``v - V_w`` less
+    the drag model's at the ground speed ``v`` (which it already removes), for every wind direction and ground
+    velocity up to 3 m/s; and it is not far above the worst of them (the margin and a factor of two)."""
+    from pathlib import Path
+
+    from companion.config import CompanionConfig, load_vehicle
+    from companion.estimation.disturbance import WindCap
+    from companion.maths.vehicle import drag_per_mass
+
+    veh = load_vehicle(Path(__file__).resolve().parents[1] / f"config/{vehicle_file}.yaml")
+    ec = CompanionConfig().estimator
+    d = drag_per_mass(veh)
+    weight = veh.mass_kg * 9.80665
+    cap = WindCap(veh.mass_kg, d.rotor_1_s, max(d.body_linear_1_s[:2]), max(d.body_quadratic_1_m[:2]),
+                  ec.wind_max_m_s, ec.disturbance_margin_mg * weight)
+
+    def drag(vx: float, vy: float) -> tuple[float, float]:  # N, the vehicle file's model, level
+        kl, kb, cq = d.rotor_1_s, d.body_linear_1_s, d.body_quadratic_1_m
+        m = veh.mass_kg
+        return (m * ((kl + kb[0]) * vx + cq[0] * abs(vx) * vx), m * ((kl + kb[1]) * vy + cq[1] * abs(vy) * vy))
+
+    worst = 0.0
+    for sp in (0.0, 1.0, 3.0):
+        for a in range(0, 360, 15):
+            vx, vy = sp * math.cos(math.radians(a)), sp * math.sin(math.radians(a))
+            for b in range(0, 360, 15):
+                wx, wy = ec.wind_max_m_s * math.cos(math.radians(b)), ec.wind_max_m_s * math.sin(math.radians(b))
+                fa, fg = drag(vx - wx, vy - wy), drag(vx, vy)
+                need = math.hypot(fa[0] - fg[0], fa[1] - fg[1])
+                assert need <= cap.at(vx, vy) + 1e-9, (sp, a, b)
+                worst = max(worst, need)
+    assert cap.at(0.0, 0.0) < 2.0 * worst + ec.disturbance_margin_mg * weight

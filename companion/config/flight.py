@@ -101,6 +101,14 @@ class EstimatorConfig(_Model):
     # a free-flight sample is learned only this long after it arrived, unless a contact is confirmed first (then
     # dropped): longer than a confirmation takes (detector.n_consecutive samples, 40 ms at 50 Hz)
     disturbance_delay_s: NonNeg = 0.1
+    # the horizontal disturbance learned is at most what the vehicle file's drag gives at this wind speed (at the
+    # vehicle's ground speed), plus disturbance_margin_mg of the weight for what the drag model gets wrong: a press
+    # on a wall that builds more slowly than disturbance_tau_s is learned as wind only up to there, and the rest is
+    # left for the detector (without the bound the tracking controller's wind feed-forward pushed the X8 on into a
+    # wall it was sliding along, 33 N learned as wind in a 0.6 m/s breeze, 15 s unseen: seed 1's r283). Raise it for
+    # a vehicle flown in stronger winds, or one whose drag in the vehicle file is a guess on the low side
+    wind_max_m_s: Annotated[float, Field(gt=0.0, le=40.0)] = 8.0
+    disturbance_margin_mg: Annotated[float, Field(ge=0.0, le=1.0)] = 0.05
     # the contact modes (STABILIZE, RETREAT, APPROACH, SLIDE) command their force minus the disturbance held since
     # the contact, so they push and slide against a crosswind; only its horizontal part, and only beyond
     # disturbance_ff_deadband_mg (soft threshold: |d| - deadband along d). The disturbance also holds the

@@ -32,6 +32,25 @@ from companion.estimation.wrench import WrenchEstimate
 from companion.maths.rotations import Quat, Vec3, q_rotate, q_rotate_inv
 
 
+class WindCap:
+    """The most a wind of ``wind_max_m_s`` can push the vehicle horizontally (N), from the vehicle file's drag
+    (per unit mass, :class:`companion.maths.vehicle.DragPerMass`) at its ground speed ``v``: the drag model uses
+    the ground velocity, so what is left for the disturbance is the drag at ``v - V_w`` less the drag at ``v``, at most
+    ``(rotor + linear) V + quadratic (V^2 + 2 |v| V)`` per unit mass; plus ``margin_n`` for what the model gets
+    wrong (and the accelerometer's bias). Two products and a square root per sample."""
+
+    __slots__ = ("a0_n", "a1_n_s_m")
+
+    def __init__(self, mass_kg: float, rotor_1_s: float, linear_1_s: float, quadratic_1_m: float,
+                 wind_max_m_s: float, margin_n: float):
+        V, m = float(wind_max_m_s), float(mass_kg)
+        self.a0_n = m * ((rotor_1_s + linear_1_s) * V + quadratic_1_m * V * V) + float(margin_n)
+        self.a1_n_s_m = 2.0 * m * quadratic_1_m * V
+
+    def at(self, vx: float, vy: float) -> float:
+        return self.a0_n + self.a1_n_s_m * math.sqrt(vx * vx + vy * vy)
+
+
 class WorldDisturbance:
     def __init__(self, tau_s: float, delay_s: float = 0.0, noise_tau_s: float = 10.0):
         if not tau_s > 0.0:
@@ -84,8 +103,9 @@ class WorldDisturbance:
     def d_ned(self) -> Vec3:
         return (self.d_n, self.d_e, self.d_d)
 
-    def learn(self, dt: float, est: WrenchEstimate, q_ned_frd: Quat) -> None:
-        """A free-flight sample: it is learned once it is ``delay_s`` old, unless :meth:`discard` came first."""
+    def learn(self, dt: float, est: WrenchEstimate, q_ned_frd: Quat, cap_h_n: float = math.inf) -> None:
+        """A free-flight sample: it is learned once it is ``delay_s`` old, unless :meth:`discard` came first. The
+        horizontal ``d`` is kept within ``cap_h_n`` (N): the most a wind can push (:func:`wind_cap_n`)."""
         if not self.active or not est.valid or not dt > 0.0:
             return
         fn = q_rotate(q_ned_frd, est.f_ext_frd)
@@ -107,6 +127,11 @@ class WorldDisturbance:
             self.d_n += a * (f[0] - self.d_n)
             self.d_e += a * (f[1] - self.d_e)
             self.d_d += a * (f[2] - self.d_d)
+            h2 = self.d_n * self.d_n + self.d_e * self.d_e
+            if h2 > cap_h_n * cap_h_n:
+                k = cap_h_n / math.sqrt(h2)
+                self.d_n *= k
+                self.d_e *= k
             sn = self._slow_n = self._slow_n + an * (self.d_n - self._slow_n)
             se = self._slow_e = self._slow_e + an * (self.d_e - self._slow_e)
             dn, de = self.d_n - sn, self.d_e - se

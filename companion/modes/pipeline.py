@@ -28,7 +28,7 @@ from companion.contact.geometry import contact_geometry, support_point_ned
 from companion.contact.impact import ImpactNormalEstimator, ImpactSample
 from companion.contact.velocity_jump import VelocityJump
 from companion.types import MAV_LANDED_STATE_IN_AIR, MAV_LANDED_STATE_TAKEOFF, AttitudeCommand
-from companion.estimation.disturbance import PreflightNoise, WorldDisturbance
+from companion.estimation.disturbance import PreflightNoise, WindCap, WorldDisturbance
 from companion.estimation.esc_monitor import EscMonitor
 from companion.estimation.wrench import WrenchEstimate, WrenchEstimator
 from companion.telemetry import TelemetryStore
@@ -103,6 +103,9 @@ class ContactPipeline:
         dpm = drag_per_mass(vehicle)
         c_h = dpm.rotor_1_s + 0.5 * (dpm.body_linear_1_s[0] + dpm.body_linear_1_s[1])
         self._gust_v_per_h2 = (dpm.body_linear_1_s[2] / c_h) ** 2 if c_h > 0.0 else 0.0
+        self.wind_cap = WindCap(vehicle.mass_kg, dpm.rotor_1_s, max(dpm.body_linear_1_s[:2]),
+                                max(dpm.body_quadratic_1_m[:2]), ec.wind_max_m_s,
+                                ec.disturbance_margin_mg * self.scale.weight_n)
         self.manager = ModeManager(vehicle, mission, cfg)
         self.calibration = HoverCalibration(self.estimator, self.detector, self.esc_monitor,
                                             self.manager.stabilizer.curve, vehicle.mass_kg, cfg)
@@ -180,7 +183,7 @@ class ContactPipeline:
                                     {"sigma_horizontal_n": sd, "duration_s": dur, "mode": self.mode.value}))
         held = self._held_test(now, pos, ref_p_ned)
         det = self._detect(now, est, jump, held)
-        self._learn_disturbance(dt, det, att.q_ned_frd, held)
+        self._learn_disturbance(dt, det, att.q_ned_frd, held, pos.v_ned if pos is not None else None)
         self._update_noise(now, out)
         if pos is not None and est.valid:
             self._push_impact(dt, est, store)
@@ -302,13 +305,15 @@ class ContactPipeline:
         self._held_t0, self._held_fired = None, False
         return False
 
-    def _learn_disturbance(self, dt: float, det, q_ned_frd: Quat, held: bool = False) -> None:
+    def _learn_disturbance(self, dt: float, det, q_ned_frd: Quat, held: bool = False,
+                           v_ned: Vec3 | None = None) -> None:
         """Free flight (NOMINAL, RESUME, HOLD or RETREAT, no contact): the sample joins the disturbance's delay line; a
         contact (or a mode that presses on an obstacle) drops what the line still holds, so the impact's
         first samples are never learned. RESUME and HOLD learn too: a wind that changed while the vehicle
         slid is caught up before the next contact (or the rejoin) rather than taken for one. APPROACH while its face is
         clear of the obstacle's plane, what it learns away from the wall capped at its push bound. Not while the
-        vehicle is held back from its reference (``_held_test``): what holds it is not wind."""
+        vehicle is held back from its reference (``_held_test``): what holds it is not wind. Never more than a wind of
+        ``estimator.wind_max_m_s`` can push (:class:`companion.estimation.disturbance.WindCap`)."""
         raw = self._raw_est
         if raw is None:
             return
@@ -321,7 +326,8 @@ class ContactPipeline:
         if det.in_contact or held or (mode not in _LEARNING_MODES and (ap is None or not ap.clear)):
             dist.discard()
             return
-        dist.learn(dt, raw, q_ned_frd)
+        cap = self.wind_cap.at(v_ned[0], v_ned[1]) if v_ned is not None else self.wind_cap.a0_n
+        dist.learn(dt, raw, q_ned_frd, cap)
         if ap is not None:  # clear of the obstacle's plane: away from the wall, at most the push bound
             dist.cap_along(ap.n, self._approach_d_ref, ap.f_push_eff_n)
 
