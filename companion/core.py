@@ -38,6 +38,7 @@ CLIMB_IF_SHORT_M = 0.3  # PX4's takeoff ended this far below the height asked: c
 HOLD_SETTLED_M = 0.15  # ... and start the mission once within this of that point
 HOLD_SETTLED_SPEED_M_S = 0.2  # ... at most this fast (for CompanionConfig.climb_settle_s)
 INTEGRATING_PHASES = frozenset({Phase.OFFBOARD, Phase.MISSION, Phase.DONE})
+MISSION_WAIT_MAX_S = 5.0  # MISSION waits at most this long for the contact detection to be armed (calibration <= 3.1 s)
 
 Vec3 = tuple[float, float, float]
 
@@ -115,6 +116,10 @@ class CompanionCore:
         self.reference: MissionReference | None = None
         self.budget = AccelBudget.for_vehicle(vehicle, cfg.tracking)
         self._hold: RefSample | None = None  # latched hold point (PRESTREAM, OFFBOARD)
+        # MISSION entered before the contact detection was armed (the command model's calibration needs the FC to fly
+        # the companion's commands, so it runs in MISSION): the vehicle holds the OFFBOARD hold point and the
+        # mission reference starts once the calibration is done (FC time since when it waits; None: not waiting)
+        self._mission_wait_t0: float | None = None
         self._last_ctrl_t: float | None = None
         self._nan_reported = False
         self._hold_settled_t0: float | None = None
@@ -186,6 +191,8 @@ class CompanionCore:
             self._update_kinematic_observer(now, st)
         if not new_imu or not seq.stream_setpoints or pos is None or att is None:
             return out
+        if self._mission_wait_t0 is not None:
+            self._start_when_armed(now, st, phase, out)
         ref = self._choose_reference(now, phase, pos, att)  # 3.
         cp = self.contact.step(now, st, phase, self._last_cmd, self.reference, ref.p_ned)  # 4.
         ref = self._take_contact_output(now, cp, out, ref)
@@ -248,7 +255,29 @@ class CompanionCore:
                     and st.position is not None and st.attitude is not None:
                 self._latch_hold(now, st, entered == Phase.OFFBOARD.value, out)
             elif entered == Phase.MISSION.value:
-                self._start_mission_reference(now, st, out)
+                if self.contact.enabled and not self.contact.calibration.done and self.reference is None:
+                    self._mission_wait_t0 = now
+                    out.events.append(Event(now, "mission_wait", "mission held at its start until contact detection "
+                                            "is armed (the command model's hover calibration)", {}))
+                else:
+                    self._start_mission_reference(now, st, out)
+
+    def _start_when_armed(self, now: float, st: TelemetryStore, phase: Phase, out: StepOutput) -> None:
+        """Waiting in MISSION for the contact detection: the mission reference starts once the hover calibration
+        is done (at most ``MISSION_WAIT_MAX_S``: a calibration that never ends does not keep the mission from
+        flying; it then flies unarmed until it does, as before). A mission flown unarmed meets obstacles blind: the
+        command model's window at PX4's default 50 Hz IMU took 2 s of the mission, up to 3 m/s of it, and an
+        impact in it was learned into the calibration (seed 2's r219: pressed on the wall by the wind from then on)."""
+        if phase is not Phase.MISSION:
+            self._mission_wait_t0 = None
+            return
+        waited = now - self._mission_wait_t0
+        if self.contact.calibration.done or waited >= MISSION_WAIT_MAX_S:
+            self._mission_wait_t0 = None
+            if not self.contact.calibration.done:
+                out.events.append(Event(now, "mission_wait_timeout", f"contact detection not armed after "
+                                        f"{waited:.1f} s: starting the mission unarmed", {"waited_s": waited}))
+            self._start_mission_reference(now, st, out)
 
     def _latch_hold(self, now: float, st: TelemetryStore, offboard: bool, out: StepOutput) -> None:
         """The hold point where the vehicle is. Latched again when OFFBOARD is requested: PX4's
@@ -311,7 +340,7 @@ class CompanionCore:
         otherwise a hold of the current position and yaw."""
         if phase in (Phase.MISSION, Phase.DONE) and self.reference is not None:
             return self.reference.sample(now)
-        if phase in (Phase.PRESTREAM, Phase.OFFBOARD) and self._hold is not None:
+        if (phase in (Phase.PRESTREAM, Phase.OFFBOARD) or self._mission_wait_t0 is not None) and self._hold is not None:
             return self._hold
         return hold_sample(pos.p_ned, yaw_of(att.q_ned_frd))
 

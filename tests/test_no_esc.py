@@ -287,6 +287,12 @@ def test_hover_without_esc_is_calibrated_and_quiet(tmp_path, esc_hz, state):
     cal = [e for e in events if e["kind"] == "calibration"][0]
     assert cal["calibration_source"] == "command" and cal["samples_esc"] == 0
     assert all(e["kind"] != "contact" for e in events)
+    # the command model is calibrated in MISSION (the FC flies the companion's commands only from then on): the
+    # mission waits at its start for it, so no metre of it is flown with the contact detection unarmed
+    wait = [e for e in events if e["kind"] == "mission_wait"]
+    start = [e for e in events if e["kind"] == "mission_start"]
+    assert len(wait) == 1 and len(start) == 1
+    assert wait[0]["t_fc_s"] < cal["t_fc_s"] <= start[0]["t_fc_s"] <= cal["t_fc_s"] + 0.1
 
 
 def test_observer_resumes_after_dropout_not_from_the_gyro_channel(veh):
