@@ -1,14 +1,15 @@
 """Generate the randomized evaluation campaign of issue 14 (the YAML files are committed; rerun after a change).
 
-    python missions/random/generate.py            # rewrites missions/random/{s1,s2,s3,vehicles}/ and missions/
-                                                  # suites/random.yaml, random_holdout.yaml, random_holdout3.yaml
+    python missions/random/generate.py            # rewrites missions/random/{s1,s2,s3,s4,vehicles}/ and missions/
+                                                  # suites/random.yaml, random_holdout.yaml, random_holdout{3,4}.yaml
 
-Three campaigns from three campaign seeds (``random.Random(seed)``, Python's Mersenne Twister, so the
+Four campaigns from four campaign seeds (``random.Random(seed)``, Python's Mersenne Twister, so the
 files are the same on every machine and Python 3 version): seed 1 (``s1/``, the suite
 ``missions/suites/random.yaml``, used for tuning) and seed 2 (``s2/``, ``random_holdout.yaml``, kept out of
 all tuning: it checks that the first did not overfit), and seed 3 (``s3/``, ``random_holdout3.yaml``, drawn in
 session 16 once seed 2's false-positive runs had been read to find their mechanisms: a hold-out nobody has looked
-into). N_SCENARIOS scenarios each, every one flown by the
+into), and seed 4 (``s4/``, ``random_holdout4.yaml``, drawn in session 21 once seeds 2 and 3 had both been
+looked into). N_SCENARIOS scenarios each, every one flown by the
 contact and the baseline controller (``controller: both``) with scenario seed 1. Files are named
 ``r<NNN>_<obstacle>_<vehicle>.yaml``.
 
@@ -110,7 +111,9 @@ SUITES = MISSIONS / "suites"
 N_SCENARIOS = 320
 # campaign seed -> (suite name, folder); seed 3, a second hold-out, was drawn in session 16 once seed 2's
 # false-positive runs had been read (session 15) to find their mechanisms
-CAMPAIGNS = {1: ("random", "s1"), 2: ("random_holdout", "s2"), 3: ("random_holdout3", "s3")}
+# seed 4, a third, was drawn in session 21 once seeds 2 and 3 had both been looked into
+CAMPAIGNS = {1: ("random", "s1"), 2: ("random_holdout", "s2"), 3: ("random_holdout3", "s3"),
+             4: ("random_holdout4", "s4")}
 VEHICLES = ("x8_coaxial", "quad_x", "octo_x", "px4_sih_quadx", "small_quad")  # config/<name>.yaml
 OBSTACLE_WEIGHTS = {"wall": 0.40, "pole": 0.15, "corner": 0.15, "twowalls": 0.15, "branch": 0.15}
 SPEED = (0.3, 3.0)
@@ -548,7 +551,8 @@ def suite_text(seed: int, entries: list[dict[str, Any]]) -> str:
     name, folder = CAMPAIGNS[seed]
     role = ("used for tuning" if seed == 1 else "the hold-out: kept out of all tuning, it checks that the tuning on "
             "random.yaml did not overfit" if seed == 2 else "a second hold-out, drawn when the first had been looked "
-            "into (session 16): kept out of all tuning")
+            "into (session 16): kept out of all tuning" if seed == 3 else "a third hold-out, drawn when the first two "
+            "had been looked into (session 21): no run of it looked into before its figure")
     desc = (f"Randomized campaign (issue 14), campaign seed {seed}, {role}: {len(entries)} scenarios "
             f"(missions/random/{folder}/) drawn by missions/random/generate.py (its docstring: the distribution), "
             "every vehicle x wall / pole / corner / two walls / branch x speed 0.3-3.0 m/s x incidence 0-75 deg x "
