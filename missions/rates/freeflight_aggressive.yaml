@@ -37,6 +37,6 @@ mission:
     - {position_m: [0.0, 0.0, -1.5], speed_m_s: 1.0, yaw_deg: 0, hold_s: 1.0}
 sim:
   stream_requests: ignore
-  time_limit_s: 90
+  time_limit_s: 93
   seed: 1
   wind: {mean_ned_m_s: [0.8, 0.6, 0.0], gust_std_m_s: 1.0, gust_tau_s: 2.0}

@@ -18,6 +18,10 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 MISSIONS = HERE.parent
 LINE = "  stream_requests: ignore\n"
+# the mission starts this much later at 50 Hz: without ESC data the companion calibrates its command model in
+# MISSION, holding the start point until the detector is armed (companion.core, MISSION_WAIT; the window runs on to
+# its 100 samples, 2 s at 50 Hz, at most estimator.calibration_extend_max_s 3 s), so the time limit grows by it
+CALIBRATION_WAIT_S = 3
 
 
 def _retarget(text: str, source: str) -> str:
@@ -26,6 +30,8 @@ def _retarget(text: str, source: str) -> str:
     for line in lines:
         if line.startswith("vehicle: ../") and not line.startswith("vehicle: ../../"):  # from missions/
             line = line.replace("vehicle: ../", "vehicle: ../../")
+        elif line.startswith("  time_limit_s: "):
+            line = f"  time_limit_s: {int(line.split(':', 1)[1].split('#')[0]) + CALIBRATION_WAIT_S}\n"
         elif line.startswith("description: "):
             line = line.rstrip("\n").rstrip('"') + ' At PX4\'s default onboard rates (requests ignored)."\n' \
                 if line.rstrip().endswith('"') else line.rstrip("\n") + " (PX4's default onboard rates)\n"

@@ -16,5 +16,5 @@ mission:
     - {position_m: [5.981, 0.0, -1.5], speed_m_s: 0.5, yaw_deg: 0}  # beyond the wall
 sim:
   stream_requests: ignore
-  time_limit_s: 26
+  time_limit_s: 29
   seed: 1

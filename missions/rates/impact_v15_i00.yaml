@@ -16,5 +16,5 @@ mission:
     - {position_m: [4.875, 0.0, -1.5], speed_m_s: 1.5, yaw_deg: 0}  # beyond the wall
 sim:
   stream_requests: ignore
-  time_limit_s: 24
+  time_limit_s: 27
   seed: 1
