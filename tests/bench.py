@@ -119,7 +119,7 @@ def hot_path() -> dict:
     from companion.contact.velocity_jump import VelocityJump
     from companion.estimation.disturbance import WindCap, WorldDisturbance
     from companion.estimation.wrench import WrenchEstimator
-    from companion.maths.vehicle import drag_per_mass, hover_rotor_speed_rad_s, vehicle_scale
+    from companion.maths.vehicle import hover_rotor_speed_rad_s, vehicle_scale
 
     veh = load_vehicle(ROOT / "config" / "x8_coaxial.yaml")
     cfg = CompanionConfig()
@@ -139,9 +139,7 @@ def hot_path() -> dict:
     out["detector_update_us"] = _median_us(lambda i: det.update(e))
     dist = WorldDisturbance(cfg.estimator.disturbance_tau_s, cfg.estimator.disturbance_delay_s)
     dist.start((0.0, 0.0, 0.0))
-    dpm = drag_per_mass(veh)
-    cap = WindCap(veh.mass_kg, dpm.rotor_1_s, max(dpm.body_linear_1_s[:2]), max(dpm.body_quadratic_1_m[:2]),
-                  cfg.estimator.wind_max_m_s, cfg.estimator.disturbance_margin_mg * veh.mass_kg * 9.80665)
+    cap = WindCap.for_vehicle(veh, cfg.estimator)
 
     def step_dist(i: int) -> None:  # as the pipeline: the estimate less d, and the sample learned within the cap
         e.t_s = i * dt

@@ -30,6 +30,7 @@ from collections import deque
 
 from companion.estimation.wrench import WrenchEstimate
 from companion.maths.rotations import Quat, Vec3, q_rotate, q_rotate_inv
+from companion.maths.vehicle import GRAVITY_M_S2, drag_per_mass
 
 
 class WindCap:
@@ -46,6 +47,15 @@ class WindCap:
         V, m = float(wind_max_m_s), float(mass_kg)
         self.a0_n = m * ((rotor_1_s + linear_1_s) * V + quadratic_1_m * V * V) + float(margin_n)
         self.a1_n_s_m = 2.0 * m * quadratic_1_m * V
+
+    @classmethod
+    def for_vehicle(cls, vehicle, estimator_cfg) -> "WindCap":
+        """The cap of a vehicle file's drag (its horizontal axes' larger coefficients) with the estimator settings'
+        ``wind_max_m_s`` and ``disturbance_margin_mg``."""
+        d = drag_per_mass(vehicle)
+        return cls(vehicle.mass_kg, d.rotor_1_s, max(d.body_linear_1_s[:2]), max(d.body_quadratic_1_m[:2]),
+                   estimator_cfg.wind_max_m_s,
+                   estimator_cfg.disturbance_margin_mg * float(vehicle.mass_kg) * GRAVITY_M_S2)
 
     def at(self, vx: float, vy: float) -> float:
         return self.a0_n + self.a1_n_s_m * math.sqrt(vx * vx + vy * vy)
@@ -105,7 +115,7 @@ class WorldDisturbance:
 
     def learn(self, dt: float, est: WrenchEstimate, q_ned_frd: Quat, cap_h_n: float = math.inf) -> None:
         """A free-flight sample: it is learned once it is ``delay_s`` old, unless :meth:`discard` came first. The
-        horizontal ``d`` is kept within ``cap_h_n`` (N): the most a wind can push (:func:`wind_cap_n`)."""
+        horizontal ``d`` is kept within ``cap_h_n`` (N): the most a wind can push (:class:`WindCap`)."""
         if not self.active or not est.valid or not dt > 0.0:
             return
         fn = q_rotate(q_ned_frd, est.f_ext_frd)

@@ -103,9 +103,7 @@ class ContactPipeline:
         dpm = drag_per_mass(vehicle)
         c_h = dpm.rotor_1_s + 0.5 * (dpm.body_linear_1_s[0] + dpm.body_linear_1_s[1])
         self._gust_v_per_h2 = (dpm.body_linear_1_s[2] / c_h) ** 2 if c_h > 0.0 else 0.0
-        self.wind_cap = WindCap(vehicle.mass_kg, dpm.rotor_1_s, max(dpm.body_linear_1_s[:2]),
-                                max(dpm.body_quadratic_1_m[:2]), ec.wind_max_m_s,
-                                ec.disturbance_margin_mg * self.scale.weight_n)
+        self.wind_cap = WindCap.for_vehicle(vehicle, ec)
         self.manager = ModeManager(vehicle, mission, cfg)
         self.calibration = HoverCalibration(self.estimator, self.detector, self.esc_monitor,
                                             self.manager.stabilizer.curve, vehicle.mass_kg, cfg)
