@@ -87,7 +87,9 @@ def test_exit_needs_tilt_and_rate_held_for_t_min() -> None:
     s = make(cfg=cfg)
     level = q_from_euler(0, 0, 0.3)
     assert not s.stable(0.0, q_from_euler(math.radians(8), 0, 0.3), (0, 0, 0))
-    assert not s.stable(0.1, level, (0.0, 0.0, math.radians(15)))
+    assert not s.stable(0.1, level, (math.radians(15), 0.0, 0.0))  # roll rate over eps_rate
+    assert not s.stable(0.1, level, (0.0, -math.radians(12), 0.0))  # pitch rate
+    assert not s.stable(0.1, level, (0.0, 0.0, -1.2 * cfg.max_yaw_rate_rad_s))  # faster than the yaw demand moves
     t = 0.2
     while t < 0.2 + cfg.t_min_s - 0.01:
         assert not s.stable(t, level, (0.0, 0.0, 0.0))
@@ -95,6 +97,27 @@ def test_exit_needs_tilt_and_rate_held_for_t_min() -> None:
     assert s.stable(0.2 + cfg.t_min_s + 0.004, level, (0.0, 0.0, 0.0))
     # a disturbance restarts the clock
     assert not s.stable(1.0, q_from_euler(math.radians(6), 0, 0.3), (0, 0, 0))
+
+
+def test_a_level_vehicle_still_turning_slower_than_the_yaw_demand_moves_is_stable() -> None:
+    """A cage hit off its centre spins a vehicle of little yaw authority: level, with roll and pitch rates
+    within eps_rate, a yaw rate up to max_yaw_rate (what the yaw demand follows) does not hold STABILIZE;
+    the same rate about a horizontal axis does."""
+    cfg = StabilizeConfig()
+    assert cfg.max_yaw_rate_rad_s > cfg.eps_rate_rad_s
+    s = make(cfg=cfg)
+    level = q_from_euler(0, 0, 0.3)
+    turning = (0.0, 0.0, 0.9 * cfg.max_yaw_rate_rad_s)
+    t = 0.0
+    while t < cfg.t_min_s + 0.01:
+        done = s.stable(t, level, turning)
+        t += 0.004
+    assert done
+    s = make(cfg=cfg)
+    t = 0.0
+    while t < cfg.t_min_s + 0.01:
+        assert not s.stable(t, level, (0.0, 0.9 * cfg.max_yaw_rate_rad_s, 0.0))
+        t += 0.004
 
 
 def test_nan_gives_no_command() -> None:

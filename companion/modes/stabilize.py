@@ -9,7 +9,8 @@ STABILIZE   on a confirmed contact (thesis 2.2.2): stop tracking, level the vehi
             yaw demand moving at most ``max_yaw_rate``. While the vehicle is more than 20 deg off
             the commanded attitude (an obstacle tipping it) the thrust does not drop under the
             hover value: the autopilot's allocator takes roll and pitch authority from it. Leaves when the tilt from that
-            equilibrium < eps_tilt and |omega| < eps_rate have held for t_min; the manager's
+            equilibrium < eps_tilt, the roll and pitch rates < eps_rate and the yaw rate <= max_yaw_rate
+            have held for t_min; the manager's
             ``pipeline.stabilize_timeout_s`` escalates to HOLD (pressed on an obstacle, never stable).
 HOLD        hold the position and heading reached at the end of STABILIZE with the tracking
             controller (contact_policy "hold" or "abort", and the safe hover every escalation of
@@ -140,13 +141,18 @@ class Stabilizer:
         return math.acos(max(-1.0, min(1.0, c)))
 
     def stable(self, t: float, q_ned_frd: Quat, omega_frd: Vec3) -> bool:
-        """Thesis 2.2.2 exit test: tilt and body rate below their bounds for t_min."""
+        """Thesis 2.2.2 exit test: tilt and body rates below their bounds for t_min (yaw: :attr:`max_yaw_rate`)."""
         st, c = self.state, self.cfg
         if st is None:
             return False
         tilt = self.tilt_from_equilibrium(q_ned_frd)
-        rate = math.sqrt(omega_frd[0] ** 2 + omega_frd[1] ** 2 + omega_frd[2] ** 2)
-        if tilt < c.eps_tilt_rad and rate < c.eps_rate_rad_s:
+        # roll and pitch rates within eps_rate; the yaw rate within the rate the yaw demand follows
+        # (max_yaw_rate): a heading that turns no faster is one STABILIZE holds, and the next mode turns the face
+        # to the obstacle anyway. A cage hit off its centre spins a vehicle of little yaw authority (PX4's SIH quad
+        # with PX4's default MC_YAWRATE_P: ~50 deg/s decaying with a 2.5 s time constant, nothing touching), so a
+        # bound on |omega| including yaw ran STABILIZE into its timeout with the vehicle level
+        rate_rp = math.sqrt(omega_frd[0] ** 2 + omega_frd[1] ** 2)
+        if tilt < c.eps_tilt_rad and rate_rp < c.eps_rate_rad_s and abs(omega_frd[2]) <= c.max_yaw_rate_rad_s:
             if st.t_stable_since is None:
                 st.t_stable_since = t
             return t - st.t_stable_since >= c.t_min_s
