@@ -1,5 +1,5 @@
 """Session 17: held back in NOMINAL. A vehicle farther than ``pipeline.held_error_cage`` cage half-sizes from its
-reference and slower than ``pipeline.held_speed_m_s`` is held by something: the world disturbance is not learned
+reference and slower than ``pipeline.held_speed_m_s`` while the reference moves on is held by something: the world disturbance is not learned
 from the first such sample, and after ``pipeline.held_s`` it is a contact (channel "held"), also on a detour's
 back-off leg. Pure-core tests on the pipeline (no simulator)."""
 
@@ -28,17 +28,24 @@ def _pipeline(cfg: CompanionConfig = CFG) -> ContactPipeline:
     return pl
 
 
-def _fly(pl: ContactPipeline, seconds: float, ref_p, v_xy=(0.0, 0.0), t0: float = 1.0):
+REF_R_M, REF_SPEED_M_S = 0.02, 0.3  # the reference moves on: a 2 cm circle around ref_p at 0.3 m/s
+
+
+def _fly(pl: ContactPipeline, seconds: float, ref_p, v_xy=(0.0, 0.0), t0: float = 1.0, ref_speed: float = REF_SPEED_M_S):
     """Hover samples at P (moving at ``v_xy`` without going anywhere: the test is on the FC's velocity) with the
-    tracking reference at ``ref_p``; the events and the time."""
+    tracking reference moving at ``ref_speed`` on a small circle around ``ref_p`` (standing at it with 0); the events
+    and the time."""
     st, events, t = TelemetryStore(), [], t0
     v = (v_xy[0], v_xy[1], 0.0)
+    w = ref_speed / REF_R_M
     for _ in range(int(round(seconds / DT))):
         t += DT
         st.imu, st.imu_fc_s = ImuMsg(t, (0.0, 0.0, -GRAVITY_M_S2), V0), t
         st.attitude, st.attitude_fc_s = AttitudeMsg(t, Q0, V0), t
         st.position, st.position_fc_s = PositionMsg(t, P, v), t
-        events += pl.step(t, st, Phase.MISSION, LAST, None, ref_p).events
+        r = REF_R_M if ref_speed > 0.0 else 0.0
+        ref = (ref_p[0] + r * math.cos(w * t), ref_p[1] + r * math.sin(w * t), ref_p[2])
+        events += pl.step(t, st, Phase.MISSION, LAST, None, ref).events
     return events, t
 
 
@@ -63,7 +70,7 @@ def test_held_longer_than_held_s_is_a_contact_with_the_force_free_normal_straigh
     ev, _ = _fly(pl, 0.1, _ahead(2.0 * HALF), t0=1.0 + held_s - 0.05)
     contacts = [e for e in ev if e.kind == "contact"]
     assert len(contacts) == 1 and contacts[0].data["channel"] == "held"
-    assert contacts[0].data["normal_ned"] == pytest.approx([-1.0, 0.0, 0.0])
+    assert contacts[0].data["normal_ned"] == pytest.approx([-1.0, 0.0, 0.0], abs=REF_R_M / (2.0 * HALF))
     assert pl.mode is ContactMode.STABILIZE
 
 
@@ -79,9 +86,24 @@ def test_only_in_nominal() -> None:
     pl = _pipeline()
     pl.manager.mode = ContactMode.HOLD  # the safe hover's reference is its own, not the tracking one
     assert not pl._held_test(1.0, PositionMsg(1.0, P, V0), _ahead(5.0))
+    assert not pl._held_test(1.1, PositionMsg(1.1, P, V0), _ahead(5.1))
     pl.manager.mode = ContactMode.NOMINAL
-    assert pl._held_test(1.0, PositionMsg(1.0, P, V0), _ahead(5.0))
-    assert not pl._held_test(1.0, PositionMsg(1.0, P, V0), None)  # no reference given
+    assert not pl._held_test(1.2, PositionMsg(1.2, P, V0), _ahead(5.0))  # the reference's first sample: speed unknown
+    assert pl._held_test(1.3, PositionMsg(1.3, P, V0), _ahead(5.1))  # moving on at 1 m/s
+    assert not pl._held_test(1.4, PositionMsg(1.4, P, V0), None)  # no reference given
+
+
+def test_not_held_off_a_reference_that_stands_still_and_the_offset_is_learned() -> None:
+    """Settled 2 cage half-sizes off a reference that stands still (seed 1's r300, seed 2's r011: a wind change the
+    learning had not caught up with, frozen by the held test until it fired): no contact, and the disturbance goes
+    on being learned; the same offset with the reference moving on is held (the disturbance frozen)."""
+    for ref_speed, held in ((0.0, False), (REF_SPEED_M_S, True)):
+        pl = _pipeline()
+        ev, _ = _fly(pl, 0.5 * PipelineConfig().held_s, _ahead(2.0 * HALF), ref_speed=ref_speed)
+        assert (pl._held_t0 is not None) is held
+        ev, _ = _fly(pl, 3.0, _ahead(2.0 * HALF), ref_speed=ref_speed, t0=1.0 + 0.5 * PipelineConfig().held_s)
+        contacts = [e for e in ev if e.kind == "contact"]
+        assert (len(contacts) == 1) is held and (pl.mode is ContactMode.NOMINAL) is not held
 
 
 class _Det:
@@ -129,7 +151,7 @@ def test_held_on_a_back_off_leg_is_a_fresh_contact_unlike_the_obstacle_left_behi
     ev, _ = _fly(pl, PipelineConfig().held_s + 0.1, (P[0] - 2.0 * HALF, P[1], P[2]))
     contacts = [e for e in ev if e.kind == "contact"]
     assert len(contacts) == 1 and contacts[0].data["channel"] == "held" and pl.mode is ContactMode.STABILIZE
-    assert contacts[0].data["normal_ned"] == pytest.approx([1.0, 0.0, 0.0])
+    assert contacts[0].data["normal_ned"] == pytest.approx([1.0, 0.0, 0.0], abs=REF_R_M / (2.0 * HALF))
 
 
 def test_a_held_contacts_point_is_where_the_cage_meets_what_holds_it() -> None:

@@ -129,6 +129,7 @@ class ContactPipeline:
         self._held_t0: float | None = None  # FC time the vehicle was first held back (None: it is not)
         self._held_push_xy = (0.0, 0.0)  # the reference less the position then (m, NED)
         self._held_fired = False  # this held episode's contact onset was given
+        self._held_ref_prev: tuple[float, float, float] | None = None  # (t, north, east) of the last reference sample
 
     @property
     def mode(self) -> ContactMode:
@@ -288,14 +289,23 @@ class ContactPipeline:
         return det
 
     def _held_test(self, now: float, pos, ref_p_ned: Vec3 | None) -> bool:
-        """NOMINAL, the vehicle farther than ``pipeline.held_error_cage`` from its reference and slower than
-        ``pipeline.held_speed_m_s`` (horizontally): held back by something. ``self._held_t0``: since when."""
+        """NOMINAL, the reference moving on, the vehicle farther than ``pipeline.held_error_cage`` from it and slower
+        than ``pipeline.held_speed_m_s`` (horizontally, as the reference's speed): held back by something. ``self._held_t0``: since when."""
         if self.mode is not ContactMode.NOMINAL or pos is None or ref_p_ned is None:
-            self._held_t0, self._held_fired = None, False
+            self._held_t0, self._held_fired, self._held_ref_prev = None, False, None
             return False
+        # the reference moves on (faster than held_speed_m_s, from its last sample): a reference that stands still
+        # with the vehicle settled off it is a steady force the learning has not caught up with (a wind change), and
+        # freezing the learning then kept the offset until it fired (campaign seed 1 r300, seed 2 r011: 0.3 m off a
+        # stopped reference in a 2 m/s wind)
+        prev, self._held_ref_prev = self._held_ref_prev, (now, ref_p_ned[0], ref_p_ned[1])
+        ref_moving = False
+        if prev is not None and now > prev[0]:
+            rx, ry = ref_p_ned[0] - prev[1], ref_p_ned[1] - prev[2]
+            ref_moving = rx * rx + ry * ry > self._held_v2 * (now - prev[0]) ** 2
         p, v = pos.p_ned, pos.v_ned
         ex, ey = ref_p_ned[0] - p[0], ref_p_ned[1] - p[1]
-        if ex * ex + ey * ey > self._held_e2 and v[0] * v[0] + v[1] * v[1] < self._held_v2:
+        if ref_moving and ex * ex + ey * ey > self._held_e2 and v[0] * v[0] + v[1] * v[1] < self._held_v2:
             if self._held_t0 is None:
                 self._held_t0 = now
                 self._held_push_xy = (ex, ey)
