@@ -13,7 +13,7 @@ from companion.config import ApproachConfig, CompanionConfig
 from companion.estimation.disturbance import WorldDisturbance
 from companion.estimation.wrench import WrenchEstimate
 from companion.maths.rotations import q_rotate_inv
-from companion.modes.approach import PRESS_TOUCH_FRAC, PUSH_TOUCHING_BOUND, TOUCH_RELEASE_FRAC, Approach
+from companion.modes.approach import PRESS_TOUCH_FRAC, PUSH_TOUCHING_BOUND, TOUCH_RELEASE_FRAC, TOUCH_RELEASE_S, Approach
 from companion.modes.interface import ContactMode, ModeInputs
 from companion.modes.shaper import KinState
 from companion.types import AttitudeCommand
@@ -145,13 +145,17 @@ def test_touching_the_push_holds_the_measured_force_at_the_press_force() -> None
 
 
 def test_released_the_push_is_back_within_its_bound() -> None:
-    """After a touch the integral built up beyond the push bound, a release (nothing read) brings the command back
-    within the bound at once."""
+    """After a touch the integral built up beyond the push bound, a release (nothing read for TOUCH_RELEASE_S) brings
+    the command back within the bound at once."""
     c = ApproachConfig()
     f_touch, f_push = c.f_touch_mg * W, c.f_push_max_mg * W
     _, a = _push_after(0.75 * PRESS_TOUCH_FRAC * f_touch, 20.0)
-    d = step(a, 20.0, 1.6, est_ned((0.0, 0.0, 0.0), 20.0))
-    assert not a.touching and d.F_ned[0] <= f_push + 1e-6
+    t = 20.0
+    d = step(a, t, 1.6, est_ned((0.0, 0.0, 0.0), t))
+    while a.touching and t < 21.0:  # released after TOUCH_RELEASE_S of nothing read
+        t += DT
+        d = step(a, t, 1.6, est_ned((0.0, 0.0, 0.0), t))
+    assert not a.touching and t - 20.0 <= TOUCH_RELEASE_S + DT + 1e-9 and d.F_ned[0] <= f_push + 1e-6
 
 
 # ------------------------------------------------------------------ stalled touching
@@ -222,3 +226,36 @@ def test_not_touching_a_wind_the_feed_forward_misses_does_not_carry_the_vehicle_
         d = b.update(k * dt, ModeInputs(dt, (0.5, 5.0, Z), (0.0, 2.0, 0.0), Q0, V0, None, None)).diag
     assert abs(d.F_ned[1]) <= m * ApproachConfig().a_max_m_s2 * 1.01
     assert abs(b._i_t) == pytest.approx(ApproachConfig().a_max_m_s2)
+
+
+def test_pressed_in_noise_the_touch_holds_and_a_real_release_ends_it() -> None:
+    """At rest on the wall, the wall's reaction is the commanded push and the estimate reads it with the free-air
+    noise that sets the touch force (f_touch = touch_noise_sigma x sigma, 50 Hz samples): held at the press force,
+    the touch is never released in 20 s (a single sample under the release level, one in ten, had ended it and
+    cleared the kinematic normal's path every second: seed 1's r026, the PX4 SIH quad 20 s on a wall, "not
+    ready"); the wall gone (nothing read), the touch ends within TOUCH_RELEASE_S and a sample."""
+    import random
+
+    c = ApproachConfig()
+    a = activated(1.6)
+    dt = 0.02
+    sigma = c.f_touch_mg * W  # a noise that makes f_touch_eff touch_noise_sigma x sigma
+    rng = random.Random(7)
+    released, touch, F, t = 0, None, 0.0, 0.0
+    for k in range(1, int(25.0 / dt)):
+        t = k * dt
+        f_wall = max(F, 0.0) if k > 1 else 1.1 * c.touch_noise_sigma * sigma
+        f_meas = f_wall + rng.gauss(0.0, sigma)
+        d = a.update(t, ModeInputs(dt, (1.6, 0.0, Z), V0, Q0, V0, est_ned((-f_meas, 0.0, 0.0), t), None,
+                                   f_noise_n=sigma)).diag
+        F = d.F_ned[0]  # toward the wall (+x): the wall holds it, its reaction the same
+        if t > 5.0:  # the integral settled
+            released += int(touch is True and not a.touching)
+        touch = a.touching
+    assert a.f_touch_eff_n == pytest.approx(c.touch_noise_sigma * sigma)
+    assert released == 0 and a.touching
+    t_off = t
+    while a.touching and t < t_off + 1.0:
+        t += dt
+        a.update(t, ModeInputs(dt, (1.6, 0.0, Z), V0, Q0, V0, est_ned((0.0, 0.0, 0.0), t), None, f_noise_n=sigma))
+    assert not a.touching and t - t_off <= TOUCH_RELEASE_S + dt + 1e-9

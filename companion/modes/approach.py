@@ -6,7 +6,8 @@ and not moving off the wall faster than ``TOUCH_AWAY_SPEED_FRAC v_app``; force a
 a multiple of the free-air force std the wind leaves, ``ModeInputs.f_noise_n``),
 then a tangential speed ``s v_tan`` in the sliding direction; touching, the push integral holds the measured
 force along ``n`` at ``PRESS_TOUCH_FRAC`` of the touch force (the held wind's error no longer leaves the touch
-flickering at its threshold), the push then bounded by ``PUSH_TOUCHING_BOUND`` times ``f_push_max_mg``. Until the
+flickering at its threshold; a touch ends after ``TOUCH_RELEASE_S`` under ``TOUCH_RELEASE_FRAC`` of it, not at one
+noisy sample), the push then bounded by ``PUSH_TOUCHING_BOUND`` times ``f_push_max_mg``. Until the
 first touch, while the face is more than ``learn_gap_cage`` from the contact point's plane, ``clear`` tells the pipeline to learn the
 wind (the obstacle cannot be touching the cage there). While touching, every sample adds
 ``w = w_r w_n`` and the yaw to a confidence-weighted circular mean (the wall yaw); the yaw target
@@ -51,7 +52,12 @@ from companion.modes.shaper import KinState, Quat, Vec2, Vec3, f_ext_ned, law_sh
 
 _STATUS = {"ready": ModeStatus.DONE, "no_contact": ModeStatus.NO_CONTACT, "passed": ModeStatus.PASSED,
            "failed": ModeStatus.FAILED}
-TOUCH_RELEASE_FRAC = 0.5  # touching ends below this fraction of f_touch (hysteresis) ...
+TOUCH_RELEASE_FRAC = 0.5  # touching ends below this fraction of f_touch (hysteresis) for TOUCH_RELEASE_S ...
+# ... (time summed over the samples, the same at any IMU rate): the press is held at f_touch with the free-air
+# noise that set f_touch (2.5 sigma), so a single sample 1.25 sigma under it, one in ten, had ended the touch and
+# cleared the kinematic normal's path every second or so (seed 1's r026: the PX4 SIH quad 20 s on a wall, "not
+# ready"); a cage leaving the wall stays off it far longer
+TOUCH_RELEASE_S = 0.1
 TOUCH_AWAY_SPEED_FRAC = 2.0  # ... or moving off the wall faster than this many v_app
 PRESS_TOUCH_FRAC = 1.0  # touching, the push integral holds the measured force along n at this many f_touch ...
 PUSH_TOUCHING_BOUND = 2.0  # ... with the push (beyond the wind) up to this many times the push bound
@@ -175,6 +181,7 @@ class Approach:
             self.face, self.yaw_face = face, yaw_for_face(n, face)
         self.mean.reset()
         self.touching = False
+        self._below_s = 0.0  # touching, the force has read under the release level this long (s)
         self._mz = 0.0
         self._p_hold = (p[0], p[1])
         self._n0 = n[0] * p[0] + n[1] * p[1]
@@ -247,9 +254,11 @@ class Approach:
         f = f_ext_ned(est, q_ned_frd)
         f_n = nx * f[0] + ny * f[1] if f is not None else 0.0
         if self.touching:
-            self.touching = f_n > TOUCH_RELEASE_FRAC * self.f_touch_eff_n
+            self._below_s = 0.0 if f_n > TOUCH_RELEASE_FRAC * self.f_touch_eff_n else self._below_s + max(dt, 0.0)
+            self.touching = self._below_s < TOUCH_RELEASE_S
         else:
             self.touching = f_n > self.f_touch_eff_n
+            self._below_s = 0.0
         if v_n > TOUCH_AWAY_SPEED_FRAC * self.cfg.v_app_m_s:
             # moving off the wall faster than twice the approach speed: the cage has left it (a wall holds the
             # vehicle, it does not carry it), so the force is another's. A held wind's error read as a touch
