@@ -173,3 +173,28 @@ def test_tipped_far_off_its_attitude_the_vehicle_keeps_hover_thrust_and_inverted
     for k in range(1, 100):
         c_up = law(upside, 0.004 * k, 0.004, above, rising, q_from_euler(math.radians(120), 0.0, 0.3))
     assert c_up.thrust_n < 0.01 * W
+
+
+def test_drifting_in_a_gust_the_vehicle_that_follows_its_command_is_stable() -> None:
+    """A gust the learned wind does not hold drifts the vehicle at 0.8 m/s: STABILIZE's velocity damping tilts the
+    command, and a vehicle at that attitude (rates small) is stable, while one level (off its command by the damping
+    tilt) is not; the judgement does not wait for the drift to end (seed 1's r210 ran into the timeout so)."""
+    cfg = StabilizeConfig()
+    s = make(cfg=cfg, yaw=0.0)
+    v = (0.8, 0.0, 0.0)
+    level = q_from_euler(0.0, 0.0, 0.0)
+    cmd = s.update(0.004, ModeInputs(0.004, (0.0, 0.0, -1.5), v, level, V0)).command
+    lean = tilt_rad(cmd.q_ned_frd)
+    assert lean > cfg.eps_tilt_rad  # the damping's tilt: more than eps_tilt off level
+    t, done_follow = 0.008, False
+    while t < 0.008 + cfg.t_min_s + 0.02:
+        s.update(t, ModeInputs(0.004, (0.0, 0.0, -1.5), v, cmd.q_ned_frd, V0))
+        done_follow = s.stable(t, cmd.q_ned_frd, V0)
+        t += 0.004
+    assert done_follow
+    s = make(cfg=cfg, yaw=0.0)
+    t = 0.004
+    while t < 0.004 + cfg.t_min_s + 0.02:
+        s.update(t, ModeInputs(0.004, (0.0, 0.0, -1.5), v, level, V0))
+        assert not s.stable(t, level, V0)
+        t += 0.004

@@ -8,8 +8,8 @@ STABILIZE   on a confirmed contact (thesis 2.2.2): stop tracking, level the vehi
             vehicle points (zero yaw error, so the FC's rate loop damps the yaw rate) with the
             yaw demand moving at most ``max_yaw_rate``. While the vehicle is more than 20 deg off
             the commanded attitude (an obstacle tipping it) the thrust does not drop under the
-            hover value: the autopilot's allocator takes roll and pitch authority from it. Leaves when the tilt from that
-            equilibrium < eps_tilt, the roll and pitch rates < eps_rate and the yaw rate <= max_yaw_rate
+            hover value: the autopilot's allocator takes roll and pitch authority from it. Leaves when the tilt from the
+            commanded attitude < eps_tilt, the roll and pitch rates < eps_rate and the yaw rate <= max_yaw_rate
             have held for t_min; the manager's
             ``pipeline.stabilize_timeout_s`` escalates to HOLD (pressed on an obstacle, never stable).
 HOLD        hold the position and heading reached at the end of STABILIZE with the tracking
@@ -57,6 +57,7 @@ class StabilizeState:
     thrust_n: float
     t_enter: float
     t_stable_since: float | None = None
+    b3_cmd: tuple[float, float, float] | None = None  # the last command's body z axis (NED; thrust along minus it)
 
 
 class Stabilizer:
@@ -112,6 +113,8 @@ class Stabilizer:
         e = wrap_pi(yaw - st.yaw_sp)
         st.yaw_sp = wrap_pi(st.yaw_sp + max(-step, min(step, e)))
         q_sp = attitude_from_force(F, st.yaw_sp)
+        fn = math.sqrt(F[0] * F[0] + F[1] * F[1] + F[2] * F[2])
+        st.b3_cmd = (-F[0] / fn, -F[1] / fn, -F[2] / fn) if fn > 0.0 else None
         # collective thrust: projection on the current body z (Lee), blended from the previous command
         w, x, y, z = q_ned_frd
         b3 = (2.0 * (x * z + w * y), 2.0 * (y * z - w * x), 1.0 - 2.0 * (x * x + y * y))
@@ -140,12 +143,27 @@ class Stabilizer:
         c = (b3[0] * wx + b3[1] * wy + b3[2] * mg) / norm
         return math.acos(max(-1.0, min(1.0, c)))
 
+    def tilt_from_command(self, q_ned_frd: Quat) -> float:
+        """The angle (rad) between the body z axis and the last command's (:meth:`tilt_from_equilibrium` before the
+        first command)."""
+        st = self.state
+        if st is None or st.b3_cmd is None:
+            return self.tilt_from_equilibrium(q_ned_frd)
+        w, x, y, z = q_ned_frd
+        b3 = (2.0 * (x * z + w * y), 2.0 * (y * z - w * x), 1.0 - 2.0 * (x * x + y * y))
+        u = st.b3_cmd
+        return math.acos(max(-1.0, min(1.0, b3[0] * u[0] + b3[1] * u[1] + b3[2] * u[2])))
+
     def stable(self, t: float, q_ned_frd: Quat, omega_frd: Vec3) -> bool:
         """Thesis 2.2.2 exit test: tilt and body rates below their bounds for t_min (yaw: :attr:`max_yaw_rate`)."""
         st, c = self.state, self.cfg
         if st is None:
             return False
-        tilt = self.tilt_from_equilibrium(q_ned_frd)
+        # the tilt from the attitude STABILIZE commands (the wind's equilibrium tilt plus the velocity damping's, within
+        # max_tilt): the vehicle is back under control when it follows its command. From the wind's equilibrium alone,
+        # a light vehicle a gusty wind keeps drifting at 0.5-1 m/s never got within eps_tilt (its damping tilt 7-12 deg)
+        # and STABILIZE ran into its timeout (seed 1's r210: the PX4 SIH quad, level, rates 0.2 rad/s, no contact)
+        tilt = self.tilt_from_command(q_ned_frd)
         # roll and pitch rates within eps_rate; the yaw rate within the rate the yaw demand follows
         # (max_yaw_rate): a heading that turns no faster is one STABILIZE holds, and the next mode turns the face
         # to the obstacle anyway. A cage hit off its centre spins a vehicle of little yaw authority (PX4's SIH quad
