@@ -124,6 +124,12 @@ def tilt_rad(q: Quat) -> float:
     return math.acos(max(-1.0, min(1.0, c)))
 
 
+def body_z(q: Quat) -> Vec3:
+    """The body z axis in the world frame (the third column of R(q))."""
+    w, x, y, z = q
+    return (2.0 * (x * z + w * y), 2.0 * (y * z - w * x), 1.0 - 2.0 * (x * x + y * y))
+
+
 def yaw_of(q: Quat) -> float:
     w, x, y, z = q
     return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))

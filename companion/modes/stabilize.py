@@ -33,9 +33,8 @@ from dataclasses import dataclass
 
 from companion.config import StabilizeConfig, Vehicle
 from companion.control.force import altitude_pd, attitude_from_force
-from companion.maths.rotations import q_to_euler, wrap_pi
+from companion.maths.rotations import body_z, q_to_euler, wrap_pi, yaw_of
 from companion.types import AttitudeCommand
-from companion.maths.rotations import yaw_of
 from companion.maths.vehicle import GRAVITY_M_S2, ThrustCurve
 from companion.mission.reference import RefSample, hold_sample
 from companion.modes.interface import ModeInputs, ModeOutput, ModeStatus
@@ -116,8 +115,7 @@ class Stabilizer:
         fn = math.sqrt(F[0] * F[0] + F[1] * F[1] + F[2] * F[2])
         st.b3_cmd = (-F[0] / fn, -F[1] / fn, -F[2] / fn) if fn > 0.0 else None
         # collective thrust: projection on the current body z (Lee), blended from the previous command
-        w, x, y, z = q_ned_frd
-        b3 = (2.0 * (x * z + w * y), 2.0 * (y * z - w * x), 1.0 - 2.0 * (x * x + y * y))
+        b3 = body_z(q_ned_frd)
         T = -(F[0] * b3[0] + F[1] * b3[1] + F[2] * b3[2])
         if T > 0.0:
             # far off the commanded attitude (an obstacle tipping the vehicle), no descent: PX4's allocator
@@ -135,8 +133,7 @@ class Stabilizer:
     def tilt_from_equilibrium(self, q_ned_frd: Quat) -> float:
         """The angle (rad) between the body z axis and the one that holds the vehicle against the wind it
         counteracts (level without wind)."""
-        w, x, y, z = q_ned_frd
-        b3 = (2.0 * (x * z + w * y), 2.0 * (y * z - w * x), 1.0 - 2.0 * (x * x + y * y))
+        b3 = body_z(q_ned_frd)
         wx, wy = self.wind_n
         mg = self.m * GRAVITY_M_S2
         norm = math.sqrt(wx * wx + wy * wy + mg * mg)
@@ -149,8 +146,7 @@ class Stabilizer:
         st = self.state
         if st is None or st.b3_cmd is None:
             return self.tilt_from_equilibrium(q_ned_frd)
-        w, x, y, z = q_ned_frd
-        b3 = (2.0 * (x * z + w * y), 2.0 * (y * z - w * x), 1.0 - 2.0 * (x * x + y * y))
+        b3 = body_z(q_ned_frd)
         u = st.b3_cmd
         return math.acos(max(-1.0, min(1.0, b3[0] * u[0] + b3[1] * u[1] + b3[2] * u[2])))
 
