@@ -198,3 +198,35 @@ def test_drifting_in_a_gust_the_vehicle_that_follows_its_command_is_stable() -> 
         s.update(t, ModeInputs(0.004, (0.0, 0.0, -1.5), v, level, V0))
         assert not s.stable(t, level, V0)
         t += 0.004
+
+
+def test_the_thesis_bounds_first_then_the_relaxed_ones() -> None:
+    """For ``relax_after_s`` after the activation the exit test is the thesis's (level within eps_tilt of the wind's
+    equilibrium, |omega| < eps_rate): a level vehicle yawing at 0.9 max_yaw_rate is not stable then, and is once the
+    test has relaxed; one yawing within eps_rate is stable from the start. The manager relaxes it at half its timeout."""
+    from companion.config import CompanionConfig
+    from companion.config import Mission, Waypoint
+    from companion.modes.manager import ModeManager, STABILIZE_STRICT_FRAC
+    cfg = StabilizeConfig()
+    relax = 2.0
+
+    def first_stable(yaw_rate: float) -> float | None:
+        s = Stabilizer(VEH, cfg, thrust_curve(VEH), relax_after_s=relax)
+        s.activate(0.0, KinState((0.0, 0.0, -1.5), V0, q_from_euler(0.0, 0.0, 0.3)), None)
+        t = 0.0
+        while t < 2 * relax:
+            if s.stable(t, q_from_euler(0.0, 0.0, 0.3), (0.0, 0.0, yaw_rate)):
+                return t
+            t += 0.004
+        return None
+
+    t_fast = first_stable(0.9 * cfg.max_yaw_rate_rad_s)
+    assert t_fast is not None and relax + cfg.t_min_s - 0.01 <= t_fast <= relax + cfg.t_min_s + 0.01
+    t_slow = first_stable(0.5 * cfg.eps_rate_rad_s)
+    assert t_slow is not None and t_slow <= cfg.t_min_s + 0.01
+    cc = CompanionConfig()
+    mission = Mission(contact_policy="slide", waypoints=[Waypoint(position_m=(0.0, 0.0, -1.5), speed_m_s=1.0),
+                                                         Waypoint(position_m=(6.0, 0.0, -1.5), speed_m_s=1.0)])
+    mgr = ModeManager(VEH, mission, cc)
+    assert mgr.stabilizer.relax_after_s == pytest.approx(STABILIZE_STRICT_FRAC * cc.pipeline.stabilize_timeout_s)
+    assert 0.0 < mgr.stabilizer.relax_after_s + cfg.t_min_s < cc.pipeline.stabilize_timeout_s

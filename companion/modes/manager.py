@@ -44,6 +44,7 @@ from companion.modes.wallfeed import WallMapFeeder
 M = ContactMode
 SLIDE_DIAG_PERIOD_S = 0.5  # the slide_diag event at most this often (FC time)
 DETOUR_BACKOFF_TOL_M = 0.1  # the detour's back-off leg is over this close to its clearance
+STABILIZE_STRICT_FRAC = 0.5  # STABILIZE's exit test is the thesis's for this fraction of pipeline.stabilize_timeout_s
 HEADING_MIN_SPEED_M_S = 0.1  # slower than this before a contact, the vehicle had no heading (hovering)
 _RANK = {m: i for i, m in enumerate(ORDER)}
 
@@ -53,7 +54,9 @@ class ModeManager:
 
     def __init__(self, vehicle: Vehicle, mission: Mission, cfg: CompanionConfig):
         self.vehicle, self.mission, self.cfg, self.pcfg = vehicle, mission, cfg, cfg.pipeline
-        self.stabilizer = Stabilizer(vehicle, cfg.stabilize, thrust_curve(vehicle))
+        # the thesis's exit test for the first half of the timeout, then the relaxed one (Stabilizer.stable)
+        self.stabilizer = Stabilizer(vehicle, cfg.stabilize, thrust_curve(vehicle),
+                                     relax_after_s=STABILIZE_STRICT_FRAC * cfg.pipeline.stabilize_timeout_s)
         curve = self.stabilizer.curve
         self.face_half_m = 0.5 * float(vehicle.cage.size_m[0])
         self.wallmap = WallMap(cfg.wall_map)

@@ -55,6 +55,12 @@ _FREE_MODES = frozenset({ContactMode.NOMINAL, ContactMode.HOLD, ContactMode.RESU
 # threshold and would be learned away (APPROACH learns only while its face is clear of the contact point's plane:
 # Approach.clear, approach.learn_gap_cage)
 _LEARNING_MODES = _FREE_MODES | {ContactMode.RETREAT}
+# RETREAT learns the disturbance, but not beyond this many of the contact modes' free-air force stds (plus the drag
+# model's error, estimator.disturbance_margin_mg) against its direction from the one held when it began: a force that
+# pushes a retreating vehicle back harder than gusts do is an obstacle behind it, and learned as wind it was counteracted
+# (RETREAT's feed-forward) and hidden from the detector (seed 2's r032: 14 N of a branch learned in a second while the X8
+# pushed on into it and rolled over)
+RETREAT_LEARN_SIGMAS = 3.0
 # back in a learning mode, the detector keeps the held disturbance's floor for this many disturbance time constants
 # (plus its delay): the disturbance learned before the contact is off by what the gusts did meanwhile
 NOISE_SETTLE_TAUS = 3.0
@@ -122,6 +128,8 @@ class ContactPipeline:
         self._clip_seen: int | None = None
         self._clip_at_impact: int | None = None
         self._approach_d_ref: Vec3 | None = None  # the disturbance when the running APPROACH began (N, NED)
+        self._retreat_d_ref: Vec3 | None = None  # ... the running RETREAT
+        self._margin_n = cfg.estimator.disturbance_margin_mg * self.scale.weight_n
         pc = cfg.pipeline  # the held test (_held_test)
         self._held_e2 = (pc.held_error_cage * self.scale.cage_half_m) ** 2
         self._held_v2 = pc.held_speed_m_s ** 2
@@ -319,7 +327,8 @@ class ContactPipeline:
         contact (or a mode that presses on an obstacle) drops what the line still holds, so the impact's
         first samples are never learned. RESUME and HOLD learn too: a wind that changed while the vehicle
         slid is caught up before the next contact (or the rejoin) rather than taken for one. APPROACH while its face is
-        clear of the obstacle's plane, what it learns away from the wall capped at its push bound. Not while the
+        clear of the obstacle's plane, what it learns away from the wall capped at its push bound; RETREAT what it learns
+        against its direction (:data:`RETREAT_LEARN_SIGMAS`). Not while the
         vehicle is held back from its reference (``_held_test``): what holds it is not wind. Never more than a wind of
         ``estimator.wind_max_m_s`` can push (:class:`companion.estimation.disturbance.WindCap`)."""
         raw = self._raw_est
@@ -331,6 +340,11 @@ class ContactPipeline:
             self._approach_d_ref = None
         elif self._approach_d_ref is None:
             self._approach_d_ref = dist.d_ned  # what the wind was when APPROACH began
+        rt = self.manager.retreat if mode is ContactMode.RETREAT else None
+        if rt is None:
+            self._retreat_d_ref = None
+        elif self._retreat_d_ref is None:
+            self._retreat_d_ref = dist.d_ned
         if det.in_contact or held or (mode not in _LEARNING_MODES and (ap is None or not ap.clear)):
             dist.discard()
             return
@@ -338,6 +352,9 @@ class ContactPipeline:
         dist.learn(dt, raw, q_ned_frd, cap)
         if ap is not None:  # clear of the obstacle's plane: away from the wall, at most the push bound
             dist.cap_along(ap.n, self._approach_d_ref, ap.f_push_eff_n)
+        elif rt is not None:  # against the retreat direction, at most the gusts and the drag model's error
+            n = rt.n
+            dist.cap_along((-n[0], -n[1]), self._retreat_d_ref, RETREAT_LEARN_SIGMAS * self._f_noise_n + self._margin_n)
 
     def _update_noise(self, now: float, out: PipelineOut) -> None:
         """The detector's floors: every ``flight_noise_period_s``, and at once when the disturbance starts or stops

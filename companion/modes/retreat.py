@@ -3,7 +3,8 @@
 **RETREAT** (2.3.1): retreat point ``p_r = p + (d_s - s) n`` with ``s = (p - p_c)·n`` the progress
 from the contact point ``p_c`` along the contact normal (purely normal motion, no lateral shift);
 velocity reference ``sat(kp (p_r - p), v_max)``, acceleration ``kv (v_ref - v)`` bounded (plus, near the
-point, the velocity error's integral: ``integral_tau_s``), vertical
+point, the velocity error's integral: ``integral_tau_s``, held while a contact force pushes the vehicle back beyond
+:data:`PUSH_BACK_SIGMAS` free-air stds), vertical
 PD on the activation altitude; yaw to :func:`face_yaw_for_wall`. ``stuck`` when ``s`` has not
 increased by ``stuck_progress_m`` for ``stuck_time_s``, unless the face is by then clear of the contact
 point by ``min_clear_cage`` and square (then ``done``, ``short``); ``done`` when progress (``d_s - s <
@@ -29,8 +30,13 @@ from companion.maths.vehicle import GRAVITY_M_S2, ThrustCurve, thrust_curve, veh
 from companion.modes.interface import ModeInputs, ModeOutput, ModeStatus
 from companion.control.force import altitude_pd
 from companion.maths.vectors import unit_xy
-from companion.modes.shaper import (KinState, Quat, Vec2, Vec3, law_shaper, held_for, DURATION_TOL_S,
+from companion.modes.shaper import (KinState, Quat, Vec2, Vec3, f_ext_ned, law_shaper, held_for, DURATION_TOL_S,
                                     status_of)
+
+# the velocity error's integral grows only while the contact force pushing the vehicle back (against the retreat
+# direction) is within this many of the contact modes' free-air force stds (ModeInputs.f_noise_n): beyond, what holds
+# it back is an obstacle behind, not a wind the feed-forward missed
+PUSH_BACK_SIGMAS = 3.0
 
 _STATUS = {"done": ModeStatus.DONE, "stuck": ModeStatus.STUCK, "timeout": ModeStatus.TIMEOUT,
            "failed": ModeStatus.FAILED}
@@ -43,6 +49,7 @@ class RetreatDiag:
     yaw_err_rad: float = 0.0
     F_ned: Vec3 = (0.0, 0.0, 0.0)
     hold_s: float = 0.0  # how long the done conditions have held
+    push_back_n: float = 0.0  # the contact force against the retreat direction (N)
     status: str = "idle"
 
 
@@ -103,11 +110,17 @@ class Retreat:
     def update(self, now: float, inp: ModeInputs) -> ModeOutput:
         """One sample: DONE when retreated and square, STUCK / TIMEOUT (escalations), NO_COMMAND."""
         self.out.d_ned = inp.dist_ned  # the wind's force: counteracted, the rest is the law's
-        cmd, diag = self._law(now, inp.dt, inp.p_ned, inp.v_ned, inp.q_ned_frd, inp.omega_frd)
+        f = f_ext_ned(inp.est, inp.q_ned_frd)
+        push_back = -(f[0] * self.n[0] + f[1] * self.n[1]) if f is not None else 0.0
+        cmd, diag = self._law(now, inp.dt, inp.p_ned, inp.v_ned, inp.q_ned_frd, inp.omega_frd,
+                              push_back > PUSH_BACK_SIGMAS * inp.f_noise_n)
+        diag.push_back_n = push_back
         return ModeOutput(cmd, None, status_of(cmd, diag.status, _STATUS), diag)
 
-    def _law(self, t: float, dt: float, p_ned: Vec3, v_ned: Vec3, q_ned_frd: Quat,
-             omega_frd: Vec3) -> tuple[AttitudeCommand | None, RetreatDiag]:
+    def _law(self, t: float, dt: float, p_ned: Vec3, v_ned: Vec3, q_ned_frd: Quat, omega_frd: Vec3,
+             pushed_back: bool = False) -> tuple[AttitudeCommand | None, RetreatDiag]:
+        """``pushed_back``: the contact force against the retreat direction stands out of the free-air noise (the
+        integral is held)."""
         c = self.cfg
         diag = RetreatDiag(status=self.status)
         if self.status == "idle" or self.status == "failed":
@@ -120,10 +133,12 @@ class Retreat:
         h = math.hypot(vrx, vry)
         if h > c.v_max_m_s:
             vrx, vry = vrx * c.v_max_m_s / h, vry * c.v_max_m_s / h
-        elif c.integral_tau_s > 0.0:
+        elif c.integral_tau_s > 0.0 and not pushed_back:
             # near the point: the velocity error's integral, so a wind error does not hold the vehicle short of it
             # (seed 1's r108: the 1 kg SIH quad 0.25 m short in a 2.9 m/s wind for 2 s, then "stuck"); whatever
-            # holds it back pulls it toward the obstacle, so it is not the obstacle
+            # holds it back pulls it toward the obstacle, so it is not that obstacle. Held (not grown) while a contact
+            # force pushes the vehicle back: an obstacle behind it, which the integral would push it into harder
+            # and harder (seed 2's r032: the X8 backed into a branch under its cage's edge and rolled over)
             k = max(dt, 0.0) * c.kv_1_s / c.integral_tau_s
             ix, iy = self._i[0] + k * (vrx - v_ned[0]), self._i[1] + k * (vry - v_ned[1])
             hi = math.hypot(ix, iy)

@@ -8,9 +8,10 @@ STABILIZE   on a confirmed contact (thesis 2.2.2): stop tracking, level the vehi
             vehicle points (zero yaw error, so the FC's rate loop damps the yaw rate) with the
             yaw demand moving at most ``max_yaw_rate``. While the vehicle is more than 20 deg off
             the commanded attitude (an obstacle tipping it) the thrust does not drop under the
-            hover value: the autopilot's allocator takes roll and pitch authority from it. Leaves when the tilt from the
-            commanded attitude < eps_tilt, the roll and pitch rates < eps_rate and the yaw rate <= max_yaw_rate
-            have held for t_min; the manager's
+            hover value: the autopilot's allocator takes roll and pitch authority from it. Leaves when, for
+            t_min, the thesis bounds have held (tilt from the wind's equilibrium < eps_tilt, |omega| < eps_rate)
+            or, from ``relax_after_s`` on (half the manager's timeout), the relaxed ones (tilt from the commanded
+            attitude < eps_tilt, roll and pitch rates < eps_rate, yaw rate <= max_yaw_rate); the manager's
             ``pipeline.stabilize_timeout_s`` escalates to HOLD (pressed on an obstacle, never stable).
 HOLD        hold the position and heading reached at the end of STABILIZE with the tracking
             controller (contact_policy "hold" or "abort", and the safe hover every escalation of
@@ -62,9 +63,12 @@ class StabilizeState:
 class Stabilizer:
     """STABILIZE's command law (no position tracking)."""
 
-    def __init__(self, vehicle: Vehicle, cfg: StabilizeConfig, curve: ThrustCurve):
+    def __init__(self, vehicle: Vehicle, cfg: StabilizeConfig, curve: ThrustCurve, relax_after_s: float = 0.0):
+        """``relax_after_s``: how long after the activation the exit test is the thesis's before it relaxes
+        (:meth:`stable`)."""
         self.m = float(vehicle.mass_kg)
         self.cfg = cfg
+        self.relax_after_s = float(relax_after_s)
         self.curve = curve
         self.tan_tilt = math.tan(cfg.max_tilt_rad)
         self.wind_cap_n = self.m * GRAVITY_M_S2 * math.tan(WIND_TILT_MAX_RAD)  # counteracted up to this tilt
@@ -151,22 +155,32 @@ class Stabilizer:
         return math.acos(max(-1.0, min(1.0, b3[0] * u[0] + b3[1] * u[1] + b3[2] * u[2])))
 
     def stable(self, t: float, q_ned_frd: Quat, omega_frd: Vec3) -> bool:
-        """Thesis 2.2.2 exit test: tilt and body rates below their bounds for t_min (yaw: :attr:`max_yaw_rate`)."""
+        """Thesis 2.2.2 exit test: tilt and body rates below their bounds for t_min; relaxed from ``relax_after_s``
+        after the activation on (the tilt from the commanded attitude, the yaw rate within :attr:`max_yaw_rate`)."""
         st, c = self.state, self.cfg
         if st is None:
             return False
-        # the tilt from the attitude STABILIZE commands (the wind's equilibrium tilt plus the velocity damping's, within
-        # max_tilt): the vehicle is back under control when it follows its command. From the wind's equilibrium alone,
-        # a light vehicle a gusty wind keeps drifting at 0.5-1 m/s never got within eps_tilt (its damping tilt 7-12 deg)
-        # and STABILIZE ran into its timeout (seed 1's r210: the PX4 SIH quad, level, rates 0.2 rad/s, no contact)
-        tilt = self.tilt_from_command(q_ned_frd)
-        # roll and pitch rates within eps_rate; the yaw rate within the rate the yaw demand follows
-        # (max_yaw_rate): a heading that turns no faster is one STABILIZE holds, and the next mode turns the face
-        # to the obstacle anyway. A cage hit off its centre spins a vehicle of little yaw authority (PX4's SIH quad
-        # with PX4's default MC_YAWRATE_P: ~50 deg/s decaying with a 2.5 s time constant, nothing touching), so a
-        # bound on |omega| including yaw ran STABILIZE into its timeout with the vehicle level
-        rate_rp = math.sqrt(omega_frd[0] ** 2 + omega_frd[1] ** 2)
-        if tilt < c.eps_tilt_rad and rate_rp < c.eps_rate_rad_s and abs(omega_frd[2]) <= c.max_yaw_rate_rad_s:
+        if t - st.t_enter < self.relax_after_s:
+            # the thesis's bounds first: a vehicle that settles within them hands over level and still, its yaw
+            # damped (what the relaxed test lets through, a 10-30 deg/s yaw rate and the damping's tilt, the next
+            # mode's face turn then carries on: the sweep's ground-truth recovery time p90 0.73 -> 1.83 s)
+            ok = (self.tilt_from_equilibrium(q_ned_frd) < c.eps_tilt_rad
+                  and math.sqrt(omega_frd[0] ** 2 + omega_frd[1] ** 2 + omega_frd[2] ** 2) < c.eps_rate_rad_s)
+        else:
+            # relaxed: the tilt from the attitude STABILIZE commands (the wind's equilibrium tilt plus the velocity
+            # damping's, within max_tilt): the vehicle is back under control when it follows its command. From the
+            # wind's equilibrium alone, a light vehicle a gusty wind keeps drifting at 0.5-1 m/s never got within
+            # eps_tilt (its damping tilt 7-12 deg) and STABILIZE ran into its timeout (seed 1's r210: the PX4 SIH
+            # quad, level, rates 0.2 rad/s, no contact). Roll and pitch rates within eps_rate; the yaw rate within
+            # the rate the yaw demand follows (max_yaw_rate): a heading that turns no faster is one STABILIZE holds,
+            # and the next mode turns the face to the obstacle anyway. A cage hit off its centre spins a vehicle of
+            # little yaw authority (PX4's SIH quad with PX4's default MC_YAWRATE_P: ~50 deg/s decaying with a 2.5 s
+            # time constant, nothing touching), so a bound on |omega| including yaw ran STABILIZE into its timeout
+            # with the vehicle level
+            rate_rp = math.sqrt(omega_frd[0] ** 2 + omega_frd[1] ** 2)
+            ok = (self.tilt_from_command(q_ned_frd) < c.eps_tilt_rad and rate_rp < c.eps_rate_rad_s
+                  and abs(omega_frd[2]) <= c.max_yaw_rate_rad_s)
+        if ok:
             if st.t_stable_since is None:
                 st.t_stable_since = t
             return t - st.t_stable_since >= c.t_min_s
